@@ -1,0 +1,20 @@
+//! Driving data for steerlab: readers for recordings, the paper's preprocessing, frame
+//! selection by steering variation, mirroring, time-block splits and the packed `.steer` format.
+//!
+//! Steering is always `steering_deg`: the steering-wheel angle in degrees, positive = turning
+//! left (ISO 8855). Readers convert on read and say how.
+#![deny(missing_docs)]
+
+pub mod color;
+pub mod error;
+pub mod lanes;
+pub mod mirror;
+pub mod preprocess;
+pub mod split;
+pub mod steer;
+
+pub use error::{DataError, Result};
+pub use lanes::FrameLanes;
+pub use preprocess::{PreprocessConfig, Preprocessor};
+pub use split::{Split, SplitOptions};
+pub use steer::{DatasetMeta, Frame, FrameRecord, SteerDataset, SteerWriter};

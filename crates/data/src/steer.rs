@@ -1,0 +1,611 @@
+//! The packed dataset format `.steer`: prepared frames and their labels in one checksummed,
+//! memory-mappable file.
+//!
+//! # Layout (version 1, little-endian)
+//!
+//! ```text
+//! offset 0   prologue, 64 bytes
+//!            magic  "STEERLAB"            8 bytes
+//!            version u32 (= 1)            a reader refuses other versions
+//!            flags   u32 (= 0)
+//!            header_offset u64            where the JSON header starts
+//!            header_len    u64
+//!            header_crc    u32            CRC-32 of the JSON header bytes
+//!            data_crc      u32            CRC-32 of bytes [64, header_offset)
+//!            prologue_crc  u32            CRC-32 of prologue bytes [0, 40)
+//!            zero padding to 64
+//! offset 64  images: count × channels × height × width u8, planar per frame ([C][H][W])
+//!            then, each 8-byte aligned, the label sections:
+//!            steering_deg f32 × count, timestamp_s f64 × count, sequence_id u32 × count,
+//!            split u8 × count (0 train, 1 val, 2 test), speed_mps f32 × count (NaN: unknown),
+//!            lanes f32 × count × LANES_RECORD_F32 (only when `has_lanes`)
+//! then       the JSON header ([`SteerHeader`]): sizes, colour space, preprocessing parameters,
+//!            source description, split options and the offset/length of every section.
+//! ```
+//!
+//! The file is written streaming ([`SteerWriter`]: images go straight to disk, only the
+//! 33-byte-per-frame labels are kept in memory), to a temporary name renamed on
+//! [`SteerWriter::finish`], so a reader never sees a partial file. [`SteerDataset::open`] checks
+//! magic, version, checksums and that every section lies inside the file *before* allocating
+//! anything, then memory-maps the images.
+
+use std::borrow::Cow;
+use std::fs::File;
+use std::io::{BufWriter, Seek, SeekFrom, Write};
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{DataError, Result};
+use crate::lanes::{FrameLanes, LANES_RECORD_F32};
+use crate::preprocess::PreprocessConfig;
+use crate::split::{Split, SplitOptions, assign_splits};
+
+/// File magic.
+pub const MAGIC: &[u8; 8] = b"STEERLAB";
+/// Format version written by this build.
+pub const VERSION: u32 = 1;
+const PROLOGUE: usize = 64;
+/// The colour space name of YUV frames.
+pub const COLOR_SPACE_YUV: &str = "yuv-bt601-full";
+/// Largest JSON header accepted (guards against absurd header lengths).
+const MAX_HEADER: u64 = 16 << 20;
+
+/// One section of the file.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Section {
+    /// Byte offset from the start of the file.
+    pub offset: u64,
+    /// Length in bytes.
+    pub len: u64,
+}
+
+/// Offsets of every section.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Sections {
+    /// Image planes.
+    pub images: Section,
+    /// `steering_deg` (f32).
+    pub steering_deg: Section,
+    /// `timestamp_s` (f64).
+    pub timestamp_s: Section,
+    /// Sequence ids (u32).
+    pub sequence_id: Section,
+    /// Split bytes.
+    pub split: Section,
+    /// `speed_mps` (f32, NaN when unknown).
+    pub speed_mps: Section,
+    /// Ground-truth lanes, when present.
+    pub lanes: Option<Section>,
+}
+
+/// What a `.steer` file holds, besides the frames; fixed before writing.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetMeta {
+    /// Frame height in pixels.
+    pub height: u32,
+    /// Frame width in pixels.
+    pub width: u32,
+    /// Channels per frame (3).
+    pub channels: u32,
+    /// Colour space of the planes ([`COLOR_SPACE_YUV`]).
+    pub color_space: String,
+    /// Preprocessing that produced the frames.
+    pub preprocessing: PreprocessConfig,
+    /// Human-readable description of the source (reader, path, options).
+    pub source: String,
+    /// Native frame size of the source (width, height) in pixels, when known.
+    pub source_frame_size: Option<[u32; 2]>,
+    /// How frames were split into train / val / test.
+    pub split: SplitOptions,
+    /// Whether per-frame ground-truth lanes are stored.
+    pub has_lanes: bool,
+}
+
+impl DatasetMeta {
+    /// Metadata for YUV frames prepared with `preprocessing`.
+    pub fn yuv(preprocessing: PreprocessConfig, source: impl Into<String>) -> Self {
+        Self {
+            height: preprocessing.height,
+            width: preprocessing.width,
+            channels: 3,
+            color_space: COLOR_SPACE_YUV.into(),
+            preprocessing,
+            source: source.into(),
+            source_frame_size: None,
+            split: SplitOptions::default(),
+            has_lanes: false,
+        }
+    }
+
+    /// Bytes per frame.
+    pub fn frame_bytes(&self) -> usize {
+        self.channels as usize * self.height as usize * self.width as usize
+    }
+}
+
+/// The JSON header of a `.steer` file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SteerHeader {
+    /// Number of frames.
+    pub count: u64,
+    /// Dataset description.
+    pub meta: DatasetMeta,
+    /// Section offsets.
+    pub sections: Sections,
+    /// steerlab version that wrote the file.
+    pub writer: String,
+}
+
+/// Labels of one frame, given to [`SteerWriter::push`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameRecord {
+    /// Steering-wheel angle, degrees, positive = left.
+    pub steering_deg: f32,
+    /// Time of the frame in seconds.
+    pub timestamp_s: f64,
+    /// Recording sequence (drive) id.
+    pub sequence_id: u32,
+    /// Vehicle speed in m/s, when known.
+    pub speed_mps: Option<f32>,
+    /// Ground-truth lanes on the prepared grid, when known.
+    pub lanes: Option<FrameLanes>,
+}
+
+/// Streaming writer of a `.steer` file; see the module docs.
+pub struct SteerWriter {
+    path: PathBuf,
+    tmp: Option<tempfile::NamedTempFile>,
+    out: BufWriter<File>,
+    crc: crc32fast::Hasher,
+    meta: DatasetMeta,
+    written: u64,
+    steering: Vec<f32>,
+    timestamps: Vec<f64>,
+    sequences: Vec<u32>,
+    speeds: Vec<f32>,
+    lanes: Vec<f32>,
+}
+
+impl SteerWriter {
+    /// Starts writing `path` (a temporary file beside it until [`SteerWriter::finish`]).
+    pub fn create(path: impl AsRef<Path>, meta: DatasetMeta) -> Result<Self> {
+        let path = path.as_ref().to_path_buf();
+        meta.split.validate()?;
+        let dir = match path.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        };
+        let tmp = tempfile::Builder::new()
+            .prefix(".steerlab-")
+            .suffix(".steer.tmp")
+            .tempfile_in(&dir)
+            .map_err(|e| DataError::io(&path, e))?;
+        let file = tmp.reopen().map_err(|e| DataError::io(&path, e))?;
+        let mut out = BufWriter::with_capacity(1 << 20, file);
+        out.write_all(&[0u8; PROLOGUE])
+            .map_err(|e| DataError::io(&path, e))?;
+        Ok(Self {
+            path,
+            tmp: Some(tmp),
+            out,
+            crc: crc32fast::Hasher::new(),
+            meta,
+            written: 0,
+            steering: Vec::new(),
+            timestamps: Vec::new(),
+            sequences: Vec::new(),
+            speeds: Vec::new(),
+            lanes: Vec::new(),
+        })
+    }
+
+    /// Frames pushed so far.
+    pub fn len(&self) -> u64 {
+        self.written
+    }
+
+    /// Whether no frame was pushed yet.
+    pub fn is_empty(&self) -> bool {
+        self.written == 0
+    }
+
+    /// Appends one prepared frame (`channels × height × width` bytes, planar) and its labels.
+    pub fn push(&mut self, image: &[u8], rec: &FrameRecord) -> Result<()> {
+        if image.len() != self.meta.frame_bytes() {
+            return Err(DataError::Invalid(format!(
+                "frame {} has {} bytes, expected {} ({}×{}×{})",
+                self.written,
+                image.len(),
+                self.meta.frame_bytes(),
+                self.meta.channels,
+                self.meta.height,
+                self.meta.width
+            )));
+        }
+        if !rec.steering_deg.is_finite() || !rec.timestamp_s.is_finite() {
+            return Err(DataError::Invalid(format!(
+                "frame {}: steering_deg {} / timestamp_s {} must be finite",
+                self.written, rec.steering_deg, rec.timestamp_s
+            )));
+        }
+        self.write(image)?;
+        self.steering.push(rec.steering_deg);
+        self.timestamps.push(rec.timestamp_s);
+        self.sequences.push(rec.sequence_id);
+        self.speeds.push(rec.speed_mps.unwrap_or(f32::NAN));
+        if self.meta.has_lanes {
+            let r = rec.lanes.as_ref().map(FrameLanes::to_record);
+            self.lanes
+                .extend_from_slice(&r.unwrap_or([f32::NAN; LANES_RECORD_F32]));
+        }
+        self.written += 1;
+        Ok(())
+    }
+
+    fn write(&mut self, bytes: &[u8]) -> Result<()> {
+        self.crc.update(bytes);
+        self.out
+            .write_all(bytes)
+            .map_err(|e| DataError::io(&self.path, e))
+    }
+
+    fn pad_to_8(&mut self, pos: &mut u64) -> Result<()> {
+        let pad = (8 - (*pos % 8)) % 8;
+        self.write(&vec![0u8; pad as usize])?;
+        *pos += pad;
+        Ok(())
+    }
+
+    fn section(&mut self, pos: &mut u64, bytes: &[u8]) -> Result<Section> {
+        self.pad_to_8(pos)?;
+        let s = Section {
+            offset: *pos,
+            len: bytes.len() as u64,
+        };
+        self.write(bytes)?;
+        *pos += bytes.len() as u64;
+        Ok(s)
+    }
+
+    /// Assigns splits, writes labels and header, and renames the file into place.
+    pub fn finish(mut self) -> Result<SteerHeader> {
+        let images = Section {
+            offset: PROLOGUE as u64,
+            len: self.written * self.meta.frame_bytes() as u64,
+        };
+        let mut pos = images.offset + images.len;
+        let splits = assign_splits(&self.timestamps, &self.sequences, &self.meta.split);
+        let steering = bytes_of(&std::mem::take(&mut self.steering), f32::to_le_bytes);
+        let timestamps = bytes_of(&std::mem::take(&mut self.timestamps), f64::to_le_bytes);
+        let sequences = bytes_of(&std::mem::take(&mut self.sequences), u32::to_le_bytes);
+        let speeds = bytes_of(&std::mem::take(&mut self.speeds), f32::to_le_bytes);
+        let split_bytes: Vec<u8> = splits.iter().map(|s| *s as u8).collect();
+        let sections = Sections {
+            images,
+            steering_deg: self.section(&mut pos, &steering)?,
+            timestamp_s: self.section(&mut pos, &timestamps)?,
+            sequence_id: self.section(&mut pos, &sequences)?,
+            split: self.section(&mut pos, &split_bytes)?,
+            speed_mps: self.section(&mut pos, &speeds)?,
+            lanes: if self.meta.has_lanes {
+                let lanes = bytes_of(&std::mem::take(&mut self.lanes), f32::to_le_bytes);
+                Some(self.section(&mut pos, &lanes)?)
+            } else {
+                None
+            },
+        };
+        self.pad_to_8(&mut pos)?;
+        let header = SteerHeader {
+            count: self.written,
+            meta: self.meta.clone(),
+            sections,
+            writer: format!("steerlab {}", env!("CARGO_PKG_VERSION")),
+        };
+        let json = serde_json::to_vec_pretty(&header).expect("header serialises");
+        let data_crc = std::mem::take(&mut self.crc).finalize();
+        let path = self.path.clone();
+        let io = |e| DataError::io(&path, e);
+        self.out.write_all(&json).map_err(io)?;
+        let mut pro = [0u8; PROLOGUE];
+        pro[0..8].copy_from_slice(MAGIC);
+        pro[8..12].copy_from_slice(&VERSION.to_le_bytes());
+        pro[16..24].copy_from_slice(&pos.to_le_bytes());
+        pro[24..32].copy_from_slice(&(json.len() as u64).to_le_bytes());
+        pro[32..36].copy_from_slice(&crc32fast::hash(&json).to_le_bytes());
+        pro[36..40].copy_from_slice(&data_crc.to_le_bytes());
+        let pcrc = crc32fast::hash(&pro[0..40]);
+        pro[40..44].copy_from_slice(&pcrc.to_le_bytes());
+        self.out.flush().map_err(io)?;
+        let file = self.out.get_mut();
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
+        file.write_all(&pro).map_err(io)?;
+        file.sync_all().map_err(io)?;
+        let tmp = self.tmp.take().expect("finish once");
+        tmp.persist(&path)
+            .map_err(|e| DataError::io(&path, e.error))?;
+        Ok(header)
+    }
+}
+
+fn bytes_of<T: Copy, const N: usize>(v: &[T], f: fn(T) -> [u8; N]) -> Vec<u8> {
+    let mut out = Vec::with_capacity(v.len() * N);
+    for &x in v {
+        out.extend_from_slice(&f(x));
+    }
+    out
+}
+
+/// A `.steer` file opened for reading: labels in memory, images memory-mapped.
+pub struct SteerDataset {
+    path: PathBuf,
+    map: memmap2::Mmap,
+    header: SteerHeader,
+    steering: Vec<f32>,
+    timestamps: Vec<f64>,
+    sequences: Vec<u32>,
+    splits: Vec<Split>,
+    speeds: Vec<f32>,
+}
+
+/// One frame of a dataset view; the image is borrowed unless mirrored.
+#[derive(Debug, Clone)]
+pub struct Frame<'a> {
+    /// Planar `[C][H][W]` u8 image.
+    pub image: Cow<'a, [u8]>,
+    /// Steering-wheel angle, degrees, positive = left.
+    pub steering_deg: f32,
+    /// Time in seconds.
+    pub timestamp_s: f64,
+    /// Sequence id.
+    pub sequence_id: u32,
+    /// Split of the frame.
+    pub split: Split,
+    /// Speed in m/s, when known.
+    pub speed_mps: Option<f32>,
+    /// Ground-truth lanes on the prepared grid, when stored.
+    pub lanes: Option<FrameLanes>,
+}
+
+impl SteerDataset {
+    /// Opens and fully verifies `path` (checksums of header and data).
+    pub fn open(path: impl AsRef<Path>) -> Result<Self> {
+        Self::open_with(path.as_ref(), true)
+    }
+
+    /// Opens `path`, checking the prologue, header and bounds but not the data checksum
+    /// (faster for very large files already verified).
+    pub fn open_unverified(path: impl AsRef<Path>) -> Result<Self> {
+        Self::open_with(path.as_ref(), false)
+    }
+
+    fn open_with(path: &Path, verify_data: bool) -> Result<Self> {
+        let bad = |m: String| DataError::steer(path, m);
+        let file = File::open(path).map_err(|e| DataError::io(path, e))?;
+        let file_len = file.metadata().map_err(|e| DataError::io(path, e))?.len();
+        if file_len < PROLOGUE as u64 {
+            return Err(bad(format!(
+                "not a .steer file: {file_len} bytes, shorter than the 64-byte prologue (truncated?)"
+            )));
+        }
+        // JUSTIFICATION for the (only) unsafe: memmap2::Mmap::map is unsafe because another
+        // process could modify the file while mapped. steerlab never writes a file in place
+        // (it writes a temporary and renames), so a mapped file is never changed by us.
+        #[allow(unsafe_code)]
+        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| DataError::io(path, e))?;
+        let pro = &map[..PROLOGUE];
+        if &pro[0..8] != MAGIC {
+            return Err(bad(format!(
+                "not a .steer file (magic is {:?}, expected \"STEERLAB\")",
+                String::from_utf8_lossy(&pro[0..8])
+            )));
+        }
+        let u32_at = |o: usize| u32::from_le_bytes(pro[o..o + 4].try_into().unwrap());
+        let u64_at = |o: usize| u64::from_le_bytes(pro[o..o + 8].try_into().unwrap());
+        if crc32fast::hash(&pro[0..40]) != u32_at(40) {
+            return Err(bad("prologue checksum mismatch (file corrupted)".into()));
+        }
+        let version = u32_at(8);
+        if version != VERSION {
+            return Err(bad(format!(
+                "format version {version} is not supported by this steerlab (reads version {VERSION}); \
+                 re-run `steerlab prepare` or use a matching steerlab"
+            )));
+        }
+        let (hoff, hlen) = (u64_at(16), u64_at(24));
+        if hlen > MAX_HEADER
+            || hoff.checked_add(hlen).is_none_or(|end| end > file_len)
+            || hoff < PROLOGUE as u64
+        {
+            return Err(bad(format!(
+                "header at {hoff}+{hlen} lies outside the {file_len}-byte file (truncated?)"
+            )));
+        }
+        let json = &map[hoff as usize..(hoff + hlen) as usize];
+        if crc32fast::hash(json) != u32_at(32) {
+            return Err(bad("header checksum mismatch (file corrupted)".into()));
+        }
+        let header: SteerHeader =
+            serde_json::from_slice(json).map_err(|e| bad(format!("header is not valid: {e}")))?;
+        let m = &header.meta;
+        if m.channels == 0 || m.height == 0 || m.width == 0 {
+            return Err(bad(format!(
+                "frame size {}×{}×{} is empty",
+                m.channels, m.height, m.width
+            )));
+        }
+        let n = header.count;
+        let s = &header.sections;
+        let check = |name: &str, sec: &Section, elem: u64| -> Result<()> {
+            let want = n.checked_mul(elem);
+            let end = sec.offset.checked_add(sec.len);
+            match (want, end) {
+                (Some(w), Some(e))
+                    if w == sec.len && e <= hoff && sec.offset >= PROLOGUE as u64 =>
+                {
+                    Ok(())
+                }
+                _ => Err(bad(format!(
+                    "section `{name}` ({}+{} bytes) does not fit {n} frames of {elem} bytes inside the file",
+                    sec.offset, sec.len
+                ))),
+            }
+        };
+        check("images", &s.images, m.frame_bytes() as u64)?;
+        check("steering_deg", &s.steering_deg, 4)?;
+        check("timestamp_s", &s.timestamp_s, 8)?;
+        check("sequence_id", &s.sequence_id, 4)?;
+        check("split", &s.split, 1)?;
+        check("speed_mps", &s.speed_mps, 4)?;
+        match (&s.lanes, m.has_lanes) {
+            (Some(l), true) => check("lanes", l, 4 * LANES_RECORD_F32 as u64)?,
+            (None, false) => {}
+            _ => return Err(bad("`has_lanes` disagrees with the lanes section".into())),
+        }
+        if verify_data && crc32fast::hash(&map[PROLOGUE..hoff as usize]) != u32_at(36) {
+            return Err(bad("data checksum mismatch (file corrupted)".into()));
+        }
+        let sec = |s: &Section| &map[s.offset as usize..(s.offset + s.len) as usize];
+        let steering: Vec<f32> = read_vec(sec(&s.steering_deg), f32::from_le_bytes);
+        let timestamps: Vec<f64> = read_vec(sec(&s.timestamp_s), f64::from_le_bytes);
+        let sequences: Vec<u32> = read_vec(sec(&s.sequence_id), u32::from_le_bytes);
+        let speeds: Vec<f32> = read_vec(sec(&s.speed_mps), f32::from_le_bytes);
+        let splits = sec(&s.split)
+            .iter()
+            .enumerate()
+            .map(|(i, &b)| {
+                Split::from_u8(b)
+                    .ok_or_else(|| bad(format!("frame {i}: split byte {b} is not 0, 1 or 2")))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        if let Some(i) = steering.iter().position(|v| !v.is_finite()) {
+            return Err(bad(format!(
+                "frame {i}: steering_deg {} is not finite",
+                steering[i]
+            )));
+        }
+        Ok(Self {
+            path: path.to_path_buf(),
+            map,
+            header,
+            steering,
+            timestamps,
+            sequences,
+            splits,
+            speeds,
+        })
+    }
+
+    /// The file path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The header.
+    pub fn header(&self) -> &SteerHeader {
+        &self.header
+    }
+
+    /// The dataset description.
+    pub fn meta(&self) -> &DatasetMeta {
+        &self.header.meta
+    }
+
+    /// Number of frames.
+    pub fn len(&self) -> usize {
+        self.header.count as usize
+    }
+
+    /// Whether the dataset has no frames.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Planar image bytes of frame `i`.
+    pub fn image(&self, i: usize) -> &[u8] {
+        let fb = self.meta().frame_bytes();
+        let off = self.header.sections.images.offset as usize + i * fb;
+        &self.map[off..off + fb]
+    }
+
+    /// Steering angles (degrees, positive = left) of all frames.
+    pub fn steering_deg(&self) -> &[f32] {
+        &self.steering
+    }
+
+    /// Timestamps (seconds) of all frames.
+    pub fn timestamps_s(&self) -> &[f64] {
+        &self.timestamps
+    }
+
+    /// Sequence ids of all frames.
+    pub fn sequence_ids(&self) -> &[u32] {
+        &self.sequences
+    }
+
+    /// Split of every frame.
+    pub fn splits(&self) -> &[Split] {
+        &self.splits
+    }
+
+    /// Speeds (m/s, NaN when unknown).
+    pub fn speeds_mps(&self) -> &[f32] {
+        &self.speeds
+    }
+
+    /// Indices of the frames of `split`, in file order.
+    pub fn indices(&self, split: Split) -> Vec<usize> {
+        (0..self.len())
+            .filter(|&i| self.splits[i] == split)
+            .collect()
+    }
+
+    /// Ground-truth lanes of frame `i` (prepared-grid pixels), when stored.
+    pub fn lanes(&self, i: usize) -> Option<FrameLanes> {
+        let sec = self.header.sections.lanes?;
+        let rb = 4 * LANES_RECORD_F32;
+        let off = sec.offset as usize + i * rb;
+        let rec: Vec<f32> = read_vec(&self.map[off..off + rb], f32::from_le_bytes);
+        let l = FrameLanes::from_record(&rec);
+        (!(l.left.is_empty() && l.right.is_empty() && l.roi.is_empty())).then_some(l)
+    }
+
+    /// Frame `i`, as stored or mirrored (see [`crate::mirror`]).
+    pub fn frame(&self, i: usize, mirrored: bool) -> Frame<'_> {
+        let m = self.meta();
+        let image = self.image(i);
+        let lanes = self.lanes(i);
+        let speed = self.speeds[i];
+        let mut f = Frame {
+            image: Cow::Borrowed(image),
+            steering_deg: self.steering[i],
+            timestamp_s: self.timestamps[i],
+            sequence_id: self.sequences[i],
+            split: self.splits[i],
+            speed_mps: speed.is_finite().then_some(speed),
+            lanes,
+        };
+        if mirrored {
+            f = crate::mirror::mirror_frame(f, m.width as usize, m.height as usize);
+        }
+        f
+    }
+
+    /// SHA-free identity of the file content: its data CRC-32 as hex (for provenance).
+    pub fn checksum(&self) -> String {
+        format!(
+            "crc32:{:08x}",
+            u32::from_le_bytes(self.map[36..40].try_into().unwrap())
+        )
+    }
+}
+
+fn read_vec<T, const N: usize>(bytes: &[u8], f: fn([u8; N]) -> T) -> Vec<T> {
+    bytes
+        .chunks_exact(N)
+        .map(|c| f(c.try_into().unwrap()))
+        .collect()
+}
