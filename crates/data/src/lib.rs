@@ -7,9 +7,14 @@
 
 pub mod color;
 pub mod error;
+pub mod histogram;
 pub mod lanes;
 pub mod mirror;
+pub mod prepare;
 pub mod preprocess;
+pub mod readers;
+pub mod resample;
+pub mod select;
 pub mod split;
 pub mod steer;
 

@@ -167,7 +167,8 @@ pub struct SteerWriter {
     timestamps: Vec<f64>,
     sequences: Vec<u32>,
     speeds: Vec<f32>,
-    lanes: Vec<f32>,
+    /// Lanes records go to a scratch file (320 bytes a frame would not stay small in memory).
+    lanes: Option<BufWriter<File>>,
 }
 
 impl SteerWriter {
@@ -188,6 +189,12 @@ impl SteerWriter {
         let mut out = BufWriter::with_capacity(1 << 20, file);
         out.write_all(&[0u8; PROLOGUE])
             .map_err(|e| DataError::io(&path, e))?;
+        let lanes = if meta.has_lanes {
+            let f = tempfile::tempfile_in(&dir).map_err(|e| DataError::io(&path, e))?;
+            Some(BufWriter::new(f))
+        } else {
+            None
+        };
         Ok(Self {
             path,
             tmp: Some(tmp),
@@ -199,7 +206,7 @@ impl SteerWriter {
             timestamps: Vec::new(),
             sequences: Vec::new(),
             speeds: Vec::new(),
-            lanes: Vec::new(),
+            lanes,
         })
     }
 
@@ -237,10 +244,14 @@ impl SteerWriter {
         self.timestamps.push(rec.timestamp_s);
         self.sequences.push(rec.sequence_id);
         self.speeds.push(rec.speed_mps.unwrap_or(f32::NAN));
-        if self.meta.has_lanes {
-            let r = rec.lanes.as_ref().map(FrameLanes::to_record);
-            self.lanes
-                .extend_from_slice(&r.unwrap_or([f32::NAN; LANES_RECORD_F32]));
+        if let Some(l) = self.lanes.as_mut() {
+            let r = rec
+                .lanes
+                .as_ref()
+                .map(FrameLanes::to_record)
+                .unwrap_or([f32::NAN; LANES_RECORD_F32]);
+            l.write_all(&bytes_of(&r, f32::to_le_bytes))
+                .map_err(|e| DataError::io(&self.path, e))?;
         }
         self.written += 1;
         Ok(())
@@ -271,6 +282,34 @@ impl SteerWriter {
         Ok(s)
     }
 
+    fn copy_section(&mut self, pos: &mut u64, scratch: BufWriter<File>) -> Result<Section> {
+        let path = self.path.clone();
+        let io = |e| DataError::io(&path, e);
+        let mut f = scratch.into_inner().map_err(|e| io(e.into_error()))?;
+        f.seek(SeekFrom::Start(0)).map_err(io)?;
+        self.pad_to_8(pos)?;
+        let start = *pos;
+        let mut buf = vec![0u8; 1 << 20];
+        loop {
+            let n = std::io::Read::read(&mut f, &mut buf).map_err(io)?;
+            if n == 0 {
+                break;
+            }
+            self.write(&buf[..n])?;
+            *pos += n as u64;
+        }
+        Ok(Section {
+            offset: start,
+            len: *pos - start,
+        })
+    }
+
+    /// Like [`SteerWriter::finish`], recording the native frame size of the source first.
+    pub fn finish_with_source_size(mut self, size: (u32, u32)) -> Result<SteerHeader> {
+        self.meta.source_frame_size = Some([size.0, size.1]);
+        self.finish()
+    }
+
     /// Assigns splits, writes labels and header, and renames the file into place.
     pub fn finish(mut self) -> Result<SteerHeader> {
         let images = Section {
@@ -291,11 +330,9 @@ impl SteerWriter {
             sequence_id: self.section(&mut pos, &sequences)?,
             split: self.section(&mut pos, &split_bytes)?,
             speed_mps: self.section(&mut pos, &speeds)?,
-            lanes: if self.meta.has_lanes {
-                let lanes = bytes_of(&std::mem::take(&mut self.lanes), f32::to_le_bytes);
-                Some(self.section(&mut pos, &lanes)?)
-            } else {
-                None
+            lanes: match self.lanes.take() {
+                Some(l) => Some(self.copy_section(&mut pos, l)?),
+                None => None,
             },
         };
         self.pad_to_8(&mut pos)?;

@@ -1,0 +1,97 @@
+//! `steerlab synth`: a recording from the two-sided highway simulator.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueHint};
+use steerlab_data::{PreprocessConfig, SplitOptions};
+use steerlab_sim::{Domain, SimConfig};
+
+use crate::progress::Ui;
+
+/// Arguments of `steerlab synth`.
+#[derive(Args, Debug)]
+pub struct SynthArgs {
+    /// Traffic side: right-hand (U.S.-like) or left-hand (Australia-like).
+    #[arg(long)]
+    domain: Domain,
+    /// Number of frames.
+    #[arg(long, default_value_t = 2000)]
+    frames: usize,
+    /// Frames per second of the recording.
+    #[arg(long, default_value_t = 10.0)]
+    fps: f64,
+    /// Seed: the same seed and arguments give byte-identical output.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Native frame width in pixels.
+    #[arg(long, default_value_t = 1920)]
+    width: u32,
+    /// Native frame height in pixels.
+    #[arg(long, default_value_t = 1200)]
+    height: u32,
+    /// Rows cropped from the top of a 1200-row frame (only for a .steer output).
+    #[arg(long, default_value_t = 400)]
+    crop_top: u32,
+    /// Train/val/test shares (only for a .steer output).
+    #[arg(long, default_value = "0.7,0.15,0.15")]
+    split: String,
+    /// Split block length in seconds (only for a .steer output).
+    #[arg(long, default_value_t = 30.0)]
+    block_s: f64,
+    /// Output: a folder (frames/*.jpg, labels.csv, lanes.csv) or a FILE.steer.
+    #[arg(long, value_hint = ValueHint::AnyPath)]
+    out: PathBuf,
+}
+
+/// Runs `steerlab synth`.
+pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
+    let cfg = SimConfig {
+        domain: a.domain,
+        frames: a.frames,
+        fps: a.fps,
+        seed: a.seed,
+        width: a.width,
+        height: a.height,
+        ..SimConfig::default()
+    };
+    cfg.validate()?;
+    let bar = ui.bar(a.frames as u64, "synth");
+    let t0 = Instant::now();
+    let progress = |n: usize| bar.set_position(n as u64);
+    let to_steer = a.out.extension().is_some_and(|e| e == "steer");
+    let summary = if to_steer {
+        let pre = PreprocessConfig {
+            crop_top_px: a.crop_top,
+            ..PreprocessConfig::default()
+        };
+        let split = SplitOptions {
+            fractions: SplitOptions::parse_fractions(&a.split)?,
+            block_s: a.block_s,
+        };
+        steerlab_sim::synth_to_steer(&cfg, &a.out, &pre, &split, &progress)
+    } else {
+        steerlab_sim::synth_to_folder(&cfg, &a.out, &progress)
+    }
+    .with_context(|| format!("writing {}", a.out.display()))?;
+    bar.finish_and_clear();
+    let secs = t0.elapsed().as_secs_f64();
+    if ui.verbose() {
+        println!(
+            "wrote {} {} frames ({:.1} s of driving, {} lanes per direction) to {} in {:.1} s ({:.0} frames/s)",
+            summary.frames,
+            a.domain,
+            summary.duration_s,
+            summary.lanes_per_direction,
+            a.out.display(),
+            secs,
+            summary.frames as f64 / secs.max(1e-9)
+        );
+        println!(
+            "steering_deg: min {:.2}, mean {:.2}, max {:.2}",
+            summary.steering_min_deg, summary.steering_mean_deg, summary.steering_max_deg
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,59 @@
+//! `steerlab`: the command-line program. Thin: it parses arguments into library options,
+//! draws progress bars and prints results; the algorithms live in the library crates.
+
+mod cmd;
+mod progress;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// End-to-end steering models and their adaptation from right-hand to left-hand driving.
+///
+/// Steering angles are steering-wheel degrees, positive = turning left, everywhere.
+#[derive(Parser, Debug)]
+#[command(name = "steerlab", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    /// More log output (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    verbose: u8,
+    /// No progress bars and only warnings and errors.
+    #[arg(short, long, global = true)]
+    quiet: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Generate a driving recording with the built-in two-sided highway simulator.
+    Synth(cmd::synth::SynthArgs),
+    /// Prepare a recording (crop, resize, YUV, select, split) into a packed .steer dataset.
+    Prepare(cmd::prepare::PrepareArgs),
+    /// Summarise a .steer dataset and write a preview grid PNG.
+    Inspect(cmd::inspect::InspectArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    progress::init_logging(cli.verbose, cli.quiet);
+    let ui = progress::Ui::new(cli.quiet);
+    let result = match cli.command {
+        Command::Synth(a) => cmd::synth::run(a, &ui),
+        Command::Prepare(a) => cmd::prepare::run(a, &ui),
+        Command::Inspect(a) => cmd::inspect::run(a, &ui),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            if e.chain().any(|c| {
+                c.downcast_ref::<std::io::Error>()
+                    .is_some_and(|io| io.kind() == std::io::ErrorKind::BrokenPipe)
+            }) {
+                return ExitCode::SUCCESS;
+            }
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,235 @@
+//! The command line end to end: the user path, and one clear error per bad input.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+use predicates::str::contains;
+
+fn steerlab() -> Command {
+    let mut c = Command::cargo_bin("steerlab").unwrap();
+    c.arg("-q");
+    c
+}
+
+fn write_jpeg(path: &Path, w: u32, h: u32) {
+    std::fs::create_dir_all(path.parent().unwrap()).unwrap();
+    image::RgbImage::from_fn(w, h, |x, y| image::Rgb([x as u8, y as u8, 90]))
+        .save(path)
+        .unwrap();
+}
+
+/// A CSV folder of `n` 96×60 frames, with row `bad_row` (0-based) replaced by `bad`.
+fn folder(n: usize, header: &str, bad: Option<(usize, &str)>) -> tempfile::TempDir {
+    let d = tempfile::tempdir().unwrap();
+    let mut s = format!("{header}\n");
+    for i in 0..n {
+        let name = format!("frames/{i:06}.jpg");
+        write_jpeg(&d.path().join(&name), 96, 60);
+        match bad {
+            Some((row, line)) if row == i => s += &format!("{line}\n"),
+            _ => s += &format!("{name},{:.2},{:.1}\n", i as f64 * 0.1, (i % 7) as f64 - 3.0),
+        }
+    }
+    std::fs::write(d.path().join("labels.csv"), s).unwrap();
+    d
+}
+
+/// Runs prepare on `dir` and returns stderr, asserting failure and no panic.
+fn prepare_fails(dir: &Path, extra: &[&str]) -> String {
+    let out = steerlab()
+        .args(["prepare", "--input"])
+        .arg(dir)
+        .args(extra)
+        .arg("--out")
+        .arg(dir.join("out.steer"))
+        .assert()
+        .failure()
+        .get_output()
+        .clone();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!err.contains("panicked"), "panic: {err}");
+    assert!(!dir.join("out.steer").exists(), "a failed prepare left an output file");
+    err
+}
+
+const HEADER: &str = "frame,timestamp_s,steering_deg";
+
+#[test]
+fn synth_prepare_inspect_user_path() {
+    let d = tempfile::tempdir().unwrap();
+    let sim = d.path().join("au");
+    steerlab()
+        .args(["synth", "--domain", "left-hand", "--frames", "60", "--fps", "26", "--seed", "2"])
+        .args(["--width", "480", "--height", "300", "--out"])
+        .arg(&sim)
+        .assert()
+        .success();
+    assert!(sim.join("labels.csv").is_file() && sim.join("lanes.csv").is_file());
+    let data = d.path().join("au.steer");
+    Command::cargo_bin("steerlab")
+        .unwrap()
+        .args(["prepare", "--input"])
+        .arg(&sim)
+        .args(["--select", "30", "--block-s", "0.5", "--out"])
+        .arg(&data)
+        .assert()
+        .success()
+        .stdout(contains("selected 30 of 60").and(contains("splits")));
+    Command::cargo_bin("steerlab")
+        .unwrap()
+        .arg("inspect")
+        .arg(&data)
+        .assert()
+        .success()
+        .stdout(contains("frames     30").and(contains("ground truth stored")).and(contains("preview:")));
+    let preview = d.path().join("au.steer.preview.png");
+    let img = image::open(&preview).unwrap();
+    assert!(img.width() > 400);
+
+    // Straight to .steer.
+    let direct = d.path().join("us.steer");
+    steerlab()
+        .args(["synth", "--domain", "right-hand", "--frames", "40", "--out"])
+        .arg(&direct)
+        .assert()
+        .success();
+    steerlab().arg("inspect").arg(&direct).assert().success();
+}
+
+#[test]
+fn missing_label_file_is_named() {
+    let d = tempfile::tempdir().unwrap();
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("labels.csv") && err.contains("data.txt"), "{err}");
+    let err = prepare_fails(d.path(), &["--format", "csv"]);
+    assert!(err.contains("labels.csv") && err.contains("not found"), "{err}");
+    let err = prepare_fails(d.path(), &["--format", "sullychen"]);
+    assert!(err.contains("data.txt"), "{err}");
+}
+
+#[test]
+fn bad_angles_name_file_line_and_value() {
+    for (cell, want) in [
+        ("", "\"\""),
+        ("abc", "\"abc\""),
+        ("NaN", "\"NaN\""),
+        ("inf", "\"inf\""),
+        ("-1e9", "wrong unit"),
+    ] {
+        let d = folder(5, HEADER, Some((2, &format!("frames/000002.jpg,0.20,{cell}"))));
+        let err = prepare_fails(d.path(), &[]);
+        assert!(err.contains("labels.csv:4"), "{cell}: {err}");
+        assert!(err.contains("steering_deg") && err.contains(want), "{cell}: {err}");
+    }
+}
+
+#[test]
+fn listed_but_absent_image() {
+    let d = folder(5, HEADER, Some((3, "frames/nope.jpg,0.30,1.0")));
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("labels.csv:5") && err.contains("nope.jpg") && err.contains("not found"), "{err}");
+}
+
+#[test]
+fn corrupt_and_truncated_jpeg() {
+    let d = folder(5, HEADER, None);
+    std::fs::write(d.path().join("frames/000001.jpg"), b"this is not a jpeg").unwrap();
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("000001.jpg") && err.contains("labels.csv:3"), "{err}");
+
+    let d = folder(5, HEADER, None);
+    let p = d.path().join("frames/000002.jpg");
+    let bytes = std::fs::read(&p).unwrap();
+    std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("000002.jpg") && err.contains("labels.csv:4"), "{err}");
+}
+
+#[test]
+fn image_of_unexpected_size() {
+    let d = folder(5, HEADER, None);
+    write_jpeg(&d.path().join("frames/000003.jpg"), 64, 40);
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("000003.jpg") && err.contains("64×40") && err.contains("96×60"), "{err}");
+}
+
+#[test]
+fn unknown_steering_column_lists_accepted_names() {
+    let d = folder(3, "frame,timestamp_s,angle", None);
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("labels.csv:1"), "{err}");
+    assert!(err.contains("steering_deg, steering_rad, steering_norm"), "{err}");
+}
+
+#[test]
+fn steering_norm_without_range() {
+    let d = folder(3, "frame,timestamp_s,steering_norm", None);
+    let err = prepare_fails(d.path(), &[]);
+    assert!(err.contains("--norm-range-deg"), "{err}");
+}
+
+#[test]
+fn select_larger_than_the_data() {
+    let d = folder(6, HEADER, None);
+    let err = prepare_fails(d.path(), &["--select", "100"]);
+    assert!(err.contains("--select 100") && err.contains("at most"), "{err}");
+}
+
+#[test]
+fn skip_bad_skips_and_reports_lines() {
+    let d = folder(6, HEADER, Some((2, "frames/000002.jpg,0.20,abc")));
+    std::fs::write(d.path().join("frames/000004.jpg"), b"garbage").unwrap();
+    let out = d.path().join("ok.steer");
+    Command::cargo_bin("steerlab")
+        .unwrap()
+        .args(["prepare", "--skip-bad", "--input"])
+        .arg(d.path())
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(
+            contains("skipped 2 bad rows/frames")
+                .and(contains("labels.csv:4"))
+                .and(contains("labels.csv:6"))
+                .and(contains("4 written")),
+        );
+}
+
+#[test]
+fn truncated_and_foreign_steer_files() {
+    let d = tempfile::tempdir().unwrap();
+    let good = d.path().join("good.steer");
+    steerlab()
+        .args(["synth", "--domain", "right-hand", "--frames", "20", "--out"])
+        .arg(&good)
+        .assert()
+        .success();
+    let bytes = std::fs::read(&good).unwrap();
+    let trunc = d.path().join("trunc.steer");
+    std::fs::write(&trunc, &bytes[..bytes.len() / 2]).unwrap();
+    steerlab()
+        .arg("inspect")
+        .arg(&trunc)
+        .assert()
+        .failure()
+        .stderr(contains("trunc.steer").and(contains("panicked").not()));
+    let foreign = d.path().join("foreign.steer");
+    std::fs::write(&foreign, "frame,steering_deg\nthis is a csv file, not a dataset\n").unwrap();
+    steerlab()
+        .arg("inspect")
+        .arg(&foreign)
+        .assert()
+        .failure()
+        .stderr(contains("foreign.steer").and(contains("not a .steer file")));
+}
+
+#[test]
+fn bad_domain_is_a_usage_error() {
+    steerlab()
+        .args(["synth", "--domain", "middle", "--out", "x"])
+        .assert()
+        .failure()
+        .stderr(contains("middle"));
+}

@@ -1,0 +1,297 @@
+//! `prepare`: a recording in, a packed `.steer` dataset out.
+//!
+//! Steps, in order: read the recording ([`crate::readers`]); keep the `--time-ranges`
+//! ([`crate::resample::filter_time_ranges`]); resample to `--fps`
+//! ([`crate::resample::resample_fps`]); select `--select N` frames by steering variation
+//! ([`crate::select`]); decode and preprocess only the frames kept ([`crate::preprocess`],
+//! in parallel chunks, so memory stays flat); write them streaming to `.steer` with time-block
+//! splits ([`crate::split`]).
+
+use std::path::{Path, PathBuf};
+
+use image::RgbImage;
+use rayon::prelude::*;
+
+use crate::error::{DataError, Result};
+use crate::preprocess::{PreprocessConfig, Preprocessor};
+use crate::readers::{Format, ImageRef, ReaderOptions, Recording, Sample, Skipped, read_recording};
+use crate::select::{SelectOptions, Selection, select_by_steering_variation};
+use crate::split::{Split, SplitOptions};
+use crate::steer::{DatasetMeta, FrameRecord, SteerHeader, SteerWriter};
+
+/// Frames decoded per parallel chunk.
+const CHUNK: usize = 64;
+
+/// Options of [`prepare`].
+#[derive(Debug, Clone, Default)]
+pub struct PrepareOptions {
+    /// Input format; detected when `None`.
+    pub format: Option<Format>,
+    /// Reader options (units, cameras, `--skip-bad`, …).
+    pub reader: ReaderOptions,
+    /// Crop / resize / colour parameters.
+    pub preprocess: PreprocessConfig,
+    /// Keep only these time ranges (CSV `start_s,end_s[,label]`).
+    pub time_ranges: Option<PathBuf>,
+    /// Resample to this frame rate.
+    pub fps: Option<f64>,
+    /// Select this many frames by steering variation.
+    pub select: Option<SelectOptions>,
+    /// Train / val / test split.
+    pub split: SplitOptions,
+}
+
+/// What [`prepare`] did, for the user.
+#[derive(Debug, Clone)]
+pub struct PrepareReport {
+    /// Description of the source.
+    pub source: String,
+    /// Samples read from the recording.
+    pub read: usize,
+    /// Rows skipped while reading (`--skip-bad`) and video frames dropped for the gap.
+    pub skipped: Vec<Skipped>,
+    /// Samples left after `--time-ranges`.
+    pub after_time_ranges: usize,
+    /// Samples left after `--fps`.
+    pub after_fps: usize,
+    /// The frame selection, when `--select` was given.
+    pub selection: Option<Selection>,
+    /// Images that could not be decoded and were skipped (`--skip-bad`).
+    pub bad_images: Vec<Skipped>,
+    /// Frames per split (train, val, test).
+    pub split_counts: [usize; 3],
+    /// Native frame size (width, height).
+    pub frame_size: (u32, u32),
+    /// The written header.
+    pub header: SteerHeader,
+}
+
+/// Prepares `input` into the `.steer` file `out`; `progress(done, total)` is called as frames
+/// are written.
+pub fn prepare(
+    input: &Path,
+    out: &Path,
+    opts: &PrepareOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<PrepareReport> {
+    opts.preprocess.validate()?;
+    opts.split.validate()?;
+    let rec = read_recording(input, opts.format, &opts.reader)?;
+    let read = rec.samples.len();
+    let mut keep: Vec<usize> = (0..read).collect();
+    let ts = |idx: &[usize]| idx.iter().map(|&i| rec.samples[i].timestamp_s).collect::<Vec<_>>();
+    let seq = |idx: &[usize]| idx.iter().map(|&i| rec.samples[i].sequence_id).collect::<Vec<_>>();
+    if let Some(tr) = &opts.time_ranges {
+        let ranges = crate::resample::read_time_ranges(tr)?;
+        keep = crate::resample::filter_time_ranges(&ts(&keep), &ranges)
+            .into_iter()
+            .map(|k| keep[k])
+            .collect();
+    }
+    let after_time_ranges = keep.len();
+    if let Some(fps) = opts.fps {
+        keep = crate::resample::resample_fps(&ts(&keep), &seq(&keep), fps)?
+            .into_iter()
+            .map(|k| keep[k])
+            .collect();
+    }
+    let after_fps = keep.len();
+    let selection = match &opts.select {
+        Some(sel) => {
+            let steer: Vec<f32> = keep.iter().map(|&i| rec.samples[i].steering_deg).collect();
+            let s = select_by_steering_variation(&steer, &ts(&keep), &seq(&keep), sel)?;
+            keep = s.indices.iter().map(|&k| keep[k]).collect();
+            Some(s)
+        }
+        None => None,
+    };
+    if keep.is_empty() {
+        return Err(DataError::Invalid(format!(
+            "{}: no frames left to prepare ({read} read, {after_time_ranges} after --time-ranges, \
+             {after_fps} after --fps)",
+            input.display()
+        )));
+    }
+    let mut meta = DatasetMeta::yuv(opts.preprocess.clone(), rec.description.clone());
+    meta.split = opts.split.clone();
+    meta.has_lanes = keep.iter().any(|&i| rec.samples[i].lanes.is_some());
+    let (header, bad_images, frame_size) = write_frames(&rec, &keep, out, meta, opts, progress)?;
+    let mut split_counts = [0usize; 3];
+    let ds = crate::steer::SteerDataset::open_unverified(out)?;
+    for s in ds.splits() {
+        split_counts[*s as usize] += 1;
+    }
+    for (k, s) in Split::ALL.iter().enumerate() {
+        if split_counts[k] == 0 && opts.split.fractions[k] > 0.0 {
+            tracing::warn!(
+                split = s.name(),
+                "no frames in this split: the recording spans too few --block-s blocks"
+            );
+        }
+    }
+    Ok(PrepareReport {
+        source: rec.description.clone(),
+        read,
+        skipped: rec.skipped.clone(),
+        after_time_ranges,
+        after_fps,
+        selection,
+        bad_images,
+        split_counts,
+        frame_size,
+        header,
+    })
+}
+
+type Decoded = std::result::Result<(Vec<u8>, (u32, u32)), DataError>;
+
+fn decode_file(path: &Path, line: u64, label: &Path) -> std::result::Result<RgbImage, DataError> {
+    let err = |m: String| DataError::Image {
+        path: path.into(),
+        message: m,
+        referenced_by: Some((label.into(), line)),
+    };
+    let reader = image::ImageReader::open(path)
+        .map_err(|e| err(format!("cannot open: {e}")))?
+        .with_guessed_format()
+        .map_err(|e| err(format!("cannot read: {e}")))?;
+    let img = reader
+        .decode()
+        .map_err(|e| err(format!("cannot decode (corrupt or truncated image?): {e}")))?;
+    Ok(img.to_rgb8())
+}
+
+fn process(pre: &mut Preprocessor, img: &RgbImage, cfg: &PreprocessConfig) -> Decoded {
+    Ok((pre.prepare(img, cfg), img.dimensions()))
+}
+
+fn write_frames(
+    rec: &Recording,
+    keep: &[usize],
+    out: &Path,
+    meta: DatasetMeta,
+    opts: &PrepareOptions,
+    progress: &(dyn Fn(usize, usize) + Sync),
+) -> Result<(SteerHeader, Vec<Skipped>, (u32, u32))> {
+    let cfg = &opts.preprocess;
+    let mut writer = SteerWriter::create(out, meta)?;
+    let mut bad = Vec::new();
+    let mut size: Option<(u32, u32)> = rec.video.as_ref().map(|v| (v.width, v.height));
+    let mut video = match &rec.video {
+        Some(info) => Some(crate::readers::video::VideoFrames::open(info)?),
+        None => None,
+    };
+    let mut done = 0;
+    for chunk in keep.chunks(CHUNK) {
+        let samples: Vec<&Sample> = chunk.iter().map(|&i| &rec.samples[i]).collect();
+        let results: Vec<Decoded> = match video.as_mut() {
+            None => samples
+                .par_iter()
+                .map_init(Preprocessor::new, |pre, s| match &s.image {
+                    ImageRef::File(p) => {
+                        let img = decode_file(p, s.line, &rec.label_file)?;
+                        process(pre, &img, cfg)
+                    }
+                    ImageRef::VideoFrame(_) => unreachable!("video frames without a video"),
+                })
+                .collect(),
+            Some(dec) => {
+                let mut imgs = Vec::with_capacity(samples.len());
+                for s in &samples {
+                    let ImageRef::VideoFrame(want) = s.image else {
+                        unreachable!("file image in a video recording")
+                    };
+                    loop {
+                        match dec.next_frame()? {
+                            Some((i, img)) if i == want => {
+                                imgs.push(img);
+                                break;
+                            }
+                            Some((i, _)) if i < want => continue,
+                            _ => {
+                                return Err(DataError::Image {
+                                    path: rec.video.as_ref().unwrap().path.clone(),
+                                    message: format!("video ended before frame {want}"),
+                                    referenced_by: None,
+                                });
+                            }
+                        }
+                    }
+                }
+                imgs.par_iter()
+                    .map_init(Preprocessor::new, |pre, img| process(pre, img, cfg))
+                    .collect()
+            }
+        };
+        for (s, r) in samples.iter().zip(results) {
+            let (yuv, dims) = match r {
+                Ok(v) => v,
+                Err(e) if opts.reader.skip_bad => {
+                    bad.push(Skipped {
+                        path: rec.label_file.clone(),
+                        line: s.line,
+                        reason: e.to_string(),
+                    });
+                    continue;
+                }
+                Err(e) => return Err(e),
+            };
+            match size {
+                None => size = Some(dims),
+                Some(want) if want != dims => {
+                    let path = match &s.image {
+                        ImageRef::File(p) => p.clone(),
+                        ImageRef::VideoFrame(_) => PathBuf::new(),
+                    };
+                    let e = DataError::Image {
+                        path,
+                        message: format!(
+                            "image is {}×{} but the first frame is {}×{}: all frames of a recording must have one size",
+                            dims.0, dims.1, want.0, want.1
+                        ),
+                        referenced_by: Some((rec.label_file.clone(), s.line)),
+                    };
+                    if opts.reader.skip_bad {
+                        bad.push(Skipped {
+                            path: rec.label_file.clone(),
+                            line: s.line,
+                            reason: e.to_string(),
+                        });
+                        continue;
+                    }
+                    return Err(e);
+                }
+                _ => {}
+            }
+            let (w, h) = dims;
+            let lanes = s.lanes.as_ref().map(|l| {
+                l.map(|[x, y]| {
+                    let (px, py) = cfg.map_point(w, h, x, y);
+                    [px, py]
+                })
+            });
+            writer.push(
+                &yuv,
+                &FrameRecord {
+                    steering_deg: s.steering_deg,
+                    timestamp_s: s.timestamp_s,
+                    sequence_id: s.sequence_id,
+                    speed_mps: s.speed_mps,
+                    lanes,
+                },
+            )?;
+        }
+        done += chunk.len();
+        progress(done, keep.len());
+    }
+    if writer.is_empty() {
+        return Err(DataError::Invalid(format!(
+            "{}: every selected image was bad; nothing written",
+            rec.label_file.display()
+        )));
+    }
+    let size = size.unwrap_or((0, 0));
+    // Record the native size in the header before finishing.
+    let header = writer.finish_with_source_size(size)?;
+    Ok((header, bad, size))
+}

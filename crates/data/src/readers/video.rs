@@ -1,0 +1,382 @@
+//! A video file and a steering log: the form of most real recordings (the paper's 26 FPS
+//! Australian drives).
+//!
+//! The video is decoded by the `ffmpeg` program as a subprocess (raw RGB frames over a pipe;
+//! `ffprobe` gives size and frame rate). Frame `i` is at `i / fps` seconds (constant frame
+//! rate, the rate ffprobe reports as average). The log is a CSV with the header
+//! `timestamp_s,steering_deg` (seconds from the start of the video; steering-wheel degrees,
+//! positive = left). Each frame's angle is linearly interpolated between the log samples around
+//! it; frames whose nearest log sample is farther than `--max-gap-s` (default 0.1 s), or that
+//! lie outside the log, are dropped and counted.
+//!
+//! The input is the video file (log: `--steering-log`, else `<stem>.csv` beside it) or a folder
+//! holding one video (log: `--steering-log`, `<stem>.csv` or `steering.csv`).
+
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+
+use image::RgbImage;
+
+use super::{Format, ImageRef, Recording, ReaderOptions, Sample, Skipped, parse_angle};
+use crate::error::{DataError, Result};
+
+/// What ffprobe says of a video.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VideoInfo {
+    /// The video file.
+    pub path: PathBuf,
+    /// Frame width in pixels.
+    pub width: u32,
+    /// Frame height in pixels.
+    pub height: u32,
+    /// Frames per second.
+    pub fps: f64,
+    /// Number of frames (decoded count when the container does not say).
+    pub frames: u64,
+}
+
+/// Video files in a folder, sorted.
+pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .map_err(|e| DataError::io(dir, e))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.is_file() && super::is_video(p))
+        .collect();
+    v.sort();
+    Ok(v)
+}
+
+fn ffmpeg_missing(program: &str, e: std::io::Error) -> DataError {
+    DataError::External {
+        program: program.into(),
+        message: if e.kind() == std::io::ErrorKind::NotFound {
+            format!("`{program}` is not installed or not on PATH; video input needs it (e.g. `apt-get install ffmpeg`)")
+        } else {
+            e.to_string()
+        },
+    }
+}
+
+/// Runs ffprobe on `path`.
+pub fn probe(path: &Path) -> Result<VideoInfo> {
+    let out = Command::new("ffprobe")
+        .args(["-v", "error", "-select_streams", "v:0", "-count_packets", "-show_entries"])
+        .arg("stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets")
+        .args(["-of", "default=noprint_wrappers=1"])
+        .arg(path)
+        .output()
+        .map_err(|e| ffmpeg_missing("ffprobe", e))?;
+    if !out.status.success() {
+        return Err(DataError::Image {
+            path: path.into(),
+            message: format!(
+                "ffprobe cannot read this video: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ),
+            referenced_by: None,
+        });
+    }
+    let text = String::from_utf8_lossy(&out.stdout);
+    let get = |k: &str| {
+        text.lines()
+            .find_map(|l| l.strip_prefix(&format!("{k}=")))
+            .map(str::trim)
+    };
+    let rate = |s: Option<&str>| -> Option<f64> {
+        let s = s?;
+        let (a, b) = s.split_once('/').unwrap_or((s, "1"));
+        let (a, b) = (a.parse::<f64>().ok()?, b.parse::<f64>().ok()?);
+        (b > 0.0 && a > 0.0).then_some(a / b)
+    };
+    let bad = |m: &str| DataError::Image {
+        path: path.into(),
+        message: m.into(),
+        referenced_by: None,
+    };
+    let width = get("width").and_then(|s| s.parse().ok()).ok_or_else(|| bad("no video stream (width unknown)"))?;
+    let height = get("height").and_then(|s| s.parse().ok()).ok_or_else(|| bad("no video stream (height unknown)"))?;
+    let fps = rate(get("avg_frame_rate"))
+        .or_else(|| rate(get("r_frame_rate")))
+        .ok_or_else(|| bad("frame rate unknown"))?;
+    let frames = get("nb_read_packets").and_then(|s| s.parse().ok()).unwrap_or(0);
+    Ok(VideoInfo {
+        path: path.into(),
+        width,
+        height,
+        fps,
+        frames,
+    })
+}
+
+/// Sequential decoder of a video's frames as RGB images.
+pub struct VideoFrames {
+    child: Child,
+    width: u32,
+    height: u32,
+    next: u64,
+    path: PathBuf,
+}
+
+impl VideoFrames {
+    /// Starts `ffmpeg` decoding `info.path`.
+    pub fn open(info: &VideoInfo) -> Result<Self> {
+        let child = Command::new("ffmpeg")
+            .args(["-v", "error", "-nostdin", "-i"])
+            .arg(&info.path)
+            .args(["-map", "0:v:0", "-vsync", "passthrough", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| ffmpeg_missing("ffmpeg", e))?;
+        Ok(Self {
+            child,
+            width: info.width,
+            height: info.height,
+            next: 0,
+            path: info.path.clone(),
+        })
+    }
+
+    /// The next frame (index, image), or `None` at the end of the video.
+    pub fn next_frame(&mut self) -> Result<Option<(u64, RgbImage)>> {
+        let n = self.width as usize * self.height as usize * 3;
+        let mut buf = vec![0u8; n];
+        let out = self.child.stdout.as_mut().expect("piped");
+        let mut got = 0;
+        while got < n {
+            match out.read(&mut buf[got..]) {
+                Ok(0) => break,
+                Ok(k) => got += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(DataError::io(&self.path, e)),
+            }
+        }
+        if got == 0 {
+            let status = self.child.wait().map_err(|e| DataError::io(&self.path, e))?;
+            if !status.success() {
+                let mut err = String::new();
+                if let Some(mut e) = self.child.stderr.take() {
+                    let _ = e.read_to_string(&mut err);
+                }
+                return Err(DataError::External {
+                    program: "ffmpeg".into(),
+                    message: format!("decoding {} failed: {}", self.path.display(), err.trim()),
+                });
+            }
+            return Ok(None);
+        }
+        if got < n {
+            return Err(DataError::Image {
+                path: self.path.clone(),
+                message: format!("frame {} is truncated ({got} of {n} bytes)", self.next),
+                referenced_by: None,
+            });
+        }
+        let i = self.next;
+        self.next += 1;
+        Ok(Some((i, RgbImage::from_raw(self.width, self.height, buf).expect("size"))))
+    }
+}
+
+impl Drop for VideoFrames {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn find_log(input: &Path, video: &Path, opts: &ReaderOptions) -> Result<PathBuf> {
+    if let Some(p) = &opts.steering_log {
+        return Ok(p.clone());
+    }
+    let stem_csv = video.with_extension("csv");
+    let mut tried = vec![stem_csv.clone()];
+    if stem_csv.is_file() {
+        return Ok(stem_csv);
+    }
+    if input.is_dir() {
+        let s = input.join("steering.csv");
+        if s.is_file() {
+            return Ok(s);
+        }
+        tried.push(s);
+    }
+    Err(DataError::Format {
+        path: video.into(),
+        message: format!(
+            "no steering log found (tried {}); pass --steering-log FILE (CSV timestamp_s,steering_deg)",
+            tried.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+        ),
+    })
+}
+
+/// Reads the steering log `timestamp_s,steering_deg`, sorted and checked.
+pub fn read_log(path: &Path) -> Result<Vec<(f64, f64)>> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_path(path)
+        .map_err(|e| DataError::io(path, std::io::Error::other(e.to_string())))?;
+    let h = rdr.headers().map_err(|e| DataError::parse(path, 1, e.to_string()))?.clone();
+    let (Some(tc), Some(sc)) = (
+        h.iter().position(|c| c == "timestamp_s"),
+        h.iter().position(|c| c == "steering_deg"),
+    ) else {
+        return Err(DataError::parse(
+            path,
+            1,
+            format!(
+                "header is {:?}; a steering log needs the columns timestamp_s,steering_deg",
+                h.iter().collect::<Vec<_>>().join(",")
+            ),
+        ));
+    };
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| {
+            DataError::parse(path, e.position().map_or(0, |p| p.line()), e.to_string())
+        })?;
+        let line = rec.position().map_or(0, |p| p.line());
+        let t = parse_angle(&rec[tc], "timestamp_s").map_err(|m| DataError::parse(path, line, m))?;
+        let s = parse_angle(&rec[sc], "steering_deg").map_err(|m| DataError::parse(path, line, m))?;
+        super::check_deg(s, "steering_deg", &rec[sc]).map_err(|m| DataError::parse(path, line, m))?;
+        if let Some(&(prev, _)) = out.last() {
+            if t <= prev {
+                return Err(DataError::parse(
+                    path,
+                    line,
+                    format!("timestamp_s {t} is not after {prev}: the log must be in time order"),
+                ));
+            }
+        }
+        out.push((t, s));
+    }
+    if out.is_empty() {
+        return Err(DataError::parse(path, 1, "the steering log has no rows"));
+    }
+    Ok(out)
+}
+
+/// Interpolates the log at `t`: `None` when `t` lies outside the log or farther than
+/// `max_gap_s` from the nearest sample.
+pub fn interpolate(log: &[(f64, f64)], t: f64, max_gap_s: f64) -> Option<f64> {
+    let k = log.partition_point(|&(lt, _)| lt <= t);
+    let nearest = |i: usize| (log[i].0 - t).abs();
+    let gap = match (k.checked_sub(1), (k < log.len()).then_some(k)) {
+        (Some(a), Some(b)) => nearest(a).min(nearest(b)),
+        (Some(a), None) => nearest(a),
+        (None, Some(b)) => nearest(b),
+        (None, None) => return None,
+    };
+    if gap > max_gap_s {
+        return None;
+    }
+    // Outside the log but within the gap of its first / last sample: hold that value.
+    if k == 0 {
+        return Some(log[0].1);
+    }
+    if k == log.len() {
+        return Some(log[k - 1].1);
+    }
+    let (t0, s0) = log[k - 1];
+    let (t1, s1) = log[k];
+    Some(s0 + (s1 - s0) * (t - t0) / (t1 - t0))
+}
+
+/// Reads a video recording.
+pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
+    let video = if input.is_dir() {
+        let v = videos_in(input)?;
+        match v.len() {
+            1 => v[0].clone(),
+            0 => {
+                return Err(DataError::Format {
+                    path: input.into(),
+                    message: "no video file in this folder".into(),
+                });
+            }
+            _ => {
+                return Err(DataError::Format {
+                    path: input.into(),
+                    message: format!(
+                        "several videos ({}); pass the one to read as --input",
+                        v.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+                    ),
+                });
+            }
+        }
+    } else {
+        input.to_path_buf()
+    };
+    if !video.is_file() {
+        return Err(DataError::io(
+            &video,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "video not found"),
+        ));
+    }
+    let log_path = find_log(input, &video, opts)?;
+    let log = read_log(&log_path)?;
+    let mut info = probe(&video)?;
+    if info.frames == 0 {
+        // Count by decoding (containers without packet counts).
+        let mut dec = VideoFrames::open(&info)?;
+        while dec.next_frame()?.is_some() {
+            info.frames += 1;
+        }
+    }
+    let mut skipped: Vec<Skipped> = Vec::new();
+    let mut samples = Vec::new();
+    for i in 0..info.frames {
+        let t = i as f64 / info.fps;
+        match interpolate(&log, t, opts.max_gap_s) {
+            Some(s) => samples.push(Sample {
+                image: ImageRef::VideoFrame(i),
+                steering_deg: s as f32,
+                timestamp_s: t,
+                sequence_id: 0,
+                speed_mps: None,
+                lanes: None,
+                line: 0,
+            }),
+            None => skipped.push(Skipped {
+                path: video.clone(),
+                line: 0,
+                reason: format!(
+                    "frame {i} at {t:.3} s: no log sample within --max-gap-s {}",
+                    opts.max_gap_s
+                ),
+            }),
+        }
+    }
+    Ok(Recording {
+        format: Format::Video,
+        label_file: log_path.clone(),
+        description: format!(
+            "video {} ({}×{}, {:.3} FPS) with steering log {}",
+            video.display(),
+            info.width,
+            info.height,
+            info.fps,
+            log_path.display()
+        ),
+        samples,
+        skipped,
+        video: Some(info),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interpolation_and_gaps() {
+        let log = [(0.0, 0.0), (0.1, 10.0), (0.2, 20.0), (1.0, 0.0)];
+        assert!((interpolate(&log, 0.05, 0.1).unwrap() - 5.0).abs() < 1e-9);
+        assert!((interpolate(&log, 0.2, 0.1).unwrap() - 20.0).abs() < 1e-9);
+        assert_eq!(interpolate(&log, 0.6, 0.1), None); // 0.4 s from both neighbours
+        assert_eq!(interpolate(&log, -1.0, 0.1), None);
+        assert_eq!(interpolate(&log, 1.05, 0.1), Some(0.0));
+        assert_eq!(interpolate(&log, 2.0, 0.1), None);
+    }
+}

@@ -1,0 +1,673 @@
+//! A seeded two-sided highway simulator: the built-in data source of steerlab.
+//!
+//! A run drives a car along a generated divided highway, in right-hand traffic (U.S.-like: ego
+//! in a right lane, median and its yellow edge line on the driver's left, signs and exits on the
+//! right) or left-hand traffic (Australia-like: ego in a left lane, median on the right, all
+//! lines white, signs and exits on the left). It logs the steering-wheel angle of a human-like
+//! driver model (`steering_deg`, degrees, positive = turning left, ISO 8855), the speed and
+//! the ego lane's ground-truth lines per frame, and renders the camera view.
+//!
+//! Output goes either to a generic-CSV dataset folder ([`synth_to_folder`]: `frames/*.jpg`,
+//! `labels.csv`, `lanes.csv`) or directly to a packed `.steer` file ([`synth_to_steer`]).
+//!
+//! # The `.steer` path renders only what the model sees
+//! [`synth_to_steer`] never renders the full frame: it renders the native-frame region below
+//! the crop (rows `crop..height`, 1920×800 by default) directly at `steer_supersample` × the
+//! prepared size (default 2×: 400×132 for a 200×66 output), box-averages each
+//! `steer_supersample`² block into one prepared pixel, and converts to YUV with
+//! [`steerlab_data::color::rgb_interleaved_to_yuv_planar`]. This samples the same scene and
+//! the same crop as preparing a full frame would, with a 2×2 (instead of ~10×12) box
+//! average per output pixel; the marking edges are anti-aliased analytically, so the result is
+//! close to the area-resized full frame.
+//!
+//! # Determinism
+//! Road, scenery, traffic and driver noise each have their own ChaCha8 stream seeded from
+//! (`seed`, domain, concern); physics runs at a fixed rate independent of `fps`. The same
+//! configuration gives byte-identical output whatever the number of threads.
+//!
+//! ## Reference
+//! M. Bojarski et al., "End to End Learning for Self-Driving Cars", arXiv:1604.07316, 2016
+//! (camera and driving set-up); R. C. Coulter, "Implementation of the Pure Pursuit Path
+//! Tracking Algorithm", CMU-RI-TR-92-01, 1992 (the controller); R. Rajamani, *Vehicle
+//! Dynamics and Control*, Springer 2012 (the kinematic bicycle model).
+#![deny(missing_docs)]
+
+mod driver;
+mod font;
+mod render;
+mod rng;
+mod road;
+mod scenery;
+
+use std::fmt;
+use std::fs;
+use std::io::{BufWriter, Write};
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use steerlab_data::lanes::LanesCsvWriter;
+use steerlab_data::{
+    DataError, DatasetMeta, FrameLanes, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter,
+};
+
+use crate::driver::{DriveParams, Trajectory};
+use crate::render::{Camera, Scene, View};
+use crate::road::Road;
+use crate::rng::{Stream, stream_rng};
+use crate::scenery::Scenery;
+
+/// Which side of the road traffic drives on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+#[serde(rename_all = "kebab-case")]
+pub enum Domain {
+    /// Traffic keeps right (U.S.-like): median on the driver's left.
+    #[default]
+    RightHand,
+    /// Traffic keeps left (Australia-like): median on the driver's right.
+    LeftHand,
+}
+
+impl Domain {
+    fn index(self) -> u64 {
+        match self {
+            Domain::RightHand => 0,
+            Domain::LeftHand => 1,
+        }
+    }
+}
+
+impl FromStr for Domain {
+    type Err = SimError;
+    fn from_str(s: &str) -> Result<Self, SimError> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "right-hand" | "right" | "rht" => Ok(Domain::RightHand),
+            "left-hand" | "left" | "lht" => Ok(Domain::LeftHand),
+            _ => Err(SimError::InvalidConfig {
+                field: "domain",
+                value: s.to_string(),
+                reason: "expected right-hand or left-hand".into(),
+            }),
+        }
+    }
+}
+
+impl fmt::Display for Domain {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Domain::RightHand => "right-hand",
+            Domain::LeftHand => "left-hand",
+        })
+    }
+}
+
+/// Errors of the simulator.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A configuration value that cannot work.
+    #[error("invalid simulator setting `{field}` = {value}: {reason}")]
+    InvalidConfig {
+        /// The field name.
+        field: &'static str,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        reason: String,
+    },
+    /// An I/O error on a named file or folder.
+    #[error("{}: {source}", path.display())]
+    Io {
+        /// The file or folder.
+        path: PathBuf,
+        /// The underlying error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// JPEG encoding failed.
+    #[error("{}: JPEG encoding failed: {message}", path.display())]
+    Jpeg {
+        /// The frame being written.
+        path: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+    /// An error from the data crate (packing `.steer`, preprocessing options).
+    #[error(transparent)]
+    Data(#[from] DataError),
+}
+
+fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SimError + '_ {
+    move |source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Configuration of one simulator run; every field has a default.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Driving side.
+    pub domain: Domain,
+    /// Number of frames to produce (≥ 1).
+    pub frames: usize,
+    /// Frames per second (0 < fps ≤ 1000).
+    pub fps: f64,
+    /// Seed of every random choice.
+    pub seed: u64,
+    /// Native frame width, px (64–8192).
+    pub width: u32,
+    /// Native frame height, px (64–8192).
+    pub height: u32,
+    /// Horizontal field of view, degrees (20–120).
+    pub hfov_deg: f64,
+    /// Camera (driver-eye) height above the road, m (0.5–3).
+    pub camera_height_m: f64,
+    /// Horizon row as a fraction of the height (0.05–0.9; default 0.3167 = row 380 of 1200).
+    pub horizon_frac: f64,
+    /// Lanes per direction (2 or 3); `None` draws it from the seed.
+    pub lanes_per_direction: Option<u8>,
+    /// Physics rate, Hz (20–1000).
+    pub physics_hz: f64,
+    /// Ground-truth lane lines reach this far ahead, m (10–150).
+    pub lanes_max_dist_m: f64,
+    /// JPEG quality of folder output (1–100).
+    pub jpeg_quality: u8,
+    /// `.steer` output: render at this multiple of the prepared size, then box-average (1–8).
+    pub steer_supersample: u32,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            domain: Domain::RightHand,
+            frames: 2000,
+            fps: 10.0,
+            seed: 1,
+            width: 1920,
+            height: 1200,
+            hfov_deg: 62.0,
+            camera_height_m: 1.2,
+            horizon_frac: 380.0 / 1200.0,
+            lanes_per_direction: None,
+            physics_hz: 100.0,
+            lanes_max_dist_m: 75.0,
+            jpeg_quality: 90,
+            steer_supersample: 2,
+        }
+    }
+}
+
+/// Longest simulated drive, s (one day).
+const MAX_DURATION_S: f64 = 86_400.0;
+
+impl SimConfig {
+    /// Checks every field; the error names the field and the value.
+    pub fn validate(&self) -> Result<(), SimError> {
+        fn bad(field: &'static str, value: impl fmt::Display, reason: &str) -> SimError {
+            SimError::InvalidConfig {
+                field,
+                value: value.to_string(),
+                reason: reason.into(),
+            }
+        }
+        let in_range = |v: f64, lo: f64, hi: f64| v.is_finite() && v >= lo && v <= hi;
+        if self.frames == 0 {
+            return Err(bad("frames", self.frames, "must be at least 1"));
+        }
+        if !(self.fps.is_finite() && self.fps > 0.0 && self.fps <= 1000.0) {
+            return Err(bad("fps", self.fps, "must be a number in (0, 1000]"));
+        }
+        let dur = self.frames as f64 / self.fps;
+        if dur > MAX_DURATION_S {
+            return Err(bad(
+                "frames",
+                self.frames,
+                &format!("{dur:.0} s of driving at {} fps; at most {MAX_DURATION_S} s", self.fps),
+            ));
+        }
+        for (field, v) in [("width", self.width), ("height", self.height)] {
+            if !(64..=8192).contains(&v) {
+                return Err(bad(field, v, "must be 64–8192 pixels"));
+            }
+        }
+        if !in_range(self.hfov_deg, 20.0, 120.0) {
+            return Err(bad("hfov_deg", self.hfov_deg, "must be 20–120 degrees"));
+        }
+        if !in_range(self.camera_height_m, 0.5, 3.0) {
+            return Err(bad("camera_height_m", self.camera_height_m, "must be 0.5–3 m"));
+        }
+        if !in_range(self.horizon_frac, 0.05, 0.9) {
+            return Err(bad("horizon_frac", self.horizon_frac, "must be 0.05–0.9"));
+        }
+        if let Some(n) = self.lanes_per_direction
+            && !(2..=3).contains(&n)
+        {
+            return Err(bad("lanes_per_direction", n, "must be 2 or 3"));
+        }
+        if !in_range(self.physics_hz, 20.0, 1000.0) {
+            return Err(bad("physics_hz", self.physics_hz, "must be 20–1000 Hz"));
+        }
+        if !in_range(self.lanes_max_dist_m, 10.0, 150.0) {
+            return Err(bad("lanes_max_dist_m", self.lanes_max_dist_m, "must be 10–150 m"));
+        }
+        if !(1..=100).contains(&self.jpeg_quality) {
+            return Err(bad("jpeg_quality", self.jpeg_quality, "must be 1–100"));
+        }
+        if !(1..=8).contains(&self.steer_supersample) {
+            return Err(bad("steer_supersample", self.steer_supersample, "must be 1–8"));
+        }
+        Ok(())
+    }
+
+    fn camera(&self) -> Camera {
+        let w = self.width as f64;
+        let h = self.height as f64;
+        Camera {
+            width: w,
+            height: h,
+            f: 0.5 * w / (0.5 * self.hfov_deg.to_radians()).tan(),
+            cx: 0.5 * w,
+            yh: (self.horizon_frac * h).round(),
+            h: self.camera_height_m,
+        }
+    }
+}
+
+/// What a run produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SynthSummary {
+    /// Frames written.
+    pub frames: usize,
+    /// Length of the drive, s (`frames / fps`).
+    pub duration_s: f64,
+    /// Smallest steering-wheel angle, degrees (positive = left).
+    pub steering_min_deg: f32,
+    /// Largest steering-wheel angle, degrees.
+    pub steering_max_deg: f32,
+    /// Mean steering-wheel angle, degrees.
+    pub steering_mean_deg: f32,
+    /// Lanes per direction of this run's highway.
+    pub lanes_per_direction: u8,
+}
+
+/// Labels and ground truth of one rendered frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimFrameInfo {
+    /// Steering-wheel angle, degrees, positive = turning left.
+    pub steering_deg: f32,
+    /// Time of the frame, s (`index / fps`).
+    pub timestamp_s: f64,
+    /// Speed, m/s.
+    pub speed_mps: f32,
+    /// Ego lane lines and road ROI, native-frame pixels.
+    pub lanes: FrameLanes,
+    /// Lateral offset of the car (rear axle) from its lane centre, m, positive = left.
+    pub lane_offset_m: f32,
+    /// Road curvature at the camera, 1/m, positive = curving left.
+    pub road_curvature: f64,
+}
+
+/// A fully simulated run, ready to render any frame.
+struct Sim {
+    cfg: SimConfig,
+    road: Road,
+    scenery: Scenery,
+    traj: Trajectory,
+    cam: Camera,
+}
+
+impl Sim {
+    fn new(cfg: &SimConfig) -> Result<Sim, SimError> {
+        cfg.validate()?;
+        let dom = cfg.domain.index();
+        let duration = cfg.frames as f64 / cfg.fps;
+        let length = 200.0 + duration * 35.0 + 1200.0;
+        let road = Road::generate(
+            &mut stream_rng(cfg.seed, dom, Stream::Road),
+            cfg.domain,
+            length,
+            cfg.lanes_per_direction,
+        );
+        let scenery = Scenery::generate(&mut stream_rng(cfg.seed, dom, Stream::Scenery), cfg.domain, &road);
+        let traj = driver::simulate(
+            &road,
+            &DriveParams {
+                frames: cfg.frames,
+                fps: cfg.fps,
+                physics_hz: cfg.physics_hz,
+            },
+            &mut stream_rng(cfg.seed, dom, Stream::Driver),
+            &mut stream_rng(cfg.seed, dom, Stream::Traffic),
+        );
+        tracing::debug!(
+            domain = %cfg.domain,
+            lanes = road.layout.lanes,
+            ego_lane = road.layout.ego_lane,
+            frames = cfg.frames,
+            "simulated trajectory"
+        );
+        Ok(Sim {
+            cfg: cfg.clone(),
+            cam: cfg.camera(),
+            road,
+            scenery,
+            traj,
+        })
+    }
+
+    fn scene(&self) -> Scene<'_> {
+        Scene {
+            road: &self.road,
+            scenery: &self.scenery,
+            cam: self.cam,
+            median_line: self.scenery.palette.median_line,
+        }
+    }
+
+    fn info(&self, index: usize) -> SimFrameInfo {
+        let st = &self.traj.frames[index];
+        SimFrameInfo {
+            steering_deg: st.steering_deg as f32,
+            timestamp_s: st.t,
+            speed_mps: st.speed_mps as f32,
+            lanes: render::frame_lanes(&self.scene(), st, self.cfg.lanes_max_dist_m),
+            lane_offset_m: st.lane_offset_m as f32,
+            road_curvature: self.road.curvature(st.s_cam),
+        }
+    }
+
+    fn render(&self, index: usize, view: &View) -> Vec<u8> {
+        let st = &self.traj.frames[index];
+        render::render(&self.scene(), st, &self.traj.vehicles[st.vehicles.clone()], view)
+    }
+
+    fn summary(&self) -> SynthSummary {
+        let s: Vec<f64> = self.traj.frames.iter().map(|f| f.steering_deg).collect();
+        let n = s.len().max(1) as f64;
+        SynthSummary {
+            frames: s.len(),
+            duration_s: self.cfg.frames as f64 / self.cfg.fps,
+            steering_min_deg: s.iter().copied().fold(f64::INFINITY, f64::min) as f32,
+            steering_max_deg: s.iter().copied().fold(f64::NEG_INFINITY, f64::max) as f32,
+            steering_mean_deg: (s.iter().sum::<f64>() / n) as f32,
+            lanes_per_direction: self.road.layout.lanes,
+        }
+    }
+}
+
+/// Renders frame `index` of the run `cfg` at the native size, with its labels (for tests and
+/// figures). The whole trajectory up to the end of the run is simulated first.
+pub fn render_frame_rgb(cfg: &SimConfig, index: usize) -> Result<(image::RgbImage, SimFrameInfo), SimError> {
+    let mut c = cfg.clone();
+    if index >= c.frames {
+        return Err(SimError::InvalidConfig {
+            field: "frames",
+            value: c.frames.to_string(),
+            reason: format!("frame index {index} is past the end of the run"),
+        });
+    }
+    c.frames = index + 1;
+    let sim = Sim::new(&c)?;
+    let buf = sim.render(index, &View::full(&sim.cam));
+    let img = image::RgbImage::from_raw(c.width, c.height, buf).expect("buffer matches the size");
+    Ok((img, sim.info(index)))
+}
+
+/// Frames rendered per parallel chunk (keeps memory bounded and output ordered).
+const CHUNK: usize = 32;
+
+/// Writes a generic-CSV dataset folder: `frames/000000.jpg` …, `labels.csv`
+/// (`frame,timestamp_s,steering_deg,speed_mps`) and `lanes.csv` (native-frame pixels), plus
+/// `sim_config.json` (the resolved configuration). `progress(frames_done)` is called after
+/// each chunk.
+///
+/// `labels.csv` and `lanes.csv` are written under temporary names and renamed at the end (old
+/// ones are removed first), so an interrupted run never leaves a `labels.csv` that lists
+/// missing frames.
+pub fn synth_to_folder(
+    cfg: &SimConfig,
+    out_dir: &Path,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<SynthSummary, SimError> {
+    let sim = Sim::new(cfg)?;
+    let frames_dir = out_dir.join("frames");
+    fs::create_dir_all(&frames_dir).map_err(io_err(&frames_dir))?;
+    let labels_path = out_dir.join("labels.csv");
+    let lanes_path = out_dir.join("lanes.csv");
+    for p in [&labels_path, &lanes_path] {
+        match fs::remove_file(p) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_err(p)(e)),
+        }
+    }
+    let labels_tmp = out_dir.join(".labels.csv.tmp");
+    let lanes_tmp = out_dir.join(".lanes.csv.tmp");
+    let mut labels = BufWriter::new(fs::File::create(&labels_tmp).map_err(io_err(&labels_tmp))?);
+    writeln!(labels, "frame,timestamp_s,steering_deg,speed_mps").map_err(io_err(&labels_tmp))?;
+    let lanes_file = BufWriter::new(fs::File::create(&lanes_tmp).map_err(io_err(&lanes_tmp))?);
+    let mut lanes = LanesCsvWriter::new(lanes_file).map_err(io_err(&lanes_tmp))?;
+    let view = View::full(&sim.cam);
+    let digits = 6.max(cfg.frames.saturating_sub(1).to_string().len());
+    let mut done = 0;
+    while done < cfg.frames {
+        let end = (done + CHUNK).min(cfg.frames);
+        let infos: Vec<(String, SimFrameInfo)> = (done..end)
+            .into_par_iter()
+            .map(|i| {
+                let name = format!("frames/{i:0digits$}.jpg");
+                let path = out_dir.join(&name);
+                let rgb = sim.render(i, &view);
+                let mut jpg = Vec::with_capacity(rgb.len() / 8);
+                jpeg_encoder::Encoder::new(&mut jpg, cfg.jpeg_quality)
+                    .encode(&rgb, cfg.width as u16, cfg.height as u16, jpeg_encoder::ColorType::Rgb)
+                    .map_err(|e| SimError::Jpeg {
+                        path: path.clone(),
+                        message: e.to_string(),
+                    })?;
+                fs::write(&path, &jpg).map_err(io_err(&path))?;
+                Ok((name, sim.info(i)))
+            })
+            .collect::<Result<_, SimError>>()?;
+        for (name, info) in &infos {
+            writeln!(
+                labels,
+                "{name},{:.6},{:.4},{:.3}",
+                info.timestamp_s, info.steering_deg, info.speed_mps
+            )
+            .map_err(io_err(&labels_tmp))?;
+            lanes.write(name, &info.lanes).map_err(io_err(&lanes_tmp))?;
+        }
+        done = end;
+        progress(done);
+    }
+    let finish = |mut w: BufWriter<fs::File>, p: &Path| -> Result<(), SimError> {
+        w.flush().map_err(io_err(p))?;
+        w.get_ref().sync_all().map_err(io_err(p))
+    };
+    finish(labels, &labels_tmp)?;
+    finish(lanes.finish().map_err(io_err(&lanes_tmp))?, &lanes_tmp)?;
+    let cfg_path = out_dir.join("sim_config.json");
+    let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
+    fs::write(&cfg_path, json).map_err(io_err(&cfg_path))?;
+    fs::rename(&lanes_tmp, &lanes_path).map_err(io_err(&lanes_path))?;
+    fs::rename(&labels_tmp, &labels_path).map_err(io_err(&labels_path))?;
+    let summary = sim.summary();
+    tracing::info!(frames = summary.frames, out = %out_dir.display(), "wrote simulator folder");
+    Ok(summary)
+}
+
+/// Writes a packed `.steer` file directly (no JPEGs): each frame is rendered only below the
+/// crop at `steer_supersample` × the prepared size, box-averaged, converted to YUV and stored
+/// with its labels and lanes mapped to the prepared grid ([`PreprocessConfig::map_point`]).
+/// `split` assigns train / val / test by time blocks. `progress(frames_done)` is called after
+/// each chunk.
+pub fn synth_to_steer(
+    cfg: &SimConfig,
+    out: &Path,
+    preprocess: &PreprocessConfig,
+    split: &SplitOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<SynthSummary, SimError> {
+    preprocess.validate()?;
+    split.validate()?;
+    let sim = Sim::new(cfg)?;
+    let desc = format!(
+        "steerlab-sim {} seed {} frames {} fps {} {}x{}",
+        cfg.domain, cfg.seed, cfg.frames, cfg.fps, cfg.width, cfg.height
+    );
+    let mut meta = DatasetMeta::yuv(preprocess.clone(), desc);
+    meta.source_frame_size = Some([cfg.width, cfg.height]);
+    meta.has_lanes = true;
+    meta.split = split.clone();
+    let mut writer = SteerWriter::create(out, meta)?;
+    let ss = cfg.steer_supersample as usize;
+    let (pw, ph) = (preprocess.width as usize, preprocess.height as usize);
+    let crop = preprocess.crop_for_height(cfg.height) as f64;
+    let view = View::below(&sim.cam, crop, pw * ss, ph * ss);
+    let mut done = 0;
+    while done < cfg.frames {
+        let end = (done + CHUNK * 2).min(cfg.frames);
+        let items: Vec<(Vec<u8>, FrameRecord)> = (done..end)
+            .into_par_iter()
+            .map(|i| {
+                let rgb = sim.render(i, &view);
+                let small = box_downsample(&rgb, pw * ss, ph * ss, ss);
+                let mut yuv = vec![0u8; preprocess.frame_bytes()];
+                steerlab_data::color::rgb_interleaved_to_yuv_planar(&small, &mut yuv);
+                let info = sim.info(i);
+                let lanes = info.lanes.map(|[x, y]| {
+                    let (px, py) = preprocess.map_point(cfg.width, cfg.height, x, y);
+                    [px, py]
+                });
+                let rec = FrameRecord {
+                    steering_deg: info.steering_deg,
+                    timestamp_s: info.timestamp_s,
+                    sequence_id: 0,
+                    speed_mps: Some(info.speed_mps),
+                    lanes: Some(lanes),
+                };
+                (yuv, rec)
+            })
+            .collect();
+        for (img, rec) in &items {
+            writer.push(img, rec)?;
+        }
+        done = end;
+        progress(done);
+    }
+    writer.finish()?;
+    let summary = sim.summary();
+    tracing::info!(frames = summary.frames, out = %out.display(), "wrote simulator .steer");
+    Ok(summary)
+}
+
+/// Averages each `k × k` block of an interleaved RGB image `w × h` (multiples of `k`).
+fn box_downsample(rgb: &[u8], w: usize, h: usize, k: usize) -> Vec<u8> {
+    if k == 1 {
+        return rgb.to_vec();
+    }
+    let (ow, oh) = (w / k, h / k);
+    let mut out = vec![0u8; ow * oh * 3];
+    let n = (k * k) as u32;
+    for oy in 0..oh {
+        for ox in 0..ow {
+            let mut acc = [0u32; 3];
+            for dy in 0..k {
+                let row = (oy * k + dy) * w * 3;
+                for dx in 0..k {
+                    let p = row + (ox * k + dx) * 3;
+                    acc[0] += rgb[p] as u32;
+                    acc[1] += rgb[p + 1] as u32;
+                    acc[2] += rgb[p + 2] as u32;
+                }
+            }
+            let o = (oy * ow + ox) * 3;
+            for c in 0..3 {
+                out[o + c] = ((acc[c] + n / 2) / n) as u8;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bad_configs_are_errors_naming_the_field() {
+        let base = SimConfig::default();
+        let cases: Vec<(SimConfig, &str)> = vec![
+            (SimConfig { frames: 0, ..base.clone() }, "frames"),
+            (SimConfig { fps: 0.0, ..base.clone() }, "fps"),
+            (SimConfig { fps: f64::NAN, ..base.clone() }, "fps"),
+            (SimConfig { fps: -3.0, ..base.clone() }, "fps"),
+            (SimConfig { width: 10, ..base.clone() }, "width"),
+            (SimConfig { height: 0, ..base.clone() }, "height"),
+            (SimConfig { lanes_per_direction: Some(5), ..base.clone() }, "lanes_per_direction"),
+            (SimConfig { frames: usize::MAX, ..base.clone() }, "frames"),
+        ];
+        for (c, field) in cases {
+            let e = c.validate().unwrap_err().to_string();
+            assert!(e.contains(field), "{e}");
+            assert!(render_frame_rgb(&c, 0).is_err());
+        }
+        assert!(base.validate().is_ok());
+    }
+
+    #[test]
+    fn domain_parses_and_displays() {
+        for d in [Domain::RightHand, Domain::LeftHand] {
+            assert_eq!(d.to_string().parse::<Domain>().unwrap(), d);
+        }
+        assert!("middle".parse::<Domain>().is_err());
+    }
+
+    fn pearson(a: &[f64], b: &[f64]) -> f64 {
+        let n = a.len() as f64;
+        let (ma, mb) = (a.iter().sum::<f64>() / n, b.iter().sum::<f64>() / n);
+        let cov: f64 = a.iter().zip(b).map(|(x, y)| (x - ma) * (y - mb)).sum();
+        let va: f64 = a.iter().map(|x| (x - ma).powi(2)).sum();
+        let vb: f64 = b.iter().map(|y| (y - mb).powi(2)).sum();
+        cov / (va * vb).sqrt()
+    }
+
+    #[test]
+    fn steering_follows_road_curvature_with_iso_sign() {
+        for domain in [Domain::RightHand, Domain::LeftHand] {
+            let sim = Sim::new(&SimConfig { domain, seed: 4, ..SimConfig::default() }).unwrap();
+            let steer: Vec<f64> = sim.traj.frames.iter().map(|f| f.steering_deg).collect();
+            let curv: Vec<f64> = sim.traj.frames.iter().map(|f| sim.road.curvature(f.s_cam)).collect();
+            let r = pearson(&steer, &curv);
+            assert!(r > 0.5, "{domain}: corr(steering, curvature) = {r}");
+        }
+    }
+
+    #[test]
+    fn driver_stays_in_lane_over_2000_frames() {
+        for seed in [1, 2] {
+            let sim = Sim::new(&SimConfig { seed, ..SimConfig::default() }).unwrap();
+            let off: Vec<f64> = sim.traj.frames.iter().map(|f| f.lane_offset_m).collect();
+            let max = off.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
+            let rms = (off.iter().map(|x| x * x).sum::<f64>() / off.len() as f64).sqrt();
+            assert!(max < 0.8 && rms < 0.35, "seed {seed}: max {max} rms {rms}");
+            let speeds = sim.traj.frames.iter().map(|f| f.speed_mps);
+            assert!(speeds.clone().all(|v| (24.0..=34.0).contains(&v)));
+        }
+    }
+
+    #[test]
+    fn horizon_is_above_the_paper_crop() {
+        let cam = SimConfig::default().camera();
+        assert!(cam.yh <= 400.0 && cam.yh >= 300.0, "{}", cam.yh);
+    }
+
+    #[test]
+    fn box_downsample_averages() {
+        let rgb = [0u8, 0, 0, 10, 10, 10, 20, 20, 20, 30, 30, 30];
+        assert_eq!(box_downsample(&rgb, 2, 2, 2), vec![15, 15, 15]);
+    }
+}

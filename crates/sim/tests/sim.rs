@@ -1,0 +1,201 @@
+//! End-to-end tests of the simulator's public API on tiny runs.
+
+use std::path::Path;
+
+use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_sim::{Domain, SimConfig, render_frame_rgb, synth_to_folder, synth_to_steer};
+
+fn small(domain: Domain, seed: u64, frames: usize) -> SimConfig {
+    SimConfig {
+        domain,
+        seed,
+        frames,
+        width: 480,
+        height: 300,
+        ..SimConfig::default()
+    }
+}
+
+fn to_steer(cfg: &SimConfig, path: &Path) {
+    synth_to_steer(
+        cfg,
+        path,
+        &PreprocessConfig::default(),
+        &SplitOptions::default(),
+        &|_| {},
+    )
+    .unwrap();
+}
+
+#[test]
+fn same_seed_gives_identical_steer_bytes_and_other_seed_differs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b, c) = (
+        dir.path().join("a.steer"),
+        dir.path().join("b.steer"),
+        dir.path().join("c.steer"),
+    );
+    let cfg = small(Domain::RightHand, 7, 12);
+    to_steer(&cfg, &a);
+    to_steer(&cfg, &b);
+    to_steer(&SimConfig { seed: 8, ..cfg.clone() }, &c);
+    let (ba, bb, bc) = (
+        std::fs::read(&a).unwrap(),
+        std::fs::read(&b).unwrap(),
+        std::fs::read(&c).unwrap(),
+    );
+    assert_eq!(ba, bb);
+    assert_ne!(ba, bc);
+    let ds = SteerDataset::open(&a).unwrap();
+    assert_eq!(ds.len(), 12);
+    let f = ds.get(3).unwrap();
+    let lanes = f.lanes.expect("lanes stored");
+    assert!(!lanes.left.is_empty() && !lanes.right.is_empty() && lanes.roi.len() <= 8);
+    // On the prepared grid the lines start near the bottom.
+    assert!(lanes.left[0][1] > 40.0, "{:?}", lanes.left);
+}
+
+#[test]
+fn folder_output_is_deterministic_and_lists_only_existing_frames() {
+    let d1 = tempfile::tempdir().unwrap();
+    let d2 = tempfile::tempdir().unwrap();
+    let cfg = small(Domain::LeftHand, 3, 5);
+    let calls = std::sync::atomic::AtomicUsize::new(0);
+    let sum = synth_to_folder(&cfg, d1.path(), &|_| {
+        calls.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    })
+    .unwrap();
+    assert!(calls.into_inner() >= 1);
+    assert_eq!(sum.frames, 5);
+    synth_to_folder(&cfg, d2.path(), &|_| {}).unwrap();
+    let l1 = std::fs::read(d1.path().join("labels.csv")).unwrap();
+    assert_eq!(l1, std::fs::read(d2.path().join("labels.csv")).unwrap());
+    let j1 = std::fs::read(d1.path().join("frames/000000.jpg")).unwrap();
+    assert_eq!(j1, std::fs::read(d2.path().join("frames/000000.jpg")).unwrap());
+    // labels.csv parses with the documented header and lists existing frames only.
+    let mut rdr = csv::Reader::from_path(d1.path().join("labels.csv")).unwrap();
+    assert_eq!(
+        rdr.headers().unwrap().iter().collect::<Vec<_>>(),
+        ["frame", "timestamp_s", "steering_deg", "speed_mps"]
+    );
+    let mut n = 0;
+    for (i, rec) in rdr.records().enumerate() {
+        let rec = rec.unwrap();
+        assert_eq!(&rec[0], format!("frames/{i:06}.jpg"));
+        let img = image::open(d1.path().join(&rec[0])).unwrap();
+        assert_eq!((img.width(), img.height()), (480, 300));
+        let t: f64 = rec[1].parse().unwrap();
+        assert!((t - i as f64 / cfg.fps).abs() < 1e-6);
+        let s: f32 = rec[2].parse().unwrap();
+        assert!(s.abs() < 90.0);
+        n += 1;
+    }
+    assert_eq!(n, 5);
+    let lanes = steerlab_data::lanes::read_lanes_csv(&d1.path().join("lanes.csv")).unwrap();
+    assert_eq!(lanes.len(), 5);
+    assert_eq!(lanes[0].0, "frames/000000.jpg");
+    assert!(!d1.path().join(".labels.csv.tmp").exists());
+}
+
+fn lum(p: &image::Rgb<u8>) -> f32 {
+    0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32
+}
+
+fn is_yellow(p: &image::Rgb<u8>) -> bool {
+    p[0] as i32 > 130 && p[1] as i32 > 100 && (p[2] as i32) < p[1] as i32 - 60
+}
+
+#[test]
+fn median_line_is_yellow_left_in_right_hand_traffic_and_white_right_in_left_hand() {
+    for seed in [1, 2, 5] {
+        let (img, info) = render_frame_rgb(&small(Domain::RightHand, seed, 30), 29).unwrap();
+        let (w, h) = (img.width(), img.height());
+        let yellow: Vec<u32> = (h / 2..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| is_yellow(img.get_pixel(x, y)))
+            .map(|(x, _)| x)
+            .collect();
+        assert!(yellow.len() > 20, "seed {seed}: no yellow line");
+        let mean = yellow.iter().map(|&x| x as f64).sum::<f64>() / yellow.len() as f64;
+        let ego_left_x = info.lanes.left[0][0] as f64;
+        assert!(mean < w as f64 / 2.0, "seed {seed}: yellow at x̄ = {mean}");
+        assert!(mean <= ego_left_x + 5.0, "yellow line right of the ego lane");
+
+        let (img, info_lh) = render_frame_rgb(&small(Domain::LeftHand, seed, 30), 29).unwrap();
+        let n_yellow = (h / 2..h)
+            .flat_map(|y| (0..w).map(move |x| (x, y)))
+            .filter(|&(x, y)| is_yellow(img.get_pixel(x, y)))
+            .count();
+        assert!(n_yellow < 5, "left-hand lines are white");
+        for l in [&info.lanes, &info_lh.lanes] {
+            assert!(l.left[0][0] < w as f32 / 2.0 && l.right[0][0] > w as f32 / 2.0);
+            assert!(l.left[0][1] >= l.left.last().unwrap()[1], "bottom first");
+        }
+    }
+}
+
+#[test]
+fn paper_crop_removes_sky_and_keeps_the_lanes() {
+    let cfg = SimConfig {
+        frames: 1,
+        ..SimConfig::default()
+    };
+    let (img, info) = render_frame_rgb(&cfg, 0).unwrap();
+    assert_eq!((img.width(), img.height()), (1920, 1200));
+    for p in info.lanes.left.iter().chain(&info.lanes.right) {
+        assert!(p[1] >= 395.0, "lane point {p:?} above the crop");
+    }
+    // The top rows are sky: bluish or grey, brighter than the road.
+    let sky = img.get_pixel(960, 50);
+    let road = img.get_pixel(960, 1150);
+    assert!(lum(sky) > lum(road), "{sky:?} vs {road:?}");
+}
+
+#[test]
+fn ground_truth_lines_lie_on_bright_markings() {
+    for domain in [Domain::RightHand, Domain::LeftHand] {
+        for seed in [1, 2, 3] {
+            let cfg = SimConfig {
+                lanes_per_direction: Some(2),
+                width: 960,
+                height: 600,
+                ..small(domain, seed, 40)
+            };
+            let (img, info) = render_frame_rgb(&cfg, 39).unwrap();
+            let mut fractions = Vec::new();
+            for line in [&info.lanes.left, &info.lanes.right] {
+                let (mut bright, mut total) = (0, 0);
+                for seg in line.windows(2) {
+                    for k in 0..8 {
+                        let t = k as f32 / 8.0;
+                        let x = seg[0][0] + t * (seg[1][0] - seg[0][0]);
+                        let y = seg[0][1] + t * (seg[1][1] - seg[0][1]);
+                        if y < 330.0 || y >= 599.0 || x < 4.0 || x > 955.0 {
+                            continue;
+                        }
+                        // Lane centre at this row for reference.
+                        let (yi, xi) = (y as u32, x as u32);
+                        let cx = (info.lanes.left[0][0] + info.lanes.right[0][0]) / 2.0;
+                        let _ = cx;
+                        let best = (xi - 2..=xi + 2)
+                            .map(|xx| lum(img.get_pixel(xx, yi)))
+                            .fold(0.0, f32::max);
+                        let road = lum(img.get_pixel(((xi as f32 + 480.0) / 2.0) as u32, yi));
+                        total += 1;
+                        if best > road + 25.0 {
+                            bright += 1;
+                        }
+                    }
+                }
+                assert!(total > 10, "{domain} seed {seed}: too few samples");
+                fractions.push(bright as f64 / total as f64);
+            }
+            // With two lanes one ego line is solid, the other dashed (3 m of 12 m).
+            let (hi, lo) = (
+                fractions[0].max(fractions[1]),
+                fractions[0].min(fractions[1]),
+            );
+            assert!(hi > 0.85 && lo > 0.15, "{domain} seed {seed}: {fractions:?}");
+        }
+    }
+}
