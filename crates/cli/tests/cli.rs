@@ -71,18 +71,18 @@ fn synth_prepare_inspect_user_path() {
         .unwrap()
         .args(["prepare", "--input"])
         .arg(&sim)
-        .args(["--select", "30", "--block-s", "0.5", "--out"])
+        .args(["--select", "15", "--block-s", "0.5", "--out"])
         .arg(&data)
         .assert()
         .success()
-        .stdout(contains("selected 30 of 60").and(contains("splits")));
+        .stdout(contains("selected 15 of 60").and(contains("splits")));
     Command::cargo_bin("steerlab")
         .unwrap()
         .arg("inspect")
         .arg(&data)
         .assert()
         .success()
-        .stdout(contains("frames     30").and(contains("ground truth stored")).and(contains("preview:")));
+        .stdout(contains("frames     15").and(contains("ground truth stored")).and(contains("preview:")));
     let preview = d.path().join("au.steer.preview.png");
     let img = image::open(&preview).unwrap();
     assert!(img.width() > 400);

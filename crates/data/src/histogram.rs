@@ -151,8 +151,8 @@ impl Histogram {
     }
 }
 
-/// Renders `before` and `after` (same edges) next to each other, one line per bin, bars scaled
-/// by share so that distributions of different sizes compare, e.g.
+/// Renders `before` and `after` (same edges) next to each other, one line per bin, each column's
+/// bars scaled to its own fullest bin (the shares are printed to compare sizes), e.g.
 /// `   -4.0 ..    0.0 deg | ########      1200 (60.0%) | ###         300 (15.0%)`.
 ///
 /// Returns [`DataError::Invalid`] when the edges differ.
@@ -169,7 +169,8 @@ pub fn render_side_by_side(
         )));
     }
     let (sb, sa) = (before.shares(), after.shares());
-    let max = sb.iter().chain(&sa).fold(0.0f64, |m, &s| m.max(s));
+    let max = |s: &[f64]| s.iter().fold(0.0f64, |m, &x| m.max(x));
+    let (mb, ma) = (max(&sb), max(&sa));
     let label_w = before.range_label(0).len();
     let col_w = bar_width + 18;
     let mut out = format!(
@@ -179,7 +180,7 @@ pub fn render_side_by_side(
         after.total()
     );
     for i in 0..before.bins() {
-        let cell = |h: &Histogram, s: &[f64]| {
+        let cell = |h: &Histogram, s: &[f64], max: f64| {
             format!(
                 "{} {:>8} ({:>4.1}%)",
                 bar(s[i], max, bar_width),
@@ -190,8 +191,8 @@ pub fn render_side_by_side(
         out.push_str(&format!(
             "{} | {} | {}\n",
             before.range_label(i),
-            cell(before, &sb),
-            cell(after, &sa)
+            cell(before, &sb, mb),
+            cell(after, &sa, ma)
         ));
     }
     Ok(out)
@@ -303,7 +304,10 @@ mod tests {
             lines[0],
             "  -12.0 ..   -8.0 deg | ##########        2  (66.7%)"
         );
-        assert!(lines[1].contains("|            0  (0.0%)"), "{}", lines[1]);
+        assert_eq!(
+            lines[1],
+            format!("   -8.0 ..    0.0 deg | {}0  (0.0%)", " ".repeat(18))
+        );
         assert!(lines[2].contains("#####      "), "{}", lines[2]);
     }
 

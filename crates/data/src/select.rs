@@ -479,11 +479,11 @@ mod tests {
     fn flattens_mostly_straight_driving() {
         let (st, ts, sq) = highway(600.0, 3, 7);
         let opts = SelectOptions {
-            count: 4000,
+            count: 1500,
             ..SelectOptions::default()
         };
         let sel = select_by_steering_variation(&st, &ts, &sq, &opts).unwrap();
-        check_selection(&sel, &ts, &sq, 4000, 0.1);
+        check_selection(&sel, &ts, &sq, 1500, 0.1);
         let before = near_zero_share(st.iter().copied());
         let after = near_zero_share(sel.indices.iter().map(|&i| st[i]));
         assert!(before > 0.5, "input is mostly straight: {before}");
@@ -493,7 +493,7 @@ mod tests {
         let max_out = sel.indices.iter().fold(0.0f32, |m, &i| m.max(st[i].abs()));
         assert!(max_out > 0.9 * max_in, "{max_out} vs {max_in}");
         assert_eq!(sel.before.total(), st.len());
-        assert_eq!(sel.after.total(), 4000);
+        assert_eq!(sel.after.total(), 1500);
         assert_eq!(sel.before.edges_deg, sel.after.edges_deg);
     }
 

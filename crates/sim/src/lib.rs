@@ -400,6 +400,7 @@ impl Sim {
 /// Renders frame `index` of the run `cfg` at the native size, with its labels (for tests and
 /// figures). The whole trajectory up to the end of the run is simulated first.
 pub fn render_frame_rgb(cfg: &SimConfig, index: usize) -> Result<(image::RgbImage, SimFrameInfo), SimError> {
+    cfg.validate()?;
     let mut c = cfg.clone();
     if index >= c.frames {
         return Err(SimError::InvalidConfig {

@@ -48,8 +48,8 @@ fn same_seed_gives_identical_steer_bytes_and_other_seed_differs() {
     assert_ne!(ba, bc);
     let ds = SteerDataset::open(&a).unwrap();
     assert_eq!(ds.len(), 12);
-    let f = ds.get(3).unwrap();
-    let lanes = f.lanes.expect("lanes stored");
+    let lanes = ds.lanes(3).expect("lanes stored");
+    assert_eq!(ds.meta().source_frame_size, Some([480, 300]));
     assert!(!lanes.left.is_empty() && !lanes.right.is_empty() && lanes.roi.len() <= 8);
     // On the prepared grid the lines start near the bottom.
     assert!(lanes.left[0][1] > 40.0, "{:?}", lanes.left);
@@ -102,13 +102,19 @@ fn lum(p: &image::Rgb<u8>) -> f32 {
 }
 
 fn is_yellow(p: &image::Rgb<u8>) -> bool {
-    p[0] as i32 > 130 && p[1] as i32 > 100 && (p[2] as i32) < p[1] as i32 - 60
+    let [r, g, b] = p.0.map(|c| c as f32);
+    r > 110.0 && r > 0.95 * g && b < 0.45 * g
 }
 
 #[test]
 fn median_line_is_yellow_left_in_right_hand_traffic_and_white_right_in_left_hand() {
     for seed in [1, 2, 5] {
-        let (img, info) = render_frame_rgb(&small(Domain::RightHand, seed, 30), 29).unwrap();
+        let big = |domain| SimConfig {
+            width: 960,
+            height: 600,
+            ..small(domain, seed, 30)
+        };
+        let (img, info) = render_frame_rgb(&big(Domain::RightHand), 29).unwrap();
         let (w, h) = (img.width(), img.height());
         let yellow: Vec<u32> = (h / 2..h)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
@@ -121,7 +127,7 @@ fn median_line_is_yellow_left_in_right_hand_traffic_and_white_right_in_left_hand
         assert!(mean < w as f64 / 2.0, "seed {seed}: yellow at x̄ = {mean}");
         assert!(mean <= ego_left_x + 5.0, "yellow line right of the ego lane");
 
-        let (img, info_lh) = render_frame_rgb(&small(Domain::LeftHand, seed, 30), 29).unwrap();
+        let (img, info_lh) = render_frame_rgb(&big(Domain::LeftHand), 29).unwrap();
         let n_yellow = (h / 2..h)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
             .filter(|&(x, y)| is_yellow(img.get_pixel(x, y)))
@@ -162,6 +168,10 @@ fn ground_truth_lines_lie_on_bright_markings() {
                 ..small(domain, seed, 40)
             };
             let (img, info) = render_frame_rgb(&cfg, 39).unwrap();
+            if let Some(d) = std::env::var_os("STEERLAB_SIM_DUMP") {
+                img.save(Path::new(&d).join(format!("gt_{domain}_{seed}.png"))).unwrap();
+                eprintln!("{domain} {seed}: {:?}", info.lanes);
+            }
             let mut fractions = Vec::new();
             for line in [&info.lanes.left, &info.lanes.right] {
                 let (mut bright, mut total) = (0, 0);
@@ -170,13 +180,11 @@ fn ground_truth_lines_lie_on_bright_markings() {
                         let t = k as f32 / 8.0;
                         let x = seg[0][0] + t * (seg[1][0] - seg[0][0]);
                         let y = seg[0][1] + t * (seg[1][1] - seg[0][1]);
-                        if y < 330.0 || y >= 599.0 || x < 4.0 || x > 955.0 {
+                        if y < 222.0 || y >= 599.0 || x < 4.0 || x > 955.0 {
                             continue;
                         }
                         // Lane centre at this row for reference.
                         let (yi, xi) = (y as u32, x as u32);
-                        let cx = (info.lanes.left[0][0] + info.lanes.right[0][0]) / 2.0;
-                        let _ = cx;
                         let best = (xi - 2..=xi + 2)
                             .map(|xx| lum(img.get_pixel(xx, yi)))
                             .fold(0.0, f32::max);

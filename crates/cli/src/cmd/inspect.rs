@@ -88,7 +88,7 @@ pub fn run(a: InspectArgs, _ui: &Ui) -> Result<()> {
     );
     println!("  lanes      {}", if m.has_lanes { "ground truth stored" } else { "none" });
     println!("steering histogram (steering_deg):");
-    print!("{}", Histogram::symmetric_for(&st, a.bins).render_text(40));
+    print!("{}", Histogram::symmetric_for(&st, a.bins)?.render_text(40));
     let preview = a.preview.clone().unwrap_or_else(|| {
         let mut p = a.data.clone().into_os_string();
         p.push(".preview.png");

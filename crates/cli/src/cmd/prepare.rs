@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum, ValueHint};
-use steerlab_data::histogram::Histogram;
+
 use steerlab_data::prepare::{PrepareOptions, prepare};
 use steerlab_data::readers::{Camera, Format, ReaderOptions};
 use steerlab_data::select::SelectOptions;
@@ -178,7 +178,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             sel.max_possible,
             a.min_gap_s
         );
-        print!("{}", Histogram::render_side_by_side(&sel.before, &sel.after, 24));
+        print!("{}", steerlab_data::histogram::render_side_by_side(&sel.before, &sel.after, 24)?);
     }
     let [tr, va, te] = report.split_counts;
     println!(
