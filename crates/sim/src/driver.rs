@@ -165,8 +165,14 @@ pub(crate) fn simulate(
     while next_frame < p.frames {
         let t0 = k as f64 * dt;
         // Traffic update (piecewise constant speeds between updates).
-        if k.is_multiple_of(traffic_every) {
-            update_traffic(road, &mut others, &car, traffic_rng, traffic_every as f64 * dt);
+        if k % traffic_every == 0 {
+            update_traffic(
+                road,
+                &mut others,
+                &car,
+                traffic_rng,
+                traffic_every as f64 * dt,
+            );
         }
         // Controller.
         let ld = 6.0 + 0.7 * car.v;
@@ -183,7 +189,8 @@ pub(crate) fn simulate(
         let ab = (-dt / TAU_BIAS).exp();
         bias = ab * bias + SIGMA_BIAS * (1.0 - ab * ab).sqrt() * normal(driver_rng);
         let av = (-dt / TAU_V).exp();
-        v_target = 29.0 + av * (v_target - 29.0) + SIGMA_V * (1.0 - av * av).sqrt() * normal(driver_rng);
+        v_target =
+            29.0 + av * (v_target - 29.0) + SIGMA_V * (1.0 - av * av).sqrt() * normal(driver_rng);
         v_target = v_target.clamp(25.0, 33.0);
         // Integrate.
         let mut next = car;
@@ -335,8 +342,8 @@ fn update_traffic(road: &Road, others: &mut Vec<Other>, car: &Car, rng: &mut Cha
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::road::Layout;
     use crate::rng::{Stream, stream_rng};
+    use crate::road::Layout;
 
     fn layout() -> Layout {
         crate::road::tests::test_layout(-1.0)
@@ -370,7 +377,10 @@ mod tests {
         let mean = late.iter().sum::<f64>() / late.len() as f64;
         // Expected wheel angle ≈ 15 · atan(L κ) in degrees ≈ 4.0°.
         let want = (STEERING_RATIO * (WHEELBASE_M * k).atan()).to_degrees();
-        assert!(mean > 0.0 && (mean - want).abs() < 1.0, "mean {mean} want {want}");
+        assert!(
+            mean > 0.0 && (mean - want).abs() < 1.0,
+            "mean {mean} want {want}"
+        );
     }
 
     #[test]

@@ -54,8 +54,8 @@ use steerlab_data::{
 
 use crate::driver::{DriveParams, Trajectory};
 use crate::render::{Camera, Scene, View};
-use crate::road::Road;
 use crate::rng::{Stream, stream_rng};
+use crate::road::Road;
 use crate::scenery::Scenery;
 
 /// Which side of the road traffic drives on.
@@ -224,7 +224,10 @@ impl SimConfig {
             return Err(bad(
                 "frames",
                 self.frames,
-                &format!("{dur:.0} s of driving at {} fps; at most {MAX_DURATION_S} s", self.fps),
+                &format!(
+                    "{dur:.0} s of driving at {} fps; at most {MAX_DURATION_S} s",
+                    self.fps
+                ),
             ));
         }
         for (field, v) in [("width", self.width), ("height", self.height)] {
@@ -236,27 +239,37 @@ impl SimConfig {
             return Err(bad("hfov_deg", self.hfov_deg, "must be 20–120 degrees"));
         }
         if !in_range(self.camera_height_m, 0.5, 3.0) {
-            return Err(bad("camera_height_m", self.camera_height_m, "must be 0.5–3 m"));
+            return Err(bad(
+                "camera_height_m",
+                self.camera_height_m,
+                "must be 0.5–3 m",
+            ));
         }
         if !in_range(self.horizon_frac, 0.05, 0.9) {
             return Err(bad("horizon_frac", self.horizon_frac, "must be 0.05–0.9"));
         }
-        if let Some(n) = self.lanes_per_direction
-            && !(2..=3).contains(&n)
-        {
+        if let Some(n) = self.lanes_per_direction.filter(|n| !(2..=3).contains(n)) {
             return Err(bad("lanes_per_direction", n, "must be 2 or 3"));
         }
         if !in_range(self.physics_hz, 20.0, 1000.0) {
             return Err(bad("physics_hz", self.physics_hz, "must be 20–1000 Hz"));
         }
         if !in_range(self.lanes_max_dist_m, 10.0, 150.0) {
-            return Err(bad("lanes_max_dist_m", self.lanes_max_dist_m, "must be 10–150 m"));
+            return Err(bad(
+                "lanes_max_dist_m",
+                self.lanes_max_dist_m,
+                "must be 10–150 m",
+            ));
         }
         if !(1..=100).contains(&self.jpeg_quality) {
             return Err(bad("jpeg_quality", self.jpeg_quality, "must be 1–100"));
         }
         if !(1..=8).contains(&self.steer_supersample) {
-            return Err(bad("steer_supersample", self.steer_supersample, "must be 1–8"));
+            return Err(bad(
+                "steer_supersample",
+                self.steer_supersample,
+                "must be 1–8",
+            ));
         }
         Ok(())
     }
@@ -330,7 +343,11 @@ impl Sim {
             length,
             cfg.lanes_per_direction,
         );
-        let scenery = Scenery::generate(&mut stream_rng(cfg.seed, dom, Stream::Scenery), cfg.domain, &road);
+        let scenery = Scenery::generate(
+            &mut stream_rng(cfg.seed, dom, Stream::Scenery),
+            cfg.domain,
+            &road,
+        );
         let traj = driver::simulate(
             &road,
             &DriveParams {
@@ -380,7 +397,12 @@ impl Sim {
 
     fn render(&self, index: usize, view: &View) -> Vec<u8> {
         let st = &self.traj.frames[index];
-        render::render(&self.scene(), st, &self.traj.vehicles[st.vehicles.clone()], view)
+        render::render(
+            &self.scene(),
+            st,
+            &self.traj.vehicles[st.vehicles.clone()],
+            view,
+        )
     }
 
     fn summary(&self) -> SynthSummary {
@@ -399,7 +421,10 @@ impl Sim {
 
 /// Renders frame `index` of the run `cfg` at the native size, with its labels (for tests and
 /// figures). The whole trajectory up to the end of the run is simulated first.
-pub fn render_frame_rgb(cfg: &SimConfig, index: usize) -> Result<(image::RgbImage, SimFrameInfo), SimError> {
+pub fn render_frame_rgb(
+    cfg: &SimConfig,
+    index: usize,
+) -> Result<(image::RgbImage, SimFrameInfo), SimError> {
     cfg.validate()?;
     let mut c = cfg.clone();
     if index >= c.frames {
@@ -463,7 +488,12 @@ pub fn synth_to_folder(
                 let rgb = sim.render(i, &view);
                 let mut jpg = Vec::with_capacity(rgb.len() / 8);
                 jpeg_encoder::Encoder::new(&mut jpg, cfg.jpeg_quality)
-                    .encode(&rgb, cfg.width as u16, cfg.height as u16, jpeg_encoder::ColorType::Rgb)
+                    .encode(
+                        &rgb,
+                        cfg.width as u16,
+                        cfg.height as u16,
+                        jpeg_encoder::ColorType::Rgb,
+                    )
                     .map_err(|e| SimError::Jpeg {
                         path: path.clone(),
                         message: e.to_string(),
@@ -602,14 +632,62 @@ mod tests {
     fn bad_configs_are_errors_naming_the_field() {
         let base = SimConfig::default();
         let cases: Vec<(SimConfig, &str)> = vec![
-            (SimConfig { frames: 0, ..base.clone() }, "frames"),
-            (SimConfig { fps: 0.0, ..base.clone() }, "fps"),
-            (SimConfig { fps: f64::NAN, ..base.clone() }, "fps"),
-            (SimConfig { fps: -3.0, ..base.clone() }, "fps"),
-            (SimConfig { width: 10, ..base.clone() }, "width"),
-            (SimConfig { height: 0, ..base.clone() }, "height"),
-            (SimConfig { lanes_per_direction: Some(5), ..base.clone() }, "lanes_per_direction"),
-            (SimConfig { frames: usize::MAX, ..base.clone() }, "frames"),
+            (
+                SimConfig {
+                    frames: 0,
+                    ..base.clone()
+                },
+                "frames",
+            ),
+            (
+                SimConfig {
+                    fps: 0.0,
+                    ..base.clone()
+                },
+                "fps",
+            ),
+            (
+                SimConfig {
+                    fps: f64::NAN,
+                    ..base.clone()
+                },
+                "fps",
+            ),
+            (
+                SimConfig {
+                    fps: -3.0,
+                    ..base.clone()
+                },
+                "fps",
+            ),
+            (
+                SimConfig {
+                    width: 10,
+                    ..base.clone()
+                },
+                "width",
+            ),
+            (
+                SimConfig {
+                    height: 0,
+                    ..base.clone()
+                },
+                "height",
+            ),
+            (
+                SimConfig {
+                    lanes_per_direction: Some(5),
+                    ..base.clone()
+                },
+                "lanes_per_direction",
+            ),
+            (
+                SimConfig {
+                    frames: usize::MAX,
+                    ..base.clone()
+                },
+                "frames",
+            ),
         ];
         for (c, field) in cases {
             let e = c.validate().unwrap_err().to_string();
@@ -639,9 +717,19 @@ mod tests {
     #[test]
     fn steering_follows_road_curvature_with_iso_sign() {
         for domain in [Domain::RightHand, Domain::LeftHand] {
-            let sim = Sim::new(&SimConfig { domain, seed: 4, ..SimConfig::default() }).unwrap();
+            let sim = Sim::new(&SimConfig {
+                domain,
+                seed: 4,
+                ..SimConfig::default()
+            })
+            .unwrap();
             let steer: Vec<f64> = sim.traj.frames.iter().map(|f| f.steering_deg).collect();
-            let curv: Vec<f64> = sim.traj.frames.iter().map(|f| sim.road.curvature(f.s_cam)).collect();
+            let curv: Vec<f64> = sim
+                .traj
+                .frames
+                .iter()
+                .map(|f| sim.road.curvature(f.s_cam))
+                .collect();
             let r = pearson(&steer, &curv);
             assert!(r > 0.5, "{domain}: corr(steering, curvature) = {r}");
         }
@@ -650,7 +738,11 @@ mod tests {
     #[test]
     fn driver_stays_in_lane_over_2000_frames() {
         for seed in [1, 2] {
-            let sim = Sim::new(&SimConfig { seed, ..SimConfig::default() }).unwrap();
+            let sim = Sim::new(&SimConfig {
+                seed,
+                ..SimConfig::default()
+            })
+            .unwrap();
             let off: Vec<f64> = sim.traj.frames.iter().map(|f| f.lane_offset_m).collect();
             let max = off.iter().fold(0.0_f64, |m, x| m.max(x.abs()));
             let rms = (off.iter().map(|x| x * x).sum::<f64>() / off.len() as f64).sqrt();

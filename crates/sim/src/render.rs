@@ -27,7 +27,7 @@
 use steerlab_data::FrameLanes;
 
 use crate::driver::{FrameState, VehicleSnap};
-use crate::rng::{hash2, value_noise};
+use crate::rng::{fast_floor, hash2, value_noise};
 use crate::road::Road;
 use crate::scenery::{Rgb, Scenery, Sign, Tree, TreeKind, Weather};
 
@@ -103,22 +103,14 @@ impl View {
     fn cols(&self, xa: f64, xb: f64) -> std::ops::Range<usize> {
         let a = ((xa - self.x0) / self.sx - 0.5).ceil().max(0.0);
         let b = ((xb - self.x0) / self.sx - 0.5).ceil().min(self.w as f64);
-        if b <= a {
-            0..0
-        } else {
-            a as usize..b as usize
-        }
+        if b <= a { 0..0 } else { a as usize..b as usize }
     }
 
     /// Buffer rows whose centres lie in native `[ya, yb)`.
     fn rows(&self, ya: f64, yb: f64) -> std::ops::Range<usize> {
         let a = ((ya - self.y0) / self.sy - 0.5).ceil().max(0.0);
         let b = ((yb - self.y0) / self.sy - 0.5).ceil().min(self.h as f64);
-        if b <= a {
-            0..0
-        } else {
-            a as usize..b as usize
-        }
+        if b <= a { 0..0 } else { a as usize..b as usize }
     }
 
     fn x(&self, i: usize) -> f64 {
@@ -163,9 +155,7 @@ impl Track {
             let [x, y, th] = road.pose(s);
             let (dx, dy) = (x - cx, y - cy);
             let fwd = dx * c + dy * sn;
-            if let Some(&last) = t.fwd.last()
-                && fwd <= last + 0.05
-            {
+            if t.fwd.last().is_some_and(|&last| fwd <= last + 0.05) {
                 break;
             }
             t.fwd.push(fwd);
@@ -187,7 +177,11 @@ impl Track {
             let k = n - 1;
             let e = z - self.fwd[k];
             let p = self.phi[k];
-            return (self.lat[k] + e * p.tan(), p, self.s[k] + e / p.cos().max(0.2));
+            return (
+                self.lat[k] + e * p.tan(),
+                p,
+                self.s[k] + e / p.cos().max(0.2),
+            );
         }
         let f = (z - self.fwd[i - 1]) / (self.fwd[i] - self.fwd[i - 1]);
         let l = |v: &[f64]| v[i - 1] + f * (v[i] - v[i - 1]);
@@ -223,8 +217,8 @@ fn cov_band(x: f32, hw: f32, fp: f32) -> f32 {
 fn cov_dash(s: f64, fs: f64) -> f32 {
     #[inline]
     fn cum(x: f64) -> f64 {
-        let p = x.div_euclid(12.0);
-        p * 3.0 + x.rem_euclid(12.0).min(3.0)
+        let p = fast_floor(x * (1.0 / 12.0)) as f64;
+        p * 3.0 + (x - 12.0 * p).min(3.0)
     }
     let h = 0.5 * fs.max(1e-3);
     ((cum(s + h) - cum(s - h)) / (2.0 * h)) as f32
@@ -247,7 +241,12 @@ struct RowCtx {
 }
 
 /// Renders one frame into an RGB buffer of `view.w × view.h` pixels.
-pub(crate) fn render(scene: &Scene, st: &FrameState, vehicles: &[VehicleSnap], view: &View) -> Vec<u8> {
+pub(crate) fn render(
+    scene: &Scene,
+    st: &FrameState,
+    vehicles: &[VehicleSnap],
+    view: &View,
+) -> Vec<u8> {
     let mut buf = vec![0u8; view.w * view.h * 3];
     let track = Track::new(scene.road, st);
     let weather = scene.scenery.weather_at(st.s_cam);
@@ -273,6 +272,7 @@ pub(crate) fn render(scene: &Scene, st: &FrameState, vehicles: &[VehicleSnap], v
     let tl_px = (scene.scenery.treeline_m as f64 * cam.f / 900.0) as f32;
     let tl_col = lerp3(scale3(pal.crown[1], light_amb + 0.5 * light_sun), haze, 0.6);
     let psi = st.cam[2];
+    let mut sky_cols: Vec<(f64, f32)> = Vec::new();
 
     for j in 0..view.h {
         let y = view.y(j);
@@ -282,17 +282,26 @@ pub(crate) fn render(scene: &Scene, st: &FrameState, vehicles: &[VehicleSnap], v
             let t = (((cam.yh - y) / cam.yh.max(1.0)) as f32).clamp(0.0, 1.0);
             let zen = lerp3(pal.sky_zenith, [172.0, 176.0, 182.0], weather.overcast);
             let sky = lerp3(haze, zen, t.powf(0.55));
-            for i in 0..view.w {
-                let x = view.x(i);
-                let az = ((x - cam.cx) / cam.f).atan() + psi;
-                let above = (cam.yh - y) as f32;
-                let tl = tl_px
-                    * (0.4 + 0.8 * value_noise(az * 40.0, 0.0, 77) + 0.35 * value_noise(az * 400.0, 0.0, 78));
+            if sky_cols.is_empty() {
+                sky_cols = (0..view.w)
+                    .map(|i| {
+                        let az = ((view.x(i) - cam.cx) / cam.f).atan() + psi;
+                        let tl = tl_px
+                            * (0.4
+                                + 0.8 * value_noise(az * 40.0, 0.0, 77)
+                                + 0.35 * value_noise(az * 400.0, 0.0, 78));
+                        (az, tl)
+                    })
+                    .collect();
+            }
+            let above = (cam.yh - y) as f32;
+            for (i, &(az, tl)) in sky_cols.iter().enumerate() {
                 let c = if above < tl {
                     tl_col
                 } else {
                     let cl = value_noise(az * 6.0, (above as f64) / cam.f * 14.0, 5);
-                    let cloud = ((cl - 0.55) * 3.0).clamp(0.0, 1.0) * (0.3 + 0.7 * (1.0 - weather.overcast));
+                    let cloud = ((cl - 0.55) * 3.0).clamp(0.0, 1.0)
+                        * (0.3 + 0.7 * (1.0 - weather.overcast));
                     lerp3(sky, [238.0, 238.0, 240.0], cloud * 0.8)
                 };
                 put(row, i, c);
@@ -310,7 +319,10 @@ pub(crate) fn render(scene: &Scene, st: &FrameState, vehicles: &[VehicleSnap], v
         let tex_amp = (1.0 - fe * 20.0).clamp(0.0, 1.0);
         let ctx = RowCtx {
             tone: scene.scenery.tone_at(s_row),
-            exit: scene.scenery.exit_at(s_row).map(|(g, w)| (g as f32, w as f32)),
+            exit: scene
+                .scenery
+                .exit_at(s_row)
+                .map(|(g, w)| (g as f32, w as f32)),
             band_shadow: overpass_shadow(scene.scenery, s_row, &weather),
             tree_shadows: trees_near
                 .iter()
@@ -422,7 +434,11 @@ fn shade_ground(
 ) -> Rgb {
     // Fine grain (4 cm cells, faded out where a pixel covers several cells) and patches.
     let tex = if p.tex_amp > 0.0 {
-        (hash2((s * 25.0).floor() as i64, (q * 25.0).floor() as i64, oncoming as u32) - 0.5)
+        (hash2(
+            (s * 25.0).floor() as i64,
+            (q * 25.0).floor() as i64,
+            oncoming as u32,
+        ) - 0.5)
             * 0.5
             * p.tex_amp
     } else {
@@ -444,7 +460,12 @@ fn shade_ground(
             let a = p.w_cw + gap;
             let b = a + w + 0.6;
             let inside = edge(q, a - 0.1, fe) * (1.0 - edge(q, b, fe));
-            let line = cov_band(q - (a + w), 0.1, fe) + if gap > 0.3 { cov_band(q - a, 0.1, fe) } else { 0.0 };
+            let line = cov_band(q - (a + w), 0.1, fe)
+                + if gap > 0.3 {
+                    cov_band(q - a, 0.1, fe)
+                } else {
+                    0.0
+                };
             (inside, line.min(1.0))
         }
         _ => (0.0, 0.0),
@@ -452,7 +473,11 @@ fn shade_ground(
     let base_asph = scale3(pal.asphalt, ctx.tone * (1.0 + 0.12 * patch));
     if q > outer_edge && ramp <= 0.0 {
         // Verge: gravel strip then grass.
-        let g = lerp3(pal.grass, pal.grass_alt, (patch * 1.5 + 0.5).clamp(0.0, 1.0));
+        let g = lerp3(
+            pal.grass,
+            pal.grass_alt,
+            (patch * 1.5 + 0.5).clamp(0.0, 1.0),
+        );
         let gv = lerp3(pal.gravel, g, edge(q, outer_edge + 0.8, fe));
         let paved = scale3(pal.shoulder, ctx.tone);
         let c = lerp3(paved, gv, edge(q, outer_edge, fe));
@@ -463,7 +488,7 @@ fn shade_ground(
         lerp3(base_asph, pal.shoulder, 0.7)
     } else {
         // Darker tyre tracks in each lane.
-        let lq = q.rem_euclid(p.lane_w) - 0.5 * p.lane_w;
+        let lq = q - p.lane_w * ((q / p.lane_w) as i32) as f32 - 0.5 * p.lane_w;
         let track = (1.0 - ((lq.abs() - 0.85).abs() / 0.35).min(1.0)) * 0.06;
         scale3(base_asph, 1.0 - track)
     };
@@ -475,8 +500,11 @@ fn shade_ground(
     // Markings.
     let m_med = cov_band(q, 0.075, fe);
     let m_out = cov_band(q - p.w_cw, 0.075, fe);
-    let k = (q / p.lane_w).round().clamp(1.0, p.n_lanes - 1.0);
-    let m_dash = cov_band(q - k * p.lane_w, 0.06, fe) * cov_dash(s, fs);
+    let k = ((q / p.lane_w + 0.5) as i32 as f32).clamp(1.0, p.n_lanes - 1.0);
+    let mut m_dash = cov_band(q - k * p.lane_w, 0.06, fe);
+    if m_dash > 0.0 {
+        m_dash *= cov_dash(s, fs);
+    }
     let white = m_out.max(m_dash).max(ramp_line);
     if m_med > 0.0 || white > 0.0 {
         let wear = 0.85 + 0.15 * value_noise(s * 0.7, (q * 2.0) as f64, 9);
@@ -528,7 +556,10 @@ fn to_cam(road: &Road, st: &FrameState, s: f64, d: f64) -> (f64, f64) {
     let [x, y] = road.point(s, d);
     let [cx, cy, psi] = st.cam;
     let (dx, dy) = (x - cx, y - cy);
-    (dx * psi.cos() + dy * psi.sin(), -dx * psi.sin() + dy * psi.cos())
+    (
+        dx * psi.cos() + dy * psi.sin(),
+        -dx * psi.sin() + dy * psi.cos(),
+    )
 }
 
 fn draw_sprites<'a>(
@@ -576,7 +607,11 @@ fn draw_sprites<'a>(
         let shade = |c: Rgb| -> Rgb {
             let l = scale3(c, light);
             lerp3(
-                [l[0] * weather.tint[0], l[1] * weather.tint[1], l[2] * weather.tint[2]],
+                [
+                    l[0] * weather.tint[0],
+                    l[1] * weather.tint[1],
+                    l[2] * weather.tint[2],
+                ],
                 haze,
                 fog,
             )
@@ -607,7 +642,13 @@ fn draw_sprites<'a>(
                     TreeKind::Round => h - 1.8 * r,
                 };
                 let tc = shade(sc.palette.trunk);
-                rect(xc - tw * ppm, xc + tw * ppm, yg - trunk_top * ppm, yg, &|_, _| Some(tc));
+                rect(
+                    xc - tw * ppm,
+                    xc + tw * ppm,
+                    yg - trunk_top * ppm,
+                    yg,
+                    &|_, _| Some(tc),
+                );
                 let crown_lo = match t.kind {
                     TreeKind::Conifer => 0.8,
                     _ => h - 2.0 * r,
@@ -642,10 +683,14 @@ fn draw_sprites<'a>(
                         if !inside {
                             return None;
                         }
-                        let n = value_noise(u * 9.0, v * 9.0, salt ^ 1) as f32;
+                        let n = value_noise(u * 9.0, v * 9.0, salt ^ 1);
                         let k = (0.75 + 0.45 * n) * (1.1 - 0.35 * v as f32);
                         let c = scale3(base, k * lit);
-                        Some(lerp3([c[0] * tint[0], c[1] * tint[1], c[2] * tint[2]], haze, fog))
+                        Some(lerp3(
+                            [c[0] * tint[0], c[1] * tint[1], c[2] * tint[2]],
+                            haze,
+                            fog,
+                        ))
                     },
                 );
             }
@@ -655,7 +700,13 @@ fn draw_sprites<'a>(
                 let top = g.bottom as f64 + bh;
                 for px in [-0.3 * bw, 0.3 * bw] {
                     let x = xc + px * ppm;
-                    rect(x - 0.05 * ppm, x + 0.05 * ppm, yg - top * ppm, yg, &|_, _| Some(post));
+                    rect(
+                        x - 0.05 * ppm,
+                        x + 0.05 * ppm,
+                        yg - top * ppm,
+                        yg,
+                        &|_, _| Some(post),
+                    );
                 }
                 let cols: Vec<Rgb> = g.tex.iter().map(|&c| shade(c)).collect();
                 rect(
@@ -686,13 +737,19 @@ fn draw_sprites<'a>(
                 let d_mid = lay.d_of_q(-lay.inner_sh - lay.median_w * 0.5);
                 for d in [d_a, d_b, d_mid] {
                     let x = xc - d * ppm;
-                    rect(x - 0.4 * ppm, x + 0.4 * ppm, yg - 5.5 * ppm, yg, &|_, _| Some(pillar));
+                    rect(x - 0.4 * ppm, x + 0.4 * ppm, yg - 5.5 * ppm, yg, &|_, _| {
+                        Some(pillar)
+                    });
                 }
             }
             Sprite::Vehicle(v) => {
                 let look = v.look;
                 let truck = look % 7 == 0;
-                let (vw, vh) = if truck { (2.5, 3.8) } else { (1.8, 1.45 + (look >> 8 & 3) as f64 * 0.12) };
+                let (vw, vh) = if truck {
+                    (2.5, 3.8)
+                } else {
+                    (1.8, 1.45 + (look >> 8 & 3) as f64 * 0.12)
+                };
                 let body_cols: [Rgb; 8] = [
                     [225.0, 225.0, 225.0],
                     [160.0, 162.0, 166.0],
@@ -902,7 +959,12 @@ mod tests {
 
     #[test]
     fn polygon_clip_and_simplify() {
-        let poly = vec![[-100.0, 1300.0], [900.0, 400.0], [1000.0, 400.0], [2100.0, 1300.0]];
+        let poly = vec![
+            [-100.0, 1300.0],
+            [900.0, 400.0],
+            [1000.0, 400.0],
+            [2100.0, 1300.0],
+        ];
         let c = clip_polygon(&poly, 1920.0, 1200.0);
         assert!(c.iter().all(|p| inside(*p, 1920.0 + 1e-9, 1200.0 + 1e-9)));
         assert!(c.len() >= 4);
@@ -912,7 +974,12 @@ mod tests {
 
     #[test]
     fn polyline_clip_starts_on_border() {
-        let pts = vec![[0.0, 1500.0], [100.0, 1100.0], [200.0, 900.0], [300.0, 700.0]];
+        let pts = vec![
+            [0.0, 1500.0],
+            [100.0, 1100.0],
+            [200.0, 900.0],
+            [300.0, 700.0],
+        ];
         let c = clip_polyline(&pts, 1920.0, 1200.0);
         assert!((c[0][1] - 1200.0).abs() < 1e-3);
         assert_eq!(c.len(), 4);

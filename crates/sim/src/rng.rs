@@ -53,14 +53,19 @@ pub(crate) fn hash2(i: i64, j: i64, salt: u32) -> f32 {
     (h >> 40) as f32 * (1.0 / 16_777_216.0)
 }
 
+/// `floor` without a libm call (the baseline x86-64 target has no `roundsd`).
+#[inline(always)]
+pub(crate) fn fast_floor(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t - 1 } else { t }
+}
+
 /// Bilinear value noise in `[0, 1)` at `(x, y)` (lattice spacing 1).
 #[inline]
 pub(crate) fn value_noise(x: f64, y: f64, salt: u32) -> f32 {
-    let xf = x.floor();
-    let yf = y.floor();
-    let (i, j) = (xf as i64, yf as i64);
-    let tx = (x - xf) as f32;
-    let ty = (y - yf) as f32;
+    let (i, j) = (fast_floor(x), fast_floor(y));
+    let tx = (x - i as f64) as f32;
+    let ty = (y - j as f64) as f32;
     let a = hash2(i, j, salt);
     let b = hash2(i + 1, j, salt);
     let c = hash2(i, j + 1, salt);

@@ -83,7 +83,12 @@ pub(crate) struct Road {
 
 impl Road {
     /// Generates a road at least `length_m` long for `domain`.
-    pub fn generate(rng: &mut ChaCha8Rng, domain: Domain, length_m: f64, lanes: Option<u8>) -> Road {
+    pub fn generate(
+        rng: &mut ChaCha8Rng,
+        domain: Domain,
+        length_m: f64,
+        lanes: Option<u8>,
+    ) -> Road {
         let n = lanes.unwrap_or_else(|| if rng.random_bool(0.5) { 2 } else { 3 });
         let ego_lane = if rng.random_bool(0.5) { n - 1 } else { n - 2 };
         let layout = Layout {
@@ -279,7 +284,10 @@ pub(crate) mod tests {
         for s in [10.0, 777.7, 2500.0, 4100.3] {
             let [x, y] = road.point(s, 5.5);
             let (s2, d2) = road.project(x, y, s + 3.0);
-            assert!((s2 - s).abs() < 0.05 && (d2 - 5.5).abs() < 0.02, "{s} {s2} {d2}");
+            assert!(
+                (s2 - s).abs() < 0.05 && (d2 - 5.5).abs() < 0.02,
+                "{s} {s2} {d2}"
+            );
         }
     }
 

@@ -301,7 +301,11 @@ impl Scenery {
                     1 => lay.d_of_oncoming_q(outer_q + rng.random_range(0.0..30.0)),
                     _ => lay.d_of_q(-lay.inner_sh - lay.median_w * 0.5),
                 };
-                if side == 0 && exits.iter().any(|e| s > e.s0 - 20.0 && s < e.s0 + e.len + 60.0) {
+                if side == 0
+                    && exits
+                        .iter()
+                        .any(|e| s > e.s0 - 20.0 && s < e.s0 + e.len + 60.0)
+                {
                     continue;
                 }
                 let kind = match domain {
@@ -411,8 +415,22 @@ impl Scenery {
 }
 
 fn exit_name(domain: Domain, rng: &mut ChaCha8Rng) -> &'static str {
-    let us = ["MAIN ST", "OAK AVE", "AIRPORT", "US 30 WEST", "DOWNTOWN", "ELM RD"];
-    let au = ["PENRITH", "GEELONG", "AIRPORT", "CITY", "BYRON BAY", "NEWCASTLE"];
+    let us = [
+        "MAIN ST",
+        "OAK AVE",
+        "AIRPORT",
+        "US 30 WEST",
+        "DOWNTOWN",
+        "ELM RD",
+    ];
+    let au = [
+        "PENRITH",
+        "GEELONG",
+        "AIRPORT",
+        "CITY",
+        "BYRON BAY",
+        "NEWCASTLE",
+    ];
     match domain {
         Domain::RightHand => us[rng.random_range(0..us.len())],
         Domain::LeftHand => au[rng.random_range(0..au.len())],
@@ -425,14 +443,22 @@ fn distance_text(domain: Domain, rng: &mut ChaCha8Rng) -> (String, String) {
             let places = ["DENVER", "TOLEDO", "DAYTON", "AUSTIN", "FRESNO"];
             (
                 format!("I-{} NORTH", rng.random_range(5..96)),
-                format!("{} {}", places[rng.random_range(0..5)], rng.random_range(3..120)),
+                format!(
+                    "{} {}",
+                    places[rng.random_range(0..5)],
+                    rng.random_range(3..120)
+                ),
             )
         }
         Domain::LeftHand => {
             let places = ["SYDNEY", "BRISBANE", "GOSFORD", "ALBURY", "BALLARAT"];
             (
                 format!("M{} NORTH", rng.random_range(1..32)),
-                format!("{} {}", places[rng.random_range(0..5)], rng.random_range(3..400)),
+                format!(
+                    "{} {}",
+                    places[rng.random_range(0..5)],
+                    rng.random_range(3..400)
+                ),
             )
         }
     }
@@ -469,7 +495,12 @@ fn text_board(lines: &[&str], bg: Rgb, fg: Rgb, border: Option<Rgb>) -> (Vec<Rgb
 }
 
 fn guide_sign(s: f64, d: f64, lines: &[&str], pal: &Palette) -> Sign {
-    let (tex, w, h) = text_board(lines, pal.sign_green, [235.0, 238.0, 235.0], Some([235.0; 3]));
+    let (tex, w, h) = text_board(
+        lines,
+        pal.sign_green,
+        [235.0, 238.0, 235.0],
+        Some([235.0; 3]),
+    );
     // 0.08 m per cell.
     Sign {
         s,
@@ -483,7 +514,12 @@ fn guide_sign(s: f64, d: f64, lines: &[&str], pal: &Palette) -> Sign {
 }
 
 fn speed_sign_us(s: f64, d: f64, lim: &str) -> Sign {
-    let (tex, w, h) = text_board(&["SPEED", "LIMIT", lim], [240.0; 3], [15.0; 3], Some([15.0; 3]));
+    let (tex, w, h) = text_board(
+        &["SPEED", "LIMIT", lim],
+        [240.0; 3],
+        [15.0; 3],
+        Some([15.0; 3]),
+    );
     Sign {
         s,
         d,

@@ -38,7 +38,13 @@ fn same_seed_gives_identical_steer_bytes_and_other_seed_differs() {
     let cfg = small(Domain::RightHand, 7, 12);
     to_steer(&cfg, &a);
     to_steer(&cfg, &b);
-    to_steer(&SimConfig { seed: 8, ..cfg.clone() }, &c);
+    to_steer(
+        &SimConfig {
+            seed: 8,
+            ..cfg.clone()
+        },
+        &c,
+    );
     let (ba, bb, bc) = (
         std::fs::read(&a).unwrap(),
         std::fs::read(&b).unwrap(),
@@ -71,7 +77,10 @@ fn folder_output_is_deterministic_and_lists_only_existing_frames() {
     let l1 = std::fs::read(d1.path().join("labels.csv")).unwrap();
     assert_eq!(l1, std::fs::read(d2.path().join("labels.csv")).unwrap());
     let j1 = std::fs::read(d1.path().join("frames/000000.jpg")).unwrap();
-    assert_eq!(j1, std::fs::read(d2.path().join("frames/000000.jpg")).unwrap());
+    assert_eq!(
+        j1,
+        std::fs::read(d2.path().join("frames/000000.jpg")).unwrap()
+    );
     // labels.csv parses with the documented header and lists existing frames only.
     let mut rdr = csv::Reader::from_path(d1.path().join("labels.csv")).unwrap();
     assert_eq!(
@@ -97,6 +106,26 @@ fn folder_output_is_deterministic_and_lists_only_existing_frames() {
     assert!(!d1.path().join(".labels.csv.tmp").exists());
 }
 
+/// The x of a polyline at row `y`, when the line spans that row.
+fn x_at(line: &[[f32; 2]], y: f32) -> Option<f32> {
+    line.windows(2).find_map(|s| {
+        let (a, b) = (s[0], s[1]);
+        if (a[1] - y) * (b[1] - y) <= 0.0 && a[1] != b[1] {
+            Some(a[0] + (y - a[1]) / (b[1] - a[1]) * (b[0] - a[0]))
+        } else {
+            None
+        }
+    })
+}
+
+/// Whether pixel `(x, y)` lies right of the ego lane's left line by over a quarter lane.
+fn right_of_left_line(l: &steerlab_data::FrameLanes, x: u32, y: u32) -> bool {
+    match (x_at(&l.left, y as f32), x_at(&l.right, y as f32)) {
+        (Some(a), Some(b)) => x as f32 > a + 0.25 * (b - a),
+        _ => false,
+    }
+}
+
 fn lum(p: &image::Rgb<u8>) -> f32 {
     0.299 * p[0] as f32 + 0.587 * p[1] as f32 + 0.114 * p[2] as f32
 }
@@ -115,20 +144,35 @@ fn median_line_is_yellow_left_in_right_hand_traffic_and_white_right_in_left_hand
             ..small(domain, seed, 30)
         };
         let (img, info) = render_frame_rgb(&big(Domain::RightHand), 29).unwrap();
+        if let Some(d) = std::env::var_os("STEERLAB_SIM_DUMP") {
+            img.save(Path::new(&d).join(format!("yellow_{seed}.png")))
+                .unwrap();
+        }
         let (w, h) = (img.width(), img.height());
-        let yellow: Vec<u32> = (h / 2..h)
+        let yellow: Vec<(u32, u32)> = (h * 35 / 100..h)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
             .filter(|&(x, y)| is_yellow(img.get_pixel(x, y)))
-            .map(|(x, _)| x)
             .collect();
         assert!(yellow.len() > 20, "seed {seed}: no yellow line");
-        let mean = yellow.iter().map(|&x| x as f64).sum::<f64>() / yellow.len() as f64;
-        let ego_left_x = info.lanes.left[0][0] as f64;
+        let mean = yellow.iter().map(|&(x, _)| x as f64).sum::<f64>() / yellow.len() as f64;
         assert!(mean < w as f64 / 2.0, "seed {seed}: yellow at x̄ = {mean}");
-        assert!(mean <= ego_left_x + 5.0, "yellow line right of the ego lane");
+        // Every yellow pixel is on or left of the ego lane's left line.
+        let left_of = yellow
+            .iter()
+            .filter(|&&(x, y)| !right_of_left_line(&info.lanes, x, y))
+            .count();
+        let bad: Vec<_> = yellow
+            .iter()
+            .filter(|&&(x, y)| right_of_left_line(&info.lanes, x, y))
+            .take(5)
+            .collect();
+        assert!(
+            left_of as f64 > 0.97 * yellow.len() as f64,
+            "seed {seed}: yellow right of the ego lane at {bad:?}"
+        );
 
         let (img, info_lh) = render_frame_rgb(&big(Domain::LeftHand), 29).unwrap();
-        let n_yellow = (h / 2..h)
+        let n_yellow = (h * 35 / 100..h)
             .flat_map(|y| (0..w).map(move |x| (x, y)))
             .filter(|&(x, y)| is_yellow(img.get_pixel(x, y)))
             .count();
@@ -169,7 +213,8 @@ fn ground_truth_lines_lie_on_bright_markings() {
             };
             let (img, info) = render_frame_rgb(&cfg, 39).unwrap();
             if let Some(d) = std::env::var_os("STEERLAB_SIM_DUMP") {
-                img.save(Path::new(&d).join(format!("gt_{domain}_{seed}.png"))).unwrap();
+                img.save(Path::new(&d).join(format!("gt_{domain}_{seed}.png")))
+                    .unwrap();
                 eprintln!("{domain} {seed}: {:?}", info.lanes);
             }
             let mut fractions = Vec::new();
@@ -180,7 +225,7 @@ fn ground_truth_lines_lie_on_bright_markings() {
                         let t = k as f32 / 8.0;
                         let x = seg[0][0] + t * (seg[1][0] - seg[0][0]);
                         let y = seg[0][1] + t * (seg[1][1] - seg[0][1]);
-                        if y < 222.0 || y >= 599.0 || x < 4.0 || x > 955.0 {
+                        if !(222.0..599.0).contains(&y) || !(4.0..=955.0).contains(&x) {
                             continue;
                         }
                         // Lane centre at this row for reference.
@@ -203,7 +248,10 @@ fn ground_truth_lines_lie_on_bright_markings() {
                 fractions[0].max(fractions[1]),
                 fractions[0].min(fractions[1]),
             );
-            assert!(hi > 0.85 && lo > 0.15, "{domain} seed {seed}: {fractions:?}");
+            assert!(
+                hi > 0.85 && lo > 0.15,
+                "{domain} seed {seed}: {fractions:?}"
+            );
         }
     }
 }
