@@ -45,11 +45,9 @@ impl Ui {
         }
         let pb = ProgressBar::new(len);
         pb.set_style(
-            ProgressStyle::with_template(
-                "{msg:>10} [{bar:40}] {pos}/{len} {per_sec} eta {eta}",
-            )
-            .expect("valid template")
-            .progress_chars("=> "),
+            ProgressStyle::with_template("{msg:>10} [{bar:40}] {pos}/{len} {per_sec} eta {eta}")
+                .expect("valid template")
+                .progress_chars("=> "),
         );
         pb.set_message(what.to_string());
         pb.enable_steady_tick(Duration::from_millis(200));

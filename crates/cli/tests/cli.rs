@@ -49,7 +49,10 @@ fn prepare_fails(dir: &Path, extra: &[&str]) -> String {
         .clone();
     let err = String::from_utf8_lossy(&out.stderr).into_owned();
     assert!(!err.contains("panicked"), "panic: {err}");
-    assert!(!dir.join("out.steer").exists(), "a failed prepare left an output file");
+    assert!(
+        !dir.join("out.steer").exists(),
+        "a failed prepare left an output file"
+    );
     err
 }
 
@@ -60,7 +63,17 @@ fn synth_prepare_inspect_user_path() {
     let d = tempfile::tempdir().unwrap();
     let sim = d.path().join("au");
     steerlab()
-        .args(["synth", "--domain", "left-hand", "--frames", "60", "--fps", "26", "--seed", "2"])
+        .args([
+            "synth",
+            "--domain",
+            "left-hand",
+            "--frames",
+            "60",
+            "--fps",
+            "26",
+            "--seed",
+            "2",
+        ])
         .args(["--width", "480", "--height", "300", "--out"])
         .arg(&sim)
         .assert()
@@ -82,7 +95,11 @@ fn synth_prepare_inspect_user_path() {
         .arg(&data)
         .assert()
         .success()
-        .stdout(contains("frames     15").and(contains("ground truth stored")).and(contains("preview:")));
+        .stdout(
+            contains("frames     15")
+                .and(contains("ground truth stored"))
+                .and(contains("preview:")),
+        );
     let preview = d.path().join("au.steer.preview.png");
     let img = image::open(&preview).unwrap();
     assert!(img.width() > 400);
@@ -101,9 +118,15 @@ fn synth_prepare_inspect_user_path() {
 fn missing_label_file_is_named() {
     let d = tempfile::tempdir().unwrap();
     let err = prepare_fails(d.path(), &[]);
-    assert!(err.contains("labels.csv") && err.contains("data.txt"), "{err}");
+    assert!(
+        err.contains("labels.csv") && err.contains("data.txt"),
+        "{err}"
+    );
     let err = prepare_fails(d.path(), &["--format", "csv"]);
-    assert!(err.contains("labels.csv") && err.contains("not found"), "{err}");
+    assert!(
+        err.contains("labels.csv") && err.contains("not found"),
+        "{err}"
+    );
     let err = prepare_fails(d.path(), &["--format", "sullychen"]);
     assert!(err.contains("data.txt"), "{err}");
 }
@@ -117,10 +140,17 @@ fn bad_angles_name_file_line_and_value() {
         ("inf", "\"inf\""),
         ("-1e9", "wrong unit"),
     ] {
-        let d = folder(5, HEADER, Some((2, &format!("frames/000002.jpg,0.20,{cell}"))));
+        let d = folder(
+            5,
+            HEADER,
+            Some((2, &format!("frames/000002.jpg,0.20,{cell}"))),
+        );
         let err = prepare_fails(d.path(), &[]);
         assert!(err.contains("labels.csv:4"), "{cell}: {err}");
-        assert!(err.contains("steering_deg") && err.contains(want), "{cell}: {err}");
+        assert!(
+            err.contains("steering_deg") && err.contains(want),
+            "{cell}: {err}"
+        );
     }
 }
 
@@ -128,7 +158,10 @@ fn bad_angles_name_file_line_and_value() {
 fn listed_but_absent_image() {
     let d = folder(5, HEADER, Some((3, "frames/nope.jpg,0.30,1.0")));
     let err = prepare_fails(d.path(), &[]);
-    assert!(err.contains("labels.csv:5") && err.contains("nope.jpg") && err.contains("not found"), "{err}");
+    assert!(
+        err.contains("labels.csv:5") && err.contains("nope.jpg") && err.contains("not found"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -136,14 +169,20 @@ fn corrupt_and_truncated_jpeg() {
     let d = folder(5, HEADER, None);
     std::fs::write(d.path().join("frames/000001.jpg"), b"this is not a jpeg").unwrap();
     let err = prepare_fails(d.path(), &[]);
-    assert!(err.contains("000001.jpg") && err.contains("labels.csv:3"), "{err}");
+    assert!(
+        err.contains("000001.jpg") && err.contains("labels.csv:3"),
+        "{err}"
+    );
 
     let d = folder(5, HEADER, None);
     let p = d.path().join("frames/000002.jpg");
     let bytes = std::fs::read(&p).unwrap();
     std::fs::write(&p, &bytes[..bytes.len() / 2]).unwrap();
     let err = prepare_fails(d.path(), &[]);
-    assert!(err.contains("000002.jpg") && err.contains("labels.csv:4"), "{err}");
+    assert!(
+        err.contains("000002.jpg") && err.contains("labels.csv:4"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -151,7 +190,10 @@ fn image_of_unexpected_size() {
     let d = folder(5, HEADER, None);
     write_jpeg(&d.path().join("frames/000003.jpg"), 64, 40);
     let err = prepare_fails(d.path(), &[]);
-    assert!(err.contains("000003.jpg") && err.contains("64×40") && err.contains("96×60"), "{err}");
+    assert!(
+        err.contains("000003.jpg") && err.contains("64×40") && err.contains("96×60"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -159,7 +201,10 @@ fn unknown_steering_column_lists_accepted_names() {
     let d = folder(3, "frame,timestamp_s,angle", None);
     let err = prepare_fails(d.path(), &[]);
     assert!(err.contains("labels.csv:1"), "{err}");
-    assert!(err.contains("steering_deg, steering_rad, steering_norm"), "{err}");
+    assert!(
+        err.contains("steering_deg, steering_rad, steering_norm"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -173,7 +218,10 @@ fn steering_norm_without_range() {
 fn select_larger_than_the_data() {
     let d = folder(6, HEADER, None);
     let err = prepare_fails(d.path(), &["--select", "100"]);
-    assert!(err.contains("--select 100") && err.contains("at most"), "{err}");
+    assert!(
+        err.contains("--select 100") && err.contains("at most"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -216,7 +264,11 @@ fn truncated_and_foreign_steer_files() {
         .failure()
         .stderr(contains("trunc.steer").and(contains("panicked").not()));
     let foreign = d.path().join("foreign.steer");
-    std::fs::write(&foreign, "frame,steering_deg\nthis is a csv file, not a dataset\n").unwrap();
+    std::fs::write(
+        &foreign,
+        "frame,steering_deg\nthis is a csv file, not a dataset\n",
+    )
+    .unwrap();
     steerlab()
         .arg("inspect")
         .arg(&foreign)

@@ -10,7 +10,9 @@ use steerlab_data::{PreprocessConfig, Preprocessor};
 /// A road-like 1920×1200 test frame with texture (JPEG sizes like a camera frame's).
 fn frame(seed: u32) -> Vec<u8> {
     let img = RgbImage::from_fn(1920, 1200, |x, y| {
-        let n = (x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503) ^ seed).wrapping_mul(2_246_822_519) >> 27;
+        let n = (x.wrapping_mul(2_654_435_761) ^ y.wrapping_mul(40_503) ^ seed)
+            .wrapping_mul(2_246_822_519)
+            >> 27;
         if y < 450 {
             Rgb([120 + (y / 8) as u8, 160 + (y / 10) as u8, 220])
         } else {

@@ -79,8 +79,16 @@ pub fn prepare(
     let rec = read_recording(input, opts.format, &opts.reader)?;
     let read = rec.samples.len();
     let mut keep: Vec<usize> = (0..read).collect();
-    let ts = |idx: &[usize]| idx.iter().map(|&i| rec.samples[i].timestamp_s).collect::<Vec<_>>();
-    let seq = |idx: &[usize]| idx.iter().map(|&i| rec.samples[i].sequence_id).collect::<Vec<_>>();
+    let ts = |idx: &[usize]| {
+        idx.iter()
+            .map(|&i| rec.samples[i].timestamp_s)
+            .collect::<Vec<_>>()
+    };
+    let seq = |idx: &[usize]| {
+        idx.iter()
+            .map(|&i| rec.samples[i].sequence_id)
+            .collect::<Vec<_>>()
+    };
     if let Some(tr) = &opts.time_ranges {
         let ranges = crate::resample::read_time_ranges(tr)?;
         keep = crate::resample::filter_time_ranges(&ts(&keep), &ranges)

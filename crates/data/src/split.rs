@@ -163,11 +163,11 @@ pub fn assign_splits(
         total += size;
         let mut best = 0;
         let mut best_deficit = f64::NEG_INFINITY;
-        for k in 0..3 {
-            if opts.fractions[k] <= 0.0 {
+        for (k, (&frac, &got)) in opts.fractions.iter().zip(&assigned).enumerate() {
+            if frac <= 0.0 {
                 continue;
             }
-            let deficit = opts.fractions[k] * total as f64 - assigned[k] as f64;
+            let deficit = frac * total as f64 - got as f64;
             if deficit > best_deficit + 1e-9 {
                 best = k;
                 best_deficit = deficit;

@@ -121,8 +121,20 @@ impl DatasetMeta {
     }
 
     /// Bytes per frame.
+    ///
+    /// Sizes are validated on write and on read ([`DatasetMeta::checked_frame_bytes`]), so
+    /// this product cannot overflow for a dataset that exists.
     pub fn frame_bytes(&self) -> usize {
         self.channels as usize * self.height as usize * self.width as usize
+    }
+
+    /// Bytes per frame, or `None` when a size is zero or the product exceeds 2^32 (no real
+    /// frame is 4 GB).
+    pub fn checked_frame_bytes(&self) -> Option<u64> {
+        let b = (self.channels as u64)
+            .checked_mul(self.height as u64)?
+            .checked_mul(self.width as u64)?;
+        (b > 0 && b <= u32::MAX as u64).then_some(b)
     }
 }
 
@@ -176,6 +188,15 @@ impl SteerWriter {
     pub fn create(path: impl AsRef<Path>, meta: DatasetMeta) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
         meta.split.validate()?;
+        if meta.checked_frame_bytes().is_none() {
+            return Err(DataError::Invalid(format!(
+                "{}: frame size {}×{}×{} (channels × height × width) must be positive and below 4 GB",
+                path.display(),
+                meta.channels,
+                meta.height,
+                meta.width
+            )));
+        }
         let dir = match path.parent() {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
@@ -468,12 +489,12 @@ impl SteerDataset {
         let header: SteerHeader =
             serde_json::from_slice(json).map_err(|e| bad(format!("header is not valid: {e}")))?;
         let m = &header.meta;
-        if m.channels == 0 || m.height == 0 || m.width == 0 {
+        let Some(frame_bytes) = m.checked_frame_bytes() else {
             return Err(bad(format!(
-                "frame size {}×{}×{} is empty",
+                "frame size {}×{}×{} (channels × height × width) is empty or absurd",
                 m.channels, m.height, m.width
             )));
-        }
+        };
         let n = header.count;
         let s = &header.sections;
         let check = |name: &str, sec: &Section, elem: u64| -> Result<()> {
@@ -491,7 +512,7 @@ impl SteerDataset {
                 ))),
             }
         };
-        check("images", &s.images, m.frame_bytes() as u64)?;
+        check("images", &s.images, frame_bytes)?;
         check("steering_deg", &s.steering_deg, 4)?;
         check("timestamp_s", &s.timestamp_s, 8)?;
         check("sequence_id", &s.sequence_id, 4)?;

@@ -4,7 +4,9 @@ mod common;
 
 use std::path::Path;
 
-use steerlab_data::readers::{Camera, Format, ImageRef, ReaderOptions, detect_format, read_recording};
+use steerlab_data::readers::{
+    Camera, Format, ImageRef, ReaderOptions, detect_format, read_recording,
+};
 
 fn opts() -> ReaderOptions {
     ReaderOptions::default()
@@ -13,7 +15,9 @@ fn opts() -> ReaderOptions {
 #[test]
 fn csv_steering_deg_is_read_as_is() {
     let d = tempfile::tempdir().unwrap();
-    common::csv_folder(d.path(), 3, "steering_deg", |i| format!("{}", i as f64 - 1.0));
+    common::csv_folder(d.path(), 3, "steering_deg", |i| {
+        format!("{}", i as f64 - 1.0)
+    });
     let r = read_recording(d.path(), None, &opts()).unwrap();
     assert_eq!(r.format, Format::Csv);
     let s: Vec<f32> = r.samples.iter().map(|s| s.steering_deg).collect();
@@ -35,8 +39,13 @@ fn csv_steering_rad_is_converted_to_degrees() {
 fn csv_steering_norm_needs_and_uses_the_range() {
     let d = tempfile::tempdir().unwrap();
     common::csv_folder(d.path(), 2, "steering_norm", |_| "-0.5".into());
-    let e = read_recording(d.path(), None, &opts()).unwrap_err().to_string();
-    assert!(e.contains("--norm-range-deg") && e.contains("labels.csv"), "{e}");
+    let e = read_recording(d.path(), None, &opts())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("--norm-range-deg") && e.contains("labels.csv"),
+        "{e}"
+    );
     let o = ReaderOptions {
         norm_range_deg: Some(30.0),
         ..opts()
@@ -56,8 +65,13 @@ fn sullychen_both_variants_are_negated_degrees() {
     for i in 0..3 {
         common::write_jpeg(&d.path().join(format!("{i}.jpg")), 64, 40, i);
     }
-    write(&d.path().join("data.txt"), "0.jpg 3.24\n1.jpg -1.5\n2.jpg 0.0\n");
-    let e = read_recording(d.path(), None, &opts()).unwrap_err().to_string();
+    write(
+        &d.path().join("data.txt"),
+        "0.jpg 3.24\n1.jpg -1.5\n2.jpg 0.0\n",
+    );
+    let e = read_recording(d.path(), None, &opts())
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("--source-fps"), "{e}");
     let o = ReaderOptions {
         source_fps: Some(20.0),
@@ -102,7 +116,9 @@ fn udacity_windows_paths_sign_ratio_cameras_and_speed() {
     assert!((r.samples[0].steering_deg + 37.5).abs() < 1e-4);
     assert!((r.samples[1].timestamp_s - 0.1).abs() < 1e-6);
     assert!((r.samples[0].speed_mps.unwrap() - 13.4112).abs() < 1e-3);
-    let ImageRef::File(p) = &r.samples[0].image else { panic!() };
+    let ImageRef::File(p) = &r.samples[0].image else {
+        panic!()
+    };
     assert!(p.ends_with("IMG/center_2016_12_01_13_30_48_287.jpg"));
 
     let all = ReaderOptions {
@@ -124,7 +140,12 @@ fn detection_reports_ambiguity_and_absence() {
     write(&d.path().join("labels.csv"), "frame,steering_deg\n");
     write(&d.path().join("data.txt"), "");
     let e = detect_format(d.path()).unwrap_err().to_string();
-    assert!(e.contains("ambiguous") && e.contains("labels.csv (csv)") && e.contains("data.txt (sullychen)"), "{e}");
+    assert!(
+        e.contains("ambiguous")
+            && e.contains("labels.csv (csv)")
+            && e.contains("data.txt (sullychen)"),
+        "{e}"
+    );
 }
 
 #[test]
@@ -136,7 +157,14 @@ fn video_frames_are_aligned_to_the_log_and_gaps_dropped() {
     let d = tempfile::tempdir().unwrap();
     let video = d.path().join("drive.mp4");
     let st = std::process::Command::new("ffmpeg")
-        .args(["-v", "error", "-f", "lavfi", "-i", "testsrc=size=96x60:rate=10:duration=2"])
+        .args([
+            "-v",
+            "error",
+            "-f",
+            "lavfi",
+            "-i",
+            "testsrc=size=96x60:rate=10:duration=2",
+        ])
         .args(["-pix_fmt", "yuv420p"])
         .arg(&video)
         .status()
@@ -163,7 +191,10 @@ fn video_frames_are_aligned_to_the_log_and_gaps_dropped() {
     // Frames at 1.1, 1.2 and 1.3 s are > 0.12 s from any log sample.
     assert_eq!(r.skipped.len(), 3, "{:?}", r.skipped);
     for s in &r.samples {
-        assert!((s.steering_deg as f64 - 10.0 * s.timestamp_s).abs() < 0.6, "{s:?}");
+        assert!(
+            (s.steering_deg as f64 - 10.0 * s.timestamp_s).abs() < 0.6,
+            "{s:?}"
+        );
     }
     // And the whole pipeline decodes the frames.
     let out = d.path().join("v.steer");

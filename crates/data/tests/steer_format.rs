@@ -412,14 +412,9 @@ fn inconsistent_headers_are_rejected() {
     expect_err(d, "hlen.steer", &long, "lies outside");
 }
 
-/// A crafted header whose frame size overflows `usize` must be an error, not a panic.
-///
-/// Fails: `DatasetMeta::frame_bytes` multiplies `channels × height × width` as `usize` without
-/// overflow checks, and `SteerDataset::open` calls it (for the `images` bounds check) before
-/// validating the sizes, so with overflow checks on (debug and test builds) it panics with
-/// "attempt to multiply with overflow"; in release builds the product wraps.
+/// A crafted header whose frame size overflows `usize` must be an error, not a panic
+/// (regression: the product was once computed unchecked).
 #[test]
-#[ignore = "bug in steer.rs: DatasetMeta::frame_bytes overflows on crafted sizes (see doc comment)"]
 fn overflowing_frame_size_is_an_error() {
     let (dir, _, bytes) = sample(false);
     let huge = patch_header(&bytes, |h| {
@@ -438,16 +433,12 @@ fn overflowing_frame_size_is_an_error() {
             h["sections"][k]["len"] = 0.into();
         }
     });
-    expect_err(dir.path(), "size.steer", &huge, "does not fit");
+    expect_err(dir.path(), "size.steer", &huge, "empty or absurd");
 }
 
-/// The writer must not produce a file its own reader rejects.
-///
-/// Fails: `SteerWriter::create` does not validate `DatasetMeta` (channels, height, width > 0),
-/// so a zero-width dataset is written (every 0-byte frame matches `frame_bytes() == 0`) and
-/// `SteerDataset::open` then rejects it ("frame size 3×6×0 is empty").
+/// The writer must not produce a file its own reader rejects (regression: a zero-width
+/// dataset was once written and then refused on open).
 #[test]
-#[ignore = "bug in steer.rs: SteerWriter accepts an empty frame size its reader rejects"]
 fn writer_rejects_empty_frame_size() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("zero.steer");

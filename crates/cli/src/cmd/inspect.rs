@@ -36,12 +36,16 @@ pub struct InspectArgs {
 
 /// Runs `steerlab inspect`.
 pub fn run(a: InspectArgs, _ui: &Ui) -> Result<()> {
-    let ds = SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
+    let ds =
+        SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     let m = ds.meta();
     let n = ds.len();
     println!("{}", a.data.display());
     println!("  frames     {n}");
-    println!("  frame      {}×{}×{} {}", m.channels, m.height, m.width, m.color_space);
+    println!(
+        "  frame      {}×{}×{} {}",
+        m.channels, m.height, m.width, m.color_space
+    );
     println!("  source     {}", m.source);
     if let Some([w, h]) = m.source_frame_size {
         println!(
@@ -65,12 +69,19 @@ pub fn run(a: InspectArgs, _ui: &Ui) -> Result<()> {
     let duration: f64 = seqs
         .iter()
         .map(|&s| {
-            let t: Vec<f64> = (0..n).filter(|&i| ds.sequence_ids()[i] == s).map(|i| ts[i]).collect();
-            t.iter().cloned().fold(f64::NEG_INFINITY, f64::max) - t.iter().cloned().fold(f64::INFINITY, f64::min)
+            let t: Vec<f64> = (0..n)
+                .filter(|&i| ds.sequence_ids()[i] == s)
+                .map(|i| ts[i])
+                .collect();
+            t.iter().cloned().fold(f64::NEG_INFINITY, f64::max)
+                - t.iter().cloned().fold(f64::INFINITY, f64::min)
         })
         .sum();
     println!("  duration   {duration:.1} s in {} sequence(s)", seqs.len());
-    let counts: Vec<usize> = Split::ALL.iter().map(|s| ds.splits().iter().filter(|x| *x == s).count()).collect();
+    let counts: Vec<usize> = Split::ALL
+        .iter()
+        .map(|s| ds.splits().iter().filter(|x| *x == s).count())
+        .collect();
     println!(
         "  splits     train {}, val {}, test {} ({} s blocks, target {:?})",
         counts[0], counts[1], counts[2], m.split.block_s, m.split.fractions
@@ -86,7 +97,14 @@ pub fn run(a: InspectArgs, _ui: &Ui) -> Result<()> {
         "  steering   min {min:.2}, mean {mean:.2}, sd {sd:.2}, max {max:.2} steering_deg (positive = left){}",
         if a.mirrored { ", mirrored" } else { "" }
     );
-    println!("  lanes      {}", if m.has_lanes { "ground truth stored" } else { "none" });
+    println!(
+        "  lanes      {}",
+        if m.has_lanes {
+            "ground truth stored"
+        } else {
+            "none"
+        }
+    );
     println!("steering histogram (steering_deg):");
     print!("{}", Histogram::symmetric_for(&st, a.bins)?.render_text(40));
     let preview = a.preview.clone().unwrap_or_else(|| {
@@ -116,10 +134,19 @@ fn preview_grid(ds: &SteerDataset, count: usize, mirrored: bool, lanes: bool) ->
         Rgb([30, 30, 30]),
     );
     for k in 0..count {
-        let i = if count == 1 { 0 } else { k * (ds.len() - 1) / (count - 1) };
+        let i = if count == 1 {
+            0
+        } else {
+            k * (ds.len() - 1) / (count - 1)
+        };
         let f = ds.frame(i, mirrored);
         let img = yuv_planar_to_image(&f.image, w, h);
-        let mut big = image::imageops::resize(&img, w * scale, h * scale, image::imageops::FilterType::Nearest);
+        let mut big = image::imageops::resize(
+            &img,
+            w * scale,
+            h * scale,
+            image::imageops::FilterType::Nearest,
+        );
         if lanes {
             if let Some(l) = &f.lanes {
                 draw_lanes(&mut big, l, scale as f32);
@@ -143,7 +170,12 @@ fn draw_polyline(img: &mut RgbImage, pts: &[[f32; 2]], s: f32, color: Rgb<u8>, c
     for k in 0..segs {
         let a = pts[k];
         let b = pts[(k + 1) % n];
-        imageproc::drawing::draw_line_segment_mut(img, (a[0] * s, a[1] * s), (b[0] * s, b[1] * s), color);
+        imageproc::drawing::draw_line_segment_mut(
+            img,
+            (a[0] * s, a[1] * s),
+            (b[0] * s, b[1] * s),
+            color,
+        );
     }
 }
 
@@ -158,7 +190,11 @@ fn draw_steering_bar(img: &mut RgbImage, steering_deg: f32) {
     let w = img.width() as i32;
     let cx = w / 2;
     let len = ((steering_deg / 20.0).clamp(-1.0, 1.0) * (w as f32 / 2.0 - 4.0)) as i32;
-    let (a, b) = if len >= 0 { (cx - len, cx) } else { (cx, cx - len) };
+    let (a, b) = if len >= 0 {
+        (cx - len, cx)
+    } else {
+        (cx, cx - len)
+    };
     for y in 2..6 {
         for x in a.max(0)..=b.min(w - 1) {
             img.put_pixel(x as u32, y, Rgb([255, 220, 0]));

@@ -178,14 +178,21 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             sel.max_possible,
             a.min_gap_s
         );
-        print!("{}", steerlab_data::histogram::render_side_by_side(&sel.before, &sel.after, 24)?);
+        print!(
+            "{}",
+            steerlab_data::histogram::render_side_by_side(&sel.before, &sel.after, 24)?
+        );
     }
     let [tr, va, te] = report.split_counts;
     println!(
         "splits ({} s blocks): train {tr}, val {va}, test {te}",
         a.block_s
     );
-    for (name, c, f) in [("train", tr, opts.split.fractions[0]), ("val", va, opts.split.fractions[1]), ("test", te, opts.split.fractions[2])] {
+    for (name, c, f) in [
+        ("train", tr, opts.split.fractions[0]),
+        ("val", va, opts.split.fractions[1]),
+        ("test", te, opts.split.fractions[2]),
+    ] {
         if c == 0 && f > 0.0 {
             println!(
                 "warning: the {name} split is empty: the recording spans too few {} s blocks; use a smaller --block-s",

@@ -15,7 +15,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use super::{
-    Format, ImageRef, Recording, ReaderOptions, RowErrors, Sample, check_deg, check_monotonic,
+    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg, check_monotonic,
     parse_angle, resolve,
 };
 use crate::error::{DataError, Result};
@@ -136,9 +136,12 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
                 _ => None,
             };
             let sequence_id = match seq_col {
-                Some(c) => rec[c]
-                    .parse::<u32>()
-                    .map_err(|_| format!("column `sequence_id`: {:?} is not a non-negative integer", &rec[c]))?,
+                Some(c) => rec[c].parse::<u32>().map_err(|_| {
+                    format!(
+                        "column `sequence_id`: {:?} is not a non-negative integer",
+                        &rec[c]
+                    )
+                })?,
                 None => 0,
             };
             let img = resolve(base, frame);
@@ -179,12 +182,12 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     })
 }
 
-fn read_lanes_beside(
-    labels: &Path,
-) -> Result<Option<HashMap<String, crate::lanes::FrameLanes>>> {
+fn read_lanes_beside(labels: &Path) -> Result<Option<HashMap<String, crate::lanes::FrameLanes>>> {
     let p = labels.with_file_name("lanes.csv");
     if !p.is_file() {
         return Ok(None);
     }
-    Ok(Some(crate::lanes::read_lanes_csv(&p)?.into_iter().collect()))
+    Ok(Some(
+        crate::lanes::read_lanes_csv(&p)?.into_iter().collect(),
+    ))
 }

@@ -202,15 +202,19 @@ pub fn detect_format(input: &Path) -> Result<Format> {
         }
     }
     for v in video::videos_in(input)? {
-        found.push((v.file_name().unwrap().to_string_lossy().into_owned(), Format::Video));
+        found.push((
+            v.file_name().unwrap().to_string_lossy().into_owned(),
+            Format::Video,
+        ));
     }
     match found.len() {
         1 => Ok(found[0].1),
         0 => Err(DataError::Format {
             path: input.into(),
-            message: "no recording found: expected labels.csv (generic CSV), data.txt (SullyChen), \
+            message:
+                "no recording found: expected labels.csv (generic CSV), data.txt (SullyChen), \
                       driving_log.csv (Udacity) or a video file with a steering log"
-                .into(),
+                    .into(),
         }),
         _ => Err(DataError::Format {
             path: input.into(),
@@ -227,7 +231,11 @@ pub fn detect_format(input: &Path) -> Result<Format> {
 }
 
 /// Reads `input` (a folder or a label/video file) as `format`, or detects the format.
-pub fn read_recording(input: &Path, format: Option<Format>, opts: &ReaderOptions) -> Result<Recording> {
+pub fn read_recording(
+    input: &Path,
+    format: Option<Format>,
+    opts: &ReaderOptions,
+) -> Result<Recording> {
     let format = match format {
         Some(f) => f,
         None => detect_format(input)?,

@@ -14,7 +14,7 @@ use std::io::BufRead;
 use std::path::Path;
 
 use super::{
-    Format, ImageRef, Recording, ReaderOptions, RowErrors, Sample, check_deg, check_monotonic,
+    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg, check_monotonic,
     parse_angle,
 };
 use crate::error::{DataError, Result};
@@ -46,8 +46,9 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             let deg = check_deg(-parse_angle(angle_raw, "angle")?, "angle", angle_raw)?;
             let timestamp_s = match date {
                 Some(d) => {
-                    let (day, secs) = parse_datetime(d)
-                        .ok_or_else(|| format!("bad date {d:?} (expected YYYY-MM-DD HH:MM:SS:mmm)"))?;
+                    let (day, secs) = parse_datetime(d).ok_or_else(|| {
+                        format!("bad date {d:?} (expected YYYY-MM-DD HH:MM:SS:mmm)")
+                    })?;
                     let d0 = *day0.get_or_insert(day);
                     (day - d0) as f64 * 86_400.0 + secs
                 }
@@ -122,7 +123,10 @@ fn parse_datetime(s: &str) -> Option<(i64, f64)> {
     if !(0.0..24.0).contains(&h) || !(0.0..60.0).contains(&mi) || !(0.0..61.0).contains(&sec) {
         return None;
     }
-    Some((days_from_civil(y, m, dd), h * 3600.0 + mi * 60.0 + sec + ms / 1000.0))
+    Some((
+        days_from_civil(y, m, dd),
+        h * 3600.0 + mi * 60.0 + sec + ms / 1000.0,
+    ))
 }
 
 /// Days since 1970-01-01 of a proleptic Gregorian date (H. Hinnant's algorithm).

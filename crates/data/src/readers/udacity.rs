@@ -20,7 +20,7 @@
 use std::path::Path;
 
 use super::{
-    Camera, Format, ImageRef, Recording, ReaderOptions, RowErrors, Sample, check_deg,
+    Camera, Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg,
     check_monotonic, parse_angle,
 };
 use crate::error::{DataError, Result};
@@ -64,7 +64,11 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             }
         };
         let line = rec.position().map_or(0, |p| p.line());
-        if line == 1 && rec.get(3).is_some_and(|s| s.eq_ignore_ascii_case("steering")) {
+        if line == 1
+            && rec
+                .get(3)
+                .is_some_and(|s| s.eq_ignore_ascii_case("steering"))
+        {
             continue; // header row
         }
         let parsed = (|| -> std::result::Result<Vec<Sample>, String> {

@@ -18,7 +18,7 @@ use std::process::{Child, Command, Stdio};
 
 use image::RgbImage;
 
-use super::{Format, ImageRef, Recording, ReaderOptions, Sample, Skipped, parse_angle};
+use super::{Format, ImageRef, ReaderOptions, Recording, Sample, Skipped, parse_angle};
 use crate::error::{DataError, Result};
 
 /// What ffprobe says of a video.
@@ -51,7 +51,9 @@ fn ffmpeg_missing(program: &str, e: std::io::Error) -> DataError {
     DataError::External {
         program: program.into(),
         message: if e.kind() == std::io::ErrorKind::NotFound {
-            format!("`{program}` is not installed or not on PATH; video input needs it (e.g. `apt-get install ffmpeg`)")
+            format!(
+                "`{program}` is not installed or not on PATH; video input needs it (e.g. `apt-get install ffmpeg`)"
+            )
         } else {
             e.to_string()
         },
@@ -61,7 +63,14 @@ fn ffmpeg_missing(program: &str, e: std::io::Error) -> DataError {
 /// Runs ffprobe on `path`.
 pub fn probe(path: &Path) -> Result<VideoInfo> {
     let out = Command::new("ffprobe")
-        .args(["-v", "error", "-select_streams", "v:0", "-count_packets", "-show_entries"])
+        .args([
+            "-v",
+            "error",
+            "-select_streams",
+            "v:0",
+            "-count_packets",
+            "-show_entries",
+        ])
         .arg("stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets")
         .args(["-of", "default=noprint_wrappers=1"])
         .arg(path)
@@ -94,12 +103,18 @@ pub fn probe(path: &Path) -> Result<VideoInfo> {
         message: m.into(),
         referenced_by: None,
     };
-    let width = get("width").and_then(|s| s.parse().ok()).ok_or_else(|| bad("no video stream (width unknown)"))?;
-    let height = get("height").and_then(|s| s.parse().ok()).ok_or_else(|| bad("no video stream (height unknown)"))?;
+    let width = get("width")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| bad("no video stream (width unknown)"))?;
+    let height = get("height")
+        .and_then(|s| s.parse().ok())
+        .ok_or_else(|| bad("no video stream (height unknown)"))?;
     let fps = rate(get("avg_frame_rate"))
         .or_else(|| rate(get("r_frame_rate")))
         .ok_or_else(|| bad("frame rate unknown"))?;
-    let frames = get("nb_read_packets").and_then(|s| s.parse().ok()).unwrap_or(0);
+    let frames = get("nb_read_packets")
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
     Ok(VideoInfo {
         path: path.into(),
         width,
@@ -124,7 +139,17 @@ impl VideoFrames {
         let child = Command::new("ffmpeg")
             .args(["-v", "error", "-nostdin", "-i"])
             .arg(&info.path)
-            .args(["-map", "0:v:0", "-vsync", "passthrough", "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+            .args([
+                "-map",
+                "0:v:0",
+                "-vsync",
+                "passthrough",
+                "-f",
+                "rawvideo",
+                "-pix_fmt",
+                "rgb24",
+                "-",
+            ])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
@@ -153,7 +178,10 @@ impl VideoFrames {
             }
         }
         if got == 0 {
-            let status = self.child.wait().map_err(|e| DataError::io(&self.path, e))?;
+            let status = self
+                .child
+                .wait()
+                .map_err(|e| DataError::io(&self.path, e))?;
             if !status.success() {
                 let mut err = String::new();
                 if let Some(mut e) = self.child.stderr.take() {
@@ -175,7 +203,10 @@ impl VideoFrames {
         }
         let i = self.next;
         self.next += 1;
-        Ok(Some((i, RgbImage::from_raw(self.width, self.height, buf).expect("size"))))
+        Ok(Some((
+            i,
+            RgbImage::from_raw(self.width, self.height, buf).expect("size"),
+        )))
     }
 }
 
@@ -206,7 +237,11 @@ fn find_log(input: &Path, video: &Path, opts: &ReaderOptions) -> Result<PathBuf>
         path: video.into(),
         message: format!(
             "no steering log found (tried {}); pass --steering-log FILE (CSV timestamp_s,steering_deg)",
-            tried.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+            tried
+                .iter()
+                .map(|p| p.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
         ),
     })
 }
@@ -217,7 +252,10 @@ pub fn read_log(path: &Path) -> Result<Vec<(f64, f64)>> {
         .trim(csv::Trim::All)
         .from_path(path)
         .map_err(|e| DataError::io(path, std::io::Error::other(e.to_string())))?;
-    let h = rdr.headers().map_err(|e| DataError::parse(path, 1, e.to_string()))?.clone();
+    let h = rdr
+        .headers()
+        .map_err(|e| DataError::parse(path, 1, e.to_string()))?
+        .clone();
     let (Some(tc), Some(sc)) = (
         h.iter().position(|c| c == "timestamp_s"),
         h.iter().position(|c| c == "steering_deg"),
@@ -237,9 +275,12 @@ pub fn read_log(path: &Path) -> Result<Vec<(f64, f64)>> {
             DataError::parse(path, e.position().map_or(0, |p| p.line()), e.to_string())
         })?;
         let line = rec.position().map_or(0, |p| p.line());
-        let t = parse_angle(&rec[tc], "timestamp_s").map_err(|m| DataError::parse(path, line, m))?;
-        let s = parse_angle(&rec[sc], "steering_deg").map_err(|m| DataError::parse(path, line, m))?;
-        super::check_deg(s, "steering_deg", &rec[sc]).map_err(|m| DataError::parse(path, line, m))?;
+        let t =
+            parse_angle(&rec[tc], "timestamp_s").map_err(|m| DataError::parse(path, line, m))?;
+        let s =
+            parse_angle(&rec[sc], "steering_deg").map_err(|m| DataError::parse(path, line, m))?;
+        super::check_deg(s, "steering_deg", &rec[sc])
+            .map_err(|m| DataError::parse(path, line, m))?;
         if let Some(&(prev, _)) = out.last() {
             if t <= prev {
                 return Err(DataError::parse(
@@ -300,7 +341,10 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
                     path: input.into(),
                     message: format!(
                         "several videos ({}); pass the one to read as --input",
-                        v.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+                        v.iter()
+                            .map(|p| p.display().to_string())
+                            .collect::<Vec<_>>()
+                            .join(", ")
                     ),
                 });
             }
