@@ -13,6 +13,7 @@ run:
 	$(STEERLAB) synth --domain left-hand --frames 2000 --fps 26 --seed 2 --out $(OUT)/sim/au
 	$(STEERLAB) prepare --input $(OUT)/sim/au --select 500 --block-s 10 --out $(OUT)/au.steer
 	$(STEERLAB) inspect $(OUT)/sim/us.steer
+	$(STEERLAB) inspect $(OUT)/sim/us.steer --mirrored --preview $(OUT)/sim/us.mirrored.preview.png
 	$(STEERLAB) inspect $(OUT)/au.steer
 
 ## Every test: unit, integration, CLI and doc tests.

@@ -20,6 +20,12 @@ pub fn mirror_planar_into(image: &[u8], width: usize, out: &mut [u8]) {
 }
 
 /// Flips a planar `[C][H][W]` image left–right.
+///
+/// ```
+/// use steerlab_data::mirror::mirror_planar;
+/// // Two planes of one row, three pixels wide.
+/// assert_eq!(mirror_planar(&[1, 2, 3, 4, 5, 6], 3), vec![3, 2, 1, 6, 5, 4]);
+/// ```
 pub fn mirror_planar(image: &[u8], width: usize) -> Vec<u8> {
     let mut out = vec![0; image.len()];
     mirror_planar_into(image, width, &mut out);

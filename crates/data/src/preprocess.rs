@@ -69,6 +69,12 @@ impl Default for PreprocessConfig {
 
 impl PreprocessConfig {
     /// Rows cropped from the top of a frame `frame_height` rows high.
+    ///
+    /// ```
+    /// let cfg = steerlab_data::PreprocessConfig::default();
+    /// assert_eq!(cfg.crop_for_height(1200), 400); // the paper's crop
+    /// assert_eq!(cfg.crop_for_height(600), 200); // scaled by height
+    /// ```
     pub fn crop_for_height(&self, frame_height: u32) -> u32 {
         let c = (self.crop_top_px as f64 * frame_height as f64 / self.reference_height_px as f64)
             .round() as u32;

@@ -128,6 +128,15 @@ impl SplitOptions {
 
 /// Assigns each frame to a split by time blocks (see the module docs).
 ///
+/// ```
+/// use steerlab_data::split::{Split, SplitOptions, assign_splits};
+/// // 100 s at 1 FPS in 10 s blocks: every block lands whole in one split.
+/// let t: Vec<f64> = (0..100).map(|i| i as f64).collect();
+/// let s = assign_splits(&t, &vec![0; 100], &SplitOptions { fractions: [0.7, 0.15, 0.15], block_s: 10.0 });
+/// assert!(s.chunks(10).all(|b| b.iter().all(|x| *x == b[0])));
+/// assert_eq!(s.iter().filter(|x| **x == Split::Train).count(), 70);
+/// ```
+///
 /// `timestamps_s[i]` and `sequence_ids[i]` describe frame `i`; frames need not be sorted.
 pub fn assign_splits(
     timestamps_s: &[f64],
