@@ -1,11 +1,14 @@
 # The two commands of the README: `make run` (the main job) and `make test` (every test).
 # CI runs .ci/run, which calls `make test`.
 
+SHELL := /bin/bash
 CARGO ?= cargo
 OUT ?= results
-STEERLAB = $(CARGO) run --release --locked -q -p steerlab --
+# Creates (once) or reuses the cached libtorch environment and exports it (scripts/env.sh).
+ENV := . scripts/env.sh &&
+STEERLAB = $(ENV) $(CARGO) run --release --locked -q -p steerlab --
 
-.PHONY: run test build bench clean
+.PHONY: run test build bench clean env
 
 ## Simulate both traffic sides, prepare the left-hand recording, inspect the results.
 run:
@@ -18,15 +21,19 @@ run:
 
 ## Every test: unit, integration, CLI and doc tests.
 test:
-	$(CARGO) test --locked --workspace --all-targets
-	$(CARGO) test --locked --workspace --doc
+	$(ENV) $(CARGO) test --locked --workspace --all-targets
+	$(ENV) $(CARGO) test --locked --workspace --doc
 
 build:
-	$(CARGO) build --release --locked -p steerlab
+	$(ENV) $(CARGO) build --release --locked -p steerlab
 
 ## Criterion benchmarks (simulator, .steer reading, preprocessing).
 bench:
-	$(CARGO) bench --locked --workspace
+	$(ENV) $(CARGO) bench --locked --workspace
+
+## Print the environment plain cargo needs (eval "$$(make -s env)").
+env:
+	@$(ENV) echo "export PATH=\"$$PATH\"" && echo "export LIBTORCH_USE_PYTORCH=1" && echo "export PIP_CONSTRAINT=\"$$PIP_CONSTRAINT\""
 
 clean:
 	rm -rf $(OUT)

@@ -10,6 +10,17 @@
 //! Output goes either to a generic-CSV dataset folder ([`synth_to_folder`]: `frames/*.jpg`,
 //! `labels.csv`, `lanes.csv`) or directly to a packed `.steer` file ([`synth_to_steer`]).
 //!
+//! # Full frames are shaded on every second row
+//! Full-size frames ([`synth_to_folder`]'s JPEGs and [`render_frame_rgb`]) are 1920×1200
+//! (the configured size) with no resampling, but the sky and the ground textures are shaded
+//! on every second row only (plus the rows at the horizon and the last row); the rows in
+//! between are linear interpolations of their neighbours, except in bands around the lane
+//! markings, which are shaded exactly on every row (markings are full resolution). So the
+//! fine asphalt grain, clouds and grass have half the vertical resolution; trees, signs,
+//! overpasses and vehicles are drawn on every row. This halves the shading cost; the frames
+//! prepare to within about half a level (mean) of the `.steer` path's images, which shade
+//! every row.
+//!
 //! # The `.steer` path renders only what the model sees
 //! [`synth_to_steer`] never renders the full frame: it renders the native-frame region below
 //! the crop (rows `crop..height`, 1920×800 by default) directly at `steer_supersample` × the
@@ -487,17 +498,19 @@ pub fn synth_to_folder(
                 let path = out_dir.join(&name);
                 let rgb = sim.render(i, &view);
                 let mut jpg = Vec::with_capacity(rgb.len() / 8);
-                jpeg_encoder::Encoder::new(&mut jpg, cfg.jpeg_quality)
-                    .encode(
-                        &rgb,
-                        cfg.width as u16,
-                        cfg.height as u16,
-                        jpeg_encoder::ColorType::Rgb,
-                    )
-                    .map_err(|e| SimError::Jpeg {
-                        path: path.clone(),
-                        message: e.to_string(),
-                    })?;
+                let mut enc = jpeg_encoder::Encoder::new(&mut jpg, cfg.jpeg_quality);
+                // 4:2:0 chroma subsampling, as dash-camera JPEGs and video frames have.
+                enc.set_sampling_factor(jpeg_encoder::SamplingFactor::F_2_2);
+                enc.encode(
+                    &rgb,
+                    cfg.width as u16,
+                    cfg.height as u16,
+                    jpeg_encoder::ColorType::Rgb,
+                )
+                .map_err(|e| SimError::Jpeg {
+                    path: path.clone(),
+                    message: e.to_string(),
+                })?;
                 fs::write(&path, &jpg).map_err(io_err(&path))?;
                 Ok((name, sim.info(i)))
             })

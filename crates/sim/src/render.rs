@@ -15,6 +15,28 @@
 //! camera-facing rectangles from far to near, and everything is blended with the haze by
 //! distance.
 //!
+//! # Full frames: sky and ground shaded on every second row
+//! Full native frames ([`View::full`], used by `synth_to_folder` and `render_frame_rgb`)
+//! shade the sky and the ground on every [`FULL_FRAME_ROW_STEP`]-th (second) row, plus the
+//! rows next to the horizon and the last row. Each row in between is first filled with the
+//! linear interpolation (rounded mean) of the shaded rows above and below it; then the
+//! columns within a band around every lane marking (edge lines, lane lines, exit-ramp lines,
+//! on both carriageways; half-width 0.1 m plus three footprints plus the line's per-row
+//! shift) are shaded exactly, so markings are rendered at full resolution in both directions
+//! and thin, shallow far lines stay whole. What is interpolated is the smooth part: sky,
+//! clouds, asphalt and grass texture (the fine 4 cm grain thus has half the vertical
+//! resolution), shadow edges and the edges between asphalt, gravel and grass. Trees, signs,
+//! overpasses and vehicles are drawn on every row at full resolution. The `.steer` path's
+//! reduced views shade every row.
+//!
+//! # Cost per pixel
+//! Per ground row the forward distance, the reference line's offset, heading and arc length,
+//! the footprints and lighting are computed once; per pixel the ground point is two
+//! multiply-adds away. The low-frequency patch noise is evaluated exactly every few columns
+//! and interpolated in between (sample spacing ≤ 0.05 noise cell), the 4 cm grain is looked
+//! up in a 256 × 256-cell tile of the same hash, and the sky's cloud-noise lattice hashes are
+//! computed once per row.
+//!
 //! A [`View`] maps the pixels of the buffer being rendered onto native-frame coordinates, so
 //! the same scene can be rendered at full size (1920×1200) or, for `.steer` output, only the
 //! region below the crop at a reduced resolution.
@@ -27,7 +49,7 @@
 use steerlab_data::FrameLanes;
 
 use crate::driver::{FrameState, VehicleSnap};
-use crate::rng::{fast_floor, hash2, value_noise};
+use crate::rng::{fast_floor, hash2, value_noise, value_noise_1d};
 use crate::road::Road;
 use crate::scenery::{Rgb, Scenery, Sign, Tree, TreeKind, Weather};
 
@@ -66,6 +88,10 @@ impl Camera {
 /// `(x0 + sx (i + ½), y0 + sy (j + ½))`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct View {
+    /// Sky and ground are shaded on every `row_step`-th row (and next to the horizon and on
+    /// the last row); the rows between are interpolated linearly. Sprites are drawn on every
+    /// row.
+    pub row_step: usize,
     pub w: usize,
     pub h: usize,
     pub x0: f64,
@@ -74,10 +100,15 @@ pub(crate) struct View {
     pub sy: f64,
 }
 
+/// Row step of full native frames (see [`View::row_step`]).
+pub(crate) const FULL_FRAME_ROW_STEP: usize = 2;
+
 impl View {
-    /// The whole native frame at native resolution.
+    /// The whole native frame at native resolution (sky and ground shaded on every
+    /// [`FULL_FRAME_ROW_STEP`]-th row).
     pub fn full(cam: &Camera) -> View {
         View {
+            row_step: FULL_FRAME_ROW_STEP,
             w: cam.width as usize,
             h: cam.height as usize,
             x0: 0.0,
@@ -90,6 +121,7 @@ impl View {
     /// Native rows `[top, height)` rendered into `w × h` pixels.
     pub fn below(cam: &Camera, top: f64, w: usize, h: usize) -> View {
         View {
+            row_step: 1,
             w,
             h,
             x0: 0.0,
@@ -203,15 +235,6 @@ fn scale3(a: Rgb, k: f32) -> Rgb {
     [a[0] * k, a[1] * k, a[2] * k]
 }
 
-/// Fraction of a pixel footprint `[x − fp/2, x + fp/2]` inside the band `[−hw, hw]`.
-#[inline]
-fn cov_band(x: f32, hw: f32, fp: f32) -> f32 {
-    let h = 0.5 * fp.max(1e-3);
-    let lo = (x - h).max(-hw);
-    let hi = (x + h).min(hw);
-    ((hi - lo) / (2.0 * h)).clamp(0.0, 1.0)
-}
-
 /// Fraction of `[s − fs/2, s + fs/2]` on a dash of the 3 m on / 9 m off pattern.
 #[inline]
 fn cov_dash(s: f64, fs: f64) -> f32 {
@@ -222,12 +245,6 @@ fn cov_dash(s: f64, fs: f64) -> f32 {
     }
     let h = 0.5 * fs.max(1e-3);
     ((cum(s + h) - cum(s - h)) / (2.0 * h)) as f32
-}
-
-/// Smooth step of a boundary at `b` for a pixel at `x` with footprint `fp`: 0 below, 1 above.
-#[inline]
-fn edge(x: f32, b: f32, fp: f32) -> f32 {
-    ((x - b) / fp.max(1e-3) + 0.5).clamp(0.0, 1.0)
 }
 
 struct RowCtx {
@@ -272,11 +289,34 @@ pub(crate) fn render(
     let tl_px = (scene.scenery.treeline_m as f64 * cam.f / 900.0) as f32;
     let tl_col = lerp3(scale3(pal.crown[1], light_amb + 0.5 * light_sun), haze, 0.6);
     let psi = st.cam[2];
-    let mut sky_cols: Vec<(f64, f32)> = Vec::new();
+    // Per-column sky tables: azimuth, tree-line height, and the cloud noise's lattice column
+    // and smoothstepped fraction (the clouds are `value_noise(az · 6, above / f · 14)`, whose
+    // lattice hashes are computed once per row instead of four times per pixel).
+    let mut sky_cols: Vec<SkyCol> = Vec::new();
+    let mut cloud_top: Vec<f32> = Vec::new();
+    let mut cloud_bot: Vec<f32> = Vec::new();
+    let mut patch_row: Vec<f32> = vec![0.0; view.w];
+    // Column ranges of a ground row to shade.
+    let mut spans: Vec<(usize, usize)> = Vec::new();
 
-    for j in 0..view.h {
+    let step = view.row_step.max(1);
+    let shaded = |j: usize| j % step == 0 || j + 1 == view.h || (view.y(j) - cam.yh).abs() < 2.5;
+    let rb = view.w * 3;
+    // Shaded rows first, then the others: interpolated between the nearest shaded rows, with
+    // the pixels near lane markings shaded exactly (so thin, shallow far lines stay whole).
+    let order = (0..view.h)
+        .filter(|&j| shaded(j))
+        .chain((0..view.h).filter(|&j| !shaded(j)));
+    for j in order {
+        let exact = shaded(j);
+        if !exact {
+            interpolate_row(&mut buf, rb, j, &shaded);
+        }
         let y = view.y(j);
-        let row = &mut buf[j * view.w * 3..(j + 1) * view.w * 3];
+        let row = &mut buf[j * rb..(j + 1) * rb];
+        if !exact && y <= cam.yh + 0.5 {
+            continue;
+        }
         if y <= cam.yh + 0.5 {
             // Sky and the distant tree line.
             let t = (((cam.yh - y) / cam.yh.max(1.0)) as f32).clamp(0.0, 1.0);
@@ -288,23 +328,47 @@ pub(crate) fn render(
                         let az = ((view.x(i) - cam.cx) / cam.f).atan() + psi;
                         let tl = tl_px
                             * (0.4
-                                + 0.8 * value_noise(az * 40.0, 0.0, 77)
-                                + 0.35 * value_noise(az * 400.0, 0.0, 78));
-                        (az, tl)
+                                + 0.8 * value_noise_1d(az * 40.0, 77)
+                                + 0.35 * value_noise_1d(az * 400.0, 78));
+                        let x = az * 6.0;
+                        let cell = fast_floor(x);
+                        let tx = (x - cell as f64) as f32;
+                        SkyCol {
+                            tl,
+                            cell,
+                            tx: tx * tx * (3.0 - 2.0 * tx),
+                        }
                     })
                     .collect();
             }
             let above = (cam.yh - y) as f32;
-            for (i, &(az, tl)) in sky_cols.iter().enumerate() {
-                let c = if above < tl {
+            let cy = (above as f64) / cam.f * 14.0;
+            let cj = fast_floor(cy);
+            let ty = (cy - cj as f64) as f32;
+            let ty = ty * ty * (3.0 - 2.0 * ty);
+            let c_lo = sky_cols.iter().map(|c| c.cell).min().unwrap_or(0);
+            let c_hi = sky_cols.iter().map(|c| c.cell).max().unwrap_or(0);
+            cloud_top.clear();
+            cloud_bot.clear();
+            for ci in c_lo..=c_hi + 1 {
+                cloud_top.push(hash2(ci, cj, 5));
+                cloud_bot.push(hash2(ci, cj + 1, 5));
+            }
+            let cloud_k = 0.3 + 0.7 * (1.0 - weather.overcast);
+            for (sc, px) in sky_cols.iter().zip(row.chunks_exact_mut(3)) {
+                let c = if above < sc.tl {
                     tl_col
                 } else {
-                    let cl = value_noise(az * 6.0, (above as f64) / cam.f * 14.0, 5);
-                    let cloud = ((cl - 0.55) * 3.0).clamp(0.0, 1.0)
-                        * (0.3 + 0.7 * (1.0 - weather.overcast));
+                    let k = (sc.cell - c_lo) as usize;
+                    let (a, b) = (cloud_top[k], cloud_top[k + 1]);
+                    let (c, d) = (cloud_bot[k], cloud_bot[k + 1]);
+                    let top = a + (b - a) * sc.tx;
+                    let bot = c + (d - c) * sc.tx;
+                    let cl = top + (bot - top) * ty;
+                    let cloud = ((cl - 0.55) * 3.0).clamp(0.0, 1.0) * cloud_k;
                     lerp3(sky, [238.0, 238.0, 240.0], cloud * 0.8)
                 };
-                put(row, i, c);
+                put_px(px, c);
             }
             continue;
         }
@@ -340,64 +404,186 @@ pub(crate) fn render(
                 })
                 .collect(),
         };
+        let fp = Footprint::new(fe);
+        let gp = GroundParams {
+            w_cw,
+            inner,
+            outer,
+            lane_w,
+            inv_lane_w: 1.0 / lane_w,
+            n_lanes,
+            tex_amp,
+            median_line: scene.median_line,
+        };
         // X at i: X = -(x0 + sx(i+½) - cx) z / f; rel = X - lat_c.
         let x_first = view.x(0);
         let rel0 = -(x_first - cam.cx) * z / cam.f - lat_c;
         let drel = -view.sx * z / cam.f;
         let fog_c = fog.clamp(0.0, 1.0);
-        for i in 0..view.w {
+        // Ground coordinates of column i: (d, s, distance into the carriageway, oncoming).
+        let coords = |i: usize| -> (f64, f64, f32, bool) {
             let rel = rel0 + drel * i as f64;
             let d = rel * cphi;
             let s = s_row + rel * sphi;
             let q = (side * d) as f32;
-            let (c, oncoming_q) = if q >= -0.5 * mid {
-                (q, false)
+            if q >= -0.5 * mid {
+                (d, s, q, false)
             } else {
-                (-mid - q, true)
+                (d, s, -mid - q, true)
+            }
+        };
+        if exact {
+            fill_patch_row(&mut patch_row, &coords, drel, cphi, sphi);
+        }
+        // Interpolated rows: the columns whose ground point is within this distance of a
+        // marking line (its half-width, plus the footprint times the line's shift per row,
+        // |X| / h_cam columns, and a margin) are shaded exactly.
+        spans.clear();
+        if exact {
+            spans.push((0, view.w));
+        } else {
+            // Column of ground value q on the ego side: q = qa + qb · i.
+            let (qa, qb) = (side * cphi * rel0, side * cphi * drel);
+            let mut lines: Vec<(f64, f64)> = vec![(0.0, 0.0), (w_cw as f64, 0.0)];
+            for k in 1..lay.lanes {
+                lines.push((k as f64 * lane_w as f64, 0.0));
+            }
+            let n_both = lines.len();
+            if let Some((gap, w)) = ctx.exit {
+                let a = (w_cw + gap) as f64;
+                let w = w as f64;
+                lines.extend([(a, 0.2), (a + w, 0.0), (a + w + 0.6, 0.0)]);
+            }
+            for (n, &(c, extra)) in lines.iter().enumerate() {
+                let mut qs = vec![c];
+                if n < n_both {
+                    qs.push(-(mid as f64) - c);
+                }
+                for q in qs {
+                    let ic = (q - qa) / qb;
+                    let x_lat = rel0 + drel * ic + lat_c;
+                    let m = 0.1 + extra + fe as f64 * (3.0 + x_lat.abs() / cam.h);
+                    let half = (m / qb.abs()).min(view.w as f64) + 1.0;
+                    let lo = (ic - half).floor().max(0.0);
+                    let hi = (ic + half).ceil().min(view.w as f64);
+                    if hi > lo {
+                        spans.push((lo as usize, hi as usize));
+                    }
+                }
+            }
+            spans.sort_unstable();
+            let mut merged: Vec<(usize, usize)> = Vec::with_capacity(spans.len());
+            for &(lo, hi) in spans.iter() {
+                match merged.last_mut() {
+                    Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+                    _ => merged.push((lo, hi)),
+                }
+            }
+            spans.clear();
+            spans.extend(merged);
+        }
+        // Light and haze: out = col · light · tint · (1 − fog) + haze · fog.
+        let haze_k = scale3(haze, fog_c);
+        let light_k = |light: f32| -> Rgb {
+            [
+                light * tint[0] * (1.0 - fog_c),
+                light * tint[1] * (1.0 - fog_c),
+                light * tint[2] * (1.0 - fog_c),
+            ]
+        };
+        let unshadowed = light_k(light_amb + light_sun * (1.0 - ctx.band_shadow * shadow_strength));
+        for i in spans.iter().flat_map(|&(lo, hi)| lo..hi) {
+            let px = &mut row[3 * i..3 * i + 3];
+            let (d, s, c, oncoming_q) = coords(i);
+            let patch = if exact {
+                patch_row[i]
+            } else {
+                value_noise(s * 0.1, (c * 0.3) as f64, 3) - 0.5
             };
-            let mut col = shade_ground(
-                c,
-                oncoming_q,
-                s,
-                fe,
-                fs,
-                &ctx,
-                GroundParams {
-                    w_cw,
-                    inner,
-                    outer,
-                    lane_w,
-                    n_lanes,
-                    mid,
-                    tex_amp,
-                    median_line: scene.median_line,
-                },
-                pal,
-            );
+            let col = shade_ground(c, oncoming_q, s, patch, fs, &fp, &ctx, &gp, pal);
             // Light and shadows.
-            let mut shadow = ctx.band_shadow;
+            let mut lk = unshadowed;
             if !ctx.tree_shadows.is_empty() {
+                let mut shadow = ctx.band_shadow;
                 let df = d as f32;
+                let mut hit = false;
                 for &(dc, hw) in &ctx.tree_shadows {
                     let e = (df - dc).abs();
                     if e < hw {
                         let ragged = 0.6 + 0.4 * value_noise(s * 1.5, df as f64 * 1.5, 13);
                         shadow = shadow.max(((hw - e) / (0.3 + fe)).clamp(0.0, 1.0) * ragged);
+                        hit = true;
                     }
                 }
+                if hit {
+                    lk = light_k(light_amb + light_sun * (1.0 - shadow * shadow_strength));
+                }
             }
-            let light = light_amb + light_sun * (1.0 - shadow * shadow_strength);
-            col = [
-                col[0] * light * tint[0],
-                col[1] * light * tint[1],
-                col[2] * light * tint[2],
-            ];
-            put(row, i, lerp3(col, haze, fog_c));
+            put_px(
+                px,
+                [
+                    col[0] * lk[0] + haze_k[0],
+                    col[1] * lk[1] + haze_k[1],
+                    col[2] * lk[2] + haze_k[2],
+                ],
+            );
         }
     }
 
     draw_sprites(scene, st, vehicles, view, &mut buf, &weather, haze);
     buf
+}
+
+/// Fills row `j` (of `rb` bytes) of `buf` by linear interpolation between the nearest rows
+/// above and below it for which `shaded` holds (the last row always does).
+fn interpolate_row(buf: &mut [u8], rb: usize, j: usize, shaded: &impl Fn(usize) -> bool) {
+    let prev = (0..j).rev().find(|&k| shaded(k)).unwrap_or(0);
+    let next = (j + 1..buf.len() / rb).find(|&k| shaded(k)).unwrap_or(prev);
+    let (n, t) = ((next - prev) as u32, (j - prev) as u32);
+    let (head, tail) = buf.split_at_mut(j * rb);
+    let a = &head[prev * rb..(prev + 1) * rb];
+    let (dst, rest) = tail.split_at_mut(rb);
+    let b: &[u8] = if next > j {
+        &rest[(next - j - 1) * rb..(next - j) * rb]
+    } else {
+        a
+    };
+    let n = n.max(1);
+    for ((o, &pa), &pb) in dst.iter_mut().zip(a).zip(b) {
+        *o = ((pa as u32 * (n - t.min(n)) + pb as u32 * t.min(n) + n / 2) / n) as u8;
+    }
+}
+
+/// `y.atan2(x)` to within 1e-5 rad (a polynomial; no libm call), for the crowns' outline.
+#[inline]
+fn fast_atan2(y: f64, x: f64) -> f64 {
+    use std::f64::consts::{FRAC_PI_2, PI};
+    let (ax, ay) = (x.abs(), y.abs());
+    let mx = ax.max(ay);
+    if mx == 0.0 {
+        return 0.0;
+    }
+    let a = ax.min(ay) / mx;
+    let q = a * a;
+    // Abramowitz & Stegun 4.4.49 (|error| ≤ 1e-5 on [0, 1]).
+    let mut r = a
+        * (0.999_866_0
+            + q * (-0.330_299_5 + q * (0.180_141_0 + q * (-0.085_133_0 + q * 0.020_835_1))));
+    if ay > ax {
+        r = FRAC_PI_2 - r;
+    }
+    if x < 0.0 {
+        r = PI - r;
+    }
+    if y < 0.0 { -r } else { r }
+}
+
+/// Stores a colour into a 3-byte pixel (`as u8` saturates to 0–255).
+#[inline(always)]
+fn put_px(px: &mut [u8], c: Rgb) {
+    px[0] = c[0] as u8;
+    px[1] = c[1] as u8;
+    px[2] = c[2] as u8;
 }
 
 #[inline]
@@ -407,50 +593,166 @@ fn put(row: &mut [u8], i: usize, c: Rgb) {
     row[3 * i + 2] = c[2].clamp(0.0, 255.0) as u8;
 }
 
+/// Cells per side of the fine-grain tile.
+const GRAIN_N: usize = 256;
+
+/// The fine asphalt / grass grain: `hash2(i, j, salt)` on a tile of 256 × 256 cells (10.24 m
+/// at 4 cm cells) per carriageway, quantised to 1/256, looked up instead of hashed per pixel.
+fn grain(i: i64, j: i64, oncoming: bool) -> f32 {
+    static TILE: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
+    let tile = TILE.get_or_init(|| {
+        let mut t = Vec::with_capacity(2 * GRAIN_N * GRAIN_N);
+        for salt in 0..2u32 {
+            for a in 0..GRAIN_N as i64 {
+                for b in 0..GRAIN_N as i64 {
+                    t.push((hash2(a, b, salt) * 256.0) as u8);
+                }
+            }
+        }
+        t
+    });
+    let m = GRAIN_N as i64 - 1;
+    let k = ((oncoming as usize) * GRAIN_N + (i & m) as usize) * GRAIN_N + (j & m) as usize;
+    tile[k] as f32 * (1.0 / 256.0) + (0.5 / 256.0)
+}
+
+/// Per-column constants of the sky.
+struct SkyCol {
+    /// Height of the distant tree line, px.
+    tl: f32,
+    /// Cloud-noise lattice column.
+    cell: i64,
+    /// Smoothstepped fraction within `cell`.
+    tx: f32,
+}
+
+/// Patch noise (`value_noise(s / 10, q / 3.33)`, smooth on a 10 m × 3.3 m lattice) of every
+/// column of a ground row. Where a pixel covers a small part of a cell (all but the far
+/// field), it is evaluated exactly every `k` columns and linearly interpolated in between
+/// (`k` such that the sample spacing is ≤ 0.05 cell, an error far below one colour level);
+/// segments crossing the fold between the carriageways are evaluated per pixel.
+fn fill_patch_row(
+    out: &mut [f32],
+    coords: &impl Fn(usize) -> (f64, f64, f32, bool),
+    drel: f64,
+    cphi: f64,
+    sphi: f64,
+) {
+    let noise = |i: usize| -> (f32, bool) {
+        let (_, s, c, onc) = coords(i);
+        (value_noise(s * 0.1, (c * 0.3) as f64, 3) - 0.5, onc)
+    };
+    let rate = (0.1 * drel * sphi).abs().max((0.3 * drel * cphi).abs());
+    let k = if rate > 0.0 {
+        (0.05 / rate).floor().clamp(1.0, 32.0) as usize
+    } else {
+        32
+    };
+    let w = out.len();
+    if k == 1 {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o = noise(i).0;
+        }
+        return;
+    }
+    let mut a = 0;
+    let (mut pa, mut oa) = noise(0);
+    while a < w {
+        let b = (a + k).min(w);
+        let (pb, ob) = noise(b);
+        if oa == ob {
+            let inv = 1.0 / (b - a) as f32;
+            for (n, o) in out[a..b].iter_mut().enumerate() {
+                *o = pa + (pb - pa) * (n as f32 * inv);
+            }
+        } else {
+            out[a] = pa;
+            for (i, o) in out.iter_mut().enumerate().take(b).skip(a + 1) {
+                *o = noise(i).0;
+            }
+        }
+        a = b;
+        pa = pb;
+        oa = ob;
+    }
+}
+
+/// A row's pixel footprint across the road, with the reciprocals the box filters need.
+struct Footprint {
+    /// Half the footprint, m (≥ 0.5 mm).
+    h: f32,
+    /// 1 / footprint.
+    inv: f32,
+}
+
+impl Footprint {
+    fn new(fe: f32) -> Footprint {
+        let fp = fe.max(1e-3);
+        Footprint {
+            h: 0.5 * fp,
+            inv: 1.0 / fp,
+        }
+    }
+
+    /// Fraction of the pixel footprint `[x − fp/2, x + fp/2]` inside the band `[−hw, hw]`.
+    #[inline(always)]
+    fn band(&self, x: f32, hw: f32) -> f32 {
+        let lo = (x - self.h).max(-hw);
+        let hi = (x + self.h).min(hw);
+        ((hi - lo) * self.inv).clamp(0.0, 1.0)
+    }
+
+    /// Smooth step of a boundary at `b` for a pixel at `x`: 0 below, 1 above.
+    #[inline(always)]
+    fn edge(&self, x: f32, b: f32) -> f32 {
+        ((x - b) * self.inv + 0.5).clamp(0.0, 1.0)
+    }
+}
+
 #[derive(Clone, Copy)]
 struct GroundParams {
     w_cw: f32,
     inner: f32,
     outer: f32,
     lane_w: f32,
+    inv_lane_w: f32,
     n_lanes: f32,
-    mid: f32,
     tex_amp: f32,
     median_line: Rgb,
 }
 
-/// Shades the ground at distance `q` into a carriageway from its median edge line.
+/// Shades the ground at distance `q` into a carriageway from its median edge line, with
+/// the row's patch noise `patch` at this pixel.
 #[allow(clippy::too_many_arguments)]
-#[inline]
+#[inline(always)]
 fn shade_ground(
     q: f32,
     oncoming: bool,
     s: f64,
-    fe: f32,
+    patch: f32,
     fs: f64,
+    fp: &Footprint,
     ctx: &RowCtx,
-    p: GroundParams,
+    p: &GroundParams,
     pal: &crate::scenery::Palette,
 ) -> Rgb {
-    // Fine grain (4 cm cells, faded out where a pixel covers several cells) and patches.
+    // Fine grain (4 cm cells, faded out where a pixel covers several cells).
     let tex = if p.tex_amp > 0.0 {
-        (hash2(
-            (s * 25.0).floor() as i64,
-            (q * 25.0).floor() as i64,
-            oncoming as u32,
+        (grain(
+            fast_floor(s * 25.0),
+            fast_floor((q * 25.0) as f64),
+            oncoming,
         ) - 0.5)
             * 0.5
             * p.tex_amp
     } else {
         0.0
     };
-    let patch = value_noise(s * 0.1, (q * 0.3) as f64, 3) - 0.5;
     // Median (grass) side.
     if q < -p.inner {
         let g = lerp3(pal.grass, pal.grass_alt, (patch + 0.5).clamp(0.0, 1.0));
         let paved = scale3(pal.shoulder, ctx.tone);
-        let t = edge(q, -p.inner, fe);
-        let _ = p.mid;
+        let t = fp.edge(q, -p.inner);
         return scale3(lerp3(g, paved, t), 1.0 + 0.25 * tex);
     }
     let outer_edge = p.w_cw + p.outer;
@@ -459,18 +761,13 @@ fn shade_ground(
         (false, Some((gap, w))) if w > 0.05 => {
             let a = p.w_cw + gap;
             let b = a + w + 0.6;
-            let inside = edge(q, a - 0.1, fe) * (1.0 - edge(q, b, fe));
-            let line = cov_band(q - (a + w), 0.1, fe)
-                + if gap > 0.3 {
-                    cov_band(q - a, 0.1, fe)
-                } else {
-                    0.0
-                };
+            let inside = fp.edge(q, a - 0.1) * (1.0 - fp.edge(q, b));
+            let line =
+                fp.band(q - (a + w), 0.1) + if gap > 0.3 { fp.band(q - a, 0.1) } else { 0.0 };
             (inside, line.min(1.0))
         }
         _ => (0.0, 0.0),
     };
-    let base_asph = scale3(pal.asphalt, ctx.tone * (1.0 + 0.12 * patch));
     if q > outer_edge && ramp <= 0.0 {
         // Verge: gravel strip then grass.
         let g = lerp3(
@@ -478,18 +775,19 @@ fn shade_ground(
             pal.grass_alt,
             (patch * 1.5 + 0.5).clamp(0.0, 1.0),
         );
-        let gv = lerp3(pal.gravel, g, edge(q, outer_edge + 0.8, fe));
+        let gv = lerp3(pal.gravel, g, fp.edge(q, outer_edge + 0.8));
         let paved = scale3(pal.shoulder, ctx.tone);
-        let c = lerp3(paved, gv, edge(q, outer_edge, fe));
+        let c = lerp3(paved, gv, fp.edge(q, outer_edge));
         return scale3(c, 1.0 + 0.3 * tex);
     }
+    let base_asph = scale3(pal.asphalt, ctx.tone * (1.0 + 0.12 * patch));
     // Paved: lanes and shoulders.
     let mut c = if q < 0.0 || q > p.w_cw {
         lerp3(base_asph, pal.shoulder, 0.7)
     } else {
         // Darker tyre tracks in each lane.
-        let lq = q - p.lane_w * ((q / p.lane_w) as i32) as f32 - 0.5 * p.lane_w;
-        let track = (1.0 - ((lq.abs() - 0.85).abs() / 0.35).min(1.0)) * 0.06;
+        let lq = q - p.lane_w * ((q * p.inv_lane_w) as i32) as f32 - 0.5 * p.lane_w;
+        let track = (1.0 - ((lq.abs() - 0.85).abs() * (1.0 / 0.35)).min(1.0)) * 0.06;
         scale3(base_asph, 1.0 - track)
     };
     c = scale3(c, 1.0 + 0.22 * tex);
@@ -498,10 +796,10 @@ fn shade_ground(
         c = lerp3(g, c, ramp);
     }
     // Markings.
-    let m_med = cov_band(q, 0.075, fe);
-    let m_out = cov_band(q - p.w_cw, 0.075, fe);
-    let k = ((q / p.lane_w + 0.5) as i32 as f32).clamp(1.0, p.n_lanes - 1.0);
-    let mut m_dash = cov_band(q - k * p.lane_w, 0.06, fe);
+    let m_med = fp.band(q, 0.075);
+    let m_out = fp.band(q - p.w_cw, 0.075);
+    let k = ((q * p.inv_lane_w + 0.5) as i32 as f32).clamp(1.0, p.n_lanes - 1.0);
+    let mut m_dash = fp.band(q - k * p.lane_w, 0.06);
     if m_dash > 0.0 {
         m_dash *= cov_dash(s, fs);
     }
@@ -670,8 +968,8 @@ fn draw_sprites<'a>(
                     yg - crown_lo * ppm,
                     &|u, v| {
                         let (dx, dy) = (2.0 * u - 1.0, 2.0 * v - 1.0);
-                        let ang = dy.atan2(dx);
-                        let rag = value_noise(ang * 2.5 + 10.0, 0.0, salt) as f64;
+                        let ang = fast_atan2(dy, dx);
+                        let rag = value_noise_1d(ang * 2.5 + 10.0, salt) as f64;
                         let inside = match kind {
                             TreeKind::Conifer => dx.abs() < (v * 0.95 + 0.05) * (0.85 + 0.3 * rag),
                             TreeKind::Eucalypt => {
@@ -943,6 +1241,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn fast_atan2_is_close() {
+        for k in 0..2000 {
+            let (y, x) = ((k as f64 * 0.37).sin() * 1.3, (k as f64 * 0.91).cos() * 0.8);
+            assert!((fast_atan2(y, x) - y.atan2(x)).abs() < 2e-5, "{y} {x}");
+        }
+    }
+
+    #[test]
     fn dash_coverage_averages_to_a_quarter() {
         assert!((cov_dash(1.0, 0.01) - 1.0).abs() < 1e-6);
         assert!(cov_dash(6.0, 0.01).abs() < 1e-6);
@@ -951,9 +1257,9 @@ mod tests {
 
     #[test]
     fn band_coverage_is_partial_at_edges() {
-        assert_eq!(cov_band(0.0, 0.1, 0.01), 1.0);
-        assert_eq!(cov_band(1.0, 0.1, 0.01), 0.0);
-        let c = cov_band(0.1, 0.1, 0.02);
+        assert_eq!(Footprint::new(0.01).band(0.0, 0.1), 1.0);
+        assert_eq!(Footprint::new(0.01).band(1.0, 0.1), 0.0);
+        let c = Footprint::new(0.02).band(0.1, 0.1);
         assert!((c - 0.5).abs() < 1e-5, "{c}");
     }
 

@@ -77,6 +77,18 @@ pub(crate) fn value_noise(x: f64, y: f64, salt: u32) -> f32 {
     top + (bot - top) * ty
 }
 
+/// `value_noise(x, 0.0, salt)` with the two hashes of the unused lattice row skipped (the
+/// same value: the `y` weight is exactly 0).
+#[inline]
+pub(crate) fn value_noise_1d(x: f64, salt: u32) -> f32 {
+    let i = fast_floor(x);
+    let tx = (x - i as f64) as f32;
+    let a = hash2(i, 0, salt);
+    let b = hash2(i + 1, 0, salt);
+    let tx = tx * tx * (3.0 - 2.0 * tx);
+    a + (b - a) * tx
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -98,6 +110,8 @@ mod tests {
         for k in 0..1000 {
             let v = value_noise(k as f64 * 0.37 - 100.0, k as f64 * 0.11, 7);
             assert!((0.0..1.0).contains(&v));
+            let x = k as f64 * 0.731 - 300.0;
+            assert_eq!(value_noise_1d(x, 11), value_noise(x, 0.0, 11));
         }
     }
 }

@@ -90,7 +90,10 @@ impl Road {
         lanes: Option<u8>,
     ) -> Road {
         let n = lanes.unwrap_or_else(|| if rng.random_bool(0.5) { 2 } else { 3 });
-        let ego_lane = if rng.random_bool(0.5) { n - 1 } else { n - 2 };
+        // Keep-right (keep-left) rule: the ego car drives in the kerb-side lane, or with three
+        // lanes possibly the middle one; never in the median-side lane of a two-lane road.
+        let middle = rng.random_bool(0.5);
+        let ego_lane = if n >= 3 && middle { n - 2 } else { n - 1 };
         let layout = Layout {
             lanes: n,
             lane_w: rng.random_range(3.5..3.75),

@@ -255,3 +255,40 @@ fn ground_truth_lines_lie_on_bright_markings() {
         }
     }
 }
+
+#[test]
+fn steer_frames_match_prepared_full_frames() {
+    // The `.steer` path renders only the crop at 2× the prepared size (every row shaded);
+    // the full-frame path shades every second row and interpolates. Both must prepare to
+    // nearly the same 200×66 YUV image.
+    let dir = tempfile::tempdir().unwrap();
+    let pre = PreprocessConfig::default();
+    for domain in [Domain::RightHand, Domain::LeftHand] {
+        let cfg = SimConfig {
+            domain,
+            seed: 2,
+            frames: 13,
+            ..SimConfig::default()
+        };
+        let path = dir.path().join(format!("{domain}.steer"));
+        to_steer(&cfg, &path);
+        let ds = SteerDataset::open(&path).unwrap();
+        for index in [0, 12] {
+            let (img, _) = render_frame_rgb(&cfg, index).unwrap();
+            let full = steerlab_data::Preprocessor::new().prepare(&img, &pre);
+            let steer = ds.image(index);
+            assert_eq!(full.len(), steer.len());
+            let mad = full
+                .iter()
+                .zip(steer)
+                .map(|(a, b)| a.abs_diff(*b) as f64)
+                .sum::<f64>()
+                / full.len() as f64;
+            eprintln!("{domain} frame {index}: prepared mean abs difference {mad:.2}");
+            assert!(
+                mad < 6.0,
+                "{domain} frame {index}: mean abs difference {mad}"
+            );
+        }
+    }
+}
