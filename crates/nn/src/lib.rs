@@ -1,0 +1,96 @@
+//! Steering models on libtorch (tch): NVIDIA's PilotNet and ResNet-18, the batcher that turns
+//! `.steer` frames into tensors, Adam with Keras-style L2 regularisation, checkpoints and
+//! PyTorch-compatible safetensors weight files.
+//!
+//! - [`model`]: [`model::SteeringModel`] of either [`model::Arch`], and the one input
+//!   normalisation [`model::normalize_batch`].
+//! - [`data`]: [`data::SteeringBatcher`] → [`data::SteeringBatch`].
+//! - [`optim`]: [`optim::Adam`], whose state can be saved.
+//! - [`checkpoint`]: atomic training checkpoints, and export / import of PyTorch `state_dict`
+//!   weights.
+//! - [`safetensors`]: the file format both use.
+//!
+//! Steering angles are steering-wheel degrees, positive = left, everywhere.
+//!
+//! ## Reference
+//!
+//! - M. Bojarski et al., "End to End Learning for Self-Driving Cars", 2016,
+//!   [arXiv:1604.07316](https://arxiv.org/abs/1604.07316).
+//! - K. He, X. Zhang, S. Ren, J. Sun, "Deep Residual Learning for Image Recognition", CVPR
+//!   2016, [arXiv:1512.03385](https://arxiv.org/abs/1512.03385).
+//! - D. P. Kingma, J. Ba, "Adam: A Method for Stochastic Optimization", ICLR 2015,
+//!   [arXiv:1412.6980](https://arxiv.org/abs/1412.6980).
+#![deny(missing_docs)]
+
+pub mod checkpoint;
+pub mod data;
+pub mod error;
+pub mod model;
+pub mod optim;
+pub mod safetensors;
+
+pub use checkpoint::{
+    CheckpointMeta, ImportReport, TrainState, export_safetensors, import_safetensors,
+    load_checkpoint, load_model, read_checkpoint_meta, save_checkpoint,
+};
+pub use data::{BatchItem, SteeringBatch, SteeringBatcher};
+pub use error::{NnError, Result};
+pub use model::{Activation, Arch, ModelConfig, PilotNetConfig, SteeringModel, normalize_batch};
+pub use optim::{Adam, AdamConfig};
+
+/// Number of threads libtorch uses for intra-op parallelism.
+pub fn libtorch_threads() -> i32 {
+    tch::get_num_threads()
+}
+
+#[cfg(test)]
+pub(crate) mod test_util {
+    //! Tiny `.steer` fixtures for the unit tests.
+
+    use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SteerDataset, SteerWriter};
+
+    /// A dataset of `n` 3×66×200 frames with pseudo-random pixels and steering
+    /// `(i − 1.5)·3.5` degrees, in a temporary folder (kept alive by the returned guard).
+    pub fn tiny_dataset(n: usize) -> (tempfile::TempDir, SteerDataset) {
+        tiny_dataset_sized(n, 200, 66)
+    }
+
+    /// Like [`tiny_dataset`] with frames `width`×`height`.
+    pub fn tiny_dataset_sized(
+        n: usize,
+        width: u32,
+        height: u32,
+    ) -> (tempfile::TempDir, SteerDataset) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("tiny.steer");
+        let prep = PreprocessConfig {
+            width,
+            height,
+            ..PreprocessConfig::default()
+        };
+        let mut w = SteerWriter::create(&path, DatasetMeta::yuv(prep, "unit test")).unwrap();
+        let frame_bytes = 3 * (width * height) as usize;
+        for i in 0..n {
+            let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ (i as u64 + 1);
+            let image: Vec<u8> = (0..frame_bytes)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    (state >> 24) as u8
+                })
+                .collect();
+            let rec = FrameRecord {
+                steering_deg: (i as f32 - 1.5) * 3.5,
+                timestamp_s: i as f64 * 0.1,
+                sequence_id: 0,
+                speed_mps: None,
+                lanes: None,
+            };
+            w.push(&image, &rec).unwrap();
+        }
+        w.finish().unwrap();
+        let ds = SteerDataset::open(&path).unwrap();
+        (dir, ds)
+    }
+}

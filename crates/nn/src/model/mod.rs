@@ -1,0 +1,427 @@
+//! The steering models, PilotNet and ResNet-18, behind one [`SteeringModel`], and the one place
+//! where input frames are normalised ([`normalize_batch`]).
+//!
+//! Both architectures take the same input: a batch of prepared 66×200 YUV frames (`u8`, planar
+//! `[N, 3, 66, 200]`) turned into floats in [-1, 1] by [`normalize_batch`]. Both output one value
+//! per frame: the steering angle divided by [`ModelConfig::target_scale_deg`]. Training regresses
+//! `steering_deg / target_scale_deg` (this keeps the targets near unit range, which suits
+//! PyTorch's default initialisation), and every prediction is reported in degrees through
+//! [`SteeringModel::predict_deg`] (output × scale). A mean squared error of the network output
+//! times `target_scale_deg²` is the MSE in degrees². The scale is stored in checkpoints and
+//! exported weight files.
+//!
+//! Steering angles are steering-wheel degrees, positive = left (as in `steerlab-data`).
+//!
+//! ## Reference
+//!
+//! - M. Bojarski et al., "End to End Learning for Self-Driving Cars", 2016,
+//!   [arXiv:1604.07316](https://arxiv.org/abs/1604.07316) (PilotNet and its normalisation layer).
+//! - K. He, X. Zhang, S. Ren, J. Sun, "Deep Residual Learning for Image Recognition", CVPR 2016,
+//!   [arXiv:1512.03385](https://arxiv.org/abs/1512.03385) (ResNet-18).
+
+pub mod pilotnet;
+pub mod resnet;
+
+use std::fmt;
+use std::str::FromStr;
+
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, ModuleT};
+use tch::{Device, Kind, Tensor};
+
+use crate::error::{NnError, Result};
+pub use pilotnet::{Activation, PilotNet, PilotNetConfig};
+pub use resnet::{ResNet18, ResNet18Config};
+
+/// Channels of a model input frame (Y, U, V).
+pub const INPUT_CHANNELS: i64 = 3;
+/// Height of a model input frame in pixels.
+pub const INPUT_HEIGHT: i64 = 66;
+/// Width of a model input frame in pixels.
+pub const INPUT_WIDTH: i64 = 200;
+
+/// Scales a batch of `u8` frames to floats in [-1, 1]: `x / 127.5 − 1`.
+///
+/// This is PilotNet's normalisation layer, done here, once, for both architectures: the
+/// models take its output. 0 maps to −1, 255 to +1.
+///
+/// # Shapes
+/// - `u8_nchw`: `[batch_size, 3, 66, 200]` (any shape works), kind `Uint8` (other kinds are
+///   converted to float first)
+/// - output: same shape, kind `Float`, on the input's device
+///
+/// ```
+/// # use tch::{Kind, Tensor};
+/// let x = Tensor::from_slice(&[0u8, 255, 51]).view([1, 1, 1, 3]);
+/// let y = steerlab_nn::model::normalize_batch(&x);
+/// assert_eq!(Vec::<f32>::try_from(y.flatten(0, -1)).unwrap(), [-1.0, 1.0, -0.6]);
+/// ```
+pub fn normalize_batch(u8_nchw: &Tensor) -> Tensor {
+    u8_nchw.to_kind(Kind::Float) / 127.5 - 1.0
+}
+
+/// The network architecture.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum Arch {
+    /// NVIDIA's PilotNet ([`PilotNet`]).
+    #[default]
+    #[serde(rename = "pilotnet")]
+    PilotNet,
+    /// ResNet-18 with a one-output head ([`ResNet18`]).
+    #[serde(rename = "resnet18")]
+    ResNet18,
+}
+
+impl Arch {
+    /// Every architecture, in table order.
+    pub const ALL: [Arch; 2] = [Arch::PilotNet, Arch::ResNet18];
+
+    /// The name used on the command line, in configs and in files (`pilotnet`, `resnet18`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Arch::PilotNet => "pilotnet",
+            Arch::ResNet18 => "resnet18",
+        }
+    }
+
+    /// Names of the regression head's variables (re-initialised on import when their shape
+    /// differs, e.g. from an ImageNet classifier).
+    pub fn head_names(self) -> [&'static str; 2] {
+        match self {
+            Arch::PilotNet => ["fc4.weight", "fc4.bias"],
+            Arch::ResNet18 => ["fc.weight", "fc.bias"],
+        }
+    }
+}
+
+impl fmt::Display for Arch {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Arch {
+    type Err = NnError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "pilotnet" => Ok(Arch::PilotNet),
+            "resnet18" => Ok(Arch::ResNet18),
+            _ => Err(NnError::UnknownArch { name: s.into() }),
+        }
+    }
+}
+
+/// PyTorch's default weight initialisation of `nn.Linear` and `nn.Conv2d`
+/// (`kaiming_uniform_(w, a=√5)`): uniform in ±1/√fan_in. (tch's own default uses the ReLU
+/// gain, a bound √6 times wider.)
+pub const PYTORCH_KAIMING_UNIFORM: nn::Init = nn::Init::Kaiming {
+    dist: nn::init::NormalOrUniform::Uniform,
+    fan: nn::init::FanInOut::FanIn,
+    non_linearity: nn::init::NonLinearity::ExplicitGain(0.577_350_269_189_625_8), // √(1/3)
+};
+
+/// PyTorch's default bias initialisation of `nn.Linear` and `nn.Conv2d`: uniform in
+/// ±1/√fan_in.
+pub fn pytorch_bias_init(fan_in: i64) -> nn::Init {
+    let bound = 1.0 / (fan_in as f64).sqrt();
+    nn::Init::Uniform {
+        lo: -bound,
+        up: bound,
+    }
+}
+
+/// Default of [`ModelConfig::target_scale_deg`].
+pub const DEFAULT_TARGET_SCALE_DEG: f64 = 10.0;
+
+/// What a [`SteeringModel`] is built from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ModelConfig {
+    /// The architecture.
+    pub arch: Arch,
+    /// PilotNet options (ignored for ResNet-18).
+    pub pilotnet: PilotNetConfig,
+    /// Degrees of steering per unit of network output (> 0): the network is trained on
+    /// `steering_deg / target_scale_deg`, predictions are multiplied back. Default 10.
+    pub target_scale_deg: f64,
+}
+
+impl Default for ModelConfig {
+    fn default() -> Self {
+        Self {
+            arch: Arch::PilotNet,
+            pilotnet: PilotNetConfig::default(),
+            target_scale_deg: DEFAULT_TARGET_SCALE_DEG,
+        }
+    }
+}
+
+impl ModelConfig {
+    /// The default configuration of `arch`.
+    pub fn new(arch: Arch) -> Self {
+        Self {
+            arch,
+            ..Self::default()
+        }
+    }
+
+    /// Sets the PilotNet options.
+    pub fn with_pilotnet(mut self, pilotnet: PilotNetConfig) -> Self {
+        self.pilotnet = pilotnet;
+        self
+    }
+
+    /// Sets the target scale (degrees per unit of network output).
+    pub fn with_target_scale_deg(mut self, scale: f64) -> Self {
+        self.target_scale_deg = scale;
+        self
+    }
+
+    /// Checks the ranges: `target_scale_deg` finite and > 0, dropout in [0, 1).
+    pub fn validate(&self) -> Result<()> {
+        let s = self.target_scale_deg;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(NnError::InvalidConfig {
+                key: "target_scale_deg".into(),
+                value: s.to_string(),
+                reason: "must be a finite number of degrees > 0".into(),
+            });
+        }
+        let p = self.pilotnet.dropout;
+        if !(0.0..1.0).contains(&p) {
+            return Err(NnError::InvalidConfig {
+                key: "pilotnet.dropout".into(),
+                value: p.to_string(),
+                reason: "must be a probability in [0, 1)".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// Creates a freshly initialised model on `device` (seed with [`tch::manual_seed`] first
+    /// for reproducible weights).
+    pub fn init(&self, device: Device) -> Result<SteeringModel> {
+        self.validate()?;
+        let vs = nn::VarStore::new(device);
+        let net = match self.arch {
+            Arch::PilotNet => Net::PilotNet(Box::new(self.pilotnet.init(&vs.root()))),
+            Arch::ResNet18 => Net::ResNet18(ResNet18Config::default().init(&vs.root())),
+        };
+        Ok(SteeringModel {
+            vs,
+            net,
+            config: *self,
+        })
+    }
+}
+
+#[derive(Debug)]
+enum Net {
+    PilotNet(Box<PilotNet>),
+    ResNet18(ResNet18),
+}
+
+/// A steering network of either architecture with its variables.
+#[derive(Debug)]
+pub struct SteeringModel {
+    vs: nn::VarStore,
+    net: Net,
+    config: ModelConfig,
+}
+
+impl SteeringModel {
+    /// The architecture.
+    pub fn arch(&self) -> Arch {
+        self.config.arch
+    }
+
+    /// The configuration the model was built from.
+    pub fn config(&self) -> &ModelConfig {
+        &self.config
+    }
+
+    /// Degrees of steering per unit of network output.
+    pub fn target_scale_deg(&self) -> f64 {
+        self.config.target_scale_deg
+    }
+
+    /// Adopts another target scale (a checkpoint's).
+    pub(crate) fn set_target_scale_deg(&mut self, scale: f64) {
+        self.config.target_scale_deg = scale;
+    }
+
+    /// The variables (PyTorch names: parameters and batch-norm running statistics).
+    pub fn var_store(&self) -> &nn::VarStore {
+        &self.vs
+    }
+
+    /// The variables, mutably (e.g. to freeze them).
+    pub fn var_store_mut(&mut self) -> &mut nn::VarStore {
+        &mut self.vs
+    }
+
+    /// The device the variables live on.
+    pub fn device(&self) -> Device {
+        self.vs.device()
+    }
+
+    /// All variables sorted by name (shallow clones sharing storage with the model).
+    pub fn named_variables(&self) -> Vec<(String, Tensor)> {
+        let mut v: Vec<_> = self.vs.variables().into_iter().collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    }
+
+    /// Number of trainable parameters (252,219 for PilotNet, 11,177,025 for ResNet-18).
+    pub fn parameter_count(&self) -> i64 {
+        self.vs
+            .trainable_variables()
+            .iter()
+            .map(|t| t.numel() as i64)
+            .sum()
+    }
+
+    /// The network output in training units (steering / `target_scale_deg`); `train` enables
+    /// dropout and batch statistics. Panics (inside libtorch) on a wrongly shaped input; see
+    /// [`SteeringModel::check_input`].
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float in [-1, 1] ([`normalize_batch`]), on
+    ///   [`SteeringModel::device`]
+    /// - output: `[batch_size, 1]`
+    pub fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
+        match &self.net {
+            Net::PilotNet(n) => n.forward_t(xs, train),
+            Net::ResNet18(n) => n.forward_t(xs, train),
+        }
+    }
+
+    /// Checks that `xs` is a float batch `[N, 3, 66, 200]` with N ≥ 1.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`
+    pub fn check_input(xs: &Tensor) -> Result<()> {
+        let size = xs.size();
+        let ok = size.len() == 4
+            && size[0] >= 1
+            && size[1..] == [INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH]
+            && xs.is_floating_point();
+        if ok {
+            Ok(())
+        } else {
+            Err(NnError::InputShape {
+                name: format!("images ({:?})", xs.kind()),
+                expected: vec![-1, INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH],
+                found: size,
+            })
+        }
+    }
+
+    /// Steering predictions in degrees (positive = left): evaluation mode, no gradients,
+    /// output × `target_scale_deg`.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float in [-1, 1]
+    /// - output: `[batch_size, 1]`, degrees
+    pub fn predict_deg(&self, xs: &Tensor) -> Result<Tensor> {
+        Self::check_input(xs)?;
+        Ok(tch::no_grad(|| self.forward_t(xs, false)) * self.config.target_scale_deg)
+    }
+
+    /// The training target of steering angles: `steering_deg / target_scale_deg`.
+    ///
+    /// # Shapes
+    /// - `steering_deg`: `[batch_size, 1]`, degrees
+    /// - output: `[batch_size, 1]`, network units
+    pub fn target_from_deg(&self, steering_deg: &Tensor) -> Tensor {
+        steering_deg / self.config.target_scale_deg
+    }
+
+    /// Network outputs converted to degrees: `output × target_scale_deg`.
+    ///
+    /// # Shapes
+    /// - `output`: any shape; the result has the same shape
+    pub fn output_to_deg(&self, output: &Tensor) -> Tensor {
+        output * self.config.target_scale_deg
+    }
+}
+
+impl ModuleT for SteeringModel {
+    fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
+        SteeringModel::forward_t(self, xs, train)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn arch_names_round_trip() {
+        for arch in Arch::ALL {
+            assert_eq!(arch.to_string().parse::<Arch>().unwrap(), arch);
+            let json = serde_json::to_string(&arch).unwrap();
+            assert_eq!(json, format!("\"{arch}\""));
+            assert_eq!(serde_json::from_str::<Arch>(&json).unwrap(), arch);
+        }
+        assert_eq!(Arch::PilotNet.to_string(), "pilotnet");
+        assert_eq!(Arch::ResNet18.to_string(), "resnet18");
+        let e = "vgg".parse::<Arch>().unwrap_err().to_string();
+        assert!(e.contains("vgg") && e.contains("resnet18"), "{e}");
+    }
+
+    #[test]
+    fn normalize_batch_maps_bytes_to_unit_range() {
+        let x = Tensor::from_slice(&[0u8, 127, 128, 255]).view([1, 1, 2, 2]);
+        let y = normalize_batch(&x);
+        assert_eq!(y.kind(), Kind::Float);
+        assert_eq!(y.size(), [1, 1, 2, 2]);
+        let v = Vec::<f32>::try_from(y.flatten(0, -1)).unwrap();
+        let want = [-1.0, 127.0 / 127.5 - 1.0, 128.0 / 127.5 - 1.0, 1.0];
+        for (a, b) in v.iter().zip(want) {
+            assert!((a - b).abs() < 1e-7, "{a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn steering_model_of_both_archs_outputs_one_value_per_frame() {
+        for arch in Arch::ALL {
+            tch::manual_seed(1);
+            let model = ModelConfig::new(arch).init(Device::Cpu).unwrap();
+            assert_eq!(model.arch(), arch);
+            let u8s = Tensor::randint(256, [2, 3, 66, 200], (Kind::Uint8, Device::Cpu));
+            let xs = normalize_batch(&u8s);
+            let out = model.forward_t(&xs, false);
+            assert_eq!(out.size(), [2, 1]);
+            let deg = model.predict_deg(&xs).unwrap();
+            assert!(deg.allclose(&(out * 10.0), 1e-5, 1e-5, false));
+        }
+    }
+
+    #[test]
+    fn check_input_names_expected_and_found_shapes() {
+        let bad = Tensor::zeros([2, 3, 64, 200], (Kind::Float, Device::Cpu));
+        let e = SteeringModel::check_input(&bad).unwrap_err().to_string();
+        assert!(
+            e.contains("[2, 3, 64, 200]") && e.contains("[-1, 3, 66, 200]"),
+            "{e}"
+        );
+        let bytes = Tensor::zeros([2, 3, 66, 200], (Kind::Uint8, Device::Cpu));
+        assert!(
+            SteeringModel::check_input(&bytes).is_err(),
+            "u8 input must be normalised first"
+        );
+    }
+
+    #[test]
+    fn invalid_configs_are_refused() {
+        let e = ModelConfig::default()
+            .with_target_scale_deg(0.0)
+            .init(Device::Cpu)
+            .unwrap_err();
+        assert!(e.to_string().contains("target_scale_deg"), "{e}");
+        let cfg = ModelConfig::default().with_pilotnet(PilotNetConfig::default().with_dropout(1.0));
+        assert!(cfg.init(Device::Cpu).is_err());
+    }
+}
