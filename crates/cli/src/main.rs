@@ -32,6 +32,8 @@ enum Command {
     Prepare(cmd::prepare::PrepareArgs),
     /// Summarise a .steer dataset and write a preview grid PNG.
     Inspect(cmd::inspect::InspectArgs),
+    /// Export a run's weights as PyTorch-compatible safetensors.
+    Export(cmd::export::ExportArgs),
 }
 
 fn main() -> ExitCode {
@@ -42,6 +44,7 @@ fn main() -> ExitCode {
         Command::Synth(a) => cmd::synth::run(a, &ui),
         Command::Prepare(a) => cmd::prepare::run(a, &ui),
         Command::Inspect(a) => cmd::inspect::run(a, &ui),
+        Command::Export(a) => cmd::export::run(a, &ui),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

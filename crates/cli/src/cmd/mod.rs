@@ -1,5 +1,6 @@
 //! One module per subcommand.
 
+pub mod export;
 pub mod inspect;
 pub mod prepare;
 pub mod synth;

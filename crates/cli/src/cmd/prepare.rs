@@ -50,7 +50,7 @@ pub struct PrepareArgs {
     /// Resample the recording to this frame rate.
     #[arg(long)]
     fps: Option<f64>,
-    /// Keep only these stretches: CSV with header start_s,end_s[,label].
+    /// Keep only these stretches: CSV with header `start_s,end_s[,label]`.
     #[arg(long, value_hint = ValueHint::FilePath)]
     time_ranges: Option<PathBuf>,
     /// Select this many frames by steering variation.

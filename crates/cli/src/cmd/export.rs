@@ -1,0 +1,73 @@
+//! `steerlab export`: a run's weights as a PyTorch `state_dict` safetensors file.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueEnum, ValueHint};
+
+use crate::progress::Ui;
+
+/// Which checkpoint of a run.
+#[derive(Clone, Copy, Debug, ValueEnum, Default)]
+pub enum CheckpointArg {
+    /// Lowest validation MSE.
+    #[default]
+    Best,
+    /// The latest epoch.
+    Last,
+}
+
+impl CheckpointArg {
+    /// File of this checkpoint in a run folder.
+    pub fn path(self, run: &std::path::Path) -> PathBuf {
+        run.join(match self {
+            CheckpointArg::Best => "best.safetensors",
+            CheckpointArg::Last => "last.safetensors",
+        })
+    }
+}
+
+/// Export formats.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ExportFormat {
+    /// safetensors with PyTorch names and layouts (`load_state_dict(strict=True)`).
+    Safetensors,
+}
+
+/// Arguments of `steerlab export`.
+#[derive(Args, Debug)]
+pub struct ExportArgs {
+    /// The run folder.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    model: PathBuf,
+    /// Checkpoint to export.
+    #[arg(long, value_enum, default_value = "best")]
+    checkpoint: CheckpointArg,
+    /// Output format.
+    #[arg(long, value_enum, default_value = "safetensors")]
+    format: ExportFormat,
+    /// Output file.
+    #[arg(long, value_hint = ValueHint::FilePath)]
+    out: PathBuf,
+}
+
+/// Runs `steerlab export`.
+pub fn run(a: ExportArgs, ui: &Ui) -> Result<()> {
+    let ExportFormat::Safetensors = a.format;
+    let ckpt = a.checkpoint.path(&a.model);
+    let (model, meta) = steerlab_nn::load_model(&ckpt, tch::Device::Cpu)
+        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let names = steerlab_nn::export_safetensors(&model, &a.out)
+        .with_context(|| format!("writing {}", a.out.display()))?;
+    if ui.verbose() {
+        println!(
+            "exported {} tensors of {} ({} parameters, target scale {} deg) to {}",
+            names.len(),
+            meta.model.arch,
+            model.parameter_count(),
+            meta.model.target_scale_deg,
+            a.out.display()
+        );
+    }
+    Ok(())
+}
