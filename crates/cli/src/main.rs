@@ -2,6 +2,7 @@
 //! draws progress bars and prints results; the algorithms live in the library crates.
 
 mod cmd;
+mod experiment;
 mod progress;
 
 use std::process::ExitCode;
@@ -32,6 +33,12 @@ enum Command {
     Prepare(cmd::prepare::PrepareArgs),
     /// Summarise a .steer dataset and write a preview grid PNG.
     Inspect(cmd::inspect::InspectArgs),
+    /// Train (pretrain or fine-tune) a PilotNet or ResNet-18 steering model, or resume one.
+    Train(cmd::train::TrainArgs),
+    /// Evaluate a run on a split: MSE, RMSE, MAE, Pearson r, slope and bias.
+    Eval(cmd::eval::EvalArgs),
+    /// Run the paper's study: four strategies × architectures, evaluated on the target.
+    Experiment(cmd::experiment::ExperimentArgs),
     /// Export a run's weights as PyTorch-compatible safetensors.
     Export(cmd::export::ExportArgs),
 }
@@ -44,6 +51,9 @@ fn main() -> ExitCode {
         Command::Synth(a) => cmd::synth::run(a, &ui),
         Command::Prepare(a) => cmd::prepare::run(a, &ui),
         Command::Inspect(a) => cmd::inspect::run(a, &ui),
+        Command::Train(a) => cmd::train::run(a, &ui),
+        Command::Eval(a) => cmd::eval::run(a, &ui),
+        Command::Experiment(a) => cmd::experiment::run(a, &ui),
         Command::Export(a) => cmd::export::run(a, &ui),
     };
     match result {

@@ -667,3 +667,82 @@ fn read_vec<T, const N: usize>(bytes: &[u8], f: fn([u8; N]) -> T) -> Vec<T> {
         .map(|c| f(c.try_into().unwrap()))
         .collect()
 }
+
+/// Writes the frames `indices` of `src` (in that order) to a new `.steer` file `out`, with
+/// splits assigned anew by `split` over the kept frames; images, labels and lanes are copied
+/// unchanged. This is how a selection (`--select`) is applied to an already packed recording.
+pub fn write_subset(
+    src: &SteerDataset,
+    indices: &[usize],
+    out: &Path,
+    split: &SplitOptions,
+    source: impl Into<String>,
+) -> Result<SteerHeader> {
+    let mut meta = src.meta().clone();
+    meta.split = split.clone();
+    meta.source = source.into();
+    let mut w = SteerWriter::create(out, meta)?;
+    for &i in indices {
+        if i >= src.len() {
+            return Err(DataError::Invalid(format!(
+                "subset index {i} is past the end of {} ({} frames)",
+                src.path().display(),
+                src.len()
+            )));
+        }
+        let speed = src.speeds[i];
+        w.push(
+            src.image(i),
+            &FrameRecord {
+                steering_deg: src.steering[i],
+                timestamp_s: src.timestamps[i],
+                sequence_id: src.sequences[i],
+                speed_mps: speed.is_finite().then_some(speed),
+                lanes: src.lanes(i),
+            },
+        )?;
+    }
+    w.finish()
+}
+
+#[cfg(test)]
+mod subset_tests {
+    use super::*;
+
+    #[test]
+    fn subset_copies_frames_and_reassigns_splits() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("a.steer");
+        let pre = PreprocessConfig {
+            width: 4,
+            height: 2,
+            ..PreprocessConfig::default()
+        };
+        let mut w = SteerWriter::create(&p, DatasetMeta::yuv(pre, "t")).unwrap();
+        for i in 0..10u8 {
+            let rec = FrameRecord {
+                steering_deg: i as f32,
+                timestamp_s: i as f64,
+                sequence_id: 0,
+                speed_mps: None,
+                lanes: None,
+            };
+            w.push(&[i; 24], &rec).unwrap();
+        }
+        w.finish().unwrap();
+        let src = SteerDataset::open(&p).unwrap();
+        let q = d.path().join("b.steer");
+        let split = SplitOptions {
+            fractions: [0.5, 0.25, 0.25],
+            block_s: 1.0,
+        };
+        write_subset(&src, &[1, 4, 7, 8], &q, &split, "subset").unwrap();
+        let b = SteerDataset::open(&q).unwrap();
+        assert_eq!(b.len(), 4);
+        assert_eq!(b.steering_deg(), &[1.0, 4.0, 7.0, 8.0]);
+        assert_eq!(b.image(2), &[7u8; 24]);
+        assert_eq!(b.meta().source, "subset");
+        assert!(b.splits().contains(&Split::Test));
+        assert!(write_subset(&src, &[99], &q, &split, "x").is_err());
+    }
+}

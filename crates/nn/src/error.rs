@@ -215,6 +215,75 @@ pub enum NnError {
         reason: String,
     },
 
+    /// A split of a dataset with no frames (training needs train and val frames, evaluation
+    /// the split it evaluates).
+    #[error(
+        "{}: the {split} split has no frames (the dataset has {frames} frames); re-run `steerlab prepare` with other --split fractions or a shorter --block-s",
+        path.display()
+    )]
+    EmptySplit {
+        /// The dataset file.
+        path: PathBuf,
+        /// The split (`train`, `val`, `test`).
+        split: String,
+        /// Frames in the whole dataset.
+        frames: usize,
+    },
+
+    /// The training loss (or the validation MSE) became NaN or infinite.
+    #[error(
+        "{what} became {value} at epoch {epoch}, step {step} (batch {batch} of the epoch); training stopped, the run's `last` and `best` checkpoints keep the last good state (try a lower learning rate)"
+    )]
+    NonFiniteLoss {
+        /// `training loss` or `validation MSE`.
+        what: String,
+        /// The value (NaN or ±inf).
+        value: f64,
+        /// The epoch, from 1.
+        epoch: u64,
+        /// The optimiser step, from 1 (the step that would have been taken).
+        step: u64,
+        /// The batch within the epoch, from 1 (for the validation MSE: the number of batches).
+        batch: u64,
+    },
+
+    /// A run folder that cannot be used as asked (a new run over an existing one, a resume of
+    /// a folder without a run, a metrics file shorter than the checkpoint says).
+    #[error("{}: {reason}", path.display())]
+    RunFolder {
+        /// The run folder or the file in it.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+
+    /// A run's `config.toml` that cannot be read or written.
+    #[error("{}: {message}", path.display())]
+    ConfigFile {
+        /// The file.
+        path: PathBuf,
+        /// The TOML error (with line and column, and the key for an unknown one).
+        message: String,
+    },
+
+    /// A dataset other than the one a run was trained on (resuming needs the same data).
+    #[error(
+        "{}: the run was trained on {expected_path} with checksum {expected_checksum}, but {found_path} has checksum {found_checksum}",
+        config.display()
+    )]
+    DataMismatch {
+        /// The run's `config.toml`.
+        config: PathBuf,
+        /// The data file recorded in the run.
+        expected_path: String,
+        /// Its checksum.
+        expected_checksum: String,
+        /// The data file given.
+        found_path: String,
+        /// Its checksum.
+        found_checksum: String,
+    },
+
     /// An error reported by libtorch.
     #[error("libtorch error while {context}: {source}")]
     Torch {

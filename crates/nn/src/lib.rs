@@ -25,9 +25,11 @@
 pub mod checkpoint;
 pub mod data;
 pub mod error;
+pub mod eval;
 pub mod model;
 pub mod optim;
 pub mod safetensors;
+pub mod train;
 
 pub use checkpoint::{
     CheckpointMeta, ImportReport, TrainState, export_safetensors, import_safetensors,

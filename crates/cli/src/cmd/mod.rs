@@ -1,6 +1,10 @@
 //! One module per subcommand.
 
+pub mod device;
+pub mod eval;
+pub mod experiment;
 pub mod export;
 pub mod inspect;
 pub mod prepare;
 pub mod synth;
+pub mod train;

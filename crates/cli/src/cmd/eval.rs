@@ -1,0 +1,79 @@
+//! `steerlab eval`: metrics of a run on a split of a dataset.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueHint};
+use steerlab_data::{Split, SteerDataset};
+
+use super::device::parse_device;
+use super::export::CheckpointArg;
+use crate::progress::Ui;
+
+/// Arguments of `steerlab eval`.
+#[derive(Args, Debug)]
+pub struct EvalArgs {
+    /// The run folder.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    model: PathBuf,
+    /// Checkpoint to evaluate.
+    #[arg(long, value_enum, default_value = "best")]
+    checkpoint: CheckpointArg,
+    /// The dataset (.steer).
+    #[arg(long, value_hint = ValueHint::FilePath)]
+    data: PathBuf,
+    /// Split to evaluate: train, val or test.
+    #[arg(long, default_value = "test")]
+    split: Split,
+    /// Frames per inference batch.
+    #[arg(long, default_value_t = 256)]
+    batch: usize,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, env = "STEERLAB_DEVICE")]
+    device: Option<String>,
+    /// eval.json path (default RUN/eval.json; predictions.csv goes beside it).
+    #[arg(long, value_hint = ValueHint::FilePath)]
+    out: Option<PathBuf>,
+}
+
+/// Runs `steerlab eval`.
+pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
+    let device = parse_device(a.device.as_deref())?;
+    let ckpt = a.checkpoint.path(&a.model);
+    let (model, _) = steerlab_nn::load_model(&ckpt, device)
+        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let data =
+        SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
+    let report = steerlab_nn::eval::evaluate(&model, &data, a.split, a.batch)
+        .with_context(|| format!("evaluating {} on {}", a.model.display(), a.data.display()))?;
+    let out = a.out.unwrap_or_else(|| a.model.join("eval.json"));
+    report
+        .write_json(&out)
+        .with_context(|| format!("writing {}", out.display()))?;
+    let preds = out.with_file_name("predictions.csv");
+    report
+        .write_predictions_csv(&preds)
+        .with_context(|| format!("writing {}", preds.display()))?;
+    if report.collapsed {
+        eprintln!(
+            "warning: predictions barely vary (sd {:.3} deg vs truth {:.3} deg): the model has collapsed to a near-constant angle",
+            report.pred_std_deg, report.truth_std_deg
+        );
+    }
+    if ui.verbose() {
+        let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
+        println!(
+            "{} frames of {}: MSE {:.4} deg², RMSE {:.4} deg, MAE {:.4} deg, Pearson r {}, slope {}, bias {} deg",
+            report.count,
+            a.split.name(),
+            report.mse_deg2,
+            report.rmse_deg,
+            report.mae_deg,
+            f(report.pearson_r),
+            f(report.slope),
+            f(report.bias_deg)
+        );
+        println!("wrote {} and {}", out.display(), preds.display());
+    }
+    Ok(())
+}

@@ -1,0 +1,272 @@
+//! `steerlab train`: pretrain, fine-tune or resume a steering model.
+
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueEnum, ValueHint};
+use steerlab_data::SteerDataset;
+use steerlab_nn::train::{Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, TrainSummary};
+use steerlab_nn::{Activation, Arch};
+
+use super::device::{device_name, parse_device};
+use crate::progress::Ui;
+
+/// Architectures.
+#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
+pub enum ArchArg {
+    /// NVIDIA's PilotNet (252,219 parameters).
+    Pilotnet,
+    /// ResNet-18 with a 1-output head (11,177,025 parameters).
+    Resnet18,
+}
+
+impl From<ArchArg> for Arch {
+    fn from(a: ArchArg) -> Arch {
+        match a {
+            ArchArg::Pilotnet => Arch::PilotNet,
+            ArchArg::Resnet18 => Arch::ResNet18,
+        }
+    }
+}
+
+/// PilotNet activations.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum ActivationArg {
+    Elu,
+    Relu,
+}
+
+/// Arguments of `steerlab train`.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Architecture.
+    #[arg(long, value_enum, required_unless_present = "resume")]
+    arch: Option<ArchArg>,
+    /// Training data (.steer); its train and val splits are used.
+    #[arg(long, value_hint = ValueHint::FilePath, required_unless_present = "resume")]
+    data: Option<PathBuf>,
+    /// Train on the mirrored data (every frame flipped, steering negated).
+    #[arg(long)]
+    flip: bool,
+    /// Mirror a random half of every batch (augmentation).
+    #[arg(long)]
+    augment_flip: bool,
+    /// Start from another run's best weights (fine-tuning: defaults become lr 1e-4, L2 1e-4,
+    /// 15 epochs).
+    #[arg(long, value_hint = ValueHint::DirPath, conflicts_with = "init_weights")]
+    init: Option<PathBuf>,
+    /// Start from PyTorch-named safetensors weights (a head of another shape is re-initialised).
+    #[arg(long, value_hint = ValueHint::FilePath)]
+    init_weights: Option<PathBuf>,
+    /// Epochs (default 50, or 15 with --init).
+    #[arg(long)]
+    epochs: Option<u64>,
+    /// Adam learning rate (default 1e-4).
+    #[arg(long)]
+    lr: Option<f64>,
+    /// L2 regularisation of conv/linear weights (default 1e-3, or 1e-4 with --init).
+    #[arg(long)]
+    l2: Option<f64>,
+    /// Batch size (default 128).
+    #[arg(long)]
+    batch: Option<usize>,
+    /// Seed of initialisation, data order and augmentation.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// PilotNet activation.
+    #[arg(long, value_enum, default_value = "elu")]
+    activation: ActivationArg,
+    /// PilotNet dropout before the fully connected layers.
+    #[arg(long, default_value_t = 0.0)]
+    dropout: f64,
+    /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
+    #[arg(long, env = "STEERLAB_DEVICE")]
+    device: Option<String>,
+    /// Continue the interrupted run in this folder.
+    #[arg(long, value_hint = ValueHint::DirPath, conflicts_with_all = ["arch", "init", "init_weights"])]
+    resume: Option<PathBuf>,
+    /// The run folder to create.
+    #[arg(long, value_hint = ValueHint::DirPath, required_unless_present = "resume")]
+    out: Option<PathBuf>,
+}
+
+/// Set by Ctrl-C: training checkpoints and stops.
+pub static STOP: AtomicBool = AtomicBool::new(false);
+
+/// Runs `steerlab train`.
+pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
+    let device = parse_device(a.device.as_deref())?;
+    if ui.verbose() {
+        eprintln!("device: {}", device_name(device));
+    }
+    install_ctrl_c();
+    let opts = TrainOptions {
+        device,
+        stop: Some(&STOP),
+    };
+    let summary = if let Some(run) = &a.resume {
+        let cfg = RunConfig::read(run).with_context(|| format!("reading run {}", run.display()))?;
+        let data_path = a.data.clone().unwrap_or(cfg.data.path.clone());
+        let data = open(&data_path)?;
+        let mut bar = Progress::new(ui);
+        steerlab_nn::train::resume(run, &data, &opts, &mut |e| bar.event(e))
+            .with_context(|| format!("resuming {}", run.display()))?
+    } else {
+        let (Some(arch), Some(data_path), Some(out)) = (a.arch, a.data.clone(), a.out.clone())
+        else {
+            bail!("--arch, --data and --out are required (or --resume RUN)");
+        };
+        let init = match (&a.init, &a.init_weights) {
+            (Some(r), _) => Some(Init::Run(r.clone())),
+            (_, Some(w)) => Some(Init::Weights(w.clone())),
+            _ => None,
+        };
+        let base = if a.init.is_some() {
+            TrainConfig::finetune_defaults()
+        } else {
+            TrainConfig::default()
+        };
+        let cfg = TrainConfig {
+            arch: arch.into(),
+            lr: a.lr.unwrap_or(base.lr),
+            l2: a.l2.unwrap_or(base.l2),
+            batch_size: a.batch.unwrap_or(base.batch_size),
+            epochs: a.epochs.unwrap_or(base.epochs),
+            seed: a.seed,
+            flip: a.flip,
+            augment_flip: a.augment_flip,
+            pilotnet: steerlab_nn::PilotNetConfig {
+                activation: match a.activation {
+                    ActivationArg::Elu => Activation::Elu,
+                    ActivationArg::Relu => Activation::Relu,
+                },
+                dropout: a.dropout,
+            },
+            ..base
+        };
+        let data = open(&data_path)?;
+        let mut bar = Progress::new(ui);
+        steerlab_nn::train::train(&cfg, &data, &out, init, &opts, &mut |e| bar.event(e))
+            .with_context(|| format!("training {}", out.display()))?
+    };
+    report(&summary, ui);
+    Ok(())
+}
+
+fn open(p: &std::path::Path) -> Result<SteerDataset> {
+    SteerDataset::open(p).with_context(|| format!("reading {}", p.display()))
+}
+
+fn report(s: &TrainSummary, ui: &Ui) {
+    if s.stopped {
+        eprintln!(
+            "interrupted: checkpoint saved; continue with `steerlab train --resume {}`",
+            s.run_dir.display()
+        );
+        return;
+    }
+    if ui.verbose() {
+        match (s.best_epoch, s.best_val_mse_deg2) {
+            (Some(e), Some(m)) => println!(
+                "trained {} epochs ({} steps); best val MSE {m:.3} deg² at epoch {e}; run: {}",
+                s.epochs_completed,
+                s.steps,
+                s.run_dir.display()
+            ),
+            _ => println!("run: {}", s.run_dir.display()),
+        }
+    }
+}
+
+/// Ctrl-C asks training to checkpoint and stop; a second Ctrl-C exits at once.
+pub fn install_ctrl_c() {
+    #[cfg(unix)]
+    {
+        extern "C" fn on_sigint(_: i32) {
+            if STOP.swap(true, Ordering::SeqCst) {
+                std::process::exit(130);
+            }
+        }
+        // JUSTIFICATION: installing a signal handler needs libc's signal(); the handler only
+        // touches an atomic (async-signal-safe) or exits.
+        #[allow(unsafe_code)]
+        unsafe {
+            signal(2, on_sigint as extern "C" fn(i32) as usize);
+        }
+        #[allow(unsafe_code)]
+        unsafe extern "C" {
+            fn signal(signum: i32, handler: usize) -> usize;
+        }
+    }
+}
+
+/// Per-epoch progress bar fed by training events.
+pub struct Progress<'a> {
+    ui: &'a Ui,
+    bar: Option<indicatif::ProgressBar>,
+}
+
+impl<'a> Progress<'a> {
+    /// A progress display for `ui`.
+    pub fn new(ui: &'a Ui) -> Self {
+        Self { ui, bar: None }
+    }
+
+    /// Shows one training event.
+    pub fn event(&mut self, e: TrainEvent) {
+        match e {
+            TrainEvent::Started {
+                epoch,
+                epochs,
+                train_frames,
+                val_frames,
+                ..
+            } => {
+                if self.ui.verbose() {
+                    eprintln!(
+                        "training epochs {epoch}..={epochs} on {train_frames} frames (val {val_frames})"
+                    );
+                }
+            }
+            TrainEvent::Batch {
+                epoch,
+                batch,
+                batches,
+                epoch_loss_deg2,
+                images_per_s,
+                ..
+            } => {
+                let bar = self
+                    .bar
+                    .get_or_insert_with(|| self.ui.bar(batches, &format!("epoch {epoch}")));
+                bar.set_position(batch);
+                bar.set_message(format!(
+                    "ep {epoch} loss {epoch_loss_deg2:.3} {images_per_s:.0} img/s"
+                ));
+            }
+            TrainEvent::Validating { .. } => {}
+            TrainEvent::EpochEnd(m) => {
+                if let Some(b) = self.bar.take() {
+                    b.finish_and_clear();
+                }
+                if self.ui.verbose() {
+                    eprintln!(
+                        "epoch {:>3}: train loss {:.4} deg², val MSE {:.4} deg²{}  ({:.1} s, {:.0} img/s)",
+                        m.epoch,
+                        m.train_loss_deg2,
+                        m.val_mse_deg2,
+                        if m.best { " (best)" } else { "" },
+                        m.seconds,
+                        m.images_per_s
+                    );
+                }
+            }
+            TrainEvent::Stopped { .. } => {
+                if let Some(b) = self.bar.take() {
+                    b.finish_and_clear();
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! `steerlab experiment --quick` once per test run, as a shared fixture, and the commands that
+//! work on its run folders (eval, export, train --resume) and configs.
+
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+use predicates::str::contains;
+
+fn steerlab() -> Command {
+    Command::cargo_bin("steerlab").unwrap()
+}
+
+/// The quick experiment folder, made once for all tests of this file.
+fn quick() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("quick-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        steerlab()
+            .args(["-q", "experiment", "--quick", "--device", "cpu", "--out"])
+            .arg(&dir)
+            .assert()
+            .success();
+        dir
+    })
+}
+
+#[test]
+fn quick_experiment_fills_all_eight_rows() {
+    let dir = quick();
+    let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
+    let rows: Vec<&str> = table.lines().skip(2).collect();
+    assert_eq!(rows.len(), 8, "{table}");
+    for (arch, k) in [("PilotNet", 0), ("ResNet-18", 4)] {
+        for (i, s) in ["source", "source-flipped", "finetuned", "finetuned-flipped"]
+            .iter()
+            .enumerate()
+        {
+            assert!(
+                rows[k + i].starts_with(&format!("| {arch} | {s} |")),
+                "{table}"
+            );
+        }
+    }
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    let rows = results["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 8);
+    let n = rows[0]["count"].as_u64().unwrap();
+    assert!(
+        n > 0 && rows.iter().all(|r| r["count"].as_u64() == Some(n)),
+        "same test split for all"
+    );
+    assert!(results["constant_baseline_mse_deg2"].as_f64().unwrap() > 0.0);
+    for r in rows {
+        let run = dir.join(r["run"].as_str().unwrap());
+        for f in [
+            "config.toml",
+            "metrics.csv",
+            "timings.csv",
+            "best.safetensors",
+            "last.safetensors",
+            "eval.json",
+            "predictions.csv",
+        ] {
+            assert!(run.join(f).is_file(), "{} lacks {f}", run.display());
+        }
+    }
+    assert!(
+        !std::fs::read_to_string(dir.join("results.json"))
+            .unwrap()
+            .contains("seconds")
+    );
+    let csv = std::fs::read_to_string(dir.join("table.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 9);
+}
+
+#[test]
+fn rerun_skips_finished_steps_and_reproduces_results() {
+    let dir = quick();
+    let before = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    steerlab()
+        .args(["experiment", "--quick", "--device", "cpu", "--out"])
+        .arg(dir)
+        .assert()
+        .success()
+        .stderr(contains("pilotnet-source: complete, skipped").and(contains("(exists)")));
+    assert_eq!(
+        std::fs::read_to_string(dir.join("results.json")).unwrap(),
+        before
+    );
+}
+
+#[test]
+fn fine_tuned_runs_start_from_their_pretraining() {
+    let dir = quick();
+    let cfg =
+        std::fs::read_to_string(dir.join("runs/pilotnet-finetuned-flipped/config.toml")).unwrap();
+    assert!(cfg.contains("pilotnet-source-flipped"), "{cfg}");
+    let src =
+        std::fs::read_to_string(dir.join("runs/resnet18-source-flipped/config.toml")).unwrap();
+    assert!(src.contains("flip = true"), "{src}");
+}
+
+#[test]
+fn eval_and_export_accept_experiment_runs() {
+    let dir = quick();
+    let run = dir.join("runs/pilotnet-finetuned");
+    let out = dir.join("eval-check.json");
+    steerlab()
+        .args(["eval", "--model"])
+        .arg(&run)
+        .arg("--data")
+        .arg(dir.join("data/target.steer"))
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(contains("frames of test: MSE"));
+    let a: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let b: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
+    assert_eq!(a["mse_deg2"], b["mse_deg2"]);
+    let st = dir.join("pilotnet.safetensors");
+    steerlab()
+        .args(["export", "--model"])
+        .arg(&run)
+        .args(["--format", "safetensors", "--out"])
+        .arg(&st)
+        .assert()
+        .success()
+        .stdout(contains("252219 parameters"));
+    assert!(std::fs::metadata(&st).unwrap().len() > 1_000_000);
+}
+
+#[test]
+fn init_from_the_other_architecture_is_refused() {
+    let dir = quick();
+    let out = dir.join("wrong-init");
+    steerlab()
+        .args([
+            "-q", "train", "--arch", "resnet18", "--epochs", "1", "--device", "cpu", "--data",
+        ])
+        .arg(dir.join("data/target.steer"))
+        .arg("--init")
+        .arg(dir.join("runs/pilotnet-source"))
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .failure()
+        .stderr(
+            contains("pilotnet")
+                .and(contains("resnet18"))
+                .and(contains("panicked").not()),
+        );
+}
+
+#[test]
+fn print_config_round_trips_and_unknown_keys_are_named() {
+    let out = steerlab()
+        .args(["experiment", "--print-config"])
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("exp.toml");
+    std::fs::write(&cfg, &out).unwrap();
+    steerlab()
+        .args(["experiment", "--print-config"])
+        .arg(&cfg)
+        .assert()
+        .success()
+        .stdout(predicate::eq(String::from_utf8(out.clone()).unwrap()));
+    let text = String::from_utf8(out)
+        .unwrap()
+        .replacen("seed = 1", "seed = 1\nsede = 2", 1);
+    std::fs::write(&cfg, text).unwrap();
+    steerlab()
+        .args(["experiment", "--print-config"])
+        .arg(&cfg)
+        .assert()
+        .failure()
+        .stderr(
+            contains("exp.toml")
+                .and(contains("sede"))
+                .and(contains("line")),
+        );
+}
+
+#[test]
+fn paper_dry_run_prints_sizes_and_eta() {
+    steerlab()
+        .args(["experiment", "--paper", "--dry-run", "--device", "cpu"])
+        .assert()
+        .success()
+        .stdout(
+            contains("45000 right-hand frames")
+                .and(contains("30000 selected"))
+                .and(contains("ETA")),
+        );
+}

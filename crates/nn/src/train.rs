@@ -1,0 +1,1171 @@
+//! Training and fine-tuning of a [`SteeringModel`] on a `.steer` dataset: Adam on the MSE of
+//! the steering angle, validation each epoch, atomic checkpoints, exact resumption.
+//!
+//! # What a run does
+//!
+//! [`train`] builds the model of [`TrainConfig`] (or starts from another run's `best` weights,
+//! [`Init::Run`], or a safetensors file, [`Init::Weights`]), then for each epoch
+//! 1. trains on the **train** split in batches of `batch_size` frames, in an order drawn for
+//!    that epoch (below); the last batch of an epoch may be smaller. The loss is the MSE of the
+//!    network output against `steering_deg / target_scale_deg`; Adam adds the Keras-style L2
+//!    gradient of the conv and linear weights ([`crate::optim`]);
+//! 2. computes the validation MSE in degrees² on the **val** split (evaluation mode, no
+//!    gradients, frames as stored);
+//! 3. writes, each atomically (temporary file + rename), in this order: `best.safetensors` if
+//!    the validation MSE is the lowest so far, `metrics.csv`, `timings.csv`, then
+//!    `last.safetensors` (weights, Adam moments, step, position, seed, RNG scheme).
+//!
+//! # The run folder
+//!
+//! - `config.toml`: [`RunConfig`]: the resolved [`TrainConfig`], the data file and its
+//!   checksum, the initialisation, the steerlab version. [`resume`] reads it back.
+//! - `metrics.csv`: `epoch,train_loss_deg2,val_mse_deg2,lr`, one row per completed epoch
+//!   (epochs count from 1), rewritten whole each epoch. `train_loss_deg2` is the mean over the
+//!   epoch's frames of the batch losses as trained (weights changing during the epoch, L2
+//!   penalty not included) × `target_scale_deg²`. No timings: the file is identical between
+//!   reruns and between an interrupted-and-resumed run and an uninterrupted one.
+//! - `timings.csv`: `epoch,seconds,images_per_s`: wall time of the epoch (training and
+//!   validation) and training images per second. For an epoch that was resumed, only the part
+//!   after resuming.
+//! - `best.safetensors`, `last.safetensors`: [`crate::checkpoint`] files. `best` holds the
+//!   weights of the epoch with the lowest validation MSE (no optimiser state).
+//! - `provenance.json`: one entry per session (`train`, then each `resume`): date (seconds
+//!   since the Unix epoch), host (`/etc/hostname`), CPU model (`/proc/cpuinfo`), libtorch
+//!   threads, device.
+//!
+//! # Data order and randomness
+//!
+//! Every random choice comes from a ChaCha8 generator keyed by
+//! `le64(seed) ‖ le64(epoch) ‖ le64(purpose) ‖ le64(batch)` (epoch and batch from 0): purpose 0
+//! is the epoch's permutation of the train-split indices (Fisher–Yates with unbiased draws),
+//! purpose 1 a batch's `augment_flip` choice (exactly ⌊n/2⌋ of its n frames mirrored, drawn
+//! the same way), purpose 2 the seed of libtorch's generator for the batch (dropout). So a
+//! resumed run needs only the epoch and the position in it, both in the checkpoint.
+//! `flip` mirrors every frame (the paper's flipped U.S. data); with `augment_flip` too, the
+//! chosen half of each batch is mirrored back.
+//!
+//! # Global state
+//!
+//! Training sets libtorch's global random generator ([`tch::manual_seed`]) from the seed before
+//! creating the model and before every batch; it sets nothing else (the thread count is
+//! libtorch's, recorded in `provenance.json`). On the CPU, a run is bit-for-bit reproducible for
+//! a given seed and thread count, and so is a run that was stopped and resumed.
+//!
+//! # Stopping and errors
+//!
+//! A stop request ([`TrainOptions::stop`]) is checked before every batch: `last` is saved with
+//! the position in the epoch and [`train`] returns with [`TrainSummary::stopped`]. A loss or
+//! validation MSE that becomes NaN or infinite stops training with
+//! [`NnError::NonFiniteLoss`] (epoch and step) before the bad step is applied; `last` and
+//! `best` keep the last good state.
+//!
+//! Only batches become tensors: memory use depends on the batch size, not on the dataset.
+//!
+//! ## Reference
+//!
+//! - M. Bojarski et al., "End to End Learning for Self-Driving Cars", 2016,
+//!   [arXiv:1604.07316](https://arxiv.org/abs/1604.07316).
+//! - D. P. Kingma, J. Ba, "Adam: A Method for Stochastic Optimization", ICLR 2015,
+//!   [arXiv:1412.6980](https://arxiv.org/abs/1412.6980).
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use serde::{Deserialize, Serialize};
+use steerlab_data::{Split, SteerDataset};
+use tch::{Device, Kind};
+
+use crate::checkpoint::{TrainState, import_safetensors, load_checkpoint, save_checkpoint};
+use crate::data::{BatchItem, SteeringBatcher};
+use crate::error::{NnError, Result};
+use crate::model::{Arch, DEFAULT_TARGET_SCALE_DEG, ModelConfig, PilotNetConfig, SteeringModel};
+use crate::optim::{Adam, AdamConfig};
+use crate::safetensors::write_bytes_atomic;
+
+/// File names inside a run folder.
+pub mod files {
+    /// The run's configuration ([`super::RunConfig`]).
+    pub const CONFIG: &str = "config.toml";
+    /// Per-epoch metrics.
+    pub const METRICS: &str = "metrics.csv";
+    /// Per-epoch timings.
+    pub const TIMINGS: &str = "timings.csv";
+    /// Checkpoint of the epoch with the lowest validation MSE.
+    pub const BEST: &str = "best.safetensors";
+    /// Checkpoint of the latest state (end of an epoch, or where it was stopped).
+    pub const LAST: &str = "last.safetensors";
+    /// Date, host, CPU, threads and device of each session.
+    pub const PROVENANCE: &str = "provenance.json";
+}
+
+/// Header of `metrics.csv`.
+pub const METRICS_HEADER: &str = "epoch,train_loss_deg2,val_mse_deg2,lr";
+/// Header of `timings.csv`.
+pub const TIMINGS_HEADER: &str = "epoch,seconds,images_per_s";
+
+/// The RNG scheme recorded in checkpoints (see the module docs).
+const RNG_SCHEME: &str = "chacha8 key = le64(seed) | le64(epoch) | le64(purpose) | le64(batch)";
+const PURPOSE_ORDER: u64 = 0;
+const PURPOSE_AUGMENT: u64 = 1;
+const PURPOSE_TORCH: u64 = 2;
+
+/// Hyper-parameters of a training run. The defaults are the paper's pretraining values (Adam
+/// lr 1e-4, L2 1e-3, batch 128, 50 epochs); [`TrainConfig::finetune_defaults`] gives the
+/// fine-tuning ones.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TrainConfig {
+    /// The architecture.
+    pub arch: Arch,
+    /// PilotNet options (ignored for ResNet-18).
+    pub pilotnet: PilotNetConfig,
+    /// Degrees of steering per unit of network output (> 0); see
+    /// [`ModelConfig::target_scale_deg`]. A run started from other weights takes theirs.
+    pub target_scale_deg: f64,
+    /// Adam learning rate (> 0).
+    pub lr: f64,
+    /// L2 regularisation λ ≥ 0 of the conv and linear weights (Keras `kernel_regularizer`,
+    /// see [`crate::optim`]).
+    pub l2: f64,
+    /// Frames per batch (≥ 1).
+    pub batch_size: usize,
+    /// Epochs (≥ 1).
+    pub epochs: u64,
+    /// Seed of every random choice (initialisation, data order, augmentation, dropout);
+    /// below 2^63 (TOML integers are signed).
+    pub seed: u64,
+    /// Train on the mirrored dataset: every frame flipped left–right, steering negated.
+    pub flip: bool,
+    /// Mirror a random half of each batch (augmentation).
+    pub augment_flip: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        let adam = AdamConfig::default();
+        Self {
+            arch: Arch::PilotNet,
+            pilotnet: PilotNetConfig::default(),
+            target_scale_deg: DEFAULT_TARGET_SCALE_DEG,
+            lr: adam.lr,
+            l2: adam.l2,
+            batch_size: 128,
+            epochs: 50,
+            seed: 1,
+            flip: false,
+            augment_flip: false,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// The default configuration of `arch`.
+    pub fn new(arch: Arch) -> Self {
+        Self {
+            arch,
+            ..Self::default()
+        }
+    }
+
+    /// The paper's fine-tuning values (for a run started with [`Init`]): lr 1e-4, L2 1e-4,
+    /// 15 epochs; the rest as [`TrainConfig::default`].
+    pub fn finetune_defaults() -> Self {
+        let adam = AdamConfig::finetune();
+        Self {
+            lr: adam.lr,
+            l2: adam.l2,
+            epochs: 15,
+            ..Self::default()
+        }
+    }
+
+    /// The model configuration.
+    pub fn model_config(&self) -> ModelConfig {
+        ModelConfig::new(self.arch)
+            .with_pilotnet(self.pilotnet)
+            .with_target_scale_deg(self.target_scale_deg)
+    }
+
+    /// The optimiser configuration (PyTorch's β and ε).
+    pub fn adam_config(&self) -> AdamConfig {
+        AdamConfig::default().with_lr(self.lr).with_l2(self.l2)
+    }
+
+    /// Checks every range given on the fields.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |key: &str, value: String, reason: &str| {
+            Err(NnError::InvalidConfig {
+                key: key.into(),
+                value,
+                reason: reason.into(),
+            })
+        };
+        if self.batch_size == 0 {
+            return bad("batch_size", "0".into(), "must be at least 1 frame");
+        }
+        if self.epochs == 0 {
+            return bad("epochs", "0".into(), "must be at least 1");
+        }
+        if self.seed > i64::MAX as u64 {
+            return bad("seed", self.seed.to_string(), "must be below 2^63");
+        }
+        self.model_config().validate()?;
+        self.adam_config().validate()
+    }
+}
+
+/// Where the weights of a new run come from (the architecture must match).
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "kind", content = "path", rename_all = "lowercase")]
+pub enum Init {
+    /// Another run folder's `best` checkpoint (fine-tuning), or a checkpoint file itself.
+    /// The model takes its target scale. A run of the other architecture is an
+    /// [`NnError::ArchMismatch`].
+    Run(PathBuf),
+    /// A PyTorch-named safetensors weights file ([`import_safetensors`]); a head of another
+    /// shape is re-initialised. A target scale recorded in the file by steerlab is adopted.
+    Weights(PathBuf),
+}
+
+/// The dataset a run was trained on.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataRecord {
+    /// The `.steer` file (absolute when it could be resolved).
+    pub path: PathBuf,
+    /// Its checksum ([`SteerDataset::checksum`]).
+    pub checksum: String,
+    /// Its number of frames.
+    pub frames: u64,
+}
+
+/// What `config.toml` holds: everything needed to reproduce the run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunConfig {
+    /// The steerlab version that started the run.
+    pub steerlab_version: String,
+    /// The training data.
+    pub data: DataRecord,
+    /// Where the initial weights came from (absent: freshly initialised from the seed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init: Option<Init>,
+    /// The resolved hyper-parameters.
+    pub train: TrainConfig,
+}
+
+impl RunConfig {
+    /// Reads `config.toml` of the run folder `run_dir`. An unknown key or a bad value is an
+    /// [`NnError::ConfigFile`] naming the file, the line and the key.
+    pub fn read(run_dir: impl AsRef<Path>) -> Result<Self> {
+        let path = run_dir.as_ref().join(files::CONFIG);
+        let text = std::fs::read_to_string(&path).map_err(|e| NnError::io(&path, e))?;
+        let cfg: RunConfig = toml::from_str(&text).map_err(|e| NnError::ConfigFile {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        cfg.train.validate()?;
+        Ok(cfg)
+    }
+
+    fn write(&self, run_dir: &Path) -> Result<()> {
+        let path = run_dir.join(files::CONFIG);
+        let text = toml::to_string(self).map_err(|e| NnError::ConfigFile {
+            path: path.clone(),
+            message: e.to_string(),
+        })?;
+        write_bytes_atomic(&path, text.as_bytes())
+    }
+}
+
+/// How to run [`train`] and [`resume`].
+#[derive(Debug, Clone, Copy)]
+pub struct TrainOptions<'a> {
+    /// Where the model and the batches live.
+    pub device: Device,
+    /// A cooperative stop request, checked before every batch: when set, `last` is saved with
+    /// the position in the epoch and training returns with [`TrainSummary::stopped`].
+    pub stop: Option<&'a AtomicBool>,
+}
+
+impl Default for TrainOptions<'_> {
+    fn default() -> Self {
+        Self {
+            device: Device::Cpu,
+            stop: None,
+        }
+    }
+}
+
+impl<'a> TrainOptions<'a> {
+    /// Options for `device`, no stop flag.
+    pub fn new(device: Device) -> Self {
+        Self { device, stop: None }
+    }
+
+    /// Sets the stop flag.
+    pub fn with_stop(mut self, stop: &'a AtomicBool) -> Self {
+        self.stop = Some(stop);
+        self
+    }
+}
+
+/// One epoch's results (a row of `metrics.csv` and one of `timings.csv`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochMetrics {
+    /// The epoch, from 1.
+    pub epoch: u64,
+    /// Mean training loss of the epoch, degrees² (see the module docs).
+    pub train_loss_deg2: f64,
+    /// Validation MSE, degrees².
+    pub val_mse_deg2: f64,
+    /// Learning rate.
+    pub lr: f64,
+    /// Whether this epoch is the best so far (lowest validation MSE; `best` was written).
+    pub best: bool,
+    /// Wall time of the epoch in this session, seconds.
+    pub seconds: f64,
+    /// Training images per second in this session.
+    pub images_per_s: f64,
+}
+
+/// Progress reported to the caller's callback (e.g. to draw a progress bar).
+#[derive(Debug, Clone, PartialEq)]
+pub enum TrainEvent {
+    /// Training starts (or resumes) at `epoch` (from 1), after `batch` batches of it.
+    Started {
+        /// The first epoch to run, from 1.
+        epoch: u64,
+        /// Batches of that epoch already trained.
+        batch: u64,
+        /// Epochs in the run.
+        epochs: u64,
+        /// Batches per epoch.
+        batches_per_epoch: u64,
+        /// Frames in the train split.
+        train_frames: usize,
+        /// Frames in the val split.
+        val_frames: usize,
+    },
+    /// A batch was trained.
+    Batch {
+        /// The epoch, from 1.
+        epoch: u64,
+        /// The batch of the epoch, from 1.
+        batch: u64,
+        /// Batches per epoch.
+        batches: u64,
+        /// Optimiser steps taken so far in the run.
+        step: u64,
+        /// The batch's loss, degrees².
+        loss_deg2: f64,
+        /// Mean training loss of the epoch so far, degrees².
+        epoch_loss_deg2: f64,
+        /// Training images per second in this epoch so far.
+        images_per_s: f64,
+    },
+    /// Validation of `epoch` starts.
+    Validating {
+        /// The epoch, from 1.
+        epoch: u64,
+        /// Frames to predict.
+        frames: usize,
+    },
+    /// An epoch finished and its files were written.
+    EpochEnd(EpochMetrics),
+    /// Training stopped on request; `last` holds the position.
+    Stopped {
+        /// The epoch in progress, from 1.
+        epoch: u64,
+        /// Batches of it already trained.
+        batch: u64,
+    },
+}
+
+/// What a call of [`train`] or [`resume`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainSummary {
+    /// The run folder.
+    pub run_dir: PathBuf,
+    /// Training stopped on request before the last epoch ended (resume it with [`resume`]).
+    pub stopped: bool,
+    /// Epochs completed in the run.
+    pub epochs_completed: u64,
+    /// Optimiser steps taken in the run.
+    pub steps: u64,
+    /// The epoch with the lowest validation MSE (from 1), if any completed.
+    pub best_epoch: Option<u64>,
+    /// That lowest validation MSE, degrees².
+    pub best_val_mse_deg2: Option<f64>,
+    /// The metrics of the epochs completed in this call.
+    pub epochs: Vec<EpochMetrics>,
+}
+
+/// Trains a new run in `run_dir` (created if needed; it must not hold a run already) on `data`
+/// with `cfg`, starting from `init` when given; see the module docs. `progress` receives
+/// [`TrainEvent`]s.
+///
+/// Errors: an invalid `cfg`, an existing run in `run_dir`, an empty train or val split
+/// ([`NnError::EmptySplit`]), frames that are not 3×66×200, an `init` of the other architecture
+/// ([`NnError::ArchMismatch`]) or otherwise unreadable, a NaN or infinite loss
+/// ([`NnError::NonFiniteLoss`]), I/O errors.
+pub fn train(
+    cfg: &TrainConfig,
+    data: &SteerDataset,
+    run_dir: impl AsRef<Path>,
+    init: Option<Init>,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
+    let run_dir = run_dir.as_ref();
+    cfg.validate()?;
+    let splits = Splits::of(data)?;
+    for name in [files::CONFIG, files::LAST] {
+        if run_dir.join(name).exists() {
+            return Err(NnError::RunFolder {
+                path: run_dir.into(),
+                reason: format!("already holds a run ({name}); resume it or choose another folder"),
+            });
+        }
+    }
+    std::fs::create_dir_all(run_dir).map_err(|e| NnError::io(run_dir, e))?;
+
+    tch::manual_seed(cfg.seed as i64);
+    let mut model = cfg.model_config().init(opts.device)?;
+    match &init {
+        None => {}
+        Some(Init::Run(p)) => {
+            let ckpt = if p.is_dir() {
+                p.join(files::BEST)
+            } else {
+                p.clone()
+            };
+            let meta = load_checkpoint(&ckpt, &mut model, None)?;
+            tracing::info!(checkpoint = %ckpt.display(), epoch = meta.state.epoch, "initialised from a run");
+        }
+        Some(Init::Weights(p)) => {
+            let report = import_safetensors(&mut model, p)?;
+            if let Some(scale) = report.target_scale_deg {
+                model.set_target_scale_deg(scale);
+            }
+            tracing::info!(
+                weights = %p.display(),
+                loaded = report.loaded.len(),
+                reinitialised = ?report.reinitialised,
+                "initialised from a weights file"
+            );
+        }
+    }
+    let mut resolved = *cfg;
+    resolved.target_scale_deg = model.target_scale_deg();
+    let data_path = std::fs::canonicalize(data.path()).unwrap_or_else(|_| data.path().into());
+    let run_cfg = RunConfig {
+        steerlab_version: env!("CARGO_PKG_VERSION").into(),
+        data: DataRecord {
+            path: data_path,
+            checksum: data.checksum(),
+            frames: data.len() as u64,
+        },
+        init,
+        train: resolved,
+    };
+    run_cfg.write(run_dir)?;
+    write_provenance(run_dir, "train", opts.device)?;
+    let adam = Adam::new(model.var_store(), resolved.adam_config())?;
+    let state = TrainState {
+        seed: resolved.seed,
+        rng_state: serde_json::to_value(Progress::new()).expect("plain struct"),
+        ..TrainState::default()
+    };
+    let mut run = Run {
+        cfg: resolved,
+        data,
+        splits,
+        run_dir,
+        model,
+        adam,
+        state,
+        progress: Progress::new(),
+        metrics_rows: Vec::new(),
+        timings_rows: Vec::new(),
+    };
+    run.train_epochs(opts, progress)
+}
+
+/// Continues the run in `run_dir` from its `last` checkpoint on `data` (the same file: its
+/// checksum must match the one in `config.toml`), to the same weights and `metrics.csv` as an
+/// uninterrupted run (bit-exact on the CPU with the same thread count). A finished run returns
+/// at once.
+///
+/// Errors: no run in `run_dir`, an unreadable `config.toml` (unknown key, bad value), other
+/// data ([`NnError::DataMismatch`]), a damaged checkpoint, and the errors of [`train`].
+pub fn resume(
+    run_dir: impl AsRef<Path>,
+    data: &SteerDataset,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
+    let run_dir = run_dir.as_ref();
+    let config_path = run_dir.join(files::CONFIG);
+    if !config_path.exists() {
+        return Err(NnError::RunFolder {
+            path: run_dir.into(),
+            reason: format!("no {} here: not a run folder", files::CONFIG),
+        });
+    }
+    let run_cfg = RunConfig::read(run_dir)?;
+    let checksum = data.checksum();
+    if checksum != run_cfg.data.checksum {
+        return Err(NnError::DataMismatch {
+            config: config_path,
+            expected_path: run_cfg.data.path.display().to_string(),
+            expected_checksum: run_cfg.data.checksum,
+            found_path: data.path().display().to_string(),
+            found_checksum: checksum,
+        });
+    }
+    let cfg = run_cfg.train;
+    let splits = Splits::of(data)?;
+    tch::manual_seed(cfg.seed as i64);
+    let mut model = cfg.model_config().init(opts.device)?;
+    let mut adam = Adam::new(model.var_store(), cfg.adam_config())?;
+    let last = run_dir.join(files::LAST);
+    if !last.exists() {
+        return Err(NnError::RunFolder {
+            path: run_dir.into(),
+            reason: format!("no {} to resume from", files::LAST),
+        });
+    }
+    let meta = load_checkpoint(&last, &mut model, Some(&mut adam))?;
+    let progress_state: Progress =
+        serde_json::from_value(meta.state.rng_state.clone()).map_err(|e| NnError::BadMetadata {
+            path: last.clone(),
+            key: "state.rng_state".into(),
+            reason: e.to_string(),
+        })?;
+    let completed = meta.state.epoch as usize;
+    let metrics_rows = read_rows(
+        &run_dir.join(files::METRICS),
+        METRICS_HEADER,
+        completed,
+        true,
+    )?;
+    let timings_rows = read_rows(
+        &run_dir.join(files::TIMINGS),
+        TIMINGS_HEADER,
+        completed,
+        false,
+    )?;
+    write_provenance(run_dir, "resume", opts.device)?;
+    tracing::info!(
+        run = %run_dir.display(),
+        epoch = meta.state.epoch + 1,
+        batch = meta.state.position,
+        "resuming"
+    );
+    let mut run = Run {
+        cfg,
+        data,
+        splits,
+        run_dir,
+        model,
+        adam,
+        state: meta.state,
+        progress: progress_state,
+        metrics_rows,
+        timings_rows,
+    };
+    run.train_epochs(opts, progress)
+}
+
+/// The train and val indices of a dataset, checked.
+struct Splits {
+    train: Vec<usize>,
+    val: Vec<usize>,
+}
+
+impl Splits {
+    fn of(data: &SteerDataset) -> Result<Self> {
+        SteeringBatcher::check_dataset(data)?;
+        let get = |split: Split| {
+            let idx = data.indices(split);
+            if idx.is_empty() {
+                Err(NnError::EmptySplit {
+                    path: data.path().into(),
+                    split: split.name().into(),
+                    frames: data.len(),
+                })
+            } else {
+                Ok(idx)
+            }
+        };
+        Ok(Self {
+            train: get(Split::Train)?,
+            val: get(Split::Val)?,
+        })
+    }
+}
+
+/// What the checkpoint's `rng_state` holds besides the scheme: the running sums of the epoch in
+/// progress and the best epoch so far (f64 as IEEE bits, so they round-trip exactly).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Progress {
+    scheme: String,
+    epoch_loss_sum_bits: u64,
+    epoch_frames: u64,
+    best_val_mse_bits: Option<u64>,
+    best_epoch: Option<u64>,
+}
+
+impl Progress {
+    fn new() -> Self {
+        Self {
+            scheme: RNG_SCHEME.into(),
+            epoch_loss_sum_bits: 0f64.to_bits(),
+            epoch_frames: 0,
+            best_val_mse_bits: None,
+            best_epoch: None,
+        }
+    }
+
+    fn best_val(&self) -> Option<f64> {
+        self.best_val_mse_bits.map(f64::from_bits)
+    }
+}
+
+struct Run<'a> {
+    cfg: TrainConfig,
+    data: &'a SteerDataset,
+    splits: Splits,
+    run_dir: &'a Path,
+    model: SteeringModel,
+    adam: Adam,
+    /// `epoch`: the epoch in progress (from 0); `position`: its batches trained.
+    state: TrainState,
+    progress: Progress,
+    metrics_rows: Vec<String>,
+    timings_rows: Vec<String>,
+}
+
+impl Run<'_> {
+    fn save_last(&mut self) -> Result<()> {
+        self.state.rng_state = serde_json::to_value(&self.progress).expect("plain struct");
+        save_checkpoint(
+            self.run_dir.join(files::LAST),
+            &self.model,
+            Some(&self.adam),
+            &self.state,
+        )
+    }
+
+    fn summary(&self, stopped: bool, epochs: Vec<EpochMetrics>) -> TrainSummary {
+        TrainSummary {
+            run_dir: self.run_dir.into(),
+            stopped,
+            epochs_completed: self.state.epoch,
+            steps: self.state.step,
+            best_epoch: self.progress.best_epoch,
+            best_val_mse_deg2: self.progress.best_val(),
+            epochs,
+        }
+    }
+
+    fn train_epochs(
+        &mut self,
+        opts: &TrainOptions<'_>,
+        progress: &mut dyn FnMut(TrainEvent),
+    ) -> Result<TrainSummary> {
+        let bs = self.cfg.batch_size;
+        let n_train = self.splits.train.len();
+        let batches = n_train.div_ceil(bs) as u64;
+        let batcher = SteeringBatcher::new(self.model.device());
+        let scale2 = self.model.target_scale_deg().powi(2);
+        let seed = self.cfg.seed;
+        let mut done = Vec::new();
+        if self.state.epoch >= self.cfg.epochs {
+            return Ok(self.summary(false, done));
+        }
+        progress(TrainEvent::Started {
+            epoch: self.state.epoch + 1,
+            batch: self.state.position,
+            epochs: self.cfg.epochs,
+            batches_per_epoch: batches,
+            train_frames: n_train,
+            val_frames: self.splits.val.len(),
+        });
+        while self.state.epoch < self.cfg.epochs {
+            let epoch = self.state.epoch;
+            let order = epoch_order(&self.splits.train, seed, epoch);
+            let started = Instant::now();
+            let mut images = 0usize;
+            let mut loss_sum = f64::from_bits(self.progress.epoch_loss_sum_bits);
+            let mut frames = self.progress.epoch_frames;
+            for b in self.state.position..batches {
+                if opts.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                    self.progress.epoch_loss_sum_bits = loss_sum.to_bits();
+                    self.progress.epoch_frames = frames;
+                    self.save_last()?;
+                    tracing::info!(epoch = epoch + 1, batch = b, "stopped on request");
+                    progress(TrainEvent::Stopped {
+                        epoch: epoch + 1,
+                        batch: b,
+                    });
+                    return Ok(self.summary(true, done));
+                }
+                let lo = b as usize * bs;
+                let chunk = &order[lo..(lo + bs).min(n_train)];
+                let items = batch_items(chunk, &self.cfg, epoch, b);
+                let batch = batcher.batch(self.data, &items)?;
+                tch::manual_seed(derived_seed(seed, epoch, PURPOSE_TORCH, b));
+                self.adam.zero_grad();
+                let target = self.model.target_from_deg(&batch.steering_deg);
+                let loss = self
+                    .model
+                    .forward_t(&batch.images, true)
+                    .mse_loss(&target, tch::Reduction::Mean);
+                let value = poison(self.state.step + 1, loss.double_value(&[]));
+                if !value.is_finite() {
+                    return Err(NnError::NonFiniteLoss {
+                        what: "training loss".into(),
+                        value,
+                        epoch: epoch + 1,
+                        step: self.state.step + 1,
+                        batch: b + 1,
+                    });
+                }
+                loss.backward();
+                self.adam.step();
+                self.state.step += 1;
+                self.state.position = b + 1;
+                loss_sum += value * chunk.len() as f64;
+                frames += chunk.len() as u64;
+                images += chunk.len();
+                let secs = started.elapsed().as_secs_f64();
+                progress(TrainEvent::Batch {
+                    epoch: epoch + 1,
+                    batch: b + 1,
+                    batches,
+                    step: self.state.step,
+                    loss_deg2: value * scale2,
+                    epoch_loss_deg2: loss_sum / frames as f64 * scale2,
+                    images_per_s: images as f64 / secs.max(1e-9),
+                });
+            }
+            let train_secs = started.elapsed().as_secs_f64();
+            progress(TrainEvent::Validating {
+                epoch: epoch + 1,
+                frames: self.splits.val.len(),
+            });
+            let val = validation_mse(&self.model, self.data, &self.splits.val, bs, &batcher)?;
+            if !val.is_finite() {
+                return Err(NnError::NonFiniteLoss {
+                    what: "validation MSE".into(),
+                    value: val,
+                    epoch: epoch + 1,
+                    step: self.state.step,
+                    batch: batches,
+                });
+            }
+            let train_loss = loss_sum / frames.max(1) as f64 * scale2;
+            let lr = self.adam.lr();
+            let best = self.progress.best_val().is_none_or(|b| val < b);
+            // The state `last` and `best` hold once this epoch is complete.
+            self.state.epoch = epoch + 1;
+            self.state.position = 0;
+            self.progress.epoch_loss_sum_bits = 0f64.to_bits();
+            self.progress.epoch_frames = 0;
+            if best {
+                self.progress.best_val_mse_bits = Some(val.to_bits());
+                self.progress.best_epoch = Some(epoch + 1);
+                self.state.rng_state = serde_json::to_value(&self.progress).expect("plain struct");
+                save_checkpoint(
+                    self.run_dir.join(files::BEST),
+                    &self.model,
+                    None,
+                    &self.state,
+                )?;
+            }
+            let seconds = started.elapsed().as_secs_f64();
+            let images_per_s = images as f64 / train_secs.max(1e-9);
+            self.metrics_rows
+                .push(format!("{},{train_loss},{val},{lr}", epoch + 1));
+            self.timings_rows
+                .push(format!("{},{seconds:.3},{images_per_s:.1}", epoch + 1));
+            write_rows(
+                &self.run_dir.join(files::METRICS),
+                METRICS_HEADER,
+                &self.metrics_rows,
+            )?;
+            write_rows(
+                &self.run_dir.join(files::TIMINGS),
+                TIMINGS_HEADER,
+                &self.timings_rows,
+            )?;
+            self.save_last()?;
+            let m = EpochMetrics {
+                epoch: epoch + 1,
+                train_loss_deg2: train_loss,
+                val_mse_deg2: val,
+                lr,
+                best,
+                seconds,
+                images_per_s,
+            };
+            tracing::info!(
+                epoch = m.epoch,
+                train_loss_deg2 = m.train_loss_deg2,
+                val_mse_deg2 = m.val_mse_deg2,
+                best = m.best,
+                images_per_s = m.images_per_s,
+                "epoch done"
+            );
+            progress(TrainEvent::EpochEnd(m));
+            done.push(m);
+        }
+        Ok(self.summary(false, done))
+    }
+}
+
+/// The validation MSE in degrees² of `model` on `indices` (evaluation mode, no gradients).
+fn validation_mse(
+    model: &SteeringModel,
+    data: &SteerDataset,
+    indices: &[usize],
+    batch: usize,
+    batcher: &SteeringBatcher,
+) -> Result<f64> {
+    let mut sum = 0.0;
+    for chunk in indices.chunks(batch) {
+        let b = batcher.batch_indices(data, chunk, false)?;
+        let pred = model.predict_deg(&b.images)?; // [n, 1] degrees
+        sum += (pred - &b.steering_deg)
+            .square()
+            .sum(Kind::Double)
+            .double_value(&[]);
+    }
+    Ok(sum / indices.len() as f64)
+}
+
+/// The ChaCha8 generator of `(seed, epoch, purpose, batch)` (see the module docs).
+fn rng_for(seed: u64, epoch: u64, purpose: u64, batch: u64) -> ChaCha8Rng {
+    let mut key = [0u8; 32];
+    for (i, w) in [seed, epoch, purpose, batch].into_iter().enumerate() {
+        key[i * 8..i * 8 + 8].copy_from_slice(&w.to_le_bytes());
+    }
+    ChaCha8Rng::from_seed(key)
+}
+
+/// A uniform integer in `0..n` (n ≥ 1): Lemire's multiply-and-reject, no bias.
+fn below(rng: &mut ChaCha8Rng, n: usize) -> usize {
+    let n = n as u64;
+    let threshold = n.wrapping_neg() % n;
+    loop {
+        let m = rng.next_u64() as u128 * n as u128;
+        if (m as u64) >= threshold {
+            return (m >> 64) as usize;
+        }
+    }
+}
+
+/// Fisher–Yates shuffle of `xs` in place.
+fn shuffle<T>(rng: &mut ChaCha8Rng, xs: &mut [T]) {
+    for i in (1..xs.len()).rev() {
+        xs.swap(i, below(rng, i + 1));
+    }
+}
+
+/// The training order of `epoch` (from 0): a permutation of `train`.
+pub(crate) fn epoch_order(train: &[usize], seed: u64, epoch: u64) -> Vec<usize> {
+    let mut order = train.to_vec();
+    shuffle(&mut rng_for(seed, epoch, PURPOSE_ORDER, 0), &mut order);
+    order
+}
+
+/// The items of batch `batch` (from 0) of `epoch`: mirrored by `flip`, and with
+/// `augment_flip` exactly ⌊n/2⌋ of them (a random choice) mirrored the other way.
+fn batch_items(chunk: &[usize], cfg: &TrainConfig, epoch: u64, batch: u64) -> Vec<BatchItem> {
+    let mut mirrored = vec![cfg.flip; chunk.len()];
+    if cfg.augment_flip {
+        let mut pos: Vec<usize> = (0..chunk.len()).collect();
+        shuffle(
+            &mut rng_for(cfg.seed, epoch, PURPOSE_AUGMENT, batch),
+            &mut pos,
+        );
+        for &p in &pos[..chunk.len() / 2] {
+            mirrored[p] = !cfg.flip;
+        }
+    }
+    chunk
+        .iter()
+        .zip(mirrored)
+        .map(|(&index, mirrored)| BatchItem { index, mirrored })
+        .collect()
+}
+
+/// libtorch's seed for a batch (non-negative i64).
+fn derived_seed(seed: u64, epoch: u64, purpose: u64, batch: u64) -> i64 {
+    (rng_for(seed, epoch, purpose, batch).next_u64() >> 1) as i64
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Test hook: the optimiser step (from 1) whose loss reads as NaN.
+    static POISON_STEP: std::cell::Cell<Option<u64>> = const { std::cell::Cell::new(None) };
+}
+
+#[cfg(test)]
+fn poison(step: u64, loss: f64) -> f64 {
+    if POISON_STEP.with(|p| p.get()) == Some(step) {
+        f64::NAN
+    } else {
+        loss
+    }
+}
+
+#[cfg(not(test))]
+#[inline(always)]
+fn poison(_step: u64, loss: f64) -> f64 {
+    loss
+}
+
+fn write_rows(path: &Path, header: &str, rows: &[String]) -> Result<()> {
+    let mut text = String::with_capacity(64 * (rows.len() + 1));
+    text.push_str(header);
+    text.push('\n');
+    for r in rows {
+        text.push_str(r);
+        text.push('\n');
+    }
+    write_bytes_atomic(path, text.as_bytes())
+}
+
+/// The first `keep` data rows of a CSV written by [`write_rows`] (rows past the checkpoint's
+/// epoch are dropped: they come from an epoch whose `last` was not written). With `required`,
+/// fewer rows than `keep` (or no file) is an error.
+fn read_rows(path: &Path, header: &str, keep: usize, required: bool) -> Result<Vec<String>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound && (!required || keep == 0) => {
+            return Ok(Vec::new());
+        }
+        Err(e) => return Err(NnError::io(path, e)),
+    };
+    let mut lines = text.lines();
+    if lines.next() != Some(header) && required {
+        return Err(NnError::RunFolder {
+            path: path.into(),
+            reason: format!("line 1: expected the header {header:?}"),
+        });
+    }
+    let rows: Vec<String> = lines.take(keep).map(str::to_string).collect();
+    if required && rows.len() < keep {
+        return Err(NnError::RunFolder {
+            path: path.into(),
+            reason: format!(
+                "has {} epoch rows, but the last checkpoint is after epoch {keep}",
+                rows.len()
+            ),
+        });
+    }
+    Ok(rows)
+}
+
+/// `cpu`, `cuda:N`, `mps`, `vulkan`.
+pub fn device_name(device: Device) -> String {
+    match device {
+        Device::Cpu => "cpu".into(),
+        Device::Cuda(n) => format!("cuda:{n}"),
+        Device::Mps => "mps".into(),
+        Device::Vulkan => "vulkan".into(),
+    }
+}
+
+fn cpu_model() -> Option<String> {
+    let info = std::fs::read_to_string("/proc/cpuinfo").ok()?;
+    info.lines()
+        .find(|l| l.starts_with("model name"))
+        .and_then(|l| l.split_once(':'))
+        .map(|(_, v)| v.trim().to_string())
+}
+
+/// Appends this session to `provenance.json` (atomically).
+fn write_provenance(run_dir: &Path, kind: &str, device: Device) -> Result<()> {
+    let path = run_dir.join(files::PROVENANCE);
+    let mut sessions = std::fs::read_to_string(&path)
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .and_then(|v| v.get("sessions").and_then(|s| s.as_array()).cloned())
+        .unwrap_or_default();
+    let host = std::fs::read_to_string("/etc/hostname")
+        .ok()
+        .map(|h| h.trim().to_string())
+        .filter(|h| !h.is_empty());
+    sessions.push(serde_json::json!({
+        "kind": kind,
+        "unix_time_s": SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
+        "host": host,
+        "cpu": cpu_model(),
+        "cpus": std::thread::available_parallelism().map(|n| n.get()).ok(),
+        "torch_threads": tch::get_num_threads(),
+        "device": device_name(device),
+        "steerlab_version": env!("CARGO_PKG_VERSION"),
+    }));
+    let mut text = serde_json::to_string_pretty(&serde_json::json!({ "sessions": sessions }))
+        .expect("plain JSON");
+    text.push('\n');
+    write_bytes_atomic(&path, text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter};
+
+    /// `n` frames at 10 FPS in 0.5 s split blocks (train, val and test all present).
+    fn dataset(n: usize) -> (tempfile::TempDir, SteerDataset) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.steer");
+        let mut meta = DatasetMeta::yuv(PreprocessConfig::default(), "unit test");
+        meta.split = SplitOptions {
+            fractions: [0.6, 0.2, 0.2],
+            block_s: 0.5,
+        };
+        let mut w = SteerWriter::create(&path, meta).unwrap();
+        for i in 0..n {
+            let image: Vec<u8> = (0..3 * 66 * 200)
+                .map(|k| ((k * 31 + i * 97) % 251) as u8)
+                .collect();
+            let rec = FrameRecord {
+                steering_deg: (i % 7) as f32 - 3.0,
+                timestamp_s: i as f64 * 0.1,
+                sequence_id: 0,
+                speed_mps: None,
+                lanes: None,
+            };
+            w.push(&image, &rec).unwrap();
+        }
+        w.finish().unwrap();
+        let ds = SteerDataset::open(&path).unwrap();
+        (dir, ds)
+    }
+
+    #[test]
+    fn epoch_order_is_a_seeded_permutation() {
+        let train: Vec<usize> = (10..60).collect();
+        let a = epoch_order(&train, 1, 0);
+        assert_eq!(a, epoch_order(&train, 1, 0));
+        assert_ne!(a, epoch_order(&train, 1, 1));
+        assert_ne!(a, epoch_order(&train, 2, 0));
+        assert_ne!(a, train);
+        let mut sorted = a.clone();
+        sorted.sort();
+        assert_eq!(sorted, train);
+    }
+
+    #[test]
+    fn augment_flip_mirrors_exactly_half_of_each_batch() {
+        let chunk: Vec<usize> = (0..9).collect();
+        let mut cfg = TrainConfig {
+            augment_flip: true,
+            ..TrainConfig::default()
+        };
+        let items = batch_items(&chunk, &cfg, 0, 0);
+        assert_eq!(items.iter().filter(|i| i.mirrored).count(), 4);
+        assert_eq!(items, batch_items(&chunk, &cfg, 0, 0));
+        assert_ne!(items, batch_items(&chunk, &cfg, 0, 1));
+        cfg.flip = true;
+        let flipped = batch_items(&chunk, &cfg, 0, 0);
+        assert_eq!(flipped.iter().filter(|i| i.mirrored).count(), 5);
+        assert!(
+            items
+                .iter()
+                .zip(&flipped)
+                .all(|(a, b)| a.mirrored != b.mirrored)
+        );
+        cfg.augment_flip = false;
+        assert!(batch_items(&chunk, &cfg, 3, 3).iter().all(|i| i.mirrored));
+    }
+
+    #[test]
+    fn defaults_are_the_papers_values() {
+        let d = TrainConfig::default();
+        assert_eq!((d.lr, d.l2, d.batch_size, d.epochs), (1e-4, 1e-3, 128, 50));
+        assert_eq!((d.seed, d.flip, d.augment_flip), (1, false, false));
+        let f = TrainConfig::finetune_defaults();
+        assert_eq!((f.lr, f.l2, f.epochs), (1e-4, 1e-4, 15));
+    }
+
+    #[test]
+    fn run_config_round_trips_through_toml_and_refuses_unknown_keys() {
+        let cfg = RunConfig {
+            steerlab_version: "0.1.0".into(),
+            data: DataRecord {
+                path: "/data/a.steer".into(),
+                checksum: "deadbeef".into(),
+                frames: 12,
+            },
+            init: Some(Init::Run("/runs/src".into())),
+            train: TrainConfig {
+                lr: 3.3e-5,
+                ..TrainConfig::new(Arch::ResNet18)
+            },
+        };
+        let text = toml::to_string(&cfg).unwrap();
+        assert!(text.contains("kind = \"run\""), "{text}");
+        assert_eq!(toml::from_str::<RunConfig>(&text).unwrap(), cfg);
+        let none = RunConfig { init: None, ..cfg };
+        let text = toml::to_string(&none).unwrap();
+        assert_eq!(toml::from_str::<RunConfig>(&text).unwrap(), none);
+        let bad = text.replace("batch_size", "batchsize");
+        let e = toml::from_str::<RunConfig>(&bad).unwrap_err().to_string();
+        assert!(e.contains("batchsize") && e.contains("line"), "{e}");
+    }
+
+    #[test]
+    fn nan_loss_stops_with_epoch_and_step_and_keeps_the_last_good_state() {
+        let (_d, ds) = dataset(30);
+        let run = tempfile::tempdir().unwrap();
+        let cfg = TrainConfig {
+            batch_size: 8,
+            epochs: 3,
+            ..TrainConfig::default()
+        };
+        let batches = Splits::of(&ds).unwrap().train.len().div_ceil(8) as u64;
+        // The second batch of epoch 2.
+        let bad_step = batches + 2;
+        POISON_STEP.with(|p| p.set(Some(bad_step)));
+        let result = train(
+            &cfg,
+            &ds,
+            run.path(),
+            None,
+            &TrainOptions::default(),
+            &mut |_| {},
+        );
+        POISON_STEP.with(|p| p.set(None));
+        let e = result.unwrap_err();
+        match &e {
+            NnError::NonFiniteLoss {
+                epoch, step, batch, ..
+            } => assert_eq!((*epoch, *step, *batch), (2, bad_step, 2)),
+            other => panic!("{other}"),
+        }
+        let msg = e.to_string();
+        assert!(
+            msg.contains("epoch 2") && msg.contains(&format!("step {bad_step}")),
+            "{msg}"
+        );
+        // `last` and `best` are those of epoch 1.
+        let last = crate::checkpoint::read_checkpoint_meta(run.path().join(files::LAST)).unwrap();
+        assert_eq!((last.state.epoch, last.state.position), (1, 0));
+        assert_eq!(last.state.step, batches);
+        let best = crate::checkpoint::read_checkpoint_meta(run.path().join(files::BEST)).unwrap();
+        assert_eq!(best.state.epoch, 1);
+        let metrics = std::fs::read_to_string(run.path().join(files::METRICS)).unwrap();
+        assert_eq!(metrics.lines().count(), 2, "{metrics}");
+    }
+}

@@ -1,0 +1,397 @@
+//! Training runs end to end on tiny datasets: run folder contents, exact resumption,
+//! fine-tuning and bad input.
+
+mod common;
+
+use std::path::Path;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use steerlab_data::Split;
+use steerlab_nn::safetensors::SafeTensorsFile;
+use steerlab_nn::train::{
+    Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, files, resume, train,
+};
+use steerlab_nn::{Arch, NnError, load_model};
+
+/// 40 frames, batch 8, 3 epochs, PilotNet.
+fn tiny_cfg() -> TrainConfig {
+    TrainConfig {
+        batch_size: 8,
+        epochs: 3,
+        lr: 1e-3,
+        ..TrainConfig::default()
+    }
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// Every tensor of two safetensors files, compared exactly.
+fn assert_same_tensors(a: &Path, b: &Path) {
+    let (fa, fb) = (
+        SafeTensorsFile::read(a).unwrap(),
+        SafeTensorsFile::read(b).unwrap(),
+    );
+    let names: Vec<&String> = fa.tensors().keys().collect();
+    assert_eq!(names, fb.tensors().keys().collect::<Vec<_>>());
+    for n in names {
+        assert!(
+            fa.tensor(n).unwrap().equal(&fb.tensor(n).unwrap()),
+            "tensor {n} differs"
+        );
+    }
+}
+
+#[test]
+fn stopped_and_resumed_run_matches_an_uninterrupted_run() {
+    let (dir, ds) = common::tiny(40, 1);
+    let cfg = tiny_cfg();
+    let opts = TrainOptions::default();
+
+    // A: uninterrupted.
+    let a = dir.path().join("a");
+    let mut events = Vec::new();
+    let sa = train(&cfg, &ds, &a, None, &opts, &mut |e| events.push(e)).unwrap();
+    assert!(!sa.stopped);
+    assert_eq!(sa.epochs_completed, 3);
+    assert_eq!(sa.epochs.len(), 3);
+    let batches = ds.indices(Split::Train).len().div_ceil(8) as u64;
+    assert_eq!(sa.steps, 3 * batches);
+    assert!(matches!(
+        events[0],
+        TrainEvent::Started {
+            epoch: 1,
+            batch: 0,
+            epochs: 3,
+            ..
+        }
+    ));
+    let n_batch_events = events
+        .iter()
+        .filter(|e| matches!(e, TrainEvent::Batch { .. }))
+        .count();
+    assert_eq!(n_batch_events as u64, 3 * batches);
+
+    // The run folder.
+    for f in [
+        files::CONFIG,
+        files::METRICS,
+        files::TIMINGS,
+        files::BEST,
+        files::LAST,
+        files::PROVENANCE,
+    ] {
+        assert!(a.join(f).is_file(), "{f} missing");
+    }
+    let leftovers: Vec<_> = std::fs::read_dir(&a)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "{leftovers:?}");
+    let run_cfg = RunConfig::read(&a).unwrap();
+    assert_eq!(run_cfg.train, cfg);
+    assert_eq!(run_cfg.data.checksum, ds.checksum());
+    assert_eq!(run_cfg.data.frames, 40);
+    assert_eq!(run_cfg.init, None);
+    let metrics = String::from_utf8(read(&a.join(files::METRICS))).unwrap();
+    let lines: Vec<&str> = metrics.lines().collect();
+    assert_eq!(lines[0], "epoch,train_loss_deg2,val_mse_deg2,lr");
+    assert_eq!(lines.len(), 4, "{metrics}");
+    for (i, l) in lines[1..].iter().enumerate() {
+        let cells: Vec<f64> = l.split(',').map(|c| c.parse().unwrap()).collect();
+        assert_eq!(cells[0], (i + 1) as f64);
+        assert!(cells[1].is_finite() && cells[2].is_finite());
+        assert_eq!(cells[3], 1e-3);
+    }
+    let timings = String::from_utf8(read(&a.join(files::TIMINGS))).unwrap();
+    assert!(
+        timings.starts_with("epoch,seconds,images_per_s\n"),
+        "{timings}"
+    );
+    assert_eq!(timings.lines().count(), 4);
+    let prov: serde_json::Value =
+        serde_json::from_slice(&read(&a.join(files::PROVENANCE))).unwrap();
+    let s0 = &prov["sessions"][0];
+    assert_eq!(s0["kind"], "train");
+    assert_eq!(s0["device"], "cpu");
+    assert!(s0["torch_threads"].as_i64().unwrap() >= 1);
+    assert!(s0["unix_time_s"].as_u64().unwrap() > 1_600_000_000);
+    // `best` is the epoch with the lowest validation MSE.
+    let best_epoch = sa.best_epoch.unwrap();
+    let min = sa
+        .epochs
+        .iter()
+        .map(|m| m.val_mse_deg2)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(sa.epochs[best_epoch as usize - 1].val_mse_deg2, min);
+    assert_eq!(sa.best_val_mse_deg2, Some(min));
+    let (_, best_meta) = load_model(a.join(files::BEST), tch::Device::Cpu).unwrap();
+    assert_eq!(best_meta.state.epoch, best_epoch);
+
+    // B: stopped after 3 batches (mid-epoch 1), resumed, stopped again mid-epoch 2, resumed.
+    let b = dir.path().join("b");
+    let stop = AtomicBool::new(false);
+    let opts_b = TrainOptions::default().with_stop(&stop);
+    let mut seen = 0;
+    let sb = train(&cfg, &ds, &b, None, &opts_b, &mut |e| {
+        if let TrainEvent::Batch { .. } = e {
+            seen += 1;
+            if seen == 3 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        }
+    })
+    .unwrap();
+    assert!(sb.stopped);
+    assert_eq!((sb.epochs_completed, sb.steps), (0, 3));
+    let meta = steerlab_nn::read_checkpoint_meta(b.join(files::LAST)).unwrap();
+    assert_eq!(
+        (meta.state.epoch, meta.state.position, meta.state.step),
+        (0, 3, 3)
+    );
+
+    stop.store(false, Ordering::Relaxed);
+    let mut seen = 0;
+    let target = batches + 1; // one batch into epoch 2 after finishing epoch 1
+    let sb = resume(&b, &ds, &opts_b, &mut |e| {
+        if let TrainEvent::Batch { .. } = e {
+            seen += 1;
+            if seen == target - 3 + 1 {
+                stop.store(true, Ordering::Relaxed);
+            }
+        }
+    })
+    .unwrap();
+    assert!(sb.stopped);
+    assert_eq!(sb.epochs_completed, 1);
+    stop.store(false, Ordering::Relaxed);
+    let mut started = None;
+    let sb = resume(&b, &ds, &opts_b, &mut |e| {
+        if let TrainEvent::Started { epoch, batch, .. } = e {
+            started = Some((epoch, batch));
+        }
+    })
+    .unwrap();
+    assert_eq!(started, Some((2, 2)));
+    assert!(!sb.stopped);
+    assert_eq!((sb.epochs_completed, sb.steps), (3, sa.steps));
+    assert_eq!(sb.best_epoch, sa.best_epoch);
+
+    // Identical weights, optimiser state, checkpoints and metrics.
+    assert_same_tensors(&a.join(files::LAST), &b.join(files::LAST));
+    assert_eq!(read(&a.join(files::LAST)), read(&b.join(files::LAST)));
+    assert_eq!(read(&a.join(files::BEST)), read(&b.join(files::BEST)));
+    assert_eq!(read(&a.join(files::METRICS)), read(&b.join(files::METRICS)));
+    let prov: serde_json::Value =
+        serde_json::from_slice(&read(&b.join(files::PROVENANCE))).unwrap();
+    assert_eq!(prov["sessions"].as_array().unwrap().len(), 3);
+
+    // A finished run resumes to nothing; a second `train` into it is refused.
+    let again = resume(&a, &ds, &opts, &mut |_| {}).unwrap();
+    assert!(!again.stopped && again.epochs.is_empty());
+    let e = train(&cfg, &ds, &a, None, &opts, &mut |_| {}).unwrap_err();
+    assert!(matches!(e, NnError::RunFolder { .. }), "{e}");
+
+    // Fine-tuning from A's best: recorded in config.toml; another architecture is refused.
+    let ft = dir.path().join("ft");
+    let ft_cfg = TrainConfig {
+        epochs: 1,
+        ..TrainConfig::finetune_defaults()
+    };
+    let ft_cfg = TrainConfig {
+        batch_size: 8,
+        ..ft_cfg
+    };
+    let s = train(
+        &ft_cfg,
+        &ds,
+        &ft,
+        Some(Init::Run(a.clone())),
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_eq!(s.epochs_completed, 1);
+    assert_eq!(
+        RunConfig::read(&ft).unwrap().init,
+        Some(Init::Run(a.clone()))
+    );
+    let r = dir.path().join("resnet-ft");
+    let r_cfg = TrainConfig {
+        arch: Arch::ResNet18,
+        ..ft_cfg
+    };
+    let e = train(
+        &r_cfg,
+        &ds,
+        &r,
+        Some(Init::Run(a.clone())),
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(
+        matches!(
+            e,
+            NnError::ArchMismatch {
+                expected: Arch::ResNet18,
+                found: Arch::PilotNet,
+                ..
+            }
+        ),
+        "{e}"
+    );
+    assert!(e.to_string().contains("best.safetensors"), "{e}");
+
+    // From a weights file: recorded as such; a PilotNet file into a ResNet is refused.
+    let weights = dir.path().join("a.safetensors");
+    let (a_best, _) = load_model(a.join(files::BEST), tch::Device::Cpu).unwrap();
+    steerlab_nn::export_safetensors(&a_best, &weights).unwrap();
+    let w = dir.path().join("from-weights");
+    let init = Init::Weights(weights.clone());
+    train(&ft_cfg, &ds, &w, Some(init.clone()), &opts, &mut |_| {}).unwrap();
+    assert_eq!(RunConfig::read(&w).unwrap().init, Some(init.clone()));
+    let e = train(
+        &r_cfg,
+        &ds,
+        dir.path().join("rw"),
+        Some(init),
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(matches!(e, NnError::ArchMismatch { .. }), "{e}");
+
+    // Resuming needs the same data and a valid config.toml.
+    let other = common::write_dataset(&dir.path().join("other.steer"), 40, 2, 0.5);
+    let e = resume(&b, &other, &opts, &mut |_| {}).unwrap_err();
+    assert!(matches!(e, NnError::DataMismatch { .. }), "{e}");
+    assert!(e.to_string().contains("other.steer"), "{e}");
+    let config = b.join(files::CONFIG);
+    let text = std::fs::read_to_string(&config).unwrap();
+    std::fs::write(&config, text.replace("augment_flip", "augmnet_flip")).unwrap();
+    let e = resume(&b, &ds, &opts, &mut |_| {}).unwrap_err().to_string();
+    assert!(
+        e.contains("config.toml") && e.contains("augmnet_flip") && e.contains("line"),
+        "{e}"
+    );
+}
+
+#[test]
+fn empty_train_or_val_split_is_an_error_naming_dataset_and_split() {
+    let dir = tempfile::tempdir().unwrap();
+    // 4 s of frames in one 30 s block: everything lands in train.
+    let ds = common::write_dataset(&dir.path().join("onesplit.steer"), 40, 3, 30.0);
+    assert!(ds.indices(Split::Val).is_empty());
+    let e = train(
+        &tiny_cfg(),
+        &ds,
+        dir.path().join("run"),
+        None,
+        &TrainOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap_err();
+    assert!(matches!(e, NnError::EmptySplit { .. }), "{e}");
+    let msg = e.to_string();
+    assert!(
+        msg.contains("onesplit.steer") && msg.contains("val split"),
+        "{msg}"
+    );
+    assert!(!dir.path().join("run").join(files::CONFIG).exists());
+}
+
+#[test]
+fn flipped_and_augmented_training_runs_and_is_recorded() {
+    let (dir, ds) = common::tiny(24, 4);
+    let cfg = TrainConfig {
+        epochs: 1,
+        flip: true,
+        augment_flip: true,
+        seed: 7,
+        ..tiny_cfg()
+    };
+    let run = dir.path().join("run");
+    let s = train(&cfg, &ds, &run, None, &TrainOptions::default(), &mut |_| {}).unwrap();
+    assert_eq!(s.epochs_completed, 1);
+    let rc = RunConfig::read(&run).unwrap();
+    assert!(rc.train.flip && rc.train.augment_flip && rc.train.seed == 7);
+}
+
+/// Measures PilotNet training throughput at batch 128 (forward + backward + Adam) twice: on
+/// one fixed batch (libtorch alone) and through [`train`] (batching from the memory-mapped
+/// `.steer` included): `cargo test -p steerlab-nn --release --test train -- --ignored
+/// --nocapture`. Median over batches after a warm-up one.
+#[test]
+#[ignore = "a measurement, not a check; run with --ignored --nocapture"]
+fn measure_pilotnet_training_images_per_s_at_batch_128() {
+    use std::time::Instant;
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let ds = common::write_dataset(&dir.path().join("m.steer"), 1400, 21, 2.0);
+    let cfg = TrainConfig {
+        batch_size: 128,
+        epochs: 1,
+        ..TrainConfig::default()
+    };
+
+    // libtorch alone: one batch, 8 steps.
+    let model = cfg.model_config().init(tch::Device::Cpu).unwrap();
+    let mut adam = steerlab_nn::Adam::new(model.var_store(), cfg.adam_config()).unwrap();
+    let idx: Vec<usize> = ds.indices(Split::Train)[..128].to_vec();
+    let batch = steerlab_nn::SteeringBatcher::new(tch::Device::Cpu)
+        .batch_indices(&ds, &idx, false)
+        .unwrap();
+    let target = model.target_from_deg(&batch.steering_deg);
+    let mut steps = Vec::new();
+    for _ in 0..8 {
+        let t = Instant::now();
+        adam.zero_grad();
+        let loss = model
+            .forward_t(&batch.images, true)
+            .mse_loss(&target, tch::Reduction::Mean);
+        let _ = loss.double_value(&[]);
+        loss.backward();
+        adam.step();
+        steps.push(t.elapsed().as_secs_f64());
+    }
+    let step_median = median(steps[1..].to_vec());
+
+    // Through `train`.
+    let mut last = Instant::now();
+    let mut per_batch = Vec::new();
+    let s = train(
+        &cfg,
+        &ds,
+        dir.path().join("run"),
+        None,
+        &TrainOptions::default(),
+        &mut |e| {
+            if let TrainEvent::Batch { batch, batches, .. } = e {
+                if batch < batches {
+                    per_batch.push(last.elapsed().as_secs_f64()); // full batches only
+                }
+            }
+            last = Instant::now();
+        },
+    )
+    .unwrap();
+    let train_median = median(per_batch[1..].to_vec());
+    println!(
+        "threads {}, load {:?}: fixed batch {:.0} img/s ({} steps); train() {:.0} img/s ({} batches), epoch {:.0} img/s",
+        tch::get_num_threads(),
+        std::fs::read_to_string("/proc/loadavg")
+            .unwrap_or_default()
+            .trim(),
+        128.0 / step_median,
+        steps.len() - 1,
+        128.0 / train_median,
+        per_batch.len() - 1,
+        s.epochs[0].images_per_s,
+    );
+}
