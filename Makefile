@@ -8,10 +8,15 @@ OUT ?= results
 ENV := . scripts/env.sh &&
 STEERLAB = $(ENV) $(CARGO) run --release --locked -q -p steerlab --
 
-.PHONY: run test build bench clean env
+.PHONY: run demo-data test build bench clean env
 
-## Simulate both traffic sides, prepare the left-hand recording, inspect the results.
+## The paper's study on the built-in simulator data: four strategies × PilotNet/ResNet-18,
+## evaluated on the left-hand test split; results/table.md, results/results.json.
 run:
+	$(STEERLAB) experiment --out $(OUT)
+
+## The data path alone: simulate both sides, prepare the left-hand folder, inspect.
+demo-data:
 	$(STEERLAB) synth --domain right-hand --frames 2000 --fps 10 --seed 1 --out $(OUT)/sim/us.steer
 	$(STEERLAB) synth --domain left-hand --frames 2000 --fps 26 --seed 2 --out $(OUT)/sim/au
 	$(STEERLAB) prepare --input $(OUT)/sim/au --select 500 --block-s 10 --out $(OUT)/au.steer
