@@ -126,8 +126,10 @@ const FINETUNE: Hyper = Hyper {
 
 impl Default for ExperimentConfig {
     /// The default scale: a 5-minute right-hand drive at 10 FPS, a 5-minute left-hand drive at
-    /// 26 FPS with 1,500 frames selected; the paper's learning rates and L2, fewer epochs
-    /// (PilotNet 10 + 10, ResNet-18 3 + 4) so that training takes about 10 minutes on 2 cores.
+    /// 26 FPS with 1,500 frames selected; the paper's learning rates and L2, batch 32 (our data
+    /// are 15–30× smaller than the paper's, so batch 128 would leave too few optimiser steps)
+    /// and fewer epochs (PilotNet 15 + 15, ResNet-18 3 + 4), so that training takes about
+    /// 11 minutes on 2 cores.
     fn default() -> Self {
         Self {
             seed: 1,
@@ -145,14 +147,14 @@ impl Default for ExperimentConfig {
                 pilotnet: PRETRAIN,
                 resnet18: PRETRAIN,
             }
-            .with_epochs(10, 3)
-            .with_batch(128, 32),
+            .with_epochs(15, 3)
+            .with_batch(32, 32),
             finetune: PerArch {
                 pilotnet: FINETUNE,
                 resnet18: FINETUNE,
             }
-            .with_epochs(10, 4)
-            .with_batch(128, 32),
+            .with_epochs(15, 4)
+            .with_batch(32, 32),
             eval_batch: 256,
         }
     }

@@ -121,6 +121,20 @@ pub fn run(
             });
             let data = if finetune { &target } else { &source };
             let t = Instant::now();
+            if run_dir.join(steerlab_nn::train::files::CONFIG).exists() {
+                // A run of another configuration must not be reused or resumed silently.
+                let have = steerlab_nn::train::RunConfig::read(&run_dir)
+                    .with_context(|| format!("reading {}", run_dir.display()))?;
+                if have.train != tc {
+                    bail!(
+                        "{} was trained with other hyper-parameters than this experiment's \
+                         ({:?} vs {:?}); remove it or use another --out",
+                        run_dir.display(),
+                        have.train,
+                        tc
+                    );
+                }
+            }
             if complete(&run_dir, tc.epochs) {
                 if ui.verbose() {
                     eprintln!("{name}: complete, skipped");
