@@ -39,6 +39,8 @@ enum Command {
     Eval(cmd::eval::EvalArgs),
     /// Run the paper's study: four strategies × architectures, evaluated on the target.
     Experiment(cmd::experiment::ExperimentArgs),
+    /// Print the steering angle a run predicts for camera images.
+    Predict(cmd::predict::PredictArgs),
     /// Export a run's weights as PyTorch-compatible safetensors.
     Export(cmd::export::ExportArgs),
 }
@@ -54,6 +56,7 @@ fn main() -> ExitCode {
         Command::Train(a) => cmd::train::run(a, &ui),
         Command::Eval(a) => cmd::eval::run(a, &ui),
         Command::Experiment(a) => cmd::experiment::run(a, &ui),
+        Command::Predict(a) => cmd::predict::run(a, &ui),
         Command::Export(a) => cmd::export::run(a, &ui),
     };
     match result {

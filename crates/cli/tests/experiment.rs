@@ -205,3 +205,59 @@ fn paper_dry_run_prints_sizes_and_eta() {
                 .and(contains("ETA")),
         );
 }
+
+#[test]
+fn predict_prepared_and_raw_frames() {
+    let dir = quick();
+    let ds = steerlab_data::SteerDataset::open(dir.join("data/target.steer")).unwrap();
+    let png = dir.join("prepared0.png");
+    steerlab_data::preprocess::yuv_planar_to_image(ds.image(0), 200, 66)
+        .save(&png)
+        .unwrap();
+    let run = dir.join("runs/pilotnet-finetuned");
+    let out = steerlab()
+        .args(["predict", "--prepared", "--model"])
+        .arg(&run)
+        .arg(&png)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let line = String::from_utf8(out).unwrap();
+    let (path, deg) = line.trim().split_once('\t').unwrap();
+    assert!(path.ends_with("prepared0.png"));
+    let deg: f64 = deg.parse().unwrap();
+    assert!(deg.is_finite());
+    // The same frame's prediction in predictions.csv (test split) or a plain finite value:
+    // a raw 1920×1200 simulator frame goes through the run's crop and resize.
+    let raw_dir = dir.join("raw");
+    steerlab()
+        .args([
+            "-q",
+            "synth",
+            "--domain",
+            "left-hand",
+            "--frames",
+            "2",
+            "--out",
+        ])
+        .arg(&raw_dir)
+        .assert()
+        .success();
+    steerlab()
+        .args(["predict", "--json", "--model"])
+        .arg(&run)
+        .arg(raw_dir.join("frames/000000.jpg"))
+        .assert()
+        .success()
+        .stdout(contains("\"steering_deg\":"));
+    // A raw frame passed as --prepared is refused with its size.
+    steerlab()
+        .args(["predict", "--prepared", "--model"])
+        .arg(&run)
+        .arg(raw_dir.join("frames/000000.jpg"))
+        .assert()
+        .failure()
+        .stderr(contains("200×66").and(contains("1920×1200")));
+}

@@ -5,6 +5,7 @@ pub mod eval;
 pub mod experiment;
 pub mod export;
 pub mod inspect;
+pub mod predict;
 pub mod prepare;
 pub mod synth;
 pub mod train;

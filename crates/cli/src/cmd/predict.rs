@@ -1,0 +1,90 @@
+//! `steerlab predict`: steering angles for camera images.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+use clap::{Args, ValueHint};
+use steerlab_data::{PreprocessConfig, Preprocessor, SteerDataset};
+
+use super::device::parse_device;
+use super::export::CheckpointArg;
+use crate::progress::Ui;
+
+/// Arguments of `steerlab predict`.
+#[derive(Args, Debug)]
+pub struct PredictArgs {
+    /// The run folder.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    model: PathBuf,
+    /// Checkpoint to use.
+    #[arg(long, value_enum, default_value = "best")]
+    checkpoint: CheckpointArg,
+    /// Images are already prepared 200×66 RGB frames (no crop or resize; YUV and scaling
+    /// still apply).
+    #[arg(long)]
+    prepared: bool,
+    /// Print JSON lines instead of `path<TAB>steering_deg`.
+    #[arg(long)]
+    json: bool,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, env = "STEERLAB_DEVICE")]
+    device: Option<String>,
+    /// Camera images (raw frames, prepared like the run's training data).
+    #[arg(required = true, value_hint = ValueHint::FilePath)]
+    images: Vec<PathBuf>,
+}
+
+/// Runs `steerlab predict`.
+pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
+    let device = parse_device(a.device.as_deref())?;
+    let ckpt = a.checkpoint.path(&a.model);
+    let (model, _) = steerlab_nn::load_model(&ckpt, device)
+        .with_context(|| format!("loading {}", ckpt.display()))?;
+    // The preprocessing of the run's training data (crop, size, filter).
+    let run = steerlab_nn::train::RunConfig::read(&a.model)
+        .with_context(|| format!("reading {}", a.model.display()))?;
+    let pre: PreprocessConfig = SteerDataset::open_unverified(&run.data.path)
+        .map(|d| d.meta().preprocessing.clone())
+        .unwrap_or_default();
+    let mut p = Preprocessor::new();
+    let mut out = String::new();
+    for path in &a.images {
+        let img = image::open(path)
+            .with_context(|| format!("reading image {}", path.display()))?
+            .to_rgb8();
+        let yuv = if a.prepared {
+            if img.dimensions() != (pre.width, pre.height) {
+                anyhow::bail!(
+                    "{}: a prepared frame must be {}×{}, this one is {}×{}",
+                    path.display(),
+                    pre.width,
+                    pre.height,
+                    img.width(),
+                    img.height()
+                );
+            }
+            let mut buf = vec![0u8; pre.frame_bytes()];
+            steerlab_data::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
+            buf
+        } else {
+            p.prepare(&img, &pre)
+        };
+        let x = tch::Tensor::from_slice(&yuv)
+            .view([1, 3, pre.height as i64, pre.width as i64])
+            .to_device(device);
+        let deg = model
+            .predict_deg(&steerlab_nn::normalize_batch(&x))?
+            .double_value(&[0, 0]);
+        if a.json {
+            out += &format!(
+                "{}\n",
+                serde_json::json!({"image": path.display().to_string(), "steering_deg": deg})
+            );
+        } else {
+            out += &format!("{}\t{deg:.4}\n", path.display());
+        }
+    }
+    use std::io::Write;
+    std::io::stdout().write_all(out.as_bytes())?;
+    Ok(())
+}
