@@ -261,3 +261,38 @@ fn predict_prepared_and_raw_frames() {
         .failure()
         .stderr(contains("200×66").and(contains("1920×1200")));
 }
+
+#[test]
+fn eval_refuses_data_prepared_differently() {
+    let dir = quick();
+    let other = dir.join("crop300.steer");
+    steerlab()
+        .args([
+            "-q",
+            "synth",
+            "--domain",
+            "left-hand",
+            "--frames",
+            "40",
+            "--block-s",
+            "0.5",
+            "--crop-top",
+            "300",
+            "--out",
+        ])
+        .arg(&other)
+        .assert()
+        .success();
+    steerlab()
+        .args(["eval", "--model"])
+        .arg(dir.join("runs/pilotnet-finetuned"))
+        .arg("--data")
+        .arg(&other)
+        .assert()
+        .failure()
+        .stderr(
+            contains("crop300.steer")
+                .and(contains("crop_top_px: 300"))
+                .and(contains("crop_top_px: 400")),
+        );
+}
