@@ -184,7 +184,8 @@ pub struct SteerWriter {
 }
 
 impl SteerWriter {
-    /// Starts writing `path` (a temporary file beside it until [`SteerWriter::finish`]).
+    /// Starts writing `path` (a temporary file beside it until [`SteerWriter::finish`]),
+    /// creating its folder if needed.
     pub fn create(path: impl AsRef<Path>, meta: DatasetMeta) -> Result<Self> {
         let path = path.as_ref().to_path_buf();
         meta.split.validate()?;
@@ -201,6 +202,7 @@ impl SteerWriter {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
+        std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
         let tmp = tempfile::Builder::new()
             .prefix(".steerlab-")
             .suffix(".steer.tmp")

@@ -80,3 +80,12 @@ fn failed_prepare_keeps_the_previous_output() {
         .collect();
     assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
 }
+
+#[test]
+fn output_folder_is_created() {
+    let d = tempfile::tempdir().unwrap();
+    common::csv_folder(d.path(), 3, "steering_deg", |_| "0.5".into());
+    let out = d.path().join("new/deeper/x.steer");
+    prepare(d.path(), &out, &PrepareOptions::default(), &|_, _| {}).unwrap();
+    assert_eq!(SteerDataset::open(&out).unwrap().len(), 3);
+}
