@@ -202,7 +202,7 @@ impl SteerWriter {
             Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
             _ => PathBuf::from("."),
         };
-        std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&dir, e))?;
+        std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&path, e))?;
         let tmp = tempfile::Builder::new()
             .prefix(".steerlab-")
             .suffix(".steer.tmp")

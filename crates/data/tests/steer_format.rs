@@ -523,7 +523,14 @@ fn missing_file_names_the_path() {
     let p = dir.path().join("absent.steer");
     let e = SteerDataset::open(&p).err().unwrap().to_string();
     assert!(e.contains("absent.steer"), "{e}");
-    let e = SteerWriter::create(dir.path().join("no/such/dir/x.steer"), meta(false))
+    // A missing folder is created; a folder that cannot exist (below a file) is an error
+    // naming the output.
+    let made = dir.path().join("new/dir/x.steer");
+    write(&made, false, N);
+    assert!(made.is_file());
+    let file = dir.path().join("plain.txt");
+    std::fs::write(&file, "not a folder").unwrap();
+    let e = SteerWriter::create(file.join("x.steer"), meta(false))
         .err()
         .unwrap()
         .to_string();
