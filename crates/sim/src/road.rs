@@ -134,28 +134,11 @@ impl Road {
                 k = 0.0;
             }
         }
-        let n_pts = (length_m / STEP).ceil() as usize + 2;
-        let mut pts = Vec::with_capacity(n_pts);
-        let (mut x, mut y, mut th) = (0.0_f64, 0.0_f64, 0.0_f64);
-        let mut ki = 0;
-        for i in 0..n_pts {
-            pts.push([x, y, th]);
-            let sm = (i as f64 + 0.5) * STEP;
-            while ki + 1 < knots.len() && knots[ki + 1].0 < sm {
-                ki += 1;
-            }
-            let kap = interp_knots(&knots, ki, sm);
-            let dth = kap * STEP;
-            let mid = th + 0.5 * dth;
-            x += mid.cos() * STEP;
-            y += mid.sin() * STEP;
-            th += dth;
-        }
-        Road { pts, knots, layout }
+        Road::with_knots(knots, length_m, layout)
     }
 
-    /// A road with a given curvature profile (for tests).
-    #[cfg(test)]
+    /// The road whose curvature is piecewise linear through `knots` (s, κ), integrated every
+    /// [`STEP`] metres (midpoint rule) from the origin heading along +x.
     pub fn with_knots(knots: Vec<(f64, f64)>, length_m: f64, layout: Layout) -> Road {
         let n_pts = (length_m / STEP).ceil() as usize + 2;
         let mut pts = Vec::with_capacity(n_pts);

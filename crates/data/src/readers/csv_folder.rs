@@ -105,15 +105,9 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let mut errors = RowErrors::new(opts.skip_bad);
     let mut samples = Vec::new();
     for (row, rec) in rdr.records().enumerate() {
-        let rec = match rec {
-            Ok(r) => r,
-            Err(e) => {
-                let line = e.position().map_or(0, |p| p.line());
-                errors.handle(path, line, format!("malformed row: {e}"))?;
-                continue;
-            }
+        let Some((rec, line)) = errors.record(path, rec)? else {
+            continue;
         };
-        let line = rec.position().map_or(0, |p| p.line());
         let parsed = (|| -> std::result::Result<Sample, String> {
             let frame = &rec[frame_col];
             if frame.is_empty() {

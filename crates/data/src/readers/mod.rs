@@ -277,6 +277,26 @@ impl RowErrors {
         }
     }
 
+    /// Unwraps a CSV record with its line: a malformed row is recorded (and `None` returned)
+    /// or returned as an error, like any bad row.
+    pub fn record(
+        &mut self,
+        path: &Path,
+        rec: csv::Result<csv::StringRecord>,
+    ) -> Result<Option<(csv::StringRecord, u64)>> {
+        match rec {
+            Ok(r) => {
+                let line = r.position().map_or(0, |p| p.line());
+                Ok(Some((r, line)))
+            }
+            Err(e) => {
+                let line = e.position().map_or(0, |p| p.line());
+                self.handle(path, line, format!("malformed row: {e}"))?;
+                Ok(None)
+            }
+        }
+    }
+
     /// Records or returns `err` for `path:line`.
     pub fn handle(&mut self, path: &Path, line: u64, message: String) -> Result<()> {
         if self.skip_bad {

@@ -55,15 +55,9 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let mut row_index = 0usize;
     let mut needs_fps = false;
     for rec in rdr.records() {
-        let rec = match rec {
-            Ok(r) => r,
-            Err(e) => {
-                let line = e.position().map_or(0, |p| p.line());
-                errors.handle(path, line, format!("malformed row: {e}"))?;
-                continue;
-            }
+        let Some((rec, line)) = errors.record(path, rec)? else {
+            continue;
         };
-        let line = rec.position().map_or(0, |p| p.line());
         if line == 1
             && rec
                 .get(3)
