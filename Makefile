@@ -8,7 +8,7 @@ OUT ?= results
 ENV := . scripts/env.sh &&
 STEERLAB = $(ENV) $(CARGO) run --release --locked -q -p steerlab --
 
-.PHONY: run demo-data test build bench clean env
+.PHONY: run demo-data test build bench bench-memory clean env
 
 ## The paper's study on the built-in simulator data: four strategies × PilotNet/ResNet-18,
 ## evaluated on the left-hand test split; results/table.md, results/results.json.
@@ -32,9 +32,13 @@ test:
 build:
 	$(ENV) $(CARGO) build --release --locked -p steerlab
 
-## Criterion benchmarks (simulator, .steer reading, preprocessing).
+## Criterion benchmarks (simulator, .steer reading, preprocessing, training and inference).
 bench:
 	$(ENV) $(CARGO) bench --locked --workspace
+
+## Peak anonymous memory of `steerlab train` on 3,000- and 30,000-frame datasets.
+bench-memory: build
+	$(ENV) python3 bench/train_memory.py
 
 ## Print the environment plain cargo needs (eval "$$(make -s env)").
 env:

@@ -296,3 +296,98 @@ fn eval_refuses_data_prepared_differently() {
                 .and(contains("crop_top_px: 400")),
         );
 }
+
+/// A safetensors file holding one F32 tensor `name` of `shape` (zeros), written by hand.
+fn safetensors_with(path: &Path, name: &str, shape: &[usize]) {
+    let n: usize = shape.iter().product();
+    let header = serde_json::json!({ name: { "dtype": "F32", "shape": shape, "data_offsets": [0, 4 * n] } })
+        .to_string();
+    let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
+    bytes.extend_from_slice(header.as_bytes());
+    bytes.resize(bytes.len() + 4 * n, 0);
+    std::fs::write(path, bytes).unwrap();
+}
+
+#[test]
+fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
+    let dir = quick();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = dir.join("data/target.steer");
+    // A copy of a finished run whose `best` checkpoint is cut in half, then overwritten with
+    // garbage: eval names the file and the problem.
+    let run = tmp.path().join("run");
+    std::fs::create_dir(&run).unwrap();
+    for e in std::fs::read_dir(dir.join("runs/pilotnet-source")).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), run.join(e.file_name())).unwrap();
+        }
+    }
+    let best = run.join("best.safetensors");
+    let full = std::fs::read(&best).unwrap();
+    std::fs::write(&best, &full[..full.len() / 2]).unwrap();
+    let eval = |run: &Path| {
+        let out = steerlab()
+            .args(["eval", "--model"])
+            .arg(run)
+            .arg("--data")
+            .arg(&data)
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8(out.stderr).unwrap()
+    };
+    let err = eval(&run);
+    assert!(
+        err.contains("best.safetensors") && err.contains("truncated") && !err.contains("panicked"),
+        "{err}"
+    );
+    let mut garbage = full.clone();
+    garbage[8..40].copy_from_slice(&[b'#'; 32]);
+    std::fs::write(&best, &garbage).unwrap();
+    let err = eval(&run);
+    assert!(
+        err.contains("best.safetensors") && err.contains("not a valid safetensors file"),
+        "{err}"
+    );
+    // `last` is intact and still usable.
+    steerlab()
+        .args(["eval", "--checkpoint", "last", "--model"])
+        .arg(&run)
+        .arg("--data")
+        .arg(&data)
+        .assert()
+        .success();
+
+    // --init-weights with a mis-shaped tensor, then with a missing one.
+    let train = |weights: &Path, out: &str| {
+        let out = steerlab()
+            .args(["-q", "train", "--arch", "pilotnet", "--epochs", "1", "--device", "cpu"])
+            .arg("--data")
+            .arg(&data)
+            .arg("--init-weights")
+            .arg(weights)
+            .arg("--out")
+            .arg(tmp.path().join(out))
+            .output()
+            .unwrap();
+        assert!(!out.status.success());
+        String::from_utf8(out.stderr).unwrap()
+    };
+    let bad = tmp.path().join("misshaped.safetensors");
+    safetensors_with(&bad, "conv1.weight", &[24, 3, 3, 3]);
+    let err = train(&bad, "a");
+    assert!(
+        err.contains("misshaped.safetensors")
+            && err.contains("conv1.weight")
+            && err.contains("[24, 3, 3, 3]")
+            && err.contains("[24, 3, 5, 5]"),
+        "{err}"
+    );
+    safetensors_with(&bad, "conv1.weight", &[24, 3, 5, 5]);
+    let err = train(&bad, "b");
+    assert!(
+        err.contains("missing tensor") && err.contains("conv1.bias") && !err.contains("panicked"),
+        "{err}"
+    );
+}
