@@ -300,8 +300,9 @@ fn eval_refuses_data_prepared_differently() {
 /// A safetensors file holding one F32 tensor `name` of `shape` (zeros), written by hand.
 fn safetensors_with(path: &Path, name: &str, shape: &[usize]) {
     let n: usize = shape.iter().product();
-    let header = serde_json::json!({ name: { "dtype": "F32", "shape": shape, "data_offsets": [0, 4 * n] } })
-        .to_string();
+    let header =
+        serde_json::json!({ name: { "dtype": "F32", "shape": shape, "data_offsets": [0, 4 * n] } })
+            .to_string();
     let mut bytes = (header.len() as u64).to_le_bytes().to_vec();
     bytes.extend_from_slice(header.as_bytes());
     bytes.resize(bytes.len() + 4 * n, 0);
@@ -362,7 +363,9 @@ fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
     // --init-weights with a mis-shaped tensor, then with a missing one.
     let train = |weights: &Path, out: &str| {
         let out = steerlab()
-            .args(["-q", "train", "--arch", "pilotnet", "--epochs", "1", "--device", "cpu"])
+            .args([
+                "-q", "train", "--arch", "pilotnet", "--epochs", "1", "--device", "cpu",
+            ])
             .arg("--data")
             .arg(&data)
             .arg("--init-weights")

@@ -15,8 +15,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use steerlab_data::steer::{DatasetMeta, FrameRecord, SteerDataset, SteerWriter};
 use steerlab_data::PreprocessConfig;
+use steerlab_data::steer::{DatasetMeta, FrameRecord, SteerDataset, SteerWriter};
 use steerlab_nn::{Adam, AdamConfig, Arch, ModelConfig, SteeringBatcher, SteeringModel};
 use tch::{Device, Reduction};
 
@@ -30,7 +30,9 @@ fn write_dataset(path: &Path) {
     let mut img = vec![0u8; fb];
     for i in 0..FRAMES {
         for (p, b) in img.iter_mut().enumerate() {
-            *b = (p as u32).wrapping_mul(2_654_435_761).wrapping_add(i as u32 * 97) as u8;
+            *b = (p as u32)
+                .wrapping_mul(2_654_435_761)
+                .wrapping_add(i as u32 * 97) as u8;
         }
         let rec = FrameRecord {
             steering_deg: (i as f32 * 0.05).sin() * 30.0,
@@ -73,7 +75,11 @@ fn bench_arch(c: &mut Criterion, ds: &SteerDataset, arch: Arch, train_bs: usize)
     let mut g = c.benchmark_group(name);
     g.sample_size(10)
         .warm_up_time(Duration::from_secs(2))
-        .measurement_time(Duration::from_secs(if arch == Arch::PilotNet { 8 } else { 20 }));
+        .measurement_time(Duration::from_secs(if arch == Arch::PilotNet {
+            8
+        } else {
+            20
+        }));
 
     let m = model(arch);
     let mut adam = Adam::new(m.var_store(), AdamConfig::default()).unwrap();
