@@ -284,6 +284,59 @@ pub enum NnError {
         found_checksum: String,
     },
 
+    /// A name that is not one of a fixed set of options (a saliency method, baseline,
+    /// integration rule).
+    #[error("unknown {what} {name:?}: expected one of {expected}")]
+    UnknownOption {
+        /// What the name is for (e.g. `saliency method`).
+        what: String,
+        /// The name given.
+        name: String,
+        /// The accepted names, comma-separated.
+        expected: String,
+    },
+
+    /// A saliency method that the model's architecture does not support.
+    #[error("saliency method `{method}` is not available for {arch} models: {reason}")]
+    UnsupportedMethod {
+        /// The method (e.g. `visualbackprop`).
+        method: String,
+        /// The model's architecture.
+        arch: Arch,
+        /// Why, and what to use instead.
+        reason: String,
+    },
+
+    /// A model output or gradient that became NaN or infinite while explaining an image.
+    #[error(
+        "{method}: the {what} of image {image} is not finite (NaN or infinite); check the model's weights"
+    )]
+    NonFiniteAttribution {
+        /// The saliency method (e.g. `ig`).
+        method: String,
+        /// The image: its frame index in the dataset when explaining dataset frames, otherwise
+        /// its position in the batch (from 0).
+        image: usize,
+        /// What was not finite (e.g. `gradient`, `model output`).
+        what: String,
+    },
+
+    /// A mean saliency map over images none of which has any saliency.
+    #[error("none of the {count} saliency maps has any saliency (every attribution is 0)")]
+    NoSaliency {
+        /// Number of maps given.
+        count: usize,
+    },
+
+    /// An `.npy` file this crate cannot read (only little-endian float32, C order, NPY 1.0).
+    #[error("{}: not a readable .npy file: {reason}", path.display())]
+    BadNpy {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        reason: String,
+    },
+
     /// An error reported by libtorch.
     #[error("libtorch error while {context}: {source}")]
     Torch {

@@ -9,6 +9,8 @@
 //! - [`checkpoint`]: atomic training checkpoints, and export / import of PyTorch `state_dict`
 //!   weights.
 //! - [`safetensors`]: the file format both use.
+//! - [`saliency`]: Integrated Gradients, gradient, SmoothGrad and VisualBackProp saliency maps
+//!   ([`saliency::explain`]), mean maps and `.npy` output.
 //!
 //! Steering angles are steering-wheel degrees, positive = left, everywhere.
 //!
@@ -29,6 +31,7 @@ pub mod eval;
 pub mod model;
 pub mod optim;
 pub mod safetensors;
+pub mod saliency;
 pub mod train;
 
 pub use checkpoint::{

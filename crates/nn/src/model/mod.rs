@@ -297,6 +297,20 @@ impl SteeringModel {
         }
     }
 
+    /// The post-activation feature maps of PilotNet's five convolutions, shallowest first
+    /// ([`PilotNet::feature_maps`], for VisualBackProp); `None` for ResNet-18.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float in [-1, 1]
+    /// - output: `[N, 24, 31, 98]`, `[N, 36, 14, 47]`, `[N, 48, 5, 22]`, `[N, 64, 3, 20]`,
+    ///   `[N, 64, 1, 18]`
+    pub fn pilotnet_feature_maps(&self, xs: &Tensor) -> Option<[Tensor; 5]> {
+        match &self.net {
+            Net::PilotNet(n) => Some(n.feature_maps(xs)),
+            Net::ResNet18(_) => None,
+        }
+    }
+
     /// Checks that `xs` is a float batch `[N, 3, 66, 200]` with N ≥ 1.
     ///
     /// # Shapes

@@ -40,6 +40,9 @@ use crate::model::{PYTORCH_KAIMING_UNIFORM, pytorch_bias_init};
 /// Number of parameters of PilotNet (weights and biases).
 pub const PILOTNET_PARAMETERS: i64 = 252_219;
 
+/// Kernel size and stride of `conv1`..`conv5` (square kernels, valid convolutions), in order.
+pub const PILOTNET_CONVS: [(i64, i64); 5] = [(5, 2), (5, 2), (5, 2), (3, 1), (3, 1)];
+
 /// The non-linearity after the hidden layers.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -150,11 +153,11 @@ impl PilotNetConfig {
             nn::linear(vs / name, d_in, d_out, cfg)
         };
         PilotNet {
-            conv1: conv("conv1", 3, 24, 5, 2),
-            conv2: conv("conv2", 24, 36, 5, 2),
-            conv3: conv("conv3", 36, 48, 5, 2),
-            conv4: conv("conv4", 48, 64, 3, 1),
-            conv5: conv("conv5", 64, 64, 3, 1),
+            conv1: conv("conv1", 3, 24, PILOTNET_CONVS[0].0, PILOTNET_CONVS[0].1),
+            conv2: conv("conv2", 24, 36, PILOTNET_CONVS[1].0, PILOTNET_CONVS[1].1),
+            conv3: conv("conv3", 36, 48, PILOTNET_CONVS[2].0, PILOTNET_CONVS[2].1),
+            conv4: conv("conv4", 48, 64, PILOTNET_CONVS[3].0, PILOTNET_CONVS[3].1),
+            conv5: conv("conv5", 64, 64, PILOTNET_CONVS[4].0, PILOTNET_CONVS[4].1),
             fc1: linear("fc1", 1152, 100),
             fc2: linear("fc2", 100, 50),
             fc3: linear("fc3", 50, 10),
@@ -184,6 +187,23 @@ impl PilotNet {
     pub fn config(&self) -> &PilotNetConfig {
         &self.config
     }
+
+    /// The post-activation outputs of `conv1`..`conv5`, shallowest first (what VisualBackProp
+    /// averages). Convolutions have no dropout, so this is the same in training and evaluation.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
+    /// - output: `[N, 24, 31, 98]`, `[N, 36, 14, 47]`, `[N, 48, 5, 22]`, `[N, 64, 3, 20]`,
+    ///   `[N, 64, 1, 18]`
+    pub fn feature_maps(&self, xs: &Tensor) -> [Tensor; 5] {
+        let act = |t: &Tensor, conv: &nn::Conv2D| self.config.activation.apply(&t.apply(conv));
+        let c1 = act(xs, &self.conv1); // [N, 24, 31, 98]
+        let c2 = act(&c1, &self.conv2); // [N, 36, 14, 47]
+        let c3 = act(&c2, &self.conv3); // [N, 48, 5, 22]
+        let c4 = act(&c3, &self.conv4); // [N, 64, 3, 20]
+        let c5 = act(&c4, &self.conv5); // [N, 64, 1, 18]
+        [c1, c2, c3, c4, c5]
+    }
 }
 
 impl ModuleT for PilotNet {
@@ -202,11 +222,7 @@ impl ModuleT for PilotNet {
                 t
             }
         };
-        let x = act(xs.apply(&self.conv1)); // [N, 24, 31, 98]
-        let x = act(x.apply(&self.conv2)); // [N, 36, 14, 47]
-        let x = act(x.apply(&self.conv3)); // [N, 48, 5, 22]
-        let x = act(x.apply(&self.conv4)); // [N, 64, 3, 20]
-        let x = act(x.apply(&self.conv5)); // [N, 64, 1, 18]
+        let [_, _, _, _, x] = self.feature_maps(xs); // x: conv5, [N, 64, 1, 18]
         let x = x.flat_view(); // [N, 1152]
         let x = act(drop(x).apply(&self.fc1)); // [N, 100]
         let x = act(drop(x).apply(&self.fc2)); // [N, 50]
