@@ -1,6 +1,7 @@
 //! `steerlab`: the command-line program. Thin: it parses arguments into library options,
 //! draws progress bars and prints results; the algorithms live in the library crates.
 
+mod attention;
 mod cmd;
 mod experiment;
 mod progress;
@@ -43,6 +44,8 @@ enum Command {
     Predict(cmd::predict::PredictArgs),
     /// Export a run's weights as PyTorch-compatible safetensors.
     Export(cmd::export::ExportArgs),
+    /// Saliency maps (Integrated Gradients, …) and Left / Center / Right attention shares.
+    Saliency(cmd::saliency::SaliencyArgs),
 }
 
 fn main() -> ExitCode {
@@ -58,6 +61,7 @@ fn main() -> ExitCode {
         Command::Experiment(a) => cmd::experiment::run(a, &ui),
         Command::Predict(a) => cmd::predict::run(a, &ui),
         Command::Export(a) => cmd::export::run(a, &ui),
+        Command::Saliency(a) => cmd::saliency::run(a, &ui),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -4,6 +4,8 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
+use std::path::Path;
+
 use steerlab_data::{PreprocessConfig, Preprocessor, SteerDataset};
 
 use super::device::parse_device;
@@ -40,35 +42,9 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
     let ckpt = a.checkpoint.path(&a.model);
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
         .with_context(|| format!("loading {}", ckpt.display()))?;
-    // The preprocessing of the run's training data (crop, size, filter).
-    let run = steerlab_nn::train::RunConfig::read(&a.model)
-        .with_context(|| format!("reading {}", a.model.display()))?;
-    let pre: PreprocessConfig = SteerDataset::open_unverified(&run.data.path)
-        .map(|d| d.meta().preprocessing.clone())
-        .unwrap_or_default();
-    let mut p = Preprocessor::new();
+    let pre = run_preprocessing(&a.model)?;
     let mut out = String::new();
-    for path in &a.images {
-        let img = image::open(path)
-            .with_context(|| format!("reading image {}", path.display()))?
-            .to_rgb8();
-        let yuv = if a.prepared {
-            if img.dimensions() != (pre.width, pre.height) {
-                anyhow::bail!(
-                    "{}: a prepared frame must be {}×{}, this one is {}×{}",
-                    path.display(),
-                    pre.width,
-                    pre.height,
-                    img.width(),
-                    img.height()
-                );
-            }
-            let mut buf = vec![0u8; pre.frame_bytes()];
-            steerlab_data::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
-            buf
-        } else {
-            p.prepare(&img, &pre)
-        };
+    for (path, yuv) in a.images.iter().zip(load_frames(&a.images, a.prepared, &pre)?) {
         let x = tch::Tensor::from_slice(&yuv)
             .view([1, 3, pre.height as i64, pre.width as i64])
             .to_device(device);
@@ -87,4 +63,45 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
     use std::io::Write;
     std::io::stdout().write_all(out.as_bytes())?;
     Ok(())
+}
+
+/// The preprocessing of a run's training data (crop, size, filter), or the default when that
+/// file is gone.
+pub fn run_preprocessing(run_dir: &Path) -> Result<PreprocessConfig> {
+    let run = steerlab_nn::train::RunConfig::read(run_dir)
+        .with_context(|| format!("reading {}", run_dir.display()))?;
+    Ok(SteerDataset::open_unverified(&run.data.path)
+        .map(|d| d.meta().preprocessing.clone())
+        .unwrap_or_default())
+}
+
+/// Reads camera images as prepared planar YUV frames: raw frames are cropped, resized and
+/// converted with `pre`; with `prepared`, each image must already be `pre`'s size (only the
+/// YUV conversion applies). The error names the file.
+pub fn load_frames(paths: &[PathBuf], prepared: bool, pre: &PreprocessConfig) -> Result<Vec<Vec<u8>>> {
+    let mut p = Preprocessor::new();
+    paths
+        .iter()
+        .map(|path| {
+            let img = image::open(path)
+                .with_context(|| format!("reading image {}", path.display()))?
+                .to_rgb8();
+            if !prepared {
+                return Ok(p.prepare(&img, pre));
+            }
+            if img.dimensions() != (pre.width, pre.height) {
+                anyhow::bail!(
+                    "{}: a prepared frame must be {}×{}, this one is {}×{}",
+                    path.display(),
+                    pre.width,
+                    pre.height,
+                    img.width(),
+                    img.height()
+                );
+            }
+            let mut buf = vec![0u8; pre.frame_bytes()];
+            steerlab_data::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
+            Ok(buf)
+        })
+        .collect()
 }

@@ -1,0 +1,280 @@
+//! `steerlab saliency`: where a steering model looks — saliency maps of dataset frames or of
+//! given images, the mean map, and the Left / Center / Right shares of the paper's Table I.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueHint};
+use steerlab_data::{Split, SteerDataset};
+use steerlab_lanes::LaneDetector;
+use steerlab_nn::saliency::{
+    Baseline, Integration, Method, SaliencyConfig, explain, sample_indices, write_attributions_npy,
+    write_map_npy,
+};
+
+use super::device::parse_device;
+use super::export::CheckpointArg;
+use super::lanes_opts::LaneArgs;
+use crate::attention::{self, SplitLanes};
+use crate::progress::Ui;
+
+/// Arguments of `steerlab saliency`.
+#[derive(Args, Debug)]
+pub struct SaliencyArgs {
+    /// The run folder.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    model: PathBuf,
+    /// Checkpoint to explain.
+    #[arg(long, value_enum, default_value = "best")]
+    checkpoint: CheckpointArg,
+    /// Explain a seeded random sample of this dataset's split (.steer).
+    #[arg(long, value_hint = ValueHint::FilePath, required_unless_present = "image", conflicts_with = "image")]
+    data: Option<PathBuf>,
+    /// Split of --data to sample from: train, val or test.
+    #[arg(long, default_value = "test")]
+    split: Split,
+    /// Images to sample from the split (all of them if it has fewer).
+    #[arg(long, default_value_t = 100)]
+    samples: usize,
+    /// Seed of the sample (and of SmoothGrad's noise).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Explain these images instead (raw camera frames, prepared like the run's data).
+    #[arg(long, num_args = 1.., value_hint = ValueHint::FilePath)]
+    image: Vec<PathBuf>,
+    /// The --image files are already prepared 200×66 RGB frames.
+    #[arg(long, requires = "image")]
+    prepared: bool,
+    /// Method: ig, gradient, smoothgrad or visualbackprop (PilotNet only).
+    #[arg(long, default_value = "ig")]
+    method: Method,
+    /// Integrated Gradients: integration steps.
+    #[arg(long, default_value_t = 50)]
+    steps: usize,
+    /// Integrated Gradients: baseline black, blur or uniform.
+    #[arg(long, default_value = "black")]
+    baseline: Baseline,
+    /// Integrated Gradients: gauss-legendre, riemann-trapezoid, riemann-middle (or
+    /// riemann-left, riemann-right).
+    #[arg(long, default_value = "gauss-legendre")]
+    integration: Integration,
+    /// Points per forward/backward pass.
+    #[arg(long, default_value_t = steerlab_nn::saliency::DEFAULT_BATCH)]
+    batch: usize,
+    /// SmoothGrad: noisy samples per image.
+    #[arg(long, default_value_t = steerlab_nn::saliency::DEFAULT_SMOOTHGRAD_SAMPLES)]
+    smoothgrad_samples: usize,
+    /// SmoothGrad: noise σ as a fraction of the input range.
+    #[arg(long, default_value_t = steerlab_nn::saliency::DEFAULT_SMOOTHGRAD_STDEV)]
+    smoothgrad_stdev: f64,
+    #[command(flatten)]
+    lanes: LaneArgs,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, env = "STEERLAB_DEVICE")]
+    device: Option<String>,
+    /// Output folder.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    out: PathBuf,
+}
+
+impl SaliencyArgs {
+    fn config(&self) -> SaliencyConfig {
+        SaliencyConfig {
+            method: self.method,
+            steps: self.steps,
+            integration: self.integration,
+            baseline: self.baseline,
+            batch: self.batch,
+            smoothgrad_samples: self.smoothgrad_samples,
+            smoothgrad_stdev: self.smoothgrad_stdev,
+            seed: self.seed,
+            ..SaliencyConfig::default()
+        }
+    }
+}
+
+/// Runs `steerlab saliency`.
+pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
+    let cfg = a.config();
+    cfg.validate()?;
+    let detector = LaneDetector::new(a.lanes.config()?)?;
+    let device = parse_device(a.device.as_deref())?;
+    let ckpt = a.checkpoint.path(&a.model);
+    let (model, _) = steerlab_nn::load_model(&ckpt, device)
+        .with_context(|| format!("loading {}", ckpt.display()))?;
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let t = Instant::now();
+    if let Some(data) = &a.data {
+        let ds = SteerDataset::open(data).with_context(|| format!("reading {}", data.display()))?;
+        super::eval::check_preprocessing(&a.model, &ds)?;
+        let split = ds.indices(a.split);
+        if split.is_empty() {
+            bail!("{}: the {} split has no frames", data.display(), a.split.name());
+        }
+        let (frames, clamped) = sample_indices(&split, a.samples, a.seed);
+        if clamped {
+            eprintln!(
+                "note: the {} split has {} frames, fewer than --samples {}; using all of them",
+                a.split.name(),
+                split.len(),
+                a.samples
+            );
+        }
+        let lanes = SplitLanes::detect(&detector, &ds, a.split)?;
+        let att = attention::analyse(
+            &model, &a.model, &ds, a.split, &frames, a.samples, &cfg, &detector, &lanes,
+        )?;
+        attention::write_files(&att, &a.out)?;
+        let png = a.out.join("mean_map.png");
+        heatmap_png(
+            &format!("{} · {} · mean of {} images", run_name(&a.model), cfg.method, frames.len()),
+            &att.mean_map,
+            &att.mean_frame,
+            &png,
+        )?;
+        print_summary(&att.report, t.elapsed().as_secs_f64());
+        println!("wrote {}", a.out.display());
+        return Ok(());
+    }
+    // Given images.
+    let pre = super::predict::run_preprocessing(&a.model)?;
+    let frames = super::predict::load_frames(&a.image, a.prepared, &pre)?;
+    let (w, h) = (pre.width, pre.height);
+    let mut bytes = Vec::with_capacity(frames.len() * frames[0].len());
+    for f in &frames {
+        bytes.extend_from_slice(f);
+    }
+    let x = tch::Tensor::from_slice(&bytes).view([frames.len() as i64, 3, h as i64, w as i64]);
+    let ex = explain(&model, &x, &cfg).with_context(|| format!("saliency of {}", a.model.display()))?;
+    let mut stems = std::collections::HashSet::new();
+    for (k, (path, yuv)) in a.image.iter().zip(&frames).enumerate() {
+        let mut stem = path
+            .file_stem()
+            .map_or("image".into(), |s| s.to_string_lossy().into_owned());
+        if !stems.insert(stem.clone()) {
+            stem = format!("{stem}-{k}");
+            stems.insert(stem.clone());
+        }
+        let map = ex.map(k)?;
+        let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, w, h);
+        let (det, lanes) = detector.detect_image(&yuv[..(w * h) as usize], w, h)?;
+        let _ = det;
+        let shares = steerlab_lanes::FrameRegions::new(w, h, &lanes, &detector.config().roi)
+            .map(|r| r.shares(&map));
+        let (s, s_roi) = match &shares {
+            Ok((s, r)) => (s.as_ref().ok().copied(), r.as_ref().ok().copied()),
+            Err(_) => (None, None),
+        };
+        if let Some(att) = &ex.attributions {
+            write_attributions_npy(&a.out.join(format!("{stem}.npy")), &att.get(k as i64))?;
+        } else {
+            write_map_npy(&a.out.join(format!("{stem}.npy")), &ex.maps.get(k as i64))?;
+        }
+        heatmap_png(
+            &format!("{} · {}", path.display(), cfg.method),
+            &map,
+            &rgb,
+            &a.out.join(format!("{stem}.png")),
+        )?;
+        let c = ex.completeness.as_ref();
+        let json = serde_json::json!({
+            "image": path.display().to_string(),
+            "model": a.model.display().to_string(),
+            "method": cfg.method,
+            "saliency": cfg,
+            "npy": format!("{stem}.npy"),
+            "npy_layout": if ex.attributions.is_some() { "attributions [3, 66, 200], model-input layout (Y, U, V planes scaled to [-1, 1])" } else { "map [66, 200]" },
+            "f_x_deg": ex.f_x[k],
+            "f_baseline_deg": c.map(|c| c.f_baseline[k]),
+            "delta_deg": c.map(|c| c.delta[k]),
+            "delta_rel": c.and_then(|c| c.delta_rel[k]),
+            "lanes": lanes,
+            "shares": s,
+            "shares_roi": s_roi,
+            "no_shares": shares.as_ref().err().map(|e| e.to_string()),
+        });
+        crate::experiment::write_atomic(
+            &a.out.join(format!("{stem}.json")),
+            &(serde_json::to_string_pretty(&json)? + "\n"),
+        )?;
+        let fmt = |s: Option<steerlab_lanes::RegionShares>| {
+            s.map_or("—".into(), |s| {
+                format!("L {:.1} / C {:.1} / R {:.1} %", s.left, s.center, s.right)
+            })
+        };
+        println!(
+            "{}\tf(x) {:.3} deg{}\tshares {}\tROI {}",
+            path.display(),
+            ex.f_x[k],
+            c.map_or(String::new(), |c| format!(
+                "\tf(x') {:.3}\tδ {:.2e}",
+                c.f_baseline[k], c.delta[k]
+            )),
+            fmt(s),
+            fmt(s_roi)
+        );
+    }
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
+
+/// The last component of a run folder, for titles.
+pub fn run_name(run: &Path) -> String {
+    run.file_name()
+        .map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into_owned())
+}
+
+/// A one-panel heat map of `map` over `frame`.
+pub fn heatmap_png(title: &str, map: &[f32], frame: &image::RgbImage, out: &Path) -> Result<()> {
+    let panel = steerlab_report::SaliencyPanel {
+        title,
+        saliency: map,
+        frame: frame.as_raw(),
+        width: frame.width() as usize,
+        height: frame.height() as usize,
+    };
+    steerlab_report::saliency_grid(&[panel], 1, out)?;
+    Ok(())
+}
+
+fn print_summary(r: &attention::AttentionReport, secs: f64) {
+    println!(
+        "{} images of {} ({} split), {} in {secs:.1} s ({:.2} maps/s)",
+        r.samples,
+        r.data,
+        r.split,
+        r.saliency.method,
+        r.samples as f64 / secs.max(1e-9)
+    );
+    if let (Some(d), Some(rel)) = (r.summary.mean_abs_delta_deg, r.summary.mean_delta_rel) {
+        println!(
+            "completeness: mean |δ| {d:.2e} deg, mean |δ|/|f(x)−f(x′)| {:.3} % (max {:.3} %)",
+            rel * 100.0,
+            r.summary.max_delta_rel.unwrap_or(f64::NAN) * 100.0
+        );
+    }
+    let l = &r.lanes;
+    println!(
+        "lane lines: both detected in {}/{} images; fallbacks left {} (previous {}, median {}, missing {}), right {} (previous {}, median {}, missing {})",
+        l.both_detected,
+        l.frames,
+        l.left.not_detected(),
+        l.left.previous_frame,
+        l.left.dataset_median,
+        l.left.missing,
+        l.right.not_detected(),
+        l.right.previous_frame,
+        l.right.dataset_median,
+        l.right.missing
+    );
+    for (name, s) in [("whole image", &r.shares), ("with ROI", &r.shares_roi)] {
+        match s {
+            Some(s) => println!(
+                "shares {name:<12} Left {:5.1} ± {:4.1} %   Center {:5.1} ± {:4.1} %   Right {:5.1} ± {:4.1} %   ({} images)",
+                s.mean.left, s.sd.left, s.mean.center, s.sd.center, s.mean.right, s.sd.right, s.count
+            ),
+            None => println!("shares {name:<12} — (no image has lane regions)"),
+        }
+    }
+}
