@@ -1,0 +1,351 @@
+//! Lane detection over sequences of frames and datasets, with fallbacks.
+//!
+//! Two passes: first every frame is detected on its own ([`LaneDetector::detect_luma`]); then
+//! the dataset median line of each side is formed from the detected lines, and each side not
+//! detected in a frame falls back, in this order, to
+//!
+//! 1. [`LineSource::PreviousFrame`]: the last *detected* line of the same side in an earlier
+//!    frame of the same sequence (frames are taken in the order given, which for a `.steer`
+//!    file is time order), if it is at most [`crate::LaneDetectorConfig::carry_max_frames`] frames
+//!    older;
+//! 2. [`LineSource::DatasetMedian`]: the median line of the side (see [`median_line`]);
+//! 3. [`LineSource::Missing`] when no frame had that side detected at all.
+//!
+//! Every fallback is counted in [`FallbackCounts`].
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use steerlab_data::SteerDataset;
+
+use crate::detect::{EgoLanes, LaneDetector, LineSource, SideLine};
+use crate::error::{LanesError, Result};
+use crate::line::{LaneLine, MIN_V};
+use crate::roi::Roi;
+
+/// How one side's lines came about over a set of frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct SideCounts {
+    /// Fitted to the frame's own edges.
+    pub detected: usize,
+    /// Carried over from an earlier frame of the sequence.
+    pub previous_frame: usize,
+    /// The dataset median line.
+    pub dataset_median: usize,
+    /// The configured default line (single images).
+    pub default_line: usize,
+    /// No line at all.
+    pub missing: usize,
+}
+
+impl SideCounts {
+    fn add(&mut self, s: LineSource) {
+        match s {
+            LineSource::Detected => self.detected += 1,
+            LineSource::PreviousFrame => self.previous_frame += 1,
+            LineSource::DatasetMedian => self.dataset_median += 1,
+            LineSource::DefaultLine => self.default_line += 1,
+            LineSource::Missing => self.missing += 1,
+        }
+    }
+
+    /// Frames where this side was a fallback or missing.
+    pub fn not_detected(&self) -> usize {
+        self.previous_frame + self.dataset_median + self.default_line + self.missing
+    }
+}
+
+/// Line sources counted over a set of frames.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct FallbackCounts {
+    /// Frames counted.
+    pub frames: usize,
+    /// Frames with both sides detected.
+    pub both_detected: usize,
+    /// The left side.
+    pub left: SideCounts,
+    /// The right side.
+    pub right: SideCounts,
+}
+
+impl FallbackCounts {
+    /// Counts one frame.
+    pub fn add(&mut self, lanes: &EgoLanes) {
+        self.frames += 1;
+        self.both_detected += usize::from(lanes.both_detected());
+        self.left.add(lanes.left.source);
+        self.right.add(lanes.right.source);
+    }
+
+    /// Counts of a list of frames.
+    pub fn of(lanes: &[EgoLanes]) -> Self {
+        let mut c = Self::default();
+        for l in lanes {
+            c.add(l);
+        }
+        c
+    }
+}
+
+/// The lines of a sequence or dataset of frames, after fallbacks.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SequenceLanes {
+    /// Frame width, px.
+    pub width: u32,
+    /// Frame height, px.
+    pub height: u32,
+    /// Per frame, in the order given.
+    pub lanes: Vec<EgoLanes>,
+    /// The dataset median left line (`None` if no left line was detected).
+    pub median_left: Option<LaneLine>,
+    /// The dataset median right line.
+    pub median_right: Option<LaneLine>,
+    /// Line sources counted.
+    pub counts: FallbackCounts,
+}
+
+/// One frame's raw detection: its sequence id and the lines found (no fallback).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RawLines {
+    /// Sequence the frame belongs to.
+    pub sequence_id: u32,
+    /// Detected left line.
+    pub left: Option<LaneLine>,
+    /// Detected right line.
+    pub right: Option<LaneLine>,
+}
+
+/// The median line of `lines` on a `height`-row image with ROI `roi`: the line through the
+/// medians of the lines' x at three rows (the bottom row centre `height − 0.5`, the ROI's
+/// middle row and the row 2 px below the ROI top), with the median horizon. `None` for no
+/// lines.
+pub fn median_line(lines: &[LaneLine], height: u32, roi: &Roi) -> Option<LaneLine> {
+    if lines.is_empty() {
+        return None;
+    }
+    let med = |mut v: Vec<f32>| -> f32 {
+        v.sort_by(f32::total_cmp);
+        let n = v.len();
+        if n % 2 == 1 {
+            v[n / 2]
+        } else {
+            0.5 * (v[n / 2 - 1] + v[n / 2])
+        }
+    };
+    let hy = med(lines.iter().map(|l| l.horizon_y).collect());
+    let (top, bottom) = roi.y_range_px(height);
+    let y_top = (top + 2.0).max(hy + MIN_V + 1.0);
+    let y_bot = (height as f32 - 0.5).min(bottom.max(y_top + 2.0));
+    let y_mid = 0.5 * (y_top + y_bot);
+    let rows = [y_bot, y_mid, y_top];
+    let xs: Vec<f32> = rows
+        .iter()
+        .map(|&y| med(lines.iter().map(|l| l.x_at(y)).collect()))
+        .collect();
+    LaneLine::through3(hy, [[xs[0], rows[0]], [xs[1], rows[1]], [xs[2], rows[2]]])
+        .or_else(|| Some(LaneLine::straight([xs[0], rows[0]], [xs[2], rows[2]])))
+}
+
+/// Second pass: fallbacks for the raw detections `raw` (see the module docs).
+pub fn resolve_fallbacks(
+    raw: &[RawLines],
+    width: u32,
+    height: u32,
+    roi: &Roi,
+    carry_max_frames: usize,
+) -> SequenceLanes {
+    let lefts: Vec<LaneLine> = raw.iter().filter_map(|r| r.left).collect();
+    let rights: Vec<LaneLine> = raw.iter().filter_map(|r| r.right).collect();
+    let median_left = median_line(&lefts, height, roi);
+    let median_right = median_line(&rights, height, roi);
+    // Per sequence: (position within the sequence, last detected left, last detected right).
+    let mut state: std::collections::HashMap<
+        u32,
+        (usize, Option<(usize, LaneLine)>, Option<(usize, LaneLine)>),
+    > = Default::default();
+    let mut lanes = Vec::with_capacity(raw.len());
+    for r in raw {
+        let st = state.entry(r.sequence_id).or_insert((0, None, None));
+        let pos = st.0;
+        st.0 += 1;
+        let side = |found: Option<LaneLine>,
+                    last: &mut Option<(usize, LaneLine)>,
+                    median: Option<LaneLine>| {
+            if let Some(l) = found {
+                *last = Some((pos, l));
+                return SideLine::detected(l);
+            }
+            if let Some((p, l)) = *last {
+                if pos - p <= carry_max_frames {
+                    return SideLine {
+                        line: Some(l),
+                        source: LineSource::PreviousFrame,
+                    };
+                }
+            }
+            match median {
+                Some(l) => SideLine {
+                    line: Some(l),
+                    source: LineSource::DatasetMedian,
+                },
+                None => SideLine::missing(),
+            }
+        };
+        let left = side(r.left, &mut st.1, median_left);
+        let right = side(r.right, &mut st.2, median_right);
+        lanes.push(EgoLanes { left, right });
+    }
+    let counts = FallbackCounts::of(&lanes);
+    if counts.left.not_detected() + counts.right.not_detected() > 0 {
+        tracing::info!(
+            frames = counts.frames,
+            left_previous = counts.left.previous_frame,
+            left_median = counts.left.dataset_median,
+            left_missing = counts.left.missing,
+            right_previous = counts.right.previous_frame,
+            right_median = counts.right.dataset_median,
+            right_missing = counts.right.missing,
+            "lane-line fallbacks"
+        );
+    }
+    SequenceLanes {
+        width,
+        height,
+        lanes,
+        median_left,
+        median_right,
+        counts,
+    }
+}
+
+impl LaneDetector {
+    /// Detects the lines of `frames` (each `(sequence_id, luma plane)`, `width`×`height`
+    /// bytes, in time order) in parallel, then resolves fallbacks (module docs).
+    pub fn detect_frames(
+        &self,
+        frames: &[(u32, &[u8])],
+        width: u32,
+        height: u32,
+    ) -> Result<SequenceLanes> {
+        let raw = frames
+            .par_iter()
+            .map(|&(sequence_id, luma)| {
+                let d = self.detect_luma(luma, width, height)?;
+                Ok(RawLines {
+                    sequence_id,
+                    left: d.left,
+                    right: d.right,
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(resolve_fallbacks(
+            &raw,
+            width,
+            height,
+            &self.config().roi,
+            self.config().carry_max_frames,
+        ))
+    }
+
+    /// Detects the lines of the frames `indices` of a prepared `.steer` dataset (its Y planes;
+    /// the sequence ids come from the file), in the order given.
+    pub fn detect_dataset(&self, ds: &SteerDataset, indices: &[usize]) -> Result<SequenceLanes> {
+        let m = ds.meta();
+        let (w, h) = (m.width, m.height);
+        let n = w as usize * h as usize;
+        if let Some(&bad) = indices.iter().find(|&&i| i >= ds.len()) {
+            return Err(LanesError::InvalidConfig {
+                field: "indices",
+                value: bad.to_string(),
+                reason: "frame index past the end of the dataset",
+            });
+        }
+        let frames: Vec<(u32, &[u8])> = indices
+            .iter()
+            .map(|&i| {
+                let img = ds.image(i);
+                (ds.sequence_ids()[i], &img[..n.min(img.len())])
+            })
+            .collect();
+        self.detect_frames(&frames, w, h)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn line(x_bottom: f32) -> LaneLine {
+        LaneLine::straight([x_bottom, 65.5], [100.0, 0.0])
+    }
+
+    #[test]
+    fn fallbacks_use_previous_frame_then_median_and_are_counted() {
+        let raw = vec![
+            RawLines {
+                sequence_id: 0,
+                left: Some(line(10.0)),
+                right: Some(line(190.0)),
+            },
+            RawLines {
+                sequence_id: 0,
+                left: None,
+                right: Some(line(190.0)),
+            },
+            RawLines {
+                sequence_id: 1,
+                left: None,
+                right: None,
+            },
+            RawLines {
+                sequence_id: 0,
+                left: Some(line(20.0)),
+                right: Some(line(180.0)),
+            },
+        ];
+        let s = resolve_fallbacks(&raw, 200, 66, &Roi::default(), 10);
+        assert_eq!(s.lanes[1].left.source, LineSource::PreviousFrame);
+        assert_eq!(s.lanes[1].left.line, Some(line(10.0)));
+        // Sequence 1 has no previous frame: the medians.
+        assert_eq!(s.lanes[2].left.source, LineSource::DatasetMedian);
+        assert_eq!(s.lanes[2].right.source, LineSource::DatasetMedian);
+        let ml = s.median_left.unwrap();
+        assert!((ml.x_at(65.5) - 15.0).abs() < 0.01, "{}", ml.x_at(65.5));
+        assert_eq!(s.counts.frames, 4);
+        assert_eq!(s.counts.both_detected, 2);
+        assert_eq!(s.counts.left.previous_frame, 1);
+        assert_eq!(s.counts.left.dataset_median, 1);
+        assert_eq!(s.counts.right.dataset_median, 1);
+        assert_eq!(s.counts.left.detected, 2);
+    }
+
+    #[test]
+    fn old_lines_are_not_carried_and_nothing_detected_is_missing() {
+        let mut raw = vec![RawLines {
+            sequence_id: 0,
+            left: Some(line(10.0)),
+            right: None,
+        }];
+        raw.extend((0..3).map(|_| RawLines {
+            sequence_id: 0,
+            left: None,
+            right: None,
+        }));
+        let s = resolve_fallbacks(&raw, 200, 66, &Roi::default(), 2);
+        let src: Vec<LineSource> = s.lanes.iter().map(|l| l.left.source).collect();
+        assert_eq!(
+            src,
+            [
+                LineSource::Detected,
+                LineSource::PreviousFrame,
+                LineSource::PreviousFrame,
+                LineSource::DatasetMedian
+            ]
+        );
+        assert!(
+            s.lanes
+                .iter()
+                .all(|l| l.right.source == LineSource::Missing)
+        );
+        assert_eq!(s.counts.right.missing, 4);
+    }
+}
