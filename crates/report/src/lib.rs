@@ -1,0 +1,56 @@
+//! Figures of the steerlab study, rendered as PNG with [plotters] and an embedded font.
+//!
+//! Each function takes plain data (no steerlab types), writes one PNG and returns its path:
+//!
+//! | function | figure of the paper |
+//! |---|---|
+//! | [`saliency_grid`] | Fig. 7: mean saliency map per model over the mean frame, one colour scale |
+//! | [`region_share_bars`] | Fig. 8: Left / Center / Right saliency share, without and with ROI |
+//! | [`mse_bars`] | Fig. 5: test MSE per strategy and architecture |
+//! | [`scatter_fit`] | Fig. 6 (left): predicted vs true steering with the least-squares line |
+//! | [`time_series`] | Fig. 6 (right): true and predicted steering over time, with a zoom |
+//! | [`training_curves`] | training loss and validation MSE over pretraining then fine-tuning |
+//! | [`histograms`] | steering-angle distributions of several datasets, overlaid |
+//!
+//! Steering angles are steering-wheel degrees, positive = turning left (`steering_deg`, ISO
+//! 8855), and MSE is in deg². Text is drawn with the DejaVu Sans font compiled into this crate
+//! ([`font`]), never with system fonts, so a figure renders the same on every machine.
+//! Figures are [`FIGURE_SIZE`] pixels (1200 × 800) unless a function says otherwise, on a white
+//! background, with colour-blind-safe colours ([`palette`]).
+//!
+//! Inputs are checked before anything is drawn: an empty input, mismatched lengths, NaN or
+//! infinite values give a [`ReportError`] that names the output file and the argument, and
+//! never a panic. The PNG is written to a temporary file beside `out` and renamed, so a
+//! failed call never leaves a half-written figure; missing parent folders are created.
+//!
+//! ## Reference
+//!
+//! - Paper: "Saliency-Guided Domain Adaptation for Left-Hand Driving in Autonomous Steering"
+//!   (`shared/paper.tex`), Figs. 5–8.
+//! - Colour map: inferno, S. van der Walt and N. Smith, matplotlib ([`colormap`]).
+//! - Series colours: M. Okabe and K. Ito, "Color Universal Design" (2002) ([`palette`]).
+#![deny(missing_docs)]
+
+mod bars;
+mod canvas;
+pub mod colormap;
+mod error;
+pub mod font;
+mod histogram;
+pub mod palette;
+mod saliency;
+mod scatter;
+mod series;
+mod validate;
+
+pub use bars::{RegionShares, ShareGroup, mse_bars, region_share_bars, region_share_bars_size};
+pub use error::{ReportError, Result};
+pub use histogram::{Dataset, histograms};
+pub use saliency::{SALIENCY_UPSCALE, SaliencyPanel, saliency_grid, saliency_grid_size};
+pub use scatter::scatter_fit;
+pub use series::{TrainingSeries, time_series, training_curves};
+
+/// Width and height in pixels of every figure except [`saliency_grid`] (see
+/// [`saliency_grid_size`]) and [`region_share_bars`] with more than 4 models (see
+/// [`region_share_bars_size`]).
+pub const FIGURE_SIZE: (u32, u32) = (1200, 800);

@@ -1,0 +1,257 @@
+//! Fig. 7: the mean saliency map of each model as a heat map over the mean frame, in a grid,
+//! with one colour scale shared by all panels.
+//!
+//! ## Reference
+//!
+//! Paper Fig. 7 ("Comparison of average saliency maps across different training strategies
+//! using Integrated Gradients"); M. Sundararajan, A. Taly, Q. Yan, "Axiomatic Attribution for
+//! Deep Networks", ICML 2017, arXiv:1703.01365.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, VPos};
+
+use crate::canvas::{self, Canvas, DrawContext};
+use crate::colormap::inferno;
+use crate::error::Result;
+use crate::validate::{finite, invalid, non_empty, same_len};
+
+/// Each map pixel is drawn as a `SALIENCY_UPSCALE` × `SALIENCY_UPSCALE` block (nearest
+/// neighbour), so a 200 × 66 map is 600 × 198 pixels.
+pub const SALIENCY_UPSCALE: u32 = 3;
+
+/// Opacity of the heat map over the frame (0 = frame only, 1 = heat map only).
+const HEAT_ALPHA: f32 = 0.6;
+
+const MARGIN: u32 = 24;
+const TITLE_H: u32 = 40;
+const GAP: u32 = 20;
+/// Space right of the grid for the colour bar, its ticks and its label.
+const BAR_STRIP: u32 = 200;
+const BAR_GAP: u32 = 36;
+const BAR_W: u32 = 26;
+
+/// One panel of [`saliency_grid`]: a model's mean saliency map and the mean frame under it.
+#[derive(Clone, Copy, Debug)]
+pub struct SaliencyPanel<'a> {
+    /// Panel title, e.g. `"PilotNet · finetuned-flipped"`.
+    pub title: &'a str,
+    /// Mean saliency map, `height × width` values, row-major (row 0 at the top), non-negative
+    /// (e.g. steerlab-nn's mean of per-image maps normalised to sum 1). Any unit: all panels
+    /// share one colour scale from 0 to the largest value over all panels.
+    pub saliency: &'a [f32],
+    /// Mean input frame, `height × width × 3` bytes, row-major interleaved **RGB** (convert a
+    /// YUV frame to RGB first).
+    pub frame: &'a [u8],
+    /// Map and frame width in pixels (200 for the paper's 66 × 200 input).
+    pub width: usize,
+    /// Map and frame height in pixels (66 for the paper's input).
+    pub height: usize,
+}
+
+/// Size in pixels of the [`saliency_grid`] figure for `n_panels` maps of `width × height`
+/// pixels in `cols` columns (`cols` is clamped to 1..=`n_panels`).
+pub fn saliency_grid_size(width: usize, height: usize, n_panels: usize, cols: usize) -> (u32, u32) {
+    let cols = cols.clamp(1, n_panels.max(1)) as u32;
+    let rows = (n_panels.max(1) as u32).div_ceil(cols);
+    let (pw, ph) = (
+        width as u32 * SALIENCY_UPSCALE,
+        height as u32 * SALIENCY_UPSCALE,
+    );
+    (
+        2 * MARGIN + cols * pw + (cols - 1) * GAP + BAR_STRIP,
+        2 * MARGIN + rows * (TITLE_H + ph) + (rows - 1) * GAP,
+    )
+}
+
+/// Draws Fig. 7: one panel per model, its mean saliency map in the inferno colour map
+/// (`crate::colormap`) blended (60 % opacity) over its mean frame, upscaled
+/// [`SALIENCY_UPSCALE`]×, titled, in a grid of `cols` columns (row by row), with one colour
+/// bar for the scale shared by every panel: 0 (black) to the maximum over all panels (pale
+/// yellow).
+///
+/// Writes a PNG of [`saliency_grid_size`] pixels to `out` and returns its path.
+///
+/// # Errors
+///
+/// [`ReportError`](crate::ReportError) naming `out` and the argument when `panels` is empty,
+/// `cols` is 0, the panels differ in size, a map or frame has the wrong length, a saliency
+/// value is NaN, infinite or negative, or every map is all zero (no scale); or when drawing or
+/// writing fails.
+pub fn saliency_grid(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> Result<PathBuf> {
+    non_empty(out, "panels", panels.len())?;
+    if cols == 0 {
+        return Err(invalid(out, "cols", "must be at least 1"));
+    }
+    let (w, h) = (panels[0].width, panels[0].height);
+    if w == 0 || h == 0 {
+        return Err(invalid(
+            out,
+            "panels[0].width/height",
+            format!("the map size is {w} × {h}; both must be at least 1"),
+        ));
+    }
+    let mut vmax = 0.0f32;
+    for (i, p) in panels.iter().enumerate() {
+        if (p.width, p.height) != (w, h) {
+            return Err(invalid(
+                out,
+                &format!("panels[{i}].width/height"),
+                format!(
+                    "{} × {} differs from panels[0] ({w} × {h})",
+                    p.width, p.height
+                ),
+            ));
+        }
+        same_len(
+            out,
+            &format!("panels[{i}].saliency"),
+            "width × height",
+            w * h,
+            p.saliency.len(),
+        )?;
+        same_len(
+            out,
+            &format!("panels[{i}].frame"),
+            "width × height × 3",
+            w * h * 3,
+            p.frame.len(),
+        )?;
+        finite(
+            out,
+            &format!("panels[{i}].saliency"),
+            p.saliency.iter().map(|&v| f64::from(v)),
+        )?;
+        if let Some((j, v)) = p.saliency.iter().enumerate().find(|(_, v)| **v < 0.0) {
+            return Err(invalid(
+                out,
+                &format!("panels[{i}].saliency"),
+                format!("value {v} at index {j} is negative (take |attribution| first)"),
+            ));
+        }
+        vmax = p.saliency.iter().fold(vmax, |m, &v| m.max(v));
+    }
+    if vmax <= 0.0 {
+        return Err(invalid(
+            out,
+            "panels",
+            "every saliency map is all zero: no colour scale",
+        ));
+    }
+
+    let cols = cols.min(panels.len());
+    let size = saliency_grid_size(w, h, panels.len(), cols);
+    let mut canvas = Canvas::new(out, size)?;
+    let (pw, ph) = (w as u32 * SALIENCY_UPSCALE, h as u32 * SALIENCY_UPSCALE);
+    let origin = |k: usize| {
+        let (c, r) = ((k % cols) as u32, (k / cols) as u32);
+        (
+            MARGIN + c * (pw + GAP),
+            MARGIN + r * (TITLE_H + ph + GAP) + TITLE_H,
+        )
+    };
+
+    // Heat maps and the colour bar are written straight into the pixel buffer.
+    let stride = size.0 as usize * 3;
+    for (k, p) in panels.iter().enumerate() {
+        let (x0, y0) = origin(k);
+        for py in 0..ph as usize {
+            let sy = py / SALIENCY_UPSCALE as usize;
+            for px in 0..pw as usize {
+                let sx = px / SALIENCY_UPSCALE as usize;
+                let heat = inferno(p.saliency[sy * w + sx] / vmax);
+                let f = &p.frame[(sy * w + sx) * 3..(sy * w + sx) * 3 + 3];
+                let o = (y0 as usize + py) * stride + (x0 as usize + px) * 3;
+                for c in 0..3 {
+                    let v = (1.0 - HEAT_ALPHA) * f32::from(f[c]) + HEAT_ALPHA * f32::from(heat[c]);
+                    canvas.buf[o + c] = v.round().clamp(0.0, 255.0) as u8;
+                }
+            }
+        }
+    }
+    let grid_right = MARGIN + cols as u32 * pw + (cols as u32 - 1) * GAP;
+    let bar_x = grid_right + BAR_GAP;
+    let (bar_top, bar_bottom) = (MARGIN + TITLE_H, size.1 - MARGIN);
+    let bar_h = bar_bottom - bar_top;
+    for y in bar_top..bar_bottom {
+        let t = (bar_bottom - 1 - y) as f32 / (bar_h - 1).max(1) as f32;
+        let c = inferno(t);
+        for x in bar_x..bar_x + BAR_W {
+            let o = y as usize * stride + x as usize * 3;
+            canvas.buf[o..o + 3].copy_from_slice(&c);
+        }
+    }
+
+    let path = canvas.path.clone();
+    {
+        let area = canvas.area();
+        let title_style = canvas::anchored(
+            canvas::bold(canvas::SUBTITLE_PX),
+            HPos::Center,
+            VPos::Center,
+        );
+        for (k, p) in panels.iter().enumerate() {
+            let (x0, y0) = origin(k);
+            area.draw(&Text::new(
+                p.title.to_string(),
+                ((x0 + pw / 2) as i32, (y0 - TITLE_H / 2) as i32),
+                title_style.clone(),
+            ))
+            .ctx(&path)?;
+            area.draw(&Rectangle::new(
+                [
+                    (x0 as i32 - 1, y0 as i32 - 1),
+                    ((x0 + pw) as i32, (y0 + ph) as i32),
+                ],
+                BLACK.stroke_width(1),
+            ))
+            .ctx(&path)?;
+        }
+        // Colour bar frame, ticks and labels. Values are shown as multiples of 10^e when the
+        // maximum is outside 0.01–1000, and the factor goes into the label.
+        let (bx0, bx1) = (bar_x as i32, (bar_x + BAR_W) as i32);
+        area.draw(&Rectangle::new(
+            [(bx0 - 1, bar_top as i32 - 1), (bx1, bar_bottom as i32)],
+            BLACK.stroke_width(1),
+        ))
+        .ctx(&path)?;
+        let vmax = f64::from(vmax);
+        let e = vmax.log10().floor() as i32;
+        let (factor, suffix) = if !(-2..=3).contains(&e) {
+            (10f64.powi(e), format!(" (×10{})", canvas::superscript(e)))
+        } else {
+            (1.0, String::new())
+        };
+        let tick_style = canvas::anchored(canvas::text(canvas::TICK_PX), HPos::Left, VPos::Center);
+        let y_of = |v: f64| bar_bottom as f64 - 1.0 - v / vmax * (bar_h - 1) as f64;
+        for t in canvas::nice_ticks(0.0, vmax / factor, 5) {
+            let y = y_of(t * factor).round() as i32;
+            area.draw(&PathElement::new(
+                vec![(bx1, y), (bx1 + 8, y)],
+                BLACK.stroke_width(1),
+            ))
+            .ctx(&path)?;
+            area.draw(&Text::new(
+                canvas::fmt_tick(t),
+                (bx1 + 12, y),
+                tick_style.clone(),
+            ))
+            .ctx(&path)?;
+        }
+        let label = format!("mean saliency per pixel{suffix}");
+        let label_style = canvas::anchored(
+            canvas::text(canvas::AXIS_PX).transform(FontTransform::Rotate270),
+            HPos::Center,
+            VPos::Center,
+        );
+        area.draw(&Text::new(
+            label,
+            (bx1 + 110, ((bar_top + bar_bottom) / 2) as i32),
+            label_style,
+        ))
+        .ctx(&path)?;
+        area.present().ctx(&path)?;
+    }
+    canvas.save()
+}

@@ -1,0 +1,130 @@
+//! Fig. 6 (left): predicted against true steering angle, with the least-squares line.
+//!
+//! ## Reference
+//!
+//! Paper Fig. 6 ("Scatter plot and time-series comparison of steering prediction
+//! performance"): the slope of the fit is the paper's "Correlation" column of Table I.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+
+use crate::FIGURE_SIZE;
+use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::error::Result;
+use crate::palette;
+use crate::validate::{finite, min_max, non_empty, same_len};
+
+/// Formats `y = a·x + b` with Unicode minus signs and 4 decimals (as in the paper).
+pub(crate) fn fit_equation(slope: f64, bias: f64) -> String {
+    let sign = if bias < 0.0 { "−" } else { "+" };
+    format!(
+        "y = {}·x {sign} {:.4}",
+        canvas::fmt_value(slope, 4),
+        bias.abs()
+    )
+}
+
+/// Draws Fig. 6a: one dot per frame at (true, predicted) steering angle in steering-wheel
+/// degrees (`steering_deg`, positive = left), the least-squares line `pred = slope · truth +
+/// bias` (computed by the caller, e.g. steerlab-nn's evaluation; slope and bias are shown in
+/// the legend with 4 decimals) and the ideal `y = x` line. Both axes cover the same range.
+///
+/// Writes a [`FIGURE_SIZE`] PNG to `out` and returns its path.
+///
+/// # Errors
+///
+/// [`ReportError`](crate::ReportError) naming `out` and the argument when `truth` is empty,
+/// `pred` has a different length, or any value (including `slope` and `bias`) is NaN or
+/// infinite; or when drawing or writing fails.
+pub fn scatter_fit(
+    truth: &[f64],
+    pred: &[f64],
+    slope: f64,
+    bias: f64,
+    title: &str,
+    out: &Path,
+) -> Result<PathBuf> {
+    non_empty(out, "truth", truth.len())?;
+    same_len(out, "pred", "truth", truth.len(), pred.len())?;
+    finite(out, "truth", truth.iter().copied())?;
+    finite(out, "pred", pred.iter().copied())?;
+    finite(out, "slope", [slope])?;
+    finite(out, "bias", [bias])?;
+
+    let (lo, hi) = min_max(truth.iter().chain(pred).copied());
+    let pad = ((hi - lo) * 0.05).max(1.0);
+    let (lo, hi) = (lo - pad, hi + pad);
+    let (tlo, thi) = min_max(truth.iter().copied());
+
+    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
+    let path = canvas.path.clone();
+    {
+        let root = canvas.area();
+        let fit_label = format!("least squares: {}", fit_equation(slope, bias));
+        let items = [
+            (
+                format!("frames (n = {})", truth.len()),
+                Swatch::Dot(palette::BLUE),
+            ),
+            (
+                "ideal: y = x".to_string(),
+                Swatch::Line(palette::GREY, 2, true),
+            ),
+            (fit_label, Swatch::Line(palette::VERMILLION, 3, false)),
+        ];
+        let body = canvas::header(&root, Some(title), &items, &path)?;
+        let mut chart = ChartBuilder::on(&body)
+            .margin(20)
+            .margin_right(40)
+            .x_label_area_size(70)
+            .y_label_area_size(90)
+            .build_cartesian_2d(lo..hi, lo..hi)
+            .ctx(&path)?;
+        chart
+            .configure_mesh()
+            .x_desc("true steering_deg (°, positive = left)")
+            .y_desc("predicted steering_deg (°)")
+            .x_label_formatter(&|v| canvas::fmt_tick(*v))
+            .y_label_formatter(&|v| canvas::fmt_tick(*v))
+            .label_style(canvas::text(canvas::TICK_PX))
+            .axis_desc_style(canvas::text(canvas::AXIS_PX))
+            .bold_line_style(RGBColor(225, 225, 225))
+            .light_line_style(TRANSPARENT)
+            .draw()
+            .ctx(&path)?;
+        let dot = palette::BLUE.mix(0.35).filled();
+        chart
+            .draw_series(
+                truth
+                    .iter()
+                    .zip(pred)
+                    .map(|(&t, &p)| Circle::new((t, p), 3, dot)),
+            )
+            .ctx(&path)?;
+        let grey = palette::GREY.stroke_width(2);
+        chart
+            .draw_series(DashedLineSeries::new([(lo, lo), (hi, hi)], 10, 6, grey))
+            .ctx(&path)?;
+        let fit = palette::VERMILLION.stroke_width(3);
+        chart
+            .draw_series(LineSeries::new(
+                [(tlo, slope * tlo + bias), (thi, slope * thi + bias)],
+                fit,
+            ))
+            .ctx(&path)?;
+        root.present().ctx(&path)?;
+    }
+    canvas.save()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn test_fit_equation_signs() {
+        assert_eq!(fit_equation(0.4399, 0.0808), "y = 0.4399·x + 0.0808");
+        assert_eq!(fit_equation(-0.1819, -1.5), "y = −0.1819·x − 1.5000");
+    }
+}
