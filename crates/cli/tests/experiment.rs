@@ -76,6 +76,39 @@ fn quick_experiment_fills_all_eight_rows() {
     );
     let csv = std::fs::read_to_string(dir.join("table.csv")).unwrap();
     assert_eq!(csv.lines().count(), 9);
+    // The attention columns are filled for every model, shares summing to 100 %.
+    for r in rows {
+        for key in ["saliency", "saliency_roi"] {
+            let s: Vec<f64> = r[key]
+                .as_array()
+                .unwrap_or_else(|| panic!("{key} missing in {r}"))
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            assert_eq!(s.len(), 3);
+            assert!((s.iter().sum::<f64>() - 100.0).abs() < 1e-6, "{key} {s:?}");
+            assert!(s.iter().all(|v| (0.0..=100.0).contains(v)));
+        }
+        let sal = dir.join(r["run"].as_str().unwrap()).join("saliency");
+        for f in [
+            "saliency.json",
+            "shares.csv",
+            "mean_map.npy",
+            "mean_map.png",
+        ] {
+            assert!(sal.join(f).is_file(), "{} lacks {f}", sal.display());
+        }
+    }
+    assert!(!table.contains('—'), "{table}");
+    for f in [
+        "fig3_regions.png",
+        "fig4_roi_regions.png",
+        "fig7_mean_saliency.png",
+        "fig8_region_shares.png",
+    ] {
+        let img = image::open(dir.join("figures").join(f)).unwrap();
+        assert!(img.width() >= 400 && img.height() >= 200, "{f}");
+    }
 }
 
 #[test]
@@ -87,7 +120,11 @@ fn rerun_skips_finished_steps_and_reproduces_results() {
         .arg(dir)
         .assert()
         .success()
-        .stderr(contains("pilotnet-source: complete, skipped").and(contains("(exists)")));
+        .stderr(
+            contains("pilotnet-source: complete, skipped")
+                .and(contains("(exists)"))
+                .and(contains("resnet18-finetuned: saliency complete, skipped")),
+        );
     assert_eq!(
         std::fs::read_to_string(dir.join("results.json")).unwrap(),
         before
@@ -295,6 +332,17 @@ fn eval_refuses_data_prepared_differently() {
                 .and(contains("crop_top_px: 300"))
                 .and(contains("crop_top_px: 400")),
         );
+    // Saliency too: a model explained on frames prepared unlike its training data.
+    steerlab()
+        .args(["saliency", "--model"])
+        .arg(dir.join("runs/pilotnet-finetuned"))
+        .arg("--data")
+        .arg(&other)
+        .arg("--out")
+        .arg(dir.join("crop300-saliency"))
+        .assert()
+        .failure()
+        .stderr(contains("crop300.steer").and(contains("crop_top_px: 300")));
 }
 
 /// A safetensors file holding one F32 tensor `name` of `shape` (zeros), written by hand.
@@ -393,4 +441,95 @@ fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
         err.contains("missing tensor") && err.contains("conv1.bias") && !err.contains("panicked"),
         "{err}"
     );
+}
+
+#[test]
+fn saliency_of_dataset_samples_and_of_given_images() {
+    let dir = quick();
+    let tmp = tempfile::tempdir().unwrap();
+    let data = dir.join("data/target.steer");
+    let run = dir.join("runs/pilotnet-finetuned");
+    // More samples than the split: all are used, and the note says so.
+    let out = tmp.path().join("ds");
+    steerlab()
+        .args([
+            "saliency",
+            "--samples",
+            "100000",
+            "--steps",
+            "16",
+            "--model",
+        ])
+        .arg(&run)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stderr(contains("fewer than --samples 100000; using all"))
+        .stdout(contains("completeness: mean |δ|").and(contains("shares with ROI")));
+    let rep: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("saliency.json")).unwrap()).unwrap();
+    let ds = steerlab_data::SteerDataset::open(&data).unwrap();
+    let test = ds.indices(steerlab_data::Split::Test);
+    assert_eq!(rep["samples"].as_u64().unwrap() as usize, test.len());
+    let (shape, map) = steerlab_nn::saliency::read_npy(&out.join("mean_map.npy")).unwrap();
+    assert_eq!(shape, [66, 200]);
+    assert!((map.iter().map(|&v| f64::from(v)).sum::<f64>() - 1.0).abs() < 1e-3);
+
+    // Given prepared frames: attributions in the model-input layout, f(x), f(x′), δ.
+    let png = tmp.path().join("frame.png");
+    steerlab_data::preprocess::yuv_planar_to_image(ds.image(test[0]), 200, 66)
+        .save(&png)
+        .unwrap();
+    let out = tmp.path().join("img");
+    steerlab()
+        .args(["saliency", "--prepared", "--steps", "300", "--model"])
+        .arg(&run)
+        .arg("--image")
+        .arg(&png)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(contains("frame.png\tf(x)"));
+    let (shape, attr) = steerlab_nn::saliency::read_npy(&out.join("frame.npy")).unwrap();
+    assert_eq!(shape, [3, 66, 200]);
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("frame.json")).unwrap()).unwrap();
+    let (fx, fb) = (
+        j["f_x_deg"].as_f64().unwrap(),
+        j["f_baseline_deg"].as_f64().unwrap(),
+    );
+    let sum: f64 = attr.iter().map(|&v| f64::from(v)).sum();
+    // Completeness at 300 steps: Σ attributions ≈ f(x) − f(x′) within 1 %.
+    assert!(
+        (sum - (fx - fb)).abs() <= 0.01 * (fx - fb).abs().max(1e-3),
+        "Σ {sum} vs {fx} − {fb}"
+    );
+    assert!(image::open(out.join("frame.png")).is_ok());
+
+    // VisualBackProp is PilotNet's; a ResNet-18 gets an error, not a panic.
+    steerlab()
+        .args(["saliency", "--method", "visualbackprop", "--model"])
+        .arg(dir.join("runs/resnet18-finetuned"))
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(tmp.path().join("vbp"))
+        .assert()
+        .failure()
+        .stderr(contains("visualbackprop").and(contains("panicked").not()));
+    // A self-intersecting ROI names the problem.
+    steerlab()
+        .args(["saliency", "--roi", "0,1;1,0;1,1;0,0", "--model"])
+        .arg(&run)
+        .arg("--data")
+        .arg(&data)
+        .arg("--out")
+        .arg(tmp.path().join("roi"))
+        .assert()
+        .failure()
+        .stderr(contains("--roi").and(contains("panicked").not()));
 }

@@ -44,7 +44,11 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
         .with_context(|| format!("loading {}", ckpt.display()))?;
     let pre = run_preprocessing(&a.model)?;
     let mut out = String::new();
-    for (path, yuv) in a.images.iter().zip(load_frames(&a.images, a.prepared, &pre)?) {
+    for (path, yuv) in a
+        .images
+        .iter()
+        .zip(load_frames(&a.images, a.prepared, &pre)?)
+    {
         let x = tch::Tensor::from_slice(&yuv)
             .view([1, 3, pre.height as i64, pre.width as i64])
             .to_device(device);
@@ -78,7 +82,11 @@ pub fn run_preprocessing(run_dir: &Path) -> Result<PreprocessConfig> {
 /// Reads camera images as prepared planar YUV frames: raw frames are cropped, resized and
 /// converted with `pre`; with `prepared`, each image must already be `pre`'s size (only the
 /// YUV conversion applies). The error names the file.
-pub fn load_frames(paths: &[PathBuf], prepared: bool, pre: &PreprocessConfig) -> Result<Vec<Vec<u8>>> {
+pub fn load_frames(
+    paths: &[PathBuf],
+    prepared: bool,
+    pre: &PreprocessConfig,
+) -> Result<Vec<Vec<u8>>> {
     let mut p = Preprocessor::new();
     paths
         .iter()

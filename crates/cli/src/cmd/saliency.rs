@@ -110,7 +110,11 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
         super::eval::check_preprocessing(&a.model, &ds)?;
         let split = ds.indices(a.split);
         if split.is_empty() {
-            bail!("{}: the {} split has no frames", data.display(), a.split.name());
+            bail!(
+                "{}: the {} split has no frames",
+                data.display(),
+                a.split.name()
+            );
         }
         let (frames, clamped) = sample_indices(&split, a.samples, a.seed);
         if clamped {
@@ -128,7 +132,12 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
         attention::write_files(&att, &a.out)?;
         let png = a.out.join("mean_map.png");
         heatmap_png(
-            &format!("{} · {} · mean of {} images", run_name(&a.model), cfg.method, frames.len()),
+            &format!(
+                "{} · {} · mean of {} images",
+                run_name(&a.model),
+                cfg.method,
+                frames.len()
+            ),
             &att.mean_map,
             &att.mean_frame,
             &png,
@@ -146,7 +155,8 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
         bytes.extend_from_slice(f);
     }
     let x = tch::Tensor::from_slice(&bytes).view([frames.len() as i64, 3, h as i64, w as i64]);
-    let ex = explain(&model, &x, &cfg).with_context(|| format!("saliency of {}", a.model.display()))?;
+    let ex =
+        explain(&model, &x, &cfg).with_context(|| format!("saliency of {}", a.model.display()))?;
     let mut stems = std::collections::HashSet::new();
     for (k, (path, yuv)) in a.image.iter().zip(&frames).enumerate() {
         let mut stem = path
@@ -221,8 +231,10 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
 
 /// The last component of a run folder, for titles.
 pub fn run_name(run: &Path) -> String {
-    run.file_name()
-        .map_or_else(|| run.display().to_string(), |n| n.to_string_lossy().into_owned())
+    run.file_name().map_or_else(
+        || run.display().to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    )
 }
 
 /// A one-panel heat map of `map` over `frame`.
@@ -272,7 +284,13 @@ fn print_summary(r: &attention::AttentionReport, secs: f64) {
         match s {
             Some(s) => println!(
                 "shares {name:<12} Left {:5.1} ± {:4.1} %   Center {:5.1} ± {:4.1} %   Right {:5.1} ± {:4.1} %   ({} images)",
-                s.mean.left, s.sd.left, s.mean.center, s.sd.center, s.mean.right, s.sd.right, s.count
+                s.mean.left,
+                s.sd.left,
+                s.mean.center,
+                s.sd.center,
+                s.mean.right,
+                s.sd.right,
+                s.count
             ),
             None => println!("shares {name:<12} — (no image has lane regions)"),
         }

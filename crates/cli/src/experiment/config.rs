@@ -6,7 +6,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
+use steerlab_lanes::LaneDetectorConfig;
 use steerlab_nn::Arch;
+use steerlab_nn::saliency::SaliencyConfig;
 
 /// The whole experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -26,6 +28,39 @@ pub struct ExperimentConfig {
     pub finetune: PerArch,
     /// Frames per inference batch in evaluation.
     pub eval_batch: usize,
+    /// Saliency and lane regions on the target test split (Table I's attention columns).
+    pub attention: AttentionConfig,
+}
+
+/// The attention stage: which test images, how saliency is computed, how lanes are found.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AttentionConfig {
+    /// Test images sampled (seeded) for every PilotNet model (all of them if the split is
+    /// smaller); 0 skips the attention stage.
+    pub samples: usize,
+    /// Images for every ResNet-18 model: a seeded subset of the PilotNet sample (ResNet-18's
+    /// Integrated Gradients cost ~20× more per image).
+    pub resnet18_samples: usize,
+    /// Seed of the samples.
+    pub seed: u64,
+    /// Saliency method and its parameters (default: Integrated Gradients, 50 Gauss–Legendre
+    /// steps, black baseline).
+    pub saliency: SaliencyConfig,
+    /// Lane detection: Canny thresholds, ROI, line fitting.
+    pub lanes: LaneDetectorConfig,
+}
+
+impl Default for AttentionConfig {
+    fn default() -> Self {
+        Self {
+            samples: 100,
+            resnet18_samples: 20,
+            seed: 0,
+            saliency: SaliencyConfig::default(),
+            lanes: LaneDetectorConfig::default(),
+        }
+    }
 }
 
 /// One side's data: a prepared `.steer` file of the user's, or a simulated recording.
@@ -156,6 +191,7 @@ impl Default for ExperimentConfig {
             .with_epochs(15, 4)
             .with_batch(32, 32),
             eval_batch: 256,
+            attention: AttentionConfig::default(),
         }
     }
 }
@@ -178,6 +214,11 @@ impl ExperimentConfig {
             },
             pretrain: d.pretrain.with_epochs(1, 1).with_batch(32, 16),
             finetune: d.finetune.with_epochs(1, 1).with_batch(32, 16),
+            attention: AttentionConfig {
+                samples: 6,
+                resnet18_samples: 2,
+                ..AttentionConfig::default()
+            },
             ..d
         }
     }

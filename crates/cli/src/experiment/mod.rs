@@ -5,10 +5,13 @@
 //! (2) per architecture, pretraining on the source (`source`) and on the mirrored source
 //! (`source-flipped`), then fine-tuning each on the target's train split (`finetuned`,
 //! `finetuned-flipped`); (3) every model evaluated on the same target test split;
-//! (4) `results.json`, `table.md`, `table.csv`. Timings go to `timings.json`, never into
+//! (4) the attention stage ([`stage`]): saliency of every model on one seeded sample of target
+//! test images, Left / Center / Right shares with and without the ROI, Figs. 3, 4, 7, 8;
+//! (5) `results.json`, `table.md`, `table.csv`. Timings go to `timings.json`, never into
 //! `results.json`.
 
 pub mod config;
+mod stage;
 pub mod table;
 
 use std::path::{Path, PathBuf};
@@ -189,8 +192,14 @@ pub fn run(
                 collapsed: rep.collapsed,
                 saliency: None,
                 saliency_roi: None,
+                saliency_sd: None,
+                saliency_roi_sd: None,
+                saliency_images: None,
             });
         }
+    }
+    if cfg.attention.samples > 0 {
+        stage::run(cfg, dir, &target, &mut rows, device, ui, &mut timings)?;
     }
     let results = Results {
         steerlab_version: env!("CARGO_PKG_VERSION").into(),

@@ -34,6 +34,12 @@ pub struct Row {
     pub saliency: Option<[f64; 3]>,
     /// Saliency shares with the road ROI, %.
     pub saliency_roi: Option<[f64; 3]>,
+    /// Standard deviations over images of the whole-image shares, %.
+    pub saliency_sd: Option<[f64; 3]>,
+    /// Standard deviations over images of the ROI shares, %.
+    pub saliency_roi_sd: Option<[f64; 3]>,
+    /// Images the shares are averaged over.
+    pub saliency_images: Option<usize>,
 }
 
 /// Column headers.
@@ -78,7 +84,8 @@ fn cells(r: &Row) -> Vec<String> {
     ]
 }
 
-fn model_name(arch: &str) -> &str {
+/// The display name of an architecture (`PilotNet`, `ResNet-18`).
+pub fn model_name(arch: &str) -> &str {
     match arch {
         "pilotnet" => "PilotNet",
         "resnet18" => "ResNet-18",
