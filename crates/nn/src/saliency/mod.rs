@@ -35,6 +35,16 @@
 //! on the model's device. Gradients are taken with respect to the input only (like
 //! `torch.autograd.grad`): no model variable gets or accumulates a gradient.
 //!
+//! # Performance
+//!
+//! Measured with `cargo run --release -p steerlab-nn --example saliency_timing` on a 2-core
+//! CPU (libtorch 2 threads, randomly initialised models, 50 Gauss–Legendre steps, batch 50):
+//! PilotNet IG about 0.12 s per map (100 maps in 11.6 s), gradient 5 ms, SmoothGrad (25
+//! samples) 0.1 s, VisualBackProp 3 ms; ResNet-18 IG about 1.3 s per map. On a machine
+//! whose cores are shared with other work, libtorch's OpenMP threads busy-wait and can run
+//! 4–7× slower; `OMP_WAIT_POLICY=PASSIVE` in the environment (read when libtorch loads)
+//! avoids that.
+//!
 //! ## Reference
 //!
 //! - M. Sundararajan, A. Taly, Q. Yan, "Axiomatic Attribution for Deep Networks", ICML 2017,
