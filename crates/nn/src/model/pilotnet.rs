@@ -320,10 +320,13 @@ mod tests {
             for t in ["weight", "bias"] {
                 let v = &vars[&format!("{name}.{t}")];
                 let max = v.abs().max().double_value(&[]);
-                assert!(
-                    max <= bound && max > 0.5 * bound,
-                    "{name}.{t}: {max} vs {bound}"
-                );
+                assert!(max <= bound, "{name}.{t}: {max} vs {bound}");
+                // The largest of n uniform draws on (−b, b) is below b/2 with probability
+                // 2^−n: checked only where that cannot happen by chance (fc4.bias has one
+                // value, and tests running in parallel share libtorch's generator).
+                if v.numel() >= 10 {
+                    assert!(max > 0.5 * bound, "{name}.{t}: {max} vs {bound}");
+                }
             }
         }
     }
