@@ -1,1 +1,54 @@
-fn main() {}
+//! Lane detection throughput on the prepared 200×66 grid (Canny + fit + regions) and Canny on a
+//! 1920×1200 luma frame.
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_lanes::{FrameRegions, LaneDetector, LaneDetectorConfig, canny_luma};
+use steerlab_sim::{Domain, SimConfig, synth_to_steer};
+
+fn bench(c: &mut Criterion) {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("b.steer");
+    let cfg = SimConfig {
+        domain: Domain::RightHand,
+        frames: 32,
+        seed: 3,
+        ..SimConfig::default()
+    };
+    synth_to_steer(
+        &cfg,
+        &path,
+        &PreprocessConfig::default(),
+        &SplitOptions::default(),
+        &|_| {},
+    )
+    .unwrap();
+    let ds = SteerDataset::open(&path).unwrap();
+    let det = LaneDetector::new(LaneDetectorConfig::default()).unwrap();
+    let roi = det.config().roi.clone();
+    let mut i = 0usize;
+    c.bench_function("lanes_200x66_canny_fit_regions", |b| {
+        b.iter(|| {
+            let luma = &ds.image(i % ds.len())[..200 * 66];
+            i += 1;
+            let (_, lanes) = det.detect_image(luma, 200, 66).unwrap();
+            std::hint::black_box(FrameRegions::new(200, 66, &lanes, &roi).ok())
+        })
+    });
+    let big: Vec<u8> = (0..1920 * 1200)
+        .map(|k| {
+            let (x, y) = (k % 1920, k / 1920);
+            (((x / 40 + y / 40) % 2) * 150 + (x * 7 + y * 13) % 50) as u8
+        })
+        .collect();
+    c.bench_function("canny_1920x1200", |b| {
+        b.iter(|| std::hint::black_box(canny_luma(&big, 1920, 1200, &Default::default()).unwrap()))
+    });
+}
+
+criterion_group! {
+    name = benches;
+    config = Criterion::default().sample_size(20);
+    targets = bench
+}
+criterion_main!(benches);

@@ -11,7 +11,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let frames: usize = args.get(1).map_or(Ok(600), |s| s.parse())?;
     let out = std::path::PathBuf::from(args.get(2).map_or("/tmp/lanes-eval", |s| s.as_str()));
     std::fs::create_dir_all(&out)?;
-    let det = LaneDetector::new(LaneDetectorConfig::default())?;
+    let mut cfg = LaneDetectorConfig::default();
+    if let (Ok(l), Ok(h)) = (std::env::var("LOW"), std::env::var("HIGH")) {
+        cfg.canny = steerlab_lanes::CannyOptions::new(l.parse()?, h.parse()?);
+    }
+    let det = LaneDetector::new(cfg)?;
     for (domain, seed) in [
         (Domain::RightHand, 11u64),
         (Domain::LeftHand, 12),

@@ -32,21 +32,21 @@ use crate::error::{LanesError, Result};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct CannyOptions {
-    /// Weak-edge threshold (default 30).
+    /// Weak-edge threshold (default 15).
     pub low: f32,
-    /// Strong-edge threshold (default 70).
+    /// Strong-edge threshold (default 40).
     pub high: f32,
 }
 
 impl Default for CannyOptions {
-    /// `low = 30`, `high = 70`: chosen on the prepared 200×66 grid, where the downscale (9.6× in
-    /// x) already smooths noise and painted lines leave a magnitude of ≈ 80–400 after the σ = 1.4
-    /// blur, while asphalt texture stays under ≈ 25. Real camera frames prepared the same way
-    /// behave alike; raise both (e.g. OpenCV's usual 50 / 150) for noisy full-size frames.
+    /// `low = 15`, `high = 40`: chosen on the prepared 200×66 grid, where the downscale (9.6× in
+    /// x) already smooths noise and distant dashes are faint after the σ = 1.4 blur (measured on
+    /// simulator data: 30 / 70 lost a third of the dashed lines, 10 / 25 added texture edges that
+    /// pulled fits). Raise both (e.g. OpenCV's usual 50 / 150) for noisy full-size frames.
     fn default() -> Self {
         Self {
-            low: 30.0,
-            high: 70.0,
+            low: 15.0,
+            high: 40.0,
         }
     }
 }

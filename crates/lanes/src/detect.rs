@@ -260,6 +260,7 @@ pub struct LaneDetector {
 struct Candidate {
     x0: f32,
     s: f32,
+    support: usize,
 }
 
 impl Candidate {
@@ -274,8 +275,11 @@ const PRIOR_A: f64 = 1.0 / (30.0 * 30.0);
 const PRIOR_C: f64 = 1.0 / (40.0 * 40.0);
 /// Fit rows must lie at least this far below the horizon.
 const MIN_FIT_V: f32 = 2.0;
-/// Inlier distance, px.
+/// Inlier distance, px perpendicular to the line.
 const INLIER_PX: f32 = 1.5;
+/// Half the width of a painted line, horizontal px per row below the horizon: a 0.2 m line
+/// seen from 1.2 m on the prepared grid of the paper's camera (0.21 px/row wide).
+const LINE_WIDTH_PER_V: f32 = 0.11;
 
 impl LaneDetector {
     /// A detector with validated settings.
@@ -368,11 +372,28 @@ impl LaneDetector {
         let (roi_top, _) = self.cfg.roi.y_range_px(h);
         let vp_row = self.cfg.horizon_y.unwrap_or(roi_top);
         let [v0, v1] = self.cfg.vanishing_x_range;
-        let cands: Vec<Candidate> = self
+        let mut cands: Vec<Candidate> = self
             .candidates(&out.roi_edges, &pts)
             .into_iter()
             .filter(|c| (v0 * w as f32..=v1 * w as f32).contains(&c.x_at(vp_row)))
             .collect();
+        // One candidate per line: the best supported of those within 4 px of each other at
+        // two rows of the ROI (Hough maxima cluster around each line at neighbouring angles).
+        cands.sort_by(|a, b| b.support.cmp(&a.support));
+        let (ya, yb) = (
+            roi_top + 0.25 * (h as f32 - roi_top),
+            roi_top + 0.75 * (h as f32 - roi_top),
+        );
+        let mut kept: Vec<Candidate> = Vec::new();
+        for c in cands {
+            let dup = kept.iter().any(|k| {
+                (k.x_at(ya) - c.x_at(ya)).abs() <= 4.0 && (k.x_at(yb) - c.x_at(yb)).abs() <= 4.0
+            });
+            if !dup {
+                kept.push(c);
+            }
+        }
+        let cands = kept;
         out.candidates = cands.len();
         let bottom = h as f32 - 0.5;
         // Innermost candidate per side: largest x at the bottom row on the left (negative
@@ -455,12 +476,17 @@ impl LaneDetector {
             }
             // To continuous coordinates (pixel centres at +0.5).
             let x0 = pl.r / c + 0.5 - slope * 0.5;
-            let cand = Candidate { x0, s: slope };
+            let mut cand = Candidate {
+                x0,
+                s: slope,
+                support: 0,
+            };
             let support = pts
                 .iter()
                 .filter(|p| (p[0] - cand.x_at(p[1])).abs() <= 1.0 + 0.5 * slope.abs())
                 .count();
             if support >= self.cfg.hough_votes as usize {
+                cand.support = support;
                 out.push(cand);
             }
         }
@@ -478,6 +504,7 @@ impl LaneDetector {
     ) -> Option<PairFit> {
         let (mut l, mut r) = (l0, r0);
         let bands = [
+            self.cfg.band_px,
             self.cfg.band_px,
             2.0f32.min(self.cfg.band_px),
             2.0f32.min(self.cfg.band_px),
@@ -528,7 +555,15 @@ impl PairFit {
     }
 }
 
-/// Edge points within `band` px of `l` or `r` (the nearer one), at least [`MIN_FIT_V`] below
+/// Horizontal half-width of the search band of `line` at row `y`: `band` px measured
+/// perpendicular to the line, plus [`LINE_WIDTH_PER_V`] · v for the painted line's own width
+/// (both of its edges must fall in the band, so the fit lands on its centre).
+fn band_at(line: &LaneLine, y: f32, band: f32) -> f32 {
+    let s = line.slope_at(y);
+    band * (1.0 + s * s).sqrt() + LINE_WIDTH_PER_V * (y - line.horizon_y).max(0.0)
+}
+
+/// Edge points within the band of `l` or `r` (the nearer one), at least [`MIN_FIT_V`] below
 /// the horizon.
 fn assign(
     pts: &[[f32; 2]],
@@ -542,11 +577,15 @@ fn assign(
         if p[1] - hy < MIN_FIT_V {
             continue;
         }
-        let dl = l.map_or(f32::INFINITY, |l| (p[0] - l.x_at(p[1])).abs());
-        let dr = r.map_or(f32::INFINITY, |r| (p[0] - r.x_at(p[1])).abs());
-        if dl <= band && dl <= dr {
+        let near = |line: Option<LaneLine>| {
+            line.map_or(f32::INFINITY, |line| {
+                (p[0] - line.x_at(p[1])).abs() / band_at(&line, p[1], band)
+            })
+        };
+        let (dl, dr) = (near(l), near(r));
+        if dl <= 1.0 && dl <= dr {
             lp.push(p);
-        } else if dr <= band {
+        } else if dr <= 1.0 {
             rp.push(p);
         }
     }

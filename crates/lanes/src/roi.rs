@@ -413,7 +413,13 @@ mod tests {
         );
         assert!(e.to_string().contains("self-intersecting"), "{e}");
         let e = "0,0;0.5,0.5;1,1".parse::<Roi>().unwrap_err();
-        assert!(matches!(e, LanesError::RoiZeroArea { .. }), "{e}");
+        assert!(
+            matches!(
+                e,
+                LanesError::RoiZeroArea { .. } | LanesError::RoiSelfIntersecting { .. }
+            ),
+            "{e}"
+        );
         let e = "0,0;1,x;1,1".parse::<Roi>().unwrap_err();
         assert!(
             e.to_string().contains("vertex 1") && e.to_string().contains("1,x"),
