@@ -379,7 +379,7 @@ impl LaneDetector {
             .collect();
         // One candidate per line: the best supported of those within 4 px of each other at
         // two rows of the ROI (Hough maxima cluster around each line at neighbouring angles).
-        cands.sort_by(|a, b| b.support.cmp(&a.support));
+        cands.sort_by_key(|c| std::cmp::Reverse(c.support));
         let (ya, yb) = (
             roi_top + 0.25 * (h as f32 - roi_top),
             roi_top + 0.75 * (h as f32 - roi_top),

@@ -63,8 +63,8 @@ fn upscale(rgb: &RgbImage, scale: u32) -> RgbImage {
 }
 
 fn blend(p: &mut Rgb<u8>, c: [u8; 3], alpha: f32) {
-    for k in 0..3 {
-        p.0[k] = (p.0[k] as f32 * (1.0 - alpha) + c[k] as f32 * alpha).round() as u8;
+    for (v, &ck) in p.0.iter_mut().zip(&c) {
+        *v = (*v as f32 * (1.0 - alpha) + ck as f32 * alpha).round() as u8;
     }
 }
 

@@ -145,6 +145,9 @@ pub fn median_line(lines: &[LaneLine], height: u32, roi: &Roi) -> Option<LaneLin
         .or_else(|| Some(LaneLine::straight([xs[0], rows[0]], [xs[2], rows[2]])))
 }
 
+/// Per sequence: frames seen, and the last detected left and right lines with their positions.
+type SeqState = (usize, Option<(usize, LaneLine)>, Option<(usize, LaneLine)>);
+
 /// Second pass: fallbacks for the raw detections `raw` (see the module docs).
 pub fn resolve_fallbacks(
     raw: &[RawLines],
@@ -158,10 +161,7 @@ pub fn resolve_fallbacks(
     let median_left = median_line(&lefts, height, roi);
     let median_right = median_line(&rights, height, roi);
     // Per sequence: (position within the sequence, last detected left, last detected right).
-    let mut state: std::collections::HashMap<
-        u32,
-        (usize, Option<(usize, LaneLine)>, Option<(usize, LaneLine)>),
-    > = Default::default();
+    let mut state: std::collections::HashMap<u32, SeqState> = Default::default();
     let mut lanes = Vec::with_capacity(raw.len());
     for r in raw {
         let st = state.entry(r.sequence_id).or_insert((0, None, None));

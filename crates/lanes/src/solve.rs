@@ -10,12 +10,13 @@ pub(crate) fn solve(m: &mut [Vec<f64>]) -> Option<Vec<f64>> {
             return None;
         }
         m.swap(col, piv);
-        for r in 0..n {
+        let pivot_row = m[col].clone();
+        for (r, row) in m.iter_mut().enumerate() {
             if r != col {
-                let f = m[r][col] / m[col][col];
+                let f = row[col] / pivot_row[col];
                 if f != 0.0 {
-                    for c in col..=n {
-                        m[r][c] -= f * m[col][c];
+                    for (v, p) in row[col..].iter_mut().zip(&pivot_row[col..]) {
+                        *v -= f * p;
                     }
                 }
             }

@@ -80,8 +80,10 @@ fn mirrored_frame_swaps_left_and_right() {
 
 #[test]
 fn frame_without_edges_falls_back_to_default_and_counts() {
-    let mut cfg = LaneDetectorConfig::default();
-    cfg.default_left = Some(LaneLine::straight([0.0, 50.0], [90.0, 5.0]));
+    let cfg = LaneDetectorConfig {
+        default_left: Some(LaneLine::straight([0.0, 50.0], [90.0, 5.0])),
+        ..LaneDetectorConfig::default()
+    };
     let det = LaneDetector::new(cfg).unwrap();
     let blank = vec![90u8; 200 * 66];
     let (d, lanes) = det.detect_image(&blank, 200, 66).unwrap();
