@@ -26,7 +26,7 @@ demo-data:
 
 ## Every test: unit, integration, CLI and doc tests.
 test:
-	$(ENV) $(CARGO) test --locked --workspace --all-targets
+	$(ENV) OMP_WAIT_POLICY=PASSIVE $(CARGO) test --locked --workspace --all-targets
 	$(ENV) $(CARGO) test --locked --workspace --doc
 
 build:

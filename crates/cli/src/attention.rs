@@ -13,7 +13,7 @@ use steerlab_lanes::regions::{RegionShares, ShareStats, share_stats};
 use steerlab_lanes::sequence::{FallbackCounts, SequenceLanes};
 use steerlab_lanes::{FrameRegions, LaneDetector};
 use steerlab_nn::SteeringModel;
-use steerlab_nn::saliency::{Explanation, ExplanationSummary, SaliencyConfig, explain_frames};
+use steerlab_nn::saliency::{ExplanationSummary, SaliencyConfig, explain_frames};
 
 /// The lanes of a split, detected once (in time order, so a missing line can fall back to the
 /// previous frame of its sequence) and shared by every model analysed on it.
@@ -124,8 +124,6 @@ pub struct Attention {
     pub mean_map: Vec<f32>,
     /// Mean RGB frame of the analysed images.
     pub mean_frame: RgbImage,
-    /// The explanation (attributions, per-image maps).
-    pub explanation: Explanation,
 }
 
 /// Analyses `model` on dataset `frames` (indices into `ds`, all in the split of `lanes`).
@@ -211,7 +209,6 @@ pub fn analyse(
         report,
         mean_map,
         mean_frame: mean_frame(ds, frames),
-        explanation: ex,
     })
 }
 

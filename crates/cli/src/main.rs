@@ -46,6 +46,8 @@ enum Command {
     Export(cmd::export::ExportArgs),
     /// Saliency maps (Integrated Gradients, …) and Left / Center / Right attention shares.
     Saliency(cmd::saliency::SaliencyArgs),
+    /// Lane lines, road ROI and Left / Center / Right regions of frames (Canny + line fit).
+    Lanes(cmd::lanes::LanesArgs),
 }
 
 fn main() -> ExitCode {
@@ -62,6 +64,7 @@ fn main() -> ExitCode {
         Command::Predict(a) => cmd::predict::run(a, &ui),
         Command::Export(a) => cmd::export::run(a, &ui),
         Command::Saliency(a) => cmd::saliency::run(a, &ui),
+        Command::Lanes(a) => cmd::lanes::run(a, &ui),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

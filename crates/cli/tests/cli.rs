@@ -285,3 +285,80 @@ fn bad_domain_is_a_usage_error() {
         .failure()
         .stderr(contains("middle"));
 }
+
+#[test]
+fn lanes_on_a_dataset_and_on_given_frames() {
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("au.steer");
+    steerlab()
+        .args([
+            "synth",
+            "--domain",
+            "left-hand",
+            "--frames",
+            "120",
+            "--fps",
+            "10",
+        ])
+        .args(["--block-s", "2", "--out"])
+        .arg(&data)
+        .assert()
+        .success();
+    let out = d.path().join("lanes");
+    steerlab()
+        .args(["lanes", "--samples", "3", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success()
+        .stdout(contains("both lines detected in").and(contains("within 4 px at the bottom row")));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("lanes.json")).unwrap()).unwrap();
+    let acc = &j["accuracy"];
+    assert!(acc["frames"].as_u64().unwrap() > 0, "{j}");
+    assert_eq!(j["samples"].as_array().unwrap().len(), 3);
+    for f in ["fig3_regions.png", "fig4_roi_regions.png"] {
+        assert!(image::open(out.join(f)).is_ok(), "{f}");
+    }
+    // A prepared frame with no edges at all: the missing lines are counted, nothing panics;
+    // the edge map is written, all zero.
+    let grey = d.path().join("grey.png");
+    image::RgbImage::from_pixel(200, 66, image::Rgb([90, 90, 90]))
+        .save(&grey)
+        .unwrap();
+    let out = d.path().join("img");
+    steerlab()
+        .args(["lanes", "--prepared", "--image"])
+        .arg(&grey)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .success();
+    let edges = image::open(out.join("grey.edges.png")).unwrap().to_luma8();
+    assert!(edges.pixels().all(|p| p[0] == 0));
+    let j: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("grey.lanes.json")).unwrap())
+            .unwrap();
+    assert_eq!(j["lanes"]["left"]["source"], "missing", "{j}");
+    // Bad input: a raw-size image as --prepared, an ROI vertex outside the image.
+    steerlab()
+        .args(["lanes", "--prepared", "--out"])
+        .arg(&out)
+        .arg("--image")
+        .arg(d.path().join("lanes/fig3_regions.png"))
+        .assert()
+        .failure();
+    steerlab()
+        .args(["lanes", "--roi", "0,1;0.5,-0.2;1,1", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&out)
+        .assert()
+        .failure()
+        .stderr(
+            contains("vertex 1")
+                .and(contains("-0.2"))
+                .and(contains("panicked").not()),
+        );
+}

@@ -7,13 +7,11 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use image::RgbImage;
 use steerlab_data::preprocess::yuv_planar_to_image;
-use steerlab_data::{PreprocessConfig, Preprocessor, Split, SteerDataset};
+use steerlab_data::{PreprocessConfig, Split, SteerDataset};
 use steerlab_lanes::overlay::{render_fig3, render_fig4, render_overlay, save_edges_png, save_png};
-use steerlab_lanes::{
-    CannyOptions, DEFAULT_TOLERANCE_PX, EgoLanes, FallbackCounts, LaneDetector,
-    LaneDetectorConfig, Roi, lane_accuracy,
-};
+use steerlab_lanes::{DEFAULT_TOLERANCE_PX, EgoLanes, FallbackCounts, LaneDetector, lane_accuracy};
 
+use super::lanes_opts::LaneArgs;
 use crate::progress::Ui;
 
 /// Arguments of `steerlab lanes`.
@@ -24,7 +22,7 @@ pub struct LanesArgs {
     data: Option<PathBuf>,
     /// Split of the dataset (train, val, test).
     #[arg(long, default_value = "test")]
-    split: String,
+    split: Split,
     /// Frames drawn as overlays from the split (seeded).
     #[arg(long, default_value_t = 8)]
     samples: usize,
@@ -37,37 +35,16 @@ pub struct LanesArgs {
     /// Images are already prepared 200×66 RGB frames (no crop or resize).
     #[arg(long, requires = "image")]
     prepared: bool,
-    /// Canny low threshold (L2 Sobel magnitude, 0–1140).
-    #[arg(long)]
-    low: Option<f32>,
-    /// Canny high threshold.
-    #[arg(long)]
-    high: Option<f32>,
-    /// ROI polygon as fractions of width and height: `x,y;x,y;...`.
-    #[arg(long)]
-    roi: Option<String>,
+    #[command(flatten)]
+    lanes: LaneArgs,
     /// Output folder.
     #[arg(long, value_hint = ValueHint::DirPath)]
     out: PathBuf,
 }
 
-/// Turns the arguments into the library's detector settings.
-fn detector_config(a: &LanesArgs) -> Result<LaneDetectorConfig> {
-    let mut cfg = LaneDetectorConfig::default();
-    let d = CannyOptions::default();
-    cfg.canny = CannyOptions::new(a.low.unwrap_or(d.low), a.high.unwrap_or(d.high));
-    if let Some(r) = &a.roi {
-        cfg.roi = r
-            .parse::<Roi>()
-            .with_context(|| format!("--roi {r:?}"))?;
-    }
-    cfg.validate().context("lane detector settings")?;
-    Ok(cfg)
-}
-
 /// Runs `steerlab lanes`.
 pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
-    let cfg = detector_config(&a)?;
+    let cfg = a.lanes.config()?;
     let det = LaneDetector::new(cfg)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     match &a.data {
@@ -95,30 +72,11 @@ fn write_frame(
 
 fn run_images(a: &LanesArgs, det: &LaneDetector, ui: &Ui) -> Result<()> {
     let pre = PreprocessConfig::default();
-    let mut p = Preprocessor::new();
+    let frames = super::predict::load_frames(&a.image, a.prepared, &pre)?;
     let mut counts = FallbackCounts::default();
     let bar = ui.bar(a.image.len() as u64, "lanes");
-    for path in &a.image {
-        let img = image::open(path)
-            .with_context(|| format!("reading image {}", path.display()))?
-            .to_rgb8();
-        let rgb = if a.prepared {
-            if img.dimensions() != (pre.width, pre.height) {
-                bail!(
-                    "{}: a prepared frame must be {}×{}, this one is {}×{}",
-                    path.display(),
-                    pre.width,
-                    pre.height,
-                    img.width(),
-                    img.height()
-                );
-            }
-            img
-        } else {
-            p.crop_resize(&img, &pre)
-        };
-        let mut yuv = vec![0u8; pre.frame_bytes()];
-        steerlab_data::color::rgb_interleaved_to_yuv_planar(rgb.as_raw(), &mut yuv);
+    for (path, yuv) in a.image.iter().zip(&frames) {
+        let rgb = yuv_planar_to_image(yuv, pre.width, pre.height);
         let n = (pre.width * pre.height) as usize;
         let (d, lanes) = det
             .detect_image(&yuv[..n], pre.width, pre.height)
@@ -141,8 +99,7 @@ fn run_images(a: &LanesArgs, det: &LaneDetector, ui: &Ui) -> Result<()> {
             "right_inliers": d.right_inliers,
             "config": det.config(),
         });
-        std::fs::write(&j, serde_json::to_string_pretty(&json)? + "\n")
-            .with_context(|| format!("writing {}", j.display()))?;
+        crate::experiment::write_atomic(&j, &(serde_json::to_string_pretty(&json)? + "\n"))?;
         if ui.verbose() {
             println!(
                 "{}: left {:?}, right {:?}",
@@ -157,32 +114,9 @@ fn run_images(a: &LanesArgs, det: &LaneDetector, ui: &Ui) -> Result<()> {
     Ok(())
 }
 
-/// A seeded sample of `k` of `items` (splitmix64 Fisher–Yates), in ascending order.
-fn sample(items: &[usize], k: usize, seed: u64) -> Vec<usize> {
-    let mut v = items.to_vec();
-    let mut s = seed.wrapping_add(0x9E37_79B9_7F4A_7C15);
-    let mut next = || {
-        s = s.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = s;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    };
-    for i in (1..v.len()).rev() {
-        let j = (next() % (i as u64 + 1)) as usize;
-        v.swap(i, j);
-    }
-    v.truncate(k);
-    v.sort_unstable();
-    v
-}
-
 fn run_dataset(a: &LanesArgs, data: &Path, det: &LaneDetector, ui: &Ui) -> Result<()> {
     let ds = SteerDataset::open(data).with_context(|| format!("reading {}", data.display()))?;
-    let split: Split = a
-        .split
-        .parse()
-        .map_err(|e| anyhow::anyhow!("--split {:?}: {e}", a.split))?;
+    let split = a.split;
     let idx = ds.indices(split);
     if idx.is_empty() {
         bail!("{}: the {} split is empty", data.display(), split.name());
@@ -211,7 +145,13 @@ fn run_dataset(a: &LanesArgs, data: &Path, det: &LaneDetector, ui: &Ui) -> Resul
     );
     let accuracy = if ds.meta().has_lanes {
         let truth: Vec<_> = idx.iter().map(|&i| ds.lanes(i)).collect();
-        let acc = lane_accuracy(&seq.lanes, &truth, h, &det.config().roi, DEFAULT_TOLERANCE_PX);
+        let acc = lane_accuracy(
+            &seq.lanes,
+            &truth,
+            h,
+            &det.config().roi,
+            DEFAULT_TOLERANCE_PX,
+        );
         println!(
             "  accuracy   {:.1} % of {} frames within {} px at the bottom row; bottom error mean {:.2} px, p95 {:.2} px; mid-ROI mean {:.2} px, p95 {:.2} px",
             100.0 * acc.within_tolerance_rate,
@@ -226,7 +166,8 @@ fn run_dataset(a: &LanesArgs, data: &Path, det: &LaneDetector, ui: &Ui) -> Resul
     } else {
         None
     };
-    let picks = sample(&(0..idx.len()).collect::<Vec<_>>(), a.samples, a.seed);
+    let positions: Vec<usize> = (0..idx.len()).collect();
+    let (picks, _) = steerlab_nn::saliency::sample_indices(&positions, a.samples, a.seed);
     let bar = ui.bar(picks.len() as u64, "overlays");
     let mut figs_done = false;
     for &k in &picks {
@@ -243,8 +184,11 @@ fn run_dataset(a: &LanesArgs, data: &Path, det: &LaneDetector, ui: &Ui) -> Resul
             save_png(&render_fig3(&rgb, &lanes, 4)?, &f3)
                 .with_context(|| format!("writing {}", f3.display()))?;
             let f4 = a.out.join("fig4_roi_regions.png");
-            save_png(&render_fig4(&rgb, &d.edges, &lanes, &det.config().roi, 4)?, &f4)
-                .with_context(|| format!("writing {}", f4.display()))?;
+            save_png(
+                &render_fig4(&rgb, &d.edges, &lanes, &det.config().roi, 4)?,
+                &f4,
+            )
+            .with_context(|| format!("writing {}", f4.display()))?;
             figs_done = true;
         }
         bar.inc(1);
@@ -263,8 +207,7 @@ fn run_dataset(a: &LanesArgs, data: &Path, det: &LaneDetector, ui: &Ui) -> Resul
         "seed": a.seed,
         "config": det.config(),
     });
-    std::fs::write(&j, serde_json::to_string_pretty(&json)? + "\n")
-        .with_context(|| format!("writing {}", j.display()))?;
+    crate::experiment::write_atomic(&j, &(serde_json::to_string_pretty(&json)? + "\n"))?;
     println!("wrote {}", j.display());
     Ok(())
 }

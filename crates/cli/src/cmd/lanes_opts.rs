@@ -7,10 +7,10 @@ use steerlab_lanes::{CannyOptions, LaneDetectorConfig, Roi};
 /// Canny thresholds and the road ROI.
 #[derive(Args, Debug, Clone)]
 pub struct LaneArgs {
-    /// Canny weak-edge threshold (L2 Sobel magnitude after a σ = 1.4 blur; default 30).
+    /// Canny weak-edge threshold (L2 Sobel magnitude after a σ = 1.4 blur; default 15).
     #[arg(long)]
     pub canny_low: Option<f32>,
-    /// Canny strong-edge threshold (default 70).
+    /// Canny strong-edge threshold (default 40).
     #[arg(long)]
     pub canny_high: Option<f32>,
     /// Road ROI polygon, vertices as fractions of width and height: `x,y;x,y;...`

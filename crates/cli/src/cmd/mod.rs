@@ -5,6 +5,7 @@ pub mod eval;
 pub mod experiment;
 pub mod export;
 pub mod inspect;
+pub mod lanes;
 pub mod lanes_opts;
 pub mod predict;
 pub mod prepare;
