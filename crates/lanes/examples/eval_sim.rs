@@ -16,13 +16,28 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         cfg.canny = steerlab_lanes::CannyOptions::new(l.parse()?, h.parse()?);
     }
     let det = LaneDetector::new(cfg)?;
-    for (domain, seed) in [
-        (Domain::RightHand, 11u64),
-        (Domain::LeftHand, 12),
-        (Domain::RightHand, 13),
-        (Domain::LeftHand, 14),
-    ] {
-        let path = out.join(format!("{domain}-{seed}.steer"));
+    // `SEEDS=r21,l22` picks the runs (r = right-hand, l = left-hand traffic).
+    let runs: Vec<(Domain, u64)> = match std::env::var("SEEDS") {
+        Ok(s) => s
+            .split(',')
+            .map(|t| {
+                let d = if t.starts_with('l') {
+                    Domain::LeftHand
+                } else {
+                    Domain::RightHand
+                };
+                Ok((d, t[1..].parse()?))
+            })
+            .collect::<Result<_, std::num::ParseIntError>>()?,
+        Err(_) => vec![
+            (Domain::RightHand, 11u64),
+            (Domain::LeftHand, 12),
+            (Domain::RightHand, 13),
+            (Domain::LeftHand, 14),
+        ],
+    };
+    for (domain, seed) in runs {
+        let path = out.join(format!("{domain}-{seed}-{frames}.steer"));
         if !path.exists() {
             let cfg = SimConfig {
                 domain,

@@ -62,6 +62,10 @@ pub struct LaneDetectorConfig {
     /// Sequences: a missing line takes the last detected line of the same sequence if it is at
     /// most this many frames old, else the dataset median (default 10).
     pub carry_max_frames: usize,
+    /// Sequences: track the lines from frame to frame (a lane-width constraint and a Kalman
+    /// prior from the neighbouring frames' detections, see [`crate::track`]); a side still
+    /// needs `min_points` edge pixels of its own frame to count as detected (default true).
+    pub tracking: bool,
 }
 
 impl Default for LaneDetectorConfig {
@@ -80,6 +84,7 @@ impl Default for LaneDetectorConfig {
             default_left: None,
             default_right: None,
             carry_max_frames: 10,
+            tracking: true,
         }
     }
 }
@@ -274,12 +279,12 @@ impl Candidate {
 const PRIOR_A: f64 = 1.0 / (30.0 * 30.0);
 const PRIOR_C: f64 = 1.0 / (40.0 * 40.0);
 /// Fit rows must lie at least this far below the horizon.
-const MIN_FIT_V: f32 = 2.0;
+pub(crate) const MIN_FIT_V: f32 = 2.0;
 /// Inlier distance, px perpendicular to the line.
-const INLIER_PX: f32 = 1.5;
+pub(crate) const INLIER_PX: f32 = 1.5;
 /// Half the width of a painted line, horizontal px per row below the horizon: a 0.2 m line
 /// seen from 1.2 m on the prepared grid of the paper's camera (0.21 px/row wide).
-const LINE_WIDTH_PER_V: f32 = 0.11;
+pub(crate) const LINE_WIDTH_PER_V: f32 = 0.11;
 
 impl LaneDetector {
     /// A detector with validated settings.
@@ -512,6 +517,10 @@ impl LaneDetector {
         let mut last = None;
         for band in bands {
             let (lp, rp) = assign(pts, l, r, band, hy);
+            let (lp, rp) = (
+                inside_rows_opt(lp, l.as_ref(), width),
+                inside_rows_opt(rp, r.as_ref(), width),
+            );
             let use_l = lp.len() >= self.cfg.min_points;
             let use_r = rp.len() >= self.cfg.min_points;
             if !use_l && !use_r {
@@ -558,14 +567,31 @@ impl PairFit {
 /// Horizontal half-width of the search band of `line` at row `y`: `band` px measured
 /// perpendicular to the line, plus [`LINE_WIDTH_PER_V`] · v for the painted line's own width
 /// (both of its edges must fall in the band, so the fit lands on its centre).
-fn band_at(line: &LaneLine, y: f32, band: f32) -> f32 {
+pub(crate) fn band_at(line: &LaneLine, y: f32, band: f32) -> f32 {
     let s = line.slope_at(y);
     band * (1.0 + s * s).sqrt() + LINE_WIDTH_PER_V * (y - line.horizon_y).max(0.0)
 }
 
+/// [`crate::track::inside_rows`] for a line that may be absent.
+fn inside_rows_opt(pts: Vec<[f32; 2]>, line: Option<&LaneLine>, width: f32) -> Vec<[f32; 2]> {
+    match line {
+        Some(l) => crate::track::inside_rows(pts, l, width),
+        None => pts,
+    }
+}
+
+/// Pixel centres of the non-zero pixels of `edges`, row by row.
+pub(crate) fn roi_points(edges: &GrayImage) -> Vec<[f32; 2]> {
+    edges
+        .enumerate_pixels()
+        .filter(|(_, _, p)| p[0] != 0)
+        .map(|(x, y, _)| [x as f32 + 0.5, y as f32 + 0.5])
+        .collect()
+}
+
 /// Edge points within the band of `l` or `r` (the nearer one), at least [`MIN_FIT_V`] below
 /// the horizon.
-fn assign(
+pub(crate) fn assign(
     pts: &[[f32; 2]],
     l: Option<LaneLine>,
     r: Option<LaneLine>,
@@ -593,7 +619,7 @@ fn assign(
 }
 
 /// Inlier counts and the sum of squared residuals of the inliers.
-fn inliers(
+pub(crate) fn inliers(
     pts: &[[f32; 2]],
     l: Option<LaneLine>,
     r: Option<LaneLine>,

@@ -35,6 +35,7 @@ pub mod regions;
 pub mod roi;
 pub mod sequence;
 mod solve;
+pub mod track;
 
 pub use accuracy::{DEFAULT_TOLERANCE_PX, ErrorStats, LaneAccuracy, lane_accuracy};
 pub use canny::{CannyOptions, canny, canny_luma};

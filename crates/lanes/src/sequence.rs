@@ -21,6 +21,7 @@ use crate::detect::{EgoLanes, LaneDetector, LineSource, SideLine};
 use crate::error::{LanesError, Result};
 use crate::line::{LaneLine, MIN_V};
 use crate::roi::Roi;
+use crate::track::{FrameInput, FrameOutput, STRONG_INLIERS};
 
 /// How one side's lines came about over a set of frames.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -219,24 +220,52 @@ pub fn resolve_fallbacks(
 
 impl LaneDetector {
     /// Detects the lines of `frames` (each `(sequence_id, luma plane)`, `width`×`height`
-    /// bytes, in time order) in parallel, then resolves fallbacks (module docs).
+    /// bytes, in time order, consecutive frames of a sequence one frame apart) in parallel,
+    /// tracks them through each sequence when [`crate::LaneDetectorConfig::tracking`] is on
+    /// ([`crate::track`]), then resolves fallbacks (module docs).
     pub fn detect_frames(
         &self,
         frames: &[(u32, &[u8])],
         width: u32,
         height: u32,
     ) -> Result<SequenceLanes> {
-        let raw = frames
+        self.detect_linked(frames, None, width, height)
+    }
+
+    /// [`Self::detect_frames`] where `starts[i]` (if given) says that frame `i` does not
+    /// follow frame `i − 1` of its sequence in time (a gap): tracking restarts there.
+    fn detect_linked(
+        &self,
+        frames: &[(u32, &[u8])],
+        starts: Option<&[bool]>,
+        width: u32,
+        height: u32,
+    ) -> Result<SequenceLanes> {
+        let first = frames
             .par_iter()
-            .map(|&(sequence_id, luma)| {
+            .map(|&(_, luma)| {
                 let d = self.detect_luma(luma, width, height)?;
-                Ok(RawLines {
-                    sequence_id,
+                Ok(FrameInput {
+                    pts: crate::detect::roi_points(&d.roi_edges),
                     left: d.left,
                     right: d.right,
+                    left_inliers: d.left_inliers,
+                    right_inliers: d.right_inliers,
                 })
             })
             .collect::<Result<Vec<_>>>()?;
+        let mut raw: Vec<RawLines> = frames
+            .iter()
+            .zip(&first)
+            .map(|(&(sequence_id, _), f)| RawLines {
+                sequence_id,
+                left: f.left,
+                right: f.right,
+            })
+            .collect();
+        if self.config().tracking {
+            self.track_all(frames, starts, &first, &mut raw, width, height);
+        }
         Ok(resolve_fallbacks(
             &raw,
             width,
@@ -246,8 +275,92 @@ impl LaneDetector {
         ))
     }
 
+    /// Second pass: per sequence the lane width, then each run of consecutive frames tracked
+    /// ([`crate::track`]); replaces `raw`'s lines by the tracked ones.
+    fn track_all(
+        &self,
+        frames: &[(u32, &[u8])],
+        starts: Option<&[bool]>,
+        first: &[FrameInput],
+        raw: &mut [RawLines],
+        width: u32,
+        height: u32,
+    ) {
+        let bottom = height as f32 - 0.5;
+        let med = |mut v: Vec<f32>| -> Option<f32> {
+            if v.is_empty() {
+                return None;
+            }
+            v.sort_by(f32::total_cmp);
+            Some(v[v.len() / 2])
+        };
+        // Runs of consecutive frames: (sequence id, frame positions).
+        let mut runs: Vec<(u32, Vec<usize>)> = Vec::new();
+        let mut open: std::collections::HashMap<u32, usize> = Default::default();
+        for (i, &(seq, _)) in frames.iter().enumerate() {
+            let restart = starts.is_some_and(|s| s[i]);
+            match open.get(&seq) {
+                Some(&r) if !restart => runs[r].1.push(i),
+                _ => {
+                    open.insert(seq, runs.len());
+                    runs.push((seq, vec![i]));
+                }
+            }
+        }
+        // Per sequence: lane width at the bottom row and horizon, from the first pass.
+        let mut seq_info: std::collections::HashMap<u32, (Option<f32>, f32)> = Default::default();
+        let (roi_top, _) = self.config().roi.y_range_px(height);
+        for &(seq, _) in frames {
+            if seq_info.contains_key(&seq) {
+                continue;
+            }
+            let members = || {
+                frames
+                    .iter()
+                    .zip(first)
+                    .filter(move |((s, _), _)| *s == seq)
+                    .map(|(_, f)| f)
+            };
+            let pairs = |min: usize| -> Vec<f32> {
+                members()
+                    .filter(|f| f.left_inliers.min(f.right_inliers) >= min)
+                    .filter_map(|f| Some(f.right?.x_at(bottom) - f.left?.x_at(bottom)))
+                    .collect()
+            };
+            let mut w = pairs(STRONG_INLIERS);
+            if w.len() < 3 {
+                w = pairs(self.config().min_points);
+            }
+            let w = if w.len() >= 3 { med(w) } else { None };
+            let hy = self.config().horizon_y.unwrap_or_else(|| {
+                med(members()
+                    .filter_map(|f| f.left.or(f.right).map(|l| l.horizon_y))
+                    .collect())
+                .unwrap_or(roi_top - MIN_V - 2.0)
+            });
+            tracing::debug!(sequence = seq, width_px = ?w, horizon_y = hy, "lane tracking");
+            seq_info.insert(seq, (w, hy));
+        }
+        let tracked: Vec<(Vec<usize>, Vec<FrameOutput>)> = runs
+            .into_par_iter()
+            .map(|(seq, idx)| {
+                let (w, hy) = seq_info[&seq];
+                let inputs: Vec<&FrameInput> = idx.iter().map(|&i| &first[i]).collect();
+                let out = self.track(&inputs, hy, bottom, w, width as f32);
+                (idx, out)
+            })
+            .collect();
+        for (idx, out) in tracked {
+            for (i, o) in idx.into_iter().zip(out) {
+                raw[i].left = o.left;
+                raw[i].right = o.right;
+            }
+        }
+    }
+
     /// Detects the lines of the frames `indices` of a prepared `.steer` dataset (its Y planes;
-    /// the sequence ids come from the file), in the order given.
+    /// the sequence ids come from the file), in the order given; tracking links a frame to the
+    /// one before it in `indices` only when that is the dataset frame just before it.
     pub fn detect_dataset(&self, ds: &SteerDataset, indices: &[usize]) -> Result<SequenceLanes> {
         let m = ds.meta();
         let (w, h) = (m.width, m.height);
@@ -266,7 +379,19 @@ impl LaneDetector {
                 (ds.sequence_ids()[i], &img[..n.min(img.len())])
             })
             .collect();
-        self.detect_frames(&frames, w, h)
+        // A frame starts a new track unless the previous frame of its sequence in `indices` is
+        // the dataset frame just before it.
+        let mut last: std::collections::HashMap<u32, usize> = Default::default();
+        let starts: Vec<bool> = indices
+            .iter()
+            .zip(&frames)
+            .map(|(&i, &(seq, _))| {
+                let start = last.get(&seq).is_none_or(|&p| p + 1 != i);
+                last.insert(seq, i);
+                start
+            })
+            .collect();
+        self.detect_linked(&frames, Some(&starts), w, h)
     }
 }
 

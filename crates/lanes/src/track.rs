@@ -1,0 +1,388 @@
+//! Tracking the ego lane's lines through a sequence of frames (used by
+//! [`LaneDetector::detect_frames`] and [`LaneDetector::detect_dataset`]).
+//!
+//! Frames of one sequence are in time order and the ego lane changes little from one frame to
+//! the next, so each frame's joint fit ([`crate::detect`]) is repeated with two extra pieces of
+//! information that come from the other frames' *detections*, never from ground truth:
+//!
+//! 1. **Lane width.** For a flat road and a fixed camera, the two lines' slopes differ by
+//!    `k_R − k_L = f_y/f_x · W / h` (lane width `W`, camera height `h`), whatever the heading
+//!    and curvature ([`crate::line`]): the ego lane's width at the bottom row is constant
+//!    while the car stays in its lane. It is estimated per sequence as the median bottom-row
+//!    width of the frames whose first-pass fit found both lines with at least
+//!    [`STRONG_INLIERS`] inliers each, and enters each fit as a soft constraint
+//!    (σ = [`WIDTH_SIGMA_PX`] at the bottom row).
+//! 2. **Temporal prior.** A linear Kalman filter on the fit's parameters `(c, a, k_L, k_R)`:
+//!    the previous frame's estimate with its covariance (the inverse of its normal matrix),
+//!    widened by a random-walk process noise per frame ([`Q_SIGMA`]), is a Gaussian prior of
+//!    the current fit, and the fit's edge pixels are searched in bands around the predicted
+//!    lines. The filter restarts from the frame's own first-pass fit when that explains
+//!    clearly more edge pixels than the tracked fit (a wrong track, a lane change, a cut), and
+//!    at the first frame of a sequence.
+//!
+//! A side counts as **detected** only with at least `min_points` edge pixels of the *current*
+//! frame within 1.5 px of its final line; a side kept alive by the prior alone is not
+//! detected and goes to the fallbacks of [`crate::sequence`] (counted there), so tracking
+//! never turns a missing line into a detection.
+
+use crate::detect::{LINE_WIDTH_PER_V, LaneDetector, MIN_FIT_V, assign, band_at, inliers};
+use crate::line::{LaneLine, MIN_V};
+
+/// First-pass inliers per side for a frame to take part in the width estimate.
+pub(crate) const STRONG_INLIERS: usize = 40;
+/// Standard deviation of the width constraint, px at the bottom row.
+pub(crate) const WIDTH_SIGMA_PX: f64 = 0.5;
+/// Random-walk process noise per frame of `(c, a, k_L, k_R)`: px, px², px/row, px/row.
+pub(crate) const Q_SIGMA: [f64; 4] = [0.3, 1.5, 0.02, 0.02];
+/// Standard deviation of one edge pixel around the line, px (neighbouring edge pixels are
+/// correlated, so this is larger than the pixel noise).
+const POINT_SIGMA: f64 = 1.5;
+/// Weight of one edge pixel, `1 / POINT_SIGMA²`.
+const POINT_W: f64 = 1.0 / (POINT_SIGMA * POINT_SIGMA);
+/// Truncation of the robust cost of one edge pixel, px beyond the painted line's half-width.
+const COST_TRUNC_PX: f32 = 2.0;
+/// A restart replaces the tracked fit when the frame alone lowers the weighted robust cost
+/// ([`fit_cost`]) by more than this.
+const RESTART_CHI2: f64 = 40.0;
+/// Weak priors of a fit with no temporal prior (those of the single-frame fit).
+const PRIOR_A: f64 = 1.0 / (30.0 * 30.0);
+const PRIOR_C: f64 = 1.0 / (40.0 * 40.0);
+/// A fit with no support on a side still needs its slope: a negligible pull towards 0.
+const PRIOR_K_NONE: f64 = 1e-6;
+
+/// One frame's first-pass result, as the tracker sees it.
+pub(crate) struct FrameInput {
+    /// Edge pixels inside the ROI (pixel centres).
+    pub pts: Vec<[f32; 2]>,
+    /// First-pass left line.
+    pub left: Option<LaneLine>,
+    /// First-pass right line.
+    pub right: Option<LaneLine>,
+    /// First-pass inliers.
+    pub left_inliers: usize,
+    /// First-pass inliers.
+    pub right_inliers: usize,
+}
+
+/// One frame's tracked result: the lines with enough support in this frame.
+#[derive(Debug, Clone, Copy, Default)]
+pub(crate) struct FrameOutput {
+    pub left: Option<LaneLine>,
+    pub right: Option<LaneLine>,
+}
+
+type Mat4 = [[f64; 4]; 4];
+
+/// Adds the observation `row · θ = x` with weight `w` to the normal equations `m θ = b`.
+fn add(m: &mut Mat4, b: &mut [f64; 4], row: [f64; 4], x: f64, w: f64) {
+    for i in 0..4 {
+        for j in 0..4 {
+            m[i][j] += w * row[i] * row[j];
+        }
+        b[i] += w * row[i] * x;
+    }
+}
+
+/// Mean and information matrix (inverse covariance) of `(c, a, k_L, k_R)`.
+#[derive(Clone, Copy)]
+struct State {
+    mu: [f64; 4],
+    info: Mat4,
+}
+
+fn invert(m: &Mat4) -> Option<Mat4> {
+    let mut a: Vec<Vec<f64>> = (0..4)
+        .map(|i| {
+            let mut r = m[i].to_vec();
+            r.extend((0..4).map(|j| f64::from(u8::from(i == j))));
+            r
+        })
+        .collect();
+    for col in 0..4 {
+        let piv = (col..4).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))?;
+        if a[piv][col].abs() < 1e-15 {
+            return None;
+        }
+        a.swap(col, piv);
+        let p = a[col][col];
+        for v in a[col].iter_mut() {
+            *v /= p;
+        }
+        let pr = a[col].clone();
+        for (r, row) in a.iter_mut().enumerate() {
+            if r != col {
+                let f = row[col];
+                if f != 0.0 {
+                    for (v, q) in row.iter_mut().zip(&pr) {
+                        *v -= f * q;
+                    }
+                }
+            }
+        }
+    }
+    let mut out = [[0.0; 4]; 4];
+    for i in 0..4 {
+        for j in 0..4 {
+            out[i][j] = a[i][4 + j];
+        }
+    }
+    out.iter().flatten().all(|v| v.is_finite()).then_some(out)
+}
+
+fn solve4(m: &Mat4, b: &[f64; 4]) -> Option<[f64; 4]> {
+    let mut rows: Vec<Vec<f64>> = (0..4)
+        .map(|i| {
+            let mut r = m[i].to_vec();
+            r.push(b[i]);
+            r
+        })
+        .collect();
+    let s = crate::solve::solve(&mut rows)?;
+    Some([s[0], s[1], s[2], s[3]])
+}
+
+fn lines_of(mu: &[f64; 4], hy: f32) -> (LaneLine, LaneLine) {
+    let l = |k: f64| LaneLine {
+        horizon_y: hy,
+        c: mu[0] as f32,
+        k: k as f32,
+        a: mu[1] as f32,
+    };
+    (l(mu[2]), l(mu[3]))
+}
+
+/// The parameters of a first-pass pair (both sides share `c` and `a`); a missing side's slope
+/// is taken from the other one and the width when known.
+fn mu_of(l: Option<LaneLine>, r: Option<LaneLine>, width_k: Option<f64>) -> Option<[f64; 4]> {
+    let any = l.or(r)?;
+    let kl = l.map(|l| l.k as f64);
+    let kr = r.map(|r| r.k as f64);
+    let (kl, kr) = match (kl, kr, width_k) {
+        (Some(a), Some(b), _) => (a, b),
+        (Some(a), None, Some(w)) => (a, a + w),
+        (None, Some(b), Some(w)) => (b - w, b),
+        (Some(a), None, None) => (a, -a),
+        (None, Some(b), None) => (-b, b),
+        (None, None, _) => return None,
+    };
+    Some([any.c as f64, any.a as f64, kl, kr])
+}
+
+/// Robust cost of the lines `mu` on the edge pixels `pts`: per pixel the squared distance
+/// (perpendicular px, beyond [`LINE_WIDTH_PER_V`]·v of the painted line's half-width) to the
+/// nearer line, truncated at [`COST_TRUNC_PX`]; pixels less than [`MIN_FIT_V`] below the
+/// horizon are skipped.
+fn fit_cost(pts: &[[f32; 2]], mu: &[f64; 4], hy: f32) -> f64 {
+    let (l, r) = lines_of(mu, hy);
+    let t2 = (COST_TRUNC_PX * COST_TRUNC_PX) as f64;
+    pts.iter()
+        .filter(|p| p[1] - hy >= MIN_FIT_V)
+        .map(|p| {
+            let d = |line: &LaneLine| {
+                let s = line.slope_at(p[1]);
+                let dx = (p[0] - line.x_at(p[1])).abs() - LINE_WIDTH_PER_V * (p[1] - hy);
+                (dx.max(0.0) / (1.0 + s * s).sqrt()) as f64
+            };
+            let e = d(&l).min(d(&r));
+            (e * e).min(t2)
+        })
+        .sum()
+}
+
+/// Reach of a painted line's edge beyond its half-width after the blur, px perpendicular.
+const EDGE_REACH_PX: f32 = 2.0;
+
+/// The points of rows where both edges of the painted `line` lie inside the image columns
+/// `[1, width − 1]` (Canny never marks the border): where the line leaves the image through a
+/// side border, its outer edge is cut off first, and the inner edge alone would pull the fit
+/// off the line's centre.
+pub(crate) fn inside_rows(pts: Vec<[f32; 2]>, line: &LaneLine, width: f32) -> Vec<[f32; 2]> {
+    pts.into_iter()
+        .filter(|p| {
+            let x = line.x_at(p[1]);
+            let m = band_at(line, p[1], EDGE_REACH_PX);
+            x - m >= 1.0 && x + m <= width - 1.0
+        })
+        .collect()
+}
+
+/// `(μ − μ_p)ᵀ Λ_p (μ − μ_p)`.
+fn prior_chi2(mu: &[f64; 4], p: &State) -> f64 {
+    let d: Vec<f64> = (0..4).map(|i| mu[i] - p.mu[i]).collect();
+    (0..4)
+        .map(|i| (0..4).map(|j| d[i] * p.info[i][j] * d[j]).sum::<f64>())
+        .sum()
+}
+
+struct Fit {
+    state: State,
+    left_inliers: usize,
+    right_inliers: usize,
+}
+
+impl LaneDetector {
+    /// Tracks one sequence's frames (in time order); `width_px` is the sequence's ego-lane
+    /// width at the bottom row, if known.
+    pub(crate) fn track(
+        &self,
+        frames: &[&FrameInput],
+        hy: f32,
+        bottom_y: f32,
+        width_px: Option<f32>,
+        image_width: f32,
+    ) -> Vec<FrameOutput> {
+        let v_bottom = (bottom_y - hy).max(MIN_V) as f64;
+        let width_k = width_px.map(|w| w as f64 / v_bottom);
+        // The constraint `k_R − k_L = width_k` with σ = WIDTH_SIGMA_PX at the bottom row.
+        let width = width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2)));
+        let mut state: Option<State> = None;
+        let mut out = Vec::with_capacity(frames.len());
+        for f in frames {
+            // Predict: the covariance grows by the process noise.
+            let prior = state.and_then(|s| {
+                let mut cov = invert(&s.info)?;
+                for (i, q) in Q_SIGMA.iter().enumerate() {
+                    cov[i][i] += q * q;
+                }
+                Some(State {
+                    mu: s.mu,
+                    info: invert(&cov)?,
+                })
+            });
+            // Candidates: the prior's lines and the frame's own first-pass lines, each refitted
+            // with the prior; and the first-pass lines refitted without it (a restart).
+            let fresh_init = mu_of(f.left, f.right, width_k);
+            let mut pick: Option<Fit> = None;
+            let mut best_j = f64::INFINITY;
+            if let Some(p) = prior {
+                for init in [Some(p.mu), fresh_init].into_iter().flatten() {
+                    if let Some(fit) =
+                        self.fit_tracked(&f.pts, init, Some(p), width, hy, image_width)
+                    {
+                        let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, hy)
+                            + prior_chi2(&fit.state.mu, &p);
+                        if j < best_j {
+                            best_j = j;
+                            pick = Some(fit);
+                        }
+                    }
+                }
+            }
+            if let Some(mu) = fresh_init {
+                if let Some(fit) = self.fit_tracked(&f.pts, mu, None, width, hy, image_width) {
+                    let restart = match (&pick, prior) {
+                        (Some(t), Some(_)) => {
+                            POINT_W
+                                * (fit_cost(&f.pts, &t.state.mu, hy)
+                                    - fit_cost(&f.pts, &fit.state.mu, hy))
+                                > RESTART_CHI2
+                        }
+                        _ => true,
+                    };
+                    if restart {
+                        pick = Some(fit);
+                    }
+                }
+            }
+            let mut o = FrameOutput::default();
+            match pick {
+                Some(p) => {
+                    let (l, r) = lines_of(&p.state.mu, hy);
+                    let min = self.config().min_points;
+                    o.left = (p.left_inliers >= min).then_some(l);
+                    o.right = (p.right_inliers >= min).then_some(r);
+                    // The lines must not cross at the bottom row.
+                    if r.x_at(bottom_y) - l.x_at(bottom_y) < 0.1 * image_width {
+                        o = FrameOutput::default();
+                        state = prior;
+                    } else {
+                        state = Some(p.state);
+                    }
+                }
+                None => state = prior,
+            }
+            out.push(o);
+        }
+        out
+    }
+
+    /// Joint fit of both lines from `init`, with the Gaussian `prior` (or the weak static
+    /// priors) and the width constraint; edge pixels are taken in bands around the current
+    /// lines, narrowing from `band_px` to 2 px.
+    fn fit_tracked(
+        &self,
+        pts: &[[f32; 2]],
+        init: [f64; 4],
+        prior: Option<State>,
+        width: Option<(f64, f64)>,
+        hy: f32,
+        image_width: f32,
+    ) -> Option<Fit> {
+        let band_px = self.config().band_px;
+        let bands = [band_px, band_px, 2.0f32.min(band_px), 2.0f32.min(band_px)];
+        let mut mu = init;
+        let mut info = [[0.0; 4]; 4];
+        let wp = POINT_W;
+        for band in bands {
+            let (l, r) = lines_of(&mu, hy);
+            let (lp, rp) = assign(pts, Some(l), Some(r), band, hy);
+            let (lp, rp) = (
+                inside_rows(lp, &l, image_width),
+                inside_rows(rp, &r, image_width),
+            );
+            let mut m = [[0.0f64; 4]; 4];
+            let mut b = [0.0f64; 4];
+            for (side, pts) in [(2usize, &lp), (3, &rp)] {
+                for p in pts.iter() {
+                    let v = ((p[1] - hy).max(MIN_V)) as f64;
+                    let mut row = [1.0, 1.0 / v, 0.0, 0.0];
+                    row[side] = v;
+                    add(&mut m, &mut b, row, p[0] as f64, wp);
+                }
+            }
+            if let Some((wk, wgt)) = width {
+                add(&mut m, &mut b, [0.0, 0.0, -1.0, 1.0], wk, wgt);
+            }
+            match prior {
+                Some(p) => {
+                    for i in 0..4 {
+                        for j in 0..4 {
+                            m[i][j] += p.info[i][j];
+                            b[i] += p.info[i][j] * p.mu[j];
+                        }
+                    }
+                }
+                None => {
+                    add(&mut m, &mut b, [0.0, 1.0, 0.0, 0.0], 0.0, PRIOR_A);
+                    add(
+                        &mut m,
+                        &mut b,
+                        [1.0, 0.0, 0.0, 0.0],
+                        image_width as f64 / 2.0,
+                        PRIOR_C,
+                    );
+                }
+            }
+            if prior.is_none() && width.is_none() {
+                if lp.is_empty() {
+                    add(&mut m, &mut b, [0.0, 0.0, 1.0, 0.0], 0.0, PRIOR_K_NONE);
+                }
+                if rp.is_empty() {
+                    add(&mut m, &mut b, [0.0, 0.0, 0.0, 1.0], 0.0, PRIOR_K_NONE);
+                }
+            }
+            if lp.len() + rp.len() < self.config().min_points {
+                return None;
+            }
+            mu = solve4(&m, &b)?;
+            info = m;
+        }
+        let (l, r) = lines_of(&mu, hy);
+        let (li, ri, _) = inliers(pts, Some(l), Some(r), hy);
+        Some(Fit {
+            state: State { mu, info },
+            left_inliers: li,
+            right_inliers: ri,
+        })
+    }
+}
