@@ -147,6 +147,9 @@ mod tests {
             collapsed: false,
             saliency: None,
             saliency_roi: None,
+            saliency_sd: None,
+            saliency_roi_sd: None,
+            saliency_images: None,
         }
     }
 
