@@ -1,5 +1,5 @@
-//! Lane detection throughput on the prepared 200×66 grid (Canny + fit + regions) and Canny on a
-//! 1920×1200 luma frame.
+//! Lane detection throughput on the prepared 200×66 grid (Canny + fit + regions per image; a
+//! 32-frame sequence with and without tracking) and Canny on a 1920×1200 luma frame.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
@@ -35,6 +35,24 @@ fn bench(c: &mut Criterion) {
             std::hint::black_box(FrameRegions::new(200, 66, &lanes, &roi).ok())
         })
     });
+    // A whole sequence through `detect_frames` (first pass in parallel, then tracking).
+    let frames: Vec<(u32, &[u8])> = (0..ds.len())
+        .map(|i| (ds.sequence_ids()[i], &ds.image(i)[..200 * 66]))
+        .collect();
+    let mut g = c.benchmark_group("lanes_200x66_sequence");
+    g.throughput(criterion::Throughput::Elements(frames.len() as u64));
+    g.bench_function("detect_frames_tracked", |b| {
+        b.iter(|| std::hint::black_box(det.detect_frames(&frames, 200, 66).unwrap()))
+    });
+    let untracked = LaneDetector::new(LaneDetectorConfig {
+        tracking: false,
+        ..LaneDetectorConfig::default()
+    })
+    .unwrap();
+    g.bench_function("detect_frames_untracked", |b| {
+        b.iter(|| std::hint::black_box(untracked.detect_frames(&frames, 200, 66).unwrap()))
+    });
+    g.finish();
     let big: Vec<u8> = (0..1920 * 1200)
         .map(|k| {
             let (x, y) = (k % 1920, k / 1920);

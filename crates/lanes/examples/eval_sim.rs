@@ -15,6 +15,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     if let (Ok(l), Ok(h)) = (std::env::var("LOW"), std::env::var("HIGH")) {
         cfg.canny = steerlab_lanes::CannyOptions::new(l.parse()?, h.parse()?);
     }
+    // `TRACKING=0`: frames detected one by one (fallbacks only), for comparison.
+    cfg.tracking = std::env::var("TRACKING").map_or(true, |v| v != "0");
     let det = LaneDetector::new(cfg)?;
     // `SEEDS=r21,l22` picks the runs (r = right-hand, l = left-hand traffic).
     let runs: Vec<(Domain, u64)> = match std::env::var("SEEDS") {
@@ -54,7 +56,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             )?;
         }
         let ds = SteerDataset::open(&path)?;
-        let idx: Vec<usize> = (0..ds.len()).collect();
+        // `SPLIT=test` (or train / val): only that split's frames (tracking restarts at the gaps
+        // between its blocks); default all frames.
+        let idx: Vec<usize> = match std::env::var("SPLIT").as_deref() {
+            Ok("test") => ds.indices(Split::Test),
+            Ok("val") => ds.indices(Split::Val),
+            Ok("train") => ds.indices(Split::Train),
+            _ => (0..ds.len()).collect(),
+        };
         let t = std::time::Instant::now();
         let s = det.detect_dataset(&ds, &idx)?;
         let el = t.elapsed();
@@ -74,11 +83,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             s.counts
         );
         // Worst frames.
-        let mut errs: Vec<(f32, usize)> = idx
-            .iter()
-            .map(|&i| {
-                let t = truth[i].as_ref().unwrap();
-                let l = &s.lanes[i];
+        let mut errs: Vec<(f32, usize)> = (0..idx.len())
+            .map(|k| {
+                let t = truth[k].as_ref().unwrap();
+                let l = &s.lanes[k];
                 let e = |side: &steerlab_lanes::SideLine, pts: &[[f32; 2]]| {
                     if !side.is_detected() {
                         return 99.0;
@@ -87,7 +95,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                         - steerlab_lanes::line::polyline_x_at(pts, 65.5).unwrap())
                     .abs()
                 };
-                (e(&l.left, &t.left).max(e(&l.right, &t.right)), i)
+                (e(&l.left, &t.left).max(e(&l.right, &t.right)), k)
             })
             .collect();
         let mut sorted: Vec<f32> = errs.iter().map(|e| e.0).collect();
@@ -101,16 +109,18 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             sorted[sorted.len() * 95 / 100]
         );
         errs.sort_by(|a, b| b.0.total_cmp(&a.0));
-        for &(e, i) in errs
+        for &(e, k) in errs
             .iter()
             .take(3)
             .chain([(0.0f32, 100usize), (0.0, 250)].iter())
+            .filter(|(_, k)| *k < idx.len())
         {
+            let i = idx[k];
             let d = det.detect_yuv(ds.image(i), 200, 66)?;
             let rgb = steerlab_data::preprocess::yuv_planar_to_image(ds.image(i), 200, 66);
-            let mut img = render_overlay(&rgb, &d.edges, &s.lanes[i], &det.config().roi, 4);
+            let mut img = render_overlay(&rgb, &d.edges, &s.lanes[k], &det.config().roi, 4);
             // Truth in white dots.
-            let t = truth[i].as_ref().unwrap();
+            let t = truth[k].as_ref().unwrap();
             for pts in [&t.left, &t.right] {
                 for w in pts.windows(2) {
                     imageproc::drawing::draw_line_segment_mut(
@@ -130,13 +140,13 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 };
                 println!(
                     "    y {y}: left {:?} right {:?}",
-                    px(&s.lanes[i].left, &t.left),
-                    px(&s.lanes[i].right, &t.right)
+                    px(&s.lanes[k].left, &t.left),
+                    px(&s.lanes[k].right, &t.right)
                 );
             }
             println!(
                 "  worst {i}: {e:.1} px  left {:?} right {:?}",
-                s.lanes[i].left.line, s.lanes[i].right.line
+                s.lanes[k].left.line, s.lanes[k].right.line
             );
             save_png(&img, &out.join(format!("worst-{domain}-{seed}-{i}.png")))?;
         }

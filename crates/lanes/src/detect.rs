@@ -517,10 +517,6 @@ impl LaneDetector {
         let mut last = None;
         for band in bands {
             let (lp, rp) = assign(pts, l, r, band, hy);
-            let (lp, rp) = (
-                inside_rows_opt(lp, l.as_ref(), width),
-                inside_rows_opt(rp, r.as_ref(), width),
-            );
             let use_l = lp.len() >= self.cfg.min_points;
             let use_r = rp.len() >= self.cfg.min_points;
             if !use_l && !use_r {
@@ -570,14 +566,6 @@ impl PairFit {
 pub(crate) fn band_at(line: &LaneLine, y: f32, band: f32) -> f32 {
     let s = line.slope_at(y);
     band * (1.0 + s * s).sqrt() + LINE_WIDTH_PER_V * (y - line.horizon_y).max(0.0)
-}
-
-/// [`crate::track::inside_rows`] for a line that may be absent.
-fn inside_rows_opt(pts: Vec<[f32; 2]>, line: Option<&LaneLine>, width: f32) -> Vec<[f32; 2]> {
-    match line {
-        Some(l) => crate::track::inside_rows(pts, l, width),
-        None => pts,
-    }
 }
 
 /// Pixel centres of the non-zero pixels of `edges`, row by row.

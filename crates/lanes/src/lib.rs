@@ -4,6 +4,7 @@
 //!
 //! ```text
 //! luma ──canny──► edges ──∩ ROI──► Hough candidates ──► joint line fit ──► EgoLanes
+//!                          sequences: tracking (lane width, Kalman prior)      │
 //!                                                      (fallbacks counted)     │
 //!  saliency map ──────────────────────────► region_shares ◄── RegionMasks ◄────┘
 //! ```

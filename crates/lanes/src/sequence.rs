@@ -1,8 +1,11 @@
 //! Lane detection over sequences of frames and datasets, with fallbacks.
 //!
-//! Two passes: first every frame is detected on its own ([`LaneDetector::detect_luma`]); then
-//! the dataset median line of each side is formed from the detected lines, and each side not
-//! detected in a frame falls back, in this order, to
+//! Three passes: first every frame is detected on its own ([`LaneDetector::detect_luma`], in
+//! parallel); then, with [`crate::LaneDetectorConfig::tracking`] on (the default), each run of
+//! consecutive frames of a sequence is tracked ([`crate::track`]: a lane-width constraint and a
+//! Kalman prior from the neighbouring frames, a side still needing edge support in its own
+//! frame to count as detected); finally the dataset median line of each side is formed from
+//! the detected lines, and each side not detected in a frame falls back, in this order, to
 //!
 //! 1. [`LineSource::PreviousFrame`]: the last *detected* line of the same side in an earlier
 //!    frame of the same sequence (frames are taken in the order given, which for a `.steer`
@@ -307,37 +310,38 @@ impl LaneDetector {
                 }
             }
         }
-        // Per sequence: lane width at the bottom row and horizon, from the first pass.
+        // Per sequence: horizon and lane width at the bottom row, from the first pass.
         let mut seq_info: std::collections::HashMap<u32, (Option<f32>, f32)> = Default::default();
         let (roi_top, _) = self.config().roi.y_range_px(height);
         for &(seq, _) in frames {
             if seq_info.contains_key(&seq) {
                 continue;
             }
-            let members = || {
-                frames
-                    .iter()
-                    .zip(first)
-                    .filter(move |((s, _), _)| *s == seq)
-                    .map(|(_, f)| f)
-            };
-            let pairs = |min: usize| -> Vec<f32> {
-                members()
-                    .filter(|f| f.left_inliers.min(f.right_inliers) >= min)
-                    .filter_map(|f| Some(f.right?.x_at(bottom) - f.left?.x_at(bottom)))
-                    .collect()
-            };
-            let mut w = pairs(STRONG_INLIERS);
-            if w.len() < 3 {
-                w = pairs(self.config().min_points);
-            }
-            let w = if w.len() >= 3 { med(w) } else { None };
+            let members: Vec<&FrameInput> = frames
+                .iter()
+                .zip(first)
+                .filter(|((s, _), _)| *s == seq)
+                .map(|(_, f)| f)
+                .collect();
             let hy = self.config().horizon_y.unwrap_or_else(|| {
-                med(members()
+                med(members
+                    .iter()
                     .filter_map(|f| f.left.or(f.right).map(|l| l.horizon_y))
                     .collect())
                 .unwrap_or(roi_top - MIN_V - 2.0)
             });
+            let widths = |min: usize| -> Vec<f32> {
+                members
+                    .par_iter()
+                    .filter(|f| f.left_inliers.min(f.right_inliers) >= min)
+                    .filter_map(|f| self.refit_width(f, hy, bottom, width as f32))
+                    .collect()
+            };
+            let mut w = widths(STRONG_INLIERS);
+            if w.len() < 3 {
+                w = widths(self.config().min_points);
+            }
+            let w = if w.len() >= 3 { med(w) } else { None };
             tracing::debug!(sequence = seq, width_px = ?w, horizon_y = hy, "lane tracking");
             seq_info.insert(seq, (w, hy));
         }

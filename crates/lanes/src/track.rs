@@ -1,5 +1,6 @@
 //! Tracking the ego lane's lines through a sequence of frames (used by
-//! [`LaneDetector::detect_frames`] and [`LaneDetector::detect_dataset`]).
+//! [`LaneDetector::detect_frames`] and [`LaneDetector::detect_dataset`] when
+//! [`crate::LaneDetectorConfig::tracking`] is on, the default).
 //!
 //! Frames of one sequence are in time order and the ego lane changes little from one frame to
 //! the next, so each frame's joint fit ([`crate::detect`]) is repeated with two extra pieces of
@@ -9,21 +10,33 @@
 //!    `k_R − k_L = f_y/f_x · W / h` (lane width `W`, camera height `h`), whatever the heading
 //!    and curvature ([`crate::line`]): the ego lane's width at the bottom row is constant
 //!    while the car stays in its lane. It is estimated per sequence as the median bottom-row
-//!    width of the frames whose first-pass fit found both lines with at least
-//!    [`STRONG_INLIERS`] inliers each, and enters each fit as a soft constraint
-//!    (σ = [`WIDTH_SIGMA_PX`] at the bottom row).
+//!    width of the frames whose first-pass fit found both lines with at least 40 inliers each
+//!    (at least 3 such frames, else any frame with both lines; none: no constraint), each
+//!    refitted without the rows cut by the image border (below), and
+//!    enters each fit as a soft constraint with σ = 0.5 px at the bottom row.
 //! 2. **Temporal prior.** A linear Kalman filter on the fit's parameters `(c, a, k_L, k_R)`:
-//!    the previous frame's estimate with its covariance (the inverse of its normal matrix),
-//!    widened by a random-walk process noise per frame ([`Q_SIGMA`]), is a Gaussian prior of
-//!    the current fit, and the fit's edge pixels are searched in bands around the predicted
-//!    lines. The filter restarts from the frame's own first-pass fit when that explains
-//!    clearly more edge pixels than the tracked fit (a wrong track, a lane change, a cut), and
-//!    at the first frame of a sequence.
+//!    the previous frame's estimate with its covariance (the inverse of its normal matrix, an
+//!    edge pixel weighing 1 / 1.5²), widened by a random-walk process noise per frame
+//!    (σ = 0.3 px, 1.5 px², 0.02, 0.02), is a Gaussian prior of the current fit. Two fits with
+//!    that prior are tried, one started from the predicted lines and one from the frame's own
+//!    first-pass lines; the one with the lower robust cost (squared distance of each edge pixel
+//!    beyond the painted line's half-width to the nearer line, truncated at 2 px) plus prior
+//!    χ² wins. The filter restarts from the frame's own fit without the prior when that lowers
+//!    the weighted robust cost by more than 40 (a wrong track, a lane change), at the first
+//!    frame of a sequence and after a gap in the frame indices
+//!    ([`LaneDetector::detect_dataset`]).
+//!
+//! Rows where the line's outer edge has left the image through a side border are not fitted
+//! by the tracker (nor by the width estimate's refits): the inner edge alone would pull the
+//! fit towards the lane centre by half the painted line's width, which the extrapolation to
+//! the bottom row magnifies. (The single-frame fit keeps those rows: without the other
+//! frames' information it needs their leverage more than it suffers from the bias.)
 //!
 //! A side counts as **detected** only with at least `min_points` edge pixels of the *current*
-//! frame within 1.5 px of its final line; a side kept alive by the prior alone is not
-//! detected and goes to the fallbacks of [`crate::sequence`] (counted there), so tracking
-//! never turns a missing line into a detection.
+//! frame within 1.5 px (plus the painted line's half-width) of its final line, the same test
+//! as a single frame's; a side kept alive by the prior alone is not detected and goes to the
+//! fallbacks of [`crate::sequence`] (counted there), so tracking never turns a frame without
+//! edge support into a detection.
 
 use crate::detect::{LINE_WIDTH_PER_V, LaneDetector, MIN_FIT_V, assign, band_at, inliers};
 use crate::line::{LaneLine, MIN_V};
@@ -42,7 +55,7 @@ const POINT_W: f64 = 1.0 / (POINT_SIGMA * POINT_SIGMA);
 /// Truncation of the robust cost of one edge pixel, px beyond the painted line's half-width.
 const COST_TRUNC_PX: f32 = 2.0;
 /// A restart replaces the tracked fit when the frame alone lowers the weighted robust cost
-/// ([`fit_cost`]) by more than this.
+/// (`fit_cost`) by more than this.
 const RESTART_CHI2: f64 = 40.0;
 /// Weak priors of a fit with no temporal prior (those of the single-frame fit).
 const PRIOR_A: f64 = 1.0 / (30.0 * 30.0);
@@ -221,6 +234,33 @@ struct Fit {
 }
 
 impl LaneDetector {
+    /// The bottom-row width of a frame's first-pass pair refitted on its own (no prior, no
+    /// width constraint, border-cut rows left out), if it has both lines.
+    pub(crate) fn refit_width(
+        &self,
+        f: &FrameInput,
+        hy: f32,
+        bottom_y: f32,
+        image_width: f32,
+    ) -> Option<f32> {
+        f.left?;
+        f.right?;
+        let fit = self.fit_tracked(
+            &f.pts,
+            mu_of(f.left, f.right, None)?,
+            None,
+            None,
+            hy,
+            image_width,
+        )?;
+        let min = self.config().min_points;
+        if fit.left_inliers < min || fit.right_inliers < min {
+            return None;
+        }
+        let (l, r) = lines_of(&fit.state.mu, hy);
+        Some(r.x_at(bottom_y) - l.x_at(bottom_y))
+    }
+
     /// Tracks one sequence's frames (in time order); `width_px` is the sequence's ego-lane
     /// width at the bottom row, if known.
     pub(crate) fn track(
@@ -345,10 +385,10 @@ impl LaneDetector {
             }
             match prior {
                 Some(p) => {
-                    for i in 0..4 {
-                        for j in 0..4 {
-                            m[i][j] += p.info[i][j];
-                            b[i] += p.info[i][j] * p.mu[j];
+                    for ((mi, bi), pi) in m.iter_mut().zip(b.iter_mut()).zip(&p.info) {
+                        for ((mij, pij), muj) in mi.iter_mut().zip(pi).zip(&p.mu) {
+                            *mij += pij;
+                            *bi += pij * muj;
                         }
                     }
                 }

@@ -106,3 +106,38 @@ fn frame_without_edges_falls_back_to_default_and_counts() {
     assert_eq!(s.counts.left.missing, 2);
     assert!(det.detect_luma(&blank[..100], 200, 66).is_err());
 }
+
+#[test]
+fn tracking_needs_edge_support_in_the_frame_itself() {
+    let (l, r) = truth();
+    let lines = frame(&[l, r]);
+    let only_left = frame(&[l]);
+    let blank = vec![60u8; 200 * 66];
+    let det = LaneDetector::new(LaneDetectorConfig::default()).unwrap();
+    let seq: Vec<(u32, &[u8])> = vec![
+        (0, &lines[..]),
+        (0, &lines[..]),
+        (0, &blank[..]),
+        (0, &only_left[..]),
+        (0, &lines[..]),
+    ];
+    let s = det.detect_frames(&seq, 200, 66).unwrap();
+    // The blank frame has the prior only: both sides are fallbacks, counted.
+    assert_eq!(s.lanes[2].left.source, LineSource::PreviousFrame);
+    assert_eq!(s.lanes[2].right.source, LineSource::PreviousFrame);
+    // With the left line only, the right side is not detected either.
+    assert!(s.lanes[3].left.is_detected());
+    assert_eq!(s.lanes[3].right.source, LineSource::PreviousFrame);
+    assert_eq!(s.counts.both_detected, 3);
+    assert_eq!(
+        (s.counts.left.previous_frame, s.counts.right.previous_frame),
+        (1, 2)
+    );
+    // The tracked lines are still the drawn ones.
+    for k in [0, 1, 3, 4] {
+        let fl = s.lanes[k].left.line.unwrap();
+        for y in [20.0f32, 50.0, 65.5] {
+            assert!((fl.x_at(y) - l.x_at(y)).abs() < 1.0, "frame {k} y {y}");
+        }
+    }
+}

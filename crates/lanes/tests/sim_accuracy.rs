@@ -8,6 +8,7 @@ fn measure(
     domain: Domain,
     seed: u64,
     frames: usize,
+    det_cfg: LaneDetectorConfig,
 ) -> (LaneAccuracy, steerlab_lanes::FallbackCounts) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("sim.steer");
@@ -26,7 +27,7 @@ fn measure(
     )
     .unwrap();
     let ds = SteerDataset::open(&path).unwrap();
-    let det = LaneDetector::new(LaneDetectorConfig::default()).unwrap();
+    let det = LaneDetector::new(det_cfg).unwrap();
     let idx: Vec<usize> = (0..ds.len()).collect();
     let s = det.detect_dataset(&ds, &idx).unwrap();
     let truth: Vec<_> = idx.iter().map(|&i| ds.lanes(i)).collect();
@@ -35,28 +36,33 @@ fn measure(
     (acc, s.counts)
 }
 
-/// Floors measured with the current detector (see the crate report): most frames detected,
-/// the median frame within 4 px, fallbacks counted for every frame not detected.
+/// Every frame is counted once per side (detected or a counted fallback), and the single-frame
+/// detector alone (no tracking) still finds most lines.
 #[test]
-fn detector_meets_measured_floors_on_both_domains() {
-    for (domain, seed) in [(Domain::RightHand, 21), (Domain::LeftHand, 22)] {
-        let (acc, counts) = measure(domain, seed, 200);
-        assert_eq!(acc.frames, 200);
-        assert!(acc.detection_rate >= 0.75, "{domain}: {acc:?}");
-        assert!(acc.within_tolerance_rate >= 0.45, "{domain}: {acc:?}");
-        assert!(acc.mid_roi.mean_px < 6.0, "{domain}: {acc:?}");
-        assert_eq!(counts.left.detected + counts.left.not_detected(), 200);
-        assert_eq!(counts.both_detected, acc.both_detected);
-    }
+fn counts_are_complete_and_single_frame_detection_works() {
+    let cfg = LaneDetectorConfig {
+        tracking: false,
+        ..LaneDetectorConfig::default()
+    };
+    let (acc, counts) = measure(Domain::RightHand, 21, 120, cfg);
+    assert_eq!(acc.frames, 120);
+    assert!(acc.detection_rate >= 0.75, "{acc:?}");
+    assert!(acc.mid_roi.mean_px < 6.0, "{acc:?}");
+    assert_eq!(counts.left.detected + counts.left.not_detected(), 120);
+    assert_eq!(counts.right.detected + counts.right.not_detected(), 120);
+    assert_eq!(counts.both_detected, acc.both_detected);
 }
 
-/// The target: ≥ 95 % of frames with both lines detected within 4 px at the bottom
-/// row. Not met yet (measured 57–80 %, see the crate report); run with `--ignored`.
+/// The target: ≥ 95 % of frames with both lines detected (not a fallback) within 4 px
+/// at the bottom row, on both domains, with the default (tracking) detector.
 #[test]
-#[ignore = "target not met yet: 57-80 % of frames within 4 px at the bottom row"]
 fn target_95_percent_within_4px_at_bottom_row() {
     for (domain, seed) in [(Domain::RightHand, 21), (Domain::LeftHand, 22)] {
-        let (acc, _) = measure(domain, seed, 300);
+        let (acc, counts) = measure(domain, seed, 300, LaneDetectorConfig::default());
+        assert_eq!(acc.frames, 300);
         assert!(acc.within_tolerance_rate >= 0.95, "{domain}: {acc:?}");
+        assert!(acc.bottom.p95_px <= 4.0, "{domain}: {acc:?}");
+        assert!(acc.mid_roi.mean_px < 1.5, "{domain}: {acc:?}");
+        assert_eq!(counts.both_detected, acc.both_detected);
     }
 }
