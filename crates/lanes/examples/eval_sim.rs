@@ -17,6 +17,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     // `TRACKING=0`: frames detected one by one (fallbacks only), for comparison.
     cfg.tracking = std::env::var("TRACKING").map_or(true, |v| v != "0");
+    // `HORIZON=auto`: the horizon estimated per frame instead of the paper camera's.
+    if std::env::var("HORIZON").is_ok_and(|v| v == "auto") {
+        cfg.horizon_y = None;
+    }
     let det = LaneDetector::new(cfg)?;
     // `SEEDS=r21,l22` picks the runs (r = right-hand, l = left-hand traffic).
     let runs: Vec<(Domain, u64)> = match std::env::var("SEEDS") {
