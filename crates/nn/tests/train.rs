@@ -45,6 +45,12 @@ fn assert_same_tensors(a: &Path, b: &Path) {
 
 #[test]
 fn stopped_and_resumed_run_matches_an_uninterrupted_run() {
+    // Bit-exactness holds for a fixed thread count. The tests of this binary run in parallel
+    // threads of one process, and with OMP_WAIT_POLICY=PASSIVE (as `make test` sets it) two
+    // identical runs here came out different in the last bits while other tests used
+    // libtorch at the same time (reductions split over another number of threads). One
+    // intra-op thread makes every op's arithmetic fixed.
+    tch::set_num_threads(1);
     let (dir, ds) = common::tiny(40, 1);
     let cfg = tiny_cfg();
     let opts = TrainOptions::default();
