@@ -39,8 +39,9 @@ pub struct AttentionConfig {
     /// Test images sampled (seeded) for every PilotNet model (all of them if the split is
     /// smaller); 0 skips the attention stage.
     pub samples: usize,
-    /// Images for every ResNet-18 model: a seeded subset of the PilotNet sample (ResNet-18's
-    /// Integrated Gradients cost ~20× more per image).
+    /// Images for every ResNet-18 model: a seeded subset of the PilotNet sample when smaller
+    /// (ResNet-18's Integrated Gradients cost ~10× more per image; the default, 100, is the
+    /// whole sample: 4 × 100 ResNet-18 maps took 4 min on 2 cores).
     pub resnet18_samples: usize,
     /// Seed of the samples.
     pub seed: u64,
@@ -55,7 +56,7 @@ impl Default for AttentionConfig {
     fn default() -> Self {
         Self {
             samples: 100,
-            resnet18_samples: 20,
+            resnet18_samples: 100,
             seed: 0,
             saliency: SaliencyConfig::default(),
             lanes: LaneDetectorConfig::default(),
