@@ -46,6 +46,8 @@ enum Command {
     Export(cmd::export::ExportArgs),
     /// Saliency maps (Integrated Gradients, …) and Left / Center / Right attention shares.
     Saliency(cmd::saliency::SaliencyArgs),
+    /// Regenerate an experiment's HTML report and figures (DIR/report/index.html).
+    Report(cmd::report::ReportArgs),
     /// Lane lines, road ROI and Left / Center / Right regions of frames (Canny + line fit).
     Lanes(cmd::lanes::LanesArgs),
 }
@@ -65,6 +67,7 @@ fn main() -> ExitCode {
         Command::Export(a) => cmd::export::run(a, &ui),
         Command::Saliency(a) => cmd::saliency::run(a, &ui),
         Command::Lanes(a) => cmd::lanes::run(a, &ui),
+        Command::Report(a) => cmd::report::run(a, &ui),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

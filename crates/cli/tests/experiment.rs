@@ -533,3 +533,49 @@ fn saliency_of_dataset_samples_and_of_given_images() {
         .failure()
         .stderr(contains("--roi").and(contains("panicked").not()));
 }
+
+#[test]
+fn report_links_resolve_to_non_blank_figures() {
+    let dir = quick();
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    let srcs: Vec<&str> = html
+        .split("src=\"")
+        .skip(1)
+        .map(|s| s.split('"').next().unwrap())
+        .collect();
+    assert!(srcs.len() >= 16, "{} figures: {srcs:?}", srcs.len());
+    for s in &srcs {
+        let img = image::open(dir.join("report").join(s))
+            .unwrap_or_else(|e| panic!("{s}: {e}"))
+            .to_luma8();
+        assert!(img.width() >= 400 && img.height() >= 200, "{s}");
+        let n = img.len() as f64;
+        let mean = img.iter().map(|&v| f64::from(v)).sum::<f64>() / n;
+        let var = img
+            .iter()
+            .map(|&v| (f64::from(v) - mean).powi(2))
+            .sum::<f64>()
+            / n;
+        assert!(var > 10.0, "{s} looks blank (variance {var})");
+    }
+    for needle in [
+        "Table I",
+        "<b>",
+        "crc32:",
+        "Provenance",
+        "fig7_mean_saliency.png",
+    ] {
+        assert!(html.contains(needle), "{needle}");
+    }
+    assert!(!html.contains("<h2>Missing</h2>"), "{html}");
+    // `steerlab report` regenerates it; a corrupted results.json names file, line and column.
+    let copy = tempfile::tempdir().unwrap();
+    let text = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    std::fs::write(copy.path().join("results.json"), text.replacen(':', "", 1)).unwrap();
+    steerlab()
+        .arg("report")
+        .arg(copy.path())
+        .assert()
+        .failure()
+        .stderr(contains("results.json: line 2, column").and(contains("panicked").not()));
+}

@@ -65,6 +65,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     crate::cmd::train::install_ctrl_c();
     let t = std::time::Instant::now();
     let results = crate::experiment::run(&cfg, &out, device, ui, &crate::cmd::train::STOP)?;
+    let index = crate::cmd::report::write_report(&out)?;
     if ui.verbose() {
         println!("{}", crate::experiment::table::markdown(&results.rows));
         println!(
@@ -76,6 +77,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
             out.display(),
             t.elapsed().as_secs_f64() / 60.0
         );
+        println!("report: {}", index.display());
     }
     Ok(())
 }

@@ -9,6 +9,7 @@ pub mod lanes;
 pub mod lanes_opts;
 pub mod predict;
 pub mod prepare;
+pub mod report;
 pub mod saliency;
 pub mod synth;
 pub mod train;

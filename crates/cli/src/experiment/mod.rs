@@ -18,7 +18,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use steerlab_data::select::{SelectOptions, select_by_steering_variation};
 use steerlab_data::steer::write_subset;
 use steerlab_data::{PreprocessConfig, Split, SplitOptions, SteerDataset};
@@ -31,7 +31,7 @@ use config::{DataConfig, ExperimentConfig};
 use table::{Row, STRATEGIES};
 
 /// Provenance of one dataset in `results.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct DataInfo {
     /// Path relative to the experiment folder, or as given.
     pub path: String,
@@ -44,7 +44,7 @@ pub struct DataInfo {
 }
 
 /// `results.json`.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct Results {
     /// steerlab version.
     pub steerlab_version: String,

@@ -1,0 +1,437 @@
+//! `steerlab report DIR`: the browsable report of an experiment folder — Table I and the
+//! paper's figures as PNG beside `DIR/report/index.html` — regenerated from the files in the
+//! folder, no retraining.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueHint};
+use steerlab_data::SteerDataset;
+
+use crate::experiment::Results;
+use crate::experiment::table::{HEADERS, model_name};
+use crate::progress::Ui;
+
+/// Arguments of `steerlab report`.
+#[derive(Args, Debug)]
+pub struct ReportArgs {
+    /// The experiment folder (holds results.json).
+    #[arg(value_hint = ValueHint::DirPath)]
+    dir: PathBuf,
+}
+
+/// Runs `steerlab report`.
+pub fn run(a: ReportArgs, _ui: &Ui) -> Result<()> {
+    let index = write_report(&a.dir)?;
+    println!("wrote {}", index.display());
+    Ok(())
+}
+
+/// Reads `DIR/results.json`; a syntax error names the file, line and column.
+pub fn read_results(dir: &Path) -> Result<Results> {
+    let path = dir.join("results.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: line {}, column {}: {e}",
+            path.display(),
+            e.line(),
+            e.column()
+        )
+    })
+}
+
+/// One model's test predictions: run name, time (blocks joined), truth and prediction, degrees.
+struct Series {
+    name: String,
+    t_s: Vec<f64>,
+    truth: Vec<f64>,
+    pred: Vec<f64>,
+}
+
+/// One training curve: label, (epoch, train loss, val MSE) points, fine-tuning start.
+struct Curve {
+    label: String,
+    points: Vec<(f64, f64, f64)>,
+    finetune_start: Option<f64>,
+}
+
+/// One figure of the report: file name and caption.
+struct Figure {
+    file: String,
+    caption: String,
+}
+
+/// Writes `DIR/report/` (figures and `index.html`) and returns the path of `index.html`.
+/// A figure whose inputs are missing is listed under "Missing" instead; it is an error only
+/// when `results.json` cannot be read.
+pub fn write_report(dir: &Path) -> Result<PathBuf> {
+    let results = read_results(dir)?;
+    let out = dir.join("report");
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let mut figures: Vec<Figure> = Vec::new();
+    let mut missing: Vec<String> = Vec::new();
+    let mut add = |r: Result<Figure>, what: &str| match r {
+        Ok(f) => figures.push(f),
+        Err(e) => missing.push(format!("{what}: {e:#}")),
+    };
+
+    // Figs. 3, 4, 7, 8 come from the attention stage; copied so the folder stands alone.
+    for (file, caption) in [
+        (
+            "fig3_regions.png",
+            "Fig. 3 — Left / Center / Right regions from the detected lane lines of a sample test frame (without ROI).",
+        ),
+        (
+            "fig4_roi_regions.png",
+            "Fig. 4 — The road ROI, the Canny edges inside it and the ROI-cut regions.",
+        ),
+        (
+            "fig7_mean_saliency.png",
+            "Fig. 7 — Mean Integrated Gradients saliency per model over the sampled test images, one colour scale.",
+        ),
+        (
+            "fig8_region_shares.png",
+            "Fig. 8 — Saliency share per region (mean ± sd over images), without and with the ROI.",
+        ),
+    ] {
+        add(
+            copy_figure(&dir.join("figures").join(file), &out.join(file)).map(|_| Figure {
+                file: file.into(),
+                caption: caption.into(),
+            }),
+            file,
+        );
+    }
+    // Fig. 5: MSE per strategy and architecture.
+    let mse: Vec<(&str, &str, f64)> = results
+        .rows
+        .iter()
+        .map(|r| (r.strategy.as_str(), model_name(&r.arch), r.mse_deg2))
+        .collect();
+    add(
+        steerlab_report::mse_bars(&mse, &out.join("fig5_mse.png"))
+            .map_err(Into::into)
+            .map(|_| Figure {
+                file: "fig5_mse.png".into(),
+                caption: "Fig. 5 — Test MSE (deg²) per strategy and architecture.".into(),
+            }),
+        "fig5_mse.png",
+    );
+    // Fig. 6: per model, scatter and fit; per architecture, the time series of all four.
+    let mut series: Vec<Series> = Vec::new();
+    for r in &results.rows {
+        let name = format!("{}-{}", r.arch, r.strategy);
+        let file = format!("fig6_scatter_{name}.png");
+        let p = read_predictions(&dir.join(&r.run).join("predictions.csv"));
+        add(
+            p.and_then(|(t, truth, pred)| {
+                steerlab_report::scatter_fit(
+                    &truth,
+                    &pred,
+                    r.slope.unwrap_or(f64::NAN),
+                    r.bias_deg.unwrap_or(f64::NAN),
+                    &format!("{} · {}", model_name(&r.arch), r.strategy),
+                    &out.join(&file),
+                )?;
+                series.push(Series {
+                    name: name.clone(),
+                    t_s: t,
+                    truth,
+                    pred,
+                });
+                Ok(Figure {
+                    file: file.clone(),
+                    caption: format!(
+                        "Fig. 6 — {} · {}: predicted vs true steering on the target test split, least-squares line.",
+                        model_name(&r.arch),
+                        r.strategy
+                    ),
+                })
+            }),
+            &file,
+        );
+    }
+    for arch in ["pilotnet", "resnet18"] {
+        let prefix = format!("{arch}-");
+        let mine: Vec<&Series> = series
+            .iter()
+            .filter(|s| s.name.starts_with(&prefix))
+            .collect();
+        let Some(first) = mine.first() else { continue };
+        let (t, truth) = (&first.t_s, &first.truth);
+        let preds: Vec<(&str, &[f64])> = mine
+            .iter()
+            .filter(|s| s.t_s == *t)
+            .map(|s| (s.name.trim_start_matches(&prefix), s.pred.as_slice()))
+            .collect();
+        let zoom = zoom_of(t);
+        let file = format!("fig6_time_series_{arch}.png");
+        add(
+            steerlab_report::time_series(t, truth, &preds, zoom, &out.join(&file))
+                .map_err(Into::into)
+                .map(|_| Figure {
+                    file: file.clone(),
+                    caption: format!(
+                        "Fig. 6 — {}: truth and predictions over the target test split (time blocks joined), with a zoomed segment.",
+                        model_name(arch)
+                    ),
+                }),
+            &file,
+        );
+    }
+    // Training curves: pretraining then fine-tuning on one epoch axis.
+    for arch in ["pilotnet", "resnet18"] {
+        let file = format!("training_{arch}.png");
+        add(training_curves(dir, arch, &out.join(&file)).map(|_| Figure {
+            file: file.clone(),
+            caption: format!(
+                "Training curves of {}: train loss and validation MSE per epoch (deg², log scale); fine-tuning continues each pretraining's epochs.",
+                model_name(arch)
+            ),
+        }), &file);
+    }
+    // Steering histograms of the data.
+    add(
+        histograms(dir, &results, &out.join("steering_histograms.png")).map(|_| Figure {
+            file: "steering_histograms.png".into(),
+            caption: "Steering distributions: source (right-hand), mirrored source, and the selected target (left-hand) data.".into(),
+        }),
+        "steering_histograms.png",
+    );
+
+    let index = out.join("index.html");
+    crate::experiment::write_atomic(&index, &html(&results, &figures, &missing))?;
+    if figures.is_empty() {
+        bail!(
+            "{}: no figure could be drawn: {}",
+            dir.display(),
+            missing.join("; ")
+        );
+    }
+    for m in &missing {
+        eprintln!("report: missing {m}");
+    }
+    Ok(index)
+}
+
+fn copy_figure(from: &Path, to: &Path) -> Result<()> {
+    std::fs::copy(from, to).with_context(|| format!("copying {}", from.display()))?;
+    Ok(())
+}
+
+/// `predictions.csv` → (time, truth, prediction), time made continuous across block gaps.
+fn read_predictions(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let (mut t, mut truth, mut pred) = (Vec::new(), Vec::new(), Vec::new());
+    for (k, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
+        let get = |i: usize, name: &str| -> Result<f64> {
+            rec.get(i)
+                .and_then(|v| v.parse().ok())
+                .with_context(|| format!("{}: line {}: bad {name}", path.display(), k + 2))
+        };
+        t.push(get(1, "timestamp_s")?);
+        truth.push(get(2, "truth_deg")?);
+        pred.push(get(3, "pred_deg")?);
+    }
+    if t.is_empty() {
+        bail!("{}: no predictions", path.display());
+    }
+    // Test blocks are separated by train/val blocks: plot them back to back.
+    let mut joined = Vec::with_capacity(t.len());
+    let mut offset = 0.0;
+    for i in 0..t.len() {
+        if i > 0 {
+            let dt = t[i] - t[i - 1];
+            let step = if dt > 0.0 && dt < 1.0 { dt } else { 0.1 };
+            offset = joined[i - 1] + step - t[i];
+        }
+        joined.push(t[i] + offset);
+    }
+    Ok((joined, truth, pred))
+}
+
+/// A zoom window: the middle tenth of the series (at least 10 s when the series is longer).
+fn zoom_of(t: &[f64]) -> Option<(f64, f64)> {
+    let (lo, hi) = (*t.first()?, *t.last()?);
+    let span = hi - lo;
+    if span <= 0.0 {
+        return None;
+    }
+    let w = (span / 10.0).max(10.0_f64.min(span / 2.0));
+    let mid = lo + span / 2.0;
+    Some((mid - w / 2.0, mid + w / 2.0))
+}
+
+fn read_metrics(path: &Path) -> Result<Vec<(f64, f64, f64)>> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    let mut rows = Vec::new();
+    for (k, rec) in r.records().enumerate() {
+        let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
+        let get = |i: usize| -> Result<f64> {
+            rec.get(i)
+                .and_then(|v| v.parse().ok())
+                .with_context(|| format!("{}: line {}: bad value", path.display(), k + 2))
+        };
+        rows.push((get(0)?, get(1)?, get(2)?));
+    }
+    Ok(rows)
+}
+
+fn training_curves(dir: &Path, arch: &str, out: &Path) -> Result<()> {
+    let mut owned: Vec<Curve> = Vec::new();
+    for (pre, fine) in [
+        ("source", "finetuned"),
+        ("source-flipped", "finetuned-flipped"),
+    ] {
+        let p = read_metrics(&dir.join(format!("runs/{arch}-{pre}/metrics.csv")))?;
+        let epochs = p.len() as f64;
+        owned.push(Curve {
+            label: pre.to_string(),
+            points: p,
+            finetune_start: None,
+        });
+        let f = read_metrics(&dir.join(format!("runs/{arch}-{fine}/metrics.csv")))?;
+        let f: Vec<(f64, f64, f64)> = f.into_iter().map(|(e, a, b)| (e + epochs, a, b)).collect();
+        owned.push(Curve {
+            label: fine.to_string(),
+            points: f,
+            finetune_start: Some(epochs + 0.5),
+        });
+    }
+    let series: Vec<steerlab_report::TrainingSeries<'_>> = owned
+        .iter()
+        .map(|c| steerlab_report::TrainingSeries {
+            label: &c.label,
+            points: &c.points,
+            finetune_start: c.finetune_start,
+        })
+        .collect();
+    steerlab_report::training_curves(&series, out)?;
+    Ok(())
+}
+
+fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
+    let open = |p: &str| -> Result<SteerDataset> {
+        let path = if Path::new(p).is_absolute() {
+            PathBuf::from(p)
+        } else {
+            dir.join(p)
+        };
+        SteerDataset::open_unverified(&path).with_context(|| format!("reading {}", path.display()))
+    };
+    let source = open(&results.source.path)?;
+    let target = open(&results.target.path)?;
+    let s: Vec<f64> = source
+        .steering_deg()
+        .iter()
+        .map(|&v| f64::from(v))
+        .collect();
+    let m: Vec<f64> = s.iter().map(|v| -v).collect();
+    let t: Vec<f64> = target
+        .steering_deg()
+        .iter()
+        .map(|&v| f64::from(v))
+        .collect();
+    steerlab_report::histograms(
+        &[
+            steerlab_report::Dataset {
+                label: "source (right-hand)",
+                steering_deg: &s,
+            },
+            steerlab_report::Dataset {
+                label: "source mirrored",
+                steering_deg: &m,
+            },
+            steerlab_report::Dataset {
+                label: "target (left-hand, selected)",
+                steering_deg: &t,
+            },
+        ],
+        31,
+        out,
+    )?;
+    Ok(())
+}
+
+/// Escapes text for HTML.
+fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+fn html(results: &Results, figures: &[Figure], missing: &[String]) -> String {
+    let mut h = String::from(
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>steerlab report</title>\n<style>\nbody{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\ntable{border-collapse:collapse;font-size:14px}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}\nfigure{margin:2em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;margin-top:.4em}\ncode,pre{background:#f6f6f6}\n</style>\n</head>\n<body>\n<h1>steerlab: right-hand → left-hand steering study</h1>\n",
+    );
+    let _ = writeln!(
+        h,
+        "<p>steerlab {} · seed {} · target test split: {} frames · constant predictor (target train mean) MSE {:.3} deg²</p>",
+        esc(&results.steerlab_version),
+        results.config.seed,
+        results.rows.first().map_or(0, |r| r.count),
+        results.constant_baseline_mse_deg2
+    );
+    h += "<h2>Table I</h2>\n<table>\n<tr>";
+    for c in HEADERS {
+        let _ = write!(h, "<th>{}</th>", esc(c));
+    }
+    h += "</tr>\n";
+    for line in crate::experiment::table::markdown(&results.rows)
+        .lines()
+        .skip(2)
+    {
+        h += "<tr>";
+        for cell in line.trim_matches('|').split('|') {
+            let cell = cell.trim();
+            let cell = match cell.strip_prefix("**").and_then(|c| c.strip_suffix("**")) {
+                Some(b) => format!("<b>{}</b>", esc(b)),
+                None => esc(cell),
+            };
+            let _ = write!(h, "<td>{cell}</td>");
+        }
+        h += "</tr>\n";
+    }
+    h += "</table>\n<p>Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); best MSE per architecture in bold; shares in % of each image's saliency.</p>\n";
+    h += "<h2>Figures</h2>\n";
+    for f in figures {
+        let _ = writeln!(
+            h,
+            "<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>",
+            esc(&f.file),
+            esc(&f.file),
+            esc(&f.caption)
+        );
+    }
+    if !missing.is_empty() {
+        h += "<h2>Missing</h2>\n<ul>\n";
+        for m in missing {
+            let _ = writeln!(h, "<li>{}</li>", esc(m));
+        }
+        h += "</ul>\n";
+    }
+    h += "<h2>Provenance</h2>\n<ul>\n";
+    for (side, d) in [("source", &results.source), ("target", &results.target)] {
+        let _ = writeln!(
+            h,
+            "<li>{side}: <code>{}</code>, {} frames (train/val/test {}/{}/{}), checksum <code>{}</code></li>",
+            esc(&d.path),
+            d.frames,
+            d.splits[0],
+            d.splits[1],
+            d.splits[2],
+            esc(&d.checksum)
+        );
+    }
+    h += "</ul>\n<h3>Configuration</h3>\n<pre>";
+    h += &esc(&results.config.to_toml());
+    h += "</pre>\n<p>Run folders hold <code>config.toml</code>, <code>metrics.csv</code>, <code>eval.json</code>, <code>predictions.csv</code>, <code>provenance.json</code> (date, host, CPU, threads, device) and <code>saliency/</code>.</p>\n</body>\n</html>\n";
+    h
+}
