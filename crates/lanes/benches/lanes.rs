@@ -2,27 +2,14 @@
 //! 32-frame sequence with and without tracking) and Canny on a 1920×1200 luma frame.
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_data::SteerDataset;
 use steerlab_lanes::{FrameRegions, LaneDetector, LaneDetectorConfig, canny_luma};
-use steerlab_sim::{Domain, SimConfig, synth_to_steer};
+use steerlab_sim::{Domain, synth_steer};
 
 fn bench(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("b.steer");
-    let cfg = SimConfig {
-        domain: Domain::RightHand,
-        frames: 32,
-        seed: 3,
-        ..SimConfig::default()
-    };
-    synth_to_steer(
-        &cfg,
-        &path,
-        &PreprocessConfig::default(),
-        &SplitOptions::default(),
-        &|_| {},
-    )
-    .unwrap();
+    synth_steer(Domain::RightHand, 3, 32, &path).unwrap();
     let ds = SteerDataset::open(&path).unwrap();
     let det = LaneDetector::new(LaneDetectorConfig::default()).unwrap();
     let roi = det.config().roi.clone();

@@ -1,10 +1,10 @@
 //! Measures lane detection accuracy on simulated data of both domains and writes overlays of
 //! the worst frames: `cargo run -p steerlab-lanes --example eval_sim -- [FRAMES] [OUT_DIR]`.
 
-use steerlab_data::{PreprocessConfig, Split, SplitOptions, SteerDataset};
+use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::overlay::{render_overlay, save_png};
 use steerlab_lanes::{LaneDetector, LaneDetectorConfig, lane_accuracy};
-use steerlab_sim::{Domain, SimConfig, synth_to_steer};
+use steerlab_sim::{Domain, synth_steer};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -45,19 +45,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     for (domain, seed) in runs {
         let path = out.join(format!("{domain}-{seed}-{frames}.steer"));
         if !path.exists() {
-            let cfg = SimConfig {
-                domain,
-                seed,
-                frames,
-                ..SimConfig::default()
-            };
-            synth_to_steer(
-                &cfg,
-                &path,
-                &PreprocessConfig::default(),
-                &SplitOptions::default(),
-                &|_| {},
-            )?;
+            synth_steer(domain, seed, frames, &path)?;
         }
         let ds = SteerDataset::open(&path)?;
         // `SPLIT=test` (or train / val): only that split's frames (tracking restarts at the gaps

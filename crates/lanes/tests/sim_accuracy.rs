@@ -1,8 +1,8 @@
 //! Lane detection against the simulator's ground truth, both domains.
 
-use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_data::SteerDataset;
 use steerlab_lanes::{LaneAccuracy, LaneDetector, LaneDetectorConfig, lane_accuracy};
-use steerlab_sim::{Domain, SimConfig, synth_to_steer};
+use steerlab_sim::{Domain, synth_steer};
 
 fn measure(
     domain: Domain,
@@ -12,20 +12,7 @@ fn measure(
 ) -> (LaneAccuracy, steerlab_lanes::FallbackCounts) {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("sim.steer");
-    let cfg = SimConfig {
-        domain,
-        seed,
-        frames,
-        ..SimConfig::default()
-    };
-    synth_to_steer(
-        &cfg,
-        &path,
-        &PreprocessConfig::default(),
-        &SplitOptions::default(),
-        &|_| {},
-    )
-    .unwrap();
+    synth_steer(domain, seed, frames, &path).unwrap();
     let ds = SteerDataset::open(&path).unwrap();
     let det = LaneDetector::new(det_cfg).unwrap();
     let idx: Vec<usize> = (0..ds.len()).collect();

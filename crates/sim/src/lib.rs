@@ -543,6 +543,31 @@ pub fn synth_to_folder(
     Ok(summary)
 }
 
+/// [`synth_to_steer`] with the defaults: `frames` frames of `domain` from `seed` (every other
+/// [`SimConfig`] field at its default), the default preprocessing (crop 400 of 1200 rows,
+/// 200×66, YUV) and time-block splits, no progress callback. The quickest way to a simulated
+/// dataset in a test, a benchmark or an example.
+pub fn synth_steer(
+    domain: Domain,
+    seed: u64,
+    frames: usize,
+    out: &Path,
+) -> Result<SynthSummary, SimError> {
+    let cfg = SimConfig {
+        domain,
+        seed,
+        frames,
+        ..SimConfig::default()
+    };
+    synth_to_steer(
+        &cfg,
+        out,
+        &PreprocessConfig::default(),
+        &SplitOptions::default(),
+        &|_| {},
+    )
+}
+
 /// Writes a packed `.steer` file directly (no JPEGs): each frame is rendered only below the
 /// crop at `steer_supersample` × the prepared size, box-averaged, converted to YUV and stored
 /// with its labels and lanes mapped to the prepared grid ([`PreprocessConfig::map_point`]).
