@@ -568,6 +568,17 @@ fn report_links_resolve_to_non_blank_figures() {
         assert!(html.contains(needle), "{needle}");
     }
     assert!(!html.contains("<h2>Missing</h2>"), "{html}");
+    // One sentence per research question and architecture, each with its interval.
+    let findings = std::fs::read_to_string(dir.join("findings.md")).unwrap();
+    let lines: Vec<&str> = findings.lines().filter(|l| l.starts_with("- ")).collect();
+    assert_eq!(lines.len(), 6, "{findings}");
+    assert!(
+        lines
+            .iter()
+            .all(|l| l.contains("95 % block-bootstrap interval [") && l.contains("the interval")),
+        "{findings}"
+    );
+    assert!(html.contains("Research questions"));
     // `steerlab report` regenerates it; a corrupted results.json names file, line and column.
     let copy = tempfile::tempdir().unwrap();
     let text = std::fs::read_to_string(dir.join("results.json")).unwrap();

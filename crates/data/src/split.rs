@@ -126,6 +126,26 @@ impl SplitOptions {
     }
 }
 
+/// The time block of every frame: `(sequence id, ⌊(t − the sequence's first timestamp) /
+/// block_s⌋)`, the unit [`assign_splits`] assigns, and the unit a block bootstrap resamples.
+///
+/// Panics if the slices differ in length.
+pub fn time_blocks(timestamps_s: &[f64], sequence_ids: &[u32], block_s: f64) -> Vec<(u32, u64)> {
+    assert_eq!(timestamps_s.len(), sequence_ids.len());
+    let mut start = std::collections::BTreeMap::<u32, f64>::new();
+    for (&t, &s) in timestamps_s.iter().zip(sequence_ids) {
+        let e = start.entry(s).or_insert(t);
+        if t < *e {
+            *e = t;
+        }
+    }
+    timestamps_s
+        .iter()
+        .zip(sequence_ids)
+        .map(|(&t, &s)| (s, ((t - start[&s]) / block_s).floor().max(0.0) as u64))
+        .collect()
+}
+
 /// Assigns each frame to a split by time blocks (see the module docs).
 ///
 /// ```
@@ -143,23 +163,9 @@ pub fn assign_splits(
     sequence_ids: &[u32],
     opts: &SplitOptions,
 ) -> Vec<Split> {
-    assert_eq!(timestamps_s.len(), sequence_ids.len());
     let n = timestamps_s.len();
-    // Start time of each sequence.
-    let mut start = std::collections::BTreeMap::<u32, f64>::new();
-    for (&t, &s) in timestamps_s.iter().zip(sequence_ids) {
-        let e = start.entry(s).or_insert(t);
-        if t < *e {
-            *e = t;
-        }
-    }
-    let block_of = |i: usize| -> (u32, u64) {
-        let s = sequence_ids[i];
-        let b = ((timestamps_s[i] - start[&s]) / opts.block_s)
-            .floor()
-            .max(0.0) as u64;
-        (s, b)
-    };
+    let block_ids = time_blocks(timestamps_s, sequence_ids, opts.block_s);
+    let block_of = |i: usize| block_ids[i];
     // Frames per block, blocks in time order.
     let mut blocks = std::collections::BTreeMap::<(u32, u64), usize>::new();
     for i in 0..n {

@@ -9,8 +9,8 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_data::SteerDataset;
 
-use crate::experiment::Results;
 use crate::experiment::table::{HEADERS, model_name};
+use crate::experiment::{Results, compare};
 use crate::progress::Ui;
 
 /// Arguments of `steerlab report`.
@@ -202,8 +202,20 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         "steering_histograms.png",
     );
 
+    let findings = match findings(dir, &results) {
+        Ok(f) => f,
+        Err(e) => {
+            missing.push(format!("research-question comparisons: {e:#}"));
+            Vec::new()
+        }
+    };
+    let mut md = String::from("# Findings\n\n");
+    for (q, s) in &findings {
+        md += &format!("- {q} {s}\n");
+    }
+    crate::experiment::write_atomic(&dir.join("findings.md"), &md)?;
     let index = out.join("index.html");
-    crate::experiment::write_atomic(&index, &html(&results, &figures, &missing))?;
+    crate::experiment::write_atomic(&index, &html(&results, &findings, &figures, &missing))?;
     if figures.is_empty() {
         bail!(
             "{}: no figure could be drawn: {}",
@@ -224,9 +236,15 @@ fn copy_figure(from: &Path, to: &Path) -> Result<()> {
 
 /// `predictions.csv` → (time, truth, prediction), time made continuous across block gaps.
 fn read_predictions(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    read_predictions_indexed(path).map(|(_, t, truth, pred)| (t, truth, pred))
+}
+
+/// `predictions.csv` → (dataset frame index, time, truth, prediction).
+#[allow(clippy::type_complexity)]
+fn read_predictions_indexed(path: &Path) -> Result<(Vec<usize>, Vec<f64>, Vec<f64>, Vec<f64>)> {
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let (mut t, mut truth, mut pred) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut idx, mut t, mut truth, mut pred) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for (k, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
         let get = |i: usize, name: &str| -> Result<f64> {
@@ -234,6 +252,7 @@ fn read_predictions(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
                 .and_then(|v| v.parse().ok())
                 .with_context(|| format!("{}: line {}: bad {name}", path.display(), k + 2))
         };
+        idx.push(get(0, "index")? as usize);
         t.push(get(1, "timestamp_s")?);
         truth.push(get(2, "truth_deg")?);
         pred.push(get(3, "pred_deg")?);
@@ -252,7 +271,7 @@ fn read_predictions(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
         }
         joined.push(t[i] + offset);
     }
-    Ok((joined, truth, pred))
+    Ok((idx, joined, truth, pred))
 }
 
 /// A zoom window: the middle tenth of the series (at least 10 s when the series is longer).
@@ -367,7 +386,84 @@ fn esc(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-fn html(results: &Results, figures: &[Figure], missing: &[String]) -> String {
+/// The research questions answered per architecture: (question, sentence).
+fn findings(dir: &Path, results: &Results) -> Result<Vec<(String, String)>> {
+    let target_path = if Path::new(&results.target.path).is_absolute() {
+        PathBuf::from(&results.target.path)
+    } else {
+        dir.join(&results.target.path)
+    };
+    let target = SteerDataset::open_unverified(&target_path)
+        .with_context(|| format!("reading {}", target_path.display()))?;
+    let blocks = steerlab_data::split::time_blocks(
+        target.timestamps_s(),
+        target.sequence_ids(),
+        results.config.target.block_s,
+    );
+    let errors = |run: &str| -> Result<(Vec<usize>, Vec<f64>)> {
+        let (idx, _, truth, pred) =
+            read_predictions_indexed(&dir.join(run).join("predictions.csv"))?;
+        Ok((
+            idx,
+            truth
+                .iter()
+                .zip(&pred)
+                .map(|(t, p)| (p - t).powi(2))
+                .collect(),
+        ))
+    };
+    let mut out = Vec::new();
+    for arch in ["pilotnet", "resnet18"] {
+        for (k, (base, other, question)) in compare::QUESTIONS.iter().enumerate() {
+            let row = |s: &str| {
+                results
+                    .rows
+                    .iter()
+                    .find(|r| r.arch == arch && r.strategy == s)
+            };
+            let (Some(a), Some(b)) = (row(base), row(other)) else {
+                continue;
+            };
+            let (ia, ea) = errors(&a.run)?;
+            let (ib, eb) = errors(&b.run)?;
+            if ia != ib {
+                bail!("{} and {} were evaluated on different frames", a.run, b.run);
+            }
+            let bl: Vec<(u32, u64)> = ia
+                .iter()
+                .map(|&i| blocks.get(i).copied().unwrap_or((u32::MAX, i as u64)))
+                .collect();
+            let seed = results.config.seed ^ (k as u64) << 8;
+            let Some((diff, ci, nb)) = compare::block_bootstrap_diff(&ea, &eb, &bl, seed) else {
+                continue;
+            };
+            let c = compare::Comparison {
+                arch: arch.into(),
+                question: (*question).into(),
+                baseline: (*base).into(),
+                strategy: (*other).into(),
+                baseline_mse_deg2: a.mse_deg2,
+                mse_deg2: b.mse_deg2,
+                diff_deg2: diff,
+                ci95_deg2: ci,
+                blocks: nb,
+                significant: ci[0] > 0.0 || ci[1] < 0.0,
+            };
+            out.push((
+                (*question).to_string(),
+                compare::sentence(&c, model_name(arch)),
+            ));
+        }
+    }
+    Ok(out)
+}
+
+fn html(
+    results: &Results,
+    findings: &[(String, String)],
+    figures: &[Figure],
+    missing: &[String],
+) -> String {
     let mut h = String::from(
         "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>steerlab report</title>\n<style>\nbody{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\ntable{border-collapse:collapse;font-size:14px}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}\nfigure{margin:2em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;margin-top:.4em}\ncode,pre{background:#f6f6f6}\n</style>\n</head>\n<body>\n<h1>steerlab: right-hand → left-hand steering study</h1>\n",
     );
@@ -400,6 +496,13 @@ fn html(results: &Results, figures: &[Figure], missing: &[String]) -> String {
         h += "</tr>\n";
     }
     h += "</table>\n<p>Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); best MSE per architecture in bold; shares in % of each image's saliency.</p>\n";
+    if !findings.is_empty() {
+        h += "<h2>Research questions</h2>\n<ul>\n";
+        for (q, s) in findings {
+            let _ = writeln!(h, "<li><b>{}</b> {}</li>", esc(q), esc(s));
+        }
+        h += "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks (2,000 resamples, seeded). One training seed: the intervals cover test-set sampling, not training randomness.</p>\n";
+    }
     h += "<h2>Figures</h2>\n";
     for f in figures {
         let _ = writeln!(

@@ -10,6 +10,7 @@
 //! (5) `results.json`, `table.md`, `table.csv`. Timings go to `timings.json`, never into
 //! `results.json`.
 
+pub mod compare;
 pub mod config;
 mod stage;
 pub mod table;

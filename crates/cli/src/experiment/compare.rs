@@ -1,0 +1,199 @@
+//! The paper's research questions answered from an experiment's numbers, each with its
+//! uncertainty: a 95 % block-bootstrap interval of the test-MSE difference, resampling the
+//! target test split's time blocks (neighbouring frames are near-duplicates, so frames are not
+//! independent draws). Where the interval contains 0 the sentence says so.
+
+use std::collections::BTreeMap;
+
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use serde::Serialize;
+
+/// Bootstrap resamples per comparison.
+pub const RESAMPLES: usize = 2000;
+
+/// One comparison of two models of one architecture on the same test frames.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Architecture (`pilotnet`, `resnet18`).
+    pub arch: String,
+    /// The research question.
+    pub question: String,
+    /// Baseline strategy.
+    pub baseline: String,
+    /// Compared strategy.
+    pub strategy: String,
+    /// MSE of the baseline, deg².
+    pub baseline_mse_deg2: f64,
+    /// MSE of the compared strategy, deg².
+    pub mse_deg2: f64,
+    /// `mse − baseline_mse`, deg² (negative = the compared strategy is better).
+    pub diff_deg2: f64,
+    /// 95 % block-bootstrap interval of the difference, deg².
+    pub ci95_deg2: [f64; 2],
+    /// Time blocks resampled.
+    pub blocks: usize,
+    /// Whether the interval excludes 0.
+    pub significant: bool,
+}
+
+/// The questions: (baseline, compared, wording).
+pub const QUESTIONS: [(&str, &str, &str); 3] = [
+    (
+        "source",
+        "finetuned",
+        "Does fine-tuning on left-hand data improve on the right-hand model?",
+    ),
+    (
+        "source",
+        "source-flipped",
+        "Does pretraining on mirrored right-hand data alone transfer better to left-hand roads?",
+    ),
+    (
+        "finetuned",
+        "finetuned-flipped",
+        "Does fine-tuning from the mirrored pretraining beat fine-tuning from the plain one?",
+    ),
+];
+
+/// Per-frame squared errors of two models on the same frames, with the frames' time blocks:
+/// the difference of their MSEs and its 95 % percentile interval over `RESAMPLES` resamples
+/// of whole blocks (seeded, so reports are reproducible). `None` when the inputs are empty or
+/// differ in length.
+pub fn block_bootstrap_diff(
+    sq_err_a: &[f64],
+    sq_err_b: &[f64],
+    blocks: &[(u32, u64)],
+    seed: u64,
+) -> Option<(f64, [f64; 2], usize)> {
+    let n = sq_err_a.len();
+    if n == 0 || sq_err_b.len() != n || blocks.len() != n {
+        return None;
+    }
+    // Per block: (frames, Σ e_a, Σ e_b).
+    let mut per: BTreeMap<(u32, u64), (f64, f64, f64)> = BTreeMap::new();
+    for i in 0..n {
+        let e = per.entry(blocks[i]).or_default();
+        e.0 += 1.0;
+        e.1 += sq_err_a[i];
+        e.2 += sq_err_b[i];
+    }
+    let sums: Vec<(f64, f64, f64)> = per.into_values().collect();
+    let k = sums.len();
+    let diff = |pick: &mut dyn FnMut() -> usize| {
+        let (mut m, mut a, mut b) = (0.0, 0.0, 0.0);
+        for _ in 0..k {
+            let s = sums[pick()];
+            m += s.0;
+            a += s.1;
+            b += s.2;
+        }
+        (b - a) / m
+    };
+    let mut all = 0..k;
+    let point = diff(&mut || all.next().expect("k draws"));
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut draws: Vec<f64> = (0..RESAMPLES)
+        .map(|_| diff(&mut || ((rng.next_u64() as u128 * k as u128) >> 64) as usize))
+        .collect();
+    draws.sort_by(f64::total_cmp);
+    let q = |p: f64| draws[((p * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
+    Some((point, [q(0.025), q(0.975)], k))
+}
+
+/// The sentence of one comparison.
+pub fn sentence(c: &Comparison, model: &str) -> String {
+    let rel = if c.baseline_mse_deg2 > 0.0 {
+        100.0 * c.diff_deg2 / c.baseline_mse_deg2
+    } else {
+        f64::NAN
+    };
+    let verb = if c.diff_deg2 < 0.0 {
+        "lowered"
+    } else {
+        "raised"
+    };
+    let verdict = if c.significant {
+        "the interval excludes 0"
+    } else {
+        "the interval contains 0: no significant difference"
+    };
+    format!(
+        "{model}: {} {verb} the test MSE by {:.0} % relative to {} ({:.3} vs {:.3} deg², difference {:+.3} deg², 95 % block-bootstrap interval [{:+.3}, {:+.3}] over {} time blocks; {verdict}).",
+        c.strategy,
+        rel.abs(),
+        c.baseline,
+        c.mse_deg2,
+        c.baseline_mse_deg2,
+        c.diff_deg2,
+        c.ci95_deg2[0],
+        c.ci95_deg2[1],
+        c.blocks,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn identical_models_differ_by_zero_and_not_significantly() {
+        let e: Vec<f64> = (0..60).map(|i| (i % 7) as f64).collect();
+        let blocks: Vec<(u32, u64)> = (0..60).map(|i| (0, i / 10)).collect();
+        let (d, ci, k) = block_bootstrap_diff(&e, &e, &blocks, 1).unwrap();
+        assert_eq!((d, ci, k), (0.0, [0.0, 0.0], 6));
+    }
+
+    #[test]
+    fn a_uniformly_better_model_is_significant_and_the_point_is_the_mse_difference() {
+        let a: Vec<f64> = (0..100).map(|i| 2.0 + (i % 5) as f64 * 0.1).collect();
+        let b: Vec<f64> = a.iter().map(|v| v * 0.5).collect();
+        let blocks: Vec<(u32, u64)> = (0..100).map(|i| (0, i / 10)).collect();
+        let (d, ci, _) = block_bootstrap_diff(&a, &b, &blocks, 7).unwrap();
+        let mse = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        assert!((d - (mse(&b) - mse(&a))).abs() < 1e-12);
+        assert!(ci[0] <= d && d <= ci[1] && ci[1] < 0.0, "{ci:?}");
+        // Seeded: the same interval every time.
+        assert_eq!(block_bootstrap_diff(&a, &b, &blocks, 7).unwrap().1, ci);
+    }
+
+    #[test]
+    fn a_difference_carried_by_one_block_is_not_significant() {
+        // Equal everywhere except one block where b is much worse: resampling blocks puts
+        // that block in or out, so the interval reaches 0.
+        let a = vec![1.0; 100];
+        let mut b = a.clone();
+        for v in &mut b[..10] {
+            *v = 30.0;
+        }
+        let blocks: Vec<(u32, u64)> = (0..100).map(|i| (0, i / 10)).collect();
+        let (d, ci, _) = block_bootstrap_diff(&a, &b, &blocks, 3).unwrap();
+        assert!(d > 0.0 && ci[0] <= 0.0, "{d} {ci:?}");
+    }
+
+    #[test]
+    fn sentences_state_direction_interval_and_significance() {
+        let c = Comparison {
+            arch: "pilotnet".into(),
+            question: QUESTIONS[2].2.into(),
+            baseline: "finetuned".into(),
+            strategy: "finetuned-flipped".into(),
+            baseline_mse_deg2: 2.0,
+            mse_deg2: 1.5,
+            diff_deg2: -0.5,
+            ci95_deg2: [-0.9, 0.1],
+            blocks: 8,
+            significant: false,
+        };
+        assert_eq!(
+            sentence(&c, "PilotNet"),
+            "PilotNet: finetuned-flipped lowered the test MSE by 25 % relative to finetuned (1.500 vs 2.000 deg², difference -0.500 deg², 95 % block-bootstrap interval [-0.900, +0.100] over 8 time blocks; the interval contains 0: no significant difference)."
+        );
+    }
+
+    #[test]
+    fn mismatched_inputs_give_none() {
+        assert!(block_bootstrap_diff(&[], &[], &[], 0).is_none());
+        assert!(block_bootstrap_diff(&[1.0], &[1.0, 2.0], &[(0, 0)], 0).is_none());
+    }
+}
