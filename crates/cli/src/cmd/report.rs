@@ -2,6 +2,7 @@
 //! paper's figures as PNG beside `DIR/report/index.html` — regenerated from the files in the
 //! folder, no retraining.
 
+use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -449,13 +450,48 @@ fn findings(dir: &Path, results: &Results) -> Result<Vec<(String, String)>> {
                 blocks: nb,
                 significant: ci[0] > 0.0 || ci[1] < 0.0,
             };
-            out.push((
-                (*question).to_string(),
-                compare::sentence(&c, model_name(arch)),
-            ));
+            let mut text = compare::sentence(&c, model_name(arch));
+            if let Some(shares) = share_comparison(dir, &a.run, &b.run, seed) {
+                text += &format!(" Saliency, {shares}.");
+            }
+            out.push(((*question).to_string(), text));
         }
     }
     Ok(out)
+}
+
+/// The Left and Right share differences (whole image) between two runs' analyses of the same
+/// images, if both have one.
+fn share_comparison(dir: &Path, run_a: &str, run_b: &str, seed: u64) -> Option<String> {
+    let read = |run: &str| -> Option<crate::attention::AttentionReport> {
+        let text = std::fs::read_to_string(dir.join(run).join("saliency/saliency.json")).ok()?;
+        serde_json::from_str(&text).ok()
+    };
+    let (a, b) = (read(run_a)?, read(run_b)?);
+    let by_frame: BTreeMap<usize, steerlab_lanes::RegionShares> = a
+        .images
+        .iter()
+        .filter_map(|i| Some((i.frame, i.shares?)))
+        .collect();
+    let pairs: Vec<(steerlab_lanes::RegionShares, steerlab_lanes::RegionShares)> = b
+        .images
+        .iter()
+        .filter_map(|i| Some((*by_frame.get(&i.frame)?, i.shares?)))
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let part = |what: &str, f: fn(&steerlab_lanes::RegionShares) -> f64, k: u64| {
+        let xa: Vec<f64> = pairs.iter().map(|p| f(&p.0)).collect();
+        let xb: Vec<f64> = pairs.iter().map(|p| f(&p.1)).collect();
+        let (d, ci) = compare::paired_bootstrap_mean_diff(&xa, &xb, seed ^ k)?;
+        Some(compare::share_sentence(what, d, ci, pairs.len()))
+    };
+    Some(format!(
+        "{}; {}",
+        part("Left share", |s| s.left, 1)?,
+        part("Right share", |s| s.right, 2)?
+    ))
 }
 
 fn html(
@@ -501,7 +537,7 @@ fn html(
         for (q, s) in findings {
             let _ = writeln!(h, "<li><b>{}</b> {}</li>", esc(q), esc(s));
         }
-        h += "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks (2,000 resamples, seeded). One training seed: the intervals cover test-set sampling, not training randomness.</p>\n";
+        h += "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks (2,000 resamples, seeded). Saliency-share intervals resample the sampled images (paired, 2,000 resamples); the images come from few time blocks and neighbours look alike, so those intervals understate the uncertainty: read differences of a point or two as none. One training seed: all intervals cover test-set sampling, not training randomness.</p>\n";
     }
     h += "<h2>Figures</h2>\n";
     for f in figures {

@@ -101,6 +101,44 @@ pub fn block_bootstrap_diff(
     Some((point, [q(0.025), q(0.975)], k))
 }
 
+/// The mean of `b − a` over paired values (e.g. one image's region share under two models) and
+/// its 95 % percentile interval over `RESAMPLES` resamples of the pairs (seeded). `None` when
+/// empty or of different lengths.
+pub fn paired_bootstrap_mean_diff(a: &[f64], b: &[f64], seed: u64) -> Option<(f64, [f64; 2])> {
+    let n = a.len();
+    if n == 0 || b.len() != n {
+        return None;
+    }
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+    let point = d.iter().sum::<f64>() / n as f64;
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut draws: Vec<f64> = (0..RESAMPLES)
+        .map(|_| {
+            (0..n)
+                .map(|_| d[((rng.next_u64() as u128 * n as u128) >> 64) as usize])
+                .sum::<f64>()
+                / n as f64
+        })
+        .collect();
+    draws.sort_by(f64::total_cmp);
+    let q = |p: f64| draws[((p * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
+    Some((point, [q(0.025), q(0.975)]))
+}
+
+/// The sentence on a region-share difference: `what` (e.g. "Left share"), the mean
+/// difference in percentage points and its interval over `n` images.
+pub fn share_sentence(what: &str, diff: f64, ci: [f64; 2], n: usize) -> String {
+    let verdict = if ci[0] > 0.0 || ci[1] < 0.0 {
+        "significant"
+    } else {
+        "not significant"
+    };
+    format!(
+        "{what} {diff:+.1} points (95 % bootstrap interval over {n} images [{:+.1}, {:+.1}], {verdict})",
+        ci[0], ci[1]
+    )
+}
+
 /// The sentence of one comparison.
 pub fn sentence(c: &Comparison, model: &str) -> String {
     let rel = if c.baseline_mse_deg2 > 0.0 {
@@ -192,7 +230,23 @@ mod tests {
     }
 
     #[test]
+    fn paired_share_differences_and_their_sentence() {
+        let a = [10.0, 12.0, 11.0, 9.0];
+        let b = [20.0, 22.0, 21.0, 19.0];
+        let (d, ci) = paired_bootstrap_mean_diff(&a, &b, 5).unwrap();
+        assert_eq!((d, ci), (10.0, [10.0, 10.0]));
+        assert_eq!(
+            share_sentence("Left share", d, ci, 4),
+            "Left share +10.0 points (95 % bootstrap interval over 4 images [+10.0, +10.0], significant)"
+        );
+        let (d, ci) = paired_bootstrap_mean_diff(&[0.0, 0.0], &[1.0, -1.0], 5).unwrap();
+        assert!(d == 0.0 && ci[0] < 0.0 && ci[1] > 0.0);
+        assert!(share_sentence("Right share", d, ci, 2).ends_with("not significant)"));
+    }
+
+    #[test]
     fn mismatched_inputs_give_none() {
+        assert!(paired_bootstrap_mean_diff(&[], &[], 0).is_none());
         assert!(block_bootstrap_diff(&[], &[], &[], 0).is_none());
         assert!(block_bootstrap_diff(&[1.0], &[1.0, 2.0], &[(0, 0)], 0).is_none());
     }
