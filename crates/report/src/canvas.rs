@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use image::ImageEncoder;
 use image::codecs::png::PngEncoder;
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 
@@ -106,6 +107,29 @@ impl<T, E: std::error::Error + Send + Sync + 'static> DrawContext<T> for std::re
             source: Box::new(e),
         })
     }
+}
+
+/// Draws the grid, ticks and axis descriptions every `f64` × `f64` chart of the report shares:
+/// light-grey major grid lines, no minor ones, ticks through [`fmt_tick`]. The training
+/// curves' log axis has its own coordinate type and styles its mesh the same way by hand.
+pub(crate) fn draw_mesh(
+    chart: &mut ChartContext<'_, BitMapBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    x_desc: &str,
+    y_desc: &str,
+    path: &Path,
+) -> Result<()> {
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_desc(y_desc)
+        .x_label_formatter(&|v| fmt_tick(*v))
+        .y_label_formatter(&|v| fmt_tick(*v))
+        .label_style(text(TICK_PX))
+        .axis_desc_style(text(AXIS_PX))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(TRANSPARENT)
+        .draw()
+        .ctx(path)
 }
 
 /// Regular text of `px` pixels in the embedded font.

@@ -94,18 +94,12 @@ pub fn histograms(datasets: &[Dataset<'_>], bins: usize, out: &Path) -> Result<P
             .y_label_area_size(90)
             .build_cartesian_2d(lo..hi, 0.0..top * 1.12)
             .ctx(&path)?;
-        chart
-            .configure_mesh()
-            .x_desc("steering_deg (°, positive = left)")
-            .y_desc("frames per bin (%)")
-            .x_label_formatter(&|v| canvas::fmt_tick(*v))
-            .y_label_formatter(&|v| canvas::fmt_tick(*v))
-            .label_style(canvas::text(canvas::TICK_PX))
-            .axis_desc_style(canvas::text(canvas::AXIS_PX))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .light_line_style(TRANSPARENT)
-            .draw()
-            .ctx(&path)?;
+        canvas::draw_mesh(
+            &mut chart,
+            "steering_deg (°, positive = left)",
+            "frames per bin (%)",
+            &path,
+        )?;
         for (k, s) in shares.iter().enumerate() {
             let c = palette::series(k);
             let mut steps = vec![(lo, 0.0)];

@@ -81,18 +81,12 @@ pub fn scatter_fit(
             .y_label_area_size(90)
             .build_cartesian_2d(lo..hi, lo..hi)
             .ctx(&path)?;
-        chart
-            .configure_mesh()
-            .x_desc("true steering_deg (°, positive = left)")
-            .y_desc("predicted steering_deg (°)")
-            .x_label_formatter(&|v| canvas::fmt_tick(*v))
-            .y_label_formatter(&|v| canvas::fmt_tick(*v))
-            .label_style(canvas::text(canvas::TICK_PX))
-            .axis_desc_style(canvas::text(canvas::AXIS_PX))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .light_line_style(TRANSPARENT)
-            .draw()
-            .ctx(&path)?;
+        canvas::draw_mesh(
+            &mut chart,
+            "true steering_deg (°, positive = left)",
+            "predicted steering_deg (°)",
+            &path,
+        )?;
         let dot = palette::BLUE.mix(0.35).filled();
         chart
             .draw_series(

@@ -46,18 +46,7 @@ fn draw_time_panel(
         .y_label_area_size(90)
         .build_cartesian_2d(t0..t1, (lo - pad)..(hi + pad))
         .ctx(path)?;
-    chart
-        .configure_mesh()
-        .x_desc("time (s)")
-        .y_desc("steering_deg (°)")
-        .x_label_formatter(&|v| canvas::fmt_tick(*v))
-        .y_label_formatter(&|v| canvas::fmt_tick(*v))
-        .label_style(canvas::text(canvas::TICK_PX))
-        .axis_desc_style(canvas::text(canvas::AXIS_PX))
-        .bold_line_style(RGBColor(225, 225, 225))
-        .light_line_style(TRANSPARENT)
-        .draw()
-        .ctx(path)?;
+    canvas::draw_mesh(&mut chart, "time (s)", "steering_deg (°)", path)?;
     if let Some((a, b)) = shade {
         chart
             .draw_series([Rectangle::new(
