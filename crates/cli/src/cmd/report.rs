@@ -44,9 +44,10 @@ pub fn read_results(dir: &Path) -> Result<Results> {
     })
 }
 
-/// One model's test predictions: run name, time (blocks joined), truth and prediction, degrees.
-struct Series {
-    name: String,
+/// One run's `predictions.csv`: dataset frame index, time (test blocks joined back to back),
+/// truth and prediction in degrees.
+struct Predictions {
+    index: Vec<usize>,
     t_s: Vec<f64>,
     truth: Vec<f64>,
     pred: Vec<f64>,
@@ -74,6 +75,16 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut figures: Vec<Figure> = Vec::new();
     let mut missing: Vec<String> = Vec::new();
+    // Every run's predictions, read once (Fig. 6 and the research questions use them).
+    let mut preds: BTreeMap<String, Predictions> = BTreeMap::new();
+    for r in &results.rows {
+        match read_predictions(&dir.join(&r.run).join("predictions.csv")) {
+            Ok(p) => {
+                preds.insert(r.run.clone(), p);
+            }
+            Err(e) => missing.push(format!("{}: {e:#}", r.run)),
+        }
+    }
     let mut add = |r: Result<Figure>, what: &str| match r {
         Ok(f) => figures.push(f),
         Err(e) => missing.push(format!("{what}: {e:#}")),
@@ -122,27 +133,20 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         "fig5_mse.png",
     );
     // Fig. 6: per model, scatter and fit; per architecture, the time series of all four.
-    let mut series: Vec<Series> = Vec::new();
     for r in &results.rows {
+        let Some(p) = preds.get(&r.run) else { continue };
         let name = format!("{}-{}", r.arch, r.strategy);
         let file = format!("fig6_scatter_{name}.png");
-        let p = read_predictions(&dir.join(&r.run).join("predictions.csv"));
         add(
-            p.and_then(|(t, truth, pred)| {
+            (|| {
                 steerlab_report::scatter_fit(
-                    &truth,
-                    &pred,
+                    &p.truth,
+                    &p.pred,
                     r.slope.unwrap_or(f64::NAN),
                     r.bias_deg.unwrap_or(f64::NAN),
                     &format!("{} · {}", model_name(&r.arch), r.strategy),
                     &out.join(&file),
                 )?;
-                series.push(Series {
-                    name: name.clone(),
-                    t_s: t,
-                    truth,
-                    pred,
-                });
                 Ok(Figure {
                     file: file.clone(),
                     caption: format!(
@@ -151,27 +155,30 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
                         r.strategy
                     ),
                 })
-            }),
+            })(),
             &file,
         );
     }
     for arch in ["pilotnet", "resnet18"] {
-        let prefix = format!("{arch}-");
-        let mine: Vec<&Series> = series
+        let mine: Vec<(&str, &Predictions)> = results
+            .rows
             .iter()
-            .filter(|s| s.name.starts_with(&prefix))
+            .filter(|r| r.arch == arch)
+            .filter_map(|r| Some((r.strategy.as_str(), preds.get(&r.run)?)))
             .collect();
-        let Some(first) = mine.first() else { continue };
+        let Some(&(_, first)) = mine.first() else {
+            continue;
+        };
         let (t, truth) = (&first.t_s, &first.truth);
-        let preds: Vec<(&str, &[f64])> = mine
+        let series: Vec<(&str, &[f64])> = mine
             .iter()
-            .filter(|s| s.t_s == *t)
-            .map(|s| (s.name.trim_start_matches(&prefix), s.pred.as_slice()))
+            .filter(|(_, p)| p.t_s == *t)
+            .map(|(strategy, p)| (*strategy, p.pred.as_slice()))
             .collect();
         let zoom = zoom_of(t);
         let file = format!("fig6_time_series_{arch}.png");
         add(
-            steerlab_report::time_series(t, truth, &preds, zoom, &out.join(&file))
+            steerlab_report::time_series(t, truth, &series, zoom, &out.join(&file))
                 .map_err(Into::into)
                 .map(|_| Figure {
                     file: file.clone(),
@@ -203,7 +210,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         "steering_histograms.png",
     );
 
-    let findings = match findings(dir, &results) {
+    let findings = match findings(dir, &results, &preds) {
         Ok(f) => f,
         Err(e) => {
             missing.push(format!("research-question comparisons: {e:#}"));
@@ -235,29 +242,42 @@ fn copy_figure(from: &Path, to: &Path) -> Result<()> {
     Ok(())
 }
 
-/// `predictions.csv` → (time, truth, prediction), time made continuous across block gaps.
-fn read_predictions(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
-    read_predictions_indexed(path).map(|(_, t, truth, pred)| (t, truth, pred))
-}
-
-/// `predictions.csv` → (dataset frame index, time, truth, prediction).
-#[allow(clippy::type_complexity)]
-fn read_predictions_indexed(path: &Path) -> Result<(Vec<usize>, Vec<f64>, Vec<f64>, Vec<f64>)> {
+/// The named columns of a CSV file with a header, parsed as numbers, in the order of `names`;
+/// a bad cell names the file, line and column.
+fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let (mut idx, mut t, mut truth, mut pred) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let header = r
+        .headers()
+        .with_context(|| format!("reading {}", path.display()))?
+        .clone();
+    let at: Vec<usize> = names
+        .iter()
+        .map(|n| {
+            header
+                .iter()
+                .position(|h| h == *n)
+                .with_context(|| format!("{}: no column `{n}`", path.display()))
+        })
+        .collect::<Result<_>>()?;
+    let mut cols = vec![Vec::new(); names.len()];
     for (k, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
-        let get = |i: usize, name: &str| -> Result<f64> {
-            rec.get(i)
+        for ((col, &i), name) in cols.iter_mut().zip(&at).zip(names) {
+            let v = rec
+                .get(i)
                 .and_then(|v| v.parse().ok())
-                .with_context(|| format!("{}: line {}: bad {name}", path.display(), k + 2))
-        };
-        idx.push(get(0, "index")? as usize);
-        t.push(get(1, "timestamp_s")?);
-        truth.push(get(2, "truth_deg")?);
-        pred.push(get(3, "pred_deg")?);
+                .with_context(|| format!("{}: line {}: bad {name}", path.display(), k + 2))?;
+            col.push(v);
+        }
     }
+    Ok(cols)
+}
+
+/// A run's `predictions.csv`, with the test split's time blocks joined back to back.
+fn read_predictions(path: &Path) -> Result<Predictions> {
+    let cols = read_columns(path, &["index", "timestamp_s", "truth_deg", "pred_deg"])?;
+    let [index, t, truth, pred]: [Vec<f64>; 4] = cols.try_into().expect("four columns");
     if t.is_empty() {
         bail!("{}: no predictions", path.display());
     }
@@ -272,7 +292,22 @@ fn read_predictions_indexed(path: &Path) -> Result<(Vec<usize>, Vec<f64>, Vec<f6
         }
         joined.push(t[i] + offset);
     }
-    Ok((idx, joined, truth, pred))
+    Ok(Predictions {
+        index: index.iter().map(|&i| i as usize).collect(),
+        t_s: joined,
+        truth,
+        pred,
+    })
+}
+
+/// Opens a dataset named in `results.json` (relative to the experiment folder, or absolute).
+fn open_data(dir: &Path, path: &str) -> Result<SteerDataset> {
+    let path = if Path::new(path).is_absolute() {
+        PathBuf::from(path)
+    } else {
+        dir.join(path)
+    };
+    SteerDataset::open_unverified(&path).with_context(|| format!("reading {}", path.display()))
 }
 
 /// A zoom window: the middle tenth of the series (at least 10 s when the series is longer).
@@ -288,19 +323,10 @@ fn zoom_of(t: &[f64]) -> Option<(f64, f64)> {
 }
 
 fn read_metrics(path: &Path) -> Result<Vec<(f64, f64, f64)>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let mut rows = Vec::new();
-    for (k, rec) in r.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
-        let get = |i: usize| -> Result<f64> {
-            rec.get(i)
-                .and_then(|v| v.parse().ok())
-                .with_context(|| format!("{}: line {}: bad value", path.display(), k + 2))
-        };
-        rows.push((get(0)?, get(1)?, get(2)?));
-    }
-    Ok(rows)
+    let c = read_columns(path, &["epoch", "train_loss_deg2", "val_mse_deg2"])?;
+    Ok((0..c[0].len())
+        .map(|i| (c[0][i], c[1][i], c[2][i]))
+        .collect())
 }
 
 fn training_curves(dir: &Path, arch: &str, out: &Path) -> Result<()> {
@@ -337,16 +363,8 @@ fn training_curves(dir: &Path, arch: &str, out: &Path) -> Result<()> {
 }
 
 fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
-    let open = |p: &str| -> Result<SteerDataset> {
-        let path = if Path::new(p).is_absolute() {
-            PathBuf::from(p)
-        } else {
-            dir.join(p)
-        };
-        SteerDataset::open_unverified(&path).with_context(|| format!("reading {}", path.display()))
-    };
-    let source = open(&results.source.path)?;
-    let target = open(&results.target.path)?;
+    let source = open_data(dir, &results.source.path)?;
+    let target = open_data(dir, &results.target.path)?;
     let s: Vec<f64> = source
         .steering_deg()
         .iter()
@@ -388,30 +406,23 @@ fn esc(s: &str) -> String {
 }
 
 /// The research questions answered per architecture: (question, sentence).
-fn findings(dir: &Path, results: &Results) -> Result<Vec<(String, String)>> {
-    let target_path = if Path::new(&results.target.path).is_absolute() {
-        PathBuf::from(&results.target.path)
-    } else {
-        dir.join(&results.target.path)
-    };
-    let target = SteerDataset::open_unverified(&target_path)
-        .with_context(|| format!("reading {}", target_path.display()))?;
+fn findings(
+    dir: &Path,
+    results: &Results,
+    preds: &BTreeMap<String, Predictions>,
+) -> Result<Vec<(String, String)>> {
+    let target = open_data(dir, &results.target.path)?;
     let blocks = steerlab_data::split::time_blocks(
         target.timestamps_s(),
         target.sequence_ids(),
         results.config.target.block_s,
     );
-    let errors = |run: &str| -> Result<(Vec<usize>, Vec<f64>)> {
-        let (idx, _, truth, pred) =
-            read_predictions_indexed(&dir.join(run).join("predictions.csv"))?;
-        Ok((
-            idx,
-            truth
-                .iter()
-                .zip(&pred)
-                .map(|(t, p)| (p - t).powi(2))
-                .collect(),
-        ))
+    let errors = |run: &str| -> Result<(&[usize], Vec<f64>)> {
+        let p = preds
+            .get(run)
+            .with_context(|| format!("{run}: no predictions"))?;
+        let sq = p.truth.iter().zip(&p.pred).map(|(t, y)| (y - t).powi(2));
+        Ok((&p.index, sq.collect()))
     };
     let mut out = Vec::new();
     for arch in ["pilotnet", "resnet18"] {
