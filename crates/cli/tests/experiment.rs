@@ -346,6 +346,217 @@ fn eval_refuses_data_prepared_differently() {
 }
 
 /// A safetensors file holding one F32 tensor `name` of `shape` (zeros), written by hand.
+/// Copies the files of an experiment folder (not the checkpoints' temp files).
+fn copy_tree(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        let (src, dst) = (e.path(), to.join(e.file_name()));
+        if e.file_type().unwrap().is_dir() {
+            copy_tree(&src, &dst);
+        } else {
+            std::fs::copy(&src, &dst).unwrap();
+        }
+    }
+}
+
+#[test]
+fn report_of_a_partial_folder_draws_what_exists_and_lists_what_is_missing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("exp");
+    copy_tree(quick(), &dir);
+    std::fs::remove_dir_all(dir.join("report")).unwrap();
+    // One run gone, one run's predictions cut to the header, one metrics file damaged.
+    std::fs::remove_dir_all(dir.join("runs/resnet18-finetuned-flipped")).unwrap();
+    std::fs::write(
+        dir.join("runs/pilotnet-source/predictions.csv"),
+        "index,timestamp_s,truth_deg,pred_deg\n",
+    )
+    .unwrap();
+    std::fs::write(
+        dir.join("runs/pilotnet-finetuned/metrics.csv"),
+        "epoch,train_loss_deg2,val_mse_deg2\n1,0.5,oops\n",
+    )
+    .unwrap();
+    steerlab()
+        .arg("report")
+        .arg(&dir)
+        .assert()
+        .success()
+        .stderr(
+            contains("report: missing")
+                .and(contains("resnet18-finetuned-flipped"))
+                .and(contains("pilotnet-source/predictions.csv: no predictions"))
+                .and(contains("metrics.csv: line 2: bad val_mse_deg2"))
+                .and(contains("panicked").not()),
+        );
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    let missing = &html[html.find(">Missing</h2>").expect("a Missing section")..];
+    let missing = &missing[..missing.find("<h2>Figures").unwrap()];
+    for needle in [
+        "resnet18-finetuned-flipped",
+        "pilotnet-source/predictions.csv",
+        "pilotnet-finetuned/metrics.csv",
+    ] {
+        assert!(missing.contains(needle), "{needle}: {missing}");
+    }
+    // Everything else is still drawn, and every drawn figure exists.
+    for f in [
+        "fig5_mse.png",
+        "fig6_scatter_pilotnet-finetuned.png",
+        "training_pilotnet.png",
+        "training_resnet18.png",
+        "fig7_mean_saliency.png",
+    ] {
+        assert!(html.contains(f), "{f}");
+        assert!(dir.join("report").join(f).is_file(), "{f}");
+    }
+    assert!(!html.contains("fig6_scatter_pilotnet-source.png"));
+
+    // An experiment stopped before evaluation: only the training curves can be drawn.
+    std::fs::remove_file(dir.join("results.json")).unwrap();
+    std::fs::remove_dir_all(dir.join("report")).unwrap();
+    steerlab()
+        .arg("report")
+        .arg(&dir)
+        .assert()
+        .success()
+        .stderr(contains("results.json: not written yet"));
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    assert!(html.contains("training_pilotnet.png") && !html.contains("Table I"));
+
+    // Nothing to report: a non-zero exit that says why.
+    let empty = tmp.path().join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    steerlab()
+        .arg("report")
+        .arg(&empty)
+        .assert()
+        .failure()
+        .stderr(contains("nothing to report").and(contains("results.json")));
+    steerlab()
+        .arg("report")
+        .arg(tmp.path().join("nope"))
+        .assert()
+        .failure()
+        .stderr(contains("nope: not an experiment folder"));
+}
+
+/// The browser CI installs (Debian's `chromium`), if any.
+fn chromium() -> Option<PathBuf> {
+    ["chromium", "chromium-browser", "google-chrome"]
+        .iter()
+        .find_map(|name| {
+            let out = std::process::Command::new("which")
+                .arg(name)
+                .output()
+                .ok()?;
+            out.status
+                .success()
+                .then(|| PathBuf::from(String::from_utf8_lossy(&out.stdout).trim()))
+        })
+}
+
+/// Runs headless chromium with the flags this closed-network machine needs and a fresh
+/// profile; returns stdout.
+fn headless(browser: &Path, profile: &Path, args: &[String]) -> String {
+    let out = std::process::Command::new(browser)
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--disable-quic",
+            "--hide-scrollbars",
+            "--virtual-time-budget=15000",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .args(args)
+        .output()
+        .expect("chromium starts");
+    assert!(
+        out.status.success(),
+        "chromium failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+#[test]
+fn report_renders_in_a_headless_browser() {
+    let Some(browser) = chromium() else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "CI must install chromium (.ci/run does)"
+        );
+        eprintln!(
+            "SKIPPED report_renders_in_a_headless_browser: no chromium on this machine (apt install chromium)"
+        );
+        return;
+    };
+    let tmp = tempfile::tempdir().unwrap();
+    let report = tmp.path().join("report");
+    copy_tree(&quick().join("report"), &report);
+    // A copy of the page that, once loaded, writes each image's decoded size into the DOM.
+    let html = std::fs::read_to_string(report.join("index.html")).unwrap();
+    let probe = html.replace(
+        "</body>",
+        "<script>window.addEventListener('load',()=>{const p=document.createElement('pre');p.id='probe';p.textContent=[...document.images].map(i=>'IMG '+i.getAttribute('src')+' '+i.naturalWidth+' '+i.naturalHeight+' '+i.complete).join('\\n');document.body.appendChild(p);});</script></body>",
+    );
+    std::fs::write(report.join("probe.html"), probe).unwrap();
+    let url = |f: &str| format!("file://{}", report.join(f).display());
+    let dom = headless(
+        &browser,
+        &tmp.path().join("profile-dom"),
+        &["--dump-dom".into(), url("probe.html")],
+    );
+    let probe = dom
+        .split("<pre id=\"probe\">")
+        .nth(1)
+        .and_then(|p| p.split("</pre>").next())
+        .unwrap_or_else(|| panic!("no probe output: {dom}"));
+    let imgs: Vec<&str> = probe.lines().collect();
+    let expected = html.matches("<img ").count();
+    assert!(expected >= 17, "{expected} images in the page");
+    assert_eq!(imgs.len(), expected, "probe output: {dom}");
+    for l in &imgs {
+        let f: Vec<&str> = l.split(' ').collect();
+        let (w, h): (u32, u32) = (f[2].parse().unwrap(), f[3].parse().unwrap());
+        assert!(w >= 400 && h >= 200 && f[4] == "true", "not loaded: {l}");
+        let png = image::image_dimensions(report.join(f[1])).unwrap();
+        assert_eq!(png, (w, h), "{l}");
+    }
+    // A screenshot of the page as a reader sees it: not blank.
+    let shot = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("report_screenshot.png");
+    let _ = std::fs::remove_file(&shot);
+    headless(
+        &browser,
+        &tmp.path().join("profile-shot"),
+        &[
+            format!("--screenshot={}", shot.display()),
+            "--window-size=1300,2400".into(),
+            url("index.html"),
+        ],
+    );
+    let img = image::open(&shot)
+        .unwrap_or_else(|e| panic!("{}: {e}", shot.display()))
+        .to_rgb8();
+    assert_eq!((img.width(), img.height()), (1300, 2400));
+    let non_white = img
+        .pixels()
+        .filter(|p| p.0.iter().any(|&c| c < 200))
+        .count();
+    let share = non_white as f64 / (img.width() * img.height()) as f64;
+    assert!(
+        share > 0.05,
+        "screenshot nearly blank: {share:.3} non-white"
+    );
+    eprintln!("report screenshot: {}", shot.display());
+}
+
 fn safetensors_with(path: &Path, name: &str, shape: &[usize]) {
     let n: usize = shape.iter().product();
     let header =
@@ -563,11 +774,17 @@ fn report_links_resolve_to_non_blank_figures() {
         "<b>",
         "crc32:",
         "Provenance",
+        "fig2_preprocessing.png",
         "fig7_mean_saliency.png",
+        "Strategies (Fig. 1)",
+        "finetuned-flipped",
+        // The machine, from each run's provenance.json.
+        "Torch threads",
+        " UTC</td>",
     ] {
         assert!(html.contains(needle), "{needle}");
     }
-    assert!(!html.contains("<h2>Missing</h2>"), "{html}");
+    assert!(!html.contains(">Missing</h2>"), "{html}");
     // One sentence per research question and architecture, each with its interval.
     let findings = std::fs::read_to_string(dir.join("findings.md")).unwrap();
     let lines: Vec<&str> = findings.lines().filter(|l| l.starts_with("- ")).collect();

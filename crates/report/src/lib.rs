@@ -4,6 +4,7 @@
 //!
 //! | function | figure of the paper |
 //! |---|---|
+//! | [`preprocessing_steps`] | Fig. 2: raw frame, sky crop, 200 × 66 input and its Y, U, V planes |
 //! | [`saliency_grid`] | Fig. 7: mean saliency map per model over the mean frame, one colour scale |
 //! | [`region_share_bars`] | Fig. 8: Left / Center / Right saliency share, without and with ROI |
 //! | [`mse_bars`] | Fig. 5: test MSE per strategy and architecture |
@@ -26,7 +27,7 @@
 //! ## Reference
 //!
 //! - Paper: "Saliency-Guided Domain Adaptation for Left-Hand Driving in Autonomous Steering"
-//!   (`shared/paper.tex`), Figs. 5–8.
+//!   (`shared/paper.tex`), Figs. 2 and 5–8.
 //! - Colour map: inferno, S. van der Walt and N. Smith, matplotlib ([`colormap`]).
 //! - Series colours: M. Okabe and K. Ito, "Color Universal Design" (2002) ([`palette`]).
 #![deny(missing_docs)]
@@ -38,6 +39,7 @@ mod error;
 pub mod font;
 mod histogram;
 pub mod palette;
+mod preprocess;
 mod saliency;
 mod scatter;
 mod series;
@@ -46,6 +48,7 @@ mod validate;
 pub use bars::{RegionShares, ShareGroup, mse_bars, region_share_bars, region_share_bars_size};
 pub use error::{ReportError, Result};
 pub use histogram::{Dataset, histograms};
+pub use preprocess::{PreprocessSteps, RawFrame, preprocessing_steps};
 pub use saliency::{SALIENCY_UPSCALE, SaliencyPanel, saliency_grid, saliency_grid_size};
 pub use scatter::scatter_fit;
 pub use series::{TrainingSeries, time_series, training_curves};

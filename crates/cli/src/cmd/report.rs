@@ -67,14 +67,60 @@ struct Figure {
 }
 
 /// Writes `DIR/report/` (figures and `index.html`) and returns the path of `index.html`.
-/// A figure whose inputs are missing is listed under "Missing" instead; it is an error only
-/// when `results.json` cannot be read.
+/// What cannot be drawn (a run folder, a file or `results.json` that is missing or damaged)
+/// is listed under "Missing" in the page and on stderr. It is an error when nothing at all
+/// can be reported, or when `results.json` exists but does not parse (the error names its
+/// line and column).
 pub fn write_report(dir: &Path) -> Result<PathBuf> {
-    let results = read_results(dir)?;
+    if !dir.is_dir() {
+        bail!(
+            "{}: not an experiment folder (no such folder)",
+            dir.display()
+        );
+    }
+    let results_path = dir.join("results.json");
+    let mut missing: Vec<String> = Vec::new();
+    let results = if results_path.exists() {
+        Some(read_results(dir)?)
+    } else {
+        missing.push(format!(
+            "{}: not written yet (the experiment has not finished evaluating; run `steerlab experiment --out {}` again to continue it)",
+            results_path.display(),
+            dir.display()
+        ));
+        None
+    };
     let out = dir.join("report");
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let mut figures: Vec<Figure> = Vec::new();
-    let mut missing: Vec<String> = Vec::new();
+    let mut add = |r: Result<Figure>, what: &str, missing: &mut Vec<String>| match r {
+        Ok(f) => figures.push(f),
+        Err(e) => missing.push(format!("{what}: {e:#}")),
+    };
+    // Training curves need only the run folders: pretraining then fine-tuning on one axis.
+    for arch in ["pilotnet", "resnet18"] {
+        let file = format!("training_{arch}.png");
+        add(
+            training_curves(dir, arch, &out.join(&file), &mut missing).map(|_| Figure {
+                file: file.clone(),
+                caption: format!(
+                    "Training curves of {}: train loss and validation MSE per epoch (deg², log scale); fine-tuning continues each pretraining's epochs.",
+                    model_name(arch)
+                ),
+            }),
+            &file,
+            &mut missing,
+        );
+    }
+    let Some(results) = results else {
+        let index = out.join("index.html");
+        let provenance = provenance(dir);
+        paper_order(&mut figures);
+        crate::experiment::write_atomic(&index, &html(None, &[], &figures, &missing, &provenance))?;
+        return finish(dir, index, &figures, &missing);
+    };
+    let mut add = |r: Result<Figure>, what: &str| add(r, what, &mut missing);
+    let mut missing_runs = Vec::new();
     // Every run's predictions, read once (Fig. 6 and the research questions use them).
     let mut preds: BTreeMap<String, Predictions> = BTreeMap::new();
     for r in &results.rows {
@@ -82,13 +128,23 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
             Ok(p) => {
                 preds.insert(r.run.clone(), p);
             }
-            Err(e) => missing.push(format!("{}: {e:#}", r.run)),
+            Err(e) => missing_runs.push(format!("{}: {e:#}", r.run)),
         }
     }
-    let mut add = |r: Result<Figure>, what: &str| match r {
-        Ok(f) => figures.push(f),
-        Err(e) => missing.push(format!("{what}: {e:#}")),
-    };
+    // Fig. 2: one target frame through the preprocessing.
+    add(
+        preprocessing_figure(dir, &results, &out.join("fig2_preprocessing.png")).map(|raw| {
+            Figure {
+                file: "fig2_preprocessing.png".into(),
+                caption: if raw {
+                    "Fig. 2 — Preprocessing of a simulated left-hand frame: the sky (top rows) is cut, the rest resized to the network input and converted to YUV.".into()
+                } else {
+                    "Fig. 2 — Preprocessing: a prepared target test frame and its Y, U, V planes (the raw frames are not kept in a .steer file).".into()
+                },
+            }
+        }),
+        "fig2_preprocessing.png",
+    );
 
     // Figs. 3, 4, 7, 8 come from the attention stage; copied so the folder stands alone.
     for (file, caption) in [
@@ -190,17 +246,6 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
             &file,
         );
     }
-    // Training curves: pretraining then fine-tuning on one epoch axis.
-    for arch in ["pilotnet", "resnet18"] {
-        let file = format!("training_{arch}.png");
-        add(training_curves(dir, arch, &out.join(&file)).map(|_| Figure {
-            file: file.clone(),
-            caption: format!(
-                "Training curves of {}: train loss and validation MSE per epoch (deg², log scale); fine-tuning continues each pretraining's epochs.",
-                model_name(arch)
-            ),
-        }), &file);
-    }
     // Steering histograms of the data.
     add(
         histograms(dir, &results, &out.join("steering_histograms.png")).map(|_| Figure {
@@ -217,21 +262,44 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
             Vec::new()
         }
     };
+    missing.extend(missing_runs);
     let mut md = String::from("# Findings\n\n");
     for (q, s) in &findings {
         md += &format!("- {q} {s}\n");
     }
     crate::experiment::write_atomic(&dir.join("findings.md"), &md)?;
     let index = out.join("index.html");
-    crate::experiment::write_atomic(&index, &html(&results, &findings, &figures, &missing))?;
+    let provenance = provenance(dir);
+    paper_order(&mut figures);
+    crate::experiment::write_atomic(
+        &index,
+        &html(Some(&results), &findings, &figures, &missing, &provenance),
+    )?;
+    finish(dir, index, &figures, &missing)
+}
+
+/// Sorts figures by their number in the paper (`figN_…`), unnumbered ones last, otherwise
+/// keeping the order they were drawn in.
+fn paper_order(figures: &mut [Figure]) {
+    figures.sort_by_key(|f| {
+        f.file
+            .strip_prefix("fig")
+            .and_then(|r| r.split('_').next())
+            .and_then(|n| n.parse::<u32>().ok())
+            .unwrap_or(u32::MAX)
+    });
+}
+
+/// Prints what is missing; an error when not one figure could be drawn.
+fn finish(dir: &Path, index: PathBuf, figures: &[Figure], missing: &[String]) -> Result<PathBuf> {
     if figures.is_empty() {
         bail!(
-            "{}: no figure could be drawn: {}",
+            "{}: nothing to report: {}",
             dir.display(),
             missing.join("; ")
         );
     }
-    for m in &missing {
+    for m in missing {
         eprintln!("report: missing {m}");
     }
     Ok(index)
@@ -329,27 +397,58 @@ fn read_metrics(path: &Path) -> Result<Vec<(f64, f64, f64)>> {
         .collect())
 }
 
-fn training_curves(dir: &Path, arch: &str, out: &Path) -> Result<()> {
+/// The training curves of `arch`'s four runs; a run whose `metrics.csv` is missing or damaged
+/// is left out and listed in `missing` (an error only when none of them can be read).
+fn training_curves(dir: &Path, arch: &str, out: &Path, missing: &mut Vec<String>) -> Result<()> {
     let mut owned: Vec<Curve> = Vec::new();
+    let mut unread = Vec::new();
     for (pre, fine) in [
         ("source", "finetuned"),
         ("source-flipped", "finetuned-flipped"),
     ] {
-        let p = read_metrics(&dir.join(format!("runs/{arch}-{pre}/metrics.csv")))?;
-        let epochs = p.len() as f64;
-        owned.push(Curve {
-            label: pre.to_string(),
-            points: p,
-            finetune_start: None,
-        });
-        let f = read_metrics(&dir.join(format!("runs/{arch}-{fine}/metrics.csv")))?;
-        let f: Vec<(f64, f64, f64)> = f.into_iter().map(|(e, a, b)| (e + epochs, a, b)).collect();
-        owned.push(Curve {
-            label: fine.to_string(),
-            points: f,
-            finetune_start: Some(epochs + 0.5),
-        });
+        let mut read = |run: &str| {
+            let path = dir.join(format!("runs/{arch}-{run}/metrics.csv"));
+            match read_metrics(&path) {
+                Ok(m) if !m.is_empty() => Some(m),
+                Ok(_) => {
+                    unread.push(format!("{}: no epoch finished yet", path.display()));
+                    None
+                }
+                Err(e) => {
+                    unread.push(format!("{e:#}"));
+                    None
+                }
+            }
+        };
+        let p = read(pre);
+        let f = read(fine);
+        let epochs = p.as_ref().map_or(0, Vec::len) as f64;
+        if let Some(p) = p {
+            owned.push(Curve {
+                label: pre.to_string(),
+                points: p,
+                finetune_start: None,
+            });
+        }
+        if let Some(f) = f {
+            owned.push(Curve {
+                label: fine.to_string(),
+                points: f.into_iter().map(|(e, a, b)| (e + epochs, a, b)).collect(),
+                finetune_start: (epochs > 0.0).then_some(epochs + 0.5),
+            });
+        }
     }
+    if owned.is_empty() {
+        bail!("no training run of {arch}: {}", unread.join("; "));
+    }
+    let name = out
+        .file_name()
+        .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+    missing.extend(
+        unread
+            .into_iter()
+            .map(|u| format!("{name} (curve left out): {u}")),
+    );
     let series: Vec<steerlab_report::TrainingSeries<'_>> = owned
         .iter()
         .map(|c| steerlab_report::TrainingSeries {
@@ -360,6 +459,128 @@ fn training_curves(dir: &Path, arch: &str, out: &Path) -> Result<()> {
         .collect();
     steerlab_report::training_curves(&series, out)?;
     Ok(())
+}
+
+/// Fig. 2 for a frame in the middle of the target recording: re-rendered by the simulator with
+/// the experiment's settings when the data is simulated (returns `true`), else the first test
+/// frame of the user's `.steer` file, prepared steps only (`false`).
+fn preprocessing_figure(dir: &Path, results: &Results, out: &Path) -> Result<bool> {
+    let c = &results.config.target;
+    let pre = steerlab_data::PreprocessConfig::default();
+    let (w, h) = (pre.width as usize, pre.height as usize);
+    if c.steer.is_none() {
+        let sim = steerlab_sim::SimConfig {
+            domain: steerlab_sim::Domain::LeftHand,
+            frames: c.frames,
+            fps: c.fps,
+            seed: c.sim_seed,
+            ..steerlab_sim::SimConfig::default()
+        };
+        let (raw, _) = steerlab_sim::render_frame_rgb(&sim, c.frames / 2)
+            .context("rendering a target frame")?;
+        let mut p = steerlab_data::Preprocessor::new();
+        let yuv = p.prepare(&raw, &pre);
+        let rgb = steerlab_data::preprocess::yuv_planar_to_image(&yuv, pre.width, pre.height);
+        steerlab_report::preprocessing_steps(
+            &steerlab_report::PreprocessSteps {
+                raw: Some(steerlab_report::RawFrame {
+                    rgb: raw.as_raw(),
+                    width: raw.width() as usize,
+                    height: raw.height() as usize,
+                    crop_top_px: pre.crop_for_height(raw.height()) as usize,
+                }),
+                prepared_rgb: rgb.as_raw(),
+                yuv: &yuv,
+                width: w,
+                height: h,
+            },
+            out,
+        )?;
+        return Ok(true);
+    }
+    let ds = open_data(dir, &results.target.path)?;
+    let i = *ds
+        .indices(steerlab_data::Split::Test)
+        .first()
+        .context("the target data has no test frame")?;
+    let m = ds.meta();
+    let (w, h) = (m.width as usize, m.height as usize);
+    let yuv = ds.image(i);
+    let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, m.width, m.height);
+    steerlab_report::preprocessing_steps(
+        &steerlab_report::PreprocessSteps {
+            raw: None,
+            prepared_rgb: rgb.as_raw(),
+            yuv,
+            width: w,
+            height: h,
+        },
+        out,
+    )?;
+    Ok(false)
+}
+
+/// One training or resume session of a run, from its `provenance.json`.
+#[derive(serde::Deserialize)]
+struct Session {
+    kind: String,
+    unix_time_s: u64,
+    #[serde(default)]
+    host: String,
+    #[serde(default)]
+    cpu: String,
+    #[serde(default)]
+    cpus: u64,
+    #[serde(default)]
+    torch_threads: i64,
+    #[serde(default)]
+    device: String,
+    #[serde(default)]
+    steerlab_version: String,
+}
+
+#[derive(serde::Deserialize)]
+struct ProvenanceFile {
+    sessions: Vec<Session>,
+}
+
+/// Each run's sessions (run name, sessions), from `runs/*/provenance.json`, sorted by run.
+/// Unreadable files are skipped (the run's other files still tell its numbers).
+fn provenance(dir: &Path) -> Vec<(String, Vec<Session>)> {
+    let Ok(entries) = std::fs::read_dir(dir.join("runs")) else {
+        return Vec::new();
+    };
+    let mut out: Vec<(String, Vec<Session>)> = entries
+        .filter_map(|e| {
+            let e = e.ok()?;
+            let text = std::fs::read_to_string(e.path().join("provenance.json")).ok()?;
+            let p: ProvenanceFile = serde_json::from_str(&text).ok()?;
+            Some((e.file_name().to_string_lossy().into_owned(), p.sessions))
+        })
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out
+}
+
+/// `unix_time_s` as `YYYY-MM-DD HH:MM UTC` (proleptic Gregorian calendar).
+fn utc(unix_time_s: u64) -> String {
+    let days = (unix_time_s / 86_400) as i64;
+    let secs = unix_time_s % 86_400;
+    // Days since 1970-01-01 to a civil date (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
+        secs / 3600,
+        secs % 3600 / 60
+    )
 }
 
 fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
@@ -505,50 +726,110 @@ fn share_comparison(dir: &Path, run_a: &str, run_b: &str, seed: u64) -> Option<S
     ))
 }
 
+/// The four strategies (paper Fig. 1) as a table: strategy, pretraining data, fine-tuning data.
+const STRATEGY_DATA: [(&str, &str, &str); 4] = [
+    ("source", "right-hand (source), as recorded", "—"),
+    (
+        "source-flipped",
+        "right-hand (source), mirrored: image flipped, steering negated",
+        "—",
+    ),
+    (
+        "finetuned",
+        "right-hand (source), as recorded",
+        "left-hand (target) train split",
+    ),
+    (
+        "finetuned-flipped",
+        "right-hand (source), mirrored",
+        "left-hand (target) train split",
+    ),
+];
+
 fn html(
-    results: &Results,
+    results: Option<&Results>,
     findings: &[(String, String)],
     figures: &[Figure],
     missing: &[String],
+    provenance: &[(String, Vec<Session>)],
 ) -> String {
     let mut h = String::from(
-        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>steerlab report</title>\n<style>\nbody{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\ntable{border-collapse:collapse;font-size:14px}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}\nfigure{margin:2em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;margin-top:.4em}\ncode,pre{background:#f6f6f6}\n</style>\n</head>\n<body>\n<h1>steerlab: right-hand → left-hand steering study</h1>\n",
+        "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>steerlab report</title>\n<style>\nbody{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\ntable{border-collapse:collapse;font-size:14px;margin:.5em 0}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}\ntable.text td{text-align:left}\nfigure{margin:2em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;margin-top:.4em}\ncode,pre{background:#f6f6f6}.missing{color:#a40000}\n</style>\n</head>\n<body>\n<h1>steerlab: right-hand → left-hand steering study</h1>\n",
     );
-    let _ = writeln!(
-        h,
-        "<p>steerlab {} · seed {} · target test split: {} frames · constant predictor (target train mean) MSE {:.3} deg²</p>",
-        esc(&results.steerlab_version),
-        results.config.seed,
-        results.rows.first().map_or(0, |r| r.count),
-        results.constant_baseline_mse_deg2
-    );
-    h += "<h2>Table I</h2>\n<table>\n<tr>";
-    for c in HEADERS {
-        let _ = write!(h, "<th>{}</th>", esc(c));
-    }
-    h += "</tr>\n";
-    for line in crate::experiment::table::markdown(&results.rows)
-        .lines()
-        .skip(2)
-    {
-        h += "<tr>";
-        for cell in line.trim_matches('|').split('|') {
-            let cell = cell.trim();
-            let cell = match cell.strip_prefix("**").and_then(|c| c.strip_suffix("**")) {
-                Some(b) => format!("<b>{}</b>", esc(b)),
-                None => esc(cell),
-            };
-            let _ = write!(h, "<td>{cell}</td>");
+    if let Some(results) = results {
+        let _ = writeln!(
+            h,
+            "<p>steerlab {} · seed {} · target test split: {} frames · constant predictor (target train mean) MSE {:.3} deg²</p>",
+            esc(&results.steerlab_version),
+            results.config.seed,
+            results.rows.first().map_or(0, |r| r.count),
+            results.constant_baseline_mse_deg2
+        );
+        h += "<h2>Table I</h2>\n<table>\n<tr>";
+        for c in HEADERS {
+            let _ = write!(h, "<th>{}</th>", esc(c));
         }
         h += "</tr>\n";
-    }
-    h += "</table>\n<p>Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); best MSE per architecture in bold; shares in % of each image's saliency.</p>\n";
-    if !findings.is_empty() {
-        h += "<h2>Research questions</h2>\n<ul>\n";
-        for (q, s) in findings {
-            let _ = writeln!(h, "<li><b>{}</b> {}</li>", esc(q), esc(s));
+        for line in crate::experiment::table::markdown(&results.rows)
+            .lines()
+            .skip(2)
+        {
+            h += "<tr>";
+            for cell in line.trim_matches('|').split('|') {
+                let cell = cell.trim();
+                let cell = match cell.strip_prefix("**").and_then(|c| c.strip_suffix("**")) {
+                    Some(b) => format!("<b>{}</b>", esc(b)),
+                    None => esc(cell),
+                };
+                let _ = write!(h, "<td>{cell}</td>");
+            }
+            h += "</tr>\n";
         }
-        h += "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks (2,000 resamples, seeded). Saliency-share intervals resample the sampled images (paired, 2,000 resamples); the images come from few time blocks and neighbours look alike, so those intervals understate the uncertainty: read differences of a point or two as none. One training seed: all intervals cover test-set sampling, not training randomness.</p>\n";
+        h += "</table>\n<p>Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); best MSE per architecture in bold; shares in % of each image's saliency. Also in <code>table.md</code> and <code>table.csv</code> beside <code>results.json</code>.</p>\n";
+        if !findings.is_empty() {
+            h += "<h2>Research questions</h2>\n<ul>\n";
+            for (q, s) in findings {
+                let _ = writeln!(h, "<li><b>{}</b> {}</li>", esc(q), esc(s));
+            }
+            h += "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks (2,000 resamples, seeded). Saliency-share intervals resample the sampled images (paired, 2,000 resamples); the images come from few time blocks and neighbours look alike, so those intervals understate the uncertainty: read differences of a point or two as none. One training seed: all intervals cover test-set sampling, not training randomness.</p>\n";
+        }
+        h += "<h2>Strategies (Fig. 1)</h2>\n<table class=\"text\">\n<tr><th>Strategy</th><th>Pretraining data</th><th>Fine-tuning data</th>";
+        for &arch in &results.config.archs {
+            let _ = write!(
+                h,
+                "<th>{} epochs (lr)</th>",
+                esc(model_name(&arch.to_string()))
+            );
+        }
+        h += "</tr>\n";
+        for (name, pre, fine) in STRATEGY_DATA {
+            let _ = write!(
+                h,
+                "<tr><td>{}</td><td>{}</td><td>{}</td>",
+                esc(name),
+                esc(pre),
+                esc(fine)
+            );
+            for &arch in &results.config.archs {
+                let p = results.config.pretrain.get(arch);
+                let cell = if fine == "—" {
+                    format!("{} ({})", p.epochs, p.lr)
+                } else {
+                    let f = results.config.finetune.get(arch);
+                    format!("{} ({}) + {} ({})", p.epochs, p.lr, f.epochs, f.lr)
+                };
+                let _ = write!(h, "<td>{}</td>", esc(&cell));
+            }
+            h += "</tr>\n";
+        }
+        h += "</table>\n<p>Every model is evaluated on the left-hand (target) test split. Fine-tuning starts from the weights of the pretraining run above it and trains every layer.</p>\n";
+    }
+    if !missing.is_empty() {
+        h += "<h2 class=\"missing\">Missing</h2>\n<p>These parts of the experiment folder could not be read; the rest of the report is drawn without them.</p>\n<ul>\n";
+        for m in missing {
+            let _ = writeln!(h, "<li>{}</li>", esc(m));
+        }
+        h += "</ul>\n";
     }
     h += "<h2>Figures</h2>\n";
     for f in figures {
@@ -560,28 +841,66 @@ fn html(
             esc(&f.caption)
         );
     }
-    if !missing.is_empty() {
-        h += "<h2>Missing</h2>\n<ul>\n";
-        for m in missing {
-            let _ = writeln!(h, "<li>{}</li>", esc(m));
+    h += "<h2>Provenance</h2>\n";
+    if let Some(results) = results {
+        h += "<ul>\n";
+        for (side, d) in [("source", &results.source), ("target", &results.target)] {
+            let _ = writeln!(
+                h,
+                "<li>{side}: <code>{}</code>, {} frames (train/val/test {}/{}/{}), checksum <code>{}</code></li>",
+                esc(&d.path),
+                d.frames,
+                d.splits[0],
+                d.splits[1],
+                d.splits[2],
+                esc(&d.checksum)
+            );
         }
-        h += "</ul>\n";
-    }
-    h += "<h2>Provenance</h2>\n<ul>\n";
-    for (side, d) in [("source", &results.source), ("target", &results.target)] {
         let _ = writeln!(
             h,
-            "<li>{side}: <code>{}</code>, {} frames (train/val/test {}/{}/{}), checksum <code>{}</code></li>",
-            esc(&d.path),
-            d.frames,
-            d.splits[0],
-            d.splits[1],
-            d.splits[2],
-            esc(&d.checksum)
+            "<li>steerlab {}, seed {}</li>\n</ul>",
+            esc(&results.steerlab_version),
+            results.config.seed
         );
     }
-    h += "</ul>\n<h3>Configuration</h3>\n<pre>";
-    h += &esc(&results.config.to_toml());
-    h += "</pre>\n<p>Run folders hold <code>config.toml</code>, <code>metrics.csv</code>, <code>eval.json</code>, <code>predictions.csv</code>, <code>provenance.json</code> (date, host, CPU, threads, device) and <code>saliency/</code>.</p>\n</body>\n</html>\n";
+    if !provenance.is_empty() {
+        h += "<p>Training sessions, from each run's <code>provenance.json</code>:</p>\n<table class=\"text\">\n<tr><th>Run</th><th>Session</th><th>Date</th><th>Host</th><th>CPU</th><th>Cores</th><th>Torch threads</th><th>Device</th><th>steerlab</th></tr>\n";
+        for (run, sessions) in provenance {
+            for s in sessions {
+                let _ = writeln!(
+                    h,
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    esc(run),
+                    esc(&s.kind),
+                    utc(s.unix_time_s),
+                    esc(&s.host),
+                    esc(&s.cpu),
+                    s.cpus,
+                    s.torch_threads,
+                    esc(&s.device),
+                    esc(&s.steerlab_version)
+                );
+            }
+        }
+        h += "</table>\n";
+    }
+    if let Some(results) = results {
+        h += "<h3>Configuration</h3>\n<pre>";
+        h += &esc(&results.config.to_toml());
+        h += "</pre>\n";
+    }
+    h += "<p>Run folders hold <code>config.toml</code>, <code>metrics.csv</code>, <code>eval.json</code>, <code>predictions.csv</code>, <code>provenance.json</code> and <code>saliency/</code>.</p>\n</body>\n</html>\n";
     h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_dates() {
+        assert_eq!(utc(0), "1970-01-01 00:00 UTC");
+        assert_eq!(utc(951_782_400), "2000-02-29 00:00 UTC");
+        assert_eq!(utc(1_797_277_706), "2026-12-14 19:48 UTC");
+    }
 }

@@ -250,4 +250,61 @@ mod tests {
         assert!(block_bootstrap_diff(&[], &[], &[], 0).is_none());
         assert!(block_bootstrap_diff(&[1.0], &[1.0, 2.0], &[(0, 0)], 0).is_none());
     }
+
+    /// The computed sentences on fixed inputs: a significant improvement, a significant loss,
+    /// no significant difference, and the saliency-share sentences; then the whole path from
+    /// fixed per-frame errors through the block bootstrap to the sentence.
+    #[test]
+    fn sentences_snapshot() {
+        let c = |baseline: &str, strategy: &str, base: f64, mse: f64, ci: [f64; 2]| Comparison {
+            arch: "pilotnet".into(),
+            question: QUESTIONS[0].2.into(),
+            baseline: baseline.into(),
+            strategy: strategy.into(),
+            baseline_mse_deg2: base,
+            mse_deg2: mse,
+            diff_deg2: mse - base,
+            ci95_deg2: ci,
+            blocks: 12,
+            significant: ci[0] > 0.0 || ci[1] < 0.0,
+        };
+        let mut text = vec![
+            sentence(
+                &c("source", "finetuned", 2.0, 0.5, [-2.1, -0.9]),
+                "PilotNet",
+            ),
+            sentence(
+                &c("source", "source-flipped", 1.0, 1.52, [0.05, 1.68]),
+                "ResNet-18",
+            ),
+            sentence(
+                &c("finetuned", "finetuned-flipped", 0.689, 0.7, [-0.2, 0.25]),
+                "PilotNet",
+            ),
+            share_sentence("Left share", -3.25, [-5.0, -1.5], 100),
+            share_sentence("Right share", 0.4, [-0.6, 1.4], 100),
+        ];
+        // 8 blocks of 10 frames; model b is better in every block, by more in later ones.
+        let a: Vec<f64> = (0..80).map(|i| 1.0 + (i % 10) as f64 / 10.0).collect();
+        let b: Vec<f64> = (0..80).map(|i| a[i] - 0.1 * (i / 10) as f64).collect();
+        let blocks: Vec<(u32, u64)> = (0..80).map(|i| (0, i / 10)).collect();
+        let (d, ci, n) = block_bootstrap_diff(&a, &b, &blocks, 7).unwrap();
+        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+        text.push(sentence(
+            &Comparison {
+                arch: "resnet18".into(),
+                question: QUESTIONS[2].2.into(),
+                baseline: "finetuned".into(),
+                strategy: "finetuned-flipped".into(),
+                baseline_mse_deg2: mean(&a),
+                mse_deg2: mean(&b),
+                diff_deg2: d,
+                ci95_deg2: ci,
+                blocks: n,
+                significant: ci[0] > 0.0 || ci[1] < 0.0,
+            },
+            "ResNet-18",
+        ));
+        insta::assert_snapshot!(text.join("\n"));
+    }
 }

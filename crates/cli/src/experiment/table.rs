@@ -182,4 +182,32 @@ mod tests {
             "{c}"
         );
     }
+
+    /// Table I of a full experiment on fixed numbers, as `table.md` and `table.csv` write it.
+    #[test]
+    fn table_snapshot() {
+        let mut rows = Vec::new();
+        for (k, arch) in ["pilotnet", "resnet18"].iter().enumerate() {
+            for (j, strategy) in STRATEGIES.iter().enumerate() {
+                let mut r = row(
+                    arch,
+                    strategy,
+                    0.5 + (j as f64 - 1.5).powi(2) * (k + 1) as f64,
+                );
+                r.count = 412;
+                r.pearson_r = Some(0.9 - 0.1 * j as f64);
+                r.slope = Some(0.8 - 0.05 * j as f64);
+                r.bias_deg = Some(-0.2 + 0.1 * j as f64);
+                r.collapsed = k == 1 && j == 0;
+                if j != 3 {
+                    r.saliency = Some([20.0 + j as f64, 60.0 - j as f64, 20.0]);
+                    r.saliency_roi = Some([10.5, 80.25, 9.25]);
+                    r.saliency_images = Some(100);
+                }
+                rows.push(r);
+            }
+        }
+        insta::assert_snapshot!("table_md", markdown(&rows));
+        insta::assert_snapshot!("table_csv", csv(&rows));
+    }
 }
