@@ -139,6 +139,10 @@ pub fn share_sentence(what: &str, diff: f64, ci: [f64; 2], n: usize) -> String {
     )
 }
 
+/// Below this many test blocks a block bootstrap has too few distinct resamples to give a
+/// trustworthy interval, and the sentence says so.
+pub const FEW_BLOCKS: usize = 10;
+
 /// The sentence of one comparison.
 pub fn sentence(c: &Comparison, model: &str) -> String {
     let rel = if c.baseline_mse_deg2 > 0.0 {
@@ -151,11 +155,17 @@ pub fn sentence(c: &Comparison, model: &str) -> String {
     } else {
         "raised"
     };
-    let verdict = if c.significant {
-        "the interval excludes 0"
+    let mut verdict = if c.significant {
+        "the interval excludes 0".to_string()
     } else {
-        "the interval contains 0: no significant difference"
+        "the interval contains 0: no significant difference".to_string()
     };
+    if c.blocks < FEW_BLOCKS {
+        verdict += &format!(
+            "; with only {} blocks the interval is coarse: treat it as a rough guide",
+            c.blocks
+        );
+    }
     format!(
         "{model}: {} {verb} the test MSE by {:.0} % relative to {} ({:.3} vs {:.3} deg², difference {:+.3} deg², 95 % block-bootstrap interval [{:+.3}, {:+.3}] over {} time blocks; {verdict}).",
         c.strategy,
@@ -220,12 +230,20 @@ mod tests {
             mse_deg2: 1.5,
             diff_deg2: -0.5,
             ci95_deg2: [-0.9, 0.1],
-            blocks: 8,
+            blocks: 12,
             significant: false,
         };
         assert_eq!(
             sentence(&c, "PilotNet"),
-            "PilotNet: finetuned-flipped lowered the test MSE by 25 % relative to finetuned (1.500 vs 2.000 deg², difference -0.500 deg², 95 % block-bootstrap interval [-0.900, +0.100] over 8 time blocks; the interval contains 0: no significant difference)."
+            "PilotNet: finetuned-flipped lowered the test MSE by 25 % relative to finetuned (1.500 vs 2.000 deg², difference -0.500 deg², 95 % block-bootstrap interval [-0.900, +0.100] over 12 time blocks; the interval contains 0: no significant difference)."
+        );
+        let few = Comparison { blocks: 5, ..c };
+        assert!(
+            sentence(&few, "PilotNet").ends_with(
+                "no significant difference; with only 5 blocks the interval is coarse: treat it as a rough guide)."
+            ),
+            "{}",
+            sentence(&few, "PilotNet")
         );
     }
 
