@@ -8,7 +8,7 @@ OUT ?= results
 ENV := . scripts/env.sh &&
 STEERLAB = $(ENV) $(CARGO) run --release --locked -q -p steerlab --
 
-.PHONY: run demo-data test build bench bench-memory clean env
+.PHONY: run demo-data test build bench bench-memory bench-compare clean env
 
 ## The paper's study on the built-in simulator data: four strategies × PilotNet/ResNet-18,
 ## evaluated on the left-hand test split; results/table.md, results/results.json.
@@ -28,6 +28,7 @@ demo-data:
 test:
 	$(ENV) OMP_WAIT_POLICY=PASSIVE $(CARGO) test --locked --workspace --all-targets
 	$(ENV) $(CARGO) test --locked --workspace --doc
+	bench/compare --check-only
 
 build:
 	$(ENV) $(CARGO) build --release --locked -p steerlab
@@ -39,6 +40,10 @@ bench:
 ## Peak anonymous memory of `steerlab train` on 3,000- and 30,000-frame datasets.
 bench-memory: build
 	$(ENV) python3 bench/train_memory.py
+
+## steerlab vs PyTorch / Captum / OpenCV side by side (bench/results.md); ≤ 20 min.
+bench-compare:
+	bench/compare $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
 
 ## Print the environment plain cargo needs (eval "$$(make -s env)").
 env:

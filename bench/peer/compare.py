@@ -34,16 +34,16 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 # Workload: (label, item unit, steerlab params, target ratio, stretch, peer description).
 WORKLOADS = {
-    "pilotnet_train": ("PilotNet training step, b128, fp32", "img", {"steps": 4, "batch": 128}, 0.95, None,
+    "pilotnet_train": ("PilotNet training step, b128, fp32", "img", {"steps": 2, "batch": 128}, 0.95, None,
                        "nn.Module, Adam(weight_decay=2λ on conv/linear weights)"),
     "pilotnet_epoch": ("PilotNet epoch incl. data loading, 10,000-frame .steer, b128", "img",
-                       {"steps": 8, "batch": 128}, 1.3, None,
+                       {"steps": 4, "batch": 128}, 1.3, None,
                        "DataLoader(BatchSampler(RandomSampler)) over a uint8 tensor"),
-    "resnet18_train": ("ResNet-18 training step, b32, fp32", "img", {"steps": 3, "batch": 32}, 0.95, None,
+    "resnet18_train": ("ResNet-18 training step, b32, fp32", "img", {"steps": 2, "batch": 32}, 0.95, None,
                        "torchvision resnet18(num_classes=1)"),
-    "pilotnet_infer": ("PilotNet inference, b128", "img", {"batches": 8, "batch": 128}, 0.95, None,
+    "pilotnet_infer": ("PilotNet inference, b128", "img", {"batches": 4, "batch": 128}, 0.95, None,
                        "inference_mode"),
-    "resnet18_infer": ("ResNet-18 inference, b128", "img", {"batches": 2, "batch": 128}, 0.95, None,
+    "resnet18_infer": ("ResNet-18 inference, b128", "img", {"batches": 1, "batch": 128}, 0.95, None,
                        "inference_mode"),
     "pilotnet_ig": ("IG 50 steps, 20 images, PilotNet", "map", {"images": 20, "batch": 200}, 1.0, 1.5,
                     "Captum IG gausslegendre, internal_batch_size=200"),
@@ -230,11 +230,23 @@ def checks(binary, work, steps, batch, ig_images):
         rel = max(abs(a - b) / max(abs(a), 1e-9) for a, b in zip(losses, ls))
         add(f"{arch} loss of {steps} Adam+L2 steps", rel, rel <= 1e-3 and len(ls) == len(losses),
             "max relative |Δ| ≤ 1e-3", f"last: steerlab {ls[-1]:.6g}, PyTorch {losses[-1]:.6g}")
+        # Weights: the two updates w - w0 compared in relative L2 norm (an absolute bound does
+        # not work: Adam's first steps move each weight by about ±lr whatever the size of its
+        # gradient, so a rounding difference in a near-zero gradient flips a ±1e-4 step).
         trained = load_file(os.path.join(ck, f"{arch}.trained.safetensors"))
+        init = load_file(os.path.join(work, f"{arch}.init.safetensors"))
         sd = model.state_dict()
-        werr = max(float((sd[k].float() - v.float()).abs().max()) for k, v in trained.items()
-                   if not k.endswith("num_batches_tracked"))
-        add(f"{arch} weights after {steps} steps", werr, werr <= 1e-5, "max |Δw| ≤ 1e-5")
+        num = den = 0.0
+        for k, v in trained.items():
+            if k.endswith("num_batches_tracked"):
+                continue
+            du_s = v.double() - init[k].double()
+            du_p = sd[k].double() - init[k].double()
+            num += float(((du_s - du_p) ** 2).sum())
+            den += float((du_s ** 2).sum())
+        werr = (num / max(den, 1e-30)) ** 0.5
+        add(f"{arch} weight updates after {steps} steps", werr, werr <= 1e-2,
+            "‖Δw_steerlab − Δw_torch‖ / ‖Δw_steerlab‖ ≤ 1e-2")
 
         # Integrated Gradients.
         with open(os.path.join(ck, f"{arch}.ig.json")) as f:

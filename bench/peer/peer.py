@@ -242,7 +242,23 @@ class Ig(Workload):
         self.model = fx.model(arch).eval()
         self.images = fx.frames[:images].clone()
         self.ibs = internal_batch_size
-        self.flops = count_flops(lambda: captum_ig(self.model, normalize(self.images), self.ibs))
+        # FLOPs: one point's forward + input gradient, times the 50 points of every image, plus
+        # the forwards at the inputs and baselines (FlopCounterMode cannot wrap Captum itself).
+        x = normalize(self.images[:1]).requires_grad_(True)
+
+        def point():  # backward() with frozen weights: the input gradient only, like IG
+            self.model(x).sum().backward()
+
+        with torch.no_grad():
+            fwd = count_flops(lambda: self.model(x))
+        flags = [p.requires_grad for p in self.model.parameters()]
+        for p in self.model.parameters():
+            p.requires_grad_(False)
+        per_point = count_flops(point)
+        for p, f in zip(self.model.parameters(), flags):
+            p.requires_grad_(f)
+        n = self.images.shape[0]
+        self.flops = per_point * 50 * n + 2 * fwd * n
 
     def run(self):
         attr, _, _, _ = captum_ig(self.model, normalize(self.images), self.ibs)
