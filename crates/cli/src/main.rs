@@ -22,6 +22,11 @@ struct Cli {
     /// No progress bars and only warnings and errors.
     #[arg(short, long, global = true)]
     quiet: bool,
+    /// libtorch's intra-op CPU threads (default: libtorch's choice, one per core). Training
+    /// on the CPU is bit-for-bit reproducible, and resumable to the same bits, for a given
+    /// thread count; it is recorded in each run's provenance.json.
+    #[arg(long, global = true, env = "STEERLAB_THREADS", value_parser = clap::value_parser!(i32).range(1..=4096))]
+    threads: Option<i32>,
     #[command(subcommand)]
     command: Command,
 }
@@ -56,6 +61,9 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     progress::init_logging(cli.verbose, cli.quiet);
     let ui = progress::Ui::new(cli.quiet);
+    if let Some(n) = cli.threads {
+        tch::set_num_threads(n);
+    }
     let result = match cli.command {
         Command::Synth(a) => cmd::synth::run(a, &ui),
         Command::Prepare(a) => cmd::prepare::run(a, &ui),

@@ -345,11 +345,22 @@ pub fn import_safetensors(
     }
     let head = model.arch().head_names();
     let vars = model.named_variables();
+    // A recorded target scale is adopted by `train --init-weights`: it must be a usable one.
+    let target_scale_deg = match file.metadata().get(META_TARGET_SCALE) {
+        None => None,
+        Some(s) => match s.trim().parse::<f64>() {
+            Ok(v) if v.is_finite() && v > 0.0 => Some(v),
+            _ => {
+                return Err(NnError::BadMetadata {
+                    path: path.into(),
+                    key: META_TARGET_SCALE.into(),
+                    reason: format!("{s:?} is not a positive number of degrees"),
+                });
+            }
+        },
+    };
     let mut report = ImportReport {
-        target_scale_deg: file
-            .metadata()
-            .get(META_TARGET_SCALE)
-            .and_then(|s| s.parse().ok()),
+        target_scale_deg,
         ..Default::default()
     };
     let mut reinit_head = false;

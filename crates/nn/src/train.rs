@@ -433,9 +433,31 @@ pub fn train(
     }
     std::fs::create_dir_all(run_dir).map_err(|e| NnError::io(run_dir, e))?;
 
+    let model = initial_model(cfg, init.as_ref(), opts.device)?;
+    let mut resolved = *cfg;
+    resolved.target_scale_deg = model.target_scale_deg();
+    let data_path = std::fs::canonicalize(data.path()).unwrap_or_else(|_| data.path().into());
+    let run_cfg = RunConfig {
+        steerlab_version: env!("CARGO_PKG_VERSION").into(),
+        data: DataRecord {
+            path: data_path,
+            checksum: data.checksum(),
+            frames: data.len() as u64,
+        },
+        init,
+        train: resolved,
+    };
+    run_cfg.write(run_dir)?;
+    write_provenance(run_dir, "train", opts.device)?;
+    start(resolved, data, splits, run_dir, model, opts, progress)
+}
+
+/// The weights a run starts from: initialised from the seed, then `init` loaded (see
+/// [`Init`]). libtorch's generator is seeded first, so this is the same every time.
+fn initial_model(cfg: &TrainConfig, init: Option<&Init>, device: Device) -> Result<SteeringModel> {
     tch::manual_seed(cfg.seed as i64);
-    let mut model = cfg.model_config().init(opts.device)?;
-    match &init {
+    let mut model = cfg.model_config().init(device)?;
+    match init {
         None => {}
         Some(Init::Run(p)) => {
             let ckpt = if p.is_dir() {
@@ -459,21 +481,19 @@ pub fn train(
             );
         }
     }
-    let mut resolved = *cfg;
-    resolved.target_scale_deg = model.target_scale_deg();
-    let data_path = std::fs::canonicalize(data.path()).unwrap_or_else(|_| data.path().into());
-    let run_cfg = RunConfig {
-        steerlab_version: env!("CARGO_PKG_VERSION").into(),
-        data: DataRecord {
-            path: data_path,
-            checksum: data.checksum(),
-            frames: data.len() as u64,
-        },
-        init,
-        train: resolved,
-    };
-    run_cfg.write(run_dir)?;
-    write_provenance(run_dir, "train", opts.device)?;
+    Ok(model)
+}
+
+/// Trains `model` (fresh from [`initial_model`]) from epoch 1.
+fn start(
+    resolved: TrainConfig,
+    data: &SteerDataset,
+    splits: Splits,
+    run_dir: &Path,
+    model: SteeringModel,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
     let adam = Adam::new(model.var_store(), resolved.adam_config())?;
     let state = TrainState {
         seed: resolved.seed,
@@ -498,7 +518,8 @@ pub fn train(
 /// Continues the run in `run_dir` from its `last` checkpoint on `data` (the same file: its
 /// checksum must match the one in `config.toml`), to the same weights and `metrics.csv` as an
 /// uninterrupted run (bit-exact on the CPU with the same thread count). A finished run returns
-/// at once.
+/// at once; a run stopped before its first checkpoint starts over from its `config.toml`.
+/// Temporary files a killed session left behind are removed first.
 ///
 /// Errors: no run in `run_dir`, an unreadable `config.toml` (unknown key, bad value), other
 /// data ([`NnError::DataMismatch`]), a damaged checkpoint, and the errors of [`train`].
@@ -517,6 +538,7 @@ pub fn resume(
         });
     }
     let run_cfg = RunConfig::read(run_dir)?;
+    remove_stale_temporaries(run_dir)?;
     let checksum = data.checksum();
     if checksum != run_cfg.data.checksum {
         return Err(NnError::DataMismatch {
@@ -529,16 +551,18 @@ pub fn resume(
     }
     let cfg = run_cfg.train;
     let splits = Splits::of(data)?;
+    let last = run_dir.join(files::LAST);
+    if !last.exists() {
+        // Stopped before the first checkpoint (killed during epoch 1): nothing was saved
+        // but the configuration, so the run starts over from it, to the same bits.
+        tracing::info!(run = %run_dir.display(), "no checkpoint yet: starting the run over");
+        write_provenance(run_dir, "resume", opts.device)?;
+        let model = initial_model(&cfg, run_cfg.init.as_ref(), opts.device)?;
+        return start(cfg, data, splits, run_dir, model, opts, progress);
+    }
     tch::manual_seed(cfg.seed as i64);
     let mut model = cfg.model_config().init(opts.device)?;
     let mut adam = Adam::new(model.var_store(), cfg.adam_config())?;
-    let last = run_dir.join(files::LAST);
-    if !last.exists() {
-        return Err(NnError::RunFolder {
-            path: run_dir.into(),
-            reason: format!("no {} to resume from", files::LAST),
-        });
-    }
     let meta = load_checkpoint(&last, &mut model, Some(&mut adam))?;
     let progress_state: Progress =
         serde_json::from_value(meta.state.rng_state.clone()).map_err(|e| NnError::BadMetadata {
@@ -744,6 +768,12 @@ impl Run<'_> {
                 loss_sum += value * chunk.len() as f64;
                 frames += chunk.len() as u64;
                 images += chunk.len();
+                tracing::debug!(
+                    epoch = epoch + 1,
+                    batch = b + 1,
+                    step = self.state.step,
+                    "batch trained"
+                );
                 let secs = started.elapsed().as_secs_f64();
                 progress(TrainEvent::Batch {
                     epoch: epoch + 1,
@@ -972,6 +1002,31 @@ fn read_rows(path: &Path, header: &str, keep: usize, required: bool) -> Result<V
         });
     }
     Ok(rows)
+}
+
+/// Removes the temporary files a killed session left in `run_dir` (`.NAME.tmp-PID`, written
+/// by [`write_bytes_atomic`] before the rename): they never replaced a file, so nothing of the
+/// run is in them. Temporaries of this process are kept.
+fn remove_stale_temporaries(run_dir: &Path) -> Result<()> {
+    let own = format!(".tmp-{}", std::process::id());
+    let entries = std::fs::read_dir(run_dir).map_err(|e| NnError::io(run_dir, e))?;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(name) = name.to_str() else { continue };
+        let Some((_, pid)) = name.rsplit_once(".tmp-") else {
+            continue;
+        };
+        if name.starts_with('.')
+            && !name.ends_with(&own)
+            && !pid.is_empty()
+            && pid.bytes().all(|b| b.is_ascii_digit())
+        {
+            let p = entry.path();
+            std::fs::remove_file(&p).map_err(|e| NnError::io(&p, e))?;
+            tracing::info!(file = %p.display(), "removed a stale temporary file");
+        }
+    }
+    Ok(())
 }
 
 /// `cpu`, `cuda:N`, `mps`, `vulkan`.

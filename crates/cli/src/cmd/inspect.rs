@@ -113,8 +113,10 @@ pub fn run(a: InspectArgs, _ui: &Ui) -> Result<()> {
         PathBuf::from(p)
     });
     let grid = preview_grid(&ds, a.preview_frames.max(1), a.mirrored, !a.no_lanes);
-    grid.save(&preview)
-        .with_context(|| format!("writing {}", preview.display()))?;
+    let mut png = std::io::Cursor::new(Vec::new());
+    grid.write_to(&mut png, image::ImageFormat::Png)
+        .with_context(|| format!("encoding {}", preview.display()))?;
+    crate::experiment::write_atomic_bytes(&preview, png.get_ref())?;
     println!("preview: {}", preview.display());
     Ok(())
 }

@@ -252,15 +252,229 @@ impl ExperimentConfig {
         }
     }
 
-    /// Reads a TOML file over the defaults.
+    /// Reads a TOML file over the defaults and validates it ([`ExperimentConfig::parse`]).
     pub fn read(path: &Path) -> Result<Self> {
         let text =
             std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-        toml::from_str(&text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))
+        Self::parse(&text, path)
+    }
+
+    /// Parses `text` (the content of `path`, named in errors) over the defaults and validates
+    /// it: a TOML error names the line, column and key; a bad value names the key, the line
+    /// where it is set (when the file sets it) and the value.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let cfg: Self =
+            toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
+        cfg.validate().map_err(|e| {
+            let line = line_of_key(text, &e.key);
+            anyhow::anyhow!(
+                "{}{}: `{}` = {}: {}",
+                path.display(),
+                line.map_or(String::new(), |l| format!(":{l}")),
+                e.key,
+                e.value,
+                e.reason
+            )
+        })?;
+        Ok(cfg)
+    }
+
+    /// Checks every size and hyper-parameter (the first bad one is returned).
+    pub fn validate(&self) -> std::result::Result<(), ConfigError> {
+        let bad = |key: String, value: String, reason: &str| {
+            Err(ConfigError {
+                key,
+                value,
+                reason: reason.into(),
+            })
+        };
+        if self.seed > i64::MAX as u64 {
+            return bad("seed".into(), self.seed.to_string(), "must be below 2^63");
+        }
+        if self.archs.is_empty() {
+            return bad(
+                "archs".into(),
+                "[]".into(),
+                "name at least one architecture",
+            );
+        }
+        for (side, d) in [("source", &self.source), ("target", &self.target)] {
+            let key = |k: &str| format!("{side}.{k}");
+            if d.steer.is_none() && d.frames < 2 {
+                return bad(
+                    key("frames"),
+                    d.frames.to_string(),
+                    "must be at least 2 frames",
+                );
+            }
+            if !(d.fps.is_finite() && d.fps > 0.0 && d.fps <= 1000.0) {
+                return bad(key("fps"), d.fps.to_string(), "must be in (0, 1000]");
+            }
+            if let Some(n) = d.select {
+                if n == 0 {
+                    return bad(key("select"), "0".into(), "must be at least 1 frame");
+                }
+                if d.steer.is_none() && n > d.frames {
+                    return bad(
+                        key("select"),
+                        n.to_string(),
+                        &format!("is more than the {} simulated frames", d.frames),
+                    );
+                }
+            }
+            if !(d.min_gap_s.is_finite() && d.min_gap_s >= 0.0) {
+                return bad(
+                    key("min_gap_s"),
+                    d.min_gap_s.to_string(),
+                    "must be a non-negative number of seconds",
+                );
+            }
+            let split = steerlab_data::SplitOptions {
+                fractions: d.split,
+                block_s: d.block_s,
+            };
+            if let Err(e) = split.validate() {
+                let (k, v) = if d.block_s.is_finite() && d.block_s > 0.0 {
+                    (key("split"), format!("{:?}", d.split))
+                } else {
+                    (key("block_s"), d.block_s.to_string())
+                };
+                return bad(k, v, &e.to_string());
+            }
+        }
+        for (stage, per) in [("pretrain", &self.pretrain), ("finetune", &self.finetune)] {
+            for arch in [Arch::PilotNet, Arch::ResNet18] {
+                let h = per.get(arch);
+                let key = |k: &str| format!("{stage}.{arch}.{k}");
+                if !(h.lr.is_finite() && h.lr > 0.0) {
+                    return bad(key("lr"), h.lr.to_string(), "must be a positive number");
+                }
+                if !(h.l2.is_finite() && h.l2 >= 0.0) {
+                    return bad(key("l2"), h.l2.to_string(), "must be a non-negative number");
+                }
+                if h.batch == 0 {
+                    return bad(key("batch"), "0".into(), "must be at least 1 frame");
+                }
+                if h.epochs == 0 {
+                    return bad(key("epochs"), "0".into(), "must be at least 1");
+                }
+            }
+        }
+        if self.eval_batch == 0 {
+            return bad("eval_batch".into(), "0".into(), "must be at least 1 frame");
+        }
+        if let Err(e) = self.attention.saliency.validate() {
+            return bad(
+                "attention.saliency".into(),
+                "(table)".into(),
+                &e.to_string(),
+            );
+        }
+        if let Err(e) = self.attention.lanes.validate() {
+            return bad("attention.lanes".into(), "(table)".into(), &e.to_string());
+        }
+        Ok(())
     }
 
     /// The full configuration as TOML (`--print-config`).
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("config serialises")
+    }
+}
+
+/// A configuration value out of its range.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// The dotted key, e.g. `pretrain.pilotnet.lr`.
+    pub key: String,
+    /// The value, as written back.
+    pub value: String,
+    /// What is wrong with it.
+    pub reason: String,
+}
+
+/// The 1-based line of `text` that sets the last component of the dotted `key` inside its
+/// table (`[pretrain.pilotnet]` then `lr = …`, or a dotted `pretrain.pilotnet.lr = …`), if any.
+fn line_of_key(text: &str, key: &str) -> Option<usize> {
+    let (table, leaf) = match key.rsplit_once('.') {
+        Some((t, l)) => (t, l),
+        None => ("", key),
+    };
+    let mut current = String::new();
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim();
+        if let Some(name) = line.strip_prefix('[').and_then(|l| l.split(']').next()) {
+            current = name.trim().trim_matches('[').to_string();
+            continue;
+        }
+        let Some((k, _)) = line.split_once('=') else {
+            continue;
+        };
+        let k = k.trim();
+        let full = if current.is_empty() {
+            k.to_string()
+        } else {
+            format!("{current}.{k}")
+        };
+        if full == key || (current == table && k == leaf) {
+            return Some(i + 1);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn presets_are_valid() {
+        for c in [
+            ExperimentConfig::default(),
+            ExperimentConfig::quick(),
+            ExperimentConfig::paper(),
+        ] {
+            c.validate().unwrap();
+            let back = ExperimentConfig::parse(&c.to_toml(), Path::new("x.toml")).unwrap();
+            assert_eq!(back, c);
+        }
+    }
+
+    #[test]
+    fn bad_values_name_file_line_key_and_value() {
+        let p = Path::new("exp.toml");
+        let e = ExperimentConfig::parse("seed = 3\n[pretrain.pilotnet]\nlr = -1.0\nl2 = 0.0\nbatch = 4\nepochs = 1\n[pretrain.resnet18]\nlr = 1.0\nl2 = 0.0\nbatch = 4\nepochs = 1\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("exp.toml:3") && e.contains("pretrain.pilotnet.lr") && e.contains("-1"),
+            "{e}"
+        );
+        let e = ExperimentConfig::parse("target.block_s = 0.0\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("exp.toml:1") && e.contains("target.block_s"),
+            "{e}"
+        );
+        let e = ExperimentConfig::parse("[source]\nsplit = [0.5, 0.5, 0.5]\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(":2") && e.contains("source.split"), "{e}");
+        let e = ExperimentConfig::parse("eval_batch = 0", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(":1") && e.contains("eval_batch"), "{e}");
+        let e = ExperimentConfig::parse("archs = []", p)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("archs"), "{e}");
+        let e = ExperimentConfig::parse("[target]\nfps = nan\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(":2") && e.contains("target.fps") && e.contains("NaN"),
+            "{e}"
+        );
     }
 }

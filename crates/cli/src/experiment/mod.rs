@@ -344,14 +344,24 @@ fn constant_baseline(target: &SteerDataset) -> f64 {
         / test.len().max(1) as f64
 }
 
-/// Writes `text` to `path` through a temporary file and a rename.
+/// Writes `text` to `path` through a temporary file and a rename ([`write_atomic_bytes`]).
 pub fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    let mut tmp = tempfile::NamedTempFile::new_in(dir)
-        .with_context(|| format!("writing {}", path.display()))?;
-    std::io::Write::write_all(&mut tmp, text.as_bytes())?;
-    tmp.persist(path)
-        .with_context(|| format!("writing {}", path.display()))?;
+    write_atomic_bytes(path, text.as_bytes())
+}
+
+/// Writes `bytes` to `path` through a temporary file beside it (a hidden `.tmp…` name),
+/// synced to disk, then renamed over `path`: a reader, or a later run after a crash, sees the
+/// old file or the new one, never a part.
+pub fn write_atomic_bytes(path: &Path, bytes: &[u8]) -> Result<()> {
+    let dir = match path.parent() {
+        Some(d) if !d.as_os_str().is_empty() => d,
+        _ => Path::new("."),
+    };
+    let ctx = || format!("writing {}", path.display());
+    let mut tmp = tempfile::NamedTempFile::new_in(dir).with_context(ctx)?;
+    std::io::Write::write_all(&mut tmp, bytes).with_context(ctx)?;
+    tmp.as_file().sync_all().with_context(ctx)?;
+    tmp.persist(path).with_context(ctx)?;
     Ok(())
 }
 

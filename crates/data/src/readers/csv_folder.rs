@@ -16,7 +16,7 @@ use std::path::Path;
 
 use super::{
     Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg, check_monotonic,
-    parse_angle, resolve,
+    check_not_empty, parse_angle, resolve,
 };
 use crate::error::{DataError, Result};
 
@@ -158,6 +158,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         }
     }
     check_monotonic(&mut samples, path, &mut errors, false)?;
+    check_not_empty(&samples, path, &errors, true)?;
     Ok(Recording {
         format: Format::Csv,
         label_file: path.into(),

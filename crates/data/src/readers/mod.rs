@@ -365,6 +365,30 @@ pub(crate) fn check_monotonic(
     Ok(())
 }
 
+/// Fails when a label file gave no samples: `header` says whether it had a header line;
+/// with `--skip-bad`, how many rows were skipped and the first reason.
+pub(crate) fn check_not_empty(
+    samples: &[Sample],
+    path: &Path,
+    errors: &RowErrors,
+    header: bool,
+) -> Result<()> {
+    if !samples.is_empty() {
+        return Ok(());
+    }
+    let message = match errors.skipped.first() {
+        Some(first) => format!(
+            "no frames: all {} rows were skipped as bad (first, line {}: {})",
+            errors.skipped.len(),
+            first.line,
+            first.reason
+        ),
+        None if header => "no frames: only a header".to_string(),
+        None => "no frames: the file has no lines".to_string(),
+    };
+    Err(DataError::parse(path, 1, message))
+}
+
 /// Resolves an image path listed in a label file: relative to the label file's folder.
 pub(crate) fn resolve(base: &Path, listed: &str) -> PathBuf {
     let p = Path::new(listed.trim());

@@ -15,7 +15,7 @@ use std::path::Path;
 
 use super::{
     Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg, check_monotonic,
-    parse_angle,
+    check_not_empty, parse_angle,
 };
 use crate::error::{DataError, Result};
 
@@ -88,6 +88,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         )));
     }
     check_monotonic(&mut samples, path, &mut errors, false)?;
+    check_not_empty(&samples, path, &errors, false)?;
     Ok(Recording {
         format: Format::SullyChen,
         label_file: path.into(),
@@ -113,14 +114,29 @@ fn parse_datetime(s: &str) -> Option<(i64, f64)> {
     if parts.len() < 3 || parts.len() > 4 {
         return None;
     }
-    let h: f64 = parts[0].parse().ok()?;
-    let mi: f64 = parts[1].parse().ok()?;
-    let sec: f64 = parts[2].parse().ok()?;
-    let ms: f64 = match parts.get(3) {
-        Some(p) => p.parse().ok()?,
+    // Hours and minutes are integers; seconds and milliseconds plain decimals (no `nan`,
+    // `inf` or exponents, which `f64::from_str` would take).
+    let decimal = |p: &str| -> Option<f64> {
+        let p = p.trim();
+        let ok = !p.is_empty()
+            && p.bytes().all(|b| b.is_ascii_digit() || b == b'.')
+            && p.bytes().filter(|&b| b == b'.').count() <= 1;
+        ok.then(|| p.parse().ok()).flatten()
+    };
+    let h = f64::from(parts[0].trim().parse::<u8>().ok()?);
+    let mi = f64::from(parts[1].trim().parse::<u8>().ok()?);
+    let sec = decimal(parts[2])?;
+    let ms = match parts.get(3) {
+        Some(p) => decimal(p)?,
         None => 0.0,
     };
-    if !(0.0..24.0).contains(&h) || !(0.0..60.0).contains(&mi) || !(0.0..61.0).contains(&sec) {
+    // Years outside 1..=9999 are typos, and would overflow the day count.
+    if !(1..=9999).contains(&y)
+        || !(0.0..24.0).contains(&h)
+        || !(0.0..60.0).contains(&mi)
+        || !(0.0..61.0).contains(&sec)
+        || !(0.0..1000.0).contains(&ms)
+    {
         return None;
     }
     Some((
@@ -152,5 +168,13 @@ mod tests {
         assert_eq!(d, 17_713);
         assert!((s - (17.0 * 3600.0 + 9.0 * 60.0 + 44.912)).abs() < 1e-9);
         assert!(parse_datetime("2018-13-01 17:09:44:912").is_none());
+        // Found by fuzzing: `nan` milliseconds gave a NaN timestamp; a 17-digit year
+        // overflowed the day count.
+        assert!(parse_datetime("6018-07-01 17:09:44:nan").is_none());
+        assert!(parse_datetime("2018-07-01 17:09:inf:1").is_none());
+        assert!(parse_datetime("2018-07-01 17:09:1e1:1").is_none());
+        assert!(parse_datetime("99999999999999999-07-01 17:09:44:912").is_none());
+        assert!(parse_datetime("2018-07-01 17:09:44:1000").is_none());
+        assert!(parse_datetime("2018-07-01 17:09:44.5").is_some());
     }
 }

@@ -21,7 +21,7 @@ use std::path::Path;
 
 use super::{
     Camera, Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg,
-    check_monotonic, parse_angle,
+    check_monotonic, check_not_empty, parse_angle,
 };
 use crate::error::{DataError, Result};
 
@@ -54,6 +54,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let mut t0: Option<f64> = None;
     let mut row_index = 0usize;
     let mut needs_fps = false;
+    let mut saw_header = false;
     for rec in rdr.records() {
         let Some((rec, line)) = errors.record(path, rec)? else {
             continue;
@@ -63,6 +64,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
                 .get(3)
                 .is_some_and(|s| s.eq_ignore_ascii_case("steering"))
         {
+            saw_header = true;
             continue; // header row
         }
         let parsed = (|| -> std::result::Result<Vec<Sample>, String> {
@@ -130,6 +132,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         )));
     }
     check_monotonic(&mut samples, path, &mut errors, opts.camera == Camera::All)?;
+    check_not_empty(&samples, path, &errors, saw_header)?;
     Ok(Recording {
         format: Format::Udacity,
         label_file: path.into(),
