@@ -8,7 +8,7 @@ OUT ?= results
 ENV := . scripts/env.sh &&
 STEERLAB = $(ENV) $(CARGO) run --release --locked -q -p steerlab --
 
-.PHONY: run demo-data test build bench bench-memory bench-compare clean env
+.PHONY: run demo-data test build bench bench-memory bench-compare fuzz clean env
 
 ## The paper's study on the built-in simulator data: four strategies × PilotNet/ResNet-18,
 ## evaluated on the left-hand test split; results/table.md, results/results.json.
@@ -44,6 +44,10 @@ bench-memory: build
 ## steerlab vs PyTorch / Captum / OpenCV side by side (bench/results.md); ≤ 20 min.
 bench-compare:
 	bench/compare $(if $(EXPERIMENT),--experiment $(EXPERIMENT))
+
+## Fuzz every reader for SECS seconds each (default 600; needs `cargo install cargo-fuzz`).
+fuzz:
+	bash fuzz/run.sh
 
 ## Print the environment plain cargo needs (eval "$$(make -s env)").
 env:
