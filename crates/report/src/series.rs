@@ -236,11 +236,8 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
         }
     }
     let (e0, e1) = min_max(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
-    let (e0, e1) = if e1 > e0 {
-        (e0, e1)
-    } else {
-        (e0 - 0.5, e1 + 0.5)
-    };
+    // Half an epoch of room on both sides keeps the first and last markers inside the plot.
+    let (e0, e1) = (e0 - 0.5, e1 + 0.5);
     let (lo, hi) = min_max(
         series
             .iter()
@@ -323,6 +320,22 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
                     6,
                     dashed,
                 ))
+                .ctx(&path)?;
+            // Markers at every epoch, so a curve of one epoch is still visible: filled for the
+            // train loss, hollow for the validation MSE.
+            chart
+                .draw_series(
+                    s.points
+                        .iter()
+                        .map(|p| Circle::new((p.0, p.1.log10()), 4, c.filled())),
+                )
+                .ctx(&path)?;
+            chart
+                .draw_series(
+                    s.points
+                        .iter()
+                        .map(|p| Circle::new((p.0, p.2.log10()), 5, c.stroke_width(2))),
+                )
                 .ctx(&path)?;
         }
         root.present().ctx(&path)?;
