@@ -807,3 +807,97 @@ fn report_links_resolve_to_non_blank_figures() {
         .failure()
         .stderr(contains("results.json: line 2, column").and(contains("panicked").not()));
 }
+
+/// Determinism and resumption of the whole study: a second `--quick` run with the same seed
+/// in a fresh folder, killed with SIGKILL at seeded random moments of four phases (data,
+/// PilotNet training, ResNet-18 training, attention) and restarted each time, ends with a
+/// `results.json` identical to the shared fixture's uninterrupted one; every restart skips the
+/// training runs that were complete when it was killed.
+#[test]
+fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
+    use std::os::unix::process::ExitStatusExt;
+    use std::time::{Duration, Instant};
+    let expected = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("quick-killed-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let runs = dir.join("runs");
+    let complete = |name: &str| {
+        let m = std::fs::read_to_string(runs.join(name).join("metrics.csv")).unwrap_or_default();
+        m.lines().count() >= 2 && runs.join(name).join("best.safetensors").exists()
+    };
+    let names = [
+        "pilotnet-source",
+        "pilotnet-source-flipped",
+        "pilotnet-finetuned",
+        "pilotnet-finetuned-flipped",
+        "resnet18-source",
+        "resnet18-source-flipped",
+        "resnet18-finetuned",
+        "resnet18-finetuned-flipped",
+    ];
+    // Kill when this file appears, after a seeded delay of up to 400 ms.
+    let phases = [
+        "data/source.steer",
+        "runs/pilotnet-source-flipped/config.toml",
+        "runs/resnet18-source/config.toml",
+        "runs/resnet18-finetuned-flipped/predictions.csv",
+    ];
+    let mut seed = 0x1234_5678_9abc_def0u64;
+    let mut kills = 0;
+    let t0 = Instant::now();
+    for (i, phase) in phases.iter().chain([&""]).enumerate() {
+        let done: Vec<&str> = names.iter().copied().filter(|n| complete(n)).collect();
+        let log = dir.with_extension(format!("{i}.log"));
+        let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
+            .args(["-v", "experiment", "--quick", "--device", "cpu", "--out"])
+            .arg(&dir)
+            .env_remove("STEERLAB_THREADS")
+            .stdout(std::process::Stdio::null())
+            .stderr(std::fs::File::create(&log).unwrap())
+            .spawn()
+            .unwrap();
+        if !phase.is_empty() {
+            while !dir.join(phase).exists() && child.try_wait().unwrap().is_none() {
+                assert!(
+                    t0.elapsed() < Duration::from_secs(900),
+                    "stuck before {phase}"
+                );
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            std::thread::sleep(Duration::from_millis((seed >> 33) % 400));
+            let _ = child.kill();
+        }
+        let status = child.wait().unwrap();
+        let err = std::fs::read_to_string(&log).unwrap();
+        assert!(!err.contains("panicked"), "{err}");
+        for n in &done {
+            assert!(
+                err.contains(&format!("{n}: complete, skipped")),
+                "restart {i} redid the finished {n}: {err}"
+            );
+        }
+        if status.signal() == Some(9) {
+            kills += 1;
+        } else {
+            assert!(status.success(), "run {i}: {status:?} {err}");
+        }
+    }
+    assert!(kills >= 3, "only {kills} kills landed before the run ended");
+    let got = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    assert!(
+        got == expected,
+        "results.json differs from the uninterrupted run's"
+    );
+    eprintln!(
+        "{kills} kills survived; {:.0} s",
+        t0.elapsed().as_secs_f64()
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+    for i in 0..phases.len() + 1 {
+        let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));
+    }
+}
