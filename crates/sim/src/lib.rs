@@ -452,6 +452,19 @@ pub fn render_frame_rgb(
     Ok((img, sim.info(index)))
 }
 
+/// The steering angle of every frame of the run `cfg`, degrees, positive = turning left:
+/// the driver is simulated, nothing is rendered (a 7,800-frame run takes milliseconds).
+/// The same values [`synth_to_folder`] and [`synth_to_steer`] label their frames with.
+pub fn steering_deg(cfg: &SimConfig) -> Result<Vec<f32>, SimError> {
+    let sim = Sim::new(cfg)?;
+    Ok(sim
+        .traj
+        .frames
+        .iter()
+        .map(|f| f.steering_deg as f32)
+        .collect())
+}
+
 /// Frames rendered per parallel chunk (keeps memory bounded and output ordered).
 const CHUNK: usize = 32;
 
@@ -665,6 +678,21 @@ fn box_downsample(rgb: &[u8], w: usize, h: usize, k: usize) -> Vec<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn steering_without_rendering_matches_the_labelled_frames() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("d.steer");
+        synth_steer(Domain::LeftHand, 5, 40, &out).unwrap();
+        let ds = steerlab_data::SteerDataset::open(&out).unwrap();
+        let cfg = SimConfig {
+            domain: Domain::LeftHand,
+            seed: 5,
+            frames: 40,
+            ..SimConfig::default()
+        };
+        assert_eq!(steering_deg(&cfg).unwrap(), ds.steering_deg());
+    }
 
     #[test]
     fn bad_configs_are_errors_naming_the_field() {

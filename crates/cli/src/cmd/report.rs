@@ -250,7 +250,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
     add(
         histograms(dir, &results, &out.join("steering_histograms.png")).map(|_| Figure {
             file: "steering_histograms.png".into(),
-            caption: "Steering distributions: source (right-hand), mirrored source, and the selected target (left-hand) data.".into(),
+            caption: "Steering distributions (share of frames per bin): source (right-hand), mirrored source, and the target (left-hand) data before and after selection by steering variation.".into(),
         }),
         "steering_histograms.png",
     );
@@ -468,14 +468,7 @@ fn preprocessing_figure(dir: &Path, results: &Results, out: &Path) -> Result<boo
     let c = &results.config.target;
     let pre = steerlab_data::PreprocessConfig::default();
     let (w, h) = (pre.width as usize, pre.height as usize);
-    if c.steer.is_none() {
-        let sim = steerlab_sim::SimConfig {
-            domain: steerlab_sim::Domain::LeftHand,
-            frames: c.frames,
-            fps: c.fps,
-            seed: c.sim_seed,
-            ..steerlab_sim::SimConfig::default()
-        };
+    if let Some(sim) = sim_config(c, steerlab_sim::Domain::LeftHand) {
         let (raw, _) = steerlab_sim::render_frame_rgb(&sim, c.frames / 2)
             .context("rendering a target frame")?;
         let mut p = steerlab_data::Preprocessor::new();
@@ -583,38 +576,62 @@ fn utc(unix_time_s: u64) -> String {
     )
 }
 
+/// The simulator settings of one side of a simulated experiment (as `steerlab experiment`
+/// builds them), or `None` when the side is the user's `.steer` file.
+fn sim_config(
+    c: &crate::experiment::config::DataConfig,
+    domain: steerlab_sim::Domain,
+) -> Option<steerlab_sim::SimConfig> {
+    c.steer.is_none().then(|| steerlab_sim::SimConfig {
+        domain,
+        frames: c.frames,
+        fps: c.fps,
+        seed: c.sim_seed,
+        ..steerlab_sim::SimConfig::default()
+    })
+}
+
+/// Steering histograms: source, mirrored source, and the target before selection (simulated
+/// data only: the simulator recomputes the drive without rendering) and after.
 fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
     let source = open_data(dir, &results.source.path)?;
     let target = open_data(dir, &results.target.path)?;
-    let s: Vec<f64> = source
-        .steering_deg()
-        .iter()
-        .map(|&v| f64::from(v))
-        .collect();
+    let f64s = |v: &[f32]| v.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>();
+    let s = f64s(source.steering_deg());
     let m: Vec<f64> = s.iter().map(|v| -v).collect();
-    let t: Vec<f64> = target
-        .steering_deg()
-        .iter()
-        .map(|&v| f64::from(v))
-        .collect();
-    steerlab_report::histograms(
-        &[
-            steerlab_report::Dataset {
-                label: "source (right-hand)",
-                steering_deg: &s,
-            },
-            steerlab_report::Dataset {
-                label: "source mirrored",
-                steering_deg: &m,
-            },
-            steerlab_report::Dataset {
-                label: "target (left-hand, selected)",
-                steering_deg: &t,
-            },
-        ],
-        31,
-        out,
-    )?;
+    let t = f64s(target.steering_deg());
+    let c = &results.config.target;
+    let before = match (c.select, sim_config(c, steerlab_sim::Domain::LeftHand)) {
+        (Some(_), Some(sim)) => Some(f64s(
+            &steerlab_sim::steering_deg(&sim).context("simulating the target drive")?,
+        )),
+        _ => None,
+    };
+    let mut sets = vec![
+        steerlab_report::Dataset {
+            label: "source (right-hand)",
+            steering_deg: &s,
+        },
+        steerlab_report::Dataset {
+            label: "source mirrored",
+            steering_deg: &m,
+        },
+    ];
+    if let Some(b) = &before {
+        sets.push(steerlab_report::Dataset {
+            label: "target (left-hand), all frames",
+            steering_deg: b,
+        });
+    }
+    sets.push(steerlab_report::Dataset {
+        label: if c.select.is_some() {
+            "target (left-hand), selected"
+        } else {
+            "target (left-hand)"
+        },
+        steering_deg: &t,
+    });
+    steerlab_report::histograms(&sets, 31, out)?;
     Ok(())
 }
 
