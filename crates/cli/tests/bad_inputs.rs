@@ -1150,11 +1150,12 @@ fn headers_claiming_huge_sizes_are_refused_before_allocating() {
         }
         serde_json::to_string(&v).unwrap()
     });
-    let (r, bytes_allocated) = counting::allocated_by(|| steerlab_data::SteerDataset::open(&f));
-    let e = r
-        .err()
-        .expect("a 10^12-frame header must be refused")
-        .to_string();
+    let (r, bytes_allocated) = counting::allocated_by(|| {
+        steerlab_data::SteerDataset::open(&f)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    let e = r.expect_err("a 10^12-frame header must be refused");
     assert!(
         e.contains("huge.steer") && e.contains("1000000000000 frames"),
         "{e}"
@@ -1183,9 +1184,12 @@ fn headers_claiming_huge_sizes_are_refused_before_allocating() {
     b = (json.len() as u64).to_le_bytes().to_vec();
     b.extend_from_slice(&json);
     std::fs::write(&w, &b).unwrap();
-    let (r, bytes_allocated) =
-        counting::allocated_by(|| steerlab_nn::safetensors::SafeTensorsFile::read(&w));
-    let e = r.err().expect("must be refused").to_string();
+    let (r, bytes_allocated) = counting::allocated_by(|| {
+        steerlab_nn::safetensors::SafeTensorsFile::read(&w)
+            .map(|_| ())
+            .map_err(|e| e.to_string())
+    });
+    let e = r.expect_err("must be refused");
     assert!(
         e.contains("huge.safetensors") && e.contains("conv1.weight"),
         "{e}"

@@ -1,5 +1,6 @@
-//! Interruption harness: `steerlab train` killed with SIGKILL at seeded random moments (some
-//! while a checkpoint or another file is being written) and resumed each time must end with
+//! Interruption harness: `steerlab train` killed with SIGKILL nine times (at seeded random
+//! moments, while any file is being written, while a checkpoint is being written) and resumed
+//! each time must end with
 //! the same `metrics.csv`, `best` and `last` checkpoints, bit for bit, as an uninterrupted run
 //! (CPU, one libtorch thread: `--threads 1`); after every kill each file in the run folder
 //! parses, and a resume repeats at most one epoch of optimiser steps. Ctrl-C (SIGINT) saves a
@@ -190,16 +191,16 @@ impl Rng {
     }
 }
 
-/// Waits until a temporary file shows up in `run` (an atomic write in progress) or `limit`
-/// passes; whether one did.
-fn wait_for_temporary(child: &mut Child, run: &Path, limit: Duration) -> bool {
+/// Waits until a temporary file whose name contains `part` shows up in `run` (an atomic
+/// write in progress) or `limit` passes; whether one did.
+fn wait_for_temporary(child: &mut Child, run: &Path, part: &str, limit: Duration) -> bool {
     let t = Instant::now();
     while t.elapsed() < limit {
         if let Ok(rd) = std::fs::read_dir(run) {
-            if rd
-                .flatten()
-                .any(|e| is_temporary(&e.file_name().to_string_lossy()))
-            {
+            if rd.flatten().any(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                is_temporary(&name) && name.contains(part)
+            }) {
                 return true;
             }
         }
@@ -245,9 +246,11 @@ fn train_killed_at_random_moments_resumes_to_the_same_bits() {
     let base_secs = t0.elapsed().as_secs_f64();
 
     // The same run, killed again and again.
-    let run = dir.path().join("run");
+    let mut attempts = 1;
+    let mut run = dir.path().join("run1");
     let mut rng = Rng(0x5eed_0007);
     let (mut kills, mut during_writes, mut executed, mut max_redone) = (0, 0, 0u64, 0u64);
+    let mut during_checkpoints = 0;
     let mut stale = 0;
     for session in 0.. {
         assert!(session < 40, "no progress after {session} sessions");
@@ -255,12 +258,18 @@ fn train_killed_at_random_moments_resumes_to_the_same_bits() {
         let log = dir.path().join(format!("s{session}.log"));
         let start_step = checkpoint_step(&run);
         let mut child = spawn(&data, &run, resume, &log);
-        let last_session = kills >= 8;
+        let last_session = kills >= 9;
         if !last_session {
-            if session % 2 == 1 {
-                // During an atomic write (a checkpoint, metrics, config or provenance).
-                if wait_for_temporary(&mut child, &run, Duration::from_secs(20)) {
+            if session % 3 == 1 {
+                // During any atomic write (a checkpoint, metrics, config or provenance).
+                if wait_for_temporary(&mut child, &run, "", Duration::from_secs(20)) {
                     during_writes += 1;
+                }
+            } else if session % 3 == 2 {
+                // During a checkpoint write (`best` or `last`).
+                if wait_for_temporary(&mut child, &run, ".safetensors", Duration::from_secs(20)) {
+                    during_writes += 1;
+                    during_checkpoints += 1;
                 }
             } else {
                 // At a random moment of the session (process start included), within
@@ -287,7 +296,21 @@ fn train_killed_at_random_moments_resumes_to_the_same_bits() {
                     .lines()
                     .count() as u64;
                 if rows == EPOCHS + 1 {
-                    break;
+                    // Finished: it must equal the uninterrupted run. With kills still to
+                    // do (a session ended before its kill), a new run starts.
+                    assert_eq!(
+                        check_run_folder(&run),
+                        0,
+                        "a resumed run leaves no temporary files"
+                    );
+                    for f in ["metrics.csv", "best.safetensors", "last.safetensors"] {
+                        files_equal(&base, &run, f);
+                    }
+                    if kills >= 9 {
+                        break;
+                    }
+                    attempts += 1;
+                    run = dir.path().join(format!("run{attempts}"));
                 }
             }
             continue;
@@ -304,22 +327,17 @@ fn train_killed_at_random_moments_resumes_to_the_same_bits() {
         );
         max_redone = max_redone.max(redone);
     }
-    assert_eq!(
-        check_run_folder(&run),
-        0,
-        "a resumed run leaves no temporary files"
-    );
-    for f in ["metrics.csv", "best.safetensors", "last.safetensors"] {
-        files_equal(&base, &run, f);
-    }
     assert!(
-        executed - total_steps <= kills * batches_per_epoch,
+        executed - attempts * total_steps <= kills * batches_per_epoch,
         "{executed} steps executed for {total_steps}"
     );
-    assert!(during_writes >= 1, "no kill landed during a write");
+    assert!(
+        during_checkpoints >= 1,
+        "no kill landed during a checkpoint write"
+    );
     eprintln!(
-        "{kills} SIGKILLs survived ({during_writes} during a file write, {stale} temporaries left and cleaned); \
-         {executed} steps executed for {total_steps} (at most {max_redone} of {batches_per_epoch} per resume repeated); {:.1} s",
+        "{kills} SIGKILLs survived ({during_writes} during a file write, {during_checkpoints} of them a checkpoint's; {stale} temporaries left and cleaned); \
+         {executed} steps executed for {attempts} × {total_steps} (at most {max_redone} of {batches_per_epoch} per resume repeated); {:.1} s",
         t0.elapsed().as_secs_f64()
     );
 }
@@ -329,7 +347,8 @@ fn ctrl_c_checkpoints_exits_cleanly_and_says_how_to_resume() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("d.steer");
     dataset(&data);
-    let run = dir.path().join("run");
+    let mut attempts = 1;
+    let mut run = dir.path().join("run1");
     let log = dir.path().join("train.log");
     let mut child = spawn(&data, &run, false, &log);
     // Wait for the first batches of epoch 2, so the checkpoint is mid-epoch.
