@@ -347,8 +347,7 @@ fn ctrl_c_checkpoints_exits_cleanly_and_says_how_to_resume() {
     let dir = tempfile::tempdir().unwrap();
     let data = dir.path().join("d.steer");
     dataset(&data);
-    let mut attempts = 1;
-    let mut run = dir.path().join("run1");
+    let run = dir.path().join("run");
     let log = dir.path().join("train.log");
     let mut child = spawn(&data, &run, false, &log);
     // Wait for the first batches of epoch 2, so the checkpoint is mid-epoch.
