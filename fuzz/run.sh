@@ -29,9 +29,12 @@ mkdir -p fuzz/logs
 for t in $TARGETS; do
     bin="$TARGET_DIR/x86_64-unknown-linux-gnu/release/$t"
     mkdir -p "fuzz/corpus/$t" "fuzz/artifacts/$t"
+    # Checkpoints are ~1 MB (PilotNet) to 45 MB: the import target may take a whole one as
+    # seed (copy a best.safetensors into fuzz/corpus/safetensors_import).
+    case $t in safetensors_import) max_len=4194304 ;; *) max_len=65536 ;; esac
     echo "::: fuzzing $t for $SECS s"
     LD_LIBRARY_PATH="$torch_lib" nice -n 19 "$bin" "fuzz/corpus/$t" "fuzz/seeds/$t" \
-        -max_total_time="$SECS" -print_final_stats=1 -max_len=65536 -timeout=20 -rss_limit_mb=4096 \
+        -max_total_time="$SECS" -print_final_stats=1 -max_len=$max_len -timeout=20 -rss_limit_mb=4096 \
         -artifact_prefix="fuzz/artifacts/$t/" >"fuzz/logs/$t.log" 2>&1 || echo "::: $t stopped (crash? see fuzz/logs/$t.log)"
     grep -E "stat::number_of_executed_units|stat::peak_rss_mb|^==[0-9]+== ERROR|panicked" "fuzz/logs/$t.log" || true
     ls "fuzz/artifacts/$t"
