@@ -27,7 +27,8 @@ pub const LEFT_LINE_COLOR: [u8; 3] = [0, 255, 255];
 /// Right line colour.
 pub const RIGHT_LINE_COLOR: [u8; 3] = [255, 0, 255];
 
-/// Saves an edge map as an 8-bit grey PNG, 0 and 255 only (any non-zero input becomes 255).
+/// Saves an edge map as an 8-bit grey PNG, 0 and 255 only (any non-zero input becomes 255),
+/// through a temporary file renamed into place.
 pub fn save_edges_png(edges: &GrayImage, path: &Path) -> Result<()> {
     let bin = GrayImage::from_fn(edges.width(), edges.height(), |x, y| {
         image::Luma([if edges.get_pixel(x, y)[0] != 0 {
@@ -36,20 +37,62 @@ pub fn save_edges_png(edges: &GrayImage, path: &Path) -> Result<()> {
             0
         }])
     });
-    bin.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|source| LanesError::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+    write_png_atomic(
+        path,
+        bin.as_raw(),
+        bin.width(),
+        bin.height(),
+        image::ExtendedColorType::L8,
+    )
 }
 
-/// Saves an RGB image as PNG.
+/// Saves an RGB image as PNG (atomically, as [`save_edges_png`]).
 pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
-    img.save_with_format(path, image::ImageFormat::Png)
-        .map_err(|source| LanesError::Image {
-            path: path.to_path_buf(),
-            source,
-        })
+    write_png_atomic(
+        path,
+        img.as_raw(),
+        img.width(),
+        img.height(),
+        image::ExtendedColorType::Rgb8,
+    )
+}
+
+/// Encodes a PNG in memory, writes it to a temporary file beside `path` (unique per process
+/// and call), syncs it and renames it over `path`: a reader never sees a partial PNG.
+fn write_png_atomic(
+    path: &Path,
+    buf: &[u8],
+    width: u32,
+    height: u32,
+    color: image::ExtendedColorType,
+) -> Result<()> {
+    use image::ImageEncoder as _;
+    use std::io::Write as _;
+    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+    let img_err = |source| LanesError::Image {
+        path: path.to_path_buf(),
+        source,
+    };
+    let io_err = |e: std::io::Error| img_err(image::ImageError::IoError(e));
+    let mut png = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut png)
+        .write_image(buf, width, height, color)
+        .map_err(img_err)?;
+    let name = path
+        .file_name()
+        .map_or_else(|| "image.png".into(), |n| n.to_string_lossy().into_owned());
+    let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
+    let written = (|| {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(&png)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    if written.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    written.map_err(io_err)
 }
 
 fn upscale(rgb: &RgbImage, scale: u32) -> RgbImage {

@@ -69,7 +69,10 @@ impl Canvas {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "figure.png".into());
-        let tmp = path.with_file_name(format!(".{name}.tmp"));
+        // Unique per process and figure, so two writers never share a temporary file.
+        static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+        let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
         let result = (|| {
             let file = fs::File::create(&tmp).map_err(io("creating the PNG"))?;
             let mut w = BufWriter::new(file);
@@ -85,6 +88,7 @@ impl Canvas {
                     source,
                 })?;
             w.flush().map_err(io("writing the PNG"))?;
+            w.get_ref().sync_all().map_err(io("syncing the PNG"))?;
             fs::rename(&tmp, &path).map_err(io("renaming the PNG into place"))
         })();
         if result.is_err() {

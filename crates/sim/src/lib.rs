@@ -524,7 +524,11 @@ pub fn synth_to_folder(
                     path: path.clone(),
                     message: e.to_string(),
                 })?;
-                fs::write(&path, &jpg).map_err(io_err(&path))?;
+                // Renamed into place: a killed run leaves whole frames or none (no fsync per
+                // frame; labels.csv, which lists them, is synced and renamed last).
+                let tmp = path.with_extension("jpg.tmp");
+                fs::write(&tmp, &jpg).map_err(io_err(&tmp))?;
+                fs::rename(&tmp, &path).map_err(io_err(&path))?;
                 Ok((name, sim.info(i)))
             })
             .collect::<Result<_, SimError>>()?;
@@ -548,7 +552,9 @@ pub fn synth_to_folder(
     finish(lanes.finish().map_err(io_err(&lanes_tmp))?, &lanes_tmp)?;
     let cfg_path = out_dir.join("sim_config.json");
     let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
-    fs::write(&cfg_path, json).map_err(io_err(&cfg_path))?;
+    let cfg_tmp = out_dir.join(".sim_config.json.tmp");
+    fs::write(&cfg_tmp, json).map_err(io_err(&cfg_tmp))?;
+    fs::rename(&cfg_tmp, &cfg_path).map_err(io_err(&cfg_path))?;
     fs::rename(&lanes_tmp, &lanes_path).map_err(io_err(&lanes_path))?;
     fs::rename(&labels_tmp, &labels_path).map_err(io_err(&labels_path))?;
     let summary = sim.summary();

@@ -305,9 +305,10 @@ fn finish(dir: &Path, index: PathBuf, figures: &[Figure], missing: &[String]) ->
     Ok(index)
 }
 
+/// Copies a figure into the report folder (atomically: the page never links a partial PNG).
 fn copy_figure(from: &Path, to: &Path) -> Result<()> {
-    std::fs::copy(from, to).with_context(|| format!("copying {}", from.display()))?;
-    Ok(())
+    let bytes = std::fs::read(from).with_context(|| format!("copying {}", from.display()))?;
+    crate::experiment::write_atomic_bytes(to, &bytes)
 }
 
 /// The named columns of a CSV file with a header, parsed as numbers, in the order of `names`;
