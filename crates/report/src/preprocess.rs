@@ -63,7 +63,7 @@ struct Panel {
 }
 
 /// Draws Fig. 2 into a PNG at `out` and returns its path: two columns of panels, each
-/// [`PANEL_W`] pixels wide — (a) the raw frame with the cropped sky shaded and the crop line
+/// 600 pixels wide — (a) the raw frame with the cropped sky shaded and the crop line
 /// in red, (b) the cropped frame, (c) the prepared frame (RGB), (d–f) its Y, U and V planes as
 /// grey levels (0 black, 255 white). Without a raw frame, (a) and (b) are left out. Prepared
 /// images are enlarged with nearest-neighbour sampling, so each input pixel stays visible.
