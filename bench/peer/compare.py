@@ -24,6 +24,10 @@ import sys
 import tempfile
 import time
 
+# /proc sampling shared with bench/train_memory.py (RssAnon, RssFile, VmHWM in KiB).
+sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from train_memory import status_kib  # noqa: E402
+
 import numpy as np
 import torch
 
@@ -350,15 +354,6 @@ def peak_pct(res, mach):
 # scaling and end to end
 
 
-def status_kib(pid):
-    try:
-        with open(f"/proc/{pid}/status") as f:
-            fields = dict(line.split(":", 1) for line in f if ":" in line)
-    except (FileNotFoundError, ProcessLookupError):
-        return None
-    return int(fields.get("RssAnon", "0 kB").split()[0])
-
-
 def scaling(binary, work, sizes):
     rows = []
     for n in sizes:
@@ -376,7 +371,7 @@ def scaling(binary, work, sizes):
         while p.poll() is None:
             v = status_kib(p.pid)
             if v:
-                peak = max(peak, v)
+                peak = max(peak, v[0])
             time.sleep(0.01)
         out, err = p.communicate()
         if p.returncode != 0:

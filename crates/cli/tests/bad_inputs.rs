@@ -176,24 +176,9 @@ fn run_copy(root: &Path, name: &str, edit: impl FnOnce(&Path)) -> PathBuf {
 fn steer_patch(path: &Path, edit: impl FnOnce(&mut Vec<u8>)) {
     let mut b = std::fs::read(path).unwrap();
     edit(&mut b);
-    let crc = crc32(&b[0..40]);
+    let crc = crc32fast::hash(&b[0..40]);
     b[40..44].copy_from_slice(&crc.to_le_bytes());
     std::fs::write(path, b).unwrap();
-}
-
-fn crc32(bytes: &[u8]) -> u32 {
-    let mut c = !0u32;
-    for &b in bytes {
-        c ^= b as u32;
-        for _ in 0..8 {
-            c = if c & 1 != 0 {
-                (c >> 1) ^ 0xEDB8_8320
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
 }
 
 /// Rewrites the JSON header of a `.steer` file through `edit` (same length required: the
@@ -210,9 +195,9 @@ fn steer_header_patch(path: &Path, edit: impl FnOnce(&str) -> String) {
     assert!(new.len() <= hlen, "patched header must not grow");
     new.resize(hlen, b' ');
     b[hoff..hoff + hlen].copy_from_slice(&new);
-    let hcrc = crc32(&new);
+    let hcrc = crc32fast::hash(&new);
     b[32..36].copy_from_slice(&hcrc.to_le_bytes());
-    let crc = crc32(&b[0..40]);
+    let crc = crc32fast::hash(&b[0..40]);
     b[40..44].copy_from_slice(&crc.to_le_bytes());
     std::fs::write(path, b).unwrap();
 }

@@ -469,7 +469,7 @@ fn preprocessing_figure(dir: &Path, results: &Results, out: &Path) -> Result<boo
     let c = &results.config.target;
     let pre = steerlab_data::PreprocessConfig::default();
     let (w, h) = (pre.width as usize, pre.height as usize);
-    if let Some(sim) = sim_config(c, steerlab_sim::Domain::LeftHand) {
+    if let Some(sim) = c.sim_config(steerlab_sim::Domain::LeftHand) {
         let (raw, _) = steerlab_sim::render_frame_rgb(&sim, c.frames / 2)
             .context("rendering a target frame")?;
         let mut p = steerlab_data::Preprocessor::new();
@@ -577,21 +577,6 @@ fn utc(unix_time_s: u64) -> String {
     )
 }
 
-/// The simulator settings of one side of a simulated experiment (as `steerlab experiment`
-/// builds them), or `None` when the side is the user's `.steer` file.
-fn sim_config(
-    c: &crate::experiment::config::DataConfig,
-    domain: steerlab_sim::Domain,
-) -> Option<steerlab_sim::SimConfig> {
-    c.steer.is_none().then(|| steerlab_sim::SimConfig {
-        domain,
-        frames: c.frames,
-        fps: c.fps,
-        seed: c.sim_seed,
-        ..steerlab_sim::SimConfig::default()
-    })
-}
-
 /// Steering histograms: source, mirrored source, and the target before selection (simulated
 /// data only: the simulator recomputes the drive without rendering) and after.
 fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
@@ -602,7 +587,7 @@ fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
     let m: Vec<f64> = s.iter().map(|v| -v).collect();
     let t = f64s(target.steering_deg());
     let c = &results.config.target;
-    let before = match (c.select, sim_config(c, steerlab_sim::Domain::LeftHand)) {
+    let before = match (c.select, c.sim_config(steerlab_sim::Domain::LeftHand)) {
         (Some(_), Some(sim)) => Some(f64s(
             &steerlab_sim::steering_deg(&sim).context("simulating the target drive")?,
         )),

@@ -132,6 +132,20 @@ impl PerArch {
     }
 }
 
+impl DataConfig {
+    /// The simulator settings of this side (`domain`), or `None` when it is the user's
+    /// `.steer` file: what `steerlab experiment` simulates, and what the report re-simulates.
+    pub fn sim_config(&self, domain: steerlab_sim::Domain) -> Option<steerlab_sim::SimConfig> {
+        self.steer.is_none().then(|| steerlab_sim::SimConfig {
+            domain,
+            frames: self.frames,
+            fps: self.fps,
+            seed: self.sim_seed,
+            ..steerlab_sim::SimConfig::default()
+        })
+    }
+}
+
 impl Default for DataConfig {
     fn default() -> Self {
         Self {

@@ -25,7 +25,7 @@ use steerlab_data::steer::write_subset;
 use steerlab_data::{PreprocessConfig, Split, SplitOptions, SteerDataset};
 use steerlab_nn::Arch;
 use steerlab_nn::train::{Init, TrainConfig, TrainOptions};
-use steerlab_sim::{Domain, SimConfig};
+use steerlab_sim::Domain;
 
 use crate::progress::Ui;
 use config::{DataConfig, ExperimentConfig};
@@ -260,13 +260,10 @@ fn dataset(dir: &Path, name: &str, domain: Domain, c: &DataConfig, ui: &Ui) -> R
         }
         return Ok(out);
     }
-    let sim = SimConfig {
-        domain,
-        frames: c.frames,
-        fps: c.fps,
-        seed: c.sim_seed,
-        ..SimConfig::default()
-    };
+    // `c.steer` is None here (returned above), so the side is simulated.
+    let sim = c
+        .sim_config(domain)
+        .context("no simulator settings for a simulated side")?;
     let split = SplitOptions {
         fractions: c.split,
         block_s: c.block_s,
