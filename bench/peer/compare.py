@@ -38,30 +38,37 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 # Workload: (label, item unit, steerlab params, target ratio, stretch, peer description).
 WORKLOADS = {
-    "pilotnet_train": ("PilotNet training step, b128, fp32", "img", {"steps": 2, "batch": 128}, 0.95, None,
-                       "nn.Module, Adam(weight_decay=2λ on conv/linear weights)"),
+    "pilotnet_train": ("PilotNet training step, b128, fp32", "img", {"steps": 8, "batch": 128}, 0.95, None,
+                       "nn.Module, Adam(weight_decay=2λ on conv/linear weights), channels-last"),
+    "pilotnet_train_nchw": ("PilotNet training step, b128, fp32, peer in NCHW", "img",
+                            {"steps": 8, "batch": 128}, None, None,
+                            "as above in PyTorch's default NCHW format (steerlab unchanged)"),
     "pilotnet_epoch": ("PilotNet epoch incl. data loading, 10,000-frame .steer, b128", "img",
-                       {"steps": 4, "batch": 128}, 1.3, None,
-                       "DataLoader(BatchSampler(RandomSampler)) over a uint8 tensor"),
-    "resnet18_train": ("ResNet-18 training step, b32, fp32", "img", {"steps": 2, "batch": 32}, 0.95, None,
-                       "torchvision resnet18(num_classes=1)"),
-    "pilotnet_infer": ("PilotNet inference, b128", "img", {"batches": 4, "batch": 128}, 0.95, None,
-                       "inference_mode"),
+                       {"steps": 8, "batch": 128}, 1.3, None,
+                       "DataLoader(BatchSampler(RandomSampler)) over a uint8 tensor, channels-last"),
+    "resnet18_train": ("ResNet-18 training step, b32, fp32", "img", {"steps": 3, "batch": 32}, 0.95, None,
+                       "torchvision resnet18(num_classes=1), channels-last"),
+    "pilotnet_infer": ("PilotNet inference, b128", "img", {"batches": 16, "batch": 128}, 0.95, None,
+                       "inference_mode, channels-last"),
     "resnet18_infer": ("ResNet-18 inference, b128", "img", {"batches": 1, "batch": 128}, 0.95, None,
-                       "inference_mode"),
+                       "inference_mode, channels-last"),
     "pilotnet_ig": ("IG 50 steps, 20 images, PilotNet", "map", {"images": 20, "batch": 200}, 1.0, 1.5,
                     "Captum IG gausslegendre, internal_batch_size=200"),
     "resnet18_ig": ("IG 50 steps, 5 images, ResNet-18", "map", {"images": 5, "batch": 50}, 1.0, 1.5,
                     "Captum IG gausslegendre, internal_batch_size=50"),
-    "prepare": ("prepare 1920×1200 JPEG → 200×66 YUV", "frame", {"frames": 16}, 1.0, None,
+    "prepare": ("prepare 1920×1200 JPEG → 200×66 YUV", "frame", {"frames": 64}, 1.0, None,
                 "cv2.imdecode, slice, resize(INTER_AREA), cvtColor(BGR2YCrCb)"),
-    "canny_small": ("Canny 200×66", "frame", {"frames": 1000}, 0.5, None,
+    "canny_small": ("Canny 200×66", "frame", {"frames": 4000}, 0.5, None,
                     "cv2.GaussianBlur(7×7, σ=1.4) + cv2.Canny(15, 40, L2gradient)"),
-    "canny_full": ("Canny 1920×1200", "frame", {"frames": 8}, 0.5, None,
+    "canny_full": ("Canny 1920×1200", "frame", {"frames": 16}, 0.5, None,
                    "cv2.GaussianBlur(7×7, σ=1.4) + cv2.Canny(15, 40, L2gradient)"),
-    "lanes": ("lane regions + shares, 200×66 (no peer)", "frame", {"frames": 2000}, None, None, "—"),
+    "lanes": ("lane regions + shares, 200×66 (no peer)", "frame", {"frames": 4000}, None, None, "—"),
 }
 LANES_TARGET_FPS = 2000.0
+
+
+def has_peer(name):
+    return WORKLOADS[name][5] != "—"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -310,7 +317,7 @@ def measure(server, work, name, threads, pairs, warmup, params):
     r = server.call(cmd="setup", workload=name, threads=threads, params=params)
     items = r["items"]
     pw = None
-    if WORKLOADS[name][3] is not None:
+    if has_peer(name):
         pw = peer.setup(work, name, threads, params)
         if pw.items() != items:
             sys.exit(f"bench/compare: {name}: steerlab does {items} items per run, peer {pw.items()}")
@@ -429,17 +436,20 @@ def markdown(results, mach, check_rows, scale_rows, e2e, args, wall):
     for r in results:
         label, unit, _, target, stretch, peer_desc = WORKLOADS[r["workload"]]
         sp, pp = peak_pct(r, mach)
-        if target is None:
+        if not has_peer(r["workload"]):
             tgt = f"≥ {LANES_TARGET_FPS:,.0f} frames/s"
             met = r["steerlab_per_s"] >= LANES_TARGET_FPS
             ratio = "—"
+        elif target is None:  # informational: no target
+            tgt, met = "—", None
+            ratio = f"{r['ratio_median']:.2f}× ({r['ratio_min']:.2f}–{r['ratio_max']:.2f})"
         else:
             tgt = f"≥ {target}×" + (f" (stretch {stretch}×)" if stretch else "")
             met = r["ratio_median"] >= target
             ratio = f"{r['ratio_median']:.2f}× ({r['ratio_min']:.2f}–{r['ratio_max']:.2f})"
         pct = "—" if sp is None else f"{sp:.1f} % / {pp:.1f} %"
         L.append(f"| {label} | {r['threads']} | {r['items']} {unit} | {fmt(r['steerlab_per_s'])} {unit} | "
-                 f"{fmt(r.get('peer_per_s'))} | {ratio} | {tgt} | {'yes' if met else '**no**'} | {pct} | {peer_desc} |")
+                 f"{fmt(r.get('peer_per_s'))} | {ratio} | {tgt} | {'—' if met is None else 'yes' if met else '**no**'} | {pct} | {peer_desc} |")
     L.append("")
     if scale_rows:
         L.append("## Scaling (steerlab only, measured once: `steerlab_nn::train::train`, 1 epoch, PilotNet b128, "

@@ -12,6 +12,10 @@ Choices that make the two sides compute the same thing (read from steerlab's cod
   (`*.weight` with >= 2 dims): torch.optim.Adam's coupled weight_decay = 2*lambda on that
   parameter group adds 2*lambda*w to the gradient before the update, which is what
   crates/nn/src/optim.rs does.
+- Memory format: channels-last (NHWC) model and inputs, as steerlab runs them
+  (crates/nn/src/model/mod.rs `channels_last`): like for like, same oneDNN kernels. The
+  `pilotnet_train_nchw` workload times PyTorch's default NCHW format, what most PyTorch code
+  runs, against the same steerlab step.
 - Integrated Gradients: Captum IntegratedGradients(n_steps=50, method="gausslegendre") of the
   steering output in degrees, black baseline = model input of an all-black RGB frame,
   YUV (0, 128, 128) -> (-1, 128/127.5 - 1, 128/127.5 - 1) (crates/nn/src/saliency/baseline.rs).
@@ -70,13 +74,18 @@ def make_model(arch):
     return torchvision.models.resnet18(num_classes=1)
 
 
-def load_model(arch, path):
-    """The model with the weights of a steerlab export (safetensors), strict."""
+def load_model(arch, path, nchw=False):
+    """The model with the weights of a steerlab export (safetensors), strict; channels-last
+    unless `nchw`."""
     from safetensors.torch import load_file
 
     model = make_model(arch)
     model.load_state_dict(load_file(path), strict=True)
-    return model
+    return model if nchw else model.to(memory_format=torch.channels_last)
+
+
+def channels_last(xs):
+    return xs.contiguous(memory_format=torch.channels_last)
 
 
 def adam(model):
@@ -112,16 +121,18 @@ class Fixtures:
         self.steering = torch.from_numpy(
             np.fromfile(os.path.join(work, "steering.f32"), "<f4").reshape(n, 1).copy())
 
-    def model(self, arch):
-        return load_model(arch, os.path.join(self.work, f"{arch}.init.safetensors"))
+    def model(self, arch, nchw=False):
+        return load_model(arch, os.path.join(self.work, f"{arch}.init.safetensors"), nchw)
 
-    def batches(self, count, batch):
-        """As steerlab's fixed_batches: step k holds frames k*batch .. (k+1)*batch-1, wrapping."""
+    def batches(self, count, batch, nchw=False):
+        """As steerlab's fixed_batches: step k holds frames k*batch .. (k+1)*batch-1, wrapping;
+        channels-last unless `nchw`."""
         n = self.frames.shape[0]
         out = []
+        fmt = (lambda x: x) if nchw else channels_last
         for k in range(count):
             idx = torch.tensor([(k * batch + j) % n for j in range(batch)])
-            out.append((normalize(self.frames[idx]), self.steering[idx] / TARGET_SCALE))
+            out.append((normalize(fmt(self.frames[idx])), self.steering[idx] / TARGET_SCALE))
         return out
 
     def jpegs(self):
@@ -201,13 +212,13 @@ def count_flops(fn):
 
 
 class Train(Workload):
-    def __init__(self, fx, arch, steps, batch):
-        self.model = fx.model(arch)
+    def __init__(self, fx, arch, steps, batch, nchw=False):
+        self.model = fx.model(arch, nchw)
         self.model.train()
         self.opt = adam(self.model)
-        self.batches = fx.batches(steps, batch)
+        self.batches = fx.batches(steps, batch, nchw)
         # Counted on a throw-away copy so the timed model's state is untouched.
-        m2 = fx.model(arch)
+        m2 = fx.model(arch, nchw)
         m2.train()
         o2 = adam(m2)
         xs, t = self.batches[0]
@@ -244,7 +255,7 @@ class Ig(Workload):
         self.ibs = internal_batch_size
         # FLOPs: one point's forward + input gradient, times the 50 points of every image, plus
         # the forwards at the inputs and baselines (FlopCounterMode cannot wrap Captum itself).
-        x = normalize(self.images[:1]).requires_grad_(True)
+        x = channels_last(normalize(self.images[:1])).requires_grad_(True)
 
         def point():  # backward() with frozen weights: the input gradient only, like IG
             self.model(x).sum().backward()
@@ -261,7 +272,7 @@ class Ig(Workload):
         self.flops = per_point * 50 * n + 2 * fwd * n
 
     def run(self):
-        attr, _, _, _ = captum_ig(self.model, normalize(self.images), self.ibs)
+        attr, _, _, _ = captum_ig(self.model, channels_last(normalize(self.images)), self.ibs)
         maps = attr.abs().sum(1)
         maps = maps / maps.sum((1, 2), keepdim=True)
         maps[0, 0, 0].item()
@@ -293,7 +304,7 @@ class Epoch(Workload):
             except StopIteration:
                 self.it = iter(self.loader)
                 x, s = next(self.it)
-            train_step(self.model, self.opt, normalize(x), s / TARGET_SCALE)
+            train_step(self.model, self.opt, normalize(channels_last(x)), s / TARGET_SCALE)
 
     def items(self):
         return self.steps * self.batch
@@ -333,6 +344,8 @@ def setup(work, name, threads, params):
     p = lambda k, d: int(params.get(k, d))  # noqa: E731
     if name == "pilotnet_train":
         return Train(fx, "pilotnet", p("steps", 5), p("batch", 128))
+    if name == "pilotnet_train_nchw":
+        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), nchw=True)
     if name == "resnet18_train":
         return Train(fx, "resnet18", p("steps", 5), p("batch", 32))
     if name == "pilotnet_infer":

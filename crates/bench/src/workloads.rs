@@ -4,7 +4,7 @@
 //!
 //! | workload | one measurement |
 //! |---|---|
-//! | `pilotnet_train`, `resnet18_train` | `steps` Adam steps (forward, MSE, backward, L2, update) on batches already normalised in memory |
+//! | `pilotnet_train` (= `pilotnet_train_nchw`), `resnet18_train` | `steps` Adam steps (forward, MSE, backward, L2, update) on batches already normalised in memory |
 //! | `pilotnet_epoch` | `steps` steps of a shuffled epoch over `frames.steer`, batches read from the mmap by [`SteeringBatcher`] |
 //! | `pilotnet_infer`, `resnet18_infer` | `batches` no-grad evaluation forwards |
 //! | `pilotnet_ig`, `resnet18_ig` | one [`saliency::explain`] call: Integrated Gradients of `images` frames, 50 Gauss–Legendre steps, black baseline, `batch` points per pass |
@@ -44,7 +44,10 @@ pub fn setup(work: &Path, name: &str, threads: usize, params: &Value) -> Result<
         .build()
         .context("building the rayon pool")?;
     Ok(match name {
-        "pilotnet_train" => Box::new(Train::new(work, Arch::PilotNet, params, 128)?),
+        // The same steerlab step, timed against the peer's channels-last and NCHW versions.
+        "pilotnet_train" | "pilotnet_train_nchw" => {
+            Box::new(Train::new(work, Arch::PilotNet, params, 128)?)
+        }
         "resnet18_train" => Box::new(Train::new(work, Arch::ResNet18, params, 32)?),
         "pilotnet_infer" => Box::new(Infer::new(work, Arch::PilotNet, params)?),
         "resnet18_infer" => Box::new(Infer::new(work, Arch::ResNet18, params)?),

@@ -117,47 +117,46 @@ fn blur_kernel() -> [u32; 2 * BLUR_RADIUS + 1] {
 }
 
 /// The blurred image with a one-pixel replicated border: `(w + 2) × (h + 2)` bytes.
+///
+/// Both passes run row by row over slices the compiler vectorises (symmetric taps summed
+/// first); the horizontal pass keeps only the 7 rows the vertical one needs, in a ring.
 fn blur_padded(src: &[u8], w: usize, h: usize) -> Vec<u8> {
     let k = blur_kernel();
     let r = BLUR_RADIUS;
-    // Horizontal pass (8 fractional bits; ≤ 255 · 256 fits u16), borders replicated through a
-    // padded row.
-    let mut tmp = vec![0u16; w * h];
-    let mut row = vec![0u8; w + 2 * r];
-    for y in 0..h {
-        let s = &src[y * w..(y + 1) * w];
-        row[r..r + w].copy_from_slice(s);
-        for i in 0..r {
-            row[i] = s[0];
-            row[r + w + i] = s[w - 1];
-        }
-        let t = &mut tmp[y * w..(y + 1) * w];
-        for (x, o) in t.iter_mut().enumerate() {
-            let p = &row[x..x + 2 * r + 1];
-            let mut acc = 0u32;
-            for (kv, &pv) in k.iter().zip(p) {
-                acc += kv * pv as u32;
-            }
-            *o = acc as u16;
-        }
-    }
-    // Vertical pass (16 fractional bits), rounded, into the padded output.
+    let taps = 2 * r + 1;
     let pw = w + 2;
     let mut out = vec![0u8; pw * (h + 2)];
-    let mut acc = vec![0u32; w];
+    // Ring of horizontally blurred rows (8 fractional bits; ≤ 255 · 256 fits u16): source row
+    // `sy` lives in slot `sy % 7`.
+    let mut ring = vec![0u16; taps * w];
+    let mut row = vec![0u8; w + 2 * r];
+    let mut next = 0; // next source row to blur horizontally
     for y in 0..h {
-        acc.iter_mut().for_each(|a| *a = 0);
-        for (i, &kv) in k.iter().enumerate() {
+        let last = (y + r).min(h - 1);
+        while next <= last {
+            blur_row_h(
+                &src[next * w..(next + 1) * w],
+                &mut row,
+                &k,
+                &mut ring[(next % taps) * w..][..w],
+            );
+            next += 1;
+        }
+        let slot = |i: usize| {
             let sy = (y + i).saturating_sub(r).min(h - 1);
-            let t = &tmp[sy * w..(sy + 1) * w];
-            for (a, &tv) in acc.iter_mut().zip(t) {
-                *a += kv * tv as u32;
-            }
-        }
+            &ring[(sy % taps) * w..][..w]
+        };
+        let rows = [
+            slot(0),
+            slot(1),
+            slot(2),
+            slot(3),
+            slot(4),
+            slot(5),
+            slot(6),
+        ];
         let o = &mut out[(y + 1) * pw..(y + 2) * pw];
-        for (ov, &a) in o[1..=w].iter_mut().zip(&acc) {
-            *ov = ((a + (1 << 15)) >> 16).min(255) as u8;
-        }
+        blur_row_v(&rows, &k, &mut o[1..=w]);
         o[0] = o[1];
         o[w + 1] = o[w];
     }
@@ -166,74 +165,162 @@ fn blur_padded(src: &[u8], w: usize, h: usize) -> Vec<u8> {
     out
 }
 
+/// Horizontal 7-tap pass of one row `s` (borders replicated through `row`, `w + 6` bytes).
+#[multiversion::multiversion(targets("x86_64+avx2", "x86_64+sse4.1"))]
+fn blur_row_h(s: &[u8], row: &mut [u8], k: &[u32; 2 * BLUR_RADIUS + 1], t: &mut [u16]) {
+    let (w, r) = (s.len(), BLUR_RADIUS);
+    row[r..r + w].copy_from_slice(s);
+    for i in 0..r {
+        row[i] = s[0];
+        row[r + w + i] = s[w - 1];
+    }
+    let p = |i: usize| &row[i..i + w];
+    let (p0, p1, p2, p3, p4, p5, p6) = (p(0), p(1), p(2), p(3), p(4), p(5), p(6));
+    let (k0, k1, k2, k3) = (k[0] as u16, k[1] as u16, k[2] as u16, k[3] as u16);
+    for x in 0..w {
+        let u = |v: &[u8]| v[x] as u16;
+        t[x] = k0 * (u(p0) + u(p6)) + k1 * (u(p1) + u(p5)) + k2 * (u(p2) + u(p4)) + k3 * u(p3);
+    }
+}
+
+/// Vertical 7-tap pass over the horizontally blurred `rows` (16 fractional bits), rounded.
+#[multiversion::multiversion(targets("x86_64+avx2", "x86_64+sse4.1"))]
+fn blur_row_v(rows: &[&[u16]; 2 * BLUR_RADIUS + 1], k: &[u32; 2 * BLUR_RADIUS + 1], o: &mut [u8]) {
+    let w = o.len();
+    let [t0, t1, t2, t3, t4, t5, t6] = rows.map(|t| &t[..w]);
+    for x in 0..w {
+        let u = |v: &[u16]| v[x] as u32;
+        let a =
+            k[0] * (u(t0) + u(t6)) + k[1] * (u(t1) + u(t5)) + k[2] * (u(t2) + u(t4)) + k[3] * u(t3);
+        o[x] = ((a + (1 << 15)) >> 16).min(255) as u8;
+    }
+}
+
 /// `tan 22.5°` in 15-bit fixed point, as OpenCV.
 const TG22: i64 = 13_573;
 const CANNY_SHIFT: u32 = 15;
 
+/// 3×3 Sobel gradients and squared magnitude of one row of the padded blurred image, from
+/// its rows above (`up`), at (`mid`) and below (`dn`), each `w + 2` bytes; writes the `w`
+/// interior values.
+#[multiversion::multiversion(targets("x86_64+avx2", "x86_64+sse4.1"))]
+fn sobel_row(up: &[u8], mid: &[u8], dn: &[u8], gx: &mut [i16], gy: &mut [i16], mag: &mut [i32]) {
+    let w = mag.len();
+    let (gx, gy) = (&mut gx[..w], &mut gy[..w]);
+    let (u0, u1, u2) = (&up[..w], &up[1..=w], &up[2..w + 2]);
+    let (m0, m2) = (&mid[..w], &mid[2..w + 2]);
+    let (d0, d1, d2) = (&dn[..w], &dn[1..=w], &dn[2..w + 2]);
+    for x in 0..w {
+        let v = |s: &[u8]| s[x] as i16;
+        let dx = (v(u2) - v(u0)) + 2 * (v(m2) - v(m0)) + (v(d2) - v(d0));
+        let dy = (v(d0) + 2 * v(d1) + v(d2)) - (v(u0) + 2 * v(u1) + v(u2));
+        gx[x] = dx;
+        gy[x] = dy;
+        mag[x] = dx as i32 * dx as i32 + dy as i32 * dy as i32;
+    }
+}
+
 /// Canny edges (0 / 255) of a `w`×`h` luma plane; `w, h ≥ 1`.
+///
+/// Gradients and magnitudes are computed a row ahead of the non-maximum suppression and kept
+/// in a ring of three rows, so the working set stays in cache on 1920×1200 frames; the map
+/// for hysteresis is the only full-size buffer besides the blurred image. Measured with
+/// `bench/compare` (`canny_full`) against OpenCV 4 on this project's machine: 32 ms per
+/// 1920×1200 frame before (three full-size `i32` planes, scalar code), see the note there for
+/// the figure after.
 fn canny_raw(src: &[u8], w: usize, h: usize, opts: &CannyOptions) -> Vec<u8> {
     let b = blur_padded(src, w, h);
     let pw = w + 2;
-    // Squared magnitude and gradients on a grid padded by one pixel of zero magnitude.
-    let mut mag = vec![0i32; pw * (h + 2)];
-    let mut gx = vec![0i32; pw * (h + 2)];
-    let mut gy = vec![0i32; pw * (h + 2)];
-    for y in 1..=h {
-        let (up, mid, dn) = (
-            &b[(y - 1) * pw..y * pw],
-            &b[y * pw..(y + 1) * pw],
-            &b[(y + 1) * pw..(y + 2) * pw],
-        );
-        let base = y * pw;
-        for x in 1..=w {
-            let p = |r: &[u8], dx: usize| r[x + dx - 1] as i32;
-            let dx = (p(up, 2) + 2 * p(mid, 2) + p(dn, 2)) - (p(up, 0) + 2 * p(mid, 0) + p(dn, 0));
-            let dy = (p(dn, 0) + 2 * p(dn, 1) + p(dn, 2)) - (p(up, 0) + 2 * p(up, 1) + p(up, 2));
-            gx[base + x] = dx;
-            gy[base + x] = dy;
-            mag[base + x] = dx * dx + dy * dy;
-        }
-    }
     // OpenCV: thresholds squared, then floored.
     let low = (opts.low as f64 * opts.low as f64).floor() as i32;
     let high = (opts.high as f64 * opts.high as f64).floor() as i32;
+    // Ring of 3 padded rows (one zero pixel each side): padded row `y` (1..=h) in slot
+    // `y % 3`; rows 0 and h + 1, outside the image, have magnitude 0.
+    let mut mag = vec![0i32; 3 * pw];
+    let mut gx = vec![0i16; 3 * pw];
+    let mut gy = vec![0i16; 3 * pw];
+    let fill = |y: usize, mag: &mut [i32], gx: &mut [i16], gy: &mut [i16]| {
+        let s = (y % 3) * pw;
+        let (m, x, yy) = (&mut mag[s..s + pw], &mut gx[s..s + pw], &mut gy[s..s + pw]);
+        if y == 0 || y == h + 1 {
+            m.fill(0);
+            return;
+        }
+        let row = |r: usize| &b[r * pw..(r + 1) * pw];
+        sobel_row(
+            row(y - 1),
+            row(y),
+            row(y + 1),
+            &mut x[1..],
+            &mut yy[1..],
+            &mut m[1..=w],
+        );
+    };
+    fill(0, &mut mag, &mut gx, &mut gy);
+    fill(1, &mut mag, &mut gx, &mut gy);
     // 0: candidate (weak), 1: not an edge, 2: edge.
     let mut map = vec![1u8; pw * (h + 2)];
     let mut stack = Vec::new();
     for y in 1..=h {
-        for x in 1..=w {
-            let j = y * pw + x;
-            let m = mag[j];
+        fill(y + 1, &mut mag, &mut gx, &mut gy);
+        let row = |r: usize| &mag[(r % 3) * pw..][..pw];
+        let (up, mid, dn) = (row(y - 1), row(y), row(y + 1));
+        let s = (y % 3) * pw;
+        let (rx, ry) = (&gx[s..s + pw], &gy[s..s + pw]);
+        let base = y * pw;
+        let mut x = 1;
+        while x <= w {
+            // Runs of weak pixels are skipped 16 at a time (a vectorised test).
+            if x + 16 <= w + 1 && mid[x..x + 16].iter().all(|&m| m <= low) {
+                x += 16;
+                continue;
+            }
+            let m = mid[x];
+            x += 1;
             if m <= low {
                 continue;
             }
-            let (dx, dy) = (gx[j] as i64, gy[j] as i64);
+            let x = x - 1;
+            let (dx, dy) = (rx[x] as i64, ry[x] as i64);
             let xs = dx.abs();
             let ys = dy.abs() << CANNY_SHIFT;
             let tg22x = xs * TG22;
             let keep = if ys < tg22x {
-                m > mag[j - 1] && m >= mag[j + 1]
+                m > mid[x - 1] && m >= mid[x + 1]
             } else {
                 let tg67x = tg22x + (xs << (CANNY_SHIFT + 1));
                 if ys > tg67x {
-                    m > mag[j - pw] && m >= mag[j + pw]
+                    m > up[x] && m >= dn[x]
                 } else if (dx ^ dy) < 0 {
-                    m > mag[j - pw + 1] && m > mag[j + pw - 1]
+                    m > up[x + 1] && m > dn[x - 1]
                 } else {
-                    m > mag[j - pw - 1] && m > mag[j + pw + 1]
+                    m > up[x - 1] && m > dn[x + 1]
                 }
             };
             if keep {
                 if m > high {
-                    map[j] = 2;
-                    stack.push(j);
+                    map[base + x] = 2;
+                    stack.push(base + x);
                 } else {
-                    map[j] = 0;
+                    map[base + x] = 0;
                 }
             }
         }
     }
-    // Hysteresis through the 8 neighbours (the padding is 1: never entered).
+    hysteresis(&mut map, pw, &mut stack);
+    let mut out = vec![0u8; w * h];
+    for y in 0..h {
+        let m = &map[(y + 1) * pw + 1..(y + 1) * pw + 1 + w];
+        for (o, &v) in out[y * w..(y + 1) * w].iter_mut().zip(m) {
+            *o = if v == 2 { 255 } else { 0 };
+        }
+    }
+    out
+}
+
+/// Grows the edges on `stack` (value 2 in `map`, a padded grid `pw` wide whose border is
+/// never a candidate) through the 8 neighbours that are candidates (value 0).
+fn hysteresis(map: &mut [u8], pw: usize, stack: &mut Vec<usize>) {
     let offsets = [
         -(pw as isize) - 1,
         -(pw as isize),
@@ -253,14 +340,6 @@ fn canny_raw(src: &[u8], w: usize, h: usize, opts: &CannyOptions) -> Vec<u8> {
             }
         }
     }
-    let mut out = vec![0u8; w * h];
-    for y in 0..h {
-        let m = &map[(y + 1) * pw + 1..(y + 1) * pw + 1 + w];
-        for (o, &v) in out[y * w..(y + 1) * w].iter_mut().zip(m) {
-            *o = if v == 2 { 255 } else { 0 };
-        }
-    }
-    out
 }
 
 /// Canny edges of a luma plane `luma` (row-major, `width`×`height` bytes; e.g. the Y plane of
@@ -276,20 +355,197 @@ pub fn canny_luma(luma: &[u8], width: u32, height: u32, opts: &CannyOptions) -> 
             got: luma.len(),
         });
     }
-    let img = GrayImage::from_raw(width, height, luma.to_vec()).ok_or(LanesError::BufferSize {
-        what: "luma plane",
-        width,
-        height,
-        expected,
-        got: luma.len(),
-    })?;
-    canny(&img, opts)
+    opts.validate()?;
+    if width < 3 || height < 3 {
+        return Err(LanesError::ImageTooSmall { width, height });
+    }
+    // No copy of the input (2.3 MB on a full frame).
+    let edges = canny_raw(luma, width as usize, height as usize, opts);
+    Ok(GrayImage::from_raw(width, height, edges).expect("one byte per pixel"))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use proptest::prelude::*;
+
+    // The straightforward implementation (full-size planes, scalar loops) that was checked
+    // against OpenCV first; the fast one must give the same edges, pixel for pixel.
+    /// The blurred image with a one-pixel replicated border: `(w + 2) × (h + 2)` bytes.
+    fn blur_padded_reference(src: &[u8], w: usize, h: usize) -> Vec<u8> {
+        let k = blur_kernel();
+        let r = BLUR_RADIUS;
+        // Horizontal pass (8 fractional bits; ≤ 255 · 256 fits u16), borders replicated through a
+        // padded row.
+        let mut tmp = vec![0u16; w * h];
+        let mut row = vec![0u8; w + 2 * r];
+        for y in 0..h {
+            let s = &src[y * w..(y + 1) * w];
+            row[r..r + w].copy_from_slice(s);
+            for i in 0..r {
+                row[i] = s[0];
+                row[r + w + i] = s[w - 1];
+            }
+            let t = &mut tmp[y * w..(y + 1) * w];
+            for (x, o) in t.iter_mut().enumerate() {
+                let p = &row[x..x + 2 * r + 1];
+                let mut acc = 0u32;
+                for (kv, &pv) in k.iter().zip(p) {
+                    acc += kv * pv as u32;
+                }
+                *o = acc as u16;
+            }
+        }
+        // Vertical pass (16 fractional bits), rounded, into the padded output.
+        let pw = w + 2;
+        let mut out = vec![0u8; pw * (h + 2)];
+        let mut acc = vec![0u32; w];
+        for y in 0..h {
+            acc.iter_mut().for_each(|a| *a = 0);
+            for (i, &kv) in k.iter().enumerate() {
+                let sy = (y + i).saturating_sub(r).min(h - 1);
+                let t = &tmp[sy * w..(sy + 1) * w];
+                for (a, &tv) in acc.iter_mut().zip(t) {
+                    *a += kv * tv as u32;
+                }
+            }
+            let o = &mut out[(y + 1) * pw..(y + 2) * pw];
+            for (ov, &a) in o[1..=w].iter_mut().zip(&acc) {
+                *ov = ((a + (1 << 15)) >> 16).min(255) as u8;
+            }
+            o[0] = o[1];
+            o[w + 1] = o[w];
+        }
+        out.copy_within(pw..2 * pw, 0);
+        out.copy_within(h * pw..(h + 1) * pw, (h + 1) * pw);
+        out
+    }
+
+    /// Canny edges (0 / 255) of a `w`×`h` luma plane; `w, h ≥ 1`.
+    fn canny_reference(src: &[u8], w: usize, h: usize, opts: &CannyOptions) -> Vec<u8> {
+        let b = blur_padded_reference(src, w, h);
+        let pw = w + 2;
+        // Squared magnitude and gradients on a grid padded by one pixel of zero magnitude.
+        let mut mag = vec![0i32; pw * (h + 2)];
+        let mut gx = vec![0i32; pw * (h + 2)];
+        let mut gy = vec![0i32; pw * (h + 2)];
+        for y in 1..=h {
+            let (up, mid, dn) = (
+                &b[(y - 1) * pw..y * pw],
+                &b[y * pw..(y + 1) * pw],
+                &b[(y + 1) * pw..(y + 2) * pw],
+            );
+            let base = y * pw;
+            for x in 1..=w {
+                let p = |r: &[u8], dx: usize| r[x + dx - 1] as i32;
+                let dx =
+                    (p(up, 2) + 2 * p(mid, 2) + p(dn, 2)) - (p(up, 0) + 2 * p(mid, 0) + p(dn, 0));
+                let dy =
+                    (p(dn, 0) + 2 * p(dn, 1) + p(dn, 2)) - (p(up, 0) + 2 * p(up, 1) + p(up, 2));
+                gx[base + x] = dx;
+                gy[base + x] = dy;
+                mag[base + x] = dx * dx + dy * dy;
+            }
+        }
+        // OpenCV: thresholds squared, then floored.
+        let low = (opts.low as f64 * opts.low as f64).floor() as i32;
+        let high = (opts.high as f64 * opts.high as f64).floor() as i32;
+        // 0: candidate (weak), 1: not an edge, 2: edge.
+        let mut map = vec![1u8; pw * (h + 2)];
+        let mut stack = Vec::new();
+        for y in 1..=h {
+            for x in 1..=w {
+                let j = y * pw + x;
+                let m = mag[j];
+                if m <= low {
+                    continue;
+                }
+                let (dx, dy) = (gx[j] as i64, gy[j] as i64);
+                let xs = dx.abs();
+                let ys = dy.abs() << CANNY_SHIFT;
+                let tg22x = xs * TG22;
+                let keep = if ys < tg22x {
+                    m > mag[j - 1] && m >= mag[j + 1]
+                } else {
+                    let tg67x = tg22x + (xs << (CANNY_SHIFT + 1));
+                    if ys > tg67x {
+                        m > mag[j - pw] && m >= mag[j + pw]
+                    } else if (dx ^ dy) < 0 {
+                        m > mag[j - pw + 1] && m > mag[j + pw - 1]
+                    } else {
+                        m > mag[j - pw - 1] && m > mag[j + pw + 1]
+                    }
+                };
+                if keep {
+                    if m > high {
+                        map[j] = 2;
+                        stack.push(j);
+                    } else {
+                        map[j] = 0;
+                    }
+                }
+            }
+        }
+        // Hysteresis through the 8 neighbours (the padding is 1: never entered).
+        let offsets = [
+            -(pw as isize) - 1,
+            -(pw as isize),
+            -(pw as isize) + 1,
+            -1,
+            1,
+            pw as isize - 1,
+            pw as isize,
+            pw as isize + 1,
+        ];
+        while let Some(j) = stack.pop() {
+            for o in offsets {
+                let n = (j as isize + o) as usize;
+                if map[n] == 0 {
+                    map[n] = 2;
+                    stack.push(n);
+                }
+            }
+        }
+        let mut out = vec![0u8; w * h];
+        for y in 0..h {
+            let m = &map[(y + 1) * pw + 1..(y + 1) * pw + 1 + w];
+            for (o, &v) in out[y * w..(y + 1) * w].iter_mut().zip(m) {
+                *o = if v == 2 { 255 } else { 0 };
+            }
+        }
+        out
+    }
+
+    fn random_plane(w: usize, h: usize, seed: u64) -> Vec<u8> {
+        let mut s = seed | 1;
+        (0..w * h)
+            .map(|i| {
+                s ^= s << 13;
+                s ^= s >> 7;
+                s ^= s << 17;
+                // Smooth ramps plus noise: edges of every direction, many ties.
+                let ramp = ((i % w) * 3 + (i / w) * 2) as u64;
+                ((ramp + (s >> 60)) % 256) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn fast_canny_equals_the_reference_on_a_large_frame() {
+        let (w, h) = (331, 207);
+        for seed in [1, 7] {
+            let src = random_plane(w, h, seed);
+            for opts in [CannyOptions::default(), CannyOptions::new(3.0, 9.0)] {
+                let fast = canny_raw(&src, w, h, &opts);
+                assert!(fast.contains(&255), "no edges at all: a useless comparison");
+                assert_eq!(
+                    fast,
+                    canny_reference(&src, w, h, &opts),
+                    "seed {seed}, {opts:?}"
+                );
+            }
+        }
+    }
 
     #[test]
     fn test_canny_finds_a_step_and_nothing_on_flat() {
@@ -334,6 +590,8 @@ mod tests {
             let e = canny_luma(&data, w, h, &CannyOptions::default()).unwrap();
             prop_assert_eq!(e.dimensions(), (w, h));
             prop_assert!(e.iter().all(|&p| p == 0 || p == 255));
+            let (w, h) = (w as usize, h as usize);
+            prop_assert_eq!(e.into_raw(), canny_reference(&data, w, h, &CannyOptions::default()));
         }
     }
 }

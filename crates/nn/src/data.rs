@@ -23,7 +23,7 @@ use steerlab_data::mirror::mirror_planar_into;
 use tch::{Device, Tensor};
 
 use crate::error::{NnError, Result};
-use crate::model::{INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH, normalize_batch};
+use crate::model::{INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH, channels_last, normalize_batch};
 
 /// One frame of a batch: its index in the dataset and whether to mirror it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -144,10 +144,13 @@ impl SteeringBatcher {
             }
         }
         let n = items.len() as i64;
-        // [N, 3, 66, 200] u8, moved before normalising: a quarter of the bytes of f32.
-        let bytes = Tensor::from_slice(&pixels)
-            .view([n, INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH])
-            .to_device(self.device);
+        // [N, 3, 66, 200] u8, moved and made channels-last before normalising: a quarter of
+        // the bytes of f32.
+        let bytes = channels_last(
+            &Tensor::from_slice(&pixels)
+                .view([n, INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH])
+                .to_device(self.device),
+        );
         let images = normalize_batch(&bytes);
         let steering_deg = Tensor::from_slice(&steering)
             .view([n, 1])

@@ -223,7 +223,7 @@ impl ModuleT for PilotNet {
             }
         };
         let [_, _, _, _, x] = self.feature_maps(xs); // x: conv5, [N, 64, 1, 18]
-        let x = x.flat_view(); // [N, 1152]
+        let x = x.flatten(1, -1); // [N, 1152]
         let x = act(drop(x).apply(&self.fc1)); // [N, 100]
         let x = act(drop(x).apply(&self.fc2)); // [N, 50]
         let x = act(drop(x).apply(&self.fc3)); // [N, 10]

@@ -132,7 +132,7 @@ where
         let noise = Tensor::from_slice(&noise)
             .to_device(xs.device())
             .to_kind(xs.kind())
-            .view(shape.as_slice());
+            .reshape(shape.as_slice());
         let points = (xs.index_select(0, &image) + noise).set_requires_grad(true);
         let ones = Tensor::ones([shape[0]], (xs.kind(), xs.device()));
         let grads = weighted_gradients(&f, &points, &ones)?.abs();
@@ -209,7 +209,7 @@ mod tests {
     /// Sum of `xs` along every dimension but the first, as f64 per image.
     fn per_image_sum(xs: &Tensor) -> Vec<f64> {
         let n = xs.size()[0];
-        Vec::<f64>::try_from(xs.to_kind(Kind::Double).view([n, -1]).sum_dim_intlist(
+        Vec::<f64>::try_from(xs.to_kind(Kind::Double).reshape([n, -1]).sum_dim_intlist(
             1,
             false,
             Kind::Double,

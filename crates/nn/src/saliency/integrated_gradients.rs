@@ -109,7 +109,7 @@ impl Completeness {
         let n = attributions.size().first().copied().unwrap_or(0);
         let sums = attributions
             .to_kind(Kind::Double)
-            .view([n, -1])
+            .reshape([n, -1])
             .sum_dim_intlist(1, false, Kind::Double);
         let sums = Vec::<f64>::try_from(&sums)
             .map_err(|e| NnError::torch("reading attribution sums", e))?;
@@ -224,7 +224,7 @@ where
         let alpha = Tensor::from_slice(&alpha)
             .to_device(device)
             .to_kind(inputs.kind())
-            .view(scalar_shape.as_slice());
+            .reshape(scalar_shape.as_slice());
         let points = (baselines.index_select(0, &image) + alpha * diff.index_select(0, &image))
             .set_requires_grad(true); // [B, …]
         let weight = Tensor::from_slice(&weight)
@@ -286,7 +286,7 @@ where
                 found: out.size(),
             });
         }
-        let objective = (out.view([b]).to_kind(weight.kind()) * weight).sum(weight.kind());
+        let objective = (out.reshape([b]).to_kind(weight.kind()) * weight).sum(weight.kind());
         let mut grads = Tensor::f_run_backward(&[objective], &[points], false, false)
             .map_err(|e| NnError::torch("computing input gradients", e))?;
         grads.pop().ok_or_else(|| NnError::InputShape {
@@ -315,7 +315,7 @@ where
                 found: out.size(),
             });
         }
-        let v = Vec::<f64>::try_from(out.to_kind(Kind::Double).view([len]))
+        let v = Vec::<f64>::try_from(out.to_kind(Kind::Double).reshape([len]))
             .map_err(|e| NnError::torch("reading model outputs", e))?;
         values.extend(v);
         start += len;
@@ -333,7 +333,7 @@ where
 /// The first image (position along dim 0) with a NaN or infinite element, if any.
 pub(crate) fn first_non_finite(xs: &Tensor) -> Result<Option<usize>> {
     let n = xs.size()[0];
-    let ok = xs.isfinite().view([n, -1]).all_dim(1, false);
+    let ok = xs.isfinite().reshape([n, -1]).all_dim(1, false);
     let ok = Vec::<bool>::try_from(&ok).map_err(|e| NnError::torch("checking finiteness", e))?;
     Ok(ok.iter().position(|ok| !ok))
 }

@@ -556,8 +556,8 @@ pub fn normalize_maps(raw: &Tensor) -> Result<(Tensor, Vec<f64>, Vec<usize>)> {
         });
     }
     let n = size[0];
-    let sums = raw.view([n, -1]).sum_dim_intlist(1, false, Kind::Double);
-    let mins = raw.view([n, -1]).amin([1], false);
+    let sums = raw.reshape([n, -1]).sum_dim_intlist(1, false, Kind::Double);
+    let mins = raw.reshape([n, -1]).amin([1], false);
     let mass = Vec::<f64>::try_from(&sums).map_err(|e| NnError::torch("reading map sums", e))?;
     let mins = Vec::<f64>::try_from(&mins).map_err(|e| NnError::torch("reading map minima", e))?;
     for (i, (s, m)) in mass.iter().zip(&mins).enumerate() {
@@ -593,7 +593,9 @@ pub fn mean_map(maps: &Tensor) -> Result<Tensor> {
     }
     let maps = maps.to_device(Device::Cpu).to_kind(Kind::Double);
     let n = size[0];
-    let sums = maps.view([n, -1]).sum_dim_intlist(1, false, Kind::Double);
+    let sums = maps
+        .reshape([n, -1])
+        .sum_dim_intlist(1, false, Kind::Double);
     let keep = sums.gt(0.0).nonzero().view([-1]);
     let kept = keep.size()[0];
     if kept == 0 {

@@ -71,7 +71,7 @@ pub fn visualbackprop(model: &SteeringModel, xs: &Tensor, batch: usize) -> Resul
         start += len;
     }
     let masks = Tensor::cat(&parts, 0);
-    let ok = Vec::<bool>::try_from(masks.isfinite().view([n, -1]).all_dim(1, false))
+    let ok = Vec::<bool>::try_from(masks.isfinite().reshape([n, -1]).all_dim(1, false))
         .map_err(|e| NnError::torch("checking VisualBackProp masks", e))?;
     if let Some(i) = ok.iter().position(|ok| !ok) {
         return Err(NnError::NonFiniteAttribution {
