@@ -43,11 +43,15 @@ WORKLOADS = {
     "pilotnet_train_nchw": ("PilotNet training step, b128, fp32, peer in NCHW", "img",
                             {"steps": 8, "batch": 128}, None, None,
                             "as above in PyTorch's default NCHW format (steerlab unchanged)"),
+    "pilotnet_train_bf16": ("PilotNet training step, b128, bf16-mixed", "img", {"steps": 8, "batch": 128},
+                            0.95, None, "torch.autocast('cpu', bfloat16), channels-last"),
     "pilotnet_epoch": ("PilotNet epoch incl. data loading, 10,000-frame .steer, b128", "img",
                        {"steps": 8, "batch": 128}, 1.3, None,
                        "DataLoader(BatchSampler(RandomSampler)) over a uint8 tensor, channels-last"),
     "resnet18_train": ("ResNet-18 training step, b32, fp32", "img", {"steps": 3, "batch": 32}, 0.95, None,
                        "torchvision resnet18(num_classes=1), channels-last"),
+    "resnet18_train_bf16": ("ResNet-18 training step, b32, bf16-mixed", "img", {"steps": 3, "batch": 32},
+                            0.95, None, "torch.autocast('cpu', bfloat16), channels-last"),
     "pilotnet_infer": ("PilotNet inference, b128", "img", {"batches": 16, "batch": 128}, 0.95, None,
                        "inference_mode, channels-last"),
     "resnet18_infer": ("ResNet-18 inference, b128", "img", {"batches": 1, "batch": 128}, 0.95, None,
@@ -241,6 +245,23 @@ def checks(binary, work, steps, batch, ig_images):
         rel = max(abs(a - b) / max(abs(a), 1e-9) for a, b in zip(losses, ls))
         add(f"{arch} loss of {steps} Adam+L2 steps", rel, rel <= 1e-3 and len(ls) == len(losses),
             "max relative |Δ| ≤ 1e-3", f"last: steerlab {ls[-1]:.6g}, PyTorch {losses[-1]:.6g}")
+        # The same steps at bf16-mixed against CPU autocast: bfloat16 rounds to 3 significant
+        # digits, and the two sides need not round the same operations the same way.
+        model = fx.model(arch)
+        model.train()
+        opt = peer.adam(model)
+        lb = [peer.train_step(model, opt, x, t, bf16=True) for x, t in fx.batches(steps, batch)]
+        with open(os.path.join(ck, f"{arch}.train_bf16.json")) as f:
+            ls_b = json.load(f)["losses"]
+        rel_b = max(abs(a - b) / max(abs(a), 1e-9) for a, b in zip(lb, ls_b))
+        add(f"{arch} loss of {steps} steps at bf16-mixed vs autocast", rel_b,
+            rel_b <= 5e-2 and len(ls_b) == len(lb), "max relative |Δ| ≤ 5e-2",
+            f"last: steerlab {ls_b[-1]:.6g}, PyTorch {lb[-1]:.6g}, fp32 {losses[-1]:.6g}")
+        model = fx.model(arch)
+        model.train()
+        opt = peer.adam(model)
+        for x, t in fx.batches(steps, batch):
+            peer.train_step(model, opt, x, t)
         # Weights: the two updates w - w0 compared in relative L2 norm (an absolute bound does
         # not work: Adam's first steps move each weight by about ±lr whatever the size of its
         # gradient, so a rounding difference in a near-zero gradient flips a ±1e-4 step).

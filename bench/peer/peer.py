@@ -148,9 +148,15 @@ class Fixtures:
         return list(raw.reshape(-1, h, w))
 
 
-def train_step(model, opt, xs, target):
+def train_step(model, opt, xs, target, bf16=False):
+    """One Adam step; `bf16`: the forward under CPU autocast (bfloat16), loss in fp32."""
     opt.zero_grad(set_to_none=True)
-    loss = F.mse_loss(model(xs), target)
+    if bf16:
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            out = model(xs)
+        loss = F.mse_loss(out.float(), target)
+    else:
+        loss = F.mse_loss(model(xs), target)
     loss.backward()
     opt.step()
     return loss.item()
@@ -212,7 +218,7 @@ def count_flops(fn):
 
 
 class Train(Workload):
-    def __init__(self, fx, arch, steps, batch, nchw=False):
+    def __init__(self, fx, arch, steps, batch, nchw=False, bf16=False):
         self.model = fx.model(arch, nchw)
         self.model.train()
         self.opt = adam(self.model)
@@ -222,11 +228,12 @@ class Train(Workload):
         m2.train()
         o2 = adam(m2)
         xs, t = self.batches[0]
-        self.flops = count_flops(lambda: train_step(m2, o2, xs, t)) * len(self.batches)
+        self.flops = count_flops(lambda: train_step(m2, o2, xs, t, bf16)) * len(self.batches)
+        self.bf16 = bf16
 
     def run(self):
         for xs, t in self.batches:
-            train_step(self.model, self.opt, xs, t)
+            train_step(self.model, self.opt, xs, t, self.bf16)
 
     def items(self):
         return sum(b[0].shape[0] for b in self.batches)
@@ -348,6 +355,10 @@ def setup(work, name, threads, params):
         return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), nchw=True)
     if name == "resnet18_train":
         return Train(fx, "resnet18", p("steps", 5), p("batch", 32))
+    if name == "pilotnet_train_bf16":
+        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), bf16=True)
+    if name == "resnet18_train_bf16":
+        return Train(fx, "resnet18", p("steps", 5), p("batch", 32), bf16=True)
     if name == "pilotnet_infer":
         return Infer(fx, "pilotnet", p("batches", 4), p("batch", 128))
     if name == "resnet18_infer":

@@ -5,6 +5,7 @@
 //! <arch>.outputs.npy        eval-mode outputs (network units) of the first `batch` frames: [B, 1]
 //! <arch>.train.json         {"losses": [MSE of each of `steps` Adam steps, before the update]}
 //! <arch>.trained.safetensors the weights after those steps (export_safetensors)
+//! <arch>.train_bf16.json    {"losses": …} of the same steps from the same weights at bf16-mixed
 //! <arch>.ig.npy             IG attributions (degrees) of the first `ig_images` frames: [K, 3, 66, 200]
 //! <arch>.ig.json            {"f_x", "f_baseline", "delta"} per image (degrees)
 //! canny_small.u8            Canny edges (0/255) of the first 16 frames' Y planes: [16, 66, 200]
@@ -24,7 +25,7 @@ use steerlab_data::{PreprocessConfig, Preprocessor};
 use steerlab_lanes::CannyOptions;
 use steerlab_nn::saliency::npy::write_npy;
 use steerlab_nn::saliency::{self, Method, SaliencyConfig};
-use steerlab_nn::{Adam, AdamConfig, Arch, export_safetensors};
+use steerlab_nn::{Adam, AdamConfig, Arch, Precision, export_safetensors};
 use tch::Tensor;
 
 use crate::fixtures::{self, write_file};
@@ -63,11 +64,21 @@ pub fn run(work: &Path, steps: usize, batch: usize, ig_images: usize) -> Result<
             serde_json::to_string_pretty(&ig)?.as_bytes(),
         )?;
 
-        // `steps` Adam steps.
+        // `steps` Adam steps at bf16-mixed on a fresh copy, then at fp32.
+        let bf16 = fixtures::initial_model(work, arch)?;
+        let mut adam = Adam::new(bf16.var_store(), AdamConfig::default())?;
+        let losses: Vec<f64> = fixed_batches(&ds, &bf16, steps, batch)?
+            .iter()
+            .map(|(xs, t)| train_step(&bf16, &mut adam, xs, t, Precision::Bf16Mixed))
+            .collect();
+        write_file(
+            &out.join(format!("{arch}.train_bf16.json")),
+            serde_json::to_string_pretty(&serde_json::json!({"losses": losses}))?.as_bytes(),
+        )?;
         let mut adam = Adam::new(model.var_store(), AdamConfig::default())?;
         let losses: Vec<f64> = fixed_batches(&ds, &model, steps, batch)?
             .iter()
-            .map(|(xs, t)| train_step(&model, &mut adam, xs, t))
+            .map(|(xs, t)| train_step(&model, &mut adam, xs, t, Precision::Fp32))
             .collect();
         write_file(
             &out.join(format!("{arch}.train.json")),

@@ -5,6 +5,7 @@
 //! | workload | one measurement |
 //! |---|---|
 //! | `pilotnet_train` (= `pilotnet_train_nchw`), `resnet18_train` | `steps` Adam steps (forward, MSE, backward, L2, update) on batches already normalised in memory |
+//! | `pilotnet_train_bf16`, `resnet18_train_bf16` | the same at [`Precision::Bf16Mixed`] (peer: CPU autocast bf16) |
 //! | `pilotnet_epoch` | `steps` steps of a shuffled epoch over `frames.steer`, batches read from the mmap by [`SteeringBatcher`] |
 //! | `pilotnet_infer`, `resnet18_infer` | `batches` no-grad evaluation forwards |
 //! | `pilotnet_ig`, `resnet18_ig` | one [`saliency::explain`] call: Integrated Gradients of `images` frames, 50 Gauss–Legendre steps, black baseline, `batch` points per pass |
@@ -20,7 +21,7 @@ use serde_json::Value;
 use steerlab_data::{PreprocessConfig, Preprocessor, SteerDataset};
 use steerlab_lanes::{CannyOptions, FrameRegions, LaneDetector, LaneDetectorConfig};
 use steerlab_nn::saliency::{self, Method, SaliencyConfig};
-use steerlab_nn::{Adam, AdamConfig, Arch, SteeringBatcher, SteeringModel};
+use steerlab_nn::{Adam, AdamConfig, Arch, Precision, SteeringBatcher, SteeringModel};
 use tch::{Device, Reduction, Tensor};
 
 use crate::fixtures;
@@ -43,12 +44,15 @@ pub fn setup(work: &Path, name: &str, threads: usize, params: &Value) -> Result<
         .num_threads(threads)
         .build()
         .context("building the rayon pool")?;
+    use Precision::{Bf16Mixed as Bf16, Fp32};
     Ok(match name {
         // The same steerlab step, timed against the peer's channels-last and NCHW versions.
         "pilotnet_train" | "pilotnet_train_nchw" => {
-            Box::new(Train::new(work, Arch::PilotNet, params, 128)?)
+            Box::new(Train::new(work, Arch::PilotNet, params, 128, Fp32)?)
         }
-        "resnet18_train" => Box::new(Train::new(work, Arch::ResNet18, params, 32)?),
+        "resnet18_train" => Box::new(Train::new(work, Arch::ResNet18, params, 32, Fp32)?),
+        "pilotnet_train_bf16" => Box::new(Train::new(work, Arch::PilotNet, params, 128, Bf16)?),
+        "resnet18_train_bf16" => Box::new(Train::new(work, Arch::ResNet18, params, 32, Bf16)?),
         "pilotnet_infer" => Box::new(Infer::new(work, Arch::PilotNet, params)?),
         "resnet18_infer" => Box::new(Infer::new(work, Arch::ResNet18, params)?),
         "pilotnet_ig" => Box::new(Ig::new(work, Arch::PilotNet, params, 20, 200)?),
@@ -111,10 +115,19 @@ pub fn fixed_batches(
         .collect()
 }
 
-/// One training step: forward in training mode, MSE, backward, Adam; returns the loss.
-pub fn train_step(model: &SteeringModel, adam: &mut Adam, xs: &Tensor, target: &Tensor) -> f64 {
+/// One training step: forward in training mode at `precision`, MSE, backward, Adam; returns
+/// the loss.
+pub fn train_step(
+    model: &SteeringModel,
+    adam: &mut Adam,
+    xs: &Tensor,
+    target: &Tensor,
+    precision: Precision,
+) -> f64 {
     adam.zero_grad();
-    let loss = model.forward_t(xs, true).mse_loss(target, Reduction::Mean);
+    let loss = model
+        .forward_in(xs, true, precision)
+        .mse_loss(target, Reduction::Mean);
     loss.backward();
     adam.step();
     loss.double_value(&[])
@@ -124,10 +137,17 @@ struct Train {
     model: SteeringModel,
     adam: Adam,
     batches: Vec<(Tensor, Tensor)>,
+    precision: Precision,
 }
 
 impl Train {
-    fn new(work: &Path, arch: Arch, params: &Value, batch: usize) -> Result<Self> {
+    fn new(
+        work: &Path,
+        arch: Arch,
+        params: &Value,
+        batch: usize,
+        precision: Precision,
+    ) -> Result<Self> {
         let ds = fixtures::open_frames(work)?;
         let model = fixtures::initial_model(work, arch)?;
         let adam = Adam::new(model.var_store(), AdamConfig::default())?;
@@ -138,6 +158,7 @@ impl Train {
             model,
             adam,
             batches,
+            precision,
         })
     }
 }
@@ -145,7 +166,7 @@ impl Train {
 impl Workload for Train {
     fn run(&mut self) -> Result<()> {
         for (xs, target) in &self.batches {
-            let loss = train_step(&self.model, &mut self.adam, xs, target);
+            let loss = train_step(&self.model, &mut self.adam, xs, target, self.precision);
             if !loss.is_finite() {
                 bail!("non-finite loss {loss}");
             }
@@ -277,7 +298,13 @@ impl Workload for Epoch {
             self.pos += self.batch;
             let b = batcher.batch_indices(&self.ds, idx, false)?;
             let target = self.model.target_from_deg(&b.steering_deg);
-            let loss = train_step(&self.model, &mut self.adam, &b.images, &target);
+            let loss = train_step(
+                &self.model,
+                &mut self.adam,
+                &b.images,
+                &target,
+                Precision::Fp32,
+            );
             if !loss.is_finite() {
                 bail!("non-finite loss {loss}");
             }

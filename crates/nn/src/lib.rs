@@ -40,7 +40,9 @@ pub use checkpoint::{
 };
 pub use data::{BatchItem, SteeringBatch, SteeringBatcher};
 pub use error::{NnError, Result};
-pub use model::{Activation, Arch, ModelConfig, PilotNetConfig, SteeringModel, normalize_batch};
+pub use model::{
+    Activation, Arch, ModelConfig, PilotNetConfig, Precision, SteeringModel, normalize_batch,
+};
 pub use optim::{Adam, AdamConfig};
 
 /// Number of threads libtorch uses for intra-op parallelism.

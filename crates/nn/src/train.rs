@@ -81,7 +81,9 @@ use tch::{Device, Kind};
 use crate::checkpoint::{TrainState, import_safetensors, load_checkpoint, save_checkpoint};
 use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
-use crate::model::{Arch, DEFAULT_TARGET_SCALE_DEG, ModelConfig, PilotNetConfig, SteeringModel};
+use crate::model::{
+    Arch, DEFAULT_TARGET_SCALE_DEG, ModelConfig, PilotNetConfig, Precision, SteeringModel,
+};
 use crate::optim::{Adam, AdamConfig};
 use crate::safetensors::write_bytes_atomic;
 
@@ -141,6 +143,9 @@ pub struct TrainConfig {
     pub flip: bool,
     /// Mirror a random half of each batch (augmentation).
     pub augment_flip: bool,
+    /// Arithmetic of the training steps' forward and backward passes ([`Precision`]); the
+    /// weights, Adam and every evaluation (validation, test, saliency) stay fp32.
+    pub precision: Precision,
 }
 
 impl Default for TrainConfig {
@@ -157,6 +162,7 @@ impl Default for TrainConfig {
             seed: 1,
             flip: false,
             augment_flip: false,
+            precision: Precision::Fp32,
         }
     }
 }
@@ -749,7 +755,7 @@ impl Run<'_> {
                 let target = self.model.target_from_deg(&batch.steering_deg);
                 let loss = self
                     .model
-                    .forward_t(&batch.images, true)
+                    .forward_in(&batch.images, true, self.cfg.precision)
                     .mse_loss(&target, tch::Reduction::Mean);
                 let value = poison(self.state.step + 1, loss.double_value(&[]));
                 if !value.is_finite() {

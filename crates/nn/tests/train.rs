@@ -325,3 +325,35 @@ fn flipped_and_augmented_training_runs_and_is_recorded() {
     let rc = RunConfig::read(&run).unwrap();
     assert!(rc.train.flip && rc.train.augment_flip && rc.train.seed == 7);
 }
+
+#[test]
+fn bf16_mixed_training_learns_keeps_fp32_weights_and_is_recorded() {
+    let (dir, ds) = common::tiny(40, 4);
+    for arch in [Arch::PilotNet, Arch::ResNet18] {
+        let cfg = TrainConfig {
+            arch,
+            epochs: 2,
+            precision: steerlab_nn::Precision::Bf16Mixed,
+            ..tiny_cfg()
+        };
+        let run = dir.path().join(format!("run-{arch}"));
+        let s = train(&cfg, &ds, &run, None, &TrainOptions::default(), &mut |_| {}).unwrap();
+        assert_eq!(s.epochs_completed, 2);
+        assert!(
+            s.epochs
+                .iter()
+                .all(|e| e.train_loss_deg2.is_finite() && e.val_mse_deg2.is_finite())
+        );
+        let rc = RunConfig::read(&run).unwrap();
+        assert_eq!(rc.train.precision, steerlab_nn::Precision::Bf16Mixed);
+        let text = std::fs::read_to_string(run.join(files::CONFIG)).unwrap();
+        assert!(text.contains("precision = \"bf16-mixed\""), "{text}");
+        // The checkpoint holds fp32 weights: the model loads and predicts as any other.
+        let (model, _) = load_model(run.join(files::BEST), tch::Device::Cpu).unwrap();
+        for (name, v) in model.named_variables() {
+            if v.is_floating_point() {
+                assert_eq!(v.kind(), tch::Kind::Float, "{arch} {name}");
+            }
+        }
+    }
+}

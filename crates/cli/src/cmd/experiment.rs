@@ -30,6 +30,10 @@ pub struct ExperimentArgs {
     /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
     #[arg(long, env = "STEERLAB_DEVICE")]
     device: Option<String>,
+    /// Arithmetic of the training steps (overrides the config's `precision`); evaluation is
+    /// always fp32.
+    #[arg(long, value_enum)]
+    precision: Option<crate::cmd::train::PrecisionArg>,
     /// The experiment folder (created; an existing one is continued).
     #[arg(long, value_hint = ValueHint::DirPath, required_unless_present_any = ["print_config", "dry_run"])]
     out: Option<PathBuf>,
@@ -37,13 +41,16 @@ pub struct ExperimentArgs {
 
 /// Runs `steerlab experiment`.
 pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
-    let cfg = match (&a.config, a.quick, a.paper) {
+    let mut cfg = match (&a.config, a.quick, a.paper) {
         (Some(p), false, false) => ExperimentConfig::read(p)?,
         (Some(_), _, _) => bail!("give either a CONFIG.toml or --quick/--paper, not both"),
         (None, true, _) => ExperimentConfig::quick(),
         (None, _, true) => ExperimentConfig::paper(),
         (None, false, false) => ExperimentConfig::default(),
     };
+    if let Some(p) = a.precision {
+        cfg.precision = p.into();
+    }
     if a.print_config {
         print!("{}", cfg.to_toml());
         return Ok(());

@@ -37,6 +37,26 @@ enum ActivationArg {
     Relu,
 }
 
+/// Training arithmetic (see `steerlab_nn::Precision`).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub(crate) enum PrecisionArg {
+    /// fp32 throughout.
+    Fp32,
+    /// bfloat16 convolutions and linear layers (AMX / AVX-512 BF16 CPUs, recent GPUs), fp32
+    /// master weights, loss and optimiser.
+    #[value(name = "bf16-mixed")]
+    Bf16Mixed,
+}
+
+impl From<PrecisionArg> for steerlab_nn::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::Fp32 => steerlab_nn::Precision::Fp32,
+            PrecisionArg::Bf16Mixed => steerlab_nn::Precision::Bf16Mixed,
+        }
+    }
+}
+
 /// Arguments of `steerlab train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -80,6 +100,9 @@ pub struct TrainArgs {
     /// PilotNet dropout before the fully connected layers.
     #[arg(long, default_value_t = 0.0)]
     dropout: f64,
+    /// Arithmetic of the training steps; evaluation is always fp32.
+    #[arg(long, value_enum, default_value = "fp32")]
+    precision: PrecisionArg,
     /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
     #[arg(long, env = "STEERLAB_DEVICE")]
     device: Option<String>,
@@ -136,6 +159,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             seed: a.seed,
             flip: a.flip,
             augment_flip: a.augment_flip,
+            precision: a.precision.into(),
             pilotnet: steerlab_nn::PilotNetConfig {
                 activation: match a.activation {
                     ActivationArg::Elu => Activation::Elu,

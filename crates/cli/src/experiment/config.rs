@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use steerlab_lanes::LaneDetectorConfig;
-use steerlab_nn::Arch;
 use steerlab_nn::saliency::SaliencyConfig;
+use steerlab_nn::{Arch, Precision};
 
 /// The whole experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -30,6 +30,8 @@ pub struct ExperimentConfig {
     pub eval_batch: usize,
     /// Saliency and lane regions on the target test split (Table I's attention columns).
     pub attention: AttentionConfig,
+    /// Arithmetic of every training step (`fp32` or `bf16-mixed`); evaluation is fp32.
+    pub precision: Precision,
 }
 
 /// The attention stage: which test images, how saliency is computed, how lanes are found.
@@ -207,6 +209,7 @@ impl Default for ExperimentConfig {
             .with_batch(32, 32),
             eval_batch: 256,
             attention: AttentionConfig::default(),
+            precision: Precision::Fp32,
         }
     }
 }

@@ -113,6 +113,7 @@ pub fn run(
                 epochs: hyper.epochs,
                 seed: cfg.seed,
                 flip: strategy == "source-flipped",
+                precision: cfg.precision,
                 ..base
             };
             let init = finetune.then(|| {

@@ -60,6 +60,102 @@ pub fn normalize_batch(u8_nchw: &Tensor) -> Tensor {
     u8_nchw.to_kind(Kind::Float) / 127.5 - 1.0
 }
 
+/// The arithmetic of the convolutions and fully connected layers.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub enum Precision {
+    /// Everything in fp32 (the default).
+    #[default]
+    #[serde(rename = "fp32")]
+    Fp32,
+    /// Mixed precision: convolutions and linear layers take bfloat16 inputs and bfloat16
+    /// copies of the weights (on CPUs with AMX / AVX-512 BF16, oneDNN's fast paths);
+    /// activations, pooling and batch norm work on the bfloat16 activations (batch norm with
+    /// fp32 parameters and statistics); the output, the loss, the gradients of the fp32
+    /// master weights and Adam stay fp32. The casts are those of PyTorch's CPU autocast
+    /// (`torch.autocast("cpu", torch.bfloat16)`), done in the forward pass.
+    #[serde(rename = "bf16-mixed")]
+    Bf16Mixed,
+}
+
+impl Precision {
+    /// The name used on the command line and in configs (`fp32`, `bf16-mixed`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Precision::Fp32 => "fp32",
+            Precision::Bf16Mixed => "bf16-mixed",
+        }
+    }
+
+    /// The reduced kind the layers compute in, if any.
+    pub fn compute_kind(self) -> Option<Kind> {
+        match self {
+            Precision::Fp32 => None,
+            Precision::Bf16Mixed => Some(Kind::BFloat16),
+        }
+    }
+}
+
+impl fmt::Display for Precision {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+impl FromStr for Precision {
+    type Err = NnError;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s.to_ascii_lowercase().as_str() {
+            "fp32" => Ok(Precision::Fp32),
+            "bf16-mixed" => Ok(Precision::Bf16Mixed),
+            _ => Err(NnError::InvalidConfig {
+                key: "precision".into(),
+                value: s.into(),
+                reason: "expected fp32 or bf16-mixed".into(),
+            }),
+        }
+    }
+}
+
+/// `t` in `kind` (a differentiable cast; shared when it already is).
+fn cast(t: &Tensor, kind: Kind) -> Tensor {
+    if t.kind() == kind {
+        t.shallow_clone()
+    } else {
+        t.to_kind(kind)
+    }
+}
+
+/// The convolution `c` (square `stride` and `padding`, as it was built) of `xs`, computed in
+/// `kind` when given: input, weight and bias cast to it.
+pub(crate) fn conv_in(
+    c: &nn::Conv2D,
+    xs: &Tensor,
+    stride: i64,
+    padding: i64,
+    kind: Option<Kind>,
+) -> Tensor {
+    match kind {
+        None => xs.apply(c),
+        Some(k) => cast(xs, k).conv2d(
+            &cast(&c.ws, k),
+            c.bs.as_ref().map(|b| cast(b, k)),
+            [stride, stride],
+            [padding, padding],
+            [1, 1],
+            1,
+        ),
+    }
+}
+
+/// The linear layer `l` of `xs`, computed in `kind` when given.
+pub(crate) fn linear_in(l: &nn::Linear, xs: &Tensor, kind: Option<Kind>) -> Tensor {
+    match kind {
+        None => xs.apply(l),
+        Some(k) => cast(xs, k).linear(&cast(&l.ws, k), l.bs.as_ref().map(|b| cast(b, k))),
+    }
+}
+
 /// Stores every 4-D variable (the convolution weights) in channels-last (NHWC) memory order,
 /// in place: same shapes, same values, other strides. libtorch then runs the convolutions
 /// through oneDNN's channels-last kernels and keeps the activations channels-last (the input
@@ -257,7 +353,7 @@ impl ModelConfig {
         let vs = nn::VarStore::new(device);
         let net = match self.arch {
             Arch::PilotNet => Net::PilotNet(Box::new(self.pilotnet.init(&vs.root()))),
-            Arch::ResNet18 => Net::ResNet18(ResNet18Config::default().init(&vs.root())),
+            Arch::ResNet18 => Net::ResNet18(Box::new(ResNet18Config::default().init(&vs.root()))),
         };
         to_channels_last(&vs);
         Ok(SteeringModel {
@@ -271,7 +367,7 @@ impl ModelConfig {
 #[derive(Debug)]
 enum Net {
     PilotNet(Box<PilotNet>),
-    ResNet18(ResNet18),
+    ResNet18(Box<ResNet18>),
 }
 
 /// A steering network of either architecture with its variables.
@@ -343,11 +439,22 @@ impl SteeringModel {
     ///   [`SteeringModel::device`]
     /// - output: `[batch_size, 1]`
     pub fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
+        self.forward_in(xs, train, Precision::Fp32)
+    }
+
+    /// [`SteeringModel::forward_t`] at `precision`; the output is fp32 either way (what the
+    /// training loop calls for `--precision`).
+    ///
+    /// # Shapes
+    /// - as [`SteeringModel::forward_t`]
+    pub fn forward_in(&self, xs: &Tensor, train: bool, precision: Precision) -> Tensor {
         let xs = &channels_last(xs);
-        match &self.net {
-            Net::PilotNet(n) => n.forward_t(xs, train),
-            Net::ResNet18(n) => n.forward_t(xs, train),
-        }
+        let kind = precision.compute_kind();
+        let out = match &self.net {
+            Net::PilotNet(n) => n.forward_in(xs, train, kind),
+            Net::ResNet18(n) => n.forward_in(xs, train, kind),
+        };
+        cast(&out, Kind::Float)
     }
 
     /// The post-activation feature maps of PilotNet's five convolutions, shallowest first
@@ -436,6 +543,38 @@ mod tests {
         assert!(y.equal(&x));
         // Already channels-last: shared, not copied.
         assert_eq!(channels_last(&y).data_ptr(), y.data_ptr());
+    }
+
+    #[test]
+    fn bf16_mixed_is_close_to_fp32_and_trains_the_fp32_weights() {
+        for arch in [Arch::PilotNet, Arch::ResNet18] {
+            tch::manual_seed(5);
+            let model = ModelConfig::new(arch).init(Device::Cpu).unwrap();
+            let x = Tensor::rand([4, 3, 66, 200], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+            let a = tch::no_grad(|| model.forward_in(&x, false, Precision::Fp32));
+            let b = tch::no_grad(|| model.forward_in(&x, false, Precision::Bf16Mixed));
+            assert_eq!(b.kind(), Kind::Float, "{arch}: the output is fp32");
+            let rel = (&a - &b).abs().max().double_value(&[]) / a.abs().max().double_value(&[]);
+            // bfloat16 keeps 8 bits of mantissa: close, but not the fp32 result.
+            assert!(rel > 0.0 && rel < 0.05, "{arch}: relative difference {rel}");
+            let loss = model
+                .forward_in(&x, true, Precision::Bf16Mixed)
+                .square()
+                .mean(Kind::Float);
+            loss.backward();
+            for v in model.var_store().trainable_variables() {
+                assert_eq!(v.kind(), Kind::Float, "{arch}: fp32 master weights");
+                let g = v.grad();
+                assert!(g.defined(), "{arch}: no gradient");
+                assert_eq!(g.kind(), Kind::Float, "{arch}: fp32 gradients");
+            }
+        }
+        assert_eq!(
+            "bf16-mixed".parse::<Precision>().unwrap(),
+            Precision::Bf16Mixed
+        );
+        assert_eq!(Precision::Bf16Mixed.to_string(), "bf16-mixed");
+        assert!("fp16".parse::<Precision>().is_err());
     }
 
     #[test]

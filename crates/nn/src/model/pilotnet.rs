@@ -31,11 +31,11 @@ use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
-use tch::Tensor;
 use tch::nn::{self, ModuleT};
+use tch::{Kind, Tensor};
 
 use crate::error::NnError;
-use crate::model::{PYTORCH_KAIMING_UNIFORM, pytorch_bias_init};
+use crate::model::{PYTORCH_KAIMING_UNIFORM, conv_in, linear_in, pytorch_bias_init};
 
 /// Number of parameters of PilotNet (weights and biases).
 pub const PILOTNET_PARAMETERS: i64 = 252_219;
@@ -196,13 +196,47 @@ impl PilotNet {
     /// - output: `[N, 24, 31, 98]`, `[N, 36, 14, 47]`, `[N, 48, 5, 22]`, `[N, 64, 3, 20]`,
     ///   `[N, 64, 1, 18]`
     pub fn feature_maps(&self, xs: &Tensor) -> [Tensor; 5] {
-        let act = |t: &Tensor, conv: &nn::Conv2D| self.config.activation.apply(&t.apply(conv));
-        let c1 = act(xs, &self.conv1); // [N, 24, 31, 98]
-        let c2 = act(&c1, &self.conv2); // [N, 36, 14, 47]
-        let c3 = act(&c2, &self.conv3); // [N, 48, 5, 22]
-        let c4 = act(&c3, &self.conv4); // [N, 64, 3, 20]
-        let c5 = act(&c4, &self.conv5); // [N, 64, 1, 18]
+        self.feature_maps_in(xs, None)
+    }
+
+    /// [`PilotNet::feature_maps`] with the convolutions computed in `kind` (`None`: fp32).
+    fn feature_maps_in(&self, xs: &Tensor, kind: Option<Kind>) -> [Tensor; 5] {
+        let act = |t: &Tensor, i: usize, conv: &nn::Conv2D| {
+            let stride = PILOTNET_CONVS[i].1;
+            self.config
+                .activation
+                .apply(&conv_in(conv, t, stride, 0, kind))
+        };
+        let c1 = act(xs, 0, &self.conv1); // [N, 24, 31, 98]
+        let c2 = act(&c1, 1, &self.conv2); // [N, 36, 14, 47]
+        let c3 = act(&c2, 2, &self.conv3); // [N, 48, 5, 22]
+        let c4 = act(&c3, 3, &self.conv4); // [N, 64, 3, 20]
+        let c5 = act(&c4, 4, &self.conv5); // [N, 64, 1, 18]
         [c1, c2, c3, c4, c5]
+    }
+
+    /// The network output with the layers computed in `kind` (`None`: fp32); see
+    /// [`crate::model::Precision`].
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
+    /// - output: `[batch_size, 1]`, in `kind` (or fp32)
+    pub fn forward_in(&self, xs: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
+        let act = |t: Tensor| self.config.activation.apply(&t);
+        let drop = |t: Tensor| {
+            if self.config.dropout > 0.0 {
+                t.dropout(self.config.dropout, train)
+            } else {
+                t
+            }
+        };
+        let fc = |t: Tensor, l: &nn::Linear| linear_in(l, &drop(t), kind);
+        let [_, _, _, _, x] = self.feature_maps_in(xs, kind); // x: conv5, [N, 64, 1, 18]
+        let x = x.flatten(1, -1); // [N, 1152]
+        let x = act(fc(x, &self.fc1)); // [N, 100]
+        let x = act(fc(x, &self.fc2)); // [N, 50]
+        let x = act(fc(x, &self.fc3)); // [N, 10]
+        fc(x, &self.fc4) // [N, 1]
     }
 }
 
@@ -214,20 +248,7 @@ impl ModuleT for PilotNet {
     /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
     /// - output: `[batch_size, 1]`
     fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
-        let act = |t: Tensor| self.config.activation.apply(&t);
-        let drop = |t: Tensor| {
-            if self.config.dropout > 0.0 {
-                t.dropout(self.config.dropout, train)
-            } else {
-                t
-            }
-        };
-        let [_, _, _, _, x] = self.feature_maps(xs); // x: conv5, [N, 64, 1, 18]
-        let x = x.flatten(1, -1); // [N, 1152]
-        let x = act(drop(x).apply(&self.fc1)); // [N, 100]
-        let x = act(drop(x).apply(&self.fc2)); // [N, 50]
-        let x = act(drop(x).apply(&self.fc3)); // [N, 10]
-        drop(x).apply(&self.fc4) // [N, 1]
+        self.forward_in(xs, train, None)
     }
 }
 

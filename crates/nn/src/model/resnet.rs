@@ -1,8 +1,9 @@
 //! ResNet-18 (BasicBlocks [2, 2, 2, 2] with batch norm) with a one-output regression head, on
 //! the 3×66×200 PilotNet input.
 //!
-//! Built by [`tch::vision::resnet::resnet18`], whose layout and variable names are
-//! torchvision's (derived from `torchvision.models.resnet.resnet18`): 7×7/2 stem `conv1` +
+//! The layout and variable names are torchvision's (`torchvision.models.resnet.resnet18`;
+//! the variables are created in the order of [`tch::vision::resnet::resnet18`], which this
+//! module replaced): 7×7/2 stem `conv1` +
 //! `bn1`, 3×3/2 max-pool, `layer1..layer4` of two `BasicBlock`s each (`layerL.B.conv1`,
 //! `.bn1`, `.conv2`, `.bn2`, and `.downsample.0` / `.downsample.1` where the stride or width
 //! changes), global average pool and `fc` (512 → outputs). On a 66×200 input the feature maps
@@ -11,6 +12,9 @@
 //! Initialisation is torchvision's (tch's differs and is overwritten): convolutions
 //! Kaiming-normal with fan-out and the ReLU gain, batch-norm scales 1 and shifts 0, `fc` as
 //! PyTorch's `nn.Linear` (uniform in ±1/√512).
+//!
+//! The forward pass is torchvision's, ReLUs and the residual addition in place, and can run
+//! its convolutions and the head in bfloat16 (see [`crate::model::Precision`]).
 //!
 //! Batch-norm layers use PyTorch's defaults (momentum 0.1, ε = 1e-5); in training mode they
 //! normalise with batch statistics and update `running_mean` / `running_var`, in evaluation
@@ -27,7 +31,8 @@ use std::fmt;
 use serde::{Deserialize, Serialize};
 use tch::Tensor;
 
-use crate::model::{PYTORCH_KAIMING_UNIFORM, pytorch_bias_init};
+use crate::model::{PYTORCH_KAIMING_UNIFORM, conv_in, linear_in, pytorch_bias_init};
+use tch::Kind;
 use tch::nn::{self, ModuleT};
 
 /// Trainable parameters of ResNet-18 with a one-output head (batch-norm running statistics are
@@ -52,7 +57,7 @@ impl ResNet18Config {
     /// Creates the variables of a ResNet-18 under `vs` (use the var store's root to get
     /// torchvision's `state_dict` names), initialised as torchvision does (see the module docs).
     pub fn init(&self, vs: &nn::Path) -> ResNet18 {
-        let net = tch::vision::resnet::resnet18(vs, self.outputs);
+        let net = Net::new(vs, self.outputs);
         let get = |module: &[&str], name: &str| {
             let p = module.iter().fold(vs.clone(), |p, m| p.sub(m));
             p.get(name).expect("resnet18 created this variable")
@@ -92,9 +97,106 @@ impl ResNet18Config {
     }
 }
 
+/// A convolution without bias, as torchvision's (`conv_in` must be given the same stride and
+/// padding).
+fn conv(p: nn::Path, c_in: i64, c_out: i64, k: i64, stride: i64, padding: i64) -> nn::Conv2D {
+    nn::conv2d(
+        p,
+        c_in,
+        c_out,
+        k,
+        nn::ConvConfig {
+            stride,
+            padding,
+            bias: false,
+            ..Default::default()
+        },
+    )
+}
+
+/// torchvision's `BasicBlock`: two 3×3 convolutions with batch norm, and a 1×1 projection
+/// (`downsample`) where the stride or width changes.
+struct Block {
+    conv1: nn::Conv2D,
+    bn1: nn::BatchNorm,
+    conv2: nn::Conv2D,
+    bn2: nn::BatchNorm,
+    downsample: Option<(nn::Conv2D, nn::BatchNorm)>,
+    stride: i64,
+}
+
+impl Block {
+    fn new(p: nn::Path, c_in: i64, c_out: i64, stride: i64) -> Self {
+        let bn = |name: &str| nn::batch_norm2d(&p / name, c_out, Default::default());
+        let conv1 = conv(&p / "conv1", c_in, c_out, 3, stride, 1);
+        let bn1 = bn("bn1");
+        let conv2 = conv(&p / "conv2", c_out, c_out, 3, 1, 1);
+        let bn2 = bn("bn2");
+        let downsample = (stride != 1 || c_in != c_out).then(|| {
+            let d = &p / "downsample";
+            let c = conv(&d / "0", c_in, c_out, 1, stride, 0);
+            (c, nn::batch_norm2d(&d / "1", c_out, Default::default()))
+        });
+        Self {
+            conv1,
+            bn1,
+            conv2,
+            bn2,
+            downsample,
+            stride,
+        }
+    }
+
+    fn forward(&self, xs: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
+        let ys = conv_in(&self.conv1, xs, self.stride, 1, kind)
+            .apply_t(&self.bn1, train)
+            .relu_();
+        let mut ys = conv_in(&self.conv2, &ys, 1, 1, kind).apply_t(&self.bn2, train);
+        let identity = match &self.downsample {
+            Some((c, bn)) => conv_in(c, xs, self.stride, 0, kind).apply_t(bn, train),
+            None => xs.shallow_clone(),
+        };
+        let _ = ys.g_add_(&identity);
+        ys.relu_()
+    }
+}
+
+/// The layers of ResNet-18, created in tch's (and torchvision's) order.
+struct Net {
+    conv1: nn::Conv2D,
+    bn1: nn::BatchNorm,
+    blocks: Vec<Block>,
+    fc: nn::Linear,
+}
+
+impl Net {
+    fn new(p: &nn::Path, outputs: i64) -> Self {
+        let conv1 = conv(p / "conv1", 3, 64, 7, 2, 3);
+        let bn1 = nn::batch_norm2d(p / "bn1", 64, Default::default());
+        let mut blocks = Vec::with_capacity(8);
+        for (layer, c_in, c_out, stride) in [
+            (1, 64, 64, 1),
+            (2, 64, 128, 2),
+            (3, 128, 256, 2),
+            (4, 256, 512, 2),
+        ] {
+            let l = p / format!("layer{layer}");
+            blocks.push(Block::new(&l / "0", c_in, c_out, stride));
+            blocks.push(Block::new(&l / "1", c_out, c_out, 1));
+        }
+        let fc = nn::linear(p / "fc", 512, outputs, Default::default());
+        Self {
+            conv1,
+            bn1,
+            blocks,
+            fc,
+        }
+    }
+}
+
 /// ResNet-18; see the module docs.
 pub struct ResNet18 {
-    net: nn::FuncT<'static>,
+    net: Net,
     config: ResNet18Config,
 }
 
@@ -102,6 +204,26 @@ impl ResNet18 {
     /// The configuration the network was built from.
     pub fn config(&self) -> &ResNet18Config {
         &self.config
+    }
+
+    /// The network output with the convolutions and the head computed in `kind` (`None`:
+    /// the variables' own, fp32); batch norm takes the reduced-precision activations with its
+    /// fp32 parameters and statistics, as under PyTorch's CPU autocast.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
+    /// - output: `[batch_size, outputs]`, in `kind` (or fp32)
+    pub fn forward_in(&self, xs: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
+        let n = &self.net;
+        let mut x = conv_in(&n.conv1, xs, 2, 3, kind)
+            .apply_t(&n.bn1, train)
+            .relu_()
+            .max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
+        for b in &n.blocks {
+            x = b.forward(&x, train, kind);
+        }
+        let x = x.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
+        linear_in(&n.fc, &x, kind)
     }
 }
 
@@ -120,7 +242,7 @@ impl ModuleT for ResNet18 {
     /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
     /// - output: `[batch_size, outputs]`
     fn forward_t(&self, xs: &Tensor, train: bool) -> Tensor {
-        self.net.forward_t(xs, train)
+        self.forward_in(xs, train, None)
     }
 }
 
@@ -193,6 +315,30 @@ mod tests {
         assert!((std / want - 1.0).abs() < 0.05, "{std} vs {want}");
         let fc = vars["fc.weight"].abs().max().double_value(&[]);
         assert!(fc <= 1.0 / 512f64.sqrt());
+    }
+
+    #[test]
+    fn resnet18_computes_what_tchs_resnet18_computes() {
+        // The module this one replaced, on the same weights, in both modes.
+        let (vs, net) = net();
+        let theirs_vs = nn::VarStore::new(Device::Cpu);
+        let theirs = tch::vision::resnet::resnet18(&theirs_vs.root(), 1);
+        let ours = vs.variables();
+        let mut copied = 0;
+        tch::no_grad(|| {
+            for (name, mut v) in theirs_vs.variables() {
+                v.copy_(&ours[&name]);
+                copied += 1;
+            }
+        });
+        assert_eq!(copied, ours.len(), "same variables, same names");
+        let xs = Tensor::rand([3, 3, 66, 200], (Kind::Float, Device::Cpu)) * 2.0 - 1.0;
+        for train in [false, true] {
+            let a = tch::no_grad(|| net.forward_t(&xs, train));
+            let b = tch::no_grad(|| theirs.forward_t(&xs, train));
+            let d = (&a - &b).abs().max().double_value(&[]);
+            assert!(d < 1e-4, "train={train}: outputs differ by {d}");
+        }
     }
 
     #[test]
