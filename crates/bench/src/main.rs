@@ -108,6 +108,8 @@ enum Cmd {
 }
 
 fn main() -> Result<()> {
+    // As the steerlab CLI does (see its docs for the measured effect).
+    steerlab_nn::keep_freed_memory();
     let cli = Cli::parse();
     match cli.cmd {
         Cmd::Fixtures {

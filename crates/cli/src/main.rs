@@ -58,6 +58,8 @@ enum Command {
 }
 
 fn main() -> ExitCode {
+    // Before anything allocates in earnest: freed tensors are reused, not faulted in again.
+    steerlab_nn::keep_freed_memory();
     let cli = Cli::parse();
     progress::init_logging(cli.verbose, cli.quiet);
     let ui = progress::Ui::new(cli.quiet);

@@ -12,8 +12,8 @@
 //! R. O. Duda, P. E. Hart, "Use of the Hough transformation to detect lines and curves in
 //! pictures", CACM 15(1), 1972.
 
+use crate::hough::detect_lines;
 use image::GrayImage;
-use imageproc::hough::{LineDetectionOptions, detect_lines};
 use serde::{Deserialize, Serialize};
 
 use crate::canny::{CannyOptions, canny_luma};
@@ -463,12 +463,8 @@ impl LaneDetector {
     /// Hough lines of the ROI edges whose slope passes the filter, each with at least
     /// `hough_votes` edge pixels within 1 px.
     fn candidates(&self, roi_edges: &GrayImage, pts: &[[f32; 2]]) -> Vec<Candidate> {
-        let opts = LineDetectionOptions {
-            vote_threshold: self.cfg.hough_votes,
-            suppression_radius: self.cfg.hough_suppression,
-        };
         let mut out = Vec::new();
-        for pl in detect_lines(roi_edges, opts) {
+        for pl in detect_lines(roi_edges, self.cfg.hough_votes, self.cfg.hough_suppression) {
             // imageproc: x·cos θ + y·sin θ = r on integer pixel indices.
             let th = (pl.angle_in_degrees as f32).to_radians();
             let (s, c) = th.sin_cos();

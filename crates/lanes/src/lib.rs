@@ -30,6 +30,7 @@ pub mod accuracy;
 pub mod canny;
 pub mod detect;
 pub mod error;
+mod hough;
 pub mod line;
 pub mod overlay;
 pub mod regions;

@@ -57,7 +57,16 @@ pub const INPUT_WIDTH: i64 = 200;
 /// assert_eq!(Vec::<f32>::try_from(y.flatten(0, -1)).unwrap(), [-1.0, 1.0, -0.6]);
 /// ```
 pub fn normalize_batch(u8_nchw: &Tensor) -> Tensor {
-    u8_nchw.to_kind(Kind::Float) / 127.5 - 1.0
+    // In place on the new float tensor: one allocation instead of three (the same two
+    // operations, so the same values).
+    let mut x = if u8_nchw.kind() == Kind::Float {
+        u8_nchw.copy()
+    } else {
+        u8_nchw.to_kind(Kind::Float)
+    };
+    let _ = x.g_div_scalar_(127.5);
+    let _ = x.g_sub_scalar_(1.0);
+    x
 }
 
 /// The arithmetic of the convolutions and fully connected layers.
