@@ -50,6 +50,46 @@ pub fn libtorch_threads() -> i32 {
     tch::get_num_threads()
 }
 
+/// The environment variable that, set to anything, leaves glibc malloc's defaults alone
+/// (see [`keep_freed_memory`]).
+pub const SYSTEM_MALLOC_ENV: &str = "STEERLAB_SYSTEM_MALLOC";
+
+/// Makes glibc's malloc keep freed memory for reuse instead of handing it back to the kernel:
+/// every size is served from the heap (`M_MMAP_MAX = 0`) and the heap is never trimmed
+/// (`M_TRIM_THRESHOLD` = 2 GiB, the largest value). Call it first thing in `main`; returns whether it applied
+/// (glibc on Linux, and [`SYSTEM_MALLOC_ENV`] unset).
+///
+/// libtorch allocates every activation and gradient afresh at each training step, and with
+/// glibc's defaults each allocation above 32 MiB is a new `mmap` whose pages fault in again
+/// (b128 PilotNet: about 40,000 page faults a step). Measured on this project's 2-core Xeon,
+/// PilotNet b128 training step at 2 threads: 787 → 1,051 img/s, page faults 1.94 M → 0.20 M
+/// over the same 48 steps (`bench/compare`'s `pilotnet_train`; PyTorch run with the same two
+/// settings through `GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=…`
+/// speeds up the same way, 710 → 1,043 img/s). The cost: the process keeps its peak heap
+/// until it exits, which for a training or evaluation process is its working set anyway.
+pub fn keep_freed_memory() -> bool {
+    if std::env::var_os(SYSTEM_MALLOC_ENV).is_some() {
+        return false;
+    }
+    mallopt_keep()
+}
+
+#[cfg(all(target_os = "linux", target_env = "gnu"))]
+#[allow(unsafe_code)]
+fn mallopt_keep() -> bool {
+    // SAFETY: mallopt only changes glibc allocator parameters; it is called before any thread
+    // that allocates is started and takes no pointers.
+    unsafe {
+        libc::mallopt(libc::M_MMAP_MAX, 0) == 1
+            && libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX) == 1
+    }
+}
+
+#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
+fn mallopt_keep() -> bool {
+    false
+}
+
 #[cfg(test)]
 pub(crate) mod test_util {
     //! Tiny `.steer` fixtures for the unit tests.
@@ -100,44 +140,4 @@ pub(crate) mod test_util {
         let ds = SteerDataset::open(&path).unwrap();
         (dir, ds)
     }
-}
-
-/// The environment variable that, set to anything, leaves glibc malloc's defaults alone
-/// (see [`keep_freed_memory`]).
-pub const SYSTEM_MALLOC_ENV: &str = "STEERLAB_SYSTEM_MALLOC";
-
-/// Makes glibc's malloc keep freed memory for reuse instead of handing it back to the kernel:
-/// every size is served from the heap (`M_MMAP_MAX = 0`) and the heap is never trimmed
-/// (`M_TRIM_THRESHOLD` = 2 GiB, the largest value). Call it first thing in `main`; returns whether it applied
-/// (glibc on Linux, and [`SYSTEM_MALLOC_ENV`] unset).
-///
-/// libtorch allocates every activation and gradient afresh at each training step, and with
-/// glibc's defaults each allocation above 32 MiB is a new `mmap` whose pages fault in again
-/// (b128 PilotNet: about 40,000 page faults a step). Measured on this project's 2-core Xeon,
-/// PilotNet b128 training step at 2 threads: 787 → 1,051 img/s, page faults 1.94 M → 0.20 M
-/// over the same 48 steps (`bench/compare`'s `pilotnet_train`; PyTorch run with the same two
-/// settings through `GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=…`
-/// speeds up the same way, 710 → 1,043 img/s). The cost: the process keeps its peak heap
-/// until it exits, which for a training or evaluation process is its working set anyway.
-pub fn keep_freed_memory() -> bool {
-    if std::env::var_os(SYSTEM_MALLOC_ENV).is_some() {
-        return false;
-    }
-    mallopt_keep()
-}
-
-#[cfg(all(target_os = "linux", target_env = "gnu"))]
-#[allow(unsafe_code)]
-fn mallopt_keep() -> bool {
-    // SAFETY: mallopt only changes glibc allocator parameters; it is called before any thread
-    // that allocates is started and takes no pointers.
-    unsafe {
-        libc::mallopt(libc::M_MMAP_MAX, 0) == 1
-            && libc::mallopt(libc::M_TRIM_THRESHOLD, i32::MAX) == 1
-    }
-}
-
-#[cfg(not(all(target_os = "linux", target_env = "gnu")))]
-fn mallopt_keep() -> bool {
-    false
 }
