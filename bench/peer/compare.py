@@ -48,6 +48,9 @@ WORKLOADS = {
     "pilotnet_epoch": ("PilotNet epoch incl. data loading, 10,000-frame .steer, b128", "img",
                        {"steps": 8, "batch": 128}, 1.3, None,
                        "DataLoader(BatchSampler(RandomSampler)) over a uint8 tensor, channels-last"),
+    "pilotnet_epoch_nchw": ("PilotNet epoch incl. data loading, peer in NCHW", "img",
+                            {"steps": 8, "batch": 128}, None, None,
+                            "as above in PyTorch's default NCHW format (steerlab unchanged)"),
     "resnet18_train": ("ResNet-18 training step, b32, fp32", "img", {"steps": 3, "batch": 32}, 0.95, None,
                        "torchvision resnet18(num_classes=1), channels-last"),
     "resnet18_train_bf16": ("ResNet-18 training step, b32, bf16-mixed", "img", {"steps": 3, "batch": 32},
@@ -443,6 +446,11 @@ def markdown(results, mach, check_rows, scale_rows, e2e, args, wall):
              "ratio = steerlab throughput / peer throughput, pair by pair. % of peak counts conv/matmul "
              "FLOPs (torch.utils.flop_counter on the peer's identical computation) over the peak of the "
              f"threads used. Total wall time {wall / 60:.1f} min.\n")
+    L.append("Both sides run channels-last convolutions (the `_nchw` rows: the peer in PyTorch's default "
+             "NCHW). steerlab sets glibc malloc to keep freed memory (`steerlab_nn::keep_freed_memory`); "
+             "the peer runs with glibc's defaults, as a PyTorch user does unless they set "
+             "`GLIBC_TUNABLES=glibc.malloc.mmap_max=0:glibc.malloc.trim_threshold=…` or preload another "
+             "allocator, which gives PyTorch the same gain.\n")
     L.append("## Correctness (tiny inputs, same weights via steerlab export → safetensors → load_state_dict)\n")
     L.append("| check | value | tolerance | ok | detail |")
     L.append("|---|---|---|---|---|")
@@ -469,6 +477,8 @@ def markdown(results, mach, check_rows, scale_rows, e2e, args, wall):
             met = r["ratio_median"] >= target
             ratio = f"{r['ratio_median']:.2f}× ({r['ratio_min']:.2f}–{r['ratio_max']:.2f})"
         pct = "—" if sp is None else f"{sp:.1f} % / {pp:.1f} %"
+        if sp is not None and r["workload"].endswith("_bf16"):
+            pct += " of the fp32 peak (AMX bf16 peaks higher)"
         L.append(f"| {label} | {r['threads']} | {r['items']} {unit} | {fmt(r['steerlab_per_s'])} {unit} | "
                  f"{fmt(r.get('peer_per_s'))} | {ratio} | {tgt} | {'—' if met is None else 'yes' if met else '**no**'} | {pct} | {peer_desc} |")
     L.append("")

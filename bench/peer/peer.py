@@ -292,10 +292,11 @@ class Epoch(Workload):
     """Shuffled epoch over the frames held as one uint8 tensor: a DataLoader whose sampler
     yields whole batches of indices (one gather per batch, no per-sample collate)."""
 
-    def __init__(self, fx, steps, batch):
+    def __init__(self, fx, steps, batch, nchw=False):
         from torch.utils.data import BatchSampler, DataLoader, RandomSampler, TensorDataset
 
-        self.model = fx.model("pilotnet")
+        self.model = fx.model("pilotnet", nchw)
+        self.fmt = (lambda x: x) if nchw else channels_last
         self.model.train()
         self.opt = adam(self.model)
         ds = TensorDataset(fx.frames, fx.steering)
@@ -311,7 +312,7 @@ class Epoch(Workload):
             except StopIteration:
                 self.it = iter(self.loader)
                 x, s = next(self.it)
-            train_step(self.model, self.opt, normalize(channels_last(x)), s / TARGET_SCALE)
+            train_step(self.model, self.opt, normalize(self.fmt(x)), s / TARGET_SCALE)
 
     def items(self):
         return self.steps * self.batch
@@ -369,6 +370,8 @@ def setup(work, name, threads, params):
         return Ig(fx, "resnet18", p("images", 5), p("batch", 50))
     if name == "pilotnet_epoch":
         return Epoch(fx, p("steps", 10), p("batch", 128))
+    if name == "pilotnet_epoch_nchw":
+        return Epoch(fx, p("steps", 10), p("batch", 128), nchw=True)
     if name == "prepare":
         return Prepare(fx, p("frames", len(fx.meta["jpegs"])), threads, cv2)
     if name == "canny_small":

@@ -6,7 +6,7 @@
 //! |---|---|
 //! | `pilotnet_train` (= `pilotnet_train_nchw`), `resnet18_train` | `steps` Adam steps (forward, MSE, backward, L2, update) on batches already normalised in memory |
 //! | `pilotnet_train_bf16`, `resnet18_train_bf16` | the same at [`Precision::Bf16Mixed`] (peer: CPU autocast bf16) |
-//! | `pilotnet_epoch` | `steps` steps of a shuffled epoch over `frames.steer`, batches read from the mmap by [`SteeringBatcher`] |
+//! | `pilotnet_epoch` (= `pilotnet_epoch_nchw`) | `steps` steps of a shuffled epoch over `frames.steer`, batches read from the mmap by [`SteeringBatcher`] |
 //! | `pilotnet_infer`, `resnet18_infer` | `batches` no-grad evaluation forwards |
 //! | `pilotnet_ig`, `resnet18_ig` | one [`saliency::explain`] call: Integrated Gradients of `images` frames, 50 Gauss–Legendre steps, black baseline, `batch` points per pass |
 //! | `prepare` | decode + crop + resize + YUV of the fixture JPEGs, repeated to `frames`, over `threads` rayon workers |
@@ -57,7 +57,7 @@ pub fn setup(work: &Path, name: &str, threads: usize, params: &Value) -> Result<
         "resnet18_infer" => Box::new(Infer::new(work, Arch::ResNet18, params)?),
         "pilotnet_ig" => Box::new(Ig::new(work, Arch::PilotNet, params, 20, 200)?),
         "resnet18_ig" => Box::new(Ig::new(work, Arch::ResNet18, params, 5, 50)?),
-        "pilotnet_epoch" => Box::new(Epoch::new(work, params)?),
+        "pilotnet_epoch" | "pilotnet_epoch_nchw" => Box::new(Epoch::new(work, params)?),
         "prepare" => {
             let jpegs = fixtures::read_jpegs(work)?;
             let frames = param(params, "frames", jpegs.len());
