@@ -248,23 +248,6 @@ def checks(binary, work, steps, batch, ig_images):
         rel = max(abs(a - b) / max(abs(a), 1e-9) for a, b in zip(losses, ls))
         add(f"{arch} loss of {steps} Adam+L2 steps", rel, rel <= 1e-3 and len(ls) == len(losses),
             "max relative |Δ| ≤ 1e-3", f"last: steerlab {ls[-1]:.6g}, PyTorch {losses[-1]:.6g}")
-        # The same steps at bf16-mixed against CPU autocast: bfloat16 rounds to 3 significant
-        # digits, and the two sides need not round the same operations the same way.
-        model = fx.model(arch)
-        model.train()
-        opt = peer.adam(model)
-        lb = [peer.train_step(model, opt, x, t, bf16=True) for x, t in fx.batches(steps, batch)]
-        with open(os.path.join(ck, f"{arch}.train_bf16.json")) as f:
-            ls_b = json.load(f)["losses"]
-        rel_b = max(abs(a - b) / max(abs(a), 1e-9) for a, b in zip(lb, ls_b))
-        add(f"{arch} loss of {steps} steps at bf16-mixed vs autocast", rel_b,
-            rel_b <= 5e-2 and len(ls_b) == len(lb), "max relative |Δ| ≤ 5e-2",
-            f"last: steerlab {ls_b[-1]:.6g}, PyTorch {lb[-1]:.6g}, fp32 {losses[-1]:.6g}")
-        model = fx.model(arch)
-        model.train()
-        opt = peer.adam(model)
-        for x, t in fx.batches(steps, batch):
-            peer.train_step(model, opt, x, t)
         # Weights: the two updates w - w0 compared in relative L2 norm (an absolute bound does
         # not work: Adam's first steps move each weight by about ±lr whatever the size of its
         # gradient, so a rounding difference in a near-zero gradient flips a ±1e-4 step).
@@ -282,6 +265,19 @@ def checks(binary, work, steps, batch, ig_images):
         werr = (num / max(den, 1e-30)) ** 0.5
         add(f"{arch} weight updates after {steps} steps", werr, werr <= 1e-2,
             "‖Δw_steerlab − Δw_torch‖ / ‖Δw_steerlab‖ ≤ 1e-2")
+
+        # The same steps at bf16-mixed against CPU autocast: bfloat16 rounds to 3 significant
+        # digits, and the two sides need not round the same operations the same way.
+        m_b = fx.model(arch)
+        m_b.train()
+        opt_b = peer.adam(m_b)
+        lb = [peer.train_step(m_b, opt_b, x, t, bf16=True) for x, t in fx.batches(steps, batch)]
+        with open(os.path.join(ck, f"{arch}.train_bf16.json")) as f:
+            ls_b = json.load(f)["losses"]
+        rel_b = max(abs(a - b) / max(abs(a), 1e-9) for a, b in zip(lb, ls_b))
+        add(f"{arch} loss of {steps} steps at bf16-mixed vs autocast", rel_b,
+            rel_b <= 5e-2 and len(ls_b) == len(lb), "max relative |Δ| ≤ 5e-2",
+            f"last: steerlab {ls_b[-1]:.6g}, PyTorch {lb[-1]:.6g}, fp32 {losses[-1]:.6g}")
 
         # Integrated Gradients.
         with open(os.path.join(ck, f"{arch}.ig.json")) as f:

@@ -65,25 +65,25 @@ pub fn run(work: &Path, steps: usize, batch: usize, ig_images: usize) -> Result<
         )?;
 
         // `steps` Adam steps at bf16-mixed on a fresh copy, then at fp32.
+        let steps_at = |model: &steerlab_nn::SteeringModel, precision, file: String| {
+            let mut adam = Adam::new(model.var_store(), AdamConfig::default())?;
+            let losses: Vec<f64> = fixed_batches(&ds, model, steps, batch)?
+                .iter()
+                .map(|(xs, t)| train_step(model, &mut adam, xs, t, precision))
+                .collect();
+            let json = serde_json::json!({ "losses": losses });
+            write_file(
+                &out.join(file),
+                serde_json::to_string_pretty(&json)?.as_bytes(),
+            )
+        };
         let bf16 = fixtures::initial_model(work, arch)?;
-        let mut adam = Adam::new(bf16.var_store(), AdamConfig::default())?;
-        let losses: Vec<f64> = fixed_batches(&ds, &bf16, steps, batch)?
-            .iter()
-            .map(|(xs, t)| train_step(&bf16, &mut adam, xs, t, Precision::Bf16Mixed))
-            .collect();
-        write_file(
-            &out.join(format!("{arch}.train_bf16.json")),
-            serde_json::to_string_pretty(&serde_json::json!({"losses": losses}))?.as_bytes(),
+        steps_at(
+            &bf16,
+            Precision::Bf16Mixed,
+            format!("{arch}.train_bf16.json"),
         )?;
-        let mut adam = Adam::new(model.var_store(), AdamConfig::default())?;
-        let losses: Vec<f64> = fixed_batches(&ds, &model, steps, batch)?
-            .iter()
-            .map(|(xs, t)| train_step(&model, &mut adam, xs, t, Precision::Fp32))
-            .collect();
-        write_file(
-            &out.join(format!("{arch}.train.json")),
-            serde_json::to_string_pretty(&serde_json::json!({"losses": losses}))?.as_bytes(),
-        )?;
+        steps_at(&model, Precision::Fp32, format!("{arch}.train.json"))?;
         export_safetensors(&model, out.join(format!("{arch}.trained.safetensors")))?;
     }
 
