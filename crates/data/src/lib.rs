@@ -5,6 +5,7 @@
 //! left (ISO 8855). Readers convert on read and say how.
 #![deny(missing_docs)]
 
+pub mod atomic;
 pub mod color;
 pub mod error;
 pub mod histogram;
