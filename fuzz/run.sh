@@ -15,8 +15,8 @@ cd "$(dirname "$0")/.."
 . scripts/env.sh
 SECS=${SECS:-600}
 TARGET_DIR=${FUZZ_TARGET_DIR:-${CARGO_TARGET_DIR:-fuzz/target}/fuzz}
-DATA_TARGETS="csv_reader sullychen_reader udacity_reader steer_reader"
-NN_TARGETS="safetensors_import experiment_toml"
+DATA_TARGETS="csv_reader sullychen_reader udacity_reader steer_reader experiment_toml"
+NN_TARGETS="safetensors_import"
 TARGETS=${*:-$DATA_TARGETS $NN_TARGETS}
 export RUSTC_BOOTSTRAP=1
 build() { nice -n 19 cargo fuzz build --fuzz-dir fuzz -s none -a --target-dir "$TARGET_DIR" "$@"; }

@@ -1,14 +1,11 @@
 //! Fuzz target: the experiment definition (`steerlab experiment CONFIG.toml`): parsing over the
 //! defaults, validation, and printing (`--print-config`) of whatever is accepted, which must
-//! parse back to the same configuration. The experiment's own `config.rs` is compiled in (the
-//! CLI crate has no library target).
+//! parse back to the same configuration (`steerlab_study::ExperimentConfig`, which builds
+//! without libtorch).
 #![no_main]
 
-#[allow(dead_code, missing_docs)]
-#[path = "../../crates/cli/src/experiment/config.rs"]
-mod config;
-
 use libfuzzer_sys::fuzz_target;
+use steerlab_study::config;
 
 fuzz_target!(|data: &[u8]| {
     let Ok(text) = std::str::from_utf8(data) else {

@@ -1,9 +1,7 @@
 //! `steerlab`: the command-line program. Thin: it parses arguments into library options,
 //! draws progress bars and prints results; the algorithms live in the library crates.
 
-mod attention;
 mod cmd;
-mod experiment;
 mod progress;
 
 use std::process::ExitCode;

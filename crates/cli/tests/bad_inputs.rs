@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::OnceLock;
 
-use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter};
+use steerlab_data::test_util::TinySteer;
 
 fn bin() -> &'static str {
     env!("CARGO_BIN_EXE_steerlab")
@@ -66,31 +66,32 @@ fn csv_rows(n: usize) -> String {
     s
 }
 
+/// `rows` (a header and data lines) with a `sequence_id` column, every row in sequence 0.
+fn with_sequence_ids(rows: &str) -> String {
+    rows.lines()
+        .enumerate()
+        .map(|(i, l)| {
+            if i == 0 {
+                format!("{l},sequence_id\n")
+            } else {
+                format!("{l},0\n")
+            }
+        })
+        .collect()
+}
+
 /// A valid 3×66×200 `.steer` file of `n` frames at 10 FPS, splits in 0.5 s blocks.
 fn steer_file(path: &Path, n: usize) {
-    let mut meta = DatasetMeta::yuv(PreprocessConfig::default(), "bad-input test");
-    meta.split = SplitOptions {
-        fractions: [0.6, 0.2, 0.2],
-        block_s: 0.5,
-    };
-    let mut w = SteerWriter::create(path, meta).unwrap();
-    for i in 0..n {
-        let image: Vec<u8> = (0..3 * 66 * 200)
-            .map(|k| ((k + i * 7) % 251) as u8)
-            .collect();
-        w.push(
-            &image,
-            &FrameRecord {
-                steering_deg: (i % 5) as f32 - 2.0,
-                timestamp_s: i as f64 * 0.1,
-                sequence_id: 0,
-                speed_mps: None,
-                lanes: None,
-            },
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
+    TinySteer::new(n)
+        .source("bad-input test")
+        .split([0.6, 0.2, 0.2], 0.5)
+        .image(|i, img| {
+            for (k, b) in img.iter_mut().enumerate() {
+                *b = ((k + i * 7) % 251) as u8;
+            }
+        })
+        .steering(|i, _| (i % 5) as f32 - 2.0)
+        .write(path);
 }
 
 /// A safetensors file from `(name, dtype, shape, data)` and metadata.
@@ -323,7 +324,10 @@ fn cases(root: &Path) -> Vec<Case> {
         &["labels.csv:4", "timestamp_s 0.1", "not after", "line 3"],
         "csv: duplicate timestamp",
     ));
-    let text = csv_rows(4).replace("frames/000003.jpg,0.3", "frames/000003.jpg,0.05");
+    // Out of order inside a sequence the file names (without `sequence_id`, going back in
+    // time starts a new sequence: a session appended to the log).
+    let text =
+        with_sequence_ids(&csv_rows(4)).replace("frames/000003.jpg,0.3", "frames/000003.jpg,0.05");
     let d = folder(root, "csv_order_ts", 4, "labels.csv", &text);
     v.push(prep(
         &d,
@@ -334,6 +338,26 @@ fn cases(root: &Path) -> Vec<Case> {
             "timestamps must increase",
         ],
         "csv: out-of-order timestamp",
+    ));
+    // Option values: the library names the option, the CLI adds the flag it came from.
+    let d = folder(root, "csv_options", 4, "labels.csv", &csv_rows(4));
+    v.push(prep(
+        &d,
+        &["--session-gap-s", "0"],
+        &["--session-gap-s 0", "reader.session_gap_s", "positive"],
+        "prepare: zero session gap",
+    ));
+    v.push(prep(
+        &d,
+        &["--block-s", "0"],
+        &["--block-s 0", "split.block_s", "positive"],
+        "prepare: zero split block",
+    ));
+    v.push(prep(
+        &d,
+        &["--select", "3", "--min-gap-s=-1"],
+        &["--min-gap-s -1", "select.min_gap_s", "non-negative"],
+        "prepare: negative selection gap",
     ));
     let text = csv_rows(3).replace("frames/000001.jpg,0.1", "frames/000001.jpg,-0.1");
     let d = folder(root, "csv_neg_ts", 3, "labels.csv", &text);
@@ -731,31 +755,17 @@ fn cases(root: &Path) -> Vec<Case> {
     // The run's one epoch is done: resuming a finished run succeeds; a run folder whose
     // checkpoint is ahead of its metrics is caught when more epochs remain.
     let _ = r;
-    let tiny = root.join("one_split.steer");
-    {
-        let mut meta = DatasetMeta::yuv(PreprocessConfig::default(), "one split");
-        meta.split = SplitOptions {
-            fractions: [1.0, 0.0, 0.0],
-            block_s: 1.0,
-        };
-        let mut w = SteerWriter::create(&tiny, meta).unwrap();
-        for i in 0..4 {
-            w.push(
-                &vec![9u8; 3 * 66 * 200],
-                &FrameRecord {
-                    steering_deg: 1.0,
-                    timestamp_s: i as f64,
-                    sequence_id: 0,
-                    speed_mps: None,
-                    lanes: None,
-                },
-            )
-            .unwrap();
-        }
-        w.finish().unwrap();
-    }
+    // Without validation frames training runs (best = last); without train frames it cannot.
+    let tiny = root.join("no_train.steer");
+    TinySteer::new(4)
+        .source("no train split")
+        .fps(1.0)
+        .split([0.0, 1.0, 0.0], 1.0)
+        .image(|_, img| img.fill(9))
+        .steering(|_, _| 1.0)
+        .write(&tiny);
     v.push(case(
-        "train: empty val split",
+        "train: empty train split",
         &[
             &"train",
             &"--arch",
@@ -767,7 +777,24 @@ fn cases(root: &Path) -> Vec<Case> {
             &"--out",
             &root.join("o6"),
         ],
-        &["one_split.steer", "the val split has no frames"],
+        &["no_train.steer", "the train split has no frames"],
+    ));
+    v.push(case(
+        "train: zero batch",
+        &[
+            &"train",
+            &"--arch",
+            &"pilotnet",
+            &"--device",
+            &"cpu",
+            &"--batch",
+            &"0",
+            &"--data",
+            data,
+            &"--out",
+            &root.join("o7"),
+        ],
+        &["--batch 0", "batch_size", "at least 1"],
     ));
 
     // ---- experiment configs ----

@@ -362,3 +362,80 @@ fn lanes_on_a_dataset_and_on_given_frames() {
                 .and(contains("panicked").not()),
         );
 }
+
+/// Issue 13: data without validation frames trains, warns once, and the run says best = last.
+#[test]
+fn train_without_validation_frames_warns_once_and_keeps_best_equal_to_last() {
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("d.steer");
+    // 4 s at 10 FPS in the default 30 s blocks: every frame lands in train.
+    steerlab_data::test_util::TinySteer::new(40).write(&data);
+    let run = d.path().join("run");
+    let out = steerlab()
+        .args([
+            "--threads",
+            "1",
+            "train",
+            "--arch",
+            "pilotnet",
+            "--device",
+            "cpu",
+        ])
+        .args(["--epochs", "2", "--batch", "8", "--data"])
+        .arg(&data)
+        .arg("--out")
+        .arg(&run)
+        .assert()
+        .success()
+        .get_output()
+        .clone();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.matches("no validation frames").count(), 1, "{err}");
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    let rows: Vec<&str> = metrics.lines().skip(1).collect();
+    assert_eq!(rows.len(), 2, "{metrics}");
+    assert!(
+        rows.iter().all(|r| r.split(',').nth(2) == Some("")),
+        "{metrics}"
+    );
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(config.contains("best = \"last-epoch\""), "{config}");
+    assert!(run.join("best.safetensors").is_file());
+}
+
+/// Issue 13: a label file that appends recording sessions is prepared whole, its sequences
+/// listed with their lines.
+#[test]
+fn prepare_lists_appended_sessions() {
+    let d = tempfile::tempdir().unwrap();
+    let mut s = format!("{HEADER}\n");
+    for i in 0..40 {
+        let name = format!("frames/{i:06}.jpg");
+        write_jpeg(&d.path().join(&name), 96, 60);
+        // Two 2 s sessions over the same clock times.
+        s += &format!(
+            "{name},{:.1},{:.1}\n",
+            (i % 20) as f64 * 0.1,
+            (i % 7) as f64 - 3.0
+        );
+    }
+    std::fs::write(d.path().join("labels.csv"), s).unwrap();
+    let out = Command::cargo_bin("steerlab")
+        .unwrap()
+        .args(["prepare", "--input"])
+        .arg(d.path())
+        .args(["--block-s", "1", "--out"])
+        .arg(d.path().join("out.steer"))
+        .assert()
+        .success()
+        .get_output()
+        .clone();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("sequences: 2"), "{text}");
+    assert!(
+        text.contains("sequence 1: 20 frames from frame 20 (line 22)")
+            && text.contains("time went back"),
+        "{text}"
+    );
+    assert!(text.contains("40 written"), "{text}");
+}

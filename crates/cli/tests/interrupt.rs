@@ -16,7 +16,7 @@ use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter};
+use steerlab_data::test_util::TinySteer;
 use steerlab_nn::checkpoint::read_checkpoint_meta;
 use steerlab_nn::safetensors::SafeTensorsFile;
 use steerlab_nn::train::RunConfig;
@@ -26,29 +26,16 @@ const BATCH: usize = 8;
 
 /// 100 frames at 10 FPS in 0.5 s blocks: 60 train frames (8 batches), 20 val.
 fn dataset(path: &Path) {
-    let mut meta = DatasetMeta::yuv(PreprocessConfig::default(), "interrupt test");
-    meta.split = SplitOptions {
-        fractions: [0.6, 0.2, 0.2],
-        block_s: 0.5,
-    };
-    let mut w = SteerWriter::create(path, meta).unwrap();
-    for i in 0..100 {
-        let image: Vec<u8> = (0..3 * 66 * 200)
-            .map(|k| ((k * 13 + i * 31) % 253) as u8)
-            .collect();
-        w.push(
-            &image,
-            &FrameRecord {
-                steering_deg: ((i * 7) % 11) as f32 - 5.0,
-                timestamp_s: i as f64 * 0.1,
-                sequence_id: 0,
-                speed_mps: None,
-                lanes: None,
-            },
-        )
-        .unwrap();
-    }
-    w.finish().unwrap();
+    TinySteer::new(100)
+        .source("interrupt test")
+        .split([0.6, 0.2, 0.2], 0.5)
+        .image(|i, img| {
+            for (k, b) in img.iter_mut().enumerate() {
+                *b = ((k * 13 + i * 31) % 253) as u8;
+            }
+        })
+        .steering(|i, _| ((i * 7) % 11) as f32 - 5.0)
+        .write(path);
 }
 
 /// `steerlab train` (new run) or `train --resume`, logging each batch to `log`.
@@ -119,7 +106,11 @@ fn is_temporary(name: &str) -> bool {
 /// Checks that every file of the run folder parses; returns the number of temporaries.
 fn check_run_folder(run: &Path) -> usize {
     let mut temporaries = 0;
-    for e in std::fs::read_dir(run).unwrap() {
+    // A session killed while starting may not have made the folder yet.
+    let Ok(entries) = std::fs::read_dir(run) else {
+        return 0;
+    };
+    for e in entries {
         let e = e.unwrap();
         let name = e.file_name().to_string_lossy().into_owned();
         let p = e.path();

@@ -11,31 +11,29 @@ use std::hint::black_box;
 use std::path::Path;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use steerlab_data::steer::{DatasetMeta, FrameRecord, SteerDataset, SteerWriter};
-use steerlab_data::{PreprocessConfig, Split};
+use steerlab_data::Split;
+use steerlab_data::steer::{FrameRecord, SteerDataset};
+use steerlab_data::test_util::TinySteer;
 
 const FRAMES: usize = 5_000;
 
 fn write_dataset(path: &Path) -> usize {
-    let meta = DatasetMeta::yuv(PreprocessConfig::default(), "steer_read bench");
-    let fb = meta.frame_bytes();
-    let mut w = SteerWriter::create(path, meta).unwrap();
-    let mut img = vec![0u8; fb];
-    for i in 0..FRAMES {
-        for (p, b) in img.iter_mut().enumerate() {
-            *b = (p as u32).wrapping_mul(31).wrapping_add(i as u32 * 7) as u8;
-        }
-        let rec = FrameRecord {
+    let h = TinySteer::new(FRAMES)
+        .source("steer_read bench")
+        .image(|i, img| {
+            for (p, b) in img.iter_mut().enumerate() {
+                *b = (p as u32).wrapping_mul(31).wrapping_add(i as u32 * 7) as u8;
+            }
+        })
+        .records(|i, _| FrameRecord {
             steering_deg: (i as f32 * 0.01).sin() * 20.0,
             timestamp_s: i as f64 / 10.0,
             sequence_id: 0,
             speed_mps: Some(25.0),
             lanes: None,
-        };
-        w.push(&img, &rec).unwrap();
-    }
-    w.finish().unwrap();
-    fb
+        })
+        .write(path);
+    h.meta.frame_bytes()
 }
 
 /// Iterates every frame of `ds`, summing one byte of each image (the middle one) and its

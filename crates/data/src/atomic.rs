@@ -68,7 +68,9 @@ pub fn temp_owner(file_name: &str) -> Option<u32> {
     // `PID-N`, or `PID` alone as steerlab 0.1's checkpoints named them.
     let (pid, n) = rest.split_once('-').unwrap_or((rest, "0"));
     let digits = |s: &str| !s.is_empty() && s.bytes().all(|b| b.is_ascii_digit());
-    (digits(pid) && digits(n)).then(|| pid.parse().ok()).flatten()
+    (digits(pid) && digits(n))
+        .then(|| pid.parse().ok())
+        .flatten()
 }
 
 /// Removes the temporaries in `dir` that another process left ([`temp_owner`] is some other

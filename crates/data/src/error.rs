@@ -54,6 +54,18 @@ pub enum DataError {
     /// An option value that cannot work with this data.
     #[error("{0}")]
     Invalid(String),
+    /// An option out of its range, or one this data cannot satisfy: `key` names the option
+    /// as the library spells it (e.g. `select.count`, `split.block_s`), so a caller that took
+    /// the value from a command-line flag or a configuration file can name that instead.
+    #[error("{key} = {value}: {reason}")]
+    InvalidOption {
+        /// The option (`struct.field` of the options type, e.g. `select.min_gap_s`).
+        key: String,
+        /// The value given.
+        value: String,
+        /// What is wrong, or what would work.
+        reason: String,
+    },
     /// An external program (ffmpeg) failed or is missing.
     #[error("{program}: {message}")]
     External {
@@ -89,12 +101,32 @@ impl DataError {
         }
     }
 
+    /// An [`DataError::InvalidOption`] of `key` = `value`.
+    pub fn option(key: &str, value: impl std::fmt::Display, reason: impl Into<String>) -> Self {
+        DataError::InvalidOption {
+            key: key.into(),
+            value: value.to_string(),
+            reason: reason.into(),
+        }
+    }
+
     /// A `.steer` format error.
     pub fn steer(path: impl Into<PathBuf>, message: impl Into<String>) -> Self {
         DataError::Steer {
             path: path.into(),
             message: message.into(),
         }
+    }
+}
+
+impl From<crate::atomic::AtomicWriteError> for DataError {
+    /// An [`DataError::Io`] on the destination, the failed step in the message.
+    fn from(e: crate::atomic::AtomicWriteError) -> Self {
+        let kind = e.source.kind();
+        DataError::io(
+            e.path,
+            std::io::Error::new(kind, format!("{}: {}", e.action, e.source)),
+        )
     }
 }
 

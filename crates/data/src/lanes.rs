@@ -157,10 +157,8 @@ impl<W: std::io::Write> LanesCsvWriter<W> {
 
 /// Reads `lanes.csv` into (frame name, lanes) pairs.
 pub fn read_lanes_csv(path: &Path) -> Result<Vec<(String, FrameLanes)>> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .from_path(path)
-        .map_err(|e| DataError::parse(path, 1, e.to_string()))?;
+    let text = crate::csv_text::CsvText::read(path)?;
+    let mut rdr = text.reader(csv::ReaderBuilder::new().has_headers(true));
     let headers = rdr
         .headers()
         .map_err(|e| DataError::parse(path, 1, e.to_string()))?
@@ -178,11 +176,9 @@ pub fn read_lanes_csv(path: &Path) -> Result<Vec<(String, FrameLanes)>> {
     }
     let mut out = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|e| {
-            let line = e.position().map_or(0, |p| p.line());
-            DataError::parse(path, line, e.to_string())
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
+        let rec =
+            rec.map_err(|e| DataError::parse(path, text.line(e.position()), e.to_string()))?;
+        let line = text.line(rec.position());
         let lanes = FrameLanes {
             left: parse_points(&rec[1], path, line, "left")?,
             right: parse_points(&rec[2], path, line, "right")?,

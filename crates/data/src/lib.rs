@@ -7,6 +7,7 @@
 
 pub mod atomic;
 pub mod color;
+mod csv_text;
 pub mod error;
 pub mod histogram;
 pub mod lanes;
@@ -18,6 +19,8 @@ pub mod resample;
 pub mod select;
 pub mod split;
 pub mod steer;
+#[cfg(any(test, feature = "test-util"))]
+pub mod test_util;
 
 pub use error::{DataError, Result};
 pub use lanes::FrameLanes;

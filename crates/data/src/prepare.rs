@@ -14,7 +14,9 @@ use rayon::prelude::*;
 
 use crate::error::{DataError, Result};
 use crate::preprocess::{PreprocessConfig, Preprocessor};
-use crate::readers::{Format, ImageRef, ReaderOptions, Recording, Sample, Skipped, read_recording};
+use crate::readers::{
+    Format, ImageRef, ReaderOptions, Recording, Sample, SequenceInfo, Skipped, read_recording,
+};
 use crate::select::{SelectOptions, Selection, select_by_steering_variation};
 use crate::split::{Split, SplitOptions};
 use crate::steer::{DatasetMeta, FrameRecord, SteerHeader, SteerWriter};
@@ -48,6 +50,10 @@ pub struct PrepareReport {
     pub source: String,
     /// Samples read from the recording.
     pub read: usize,
+    /// The recording's sequences as read (before `--time-ranges`, `--fps` and `--select`):
+    /// several when the label file has a `sequence_id` column or appends recording sessions
+    /// ([`crate::readers::ReaderOptions::session_gap_s`]), each with its first frame and line.
+    pub sequences: Vec<SequenceInfo>,
     /// Rows skipped while reading (`--skip-bad`) and video frames dropped for the gap.
     pub skipped: Vec<Skipped>,
     /// Samples left after `--time-ranges`.
@@ -115,8 +121,8 @@ pub fn prepare(
     };
     if keep.is_empty() {
         return Err(DataError::Invalid(format!(
-            "{}: no frames left to prepare ({read} read, {after_time_ranges} after --time-ranges, \
-             {after_fps} after --fps)",
+            "{}: no frames left to prepare ({read} read, {after_time_ranges} after the time \
+             ranges, {after_fps} after resampling to fps)",
             input.display()
         )));
     }
@@ -133,13 +139,14 @@ pub fn prepare(
         if split_counts[k] == 0 && opts.split.fractions[k] > 0.0 {
             tracing::warn!(
                 split = s.name(),
-                "no frames in this split: the recording spans too few --block-s blocks"
+                "no frames in this split: the recording spans too few split blocks (split.block_s)"
             );
         }
     }
     Ok(PrepareReport {
         source: rec.description.clone(),
         read,
+        sequences: rec.sequences.clone(),
         skipped: rec.skipped.clone(),
         after_time_ranges,
         after_fps,

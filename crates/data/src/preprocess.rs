@@ -95,10 +95,14 @@ impl PreprocessConfig {
             )));
         }
         if self.reference_height_px == 0 || self.crop_top_px >= self.reference_height_px {
-            return Err(DataError::Invalid(format!(
-                "--crop-top {} must be below the reference height {}",
-                self.crop_top_px, self.reference_height_px
-            )));
+            return Err(DataError::option(
+                "preprocess.crop_top_px",
+                self.crop_top_px,
+                format!(
+                    "must be below the reference height {}",
+                    self.reference_height_px
+                ),
+            ));
         }
         Ok(())
     }

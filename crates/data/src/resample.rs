@@ -39,9 +39,11 @@ const RATE_SLACK: f64 = 1e-3;
 /// length, or a timestamp is not finite (naming the frame and value).
 pub fn resample_fps(timestamps_s: &[f64], sequence_ids: &[u32], fps: f64) -> Result<Vec<usize>> {
     if !(fps.is_finite() && fps > 0.0) {
-        return Err(DataError::Invalid(format!(
-            "--fps {fps}: must be a positive number of frames per second"
-        )));
+        return Err(DataError::option(
+            "fps",
+            fps,
+            "must be a positive number of frames per second",
+        ));
     }
     if timestamps_s.len() != sequence_ids.len() {
         return Err(DataError::Invalid(format!(
@@ -76,7 +78,7 @@ pub fn resample_fps(timestamps_s: &[f64], sequence_ids: &[u32], fps: f64) -> Res
                         sequence = sequence_ids[seq[0]],
                         source_fps = rate,
                         fps,
-                        "--fps {fps} is higher than the source rate ({rate:.2} FPS) of sequence {}; keeping all its frames",
+                        "fps {fps} is higher than the source rate ({rate:.2} FPS) of sequence {}; keeping all its frames",
                         sequence_ids[seq[0]]
                     );
                 }
@@ -167,14 +169,15 @@ pub struct TimeRange {
 /// line and quoting the value for a missing or wrong header, a missing or extra column, a value
 /// that is not a finite number, or an `end_s` not after its `start_s`.
 pub fn read_time_ranges(path: &Path) -> Result<Vec<TimeRange>> {
-    let text = std::fs::read(path).map_err(|e| DataError::io(path, e))?;
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .comment(Some(b'#'))
-        .from_reader(text.as_slice());
-    let line_of = |pos: Option<&csv::Position>| pos.map_or(0, |p| p.line());
+    let text = crate::csv_text::CsvText::read(path)?.with_comment(b'#');
+    let mut rdr = text.reader(
+        csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .comment(Some(b'#')),
+    );
+    let line_of = |pos: Option<&csv::Position>| text.line(pos);
     let mut records = rdr.records();
     let header = match records.next() {
         None => {
@@ -382,7 +385,7 @@ mod tests {
     fn bad_fps_and_timestamps() {
         for fps in [0.0, -1.0, f64::NAN, f64::INFINITY] {
             let e = resample_fps(&[0.0], &[0], fps).unwrap_err().to_string();
-            assert!(e.contains("--fps"), "{e}");
+            assert!(e.starts_with("fps = "), "{e}");
         }
         let e = resample_fps(&[0.0, f64::NAN], &[0, 0], 10.0)
             .unwrap_err()

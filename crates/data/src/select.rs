@@ -130,10 +130,14 @@ pub fn select_by_steering_variation(
     let all = gap.greedy(0..n);
     let max_possible = all.len();
     if count > max_possible {
-        return Err(DataError::Invalid(format!(
-            "--select {count}: at most {max_possible} frames can be picked with --min-gap-s {} (from {n} frames)",
-            opts.min_gap_s
-        )));
+        return Err(DataError::option(
+            "select.count",
+            count,
+            format!(
+                "at most {max_possible} frames can be picked with select.min_gap_s = {} (from {n} frames)",
+                opts.min_gap_s
+            ),
+        ));
     }
 
     let before = Histogram::new(steering_deg, selection_edges(steering_deg, opts.bins))?;
@@ -235,7 +239,11 @@ pub fn select_by_steering_variation(
 fn validate(steering: &[f32], ts: &[f64], seq: &[u32], opts: &SelectOptions) -> Result<()> {
     let bad = |m: String| Err(DataError::Invalid(m));
     if opts.count == 0 {
-        return bad("--select 0: must pick at least 1 frame".into());
+        return Err(DataError::option(
+            "select.count",
+            0,
+            "must pick at least 1 frame",
+        ));
     }
     if steering.len() != ts.len() || steering.len() != seq.len() {
         return bad(format!(
@@ -246,13 +254,18 @@ fn validate(steering: &[f32], ts: &[f64], seq: &[u32], opts: &SelectOptions) -> 
         ));
     }
     if !(opts.min_gap_s >= 0.0 && opts.min_gap_s.is_finite()) {
-        return bad(format!(
-            "--min-gap-s {}: must be a non-negative number of seconds",
-            opts.min_gap_s
+        return Err(DataError::option(
+            "select.min_gap_s",
+            opts.min_gap_s,
+            "must be a non-negative number of seconds",
         ));
     }
     if opts.bins == 0 {
-        return bad("frame selection needs at least 1 steering bin".into());
+        return Err(DataError::option(
+            "select.bins",
+            0,
+            "frame selection needs at least 1 steering bin",
+        ));
     }
     if let Some(i) = steering.iter().position(|v| !v.is_finite()) {
         return bad(format!(
@@ -553,7 +566,7 @@ mod tests {
         assert_eq!(
             e.to_string(),
             format!(
-                "--select 5000: at most {max} frames can be picked with --min-gap-s 0.1 (from 2000 frames)"
+                "select.count = 5000: at most {max} frames can be picked with select.min_gap_s = 0.1 (from 2000 frames)"
             )
         );
         assert!(select_by_steering_variation(&st, &ts, &sq, &opts(max + 1)).is_err());
@@ -614,15 +627,16 @@ mod tests {
                 .contains("frame 1: timestamp_s inf")
         );
         assert!(
-            msg(select_by_steering_variation(&st, &ts, &sq, &o(0, 0.1))).contains("--select 0")
+            msg(select_by_steering_variation(&st, &ts, &sq, &o(0, 0.1)))
+                .contains("select.count = 0")
         );
         assert!(
             msg(select_by_steering_variation(&st, &ts, &sq, &o(1, -1.0)))
-                .contains("--min-gap-s -1")
+                .contains("select.min_gap_s = -1")
         );
         assert!(
             msg(select_by_steering_variation(&st, &ts, &sq, &o(1, f64::NAN)))
-                .contains("--min-gap-s NaN")
+                .contains("select.min_gap_s = NaN")
         );
         assert!(
             msg(select_by_steering_variation(&st, &ts[..2], &sq, &o(1, 0.1)))

@@ -87,9 +87,11 @@ impl SplitOptions {
     pub fn parse_fractions(s: &str) -> Result<[f64; 3]> {
         let parts: Vec<&str> = s.split(',').map(str::trim).collect();
         let bad = || {
-            DataError::Invalid(format!(
-                "--split {s:?}: expected three non-negative numbers summing to 1, e.g. 0.7,0.15,0.15"
-            ))
+            DataError::option(
+                "split.fractions",
+                format!("{s:?}"),
+                "expected three non-negative numbers summing to 1, e.g. 0.7,0.15,0.15",
+            )
         };
         if parts.len() != 3 {
             return Err(bad());
@@ -110,17 +112,19 @@ impl SplitOptions {
     /// Checks the options.
     pub fn validate(&self) -> Result<()> {
         if !(self.block_s.is_finite() && self.block_s > 0.0) {
-            return Err(DataError::Invalid(format!(
-                "--block-s {}: must be a positive number of seconds",
-                self.block_s
-            )));
+            return Err(DataError::option(
+                "split.block_s",
+                self.block_s,
+                "must be a positive number of seconds",
+            ));
         }
         let sum: f64 = self.fractions.iter().sum();
         if self.fractions.iter().any(|f| !f.is_finite() || *f < 0.0) || (sum - 1.0).abs() > 1e-6 {
-            return Err(DataError::Invalid(format!(
-                "split fractions {:?} must be non-negative and sum to 1",
-                self.fractions
-            )));
+            return Err(DataError::option(
+                "split.fractions",
+                format!("{:?}", self.fractions),
+                "must be non-negative and sum to 1",
+            ));
         }
         Ok(())
     }

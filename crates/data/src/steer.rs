@@ -36,6 +36,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::atomic::AtomicFile;
 use crate::error::{DataError, Result};
 use crate::lanes::{FrameLanes, LANES_RECORD_F32};
 use crate::preprocess::PreprocessConfig;
@@ -170,8 +171,9 @@ pub struct FrameRecord {
 /// Streaming writer of a `.steer` file; see the module docs.
 pub struct SteerWriter {
     path: PathBuf,
-    tmp: Option<tempfile::NamedTempFile>,
-    out: BufWriter<File>,
+    /// The file being written ([`crate::atomic::AtomicFile`]: a temporary beside `path`,
+    /// renamed into place by [`SteerWriter::finish`]), buffered in 1 MiB writes.
+    out: BufWriter<AtomicFile>,
     crc: crc32fast::Hasher,
     meta: DatasetMeta,
     written: u64,
@@ -203,12 +205,7 @@ impl SteerWriter {
             _ => PathBuf::from("."),
         };
         std::fs::create_dir_all(&dir).map_err(|e| DataError::io(&path, e))?;
-        let tmp = tempfile::Builder::new()
-            .prefix(".steerlab-")
-            .suffix(".steer.tmp")
-            .tempfile_in(&dir)
-            .map_err(|e| DataError::io(&path, e))?;
-        let file = tmp.reopen().map_err(|e| DataError::io(&path, e))?;
+        let file = AtomicFile::create(&path)?;
         let mut out = BufWriter::with_capacity(1 << 20, file);
         out.write_all(&[0u8; PROLOGUE])
             .map_err(|e| DataError::io(&path, e))?;
@@ -220,7 +217,6 @@ impl SteerWriter {
         };
         Ok(Self {
             path,
-            tmp: Some(tmp),
             out,
             crc: crc32fast::Hasher::new(),
             meta,
@@ -379,14 +375,11 @@ impl SteerWriter {
         pro[36..40].copy_from_slice(&data_crc.to_le_bytes());
         let pcrc = crc32fast::hash(&pro[0..40]);
         pro[40..44].copy_from_slice(&pcrc.to_le_bytes());
-        self.out.flush().map_err(io)?;
-        let file = self.out.get_mut();
+        let mut atomic = self.out.into_inner().map_err(|e| io(e.into_error()))?;
+        let file = atomic.file_mut().map_err(io)?;
         file.seek(SeekFrom::Start(0)).map_err(io)?;
         file.write_all(&pro).map_err(io)?;
-        file.sync_all().map_err(io)?;
-        let tmp = self.tmp.take().expect("finish once");
-        tmp.persist(&path)
-            .map_err(|e| DataError::io(&path, e.error))?;
+        atomic.commit()?;
         Ok(header)
     }
 }
@@ -451,9 +444,13 @@ impl SteerDataset {
                 "not a .steer file: {file_len} bytes, shorter than the 64-byte prologue (truncated?)"
             )));
         }
-        // JUSTIFICATION for the (only) unsafe: memmap2::Mmap::map is unsafe because another
-        // process could modify the file while mapped. steerlab never writes a file in place
-        // (it writes a temporary and renames), so a mapped file is never changed by us.
+        // SAFETY (the crate's only unsafe): memmap2::Mmap::map is unsafe because the mapped
+        // bytes would change (undefined behaviour for the `&[u8]` handed out) if the file were
+        // modified or truncated while mapped. steerlab never writes a file in place: every
+        // writer goes through `crate::atomic` (a temporary renamed over the destination), and
+        // a rename leaves this open file's inode, so the mapping keeps the old bytes. Another
+        // program editing the file in place is outside what a read-only input can guard
+        // against; every section is bounds-checked against the length mapped here.
         #[allow(unsafe_code)]
         let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| DataError::io(path, e))?;
         let pro = &map[..PROLOGUE];

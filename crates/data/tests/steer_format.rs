@@ -21,7 +21,7 @@ static LARGEST_ALLOC: AtomicUsize = AtomicUsize::new(0);
 
 struct CountingAlloc;
 
-// JUSTIFICATION: a test-only allocator forwarding every call unchanged to `System`.
+// SAFETY (of the impl): a test-only allocator forwarding every call unchanged to `System`.
 // Benefit: lets `absurd_frame_count_is_rejected_without_allocating` prove that no allocation of
 // the claimed size happens (nothing else can observe that). Correctness: each method passes its
 // arguments straight to the same method of `System`, which upholds the `GlobalAlloc` contract;
@@ -29,17 +29,23 @@ struct CountingAlloc;
 unsafe impl GlobalAlloc for CountingAlloc {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         LARGEST_ALLOC.fetch_max(layout.size(), Ordering::Relaxed);
+        // SAFETY: the caller upholds `GlobalAlloc::alloc`'s contract (non-zero size), which
+        // is `System.alloc`'s.
         unsafe { System.alloc(layout) }
     }
     unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
         LARGEST_ALLOC.fetch_max(layout.size(), Ordering::Relaxed);
+        // SAFETY: as `alloc`: the caller's contract is `System.alloc_zeroed`'s.
         unsafe { System.alloc_zeroed(layout) }
     }
     unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
+        // SAFETY: `ptr` was allocated by this allocator, i.e. by `System`, with `layout`.
         unsafe { System.dealloc(ptr, layout) }
     }
     unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
         LARGEST_ALLOC.fetch_max(new_size, Ordering::Relaxed);
+        // SAFETY: `ptr` came from `System` with `layout`; the caller guarantees a valid
+        // non-zero `new_size`, as `System.realloc` requires.
         unsafe { System.realloc(ptr, layout, new_size) }
     }
 }

@@ -1,5 +1,6 @@
 //! Lane detection throughput on the prepared 200×66 grid (Canny + fit + regions per image; a
-//! 32-frame sequence with and without tracking) and Canny on a 1920×1200 luma frame.
+//! 32-frame sequence with and without tracking; the adaptive mode on a 32-frame sequence of
+//! every simulator condition) and Canny on a 1920×1200 luma frame.
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use steerlab_data::SteerDataset;
@@ -46,6 +47,38 @@ fn bench(c: &mut Criterion) {
             (((x / 40 + y / 40) % 2) * 150 + (x * 7 + y * 13) % 50) as u8
         })
         .collect();
+    // The lane-robustness benchmark: a 32-frame sequence of each condition preset through the
+    // adaptive mode (accuracy per condition: `examples/condition_table.rs`).
+    let mut g = c.benchmark_group("lanes_conditions_adaptive");
+    let adaptive = LaneDetector::new(LaneDetectorConfig {
+        mode: steerlab_lanes::DetectionMode::Adaptive,
+        ..LaneDetectorConfig::default()
+    })
+    .unwrap();
+    for name in steerlab_sim::PRESETS {
+        let p = dir.path().join(format!("{name}.steer"));
+        let cfg = steerlab_sim::SimConfig {
+            seed: 3,
+            frames: 32,
+            conditions: steerlab_sim::Conditions::preset(name).unwrap(),
+            ..steerlab_sim::SimConfig::default()
+        };
+        steerlab_sim::synth_to_steer(
+            &cfg,
+            &p,
+            &steerlab_data::PreprocessConfig::default(),
+            &steerlab_data::SplitOptions::default(),
+            &|_| {},
+        )
+        .unwrap();
+        let d = SteerDataset::open(&p).unwrap();
+        let idx: Vec<usize> = (0..d.len()).collect();
+        g.throughput(criterion::Throughput::Elements(idx.len() as u64));
+        g.bench_function(name, |b| {
+            b.iter(|| std::hint::black_box(adaptive.detect_dataset(&d, &idx).unwrap()))
+        });
+    }
+    g.finish();
     c.bench_function("canny_1920x1200", |b| {
         b.iter(|| std::hint::black_box(canny_luma(&big, 1920, 1200, &Default::default()).unwrap()))
     });

@@ -12,9 +12,11 @@
 use serde::{Deserialize, Serialize};
 use steerlab_data::FrameLanes;
 
+use crate::confidence::{FrameConfidence, TrustCounts, TrustPolicy};
 use crate::detect::EgoLanes;
 use crate::line::polyline_x_at;
 use crate::roi::Roi;
+use crate::sequence::FallbackCounts;
 
 /// Tolerance of the accuracy target, px at the bottom row.
 pub const DEFAULT_TOLERANCE_PX: f32 = 4.0;
@@ -135,6 +137,101 @@ pub fn lane_accuracy(
         bottom: ErrorStats::of(&eb),
         mid_roi: ErrorStats::of(&em),
     }
+}
+
+/// The lane-robustness row of one group of frames (a condition): accuracy against the truth,
+/// the line sources and the trust counts.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ConditionAccuracy {
+    /// The group's name (e.g. the simulator condition's label).
+    pub condition: String,
+    /// Accuracy over the group's frames ([`DEFAULT_TOLERANCE_PX`] at the bottom row).
+    pub accuracy: LaneAccuracy,
+    /// Line sources (fallbacks) counted.
+    pub counts: FallbackCounts,
+    /// Trusted and used frames under the policy.
+    pub trust: TrustCounts,
+    /// Of the trusted frames with truth, the share with both lines within the tolerance at
+    /// the bottom row (how right the trusted lines are; 0 when none is trusted).
+    pub trusted_within_rate: f64,
+}
+
+/// [`lane_accuracy`] per group: frame `i` (lines `detected[i]`, confidences `conf[i]`, truth
+/// `truth[i]`) belongs to `groups[i]`; groups in order of first appearance.
+pub fn lane_accuracy_by_group(
+    detected: &[EgoLanes],
+    conf: &[FrameConfidence],
+    truth: &[Option<FrameLanes>],
+    groups: &[String],
+    height: u32,
+    roi: &Roi,
+    policy: &TrustPolicy,
+) -> Vec<ConditionAccuracy> {
+    let mut names: Vec<&String> = Vec::new();
+    for g in groups {
+        if !names.contains(&g) {
+            names.push(g);
+        }
+    }
+    names
+        .into_iter()
+        .map(|name| {
+            let idx: Vec<usize> = (0..detected.len().min(groups.len()))
+                .filter(|&i| &groups[i] == name)
+                .collect();
+            let d: Vec<EgoLanes> = idx.iter().map(|&i| detected[i]).collect();
+            let c: Vec<FrameConfidence> = idx
+                .iter()
+                .map(|&i| conf.get(i).copied().unwrap_or_default())
+                .collect();
+            let t: Vec<Option<FrameLanes>> = idx
+                .iter()
+                .map(|&i| truth.get(i).cloned().flatten())
+                .collect();
+            let trusted: Vec<usize> = (0..d.len())
+                .filter(|&k| policy.is_trusted(&d[k], &c[k]))
+                .collect();
+            let td: Vec<EgoLanes> = trusted.iter().map(|&k| d[k]).collect();
+            let tt: Vec<Option<FrameLanes>> = trusted.iter().map(|&k| t[k].clone()).collect();
+            let ta = lane_accuracy(&td, &tt, height, roi, DEFAULT_TOLERANCE_PX);
+            ConditionAccuracy {
+                condition: name.clone(),
+                accuracy: lane_accuracy(&d, &t, height, roi, DEFAULT_TOLERANCE_PX),
+                counts: FallbackCounts::of(&d),
+                trust: policy.counts(&d, &c),
+                trusted_within_rate: ta.within_tolerance_rate,
+            }
+        })
+        .collect()
+}
+
+/// The per-condition table as Markdown: frames, both detected, within 4 px at the bottom row,
+/// bottom-row error mean / p95, fallbacks (previous frame, median, missing; both sides), trusted
+/// frames and the within-4-px share of the trusted ones.
+pub fn condition_table(rows: &[ConditionAccuracy]) -> String {
+    let mut s = String::from(
+        "| condition | frames | both detected | within 4 px | bottom mean px | bottom p95 px | previous frame | median | missing | trusted | trusted within 4 px |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n",
+    );
+    for r in rows {
+        let a = &r.accuracy;
+        let c = &r.counts;
+        let pct = |k: usize, n: usize| 100.0 * k as f64 / n.max(1) as f64;
+        s.push_str(&format!(
+            "| {} | {} | {:.1} % | {:.1} % | {:.2} | {:.2} | {} | {} | {} | {:.1} % | {:.1} % |\n",
+            r.condition,
+            a.frames,
+            100.0 * a.detection_rate,
+            100.0 * a.within_tolerance_rate,
+            a.bottom.mean_px,
+            a.bottom.p95_px,
+            c.left.previous_frame + c.right.previous_frame,
+            c.left.dataset_median + c.right.dataset_median,
+            c.left.missing + c.right.missing,
+            pct(r.trust.trusted, r.trust.frames),
+            100.0 * r.trusted_within_rate,
+        ));
+    }
+    s
 }
 
 #[cfg(test)]

@@ -120,7 +120,7 @@ fn blur_kernel() -> [u32; 2 * BLUR_RADIUS + 1] {
 ///
 /// Both passes run row by row over slices the compiler vectorises (symmetric taps summed
 /// first); the horizontal pass keeps only the 7 rows the vertical one needs, in a ring.
-fn blur_padded(src: &[u8], w: usize, h: usize) -> Vec<u8> {
+pub(crate) fn blur_padded(src: &[u8], w: usize, h: usize) -> Vec<u8> {
     let k = blur_kernel();
     let r = BLUR_RADIUS;
     let taps = 2 * r + 1;

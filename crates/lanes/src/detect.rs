@@ -16,7 +16,9 @@ use crate::hough::detect_lines;
 use image::GrayImage;
 use serde::{Deserialize, Serialize};
 
+use crate::adaptive::{AdaptiveStats, DetectionMode, adaptive_edges};
 use crate::canny::{CannyOptions, canny_luma};
+use crate::confidence::{FrameConfidence, frame_confidence};
 use crate::error::{LanesError, Result};
 use crate::line::{LaneLine, MIN_V};
 use crate::roi::{Mask, Roi};
@@ -30,7 +32,10 @@ pub const PAPER_HORIZON_Y: f32 = -1.65;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct LaneDetectorConfig {
-    /// Canny thresholds.
+    /// How edges are found (default [`DetectionMode::Fixed`], the paper's Canny; see
+    /// [`crate::adaptive`] for [`DetectionMode::Adaptive`]).
+    pub mode: DetectionMode,
+    /// Canny thresholds (fixed mode; the adaptive mode derives its own per frame).
     pub canny: CannyOptions,
     /// Road region of interest: the lane search uses only edges inside it.
     pub roi: Roi,
@@ -71,6 +76,7 @@ pub struct LaneDetectorConfig {
 impl Default for LaneDetectorConfig {
     fn default() -> Self {
         Self {
+            mode: DetectionMode::Fixed,
             canny: CannyOptions::default(),
             roi: Roi::default(),
             horizon_y: Some(PAPER_HORIZON_Y),
@@ -241,6 +247,10 @@ pub struct FrameDetection {
     pub right_inliers: usize,
     /// Hough candidates considered (after the slope filter).
     pub candidates: usize,
+    /// The fitted lines' confidences (no tracking prior in a single frame).
+    pub confidence: FrameConfidence,
+    /// What the adaptive mode measured (`None` in the fixed mode).
+    pub adaptive: Option<AdaptiveStats>,
 }
 
 impl FrameDetection {
@@ -301,8 +311,54 @@ impl LaneDetector {
     /// Detects the ego lane's lines in the luma plane `luma` (`width`×`height` bytes, row-major),
     /// with no fallback.
     pub fn detect_luma(&self, luma: &[u8], width: u32, height: u32) -> Result<FrameDetection> {
-        let edges = canny_luma(luma, width, height, &self.cfg.canny)?;
-        Ok(self.detect_edges(edges))
+        self.detect_planes(luma, None, width, height)
+    }
+
+    /// Detection on a luma plane with, optionally, the U and V planes (the adaptive mode's
+    /// colour cue).
+    fn detect_planes(
+        &self,
+        luma: &[u8],
+        chroma: Option<(&[u8], &[u8])>,
+        width: u32,
+        height: u32,
+    ) -> Result<FrameDetection> {
+        match self.cfg.mode {
+            DetectionMode::Fixed => {
+                let edges = canny_luma(luma, width, height, &self.cfg.canny)?;
+                Ok(self.detect_edges(edges))
+            }
+            DetectionMode::Adaptive => {
+                let n = width as usize * height as usize;
+                if luma.len() != n {
+                    return Err(LanesError::BufferSize {
+                        what: "luma plane",
+                        width,
+                        height,
+                        expected: n,
+                        got: luma.len(),
+                    });
+                }
+                let roi = self.cfg.roi.mask(width, height);
+                let (top, _) = self.cfg.roi.y_range_px(height);
+                let hy = self.cfg.horizon_y.unwrap_or(top);
+                let (edges, stats) = adaptive_edges(luma, chroma, width, height, &roi, hy)?;
+                let mut d = self.detect_edges(edges);
+                d.adaptive = Some(stats);
+                Ok(d)
+            }
+        }
+    }
+
+    /// Detection on a luma plane (`width × height` bytes) or a planar YUV frame (three times
+    /// that), told apart by the length.
+    pub fn detect_plane(&self, plane: &[u8], width: u32, height: u32) -> Result<FrameDetection> {
+        let n = width as usize * height as usize;
+        if plane.len() == 3 * n && n > 0 {
+            self.detect_yuv(plane, width, height)
+        } else {
+            self.detect_luma(plane, width, height)
+        }
     }
 
     /// Detects the lines in a prepared planar YUV frame (`3 × height × width` bytes, Y first).
@@ -317,7 +373,23 @@ impl LaneDetector {
                 got: yuv.len(),
             });
         }
-        self.detect_luma(&yuv[..n], width, height)
+        self.detect_planes(
+            &yuv[..n],
+            Some((&yuv[n..2 * n], &yuv[2 * n..])),
+            width,
+            height,
+        )
+    }
+
+    /// [`Self::detect_image`] on a planar YUV frame (the adaptive mode uses its colour).
+    pub fn detect_image_yuv(
+        &self,
+        yuv: &[u8],
+        width: u32,
+        height: u32,
+    ) -> Result<(FrameDetection, EgoLanes)> {
+        let det = self.detect_yuv(yuv, width, height)?;
+        Ok(self.with_default_lines(det))
     }
 
     /// A single image's lines with the single-image fallback: a side not found takes the
@@ -330,6 +402,11 @@ impl LaneDetector {
         height: u32,
     ) -> Result<(FrameDetection, EgoLanes)> {
         let det = self.detect_luma(luma, width, height)?;
+        Ok(self.with_default_lines(det))
+    }
+
+    /// The single-image fallback applied to a detection.
+    fn with_default_lines(&self, det: FrameDetection) -> (FrameDetection, EgoLanes) {
         let mut lanes = det.ego_lanes();
         for (side, default) in [
             (&mut lanes.left, self.cfg.default_left),
@@ -344,11 +421,19 @@ impl LaneDetector {
                 }
             }
         }
-        Ok((det, lanes))
+        (det, lanes)
     }
 
     /// Detection on an edge image already computed (0 / non-zero).
     pub fn detect_edges(&self, edges: GrayImage) -> FrameDetection {
+        let (_, h) = edges.dimensions();
+        let mut out = self.detect_edges_raw(edges);
+        let pts = roi_points(&out.roi_edges);
+        out.confidence = frame_confidence(&pts, out.left, out.right, (None, None), h as f32 - 0.5);
+        out
+    }
+
+    fn detect_edges_raw(&self, edges: GrayImage) -> FrameDetection {
         let (w, h) = edges.dimensions();
         let roi_mask = self.cfg.roi.mask(w, h);
         let mut roi_edges = GrayImage::new(w, h);
@@ -370,6 +455,8 @@ impl LaneDetector {
             left_inliers: 0,
             right_inliers: 0,
             candidates: 0,
+            confidence: FrameConfidence::default(),
+            adaptive: None,
         };
         if pts.len() < self.cfg.min_points {
             return out;

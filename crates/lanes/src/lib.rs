@@ -27,7 +27,9 @@
 #![deny(missing_docs)]
 
 pub mod accuracy;
+pub mod adaptive;
 pub mod canny;
+pub mod confidence;
 pub mod detect;
 pub mod error;
 mod hough;
@@ -39,8 +41,13 @@ pub mod sequence;
 mod solve;
 pub mod track;
 
-pub use accuracy::{DEFAULT_TOLERANCE_PX, ErrorStats, LaneAccuracy, lane_accuracy};
+pub use accuracy::{
+    ConditionAccuracy, DEFAULT_TOLERANCE_PX, ErrorStats, LaneAccuracy, condition_table,
+    lane_accuracy, lane_accuracy_by_group,
+};
+pub use adaptive::{AdaptiveStats, DetectionMode};
 pub use canny::{CannyOptions, canny, canny_luma};
+pub use confidence::{FrameConfidence, LineConfidence, TrustCounts, TrustPolicy};
 pub use detect::{
     EgoLanes, FrameDetection, LaneDetector, LaneDetectorConfig, LineSource, SideLine,
 };

@@ -57,8 +57,8 @@ pub fn save_png(img: &RgbImage, path: &Path) -> Result<()> {
     )
 }
 
-/// Encodes a PNG in memory, writes it to a temporary file beside `path` (unique per process
-/// and call), syncs it and renames it over `path`: a reader never sees a partial PNG.
+/// Encodes a PNG in memory and writes it with [`steerlab_data::atomic::write_atomic`] (a
+/// temporary file beside `path`, synced, renamed over it): a reader never sees a partial PNG.
 fn write_png_atomic(
     path: &Path,
     buf: &[u8],
@@ -67,32 +67,16 @@ fn write_png_atomic(
     color: image::ExtendedColorType,
 ) -> Result<()> {
     use image::ImageEncoder as _;
-    use std::io::Write as _;
-    static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let img_err = |source| LanesError::Image {
         path: path.to_path_buf(),
         source,
     };
-    let io_err = |e: std::io::Error| img_err(image::ImageError::IoError(e));
     let mut png = Vec::new();
     image::codecs::png::PngEncoder::new(&mut png)
         .write_image(buf, width, height, color)
         .map_err(img_err)?;
-    let name = path
-        .file_name()
-        .map_or_else(|| "image.png".into(), |n| n.to_string_lossy().into_owned());
-    let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-    let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
-    let written = (|| {
-        let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(&png)?;
-        f.sync_all()?;
-        std::fs::rename(&tmp, path)
-    })();
-    if written.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    written.map_err(io_err)
+    steerlab_data::atomic::write_atomic(path, &png)
+        .map_err(|e| img_err(image::ImageError::IoError(e.source)))
 }
 
 fn upscale(rgb: &RgbImage, scale: u32) -> RgbImage {
@@ -210,6 +194,49 @@ pub fn render_overlay(
     draw_polygon(&mut big, &roi.pixels(w, h), ROI_COLOR, s);
     draw_side(&mut big, &lanes.left, LEFT_LINE_COLOR, s);
     draw_side(&mut big, &lanes.right, RIGHT_LINE_COLOR, s);
+    big
+}
+
+/// [`render_overlay`] with each line's confidence: a bar along the top border per side (left
+/// half for the left line, right half for the right line) whose length is the score (0–1) and
+/// whose colour says the frame's status under `policy`: green = trusted, orange = both lines
+/// detected but not confident enough, red = a fallback or missing line; a white tick marks
+/// the policy's threshold.
+pub fn render_overlay_confidence(
+    rgb: &RgbImage,
+    edges: &GrayImage,
+    lanes: &EgoLanes,
+    conf: &crate::confidence::FrameConfidence,
+    roi: &Roi,
+    policy: &crate::confidence::TrustPolicy,
+    scale: u32,
+) -> RgbImage {
+    let mut big = render_overlay(rgb, edges, lanes, roi, scale);
+    let colour = if policy.is_trusted(lanes, conf) {
+        [40, 200, 60]
+    } else if lanes.both_detected() {
+        [255, 150, 0]
+    } else {
+        [230, 30, 30]
+    };
+    let (bw, bh) = (big.width(), (2 * scale.max(1)).min(big.height()));
+    let half = bw / 2;
+    for (k, c) in [conf.left, conf.right].into_iter().enumerate() {
+        let x0 = k as u32 * half;
+        let score = c.map_or(0.0, |c| c.score.clamp(0.0, 1.0));
+        let len = (score * (half.saturating_sub(2)) as f32) as u32;
+        for y in 0..bh {
+            for x in x0..x0 + half.saturating_sub(2) {
+                let col = if x - x0 < len { colour } else { [30, 30, 30] };
+                big.put_pixel(x, y, Rgb(col));
+            }
+            let tick = x0
+                + (policy.min_confidence.clamp(0.0, 1.0) * (half.saturating_sub(2)) as f32) as u32;
+            if tick < bw {
+                big.put_pixel(tick, y, Rgb([255, 255, 255]));
+            }
+        }
+    }
     big
 }
 

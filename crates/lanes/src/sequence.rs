@@ -20,6 +20,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use steerlab_data::SteerDataset;
 
+use crate::confidence::{FrameConfidence, TrustCounts, TrustPolicy, frame_confidence};
 use crate::detect::{EgoLanes, LaneDetector, LineSource, SideLine};
 use crate::error::{LanesError, Result};
 use crate::line::{LaneLine, MIN_V};
@@ -105,6 +106,40 @@ pub struct SequenceLanes {
     pub median_right: Option<LaneLine>,
     /// Line sources counted.
     pub counts: FallbackCounts,
+    /// Per frame, the confidences of the lines fitted to it (with the tracker's prior when
+    /// tracked; empty lines where a side was not detected).
+    #[serde(default)]
+    pub confidence: Vec<FrameConfidence>,
+}
+
+impl SequenceLanes {
+    /// Per frame, whether `policy` trusts both lines ([`TrustPolicy::is_trusted`]).
+    pub fn trusted(&self, policy: &TrustPolicy) -> Vec<bool> {
+        self.lanes
+            .iter()
+            .enumerate()
+            .map(|(i, l)| policy.is_trusted(l, &self.confidence_at(i)))
+            .collect()
+    }
+
+    /// Per frame, whether `policy` uses the frame's shares ([`TrustPolicy::is_used`]).
+    pub fn used(&self, policy: &TrustPolicy) -> Vec<bool> {
+        self.lanes
+            .iter()
+            .enumerate()
+            .map(|(i, l)| policy.is_used(l, &self.confidence_at(i)))
+            .collect()
+    }
+
+    /// Trusted, low-confidence, undetected and used frames under `policy`.
+    pub fn trust_counts(&self, policy: &TrustPolicy) -> TrustCounts {
+        policy.counts(&self.lanes, &self.confidence)
+    }
+
+    /// Frame `i`'s confidences (none when not computed).
+    pub fn confidence_at(&self, i: usize) -> FrameConfidence {
+        self.confidence.get(i).copied().unwrap_or_default()
+    }
 }
 
 /// One frame's raw detection: its sequence id and the lines found (no fallback).
@@ -218,11 +253,12 @@ pub fn resolve_fallbacks(
         median_left,
         median_right,
         counts,
+        confidence: vec![FrameConfidence::default(); raw.len()],
     }
 }
 
 impl LaneDetector {
-    /// Detects the lines of `frames` (each `(sequence_id, luma plane)`, `width`×`height`
+    /// Detects the lines of `frames` (each `(sequence_id, plane)`: a luma plane, `width`×`height`
     /// bytes, in time order, consecutive frames of a sequence one frame apart) in parallel,
     /// tracks them through each sequence when [`crate::LaneDetectorConfig::tracking`] is on
     /// ([`crate::track`]), then resolves fallbacks (module docs).
@@ -247,7 +283,7 @@ impl LaneDetector {
         let first = frames
             .par_iter()
             .map(|&(_, luma)| {
-                let d = self.detect_luma(luma, width, height)?;
+                let d = self.detect_plane(luma, width, height)?;
                 Ok(FrameInput {
                     pts: crate::detect::roi_points(&d.roi_edges),
                     left: d.left,
@@ -266,26 +302,37 @@ impl LaneDetector {
                 right: f.right,
             })
             .collect();
+        let mut priors = vec![(None, None); frames.len()];
         if self.config().tracking {
-            self.track_all(frames, starts, &first, &mut raw, width, height);
+            self.track_all(frames, starts, &first, &mut raw, &mut priors, width, height);
         }
-        Ok(resolve_fallbacks(
+        let mut out = resolve_fallbacks(
             &raw,
             width,
             height,
             &self.config().roi,
             self.config().carry_max_frames,
-        ))
+        );
+        let bottom = height as f32 - 0.5;
+        out.confidence = first
+            .par_iter()
+            .zip(&raw)
+            .zip(&priors)
+            .map(|((f, r), &p)| frame_confidence(&f.pts, r.left, r.right, p, bottom))
+            .collect();
+        Ok(out)
     }
 
     /// Second pass: per sequence the lane width, then each run of consecutive frames tracked
     /// ([`crate::track`]); replaces `raw`'s lines by the tracked ones.
+    #[allow(clippy::too_many_arguments)]
     fn track_all(
         &self,
         frames: &[(u32, &[u8])],
         starts: Option<&[bool]>,
         first: &[FrameInput],
         raw: &mut [RawLines],
+        priors: &mut [(Option<LaneLine>, Option<LaneLine>)],
         width: u32,
         height: u32,
     ) {
@@ -358,6 +405,7 @@ impl LaneDetector {
             for (i, o) in idx.into_iter().zip(out) {
                 raw[i].left = o.left;
                 raw[i].right = o.right;
+                priors[i] = o.prior;
             }
         }
     }
@@ -380,7 +428,12 @@ impl LaneDetector {
             .iter()
             .map(|&i| {
                 let img = ds.image(i);
-                (ds.sequence_ids()[i], &img[..n.min(img.len())])
+                // The adaptive mode uses the colour planes too.
+                let len = match self.config().mode {
+                    crate::DetectionMode::Fixed => n,
+                    crate::DetectionMode::Adaptive => 3 * n,
+                };
+                (ds.sequence_ids()[i], &img[..len.min(img.len())])
             })
             .collect();
         // A frame starts a new track unless the previous frame of its sequence in `indices` is

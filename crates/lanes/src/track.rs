@@ -82,6 +82,8 @@ pub(crate) struct FrameInput {
 pub(crate) struct FrameOutput {
     pub left: Option<LaneLine>,
     pub right: Option<LaneLine>,
+    /// The tracker's predicted lines (the prior before this frame), if any.
+    pub prior: (Option<LaneLine>, Option<LaneLine>),
 }
 
 type Mat4 = [[f64; 4]; 4];
@@ -325,6 +327,10 @@ impl LaneDetector {
                 }
             }
             let mut o = FrameOutput::default();
+            let predicted = prior.map(|p| {
+                let (l, r) = lines_of(&p.mu, hy);
+                (Some(l), Some(r))
+            });
             match pick {
                 Some(p) => {
                     let (l, r) = lines_of(&p.state.mu, hy);
@@ -341,6 +347,7 @@ impl LaneDetector {
                 }
                 None => state = prior,
             }
+            o.prior = predicted.unwrap_or_default();
             out.push(o);
         }
         out

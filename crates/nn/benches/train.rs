@@ -15,8 +15,8 @@ use std::path::Path;
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use steerlab_data::PreprocessConfig;
-use steerlab_data::steer::{DatasetMeta, FrameRecord, SteerDataset, SteerWriter};
+use steerlab_data::steer::SteerDataset;
+use steerlab_data::test_util::TinySteer;
 use steerlab_nn::{Adam, AdamConfig, Arch, ModelConfig, SteeringBatcher, SteeringModel};
 use tch::{Device, Reduction};
 
@@ -24,26 +24,17 @@ use tch::{Device, Reduction};
 const FRAMES: usize = 1_024;
 
 fn write_dataset(path: &Path) {
-    let meta = DatasetMeta::yuv(PreprocessConfig::default(), "train bench");
-    let fb = meta.frame_bytes();
-    let mut w = SteerWriter::create(path, meta).unwrap();
-    let mut img = vec![0u8; fb];
-    for i in 0..FRAMES {
-        for (p, b) in img.iter_mut().enumerate() {
-            *b = (p as u32)
-                .wrapping_mul(2_654_435_761)
-                .wrapping_add(i as u32 * 97) as u8;
-        }
-        let rec = FrameRecord {
-            steering_deg: (i as f32 * 0.05).sin() * 30.0,
-            timestamp_s: i as f64 / 10.0,
-            sequence_id: 0,
-            speed_mps: None,
-            lanes: None,
-        };
-        w.push(&img, &rec).unwrap();
-    }
-    w.finish().unwrap();
+    TinySteer::new(FRAMES)
+        .source("train bench")
+        .image(|i, img| {
+            for (p, b) in img.iter_mut().enumerate() {
+                *b = (p as u32)
+                    .wrapping_mul(2_654_435_761)
+                    .wrapping_add(i as u32 * 97) as u8;
+            }
+        })
+        .steering(|i, _| (i as f32 * 0.05).sin() * 30.0)
+        .write(path);
 }
 
 /// Indices of the `k`-th batch of `bs` frames, wrapping around the dataset.

@@ -102,7 +102,7 @@ pub enum NnError {
 
     /// A checkpoint or weights file of another architecture.
     #[error(
-        "{}: the file holds a {found} model, but the model is {expected} (use --arch {found}, or a file of the right architecture)",
+        "{}: the file holds a {found} model, but the model is {expected} (choose the architecture {found}, or a file of the right architecture)",
         path.display()
     )]
     ArchMismatch {
@@ -215,10 +215,10 @@ pub enum NnError {
         reason: String,
     },
 
-    /// A split of a dataset with no frames (training needs train and val frames, evaluation
-    /// the split it evaluates).
+    /// A split of a dataset with no frames (training needs train frames, evaluation the split
+    /// it evaluates).
     #[error(
-        "{}: the {split} split has no frames (the dataset has {frames} frames); re-run `steerlab prepare` with other --split fractions or a shorter --block-s",
+        "{}: the {split} split has no frames (the dataset has {frames} frames); prepare the data again with other split fractions or shorter split blocks",
         path.display()
     )]
     EmptySplit {
@@ -345,6 +345,28 @@ pub enum NnError {
         /// The libtorch error.
         source: tch::TchError,
     },
+}
+
+impl From<steerlab_spec::SpecError> for NnError {
+    /// The vocabulary's errors as the same variants (and messages) of [`NnError`].
+    fn from(e: steerlab_spec::SpecError) -> Self {
+        use steerlab_spec::SpecError;
+        match e {
+            SpecError::UnknownArch { name } => NnError::UnknownArch { name },
+            SpecError::UnknownOption {
+                what,
+                name,
+                expected,
+            } => NnError::UnknownOption {
+                what,
+                name,
+                expected,
+            },
+            SpecError::InvalidConfig { key, value, reason } => {
+                NnError::InvalidConfig { key, value, reason }
+            }
+        }
+    }
 }
 
 impl NnError {

@@ -195,7 +195,7 @@ impl EvalReport {
     /// Writes `index,timestamp_s,truth_deg,pred_deg`, one row per frame in split order,
     /// atomically. Numbers are written in their shortest exact form.
     pub fn write_predictions_csv(&self, path: impl AsRef<Path>) -> Result<()> {
-        let mut csv = String::from("index,timestamp_s,truth_deg,pred_deg\n");
+        let mut csv = format!("{}\n", steerlab_spec::run::PREDICTIONS_HEADER);
         for p in &self.predictions {
             let _ = writeln!(
                 csv,

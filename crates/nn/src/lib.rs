@@ -94,7 +94,8 @@ fn mallopt_keep() -> bool {
 pub(crate) mod test_util {
     //! Tiny `.steer` fixtures for the unit tests.
 
-    use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SteerDataset, SteerWriter};
+    use steerlab_data::SteerDataset;
+    use steerlab_data::test_util::TinySteer;
 
     /// A dataset of `n` 3×66×200 frames with pseudo-random pixels and steering
     /// `(i − 1.5)·3.5` degrees, in a temporary folder (kept alive by the returned guard).
@@ -108,36 +109,19 @@ pub(crate) mod test_util {
         width: u32,
         height: u32,
     ) -> (tempfile::TempDir, SteerDataset) {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("tiny.steer");
-        let prep = PreprocessConfig {
-            width,
-            height,
-            ..PreprocessConfig::default()
-        };
-        let mut w = SteerWriter::create(&path, DatasetMeta::yuv(prep, "unit test")).unwrap();
-        let frame_bytes = 3 * (width * height) as usize;
-        for i in 0..n {
-            let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ (i as u64 + 1);
-            let image: Vec<u8> = (0..frame_bytes)
-                .map(|_| {
+        TinySteer::new(n)
+            .size(width, height)
+            .source("unit test")
+            .image(|i, img| {
+                let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ (i as u64 + 1);
+                for b in img.iter_mut() {
                     state ^= state << 13;
                     state ^= state >> 7;
                     state ^= state << 17;
-                    (state >> 24) as u8
-                })
-                .collect();
-            let rec = FrameRecord {
-                steering_deg: (i as f32 - 1.5) * 3.5,
-                timestamp_s: i as f64 * 0.1,
-                sequence_id: 0,
-                speed_mps: None,
-                lanes: None,
-            };
-            w.push(&image, &rec).unwrap();
-        }
-        w.finish().unwrap();
-        let ds = SteerDataset::open(&path).unwrap();
-        (dir, ds)
+                    *b = (state >> 24) as u8;
+                }
+            })
+            .steering(|i, _| (i as f32 - 1.5) * 3.5)
+            .open_in_temp_dir("tiny.steer")
     }
 }

@@ -27,7 +27,7 @@
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::{Read, Write};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
@@ -334,37 +334,22 @@ pub fn serialize(
     Ok(out)
 }
 
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then
-/// renamed over `path`.
+/// Writes `bytes` to `path` atomically with [`steerlab_data::atomic::write_atomic`] (a
+/// temporary file in the same folder, unique to this process and write, synced, then renamed
+/// over `path`); a failure is an [`NnError::Io`] naming `path` and the step that failed.
 pub fn write_bytes_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let io = |e| NnError::io(path, e);
-    let dir = match path.parent() {
-        Some(d) if !d.as_os_str().is_empty() => d.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let file_name = path
-        .file_name()
-        .ok_or_else(|| io(std::io::Error::other("path has no file name")))?;
-    let mut tmp_name = std::ffi::OsString::from(".");
-    tmp_name.push(file_name);
-    tmp_name.push(format!(".tmp-{}", std::process::id()));
-    let tmp = dir.join(tmp_name);
-    let result = (|| {
-        let mut f = File::create(&tmp)?;
-        f.write_all(bytes)?;
-        f.sync_all()?;
-        drop(f);
-        std::fs::rename(&tmp, path)?;
-        // Make the rename durable; not every platform can open a folder, which is harmless.
-        if let Ok(d) = File::open(&dir) {
-            let _ = d.sync_all();
-        }
-        Ok(())
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
+    steerlab_data::atomic::write_atomic(path, bytes).map_err(NnError::from)
+}
+
+impl From<steerlab_data::atomic::AtomicWriteError> for NnError {
+    /// An [`NnError::Io`] on the destination, the failed step in the message.
+    fn from(e: steerlab_data::atomic::AtomicWriteError) -> Self {
+        let kind = e.source.kind();
+        Self::io(
+            e.path,
+            std::io::Error::new(kind, format!("{}: {}", e.action, e.source)),
+        )
     }
-    result.map_err(io)
 }
 
 /// Writes `tensors` and `metadata` to `path` as safetensors, atomically ([`serialize`] +

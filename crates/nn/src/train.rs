@@ -15,6 +15,15 @@
 //!    the validation MSE is the lowest so far, `metrics.csv`, `timings.csv`, then
 //!    `last.safetensors` (weights, Adam moments, step, position, seed, RNG scheme).
 //!
+//! # Without validation frames
+//!
+//! A dataset whose val split is empty (e.g. one shorter than the split blocks need) trains all
+//! the same, as Keras and Lightning do without validation data: a warning is logged once per
+//! call, step 2 is skipped, and every epoch is "best" (`best` = `last` at each epoch's end, as
+//! weights). The run says so: `config.toml` has `best = "last-epoch"` ([`BestCheckpoint`]),
+//! the `val_mse_deg2` cells of `metrics.csv` are empty, [`EpochMetrics::val_mse_deg2`] and
+//! [`TrainSummary::best_val_mse_deg2`] are `None`. A train split without frames is an error.
+//!
 //! # The run folder
 //!
 //! - `config.toml`: [`RunConfig`]: the resolved [`TrainConfig`], the data file and its
@@ -87,26 +96,9 @@ use crate::model::{
 use crate::optim::{Adam, AdamConfig};
 use crate::safetensors::write_bytes_atomic;
 
-/// File names inside a run folder.
-pub mod files {
-    /// The run's configuration ([`super::RunConfig`]).
-    pub const CONFIG: &str = "config.toml";
-    /// Per-epoch metrics.
-    pub const METRICS: &str = "metrics.csv";
-    /// Per-epoch timings.
-    pub const TIMINGS: &str = "timings.csv";
-    /// Checkpoint of the epoch with the lowest validation MSE.
-    pub const BEST: &str = "best.safetensors";
-    /// Checkpoint of the latest state (end of an epoch, or where it was stopped).
-    pub const LAST: &str = "last.safetensors";
-    /// Date, host, CPU, threads and device of each session.
-    pub const PROVENANCE: &str = "provenance.json";
-}
-
-/// Header of `metrics.csv`.
-pub const METRICS_HEADER: &str = "epoch,train_loss_deg2,val_mse_deg2,lr";
-/// Header of `timings.csv`.
-pub const TIMINGS_HEADER: &str = "epoch,seconds,images_per_s";
+/// File names inside a run folder, and the headers of its CSV files (one schema for the
+/// writers here and the report that reads them).
+pub use steerlab_spec::run::{METRICS_HEADER, TIMINGS_HEADER, files};
 
 /// The RNG scheme recorded in checkpoints (see the module docs).
 const RNG_SCHEME: &str = "chacha8 key = le64(seed) | le64(epoch) | le64(purpose) | le64(batch)";
@@ -248,12 +240,34 @@ pub struct DataRecord {
     pub frames: u64,
 }
 
+/// Which epoch's weights a run's `best.safetensors` holds.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum BestCheckpoint {
+    /// The epoch with the lowest validation MSE (the data has validation frames).
+    #[default]
+    LowestValMse,
+    /// The latest completed epoch: the data has no validation frames, so every epoch's
+    /// checkpoint is also the best (see the module docs).
+    LastEpoch,
+}
+
+impl BestCheckpoint {
+    fn is_lowest_val_mse(&self) -> bool {
+        *self == BestCheckpoint::LowestValMse
+    }
+}
+
 /// What `config.toml` holds: everything needed to reproduce the run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RunConfig {
     /// The steerlab version that started the run.
     pub steerlab_version: String,
+    /// How `best` is chosen; written only when it is not the default (`best = "last-epoch"`
+    /// for data without validation frames), so runs with validation keep their files.
+    #[serde(default, skip_serializing_if = "BestCheckpoint::is_lowest_val_mse")]
+    pub best: BestCheckpoint,
     /// The training data.
     pub data: DataRecord,
     /// Where the initial weights came from (absent: freshly initialised from the seed).
@@ -326,11 +340,12 @@ pub struct EpochMetrics {
     pub epoch: u64,
     /// Mean training loss of the epoch, degrees² (see the module docs).
     pub train_loss_deg2: f64,
-    /// Validation MSE, degrees².
-    pub val_mse_deg2: f64,
+    /// Validation MSE, degrees²; `None` when the data has no validation frames.
+    pub val_mse_deg2: Option<f64>,
     /// Learning rate.
     pub lr: f64,
-    /// Whether this epoch is the best so far (lowest validation MSE; `best` was written).
+    /// Whether this epoch is the best so far (lowest validation MSE, or every epoch without
+    /// validation frames; `best` was written).
     pub best: bool,
     /// Wall time of the epoch in this session, seconds.
     pub seconds: f64,
@@ -373,7 +388,7 @@ pub enum TrainEvent {
         /// Training images per second in this epoch so far.
         images_per_s: f64,
     },
-    /// Validation of `epoch` starts.
+    /// Validation of `epoch` starts (not sent when the data has no validation frames).
     Validating {
         /// The epoch, from 1.
         epoch: u64,
@@ -402,9 +417,10 @@ pub struct TrainSummary {
     pub epochs_completed: u64,
     /// Optimiser steps taken in the run.
     pub steps: u64,
-    /// The epoch with the lowest validation MSE (from 1), if any completed.
+    /// The epoch with the lowest validation MSE (from 1; without validation frames the
+    /// latest), if any completed.
     pub best_epoch: Option<u64>,
-    /// That lowest validation MSE, degrees².
+    /// That lowest validation MSE, degrees² (`None` without validation frames).
     pub best_val_mse_deg2: Option<f64>,
     /// The metrics of the epochs completed in this call.
     pub epochs: Vec<EpochMetrics>,
@@ -414,7 +430,10 @@ pub struct TrainSummary {
 /// with `cfg`, starting from `init` when given; see the module docs. `progress` receives
 /// [`TrainEvent`]s.
 ///
-/// Errors: an invalid `cfg`, an existing run in `run_dir`, an empty train or val split
+/// A dataset without validation frames trains with `best` = `last` (see the module docs).
+/// Temporary files a killed session left in `run_dir` are removed first, as [`resume`] does.
+///
+/// Errors: an invalid `cfg`, an existing run in `run_dir`, an empty train split
 /// ([`NnError::EmptySplit`]), frames that are not 3×66×200, an `init` of the other architecture
 /// ([`NnError::ArchMismatch`]) or otherwise unreadable, a NaN or infinite loss
 /// ([`NnError::NonFiniteLoss`]), I/O errors.
@@ -438,6 +457,8 @@ pub fn train(
         }
     }
     std::fs::create_dir_all(run_dir).map_err(|e| NnError::io(run_dir, e))?;
+    // A session killed while writing this run's `config.toml` left its temporary.
+    remove_stale_temporaries(run_dir)?;
 
     let model = initial_model(cfg, init.as_ref(), opts.device)?;
     let mut resolved = *cfg;
@@ -445,6 +466,11 @@ pub fn train(
     let data_path = std::fs::canonicalize(data.path()).unwrap_or_else(|_| data.path().into());
     let run_cfg = RunConfig {
         steerlab_version: env!("CARGO_PKG_VERSION").into(),
+        best: if splits.val.is_empty() {
+            BestCheckpoint::LastEpoch
+        } else {
+            BestCheckpoint::LowestValMse
+        },
         data: DataRecord {
             path: data_path,
             checksum: data.checksum(),
@@ -611,7 +637,8 @@ pub fn resume(
     run.train_epochs(opts, progress)
 }
 
-/// The train and val indices of a dataset, checked.
+/// The train and val indices of a dataset, checked: the train split must have frames, the
+/// val split may be empty (see the module docs).
 struct Splits {
     train: Vec<usize>,
     val: Vec<usize>,
@@ -620,21 +647,17 @@ struct Splits {
 impl Splits {
     fn of(data: &SteerDataset) -> Result<Self> {
         SteeringBatcher::check_dataset(data)?;
-        let get = |split: Split| {
-            let idx = data.indices(split);
-            if idx.is_empty() {
-                Err(NnError::EmptySplit {
-                    path: data.path().into(),
-                    split: split.name().into(),
-                    frames: data.len(),
-                })
-            } else {
-                Ok(idx)
-            }
-        };
+        let train = data.indices(Split::Train);
+        if train.is_empty() {
+            return Err(NnError::EmptySplit {
+                path: data.path().into(),
+                split: Split::Train.name().into(),
+                frames: data.len(),
+            });
+        }
         Ok(Self {
-            train: get(Split::Train)?,
-            val: get(Split::Val)?,
+            train,
+            val: data.indices(Split::Val),
         })
     }
 }
@@ -719,6 +742,14 @@ impl Run<'_> {
         if self.state.epoch >= self.cfg.epochs {
             return Ok(self.summary(false, done));
         }
+        let validate = !self.splits.val.is_empty();
+        if !validate {
+            tracing::warn!(
+                data = %self.data.path().display(),
+                "the data has no validation frames: training without validation; `best` is \
+                 the latest epoch's weights (best = last)"
+            );
+        }
         progress(TrainEvent::Started {
             epoch: self.state.epoch + 1,
             batch: self.state.position,
@@ -792,30 +823,39 @@ impl Run<'_> {
                 });
             }
             let train_secs = started.elapsed().as_secs_f64();
-            progress(TrainEvent::Validating {
-                epoch: epoch + 1,
-                frames: self.splits.val.len(),
-            });
-            let val = validation_mse(&self.model, self.data, &self.splits.val, bs, &batcher)?;
-            if !val.is_finite() {
-                return Err(NnError::NonFiniteLoss {
-                    what: "validation MSE".into(),
-                    value: val,
+            let val = if validate {
+                progress(TrainEvent::Validating {
                     epoch: epoch + 1,
-                    step: self.state.step,
-                    batch: batches,
+                    frames: self.splits.val.len(),
                 });
-            }
+                let val = validation_mse(&self.model, self.data, &self.splits.val, bs, &batcher)?;
+                if !val.is_finite() {
+                    return Err(NnError::NonFiniteLoss {
+                        what: "validation MSE".into(),
+                        value: val,
+                        epoch: epoch + 1,
+                        step: self.state.step,
+                        batch: batches,
+                    });
+                }
+                Some(val)
+            } else {
+                None
+            };
             let train_loss = loss_sum / frames.max(1) as f64 * scale2;
             let lr = self.adam.lr();
-            let best = self.progress.best_val().is_none_or(|b| val < b);
+            // Without validation every epoch is the best so far.
+            let best = match val {
+                Some(v) => self.progress.best_val().is_none_or(|b| v < b),
+                None => true,
+            };
             // The state `last` and `best` hold once this epoch is complete.
             self.state.epoch = epoch + 1;
             self.state.position = 0;
             self.progress.epoch_loss_sum_bits = 0f64.to_bits();
             self.progress.epoch_frames = 0;
             if best {
-                self.progress.best_val_mse_bits = Some(val.to_bits());
+                self.progress.best_val_mse_bits = val.map(f64::to_bits);
                 self.progress.best_epoch = Some(epoch + 1);
                 self.state.rng_state = serde_json::to_value(&self.progress).expect("plain struct");
                 save_checkpoint(
@@ -827,8 +867,10 @@ impl Run<'_> {
             }
             let seconds = started.elapsed().as_secs_f64();
             let images_per_s = images as f64 / train_secs.max(1e-9);
+            // An empty `val_mse_deg2` cell: no validation frames.
+            let val_cell = val.map_or_else(String::new, |v| v.to_string());
             self.metrics_rows
-                .push(format!("{},{train_loss},{val},{lr}", epoch + 1));
+                .push(format!("{},{train_loss},{val_cell},{lr}", epoch + 1));
             self.timings_rows
                 .push(format!("{},{seconds:.3},{images_per_s:.1}", epoch + 1));
             write_rows(
@@ -1010,27 +1052,15 @@ fn read_rows(path: &Path, header: &str, keep: usize, required: bool) -> Result<V
     Ok(rows)
 }
 
-/// Removes the temporary files a killed session left in `run_dir` (`.NAME.tmp-PID`, written
-/// by [`write_bytes_atomic`] before the rename): they never replaced a file, so nothing of the
-/// run is in them. Temporaries of this process are kept.
+/// Removes the temporary files a killed session left in `run_dir` (the names of
+/// [`steerlab_data::atomic::temp_path`], `.NAME.tmp-PID-N`, and steerlab 0.1's `.NAME.tmp-PID`,
+/// recognised by [`steerlab_data::atomic::temp_owner`]): they never replaced a file, so nothing
+/// of the run is in them. Temporaries of this process are kept.
 fn remove_stale_temporaries(run_dir: &Path) -> Result<()> {
-    let own = format!(".tmp-{}", std::process::id());
-    let entries = std::fs::read_dir(run_dir).map_err(|e| NnError::io(run_dir, e))?;
-    for entry in entries.flatten() {
-        let name = entry.file_name();
-        let Some(name) = name.to_str() else { continue };
-        let Some((_, pid)) = name.rsplit_once(".tmp-") else {
-            continue;
-        };
-        if name.starts_with('.')
-            && !name.ends_with(&own)
-            && !pid.is_empty()
-            && pid.bytes().all(|b| b.is_ascii_digit())
-        {
-            let p = entry.path();
-            std::fs::remove_file(&p).map_err(|e| NnError::io(&p, e))?;
-            tracing::info!(file = %p.display(), "removed a stale temporary file");
-        }
+    let removed =
+        steerlab_data::atomic::remove_stale_temps(run_dir).map_err(|e| NnError::io(run_dir, e))?;
+    for p in removed {
+        tracing::info!(file = %p.display(), "removed a stale temporary file");
     }
     Ok(())
 }
@@ -1056,62 +1086,42 @@ fn cpu_model() -> Option<String> {
 /// Appends this session to `provenance.json` (atomically).
 fn write_provenance(run_dir: &Path, kind: &str, device: Device) -> Result<()> {
     let path = run_dir.join(files::PROVENANCE);
-    let mut sessions = std::fs::read_to_string(&path)
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .and_then(|v| v.get("sessions").and_then(|s| s.as_array()).cloned())
-        .unwrap_or_default();
+    // An unreadable record is started afresh rather than blocking training.
+    let mut provenance = steerlab_spec::run::Provenance::read(&path).unwrap_or_default();
     let host = std::fs::read_to_string("/etc/hostname")
         .ok()
         .map(|h| h.trim().to_string())
         .filter(|h| !h.is_empty());
-    sessions.push(serde_json::json!({
-        "kind": kind,
-        "unix_time_s": SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs()).unwrap_or(0),
-        "host": host,
-        "cpu": cpu_model(),
-        "cpus": std::thread::available_parallelism().map(|n| n.get()).ok(),
-        "torch_threads": tch::get_num_threads(),
-        "device": device_name(device),
-        "steerlab_version": env!("CARGO_PKG_VERSION"),
-    }));
-    let mut text = serde_json::to_string_pretty(&serde_json::json!({ "sessions": sessions }))
-        .expect("plain JSON");
-    text.push('\n');
+    provenance.sessions.push(steerlab_spec::run::Session {
+        kind: kind.to_string(),
+        unix_time_s: SystemTime::now()
+            .duration_since(UNIX_EPOCH)
+            .ok()
+            .map(|d| d.as_secs()),
+        host,
+        cpu: cpu_model(),
+        cpus: std::thread::available_parallelism()
+            .ok()
+            .map(|n| n.get() as u64),
+        torch_threads: Some(i64::from(tch::get_num_threads())),
+        device: Some(device_name(device)),
+        steerlab_version: Some(env!("CARGO_PKG_VERSION").to_string()),
+    });
+    let text = provenance.to_json();
     write_bytes_atomic(&path, text.as_bytes())
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter};
+    use steerlab_data::test_util::TinySteer;
 
     /// `n` frames at 10 FPS in 0.5 s split blocks (train, val and test all present).
     fn dataset(n: usize) -> (tempfile::TempDir, SteerDataset) {
-        let dir = tempfile::tempdir().unwrap();
-        let path = dir.path().join("d.steer");
-        let mut meta = DatasetMeta::yuv(PreprocessConfig::default(), "unit test");
-        meta.split = SplitOptions {
-            fractions: [0.6, 0.2, 0.2],
-            block_s: 0.5,
-        };
-        let mut w = SteerWriter::create(&path, meta).unwrap();
-        for i in 0..n {
-            let image: Vec<u8> = (0..3 * 66 * 200)
-                .map(|k| ((k * 31 + i * 97) % 251) as u8)
-                .collect();
-            let rec = FrameRecord {
-                steering_deg: (i % 7) as f32 - 3.0,
-                timestamp_s: i as f64 * 0.1,
-                sequence_id: 0,
-                speed_mps: None,
-                lanes: None,
-            };
-            w.push(&image, &rec).unwrap();
-        }
-        w.finish().unwrap();
-        let ds = SteerDataset::open(&path).unwrap();
-        (dir, ds)
+        TinySteer::new(n)
+            .split([0.6, 0.2, 0.2], 0.5)
+            .source("unit test")
+            .open_in_temp_dir("d.steer")
     }
 
     #[test]
@@ -1164,6 +1174,7 @@ mod tests {
     fn run_config_round_trips_through_toml_and_refuses_unknown_keys() {
         let cfg = RunConfig {
             steerlab_version: "0.1.0".into(),
+            best: BestCheckpoint::LowestValMse,
             data: DataRecord {
                 path: "/data/a.steer".into(),
                 checksum: "deadbeef".into(),
@@ -1181,6 +1192,15 @@ mod tests {
         let none = RunConfig { init: None, ..cfg };
         let text = toml::to_string(&none).unwrap();
         assert_eq!(toml::from_str::<RunConfig>(&text).unwrap(), none);
+        // The default rule for `best` is not written (runs with validation keep their files).
+        assert!(!text.contains("best ="), "{text}");
+        let no_val = RunConfig {
+            best: BestCheckpoint::LastEpoch,
+            ..none.clone()
+        };
+        let t = toml::to_string(&no_val).unwrap();
+        assert!(t.contains("best = \"last-epoch\""), "{t}");
+        assert_eq!(toml::from_str::<RunConfig>(&t).unwrap(), no_val);
         let bad = text.replace("batch_size", "batchsize");
         let e = toml::from_str::<RunConfig>(&bad).unwrap_err().to_string();
         assert!(e.contains("batchsize") && e.contains("line"), "{e}");

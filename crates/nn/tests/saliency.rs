@@ -7,8 +7,8 @@ use steerlab_data::Split;
 use steerlab_nn::model::{Activation, ModelConfig, PilotNetConfig};
 use steerlab_nn::saliency::npy::read_npy;
 use steerlab_nn::saliency::{
-    Baseline, IgOptions, Integration, Method, SaliencyConfig, explain_frames, integrated_gradients,
-    sample_indices, write_attributions_npy, write_map_npy,
+    Baseline, BaselineOf, IgOptions, Integration, Method, SaliencyConfig, explain_frames,
+    integrated_gradients, sample_indices, write_attributions_npy, write_map_npy,
 };
 use tch::{Device, Kind, Tensor};
 

@@ -7,9 +7,10 @@ use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use steerlab_data::Split;
+use steerlab_data::test_util::TinySteer;
 use steerlab_nn::safetensors::SafeTensorsFile;
 use steerlab_nn::train::{
-    Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, files, resume, train,
+    BestCheckpoint, Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, files, resume, train,
 };
 use steerlab_nn::{Arch, NnError, load_model};
 
@@ -129,9 +130,9 @@ fn stopped_and_resumed_run_matches_an_uninterrupted_run() {
     let min = sa
         .epochs
         .iter()
-        .map(|m| m.val_mse_deg2)
+        .map(|m| m.val_mse_deg2.unwrap())
         .fold(f64::INFINITY, f64::min);
-    assert_eq!(sa.epochs[best_epoch as usize - 1].val_mse_deg2, min);
+    assert_eq!(sa.epochs[best_epoch as usize - 1].val_mse_deg2, Some(min));
     assert_eq!(sa.best_val_mse_deg2, Some(min));
     let (_, best_meta) = load_model(a.join(files::BEST), tch::Device::Cpu).unwrap();
     assert_eq!(best_meta.state.epoch, best_epoch);
@@ -286,11 +287,13 @@ fn stopped_and_resumed_run_matches_an_uninterrupted_run() {
 }
 
 #[test]
-fn empty_train_or_val_split_is_an_error_naming_dataset_and_split() {
+fn empty_train_split_is_an_error_naming_dataset_and_split() {
     let dir = tempfile::tempdir().unwrap();
-    // 4 s of frames in one 30 s block: everything lands in train.
-    let ds = common::write_dataset(&dir.path().join("onesplit.steer"), 40, 3, 30.0);
-    assert!(ds.indices(Split::Val).is_empty());
+    // Every block goes to val.
+    let ds = TinySteer::new(40)
+        .split([0.0, 1.0, 0.0], 0.5)
+        .open(&dir.path().join("valonly.steer"));
+    assert!(ds.indices(Split::Train).is_empty());
     let e = train(
         &tiny_cfg(),
         &ds,
@@ -303,10 +306,131 @@ fn empty_train_or_val_split_is_an_error_naming_dataset_and_split() {
     assert!(matches!(e, NnError::EmptySplit { .. }), "{e}");
     let msg = e.to_string();
     assert!(
-        msg.contains("onesplit.steer") && msg.contains("val split"),
+        msg.contains("valonly.steer") && msg.contains("train split") && !msg.contains("--"),
         "{msg}"
     );
     assert!(!dir.path().join("run").join(files::CONFIG).exists());
+}
+
+/// Issue 13: data without validation frames trains (as Keras and Lightning do): every
+/// epoch's weights are the best, and the run's files say there was no validation.
+#[test]
+fn no_validation_frames_trains_with_best_equal_to_last() {
+    tch::set_num_threads(1);
+    let dir = tempfile::tempdir().unwrap();
+    // 4 s of frames in one 30 s block: everything lands in train.
+    let ds = common::write_dataset(&dir.path().join("onesplit.steer"), 40, 3, 30.0);
+    assert!(ds.indices(Split::Val).is_empty());
+    let run = dir.path().join("run");
+    let cfg = TrainConfig {
+        epochs: 2,
+        ..tiny_cfg()
+    };
+    let opts = TrainOptions::default();
+    let mut events = Vec::new();
+    let s = train(&cfg, &ds, &run, None, &opts, &mut |e| events.push(e)).unwrap();
+    assert_eq!(s.epochs_completed, 2);
+    assert_eq!((s.best_epoch, s.best_val_mse_deg2), (Some(2), None));
+    assert!(s.epochs.iter().all(|m| m.best && m.val_mse_deg2.is_none()));
+    assert!(
+        !events
+            .iter()
+            .any(|e| matches!(e, TrainEvent::Validating { .. }))
+    );
+    assert!(matches!(
+        events[0],
+        TrainEvent::Started { val_frames: 0, .. }
+    ));
+    // `best` holds the weights of `last`, epoch 2.
+    let best = SafeTensorsFile::read(run.join(files::BEST)).unwrap();
+    let last = SafeTensorsFile::read(run.join(files::LAST)).unwrap();
+    for name in best.tensors().keys() {
+        assert!(
+            best.tensor(name)
+                .unwrap()
+                .equal(&last.tensor(name).unwrap()),
+            "{name}"
+        );
+    }
+    let (_, best_meta) = load_model(run.join(files::BEST), tch::Device::Cpu).unwrap();
+    assert_eq!(best_meta.state.epoch, 2);
+    // The files say so: empty val cells, `best = "last-epoch"` in config.toml.
+    let metrics = String::from_utf8(read(&run.join(files::METRICS))).unwrap();
+    let rows: Vec<Vec<&str>> = metrics
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
+    assert_eq!(rows.len(), 2, "{metrics}");
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r.len(), 4, "{metrics}");
+        assert_eq!(r[0], (i + 1).to_string());
+        assert!(r[1].parse::<f64>().unwrap().is_finite());
+        assert_eq!(r[2], "", "{metrics}");
+    }
+    let config = String::from_utf8(read(&run.join(files::CONFIG))).unwrap();
+    assert!(config.contains("best = \"last-epoch\""), "{config}");
+    assert_eq!(
+        RunConfig::read(&run).unwrap().best,
+        BestCheckpoint::LastEpoch
+    );
+    // Stopped and resumed: the same run.
+    let stop = AtomicBool::new(false);
+    let b = dir.path().join("b");
+    let mut batches = 0;
+    let sb = train(
+        &cfg,
+        &ds,
+        &b,
+        None,
+        &TrainOptions::default().with_stop(&stop),
+        &mut |e| {
+            if let TrainEvent::Batch { .. } = e {
+                batches += 1;
+                if batches == 6 {
+                    stop.store(true, Ordering::Relaxed);
+                }
+            }
+        },
+    )
+    .unwrap();
+    assert!(sb.stopped);
+    let sb = resume(&b, &ds, &opts, &mut |_| {}).unwrap();
+    assert_eq!((sb.best_epoch, sb.best_val_mse_deg2), (Some(2), None));
+    assert_eq!(
+        read(&b.join(files::METRICS)),
+        read(&run.join(files::METRICS))
+    );
+    assert_same_tensors(&b.join(files::BEST), &run.join(files::BEST));
+    assert_same_tensors(&b.join(files::LAST), &run.join(files::LAST));
+}
+
+/// `train --resume` removes the temporaries a killed session left: the names of
+/// `steerlab_data::atomic` (`.NAME.tmp-PID-N`) and steerlab 0.1's (`.NAME.tmp-PID`).
+#[test]
+fn resume_removes_stale_temporaries_of_both_name_schemes() {
+    let (dir, ds) = common::tiny(24, 2);
+    let run = dir.path().join("run");
+    let cfg = TrainConfig {
+        epochs: 1,
+        ..tiny_cfg()
+    };
+    let opts = TrainOptions::default();
+    train(&cfg, &ds, &run, None, &opts, &mut |_| {}).unwrap();
+    let stale = [
+        run.join(".last.safetensors.tmp-999999999-7"),
+        run.join(".metrics.csv.tmp-999999998"),
+    ];
+    for p in &stale {
+        std::fs::write(p, b"half written").unwrap();
+    }
+    let keep = run.join("notes.tmp-1-1");
+    std::fs::write(&keep, b"a user's file").unwrap();
+    resume(&run, &ds, &opts, &mut |_| {}).unwrap();
+    for p in &stale {
+        assert!(!p.exists(), "{} left", p.display());
+    }
+    assert!(keep.exists());
 }
 
 #[test]
@@ -340,9 +464,9 @@ fn bf16_mixed_training_learns_keeps_fp32_weights_and_is_recorded() {
         let s = train(&cfg, &ds, &run, None, &TrainOptions::default(), &mut |_| {}).unwrap();
         assert_eq!(s.epochs_completed, 2);
         assert!(
-            s.epochs
-                .iter()
-                .all(|e| e.train_loss_deg2.is_finite() && e.val_mse_deg2.is_finite())
+            s.epochs.iter().all(
+                |e| e.train_loss_deg2.is_finite() && e.val_mse_deg2.is_some_and(f64::is_finite)
+            )
         );
         let rc = RunConfig::read(&run).unwrap();
         assert_eq!(rc.train.precision, steerlab_nn::Precision::Bf16Mixed);

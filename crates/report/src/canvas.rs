@@ -2,7 +2,6 @@
 //! figure modules (text styles, number formatting, axis scales, wrapped labels, legends).
 
 use std::fs;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use image::ImageEncoder;
@@ -11,6 +10,7 @@ use plotters::coord::Shift;
 use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
+use steerlab_data::atomic::AtomicFile;
 
 use crate::error::{ReportError, Result};
 use crate::font;
@@ -65,36 +65,27 @@ impl Canvas {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             fs::create_dir_all(dir).map_err(io("creating its folder"))?;
         }
-        let name = path
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_else(|| "figure.png".into());
-        // Unique per process and figure, so two writers never share a temporary file.
-        static SEQ: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
-        let n = SEQ.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        let tmp = path.with_file_name(format!(".{name}.{}.{n}.tmp", std::process::id()));
-        let result = (|| {
-            let file = fs::File::create(&tmp).map_err(io("creating the PNG"))?;
-            let mut w = BufWriter::new(file);
-            PngEncoder::new(&mut w)
-                .write_image(
-                    &self.buf,
-                    self.width,
-                    self.height,
-                    image::ExtendedColorType::Rgb8,
-                )
-                .map_err(|source| ReportError::Encode {
-                    path: path.clone(),
-                    source,
-                })?;
-            w.flush().map_err(io("writing the PNG"))?;
-            w.get_ref().sync_all().map_err(io("syncing the PNG"))?;
-            fs::rename(&tmp, &path).map_err(io("renaming the PNG into place"))
-        })();
-        if result.is_err() {
-            let _ = fs::remove_file(&tmp);
-        }
-        result.map(|()| path)
+        // The one atomic writer of the project: a unique temporary name beside the output,
+        // synced, renamed over it; dropped on an error, so no half-written figure remains.
+        let atomic = |e: steerlab_data::atomic::AtomicWriteError| ReportError::Io {
+            path: path.clone(),
+            action: e.action,
+            source: e.source,
+        };
+        let mut file = AtomicFile::create(&path).map_err(atomic)?;
+        PngEncoder::new(&mut file)
+            .write_image(
+                &self.buf,
+                self.width,
+                self.height,
+                image::ExtendedColorType::Rgb8,
+            )
+            .map_err(|source| ReportError::Encode {
+                path: path.clone(),
+                source,
+            })?;
+        file.commit().map_err(atomic)?;
+        Ok(path)
     }
 }
 

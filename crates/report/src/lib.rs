@@ -1,6 +1,10 @@
-//! Figures of the steerlab study, rendered as PNG with [plotters] and an embedded font.
+//! The report of the steerlab study: Table I ([`table`]), the research questions answered with
+//! their intervals ([`findings`]), the browsable HTML report of an experiment folder
+//! ([`write_report`], [`study`]), and the figures, rendered as PNG with [plotters] and an
+//! embedded font. Everything here reads result files; nothing links libtorch.
 //!
-//! Each function takes plain data (no steerlab types), writes one PNG and returns its path:
+//! Each figure function takes plain data (no steerlab types), writes one PNG and returns its
+//! path:
 //!
 //! | function | figure of the paper |
 //! |---|---|
@@ -27,7 +31,7 @@
 //! ## Reference
 //!
 //! - Paper: "Saliency-Guided Domain Adaptation for Left-Hand Driving in Autonomous Steering"
-//!   (`shared/paper.tex`), Figs. 2 and 5–8.
+//!   (arXiv:2511.01223), Figs. 2 and 5–8.
 //! - Colour map: inferno, S. van der Walt and N. Smith, matplotlib ([`colormap`]).
 //! - Series colours: M. Okabe and K. Ito, "Color Universal Design" (2002) ([`palette`]).
 #![deny(missing_docs)]
@@ -36,22 +40,31 @@ mod bars;
 mod canvas;
 pub mod colormap;
 mod error;
+pub mod findings;
 pub mod font;
 mod histogram;
 pub mod palette;
 mod preprocess;
+mod preview;
 mod saliency;
 mod scatter;
 mod series;
+pub mod study;
+pub mod table;
 mod validate;
 
 pub use bars::{RegionShares, ShareGroup, mse_bars, region_share_bars, region_share_bars_size};
 pub use error::{ReportError, Result};
 pub use histogram::{Dataset, histograms};
 pub use preprocess::{PreprocessSteps, RawFrame, preprocessing_steps};
-pub use saliency::{SALIENCY_UPSCALE, SaliencyPanel, saliency_grid, saliency_grid_size};
+pub use preview::dataset_preview;
+pub use saliency::{
+    ColourScale, SALIENCY_UPSCALE, SaliencyPanel, saliency_grid, saliency_grid_scaled,
+    saliency_grid_size,
+};
 pub use scatter::scatter_fit;
 pub use series::{TrainingSeries, time_series, training_curves};
+pub use study::write_report;
 
 /// Width and height in pixels of every figure except [`saliency_grid`] (see
 /// [`saliency_grid_size`]) and [`region_share_bars`] with more than 4 models (see

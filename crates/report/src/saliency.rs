@@ -1,5 +1,5 @@
 //! Fig. 7: the mean saliency map of each model as a heat map over the mean frame, in a grid,
-//! with one colour scale shared by all panels.
+//! with one colour scale shared by all panels, or one per row ([`ColourScale`]).
 //!
 //! ## Reference
 //!
@@ -80,6 +80,27 @@ pub fn saliency_grid_size(width: usize, height: usize, n_panels: usize, cols: us
 /// value is NaN, infinite or negative, or every map is all zero (no scale); or when drawing or
 /// writing fails.
 pub fn saliency_grid(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> Result<PathBuf> {
+    saliency_grid_scaled(panels, cols, ColourScale::Shared, out)
+}
+
+/// How the panels of a [`saliency_grid_scaled`] share colours.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ColourScale {
+    /// One scale, from 0 to the largest value of all panels (the colour bar shows values).
+    Shared,
+    /// One scale per grid row, from 0 to that row's largest value (e.g. one row per
+    /// architecture, whose maps differ in spread); the colour bar shows the fraction of the
+    /// row's maximum.
+    PerRow,
+}
+
+/// [`saliency_grid`] with a choice of [`ColourScale`].
+pub fn saliency_grid_scaled(
+    panels: &[SaliencyPanel<'_>],
+    cols: usize,
+    scale: ColourScale,
+    out: &Path,
+) -> Result<PathBuf> {
     non_empty(out, "panels", panels.len())?;
     if cols == 0 {
         return Err(invalid(out, "cols", "must be at least 1"));
@@ -141,6 +162,20 @@ pub fn saliency_grid(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> R
     }
 
     let cols = cols.min(panels.len());
+    // The value drawn at full colour in each panel.
+    let panel_max: Vec<f32> = match scale {
+        ColourScale::Shared => vec![vmax; panels.len()],
+        ColourScale::PerRow => panels
+            .chunks(cols)
+            .flat_map(|row| {
+                let m = row
+                    .iter()
+                    .flat_map(|p| p.saliency.iter())
+                    .fold(0.0f32, |m, &v| m.max(v));
+                vec![if m > 0.0 { m } else { 1.0 }; row.len()]
+            })
+            .collect(),
+    };
     let size = saliency_grid_size(w, h, panels.len(), cols);
     let mut canvas = Canvas::new(out, size)?;
     let (pw, ph) = (w as u32 * SALIENCY_UPSCALE, h as u32 * SALIENCY_UPSCALE);
@@ -160,7 +195,7 @@ pub fn saliency_grid(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> R
             let sy = py / SALIENCY_UPSCALE as usize;
             for px in 0..pw as usize {
                 let sx = px / SALIENCY_UPSCALE as usize;
-                let heat = inferno(p.saliency[sy * w + sx] / vmax);
+                let heat = inferno(p.saliency[sy * w + sx] / panel_max[k]);
                 let f = &p.frame[(sy * w + sx) * 3..(sy * w + sx) * 3 + 3];
                 let o = (y0 as usize + py) * stride + (x0 as usize + px) * 3;
                 for c in 0..3 {
@@ -216,7 +251,10 @@ pub fn saliency_grid(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> R
             BLACK.stroke_width(1),
         ))
         .ctx(&path)?;
-        let vmax = f64::from(vmax);
+        let vmax = match scale {
+            ColourScale::Shared => f64::from(vmax),
+            ColourScale::PerRow => 1.0,
+        };
         let e = vmax.log10().floor() as i32;
         let (factor, suffix) = if !(-2..=3).contains(&e) {
             (10f64.powi(e), format!(" (×10{})", canvas::superscript(e)))
@@ -239,7 +277,10 @@ pub fn saliency_grid(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> R
             ))
             .ctx(&path)?;
         }
-        let label = format!("mean saliency per pixel{suffix}");
+        let label = match scale {
+            ColourScale::Shared => format!("mean saliency per pixel{suffix}"),
+            ColourScale::PerRow => "mean saliency / row maximum".to_string(),
+        };
         let label_style = canvas::anchored(
             canvas::text(canvas::AXIS_PX).transform(FontTransform::Rotate270),
             HPos::Center,

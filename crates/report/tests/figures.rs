@@ -54,7 +54,12 @@ fn test_saliency_grid_size_and_pixels() {
     let path = saliency_grid(&panels, 2, &out).unwrap();
     assert_eq!(path, out);
     assert_eq!(dims(&out), saliency_grid_size(w, h, 3, 2));
-    assert!(!dir.path().join("nested/.fig7.png.tmp").exists());
+    // Written through a temporary file that is renamed: only the figure remains.
+    let names: Vec<_> = std::fs::read_dir(dir.path().join("nested"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, ["fig7.png"]);
 }
 
 #[test]

@@ -43,6 +43,7 @@
 //! Dynamics and Control*, Springer 2012 (the kinematic bicycle model).
 #![deny(missing_docs)]
 
+pub mod conditions;
 mod driver;
 mod font;
 mod render;
@@ -52,17 +53,19 @@ mod scenery;
 
 use std::fmt;
 use std::fs;
-use std::io::{BufWriter, Write};
+use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+use steerlab_data::atomic::{AtomicFile, AtomicWriteError, write_atomic};
 use steerlab_data::lanes::LanesCsvWriter;
 use steerlab_data::{
     DataError, DatasetMeta, FrameLanes, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter,
 };
 
+pub use crate::conditions::{Conditions, InvalidCondition, PRESETS};
 use crate::driver::{DriveParams, Trajectory};
 use crate::render::{Camera, Scene, View};
 use crate::rng::{Stream, stream_rng};
@@ -146,6 +149,9 @@ pub enum SimError {
     /// An error from the data crate (packing `.steer`, preprocessing options).
     #[error(transparent)]
     Data(#[from] DataError),
+    /// A file could not be written atomically.
+    #[error(transparent)]
+    Write(#[from] AtomicWriteError),
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SimError + '_ {
@@ -187,6 +193,11 @@ pub struct SimConfig {
     pub jpeg_quality: u8,
     /// `.steer` output: render at this multiple of the prepared size, then box-average (1–8).
     pub steer_supersample: u32,
+    /// Harder road and light conditions (grain, cracks, worn paint, shadows, glare, wet, dusk);
+    /// all off by default, which renders exactly the clean simulator. Omitted from
+    /// `sim_config.json` when all off.
+    #[serde(skip_serializing_if = "Conditions::is_clean")]
+    pub conditions: Conditions,
 }
 
 impl Default for SimConfig {
@@ -206,8 +217,27 @@ impl Default for SimConfig {
             lanes_max_dist_m: 75.0,
             jpeg_quality: 90,
             steer_supersample: 2,
+            conditions: Conditions::default(),
         }
     }
+}
+
+/// The [`SimError::InvalidConfig`] field name of a condition key (`conditions.grain`, …).
+fn condition_field(key: &str) -> &'static str {
+    const FIELDS: [&str; 8] = [
+        "conditions.grain",
+        "conditions.cracks",
+        "conditions.patches",
+        "conditions.faded",
+        "conditions.shadows",
+        "conditions.glare",
+        "conditions.wet",
+        "conditions.dusk",
+    ];
+    Conditions::KEYS
+        .iter()
+        .position(|k| *k == key)
+        .map_or("conditions", |i| FIELDS[i])
 }
 
 /// Longest simulated drive, s (one day).
@@ -274,6 +304,9 @@ impl SimConfig {
         }
         if !(1..=100).contains(&self.jpeg_quality) {
             return Err(bad("jpeg_quality", self.jpeg_quality, "must be 1–100"));
+        }
+        if let Err(e) = self.conditions.validate() {
+            return Err(bad(condition_field(e.key), e.value, e.reason));
         }
         if !(1..=8).contains(&self.steer_supersample) {
             return Err(bad(
@@ -391,6 +424,7 @@ impl Sim {
             scenery: &self.scenery,
             cam: self.cam,
             median_line: self.scenery.palette.median_line,
+            cond: (&self.cfg.conditions).into(),
         }
     }
 
@@ -469,13 +503,14 @@ pub fn steering_deg(cfg: &SimConfig) -> Result<Vec<f32>, SimError> {
 const CHUNK: usize = 32;
 
 /// Writes a generic-CSV dataset folder: `frames/000000.jpg` …, `labels.csv`
-/// (`frame,timestamp_s,steering_deg,speed_mps`) and `lanes.csv` (native-frame pixels), plus
-/// `sim_config.json` (the resolved configuration). `progress(frames_done)` is called after
+/// (`frame,timestamp_s,steering_deg,speed_mps`), `lanes.csv` (native-frame pixels) and
+/// `conditions.csv` (each frame's conditions, see [`CONDITIONS_CSV`]), plus `sim_config.json`
+/// (the resolved configuration). `progress(frames_done)` is called after
 /// each chunk.
 ///
-/// `labels.csv` and `lanes.csv` are written under temporary names and renamed at the end (old
-/// ones are removed first), so an interrupted run never leaves a `labels.csv` that lists
-/// missing frames.
+/// Every file is written with [`steerlab_data::atomic`] (a temporary file beside it, synced,
+/// renamed into place); `labels.csv` and `lanes.csv` are committed at the end (old ones are
+/// removed first), so an interrupted run never leaves a `labels.csv` that lists missing frames.
 pub fn synth_to_folder(
     cfg: &SimConfig,
     out_dir: &Path,
@@ -493,12 +528,12 @@ pub fn synth_to_folder(
             Err(e) => return Err(io_err(p)(e)),
         }
     }
-    let labels_tmp = out_dir.join(".labels.csv.tmp");
-    let lanes_tmp = out_dir.join(".lanes.csv.tmp");
-    let mut labels = BufWriter::new(fs::File::create(&labels_tmp).map_err(io_err(&labels_tmp))?);
-    writeln!(labels, "frame,timestamp_s,steering_deg,speed_mps").map_err(io_err(&labels_tmp))?;
-    let lanes_file = BufWriter::new(fs::File::create(&lanes_tmp).map_err(io_err(&lanes_tmp))?);
-    let mut lanes = LanesCsvWriter::new(lanes_file).map_err(io_err(&lanes_tmp))?;
+    let mut labels = AtomicFile::create(&labels_path)?;
+    writeln!(labels, "frame,timestamp_s,steering_deg,speed_mps").map_err(io_err(&labels_path))?;
+    let mut lanes =
+        LanesCsvWriter::new(AtomicFile::create(&lanes_path)?).map_err(io_err(&lanes_path))?;
+    let cond_path = out_dir.join(CONDITIONS_CSV);
+    let mut conds = ConditionsCsv::create(&cond_path)?;
     let view = View::full(&sim.cam);
     let digits = 6.max(cfg.frames.saturating_sub(1).to_string().len());
     let mut done = 0;
@@ -524,11 +559,9 @@ pub fn synth_to_folder(
                     path: path.clone(),
                     message: e.to_string(),
                 })?;
-                // Renamed into place: a killed run leaves whole frames or none (no fsync per
-                // frame; labels.csv, which lists them, is synced and renamed last).
-                let tmp = path.with_extension("jpg.tmp");
-                fs::write(&tmp, &jpg).map_err(io_err(&tmp))?;
-                fs::rename(&tmp, &path).map_err(io_err(&path))?;
+                // Written atomically: a killed run leaves whole frames or none (labels.csv,
+                // which lists them, is committed last).
+                write_atomic(&path, &jpg)?;
                 Ok((name, sim.info(i)))
             })
             .collect::<Result<_, SimError>>()?;
@@ -538,25 +571,20 @@ pub fn synth_to_folder(
                 "{name},{:.6},{:.4},{:.3}",
                 info.timestamp_s, info.steering_deg, info.speed_mps
             )
-            .map_err(io_err(&labels_tmp))?;
-            lanes.write(name, &info.lanes).map_err(io_err(&lanes_tmp))?;
+            .map_err(io_err(&labels_path))?;
+            lanes
+                .write(name, &info.lanes)
+                .map_err(io_err(&lanes_path))?;
+            conds.row(name, &cfg.conditions)?;
         }
         done = end;
         progress(done);
     }
-    let finish = |mut w: BufWriter<fs::File>, p: &Path| -> Result<(), SimError> {
-        w.flush().map_err(io_err(p))?;
-        w.get_ref().sync_all().map_err(io_err(p))
-    };
-    finish(labels, &labels_tmp)?;
-    finish(lanes.finish().map_err(io_err(&lanes_tmp))?, &lanes_tmp)?;
-    let cfg_path = out_dir.join("sim_config.json");
     let json = serde_json::to_vec_pretty(cfg).expect("config serialises");
-    let cfg_tmp = out_dir.join(".sim_config.json.tmp");
-    fs::write(&cfg_tmp, json).map_err(io_err(&cfg_tmp))?;
-    fs::rename(&cfg_tmp, &cfg_path).map_err(io_err(&cfg_path))?;
-    fs::rename(&lanes_tmp, &lanes_path).map_err(io_err(&lanes_path))?;
-    fs::rename(&labels_tmp, &labels_path).map_err(io_err(&labels_path))?;
+    write_atomic(&out_dir.join("sim_config.json"), &json)?;
+    conds.commit()?;
+    lanes.finish().map_err(io_err(&lanes_path))?.commit()?;
+    labels.commit()?;
     let summary = sim.summary();
     tracing::info!(frames = summary.frames, out = %out_dir.display(), "wrote simulator folder");
     Ok(summary)
@@ -587,11 +615,96 @@ pub fn synth_steer(
     )
 }
 
+/// The per-frame conditions of a folder dataset: `conditions.csv` beside `labels.csv`, with the
+/// header `frame,conditions,grain,cracks,patches,faded,shadows,glare,wet,dusk` — the frame's
+/// name (as in `labels.csv`) or, in a `.steer` file's sidecar ([`conditions_sidecar`]), its
+/// index; the label ([`Conditions::label`], `clean` when all are off) and the eight intensities.
+pub const CONDITIONS_CSV: &str = "conditions.csv";
+
+/// Where [`synth_to_steer`] records each frame's conditions for `steer`: `NAME.steer` →
+/// `NAME.conditions.csv` beside it (same columns as [`CONDITIONS_CSV`], `frame` = index).
+pub fn conditions_sidecar(steer: &Path) -> PathBuf {
+    steer.with_extension("conditions.csv")
+}
+
+/// Reads a conditions CSV ([`CONDITIONS_CSV`]): per row the frame key and its conditions.
+pub fn read_conditions_csv(path: &Path) -> Result<Vec<(String, Conditions)>, SimError> {
+    let text = fs::read_to_string(path).map_err(io_err(path))?;
+    let bad = |line: usize, reason: String| SimError::InvalidConfig {
+        field: "conditions.csv",
+        value: format!("{}:{line}", path.display()),
+        reason,
+    };
+    let mut lines = text.lines().enumerate();
+    let header: Vec<&str> = match lines.next() {
+        Some((_, h)) => h.trim_end_matches('\r').split(',').collect(),
+        None => return Err(bad(1, "empty file".into())),
+    };
+    let expect: Vec<&str> = ["frame", "conditions"]
+        .into_iter()
+        .chain(Conditions::KEYS)
+        .collect();
+    if header != expect {
+        return Err(bad(1, format!("header must be {}", expect.join(","))));
+    }
+    let mut out = Vec::new();
+    for (k, line) in lines {
+        let line = line.trim_end_matches('\r');
+        if line.is_empty() {
+            continue;
+        }
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != expect.len() {
+            return Err(bad(
+                k + 1,
+                format!("{} fields, expected {}", f.len(), expect.len()),
+            ));
+        }
+        let mut c = Conditions::default();
+        for (key, v) in Conditions::KEYS.iter().zip(&f[2..]) {
+            let x: f64 = v
+                .parse()
+                .map_err(|_| bad(k + 1, format!("{key} = {v:?} is not a number")))?;
+            *c.get_mut(key).expect("a key") = x;
+        }
+        c.validate().map_err(|e| bad(k + 1, e.to_string()))?;
+        out.push((f[0].to_string(), c));
+    }
+    Ok(out)
+}
+
+/// Writer of a conditions CSV.
+struct ConditionsCsv {
+    file: AtomicFile,
+    path: PathBuf,
+}
+
+impl ConditionsCsv {
+    fn create(path: &Path) -> Result<Self, SimError> {
+        let mut file = AtomicFile::create(path)?;
+        writeln!(file, "frame,conditions,{}", Conditions::KEYS.join(",")).map_err(io_err(path))?;
+        Ok(Self {
+            file,
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn row(&mut self, frame: &str, c: &Conditions) -> Result<(), SimError> {
+        let vals: Vec<String> = c.values().iter().map(|v| v.to_string()).collect();
+        writeln!(self.file, "{frame},{},{}", c.label(), vals.join(",")).map_err(io_err(&self.path))
+    }
+
+    fn commit(self) -> Result<(), SimError> {
+        Ok(self.file.commit()?)
+    }
+}
+
 /// Writes a packed `.steer` file directly (no JPEGs): each frame is rendered only below the
 /// crop at `steer_supersample` × the prepared size, box-averaged, converted to YUV and stored
 /// with its labels and lanes mapped to the prepared grid ([`PreprocessConfig::map_point`]).
 /// `split` assigns train / val / test by time blocks. `progress(frames_done)` is called after
-/// each chunk.
+/// each chunk. Each frame's conditions go to the sidecar [`conditions_sidecar`] (and, when any
+/// is on, the run's label to the header's `source`).
 pub fn synth_to_steer(
     cfg: &SimConfig,
     out: &Path,
@@ -602,10 +715,13 @@ pub fn synth_to_steer(
     preprocess.validate()?;
     split.validate()?;
     let sim = Sim::new(cfg)?;
-    let desc = format!(
+    let mut desc = format!(
         "steerlab-sim {} seed {} frames {} fps {} {}x{}",
         cfg.domain, cfg.seed, cfg.frames, cfg.fps, cfg.width, cfg.height
     );
+    if !cfg.conditions.is_clean() {
+        desc.push_str(&format!(" conditions {}", cfg.conditions.label()));
+    }
     let mut meta = DatasetMeta::yuv(preprocess.clone(), desc);
     meta.source_frame_size = Some([cfg.width, cfg.height]);
     meta.has_lanes = true;
@@ -647,6 +763,11 @@ pub fn synth_to_steer(
         progress(done);
     }
     writer.finish()?;
+    let mut conds = ConditionsCsv::create(&conditions_sidecar(out))?;
+    for i in 0..cfg.frames {
+        conds.row(&i.to_string(), &cfg.conditions)?;
+    }
+    conds.commit()?;
     let summary = sim.summary();
     tracing::info!(frames = summary.frames, out = %out.display(), "wrote simulator .steer");
     Ok(summary)

@@ -48,6 +48,7 @@
 
 use steerlab_data::FrameLanes;
 
+use crate::conditions::Cond;
 use crate::driver::{FrameState, VehicleSnap};
 use crate::rng::{fast_floor, hash2, value_noise, value_noise_1d};
 use crate::road::Road;
@@ -161,6 +162,8 @@ pub(crate) struct Scene<'a> {
     pub cam: Camera,
     /// Line colour of the median-side edge lines (yellow in right-hand traffic).
     pub median_line: Rgb,
+    /// Harder conditions (all 0: the clean rendering).
+    pub cond: Cond,
 }
 
 /// The reference line in the camera frame, sampled every metre ahead.
@@ -247,6 +250,40 @@ fn cov_dash(s: f64, fs: f64) -> f32 {
     ((cum(s + h) - cum(s - h)) / (2.0 * h)) as f32
 }
 
+/// Haze colour of a fully overcast sky (blended with the clear-sky horizon by `overcast`).
+const OVERCAST_HAZE: Rgb = [200.0, 202.0, 204.0];
+/// Zenith colour of a fully overcast sky.
+const OVERCAST_ZENITH: Rgb = [172.0, 176.0, 182.0];
+/// Colour of a dense cloud.
+const CLOUD_WHITE: Rgb = [238.0, 238.0, 240.0];
+/// Ground rows nearer the horizon are shaded as if this far away, m.
+const MAX_GROUND_DIST_M: f64 = 5000.0;
+/// Distance of the distant tree line (its height in px is `treeline_m · f / this`), m.
+const TREELINE_DIST_M: f64 = 900.0;
+/// Trees from this far behind the camera up to [`SHADOW_TREES_AHEAD_M`] ahead cast shadows.
+const SHADOW_TREES_BEHIND_M: f64 = 20.0;
+/// See [`SHADOW_TREES_BEHIND_M`].
+const SHADOW_TREES_AHEAD_M: f64 = 900.0;
+/// Share of the direct sun a full shadow removes under a clear sky.
+const MAX_SHADOW_DEPTH: f32 = 0.85;
+/// A tree's shadow is displaced by this fraction of its height along the sun direction.
+const TREE_SHADOW_REACH: f32 = 0.6;
+/// A tree's shadow radius relative to its crown radius.
+const TREE_SHADOW_SCALE: f64 = 1.1;
+/// Rows within this many native px of the horizon are always shaded exactly.
+const HORIZON_EXACT_PX: f64 = 2.5;
+/// Salts of the value-noise fields of the ground (fixed: they define the look).
+const SALT_PATCH: u32 = 3;
+const SALT_MARKING_WEAR: u32 = 9;
+const SALT_TREE_SHADOW: u32 = 13;
+const SALT_CLOUDS: u32 = 5;
+const SALT_TREELINE_COARSE: u32 = 77;
+const SALT_TREELINE_FINE: u32 = 78;
+/// Poles of the `shadows` condition stand this far beyond the outer shoulders, m.
+const POLE_VERGE_M: f64 = 1.5;
+/// A wet road mirrors the sky near the horizon (the haze colour) at this brightness.
+const WET_SKY_REFLECTANCE: f32 = 0.8;
+
 struct RowCtx {
     tone: f32,
     /// Exit ramp (gap, width) on this row.
@@ -257,7 +294,76 @@ struct RowCtx {
     tree_shadows: Vec<(f32, f32)>,
 }
 
-/// Renders one frame into an RGB buffer of `view.w × view.h` pixels.
+/// What is constant over a frame: the road in camera coordinates, the light and the layout.
+struct FrameCtx<'a> {
+    scene: &'a Scene<'a>,
+    track: Track,
+    weather: Weather,
+    /// Colour everything fades to with distance.
+    haze: Rgb,
+    /// Share of the direct sun a full shadow removes.
+    shadow_strength: f32,
+    /// Trees that can cast a shadow on the visible road.
+    trees_near: Vec<&'a Tree>,
+    /// Layout constants of the ground shader (`tex_amp` is set per row).
+    gp: GroundParams,
+    /// Width between the two carriageways' median edge lines, m.
+    mid: f32,
+    /// +1 or −1: which way `d` points relative to the ego carriageway's `q`.
+    side: f64,
+    /// `d` of the two rows of poles on the outer verges (the `shadows` condition).
+    poles_d: [f64; 2],
+}
+
+impl<'a> FrameCtx<'a> {
+    fn new(scene: &'a Scene<'a>, st: &FrameState) -> FrameCtx<'a> {
+        let weather = scene.scenery.weather_at(st.s_cam);
+        let weather = if scene.cond == Cond::default() {
+            weather
+        } else {
+            // From the ego carriageway's outer verge (d = side · q) towards the median.
+            scene.cond.weather(weather, -scene.road.layout.side as f32)
+        };
+        let pal = &scene.scenery.palette;
+        let lay = &scene.road.layout;
+        let haze = lerp3(pal.sky_horizon, OVERCAST_HAZE, weather.overcast);
+        let haze = scale3(haze, 0.75 + 0.3 * (weather.sun + weather.ambient).min(1.0));
+        let lane_w = lay.lane_w as f32;
+        FrameCtx {
+            scene,
+            track: Track::new(scene.road, st),
+            weather,
+            haze,
+            shadow_strength: MAX_SHADOW_DEPTH * (1.0 - weather.overcast),
+            trees_near: near_trees(
+                scene.scenery,
+                st.s_cam - SHADOW_TREES_BEHIND_M,
+                st.s_cam + SHADOW_TREES_AHEAD_M,
+            ),
+            gp: GroundParams {
+                w_cw: lay.carriageway_w() as f32,
+                inner: lay.inner_sh as f32,
+                outer: lay.outer_sh as f32,
+                lane_w,
+                inv_lane_w: 1.0 / lane_w,
+                n_lanes: lay.lanes as f32,
+                tex_amp: 0.0,
+                median_line: scene.median_line,
+                cond: scene.cond,
+            },
+            // Edge line to edge line.
+            mid: (lay.median_w + 2.0 * lay.inner_sh) as f32,
+            side: lay.side,
+            poles_d: {
+                let q = lay.carriageway_w() + lay.outer_sh + POLE_VERGE_M;
+                [lay.d_of_q(q), lay.d_of_oncoming_q(q)]
+            },
+        }
+    }
+}
+
+/// Renders one frame into an RGB buffer of `view.w × view.h` pixels: sky and ground row by
+/// row (shaded rows first, then the interpolated ones), then the sprites far to near.
 pub(crate) fn render(
     scene: &Scene,
     st: &FrameState,
@@ -265,42 +371,17 @@ pub(crate) fn render(
     view: &View,
 ) -> Vec<u8> {
     let mut buf = vec![0u8; view.w * view.h * 3];
-    let track = Track::new(scene.road, st);
-    let weather = scene.scenery.weather_at(st.s_cam);
-    let pal = &scene.scenery.palette;
+    let frame = FrameCtx::new(scene, st);
     let cam = &scene.cam;
-    let lay = &scene.road.layout;
-    let haze = lerp3(pal.sky_horizon, [200.0, 202.0, 204.0], weather.overcast);
-    let haze = scale3(haze, 0.75 + 0.3 * (weather.sun + weather.ambient).min(1.0));
-    let light_sun = weather.sun;
-    let light_amb = weather.ambient;
-    let tint = weather.tint;
-    let w_cw = lay.carriageway_w() as f32;
-    let inner = lay.inner_sh as f32;
-    let outer = lay.outer_sh as f32;
-    let lane_w = lay.lane_w as f32;
-    let n_lanes = lay.lanes as f32;
-    let mid = (lay.median_w + 2.0 * lay.inner_sh) as f32; // edge line to edge line
-    let side = lay.side;
-    let shadow_strength = 0.85 * (1.0 - weather.overcast);
-    // Scenery shadows near the camera's stretch of road.
-    let trees_near = near_trees(scene.scenery, st.s_cam - 20.0, st.s_cam + 900.0);
-    // Distant tree line height in px.
-    let tl_px = (scene.scenery.treeline_m as f64 * cam.f / 900.0) as f32;
-    let tl_col = lerp3(scale3(pal.crown[1], light_amb + 0.5 * light_sun), haze, 0.6);
-    let psi = st.cam[2];
-    // Per-column sky tables: azimuth, tree-line height, and the cloud noise's lattice column
-    // and smoothstepped fraction (the clouds are `value_noise(az · 6, above / f · 14)`, whose
-    // lattice hashes are computed once per row instead of four times per pixel).
-    let mut sky_cols: Vec<SkyCol> = Vec::new();
-    let mut cloud_top: Vec<f32> = Vec::new();
-    let mut cloud_bot: Vec<f32> = Vec::new();
-    let mut patch_row: Vec<f32> = vec![0.0; view.w];
-    // Column ranges of a ground row to shade.
-    let mut spans: Vec<(usize, usize)> = Vec::new();
-
+    let mut sky = SkyRows::new(&frame, st.cam[2]);
+    let mut ground = GroundScratch {
+        patch_row: vec![0.0; view.w],
+        spans: Vec::new(),
+    };
     let step = view.row_step.max(1);
-    let shaded = |j: usize| j % step == 0 || j + 1 == view.h || (view.y(j) - cam.yh).abs() < 2.5;
+    let shaded = |j: usize| {
+        j % step == 0 || j + 1 == view.h || (view.y(j) - cam.yh).abs() < HORIZON_EXACT_PX
+    };
     let rb = view.w * 3;
     // Shaded rows first, then the others: interpolated between the nearest shaded rows, with
     // the pixels near lane markings shaded exactly (so thin, shallow far lines stay whole).
@@ -314,224 +395,395 @@ pub(crate) fn render(
         }
         let y = view.y(j);
         let row = &mut buf[j * rb..(j + 1) * rb];
-        if !exact && y <= cam.yh + 0.5 {
-            continue;
-        }
         if y <= cam.yh + 0.5 {
-            // Sky and the distant tree line.
-            let t = (((cam.yh - y) / cam.yh.max(1.0)) as f32).clamp(0.0, 1.0);
-            let zen = lerp3(pal.sky_zenith, [172.0, 176.0, 182.0], weather.overcast);
-            let sky = lerp3(haze, zen, t.powf(0.55));
-            if sky_cols.is_empty() {
-                sky_cols = (0..view.w)
-                    .map(|i| {
-                        let az = ((view.x(i) - cam.cx) / cam.f).atan() + psi;
-                        let tl = tl_px
-                            * (0.4
-                                + 0.8 * value_noise_1d(az * 40.0, 77)
-                                + 0.35 * value_noise_1d(az * 400.0, 78));
-                        let x = az * 6.0;
-                        let cell = fast_floor(x);
-                        let tx = (x - cell as f64) as f32;
-                        SkyCol {
-                            tl,
-                            cell,
-                            tx: tx * tx * (3.0 - 2.0 * tx),
-                        }
-                    })
-                    .collect();
-            }
-            let above = (cam.yh - y) as f32;
-            let cy = (above as f64) / cam.f * 14.0;
-            let cj = fast_floor(cy);
-            let ty = (cy - cj as f64) as f32;
-            let ty = ty * ty * (3.0 - 2.0 * ty);
-            let c_lo = sky_cols.iter().map(|c| c.cell).min().unwrap_or(0);
-            let c_hi = sky_cols.iter().map(|c| c.cell).max().unwrap_or(0);
-            cloud_top.clear();
-            cloud_bot.clear();
-            for ci in c_lo..=c_hi + 1 {
-                cloud_top.push(hash2(ci, cj, 5));
-                cloud_bot.push(hash2(ci, cj + 1, 5));
-            }
-            let cloud_k = 0.3 + 0.7 * (1.0 - weather.overcast);
-            for (sc, px) in sky_cols.iter().zip(row.chunks_exact_mut(3)) {
-                let c = if above < sc.tl {
-                    tl_col
-                } else {
-                    let k = (sc.cell - c_lo) as usize;
-                    let (a, b) = (cloud_top[k], cloud_top[k + 1]);
-                    let (c, d) = (cloud_bot[k], cloud_bot[k + 1]);
-                    let top = a + (b - a) * sc.tx;
-                    let bot = c + (d - c) * sc.tx;
-                    let cl = top + (bot - top) * ty;
-                    let cloud = ((cl - 0.55) * 3.0).clamp(0.0, 1.0) * cloud_k;
-                    lerp3(sky, [238.0, 238.0, 240.0], cloud * 0.8)
-                };
-                put_px(px, c);
+            if exact {
+                sky.shade_row(row, y, view);
             }
             continue;
         }
-        let z = (cam.h * cam.f / (y - cam.yh)).min(5000.0);
-        let (lat_c, phi, s_row) = track.at(z);
-        let (cphi, sphi) = (phi.cos(), phi.sin());
-        let fog = 1.0 - (-(z as f32) / weather.visibility).exp();
-        // Footprints: across (d, per buffer pixel) and along (s, per buffer row).
-        let dx_px = z / cam.f * view.sx;
-        let fe = (dx_px * cphi.abs()) as f32;
-        let fs = view.sy * z * z / (cam.f * cam.h) + dx_px * sphi.abs();
-        let tex_amp = (1.0 - fe * 20.0).clamp(0.0, 1.0);
-        let ctx = RowCtx {
-            tone: scene.scenery.tone_at(s_row),
-            exit: scene
-                .scenery
-                .exit_at(s_row)
-                .map(|(g, w)| (g as f32, w as f32)),
-            band_shadow: overpass_shadow(scene.scenery, s_row, &weather),
-            tree_shadows: trees_near
-                .iter()
-                .filter_map(|t| {
-                    let h = t.height;
-                    let cs = t.s + (weather.shadow_dir[1] * h * 0.6) as f64;
-                    let r = t.crown_r as f64 * 1.1;
-                    let ds = (s_row - cs).abs();
-                    if ds < r {
-                        let hw = (r * r - ds * ds).sqrt() as f32;
-                        Some((t.d as f32 + weather.shadow_dir[0] * h * 0.6, hw))
-                    } else {
-                        None
-                    }
-                })
-                .collect(),
-        };
-        let fp = Footprint::new(fe);
-        let gp = GroundParams {
-            w_cw,
-            inner,
-            outer,
-            lane_w,
-            inv_lane_w: 1.0 / lane_w,
-            n_lanes,
-            tex_amp,
-            median_line: scene.median_line,
-        };
-        // X at i: X = -(x0 + sx(i+½) - cx) z / f; rel = X - lat_c.
-        let x_first = view.x(0);
-        let rel0 = -(x_first - cam.cx) * z / cam.f - lat_c;
-        let drel = -view.sx * z / cam.f;
-        let fog_c = fog.clamp(0.0, 1.0);
-        // Ground coordinates of column i: (d, s, distance into the carriageway, oncoming).
-        let coords = |i: usize| -> (f64, f64, f32, bool) {
-            let rel = rel0 + drel * i as f64;
-            let d = rel * cphi;
-            let s = s_row + rel * sphi;
-            let q = (side * d) as f32;
-            if q >= -0.5 * mid {
-                (d, s, q, false)
-            } else {
-                (d, s, -mid - q, true)
-            }
-        };
-        if exact {
-            fill_patch_row(&mut patch_row, &coords, drel, cphi, sphi);
-        }
-        // Interpolated rows: the columns whose ground point is within this distance of a
-        // marking line (its half-width, plus the footprint times the line's shift per row,
-        // |X| / h_cam columns, and a margin) are shaded exactly.
-        spans.clear();
-        if exact {
-            spans.push((0, view.w));
-        } else {
-            // Column of ground value q on the ego side: q = qa + qb · i.
-            let (qa, qb) = (side * cphi * rel0, side * cphi * drel);
-            let mut lines: Vec<(f64, f64)> = vec![(0.0, 0.0), (w_cw as f64, 0.0)];
-            for k in 1..lay.lanes {
-                lines.push((k as f64 * lane_w as f64, 0.0));
-            }
-            let n_both = lines.len();
-            if let Some((gap, w)) = ctx.exit {
-                let a = (w_cw + gap) as f64;
-                let w = w as f64;
-                lines.extend([(a, 0.2), (a + w, 0.0), (a + w + 0.6, 0.0)]);
-            }
-            for (n, &(c, extra)) in lines.iter().enumerate() {
-                let mut qs = vec![c];
-                if n < n_both {
-                    qs.push(-(mid as f64) - c);
-                }
-                for q in qs {
-                    let ic = (q - qa) / qb;
-                    let x_lat = rel0 + drel * ic + lat_c;
-                    let m = 0.1 + extra + fe as f64 * (3.0 + x_lat.abs() / cam.h);
-                    let half = (m / qb.abs()).min(view.w as f64) + 1.0;
-                    let lo = (ic - half).floor().max(0.0);
-                    let hi = (ic + half).ceil().min(view.w as f64);
-                    if hi > lo {
-                        spans.push((lo as usize, hi as usize));
-                    }
-                }
-            }
-            spans.sort_unstable();
-            let mut merged: Vec<(usize, usize)> = Vec::with_capacity(spans.len());
-            for &(lo, hi) in spans.iter() {
-                match merged.last_mut() {
-                    Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
-                    _ => merged.push((lo, hi)),
-                }
-            }
-            spans.clear();
-            spans.extend(merged);
-        }
-        // Light and haze: out = col · light · tint · (1 − fog) + haze · fog.
-        let haze_k = scale3(haze, fog_c);
-        let light_k = |light: f32| -> Rgb {
-            [
-                light * tint[0] * (1.0 - fog_c),
-                light * tint[1] * (1.0 - fog_c),
-                light * tint[2] * (1.0 - fog_c),
-            ]
-        };
-        let unshadowed = light_k(light_amb + light_sun * (1.0 - ctx.band_shadow * shadow_strength));
-        for i in spans.iter().flat_map(|&(lo, hi)| lo..hi) {
-            let px = &mut row[3 * i..3 * i + 3];
-            let (d, s, c, oncoming_q) = coords(i);
-            let patch = if exact {
-                patch_row[i]
-            } else {
-                value_noise(s * 0.1, (c * 0.3) as f64, 3) - 0.5
-            };
-            let col = shade_ground(c, oncoming_q, s, patch, fs, &fp, &ctx, &gp, pal);
-            // Light and shadows.
-            let mut lk = unshadowed;
-            if !ctx.tree_shadows.is_empty() {
-                let mut shadow = ctx.band_shadow;
-                let df = d as f32;
-                let mut hit = false;
-                for &(dc, hw) in &ctx.tree_shadows {
-                    let e = (df - dc).abs();
-                    if e < hw {
-                        let ragged = 0.6 + 0.4 * value_noise(s * 1.5, df as f64 * 1.5, 13);
-                        shadow = shadow.max(((hw - e) / (0.3 + fe)).clamp(0.0, 1.0) * ragged);
-                        hit = true;
-                    }
-                }
-                if hit {
-                    lk = light_k(light_amb + light_sun * (1.0 - shadow * shadow_strength));
-                }
-            }
-            put_px(
-                px,
-                [
-                    col[0] * lk[0] + haze_k[0],
-                    col[1] * lk[1] + haze_k[1],
-                    col[2] * lk[2] + haze_k[2],
-                ],
-            );
+        shade_ground_row(&frame, view, row, y, exact, &mut ground);
+    }
+    draw_sprites(
+        scene,
+        st,
+        vehicles,
+        view,
+        &mut buf,
+        &frame.weather,
+        frame.haze,
+    );
+    let cond = &scene.cond;
+    if cond.glare > 0.0 || cond.dusk > 0.0 {
+        // One salt per frame for the sensor noise.
+        let frame_salt = (st.t * 1000.0).round() as u32;
+        cond.post(
+            &mut buf,
+            view.w,
+            view.h,
+            &|i| view.x(i),
+            &|j| view.y(j),
+            (cam.width, cam.height, cam.f, cam.cx, cam.yh),
+            frame_salt,
+        );
+    }
+    buf
+}
+
+/// The sky rows' state: the per-column tables (built on the first sky row) and the cloud
+/// lattice hashes of the current row.
+struct SkyRows<'f, 'a> {
+    frame: &'f FrameCtx<'a>,
+    /// Camera heading, rad.
+    psi: f64,
+    /// Distant tree line height, native px.
+    tl_px: f32,
+    /// Colour of the distant tree line.
+    tl_col: Rgb,
+    /// Per-column azimuth-dependent values; empty until the first sky row.
+    cols: Vec<SkyCol>,
+    cloud_top: Vec<f32>,
+    cloud_bot: Vec<f32>,
+}
+
+impl<'f, 'a> SkyRows<'f, 'a> {
+    fn new(frame: &'f FrameCtx<'a>, psi: f64) -> SkyRows<'f, 'a> {
+        let scene = frame.scene;
+        let pal = &scene.scenery.palette;
+        let w = &frame.weather;
+        SkyRows {
+            frame,
+            psi,
+            tl_px: (scene.scenery.treeline_m as f64 * scene.cam.f / TREELINE_DIST_M) as f32,
+            tl_col: lerp3(
+                scale3(pal.crown[1], w.ambient + 0.5 * w.sun),
+                frame.haze,
+                0.6,
+            ),
+            cols: Vec::new(),
+            cloud_top: Vec::new(),
+            cloud_bot: Vec::new(),
         }
     }
 
-    draw_sprites(scene, st, vehicles, view, &mut buf, &weather, haze);
-    buf
+    /// Per-column sky tables: azimuth, tree-line height, and the cloud noise's lattice column
+    /// and smoothstepped fraction (the clouds are `value_noise(az · 6, above / f · 14)`, whose
+    /// lattice hashes are computed once per row instead of four times per pixel).
+    fn build_cols(&mut self, view: &View) {
+        let cam = &self.frame.scene.cam;
+        let (psi, tl_px) = (self.psi, self.tl_px);
+        self.cols = (0..view.w)
+            .map(|i| {
+                let az = ((view.x(i) - cam.cx) / cam.f).atan() + psi;
+                let tl = tl_px
+                    * (0.4
+                        + 0.8 * value_noise_1d(az * 40.0, SALT_TREELINE_COARSE)
+                        + 0.35 * value_noise_1d(az * 400.0, SALT_TREELINE_FINE));
+                let x = az * 6.0;
+                let cell = fast_floor(x);
+                let tx = (x - cell as f64) as f32;
+                SkyCol {
+                    tl,
+                    cell,
+                    tx: tx * tx * (3.0 - 2.0 * tx),
+                }
+            })
+            .collect();
+    }
+
+    /// Shades a row at native height `y` (at or above the horizon): sky gradient, clouds and
+    /// the distant tree line.
+    fn shade_row(&mut self, row: &mut [u8], y: f64, view: &View) {
+        let cam = &self.frame.scene.cam;
+        let pal = &self.frame.scene.scenery.palette;
+        let weather = &self.frame.weather;
+        let t = (((cam.yh - y) / cam.yh.max(1.0)) as f32).clamp(0.0, 1.0);
+        let zen = lerp3(pal.sky_zenith, OVERCAST_ZENITH, weather.overcast);
+        let sky = lerp3(self.frame.haze, zen, t.powf(0.55));
+        if self.cols.is_empty() {
+            self.build_cols(view);
+        }
+        let above = (cam.yh - y) as f32;
+        let cy = (above as f64) / cam.f * 14.0;
+        let cj = fast_floor(cy);
+        let ty = (cy - cj as f64) as f32;
+        let ty = ty * ty * (3.0 - 2.0 * ty);
+        let c_lo = self.cols.iter().map(|c| c.cell).min().unwrap_or(0);
+        let c_hi = self.cols.iter().map(|c| c.cell).max().unwrap_or(0);
+        self.cloud_top.clear();
+        self.cloud_bot.clear();
+        for ci in c_lo..=c_hi + 1 {
+            self.cloud_top.push(hash2(ci, cj, SALT_CLOUDS));
+            self.cloud_bot.push(hash2(ci, cj + 1, SALT_CLOUDS));
+        }
+        let cloud_k = 0.3 + 0.7 * (1.0 - weather.overcast);
+        let (cloud_top, cloud_bot) = (&self.cloud_top, &self.cloud_bot);
+        for (sc, px) in self.cols.iter().zip(row.chunks_exact_mut(3)) {
+            let c = if above < sc.tl {
+                self.tl_col
+            } else {
+                let k = (sc.cell - c_lo) as usize;
+                let (a, b) = (cloud_top[k], cloud_top[k + 1]);
+                let (c, d) = (cloud_bot[k], cloud_bot[k + 1]);
+                let top = a + (b - a) * sc.tx;
+                let bot = c + (d - c) * sc.tx;
+                let cl = top + (bot - top) * ty;
+                let cloud = ((cl - 0.55) * 3.0).clamp(0.0, 1.0) * cloud_k;
+                lerp3(sky, CLOUD_WHITE, cloud * 0.8)
+            };
+            put_px(px, c);
+        }
+    }
+}
+
+/// Scratch buffers of the ground rows, reused from row to row.
+struct GroundScratch {
+    /// Patch noise of every column of the current row (exactly shaded rows only).
+    patch_row: Vec<f32>,
+    /// Column ranges of the current row to shade.
+    spans: Vec<(usize, usize)>,
+}
+
+/// Where the pixels of one ground row land on the road: buffer column `i` sees the ground at
+/// `rel = rel0 + drel · i` metres (left positive) from the reference line.
+struct RowGeom {
+    rel0: f64,
+    drel: f64,
+    cphi: f64,
+    sphi: f64,
+    s_row: f64,
+    side: f64,
+    mid: f32,
+}
+
+impl RowGeom {
+    /// Ground coordinates of column `i`: (d, s, distance into the carriageway, oncoming).
+    #[inline(always)]
+    fn coords(&self, i: usize) -> (f64, f64, f32, bool) {
+        let rel = self.rel0 + self.drel * i as f64;
+        let d = rel * self.cphi;
+        let s = self.s_row + rel * self.sphi;
+        let q = (self.side * d) as f32;
+        if q >= -0.5 * self.mid {
+            (d, s, q, false)
+        } else {
+            (d, s, -self.mid - q, true)
+        }
+    }
+}
+
+/// The row's shadow casters: the overpass band and the trees whose shadow crosses it.
+fn row_ctx(frame: &FrameCtx, s_row: f64) -> RowCtx {
+    let sc = frame.scene.scenery;
+    let weather = &frame.weather;
+    RowCtx {
+        tone: sc.tone_at(s_row),
+        exit: sc.exit_at(s_row).map(|(g, w)| (g as f32, w as f32)),
+        band_shadow: overpass_shadow(sc, s_row, weather),
+        tree_shadows: frame
+            .trees_near
+            .iter()
+            .filter_map(|t| {
+                let h = t.height;
+                let cs = t.s + (weather.shadow_dir[1] * h * TREE_SHADOW_REACH) as f64;
+                let r = t.crown_r as f64 * TREE_SHADOW_SCALE;
+                let ds = (s_row - cs).abs();
+                if ds < r {
+                    let hw = (r * r - ds * ds).sqrt() as f32;
+                    Some((
+                        t.d as f32 + weather.shadow_dir[0] * h * TREE_SHADOW_REACH,
+                        hw,
+                    ))
+                } else {
+                    None
+                }
+            })
+            .collect(),
+    }
+}
+
+/// The column ranges of an interpolated row that are shaded exactly: those whose ground point
+/// is within a marking line's half-width, plus the footprint times the line's shift per row
+/// (|X| / h_cam columns) and a margin, of every marking line, merged.
+fn marking_spans(
+    frame: &FrameCtx,
+    geom: &RowGeom,
+    exit: Option<(f32, f32)>,
+    lat_c: f64,
+    fe: f32,
+    view: &View,
+    spans: &mut Vec<(usize, usize)>,
+) {
+    let lay = &frame.scene.road.layout;
+    let cam = &frame.scene.cam;
+    let (w_cw, lane_w, mid) = (frame.gp.w_cw, frame.gp.lane_w, frame.mid);
+    // Column of ground value q on the ego side: q = qa + qb · i.
+    let (qa, qb) = (
+        geom.side * geom.cphi * geom.rel0,
+        geom.side * geom.cphi * geom.drel,
+    );
+    let mut lines: Vec<(f64, f64)> = vec![(0.0, 0.0), (w_cw as f64, 0.0)];
+    for k in 1..lay.lanes {
+        lines.push((k as f64 * lane_w as f64, 0.0));
+    }
+    let n_both = lines.len();
+    if let Some((gap, w)) = exit {
+        let a = (w_cw + gap) as f64;
+        let w = w as f64;
+        lines.extend([(a, 0.2), (a + w, 0.0), (a + w + 0.6, 0.0)]);
+    }
+    for (n, &(c, extra)) in lines.iter().enumerate() {
+        let mut qs = vec![c];
+        if n < n_both {
+            qs.push(-(mid as f64) - c);
+        }
+        for q in qs {
+            let ic = (q - qa) / qb;
+            let x_lat = geom.rel0 + geom.drel * ic + lat_c;
+            let m = 0.1 + extra + fe as f64 * (3.0 + x_lat.abs() / cam.h);
+            let half = (m / qb.abs()).min(view.w as f64) + 1.0;
+            let lo = (ic - half).floor().max(0.0);
+            let hi = (ic + half).ceil().min(view.w as f64);
+            if hi > lo {
+                spans.push((lo as usize, hi as usize));
+            }
+        }
+    }
+    spans.sort_unstable();
+    let mut merged: Vec<(usize, usize)> = Vec::with_capacity(spans.len());
+    for &(lo, hi) in spans.iter() {
+        match merged.last_mut() {
+            Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
+            _ => merged.push((lo, hi)),
+        }
+    }
+    spans.clear();
+    spans.extend(merged);
+}
+
+/// Shadow (0–1) at a ground point from the row's overpass band and tree shadows, or `None`
+/// where no tree shadow touches it (then only the band applies).
+#[inline(always)]
+fn tree_shadow(ctx: &RowCtx, d: f64, s: f64, fe: f32) -> Option<f32> {
+    let mut shadow = ctx.band_shadow;
+    let df = d as f32;
+    let mut hit = false;
+    for &(dc, hw) in &ctx.tree_shadows {
+        let e = (df - dc).abs();
+        if e < hw {
+            let ragged = 0.6 + 0.4 * value_noise(s * 1.5, df as f64 * 1.5, SALT_TREE_SHADOW);
+            shadow = shadow.max(((hw - e) / (0.3 + fe)).clamp(0.0, 1.0) * ragged);
+            hit = true;
+        }
+    }
+    hit.then_some(shadow)
+}
+
+/// Shades the ground row at native height `y` (below the horizon): every column of an exact
+/// row, only the columns near markings of an interpolated one.
+fn shade_ground_row(
+    frame: &FrameCtx,
+    view: &View,
+    row: &mut [u8],
+    y: f64,
+    exact: bool,
+    scratch: &mut GroundScratch,
+) {
+    let cam = &frame.scene.cam;
+    let weather = &frame.weather;
+    let pal = &frame.scene.scenery.palette;
+    let z = (cam.h * cam.f / (y - cam.yh)).min(MAX_GROUND_DIST_M);
+    let (lat_c, phi, s_row) = frame.track.at(z);
+    let (cphi, sphi) = (phi.cos(), phi.sin());
+    let fog = 1.0 - (-(z as f32) / weather.visibility).exp();
+    // Footprints: across (d, per buffer pixel) and along (s, per buffer row).
+    let dx_px = z / cam.f * view.sx;
+    let fe = (dx_px * cphi.abs()) as f32;
+    let fs = view.sy * z * z / (cam.f * cam.h) + dx_px * sphi.abs();
+    let tex_amp = (1.0 - fe * 20.0).clamp(0.0, 1.0);
+    let ctx = row_ctx(frame, s_row);
+    let fp = Footprint::new(fe);
+    let gp = GroundParams {
+        tex_amp,
+        ..frame.gp
+    };
+    // X at i: X = -(x0 + sx(i+½) - cx) z / f; rel = X - lat_c.
+    let x_first = view.x(0);
+    let geom = RowGeom {
+        rel0: -(x_first - cam.cx) * z / cam.f - lat_c,
+        drel: -view.sx * z / cam.f,
+        cphi,
+        sphi,
+        s_row,
+        side: frame.side,
+        mid: frame.mid,
+    };
+    let fog_c = fog.clamp(0.0, 1.0);
+    if exact {
+        fill_patch_row(
+            &mut scratch.patch_row,
+            &|i| geom.coords(i),
+            geom.drel,
+            cphi,
+            sphi,
+        );
+    }
+    let spans = &mut scratch.spans;
+    spans.clear();
+    if exact {
+        spans.push((0, view.w));
+    } else {
+        marking_spans(frame, &geom, ctx.exit, lat_c, fe, view, spans);
+    }
+    // Light and haze: out = col · light · tint · (1 − fog) + haze · fog.
+    let tint = weather.tint;
+    let haze_k = scale3(frame.haze, fog_c);
+    let light_k = |light: f32| -> Rgb {
+        [
+            light * tint[0] * (1.0 - fog_c),
+            light * tint[1] * (1.0 - fog_c),
+            light * tint[2] * (1.0 - fog_c),
+        ]
+    };
+    let (light_amb, light_sun) = (weather.ambient, weather.sun);
+    let strength = frame.shadow_strength;
+    let unshadowed = light_k(light_amb + light_sun * (1.0 - ctx.band_shadow * strength));
+    for i in spans.iter().flat_map(|&(lo, hi)| lo..hi) {
+        let px = &mut row[3 * i..3 * i + 3];
+        let (d, s, c, oncoming_q) = geom.coords(i);
+        let patch = if exact {
+            scratch.patch_row[i]
+        } else {
+            value_noise(s * 0.1, (c * 0.3) as f64, SALT_PATCH) - 0.5
+        };
+        let col = shade_ground(c, oncoming_q, s, patch, fs, &fp, &ctx, &gp, pal);
+        let mut tree = if ctx.tree_shadows.is_empty() {
+            None
+        } else {
+            tree_shadow(&ctx, d, s, fe)
+        };
+        if gp.cond.shadows > 0.0 {
+            let extra = gp
+                .cond
+                .shadow(s, d, frame.poles_d, weather.shadow_dir, fs as f32);
+            if extra > 0.0 {
+                tree = Some(tree.unwrap_or(ctx.band_shadow).max(extra));
+            }
+        }
+        let lk = match tree {
+            Some(shadow) => light_k(light_amb + light_sun * (1.0 - shadow * strength)),
+            None => unshadowed,
+        };
+        let mut out = [
+            col[0] * lk[0] + haze_k[0],
+            col[1] * lk[1] + haze_k[1],
+            col[2] * lk[2] + haze_k[2],
+        ];
+        if gp.cond.wet > 0.0 && c >= -gp.inner && c <= gp.w_cw + gp.outer {
+            let r = gp.cond.wet_reflect(z, s, c);
+            out = lerp3(out, scale3(frame.haze, WET_SKY_REFLECTANCE), r);
+        }
+        put_px(px, out);
+    }
 }
 
 /// Fills row `j` (of `rb` bytes) of `buf` by linear interpolation between the nearest rows
@@ -640,7 +892,10 @@ fn fill_patch_row(
 ) {
     let noise = |i: usize| -> (f32, bool) {
         let (_, s, c, onc) = coords(i);
-        (value_noise(s * 0.1, (c * 0.3) as f64, 3) - 0.5, onc)
+        (
+            value_noise(s * 0.1, (c * 0.3) as f64, SALT_PATCH) - 0.5,
+            onc,
+        )
     };
     let rate = (0.1 * drel * sphi).abs().max((0.3 * drel * cphi).abs());
     let k = if rate > 0.0 {
@@ -719,6 +974,7 @@ struct GroundParams {
     n_lanes: f32,
     tex_amp: f32,
     median_line: Rgb,
+    cond: Cond,
 }
 
 /// Shades the ground at distance `q` into a carriageway from its median edge line, with
@@ -795,6 +1051,9 @@ fn shade_ground(
         let g = lerp3(pal.grass, pal.grass_alt, 0.5);
         c = lerp3(g, c, ramp);
     }
+    if p.cond.surface() {
+        c = p.cond.asphalt(c, s, q, 2.0 * fp.h, fs as f32, oncoming);
+    }
     // Markings.
     let m_med = fp.band(q, 0.075);
     let m_out = fp.band(q - p.w_cw, 0.075);
@@ -805,7 +1064,10 @@ fn shade_ground(
     }
     let white = m_out.max(m_dash).max(ramp_line);
     if m_med > 0.0 || white > 0.0 {
-        let wear = 0.85 + 0.15 * value_noise(s * 0.7, (q * 2.0) as f64, 9);
+        let mut wear = 0.85 + 0.15 * value_noise(s * 0.7, (q * 2.0) as f64, SALT_MARKING_WEAR);
+        if p.cond.faded > 0.0 || p.cond.wet > 0.0 {
+            wear *= p.cond.paint(s, q, p.lane_w, oncoming);
+        }
         c = lerp3(c, p.median_line, m_med * wear);
         c = lerp3(c, pal.white, white * wear);
     }
@@ -860,21 +1122,27 @@ fn to_cam(road: &Road, st: &FrameState, s: f64, d: f64) -> (f64, f64) {
     )
 }
 
-fn draw_sprites<'a>(
+/// Sprites from this far behind the camera …
+const SPRITES_BEHIND_M: f64 = 5.0;
+/// … to this far ahead are drawn.
+const SPRITES_AHEAD_M: f64 = 600.0;
+/// Sprites nearer than this (forward, m) are not drawn.
+const SPRITE_MIN_FWD_M: f64 = 1.0;
+/// Vehicles less than this far ahead of the camera (along the road, m) are not drawn.
+const VEHICLE_MIN_AHEAD_M: f64 = 3.0;
+
+/// Every sprite in range as (forward, lateral, sprite), sorted far to near.
+fn collect_sprites<'a>(
     scene: &'a Scene<'a>,
     st: &FrameState,
     vehicles: &'a [VehicleSnap],
-    view: &View,
-    buf: &mut [u8],
-    weather: &Weather,
-    haze: Rgb,
-) {
+) -> Vec<(f64, f64, Sprite<'a>)> {
     let sc = scene.scenery;
-    let (s0, s1) = (st.s_cam - 5.0, st.s_cam + 600.0);
+    let (s0, s1) = (st.s_cam - SPRITES_BEHIND_M, st.s_cam + SPRITES_AHEAD_M);
     let mut items: Vec<(f64, f64, Sprite)> = Vec::new();
     let mut add = |s: f64, d: f64, sp: Sprite<'a>| {
         let (fwd, lat) = to_cam(scene.road, st, s, d);
-        if fwd > 1.0 {
+        if fwd > SPRITE_MIN_FWD_M {
             items.push((fwd, lat, sp));
         }
     };
@@ -887,217 +1155,352 @@ fn draw_sprites<'a>(
         add(g.s, g.d, Sprite::Sign(g));
     }
     for &o in sc.overpasses.iter().filter(|&&o| o > s0 && o < s1) {
-        add(o - 6.0, 0.0, Sprite::Overpass);
+        add(o - OVERPASS_HALF_DEPTH_M, 0.0, Sprite::Overpass);
     }
     for v in vehicles {
-        if v.s > st.s_cam + 3.0 && v.s < s1 {
+        if v.s > st.s_cam + VEHICLE_MIN_AHEAD_M && v.s < s1 {
             add(v.s, v.d, Sprite::Vehicle(v));
         }
     }
     items.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let light = weather.ambient + weather.sun;
-    let cam = &scene.cam;
-    for (fwd, lat, sp) in &items {
-        let fog = 1.0 - (-(*fwd as f32) / weather.visibility).exp();
-        let ppm = cam.f / fwd; // native px per metre
-        let xc = cam.cx - lat * ppm;
-        let yg = cam.yh + cam.h * ppm;
-        let shade = |c: Rgb| -> Rgb {
-            let l = scale3(c, light);
-            lerp3(
-                [
-                    l[0] * weather.tint[0],
-                    l[1] * weather.tint[1],
-                    l[2] * weather.tint[2],
-                ],
-                haze,
-                fog,
-            )
-        };
-        let mut rect = |xa: f64, xb: f64, ya: f64, yb: f64, c: &dyn Fn(f64, f64) -> Option<Rgb>| {
-            for j in view.rows(ya, yb) {
-                let v = (view.y(j) - ya) / (yb - ya);
-                let row = &mut buf[j * view.w * 3..(j + 1) * view.w * 3];
-                for i in view.cols(xa, xb) {
-                    let u = (view.x(i) - xa) / (xb - xa);
-                    if let Some(col) = c(u, v) {
-                        put(row, i, col);
-                    }
+    items
+}
+
+/// The buffer sprites are drawn into.
+struct Canvas<'b> {
+    view: &'b View,
+    buf: &'b mut [u8],
+}
+
+impl Canvas<'_> {
+    /// Fills the native rectangle `[xa, xb) × [ya, yb)` with `c(u, v)` (`u`, `v` in 0–1
+    /// across and down it) wherever it is `Some`.
+    fn rect(&mut self, xa: f64, xb: f64, ya: f64, yb: f64, c: &dyn Fn(f64, f64) -> Option<Rgb>) {
+        let view = self.view;
+        for j in view.rows(ya, yb) {
+            let v = (view.y(j) - ya) / (yb - ya);
+            let row = &mut self.buf[j * view.w * 3..(j + 1) * view.w * 3];
+            for i in view.cols(xa, xb) {
+                let u = (view.x(i) - xa) / (xb - xa);
+                if let Some(col) = c(u, v) {
+                    put(row, i, col);
                 }
-            }
-        };
-        match sp {
-            Sprite::Tree(t) => {
-                let h = t.height as f64;
-                let r = t.crown_r as f64;
-                let tw = match t.kind {
-                    TreeKind::Eucalypt => 0.35,
-                    _ => 0.3,
-                };
-                let trunk_top = match t.kind {
-                    TreeKind::Eucalypt => h - 1.6 * r,
-                    TreeKind::Conifer => 0.8,
-                    TreeKind::Round => h - 1.8 * r,
-                };
-                let tc = shade(sc.palette.trunk);
-                rect(
-                    xc - tw * ppm,
-                    xc + tw * ppm,
-                    yg - trunk_top * ppm,
-                    yg,
-                    &|_, _| Some(tc),
-                );
-                let crown_lo = match t.kind {
-                    TreeKind::Conifer => 0.8,
-                    _ => h - 2.0 * r,
-                };
-                let rw = match t.kind {
-                    TreeKind::Conifer => r * 1.1,
-                    TreeKind::Eucalypt => r * 1.4,
-                    _ => r,
-                };
-                let base = t.colour;
-                let salt = t.salt;
-                let kind = t.kind;
-                let lit = light;
-                let tint = weather.tint;
-                rect(
-                    xc - rw * ppm,
-                    xc + rw * ppm,
-                    yg - h * ppm,
-                    yg - crown_lo * ppm,
-                    &|u, v| {
-                        let (dx, dy) = (2.0 * u - 1.0, 2.0 * v - 1.0);
-                        let ang = fast_atan2(dy, dx);
-                        let rag = value_noise_1d(ang * 2.5 + 10.0, salt) as f64;
-                        let inside = match kind {
-                            TreeKind::Conifer => dx.abs() < (v * 0.95 + 0.05) * (0.85 + 0.3 * rag),
-                            TreeKind::Eucalypt => {
-                                dx * dx + dy * dy < (0.55 + 0.45 * rag).powi(2)
-                                    && value_noise(u * 7.0, v * 7.0, salt) > 0.3
-                            }
-                            TreeKind::Round => dx * dx + dy * dy < (0.8 + 0.2 * rag).powi(2),
-                        };
-                        if !inside {
-                            return None;
-                        }
-                        let n = value_noise(u * 9.0, v * 9.0, salt ^ 1);
-                        let k = (0.75 + 0.45 * n) * (1.1 - 0.35 * v as f32);
-                        let c = scale3(base, k * lit);
-                        Some(lerp3(
-                            [c[0] * tint[0], c[1] * tint[1], c[2] * tint[2]],
-                            haze,
-                            fog,
-                        ))
-                    },
-                );
-            }
-            Sprite::Sign(g) => {
-                let [bw, bh] = g.size.map(|v| v as f64);
-                let post = shade([90.0, 92.0, 95.0]);
-                let top = g.bottom as f64 + bh;
-                for px in [-0.3 * bw, 0.3 * bw] {
-                    let x = xc + px * ppm;
-                    rect(
-                        x - 0.05 * ppm,
-                        x + 0.05 * ppm,
-                        yg - top * ppm,
-                        yg,
-                        &|_, _| Some(post),
-                    );
-                }
-                let cols: Vec<Rgb> = g.tex.iter().map(|&c| shade(c)).collect();
-                rect(
-                    xc - 0.5 * bw * ppm,
-                    xc + 0.5 * bw * ppm,
-                    yg - top * ppm,
-                    yg - g.bottom as f64 * ppm,
-                    &|u, v| {
-                        let tx = ((u * g.tex_w as f64) as usize).min(g.tex_w - 1);
-                        let ty = ((v * g.tex_h as f64) as usize).min(g.tex_h - 1);
-                        Some(cols[ty * g.tex_w + tx])
-                    },
-                );
-            }
-            Sprite::Overpass => {
-                let lay = &scene.road.layout;
-                let far = lay.carriageway_w() + lay.outer_sh + 6.0;
-                let d_a = lay.d_of_q(far);
-                let d_b = lay.d_of_oncoming_q(far);
-                let (pa, pb) = (xc - d_a * ppm, xc - d_b * ppm);
-                let (xa, xb) = (pa.min(pb), pa.max(pb));
-                let deck = shade(sc.palette.concrete);
-                let under = scale3(deck, 0.55);
-                rect(xa, xb, yg - 7.1 * ppm, yg - 5.5 * ppm, &|_, v| {
-                    Some(if v > 0.85 { under } else { deck })
-                });
-                let pillar = scale3(deck, 0.8);
-                let d_mid = lay.d_of_q(-lay.inner_sh - lay.median_w * 0.5);
-                for d in [d_a, d_b, d_mid] {
-                    let x = xc - d * ppm;
-                    rect(x - 0.4 * ppm, x + 0.4 * ppm, yg - 5.5 * ppm, yg, &|_, _| {
-                        Some(pillar)
-                    });
-                }
-            }
-            Sprite::Vehicle(v) => {
-                let look = v.look;
-                let truck = look % 7 == 0;
-                let (vw, vh) = if truck {
-                    (2.5, 3.8)
-                } else {
-                    (1.8, 1.45 + (look >> 8 & 3) as f64 * 0.12)
-                };
-                let body_cols: [Rgb; 8] = [
-                    [225.0, 225.0, 225.0],
-                    [160.0, 162.0, 166.0],
-                    [30.0, 30.0, 34.0],
-                    [150.0, 25.0, 25.0],
-                    [30.0, 50.0, 120.0],
-                    [80.0, 82.0, 86.0],
-                    [40.0, 70.0, 50.0],
-                    [190.0, 178.0, 150.0],
-                ];
-                let body = shade(body_cols[(look >> 3) as usize % 8]);
-                let glass = shade([35.0, 40.0, 50.0]);
-                let lamp = if v.oncoming {
-                    lerp3([250.0, 245.0, 220.0], haze, fog * 0.5)
-                } else {
-                    lerp3([210.0, 20.0, 20.0], haze, fog * 0.6)
-                };
-                let dark = shade([18.0, 18.0, 20.0]);
-                let oncoming = v.oncoming;
-                let xa = xc - 0.5 * vw * ppm;
-                let xb = xc + 0.5 * vw * ppm;
-                rect(xa, xb, yg - vh * ppm, yg, &|u, vv| {
-                    let hgt = (1.0 - vv) * vh; // m above ground
-                    let inset = (u - 0.5).abs() * vw; // m from centre
-                    if hgt < 0.3 {
-                        return Some(dark);
-                    }
-                    if truck {
-                        if hgt < 1.1 && hgt > 0.85 && inset > 0.85 {
-                            return Some(lamp);
-                        }
-                        if hgt < 0.7 {
-                            return Some(dark);
-                        }
-                        return Some(scale3(body, 0.95 + 0.05 * ((u * 20.0) as i32 % 2) as f32));
-                    }
-                    if hgt > vh - 0.5 && inset < 0.5 * vw - 0.15 {
-                        return Some(glass);
-                    }
-                    if hgt > 0.7 && hgt < 0.92 && inset > 0.5 * vw - 0.35 {
-                        return Some(lamp);
-                    }
-                    if hgt < 0.48 {
-                        return Some(if oncoming { dark } else { scale3(body, 0.7) });
-                    }
-                    Some(body)
-                });
             }
         }
     }
+}
+
+/// Where a sprite stands in the image and the light and haze it is seen through.
+struct Placement {
+    /// Native px per metre at its distance.
+    ppm: f64,
+    /// Column of its centre.
+    xc: f64,
+    /// Row of its foot (the ground).
+    yg: f64,
+    /// Haze share at its distance.
+    fog: f32,
+    /// Ambient plus sun.
+    light: f32,
+    tint: Rgb,
+    haze: Rgb,
+}
+
+impl Placement {
+    /// A colour lit, tinted and hazed.
+    fn shade(&self, c: Rgb) -> Rgb {
+        let l = scale3(c, self.light);
+        lerp3(
+            [
+                l[0] * self.tint[0],
+                l[1] * self.tint[1],
+                l[2] * self.tint[2],
+            ],
+            self.haze,
+            self.fog,
+        )
+    }
+
+    /// Native column `m` metres left of the centre.
+    fn x(&self, m: f64) -> f64 {
+        self.xc - m * self.ppm
+    }
+
+    /// Native row `m` metres above the ground.
+    fn y(&self, m: f64) -> f64 {
+        self.yg - m * self.ppm
+    }
+}
+
+fn draw_sprites<'a>(
+    scene: &'a Scene<'a>,
+    st: &FrameState,
+    vehicles: &'a [VehicleSnap],
+    view: &View,
+    buf: &mut [u8],
+    weather: &Weather,
+    haze: Rgb,
+) {
+    let items = collect_sprites(scene, st, vehicles);
+    let light = weather.ambient + weather.sun;
+    let cam = &scene.cam;
+    let mut canvas = Canvas { view, buf };
+    for (fwd, lat, sp) in &items {
+        let ppm = cam.f / fwd; // native px per metre
+        let at = Placement {
+            ppm,
+            xc: cam.cx - lat * ppm,
+            yg: cam.yh + cam.h * ppm,
+            fog: 1.0 - (-(*fwd as f32) / weather.visibility).exp(),
+            light,
+            tint: weather.tint,
+            haze,
+        };
+        match sp {
+            Sprite::Tree(t) => draw_tree(&mut canvas, &at, t, &scene.scenery.palette),
+            Sprite::Sign(g) => draw_sign(&mut canvas, &at, g),
+            Sprite::Overpass => draw_overpass(&mut canvas, &at, scene),
+            Sprite::Vehicle(v) => draw_vehicle(&mut canvas, &at, v),
+        }
+    }
+}
+
+/// Proportions of a tree kind, m, from its height `h` and crown radius `r`.
+struct TreeShape {
+    /// Half-width of the trunk.
+    trunk_half_w: f64,
+    /// Height of the trunk's top.
+    trunk_top: f64,
+    /// Height of the crown's lower edge.
+    crown_lo: f64,
+    /// Half-width of the crown's bounding box.
+    crown_half_w: f64,
+}
+
+impl TreeKind {
+    /// The shape table of each kind.
+    fn shape(self, h: f64, r: f64) -> TreeShape {
+        match self {
+            TreeKind::Round => TreeShape {
+                trunk_half_w: 0.3,
+                trunk_top: h - 1.8 * r,
+                crown_lo: h - 2.0 * r,
+                crown_half_w: r,
+            },
+            TreeKind::Conifer => TreeShape {
+                trunk_half_w: 0.3,
+                trunk_top: 0.8,
+                crown_lo: 0.8,
+                crown_half_w: r * 1.1,
+            },
+            TreeKind::Eucalypt => TreeShape {
+                trunk_half_w: 0.35,
+                trunk_top: h - 1.6 * r,
+                crown_lo: h - 2.0 * r,
+                crown_half_w: r * 1.4,
+            },
+        }
+    }
+
+    /// Whether crown-box point (`u`, `v`), i.e. (`dx`, `dy`) in −1…1, is inside the crown;
+    /// `rag` is the outline noise at this angle.
+    fn crown_covers(self, u: f64, v: f64, dx: f64, dy: f64, rag: f64, salt: u32) -> bool {
+        match self {
+            // A triangle widening downwards, ragged.
+            TreeKind::Conifer => dx.abs() < (v * 0.95 + 0.05) * (0.85 + 0.3 * rag),
+            // A ragged disc with holes.
+            TreeKind::Eucalypt => {
+                dx * dx + dy * dy < (0.55 + 0.45 * rag).powi(2)
+                    && value_noise(u * 7.0, v * 7.0, salt) > 0.3
+            }
+            // A nearly round disc.
+            TreeKind::Round => dx * dx + dy * dy < (0.8 + 0.2 * rag).powi(2),
+        }
+    }
+}
+
+fn draw_tree(canvas: &mut Canvas, at: &Placement, t: &Tree, pal: &crate::scenery::Palette) {
+    let h = t.height as f64;
+    let shape = t.kind.shape(h, t.crown_r as f64);
+    let tc = at.shade(pal.trunk);
+    let tw = shape.trunk_half_w;
+    canvas.rect(
+        at.x(tw),
+        at.x(-tw),
+        at.y(shape.trunk_top),
+        at.yg,
+        &|_, _| Some(tc),
+    );
+    let rw = shape.crown_half_w;
+    let (base, salt, kind) = (t.colour, t.salt, t.kind);
+    let (lit, tint, haze, fog) = (at.light, at.tint, at.haze, at.fog);
+    canvas.rect(
+        at.x(rw),
+        at.x(-rw),
+        at.y(h),
+        at.y(shape.crown_lo),
+        &|u, v| {
+            let (dx, dy) = (2.0 * u - 1.0, 2.0 * v - 1.0);
+            let ang = fast_atan2(dy, dx);
+            let rag = value_noise_1d(ang * 2.5 + 10.0, salt) as f64;
+            if !kind.crown_covers(u, v, dx, dy, rag, salt) {
+                return None;
+            }
+            // Leaf texture, lighter at the top.
+            let n = value_noise(u * 9.0, v * 9.0, salt ^ 1);
+            let k = (0.75 + 0.45 * n) * (1.1 - 0.35 * v as f32);
+            let c = scale3(base, k * lit);
+            Some(lerp3(
+                [c[0] * tint[0], c[1] * tint[1], c[2] * tint[2]],
+                haze,
+                fog,
+            ))
+        },
+    );
+}
+
+/// Colour of sign posts.
+const SIGN_POST: Rgb = [90.0, 92.0, 95.0];
+/// Sign posts stand at ± this fraction of the board width from its centre.
+const SIGN_POST_OFFSET: f64 = 0.3;
+/// Half-width of a sign post, m.
+const SIGN_POST_HALF_W_M: f64 = 0.05;
+
+fn draw_sign(canvas: &mut Canvas, at: &Placement, g: &Sign) {
+    let [bw, bh] = g.size.map(|v| v as f64);
+    let post = at.shade(SIGN_POST);
+    let top = g.bottom as f64 + bh;
+    for px in [-SIGN_POST_OFFSET * bw, SIGN_POST_OFFSET * bw] {
+        let x = at.xc + px * at.ppm;
+        canvas.rect(
+            x - SIGN_POST_HALF_W_M * at.ppm,
+            x + SIGN_POST_HALF_W_M * at.ppm,
+            at.y(top),
+            at.yg,
+            &|_, _| Some(post),
+        );
+    }
+    let cols: Vec<Rgb> = g.tex.iter().map(|&c| at.shade(c)).collect();
+    canvas.rect(
+        at.x(0.5 * bw),
+        at.x(-0.5 * bw),
+        at.y(top),
+        at.y(g.bottom as f64),
+        &|u, v| {
+            let tx = ((u * g.tex_w as f64) as usize).min(g.tex_w - 1);
+            let ty = ((v * g.tex_h as f64) as usize).min(g.tex_h - 1);
+            Some(cols[ty * g.tex_w + tx])
+        },
+    );
+}
+
+/// An overpass deck is drawn at its centre minus this (its near face), m; 12 m deep.
+const OVERPASS_HALF_DEPTH_M: f64 = 6.0;
+/// Heights of the deck's underside and top, m.
+const OVERPASS_DECK_M: (f64, f64) = (5.5, 7.1);
+/// The deck reaches this far beyond each carriageway's outer shoulder, m.
+const OVERPASS_OVERHANG_M: f64 = 6.0;
+/// Half-width of a pillar, m.
+const OVERPASS_PILLAR_HALF_W_M: f64 = 0.4;
+
+fn draw_overpass(canvas: &mut Canvas, at: &Placement, scene: &Scene) {
+    let lay = &scene.road.layout;
+    let far = lay.carriageway_w() + lay.outer_sh + OVERPASS_OVERHANG_M;
+    let d_a = lay.d_of_q(far);
+    let d_b = lay.d_of_oncoming_q(far);
+    let (pa, pb) = (at.x(d_a), at.x(d_b));
+    let (xa, xb) = (pa.min(pb), pa.max(pb));
+    let deck = at.shade(scene.scenery.palette.concrete);
+    // The lowest 15 % of the deck's face is its shaded underside.
+    let under = scale3(deck, 0.55);
+    let (deck_lo, deck_hi) = OVERPASS_DECK_M;
+    canvas.rect(xa, xb, at.y(deck_hi), at.y(deck_lo), &|_, v| {
+        Some(if v > 0.85 { under } else { deck })
+    });
+    let pillar = scale3(deck, 0.8);
+    let d_mid = lay.d_of_q(-lay.inner_sh - lay.median_w * 0.5);
+    let pw = OVERPASS_PILLAR_HALF_W_M;
+    for d in [d_a, d_b, d_mid] {
+        let x = at.x(d);
+        canvas.rect(
+            x - pw * at.ppm,
+            x + pw * at.ppm,
+            at.y(deck_lo),
+            at.yg,
+            &|_, _| Some(pillar),
+        );
+    }
+}
+
+/// Body colours of vehicles, picked by bits 3–5 of their look.
+const VEHICLE_BODY_COLOURS: [Rgb; 8] = [
+    [225.0, 225.0, 225.0],
+    [160.0, 162.0, 166.0],
+    [30.0, 30.0, 34.0],
+    [150.0, 25.0, 25.0],
+    [30.0, 50.0, 120.0],
+    [80.0, 82.0, 86.0],
+    [40.0, 70.0, 50.0],
+    [190.0, 178.0, 150.0],
+];
+/// Every 7th look is a truck.
+const TRUCK_EVERY: u32 = 7;
+/// Truck width and height, m.
+const TRUCK_SIZE_M: (f64, f64) = (2.5, 3.8);
+/// Car width, m; its height is 1.45 m plus 0–3 × 0.12 m (bits 8–9 of its look).
+const CAR_WIDTH_M: f64 = 1.8;
+const GLASS: Rgb = [35.0, 40.0, 50.0];
+const HEADLAMP: Rgb = [250.0, 245.0, 220.0];
+const TAIL_LAMP: Rgb = [210.0, 20.0, 20.0];
+const TYRES: Rgb = [18.0, 18.0, 20.0];
+
+fn draw_vehicle(canvas: &mut Canvas, at: &Placement, v: &VehicleSnap) {
+    let look = v.look;
+    let truck = look % TRUCK_EVERY == 0;
+    let (vw, vh) = if truck {
+        TRUCK_SIZE_M
+    } else {
+        (CAR_WIDTH_M, 1.45 + (look >> 8 & 3) as f64 * 0.12)
+    };
+    let body = at.shade(VEHICLE_BODY_COLOURS[(look >> 3) as usize % 8]);
+    let glass = at.shade(GLASS);
+    // Lamps glow through the haze more than the body does.
+    let lamp = if v.oncoming {
+        lerp3(HEADLAMP, at.haze, at.fog * 0.5)
+    } else {
+        lerp3(TAIL_LAMP, at.haze, at.fog * 0.6)
+    };
+    let dark = at.shade(TYRES);
+    let oncoming = v.oncoming;
+    let xa = at.x(0.5 * vw);
+    let xb = at.x(-0.5 * vw);
+    canvas.rect(xa, xb, at.y(vh), at.yg, &|u, vv| {
+        let hgt = (1.0 - vv) * vh; // m above ground
+        let inset = (u - 0.5).abs() * vw; // m from centre
+        if hgt < 0.3 {
+            return Some(dark);
+        }
+        if truck {
+            if hgt < 1.1 && hgt > 0.85 && inset > 0.85 {
+                return Some(lamp);
+            }
+            if hgt < 0.7 {
+                return Some(dark);
+            }
+            // Ribbed box body.
+            return Some(scale3(body, 0.95 + 0.05 * ((u * 20.0) as i32 % 2) as f32));
+        }
+        if hgt > vh - 0.5 && inset < 0.5 * vw - 0.15 {
+            return Some(glass);
+        }
+        if hgt > 0.7 && hgt < 0.92 && inset > 0.5 * vw - 0.35 {
+            return Some(lamp);
+        }
+        if hgt < 0.48 {
+            return Some(if oncoming { dark } else { scale3(body, 0.7) });
+        }
+        Some(body)
+    });
 }
 
 /// Ground-truth lanes of one frame in native pixels: the ego lane's lines from the bottom of

@@ -103,7 +103,17 @@ fn folder_output_is_deterministic_and_lists_only_existing_frames() {
     let lanes = steerlab_data::lanes::read_lanes_csv(&d1.path().join("lanes.csv")).unwrap();
     assert_eq!(lanes.len(), 5);
     assert_eq!(lanes[0].0, "frames/000000.jpg");
-    assert!(!d1.path().join(".labels.csv.tmp").exists());
+    // No temporary file of the atomic writer is left behind, in the folder or in frames/.
+    for dir in [d1.path().to_path_buf(), d1.path().join("frames")] {
+        for e in std::fs::read_dir(&dir).unwrap() {
+            let name = e.unwrap().file_name();
+            let name = name.to_string_lossy();
+            assert!(
+                steerlab_data::atomic::temp_owner(&name).is_none(),
+                "left over: {name}"
+            );
+        }
+    }
 }
 
 /// The x of a polyline at row `y`, when the line spans that row.
@@ -291,4 +301,62 @@ fn steer_frames_match_prepared_full_frames() {
             );
         }
     }
+}
+
+#[test]
+fn conditions_change_the_frames_are_recorded_and_are_validated() {
+    let dir = tempfile::tempdir().unwrap();
+    let base = small(Domain::RightHand, 7, 4);
+    let clean = render_frame_rgb(&base, 3).unwrap().0;
+    for name in steerlab_sim::PRESETS.iter().filter(|n| **n != "clean") {
+        let cfg = SimConfig {
+            conditions: steerlab_sim::Conditions::preset(name).unwrap(),
+            ..base.clone()
+        };
+        let (a, ia) = render_frame_rgb(&cfg, 3).unwrap();
+        let (b, _) = render_frame_rgb(&cfg, 3).unwrap();
+        assert_eq!(a, b, "{name}: deterministic");
+        assert_ne!(a, clean, "{name}: changes the frame");
+        // The truth does not move.
+        assert_eq!(ia.lanes, render_frame_rgb(&base, 3).unwrap().1.lanes);
+    }
+    // Each frame records its conditions: conditions.csv (folders) and the .steer sidecar.
+    let cfg = SimConfig {
+        conditions: steerlab_sim::Conditions {
+            wet: 0.5,
+            ..Default::default()
+        },
+        ..base.clone()
+    };
+    synth_to_folder(&cfg, dir.path(), &|_| {}).unwrap();
+    let rows = steerlab_sim::read_conditions_csv(&dir.path().join("conditions.csv")).unwrap();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows[0].0, "frames/000000.jpg");
+    assert_eq!(rows[0].1, cfg.conditions);
+    let steer = dir.path().join("w.steer");
+    to_steer(&cfg, &steer);
+    let side =
+        steerlab_sim::read_conditions_csv(&steerlab_sim::conditions_sidecar(&steer)).unwrap();
+    assert_eq!(side.len(), 4);
+    assert_eq!(side[3].1.label(), "wet=0.5");
+    assert!(
+        SteerDataset::open(&steer)
+            .unwrap()
+            .meta()
+            .source
+            .contains("conditions wet=0.5")
+    );
+    // Out of range: the error names the option and its range.
+    let bad = SimConfig {
+        conditions: steerlab_sim::Conditions {
+            glare: 1.5,
+            ..Default::default()
+        },
+        ..base
+    };
+    let e = bad.validate().unwrap_err().to_string();
+    assert!(
+        e.contains("conditions.glare") && e.contains("[0, 1]"),
+        "{e}"
+    );
 }

@@ -1,12 +1,14 @@
-//! `steerlab experiment`: the paper's study in one command.
+//! `steerlab experiment`: the paper's study in one command ([`steerlab_experiment::run`]).
 
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::{Args, ValueHint};
+use steerlab_experiment::Event;
+use steerlab_study::ExperimentConfig;
 
 use super::device::{device_name, parse_device};
-use crate::experiment::config::ExperimentConfig;
+use super::train::{Progress, STOP, install_ctrl_c};
 use crate::progress::Ui;
 
 /// Arguments of `steerlab experiment`.
@@ -57,7 +59,8 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     }
     let device = parse_device(a.device.as_deref())?;
     if a.dry_run {
-        return crate::experiment::dry_run(&cfg, device);
+        print!("{}", steerlab_experiment::dry_run(&cfg, device)?);
+        return Ok(());
     }
     let Some(out) = a.out else {
         bail!("--out DIR is required");
@@ -69,12 +72,13 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
             out.display()
         );
     }
-    crate::cmd::train::install_ctrl_c();
+    install_ctrl_c();
     let t = std::time::Instant::now();
-    let results = crate::experiment::run(&cfg, &out, device, ui, &crate::cmd::train::STOP)?;
-    let index = crate::cmd::report::write_report(&out)?;
+    let mut display = Display::new(ui);
+    let results = steerlab_experiment::run(&cfg, &out, device, &STOP, &mut |e| display.event(e))?;
+    let index = steerlab_report::write_report(&out)?;
     if ui.verbose() {
-        println!("{}", crate::experiment::table::markdown(&results.rows));
+        println!("{}", steerlab_report::table::markdown(&results.rows));
         println!(
             "constant predictor (target train mean) on the target test split: MSE {:.3} deg²",
             results.constant_baseline_mse_deg2
@@ -87,4 +91,74 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         println!("report: {}", index.display());
     }
     Ok(())
+}
+
+/// Experiment events as progress bars and lines on stderr.
+struct Display<'a> {
+    ui: &'a Ui,
+    train: Progress<'a>,
+    sim: Option<indicatif::ProgressBar>,
+}
+
+impl<'a> Display<'a> {
+    fn new(ui: &'a Ui) -> Self {
+        Self {
+            ui,
+            train: Progress::new(ui),
+            sim: None,
+        }
+    }
+
+    fn event(&mut self, e: Event<'_>) {
+        let say = self.ui.verbose();
+        match e {
+            Event::Simulating {
+                side,
+                frames,
+                total,
+            } => {
+                let bar = self.sim.get_or_insert_with(|| {
+                    self.ui.bar(total as u64, &format!("{} sim", side.as_str()))
+                });
+                bar.set_position(frames as u64);
+            }
+            Event::Data { side, path, cached } => {
+                if let Some(b) = self.sim.take() {
+                    b.finish_and_clear();
+                }
+                if say {
+                    let name = side.as_str();
+                    if cached {
+                        eprintln!("{name} data: {} (exists)", path.display());
+                    } else {
+                        eprintln!("{name} data: {}", path.display());
+                    }
+                }
+            }
+            Event::RunSkipped { name } if say => eprintln!("{name}: complete, skipped"),
+            Event::RunStarted { name, epochs, data } if say => {
+                eprintln!("{name}: training {epochs} epochs on {}", data.as_str());
+            }
+            Event::Train(t) => self.train.event(t),
+            Event::Attention {
+                name,
+                method,
+                images,
+                reused,
+            } if say => {
+                if reused {
+                    eprintln!("{name}: saliency complete, skipped");
+                } else {
+                    eprintln!("{name}: {method} of {images} test images");
+                }
+            }
+            Event::Note(n) if say => eprintln!("{n}"),
+            Event::Timings(t) if say => {
+                for (s, secs) in t {
+                    eprintln!("  {s:<40} {secs:>8.1} s");
+                }
+            }
+            _ => {}
+        }
+    }
 }

@@ -2,11 +2,16 @@
 
 use anyhow::Result;
 use clap::Args;
-use steerlab_lanes::{CannyOptions, LaneDetectorConfig, Roi};
+use steerlab_lanes::{CannyOptions, DetectionMode, LaneDetectorConfig, Roi};
 
 /// Canny thresholds and the road ROI.
 #[derive(Args, Debug, Clone)]
 pub struct LaneArgs {
+    /// Edge detection: `fixed` (the paper's Canny at fixed thresholds, the default) or
+    /// `adaptive` (thresholds, smoothing and marking filters from each frame; for real or
+    /// textured roads).
+    #[arg(long = "lane-mode", default_value = "fixed")]
+    pub mode: DetectionMode,
     /// Canny weak-edge threshold (L2 Sobel magnitude after a σ = 1.4 blur; default 15).
     #[arg(long)]
     pub canny_low: Option<f32>,
@@ -22,7 +27,10 @@ pub struct LaneArgs {
 impl LaneArgs {
     /// The detector configuration: the defaults with these options applied, validated.
     pub fn config(&self) -> Result<LaneDetectorConfig> {
-        let mut cfg = LaneDetectorConfig::default();
+        let mut cfg = LaneDetectorConfig {
+            mode: self.mode,
+            ..LaneDetectorConfig::default()
+        };
         let d = cfg.canny;
         cfg.canny = CannyOptions::new(
             self.canny_low.unwrap_or(d.low),

@@ -9,7 +9,7 @@ use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::prepare::{PrepareOptions, prepare};
 use steerlab_data::readers::{Camera, Format, ReaderOptions};
 use steerlab_data::select::SelectOptions;
-use steerlab_data::{PreprocessConfig, SplitOptions};
+use steerlab_data::{DataError, PreprocessConfig, SplitOptions};
 
 use crate::progress::Ui;
 
@@ -90,9 +90,35 @@ pub struct PrepareArgs {
     /// Video: drop frames farther than this from a log sample, seconds.
     #[arg(long, default_value_t = 0.1)]
     max_gap_s: f64,
+    /// Label files without sequence ids: a new recording session (sequence) starts where the
+    /// time goes back or jumps forward by more than this, seconds.
+    #[arg(long, default_value_t = steerlab_data::readers::SESSION_GAP_S)]
+    session_gap_s: f64,
     /// Output .steer file.
     #[arg(long, value_hint = ValueHint::FilePath)]
     out: PathBuf,
+}
+
+/// `e` with the flag its value came from: the library names options (`select.count`,
+/// `split.block_s`), the user typed flags.
+fn with_flag(e: DataError, a: &PrepareArgs) -> anyhow::Error {
+    let flag = match &e {
+        DataError::InvalidOption { key, value, .. } => match key.as_str() {
+            "select.count" => Some(format!("--select {value} with --min-gap-s {}", a.min_gap_s)),
+            "select.min_gap_s" => Some(format!("--min-gap-s {value}")),
+            "split.fractions" => Some(format!("--split {:?}", a.split)),
+            "split.block_s" => Some(format!("--block-s {value}")),
+            "fps" => Some(format!("--fps {value}")),
+            "preprocess.crop_top_px" => Some(format!("--crop-top {value}")),
+            "reader.session_gap_s" => Some(format!("--session-gap-s {value}")),
+            _ => None,
+        },
+        _ => None,
+    };
+    match flag {
+        Some(f) => anyhow::Error::new(e).context(f),
+        None => e.into(),
+    }
 }
 
 /// Runs `steerlab prepare`.
@@ -118,6 +144,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             steering_log: a.steering_log.clone(),
             max_gap_s: a.max_gap_s,
             skip_bad: a.skip_bad,
+            session_gap_s: a.session_gap_s,
         },
         preprocess: PreprocessConfig {
             crop_top_px: a.crop_top,
@@ -131,7 +158,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             ..SelectOptions::default()
         }),
         split: SplitOptions {
-            fractions: SplitOptions::parse_fractions(&a.split)?,
+            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| with_flag(e, &a))?,
             block_s: a.block_s,
         },
     };
@@ -141,6 +168,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })
+    .map_err(|e| with_flag(e, &a))
     .with_context(|| format!("preparing {}", a.input.display()))?;
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
@@ -160,6 +188,19 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
         report.header.meta.width,
         report.header.meta.height
     );
+    if report.sequences.len() > 1 {
+        println!(
+            "sequences: {} (by sequence_id, or where the time goes back or jumps more than --session-gap-s {} s):",
+            report.sequences.len(),
+            a.session_gap_s
+        );
+        for s in report.sequences.iter().take(20) {
+            println!("  {s}");
+        }
+        if report.sequences.len() > 20 {
+            println!("  … and {} more", report.sequences.len() - 20);
+        }
+    }
     let skipped: Vec<_> = report.skipped.iter().chain(&report.bad_images).collect();
     if !skipped.is_empty() {
         println!("skipped {} bad rows/frames:", skipped.len());

@@ -8,16 +8,13 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::LaneDetector;
-use steerlab_nn::saliency::{
-    Baseline, Integration, Method, SaliencyConfig, explain, sample_indices, write_attributions_npy,
-    write_map_npy,
-};
+use steerlab_nn::saliency::{Baseline, Integration, Method, SaliencyConfig, sample_indices};
 
 use super::device::parse_device;
 use super::export::CheckpointArg;
 use super::lanes_opts::LaneArgs;
-use crate::attention::{self, SplitLanes};
 use crate::progress::Ui;
+use steerlab_experiment::attention::{self, SplitLanes, heatmap_png};
 
 /// Arguments of `steerlab saliency`.
 #[derive(Args, Debug)]
@@ -149,80 +146,32 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
     // Given images.
     let pre = super::predict::run_preprocessing(&a.model)?;
     let frames = super::predict::load_frames(&a.image, a.prepared, &pre)?;
-    let (w, h) = (pre.width, pre.height);
-    let mut bytes = Vec::with_capacity(frames.len() * frames[0].len());
-    for f in &frames {
-        bytes.extend_from_slice(f);
-    }
-    let x = tch::Tensor::from_slice(&bytes).view([frames.len() as i64, 3, h as i64, w as i64]);
-    let ex =
-        explain(&model, &x, &cfg).with_context(|| format!("saliency of {}", a.model.display()))?;
-    let mut stems = std::collections::HashSet::new();
-    for (k, (path, yuv)) in a.image.iter().zip(&frames).enumerate() {
-        let mut stem = path
-            .file_stem()
-            .map_or("image".into(), |s| s.to_string_lossy().into_owned());
-        if !stems.insert(stem.clone()) {
-            stem = format!("{stem}-{k}");
-            stems.insert(stem.clone());
-        }
-        let map = ex.map(k)?;
-        let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, w, h);
-        let (det, lanes) = detector.detect_image(&yuv[..(w * h) as usize], w, h)?;
-        let _ = det;
-        let shares = steerlab_lanes::FrameRegions::new(w, h, &lanes, &detector.config().roi)
-            .map(|r| r.shares(&map));
-        let (s, s_roi) = match &shares {
-            Ok((s, r)) => (s.as_ref().ok().copied(), r.as_ref().ok().copied()),
-            Err(_) => (None, None),
-        };
-        if let Some(att) = &ex.attributions {
-            write_attributions_npy(&a.out.join(format!("{stem}.npy")), &att.get(k as i64))?;
-        } else {
-            write_map_npy(&a.out.join(format!("{stem}.npy")), &ex.maps.get(k as i64))?;
-        }
-        heatmap_png(
-            &format!("{} · {}", path.display(), cfg.method),
-            &map,
-            &rgb,
-            &a.out.join(format!("{stem}.png")),
-        )?;
-        let c = ex.completeness.as_ref();
-        let json = serde_json::json!({
-            "image": path.display().to_string(),
-            "model": a.model.display().to_string(),
-            "method": cfg.method,
-            "saliency": cfg,
-            "npy": format!("{stem}.npy"),
-            "npy_layout": if ex.attributions.is_some() { "attributions [3, 66, 200], model-input layout (Y, U, V planes scaled to [-1, 1])" } else { "map [66, 200]" },
-            "f_x_deg": ex.f_x[k],
-            "f_baseline_deg": c.map(|c| c.f_baseline[k]),
-            "delta_deg": c.map(|c| c.delta[k]),
-            "delta_rel": c.and_then(|c| c.delta_rel[k]),
-            "lanes": lanes,
-            "shares": s,
-            "shares_roi": s_roi,
-            "no_shares": shares.as_ref().err().map(|e| e.to_string()),
-        });
-        crate::experiment::write_atomic(
-            &a.out.join(format!("{stem}.json")),
-            &(serde_json::to_string_pretty(&json)? + "\n"),
-        )?;
-        let fmt = |s: Option<steerlab_lanes::RegionShares>| {
-            s.map_or("—".into(), |s| {
-                format!("L {:.1} / C {:.1} / R {:.1} %", s.left, s.center, s.right)
-            })
-        };
+    let explained = attention::explain_images(
+        &model,
+        &a.model,
+        &a.image,
+        &frames,
+        (pre.width, pre.height),
+        &cfg,
+        &detector,
+        &a.out,
+    )?;
+    let fmt = |s: Option<steerlab_lanes::RegionShares>| {
+        s.map_or("—".into(), |s| {
+            format!("L {:.1} / C {:.1} / R {:.1} %", s.left, s.center, s.right)
+        })
+    };
+    for e in &explained {
         println!(
             "{}\tf(x) {:.3} deg{}\tshares {}\tROI {}",
-            path.display(),
-            ex.f_x[k],
-            c.map_or(String::new(), |c| format!(
-                "\tf(x') {:.3}\tδ {:.2e}",
-                c.f_baseline[k], c.delta[k]
-            )),
-            fmt(s),
-            fmt(s_roi)
+            e.image.display(),
+            e.f_x_deg,
+            match (e.f_baseline_deg, e.delta_deg) {
+                (Some(b), Some(d)) => format!("\tf(x') {b:.3}\tδ {d:.2e}"),
+                _ => String::new(),
+            },
+            fmt(e.shares),
+            fmt(e.shares_roi)
         );
     }
     println!("wrote {}", a.out.display());
@@ -235,19 +184,6 @@ pub fn run_name(run: &Path) -> String {
         || run.display().to_string(),
         |n| n.to_string_lossy().into_owned(),
     )
-}
-
-/// A one-panel heat map of `map` over `frame`.
-pub fn heatmap_png(title: &str, map: &[f32], frame: &image::RgbImage, out: &Path) -> Result<()> {
-    let panel = steerlab_report::SaliencyPanel {
-        title,
-        saliency: map,
-        frame: frame.as_raw(),
-        width: frame.width() as usize,
-        height: frame.height() as usize,
-    };
-    steerlab_report::saliency_grid(&[panel], 1, out)?;
-    Ok(())
 }
 
 fn print_summary(r: &attention::AttentionReport, secs: f64) {

@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use steerlab_data::{PreprocessConfig, SplitOptions};
-use steerlab_sim::{Domain, SimConfig};
+use steerlab_sim::{Conditions, Domain, SimConfig};
 
 use crate::progress::Ui;
 
@@ -43,6 +43,66 @@ pub struct SynthArgs {
     /// Output: a folder (frames/*.jpg, labels.csv, lanes.csv) or a FILE.steer.
     #[arg(long, value_hint = ValueHint::AnyPath)]
     out: PathBuf,
+    /// Harder conditions, as a preset (clean, grain, cracks, patches, faded, shadows, glare,
+    /// wet, dusk, all); the options below override single intensities.
+    #[arg(long, default_value = "clean")]
+    conditions: String,
+    /// Asphalt grain intensity, 0–1 (0 = off).
+    #[arg(long)]
+    grain: Option<f64>,
+    /// Sealed cracks intensity, 0–1.
+    #[arg(long)]
+    cracks: Option<f64>,
+    /// Repair patches intensity, 0–1.
+    #[arg(long)]
+    patches: Option<f64>,
+    /// Faded markings with gaps, 0–1.
+    #[arg(long)]
+    faded: Option<f64>,
+    /// Shadows of poles, trees and gantries across the road, 0–1.
+    #[arg(long)]
+    shadows: Option<f64>,
+    /// Low sun ahead (glare, low contrast), 0–1.
+    #[arg(long)]
+    glare: Option<f64>,
+    /// Wet road (darker asphalt, reflections, puddles), 0–1.
+    #[arg(long)]
+    wet: Option<f64>,
+    /// Dusk (dim light, sensor noise), 0–1.
+    #[arg(long)]
+    dusk: Option<f64>,
+}
+
+impl SynthArgs {
+    /// The conditions: the preset with the single options applied, validated (the error
+    /// names the option and its range).
+    fn conditions(&self) -> Result<Conditions> {
+        let mut c = Conditions::preset(&self.conditions).with_context(|| {
+            format!(
+                "--conditions {}: expected one of {}",
+                self.conditions,
+                steerlab_sim::PRESETS.join(", ")
+            )
+        })?;
+        for (key, v) in [
+            ("grain", self.grain),
+            ("cracks", self.cracks),
+            ("patches", self.patches),
+            ("faded", self.faded),
+            ("shadows", self.shadows),
+            ("glare", self.glare),
+            ("wet", self.wet),
+            ("dusk", self.dusk),
+        ] {
+            if let Some(v) = v {
+                *c.get_mut(key).expect("a condition key") = v;
+            }
+        }
+        if let Err(e) = c.validate() {
+            anyhow::bail!("--{} {}: {}", e.key, e.value, e.reason);
+        }
+        Ok(c)
+    }
 }
 
 /// Runs `steerlab synth`.
@@ -54,6 +114,7 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
         seed: a.seed,
         width: a.width,
         height: a.height,
+        conditions: a.conditions()?,
         ..SimConfig::default()
     };
     cfg.validate()?;

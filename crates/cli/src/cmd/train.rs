@@ -172,10 +172,38 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         let data = open(&data_path)?;
         let mut bar = Progress::new(ui);
         steerlab_nn::train::train(&cfg, &data, &out, init, &opts, &mut |e| bar.event(e))
+            .map_err(|e| with_flag(e, &cfg))
             .with_context(|| format!("training {}", out.display()))?
     };
     report(&summary, ui);
     Ok(())
+}
+
+/// `e` with the flag its value came from, when there is one: the library names options and
+/// fields (`batch_size`, the model's architecture), the user typed flags.
+fn with_flag(e: steerlab_nn::NnError, cfg: &TrainConfig) -> anyhow::Error {
+    use steerlab_nn::NnError;
+    let flag = match &e {
+        NnError::ArchMismatch { found, .. } => Some(format!(
+            "--arch {} (the weights are {found}: pass --arch {found})",
+            cfg.arch
+        )),
+        NnError::InvalidConfig { key, value, .. } => match key.as_str() {
+            "batch_size" => Some("--batch"),
+            "epochs" => Some("--epochs"),
+            "seed" => Some("--seed"),
+            "lr" => Some("--lr"),
+            "l2" => Some("--l2"),
+            "pilotnet.dropout" => Some("--dropout"),
+            _ => None,
+        }
+        .map(|flag| format!("{flag} {value}")),
+        _ => None,
+    };
+    match flag {
+        Some(f) => anyhow::Error::new(e).context(f),
+        None => e.into(),
+    }
 }
 
 fn open(p: &std::path::Path) -> Result<SteerDataset> {
@@ -198,31 +226,31 @@ fn report(s: &TrainSummary, ui: &Ui) {
                 s.steps,
                 s.run_dir.display()
             ),
+            (Some(_), None) => println!(
+                "trained {} epochs ({} steps) without validation (best = last); run: {}",
+                s.epochs_completed,
+                s.steps,
+                s.run_dir.display()
+            ),
             _ => println!("run: {}", s.run_dir.display()),
         }
     }
 }
 
-/// Ctrl-C asks training to checkpoint and stop; a second Ctrl-C exits at once.
+/// Ctrl-C asks training to checkpoint and stop; a second Ctrl-C exits at once (status 130).
+/// Installed once per process; later calls do nothing.
 pub fn install_ctrl_c() {
-    #[cfg(unix)]
-    {
-        extern "C" fn on_sigint(_: i32) {
+    static INSTALLED: std::sync::Once = std::sync::Once::new();
+    INSTALLED.call_once(|| {
+        let installed = ctrlc::set_handler(|| {
             if STOP.swap(true, Ordering::SeqCst) {
                 std::process::exit(130);
             }
+        });
+        if let Err(e) = installed {
+            tracing::warn!("Ctrl-C will not checkpoint: {e}");
         }
-        // JUSTIFICATION: installing a signal handler needs libc's signal(); the handler only
-        // touches an atomic (async-signal-safe) or exits.
-        #[allow(unsafe_code)]
-        unsafe {
-            signal(2, on_sigint as extern "C" fn(i32) as usize);
-        }
-        #[allow(unsafe_code)]
-        unsafe extern "C" {
-            fn signal(signum: i32, handler: usize) -> usize;
-        }
-    }
+    });
 }
 
 /// Per-epoch progress bar fed by training events.
@@ -275,11 +303,13 @@ impl<'a> Progress<'a> {
                     b.finish_and_clear();
                 }
                 if self.ui.verbose() {
+                    let val = m
+                        .val_mse_deg2
+                        .map_or_else(|| "none".to_string(), |v| format!("{v:.4} deg²"));
                     eprintln!(
-                        "epoch {:>3}: train loss {:.4} deg², val MSE {:.4} deg²{}  ({:.1} s, {:.0} img/s)",
+                        "epoch {:>3}: train loss {:.4} deg², val MSE {val}{}  ({:.1} s, {:.0} img/s)",
                         m.epoch,
                         m.train_loss_deg2,
-                        m.val_mse_deg2,
                         if m.best { " (best)" } else { "" },
                         m.seconds,
                         m.images_per_s

@@ -15,9 +15,10 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use super::{
-    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg, check_monotonic,
-    check_not_empty, parse_angle, resolve,
+    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, Sequences, check_deg,
+    check_monotonic, check_not_empty, parse_angle, resolve,
 };
+use crate::csv_text::CsvText;
 use crate::error::{DataError, Result};
 
 /// Accepted steering column names.
@@ -32,12 +33,13 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         ));
     }
     let base = path.parent().unwrap_or(Path::new("."));
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(true)
-        .trim(csv::Trim::All)
-        .flexible(false)
-        .from_path(path)
-        .map_err(|e| DataError::io(path, std::io::Error::other(e.to_string())))?;
+    let text = CsvText::read(path)?;
+    let mut rdr = text.reader(
+        csv::ReaderBuilder::new()
+            .has_headers(true)
+            .trim(csv::Trim::All)
+            .flexible(false),
+    );
     let headers = rdr
         .headers()
         .map_err(|e| DataError::parse(path, 1, e.to_string()))?
@@ -105,7 +107,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let mut errors = RowErrors::new(opts.skip_bad);
     let mut samples = Vec::new();
     for (row, rec) in rdr.records().enumerate() {
-        let Some((rec, line)) = errors.record(path, rec)? else {
+        let Some((rec, line)) = errors.record(path, &text, rec)? else {
             continue;
         };
         let parsed = (|| -> std::result::Result<Sample, String> {
@@ -157,7 +159,12 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             Err(m) => errors.handle(path, line, m)?,
         }
     }
-    check_monotonic(&mut samples, path, &mut errors, false)?;
+    // Without a `sequence_id` column, logged times tell where appended sessions start.
+    let sequences = match (seq_col, ts_col) {
+        (None, Some(_)) => Sequences::Sessions(opts.session_gap_s),
+        _ => Sequences::AsRead,
+    };
+    let sequences = check_monotonic(&mut samples, path, &mut errors, false, sequences)?;
     check_not_empty(&samples, path, &errors, true)?;
     Ok(Recording {
         format: Format::Csv,
@@ -172,6 +179,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             }
         ),
         samples,
+        sequences,
         skipped: errors.skipped,
         video: None,
     })

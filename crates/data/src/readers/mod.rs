@@ -7,11 +7,20 @@
 //! | [`Format::SullyChen`] (`data.txt`) | `12.jpg 3.24` or `12.jpg 3.24,2018-07-01 17:09:44:912` | steering-wheel degrees, positive = right in that dataset, so negated |
 //! | [`Format::Udacity`] (`driving_log.csv`) | no header: center,left,right,steering,throttle,brake,speed | normalised road-wheel angle, positive = right: `−v × norm_range_deg × steering_ratio` |
 //! | [`Format::Video`] | a video file (decoded by `ffmpeg`) + CSV log `timestamp_s,steering_deg` | as logged, linearly interpolated to frame times |
+//!
+//! **Sequences.** Timestamps must increase within a sequence (drive). A generic CSV may say
+//! which sequence each frame belongs to (`sequence_id`); label files without one (Udacity,
+//! SullyChen, CSV without the column) often append several recording sessions, so where the
+//! logged time goes back, or jumps forward by more than [`ReaderOptions::session_gap_s`]
+//! (default [`SESSION_GAP_S`]), a new sequence starts; a repeated timestamp stays an error.
+//! [`Recording::sequences`] lists them with their first frame and line. Splits,
+//! `--min-gap-s` and `--fps` work per sequence.
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
+use crate::csv_text::CsvText;
 use crate::error::{DataError, Result};
 use crate::lanes::FrameLanes;
 
@@ -23,6 +32,20 @@ pub mod video;
 /// Largest plausible steering-wheel angle magnitude (3 turns); larger values almost always mean
 /// a wrong unit (e.g. radians labelled as degrees the other way round, or raw CAN counts).
 pub const MAX_ABS_STEERING_DEG: f64 = 1080.0;
+
+/// Default of [`ReaderOptions::session_gap_s`]: the longest forward step, in seconds, between
+/// two consecutive logged timestamps that still continues one recording session.
+///
+/// A label file that appends several sessions (Udacity's simulator appends to
+/// `driving_log.csv` each time the user records; SullyChen's `data.txt` and a generic CSV can
+/// be concatenations) jumps back in time, or far forward, between them. Frames inside a
+/// session are at most a few tenths of a second apart even with dropped frames (the formats
+/// record at 10–30 FPS), while stopping and restarting a recorder takes longer than a few
+/// seconds; 5 s is far from both, so a stall of a second or two does not cut a drive in
+/// two and a restart is not taken for part of the same drive. A sequence boundary only
+/// restarts the split blocks and keeps `--min-gap-s` and `--fps` from reaching across it, so
+/// either mistake costs little.
+pub const SESSION_GAP_S: f64 = 5.0;
 
 /// Recording formats.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -126,6 +149,12 @@ pub struct ReaderOptions {
     pub max_gap_s: f64,
     /// Skip bad rows (reported in [`Recording::skipped`]) instead of failing.
     pub skip_bad: bool,
+    /// Recordings whose label file has no sequence ids (Udacity, SullyChen, generic CSV
+    /// without `sequence_id`) and logs timestamps: a timestamp earlier than the previous
+    /// frame's, or later by more than this many seconds, starts a new sequence
+    /// ([`Recording::sequences`]); default [`SESSION_GAP_S`], > 0 (`inf`: only backward jumps).
+    /// A repeated timestamp stays an error.
+    pub session_gap_s: f64,
 }
 
 impl Default for ReaderOptions {
@@ -139,6 +168,94 @@ impl Default for ReaderOptions {
             steering_log: None,
             max_gap_s: 0.1,
             skip_bad: false,
+            session_gap_s: SESSION_GAP_S,
+        }
+    }
+}
+
+impl ReaderOptions {
+    /// Checks the ranges given on the fields the readers share.
+    pub fn validate(&self) -> Result<()> {
+        if self.session_gap_s.is_nan() || self.session_gap_s <= 0.0 {
+            return Err(DataError::option(
+                "reader.session_gap_s",
+                self.session_gap_s,
+                "must be a positive number of seconds",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Why a sequence of a [`Recording`] starts where it does.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SequenceStart {
+    /// The first frame of the recording.
+    First,
+    /// The label file's `sequence_id` column.
+    Column,
+    /// The timestamp went back: a new recording session was appended.
+    TimeWentBack {
+        /// Timestamp of the previous frame, seconds.
+        previous_s: f64,
+        /// Line of the previous frame.
+        previous_line: u64,
+    },
+    /// The timestamp jumped forward by more than [`ReaderOptions::session_gap_s`].
+    Gap {
+        /// Timestamp of the previous frame, seconds.
+        previous_s: f64,
+        /// Line of the previous frame.
+        previous_line: u64,
+    },
+}
+
+/// One sequence (drive, recording session) of a [`Recording`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SequenceInfo {
+    /// Its `sequence_id`.
+    pub sequence_id: u32,
+    /// Index of its first frame in [`Recording::samples`].
+    pub first_sample: usize,
+    /// Line of the label file that lists its first frame (1-based; 0 when none).
+    pub line: u64,
+    /// Its number of frames.
+    pub samples: usize,
+    /// Timestamps of its first and last frames, seconds.
+    pub span_s: (f64, f64),
+    /// Why it starts there.
+    pub start: SequenceStart,
+}
+
+impl std::fmt::Display for SequenceInfo {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "sequence {}: {} frames from frame {} (line {}), {:.3} s to {:.3} s",
+            self.sequence_id,
+            self.samples,
+            self.first_sample,
+            self.line,
+            self.span_s.0,
+            self.span_s.1
+        )?;
+        match self.start {
+            SequenceStart::First | SequenceStart::Column => Ok(()),
+            SequenceStart::TimeWentBack {
+                previous_s,
+                previous_line,
+            } => write!(
+                f,
+                "; time went back from {previous_s:.3} s (line {previous_line}): a new session"
+            ),
+            SequenceStart::Gap {
+                previous_s,
+                previous_line,
+            } => write!(
+                f,
+                "; {:.3} s after the previous frame (line {previous_line}): a new session",
+                self.span_s.0 - previous_s
+            ),
         }
     }
 }
@@ -152,6 +269,8 @@ pub struct Recording {
     pub label_file: PathBuf,
     /// The samples, in recording order.
     pub samples: Vec<Sample>,
+    /// Its sequences, in order of their first frame.
+    pub sequences: Vec<SequenceInfo>,
     /// Rows skipped with `--skip-bad` (and video frames dropped for the gap).
     pub skipped: Vec<Skipped>,
     /// The video, for [`Format::Video`].
@@ -236,6 +355,7 @@ pub fn read_recording(
     format: Option<Format>,
     opts: &ReaderOptions,
 ) -> Result<Recording> {
+    opts.validate()?;
     let format = match format {
         Some(f) => f,
         None => detect_format(input)?,
@@ -256,6 +376,7 @@ pub fn read_recording(
     tracing::info!(
         format = %rec.format,
         samples = rec.samples.len(),
+        sequences = rec.sequences.len(),
         skipped = rec.skipped.len(),
         "read recording"
     );
@@ -277,20 +398,21 @@ impl RowErrors {
         }
     }
 
-    /// Unwraps a CSV record with its line: a malformed row is recorded (and `None` returned)
-    /// or returned as an error, like any bad row.
+    /// Unwraps a CSV record of `text` with its line: a malformed row is recorded (and `None`
+    /// returned) or returned as an error, like any bad row.
     pub fn record(
         &mut self,
         path: &Path,
+        text: &CsvText,
         rec: csv::Result<csv::StringRecord>,
     ) -> Result<Option<(csv::StringRecord, u64)>> {
         match rec {
             Ok(r) => {
-                let line = r.position().map_or(0, |p| p.line());
+                let line = text.line(r.position());
                 Ok(Some((r, line)))
             }
             Err(e) => {
-                let line = e.position().map_or(0, |p| p.line());
+                let line = text.line(e.position());
                 self.handle(path, line, format!("malformed row: {e}"))?;
                 Ok(None)
             }
@@ -335,16 +457,54 @@ pub(crate) fn check_deg(deg: f64, col: &str, raw: &str) -> std::result::Result<f
     Ok(deg as f32)
 }
 
-/// Checks that timestamps increase within each sequence; returns the offending sample.
+/// How a reader's samples get their sequence ids.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) enum Sequences {
+    /// As read (a `sequence_id` column, or one sequence for a video).
+    AsRead,
+    /// Cut into recording sessions where the logged time goes back or jumps forward by more
+    /// than the gap (seconds); the samples all come in with sequence 0.
+    Sessions(f64),
+}
+
+/// Checks that timestamps increase within each sequence (equal ones too with `allow_equal`),
+/// cutting sessions first as `sequences` says (see [`ReaderOptions::session_gap_s`]); returns
+/// the sequences. A sample whose time does not increase is an error (or skipped).
 pub(crate) fn check_monotonic(
     samples: &mut Vec<Sample>,
     path: &Path,
     errors: &mut RowErrors,
     allow_equal: bool,
-) -> Result<()> {
+    sequences: Sequences,
+) -> Result<Vec<SequenceInfo>> {
     let mut last: std::collections::HashMap<u32, (f64, u64)> = Default::default();
     let mut keep = Vec::with_capacity(samples.len());
-    for s in samples.drain(..) {
+    let mut starts: Vec<(u32, SequenceStart)> = Vec::new();
+    let mut prev: Option<(f64, u64)> = None;
+    for mut s in samples.drain(..) {
+        if let Sequences::Sessions(gap_s) = sequences {
+            let seq = starts.last().map_or(0, |&(id, _)| id);
+            let start = match prev {
+                None => Some(SequenceStart::First),
+                Some((t, line)) if s.timestamp_s < t => Some(SequenceStart::TimeWentBack {
+                    previous_s: t,
+                    previous_line: line,
+                }),
+                Some((t, line)) if s.timestamp_s - t > gap_s => Some(SequenceStart::Gap {
+                    previous_s: t,
+                    previous_line: line,
+                }),
+                Some(_) => None,
+            };
+            s.sequence_id = match start {
+                Some(start) => {
+                    let id = if starts.is_empty() { 0 } else { seq + 1 };
+                    starts.push((id, start));
+                    id
+                }
+                None => seq,
+            };
+        }
         if let Some(&(t, line)) = last.get(&s.sequence_id) {
             if s.timestamp_s < t || (s.timestamp_s == t && !allow_equal) {
                 errors.handle(
@@ -359,10 +519,52 @@ pub(crate) fn check_monotonic(
             }
         }
         last.insert(s.sequence_id, (s.timestamp_s, s.line));
+        prev = Some((s.timestamp_s, s.line));
         keep.push(s);
     }
     *samples = keep;
-    Ok(())
+    Ok(sequence_infos(samples, &starts))
+}
+
+/// The sequences of `samples` in order of their first frame; `starts` says why each starts
+/// (a sequence missing from it starts with the recording or by its `sequence_id`).
+pub(crate) fn sequence_infos(
+    samples: &[Sample],
+    starts: &[(u32, SequenceStart)],
+) -> Vec<SequenceInfo> {
+    let mut out: Vec<SequenceInfo> = Vec::new();
+    let mut at: std::collections::HashMap<u32, usize> = Default::default();
+    for (i, s) in samples.iter().enumerate() {
+        match at.get(&s.sequence_id) {
+            Some(&k) => {
+                let q = &mut out[k];
+                q.samples += 1;
+                q.span_s.0 = q.span_s.0.min(s.timestamp_s);
+                q.span_s.1 = q.span_s.1.max(s.timestamp_s);
+            }
+            None => {
+                let start = starts
+                    .iter()
+                    .find(|(id, _)| *id == s.sequence_id)
+                    .map(|&(_, st)| st)
+                    .unwrap_or(if out.is_empty() {
+                        SequenceStart::First
+                    } else {
+                        SequenceStart::Column
+                    });
+                at.insert(s.sequence_id, out.len());
+                out.push(SequenceInfo {
+                    sequence_id: s.sequence_id,
+                    first_sample: i,
+                    line: s.line,
+                    samples: 1,
+                    span_s: (s.timestamp_s, s.timestamp_s),
+                    start,
+                });
+            }
+        }
+    }
+    out
 }
 
 /// Fails when a label file gave no samples: `header` says whether it had a header line;

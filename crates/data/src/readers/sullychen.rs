@@ -14,8 +14,8 @@ use std::io::BufRead;
 use std::path::Path;
 
 use super::{
-    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg, check_monotonic,
-    check_not_empty, parse_angle,
+    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, Sequences, check_deg,
+    check_monotonic, check_not_empty, parse_angle,
 };
 use crate::error::{DataError, Result};
 
@@ -87,7 +87,13 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             path.display()
         )));
     }
-    check_monotonic(&mut samples, path, &mut errors, false)?;
+    // Dated lines: appended sessions start where the time goes back or jumps forward.
+    let sequences = if needs_fps {
+        Sequences::AsRead
+    } else {
+        Sequences::Sessions(opts.session_gap_s)
+    };
+    let sequences = check_monotonic(&mut samples, path, &mut errors, false, sequences)?;
     check_not_empty(&samples, path, &errors, false)?;
     Ok(Recording {
         format: Format::SullyChen,
@@ -97,6 +103,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             path.display()
         ),
         samples,
+        sequences,
         skipped: errors.skipped,
         video: None,
     })

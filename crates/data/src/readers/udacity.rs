@@ -20,9 +20,10 @@
 use std::path::Path;
 
 use super::{
-    Camera, Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, check_deg,
+    Camera, Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, Sequences, check_deg,
     check_monotonic, check_not_empty, parse_angle,
 };
+use crate::csv_text::CsvText;
 use crate::error::{DataError, Result};
 
 const MPH_TO_MPS: f64 = 0.447_04;
@@ -37,12 +38,13 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     }
     let base = path.parent().unwrap_or(Path::new("."));
     let range = opts.norm_range_deg.unwrap_or(25.0);
-    let mut rdr = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .trim(csv::Trim::All)
-        .flexible(true)
-        .from_path(path)
-        .map_err(|e| DataError::io(path, std::io::Error::other(e.to_string())))?;
+    let text = CsvText::read(path)?;
+    let mut rdr = text.reader(
+        csv::ReaderBuilder::new()
+            .has_headers(false)
+            .trim(csv::Trim::All)
+            .flexible(true),
+    );
     let cams: &[(usize, f64)] = match opts.camera {
         Camera::Center => &[(0, 0.0)],
         Camera::Left => &[(1, 1.0)],
@@ -56,7 +58,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let mut needs_fps = false;
     let mut saw_header = false;
     for rec in rdr.records() {
-        let Some((rec, line)) = errors.record(path, rec)? else {
+        let Some((rec, line)) = errors.record(path, &text, rec)? else {
             continue;
         };
         if line == 1
@@ -131,7 +133,15 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             path.display()
         )));
     }
-    check_monotonic(&mut samples, path, &mut errors, opts.camera == Camera::All)?;
+    // Timestamps from the image names: the simulator appends a session each time the user
+    // records, so the time goes back or jumps forward where one starts.
+    let sequences = if needs_fps {
+        Sequences::AsRead
+    } else {
+        Sequences::Sessions(opts.session_gap_s)
+    };
+    let all = opts.camera == Camera::All;
+    let sequences = check_monotonic(&mut samples, path, &mut errors, all, sequences)?;
     check_not_empty(&samples, path, &errors, saw_header)?;
     Ok(Recording {
         format: Format::Udacity,
@@ -143,6 +153,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             opts.steering_ratio
         ),
         samples,
+        sequences,
         skipped: errors.skipped,
         video: None,
     })

@@ -248,10 +248,8 @@ fn find_log(input: &Path, video: &Path, opts: &ReaderOptions) -> Result<PathBuf>
 
 /// Reads the steering log `timestamp_s,steering_deg`, sorted and checked.
 pub fn read_log(path: &Path) -> Result<Vec<(f64, f64)>> {
-    let mut rdr = csv::ReaderBuilder::new()
-        .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| DataError::io(path, std::io::Error::other(e.to_string())))?;
+    let text = crate::csv_text::CsvText::read(path)?;
+    let mut rdr = text.reader(csv::ReaderBuilder::new().trim(csv::Trim::All));
     let h = rdr
         .headers()
         .map_err(|e| DataError::parse(path, 1, e.to_string()))?
@@ -271,10 +269,9 @@ pub fn read_log(path: &Path) -> Result<Vec<(f64, f64)>> {
     };
     let mut out: Vec<(f64, f64)> = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|e| {
-            DataError::parse(path, e.position().map_or(0, |p| p.line()), e.to_string())
-        })?;
-        let line = rec.position().map_or(0, |p| p.line());
+        let rec =
+            rec.map_err(|e| DataError::parse(path, text.line(e.position()), e.to_string()))?;
+        let line = text.line(rec.position());
         let t =
             parse_angle(&rec[tc], "timestamp_s").map_err(|m| DataError::parse(path, line, m))?;
         let s =
@@ -403,6 +400,7 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
             info.fps,
             log_path.display()
         ),
+        sequences: super::sequence_infos(&samples, &[]),
         samples,
         skipped,
         video: Some(info),

@@ -22,9 +22,6 @@
 pub mod pilotnet;
 pub mod resnet;
 
-use std::fmt;
-use std::str::FromStr;
-
 use serde::{Deserialize, Serialize};
 use tch::nn::{self, ModuleT};
 use tch::{Device, Kind, Tensor};
@@ -32,6 +29,7 @@ use tch::{Device, Kind, Tensor};
 use crate::error::{NnError, Result};
 pub use pilotnet::{Activation, PilotNet, PilotNetConfig};
 pub use resnet::{ResNet18, ResNet18Config};
+pub use steerlab_spec::{Arch, Precision};
 
 /// Channels of a model input frame (Y, U, V).
 pub const INPUT_CHANNELS: i64 = 3;
@@ -69,60 +67,11 @@ pub fn normalize_batch(u8_nchw: &Tensor) -> Tensor {
     x
 }
 
-/// The arithmetic of the convolutions and fully connected layers.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-pub enum Precision {
-    /// Everything in fp32 (the default).
-    #[default]
-    #[serde(rename = "fp32")]
-    Fp32,
-    /// Mixed precision: convolutions and linear layers take bfloat16 inputs and bfloat16
-    /// copies of the weights (on CPUs with AMX / AVX-512 BF16, oneDNN's fast paths);
-    /// activations, pooling and batch norm work on the bfloat16 activations (batch norm with
-    /// fp32 parameters and statistics); the output, the loss, the gradients of the fp32
-    /// master weights and Adam stay fp32. The casts are those of PyTorch's CPU autocast
-    /// (`torch.autocast("cpu", torch.bfloat16)`), done in the forward pass.
-    #[serde(rename = "bf16-mixed")]
-    Bf16Mixed,
-}
-
-impl Precision {
-    /// The name used on the command line and in configs (`fp32`, `bf16-mixed`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Precision::Fp32 => "fp32",
-            Precision::Bf16Mixed => "bf16-mixed",
-        }
-    }
-
-    /// The reduced kind the layers compute in, if any.
-    pub fn compute_kind(self) -> Option<Kind> {
-        match self {
-            Precision::Fp32 => None,
-            Precision::Bf16Mixed => Some(Kind::BFloat16),
-        }
-    }
-}
-
-impl fmt::Display for Precision {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for Precision {
-    type Err = NnError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.to_ascii_lowercase().as_str() {
-            "fp32" => Ok(Precision::Fp32),
-            "bf16-mixed" => Ok(Precision::Bf16Mixed),
-            _ => Err(NnError::InvalidConfig {
-                key: "precision".into(),
-                value: s.into(),
-                reason: "expected fp32 or bf16-mixed".into(),
-            }),
-        }
+/// The reduced kind the layers compute in under `precision`, if any.
+pub fn compute_kind(precision: Precision) -> Option<Kind> {
+    match precision {
+        Precision::Fp32 => None,
+        Precision::Bf16Mixed => Some(Kind::BFloat16),
     }
 }
 
@@ -216,58 +165,6 @@ fn is_channels_last(xs: &Tensor) -> bool {
     }
     true
 }
-/// The network architecture.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-pub enum Arch {
-    /// NVIDIA's PilotNet ([`PilotNet`]).
-    #[default]
-    #[serde(rename = "pilotnet")]
-    PilotNet,
-    /// ResNet-18 with a one-output head ([`ResNet18`]).
-    #[serde(rename = "resnet18")]
-    ResNet18,
-}
-
-impl Arch {
-    /// Every architecture, in table order.
-    pub const ALL: [Arch; 2] = [Arch::PilotNet, Arch::ResNet18];
-
-    /// The name used on the command line, in configs and in files (`pilotnet`, `resnet18`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Arch::PilotNet => "pilotnet",
-            Arch::ResNet18 => "resnet18",
-        }
-    }
-
-    /// Names of the regression head's variables (re-initialised on import when their shape
-    /// differs, e.g. from an ImageNet classifier).
-    pub fn head_names(self) -> [&'static str; 2] {
-        match self {
-            Arch::PilotNet => ["fc4.weight", "fc4.bias"],
-            Arch::ResNet18 => ["fc.weight", "fc.bias"],
-        }
-    }
-}
-
-impl fmt::Display for Arch {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for Arch {
-    type Err = NnError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        match s.to_ascii_lowercase().as_str() {
-            "pilotnet" => Ok(Arch::PilotNet),
-            "resnet18" => Ok(Arch::ResNet18),
-            _ => Err(NnError::UnknownArch { name: s.into() }),
-        }
-    }
-}
-
 /// PyTorch's default weight initialisation of `nn.Linear` and `nn.Conv2d`
 /// (`kaiming_uniform_(w, a=√5)`): uniform in ±1/√fan_in. (tch's own default uses the ReLU
 /// gain, a bound √6 times wider.)
@@ -458,7 +355,7 @@ impl SteeringModel {
     /// - as [`SteeringModel::forward_t`]
     pub fn forward_in(&self, xs: &Tensor, train: bool, precision: Precision) -> Tensor {
         let xs = &channels_last(xs);
-        let kind = precision.compute_kind();
+        let kind = compute_kind(precision);
         let out = match &self.net {
             Net::PilotNet(n) => n.forward_in(xs, train, kind),
             Net::ResNet18(n) => n.forward_in(xs, train, kind),

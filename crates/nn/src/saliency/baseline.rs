@@ -22,55 +22,36 @@
 //!   Baselines", Distill 2020, [doi:10.23915/distill.00022](https://doi.org/10.23915/distill.00022)
 //!   (blurred and uniform baselines).
 
-use std::fmt;
-use std::str::FromStr;
-
-use serde::{Deserialize, Serialize};
 use steerlab_data::color::rgb_to_yuv;
 use tch::Tensor;
 
 use crate::error::{NnError, Result};
 use crate::model::{INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH};
 
-/// Default σ of the [`Baseline::Blur`] baseline, pixels of the 66×200 input.
-pub const DEFAULT_BLUR_SIGMA_PX: f64 = 5.0;
+pub use steerlab_spec::saliency::{
+    Baseline, DEFAULT_BLUR_SIGMA_PX, MAX_BLUR_SIGMA_PX, check_blur_sigma,
+};
 
-/// Largest accepted σ of the blur baseline, pixels.
-pub const MAX_BLUR_SIGMA_PX: f64 = 100.0;
-
-/// The baseline x′ of Integrated Gradients; see the module docs for the values.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Baseline {
-    /// An all-black RGB frame: model input (−1, 0.00392, 0.00392) (the default).
-    #[default]
-    Black,
-    /// The input Gaussian-blurred per channel.
-    Blur,
-    /// A uniform mid-grey RGB (128, 128, 128) frame: model input 0.00392 in every plane.
-    Uniform,
-}
-
-impl Baseline {
-    /// Every baseline.
-    pub const ALL: [Baseline; 3] = [Baseline::Black, Baseline::Blur, Baseline::Uniform];
-
-    /// The name used on the command line and in configs (`black`, `blur`, `uniform`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Baseline::Black => "black",
-            Baseline::Blur => "blur",
-            Baseline::Uniform => "uniform",
-        }
-    }
-
+/// The baseline inputs of a [`Baseline`] (a trait, so `baseline.of(..)` reads as before the
+/// vocabulary moved to `steerlab-spec`).
+pub trait BaselineOf {
     /// The baselines of a batch of model inputs; `blur_sigma_px` is used by [`Baseline::Blur`]
     /// only (finite, in (0, [`MAX_BLUR_SIGMA_PX`]]).
     ///
     /// # Shapes
     /// - `xs`: `[batch_size, 3, H, W]`, float in [-1, 1] (H, W ≥ 1; 66×200 for the models)
     /// - output: same shape, kind and device
-    pub fn of(self, xs: &Tensor, blur_sigma_px: f64) -> Result<Tensor> {
+    fn of(self, xs: &Tensor, blur_sigma_px: f64) -> Result<Tensor>;
+}
+
+impl BaselineOf for Baseline {
+    /// The baselines of a batch of model inputs; `blur_sigma_px` is used by [`Baseline::Blur`]
+    /// only (finite, in (0, [`MAX_BLUR_SIGMA_PX`]]).
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, H, W]`, float in [-1, 1] (H, W ≥ 1; 66×200 for the models)
+    /// - output: same shape, kind and device
+    fn of(self, xs: &Tensor, blur_sigma_px: f64) -> Result<Tensor> {
         let size = xs.size();
         if size.len() != 4 || size[1] != INPUT_CHANNELS || !xs.is_floating_point() {
             return Err(NnError::InputShape {
@@ -92,41 +73,6 @@ impl Baseline {
             Baseline::Uniform => Ok(constant([128, 128, 128])),
             Baseline::Blur => gaussian_blur(xs, blur_sigma_px),
         }
-    }
-}
-
-impl fmt::Display for Baseline {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for Baseline {
-    type Err = NnError;
-
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let norm = s.to_ascii_lowercase();
-        Baseline::ALL
-            .into_iter()
-            .find(|b| b.as_str() == norm)
-            .ok_or_else(|| NnError::UnknownOption {
-                what: "baseline".into(),
-                name: s.into(),
-                expected: Baseline::ALL.map(Baseline::as_str).join(", "),
-            })
-    }
-}
-
-/// Checks σ of the blur baseline: finite and in (0, [`MAX_BLUR_SIGMA_PX`]].
-pub fn check_blur_sigma(sigma_px: f64) -> Result<()> {
-    if sigma_px.is_finite() && sigma_px > 0.0 && sigma_px <= MAX_BLUR_SIGMA_PX {
-        Ok(())
-    } else {
-        Err(NnError::InvalidConfig {
-            key: "blur_sigma_px".into(),
-            value: sigma_px.to_string(),
-            reason: format!("must be a number of pixels in (0, {MAX_BLUR_SIGMA_PX}]"),
-        })
     }
 }
 

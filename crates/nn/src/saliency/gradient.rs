@@ -26,6 +26,8 @@ use rand_chacha::rand_core::{Rng, SeedableRng};
 use tch::Tensor;
 
 use crate::error::{NnError, Result};
+use steerlab_spec::saliency::{SmoothGradOptions, check_smoothgrad};
+
 use crate::saliency::integrated_gradients::{
     check_batch, check_batch_shape, first_non_finite, weighted_gradients,
 };
@@ -67,19 +69,6 @@ where
         return Err(non_finite("gradient", i));
     }
     Ok(grads)
-}
-
-/// SmoothGrad options.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SmoothGradOptions {
-    /// Noisy samples per image (≥ 1).
-    pub samples: usize,
-    /// σ of the noise as a fraction of the input range (finite, ≥ 0; σ = fraction × 2).
-    pub stdev_fraction: f64,
-    /// Points per forward/backward pass (≥ 1).
-    pub batch: usize,
-    /// Seed of the noise.
-    pub seed: u64,
 }
 
 /// SmoothGrad of every image: the mean of `|∇f(x + ε)|` over noisy samples; see the module
@@ -145,25 +134,6 @@ where
         return Err(non_finite("gradient", i));
     }
     Ok(mean)
-}
-
-/// Checks SmoothGrad's options: samples in 1..=10 000, σ fraction finite in [0, 10].
-pub(crate) fn check_smoothgrad(samples: usize, stdev_fraction: f64) -> Result<()> {
-    if !(1..=10_000).contains(&samples) {
-        return Err(NnError::InvalidConfig {
-            key: "smoothgrad_samples".into(),
-            value: samples.to_string(),
-            reason: "must be in 1..=10000".into(),
-        });
-    }
-    if !(stdev_fraction.is_finite() && (0.0..=10.0).contains(&stdev_fraction)) {
-        return Err(NnError::InvalidConfig {
-            key: "smoothgrad_stdev".into(),
-            value: stdev_fraction.to_string(),
-            reason: "must be a fraction of the input range in [0, 10]".into(),
-        });
-    }
-    Ok(())
 }
 
 fn non_finite(what: &str, image: usize) -> NnError {

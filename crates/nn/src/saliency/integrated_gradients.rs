@@ -24,70 +24,14 @@
 //! M. Sundararajan, A. Taly, Q. Yan, "Axiomatic Attribution for Deep Networks", ICML 2017,
 //! [arXiv:1703.01365](https://arxiv.org/abs/1703.01365).
 
-use serde::{Deserialize, Serialize};
 use tch::{Kind, Tensor};
 
+use serde::{Deserialize, Serialize};
+use steerlab_spec::saliency::IgOptions;
+
 use crate::error::{NnError, Result};
-use crate::saliency::quadrature::Integration;
 
-/// Default number of integration steps (Captum's `n_steps`).
-pub const DEFAULT_STEPS: usize = 50;
-
-/// Largest accepted number of integration steps.
-pub const MAX_STEPS: usize = 100_000;
-
-/// Options of [`integrated_gradients`].
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct IgOptions {
-    /// Integration steps (points on the path per image), default 50; ≥ 1 for Gauss–Legendre,
-    /// ≥ 2 for the Riemann rules.
-    pub steps: usize,
-    /// The quadrature rule, default Gauss–Legendre.
-    pub integration: Integration,
-    /// Interpolation points per forward/backward pass (≥ 1), default 50.
-    pub batch: usize,
-}
-
-impl Default for IgOptions {
-    fn default() -> Self {
-        Self {
-            steps: DEFAULT_STEPS,
-            integration: Integration::GaussLegendre,
-            batch: 50,
-        }
-    }
-}
-
-impl IgOptions {
-    /// Checks `steps` (for the rule, ≤ [`MAX_STEPS`]) and `batch` (≥ 1).
-    pub fn validate(&self) -> Result<()> {
-        if self.steps > MAX_STEPS {
-            return Err(NnError::InvalidConfig {
-                key: "steps".into(),
-                value: self.steps.to_string(),
-                reason: format!("must be at most {MAX_STEPS}"),
-            });
-        }
-        if self.steps < self.integration.min_steps() {
-            self.integration.points_and_weights(self.steps)?; // the error naming the rule
-        }
-        check_batch(self.batch)
-    }
-}
-
-/// Checks a batch size (≥ 1).
-pub(crate) fn check_batch(batch: usize) -> Result<()> {
-    if batch >= 1 {
-        Ok(())
-    } else {
-        Err(NnError::InvalidConfig {
-            key: "batch".into(),
-            value: batch.to_string(),
-            reason: "must be at least 1".into(),
-        })
-    }
-}
+pub(crate) use steerlab_spec::saliency::check_batch;
 
 /// How far the attributions of each image are from completeness.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -341,6 +285,7 @@ pub(crate) fn first_non_finite(xs: &Tensor) -> Result<Option<usize>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use steerlab_spec::saliency::Integration;
     use tch::Device;
 
     fn linear(w: &Tensor, b: f64) -> impl Fn(&Tensor) -> Tensor + '_ {

@@ -64,15 +64,10 @@ pub mod baseline;
 pub mod gradient;
 pub mod integrated_gradients;
 pub mod npy;
-pub mod quadrature;
 pub mod visualbackprop;
-
-use std::fmt;
-use std::str::FromStr;
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
-use serde::{Deserialize, Serialize};
 use steerlab_data::SteerDataset;
 use tch::{Device, Kind, Tensor};
 
@@ -80,174 +75,20 @@ use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
 use crate::model::{INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH, SteeringModel, normalize_batch};
 
-pub use baseline::{Baseline, DEFAULT_BLUR_SIGMA_PX};
-pub use gradient::{SmoothGradOptions, smoothgrad, vanilla_gradient};
-pub use integrated_gradients::{Completeness, IgOptions, IgOutput, integrated_gradients};
+pub use baseline::BaselineOf;
+pub use gradient::{smoothgrad, vanilla_gradient};
+pub use integrated_gradients::{Completeness, IgOutput, integrated_gradients};
 pub use npy::{read_npy, write_attributions_npy, write_map_npy, write_npy, write_npy_tensor};
-pub use quadrature::Integration;
+pub use steerlab_spec::quadrature;
+pub use steerlab_spec::saliency::{
+    Baseline, DEFAULT_BATCH, DEFAULT_BLUR_SIGMA_PX, DEFAULT_SMOOTHGRAD_SAMPLES,
+    DEFAULT_SMOOTHGRAD_STDEV, DEFAULT_STEPS, ExplanationSummary, IgOptions, Integration,
+    MAX_BLUR_SIGMA_PX, MAX_STEPS, Method, SaliencyConfig, SmoothGradOptions,
+};
 pub use visualbackprop::visualbackprop;
 
-/// Default of [`SaliencyConfig::smoothgrad_samples`].
-pub const DEFAULT_SMOOTHGRAD_SAMPLES: usize = 25;
-/// Default of [`SaliencyConfig::smoothgrad_stdev`] (15 % of the input range: σ = 0.3).
-pub const DEFAULT_SMOOTHGRAD_STDEV: f64 = 0.15;
-/// Default of [`SaliencyConfig::batch`]: one PilotNet image's 50 IG points per pass.
-pub const DEFAULT_BATCH: usize = 50;
 /// Images read from a dataset at a time by [`explain_frames`] (bounds memory).
 pub const FRAMES_PER_CHUNK: usize = 32;
-
-/// The saliency method.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
-pub enum Method {
-    /// Integrated Gradients (the default, the paper's method).
-    #[default]
-    #[serde(rename = "ig")]
-    IntegratedGradients,
-    /// The absolute gradient of the output.
-    #[serde(rename = "gradient")]
-    Gradient,
-    /// SmoothGrad over the absolute gradient.
-    #[serde(rename = "smoothgrad")]
-    SmoothGrad,
-    /// VisualBackProp (PilotNet only).
-    #[serde(rename = "visualbackprop")]
-    VisualBackProp,
-}
-
-impl Method {
-    /// Every method.
-    pub const ALL: [Method; 4] = [
-        Method::IntegratedGradients,
-        Method::Gradient,
-        Method::SmoothGrad,
-        Method::VisualBackProp,
-    ];
-
-    /// The name used on the command line, in configs and files (`ig`, `gradient`,
-    /// `smoothgrad`, `visualbackprop`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Method::IntegratedGradients => "ig",
-            Method::Gradient => "gradient",
-            Method::SmoothGrad => "smoothgrad",
-            Method::VisualBackProp => "visualbackprop",
-        }
-    }
-
-    /// Whether the method produces per-element attributions (all but VisualBackProp).
-    pub fn has_attributions(self) -> bool {
-        self != Method::VisualBackProp
-    }
-}
-
-impl fmt::Display for Method {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.as_str())
-    }
-}
-
-impl FromStr for Method {
-    type Err = NnError;
-
-    /// Parses the name (case-insensitive; `integrated-gradients` and `vbp` are accepted too).
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        let norm = s.to_ascii_lowercase().replace('_', "-");
-        let alias = match norm.as_str() {
-            "integrated-gradients" => "ig",
-            "vbp" => "visualbackprop",
-            other => other,
-        };
-        Method::ALL
-            .into_iter()
-            .find(|m| m.as_str() == alias)
-            .ok_or_else(|| NnError::UnknownOption {
-                what: "saliency method".into(),
-                name: s.into(),
-                expected: Method::ALL.map(Method::as_str).join(", "),
-            })
-    }
-}
-
-/// How saliency is computed; see the module docs for the conventions.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default, deny_unknown_fields)]
-pub struct SaliencyConfig {
-    /// The method (default `ig`).
-    pub method: Method,
-    /// IG: integration steps per image (default 50; ≥ 1 for Gauss–Legendre, ≥ 2 for the
-    /// Riemann rules, ≤ 100 000).
-    pub steps: usize,
-    /// IG: the quadrature rule (default `gauss-legendre`).
-    pub integration: Integration,
-    /// IG: the baseline (default `black`).
-    pub baseline: Baseline,
-    /// IG with the `blur` baseline: σ of the Gaussian, pixels (default 5; in (0, 100]).
-    pub blur_sigma_px: f64,
-    /// Points (interpolation points, noisy samples or images) per forward/backward pass
-    /// (default 50, ≥ 1). Larger batches are faster up to memory: a PilotNet point needs
-    /// about 1 MB of activations, a ResNet-18 point about 10 MB.
-    pub batch: usize,
-    /// SmoothGrad: noisy samples per image (default 25; 1..=10 000).
-    pub smoothgrad_samples: usize,
-    /// SmoothGrad: σ of the noise as a fraction of the input range [-1, 1] (default 0.15,
-    /// i.e. σ = 0.3 in input units; in [0, 10]).
-    pub smoothgrad_stdev: f64,
-    /// Seed of SmoothGrad's noise (default 0).
-    pub seed: u64,
-}
-
-impl Default for SaliencyConfig {
-    fn default() -> Self {
-        Self {
-            method: Method::IntegratedGradients,
-            steps: integrated_gradients::DEFAULT_STEPS,
-            integration: Integration::GaussLegendre,
-            baseline: Baseline::Black,
-            blur_sigma_px: DEFAULT_BLUR_SIGMA_PX,
-            batch: DEFAULT_BATCH,
-            smoothgrad_samples: DEFAULT_SMOOTHGRAD_SAMPLES,
-            smoothgrad_stdev: DEFAULT_SMOOTHGRAD_STDEV,
-            seed: 0,
-        }
-    }
-}
-
-impl SaliencyConfig {
-    /// The default configuration of `method`.
-    pub fn new(method: Method) -> Self {
-        Self {
-            method,
-            ..Self::default()
-        }
-    }
-
-    /// Checks every field's range (all of them, whichever the method, so a bad value in a
-    /// config file is reported even when unused).
-    pub fn validate(&self) -> Result<()> {
-        self.ig_options().validate()?;
-        baseline::check_blur_sigma(self.blur_sigma_px)?;
-        gradient::check_smoothgrad(self.smoothgrad_samples, self.smoothgrad_stdev)
-    }
-
-    /// The Integrated Gradients options of this configuration.
-    pub fn ig_options(&self) -> IgOptions {
-        IgOptions {
-            steps: self.steps,
-            integration: self.integration,
-            batch: self.batch,
-        }
-    }
-
-    /// The SmoothGrad options of this configuration.
-    pub fn smoothgrad_options(&self) -> SmoothGradOptions {
-        SmoothGradOptions {
-            samples: self.smoothgrad_samples,
-            stdev_fraction: self.smoothgrad_stdev,
-            batch: self.batch,
-            seed: self.seed,
-        }
-    }
-}
 
 /// The saliency of a batch of images.
 #[derive(Debug)]
@@ -277,27 +118,6 @@ pub struct Explanation {
     pub f_x: Vec<f64>,
     /// IG only: `f(x′)`, `δ` and `δ / |f(x) − f(x′)|` per image.
     pub completeness: Option<Completeness>,
-}
-
-/// Averages of an [`Explanation`], for logs and result files.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExplanationSummary {
-    /// The method.
-    pub method: Method,
-    /// Number of images.
-    pub images: usize,
-    /// Number of images whose map is all zero (left out of the mean map).
-    pub zero_maps: usize,
-    /// Mean prediction, degrees.
-    pub mean_f_x_deg: f64,
-    /// IG: mean `f(x′)`, degrees.
-    pub mean_f_baseline_deg: Option<f64>,
-    /// IG: mean `|δ|`, degrees.
-    pub mean_abs_delta_deg: Option<f64>,
-    /// IG: mean `|δ| / |f(x) − f(x′)|` over the images where `f(x) ≠ f(x′)`.
-    pub mean_delta_rel: Option<f64>,
-    /// IG: the largest relative gap.
-    pub max_delta_rel: Option<f64>,
 }
 
 impl Explanation {

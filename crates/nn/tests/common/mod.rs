@@ -5,9 +5,8 @@
 
 use std::path::Path;
 
-use steerlab_data::{
-    DatasetMeta, FrameRecord, PreprocessConfig, SplitOptions, SteerDataset, SteerWriter,
-};
+use steerlab_data::SteerDataset;
+use steerlab_data::test_util::TinySteer;
 
 /// Frame width, height (the models' input).
 pub const W: usize = 200;
@@ -68,25 +67,18 @@ pub fn frame(seed: u64) -> (Vec<u8>, f32) {
 /// Writes `n` frames (seeded by `seed`) at 10 FPS to `path`, split 70/15/15 in blocks of
 /// `block_s` seconds, and opens it.
 pub fn write_dataset(path: &Path, n: usize, seed: u64, block_s: f64) -> SteerDataset {
-    let mut meta = DatasetMeta::yuv(PreprocessConfig::default(), "integration test");
-    meta.split = SplitOptions {
-        fractions: [0.7, 0.15, 0.15],
-        block_s,
-    };
-    let mut w = SteerWriter::create(path, meta).unwrap();
-    for i in 0..n {
-        let (img, steering_deg) = frame(seed.wrapping_mul(1_000_003) + i as u64);
-        let rec = FrameRecord {
-            steering_deg,
-            timestamp_s: i as f64 * 0.1,
-            sequence_id: 0,
-            speed_mps: None,
-            lanes: None,
-        };
-        w.push(&img, &rec).unwrap();
-    }
-    w.finish().unwrap();
-    SteerDataset::open(path).unwrap()
+    // `frame` gives the pixels and their angle together; the angle waits here for the label.
+    let label = std::cell::Cell::new(0.0f32);
+    TinySteer::new(n)
+        .source("integration test")
+        .split([0.7, 0.15, 0.15], block_s)
+        .image(|i, img| {
+            let (pixels, steering_deg) = frame(seed.wrapping_mul(1_000_003) + i as u64);
+            img.copy_from_slice(&pixels);
+            label.set(steering_deg);
+        })
+        .steering(|_, _| label.get())
+        .open(path)
 }
 
 /// A temporary folder with `n` frames in `data.steer` (0.5 s blocks: every split present).

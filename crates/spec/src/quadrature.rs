@@ -32,7 +32,7 @@ use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{NnError, Result};
+use crate::error::{Result, SpecError};
 
 /// How the path integral of Integrated Gradients is approximated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
@@ -87,7 +87,7 @@ impl Integration {
     /// module docs. Errors when `n < min_steps()`.
     pub fn points_and_weights(self, n: usize) -> Result<(Vec<f64>, Vec<f64>)> {
         if n < self.min_steps() {
-            return Err(NnError::InvalidConfig {
+            return Err(SpecError::InvalidConfig {
                 key: "steps".into(),
                 value: n.to_string(),
                 reason: format!(
@@ -128,7 +128,7 @@ impl fmt::Display for Integration {
 }
 
 impl FromStr for Integration {
-    type Err = NnError;
+    type Err = SpecError;
 
     /// Parses the kebab-case name; Captum's spellings (`gausslegendre`, `riemann_trapezoid`, …)
     /// are accepted too.
@@ -142,7 +142,7 @@ impl FromStr for Integration {
         Integration::ALL
             .into_iter()
             .find(|i| i.as_str() == norm)
-            .ok_or_else(|| NnError::UnknownOption {
+            .ok_or_else(|| SpecError::UnknownOption {
                 what: "integration".into(),
                 name: s.into(),
                 expected: Integration::ALL.map(Integration::as_str).join(", "),

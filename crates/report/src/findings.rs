@@ -1,4 +1,5 @@
-//! The paper's research questions answered from an experiment's numbers, each with its
+//! The paper's research questions answered from an experiment's numbers (`findings.md` and
+//! the report's "Research questions"), each with its
 //! uncertainty: a 95 % block-bootstrap interval of the test-MSE difference, resampling the
 //! target test split's time blocks (neighbouring frames are near-duplicates, so frames are not
 //! independent draws). Where the interval contains 0 the sentence says so.
@@ -7,7 +8,17 @@ use std::collections::BTreeMap;
 
 use rand_chacha::ChaCha8Rng;
 use rand_chacha::rand_core::{Rng, SeedableRng};
+use std::path::Path;
+
+use anyhow::Context as _;
 use serde::Serialize;
+use steerlab_lanes::RegionShares;
+use steerlab_spec::Arch;
+use steerlab_spec::run::files as run_files;
+use steerlab_study::attention::AttentionReport;
+use steerlab_study::{Results, Strategy};
+
+use crate::study::{Predictions, open_data};
 
 /// Bootstrap resamples per comparison.
 pub const RESAMPLES: usize = 2000;
@@ -15,14 +26,14 @@ pub const RESAMPLES: usize = 2000;
 /// One comparison of two models of one architecture on the same test frames.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Comparison {
-    /// Architecture (`pilotnet`, `resnet18`).
-    pub arch: String,
+    /// Architecture.
+    pub arch: Arch,
     /// The research question.
     pub question: String,
     /// Baseline strategy.
-    pub baseline: String,
+    pub baseline: Strategy,
     /// Compared strategy.
-    pub strategy: String,
+    pub strategy: Strategy,
     /// MSE of the baseline, deg².
     pub baseline_mse_deg2: f64,
     /// MSE of the compared strategy, deg².
@@ -37,23 +48,34 @@ pub struct Comparison {
     pub significant: bool,
 }
 
-/// The questions: (baseline, compared, wording).
-pub const QUESTIONS: [(&str, &str, &str); 3] = [
-    (
-        "source",
-        "finetuned",
-        "Does fine-tuning on left-hand data improve on the right-hand model?",
-    ),
-    (
-        "source",
-        "source-flipped",
-        "Does pretraining on mirrored right-hand data alone transfer better to left-hand roads?",
-    ),
-    (
-        "finetuned",
-        "finetuned-flipped",
-        "Does fine-tuning from the mirrored pretraining beat fine-tuning from the plain one?",
-    ),
+/// One of the paper's research questions: does `compared` beat `baseline`?
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Question {
+    /// The strategy compared against.
+    pub baseline: Strategy,
+    /// The strategy asked about.
+    pub compared: Strategy,
+    /// The question in words.
+    pub text: &'static str,
+}
+
+/// The paper's three questions.
+pub const QUESTIONS: [Question; 3] = [
+    Question {
+        baseline: Strategy::Source,
+        compared: Strategy::Finetuned,
+        text: "Does fine-tuning on left-hand data improve on the right-hand model?",
+    },
+    Question {
+        baseline: Strategy::Source,
+        compared: Strategy::SourceFlipped,
+        text: "Does pretraining on mirrored right-hand data alone transfer better to left-hand roads?",
+    },
+    Question {
+        baseline: Strategy::Finetuned,
+        compared: Strategy::FinetunedFlipped,
+        text: "Does fine-tuning from the mirrored pretraining beat fine-tuning from the plain one?",
+    },
 ];
 
 /// Per-frame squared errors of two models on the same frames, with the frames' time blocks:
@@ -180,6 +202,111 @@ pub fn sentence(c: &Comparison, model: &str) -> String {
     )
 }
 
+/// The research questions answered per architecture from an experiment folder: (question,
+/// sentence), with the MSE difference's block-bootstrap interval and, where both runs have an
+/// attention analysis of the same images, the Left and Right share differences.
+pub fn answer(
+    dir: &Path,
+    results: &Results,
+    preds: &BTreeMap<String, Predictions>,
+) -> anyhow::Result<Vec<(String, String)>> {
+    let target = open_data(dir, &results.target.path)?;
+    let blocks = steerlab_data::split::time_blocks(
+        target.timestamps_s(),
+        target.sequence_ids(),
+        results.config.target.block_s,
+    );
+    let errors = |run: &str| -> anyhow::Result<(&[usize], Vec<f64>)> {
+        let p = preds
+            .get(run)
+            .with_context(|| format!("{run}: no predictions"))?;
+        let sq = p.truth.iter().zip(&p.pred).map(|(t, y)| (y - t).powi(2));
+        Ok((&p.index, sq.collect()))
+    };
+    let mut out = Vec::new();
+    for &arch in &results.config.archs {
+        for (k, q) in QUESTIONS.iter().enumerate() {
+            let row = |s: Strategy| {
+                results
+                    .rows
+                    .iter()
+                    .find(|r| r.arch == arch && r.strategy == s)
+            };
+            let (Some(a), Some(b)) = (row(q.baseline), row(q.compared)) else {
+                continue;
+            };
+            let (ia, ea) = errors(&a.run)?;
+            let (ib, eb) = errors(&b.run)?;
+            if ia != ib {
+                anyhow::bail!("{} and {} were evaluated on different frames", a.run, b.run);
+            }
+            let bl: Vec<(u32, u64)> = ia
+                .iter()
+                .map(|&i| blocks.get(i).copied().unwrap_or((u32::MAX, i as u64)))
+                .collect();
+            let seed = results.config.seed ^ (k as u64) << 8;
+            let Some((diff, ci, nb)) = block_bootstrap_diff(&ea, &eb, &bl, seed) else {
+                continue;
+            };
+            let c = Comparison {
+                arch,
+                question: q.text.into(),
+                baseline: q.baseline,
+                strategy: q.compared,
+                baseline_mse_deg2: a.mse_deg2,
+                mse_deg2: b.mse_deg2,
+                diff_deg2: diff,
+                ci95_deg2: ci,
+                blocks: nb,
+                significant: ci[0] > 0.0 || ci[1] < 0.0,
+            };
+            let mut text = sentence(&c, arch.display_name());
+            if let Some(shares) = share_comparison(dir, &a.run, &b.run, seed) {
+                text += &format!(" Saliency, {shares}.");
+            }
+            out.push((q.text.to_string(), text));
+        }
+    }
+    Ok(out)
+}
+
+/// The Left and Right share differences (whole image) between two runs' analyses of the same
+/// images, if both have one.
+fn share_comparison(dir: &Path, run_a: &str, run_b: &str, seed: u64) -> Option<String> {
+    let read = |run: &str| {
+        let path = dir
+            .join(run)
+            .join(run_files::SALIENCY_DIR)
+            .join(run_files::SALIENCY_JSON);
+        AttentionReport::read(&path).ok()
+    };
+    let (a, b) = (read(run_a)?, read(run_b)?);
+    let by_frame: BTreeMap<usize, RegionShares> = a
+        .images
+        .iter()
+        .filter_map(|i| Some((i.frame, i.shares?)))
+        .collect();
+    let pairs: Vec<(RegionShares, RegionShares)> = b
+        .images
+        .iter()
+        .filter_map(|i| Some((*by_frame.get(&i.frame)?, i.shares?)))
+        .collect();
+    if pairs.is_empty() {
+        return None;
+    }
+    let part = |what: &str, f: fn(&RegionShares) -> f64, k: u64| {
+        let xa: Vec<f64> = pairs.iter().map(|p| f(&p.0)).collect();
+        let xb: Vec<f64> = pairs.iter().map(|p| f(&p.1)).collect();
+        let (d, ci) = paired_bootstrap_mean_diff(&xa, &xb, seed ^ k)?;
+        Some(share_sentence(what, d, ci, pairs.len()))
+    };
+    Some(format!(
+        "{}; {}",
+        part("Left share", |s| s.left, 1)?,
+        part("Right share", |s| s.right, 2)?
+    ))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -222,10 +349,10 @@ mod tests {
     #[test]
     fn sentences_state_direction_interval_and_significance() {
         let c = Comparison {
-            arch: "pilotnet".into(),
-            question: QUESTIONS[2].2.into(),
-            baseline: "finetuned".into(),
-            strategy: "finetuned-flipped".into(),
+            arch: Arch::PilotNet,
+            question: QUESTIONS[2].text.into(),
+            baseline: Strategy::Finetuned,
+            strategy: Strategy::FinetunedFlipped,
             baseline_mse_deg2: 2.0,
             mse_deg2: 1.5,
             diff_deg2: -0.5,
@@ -274,29 +401,49 @@ mod tests {
     /// fixed per-frame errors through the block bootstrap to the sentence.
     #[test]
     fn sentences_snapshot() {
-        let c = |baseline: &str, strategy: &str, base: f64, mse: f64, ci: [f64; 2]| Comparison {
-            arch: "pilotnet".into(),
-            question: QUESTIONS[0].2.into(),
-            baseline: baseline.into(),
-            strategy: strategy.into(),
-            baseline_mse_deg2: base,
-            mse_deg2: mse,
-            diff_deg2: mse - base,
-            ci95_deg2: ci,
-            blocks: 12,
-            significant: ci[0] > 0.0 || ci[1] < 0.0,
+        let c = |baseline: Strategy, strategy: Strategy, base: f64, mse: f64, ci: [f64; 2]| {
+            Comparison {
+                arch: Arch::PilotNet,
+                question: QUESTIONS[0].text.into(),
+                baseline,
+                strategy,
+                baseline_mse_deg2: base,
+                mse_deg2: mse,
+                diff_deg2: mse - base,
+                ci95_deg2: ci,
+                blocks: 12,
+                significant: ci[0] > 0.0 || ci[1] < 0.0,
+            }
         };
         let mut text = vec![
             sentence(
-                &c("source", "finetuned", 2.0, 0.5, [-2.1, -0.9]),
+                &c(
+                    Strategy::Source,
+                    Strategy::Finetuned,
+                    2.0,
+                    0.5,
+                    [-2.1, -0.9],
+                ),
                 "PilotNet",
             ),
             sentence(
-                &c("source", "source-flipped", 1.0, 1.52, [0.05, 1.68]),
+                &c(
+                    Strategy::Source,
+                    Strategy::SourceFlipped,
+                    1.0,
+                    1.52,
+                    [0.05, 1.68],
+                ),
                 "ResNet-18",
             ),
             sentence(
-                &c("finetuned", "finetuned-flipped", 0.689, 0.7, [-0.2, 0.25]),
+                &c(
+                    Strategy::Finetuned,
+                    Strategy::FinetunedFlipped,
+                    0.689,
+                    0.7,
+                    [-0.2, 0.25],
+                ),
                 "PilotNet",
             ),
             share_sentence("Left share", -3.25, [-5.0, -1.5], 100),
@@ -310,10 +457,10 @@ mod tests {
         let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
         text.push(sentence(
             &Comparison {
-                arch: "resnet18".into(),
-                question: QUESTIONS[2].2.into(),
-                baseline: "finetuned".into(),
-                strategy: "finetuned-flipped".into(),
+                arch: Arch::ResNet18,
+                question: QUESTIONS[2].text.into(),
+                baseline: Strategy::Finetuned,
+                strategy: Strategy::FinetunedFlipped,
                 baseline_mse_deg2: mean(&a),
                 mse_deg2: mean(&b),
                 diff_deg2: d,

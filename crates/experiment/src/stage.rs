@@ -14,11 +14,14 @@ use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::LaneDetector;
 use steerlab_nn::Arch;
 use steerlab_nn::saliency::{read_npy, sample_indices};
+use steerlab_spec::run::files as run_files;
+use steerlab_study::attention::AttentionReport;
+use steerlab_study::layout::files;
+use steerlab_study::{ExperimentConfig, Row};
 
-use super::config::ExperimentConfig;
-use super::table::{Row, model_name};
-use crate::attention::{self, AttentionReport, SplitLanes};
-use crate::progress::Ui;
+use crate::Event;
+use crate::attention::{self, SplitLanes};
+use crate::runner::Timings;
 
 /// Runs the stage and fills the rows' saliency columns.
 pub fn run(
@@ -27,8 +30,8 @@ pub fn run(
     target: &SteerDataset,
     rows: &mut [Row],
     device: tch::Device,
-    ui: &Ui,
-    timings: &mut Vec<(String, f64)>,
+    on_event: &mut dyn FnMut(Event<'_>),
+    timings: &mut Timings,
 ) -> Result<()> {
     let a = &cfg.attention;
     a.saliency.validate()?;
@@ -37,51 +40,45 @@ pub fn run(
     let lanes = SplitLanes::detect(&detector, target, Split::Test)?;
     let test = target.indices(Split::Test);
     let (sample, clamped) = sample_indices(&test, a.samples, a.seed);
-    if clamped && ui.verbose() {
-        eprintln!(
+    if clamped {
+        on_event(Event::Note(&format!(
             "attention: the target test split has {} frames, fewer than attention.samples = {}; using all",
             test.len(),
             a.samples
-        );
+        )));
     }
     timings.push((
         "lanes (target test split)".into(),
         t.elapsed().as_secs_f64(),
     ));
-    let figures = dir.join("figures");
+    let figures = dir.join(files::FIGURES_DIR);
     std::fs::create_dir_all(&figures).with_context(|| format!("creating {}", figures.display()))?;
     lane_figures(target, &sample, &detector, &lanes, &figures)?;
 
     let mut panels: Vec<(String, Vec<f32>, RgbImage)> = Vec::new();
     for row in rows.iter_mut() {
-        let arch: Arch = row.arch.parse()?;
+        let arch = row.arch;
         let frames = if arch == Arch::ResNet18 && a.resnet18_samples < sample.len() {
             sample_indices(&sample, a.resnet18_samples, a.seed).0
         } else {
             sample.clone()
         };
         let run_dir = dir.join(&row.run);
-        let out = run_dir.join("saliency");
+        let out = run_dir.join(run_files::SALIENCY_DIR);
         let t = Instant::now();
         let name = format!("{}-{}", row.arch, row.strategy);
-        let report = match reusable(&out, target, &frames, cfg) {
-            Some(r) => {
-                if ui.verbose() {
-                    eprintln!("{name}: saliency complete, skipped");
-                }
-                r
-            }
+        let saved = reusable(&out, target, &frames, cfg);
+        on_event(Event::Attention {
+            name: &name,
+            method: a.saliency.method.as_str(),
+            images: frames.len(),
+            reused: saved.is_some(),
+        });
+        let report = match saved {
+            Some(r) => r,
             None => {
-                if ui.verbose() {
-                    eprintln!(
-                        "{name}: {} of {} test images",
-                        a.saliency.method,
-                        frames.len()
-                    );
-                }
-                let (model, _) =
-                    steerlab_nn::load_model(run_dir.join(steerlab_nn::train::files::BEST), device)
-                        .with_context(|| format!("loading {}", run_dir.display()))?;
+                let (model, _) = steerlab_nn::load_model(run_dir.join(run_files::BEST), device)
+                    .with_context(|| format!("loading {}", run_dir.display()))?;
                 let att = attention::analyse(
                     &model,
                     &run_dir,
@@ -94,7 +91,7 @@ pub fn run(
                     &lanes,
                 )?;
                 attention::write_files(&att, &out)?;
-                crate::cmd::saliency::heatmap_png(
+                attention::heatmap_png(
                     &format!(
                         "{} · {} · mean of {} images",
                         name,
@@ -103,7 +100,7 @@ pub fn run(
                     ),
                     &att.mean_map,
                     &att.mean_frame,
-                    &out.join("mean_map.png"),
+                    &out.join(run_files::MEAN_MAP_PNG),
                 )?;
                 att.report
             }
@@ -115,16 +112,18 @@ pub fn run(
         row.saliency_roi = report.shares_roi.map(|s| three(s.mean));
         row.saliency_roi_sd = report.shares_roi.map(|s| three(s.sd));
         row.saliency_images = report.shares.map(|s| s.count);
-        let npy = out.join("mean_map.npy");
+        let npy = out.join(run_files::MEAN_MAP_NPY);
         let (_, map) = read_npy(&npy).with_context(|| format!("reading {}", npy.display()))?;
         panels.push((
-            format!("{} · {}", model_name(&row.arch), row.strategy),
+            format!("{} · {}", row.arch.display_name(), row.strategy),
             map,
             attention::mean_frame(target, &frames),
         ));
     }
 
-    // Fig. 7: one grid, a row per architecture, a column per strategy, one colour scale.
+    // Fig. 7: one grid, a row per architecture, a column per strategy, a colour scale per
+    // row (ResNet-18's maps are far more diffuse than PilotNet's: on one scale its row would
+    // be nearly black).
     let grid: Vec<steerlab_report::SaliencyPanel<'_>> = panels
         .iter()
         .map(|(title, map, frame)| steerlab_report::SaliencyPanel {
@@ -135,7 +134,15 @@ pub fn run(
             height: frame.height() as usize,
         })
         .collect();
-    steerlab_report::saliency_grid(&grid, 4, &figures.join("fig7_mean_saliency.png"))?;
+    let per_arch = rows
+        .first()
+        .map_or(1, |f| rows.iter().filter(|r| r.arch == f.arch).count());
+    steerlab_report::saliency_grid_scaled(
+        &grid,
+        per_arch,
+        steerlab_report::ColourScale::PerRow,
+        &figures.join(files::FIG7),
+    )?;
 
     // Fig. 8: the shares per model, without and with the ROI.
     let groups: Vec<steerlab_report::ShareGroup> = rows
@@ -148,14 +155,14 @@ pub fn run(
                 })
             };
             Some(steerlab_report::ShareGroup {
-                label: format!("{} · {}", model_name(&r.arch), r.strategy),
+                label: format!("{} · {}", r.arch.display_name(), r.strategy),
                 without_roi: share(r.saliency, r.saliency_sd)?,
                 with_roi: share(r.saliency_roi, r.saliency_roi_sd)?,
             })
         })
         .collect();
     if !groups.is_empty() {
-        steerlab_report::region_share_bars(&groups, &figures.join("fig8_region_shares.png"))?;
+        steerlab_report::region_share_bars(&groups, &figures.join(files::FIG8))?;
     }
     Ok(())
 }
@@ -168,12 +175,11 @@ fn reusable(
     frames: &[usize],
     cfg: &ExperimentConfig,
 ) -> Option<AttentionReport> {
-    let text = std::fs::read_to_string(out.join("saliency.json")).ok()?;
-    let r: AttentionReport = serde_json::from_str(&text).ok()?;
+    let r = AttentionReport::read(&out.join(run_files::SALIENCY_JSON)).ok()?;
     let same = r.saliency == cfg.attention.saliency
         && r.data_checksum == target.checksum()
         && r.images.iter().map(|i| i.frame).eq(frames.iter().copied())
-        && out.join("mean_map.npy").exists();
+        && out.join(run_files::MEAN_MAP_NPY).exists();
     same.then_some(r)
 }
 
@@ -206,9 +212,9 @@ fn lane_figures(
     let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, w, h);
     let det = detector.detect_yuv(yuv, w, h)?;
     let fig3 = steerlab_lanes::overlay::render_fig3(&rgb, &ego, 4)?;
-    steerlab_lanes::overlay::save_png(&fig3, &figures.join("fig3_regions.png"))?;
+    steerlab_lanes::overlay::save_png(&fig3, &figures.join(files::FIG3))?;
     let fig4 =
         steerlab_lanes::overlay::render_fig4(&rgb, &det.edges, &ego, &detector.config().roi, 4)?;
-    steerlab_lanes::overlay::save_png(&fig4, &figures.join("fig4_roi_regions.png"))?;
+    steerlab_lanes::overlay::save_png(&fig4, &figures.join(files::FIG4))?;
     Ok(())
 }

@@ -1,19 +1,24 @@
 //! Attention analysis of one model on dataset frames: saliency maps (steerlab-nn), lane regions
 //! (steerlab-lanes) and the Left / Center / Right shares of the paper's Table I, with and
-//! without the road ROI. Used by `steerlab saliency --data` and by the experiment.
+//! without the road ROI. Used by `steerlab saliency --data` and by the experiment; the
+//! schema of what it writes (`saliency.json`) is [`steerlab_study::attention`].
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use image::RgbImage;
-use serde::{Deserialize, Serialize};
+use steerlab_data::atomic::write_atomic;
 use steerlab_data::preprocess::yuv_planar_to_image;
 use steerlab_data::{Split, SteerDataset};
-use steerlab_lanes::regions::{RegionShares, ShareStats, share_stats};
+use steerlab_lanes::regions::{RegionShares, share_stats};
 use steerlab_lanes::sequence::{FallbackCounts, SequenceLanes};
 use steerlab_lanes::{FrameRegions, LaneDetector};
 use steerlab_nn::SteeringModel;
-use steerlab_nn::saliency::{ExplanationSummary, SaliencyConfig, explain_frames};
+use steerlab_nn::saliency::{
+    SaliencyConfig, explain, explain_frames, write_attributions_npy, write_map_npy,
+};
+use steerlab_spec::run::{SHARES_HEADER, files as run_files};
+pub use steerlab_study::attention::{AttentionReport, FrameAttention};
 
 /// The lanes of a split, detected once (in time order, so a missing line can fall back to the
 /// previous frame of its sequence) and shared by every model analysed on it.
@@ -64,56 +69,6 @@ impl SplitLanes {
         }
         c
     }
-}
-
-/// One image's numbers in `saliency.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct FrameAttention {
-    /// Dataset frame index.
-    pub frame: usize,
-    /// The prediction f(x), degrees.
-    pub f_x_deg: f64,
-    /// IG: f(x′) of the baseline, degrees.
-    pub f_baseline_deg: Option<f64>,
-    /// IG: δ = Σ attributions − (f(x) − f(x′)), degrees.
-    pub delta_deg: Option<f64>,
-    /// IG: |δ| / |f(x) − f(x′)|.
-    pub delta_rel: Option<f64>,
-    /// Saliency shares in the Left / Center / Right regions, % (whole image).
-    pub shares: Option<RegionShares>,
-    /// The same inside the road ROI, %.
-    pub shares_roi: Option<RegionShares>,
-    /// Why the image has no shares (no lane lines, a map with no saliency), if so.
-    pub no_shares: Option<String>,
-}
-
-/// The attention analysis of one model: `saliency.json`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct AttentionReport {
-    /// The run folder analysed.
-    pub model: String,
-    /// The dataset file.
-    pub data: String,
-    /// Its checksum.
-    pub data_checksum: String,
-    /// The split the images come from.
-    pub split: String,
-    /// Images requested.
-    pub samples_requested: usize,
-    /// Images analysed (fewer when the split is smaller).
-    pub samples: usize,
-    /// How saliency was computed.
-    pub saliency: SaliencyConfig,
-    /// Averages of f(x) and of IG's completeness gap.
-    pub summary: ExplanationSummary,
-    /// Where the lane lines of the analysed images came from.
-    pub lanes: FallbackCounts,
-    /// Mean and standard deviation of the shares over the images that have them (whole image).
-    pub shares: Option<ShareStats>,
-    /// The same with the ROI.
-    pub shares_roi: Option<ShareStats>,
-    /// Per image.
-    pub images: Vec<FrameAttention>,
 }
 
 /// A finished analysis: the report, the mean map and the mean frame it is drawn over.
@@ -231,13 +186,11 @@ pub fn mean_frame(ds: &SteerDataset, frames: &[usize]) -> RgbImage {
 /// Writes `saliency.json`, `shares.csv` and `mean_map.npy` of `a` into `dir`.
 pub fn write_files(a: &Attention, dir: &Path) -> Result<()> {
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    crate::experiment::write_atomic(
-        &dir.join("saliency.json"),
-        &(serde_json::to_string_pretty(&a.report)? + "\n"),
+    write_atomic(
+        &dir.join(run_files::SALIENCY_JSON),
+        a.report.to_json().as_bytes(),
     )?;
-    let mut csv = String::from(
-        "frame,f_x_deg,delta_deg,left_pct,center_pct,right_pct,left_roi_pct,center_roi_pct,right_roi_pct\n",
-    );
+    let mut csv = format!("{SHARES_HEADER}\n");
     let cell = |v: Option<f64>| v.map_or(String::new(), |v| format!("{v:.4}"));
     for i in &a.report.images {
         let s = |f: fn(&RegionShares) -> f64, r: Option<RegionShares>| cell(r.as_ref().map(f));
@@ -254,9 +207,9 @@ pub fn write_files(a: &Attention, dir: &Path) -> Result<()> {
             s(|r| r.right, i.shares_roi),
         );
     }
-    crate::experiment::write_atomic(&dir.join("shares.csv"), &csv)?;
+    write_atomic(&dir.join(run_files::SHARES_CSV), csv.as_bytes())?;
     steerlab_nn::saliency::write_npy(
-        &dir.join("mean_map.npy"),
+        &dir.join(run_files::MEAN_MAP_NPY),
         &a.mean_map,
         &[
             a.mean_frame.height() as usize,
@@ -264,4 +217,133 @@ pub fn write_files(a: &Attention, dir: &Path) -> Result<()> {
         ],
     )?;
     Ok(())
+}
+
+/// A one-panel heat map of `map` over `frame`, written to `out` (PNG).
+pub fn heatmap_png(title: &str, map: &[f32], frame: &RgbImage, out: &Path) -> Result<()> {
+    let panel = steerlab_report::SaliencyPanel {
+        title,
+        saliency: map,
+        frame: frame.as_raw(),
+        width: frame.width() as usize,
+        height: frame.height() as usize,
+    };
+    steerlab_report::saliency_grid(&[panel], 1, out)?;
+    Ok(())
+}
+
+/// One image explained by [`explain_images`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct ExplainedImage {
+    /// The image file.
+    pub image: PathBuf,
+    /// The prediction f(x), degrees.
+    pub f_x_deg: f64,
+    /// IG: f(x′), degrees.
+    pub f_baseline_deg: Option<f64>,
+    /// IG: the completeness gap δ, degrees.
+    pub delta_deg: Option<f64>,
+    /// Region shares (whole image), if both lane lines were found.
+    pub shares: Option<RegionShares>,
+    /// Region shares inside the ROI.
+    pub shares_roi: Option<RegionShares>,
+}
+
+/// Explains prepared frames (`frames[k]` the planar YUV of `images[k]`, `size` = width ×
+/// height) with `model` and writes into `out`, per image, `STEM.npy` (attributions, float32
+/// `[3, 66, 200]`, or the map for VisualBackProp), `STEM.png` (the map over the frame) and
+/// `STEM.json` (f(x), f(x′), δ, lane lines, shares), to compare with Captum on exported
+/// weights (`steerlab saliency --image`).
+#[allow(clippy::too_many_arguments)]
+pub fn explain_images(
+    model: &SteeringModel,
+    model_dir: &Path,
+    images: &[PathBuf],
+    frames: &[Vec<u8>],
+    size: (u32, u32),
+    cfg: &SaliencyConfig,
+    detector: &LaneDetector,
+    out: &Path,
+) -> Result<Vec<ExplainedImage>> {
+    if frames.is_empty() || frames.len() != images.len() {
+        anyhow::bail!(
+            "{} images and {} frames: give one prepared frame per image",
+            images.len(),
+            frames.len()
+        );
+    }
+    let (w, h) = (size.0, size.1);
+    let mut bytes = Vec::with_capacity(frames.len() * frames[0].len());
+    for f in frames {
+        bytes.extend_from_slice(f);
+    }
+    let x = tch::Tensor::from_slice(&bytes).view([
+        frames.len() as i64,
+        steerlab_nn::model::INPUT_CHANNELS,
+        i64::from(h),
+        i64::from(w),
+    ]);
+    let ex = explain(&model, &x, &cfg)
+        .with_context(|| format!("saliency of {}", model_dir.display()))?;
+    let mut out_list = Vec::with_capacity(frames.len());
+    let mut stems = std::collections::HashSet::new();
+    for (k, (path, yuv)) in images.iter().zip(frames).enumerate() {
+        let mut stem = path
+            .file_stem()
+            .map_or("image".into(), |s| s.to_string_lossy().into_owned());
+        if !stems.insert(stem.clone()) {
+            stem = format!("{stem}-{k}");
+            stems.insert(stem.clone());
+        }
+        let map = ex.map(k)?;
+        let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, w, h);
+        let (_, lanes) = detector.detect_image(&yuv[..(w * h) as usize], w, h)?;
+        let shares = steerlab_lanes::FrameRegions::new(w, h, &lanes, &detector.config().roi)
+            .map(|r| r.shares(&map));
+        let (s, s_roi) = match &shares {
+            Ok((s, r)) => (s.as_ref().ok().copied(), r.as_ref().ok().copied()),
+            Err(_) => (None, None),
+        };
+        if let Some(att) = &ex.attributions {
+            write_attributions_npy(&out.join(format!("{stem}.npy")), &att.get(k as i64))?;
+        } else {
+            write_map_npy(&out.join(format!("{stem}.npy")), &ex.maps.get(k as i64))?;
+        }
+        heatmap_png(
+            &format!("{} · {}", path.display(), cfg.method),
+            &map,
+            &rgb,
+            &out.join(format!("{stem}.png")),
+        )?;
+        let c = ex.completeness.as_ref();
+        let json = serde_json::json!({
+            "image": path.display().to_string(),
+            "model": model_dir.display().to_string(),
+            "method": cfg.method,
+            "saliency": cfg,
+            "npy": format!("{stem}.npy"),
+            "npy_layout": if ex.attributions.is_some() { "attributions [3, 66, 200], model-input layout (Y, U, V planes scaled to [-1, 1])" } else { "map [66, 200]" },
+            "f_x_deg": ex.f_x[k],
+            "f_baseline_deg": c.map(|c| c.f_baseline[k]),
+            "delta_deg": c.map(|c| c.delta[k]),
+            "delta_rel": c.and_then(|c| c.delta_rel[k]),
+            "lanes": lanes,
+            "shares": s,
+            "shares_roi": s_roi,
+            "no_shares": shares.as_ref().err().map(|e| e.to_string()),
+        });
+        steerlab_data::atomic::write_atomic(
+            &out.join(format!("{stem}.json")),
+            (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
+        )?;
+        out_list.push(ExplainedImage {
+            image: path.clone(),
+            f_x_deg: ex.f_x[k],
+            f_baseline_deg: c.map(|c| c.f_baseline[k]),
+            delta_deg: c.map(|c| c.delta[k]),
+            shares: s,
+            shares_roi: s_roi,
+        });
+    }
+    Ok(out_list)
 }

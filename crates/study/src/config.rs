@@ -1,14 +1,15 @@
-//! The experiment definition (`experiment.toml`): data sizes, architectures and the
+//! The experiment definition (a TOML file, `steerlab experiment CONFIG.toml`): data sizes, architectures and the
 //! hyper-parameters of pretraining and fine-tuning. Every field has a default; an unknown key
 //! is an error naming the key, file and line.
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 use steerlab_lanes::LaneDetectorConfig;
-use steerlab_nn::saliency::SaliencyConfig;
-use steerlab_nn::{Arch, Precision};
+use steerlab_spec::{Arch, Precision, SaliencyConfig};
+
+use crate::error::StudyError;
+use crate::strategy::Stage;
 
 /// The whole experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -270,30 +271,36 @@ impl ExperimentConfig {
     }
 
     /// Reads a TOML file over the defaults and validates it ([`ExperimentConfig::parse`]).
-    pub fn read(path: &Path) -> Result<Self> {
-        let text =
-            std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    pub fn read(path: &Path) -> Result<Self, StudyError> {
+        let text = std::fs::read_to_string(path).map_err(|source| StudyError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         Self::parse(&text, path)
     }
 
     /// Parses `text` (the content of `path`, named in errors) over the defaults and validates
     /// it: a TOML error names the line, column and key; a bad value names the key, the line
     /// where it is set (when the file sets it) and the value.
-    pub fn parse(text: &str, path: &Path) -> Result<Self> {
-        let cfg: Self =
-            toml::from_str(text).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
-        cfg.validate().map_err(|e| {
-            let line = line_of_key(text, &e.key);
-            anyhow::anyhow!(
-                "{}{}: `{}` = {}: {}",
-                path.display(),
-                line.map_or(String::new(), |l| format!(":{l}")),
-                e.key,
-                e.value,
-                e.reason
-            )
+    pub fn parse(text: &str, path: &Path) -> Result<Self, StudyError> {
+        let cfg: Self = toml::from_str(text).map_err(|e| StudyError::Toml {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        cfg.validate().map_err(|error| StudyError::Invalid {
+            path: path.to_path_buf(),
+            line: line_of_key(text, &error.key),
+            error,
         })?;
         Ok(cfg)
+    }
+
+    /// The hyper-parameters of `arch` in `stage`.
+    pub fn hyper(&self, stage: Stage, arch: Arch) -> Hyper {
+        match stage {
+            Stage::Pretrain => self.pretrain.get(arch),
+            Stage::Finetune => self.finetune.get(arch),
+        }
     }
 
     /// Checks every size and hyper-parameter (the first bad one is returned).
@@ -400,7 +407,8 @@ impl ExperimentConfig {
 }
 
 /// A configuration value out of its range.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("`{key}` = {value}: {reason}")]
 pub struct ConfigError {
     /// The dotted key, e.g. `pretrain.pilotnet.lr`.
     pub key: String,

@@ -1,0 +1,107 @@
+//! `steerlab experiment --dry-run`: the sizes of an experiment and an ETA from a measured
+//! warm-up, without training.
+
+use std::time::Instant;
+
+use anyhow::Result;
+use steerlab_nn::Arch;
+use steerlab_study::{DataConfig, ExperimentConfig, Stage, Strategy};
+
+/// Sizes, image passes and an ETA from a measured warm-up (`--dry-run`), as lines of text.
+pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
+    let mut text = String::new();
+    let mut println = |s: String| {
+        text += &s;
+        text.push('\n');
+    };
+    let train_frames =
+        |c: &DataConfig| (c.select.unwrap_or(c.frames) as f64 * c.split[0]).round() as u64;
+    let val_frames =
+        |c: &DataConfig| (c.select.unwrap_or(c.frames) as f64 * c.split[1]).round() as u64;
+    println(format!(
+        "source: {} right-hand frames at {} FPS ({:.1} min){}",
+        cfg.source.frames,
+        cfg.source.fps,
+        cfg.source.frames as f64 / cfg.source.fps / 60.0,
+        cfg.source
+            .steer
+            .as_ref()
+            .map_or(String::new(), |p| format!(" from {}", p.display()))
+    ));
+    println(format!(
+        "target: {} left-hand frames at {} FPS ({:.1} min), {} selected",
+        cfg.target.frames,
+        cfg.target.fps,
+        cfg.target.frames as f64 / cfg.target.fps / 60.0,
+        cfg.target
+            .select
+            .map_or("all".to_string(), |n| n.to_string())
+    ));
+    let mut total = 0.0;
+    for &arch in &cfg.archs {
+        let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
+        let s_per_img = measure(arch, pre.batch, device)?;
+        for (stage, h, c, runs) in [
+            ("pretrain", pre, &cfg.source, runs_of(Stage::Pretrain)),
+            ("finetune", fine, &cfg.target, runs_of(Stage::Finetune)),
+        ] {
+            let passes = runs * h.epochs * train_frames(c);
+            let val = runs * h.epochs * val_frames(c);
+            // Validation is forward only: about a third of a training pass.
+            let secs = s_per_img * (passes as f64 + val as f64 / 3.0);
+            total += secs;
+            println(format!(
+                "{arch} {stage}: {runs} runs × {} epochs × {} frames = {passes} training image passes (+{val} validation); ETA {:.1} h",
+                h.epochs,
+                train_frames(c),
+                secs / 3600.0
+            ));
+        }
+    }
+    println(format!(
+        "total training ETA on {}: {:.1} h (from a {}-step warm-up per architecture)",
+        steerlab_nn::train::device_name(device),
+        total / 3600.0,
+        WARMUP_STEPS
+    ));
+    Ok(text)
+}
+
+const WARMUP_STEPS: usize = 3;
+
+/// Runs per architecture in `stage`.
+fn runs_of(stage: Stage) -> u64 {
+    Strategy::ALL
+        .iter()
+        .filter(|s| s.recipe().stage == stage)
+        .count() as u64
+}
+
+/// Seconds per training image (forward + backward + Adam) at `batch`, measured.
+fn measure(arch: Arch, batch: usize, device: tch::Device) -> Result<f64> {
+    tch::manual_seed(0);
+    let model = steerlab_nn::ModelConfig::new(arch).init(device)?;
+    let mut adam = steerlab_nn::Adam::new(model.var_store(), steerlab_nn::AdamConfig::default())?;
+    let shape = [
+        batch as i64,
+        steerlab_nn::model::INPUT_CHANNELS,
+        steerlab_nn::model::INPUT_HEIGHT,
+        steerlab_nn::model::INPUT_WIDTH,
+    ];
+    let x = tch::Tensor::rand(shape, (tch::Kind::Float, device)) * 2.0 - 1.0;
+    let y = tch::Tensor::zeros([batch as i64, 1], (tch::Kind::Float, device));
+    let mut step = || {
+        adam.zero_grad();
+        let loss = (model.forward_t(&x, true) - &y)
+            .square()
+            .mean(tch::Kind::Float);
+        loss.backward();
+        adam.step();
+    };
+    step();
+    let t = Instant::now();
+    for _ in 0..WARMUP_STEPS {
+        step();
+    }
+    Ok(t.elapsed().as_secs_f64() / (WARMUP_STEPS * batch) as f64)
+}

@@ -1,0 +1,504 @@
+//! The browsable report of an experiment folder: Table I and the paper's figures as PNG beside
+//! `DIR/report/index.html`, regenerated from the folder's result files (no libtorch, no
+//! retraining). What cannot be drawn is listed under "Missing"; the page links figures
+//! relatively, so the folder can be zipped and opened anywhere.
+
+mod inputs;
+mod page;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use steerlab_data::atomic::write_atomic;
+use steerlab_spec::Arch;
+use steerlab_spec::run::files as run_files;
+use steerlab_study::layout::{self, files};
+use steerlab_study::{Results, Strategy};
+
+pub use inputs::{Predictions, open_data, read_metrics, read_predictions};
+
+/// One figure of the report: file name (in `DIR/report/`) and caption.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Figure {
+    /// File name.
+    pub file: String,
+    /// Caption.
+    pub caption: String,
+}
+
+/// What the report collects as it goes: the figures drawn and what could not be read.
+struct Collect {
+    figures: Vec<Figure>,
+    missing: Vec<String>,
+}
+
+impl Collect {
+    fn add(&mut self, r: Result<Figure>, what: &str) {
+        match r {
+            Ok(f) => self.figures.push(f),
+            Err(e) => self.missing.push(format!("{what}: {e:#}")),
+        }
+    }
+}
+
+/// Writes `DIR/report/` (figures and `index.html`) and `DIR/findings.md`, and returns the path
+/// of `index.html`. What cannot be drawn (a run folder, a file or `results.json` that is
+/// missing or damaged) is listed under "Missing" in the page and returned on stderr. It is an
+/// error when nothing at all can be reported, or when `results.json` exists but does not parse
+/// (the error names its line and column).
+pub fn write_report(dir: &Path) -> Result<PathBuf> {
+    if !dir.is_dir() {
+        bail!(
+            "{}: not an experiment folder (no such folder)",
+            dir.display()
+        );
+    }
+    let results_path = dir.join(files::RESULTS_JSON);
+    let mut c = Collect {
+        figures: Vec::new(),
+        missing: Vec::new(),
+    };
+    let results = if results_path.exists() {
+        Some(Results::read(dir)?)
+    } else {
+        c.missing.push(format!(
+            "{}: not written yet (the experiment has not finished evaluating; run `steerlab experiment --out {}` again to continue it)",
+            results_path.display(),
+            dir.display()
+        ));
+        None
+    };
+    let out = dir.join(files::REPORT_DIR);
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let archs = match &results {
+        Some(r) => r.config.archs.clone(),
+        None => archs_with_runs(dir),
+    };
+    training_figures(dir, &archs, &out, &mut c);
+    let mut findings = Vec::new();
+    if let Some(results) = &results {
+        let preds = read_all_predictions(dir, results);
+        preprocessing_figure(dir, results, &out, &mut c);
+        copied_figures(dir, &out, &mut c);
+        mse_figure(results, &out, &mut c);
+        fit_figures(results, &preds.found, &out, &mut c);
+        histogram_figure(dir, results, &out, &mut c);
+        findings = match crate::findings::answer(dir, results, &preds.found) {
+            Ok(f) => f,
+            Err(e) => {
+                c.missing
+                    .push(format!("research-question comparisons: {e:#}"));
+                Vec::new()
+            }
+        };
+        c.missing.extend(preds.unread);
+        let mut md = String::from("# Findings\n\n");
+        for (q, s) in &findings {
+            md += &format!("- {q} {s}\n");
+        }
+        write_atomic(&dir.join(files::FINDINGS_MD), md.as_bytes())?;
+    }
+    let provenance = inputs::provenance(dir, &mut c.missing);
+    paper_order(&mut c.figures);
+    let index = out.join(files::REPORT_INDEX);
+    let page = page::html(
+        results.as_ref(),
+        &findings,
+        &c.figures,
+        &c.missing,
+        &provenance,
+    );
+    write_atomic(&index, page.as_bytes())?;
+    finish(dir, index, &c)
+}
+
+/// The architectures that have at least one run folder (when `results.json` is missing).
+fn archs_with_runs(dir: &Path) -> Vec<Arch> {
+    Arch::ALL
+        .into_iter()
+        .filter(|&a| {
+            Strategy::ALL
+                .iter()
+                .any(|&s| dir.join(layout::run_dir(a, s)).is_dir())
+        })
+        .collect()
+}
+
+/// Every run's predictions, read once (Fig. 6 and the research questions use them).
+struct AllPredictions {
+    found: BTreeMap<String, Predictions>,
+    unread: Vec<String>,
+}
+
+fn read_all_predictions(dir: &Path, results: &Results) -> AllPredictions {
+    let mut p = AllPredictions {
+        found: BTreeMap::new(),
+        unread: Vec::new(),
+    };
+    for r in &results.rows {
+        match read_predictions(&dir.join(&r.run).join(run_files::PREDICTIONS)) {
+            Ok(x) => {
+                p.found.insert(r.run.clone(), x);
+            }
+            Err(e) => p.unread.push(format!("{}: {e:#}", r.run)),
+        }
+    }
+    p
+}
+
+/// Training curves need only the run folders: pretraining then fine-tuning on one axis.
+fn training_figures(dir: &Path, archs: &[Arch], out: &Path, c: &mut Collect) {
+    for &arch in archs {
+        let file = format!("training_{arch}.png");
+        let r = training_curves(dir, arch, &out.join(&file), &mut c.missing).map(|_| Figure {
+            file: file.clone(),
+            caption: format!(
+                "Training curves of {}: train loss and validation MSE per epoch (deg², log scale); fine-tuning continues each pretraining's epochs.",
+                arch.display_name()
+            ),
+        });
+        c.add(r, &file);
+    }
+}
+
+/// Figs. 3, 4, 7, 8 come from the attention stage; copied so the folder stands alone.
+fn copied_figures(dir: &Path, out: &Path, c: &mut Collect) {
+    for (file, caption) in [
+        (
+            files::FIG3,
+            "Fig. 3 — Left / Center / Right regions from the detected lane lines of a sample test frame (without ROI).",
+        ),
+        (
+            files::FIG4,
+            "Fig. 4 — The road ROI, the Canny edges inside it and the ROI-cut regions.",
+        ),
+        (
+            files::FIG7,
+            "Fig. 7 — Mean Integrated Gradients saliency per model over the sampled test images; one colour scale per architecture (row), each relative to that row's largest value.",
+        ),
+        (
+            files::FIG8,
+            "Fig. 8 — Saliency share per region (mean ± sd over images), without and with the ROI.",
+        ),
+    ] {
+        let r = copy_figure(&dir.join(files::FIGURES_DIR).join(file), &out.join(file)).map(|_| {
+            Figure {
+                file: file.into(),
+                caption: caption.into(),
+            }
+        });
+        c.add(r, file);
+    }
+}
+
+/// Fig. 5: MSE per strategy and architecture.
+fn mse_figure(results: &Results, out: &Path, c: &mut Collect) {
+    let mse: Vec<(&str, &str, f64)> = results
+        .rows
+        .iter()
+        .map(|r| (r.strategy.as_str(), r.arch.display_name(), r.mse_deg2))
+        .collect();
+    let r = crate::mse_bars(&mse, &out.join("fig5_mse.png"))
+        .map_err(Into::into)
+        .map(|_| Figure {
+            file: "fig5_mse.png".into(),
+            caption: "Fig. 5 — Test MSE (deg²) per strategy and architecture.".into(),
+        });
+    c.add(r, "fig5_mse.png");
+}
+
+/// Fig. 6: per model, scatter and fit; per architecture, the time series of all strategies.
+fn fit_figures(
+    results: &Results,
+    preds: &BTreeMap<String, Predictions>,
+    out: &Path,
+    c: &mut Collect,
+) {
+    for r in &results.rows {
+        let Some(p) = preds.get(&r.run) else { continue };
+        let title = format!("{} · {}", r.arch.display_name(), r.strategy);
+        let file = format!("fig6_scatter_{}.png", layout::run_name(r.arch, r.strategy));
+        let drawn = crate::scatter_fit(
+            &p.truth,
+            &p.pred,
+            r.slope.unwrap_or(f64::NAN),
+            r.bias_deg.unwrap_or(f64::NAN),
+            &title,
+            &out.join(&file),
+        )
+        .map_err(Into::into)
+        .map(|_| Figure {
+            file: file.clone(),
+            caption: format!(
+                "Fig. 6 — {title}: predicted vs true steering on the target test split, least-squares line."
+            ),
+        });
+        c.add(drawn, &file);
+    }
+    for &arch in &results.config.archs {
+        let mine: Vec<(&str, &Predictions)> = results
+            .rows
+            .iter()
+            .filter(|r| r.arch == arch)
+            .filter_map(|r| Some((r.strategy.as_str(), preds.get(&r.run)?)))
+            .collect();
+        let Some(&(_, first)) = mine.first() else {
+            continue;
+        };
+        let (t, truth) = (&first.t_s, &first.truth);
+        let series: Vec<(&str, &[f64])> = mine
+            .iter()
+            .filter(|(_, p)| p.t_s == *t)
+            .map(|(strategy, p)| (*strategy, p.pred.as_slice()))
+            .collect();
+        let file = format!("fig6_time_series_{arch}.png");
+        let drawn = crate::time_series(t, truth, &series, zoom_of(t), &out.join(&file))
+            .map_err(Into::into)
+            .map(|_| Figure {
+                file: file.clone(),
+                caption: format!(
+                    "Fig. 6 — {}: truth and predictions over the target test split (time blocks joined), with a zoomed segment.",
+                    arch.display_name()
+                ),
+            });
+        c.add(drawn, &file);
+    }
+}
+
+/// Steering histograms of the data.
+fn histogram_figure(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
+    let r = histograms(dir, results, &out.join("steering_histograms.png")).map(|_| Figure {
+        file: "steering_histograms.png".into(),
+        caption: "Steering distributions (share of frames per bin): source (right-hand), mirrored source, and the target (left-hand) data before and after selection by steering variation.".into(),
+    });
+    c.add(r, "steering_histograms.png");
+}
+
+/// Sorts figures by their number in the paper (`figN_…`), unnumbered ones last, otherwise
+/// keeping the order they were drawn in.
+fn paper_order(figures: &mut [Figure]) {
+    figures.sort_by_key(|f| {
+        f.file
+            .strip_prefix("fig")
+            .and_then(|r| r.split('_').next())
+            .and_then(|n| n.parse::<u32>().ok())
+            .unwrap_or(u32::MAX)
+    });
+}
+
+/// Prints what is missing; an error when not one figure could be drawn.
+fn finish(dir: &Path, index: PathBuf, c: &Collect) -> Result<PathBuf> {
+    if c.figures.is_empty() {
+        bail!(
+            "{}: nothing to report: {}",
+            dir.display(),
+            c.missing.join("; ")
+        );
+    }
+    for m in &c.missing {
+        eprintln!("report: missing {m}");
+    }
+    Ok(index)
+}
+
+/// Copies a figure into the report folder (atomically: the page never links a partial PNG).
+fn copy_figure(from: &Path, to: &Path) -> Result<()> {
+    let bytes = std::fs::read(from).with_context(|| format!("copying {}", from.display()))?;
+    Ok(write_atomic(to, &bytes)?)
+}
+
+/// A zoom window: the middle tenth of the series (at least 10 s when the series is longer).
+fn zoom_of(t: &[f64]) -> Option<(f64, f64)> {
+    let (lo, hi) = (*t.first()?, *t.last()?);
+    let span = hi - lo;
+    if span <= 0.0 {
+        return None;
+    }
+    let w = (span / 10.0).max(10.0_f64.min(span / 2.0));
+    let mid = lo + span / 2.0;
+    Some((mid - w / 2.0, mid + w / 2.0))
+}
+
+/// One training curve: label, (epoch, train loss, val MSE) points, fine-tuning start.
+struct Curve {
+    label: String,
+    points: Vec<(f64, f64, f64)>,
+    finetune_start: Option<f64>,
+}
+
+/// The training curves of `arch`'s runs, each fine-tuning run continuing its pretraining's
+/// epochs; a run whose `metrics.csv` is missing or damaged is left out and listed in
+/// `missing` (an error only when none of them can be read).
+fn training_curves(dir: &Path, arch: Arch, out: &Path, missing: &mut Vec<String>) -> Result<()> {
+    let mut owned: Vec<Curve> = Vec::new();
+    let mut unread = Vec::new();
+    let pretrained = Strategy::ALL.into_iter().filter(|s| !s.finetunes());
+    for pre in pretrained {
+        let mut read = |s: Strategy| {
+            let path = dir.join(layout::run_dir(arch, s)).join(run_files::METRICS);
+            match read_metrics(&path) {
+                Ok(m) if !m.is_empty() => Some(m),
+                Ok(_) => {
+                    unread.push(format!("{}: no epoch finished yet", path.display()));
+                    None
+                }
+                Err(e) => {
+                    unread.push(format!("{e:#}"));
+                    None
+                }
+            }
+        };
+        let p = read(pre);
+        let epochs = p.as_ref().map_or(0, Vec::len) as f64;
+        if let Some(p) = p {
+            owned.push(Curve {
+                label: pre.to_string(),
+                points: p,
+                finetune_start: None,
+            });
+        }
+        for fine in Strategy::ALL
+            .into_iter()
+            .filter(|s| s.starts_from() == Some(pre))
+        {
+            if let Some(f) = read(fine) {
+                owned.push(Curve {
+                    label: fine.to_string(),
+                    points: f.into_iter().map(|(e, a, b)| (e + epochs, a, b)).collect(),
+                    finetune_start: (epochs > 0.0).then_some(epochs + 0.5),
+                });
+            }
+        }
+    }
+    if owned.is_empty() {
+        bail!("no training run of {arch}: {}", unread.join("; "));
+    }
+    let name = out
+        .file_name()
+        .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+    missing.extend(
+        unread
+            .into_iter()
+            .map(|u| format!("{name} (curve left out): {u}")),
+    );
+    let series: Vec<crate::TrainingSeries<'_>> = owned
+        .iter()
+        .map(|c| crate::TrainingSeries {
+            label: &c.label,
+            points: &c.points,
+            finetune_start: c.finetune_start,
+        })
+        .collect();
+    crate::training_curves(&series, out)?;
+    Ok(())
+}
+
+/// Fig. 2 for a frame in the middle of the target recording: re-rendered by the simulator with
+/// the experiment's settings when the data is simulated, else the first test frame of the
+/// user's `.steer` file, prepared steps only.
+fn preprocessing_figure(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
+    let file = "fig2_preprocessing.png";
+    let r = draw_preprocessing(dir, results, &out.join(file)).map(|raw| Figure {
+        file: file.into(),
+        caption: if raw {
+            "Fig. 2 — Preprocessing of a simulated left-hand frame: the sky (top rows) is cut, the rest resized to the network input and converted to YUV.".into()
+        } else {
+            "Fig. 2 — Preprocessing: a prepared target test frame and its Y, U, V planes (the raw frames are not kept in a .steer file).".into()
+        },
+    });
+    c.add(r, file);
+}
+
+/// Draws Fig. 2; `true` when from a simulated raw frame.
+fn draw_preprocessing(dir: &Path, results: &Results, out: &Path) -> Result<bool> {
+    let c = &results.config.target;
+    let pre = steerlab_data::PreprocessConfig::default();
+    let (w, h) = (pre.width as usize, pre.height as usize);
+    if let Some(sim) = c.sim_config(steerlab_sim::Domain::LeftHand) {
+        let (raw, _) = steerlab_sim::render_frame_rgb(&sim, c.frames / 2)
+            .context("rendering a target frame")?;
+        let mut p = steerlab_data::Preprocessor::new();
+        let yuv = p.prepare(&raw, &pre);
+        let rgb = steerlab_data::preprocess::yuv_planar_to_image(&yuv, pre.width, pre.height);
+        crate::preprocessing_steps(
+            &crate::PreprocessSteps {
+                raw: Some(crate::RawFrame {
+                    rgb: raw.as_raw(),
+                    width: raw.width() as usize,
+                    height: raw.height() as usize,
+                    crop_top_px: pre.crop_for_height(raw.height()) as usize,
+                }),
+                prepared_rgb: rgb.as_raw(),
+                yuv: &yuv,
+                width: w,
+                height: h,
+            },
+            out,
+        )?;
+        return Ok(true);
+    }
+    let ds = open_data(dir, &results.target.path)?;
+    let i = *ds
+        .indices(steerlab_data::Split::Test)
+        .first()
+        .context("the target data has no test frame")?;
+    let m = ds.meta();
+    let yuv = ds.image(i);
+    let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, m.width, m.height);
+    crate::preprocessing_steps(
+        &crate::PreprocessSteps {
+            raw: None,
+            prepared_rgb: rgb.as_raw(),
+            yuv,
+            width: m.width as usize,
+            height: m.height as usize,
+        },
+        out,
+    )?;
+    Ok(false)
+}
+
+/// Steering histograms: source, mirrored source, and the target before selection (simulated
+/// data only: the simulator recomputes the drive without rendering) and after.
+fn histograms(dir: &Path, results: &Results, out: &Path) -> Result<()> {
+    let source = open_data(dir, &results.source.path)?;
+    let target = open_data(dir, &results.target.path)?;
+    let f64s = |v: &[f32]| v.iter().map(|&v| f64::from(v)).collect::<Vec<f64>>();
+    let s = f64s(source.steering_deg());
+    let m: Vec<f64> = s.iter().map(|v| -v).collect();
+    let t = f64s(target.steering_deg());
+    let c = &results.config.target;
+    let before = match (c.select, c.sim_config(steerlab_sim::Domain::LeftHand)) {
+        (Some(_), Some(sim)) => Some(f64s(
+            &steerlab_sim::steering_deg(&sim).context("simulating the target drive")?,
+        )),
+        _ => None,
+    };
+    let mut sets = vec![
+        crate::Dataset {
+            label: "source (right-hand)",
+            steering_deg: &s,
+        },
+        crate::Dataset {
+            label: "source mirrored",
+            steering_deg: &m,
+        },
+    ];
+    if let Some(b) = &before {
+        sets.push(crate::Dataset {
+            label: "target (left-hand), all frames",
+            steering_deg: b,
+        });
+    }
+    sets.push(crate::Dataset {
+        label: if c.select.is_some() {
+            "target (left-hand), selected"
+        } else {
+            "target (left-hand)"
+        },
+        steering_deg: &t,
+    });
+    crate::histograms(&sets, 31, out)?;
+    Ok(())
+}

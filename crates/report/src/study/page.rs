@@ -1,0 +1,248 @@
+//! The HTML page of the report: Table I from typed cells, the research questions, the
+//! strategies (Fig. 1), what is missing, the figures and the provenance.
+
+use std::fmt::Write as _;
+
+use steerlab_spec::run::Session;
+use steerlab_study::{Results, Strategy};
+
+use super::Figure;
+use crate::findings::{FEW_BLOCKS, RESAMPLES};
+use crate::table::{HEADERS, cells};
+
+const HEAD: &str = "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>steerlab report</title>\n<style>\nbody{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\ntable{border-collapse:collapse;font-size:14px;margin:.5em 0}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}\ntable.text td{text-align:left}\nfigure{margin:2em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;margin-top:.4em}\ncode,pre{background:#f6f6f6}.missing{color:#a40000}\n</style>\n</head>\n<body>\n<h1>steerlab: right-hand → left-hand steering study</h1>\n";
+
+/// Escapes text for HTML.
+pub fn esc(s: &str) -> String {
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
+}
+
+/// `n` with thousands separators (`2,000`).
+fn thousands(n: usize) -> String {
+    let s = n.to_string();
+    let mut out = String::new();
+    for (i, c) in s.chars().enumerate() {
+        if i > 0 && (s.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
+}
+
+/// The whole page.
+pub fn html(
+    results: Option<&Results>,
+    findings: &[(String, String)],
+    figures: &[Figure],
+    missing: &[String],
+    provenance: &[(String, Vec<Session>)],
+) -> String {
+    let mut h = String::from(HEAD);
+    if let Some(results) = results {
+        summary(&mut h, results);
+        table_i(&mut h, results);
+        research_questions(&mut h, findings);
+        strategies(&mut h, results);
+    }
+    missing_section(&mut h, missing);
+    h += "<h2>Figures</h2>\n";
+    for f in figures {
+        let _ = writeln!(
+            h,
+            "<figure><img src=\"{}\" alt=\"{}\"><figcaption>{}</figcaption></figure>",
+            esc(&f.file),
+            esc(&f.file),
+            esc(&f.caption)
+        );
+    }
+    provenance_section(&mut h, results, provenance);
+    h += "<p>Run folders hold <code>config.toml</code>, <code>metrics.csv</code>, <code>eval.json</code>, <code>predictions.csv</code>, <code>provenance.json</code> and <code>saliency/</code>.</p>\n</body>\n</html>\n";
+    h
+}
+
+fn summary(h: &mut String, results: &Results) {
+    let _ = writeln!(
+        h,
+        "<p>steerlab {} · seed {} · target test split: {} frames · constant predictor (target train mean) MSE {:.3} deg²</p>",
+        esc(&results.steerlab_version),
+        results.config.seed,
+        results.rows.first().map_or(0, |r| r.count),
+        results.constant_baseline_mse_deg2
+    );
+}
+
+fn table_i(h: &mut String, results: &Results) {
+    *h += "<h2>Table I</h2>\n<table>\n<tr>";
+    for c in HEADERS {
+        let _ = write!(h, "<th>{}</th>", esc(c));
+    }
+    *h += "</tr>\n";
+    for row in cells(&results.rows) {
+        *h += "<tr>";
+        for c in row {
+            if c.best {
+                let _ = write!(h, "<td><b>{}</b></td>", esc(&c.text));
+            } else {
+                let _ = write!(h, "<td>{}</td>", esc(&c.text));
+            }
+        }
+        *h += "</tr>\n";
+    }
+    *h += "</table>\n<p>Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); best MSE per architecture in bold; shares in % of each image's saliency. Also in <code>table.md</code> and <code>table.csv</code> beside <code>results.json</code>.</p>\n";
+}
+
+fn research_questions(h: &mut String, findings: &[(String, String)]) {
+    if findings.is_empty() {
+        return;
+    }
+    *h += "<h2>Research questions</h2>\n<ul>\n";
+    for (q, s) in findings {
+        let _ = writeln!(h, "<li><b>{}</b> {}</li>", esc(q), esc(s));
+    }
+    let n = thousands(RESAMPLES);
+    let _ = writeln!(
+        h,
+        "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks ({n} resamples, seeded; below {FEW_BLOCKS} blocks the sentence calls the interval coarse). Saliency-share intervals resample the sampled images (paired, {n} resamples); the images come from few time blocks and neighbours look alike, so those intervals understate the uncertainty: read differences of a point or two as none. One training seed: all intervals cover test-set sampling, not training randomness.</p>"
+    );
+}
+
+fn strategies(h: &mut String, results: &Results) {
+    *h += "<h2>Strategies (Fig. 1)</h2>\n<table class=\"text\">\n<tr><th>Strategy</th><th>Pretraining data</th><th>Fine-tuning data</th>";
+    for &arch in &results.config.archs {
+        let _ = write!(h, "<th>{} epochs (lr)</th>", esc(arch.display_name()));
+    }
+    *h += "</tr>\n";
+    for s in Strategy::ALL {
+        let _ = write!(
+            h,
+            "<tr><td>{}</td><td>{}</td><td>{}</td>",
+            esc(s.as_str()),
+            esc(s.pretraining_data()),
+            esc(s.finetuning_data().unwrap_or("—"))
+        );
+        for &arch in &results.config.archs {
+            let p = results.config.pretrain.get(arch);
+            let cell = if s.finetunes() {
+                let f = results.config.finetune.get(arch);
+                format!("{} ({}) + {} ({})", p.epochs, p.lr, f.epochs, f.lr)
+            } else {
+                format!("{} ({})", p.epochs, p.lr)
+            };
+            let _ = write!(h, "<td>{}</td>", esc(&cell));
+        }
+        *h += "</tr>\n";
+    }
+    *h += "</table>\n<p>Every model is evaluated on the left-hand (target) test split. Fine-tuning starts from the weights of the pretraining run above it and trains every layer.</p>\n";
+}
+
+fn missing_section(h: &mut String, missing: &[String]) {
+    if missing.is_empty() {
+        return;
+    }
+    *h += "<h2 class=\"missing\">Missing</h2>\n<p>These parts of the experiment folder could not be read; the rest of the report is drawn without them.</p>\n<ul>\n";
+    for m in missing {
+        let _ = writeln!(h, "<li>{}</li>", esc(m));
+    }
+    *h += "</ul>\n";
+}
+
+fn provenance_section(
+    h: &mut String,
+    results: Option<&Results>,
+    provenance: &[(String, Vec<Session>)],
+) {
+    *h += "<h2>Provenance</h2>\n";
+    if let Some(results) = results {
+        *h += "<ul>\n";
+        for (side, d) in [("source", &results.source), ("target", &results.target)] {
+            let _ = writeln!(
+                h,
+                "<li>{side}: <code>{}</code>, {} frames (train/val/test {}/{}/{}), checksum <code>{}</code></li>",
+                esc(&d.path),
+                d.frames,
+                d.splits[0],
+                d.splits[1],
+                d.splits[2],
+                esc(&d.checksum)
+            );
+        }
+        let _ = writeln!(
+            h,
+            "<li>steerlab {}, seed {}</li>\n</ul>",
+            esc(&results.steerlab_version),
+            results.config.seed
+        );
+    }
+    if !provenance.is_empty() {
+        *h += "<p>Training sessions, from each run's <code>provenance.json</code> (— where the machine did not tell):</p>\n<table class=\"text\">\n<tr><th>Run</th><th>Session</th><th>Date</th><th>Host</th><th>CPU</th><th>Cores</th><th>Torch threads</th><th>Device</th><th>steerlab</th></tr>\n";
+        let text = |v: &Option<String>| esc(v.as_deref().unwrap_or("—"));
+        let num = |v: Option<String>| v.unwrap_or_else(|| "—".into());
+        for (run, sessions) in provenance {
+            for s in sessions {
+                let _ = writeln!(
+                    h,
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    esc(run),
+                    esc(&s.kind),
+                    num(s.unix_time_s.map(utc)),
+                    text(&s.host),
+                    text(&s.cpu),
+                    num(s.cpus.map(|c| c.to_string())),
+                    num(s.torch_threads.map(|t| t.to_string())),
+                    text(&s.device),
+                    text(&s.steerlab_version)
+                );
+            }
+        }
+        *h += "</table>\n";
+    }
+    if let Some(results) = results {
+        *h += "<h3>Configuration</h3>\n<pre>";
+        *h += &esc(&results.config.to_toml());
+        *h += "</pre>\n";
+    }
+}
+
+/// `unix_time_s` as `YYYY-MM-DD HH:MM UTC` (proleptic Gregorian calendar).
+pub fn utc(unix_time_s: u64) -> String {
+    let days = (unix_time_s / 86_400) as i64;
+    let secs = unix_time_s % 86_400;
+    // Days since 1970-01-01 to a civil date (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}-{m:02}-{d:02} {:02}:{:02} UTC",
+        secs / 3600,
+        secs % 3600 / 60
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_dates() {
+        assert_eq!(utc(0), "1970-01-01 00:00 UTC");
+        assert_eq!(utc(951_782_400), "2000-02-29 00:00 UTC");
+        assert_eq!(utc(1_797_277_706), "2026-12-14 19:48 UTC");
+    }
+
+    #[test]
+    fn thousands_separators() {
+        assert_eq!(thousands(2000), "2,000");
+        assert_eq!(thousands(999), "999");
+        assert_eq!(thousands(1_234_567), "1,234,567");
+    }
+}

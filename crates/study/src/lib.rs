@@ -1,0 +1,30 @@
+//! The steerlab study, without libtorch: what an experiment is and what it writes.
+//!
+//! - [`config`]: the experiment definition (TOML): data of both sides, architectures,
+//!   hyper-parameters of pretraining and fine-tuning, the attention stage; defaults
+//!   (`default`, `--quick`, `--paper`) and validation that names the file, line, key and value.
+//! - [`strategy`]: the training strategies as one type, each with its recipe.
+//! - [`plan`]: the runs an experiment trains, in order.
+//! - [`layout`]: the experiment folder's schema (`results.json`, Table I rows, file names).
+//! - [`attention`]: the schema of a model's `saliency.json`.
+//!
+//! The crate that runs a study is `steerlab-experiment` (it links libtorch); the report
+//! (`steerlab-report`) reads what it wrote through this crate's types.
+//!
+//! The study follows "Saliency-Guided Domain Adaptation for Left-Hand Driving in Autonomous
+//! Steering" (arXiv:2511.01223): models trained on right-hand (U.S.) driving, plain or
+//! mirrored, then fine-tuned on left-hand (Australian) driving.
+#![deny(missing_docs)]
+
+pub mod attention;
+pub mod config;
+pub mod error;
+pub mod layout;
+pub mod plan;
+pub mod strategy;
+
+pub use config::{AttentionConfig, DataConfig, ExperimentConfig, Hyper, PerArch};
+pub use error::StudyError;
+pub use layout::{DataInfo, Results, Row};
+pub use plan::{PlannedRun, plan};
+pub use strategy::{Side, Stage, Strategy};
