@@ -1,4 +1,4 @@
-//! `steerlab-bench`: the steerlab side of `bench/compare` (issue 6).
+//! `steerlab-bench`: the steerlab side of `bench/compare` (steerlab against PyTorch, Captum and OpenCV).
 //!
 //! `bench/compare` (Python, in the peer environment) drives this binary:
 //!

@@ -182,15 +182,19 @@ impl Rng {
     }
 }
 
-/// Waits until a temporary file whose name contains `part` shows up in `run` (an atomic
-/// write in progress) or `limit` passes; whether one did.
+/// Waits until a temporary file of `child` whose name contains `part` shows up in `run` (an
+/// atomic write in progress) or `limit` passes; whether one did.
 fn wait_for_temporary(child: &mut Child, run: &Path, part: &str, limit: Duration) -> bool {
     let t = Instant::now();
     while t.elapsed() < limit {
         if let Ok(rd) = std::fs::read_dir(run) {
+            // The child's own temporaries only: a stale one a killed session left is no
+            // write in progress.
             if rd.flatten().any(|e| {
                 let name = e.file_name().to_string_lossy().into_owned();
-                is_temporary(&name) && name.contains(part)
+                is_temporary(&name)
+                    && name.contains(part)
+                    && steerlab_data::atomic::temp_owner(&name) == Some(child.id())
             }) {
                 return true;
             }

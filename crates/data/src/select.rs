@@ -44,7 +44,8 @@
 //!
 //! ## Reference
 //!
-//! The paper's selection of 30,000 diverse frames by steering variation (`shared/paper.tex`).
+//! The paper's selection of 30,000 diverse frames by steering variation: "Saliency-Guided
+//! Domain Adaptation for Left-Hand Driving in Autonomous Steering", arXiv:2511.01223.
 
 use std::collections::BTreeSet;
 

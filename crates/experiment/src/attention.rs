@@ -283,8 +283,8 @@ pub fn explain_images(
         i64::from(h),
         i64::from(w),
     ]);
-    let ex = explain(&model, &x, &cfg)
-        .with_context(|| format!("saliency of {}", model_dir.display()))?;
+    let ex =
+        explain(model, &x, cfg).with_context(|| format!("saliency of {}", model_dir.display()))?;
     let mut out_list = Vec::with_capacity(frames.len());
     let mut stems = std::collections::HashSet::new();
     for (k, (path, yuv)) in images.iter().zip(frames).enumerate() {

@@ -37,6 +37,7 @@ pub mod line;
 pub mod overlay;
 pub mod regions;
 pub mod roi;
+pub mod run;
 pub mod sequence;
 mod solve;
 pub mod track;
@@ -57,4 +58,8 @@ pub use regions::{
     FrameRegions, Region, RegionMasks, RegionShares, ShareStats, region_shares, share_stats,
 };
 pub use roi::{Mask, Roi};
+pub use run::{
+    DatasetSampling, DatasetsSummary, ImagesSummary, LanesEvent, LanesOptions, RunError,
+    lanes_of_datasets, lanes_of_images,
+};
 pub use sequence::{FallbackCounts, SequenceLanes, SideCounts};

@@ -343,3 +343,45 @@ fn test_unwritable_output_is_an_io_error_naming_the_file() {
     assert!(matches!(err, ReportError::Io { .. }), "{err}");
     assert!(err.to_string().contains("fig.png"), "{err}");
 }
+
+/// Fig. 7 with one colour scale per row: a row of diffuse (small) maps reaches full colour
+/// like the row of concentrated ones, where one shared scale leaves it nearly black.
+#[test]
+fn test_saliency_grid_per_row_scale() {
+    use steerlab_report::{ColourScale, SALIENCY_UPSCALE, saliency_grid_scaled};
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (20, 8);
+    let frame = vec![0u8; w * h * 3];
+    let strong: Vec<f32> = (0..w * h).map(|i| (i % w) as f32).collect();
+    let weak: Vec<f32> = strong.iter().map(|v| v / 100.0).collect();
+    let panel = |saliency: &'static [f32]| SaliencyPanel {
+        title: "m",
+        saliency,
+        frame: Box::leak(frame.clone().into_boxed_slice()),
+        width: w,
+        height: h,
+    };
+    let strong: &'static [f32] = Box::leak(strong.into_boxed_slice());
+    let weak: &'static [f32] = Box::leak(weak.into_boxed_slice());
+    let panels = [panel(strong), panel(strong), panel(weak), panel(weak)];
+    // The hottest pixel (the map's right edge, middle row) of the first panel of each grid
+    // row. Layout of the grid: 24 px margin, 40 px title, 20 px gap (saliency.rs).
+    let (pw, ph) = (w as u32 * SALIENCY_UPSCALE, h as u32 * SALIENCY_UPSCALE);
+    let brightest = |png: &Path, row: u32| {
+        let img = image::open(png).unwrap().to_rgb8();
+        let (x, y) = (24 + pw - 2, 24 + row * (40 + ph + 20) + 40 + ph / 2);
+        let p = img.get_pixel(x, y);
+        u32::from(p[0]) + u32::from(p[1]) + u32::from(p[2])
+    };
+    let shared = dir.path().join("shared.png");
+    let per_row = dir.path().join("per_row.png");
+    saliency_grid_scaled(&panels, 2, ColourScale::Shared, &shared).unwrap();
+    saliency_grid_scaled(&panels, 2, ColourScale::PerRow, &per_row).unwrap();
+    let (s_top, s_bottom) = (brightest(&shared, 0), brightest(&shared, 1));
+    let (p_top, p_bottom) = (brightest(&per_row, 0), brightest(&per_row, 1));
+    assert!(s_bottom < s_top / 2, "shared scale: {s_bottom} vs {s_top}");
+    assert!(
+        p_bottom + 10 >= p_top,
+        "per-row scale: {p_bottom} vs {p_top}"
+    );
+}

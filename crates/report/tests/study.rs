@@ -102,16 +102,32 @@ fn fixture(dir: &Path, archs: &[Arch]) -> Results {
     results
 }
 
+/// The items of the page's "Missing" list.
+fn missing_items(html: &str) -> Vec<String> {
+    let Some(section) = html.split("<h2 class=\"missing\">Missing</h2>").nth(1) else {
+        return Vec::new();
+    };
+    let list = section.split("</ul>").next().unwrap();
+    list.split("<li>")
+        .skip(1)
+        .map(|i| i.trim_end_matches("</li>\n").to_string())
+        .collect()
+}
+
 #[test]
 fn a_pilotnet_only_study_reports_nothing_missing_about_resnet18() {
     let d = tempfile::tempdir().unwrap();
     fixture(d.path(), &[Arch::PilotNet]);
     let index = steerlab_report::write_report(d.path()).unwrap();
     let html = std::fs::read_to_string(&index).unwrap();
+    // The attention stage did not run here, so its figures are listed as missing; nothing
+    // about ResNet-18 is (the configuration printed at the end still names its defaults).
+    let missing = missing_items(&html);
     assert!(
-        !html.contains("resnet18") && !html.contains("ResNet-18"),
-        "{html}"
+        missing.iter().all(|m| m.contains("figures/fig")),
+        "{missing:?}"
     );
+    assert!(!html.contains("ResNet-18"), "{html}");
     assert!(d.path().join("report/training_pilotnet.png").exists());
     assert!(!d.path().join("report/training_resnet18.png").exists());
     // Table I from typed cells: the best MSE (strategy 0, the smallest errors) in bold.
@@ -158,7 +174,11 @@ fn unknown_host_and_cpu_still_give_the_provenance_table() {
         "{table}"
     );
     assert_eq!(table.matches("<tr><td>").count(), 8);
-    assert!(!html.contains("class=\"missing\""), "{html}");
+    let missing = missing_items(&html);
+    assert!(
+        !missing.iter().any(|m| m.contains("provenance")),
+        "{missing:?}"
+    );
 }
 
 #[test]

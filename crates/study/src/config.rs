@@ -87,6 +87,9 @@ pub struct DataConfig {
     pub split: [f64; 3],
     /// Split block length, seconds.
     pub block_s: f64,
+    /// Harder road and light conditions of a simulated side (grain, cracks, patches, faded
+    /// markings, shadows, glare, wet road, dusk; each 0–1, 0 = off, the default).
+    pub conditions: steerlab_sim::Conditions,
 }
 
 /// Hyper-parameters of one training stage.
@@ -144,6 +147,7 @@ impl DataConfig {
             frames: self.frames,
             fps: self.fps,
             seed: self.sim_seed,
+            conditions: self.conditions.clone(),
             ..steerlab_sim::SimConfig::default()
         })
     }
@@ -160,6 +164,7 @@ impl Default for DataConfig {
             min_gap_s: 0.1,
             split: [0.7, 0.15, 0.15],
             block_s: 15.0,
+            conditions: steerlab_sim::Conditions::default(),
         }
     }
 }
@@ -346,6 +351,13 @@ impl ExperimentConfig {
                     );
                 }
             }
+            if let Err(e) = d.conditions.validate() {
+                return bad(
+                    key(&format!("conditions.{}", e.key)),
+                    e.value.to_string(),
+                    e.reason,
+                );
+            }
             if !(d.min_gap_s.is_finite() && d.min_gap_s >= 0.0) {
                 return bad(
                     key("min_gap_s"),
@@ -494,6 +506,23 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.contains("archs"), "{e}");
+        let e = ExperimentConfig::parse("[source.conditions]\nwet = 1.5\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("exp.toml:2") && e.contains("source.conditions.wet") && e.contains("1.5"),
+            "{e}"
+        );
+        let ok = ExperimentConfig::parse("[target.conditions]\nshadows = 0.5\n", p).unwrap();
+        assert_eq!(ok.target.conditions.shadows, 0.5);
+        assert_eq!(
+            ok.target
+                .sim_config(steerlab_sim::Domain::LeftHand)
+                .unwrap()
+                .conditions
+                .shadows,
+            0.5
+        );
         let e = ExperimentConfig::parse("[target]\nfps = nan\n", p)
             .unwrap_err()
             .to_string();

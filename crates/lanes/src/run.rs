@@ -1,0 +1,830 @@
+//! Lane lines of camera images or of `.steer` datasets, written to an output folder: what
+//! `steerlab lanes` does.
+//!
+//! - [`lanes_of_images`]: per image an edge map (`STEM.edges.png`), an overlay with the ROI,
+//!   the lines and their confidences (`STEM.overlay.png`) and the lines as JSON
+//!   (`STEM.lanes.json`).
+//! - [`lanes_of_datasets`]: per dataset the lines over one split with their fallbacks and trust
+//!   counts, the accuracy against the ground-truth lanes when the file has them, a per-condition
+//!   accuracy (condition labels from the simulator's `NAME.conditions.csv` sidecar, else the
+//!   file's stem), overlays and edge maps of a seeded sample of frames, Figs. 3 and 4 of the
+//!   first sampled frame with both lines, and `lanes.json`; over all datasets, with ground truth,
+//!   the per-condition table (`conditions.md`, `conditions.json`). With several datasets each
+//!   file name starts with the dataset's stem and `_`.
+//!
+//! Every file is written atomically ([`steerlab_data::atomic::write_atomic`]). Progress and the
+//! numbers to show come as [`LanesEvent`]s through a callback; the functions never print.
+//!
+//! ```
+//! use steerlab_lanes::run::{LanesEvent, LanesOptions, lanes_of_images};
+//! let dir = tempfile::tempdir().unwrap();
+//! let grey = dir.path().join("grey.png");
+//! image::RgbImage::from_pixel(200, 66, image::Rgb([90, 90, 90])).save(&grey).unwrap();
+//! let opts = LanesOptions::new(dir.path().join("out"));
+//! let done = lanes_of_images(&[grey], true, &opts, &mut |_e: LanesEvent<'_>| {}).unwrap();
+//! assert!(!done.images[0].trusted);
+//! assert!(done.images[0].json.exists());
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use image::{GrayImage, RgbImage};
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use serde::Serialize;
+use steerlab_data::atomic::{AtomicWriteError, write_atomic};
+use steerlab_data::preprocess::yuv_planar_to_image;
+use steerlab_data::{DataError, PreprocessConfig, Preprocessor, Split, SteerDataset};
+
+use crate::accuracy::{
+    ConditionAccuracy, DEFAULT_TOLERANCE_PX, LaneAccuracy, condition_table, lane_accuracy,
+    lane_accuracy_by_group,
+};
+use crate::confidence::{FrameConfidence, TrustCounts, TrustPolicy};
+use crate::detect::{EgoLanes, LaneDetector, LaneDetectorConfig};
+use crate::error::LanesError;
+use crate::overlay::{
+    render_fig3, render_fig4, render_overlay_confidence, save_edges_png, save_png,
+};
+use crate::sequence::FallbackCounts;
+
+/// Scale of the overlays and figures relative to the frame.
+const OVERLAY_SCALE: u32 = 4;
+
+/// Points per line in an image's JSON (`left_points`, `right_points`).
+const POLYLINE_POINTS: usize = 12;
+
+/// Settings shared by [`lanes_of_images`] and [`lanes_of_datasets`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LanesOptions {
+    /// The lane detector (validated by [`LaneDetector::new`]).
+    pub detector: LaneDetectorConfig,
+    /// Which frames are trusted and used (`policy.min_confidence` must be in [0, 1]).
+    pub policy: TrustPolicy,
+    /// The output folder (created with its parents).
+    pub out: PathBuf,
+}
+
+impl LanesOptions {
+    /// The default detector and trust policy, writing to `out`.
+    pub fn new(out: impl Into<PathBuf>) -> Self {
+        Self {
+            detector: LaneDetectorConfig::default(),
+            policy: TrustPolicy::default(),
+            out: out.into(),
+        }
+    }
+}
+
+/// Which frames of a dataset [`lanes_of_datasets`] uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct DatasetSampling {
+    /// The split whose frames are detected and scored.
+    pub split: Split,
+    /// Frames of the split drawn for overlays (all of them when the split has fewer).
+    pub samples: usize,
+    /// Seed of that draw: the same seed and split give the same frames as the saliency
+    /// analysis's sample (`steerlab_nn::saliency::sample_indices`).
+    pub seed: u64,
+}
+
+impl Default for DatasetSampling {
+    /// The test split, 8 overlays, seed 0.
+    fn default() -> Self {
+        Self {
+            split: Split::Test,
+            samples: 8,
+            seed: 0,
+        }
+    }
+}
+
+/// What is being worked through, for a progress display.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// The images of [`lanes_of_images`], one [`LanesEvent::Image`] each.
+    Images,
+    /// A dataset's overlays, one [`LanesEvent::Overlay`] each.
+    Overlays,
+}
+
+/// Progress and results as they come, for a display.
+#[derive(Debug)]
+pub enum LanesEvent<'a> {
+    /// A stage of `total` items starts.
+    Started {
+        /// What is worked through.
+        stage: Stage,
+        /// Items to do.
+        total: u64,
+    },
+    /// One image is done: its lines found and its files written.
+    Image(&'a ImageLanes),
+    /// A dataset's split is detected (and, with ground truth, scored); its overlays follow.
+    Detected(&'a DatasetDetection),
+    /// One overlay (and edge map) of a dataset's frame is written.
+    Overlay {
+        /// The dataset.
+        data: &'a Path,
+        /// The frame's index in the dataset.
+        frame: usize,
+    },
+    /// The current stage is done.
+    Finished,
+    /// A dataset is done: its `lanes.json` written.
+    Dataset(&'a DatasetLanes),
+    /// The per-condition table over all datasets (Markdown), before its files are written.
+    ConditionTable(&'a str),
+}
+
+/// One image's result from [`lanes_of_images`]; its `Display` is a one-line summary.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageLanes {
+    /// The image file.
+    pub path: PathBuf,
+    /// The ego lane's lines (no fallback in a single image).
+    pub lanes: EgoLanes,
+    /// The lines' confidences.
+    pub confidence: FrameConfidence,
+    /// Whether the frame is trusted under the policy.
+    pub trusted: bool,
+    /// The edge map written.
+    pub edges: PathBuf,
+    /// The overlay written.
+    pub overlay: PathBuf,
+    /// The JSON written.
+    pub json: PathBuf,
+}
+
+/// What [`lanes_of_images`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImagesSummary {
+    /// Per image, in the order given.
+    pub images: Vec<ImageLanes>,
+    /// Detections and missing lines over all images.
+    pub counts: FallbackCounts,
+}
+
+/// A dataset's split after detection: the numbers shown before its overlays are drawn (its
+/// `Display`: detections, fallbacks, trust and, with ground truth, accuracy, one line each).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DatasetDetection {
+    /// The `.steer` file.
+    pub data: PathBuf,
+    /// The split detected.
+    pub split: Split,
+    /// Detections and fallbacks over the split.
+    pub counts: FallbackCounts,
+    /// Trusted, low-confidence and undetected frames under the policy.
+    pub trust: TrustCounts,
+    /// The policy applied.
+    pub policy: TrustPolicy,
+    /// Accuracy against the ground-truth lanes, when the file has them.
+    pub accuracy: Option<LaneAccuracy>,
+}
+
+/// One dataset's result from [`lanes_of_datasets`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct DatasetLanes {
+    /// Detection, trust and accuracy over the split.
+    pub detection: DatasetDetection,
+    /// Accuracy per condition label (empty without ground truth).
+    pub conditions: Vec<ConditionAccuracy>,
+    /// Dataset indices of the frames drawn as overlays, ascending.
+    pub samples: Vec<usize>,
+    /// The `lanes.json` written.
+    pub json: PathBuf,
+}
+
+/// The per-condition table over all datasets and its files.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConditionsTable {
+    /// The table as Markdown (as in `conditions.md`).
+    pub markdown: String,
+    /// `conditions.md`.
+    pub markdown_path: PathBuf,
+    /// `conditions.json`: the rows.
+    pub json_path: PathBuf,
+}
+
+/// What [`lanes_of_datasets`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DatasetsSummary {
+    /// Per dataset, in the order given.
+    pub datasets: Vec<DatasetLanes>,
+    /// The per-condition table, when any dataset had ground truth.
+    pub conditions: Option<ConditionsTable>,
+}
+
+impl std::fmt::Display for ImageLanes {
+    /// One line: each side's source and confidence score, and whether the frame is trusted.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let score = |c: Option<crate::confidence::LineConfidence>| c.map_or(0.0, |c| c.score);
+        write!(
+            f,
+            "{}: left {:?} ({:.2}), right {:?} ({:.2}), trusted {}",
+            self.path.display(),
+            self.lanes.left.source,
+            score(self.confidence.left),
+            self.lanes.right.source,
+            score(self.confidence.right),
+            self.trusted,
+        )
+    }
+}
+
+impl std::fmt::Display for DatasetDetection {
+    /// Three lines (four with ground truth): detections, fallbacks, trust and accuracy.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let (c, t, p) = (self.counts, self.trust, self.policy);
+        writeln!(
+            f,
+            "{}: {} {} frames, both lines detected in {} ({:.1} %)",
+            self.data.display(),
+            c.frames,
+            self.split.name(),
+            c.both_detected,
+            100.0 * c.both_detected as f64 / c.frames.max(1) as f64
+        )?;
+        writeln!(
+            f,
+            "  fallbacks  left: previous frame {}, median {}, missing {}; right: previous frame {}, median {}, missing {}",
+            c.left.previous_frame,
+            c.left.dataset_median,
+            c.left.missing,
+            c.right.previous_frame,
+            c.right.dataset_median,
+            c.right.missing
+        )?;
+        let fallbacks = if p.use_fallbacks { "used" } else { "not used" };
+        write!(
+            f,
+            "  trust      {} trusted, {} low confidence, {} not detected; {} used, {} excluded (min confidence {}, fallbacks {fallbacks})",
+            t.trusted,
+            t.low_confidence,
+            t.not_detected,
+            t.used,
+            t.excluded(),
+            p.min_confidence,
+        )?;
+        if let Some(acc) = &self.accuracy {
+            write!(
+                f,
+                "\n  accuracy   {:.1} % of {} frames within {} px at the bottom row; bottom error mean {:.2} px, p95 {:.2} px; mid-ROI mean {:.2} px, p95 {:.2} px",
+                100.0 * acc.within_tolerance_rate,
+                acc.frames,
+                acc.tolerance_px,
+                acc.bottom.mean_px,
+                acc.bottom.p95_px,
+                acc.mid_roi.mean_px,
+                acc.mid_roi.p95_px
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// Errors of [`lanes_of_images`] and [`lanes_of_datasets`]: the file or option at fault, with
+/// the underlying error as the source.
+#[derive(Debug, thiserror::Error)]
+pub enum RunError {
+    /// An option out of range, named as `struct.field` of [`LanesOptions`].
+    #[error("invalid lanes option `{option}` = {value}: {reason}")]
+    InvalidOption {
+        /// The option (e.g. `policy.min_confidence`).
+        option: &'static str,
+        /// The value given.
+        value: String,
+        /// What is allowed.
+        reason: &'static str,
+    },
+    /// A detector setting, a frame size or a figure that cannot be drawn.
+    #[error(transparent)]
+    Lanes(#[from] LanesError),
+    /// The output folder could not be created.
+    #[error("creating {}", path.display())]
+    CreateDir {
+        /// The folder.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// An image could not be read or decoded.
+    #[error("reading image {}", path.display())]
+    ReadImage {
+        /// The image.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: image::ImageError,
+    },
+    /// An image given as prepared is not of the prepared size.
+    #[error(
+        "{}: a prepared frame must be {}×{}, this one is {}×{}",
+        path.display(),
+        expected.0,
+        expected.1,
+        found.0,
+        found.1
+    )]
+    PreparedSize {
+        /// The image.
+        path: PathBuf,
+        /// The prepared width and height.
+        expected: (u32, u32),
+        /// The image's width and height.
+        found: (u32, u32),
+    },
+    /// Lane detection failed on an image or a dataset.
+    #[error("detecting lanes in {}", path.display())]
+    Detect {
+        /// The image or dataset.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: LanesError,
+    },
+    /// Lane detection failed on one frame of a dataset.
+    #[error("{}: frame {frame}", data.display())]
+    DetectFrame {
+        /// The dataset.
+        data: PathBuf,
+        /// The frame's index.
+        frame: usize,
+        /// The cause.
+        #[source]
+        source: LanesError,
+    },
+    /// A PNG could not be written.
+    #[error("writing {}", path.display())]
+    WritePng {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: LanesError,
+    },
+    /// A `.steer` file could not be opened.
+    #[error("reading {}", path.display())]
+    OpenDataset {
+        /// The file.
+        path: PathBuf,
+        /// The cause.
+        #[source]
+        source: DataError,
+    },
+    /// The split has no frames.
+    #[error("{}: the {} split is empty", data.display(), split.name())]
+    EmptySplit {
+        /// The dataset.
+        data: PathBuf,
+        /// The split.
+        split: Split,
+    },
+    /// The simulator's conditions sidecar could not be read.
+    #[error(transparent)]
+    Conditions(#[from] steerlab_sim::SimError),
+    /// The conditions sidecar has no row for a frame of the split.
+    #[error("{}: no row for frame {frame}", sidecar.display())]
+    NoConditionsRow {
+        /// The sidecar.
+        sidecar: PathBuf,
+        /// The frame's index.
+        frame: usize,
+    },
+    /// A JSON or Markdown file could not be written.
+    #[error(transparent)]
+    Write(#[from] AtomicWriteError),
+    /// A JSON value could not be serialised.
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+}
+
+/// Result with [`RunError`].
+pub type RunResult<T> = std::result::Result<T, RunError>;
+
+/// The detector of `opts`, after checking the policy and creating the output folder.
+fn start(opts: &LanesOptions) -> RunResult<LaneDetector> {
+    let det = LaneDetector::new(opts.detector.clone())?;
+    let m = opts.policy.min_confidence;
+    if !(0.0..=1.0).contains(&m) {
+        return Err(RunError::InvalidOption {
+            option: "policy.min_confidence",
+            value: m.to_string(),
+            reason: "must be in [0, 1]",
+        });
+    }
+    std::fs::create_dir_all(&opts.out).map_err(|source| RunError::CreateDir {
+        path: opts.out.clone(),
+        source,
+    })?;
+    Ok(det)
+}
+
+/// Detects the lane lines of camera images and writes, per image `STEM`, `STEM.edges.png`,
+/// `STEM.overlay.png` and `STEM.lanes.json` into `opts.out`.
+///
+/// Images are cropped and resized like `prepare` does ([`PreprocessConfig::default`]) unless
+/// `prepared`, when each must already be a 200×66 RGB frame. Every image is read before any
+/// file is written. Emits [`LanesEvent::Started`] ([`Stage::Images`]), one
+/// [`LanesEvent::Image`] per image, then [`LanesEvent::Finished`].
+pub fn lanes_of_images(
+    images: &[PathBuf],
+    prepared: bool,
+    opts: &LanesOptions,
+    on_event: &mut dyn FnMut(LanesEvent<'_>),
+) -> RunResult<ImagesSummary> {
+    let det = start(opts)?;
+    let pre = PreprocessConfig::default();
+    let frames = load_frames(images, prepared, &pre)?;
+    let mut counts = FallbackCounts::default();
+    let mut done = Vec::with_capacity(images.len());
+    on_event(LanesEvent::Started {
+        stage: Stage::Images,
+        total: images.len() as u64,
+    });
+    for (path, yuv) in images.iter().zip(&frames) {
+        let rgb = yuv_planar_to_image(yuv, pre.width, pre.height);
+        let (d, lanes) = det
+            .detect_image_yuv(yuv, pre.width, pre.height)
+            .map_err(|source| RunError::Detect {
+                path: path.clone(),
+                source,
+            })?;
+        counts.add(&lanes);
+        let trusted = opts.policy.is_trusted(&lanes, &d.confidence);
+        let stem = stem_or(path, "image");
+        let (edges, overlay) = write_frame(
+            &det,
+            &opts.policy,
+            &opts.out,
+            &stem,
+            &rgb,
+            &d.edges,
+            &lanes,
+            &d.confidence,
+        )?;
+        let json = opts.out.join(format!("{stem}.lanes.json"));
+        let h = pre.height as f32;
+        let value = serde_json::json!({
+            "image": path.display().to_string(),
+            "prepared": prepared,
+            "width": pre.width,
+            "height": pre.height,
+            "lanes": lanes,
+            "left_points": lanes.left.line.map(|l| l.polyline(h, 0.0, POLYLINE_POINTS)),
+            "right_points": lanes.right.line.map(|l| l.polyline(h, 0.0, POLYLINE_POINTS)),
+            "left_inliers": d.left_inliers,
+            "right_inliers": d.right_inliers,
+            "confidence": d.confidence,
+            "trusted": trusted,
+            "adaptive": d.adaptive,
+            "config": det.config(),
+        });
+        write_json(&json, &value)?;
+        done.push(ImageLanes {
+            path: path.clone(),
+            lanes,
+            confidence: d.confidence,
+            trusted,
+            edges,
+            overlay,
+            json,
+        });
+        on_event(LanesEvent::Image(done.last().expect("just pushed")));
+    }
+    on_event(LanesEvent::Finished);
+    Ok(ImagesSummary {
+        images: done,
+        counts,
+    })
+}
+
+/// Detects the lane lines over `sampling.split` of each `.steer` file in `data` and writes,
+/// per dataset, `lanes.json`, the overlays and edge maps of `sampling.samples` seeded frames
+/// (`frameNNNNNN.overlay.png`, `frameNNNNNN.edges.png`) and Figs. 3 and 4 of the first sampled
+/// frame with both lines (`fig3_regions.png`, `fig4_roi_regions.png`); with several datasets
+/// every name starts with the dataset's stem and `_`. When any dataset has ground-truth lanes,
+/// the per-condition accuracy over all of them goes to `conditions.md` and `conditions.json`.
+///
+/// Emits per dataset [`LanesEvent::Detected`], [`LanesEvent::Started`] ([`Stage::Overlays`]),
+/// one [`LanesEvent::Overlay`] per sampled frame, [`LanesEvent::Finished`] and
+/// [`LanesEvent::Dataset`]; at the end [`LanesEvent::ConditionTable`] when there is a table.
+pub fn lanes_of_datasets(
+    data: &[PathBuf],
+    sampling: &DatasetSampling,
+    opts: &LanesOptions,
+    on_event: &mut dyn FnMut(LanesEvent<'_>),
+) -> RunResult<DatasetsSummary> {
+    let det = start(opts)?;
+    let prefix = data.len() > 1;
+    let mut datasets = Vec::with_capacity(data.len());
+    let mut rows = Vec::new();
+    for path in data {
+        let done = dataset(path, sampling, opts, &det, prefix, on_event)?;
+        rows.extend(done.conditions.iter().cloned());
+        on_event(LanesEvent::Dataset(&done));
+        datasets.push(done);
+    }
+    let mut conditions = None;
+    if !rows.is_empty() {
+        let markdown = condition_table(&rows);
+        on_event(LanesEvent::ConditionTable(&markdown));
+        let markdown_path = opts.out.join("conditions.md");
+        write_atomic(&markdown_path, markdown.as_bytes())?;
+        let json_path = opts.out.join("conditions.json");
+        write_json(&json_path, &rows)?;
+        conditions = Some(ConditionsTable {
+            markdown,
+            markdown_path,
+            json_path,
+        });
+    }
+    Ok(DatasetsSummary {
+        datasets,
+        conditions,
+    })
+}
+
+/// One dataset of [`lanes_of_datasets`]; `prefix`: file names start with the stem and `_`.
+fn dataset(
+    data: &Path,
+    sampling: &DatasetSampling,
+    opts: &LanesOptions,
+    det: &LaneDetector,
+    prefix: bool,
+    on_event: &mut dyn FnMut(LanesEvent<'_>),
+) -> RunResult<DatasetLanes> {
+    let prefix = if prefix {
+        format!("{}_", stem_or(data, "data"))
+    } else {
+        String::new()
+    };
+    let policy = &opts.policy;
+    let roi = &det.config().roi;
+    let ds = SteerDataset::open(data).map_err(|source| RunError::OpenDataset {
+        path: data.to_path_buf(),
+        source,
+    })?;
+    let split = sampling.split;
+    let idx = ds.indices(split);
+    if idx.is_empty() {
+        return Err(RunError::EmptySplit {
+            data: data.to_path_buf(),
+            split,
+        });
+    }
+    let (w, h) = (ds.meta().width, ds.meta().height);
+    let seq = det
+        .detect_dataset(&ds, &idx)
+        .map_err(|source| RunError::Detect {
+            path: data.to_path_buf(),
+            source,
+        })?;
+    let truth: Option<Vec<_>> = ds
+        .meta()
+        .has_lanes
+        .then(|| idx.iter().map(|&i| ds.lanes(i)).collect());
+    let detection = DatasetDetection {
+        data: data.to_path_buf(),
+        split,
+        counts: seq.counts,
+        trust: seq.trust_counts(policy),
+        policy: *policy,
+        accuracy: truth
+            .as_ref()
+            .map(|t| lane_accuracy(&seq.lanes, t, h, roi, DEFAULT_TOLERANCE_PX)),
+    };
+    on_event(LanesEvent::Detected(&detection));
+    let conditions = match &truth {
+        Some(t) => lane_accuracy_by_group(
+            &seq.lanes,
+            &seq.confidence,
+            t,
+            &frame_groups(data, &idx)?,
+            h,
+            roi,
+            policy,
+        ),
+        None => Vec::new(),
+    };
+    let positions: Vec<usize> = (0..idx.len()).collect();
+    let picks = sample_indices(&positions, sampling.samples, sampling.seed);
+    on_event(LanesEvent::Started {
+        stage: Stage::Overlays,
+        total: picks.len() as u64,
+    });
+    let mut figs_done = false;
+    for &k in &picks {
+        let i = idx[k];
+        let yuv = ds.image(i);
+        let d = det
+            .detect_yuv(yuv, w, h)
+            .map_err(|source| RunError::DetectFrame {
+                data: data.to_path_buf(),
+                frame: i,
+                source,
+            })?;
+        let rgb = yuv_planar_to_image(yuv, w, h);
+        let lanes = seq.lanes[k];
+        write_frame(
+            det,
+            policy,
+            &opts.out,
+            &format!("{prefix}frame{i:06}"),
+            &rgb,
+            &d.edges,
+            &lanes,
+            &seq.confidence_at(k),
+        )?;
+        if !figs_done && lanes.lines().is_some() {
+            let f3 = opts.out.join(format!("{prefix}fig3_regions.png"));
+            write_png(&f3, &render_fig3(&rgb, &lanes, OVERLAY_SCALE)?)?;
+            let f4 = opts.out.join(format!("{prefix}fig4_roi_regions.png"));
+            let fig4 = render_fig4(&rgb, &d.edges, &lanes, roi, OVERLAY_SCALE)?;
+            write_png(&f4, &fig4)?;
+            figs_done = true;
+        }
+        on_event(LanesEvent::Overlay { data, frame: i });
+    }
+    on_event(LanesEvent::Finished);
+    let samples: Vec<usize> = picks.iter().map(|&k| idx[k]).collect();
+    let json = opts.out.join(format!("{prefix}lanes.json"));
+    let c = detection.counts;
+    let value = serde_json::json!({
+        "data": data.display().to_string(),
+        "split": split.name(),
+        "frames": c.frames,
+        "counts": c,
+        "median_left": seq.median_left,
+        "median_right": seq.median_right,
+        "accuracy": detection.accuracy,
+        "trust": detection.trust,
+        "policy": policy,
+        "conditions": conditions,
+        "samples": samples,
+        "seed": sampling.seed,
+        "config": det.config(),
+    });
+    write_json(&json, &value)?;
+    Ok(DatasetLanes {
+        detection,
+        conditions,
+        samples,
+        json,
+    })
+}
+
+/// The condition label of each dataset frame `idx[k]`: from the simulator's sidecar
+/// (`NAME.conditions.csv`) when it exists, else the file's stem.
+fn frame_groups(data: &Path, idx: &[usize]) -> RunResult<Vec<String>> {
+    let side = steerlab_sim::conditions_sidecar(data);
+    if side.exists() {
+        let rows = steerlab_sim::read_conditions_csv(&side)?;
+        return idx
+            .iter()
+            .map(|&i| {
+                rows.get(i)
+                    .map(|(_, c)| c.label())
+                    .ok_or_else(|| RunError::NoConditionsRow {
+                        sidecar: side.clone(),
+                        frame: i,
+                    })
+            })
+            .collect();
+    }
+    Ok(vec![stem_or(data, "data"); idx.len()])
+}
+
+/// Writes the edge PNG and the overlay of one frame (`STEM.edges.png`, `STEM.overlay.png`);
+/// returns their paths.
+#[allow(clippy::too_many_arguments)]
+fn write_frame(
+    det: &LaneDetector,
+    policy: &TrustPolicy,
+    out: &Path,
+    stem: &str,
+    rgb: &RgbImage,
+    edges: &GrayImage,
+    lanes: &EgoLanes,
+    conf: &FrameConfidence,
+) -> RunResult<(PathBuf, PathBuf)> {
+    let e = out.join(format!("{stem}.edges.png"));
+    save_edges_png(edges, &e).map_err(|source| RunError::WritePng {
+        path: e.clone(),
+        source,
+    })?;
+    let o = out.join(format!("{stem}.overlay.png"));
+    let roi = &det.config().roi;
+    let img = render_overlay_confidence(rgb, edges, lanes, conf, roi, policy, OVERLAY_SCALE);
+    write_png(&o, &img)?;
+    Ok((e, o))
+}
+
+/// Saves an RGB PNG atomically.
+fn write_png(path: &Path, img: &RgbImage) -> RunResult<()> {
+    save_png(img, path).map_err(|source| RunError::WritePng {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Writes `value` as pretty JSON with a final newline, atomically.
+fn write_json(path: &Path, value: &impl Serialize) -> RunResult<()> {
+    let text = serde_json::to_string_pretty(value)? + "\n";
+    write_atomic(path, text.as_bytes())?;
+    Ok(())
+}
+
+/// The file stem of `path`, or `fallback` when it has none.
+fn stem_or(path: &Path, fallback: &str) -> String {
+    path.file_stem().map_or_else(
+        || fallback.to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    )
+}
+
+/// Reads camera images as planar YUV frames: cropped and resized by `pre`, or, when
+/// `prepared`, converted as they are after checking they are `pre.width`×`pre.height`.
+fn load_frames(
+    paths: &[PathBuf],
+    prepared: bool,
+    pre: &PreprocessConfig,
+) -> RunResult<Vec<Vec<u8>>> {
+    let mut p = Preprocessor::new();
+    paths
+        .iter()
+        .map(|path| {
+            let img = image::open(path)
+                .map_err(|source| RunError::ReadImage {
+                    path: path.clone(),
+                    source,
+                })?
+                .to_rgb8();
+            if !prepared {
+                return Ok(p.prepare(&img, pre));
+            }
+            if img.dimensions() != (pre.width, pre.height) {
+                return Err(RunError::PreparedSize {
+                    path: path.clone(),
+                    expected: (pre.width, pre.height),
+                    found: img.dimensions(),
+                });
+            }
+            let mut buf = vec![0u8; pre.frame_bytes()];
+            steerlab_data::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
+            Ok(buf)
+        })
+        .collect()
+}
+
+/// A seeded random subset of `samples` of `indices`, ascending (all of them when `samples`
+/// is not smaller): a partial Fisher–Yates shuffle driven by ChaCha8 keyed by `seed`.
+///
+/// The same draw as `steerlab_nn::saliency::sample_indices` (which this crate cannot depend
+/// on: it links libtorch), so `steerlab lanes` and `steerlab saliency` with one seed show the
+/// same frames; the test below pins its output.
+fn sample_indices(indices: &[usize], samples: usize, seed: u64) -> Vec<usize> {
+    let n = indices.len();
+    if samples >= n {
+        let mut all = indices.to_vec();
+        all.sort_unstable();
+        return all;
+    }
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&seed.to_le_bytes());
+    key[8..16].copy_from_slice(b"saliency");
+    let mut rng = ChaCha8Rng::from_seed(key);
+    let mut pool = indices.to_vec();
+    for i in 0..samples {
+        let span = (n - i) as u128;
+        let j = i + ((rng.next_u64() as u128 * span) >> 64) as usize;
+        pool.swap(i, j);
+    }
+    pool.truncate(samples);
+    pool.sort_unstable();
+    pool
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sample_indices_is_seeded_sorted_and_clamped() {
+        let split: Vec<usize> = (100..200).collect();
+        let a = sample_indices(&split, 10, 42);
+        assert_eq!(a.len(), 10);
+        assert!(a.windows(2).all(|w| w[0] < w[1]), "{a:?}");
+        assert!(a.iter().all(|i| split.contains(i)));
+        assert_eq!(sample_indices(&split, 10, 42), a);
+        assert_ne!(sample_indices(&split, 10, 43), a);
+        assert_eq!(sample_indices(&[5, 3, 9], 10, 0), vec![3, 5, 9]);
+        assert_eq!(sample_indices(&split, 0, 0), Vec::<usize>::new());
+        // What `steerlab_nn::saliency::sample_indices(&(0..20).collect(), 3, 0)` draws (the
+        // sample `steerlab lanes --samples 3` showed before it moved here).
+        let twenty: Vec<usize> = (0..20).collect();
+        assert_eq!(sample_indices(&twenty, 3, 0), vec![7, 10, 15]);
+    }
+}
