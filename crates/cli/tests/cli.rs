@@ -363,7 +363,7 @@ fn lanes_on_a_dataset_and_on_given_frames() {
         );
 }
 
-/// Issue 13: data without validation frames trains, warns once, and the run says best = last.
+/// Data without validation frames trains, warns once, and the run says best = last.
 #[test]
 fn train_without_validation_frames_warns_once_and_keeps_best_equal_to_last() {
     let d = tempfile::tempdir().unwrap();
@@ -403,7 +403,7 @@ fn train_without_validation_frames_warns_once_and_keeps_best_equal_to_last() {
     assert!(run.join("best.safetensors").is_file());
 }
 
-/// Issue 13: a label file that appends recording sessions is prepared whole, its sequences
+/// A label file that appends recording sessions is prepared whole, its sequences
 /// listed with their lines.
 #[test]
 fn prepare_lists_appended_sessions() {

@@ -8,6 +8,8 @@
 //! every block contiguous, and spreads each split over the whole recording rather than putting
 //! all test frames at the end.
 
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{DataError, Result};
@@ -196,6 +198,34 @@ pub fn assign_splits(
         split_of_block.insert(key, Split::ALL[best]);
     }
     (0..n).map(|i| split_of_block[&block_of(i)]).collect()
+}
+
+/// A seeded random subset (e.g. the images a saliency or lanes analysis looks at) of `samples` of `split_indices` (e.g. the test split's frames), in
+/// ascending order, and whether it was clamped: when `samples` exceeds the indices available,
+/// all of them are returned and the flag is `true`.
+///
+/// The choice is a partial Fisher–Yates shuffle driven by ChaCha8 keyed by `seed`, so the same
+/// seed and indices give the same subset on every platform.
+pub fn sample_indices(split_indices: &[usize], samples: usize, seed: u64) -> (Vec<usize>, bool) {
+    let n = split_indices.len();
+    if samples >= n {
+        let mut all = split_indices.to_vec();
+        all.sort_unstable();
+        return (all, samples > n);
+    }
+    let mut key = [0u8; 32];
+    key[..8].copy_from_slice(&seed.to_le_bytes());
+    key[8..16].copy_from_slice(b"saliency");
+    let mut rng = ChaCha8Rng::from_seed(key);
+    let mut pool = split_indices.to_vec();
+    for i in 0..samples {
+        let span = (n - i) as u128;
+        let j = i + ((rng.next_u64() as u128 * span) >> 64) as usize;
+        pool.swap(i, j);
+    }
+    pool.truncate(samples);
+    pool.sort_unstable();
+    (pool, false)
 }
 
 #[cfg(test)]

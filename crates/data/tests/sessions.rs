@@ -1,4 +1,4 @@
-//! Issue 13: label files that append several recording sessions (Udacity's simulator appends
+//! Label files that append several recording sessions (Udacity's simulator appends
 //! to `driving_log.csv` each time the user records) start a new sequence where the time goes
 //! back or jumps forward by more than `session_gap_s`; nothing is dropped, and `prepare`
 //! reports the sequences. Also: line numbers of CRLF files.

@@ -29,8 +29,6 @@
 use std::path::{Path, PathBuf};
 
 use image::{GrayImage, RgbImage};
-use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::{Rng, SeedableRng};
 use serde::Serialize;
 use steerlab_data::atomic::{AtomicWriteError, write_atomic};
 use steerlab_data::preprocess::yuv_planar_to_image;
@@ -782,29 +780,10 @@ fn load_frames(
 /// A seeded random subset of `samples` of `indices`, ascending (all of them when `samples`
 /// is not smaller): a partial Fisher–Yates shuffle driven by ChaCha8 keyed by `seed`.
 ///
-/// The same draw as `steerlab_nn::saliency::sample_indices` (which this crate cannot depend
-/// on: it links libtorch), so `steerlab lanes` and `steerlab saliency` with one seed show the
-/// same frames; the test below pins its output.
+/// The seeded sample of `steerlab_data::split::sample_indices` (the draw of `steerlab
+/// saliency` too, so one seed shows the same frames), without the clamped flag.
 fn sample_indices(indices: &[usize], samples: usize, seed: u64) -> Vec<usize> {
-    let n = indices.len();
-    if samples >= n {
-        let mut all = indices.to_vec();
-        all.sort_unstable();
-        return all;
-    }
-    let mut key = [0u8; 32];
-    key[..8].copy_from_slice(&seed.to_le_bytes());
-    key[8..16].copy_from_slice(b"saliency");
-    let mut rng = ChaCha8Rng::from_seed(key);
-    let mut pool = indices.to_vec();
-    for i in 0..samples {
-        let span = (n - i) as u128;
-        let j = i + ((rng.next_u64() as u128 * span) >> 64) as usize;
-        pool.swap(i, j);
-    }
-    pool.truncate(samples);
-    pool.sort_unstable();
-    pool
+    steerlab_data::split::sample_indices(indices, samples, seed).0
 }
 
 #[cfg(test)]
@@ -826,5 +805,107 @@ mod tests {
         // sample `steerlab lanes --samples 3` showed before it moved here).
         let twenty: Vec<usize> = (0..20).collect();
         assert_eq!(sample_indices(&twenty, 3, 0), vec![7, 10, 15]);
+    }
+
+    /// A simulated left-hand drive: 60 frames at 10 FPS in 1 s split blocks.
+    fn simulated(dir: &Path) -> PathBuf {
+        let data = dir.join("au.steer");
+        let cfg = steerlab_sim::SimConfig {
+            domain: steerlab_sim::Domain::LeftHand,
+            frames: 60,
+            fps: 10.0,
+            ..steerlab_sim::SimConfig::default()
+        };
+        let split = steerlab_data::SplitOptions {
+            block_s: 1.0,
+            ..steerlab_data::SplitOptions::default()
+        };
+        steerlab_sim::synth_to_steer(&cfg, &data, &PreprocessConfig::default(), &split, &|_| {})
+            .unwrap();
+        data
+    }
+
+    #[test]
+    fn a_dataset_gives_its_files_events_and_condition_table() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = simulated(dir.path());
+        let opts = LanesOptions::new(dir.path().join("out"));
+        let sampling = DatasetSampling {
+            samples: 2,
+            ..DatasetSampling::default()
+        };
+        let mut seen = Vec::new();
+        let done = lanes_of_datasets(std::slice::from_ref(&data), &sampling, &opts, &mut |e| {
+            seen.push(match e {
+                LanesEvent::Detected(d) => {
+                    assert!(d.to_string().contains("both lines detected in"), "{d}");
+                    "detected"
+                }
+                LanesEvent::Started { stage, total } => {
+                    assert_eq!((stage, total), (Stage::Overlays, 2));
+                    "started"
+                }
+                LanesEvent::Overlay { .. } => "overlay",
+                LanesEvent::Finished => "finished",
+                LanesEvent::Dataset(_) => "dataset",
+                LanesEvent::ConditionTable(_) => "table",
+                LanesEvent::Image(_) => "image",
+            })
+        })
+        .unwrap();
+        let expect = [
+            "detected", "started", "overlay", "overlay", "finished", "dataset", "table",
+        ];
+        assert_eq!(seen, expect);
+        let d = &done.datasets[0];
+        assert_eq!(d.samples.len(), 2);
+        assert!(d.detection.accuracy.is_some() && !d.conditions.is_empty());
+        let j: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&d.json).unwrap()).unwrap();
+        assert_eq!(j["samples"].as_array().unwrap().len(), 2);
+        assert_eq!(j["split"], "test");
+        let out = &opts.out;
+        for &i in &d.samples {
+            assert!(out.join(format!("frame{i:06}.overlay.png")).exists());
+            assert!(out.join(format!("frame{i:06}.edges.png")).exists());
+        }
+        let t = done.conditions.unwrap();
+        assert_eq!(
+            std::fs::read_to_string(&t.markdown_path).unwrap(),
+            t.markdown
+        );
+        assert!(t.json_path.exists());
+        // With several datasets every file name starts with the stem.
+        let copy = dir.path().join("copy.steer");
+        std::fs::copy(&data, &copy).unwrap();
+        let both = lanes_of_datasets(&[data, copy], &sampling, &opts, &mut |_| {}).unwrap();
+        assert_eq!(both.datasets[1].json, out.join("copy_lanes.json"));
+        assert!(out.join("au_fig3_regions.png").exists());
+    }
+
+    #[test]
+    fn errors_name_the_option_or_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = simulated(dir.path());
+        let mut opts = LanesOptions::new(dir.path().join("out"));
+        opts.policy.min_confidence = 1.5;
+        let s = DatasetSampling::default();
+        let e = lanes_of_datasets(&[data], &s, &opts, &mut |_| {}).unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "invalid lanes option `policy.min_confidence` = 1.5: must be in [0, 1]"
+        );
+        opts.policy = TrustPolicy::default();
+        let missing = dir.path().join("missing.steer");
+        let e = lanes_of_datasets(&[missing], &s, &opts, &mut |_| {}).unwrap_err();
+        assert!(matches!(e, RunError::OpenDataset { .. }), "{e}");
+        let big = dir.path().join("big.png");
+        RgbImage::new(400, 132).save(&big).unwrap();
+        let e = lanes_of_images(&[big], true, &opts, &mut |_| {}).unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with("must be 200×66, this one is 400×132"),
+            "{e}"
+        );
     }
 }

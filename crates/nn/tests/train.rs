@@ -312,7 +312,7 @@ fn empty_train_split_is_an_error_naming_dataset_and_split() {
     assert!(!dir.path().join("run").join(files::CONFIG).exists());
 }
 
-/// Issue 13: data without validation frames trains (as Keras and Lightning do): every
+/// Data without validation frames trains (as Keras and Lightning do): every
 /// epoch's weights are the best, and the run's files say there was no validation.
 #[test]
 fn no_validation_frames_trains_with_best_equal_to_last() {

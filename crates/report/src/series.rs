@@ -178,7 +178,8 @@ pub struct TrainingSeries<'a> {
     pub label: &'a str,
     /// `(epoch, train_loss_deg2, val_mse_deg2)` per completed epoch, in order, on one time
     /// axis: fine-tuning epochs already offset by the pretraining epochs (steerlab-nn's
-    /// `metrics.csv` columns).
+    /// `metrics.csv` columns). A NaN validation MSE is "not computed" (a run without
+    /// validation frames): that point of the validation curve is left out.
     pub points: &'a [(f64, f64, f64)],
     /// Epoch at which fine-tuning starts (a dashed vertical line), if the series has one.
     pub finetune_start: Option<f64>,
@@ -207,10 +208,11 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
             &arg("points[..].train_loss"),
             s.points.iter().map(|p| p.1),
         )?;
+        // NaN is "not computed" (a run without validation frames); infinities are errors.
         finite(
             out,
             &arg("points[..].val_mse"),
-            s.points.iter().map(|p| p.2),
+            s.points.iter().map(|p| p.2).filter(|v| !v.is_nan()),
         )?;
         if let Some(f) = s.finetune_start {
             finite(out, &arg("finetune_start"), [f])?;
@@ -241,7 +243,8 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
     let (lo, hi) = min_max(
         series
             .iter()
-            .flat_map(|s| s.points.iter().flat_map(|p| [p.1, p.2])),
+            .flat_map(|s| s.points.iter().flat_map(|p| [p.1, p.2]))
+            .filter(|v| !v.is_nan()),
     );
     let axis = canvas::TickedAxis::new(Scale::Log10, lo / 1.5, hi * 1.5);
     let (a0, a1) = (axis.lo, axis.hi);
@@ -315,7 +318,10 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
             let dashed = c.stroke_width(2);
             chart
                 .draw_series(DashedLineSeries::new(
-                    s.points.iter().map(|p| (p.0, p.2.log10())),
+                    s.points
+                        .iter()
+                        .filter(|p| !p.2.is_nan())
+                        .map(|p| (p.0, p.2.log10())),
                     9,
                     6,
                     dashed,
@@ -334,6 +340,7 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
                 .draw_series(
                     s.points
                         .iter()
+                        .filter(|p| !p.2.is_nan())
                         .map(|p| Circle::new((p.0, p.2.log10()), 5, c.stroke_width(2))),
                 )
                 .ctx(&path)?;

@@ -250,8 +250,19 @@ fn test_training_curves() {
 
     let err = training_curves(&[], &out).unwrap_err();
     assert!(err.to_string().contains("`series` is empty"), "{err}");
+    // NaN validation MSEs are "not computed" (no validation frames): drawn without them.
+    let mut gaps = pts.clone();
+    for p in &mut gaps {
+        p.2 = f64::NAN;
+    }
+    let s = [TrainingSeries {
+        label: "no val",
+        points: &gaps,
+        finetune_start: None,
+    }];
+    training_curves(&s, &out).unwrap();
     let mut bad = pts.clone();
-    bad[2].2 = f64::NAN;
+    bad[2].2 = f64::INFINITY;
     let s = [TrainingSeries {
         label: "x",
         points: &bad,

@@ -216,3 +216,25 @@ fn an_empty_folder_is_an_error_naming_it() {
         .to_string();
     assert!(e.contains("nothing to report"), "{e}");
 }
+
+#[test]
+fn a_run_without_validation_frames_keeps_its_training_curve() {
+    let d = tempfile::tempdir().unwrap();
+    fixture(d.path(), &[Arch::PilotNet]);
+    let run = d
+        .path()
+        .join(layout::run_dir(Arch::PilotNet, Strategy::Finetuned));
+    // `steerlab train` on data without a val split leaves the val cells empty.
+    std::fs::write(
+        run.join(run_files::METRICS),
+        format!("{METRICS_HEADER}\n1,4.0,,0.0001\n2,2.0,,0.0001\n"),
+    )
+    .unwrap();
+    let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
+    let missing = missing_items(&html);
+    assert!(
+        !missing.iter().any(|m| m.contains("training")),
+        "{missing:?}"
+    );
+    assert!(html.contains("training_pilotnet.png"), "{html}");
+}

@@ -84,7 +84,7 @@ pub const DEFAULT_STEPS: usize = 50;
 /// Largest accepted number of integration steps.
 pub const MAX_STEPS: usize = 100_000;
 
-/// Options of [`integrated_gradients`].
+/// Options of Integrated Gradients (`steerlab_nn::saliency::integrated_gradients`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct IgOptions {

@@ -4,7 +4,7 @@
 //!   hyper-parameters of pretraining and fine-tuning, the attention stage; defaults
 //!   (`default`, `--quick`, `--paper`) and validation that names the file, line, key and value.
 //! - [`strategy`]: the training strategies as one type, each with its recipe.
-//! - [`plan`]: the runs an experiment trains, in order.
+//! - [`plan`](mod@plan): the runs an experiment trains, in order.
 //! - [`layout`]: the experiment folder's schema (`results.json`, Table I rows, file names).
 //! - [`attention`]: the schema of a model's `saliency.json`.
 //!

@@ -9,7 +9,7 @@
 //!         ≈ (x_j − x′_j) · Σ_k w_k ∂f(x′ + α_k (x − x′)) / ∂x_j
 //! ```
 //!
-//! with the points `α_k` and weights `w_k` of a [`Integration`] rule (Captum's conventions).
+//! with the points `α_k` and weights `w_k` of a [`Integration`](steerlab_spec::saliency::Integration) rule (Captum's conventions).
 //! **Completeness**: `Σ_j IG_j(x) = f(x) − f(x′)` for the exact integral; the gap
 //! `δ = Σ_j IG_j − (f(x) − f(x′))` measures the quadrature error ([`Completeness`]).
 //!

@@ -66,8 +66,6 @@ pub mod integrated_gradients;
 pub mod npy;
 pub mod visualbackprop;
 
-use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::{Rng, SeedableRng};
 use steerlab_data::SteerDataset;
 use tch::{Device, Kind, Tensor};
 
@@ -441,33 +439,7 @@ pub fn map_values(map: &Tensor) -> Result<Vec<f32>> {
     .map_err(|e| NnError::torch("reading a saliency map", e))
 }
 
-/// A seeded random subset of `samples` of `split_indices` (e.g. the test split's frames), in
-/// ascending order, and whether it was clamped: when `samples` exceeds the indices available,
-/// all of them are returned and the flag is `true`.
-///
-/// The choice is a partial Fisher–Yates shuffle driven by ChaCha8 keyed by `seed`, so the same
-/// seed and indices give the same subset on every platform.
-pub fn sample_indices(split_indices: &[usize], samples: usize, seed: u64) -> (Vec<usize>, bool) {
-    let n = split_indices.len();
-    if samples >= n {
-        let mut all = split_indices.to_vec();
-        all.sort_unstable();
-        return (all, samples > n);
-    }
-    let mut key = [0u8; 32];
-    key[..8].copy_from_slice(&seed.to_le_bytes());
-    key[8..16].copy_from_slice(b"saliency");
-    let mut rng = ChaCha8Rng::from_seed(key);
-    let mut pool = split_indices.to_vec();
-    for i in 0..samples {
-        let span = (n - i) as u128;
-        let j = i + ((rng.next_u64() as u128 * span) >> 64) as usize;
-        pool.swap(i, j);
-    }
-    pool.truncate(samples);
-    pool.sort_unstable();
-    (pool, false)
-}
+pub use steerlab_data::split::sample_indices;
 
 #[cfg(test)]
 mod tests;

@@ -24,6 +24,11 @@ pub struct Predictions {
 /// The named columns of a CSV file with a header, parsed as numbers, in the order of `names`;
 /// a bad cell names the file, line and column.
 pub fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
+    read_columns_with_gaps(path, names, &[])
+}
+
+/// [`read_columns`], where an empty cell of a column in `gaps` reads as NaN ("not computed").
+fn read_columns_with_gaps(path: &Path, names: &[&str], gaps: &[&str]) -> Result<Vec<Vec<f64>>> {
     let mut r =
         csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
     let header = r
@@ -43,8 +48,12 @@ pub fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
     for (k, rec) in r.records().enumerate() {
         let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
         for ((col, &i), name) in cols.iter_mut().zip(&at).zip(names) {
-            let v = rec
-                .get(i)
+            let cell = rec.get(i);
+            if cell == Some("") && gaps.contains(name) {
+                col.push(f64::NAN);
+                continue;
+            }
+            let v = cell
                 .and_then(|v| v.parse().ok())
                 .with_context(|| format!("{}: line {}: bad {name}", path.display(), k + 2))?;
             col.push(v);
@@ -79,9 +88,10 @@ pub fn read_predictions(path: &Path) -> Result<Predictions> {
     })
 }
 
-/// `(epoch, train loss, val MSE)` per row of a `metrics.csv`.
+/// `(epoch, train loss, val MSE)` per row of a `metrics.csv`; the val MSE is NaN where the
+/// run had no validation frames (an empty cell).
 pub fn read_metrics(path: &Path) -> Result<Vec<(f64, f64, f64)>> {
-    let c = read_columns(path, &METRICS_COLUMNS[..3])?;
+    let c = read_columns_with_gaps(path, &METRICS_COLUMNS[..3], &[METRICS_COLUMNS[2]])?;
     Ok((0..c[0].len())
         .map(|i| (c[0][i], c[1][i], c[2][i]))
         .collect())
