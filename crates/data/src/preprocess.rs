@@ -162,6 +162,72 @@ impl Preprocessor {
     }
 }
 
+/// An image file that [`load_frames`] cannot turn into a model input frame.
+#[derive(Debug, thiserror::Error)]
+pub enum LoadFrameError {
+    /// The image could not be read or decoded.
+    #[error("reading image {}", path.display())]
+    Read {
+        /// The image.
+        path: std::path::PathBuf,
+        /// The cause.
+        #[source]
+        source: image::ImageError,
+    },
+    /// An image given as prepared is not of the prepared size.
+    #[error(
+        "{}: a prepared frame must be {}×{}, this one is {}×{}",
+        path.display(),
+        expected.0,
+        expected.1,
+        found.0,
+        found.1
+    )]
+    PreparedSize {
+        /// The image.
+        path: std::path::PathBuf,
+        /// The prepared width and height.
+        expected: (u32, u32),
+        /// The image's width and height.
+        found: (u32, u32),
+    },
+}
+
+/// Camera images as prepared planar YUV frames (`pre.frame_bytes()` each): raw frames go
+/// through [`Preprocessor::prepare`]; with `prepared`, each image must already be
+/// `pre.width × pre.height` RGB and is only converted to YUV.
+pub fn load_frames(
+    paths: &[std::path::PathBuf],
+    prepared: bool,
+    pre: &PreprocessConfig,
+) -> std::result::Result<Vec<Vec<u8>>, LoadFrameError> {
+    let mut p = Preprocessor::new();
+    paths
+        .iter()
+        .map(|path| {
+            let img = image::open(path)
+                .map_err(|source| LoadFrameError::Read {
+                    path: path.clone(),
+                    source,
+                })?
+                .to_rgb8();
+            if !prepared {
+                return Ok(p.prepare(&img, pre));
+            }
+            if img.dimensions() != (pre.width, pre.height) {
+                return Err(LoadFrameError::PreparedSize {
+                    path: path.clone(),
+                    expected: (pre.width, pre.height),
+                    found: img.dimensions(),
+                });
+            }
+            let mut buf = vec![0u8; pre.frame_bytes()];
+            crate::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
+            Ok(buf)
+        })
+        .collect()
+}
+
 /// Converts a prepared planar YUV frame back to an RGB image (for previews).
 pub fn yuv_planar_to_image(yuv: &[u8], width: u32, height: u32) -> RgbImage {
     let rgb = crate::color::yuv_planar_to_rgb_interleaved(yuv);

@@ -32,7 +32,7 @@ use image::{GrayImage, RgbImage};
 use serde::Serialize;
 use steerlab_data::atomic::{AtomicWriteError, write_atomic};
 use steerlab_data::preprocess::yuv_planar_to_image;
-use steerlab_data::{DataError, PreprocessConfig, Preprocessor, Split, SteerDataset};
+use steerlab_data::{DataError, PreprocessConfig, Split, SteerDataset};
 
 use crate::accuracy::{
     ConditionAccuracy, DEFAULT_TOLERANCE_PX, LaneAccuracy, condition_table, lane_accuracy,
@@ -308,32 +308,9 @@ pub enum RunError {
         #[source]
         source: std::io::Error,
     },
-    /// An image could not be read or decoded.
-    #[error("reading image {}", path.display())]
-    ReadImage {
-        /// The image.
-        path: PathBuf,
-        /// The cause.
-        #[source]
-        source: image::ImageError,
-    },
-    /// An image given as prepared is not of the prepared size.
-    #[error(
-        "{}: a prepared frame must be {}×{}, this one is {}×{}",
-        path.display(),
-        expected.0,
-        expected.1,
-        found.0,
-        found.1
-    )]
-    PreparedSize {
-        /// The image.
-        path: PathBuf,
-        /// The prepared width and height.
-        expected: (u32, u32),
-        /// The image's width and height.
-        found: (u32, u32),
-    },
+    /// An image could not be read, or is not of the prepared size.
+    #[error(transparent)]
+    Frame(#[from] steerlab_data::preprocess::LoadFrameError),
     /// Lane detection failed on an image or a dataset.
     #[error("detecting lanes in {}", path.display())]
     Detect {
@@ -435,7 +412,7 @@ pub fn lanes_of_images(
 ) -> RunResult<ImagesSummary> {
     let det = start(opts)?;
     let pre = PreprocessConfig::default();
-    let frames = load_frames(images, prepared, &pre)?;
+    let frames = steerlab_data::preprocess::load_frames(images, prepared, &pre)?;
     let mut counts = FallbackCounts::default();
     let mut done = Vec::with_capacity(images.len());
     on_event(LanesEvent::Started {
@@ -741,40 +718,6 @@ fn stem_or(path: &Path, fallback: &str) -> String {
         || fallback.to_string(),
         |s| s.to_string_lossy().into_owned(),
     )
-}
-
-/// Reads camera images as planar YUV frames: cropped and resized by `pre`, or, when
-/// `prepared`, converted as they are after checking they are `pre.width`×`pre.height`.
-fn load_frames(
-    paths: &[PathBuf],
-    prepared: bool,
-    pre: &PreprocessConfig,
-) -> RunResult<Vec<Vec<u8>>> {
-    let mut p = Preprocessor::new();
-    paths
-        .iter()
-        .map(|path| {
-            let img = image::open(path)
-                .map_err(|source| RunError::ReadImage {
-                    path: path.clone(),
-                    source,
-                })?
-                .to_rgb8();
-            if !prepared {
-                return Ok(p.prepare(&img, pre));
-            }
-            if img.dimensions() != (pre.width, pre.height) {
-                return Err(RunError::PreparedSize {
-                    path: path.clone(),
-                    expected: (pre.width, pre.height),
-                    found: img.dimensions(),
-                });
-            }
-            let mut buf = vec![0u8; pre.frame_bytes()];
-            steerlab_data::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
-            Ok(buf)
-        })
-        .collect()
 }
 
 /// A seeded random subset of `samples` of `indices`, ascending (all of them when `samples`

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use std::path::Path;
 
-use steerlab_data::{PreprocessConfig, Preprocessor, SteerDataset};
+use steerlab_data::{PreprocessConfig, SteerDataset};
 
 use super::device::parse_device;
 use super::export::CheckpointArg;
@@ -44,11 +44,9 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
         .with_context(|| format!("loading {}", ckpt.display()))?;
     let pre = run_preprocessing(&a.model)?;
     let mut out = String::new();
-    for (path, yuv) in a
-        .images
-        .iter()
-        .zip(load_frames(&a.images, a.prepared, &pre)?)
-    {
+    for (path, yuv) in a.images.iter().zip(steerlab_data::preprocess::load_frames(
+        &a.images, a.prepared, &pre,
+    )?) {
         let x = tch::Tensor::from_slice(&yuv)
             .view([1, 3, pre.height as i64, pre.width as i64])
             .to_device(device);
@@ -77,39 +75,4 @@ pub fn run_preprocessing(run_dir: &Path) -> Result<PreprocessConfig> {
     Ok(SteerDataset::open_unverified(&run.data.path)
         .map(|d| d.meta().preprocessing.clone())
         .unwrap_or_default())
-}
-
-/// Reads camera images as prepared planar YUV frames: raw frames are cropped, resized and
-/// converted with `pre`; with `prepared`, each image must already be `pre`'s size (only the
-/// YUV conversion applies). The error names the file.
-pub fn load_frames(
-    paths: &[PathBuf],
-    prepared: bool,
-    pre: &PreprocessConfig,
-) -> Result<Vec<Vec<u8>>> {
-    let mut p = Preprocessor::new();
-    paths
-        .iter()
-        .map(|path| {
-            let img = image::open(path)
-                .with_context(|| format!("reading image {}", path.display()))?
-                .to_rgb8();
-            if !prepared {
-                return Ok(p.prepare(&img, pre));
-            }
-            if img.dimensions() != (pre.width, pre.height) {
-                anyhow::bail!(
-                    "{}: a prepared frame must be {}×{}, this one is {}×{}",
-                    path.display(),
-                    pre.width,
-                    pre.height,
-                    img.width(),
-                    img.height()
-                );
-            }
-            let mut buf = vec![0u8; pre.frame_bytes()];
-            steerlab_data::color::rgb_interleaved_to_yuv_planar(img.as_raw(), &mut buf);
-            Ok(buf)
-        })
-        .collect()
 }

@@ -145,7 +145,7 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
     }
     // Given images.
     let pre = super::predict::run_preprocessing(&a.model)?;
-    let frames = super::predict::load_frames(&a.image, a.prepared, &pre)?;
+    let frames = steerlab_data::preprocess::load_frames(&a.image, a.prepared, &pre)?;
     let explained = attention::explain_images(
         &model,
         &a.model,
