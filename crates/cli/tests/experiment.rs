@@ -29,10 +29,13 @@ fn quick() -> &'static Path {
 }
 
 #[test]
-fn quick_experiment_fills_all_eight_rows() {
+fn quick_experiment_fills_all_eight_rows_with_every_seed() {
     let dir = quick();
     let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
-    let rows: Vec<&str> = table.lines().skip(2).collect();
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with("| PilotNet") || l.starts_with("| ResNet-18"))
+        .collect();
     assert_eq!(rows.len(), 8, "{table}");
     for (arch, k) in [("PilotNet", 0), ("ResNet-18", 4)] {
         for (i, s) in ["source", "source-flipped", "finetuned", "finetuned-flipped"]
@@ -43,30 +46,66 @@ fn quick_experiment_fills_all_eight_rows() {
                 rows[k + i].starts_with(&format!("| {arch} | {s} |")),
                 "{table}"
             );
+            assert!(rows[k + i].contains('±'), "mean ± sd over seeds: {table}");
         }
     }
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    assert_eq!(results["schema_version"], 2);
+    assert_eq!(results["test"]["path"], "data/target-test.steer");
+    assert_eq!(results["test_blocks"], 5, "one block per held-out route");
     let rows = results["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 8);
-    let n = rows[0]["count"].as_u64().unwrap();
-    assert!(
-        n > 0 && rows.iter().all(|r| r["count"].as_u64() == Some(n)),
-        "same test split for all"
-    );
+    let n = rows[0]["seeds"][0]["count"].as_u64().unwrap();
     assert!(results["constant_baseline_mse_deg2"].as_f64().unwrap() > 0.0);
     for r in rows {
-        let run = dir.join(r["run"].as_str().unwrap());
-        for f in [
-            "config.toml",
-            "metrics.csv",
-            "timings.csv",
-            "best.safetensors",
-            "last.safetensors",
-            "eval.json",
-            "predictions.csv",
-        ] {
-            assert!(run.join(f).is_file(), "{} lacks {f}", run.display());
+        let seeds = r["seeds"].as_array().unwrap();
+        assert_eq!(
+            seeds
+                .iter()
+                .map(|s| s["seed"].as_u64().unwrap())
+                .collect::<Vec<_>>(),
+            [1, 2]
+        );
+        for s in seeds {
+            assert_eq!(s["count"].as_u64(), Some(n), "same test set for all");
+            let run = dir.join(s["run"].as_str().unwrap());
+            assert!(
+                run.ends_with(format!("seed-{}", s["seed"])),
+                "{}",
+                run.display()
+            );
+            for f in [
+                "config.toml",
+                "metrics.csv",
+                "timings.csv",
+                "best.safetensors",
+                "last.safetensors",
+                "eval.json",
+                "predictions.csv",
+            ] {
+                assert!(run.join(f).is_file(), "{} lacks {f}", run.display());
+            }
+            // The attention columns are filled for every model, shares summing to 100 %.
+            for key in ["saliency", "saliency_roi"] {
+                let v: Vec<f64> = s[key]
+                    .as_array()
+                    .unwrap_or_else(|| panic!("{key} missing in {s}"))
+                    .iter()
+                    .map(|v| v.as_f64().unwrap())
+                    .collect();
+                assert_eq!(v.len(), 3);
+                assert!((v.iter().sum::<f64>() - 100.0).abs() < 1e-6, "{key} {v:?}");
+            }
+            let sal = run.join("saliency");
+            for f in [
+                "saliency.json",
+                "shares.csv",
+                "mean_map.npy",
+                "mean_map.png",
+            ] {
+                assert!(sal.join(f).is_file(), "{} lacks {f}", sal.display());
+            }
         }
     }
     assert!(
@@ -74,32 +113,6 @@ fn quick_experiment_fills_all_eight_rows() {
             .unwrap()
             .contains("seconds")
     );
-    let csv = std::fs::read_to_string(dir.join("table.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 9);
-    // The attention columns are filled for every model, shares summing to 100 %.
-    for r in rows {
-        for key in ["saliency", "saliency_roi"] {
-            let s: Vec<f64> = r[key]
-                .as_array()
-                .unwrap_or_else(|| panic!("{key} missing in {r}"))
-                .iter()
-                .map(|v| v.as_f64().unwrap())
-                .collect();
-            assert_eq!(s.len(), 3);
-            assert!((s.iter().sum::<f64>() - 100.0).abs() < 1e-6, "{key} {s:?}");
-            assert!(s.iter().all(|v| (0.0..=100.0).contains(v)));
-        }
-        let sal = dir.join(r["run"].as_str().unwrap()).join("saliency");
-        for f in [
-            "saliency.json",
-            "shares.csv",
-            "mean_map.npy",
-            "mean_map.png",
-        ] {
-            assert!(sal.join(f).is_file(), "{} lacks {f}", sal.display());
-        }
-    }
-    assert!(!table.contains('—'), "{table}");
     for f in [
         "fig3_regions.png",
         "fig4_roi_regions.png",
@@ -109,43 +122,204 @@ fn quick_experiment_fills_all_eight_rows() {
         let img = image::open(dir.join("figures").join(f)).unwrap();
         assert!(img.width() >= 400 && img.height() >= 200, "{f}");
     }
-}
-
-#[test]
-fn rerun_skips_finished_steps_and_reproduces_results() {
-    let dir = quick();
-    let before = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    // Every job of the graph is done, and the timings name the critical path.
+    let timings: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("timings.json")).unwrap()).unwrap();
+    let path = timings["critical_path"].as_array().unwrap();
+    assert_eq!(path.first().and_then(|v| v.as_str()), Some("data-source"));
     steerlab()
-        .args(["experiment", "--quick", "--device", "cpu", "--out"])
+        .args(["experiment", "status"])
         .arg(dir)
         .assert()
         .success()
-        .stderr(
-            contains("pilotnet-source: complete, skipped")
-                .and(contains("(exists)"))
-                .and(contains("resnet18-finetuned: saliency complete, skipped")),
+        .stdout(
+            contains("train")
+                .and(contains("0 waiting"))
+                .and(contains("FAILED").not()),
         );
-    assert_eq!(
-        std::fs::read_to_string(dir.join("results.json")).unwrap(),
-        before
+}
+
+/// The numbers of `--quick` (its Table I rows, data checksums and split counts) against the
+/// golden file: a change of any number is deliberate, and the golden file is then rewritten
+/// (`STEERLAB_BLESS=1`).
+#[test]
+fn quick_results_match_the_golden_file() {
+    let got = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/quick_results.json");
+    if std::env::var_os("STEERLAB_BLESS").is_some() {
+        std::fs::write(&golden, &got).unwrap();
+    }
+    let want = std::fs::read_to_string(&golden).unwrap();
+    let strip = |t: &str| {
+        let mut v: serde_json::Value = serde_json::from_str(t).unwrap();
+        v.as_object_mut().unwrap().remove("steerlab_version");
+        serde_json::to_string_pretty(&v).unwrap()
+    };
+    let (a, b) = (strip(&got), strip(&want));
+    let line = a.lines().zip(b.lines()).position(|(x, y)| x != y);
+    assert!(
+        a == b,
+        "results.json of --quick differs from {} at line {:?}",
+        golden.display(),
+        line.map(|l| l + 1)
     );
+}
+
+/// `results.json` does not depend on how many jobs run at once: `--jobs 2` (two job
+/// processes) writes the same bytes as the fixture's `--jobs 1` (in this process).
+#[test]
+fn two_jobs_at_once_write_the_same_bytes_as_one() {
+    let expected = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+        .join(format!("quick-jobs2-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    steerlab()
+        .args([
+            "-q",
+            "experiment",
+            "--quick",
+            "--jobs",
+            "2",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .assert()
+        .success();
+    assert!(std::fs::read_to_string(dir.join("results.json")).unwrap() == expected);
+    for f in ["table.md", "table.csv", "findings.md"] {
+        assert_eq!(
+            std::fs::read_to_string(dir.join(f)).unwrap(),
+            std::fs::read_to_string(quick().join(f)).unwrap(),
+            "{f}"
+        );
+    }
+    // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
+    // fine-tuned PilotNet jobs and the report.
+    let cfg = dir.join("changed.toml");
+    let mut toml = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
+        .args(["experiment", "--quick", "--print-config"])
+        .output()
+        .unwrap()
+        .stdout;
+    toml = String::from_utf8(toml)
+        .unwrap()
+        .replacen(
+            "[finetune.pilotnet]\nlr = 0.0001",
+            "[finetune.pilotnet]\nlr = 0.0002",
+            1,
+        )
+        .into_bytes();
+    std::fs::write(&cfg, toml).unwrap();
+    let out = steerlab()
+        .args([
+            "-v",
+            "experiment",
+            "--jobs",
+            "2",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .arg(&cfg)
+        .assert()
+        .success()
+        .get_output()
+        .stderr
+        .clone();
+    let err = String::from_utf8_lossy(&out);
+    let redone: Vec<&str> = err
+        .lines()
+        .filter_map(|l| l.strip_prefix("done "))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert!(!redone.is_empty(), "{err}");
+    for id in &redone {
+        assert!(
+            id.contains("pilotnet-finetuned") || *id == "report",
+            "{id} redone: {err}"
+        );
+    }
+    assert_eq!(redone.len(), 2 * 2 * 3 + 1, "{redone:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_seeds_and_jobs_are_refused_with_the_value() {
+    for (args, needle) in [
+        (vec!["--seeds", ""], "at least one seed"),
+        (vec!["--seeds", "1,1"], "seed 1 is repeated"),
+        (
+            vec!["--seeds", "1,x"],
+            "\"x\" is not a non-negative integer",
+        ),
+        (vec!["--seeds", "3..=1"], "empty"),
+        (vec!["--jobs", "0"], "--jobs"),
+    ] {
+        steerlab()
+            .args(["experiment", "--quick", "--out", "/nonexistent/x"])
+            .args(&args)
+            .assert()
+            .failure()
+            .stderr(contains(needle).and(contains("panicked").not()));
+    }
+    steerlab()
+        .args([
+            "experiment",
+            "--quick",
+            "--seeds",
+            "4..=6",
+            "--print-config",
+        ])
+        .assert()
+        .success()
+        .stdout(contains("seeds = [4, 5, 6]"));
+    // The one-seed key of older configs still reads.
+    let tmp = tempfile::tempdir().unwrap();
+    let p = tmp.path().join("old.toml");
+    std::fs::write(&p, "seed = 9\n").unwrap();
+    steerlab()
+        .args(["experiment", "--print-config"])
+        .arg(&p)
+        .assert()
+        .success()
+        .stdout(contains("seeds = [9]"));
+    // Slurm without sbatch names the missing program.
+    steerlab()
+        .args([
+            "experiment",
+            "--quick",
+            "--launcher",
+            "slurm",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(tmp.path().join("slurm"))
+        .env("PATH", "/nonexistent")
+        .assert()
+        .failure()
+        .stderr(contains("sbatch").and(contains("panicked").not()));
 }
 
 #[test]
 fn fine_tuned_runs_start_from_their_pretraining() {
     let dir = quick();
     let cfg =
-        std::fs::read_to_string(dir.join("runs/pilotnet-finetuned-flipped/config.toml")).unwrap();
+        std::fs::read_to_string(dir.join("runs/pilotnet-finetuned-flipped/seed-1/config.toml"))
+            .unwrap();
     assert!(cfg.contains("pilotnet-source-flipped"), "{cfg}");
-    let src =
-        std::fs::read_to_string(dir.join("runs/resnet18-source-flipped/config.toml")).unwrap();
+    let src = std::fs::read_to_string(dir.join("runs/resnet18-source-flipped/seed-1/config.toml"))
+        .unwrap();
     assert!(src.contains("flip = true"), "{src}");
 }
 
 #[test]
 fn eval_and_export_accept_experiment_runs() {
     let dir = quick();
-    let run = dir.join("runs/pilotnet-finetuned");
+    let run = dir.join("runs/pilotnet-finetuned/seed-1");
     let out = dir.join("eval-check.json");
     steerlab()
         .args(["eval", "--model"])
@@ -184,7 +358,7 @@ fn init_from_the_other_architecture_is_refused() {
         ])
         .arg(dir.join("data/target.steer"))
         .arg("--init")
-        .arg(dir.join("runs/pilotnet-source"))
+        .arg(dir.join("runs/pilotnet-source/seed-1"))
         .arg("--out")
         .arg(&out)
         .assert()
@@ -251,7 +425,7 @@ fn predict_prepared_and_raw_frames() {
     steerlab_data::preprocess::yuv_planar_to_image(ds.image(0), 200, 66)
         .save(&png)
         .unwrap();
-    let run = dir.join("runs/pilotnet-finetuned");
+    let run = dir.join("runs/pilotnet-finetuned/seed-1");
     let out = steerlab()
         .args(["predict", "--prepared", "--model"])
         .arg(&run)
@@ -322,7 +496,7 @@ fn eval_refuses_data_prepared_differently() {
         .success();
     steerlab()
         .args(["eval", "--model"])
-        .arg(dir.join("runs/pilotnet-finetuned"))
+        .arg(dir.join("runs/pilotnet-finetuned/seed-1"))
         .arg("--data")
         .arg(&other)
         .assert()
@@ -335,7 +509,7 @@ fn eval_refuses_data_prepared_differently() {
     // Saliency too: a model explained on frames prepared unlike its training data.
     steerlab()
         .args(["saliency", "--model"])
-        .arg(dir.join("runs/pilotnet-finetuned"))
+        .arg(dir.join("runs/pilotnet-finetuned/seed-1"))
         .arg("--data")
         .arg(&other)
         .arg("--out")
@@ -367,14 +541,14 @@ fn report_of_a_partial_folder_draws_what_exists_and_lists_what_is_missing() {
     copy_tree(quick(), &dir);
     std::fs::remove_dir_all(dir.join("report")).unwrap();
     // One run gone, one run's predictions cut to the header, one metrics file damaged.
-    std::fs::remove_dir_all(dir.join("runs/resnet18-finetuned-flipped")).unwrap();
+    std::fs::remove_dir_all(dir.join("runs/resnet18-finetuned-flipped/seed-1")).unwrap();
     std::fs::write(
-        dir.join("runs/pilotnet-source/predictions.csv"),
+        dir.join("runs/pilotnet-source/seed-1/predictions.csv"),
         "index,timestamp_s,truth_deg,pred_deg\n",
     )
     .unwrap();
     std::fs::write(
-        dir.join("runs/pilotnet-finetuned/metrics.csv"),
+        dir.join("runs/pilotnet-finetuned/seed-1/metrics.csv"),
         "epoch,train_loss_deg2,val_mse_deg2\n1,0.5,oops\n",
     )
     .unwrap();
@@ -577,7 +751,7 @@ fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
     // garbage: eval names the file and the problem.
     let run = tmp.path().join("run");
     std::fs::create_dir(&run).unwrap();
-    for e in std::fs::read_dir(dir.join("runs/pilotnet-source")).unwrap() {
+    for e in std::fs::read_dir(dir.join("runs/pilotnet-source/seed-1")).unwrap() {
         let e = e.unwrap();
         if e.file_type().unwrap().is_file() {
             std::fs::copy(e.path(), run.join(e.file_name())).unwrap();
@@ -659,7 +833,7 @@ fn saliency_of_dataset_samples_and_of_given_images() {
     let dir = quick();
     let tmp = tempfile::tempdir().unwrap();
     let data = dir.join("data/target.steer");
-    let run = dir.join("runs/pilotnet-finetuned");
+    let run = dir.join("runs/pilotnet-finetuned/seed-1");
     // More samples than the split: all are used, and the note says so.
     let out = tmp.path().join("ds");
     steerlab()
@@ -724,7 +898,7 @@ fn saliency_of_dataset_samples_and_of_given_images() {
     // VisualBackProp is PilotNet's; a ResNet-18 gets an error, not a panic.
     steerlab()
         .args(["saliency", "--method", "visualbackprop", "--model"])
-        .arg(dir.join("runs/resnet18-finetuned"))
+        .arg(dir.join("runs/resnet18-finetuned/seed-1"))
         .arg("--data")
         .arg(&data)
         .arg("--out")
@@ -808,11 +982,12 @@ fn report_links_resolve_to_non_blank_figures() {
         .stderr(contains("results.json: line 2, column").and(contains("panicked").not()));
 }
 
-/// Determinism and resumption of the whole study: a second `--quick` run with the same seed
-/// in a fresh folder, killed with SIGKILL at seeded random moments of four phases (data,
-/// PilotNet training, ResNet-18 training, attention) and restarted each time, ends with a
-/// `results.json` identical to the shared fixture's uninterrupted one; every restart skips the
-/// training runs that were complete when it was killed.
+/// Determinism and resumption of the whole study under the scheduler: a `--quick --jobs 2` run
+/// in a fresh folder, its scheduler killed with SIGKILL at seeded random moments of four
+/// phases (data, PilotNet training, ResNet-18 training, evaluation) and restarted each time
+/// (its job processes die with it), ends with a `results.json` identical to the shared
+/// fixture's uninterrupted `--jobs 1` one; no restart redoes a job that was done when it was
+/// killed.
 #[test]
 fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     use std::os::unix::process::ExitStatusExt;
@@ -821,36 +996,42 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
         .join(format!("quick-killed-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let runs = dir.join("runs");
-    let complete = |name: &str| {
-        let m = std::fs::read_to_string(runs.join(name).join("metrics.csv")).unwrap_or_default();
-        m.lines().count() >= 2 && runs.join(name).join("best.safetensors").exists()
+    let done_jobs = || -> Vec<String> {
+        std::fs::read_dir(dir.join("jobs/done"))
+            .map(|d| {
+                d.flatten()
+                    .filter_map(|e| {
+                        let n = e.file_name().to_string_lossy().into_owned();
+                        n.strip_suffix(".json").map(str::to_string)
+                    })
+                    .collect()
+            })
+            .unwrap_or_default()
     };
-    let names = [
-        "pilotnet-source",
-        "pilotnet-source-flipped",
-        "pilotnet-finetuned",
-        "pilotnet-finetuned-flipped",
-        "resnet18-source",
-        "resnet18-source-flipped",
-        "resnet18-finetuned",
-        "resnet18-finetuned-flipped",
-    ];
     // Kill when this file appears, after a seeded delay of up to 400 ms.
     let phases = [
         "data/source.steer",
-        "runs/pilotnet-source-flipped/config.toml",
-        "runs/resnet18-source/config.toml",
-        "runs/resnet18-finetuned-flipped/predictions.csv",
+        "runs/pilotnet-source-flipped/seed-1/config.toml",
+        "runs/resnet18-source/seed-1/config.toml",
+        "runs/resnet18-finetuned-flipped/seed-1/predictions.csv",
     ];
     let mut seed = 0x1234_5678_9abc_def0u64;
     let mut kills = 0;
     let t0 = Instant::now();
     for (i, phase) in phases.iter().chain([&""]).enumerate() {
-        let done: Vec<&str> = names.iter().copied().filter(|n| complete(n)).collect();
+        let done = done_jobs();
         let log = dir.with_extension(format!("{i}.log"));
         let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
-            .args(["-v", "experiment", "--quick", "--device", "cpu", "--out"])
+            .args([
+                "-v",
+                "experiment",
+                "--quick",
+                "--jobs",
+                "2",
+                "--device",
+                "cpu",
+                "--out",
+            ])
             .arg(&dir)
             .env_remove("STEERLAB_THREADS")
             .stdout(std::process::Stdio::null())
@@ -876,7 +1057,7 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
         assert!(!err.contains("panicked"), "{err}");
         for n in &done {
             assert!(
-                err.contains(&format!("{n}: complete, skipped")),
+                !err.contains(&format!("done {n} (")),
                 "restart {i} redid the finished {n}: {err}"
             );
         }

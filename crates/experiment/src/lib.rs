@@ -1,25 +1,31 @@
-//! Runs the steerlab study defined by a [`steerlab_study::ExperimentConfig`]: (1) the source and
-//! target data, simulated or the user's `.steer` files; (2) every run of the plan
-//! ([`steerlab_study::plan()`]): per architecture, pretraining on the source and on the
-//! mirrored source, then fine-tuning each on the target's train split; (3) every model
-//! evaluated on the same target test split; (4) the attention stage: saliency of every model
-//! on one seeded sample of target test images, Left / Center / Right shares with and without
-//! the ROI, Figs. 3, 4, 7, 8; (5) `results.json`, `table.md`, `table.csv`, `timings.json`.
+//! Runs the steerlab study defined by a [`steerlab_study::ExperimentConfig`] as a graph of jobs
+//! ([`steerlab_study::jobs`]): (1) the source and target data and the held-out test routes,
+//! simulated, or the user's `.steer` files; (2) every run of the plan
+//! ([`steerlab_study::plan()`]) for every seed: per architecture, pretraining on the source and
+//! on the mirrored source, then fine-tuning each on the target's train split; (3) every model
+//! evaluated on the same test set; (4) saliency of every model on a seeded sample of test
+//! images, Left / Center / Right shares with and without the ROI; (5) the report job:
+//! `results.json`, `table.md`, `table.csv`, `timings.json`, Figs. 3, 4, 7, 8 and the report.
 //!
-//! The data, each finished training run and each matching attention analysis are kept and
-//! reused, so an interrupted experiment continues where it stopped (evaluation, which takes
-//! seconds, is redone). Progress is reported through [`Event`]s to a callback; nothing is printed.
+//! [`run_local`] runs the graph on this machine ([`scheduler`]), [`slurm`] submits it to a
+//! cluster, [`run_job`] runs one job (`steerlab experiment run-job`). Finished jobs are kept
+//! (a done-marker per job, [`steerlab_study::markers`]), so an interrupted experiment continues
+//! where it stopped. Progress is reported through [`Event`]s to a callback; nothing is printed.
 //! Timings go to `timings.json`, never into `results.json`.
 
 pub mod attention;
 mod dry_run;
+pub mod job;
 mod runner;
+pub mod scheduler;
+pub mod slurm;
 mod stage;
 
 use std::path::Path;
 
 pub use dry_run::dry_run;
-pub use runner::run;
+pub use job::run_job;
+pub use scheduler::{Executor, run_local, status};
 use steerlab_nn::train::TrainEvent;
 use steerlab_study::Side;
 
@@ -73,6 +79,28 @@ pub enum Event<'a> {
     },
     /// Something the user should know that is not an error.
     Note(&'a str),
-    /// Seconds per stage, at the end.
-    Timings(&'a [(String, f64)]),
+    /// A job starts.
+    JobStarted {
+        /// Its id.
+        id: &'a str,
+    },
+    /// A job finished.
+    JobFinished {
+        /// Its id.
+        id: &'a str,
+        /// Its wall time, seconds.
+        seconds: f64,
+    },
+    /// The graph's progress (at most every 2 s).
+    Jobs {
+        /// Jobs done.
+        done: usize,
+        /// Jobs running.
+        running: usize,
+        /// Jobs waiting.
+        waiting: usize,
+        /// Seconds left, from the measured times of finished jobs of the same kind (`None`
+        /// until every kind left has one).
+        eta_s: Option<f64>,
+    },
 }

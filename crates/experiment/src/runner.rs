@@ -1,95 +1,21 @@
-//! The experiment runner: data, the plan's runs, evaluation, the attention stage and the
-//! result files.
+//! The work of the data, train and eval jobs: simulating (and selecting) the datasets and the
+//! held-out test routes, training a planned run, evaluating it on the test set.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
-use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use steerlab_data::atomic::write_atomic;
 use steerlab_data::select::{SelectOptions, select_by_steering_variation};
 use steerlab_data::steer::write_subset;
 use steerlab_data::{PreprocessConfig, Split, SplitOptions, SteerDataset};
 use steerlab_nn::train::{Init, RunConfig, TrainConfig, TrainOptions, files as run_files};
 use steerlab_sim::Domain;
-use steerlab_study::layout::{SCHEMA_VERSION, files};
-use steerlab_study::{
-    DataConfig, DataInfo, ExperimentConfig, PlannedRun, Results, Row, Side, Stage,
-};
+use steerlab_study::layout::files;
+use steerlab_study::{DataConfig, DataInfo, ExperimentConfig, PlannedRun, SeedRow, Side, Stage};
 
 use crate::Event;
 
-/// Seconds per stage, in order.
-pub(crate) type Timings = Vec<(String, f64)>;
-
-/// Runs (or continues) the experiment `cfg` in `dir` on `device`, reporting progress to
-/// `on_event`. `stop`, once set (e.g. by Ctrl-C), makes the current run checkpoint and the
-/// experiment return an error saying how to continue.
-pub fn run(
-    cfg: &ExperimentConfig,
-    dir: &Path,
-    device: tch::Device,
-    stop: &'static AtomicBool,
-    on_event: &mut dyn FnMut(Event<'_>),
-) -> Result<Results> {
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let mut timings: Timings = Vec::new();
-    let t = Instant::now();
-    let source_path = dataset(dir, Side::Source, &cfg.source, on_event)?;
-    let target_path = dataset(dir, Side::Target, &cfg.target, on_event)?;
-    timings.push(("data".into(), t.elapsed().as_secs_f64()));
-    let source = SteerDataset::open(&source_path)
-        .with_context(|| format!("reading {}", source_path.display()))?;
-    let target = SteerDataset::open(&target_path)
-        .with_context(|| format!("reading {}", target_path.display()))?;
-    if target.indices(Split::Test).is_empty() {
-        bail!(
-            "{}: the target test split is empty; use more frames or a smaller target.block_s",
-            target_path.display()
-        );
-    }
-    let opts = TrainOptions {
-        device,
-        stop: Some(stop),
-    };
-    let mut rows = Vec::new();
-    for planned in steerlab_study::plan(cfg) {
-        let data = match planned.data {
-            Side::Source => &source,
-            Side::Target => &target,
-        };
-        let t = Instant::now();
-        train_run(cfg, dir, &planned, data, &opts, on_event)?;
-        timings.push((
-            format!("train {}", planned.name()),
-            t.elapsed().as_secs_f64(),
-        ));
-        let t = Instant::now();
-        rows.push(evaluate_run(cfg, dir, &planned, &target, device)?);
-        timings.push((
-            format!("eval {}", planned.name()),
-            t.elapsed().as_secs_f64(),
-        ));
-    }
-    if cfg.attention.samples > 0 {
-        crate::stage::run(cfg, dir, &target, &mut rows, device, on_event, &mut timings)?;
-    }
-    let results = Results {
-        schema_version: SCHEMA_VERSION,
-        steerlab_version: env!("CARGO_PKG_VERSION").into(),
-        config: cfg.clone(),
-        source: info(dir, &source),
-        target: info(dir, &target),
-        constant_baseline_mse_deg2: constant_baseline(&target),
-        rows,
-    };
-    write_results(dir, &results, &timings)?;
-    on_event(Event::Timings(&timings));
-    Ok(results)
-}
-
 /// The training configuration of a planned run.
-fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> TrainConfig {
+pub(crate) fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> TrainConfig {
     let base = match planned.stage {
         Stage::Finetune => TrainConfig::finetune_defaults(),
         Stage::Pretrain => TrainConfig::default(),
@@ -107,31 +33,26 @@ fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> TrainConfig {
     }
 }
 
-/// Trains `planned` unless an earlier session finished it; resumes an interrupted one.
-fn train_run(
+/// Trains `planned`; `resume` (the job was started before with the same inputs and killed):
+/// continues from its last checkpoint, else trains afresh (clearing what an older
+/// configuration left in the run folder).
+pub(crate) fn train_run(
     cfg: &ExperimentConfig,
     dir: &Path,
     planned: &PlannedRun,
     data: &SteerDataset,
     opts: &TrainOptions,
+    resume: bool,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<()> {
-    let name = planned.name();
+    let name = planned.seeded_name();
     let run_dir = dir.join(planned.dir());
     let tc = train_config(cfg, planned);
-    if run_dir.join(run_files::CONFIG).exists() {
-        // A run of another configuration must not be reused or resumed silently.
-        let have =
-            RunConfig::read(&run_dir).with_context(|| format!("reading {}", run_dir.display()))?;
-        if have.train != tc {
-            bail!(
-                "{} was trained with other hyper-parameters than this experiment's \
-                 ({:?} vs {:?}); remove it or use another --out",
-                run_dir.display(),
-                have.train,
-                tc
-            );
-        }
+    let same = run_dir.join(run_files::CONFIG).exists()
+        && RunConfig::read(&run_dir).is_ok_and(|have| have.train == tc);
+    if !(resume && same) && run_dir.exists() {
+        std::fs::remove_dir_all(&run_dir)
+            .with_context(|| format!("clearing {} for a new run", run_dir.display()))?;
     }
     if complete(&run_dir, tc.epochs) {
         on_event(Event::RunSkipped { name: &name });
@@ -160,25 +81,29 @@ fn train_run(
     Ok(())
 }
 
-/// Evaluates the best checkpoint of `planned` on the target test split: `eval.json`,
-/// `predictions.csv` and its Table I row (without the attention columns).
-fn evaluate_run(
+/// Evaluates the best checkpoint of `planned` on the test set (the Test split of `test`):
+/// `eval.json`, `predictions.csv` and its Table I row (without the attention columns).
+pub(crate) fn evaluate_run(
     cfg: &ExperimentConfig,
     dir: &Path,
     planned: &PlannedRun,
-    target: &SteerDataset,
+    test: &SteerDataset,
     device: tch::Device,
-) -> Result<Row> {
+) -> Result<SeedRow> {
     let run_dir = dir.join(planned.dir());
     let (model, _) = steerlab_nn::load_model(run_dir.join(run_files::BEST), device)
         .with_context(|| format!("loading {}", run_dir.display()))?;
-    let rep = steerlab_nn::eval::evaluate(&model, target, Split::Test, cfg.eval_batch)
-        .with_context(|| format!("evaluating {}", planned.name()))?;
+    let rep = steerlab_nn::eval::evaluate(&model, test, Split::Test, cfg.eval_batch)
+        .with_context(|| format!("evaluating {}", planned.seeded_name()))?;
     rep.write_json(run_dir.join(run_files::EVAL))?;
     rep.write_predictions_csv(run_dir.join(run_files::PREDICTIONS))?;
-    Ok(Row {
-        arch: planned.arch,
-        strategy: planned.strategy,
+    Ok(seed_row(planned, &rep))
+}
+
+/// The Table I row of one seed's model from its evaluation (attention columns empty).
+pub(crate) fn seed_row(planned: &PlannedRun, rep: &steerlab_nn::eval::EvalReport) -> SeedRow {
+    SeedRow {
+        seed: planned.seed,
         run: planned.dir(),
         count: rep.count,
         slope: rep.slope,
@@ -193,29 +118,7 @@ fn evaluate_run(
         saliency_sd: None,
         saliency_roi_sd: None,
         saliency_images: None,
-    })
-}
-
-/// `results.json`, `table.md`, `table.csv` and `timings.json`.
-fn write_results(dir: &Path, results: &Results, timings: &Timings) -> Result<()> {
-    write_atomic(&dir.join(files::RESULTS_JSON), results.to_json().as_bytes())?;
-    write_atomic(
-        &dir.join(files::TABLE_MD),
-        steerlab_report::table::markdown(&results.rows).as_bytes(),
-    )?;
-    write_atomic(
-        &dir.join(files::TABLE_CSV),
-        steerlab_report::table::csv(&results.rows).as_bytes(),
-    )?;
-    let timings_json: Vec<serde_json::Value> = timings
-        .iter()
-        .map(|(s, t)| serde_json::json!({"stage": s, "seconds": t}))
-        .collect();
-    write_atomic(
-        &dir.join(files::TIMINGS_JSON),
-        (serde_json::to_string_pretty(&timings_json)? + "\n").as_bytes(),
-    )?;
-    Ok(())
+    }
 }
 
 /// Whether a run finished all `epochs` (metrics.csv has them and `best` exists).
@@ -225,14 +128,15 @@ fn complete(run_dir: &Path, epochs: u64) -> bool {
     rows as u64 >= epochs && run_dir.join(run_files::BEST).exists()
 }
 
-/// The `.steer` file of one side: the user's, or simulated (and selected) once.
-fn dataset(
+/// The `.steer` file of one side: the user's (checked to open), or simulated (and selected).
+pub(crate) fn dataset(
     dir: &Path,
     side: Side,
     c: &DataConfig,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<PathBuf> {
     if let Some(p) = &c.steer {
+        SteerDataset::open(p).with_context(|| format!("reading {}", p.display()))?;
         return Ok(p.clone());
     }
     let name = side.as_str();
@@ -243,21 +147,6 @@ fn dataset(
     let data_dir = dir.join(files::DATA_DIR);
     std::fs::create_dir_all(&data_dir)?;
     let out = data_dir.join(format!("{name}.steer"));
-    let spec_path = data_dir.join(format!("{name}.spec.json"));
-    let spec = serde_json::to_string_pretty(
-        &serde_json::json!({ "domain": domain.to_string(), "data": c }),
-    )? + "\n";
-    if out.exists()
-        && std::fs::read_to_string(&spec_path).is_ok_and(|s| s == spec)
-        && SteerDataset::open_unverified(&out).is_ok()
-    {
-        on_event(Event::Data {
-            side,
-            path: &out,
-            cached: true,
-        });
-        return Ok(out);
-    }
     // `c.steer` is None here (returned above), so the side is simulated.
     let sim = c
         .sim_config(domain)
@@ -266,18 +155,124 @@ fn dataset(
         fractions: c.split,
         block_s: c.block_s,
     };
+    simulate(&data_dir, name, side, &sim, c, &split, &out, on_event)?;
+    on_event(Event::Data {
+        side,
+        path: &out,
+        cached: false,
+    });
+    Ok(out)
+}
+
+/// `data/target-test.steer`: one drive per road seed of `c.test_routes`, each selected by
+/// steering variation at the density of the side's own drive, joined with the route index as
+/// sequence id; every frame is in the Test split and every route is one time block.
+pub(crate) fn test_routes(
+    dir: &Path,
+    c: &DataConfig,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<PathBuf> {
+    let routes = c
+        .test_routes
+        .as_ref()
+        .context("the target side has no test_routes")?;
+    let data_dir = dir.join(files::DATA_DIR);
+    let parts = data_dir.join("routes");
+    std::fs::create_dir_all(&parts)?;
+    let out = data_dir.join("target-test.steer");
+    let frames = (routes.seconds * c.fps).round().max(2.0) as usize;
+    let density = c.select.map(|n| n as f64 / c.frames as f64);
+    // One block per route: the block is as long as the route.
+    let split = SplitOptions {
+        fractions: [0.0, 0.0, 1.0],
+        block_s: routes.seconds + 1.0 / c.fps,
+    };
+    let mut kept = Vec::new();
+    for (k, &seed) in routes.road_seeds.iter().enumerate() {
+        let route = DataConfig {
+            frames,
+            sim_seed: seed,
+            select: density.map(|d| ((frames as f64 * d).round() as usize).clamp(1, frames)),
+            ..c.clone()
+        };
+        let sim = route
+            .sim_config(Domain::LeftHand)
+            .context("no simulator settings for a simulated side")?;
+        let path = parts.join(format!("route-{k:03}-seed-{seed}.steer"));
+        simulate(
+            &parts,
+            &format!("route-{k:03}"),
+            Side::Target,
+            &sim,
+            &route,
+            &split,
+            &path,
+            on_event,
+        )?;
+        kept.push(path);
+    }
+    let first = SteerDataset::open(&kept[0])?;
+    let mut meta = first.meta().clone();
+    meta.split = split.clone();
+    meta.source = format!(
+        "{} held-out left-hand routes of {} s (road seeds {:?}), selected by steering variation",
+        routes.road_seeds.len(),
+        routes.seconds,
+        routes.road_seeds
+    );
+    drop(first);
+    let mut w = steerlab_data::steer::SteerWriter::create(&out, meta)?;
+    for (k, p) in kept.iter().enumerate() {
+        let ds = SteerDataset::open(p)?;
+        for i in 0..ds.len() {
+            let speed = ds.speeds_mps()[i];
+            w.push(
+                ds.image(i),
+                &steerlab_data::steer::FrameRecord {
+                    steering_deg: ds.steering_deg()[i],
+                    timestamp_s: ds.timestamps_s()[i],
+                    sequence_id: k as u32,
+                    speed_mps: speed.is_finite().then_some(speed),
+                    lanes: ds.lanes(i),
+                },
+            )?;
+        }
+    }
+    w.finish()?;
+    std::fs::remove_dir_all(&parts).ok();
+    on_event(Event::Data {
+        side: Side::Target,
+        path: &out,
+        cached: false,
+    });
+    Ok(out)
+}
+
+/// Simulates `sim` into `out` (through `DIR/<name>-all.steer` and a selection when
+/// `c.select` is set), reporting progress.
+#[allow(clippy::too_many_arguments)]
+fn simulate(
+    data_dir: &Path,
+    name: &str,
+    side: Side,
+    sim: &steerlab_sim::SimConfig,
+    c: &DataConfig,
+    split: &SplitOptions,
+    out: &Path,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<()> {
     let raw = if c.select.is_some() {
         data_dir.join(format!("{name}-all.steer"))
     } else {
-        out.clone()
+        out.to_path_buf()
     };
-    let total = c.frames;
+    let total = sim.frames;
     // The simulator reports from its worker threads; the callback is not `Sync`, so the
     // count is relayed through an atomic and reported here between frames.
     let done = std::sync::atomic::AtomicUsize::new(0);
     std::thread::scope(|scope| -> Result<()> {
         let sim_job = scope.spawn(|| {
-            steerlab_sim::synth_to_steer(&sim, &raw, &PreprocessConfig::default(), &split, &|n| {
+            steerlab_sim::synth_to_steer(sim, &raw, &PreprocessConfig::default(), split, &|n| {
                 done.store(n, std::sync::atomic::Ordering::Relaxed)
             })
         });
@@ -301,15 +296,9 @@ fn dataset(
         total,
     });
     if let Some(count) = c.select {
-        select(&raw, &out, count, c.min_gap_s, &split)?;
+        select(&raw, out, count.min(sim.frames), c.min_gap_s, split)?;
     }
-    write_atomic(&spec_path, spec.as_bytes())?;
-    on_event(Event::Data {
-        side,
-        path: &out,
-        cached: false,
-    });
-    Ok(out)
+    Ok(())
 }
 
 /// Keeps `count` frames of `raw` selected by steering variation in `out`, then removes `raw`.
@@ -347,7 +336,7 @@ fn select(
     Ok(())
 }
 
-fn info(dir: &Path, ds: &SteerDataset) -> DataInfo {
+pub(crate) fn info(dir: &Path, ds: &SteerDataset) -> DataInfo {
     let mut splits = [0usize; 3];
     for s in ds.splits() {
         splits[*s as usize] += 1;
@@ -365,13 +354,15 @@ fn info(dir: &Path, ds: &SteerDataset) -> DataInfo {
     }
 }
 
-fn constant_baseline(target: &SteerDataset) -> f64 {
+/// MSE on the test set of always predicting the target train split's mean angle.
+pub(crate) fn constant_baseline(target: &SteerDataset, test: &SteerDataset) -> f64 {
     let st = target.steering_deg();
     let train = target.indices(Split::Train);
-    let test = target.indices(Split::Test);
     let mean = train.iter().map(|&i| st[i] as f64).sum::<f64>() / train.len().max(1) as f64;
-    test.iter()
-        .map(|&i| (st[i] as f64 - mean).powi(2))
+    let truth = test.steering_deg();
+    let idx = test.indices(Split::Test);
+    idx.iter()
+        .map(|&i| (truth[i] as f64 - mean).powi(2))
         .sum::<f64>()
-        / test.len().max(1) as f64
+        / idx.len().max(1) as f64
 }

@@ -1,12 +1,9 @@
-//! The attention stage of the experiment: saliency of every model on one seeded sample of the
-//! target test split, lane regions detected once on that split, Table I's Left / Center /
-//! Right columns (with and without the ROI), and Figs. 3, 4, 7 and 8 in `DIR/figures/`.
-//!
-//! A model's analysis is kept in `RUN/saliency/` (`saliency.json`, `shares.csv`,
-//! `mean_map.npy`, `mean_map.png`) and reused when its configuration, images and data match.
+//! The attention part of the study: the saliency job of each model (saliency and lane regions
+//! on a seeded sample of test images, kept in `RUN/saliency/`: `saliency.json`, `shares.csv`,
+//! `mean_map.npy`, `mean_map.png`), and, in the report job, Table I's Left / Center / Right
+//! columns (with and without the ROI) and Figs. 3, 4, 7 and 8 in `DIR/figures/`.
 
 use std::path::Path;
-use std::time::Instant;
 
 use anyhow::{Context, Result};
 use image::RgbImage;
@@ -16,109 +13,139 @@ use steerlab_nn::Arch;
 use steerlab_nn::saliency::{read_npy, sample_indices};
 use steerlab_spec::run::files as run_files;
 use steerlab_study::attention::AttentionReport;
+use steerlab_study::jobs::{saliency_images, saliency_sample_seed};
 use steerlab_study::layout::files;
-use steerlab_study::{ExperimentConfig, Row};
+use steerlab_study::{ExperimentConfig, PlannedRun, Row, SeedRow};
 
 use crate::Event;
 use crate::attention::{self, SplitLanes};
-use crate::runner::Timings;
 
-/// Runs the stage and fills the rows' saliency columns.
-pub fn run(
+/// The saliency job of `planned`: its model's saliency and lane regions on its seeded sample
+/// of test images ([`steerlab_study::jobs::saliency_images`] of them, drawn with
+/// [`steerlab_study::jobs::saliency_sample_seed`]: every seed its own images, every strategy of
+/// a seed the same ones), written to `RUN/saliency/`.
+pub(crate) fn saliency_job(
     cfg: &ExperimentConfig,
     dir: &Path,
-    target: &SteerDataset,
-    rows: &mut [Row],
+    test: &SteerDataset,
+    planned: &PlannedRun,
     device: tch::Device,
     on_event: &mut dyn FnMut(Event<'_>),
-    timings: &mut Timings,
 ) -> Result<()> {
     let a = &cfg.attention;
     a.saliency.validate()?;
-    let t = Instant::now();
     let detector = LaneDetector::new(a.lanes.clone())?;
-    let lanes = SplitLanes::detect(&detector, target, Split::Test)?;
-    let test = target.indices(Split::Test);
-    let (sample, clamped) = sample_indices(&test, a.samples, a.seed);
+    let lanes = SplitLanes::detect(&detector, test, Split::Test)?;
+    let frames = sample(cfg, test, planned.arch, planned.seed, on_event);
+    let run_dir = dir.join(planned.dir());
+    let out = run_dir.join(run_files::SALIENCY_DIR);
+    let name = planned.seeded_name();
+    on_event(Event::Attention {
+        name: &name,
+        method: a.saliency.method.as_str(),
+        images: frames.len(),
+        reused: false,
+    });
+    let (model, _) = steerlab_nn::load_model(run_dir.join(run_files::BEST), device)
+        .with_context(|| format!("loading {}", run_dir.display()))?;
+    let att = attention::analyse(
+        &model,
+        &run_dir,
+        test,
+        Split::Test,
+        &frames,
+        frames.len(),
+        &a.saliency,
+        &detector,
+        &lanes,
+    )?;
+    attention::write_files(&att, &out)?;
+    attention::heatmap_png(
+        &format!(
+            "{} · {} · mean of {} images",
+            name,
+            a.saliency.method,
+            frames.len()
+        ),
+        &att.mean_map,
+        &att.mean_frame,
+        &out.join(run_files::MEAN_MAP_PNG),
+    )
+}
+
+/// The test images of the saliency job of (`arch`, `seed`).
+fn sample(
+    cfg: &ExperimentConfig,
+    test: &SteerDataset,
+    arch: Arch,
+    seed: u64,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Vec<usize> {
+    let idx = test.indices(Split::Test);
+    let want = saliency_images(cfg, arch);
+    let (frames, clamped) = sample_indices(&idx, want, saliency_sample_seed(cfg, seed));
     if clamped {
         on_event(Event::Note(&format!(
-            "attention: the target test split has {} frames, fewer than attention.samples = {}; using all",
-            test.len(),
-            a.samples
+            "attention: the test set has {} frames, fewer than the {want} images asked for; using all",
+            idx.len(),
         )));
     }
-    timings.push((
-        "lanes (target test split)".into(),
-        t.elapsed().as_secs_f64(),
-    ));
+    frames
+}
+
+/// Fills every seed's saliency columns of `rows` from its `saliency.json` and draws Figs. 3,
+/// 4 (lane regions of a sampled test frame), 7 (the first seed's mean maps) and 8 (shares,
+/// mean ± sd over seeds) in `DIR/figures/`.
+pub(crate) fn attention_figures(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    test: &SteerDataset,
+    rows: &mut [Row],
+) -> Result<()> {
+    let a = &cfg.attention;
     let figures = dir.join(files::FIGURES_DIR);
     std::fs::create_dir_all(&figures).with_context(|| format!("creating {}", figures.display()))?;
-    lane_figures(target, &sample, &detector, &lanes, &figures)?;
-
+    let detector = LaneDetector::new(a.lanes.clone())?;
+    let lanes = SplitLanes::detect(&detector, test, Split::Test)?;
+    let first_seed = cfg.seeds.first().copied().unwrap_or(1);
+    let arch0 = rows.first().map_or(Arch::PilotNet, |r| r.arch);
+    lane_figures(
+        test,
+        &sample(cfg, test, arch0, first_seed, &mut |_| {}),
+        &detector,
+        &lanes,
+        &figures,
+    )?;
+    let three = |s: steerlab_lanes::RegionShares| [s.left, s.center, s.right];
     let mut panels: Vec<(String, Vec<f32>, RgbImage)> = Vec::new();
     for row in rows.iter_mut() {
-        let arch = row.arch;
-        let frames = if arch == Arch::ResNet18 && a.resnet18_samples < sample.len() {
-            sample_indices(&sample, a.resnet18_samples, a.seed).0
-        } else {
-            sample.clone()
-        };
-        let run_dir = dir.join(&row.run);
-        let out = run_dir.join(run_files::SALIENCY_DIR);
-        let t = Instant::now();
-        let name = format!("{}-{}", row.arch, row.strategy);
-        let saved = reusable(&out, target, &frames, cfg);
-        on_event(Event::Attention {
-            name: &name,
-            method: a.saliency.method.as_str(),
-            images: frames.len(),
-            reused: saved.is_some(),
-        });
-        let report = match saved {
-            Some(r) => r,
-            None => {
-                let (model, _) = steerlab_nn::load_model(run_dir.join(run_files::BEST), device)
-                    .with_context(|| format!("loading {}", run_dir.display()))?;
-                let att = attention::analyse(
-                    &model,
-                    &run_dir,
-                    target,
-                    Split::Test,
-                    &frames,
-                    frames.len(),
-                    &a.saliency,
-                    &detector,
-                    &lanes,
-                )?;
-                attention::write_files(&att, &out)?;
-                attention::heatmap_png(
-                    &format!(
-                        "{} · {} · mean of {} images",
-                        name,
-                        a.saliency.method,
-                        frames.len()
+        for (k, seed_row) in row.seeds.iter_mut().enumerate() {
+            let out = dir.join(&seed_row.run).join(run_files::SALIENCY_DIR);
+            let json = out.join(run_files::SALIENCY_JSON);
+            let report = AttentionReport::read(&json)
+                .with_context(|| format!("reading {}", json.display()))?;
+            seed_row.saliency = report.shares.map(|s| three(s.mean));
+            seed_row.saliency_sd = report.shares.map(|s| three(s.sd));
+            seed_row.saliency_roi = report.shares_roi.map(|s| three(s.mean));
+            seed_row.saliency_roi_sd = report.shares_roi.map(|s| three(s.sd));
+            seed_row.saliency_images = report.shares.map(|s| s.count);
+            if k == 0 {
+                let npy = out.join(run_files::MEAN_MAP_NPY);
+                let (_, map) =
+                    read_npy(&npy).with_context(|| format!("reading {}", npy.display()))?;
+                let frames: Vec<usize> = report.images.iter().map(|i| i.frame).collect();
+                panels.push((
+                    format!(
+                        "{} · {} · seed {}",
+                        row.arch.display_name(),
+                        row.strategy,
+                        seed_row.seed
                     ),
-                    &att.mean_map,
-                    &att.mean_frame,
-                    &out.join(run_files::MEAN_MAP_PNG),
-                )?;
-                att.report
+                    map,
+                    attention::mean_frame(test, &frames),
+                ));
             }
-        };
-        timings.push((format!("saliency {name}"), t.elapsed().as_secs_f64()));
-        let three = |s: steerlab_lanes::RegionShares| [s.left, s.center, s.right];
-        row.saliency = report.shares.map(|s| three(s.mean));
-        row.saliency_sd = report.shares.map(|s| three(s.sd));
-        row.saliency_roi = report.shares_roi.map(|s| three(s.mean));
-        row.saliency_roi_sd = report.shares_roi.map(|s| three(s.sd));
-        row.saliency_images = report.shares.map(|s| s.count);
-        let npy = out.join(run_files::MEAN_MAP_NPY);
-        let (_, map) = read_npy(&npy).with_context(|| format!("reading {}", npy.display()))?;
-        panels.push((
-            format!("{} · {}", row.arch.display_name(), row.strategy),
-            map,
-            attention::mean_frame(target, &frames),
-        ));
+        }
     }
 
     // Fig. 7: one grid, a row per architecture, a column per strategy, a colour scale per
@@ -144,20 +171,29 @@ pub fn run(
         &figures.join(files::FIG7),
     )?;
 
-    // Fig. 8: the shares per model, without and with the ROI.
+    // Fig. 8: the shares per cell, mean ± sd over seeds, without and with the ROI.
     let groups: Vec<steerlab_report::ShareGroup> = rows
         .iter()
         .filter_map(|r| {
-            let share = |m: Option<[f64; 3]>, s: Option<[f64; 3]>| {
-                Some(steerlab_report::RegionShares {
-                    mean_pct: m?,
-                    std_pct: s.unwrap_or([0.0; 3]),
-                })
+            let share = |pick: fn(&SeedRow) -> Option<[f64; 3]>| {
+                let mut mean_pct = [0.0; 3];
+                let mut std_pct = [0.0; 3];
+                for k in 0..3 {
+                    let s = r.summary(|s| pick(s).map(|v| v[k]))?;
+                    mean_pct[k] = s.mean;
+                    std_pct[k] = s.sd.unwrap_or(0.0);
+                }
+                Some(steerlab_report::RegionShares { mean_pct, std_pct })
             };
             Some(steerlab_report::ShareGroup {
-                label: format!("{} · {}", r.arch.display_name(), r.strategy),
-                without_roi: share(r.saliency, r.saliency_sd)?,
-                with_roi: share(r.saliency_roi, r.saliency_roi_sd)?,
+                label: format!(
+                    "{} · {} (n={})",
+                    r.arch.display_name(),
+                    r.strategy,
+                    r.seeds.len()
+                ),
+                without_roi: share(|s| s.saliency)?,
+                with_roi: share(|s| s.saliency_roi)?,
             })
         })
         .collect();
@@ -165,22 +201,6 @@ pub fn run(
         steerlab_report::region_share_bars(&groups, &figures.join(files::FIG8))?;
     }
     Ok(())
-}
-
-/// The saved analysis in `out`, if it was made with this configuration on these frames of
-/// this dataset.
-fn reusable(
-    out: &Path,
-    target: &SteerDataset,
-    frames: &[usize],
-    cfg: &ExperimentConfig,
-) -> Option<AttentionReport> {
-    let r = AttentionReport::read(&out.join(run_files::SALIENCY_JSON)).ok()?;
-    let same = r.saliency == cfg.attention.saliency
-        && r.data_checksum == target.checksum()
-        && r.images.iter().map(|i| i.frame).eq(frames.iter().copied())
-        && out.join(run_files::MEAN_MAP_NPY).exists();
-    same.then_some(r)
 }
 
 /// Figs. 3 and 4 for the first sampled test frame whose lines were both detected (else the

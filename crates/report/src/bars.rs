@@ -302,7 +302,8 @@ pub fn region_share_bars(groups: &[ShareGroup], out: &Path) -> Result<PathBuf> {
 /// first-appearance order) and architecture (bar colours, legend), with the value printed on
 /// each bar. `rows` are `(strategy label, architecture, mse_deg2)`. The y axis is logarithmic
 /// when the largest MSE is more than 10× the smallest (and all are > 0), else linear from 0. A
-/// (strategy, architecture) pair missing from `rows` leaves a gap.
+/// (strategy, architecture) pair missing from `rows` leaves a gap. [`mse_bars_with_sd`] adds
+/// error bars.
 ///
 /// Writes a [`FIGURE_SIZE`] PNG to `out` and returns its path.
 ///
@@ -312,8 +313,28 @@ pub fn region_share_bars(groups: &[ShareGroup], out: &Path) -> Result<PathBuf> {
 /// MSE is NaN, infinite or negative, or a (strategy, architecture) pair appears twice; or when
 /// drawing or writing fails.
 pub fn mse_bars(rows: &[(&str, &str, f64)], out: &Path) -> Result<PathBuf> {
+    let rows: Vec<(&str, &str, f64, f64)> = rows.iter().map(|r| (r.0, r.1, r.2, 0.0)).collect();
+    mse_bars_with_sd(&rows, out)
+}
+
+/// [`mse_bars`] with error bars: `rows` are `(strategy label, architecture, mean MSE, sd)`
+/// (deg²; e.g. the mean and sample standard deviation over training seeds), each bar with a
+/// ± sd error bar (none where the sd is 0). The axis range includes the error bars.
+///
+/// # Errors
+///
+/// As [`mse_bars`], and when an sd is NaN, infinite or negative.
+pub fn mse_bars_with_sd(rows: &[(&str, &str, f64, f64)], out: &Path) -> Result<PathBuf> {
     non_empty(out, "rows", rows.len())?;
     finite(out, "rows[..].mse", rows.iter().map(|r| r.2))?;
+    finite(out, "rows[..].sd", rows.iter().map(|r| r.3))?;
+    if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.3 < 0.0) {
+        return Err(invalid(
+            out,
+            &format!("rows[{i}].sd"),
+            format!("standard deviation {} is negative", r.3),
+        ));
+    }
     if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.2 < 0.0) {
         return Err(invalid(
             out,
@@ -345,9 +366,10 @@ pub fn mse_bars(rows: &[(&str, &str, f64)], out: &Path) -> Result<PathBuf> {
                 ),
             ));
         }
-        values[g][a] = Some((r.2, 0.0));
+        values[g][a] = Some((r.2, r.3));
     }
-    let (lo, hi) = min_max(rows.iter().map(|r| r.2));
+    let (lo, _) = min_max(rows.iter().map(|r| r.2));
+    let (_, hi) = min_max(rows.iter().map(|r| r.2 + r.3));
     let (scale, y_range) = if lo > 0.0 && hi / lo > 10.0 {
         (
             Scale::Log10,

@@ -1,52 +1,40 @@
 //! The paper's research questions answered from an experiment's numbers (`findings.md` and
-//! the report's "Research questions"), each with its
-//! uncertainty: a 95 % block-bootstrap interval of the test-MSE difference, resampling the
-//! target test split's time blocks (neighbouring frames are near-duplicates, so frames are not
-//! independent draws). Where the interval contains 0 the sentence says so.
+//! the report's "Research questions"). The trained model (a seed) is the unit of evidence:
+//! every comparison pairs the two strategies' models of the same seed, evaluated on the same
+//! test set, and gives the seed-paired 95 % interval of [`crate::interval`], which counts
+//! training randomness (the spread over seeds) and test-set sampling (the test blocks).
+//!
+//! - **MSE**: per seed, both runs' `predictions.csv` (the same test frames), per-frame squared
+//!   errors, summed per test block.
+//! - **Region shares** (Left / Center / Right, without and with the ROI): per seed, the model's
+//!   mean share over its images (`saliency/saliency.json`); the test-set variance comes from
+//!   the blocks of the images' frames, pairing the images of both models of a seed. Where the
+//!   two models of a seed were analysed on different images (or on another file than the test
+//!   set), the images cannot be paired: the test-set variance is then each model's variance
+//!   over images divided by its image count, which treats images as independent and so
+//!   understates it (images from one route look alike); the sentence says so.
+//!
+//! The intervals form a family (per architecture and question: the MSE and six shares); they
+//! are unadjusted, 95 % each, and the text says so. Where an interval contains 0 the text says
+//! "no significant difference"; every comparison also states the smallest difference it could
+//! have detected with 80 % power. Below [`FEW_BLOCKS`] test blocks a warning says the
+//! intervals are coarse.
 
-use std::collections::BTreeMap;
-
-use rand_chacha::ChaCha8Rng;
-use rand_chacha::rand_core::{Rng, SeedableRng};
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use anyhow::Context as _;
-use serde::Serialize;
-use steerlab_lanes::RegionShares;
-use steerlab_spec::Arch;
+use anyhow::{Context as _, bail};
+use steerlab_data::Split;
 use steerlab_spec::run::files as run_files;
 use steerlab_study::attention::AttentionReport;
-use steerlab_study::{Results, Strategy};
+use steerlab_study::{Results, Row, Strategy};
 
+use crate::interval::{BlockSums, PairedInterval, TestVariance, seed_paired_interval};
 use crate::study::{Predictions, open_data};
 
-/// Bootstrap resamples per comparison.
-pub const RESAMPLES: usize = 2000;
-
-/// One comparison of two models of one architecture on the same test frames.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Comparison {
-    /// Architecture.
-    pub arch: Arch,
-    /// The research question.
-    pub question: String,
-    /// Baseline strategy.
-    pub baseline: Strategy,
-    /// Compared strategy.
-    pub strategy: Strategy,
-    /// MSE of the baseline, deg².
-    pub baseline_mse_deg2: f64,
-    /// MSE of the compared strategy, deg².
-    pub mse_deg2: f64,
-    /// `mse − baseline_mse`, deg² (negative = the compared strategy is better).
-    pub diff_deg2: f64,
-    /// 95 % block-bootstrap interval of the difference, deg².
-    pub ci95_deg2: [f64; 2],
-    /// Time blocks resampled.
-    pub blocks: usize,
-    /// Whether the interval excludes 0.
-    pub significant: bool,
-}
+/// Below this many test blocks the intervals are coarse (the default study has 20 routes),
+/// and the findings say so.
+pub const FEW_BLOCKS: usize = 20;
 
 /// One of the paper's research questions: does `compared` beat `baseline`?
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -78,154 +66,428 @@ pub const QUESTIONS: [Question; 3] = [
     },
 ];
 
-/// Per-frame squared errors of two models on the same frames, with the frames' time blocks:
-/// the difference of their MSEs and its 95 % percentile interval over `RESAMPLES` resamples
-/// of whole blocks (seeded, so reports are reproducible). `None` when the inputs are empty or
-/// differ in length.
-pub fn block_bootstrap_diff(
-    sq_err_a: &[f64],
-    sq_err_b: &[f64],
-    blocks: &[(u32, u64)],
-    seed: u64,
-) -> Option<(f64, [f64; 2], usize)> {
-    let n = sq_err_a.len();
-    if n == 0 || sq_err_b.len() != n || blocks.len() != n {
-        return None;
-    }
-    // Per block: (frames, Σ e_a, Σ e_b).
-    let mut per: BTreeMap<(u32, u64), (f64, f64, f64)> = BTreeMap::new();
-    for i in 0..n {
-        let e = per.entry(blocks[i]).or_default();
-        e.0 += 1.0;
-        e.1 += sq_err_a[i];
-        e.2 += sq_err_b[i];
-    }
-    let sums: Vec<(f64, f64, f64)> = per.into_values().collect();
-    let k = sums.len();
-    let diff = |pick: &mut dyn FnMut() -> usize| {
-        let (mut m, mut a, mut b) = (0.0, 0.0, 0.0);
-        for _ in 0..k {
-            let s = sums[pick()];
-            m += s.0;
-            a += s.1;
-            b += s.2;
+/// The test-MSE comparison of two strategies of one architecture.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MseComparison {
+    /// Baseline strategy.
+    pub baseline: Strategy,
+    /// Compared strategy.
+    pub strategy: Strategy,
+    /// Mean over the paired seeds of the baseline's test MSE, deg².
+    pub baseline_mse_deg2: f64,
+    /// Mean over the paired seeds of the compared strategy's test MSE, deg².
+    pub mse_deg2: f64,
+    /// The seed-paired interval of `mse − baseline_mse`, deg² (negative = the compared
+    /// strategy is better).
+    pub interval: PairedInterval,
+}
+
+/// A region-share comparison: `what` (e.g. `Left`), its seed-paired interval in percentage
+/// points, and whether the images of the two models could be paired by test block.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShareComparison {
+    /// The region, e.g. `Left`.
+    pub what: &'static str,
+    /// The seed-paired interval of the share difference (compared − baseline), points.
+    pub interval: PairedInterval,
+    /// Whether the test-set variance comes from test blocks of paired images (else from the
+    /// image-level variance, images treated as independent).
+    pub by_blocks: bool,
+}
+
+/// The research questions answered: the method, the coarse-interval warning and one
+/// (question, sentence) per architecture and question.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Findings {
+    /// One sentence: the method, seeds and test blocks.
+    pub method: String,
+    /// The warning when the test set has fewer than [`FEW_BLOCKS`] blocks.
+    pub warning: Option<String>,
+    /// (question, sentence) per architecture and question.
+    pub answers: Vec<(String, String)>,
+}
+
+impl Findings {
+    /// `findings.md`.
+    pub fn markdown(&self) -> String {
+        let mut md = format!("# Findings\n\n{}\n\n", self.method);
+        if let Some(w) = &self.warning {
+            md += &format!("**{w}**\n\n");
         }
-        (b - a) / m
-    };
-    let mut all = 0..k;
-    let point = diff(&mut || all.next().expect("k draws"));
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut draws: Vec<f64> = (0..RESAMPLES)
-        .map(|_| diff(&mut || ((rng.next_u64() as u128 * k as u128) >> 64) as usize))
-        .collect();
-    draws.sort_by(f64::total_cmp);
-    let q = |p: f64| draws[((p * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
-    Some((point, [q(0.025), q(0.975)], k))
-}
-
-/// The mean of `b − a` over paired values (e.g. one image's region share under two models) and
-/// its 95 % percentile interval over `RESAMPLES` resamples of the pairs (seeded). `None` when
-/// empty or of different lengths.
-pub fn paired_bootstrap_mean_diff(a: &[f64], b: &[f64], seed: u64) -> Option<(f64, [f64; 2])> {
-    let n = a.len();
-    if n == 0 || b.len() != n {
-        return None;
+        for (q, s) in &self.answers {
+            md += &format!("- {q} {s}\n");
+        }
+        md
     }
-    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
-    let point = d.iter().sum::<f64>() / n as f64;
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let mut draws: Vec<f64> = (0..RESAMPLES)
-        .map(|_| {
-            (0..n)
-                .map(|_| d[((rng.next_u64() as u128 * n as u128) >> 64) as usize])
-                .sum::<f64>()
-                / n as f64
-        })
-        .collect();
-    draws.sort_by(f64::total_cmp);
-    let q = |p: f64| draws[((p * (RESAMPLES - 1) as f64).round() as usize).min(RESAMPLES - 1)];
-    Some((point, [q(0.025), q(0.975)]))
 }
 
-/// The sentence on a region-share difference: `what` (e.g. "Left share"), the mean
-/// difference in percentage points and its interval over `n` images.
-pub fn share_sentence(what: &str, diff: f64, ci: [f64; 2], n: usize) -> String {
-    let verdict = if ci[0] > 0.0 || ci[1] < 0.0 {
-        "significant"
+/// "significant" or "no significant difference".
+pub fn verdict(i: &PairedInterval) -> &'static str {
+    if i.contains_zero() {
+        "no significant difference"
     } else {
-        "not significant"
-    };
-    format!(
-        "{what} {diff:+.1} points (95 % bootstrap interval over {n} images [{:+.1}, {:+.1}], {verdict})",
-        ci[0], ci[1]
-    )
+        "significant"
+    }
 }
 
-/// Below this many test blocks a block bootstrap has too few distinct resamples to give a
-/// trustworthy interval, and the sentence says so.
-pub const FEW_BLOCKS: usize = 10;
+/// How the interval's seeds are described: `over 3 seeds and 20 test blocks`, or for one seed
+/// `over 20 test blocks (one seed: training randomness not counted)`.
+fn over(i: &PairedInterval, unit: &str) -> String {
+    if i.one_seed() {
+        format!(
+            "over {} {unit} (one seed: training randomness not counted)",
+            i.blocks
+        )
+    } else {
+        format!("over {} seeds and {} {unit}", i.seeds, i.blocks)
+    }
+}
 
-/// The sentence of one comparison.
-pub fn sentence(c: &Comparison, model: &str) -> String {
+/// The sentence of an MSE comparison for `model` (e.g. `PilotNet`).
+pub fn mse_sentence(c: &MseComparison, model: &str) -> String {
+    let i = &c.interval;
     let rel = if c.baseline_mse_deg2 > 0.0 {
-        100.0 * c.diff_deg2 / c.baseline_mse_deg2
+        100.0 * i.diff / c.baseline_mse_deg2
     } else {
         f64::NAN
     };
-    let verb = if c.diff_deg2 < 0.0 {
-        "lowered"
+    let verb = if i.diff < 0.0 { "lowered" } else { "raised" };
+    let means = if i.one_seed() {
+        format!("{:.3} vs {:.3} deg²", c.mse_deg2, c.baseline_mse_deg2)
     } else {
-        "raised"
+        format!(
+            "mean over {} seeds {:.3} vs {:.3} deg²",
+            i.seeds, c.mse_deg2, c.baseline_mse_deg2
+        )
     };
-    let mut verdict = if c.significant {
-        "the interval excludes 0".to_string()
-    } else {
-        "the interval contains 0: no significant difference".to_string()
-    };
-    if c.blocks < FEW_BLOCKS {
-        verdict += &format!(
-            "; with only {} blocks the interval is coarse: treat it as a rough guide",
-            c.blocks
-        );
-    }
     format!(
-        "{model}: {} {verb} the test MSE by {:.0} % relative to {} ({:.3} vs {:.3} deg², difference {:+.3} deg², 95 % block-bootstrap interval [{:+.3}, {:+.3}] over {} time blocks; {verdict}).",
+        "{model}: {} {verb} the test MSE by {:.0} % relative to {} ({means}; seed-paired difference {:+.3} deg², 95 % interval [{:+.3}, {:+.3}] {}, unadjusted: {}; smallest difference detectable with 80 % power: {:.3} deg²).",
         c.strategy,
         rel.abs(),
         c.baseline,
-        c.mse_deg2,
-        c.baseline_mse_deg2,
-        c.diff_deg2,
-        c.ci95_deg2[0],
-        c.ci95_deg2[1],
-        c.blocks,
+        i.diff,
+        i.ci95[0],
+        i.ci95[1],
+        over(i, "test blocks"),
+        verdict(i),
+        i.mdd80,
     )
 }
 
-/// The research questions answered per architecture from an experiment folder: (question,
-/// sentence), with the MSE difference's block-bootstrap interval and, where both runs have an
-/// attention analysis of the same images, the Left and Right share differences.
+/// The clause of one region-share comparison, e.g. `Left −3.2 points [−5.0, −1.5],
+/// significant, detectable 1.2`.
+pub fn share_clause(c: &ShareComparison) -> String {
+    let i = &c.interval;
+    format!(
+        "{} {:+.1} points [{:+.1}, {:+.1}], {}, detectable {:.1}",
+        c.what,
+        i.diff,
+        i.ci95[0],
+        i.ci95[1],
+        verdict(i),
+        i.mdd80
+    )
+}
+
+/// The saliency sentence of a question: the whole-image and ROI share comparisons.
+pub fn share_sentence(whole: &[ShareComparison], roi: &[ShareComparison]) -> String {
+    let Some(first) = whole.first().or(roi.first()) else {
+        return String::new();
+    };
+    let i = &first.interval;
+    let unit = if whole.iter().chain(roi).all(|c| c.by_blocks) {
+        over(i, "test blocks of the paired images")
+    } else {
+        format!(
+            "{}; the two models were analysed on different images, so the test-set variance treats images as independent and is understated",
+            if i.one_seed() {
+                "one seed: training randomness not counted"
+            } else {
+                "over seeds and images"
+            }
+        )
+    };
+    let part = |v: &[ShareComparison]| v.iter().map(share_clause).collect::<Vec<_>>().join("; ");
+    let mut s = format!(
+        "Saliency shares (mean over each model's images, seed-paired 95 % intervals {unit}, unadjusted; \"detectable\": smallest difference detectable with 80 % power, points):"
+    );
+    if !whole.is_empty() {
+        s += &format!(" whole image: {}.", part(whole));
+    }
+    if !roi.is_empty() {
+        s += &format!(" With ROI: {}.", part(roi));
+    }
+    s
+}
+
+/// The method sentence of the findings: `intervals` intervals over `seeds` seeds and `blocks`
+/// test blocks of `test` (the test set's path).
+pub fn method_sentence(intervals: usize, seeds: usize, blocks: usize, test: &str) -> String {
+    let seeds_part = if seeds == 1 {
+        "one training seed (one seed: training randomness not counted)".to_string()
+    } else {
+        format!(
+            "{seeds} training seeds (training randomness: the spread of the per-seed differences)"
+        )
+    };
+    format!(
+        "Method: each comparison pairs the two strategies' models of the same seed and gives a 95 % interval of the difference (compared − baseline), d̄ ± t_ν·√(s²_seed/n + s²_test) with Satterthwaite ν, over {seeds_part} and {blocks} test blocks of {test} (test-set sampling: the cluster variance of the seed-averaged difference over blocks); the model, not the image, is the unit for saliency shares; the {intervals} intervals are a family, unadjusted, 95 % each (about one in 20 excludes 0 by chance)."
+    )
+}
+
+/// The warning for a test set of `blocks` < [`FEW_BLOCKS`] blocks, else `None`.
+pub fn few_blocks_warning(blocks: usize) -> Option<String> {
+    (blocks < FEW_BLOCKS).then(|| {
+        format!(
+            "Warning: the test set has only {blocks} blocks (fewer than {FEW_BLOCKS}): the test-set variance rests on few blocks, so the intervals are coarse; read them as a rough guide."
+        )
+    })
+}
+
+/// The test set's blocks: frame index → block key, for the test-split frames of the file.
+pub struct TestBlocks {
+    by_frame: BTreeMap<usize, (u32, u64)>,
+    /// The test set's checksum.
+    pub checksum: String,
+    /// Distinct blocks among the test frames.
+    pub count: usize,
+}
+
+impl TestBlocks {
+    /// The blocks of `results.test`: `steerlab_data::split::time_blocks` with the file's own
+    /// `split.block_s`, restricted to its test-split frames.
+    pub fn read(dir: &Path, results: &Results) -> anyhow::Result<Self> {
+        let ds = open_data(dir, &results.test.path)?;
+        let blocks = steerlab_data::split::time_blocks(
+            ds.timestamps_s(),
+            ds.sequence_ids(),
+            ds.meta().split.block_s,
+        );
+        let by_frame: BTreeMap<usize, (u32, u64)> = ds
+            .indices(Split::Test)
+            .into_iter()
+            .map(|i| (i, blocks[i]))
+            .collect();
+        let count = by_frame.values().collect::<BTreeSet<_>>().len();
+        Ok(Self {
+            by_frame,
+            checksum: ds.checksum(),
+            count,
+        })
+    }
+
+    /// The block of test frame `i`.
+    pub fn of(&self, i: usize) -> Option<(u32, u64)> {
+        self.by_frame.get(&i).copied()
+    }
+}
+
+/// The seeds two rows share, in the baseline's order: (seed, baseline run, compared run).
+fn paired_seeds<'r>(a: &'r Row, b: &'r Row) -> Vec<(u64, &'r str, &'r str)> {
+    a.seeds
+        .iter()
+        .filter_map(|sa| {
+            let sb = b.seeds.iter().find(|sb| sb.seed == sa.seed)?;
+            Some((sa.seed, sa.run.as_str(), sb.run.as_str()))
+        })
+        .collect()
+}
+
+/// The MSE comparison of rows `a` (baseline) and `b` over their paired seeds with
+/// predictions; `None` when no seed has both runs' predictions.
+fn compare_mse(
+    a: &Row,
+    b: &Row,
+    preds: &BTreeMap<String, Predictions>,
+    blocks: &TestBlocks,
+) -> anyhow::Result<Option<MseComparison>> {
+    let mut items = Vec::new();
+    let (mut ma, mut mb) = (Vec::new(), Vec::new());
+    for (_, ra, rb) in paired_seeds(a, b) {
+        let (Some(pa), Some(pb)) = (preds.get(ra), preds.get(rb)) else {
+            continue;
+        };
+        if pa.index != pb.index {
+            bail!("{ra} and {rb} were evaluated on different frames");
+        }
+        let mut seed_items = Vec::with_capacity(pa.index.len());
+        for (k, &i) in pa.index.iter().enumerate() {
+            let block = blocks.of(i).with_context(|| {
+                format!("{ra}: predictions.csv frame {i} is not a test frame of the test set")
+            })?;
+            let sq = |p: &Predictions| (p.pred[k] - p.truth[k]).powi(2);
+            seed_items.push((block, sq(pa), sq(pb)));
+        }
+        let n = seed_items.len() as f64;
+        ma.push(seed_items.iter().map(|x| x.1).sum::<f64>() / n);
+        mb.push(seed_items.iter().map(|x| x.2).sum::<f64>() / n);
+        items.push(seed_items);
+    }
+    if items.is_empty() {
+        return Ok(None);
+    }
+    let Some(interval) = BlockSums::from_items(&items).interval() else {
+        return Ok(None);
+    };
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
+    Ok(Some(MseComparison {
+        baseline: a.strategy,
+        strategy: b.strategy,
+        baseline_mse_deg2: mean(&ma),
+        mse_deg2: mean(&mb),
+        interval,
+    }))
+}
+
+/// A test block: (sequence id, time block), as `steerlab_data::split::time_blocks` gives it.
+type BlockKey = (u32, u64);
+
+/// One seed's images of both models: (frame, share) of the baseline's and the compared
+/// model's images.
+type SeedImages = (Vec<(usize, f64)>, Vec<(usize, f64)>);
+
+/// The region names of the share comparisons.
+const REGIONS: [&str; 3] = ["Left", "Center", "Right"];
+
+/// The share comparisons (whole image, ROI) of rows `a` and `b` over the paired seeds that
+/// have both attention analyses; empty when none has.
+fn compare_shares(
+    dir: &Path,
+    a: &Row,
+    b: &Row,
+    blocks: &TestBlocks,
+) -> (Vec<ShareComparison>, Vec<ShareComparison>) {
+    let read = |run: &str| {
+        let path = dir
+            .join(run)
+            .join(run_files::SALIENCY_DIR)
+            .join(run_files::SALIENCY_JSON);
+        AttentionReport::read(&path).ok()
+    };
+    let pairs: Vec<(AttentionReport, AttentionReport)> = paired_seeds(a, b)
+        .into_iter()
+        .filter_map(|(_, ra, rb)| Some((read(ra)?, read(rb)?)))
+        .collect();
+    let mut out = (Vec::new(), Vec::new());
+    if pairs.is_empty() {
+        return out;
+    }
+    for roi in [false, true] {
+        for (k, what) in REGIONS.into_iter().enumerate() {
+            let value = |r: &AttentionReport| -> Vec<(usize, f64)> {
+                r.images
+                    .iter()
+                    .filter_map(|i| {
+                        let s = if roi { i.shares_roi } else { i.shares }?;
+                        Some((i.frame, [s.left, s.center, s.right][k]))
+                    })
+                    .collect()
+            };
+            let per_seed: Vec<SeedImages> = pairs
+                .iter()
+                .map(|(ra, rb)| (value(ra), value(rb)))
+                .filter(|(va, vb)| !va.is_empty() && !vb.is_empty())
+                .collect();
+            if per_seed.len() < pairs.len() || per_seed.is_empty() {
+                continue;
+            }
+            let same_data = pairs.iter().all(|(ra, rb)| {
+                ra.data_checksum == blocks.checksum && rb.data_checksum == blocks.checksum
+            });
+            if let Some(c) = share_by_blocks(&per_seed, blocks, same_data, what) {
+                if roi { &mut out.1 } else { &mut out.0 }.push(c);
+            }
+        }
+    }
+    out
+}
+
+/// One share comparison: by test blocks of paired images when both models of every seed
+/// have the same images of the test set, else from the image-level variances.
+fn share_by_blocks(
+    per_seed: &[SeedImages],
+    blocks: &TestBlocks,
+    same_data: bool,
+    what: &'static str,
+) -> Option<ShareComparison> {
+    let paired = same_data
+        && per_seed.iter().all(|(va, vb)| {
+            va.len() == vb.len()
+                && va.iter().zip(vb).all(|(x, y)| x.0 == y.0)
+                && va.iter().all(|x| blocks.of(x.0).is_some())
+        });
+    if paired {
+        let items: Vec<Vec<(BlockKey, f64, f64)>> = per_seed
+            .iter()
+            .map(|(va, vb)| {
+                va.iter()
+                    .zip(vb)
+                    .map(|(x, y)| (blocks.of(x.0).expect("checked"), x.1, y.1))
+                    .collect()
+            })
+            .collect();
+        if let Some(interval) = BlockSums::from_items(&items).interval() {
+            return Some(ShareComparison {
+                what,
+                interval,
+                by_blocks: true,
+            });
+        }
+    }
+    image_level(per_seed).map(|interval| ShareComparison {
+        what,
+        interval,
+        by_blocks: false,
+    })
+}
+
+/// The fallback for unpaired images: `d_s = mean_B − mean_A` per seed and the test-set
+/// variance `(1/n²) Σ_s (var_A,s / n_A,s + var_B,s / n_B,s)` (images as independent draws),
+/// on `Σ images − 2n` degrees of freedom.
+fn image_level(per_seed: &[SeedImages]) -> Option<PairedInterval> {
+    let stats = |v: &[(usize, f64)]| {
+        let n = v.len() as f64;
+        let m = v.iter().map(|x| x.1).sum::<f64>() / n;
+        let var = if v.len() > 1 {
+            v.iter().map(|x| (x.1 - m).powi(2)).sum::<f64>() / (n - 1.0)
+        } else {
+            0.0
+        };
+        (m, var / n, v.len())
+    };
+    let n = per_seed.len() as f64;
+    let mut d = Vec::new();
+    let (mut var, mut images) = (0.0, 0usize);
+    for (va, vb) in per_seed {
+        let (a, b) = (stats(va), stats(vb));
+        d.push(b.0 - a.0);
+        var += a.1 + b.1;
+        images += a.2 + b.2;
+    }
+    let df = (images as f64 - 2.0 * n).max(1.0);
+    seed_paired_interval(
+        &d,
+        TestVariance {
+            var: var / (n * n),
+            df,
+        },
+    )
+}
+
+/// The research questions answered per architecture from an experiment folder, each with the
+/// seed-paired MSE interval and, where the runs have attention analyses, the region-share
+/// intervals (module docs). `preds` are the runs' predictions by run folder.
 pub fn answer(
     dir: &Path,
     results: &Results,
     preds: &BTreeMap<String, Predictions>,
-) -> anyhow::Result<Vec<(String, String)>> {
-    let target = open_data(dir, &results.target.path)?;
-    let blocks = steerlab_data::split::time_blocks(
-        target.timestamps_s(),
-        target.sequence_ids(),
-        results.config.target.block_s,
-    );
-    let errors = |run: &str| -> anyhow::Result<(&[usize], Vec<f64>)> {
-        let p = preds
-            .get(run)
-            .with_context(|| format!("{run}: no predictions"))?;
-        let sq = p.truth.iter().zip(&p.pred).map(|(t, y)| (y - t).powi(2));
-        Ok((&p.index, sq.collect()))
-    };
-    let mut out = Vec::new();
+) -> anyhow::Result<Findings> {
+    let blocks = TestBlocks::read(dir, results)?;
+    let mut answers = Vec::new();
+    let mut intervals = 0usize;
+    let mut seeds_used = BTreeSet::new();
     for &arch in &results.config.archs {
-        for (k, q) in QUESTIONS.iter().enumerate() {
+        for q in &QUESTIONS {
             let row = |s: Strategy| {
                 results
                     .rows
@@ -235,241 +497,174 @@ pub fn answer(
             let (Some(a), Some(b)) = (row(q.baseline), row(q.compared)) else {
                 continue;
             };
-            let (ia, ea) = errors(&a.run)?;
-            let (ib, eb) = errors(&b.run)?;
-            if ia != ib {
-                anyhow::bail!("{} and {} were evaluated on different frames", a.run, b.run);
-            }
-            let bl: Vec<(u32, u64)> = ia
-                .iter()
-                .map(|&i| blocks.get(i).copied().unwrap_or((u32::MAX, i as u64)))
-                .collect();
-            let seed = results.config.seed ^ (k as u64) << 8;
-            let Some((diff, ci, nb)) = block_bootstrap_diff(&ea, &eb, &bl, seed) else {
+            let Some(mse) = compare_mse(a, b, preds, &blocks)? else {
                 continue;
             };
-            let c = Comparison {
-                arch,
-                question: q.text.into(),
-                baseline: q.baseline,
-                strategy: q.compared,
-                baseline_mse_deg2: a.mse_deg2,
-                mse_deg2: b.mse_deg2,
-                diff_deg2: diff,
-                ci95_deg2: ci,
-                blocks: nb,
-                significant: ci[0] > 0.0 || ci[1] < 0.0,
-            };
-            let mut text = sentence(&c, arch.display_name());
-            if let Some(shares) = share_comparison(dir, &a.run, &b.run, seed) {
-                text += &format!(" Saliency, {shares}.");
+            seeds_used.insert(mse.interval.seeds);
+            intervals += 1;
+            let mut text = mse_sentence(&mse, arch.display_name());
+            let (whole, roi) = compare_shares(dir, a, b, &blocks);
+            intervals += whole.len() + roi.len();
+            if !whole.is_empty() || !roi.is_empty() {
+                text += " ";
+                text += &share_sentence(&whole, &roi);
             }
-            out.push((q.text.to_string(), text));
+            answers.push((q.text.to_string(), text));
         }
     }
-    Ok(out)
-}
-
-/// The Left and Right share differences (whole image) between two runs' analyses of the same
-/// images, if both have one.
-fn share_comparison(dir: &Path, run_a: &str, run_b: &str, seed: u64) -> Option<String> {
-    let read = |run: &str| {
-        let path = dir
-            .join(run)
-            .join(run_files::SALIENCY_DIR)
-            .join(run_files::SALIENCY_JSON);
-        AttentionReport::read(&path).ok()
-    };
-    let (a, b) = (read(run_a)?, read(run_b)?);
-    let by_frame: BTreeMap<usize, RegionShares> = a
-        .images
+    let seeds = seeds_used
         .iter()
-        .filter_map(|i| Some((i.frame, i.shares?)))
-        .collect();
-    let pairs: Vec<(RegionShares, RegionShares)> = b
-        .images
-        .iter()
-        .filter_map(|i| Some((*by_frame.get(&i.frame)?, i.shares?)))
-        .collect();
-    if pairs.is_empty() {
-        return None;
-    }
-    let part = |what: &str, f: fn(&RegionShares) -> f64, k: u64| {
-        let xa: Vec<f64> = pairs.iter().map(|p| f(&p.0)).collect();
-        let xb: Vec<f64> = pairs.iter().map(|p| f(&p.1)).collect();
-        let (d, ci) = paired_bootstrap_mean_diff(&xa, &xb, seed ^ k)?;
-        Some(share_sentence(what, d, ci, pairs.len()))
-    };
-    Some(format!(
-        "{}; {}",
-        part("Left share", |s| s.left, 1)?,
-        part("Right share", |s| s.right, 2)?
-    ))
+        .next_back()
+        .copied()
+        .unwrap_or(results.config.seeds.len());
+    Ok(Findings {
+        method: method_sentence(intervals, seeds, blocks.count, &results.test.path),
+        warning: few_blocks_warning(blocks.count),
+        answers,
+    })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    #[test]
-    fn identical_models_differ_by_zero_and_not_significantly() {
-        let e: Vec<f64> = (0..60).map(|i| (i % 7) as f64).collect();
-        let blocks: Vec<(u32, u64)> = (0..60).map(|i| (0, i / 10)).collect();
-        let (d, ci, k) = block_bootstrap_diff(&e, &e, &blocks, 1).unwrap();
-        assert_eq!((d, ci, k), (0.0, [0.0, 0.0], 6));
-    }
-
-    #[test]
-    fn a_uniformly_better_model_is_significant_and_the_point_is_the_mse_difference() {
-        let a: Vec<f64> = (0..100).map(|i| 2.0 + (i % 5) as f64 * 0.1).collect();
-        let b: Vec<f64> = a.iter().map(|v| v * 0.5).collect();
-        let blocks: Vec<(u32, u64)> = (0..100).map(|i| (0, i / 10)).collect();
-        let (d, ci, _) = block_bootstrap_diff(&a, &b, &blocks, 7).unwrap();
-        let mse = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        assert!((d - (mse(&b) - mse(&a))).abs() < 1e-12);
-        assert!(ci[0] <= d && d <= ci[1] && ci[1] < 0.0, "{ci:?}");
-        // Seeded: the same interval every time.
-        assert_eq!(block_bootstrap_diff(&a, &b, &blocks, 7).unwrap().1, ci);
-    }
-
-    #[test]
-    fn a_difference_carried_by_one_block_is_not_significant() {
-        // Equal everywhere except one block where b is much worse: resampling blocks puts
-        // that block in or out, so the interval reaches 0.
-        let a = vec![1.0; 100];
-        let mut b = a.clone();
-        for v in &mut b[..10] {
-            *v = 30.0;
+    fn interval(diff: f64, half: f64, seeds: usize, blocks: usize) -> PairedInterval {
+        PairedInterval {
+            diff,
+            seeds,
+            blocks,
+            seed_var: (seeds > 1).then_some(half * half / 8.0),
+            test_var: half * half / 8.0,
+            se: half / 2.0,
+            df: 4.0,
+            ci95: [diff - half, diff + half],
+            mdd80: half * 1.3,
         }
-        let blocks: Vec<(u32, u64)> = (0..100).map(|i| (0, i / 10)).collect();
-        let (d, ci, _) = block_bootstrap_diff(&a, &b, &blocks, 3).unwrap();
-        assert!(d > 0.0 && ci[0] <= 0.0, "{d} {ci:?}");
     }
 
-    #[test]
-    fn sentences_state_direction_interval_and_significance() {
-        let c = Comparison {
-            arch: Arch::PilotNet,
-            question: QUESTIONS[2].text.into(),
+    fn mse(base: f64, m: f64, half: f64, seeds: usize) -> MseComparison {
+        MseComparison {
             baseline: Strategy::Finetuned,
             strategy: Strategy::FinetunedFlipped,
-            baseline_mse_deg2: 2.0,
-            mse_deg2: 1.5,
-            diff_deg2: -0.5,
-            ci95_deg2: [-0.9, 0.1],
-            blocks: 12,
-            significant: false,
-        };
+            baseline_mse_deg2: base,
+            mse_deg2: m,
+            interval: interval(m - base, half, seeds, 20),
+        }
+    }
+
+    #[test]
+    fn an_interval_covering_zero_says_no_significant_difference() {
+        let s = mse_sentence(&mse(2.0, 1.5, 0.6, 3), "PilotNet");
         assert_eq!(
-            sentence(&c, "PilotNet"),
-            "PilotNet: finetuned-flipped lowered the test MSE by 25 % relative to finetuned (1.500 vs 2.000 deg², difference -0.500 deg², 95 % block-bootstrap interval [-0.900, +0.100] over 12 time blocks; the interval contains 0: no significant difference)."
+            s,
+            "PilotNet: finetuned-flipped lowered the test MSE by 25 % relative to finetuned (mean over 3 seeds 1.500 vs 2.000 deg²; seed-paired difference -0.500 deg², 95 % interval [-1.100, +0.100] over 3 seeds and 20 test blocks, unadjusted: no significant difference; smallest difference detectable with 80 % power: 0.780 deg²)."
         );
-        let few = Comparison { blocks: 5, ..c };
+        let s = mse_sentence(&mse(2.0, 1.0, 0.6, 2), "PilotNet");
         assert!(
-            sentence(&few, "PilotNet").ends_with(
-                "no significant difference; with only 5 blocks the interval is coarse: treat it as a rough guide)."
-            ),
+            s.contains("[-1.600, -0.400] over 2 seeds") && s.contains(": significant;"),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn one_seed_is_labelled() {
+        let s = mse_sentence(&mse(2.0, 1.5, 0.6, 1), "ResNet-18");
+        assert!(
+            s.contains("over 20 test blocks (one seed: training randomness not counted)"),
+            "{s}"
+        );
+        assert!(s.contains("(1.500 vs 2.000 deg²;"), "{s}");
+        assert!(
+            method_sentence(7, 1, 20, "data/target.steer")
+                .contains("one seed: training randomness not counted")
+        );
+    }
+
+    #[test]
+    fn fewer_than_20_blocks_warn() {
+        assert!(few_blocks_warning(20).is_none());
+        let w = few_blocks_warning(5).unwrap();
+        assert!(w.contains("only 5 blocks") && w.contains("coarse"), "{w}");
+    }
+
+    #[test]
+    fn image_level_fallback_counts_images_as_independent() {
+        let a: Vec<(usize, f64)> = (0..10).map(|i| (i, 10.0 + (i % 2) as f64)).collect();
+        let b: Vec<(usize, f64)> = (100..110).map(|i| (i, 12.0 + (i % 2) as f64)).collect();
+        let i = image_level(&[(a.clone(), b.clone()), (a, b)]).unwrap();
+        assert!((i.diff - 2.0).abs() < 1e-12);
+        // var over images 0.2778 / 10 per model, two models, two seeds: / n² = / 4, × 2 seeds.
+        let v = 10.0 / 36.0 / 10.0;
+        assert!(
+            (i.test_var - 2.0 * (2.0 * v) / 4.0).abs() < 1e-12,
             "{}",
-            sentence(&few, "PilotNet")
+            i.test_var
         );
+        assert_eq!(i.seed_var, Some(0.0));
     }
 
     #[test]
-    fn paired_share_differences_and_their_sentence() {
-        let a = [10.0, 12.0, 11.0, 9.0];
-        let b = [20.0, 22.0, 21.0, 19.0];
-        let (d, ci) = paired_bootstrap_mean_diff(&a, &b, 5).unwrap();
-        assert_eq!((d, ci), (10.0, [10.0, 10.0]));
-        assert_eq!(
-            share_sentence("Left share", d, ci, 4),
-            "Left share +10.0 points (95 % bootstrap interval over 4 images [+10.0, +10.0], significant)"
+    fn shares_of_paired_images_use_their_test_blocks() {
+        // 10 test frames in 5 blocks (two frames each), 2 seeds; both models of a seed saw
+        // the same 6 images. B's Left share is 2 points above A's on every image, plus a
+        // block-dependent wobble.
+        let blocks = TestBlocks {
+            by_frame: (0..10).map(|i| (i, (0, (i / 2) as u64))).collect(),
+            checksum: "c".into(),
+            count: 5,
+        };
+        let seed = |off: f64| -> SeedImages {
+            let frames = [0usize, 2, 4, 5, 7, 9];
+            let a = frames.iter().map(|&f| (f, 20.0 + f as f64)).collect();
+            let b = frames
+                .iter()
+                .map(|&f| (f, 22.0 + f as f64 + off * ((f / 2) as f64 - 2.0)))
+                .collect();
+            (a, b)
+        };
+        let per_seed = [seed(0.1), seed(-0.1)];
+        let c = share_by_blocks(&per_seed, &blocks, true, "Left").unwrap();
+        assert!(c.by_blocks);
+        assert_eq!((c.interval.seeds, c.interval.blocks), (2, 5));
+        assert!(!c.interval.contains_zero(), "{:?}", c.interval);
+        assert!(
+            share_clause(&c).starts_with("Left +2.0 points ["),
+            "{}",
+            share_clause(&c)
         );
-        let (d, ci) = paired_bootstrap_mean_diff(&[0.0, 0.0], &[1.0, -1.0], 5).unwrap();
-        assert!(d == 0.0 && ci[0] < 0.0 && ci[1] > 0.0);
-        assert!(share_sentence("Right share", d, ci, 2).ends_with("not significant)"));
+        // Another file's images (a checksum that is not the test set's) are not paired.
+        let c = share_by_blocks(&per_seed, &blocks, false, "Left").unwrap();
+        assert!(!c.by_blocks);
+        assert!(share_sentence(&[c], &[]).contains("treats images as independent"));
     }
 
-    #[test]
-    fn mismatched_inputs_give_none() {
-        assert!(paired_bootstrap_mean_diff(&[], &[], 0).is_none());
-        assert!(block_bootstrap_diff(&[], &[], &[], 0).is_none());
-        assert!(block_bootstrap_diff(&[1.0], &[1.0, 2.0], &[(0, 0)], 0).is_none());
-    }
-
-    /// The computed sentences on fixed inputs: a significant improvement, a significant loss,
-    /// no significant difference, and the saliency-share sentences; then the whole path from
-    /// fixed per-frame errors through the block bootstrap to the sentence.
+    /// The computed sentences on fixed intervals: a significant improvement, a significant
+    /// loss, no significant difference, one seed, the saliency sentence, the method and the
+    /// warning.
     #[test]
     fn sentences_snapshot() {
-        let c = |baseline: Strategy, strategy: Strategy, base: f64, mse: f64, ci: [f64; 2]| {
-            Comparison {
-                arch: Arch::PilotNet,
-                question: QUESTIONS[0].text.into(),
-                baseline,
-                strategy,
-                baseline_mse_deg2: base,
-                mse_deg2: mse,
-                diff_deg2: mse - base,
-                ci95_deg2: ci,
-                blocks: 12,
-                significant: ci[0] > 0.0 || ci[1] < 0.0,
-            }
+        let share = |what, d: f64, half, by_blocks| ShareComparison {
+            what,
+            interval: interval(d, half, 3, 20),
+            by_blocks,
         };
-        let mut text = vec![
-            sentence(
-                &c(
-                    Strategy::Source,
-                    Strategy::Finetuned,
-                    2.0,
-                    0.5,
-                    [-2.1, -0.9],
-                ),
-                "PilotNet",
+        let text = [
+            mse_sentence(&mse(2.0, 0.5, 0.6, 3), "PilotNet"),
+            mse_sentence(&mse(1.0, 1.52, 0.5, 3), "ResNet-18"),
+            mse_sentence(&mse(0.689, 0.7, 0.25, 3), "PilotNet"),
+            mse_sentence(&mse(0.689, 0.7, 0.25, 1), "PilotNet"),
+            share_sentence(
+                &[
+                    share("Left", -3.25, 1.75, true),
+                    share("Center", 0.4, 1.0, true),
+                    share("Right", 2.85, 3.0, true),
+                ],
+                &[share("Left", -1.0, 0.5, true)],
             ),
-            sentence(
-                &c(
-                    Strategy::Source,
-                    Strategy::SourceFlipped,
-                    1.0,
-                    1.52,
-                    [0.05, 1.68],
-                ),
-                "ResNet-18",
-            ),
-            sentence(
-                &c(
-                    Strategy::Finetuned,
-                    Strategy::FinetunedFlipped,
-                    0.689,
-                    0.7,
-                    [-0.2, 0.25],
-                ),
-                "PilotNet",
-            ),
-            share_sentence("Left share", -3.25, [-5.0, -1.5], 100),
-            share_sentence("Right share", 0.4, [-0.6, 1.4], 100),
+            share_sentence(&[share("Left", 0.3, 0.2, false)], &[]),
+            method_sentence(21, 3, 20, "data/target-test.steer"),
+            few_blocks_warning(5).unwrap(),
         ];
-        // 8 blocks of 10 frames; model b is better in every block, by more in later ones.
-        let a: Vec<f64> = (0..80).map(|i| 1.0 + (i % 10) as f64 / 10.0).collect();
-        let b: Vec<f64> = (0..80).map(|i| a[i] - 0.1 * (i / 10) as f64).collect();
-        let blocks: Vec<(u32, u64)> = (0..80).map(|i| (0, i / 10)).collect();
-        let (d, ci, n) = block_bootstrap_diff(&a, &b, &blocks, 7).unwrap();
-        let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len() as f64;
-        text.push(sentence(
-            &Comparison {
-                arch: Arch::ResNet18,
-                question: QUESTIONS[2].text.into(),
-                baseline: Strategy::Finetuned,
-                strategy: Strategy::FinetunedFlipped,
-                baseline_mse_deg2: mean(&a),
-                mse_deg2: mean(&b),
-                diff_deg2: d,
-                ci95_deg2: ci,
-                blocks: n,
-                significant: ci[0] > 0.0 || ci[1] < 0.0,
-            },
-            "ResNet-18",
-        ));
         insta::assert_snapshot!(text.join("\n"));
     }
 }

@@ -1,5 +1,5 @@
 //! The report of the steerlab study: Table I ([`table`]), the research questions answered with
-//! their intervals ([`findings`]), the browsable HTML report of an experiment folder
+//! their seed-paired intervals ([`findings`], [`interval`]), the browsable HTML report of an experiment folder
 //! ([`write_report`], [`study`]), and the figures, rendered as PNG with [plotters] and an
 //! embedded font. Everything here reads result files; nothing links libtorch.
 //!
@@ -11,7 +11,7 @@
 //! | [`preprocessing_steps`] | Fig. 2: raw frame, sky crop, 200 × 66 input and its Y, U, V planes |
 //! | [`saliency_grid`] | Fig. 7: mean saliency map per model over the mean frame, one colour scale |
 //! | [`region_share_bars`] | Fig. 8: Left / Center / Right saliency share, without and with ROI |
-//! | [`mse_bars`] | Fig. 5: test MSE per strategy and architecture |
+//! | [`mse_bars`], [`mse_bars_with_sd`] | Fig. 5: test MSE per strategy and architecture (± sd over seeds) |
 //! | [`scatter_fit`] | Fig. 6 (left): predicted vs true steering with the least-squares line |
 //! | [`time_series`] | Fig. 6 (right): true and predicted steering over time, with a zoom |
 //! | [`training_curves`] | training loss and validation MSE over pretraining then fine-tuning |
@@ -43,6 +43,7 @@ mod error;
 pub mod findings;
 pub mod font;
 mod histogram;
+pub mod interval;
 pub mod palette;
 mod preprocess;
 mod preview;
@@ -53,7 +54,9 @@ pub mod study;
 pub mod table;
 mod validate;
 
-pub use bars::{RegionShares, ShareGroup, mse_bars, region_share_bars, region_share_bars_size};
+pub use bars::{
+    RegionShares, ShareGroup, mse_bars, mse_bars_with_sd, region_share_bars, region_share_bars_size,
+};
 pub use error::{ReportError, Result};
 pub use histogram::{Dataset, histograms};
 pub use preprocess::{PreprocessSteps, RawFrame, preprocessing_steps};

@@ -5,12 +5,13 @@
 
 use std::path::Path;
 
+use steerlab_data::steer::FrameRecord;
 use steerlab_data::test_util::TinySteer;
 use steerlab_data::{Split, SteerDataset};
 use steerlab_spec::Arch;
 use steerlab_spec::run::{METRICS_HEADER, PREDICTIONS_HEADER, files as run_files};
 use steerlab_study::layout::{self, SCHEMA_VERSION, files};
-use steerlab_study::{DataInfo, ExperimentConfig, Results, Row, Strategy};
+use steerlab_study::{DataInfo, ExperimentConfig, Results, Row, SeedRow, Strategy};
 
 fn info(dir: &Path, ds: &SteerDataset) -> DataInfo {
     let mut splits = [0usize; 3];
@@ -25,68 +26,122 @@ fn info(dir: &Path, ds: &SteerDataset) -> DataInfo {
     }
 }
 
-/// A finished study of `archs` over generated data: runs with predictions (strategy `k`'s
-/// errors grow with `k`), metrics, and provenance whose host and CPU are unknown (`null`).
-fn fixture(dir: &Path, archs: &[Arch]) -> Results {
+/// A deterministic number in [−1, 1] from three integers (splitmix64).
+fn noise(a: u64, b: u64, c: u64) -> f64 {
+    let mut z = a
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(b.wrapping_mul(0xBF58_476D_1CE4_E5B9))
+        .wrapping_add(c.wrapping_mul(0x94D0_49BB_1331_11EB))
+        .wrapping_add(0x2545_F491_4F6C_DD1D);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+}
+
+/// The error scale of each strategy (in `Strategy::ALL` order): fine-tuning clearly beats the
+/// source model, while finetuned and finetuned-flipped differ by less than their seeds do.
+const SCALE: [f64; 4] = [1.0, 1.1, 0.5, 0.5];
+
+/// A finished study of `archs` with `seeds` over generated data: `data/target-test.steer`
+/// holds `routes` held-out routes (one sequence id and one time block each, every frame in the
+/// test split); per seed, run folders with predictions (errors scaled by [`SCALE`], varying by
+/// seed and route; finetuned-flipped's seeds swing widely), metrics, and provenance whose host and CPU are unknown (`null`).
+fn fixture_with(dir: &Path, archs: &[Arch], seeds: &[u64], routes: u32) -> Results {
     std::fs::create_dir_all(dir.join(files::DATA_DIR)).unwrap();
     let mk = |name: &str| {
         let p = dir.join(files::DATA_DIR).join(name);
         TinySteer::new(120)
             .fps(10.0)
-            .split([0.5, 0.2, 0.3], 1.0)
+            .split([0.5, 0.5, 0.0], 1.0)
             .open(&p)
     };
     let source = mk("source.steer");
     let target = mk("target.steer");
+    let per_route = 12usize;
+    let test = TinySteer::new(routes as usize * per_route)
+        .split([0.0, 0.0, 1.0], 10.0)
+        .records(|i, _| FrameRecord {
+            steering_deg: (i % 9) as f32 - 4.0,
+            timestamp_s: (i % per_route) as f64 * 0.1,
+            sequence_id: (i / per_route) as u32,
+            speed_mps: None,
+            lanes: None,
+        })
+        .open(&dir.join(files::DATA_DIR).join("target-test.steer"));
+    assert!(test.splits().iter().all(|s| *s == Split::Test));
     let mut cfg = ExperimentConfig::quick();
     cfg.archs = archs.to_vec();
+    cfg.seeds = seeds.to_vec();
     cfg.source.steer = Some(source.path().to_path_buf());
     cfg.target.steer = Some(target.path().to_path_buf());
+    cfg.source.test_routes = None;
+    cfg.target.test_routes = None;
     cfg.target.block_s = 1.0;
-    let test = target.indices(Split::Test);
+    let frames = test.indices(Split::Test);
     let mut rows = Vec::new();
-    for &arch in archs {
+    for (a, &arch) in archs.iter().enumerate() {
         for (k, strategy) in Strategy::ALL.into_iter().enumerate() {
-            let run = dir.join(layout::run_dir(arch, strategy));
-            std::fs::create_dir_all(&run).unwrap();
-            let mut csv = format!("{PREDICTIONS_HEADER}\n");
-            let mut se = 0.0;
-            for (j, &i) in test.iter().enumerate() {
-                let truth = target.steering_deg()[i] as f64;
-                let err = (k as f64 + 1.0) * if j % 2 == 0 { 0.5 } else { -0.4 };
-                se += err * err;
-                csv += &format!("{i},{},{truth},{}\n", target.timestamps_s()[i], truth + err);
-            }
-            std::fs::write(run.join(run_files::PREDICTIONS), csv).unwrap();
-            std::fs::write(
-                run.join(run_files::METRICS),
-                format!("{METRICS_HEADER}\n1,4.0,3.0,0.0001\n2,2.0,2.5,0.0001\n"),
-            )
-            .unwrap();
-            std::fs::write(
-                run.join(run_files::PROVENANCE),
-                r#"{"sessions":[{"kind":"train","unix_time_s":1797277706,"host":null,"cpu":null,"cpus":null,"torch_threads":2,"device":"cpu","steerlab_version":"0.1.0"}]}"#,
-            )
-            .unwrap();
-            let mse = se / test.len() as f64;
-            rows.push(Row {
+            let mut row = Row {
                 arch,
                 strategy,
-                run: layout::run_dir(arch, strategy),
-                count: test.len(),
-                slope: Some(1.0),
-                pearson_r: Some(0.9),
-                bias_deg: Some(0.05),
-                mse_deg2: mse,
-                rmse_deg: mse.sqrt(),
-                mae_deg: mse.sqrt(),
-                collapsed: false,
-                saliency: None,
-                saliency_roi: None,
-                saliency_sd: None,
-                saliency_roi_sd: None,
-                saliency_images: None,
-            });
+                seeds: Vec::new(),
+            };
+            for (pos, &seed) in seeds.iter().enumerate() {
+                let rel = layout::run_dir(arch, strategy, seed);
+                let run = dir.join(&rel);
+                std::fs::create_dir_all(&run).unwrap();
+                let mut csv = format!("{PREDICTIONS_HEADER}\n");
+                let mut se = 0.0;
+                for (j, &i) in frames.iter().enumerate() {
+                    let truth = test.steering_deg()[i] as f64;
+                    let route = test.sequence_ids()[i] as u64;
+                    let (a, k) = (a as u64, k as u64);
+                    // The seed's training effect: finetuned-flipped swings by ± 30 % between
+                    // seeds (so it does not differ significantly from finetuned), the
+                    // others by a few %.
+                    let seed_effect = if k == 3 {
+                        [0.3, -0.3, 0.05][pos % 3]
+                    } else {
+                        0.05 * noise(a, k, seed)
+                    };
+                    let scale =
+                        SCALE[k as usize] * (1.0 + seed_effect + 0.2 * noise(k, seed, 100 + route));
+                    let err = scale * if j % 2 == 0 { 0.5 } else { -0.4 };
+                    se += err * err;
+                    csv += &format!("{i},{},{truth},{}\n", test.timestamps_s()[i], truth + err);
+                }
+                std::fs::write(run.join(run_files::PREDICTIONS), csv).unwrap();
+                std::fs::write(
+                    run.join(run_files::METRICS),
+                    format!("{METRICS_HEADER}\n1,4.0,3.0,0.0001\n2,2.0,2.5,0.0001\n"),
+                )
+                .unwrap();
+                std::fs::write(
+                    run.join(run_files::PROVENANCE),
+                    r#"{"sessions":[{"kind":"train","unix_time_s":1797277706,"host":null,"cpu":null,"cpus":null,"torch_threads":2,"device":"cpu","steerlab_version":"0.1.0"}]}"#,
+                )
+                .unwrap();
+                let mse = se / frames.len() as f64;
+                row.seeds.push(SeedRow {
+                    seed,
+                    run: rel,
+                    count: frames.len(),
+                    slope: Some(1.0),
+                    pearson_r: Some(0.9),
+                    bias_deg: Some(0.05),
+                    mse_deg2: mse,
+                    rmse_deg: mse.sqrt(),
+                    mae_deg: mse.sqrt(),
+                    collapsed: false,
+                    saliency: None,
+                    saliency_roi: None,
+                    saliency_sd: None,
+                    saliency_roi_sd: None,
+                    saliency_images: None,
+                });
+            }
+            rows.push(row);
         }
     }
     let results = Results {
@@ -95,11 +150,18 @@ fn fixture(dir: &Path, archs: &[Arch]) -> Results {
         config: cfg,
         source: info(dir, &source),
         target: info(dir, &target),
+        test: info(dir, &test),
+        test_blocks: routes as usize,
         constant_baseline_mse_deg2: 1.5,
         rows,
     };
     std::fs::write(dir.join(files::RESULTS_JSON), results.to_json()).unwrap();
     results
+}
+
+/// [`fixture_with`] three seeds and 20 routes.
+fn fixture(dir: &Path, archs: &[Arch]) -> Results {
+    fixture_with(dir, archs, &[1, 2, 3], 20)
 }
 
 /// The items of the page's "Missing" list.
@@ -130,34 +192,119 @@ fn a_pilotnet_only_study_reports_nothing_missing_about_resnet18() {
     assert!(!html.contains("ResNet-18"), "{html}");
     assert!(d.path().join("report/training_pilotnet.png").exists());
     assert!(!d.path().join("report/training_resnet18.png").exists());
-    // Table I from typed cells: the best MSE (strategy 0, the smallest errors) in bold.
-    assert!(html.contains("<td>PilotNet</td><td>source</td>"), "{html}");
-    assert!(html.contains("<td><b>0.205</b></td>"), "{html}");
+    // Table I from typed cells: mean ± sd over the three seeds, n per row; the lowest mean
+    // MSE of the architecture in bold.
+    assert!(
+        html.contains("<td>PilotNet</td><td>source</td><td>3</td>"),
+        "{html}"
+    );
+    let results = Results::read(d.path()).unwrap();
+    let best = results
+        .rows
+        .iter()
+        .map(|r| r.summary(|s| Some(s.mse_deg2)).unwrap())
+        .min_by(|a, b| a.mean.total_cmp(&b.mean))
+        .unwrap();
+    let cell = format!("<td><b>{:.3} ± {:.3}</b></td>", best.mean, best.sd.unwrap());
+    assert!(html.contains(&cell), "{cell} in {html}");
     let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
     assert_eq!(
         findings.lines().filter(|l| l.starts_with("- ")).count(),
         3,
         "{findings}"
     );
+    // Fine-tuning (errors half the source model's) is significantly better; the two
+    // fine-tuned strategies differ by less than their seeds do.
+    let q1 = findings
+        .lines()
+        .find(|l| l.contains("PilotNet: finetuned lowered the test MSE"))
+        .expect(&findings);
     assert!(
-        findings.contains("PilotNet: finetuned raised the test MSE"),
+        q1.contains("over 3 seeds and 20 test blocks, unadjusted: significant"),
+        "{q1}"
+    );
+    let q3 = findings
+        .lines()
+        .find(|l| l.contains("PilotNet: finetuned-flipped"))
+        .expect(&findings);
+    assert!(q3.contains("unadjusted: no significant difference"), "{q3}");
+    assert!(
+        q3.contains("smallest difference detectable with 80 % power"),
+        "{q3}"
+    );
+    // The method in one sentence, with seeds and blocks; no warning at 20 blocks.
+    assert!(
+        findings.contains("over 3 training seeds")
+            && findings.contains("and 20 test blocks of data/target-test.steer"),
         "{findings}"
     );
-    // The methods text states the bootstrap's resample count from the code that uses it.
+    assert!(findings.contains("unadjusted, 95 % each"), "{findings}");
+    assert!(!findings.contains("coarse"), "{findings}");
     assert!(
-        html.contains(&format!(
-            "({} resamples",
-            steerlab_report::findings::RESAMPLES
-                .to_string()
-                .as_bytes()
-                .rchunks(3)
-                .rev()
-                .map(|c| std::str::from_utf8(c).unwrap())
-                .collect::<Vec<_>>()
-                .join(",")
-        )),
+        html.contains("<h2>Research questions</h2>\n<p>Method: each comparison pairs"),
         "{html}"
     );
+    // Figs. 5 and 6 say what they show over seeds.
+    assert!(
+        html.contains("error bars ± one sd over seeds (n=3 seeds per cell)"),
+        "{html}"
+    );
+    assert!(
+        html.contains("PilotNet · source, seed 1 (first of 3)"),
+        "{html}"
+    );
+    assert!(
+        html.contains("of seed 1 (first of 3); fine-tuning continues"),
+        "{html}"
+    );
+}
+
+#[test]
+fn two_seeds_pair_and_one_seed_is_labelled() {
+    let d = tempfile::tempdir().unwrap();
+    fixture_with(d.path(), &[Arch::PilotNet], &[4, 7], 20);
+    steerlab_report::write_report(d.path()).unwrap();
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    let q3 = findings
+        .lines()
+        .find(|l| l.contains("PilotNet: finetuned-flipped"))
+        .expect(&findings);
+    assert!(q3.contains("over 2 seeds and 20 test blocks"), "{q3}");
+    assert!(q3.contains("no significant difference"), "{q3}");
+
+    let d = tempfile::tempdir().unwrap();
+    fixture_with(d.path(), &[Arch::PilotNet], &[5], 20);
+    let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    assert!(
+        findings.contains("over 20 test blocks (one seed: training randomness not counted)"),
+        "{findings}"
+    );
+    assert!(findings.contains("over one training seed"), "{findings}");
+    // One seed: Table I shows the value alone, n = 1; Fig. 5 has no error bars.
+    assert!(
+        html.contains("<td>PilotNet</td><td>source</td><td>1</td>"),
+        "{html}"
+    );
+    let table = html.split("<h2>Table I</h2>").nth(1).unwrap();
+    let table = table.split("</table>").next().unwrap();
+    assert!(!table.contains(" ± "), "no sd with one seed: {table}");
+    assert!(html.contains("one seed per cell: no error bars"), "{html}");
+}
+
+#[test]
+fn fewer_than_20_test_blocks_warn_that_intervals_are_coarse() {
+    let d = tempfile::tempdir().unwrap();
+    fixture_with(d.path(), &[Arch::PilotNet], &[1, 2, 3], 6);
+    let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    assert!(
+        findings.contains("the test set has only 6 blocks (fewer than 20)")
+            && findings.contains("coarse"),
+        "{findings}"
+    );
+    assert!(findings.contains("and 6 test blocks"), "{findings}");
+    assert!(html.contains("only 6 blocks (fewer than 20)"), "{html}");
 }
 
 #[test]
@@ -170,10 +317,11 @@ fn unknown_host_and_cpu_still_give_the_provenance_table() {
         .nth(1)
         .expect("a provenance table");
     assert!(
-        table.contains("<tr><td>pilotnet-source</td><td>train</td><td>2026-12-14 19:48 UTC</td><td>—</td><td>—</td><td>—</td><td>2</td><td>cpu</td><td>0.1.0</td></tr>"),
+        table.contains("<tr><td>pilotnet-source/seed-1</td><td>train</td><td>2026-12-14 19:48 UTC</td><td>—</td><td>—</td><td>—</td><td>2</td><td>cpu</td><td>0.1.0</td></tr>"),
         "{table}"
     );
-    assert_eq!(table.matches("<tr><td>").count(), 8);
+    // 2 architectures × 4 strategies × 3 seeds.
+    assert_eq!(table.matches("<tr><td>").count(), 24);
     let missing = missing_items(&html);
     assert!(
         !missing.iter().any(|m| m.contains("provenance")),
@@ -187,12 +335,12 @@ fn a_damaged_provenance_file_is_listed_as_missing_not_dropped_silently() {
     fixture(d.path(), &[Arch::PilotNet]);
     let p = d
         .path()
-        .join(layout::run_dir(Arch::PilotNet, Strategy::Finetuned))
+        .join(layout::run_dir(Arch::PilotNet, Strategy::Finetuned, 2))
         .join(run_files::PROVENANCE);
     std::fs::write(&p, "{\"sessions\": [").unwrap();
     let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
     assert!(
-        html.contains("pilotnet-finetuned/provenance.json: line 1"),
+        html.contains("pilotnet-finetuned/seed-2/provenance.json: line 1"),
         "{html}"
     );
 }
@@ -223,7 +371,7 @@ fn a_run_without_validation_frames_keeps_its_training_curve() {
     fixture(d.path(), &[Arch::PilotNet]);
     let run = d
         .path()
-        .join(layout::run_dir(Arch::PilotNet, Strategy::Finetuned));
+        .join(layout::run_dir(Arch::PilotNet, Strategy::Finetuned, 1));
     // `steerlab train` on data without a val split leaves the val cells empty.
     std::fs::write(
         run.join(run_files::METRICS),

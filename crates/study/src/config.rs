@@ -15,8 +15,14 @@ use crate::strategy::Stage;
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ExperimentConfig {
-    /// Seed of model initialisation and data order.
-    pub seed: u64,
+    /// Training seeds: every (architecture, strategy) cell is trained once per seed (a seed
+    /// sets model initialisation and batch order; the data stay the same). The old key
+    /// `seed = N` reads as `seeds = [N]`.
+    #[serde(alias = "seed", deserialize_with = "seeds::one_or_many")]
+    pub seeds: Vec<u64>,
+    /// libtorch threads of every job (training, evaluation, saliency). Results depend on it
+    /// (float sums are split per thread), never on how many jobs run at once.
+    pub threads_per_job: usize,
     /// Architectures to run (the four strategies each).
     pub archs: Vec<Arch>,
     /// Right-hand (source) data.
@@ -90,6 +96,99 @@ pub struct DataConfig {
     /// Harder road and light conditions of a simulated side (grain, cracks, patches, faded
     /// markings, shadows, glare, wet road, dusk; each 0–1, 0 = off, the default).
     pub conditions: steerlab_sim::Conditions,
+    /// Held-out simulated routes that form the test set of a simulated side (then its own
+    /// drive should be split train / val only). `None`: the test set is the drive's test split.
+    pub test_routes: Option<TestRoutes>,
+}
+
+/// Held-out simulated routes: one short drive per road seed, each selected by steering
+/// variation at the density of the side's own drive (`select` / `frames`). A route is the
+/// test set's resampling unit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TestRoutes {
+    /// Simulator seed of every route (its road, scenery and driver).
+    pub road_seeds: Vec<u64>,
+    /// Length of every route, seconds.
+    pub seconds: f64,
+}
+
+impl TestRoutes {
+    /// `count` routes of `seconds` with road seeds `first, first + 1, …`.
+    pub fn consecutive(first: u64, count: u64, seconds: f64) -> Self {
+        Self {
+            road_seeds: (first..first + count).collect(),
+            seconds,
+        }
+    }
+}
+
+/// The `seeds` key: a list, or (the one-seed format) a single integer.
+mod seeds {
+    use serde::{Deserialize, Deserializer};
+
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum OneOrMany {
+        One(u64),
+        Many(Vec<u64>),
+    }
+
+    pub(super) fn one_or_many<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u64>, D::Error> {
+        Ok(match OneOrMany::deserialize(d)? {
+            OneOrMany::One(s) => vec![s],
+            OneOrMany::Many(v) => v,
+        })
+    }
+}
+
+/// Parses a `--seeds` value: a comma list (`1,2,3`) or an inclusive range (`1..=5`, also
+/// `1..5` for 1–4 and `1-5` for 1–5); seeds must be distinct.
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>, ConfigError> {
+    let bad = |reason: &str| ConfigError {
+        key: "seeds".into(),
+        value: format!("{s:?}"),
+        reason: reason.into(),
+    };
+    let num = |t: &str| {
+        t.trim()
+            .parse::<u64>()
+            .map_err(|_| bad(&format!("{:?} is not a non-negative integer", t.trim())))
+    };
+    let t = s.trim();
+    if t.is_empty() {
+        return Err(bad("give at least one seed, e.g. 1,2,3 or 1..=3"));
+    }
+    let seeds: Vec<u64> = if let Some((a, b)) = t.split_once("..=") {
+        (num(a)?..=num(b)?).collect()
+    } else if let Some((a, b)) = t.split_once("..") {
+        (num(a)?..num(b)?).collect()
+    } else if let Some((a, b)) = t.split_once('-').filter(|(a, _)| !a.trim().is_empty()) {
+        (num(a)?..=num(b)?).collect()
+    } else {
+        t.split(',').map(num).collect::<Result<_, _>>()?
+    };
+    check_seeds(&seeds).map_err(|reason| bad(&reason))?;
+    Ok(seeds)
+}
+
+/// Seeds must be non-empty, distinct and below 2^63.
+fn check_seeds(seeds: &[u64]) -> Result<(), String> {
+    if seeds.is_empty() {
+        return Err("the range is empty: give at least one seed".into());
+    }
+    if seeds.len() > 1000 {
+        return Err(format!("{} seeds is more than 1000", seeds.len()));
+    }
+    for (i, s) in seeds.iter().enumerate() {
+        if *s > i64::MAX as u64 {
+            return Err(format!("seed {s} must be below 2^63"));
+        }
+        if seeds[..i].contains(s) {
+            return Err(format!("seed {s} is repeated"));
+        }
+    }
+    Ok(())
 }
 
 /// Hyper-parameters of one training stage.
@@ -165,6 +264,7 @@ impl Default for DataConfig {
             split: [0.7, 0.15, 0.15],
             block_s: 15.0,
             conditions: steerlab_sim::Conditions::default(),
+            test_routes: None,
         }
     }
 }
@@ -190,7 +290,8 @@ impl Default for ExperimentConfig {
     /// 11 minutes on 2 cores.
     fn default() -> Self {
         Self {
-            seed: 1,
+            seeds: vec![1, 2, 3],
+            threads_per_job: 1,
             archs: vec![Arch::PilotNet, Arch::ResNet18],
             source: DataConfig::default(),
             target: DataConfig {
@@ -199,6 +300,8 @@ impl Default for ExperimentConfig {
                 sim_seed: 2,
                 select: Some(1500),
                 block_s: 10.0,
+                split: [0.85, 0.15, 0.0],
+                test_routes: Some(TestRoutes::consecutive(1001, 20, 20.0)),
                 ..DataConfig::default()
             },
             pretrain: PerArch {
@@ -221,10 +324,12 @@ impl Default for ExperimentConfig {
 }
 
 impl ExperimentConfig {
-    /// `--quick`: the same path on tiny data, one epoch per stage (a smoke test).
+    /// `--quick`: the same path on tiny data, two seeds, one epoch per stage (a smoke test,
+    /// and the one fixture of every test that compares runs).
     pub fn quick() -> Self {
         let d = Self::default();
         Self {
+            seeds: vec![1, 2],
             source: DataConfig {
                 frames: 240,
                 block_s: 4.0,
@@ -234,6 +339,7 @@ impl ExperimentConfig {
                 frames: 520,
                 select: Some(150),
                 block_s: 1.5,
+                test_routes: Some(TestRoutes::consecutive(1001, 5, 4.0)),
                 ..d.target.clone()
             },
             pretrain: d.pretrain.with_epochs(1, 1).with_batch(32, 16),
@@ -261,6 +367,7 @@ impl ExperimentConfig {
                 frames: (5 * 3600 + 5 * 60) * 26,
                 select: Some(30_000),
                 block_s: 30.0,
+                test_routes: Some(TestRoutes::consecutive(1001, 30, 60.0)),
                 ..d.target.clone()
             },
             pretrain: PerArch {
@@ -317,8 +424,15 @@ impl ExperimentConfig {
                 reason: reason.into(),
             })
         };
-        if self.seed > i64::MAX as u64 {
-            return bad("seed".into(), self.seed.to_string(), "must be below 2^63");
+        if let Err(reason) = check_seeds(&self.seeds) {
+            return bad("seeds".into(), format!("{:?}", self.seeds), &reason);
+        }
+        if self.threads_per_job == 0 || self.threads_per_job > 1024 {
+            return bad(
+                "threads_per_job".into(),
+                self.threads_per_job.to_string(),
+                "must be between 1 and 1024",
+            );
         }
         if self.archs.is_empty() {
             return bad(
@@ -357,6 +471,43 @@ impl ExperimentConfig {
                     e.value.to_string(),
                     e.reason,
                 );
+            }
+            if let Some(r) = &d.test_routes {
+                if d.steer.is_some() {
+                    return bad(
+                        key("test_routes"),
+                        "(table)".into(),
+                        "a user's .steer keeps its own test split; remove test_routes",
+                    );
+                }
+                if d.split[2] > 0.0 {
+                    return bad(
+                        key("split"),
+                        format!("{:?}", d.split),
+                        "with test_routes the drive is split train / val only: give a test share of 0, e.g. [0.85, 0.15, 0.0]",
+                    );
+                }
+                if r.road_seeds.is_empty() {
+                    return bad(
+                        key("test_routes.road_seeds"),
+                        "[]".into(),
+                        "list at least one route seed",
+                    );
+                }
+                if let Err(reason) = check_seeds(&r.road_seeds) {
+                    return bad(
+                        key("test_routes.road_seeds"),
+                        format!("{:?}", r.road_seeds),
+                        &reason,
+                    );
+                }
+                if !(r.seconds.is_finite() && r.seconds * d.fps >= 2.0 && r.seconds <= 36_000.0) {
+                    return bad(
+                        key("test_routes.seconds"),
+                        r.seconds.to_string(),
+                        "must give every route at least 2 frames (and at most 10 h)",
+                    );
+                }
             }
             if !(d.min_gap_s.is_finite() && d.min_gap_s >= 0.0) {
                 return bad(

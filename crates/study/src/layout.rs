@@ -3,17 +3,19 @@
 //!
 //! ```text
 //! DIR/
-//!   data/            source.steer, target.steer (+ *.spec.json: what was simulated)
-//!   runs/<arch>-<strategy>/     one run folder each (steerlab_spec::run)
-//!   figures/         Figs. 3, 4, 7, 8 of the attention stage
-//!   results.json     Results: config, data provenance, Table I rows
+//!   data/            source.steer, target.steer, target-test.steer (the held-out routes)
+//!                    (+ *.spec.json: what was simulated)
+//!   runs/<arch>-<strategy>/seed-<s>/   one run folder per cell and seed (steerlab_spec::run)
+//!   jobs/            the job graph, one done-marker per finished job, job logs
+//!   figures/         Figs. 3, 4, 7, 8
+//!   results.json     Results: config, data provenance, Table I rows with every seed
 //!   table.md, table.csv, timings.json, findings.md
 //!   report/          index.html and its figures
 //! ```
 //!
-//! The layout leaves room for what later versions add inside a cell's folder: several seeds
-//! (`runs/<arch>-<strategy>[-b<N>]/seed-<s>/`), label-budget variants (`-b<N>`) and
-//! closed-loop drives of a run (`…/drive/`).
+//! The layout leaves room for what later versions add inside a cell's folder: label-budget
+//! variants (`runs/<arch>-<strategy>-b<N>/seed-<s>/`) and closed-loop drives of a run
+//! (`…/drive/`).
 
 use std::path::Path;
 
@@ -24,9 +26,10 @@ use crate::config::ExperimentConfig;
 use crate::error::StudyError;
 use crate::strategy::Strategy;
 
-/// The version of `results.json`'s schema. Version 1 is the first versioned one; a file
-/// without the field (written before it existed) has the same fields and reads as 1.
-pub const SCHEMA_VERSION: u32 = 1;
+/// The version of `results.json`'s schema. Version 2 keeps every seed of a cell
+/// ([`Row::seeds`]) and names the test set ([`Results::test`]); version 1 (one seed per cell,
+/// also a file without the field) is read and converted ([`Results::read`]).
+pub const SCHEMA_VERSION: u32 = 2;
 
 /// File and folder names of an experiment folder.
 pub mod files {
@@ -50,6 +53,8 @@ pub mod files {
     pub const TIMINGS_JSON: &str = "timings.json";
     /// The research questions answered.
     pub const FINDINGS_MD: &str = "findings.md";
+    /// The job graph, its done-markers and logs.
+    pub const JOBS_DIR: &str = "jobs";
     /// Fig. 3 in [`FIGURES_DIR`].
     pub const FIG3: &str = "fig3_regions.png";
     /// Fig. 4 in [`FIGURES_DIR`].
@@ -65,9 +70,13 @@ pub fn run_name(arch: Arch, strategy: Strategy) -> String {
     format!("{arch}-{strategy}")
 }
 
-/// `runs/<arch>-<strategy>`, relative to the experiment folder.
-pub fn run_dir(arch: Arch, strategy: Strategy) -> String {
-    format!("{}/{}", files::RUNS_DIR, run_name(arch, strategy))
+/// `runs/<arch>-<strategy>/seed-<seed>`, relative to the experiment folder.
+pub fn run_dir(arch: Arch, strategy: Strategy, seed: u64) -> String {
+    format!(
+        "{}/{}/seed-{seed}",
+        files::RUNS_DIR,
+        run_name(arch, strategy)
+    )
 }
 
 /// Provenance of one dataset in `results.json`.
@@ -101,9 +110,14 @@ pub struct Results {
     pub source: DataInfo,
     /// Target (left-hand) data.
     pub target: DataInfo,
-    /// MSE of always predicting the target train split's mean angle, on the target test split.
+    /// The test set every model is evaluated on: the held-out routes
+    /// (`data/target-test.steer`), or the target file's own test split.
+    pub test: DataInfo,
+    /// Time blocks of the test set (a route is one block): the unit that intervals resample.
+    pub test_blocks: usize,
+    /// MSE of always predicting the target train split's mean angle, on the test set.
     pub constant_baseline_mse_deg2: f64,
-    /// Table I rows.
+    /// Table I rows: one per (architecture, strategy), each with every seed.
     pub rows: Vec<Row>,
 }
 
@@ -116,6 +130,17 @@ impl Results {
             path: path.clone(),
             source,
         })?;
+        #[derive(Deserialize)]
+        struct Version {
+            #[serde(default = "schema_v1")]
+            schema_version: u32,
+        }
+        let v: Version = serde_json::from_str(&text).map_err(|e| StudyError::json(&path, &e))?;
+        if v.schema_version == 1 {
+            let old: v1::Results =
+                serde_json::from_str(&text).map_err(|e| StudyError::json(&path, &e))?;
+            return Ok(old.upgrade());
+        }
         let r: Results = serde_json::from_str(&text).map_err(|e| StudyError::json(&path, &e))?;
         if r.schema_version > SCHEMA_VERSION {
             return Err(StudyError::Json {
@@ -137,13 +162,65 @@ impl Results {
     }
 }
 
-/// One row of Table I: a model evaluated on the target test split.
+/// One row of Table I: a cell (architecture, strategy), with every seed's model.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     /// Architecture.
     pub arch: Arch,
     /// Strategy.
     pub strategy: Strategy,
+    /// Every seed's model, in the config's seed order.
+    pub seeds: Vec<SeedRow>,
+}
+
+impl Row {
+    /// The seeds' values of `f` (those that have one).
+    pub fn values(&self, f: impl Fn(&SeedRow) -> Option<f64>) -> Vec<f64> {
+        self.seeds.iter().filter_map(f).collect()
+    }
+
+    /// Mean, sample standard deviation (`None` for one value) and count of `f` over the seeds;
+    /// `None` when no seed has a value.
+    pub fn summary(&self, f: impl Fn(&SeedRow) -> Option<f64>) -> Option<Summary> {
+        Summary::of(&self.values(f))
+    }
+
+    /// The first seed's model (Fig. 6 and the mean maps of Fig. 7 use it).
+    pub fn first(&self) -> Option<&SeedRow> {
+        self.seeds.first()
+    }
+}
+
+/// Mean ± sample standard deviation over `n` values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Mean.
+    pub mean: f64,
+    /// Sample standard deviation (n − 1); `None` for one value.
+    pub sd: Option<f64>,
+    /// Values.
+    pub n: usize,
+}
+
+impl Summary {
+    /// The summary of `v`; `None` when empty.
+    pub fn of(v: &[f64]) -> Option<Self> {
+        let n = v.len();
+        if n == 0 {
+            return None;
+        }
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let sd = (n > 1)
+            .then(|| (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1) as f64).sqrt());
+        Some(Self { mean, sd, n })
+    }
+}
+
+/// One seed's model of a cell, evaluated on the test set.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SeedRow {
+    /// Training seed.
+    pub seed: u64,
     /// Run folder, relative to the experiment folder.
     pub run: String,
     /// Frames evaluated.
@@ -174,49 +251,170 @@ pub struct Row {
     pub saliency_images: Option<usize>,
 }
 
+/// The one-seed format (schema version 1), read and converted to the current one.
+mod v1 {
+    use serde::Deserialize;
+    use steerlab_spec::Arch;
+
+    use super::{DataInfo, SeedRow};
+    use crate::config::ExperimentConfig;
+    use crate::strategy::Strategy;
+
+    #[derive(Deserialize)]
+    pub(super) struct Results {
+        steerlab_version: String,
+        config: ExperimentConfig,
+        source: DataInfo,
+        target: DataInfo,
+        constant_baseline_mse_deg2: f64,
+        rows: Vec<Row>,
+    }
+
+    #[derive(Deserialize)]
+    struct Row {
+        arch: Arch,
+        strategy: Strategy,
+        #[serde(flatten)]
+        model: SeedRowV1,
+    }
+
+    #[derive(Deserialize)]
+    struct SeedRowV1 {
+        run: String,
+        count: usize,
+        slope: Option<f64>,
+        pearson_r: Option<f64>,
+        bias_deg: Option<f64>,
+        mse_deg2: f64,
+        rmse_deg: f64,
+        mae_deg: f64,
+        collapsed: bool,
+        saliency: Option<[f64; 3]>,
+        saliency_roi: Option<[f64; 3]>,
+        saliency_sd: Option<[f64; 3]>,
+        saliency_roi_sd: Option<[f64; 3]>,
+        saliency_images: Option<usize>,
+    }
+
+    impl Results {
+        /// The same study as a one-seed study of the current schema (its config's `seed`
+        /// becomes `seeds = [seed]`; keys that no longer exist are dropped).
+        pub(super) fn upgrade(self) -> super::Results {
+            // `seed = N` of the old config reads as `seeds = [N]`.
+            let config = self.config;
+            let seed = config.seeds.first().copied().unwrap_or(1);
+            let blocks = 0;
+            super::Results {
+                schema_version: super::SCHEMA_VERSION,
+                steerlab_version: self.steerlab_version,
+                config,
+                source: self.source,
+                test: self.target.clone(),
+                target: self.target,
+                test_blocks: blocks,
+                constant_baseline_mse_deg2: self.constant_baseline_mse_deg2,
+                rows: self
+                    .rows
+                    .into_iter()
+                    .map(|r| super::Row {
+                        arch: r.arch,
+                        strategy: r.strategy,
+                        seeds: vec![SeedRow {
+                            seed,
+                            run: r.model.run,
+                            count: r.model.count,
+                            slope: r.model.slope,
+                            pearson_r: r.model.pearson_r,
+                            bias_deg: r.model.bias_deg,
+                            mse_deg2: r.model.mse_deg2,
+                            rmse_deg: r.model.rmse_deg,
+                            mae_deg: r.model.mae_deg,
+                            collapsed: r.model.collapsed,
+                            saliency: r.model.saliency,
+                            saliency_roi: r.model.saliency_roi,
+                            saliency_sd: r.model.saliency_sd,
+                            saliency_roi_sd: r.model.saliency_roi_sd,
+                            saliency_images: r.model.saliency_images,
+                        }],
+                    })
+                    .collect(),
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
+    fn info(path: &str) -> DataInfo {
+        DataInfo {
+            path: path.into(),
+            checksum: "x".into(),
+            frames: 1,
+            splits: [0, 0, 1],
+        }
+    }
+
     #[test]
-    fn results_without_a_schema_version_read_as_version_1() {
+    fn one_seed_results_are_read_as_one_seed_studies_and_newer_ones_refused() {
         let tmp = tempfile::tempdir().unwrap();
         let d = tmp.path().to_path_buf();
-        let r = Results {
-            schema_version: SCHEMA_VERSION,
-            steerlab_version: "0.1.0".into(),
-            config: ExperimentConfig::quick(),
-            source: DataInfo {
-                path: "data/source.steer".into(),
-                checksum: "x".into(),
-                frames: 1,
-                splits: [1, 0, 0],
-            },
-            target: DataInfo {
-                path: "data/target.steer".into(),
-                checksum: "y".into(),
-                frames: 1,
-                splits: [0, 0, 1],
-            },
-            constant_baseline_mse_deg2: 1.0,
-            rows: Vec::new(),
-        };
-        let old: String = r
-            .to_json()
-            .lines()
-            .filter(|l| !l.contains("schema_version"))
-            .collect::<Vec<_>>()
-            .join("\n");
-        std::fs::write(d.join(files::RESULTS_JSON), old).unwrap();
+        // A version-1 file: flat rows, `seed` in the config, no schema_version.
+        let mut cfg = serde_json::to_value(ExperimentConfig::quick()).unwrap();
+        let obj = cfg.as_object_mut().unwrap();
+        obj.remove("seeds");
+        obj.remove("threads_per_job");
+        obj.insert("seed".into(), 4.into());
+        for side in ["source", "target"] {
+            obj[side].as_object_mut().unwrap().remove("test_routes");
+        }
+        obj["target"]["split"] = serde_json::json!([0.7, 0.15, 0.15]);
+        let old = serde_json::json!({
+            "steerlab_version": "0.1.0",
+            "config": cfg,
+            "source": info("data/source.steer"),
+            "target": info("data/target.steer"),
+            "constant_baseline_mse_deg2": 1.0,
+            "rows": [{
+                "arch": "pilotnet", "strategy": "finetuned", "run": "runs/pilotnet-finetuned",
+                "count": 10, "slope": 0.5, "pearson_r": 0.9, "bias_deg": 0.1,
+                "mse_deg2": 2.0, "rmse_deg": 1.4, "mae_deg": 1.0, "collapsed": false,
+                "saliency": null, "saliency_roi": null, "saliency_sd": null,
+                "saliency_roi_sd": null, "saliency_images": null
+            }]
+        });
+        std::fs::write(d.join(files::RESULTS_JSON), old.to_string()).unwrap();
+        let r = Results::read(&d).unwrap();
+        assert_eq!(r.schema_version, SCHEMA_VERSION);
+        assert_eq!(r.config.seeds, vec![4]);
+        assert_eq!(r.test.path, "data/target.steer");
+        let row = &r.rows[0];
+        assert_eq!(row.seeds.len(), 1);
+        assert_eq!(row.seeds[0].seed, 4);
+        assert_eq!(row.seeds[0].run, "runs/pilotnet-finetuned");
+        let s = row.summary(|s| Some(s.mse_deg2)).unwrap();
+        assert_eq!((s.mean, s.sd, s.n), (2.0, None, 1));
+
+        // The current format round-trips; a newer one is refused.
+        std::fs::write(d.join(files::RESULTS_JSON), r.to_json()).unwrap();
         assert_eq!(Results::read(&d).unwrap(), r);
-        let newer = r
-            .to_json()
-            .replace("\"schema_version\": 1", "\"schema_version\": 9");
+        let newer = r.to_json().replace(
+            &format!("\"schema_version\": {SCHEMA_VERSION}"),
+            "\"schema_version\": 9",
+        );
         std::fs::write(d.join(files::RESULTS_JSON), newer).unwrap();
         let e = Results::read(&d).unwrap_err().to_string();
         assert!(
             e.contains("results.json") && e.contains("schema_version 9"),
             "{e}"
         );
+    }
+
+    #[test]
+    fn summaries_are_mean_sample_sd_and_n() {
+        let s = Summary::of(&[1.0, 2.0, 3.0]).unwrap();
+        assert_eq!((s.mean, s.sd, s.n), (2.0, Some(1.0), 3));
+        assert!(Summary::of(&[]).is_none());
     }
 }

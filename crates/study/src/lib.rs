@@ -19,12 +19,16 @@
 pub mod attention;
 pub mod config;
 pub mod error;
+pub mod jobs;
 pub mod layout;
+pub mod markers;
 pub mod plan;
 pub mod strategy;
 
-pub use config::{AttentionConfig, DataConfig, ExperimentConfig, Hyper, PerArch};
+pub use config::{
+    AttentionConfig, DataConfig, ExperimentConfig, Hyper, PerArch, TestRoutes, parse_seeds,
+};
 pub use error::StudyError;
-pub use layout::{DataInfo, Results, Row};
+pub use layout::{DataInfo, Results, Row, SeedRow, Summary};
 pub use plan::{PlannedRun, plan};
 pub use strategy::{Side, Stage, Strategy};

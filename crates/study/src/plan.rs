@@ -29,34 +29,42 @@ pub struct PlannedRun {
 }
 
 impl PlannedRun {
-    /// `<arch>-<strategy>`, the run's name in logs and figures.
+    /// `<arch>-<strategy>`, the cell's name in logs and figures.
     pub fn name(&self) -> String {
         layout::run_name(self.arch, self.strategy)
     }
 
+    /// `<arch>-<strategy>/seed-<s>`, the run's name in logs and job ids.
+    pub fn seeded_name(&self) -> String {
+        format!("{}/seed-{}", self.name(), self.seed)
+    }
+
     /// The run folder relative to the experiment folder ([`layout::run_dir`]).
     pub fn dir(&self) -> String {
-        layout::run_dir(self.arch, self.strategy)
+        layout::run_dir(self.arch, self.strategy, self.seed)
     }
 }
 
-/// Every run of `cfg`: per architecture (in the config's order), the strategies in
-/// [`Strategy::ALL`]'s order.
+/// Every run of `cfg`: per architecture (in the config's order), per seed (in the config's
+/// order), the strategies in [`Strategy::ALL`]'s order. A fine-tuned run of seed *s* starts
+/// from the pretraining run of seed *s*.
 pub fn plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
     let mut runs = Vec::new();
     for &arch in &cfg.archs {
-        for strategy in Strategy::ALL {
-            let r = strategy.recipe();
-            runs.push(PlannedRun {
-                arch,
-                strategy,
-                stage: r.stage,
-                data: r.data,
-                flip: r.mirror,
-                hyper: cfg.hyper(r.stage, arch),
-                init: r.init.map(|from| layout::run_dir(arch, from)),
-                seed: cfg.seed,
-            });
+        for &seed in &cfg.seeds {
+            for strategy in Strategy::ALL {
+                let r = strategy.recipe();
+                runs.push(PlannedRun {
+                    arch,
+                    strategy,
+                    stage: r.stage,
+                    data: r.data,
+                    flip: r.mirror,
+                    hyper: cfg.hyper(r.stage, arch),
+                    init: r.init.map(|from| layout::run_dir(arch, from, seed)),
+                    seed,
+                });
+            }
         }
     }
     runs
@@ -68,7 +76,10 @@ mod tests {
 
     #[test]
     fn the_default_plan_is_four_strategies_per_architecture_in_order() {
-        let cfg = ExperimentConfig::default();
+        let cfg = ExperimentConfig {
+            seeds: vec![7],
+            ..ExperimentConfig::default()
+        };
         let p = plan(&cfg);
         let names: Vec<String> = p.iter().map(PlannedRun::name).collect();
         assert_eq!(
@@ -85,8 +96,30 @@ mod tests {
             ]
         );
         let ff = &p[3];
-        assert_eq!(ff.init.as_deref(), Some("runs/pilotnet-source-flipped"));
+        assert_eq!(
+            ff.init.as_deref(),
+            Some("runs/pilotnet-source-flipped/seed-7")
+        );
+        assert_eq!(ff.dir(), "runs/pilotnet-finetuned-flipped/seed-7");
         assert_eq!(ff.hyper, cfg.finetune.pilotnet);
         assert!(p[1].flip && !ff.flip && ff.data == Side::Target);
+    }
+
+    #[test]
+    fn every_seed_gets_every_cell_and_fine_tunes_from_its_own_pretraining() {
+        let cfg = ExperimentConfig {
+            seeds: vec![3, 1],
+            archs: vec![Arch::PilotNet],
+            ..ExperimentConfig::default()
+        };
+        let p = plan(&cfg);
+        assert_eq!(p.len(), 8);
+        for r in &p {
+            if let Some(init) = &r.init {
+                assert!(init.ends_with(&format!("/seed-{}", r.seed)), "{init}");
+            }
+        }
+        assert_eq!(p[0].seed, 3);
+        assert_eq!(p[4].seed, 1);
     }
 }

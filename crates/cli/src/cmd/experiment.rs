@@ -1,10 +1,12 @@
-//! `steerlab experiment`: the paper's study in one command ([`steerlab_experiment::run`]).
+//! `steerlab experiment`: the paper's study in one command, as a graph of jobs run on this
+//! machine ([`steerlab_experiment::run_local`]) or on Slurm ([`steerlab_experiment::slurm`]);
+//! `experiment run-job` runs one job, `experiment status` shows the graph's state.
 
 use std::path::PathBuf;
 
 use anyhow::{Result, bail};
-use clap::{Args, ValueHint};
-use steerlab_experiment::Event;
+use clap::{Args, Subcommand, ValueEnum, ValueHint};
+use steerlab_experiment::{Event, Executor};
 use steerlab_study::ExperimentConfig;
 
 use super::device::{device_name, parse_device};
@@ -13,7 +15,10 @@ use crate::progress::Ui;
 
 /// Arguments of `steerlab experiment`.
 #[derive(Args, Debug)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct ExperimentArgs {
+    #[command(subcommand)]
+    job: Option<JobCommand>,
     /// Experiment definition (TOML); every key optional (see --print-config).
     #[arg(value_hint = ValueHint::FilePath)]
     config: Option<PathBuf>,
@@ -36,13 +41,82 @@ pub struct ExperimentArgs {
     /// always fp32.
     #[arg(long, value_enum)]
     precision: Option<crate::cmd::train::PrecisionArg>,
+    /// Training seeds (overrides the config's `seeds`): a comma list `1,2,3` or a range `1..=5`.
+    #[arg(long, value_parser = parse_seeds)]
+    seeds: Option<Vec<u64>>,
+    /// Jobs run at once on this machine (default: cores ÷ threads_per_job); 1 runs them in
+    /// this process, one after another.
+    #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
+    jobs: Option<u16>,
+    /// Where the jobs run: this machine, or a Slurm cluster (sbatch, one job per graph node,
+    /// afterok dependencies; DIR must be on a folder every node sees).
+    #[arg(long, value_enum, default_value_t = Launcher::Local)]
+    launcher: Launcher,
+    /// An extra sbatch flag for every job (repeatable), e.g. --sbatch-arg=--partition=gpu
+    /// --sbatch-arg=--time=2:00:00.
+    #[arg(long, allow_hyphen_values = true, requires = "launcher")]
+    sbatch_arg: Vec<String>,
     /// The experiment folder (created; an existing one is continued).
     #[arg(long, value_hint = ValueHint::DirPath, required_unless_present_any = ["print_config", "dry_run"])]
     out: Option<PathBuf>,
 }
 
+/// Where the jobs of `steerlab experiment` run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Launcher {
+    /// This machine.
+    Local,
+    /// A Slurm cluster, through sbatch.
+    Slurm,
+}
+
+/// `steerlab experiment run-job` and `status`.
+#[derive(Subcommand, Debug)]
+enum JobCommand {
+    /// Runs one job of an experiment folder (what the scheduler and Slurm run).
+    RunJob {
+        /// The experiment folder.
+        dir: PathBuf,
+        /// The job id (see `steerlab experiment status DIR` or DIR/jobs/graph.json).
+        id: String,
+        /// cpu, cuda or cuda:N.
+        #[arg(long, env = "STEERLAB_DEVICE")]
+        device: Option<String>,
+    },
+    /// What is done, running, failed and waiting in an experiment folder.
+    Status {
+        /// The experiment folder.
+        dir: PathBuf,
+    },
+}
+
+fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
+    steerlab_study::parse_seeds(s).map_err(|e| e.reason)
+}
+
 /// Runs `steerlab experiment`.
 pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
+    match a.job {
+        Some(JobCommand::Status { dir }) => {
+            print!("{}", steerlab_experiment::status(&dir)?);
+            return Ok(());
+        }
+        Some(JobCommand::RunJob { dir, id, device }) => {
+            install_ctrl_c();
+            let device = parse_device(device.as_deref())?;
+            let launcher = if std::env::var_os("SLURM_JOB_ID").is_some() {
+                "slurm"
+            } else {
+                "local"
+            };
+            let mut display = Display::new(ui);
+            steerlab_experiment::run_job(&dir, &id, device, &STOP, launcher, &mut |e| {
+                display.event(e)
+            })?;
+            return Ok(());
+        }
+        None => {}
+    }
     let mut cfg = match (&a.config, a.quick, a.paper) {
         (Some(p), false, false) => ExperimentConfig::read(p)?,
         (Some(_), _, _) => bail!("give either a CONFIG.toml or --quick/--paper, not both"),
@@ -52,6 +126,9 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     };
     if let Some(p) = a.precision {
         cfg.precision = p.into();
+    }
+    if let Some(s) = a.seeds {
+        cfg.seeds = s;
     }
     if a.print_config {
         print!("{}", cfg.to_toml());
@@ -75,8 +152,38 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     install_ctrl_c();
     let t = std::time::Instant::now();
     let mut display = Display::new(ui);
-    let results = steerlab_experiment::run(&cfg, &out, device, &STOP, &mut |e| display.event(e))?;
-    let index = steerlab_report::write_report(&out)?;
+    let device_arg = a.device.clone().unwrap_or_else(|| device_name(device));
+    let results = if a.launcher == Launcher::Slurm {
+        let opts = steerlab_experiment::slurm::SlurmOptions {
+            exe: std::env::current_exe()?,
+            device: device_arg,
+            cpus_per_task: cfg.threads_per_job,
+            gpu: device.is_cuda(),
+            extra: a.sbatch_arg,
+            sbatch: "sbatch".into(),
+        };
+        steerlab_experiment::scheduler::run_slurm(&cfg, &out, &opts, &mut |e| display.event(e))?
+    } else {
+        let cores = std::thread::available_parallelism().map_or(1, usize::from);
+        let jobs = a
+            .jobs
+            .map_or((cores / cfg.threads_per_job).max(1), usize::from);
+        let executor = if jobs == 1 {
+            Executor::InProcess
+        } else {
+            Executor::Subprocess {
+                exe: std::env::current_exe()?,
+                device: device_arg,
+                jobs,
+            }
+        };
+        steerlab_experiment::run_local(&cfg, &out, device, &STOP, &executor, &mut |e| {
+            display.event(e)
+        })?
+    };
+    let index = out
+        .join(steerlab_study::layout::files::REPORT_DIR)
+        .join(steerlab_study::layout::files::REPORT_INDEX);
     if ui.verbose() {
         println!("{}", steerlab_report::table::markdown(&results.rows));
         println!(
@@ -98,6 +205,7 @@ struct Display<'a> {
     ui: &'a Ui,
     train: Progress<'a>,
     sim: Option<indicatif::ProgressBar>,
+    jobs: Option<indicatif::ProgressBar>,
 }
 
 impl<'a> Display<'a> {
@@ -106,6 +214,7 @@ impl<'a> Display<'a> {
             ui,
             train: Progress::new(ui),
             sim: None,
+            jobs: None,
         }
     }
 
@@ -153,10 +262,20 @@ impl<'a> Display<'a> {
                 }
             }
             Event::Note(n) if say => eprintln!("{n}"),
-            Event::Timings(t) if say => {
-                for (s, secs) in t {
-                    eprintln!("  {s:<40} {secs:>8.1} s");
-                }
+            Event::JobFinished { id, seconds } if say => eprintln!("done {id} ({seconds:.1} s)"),
+            Event::Jobs {
+                done,
+                running,
+                waiting,
+                eta_s,
+            } => {
+                let total = (done + running + waiting) as u64;
+                let bar = self.jobs.get_or_insert_with(|| self.ui.bar(total, "jobs"));
+                bar.set_position(done as u64);
+                let eta = eta_s.map_or("ETA after the first job of each kind".into(), |s| {
+                    format!("ETA {:.1} min", s / 60.0)
+                });
+                bar.set_message(format!("{running} running, {waiting} waiting, {eta}"));
             }
             _ => {}
         }

@@ -107,24 +107,47 @@ pub fn open_data(dir: &Path, path: &str) -> Result<SteerDataset> {
     SteerDataset::open_unverified(&path).with_context(|| format!("reading {}", path.display()))
 }
 
-/// Each run's sessions (run name, sessions), from `runs/*/provenance.json`, sorted by run.
-/// A file that cannot be read is listed in `unreadable` (the run's other files still tell
-/// its numbers).
+/// Each run's sessions (run name, sessions), from `runs/<cell>/seed-<s>/provenance.json`
+/// (run name `<cell>/seed-<s>`) and, for one-seed folders of the older layout,
+/// `runs/<cell>/provenance.json` (run name `<cell>`), sorted by run. A file that cannot be
+/// read is listed in `unreadable` (the run's other files still tell its numbers).
 pub fn provenance(dir: &Path, unreadable: &mut Vec<String>) -> Vec<(String, Vec<Session>)> {
     let Ok(entries) = std::fs::read_dir(dir.join(RUNS_DIR)) else {
         return Vec::new();
     };
+    let mut runs: Vec<(String, PathBuf)> = Vec::new();
+    for cell in entries.flatten() {
+        let name = cell.file_name().to_string_lossy().into_owned();
+        runs.push((name.clone(), cell.path()));
+        let Ok(seeds) = std::fs::read_dir(cell.path()) else {
+            continue;
+        };
+        for seed in seeds.flatten() {
+            let s = seed.file_name().to_string_lossy().into_owned();
+            if s.starts_with("seed-") {
+                runs.push((format!("{name}/{s}"), seed.path()));
+            }
+        }
+    }
     let mut out: Vec<(String, Vec<Session>)> = Vec::new();
-    for e in entries.flatten() {
-        let path = e.path().join(files::PROVENANCE);
+    for (name, run) in runs {
+        let path = run.join(files::PROVENANCE);
         if !path.exists() {
             continue;
         }
         match Provenance::read(&path) {
-            Ok(p) => out.push((e.file_name().to_string_lossy().into_owned(), p.sessions)),
+            Ok(p) => out.push((name, p.sessions)),
             Err(err) => unreadable.push(format!("provenance: {err}")),
         }
     }
-    out.sort_by(|a, b| a.0.cmp(&b.0));
+    out.sort_by_key(|a| natural(&a.0));
     out
+}
+
+/// A sort key that orders `seed-2` before `seed-10`.
+fn natural(name: &str) -> (String, u64) {
+    match name.rsplit_once("/seed-") {
+        Some((cell, s)) => (cell.to_string(), s.parse().unwrap_or(u64::MAX)),
+        None => (name.to_string(), 0),
+    }
 }

@@ -6,7 +6,7 @@
 mod inputs;
 mod page;
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
@@ -75,28 +75,31 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         Some(r) => r.config.archs.clone(),
         None => archs_with_runs(dir),
     };
-    training_figures(dir, &archs, &out, &mut c);
-    let mut findings = Vec::new();
+    training_figures(dir, results.as_ref(), &archs, &out, &mut c);
+    let mut findings = None;
     if let Some(results) = &results {
         let preds = read_all_predictions(dir, results);
         preprocessing_figure(dir, results, &out, &mut c);
-        copied_figures(dir, &out, &mut c);
+        copied_figures(dir, results, &out, &mut c);
         mse_figure(results, &out, &mut c);
         fit_figures(results, &preds.found, &out, &mut c);
         histogram_figure(dir, results, &out, &mut c);
         findings = match crate::findings::answer(dir, results, &preds.found) {
-            Ok(f) => f,
+            Ok(f) => Some(f),
             Err(e) => {
                 c.missing
                     .push(format!("research-question comparisons: {e:#}"));
-                Vec::new()
+                None
             }
         };
         c.missing.extend(preds.unread);
-        let mut md = String::from("# Findings\n\n");
-        for (q, s) in &findings {
-            md += &format!("- {q} {s}\n");
-        }
+        let md = findings.as_ref().map_or_else(
+            || {
+                "# Findings\n\nNo comparison could be computed (see the report's \"Missing\").\n"
+                    .to_string()
+            },
+            |f| f.markdown(),
+        );
         write_atomic(&dir.join(files::FINDINGS_MD), md.as_bytes())?;
     }
     let provenance = inputs::provenance(dir, &mut c.missing);
@@ -104,7 +107,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
     let index = out.join(files::REPORT_INDEX);
     let page = page::html(
         results.as_ref(),
-        &findings,
+        findings.as_ref(),
         &c.figures,
         &c.missing,
         &provenance,
@@ -120,9 +123,62 @@ fn archs_with_runs(dir: &Path) -> Vec<Arch> {
         .filter(|&a| {
             Strategy::ALL
                 .iter()
-                .any(|&s| dir.join(layout::run_dir(a, s)).is_dir())
+                .any(|&s| found_run(dir, a, s).is_some())
         })
         .collect()
+}
+
+/// The run folder (relative to `dir`) of a cell's first seed: the one `results.json` names,
+/// else (no `results.json` yet) the lowest `runs/<arch>-<strategy>/seed-<s>/` on disk, else a
+/// one-seed folder `runs/<arch>-<strategy>/` of the older layout holding a `metrics.csv`.
+fn first_run(
+    dir: &Path,
+    results: Option<&Results>,
+    arch: Arch,
+    strategy: Strategy,
+) -> Option<(String, String)> {
+    match results {
+        Some(r) => {
+            let row = r
+                .rows
+                .iter()
+                .find(|r| r.arch == arch && r.strategy == strategy)?;
+            let first = row.first()?;
+            Some((first.run.clone(), seed_note(first.seed, row.seeds.len())))
+        }
+        None => found_run(dir, arch, strategy),
+    }
+}
+
+/// "seed N (first of n)", or "seed N" for one seed.
+fn seed_note(seed: u64, n: usize) -> String {
+    if n > 1 {
+        format!("seed {seed} (first of {n})")
+    } else {
+        format!("seed {seed}")
+    }
+}
+
+/// [`first_run`] without `results.json`: scans `runs/<arch>-<strategy>/` for `seed-<s>/`.
+fn found_run(dir: &Path, arch: Arch, strategy: Strategy) -> Option<(String, String)> {
+    let cell = format!("{}/{}", files::RUNS_DIR, layout::run_name(arch, strategy));
+    let seeds: Vec<u64> = std::fs::read_dir(dir.join(&cell))
+        .ok()?
+        .flatten()
+        .filter(|e| e.path().is_dir())
+        .filter_map(|e| e.file_name().to_str()?.strip_prefix("seed-")?.parse().ok())
+        .collect();
+    match seeds.iter().min() {
+        Some(&s) => Some((
+            layout::run_dir(arch, strategy, s),
+            seed_note(s, seeds.len()),
+        )),
+        None => dir
+            .join(&cell)
+            .join(run_files::METRICS)
+            .is_file()
+            .then(|| (cell, "one seed".to_string())),
+    }
 }
 
 /// Every run's predictions, read once (Fig. 6 and the research questions use them).
@@ -136,34 +192,52 @@ fn read_all_predictions(dir: &Path, results: &Results) -> AllPredictions {
         found: BTreeMap::new(),
         unread: Vec::new(),
     };
-    for r in &results.rows {
-        match read_predictions(&dir.join(&r.run).join(run_files::PREDICTIONS)) {
+    for s in results.rows.iter().flat_map(|r| &r.seeds) {
+        match read_predictions(&dir.join(&s.run).join(run_files::PREDICTIONS)) {
             Ok(x) => {
-                p.found.insert(r.run.clone(), x);
+                p.found.insert(s.run.clone(), x);
             }
-            Err(e) => p.unread.push(format!("{}: {e:#}", r.run)),
+            Err(e) => p.unread.push(format!("{}: {e:#}", s.run)),
         }
     }
     p
 }
 
-/// Training curves need only the run folders: pretraining then fine-tuning on one axis.
-fn training_figures(dir: &Path, archs: &[Arch], out: &Path, c: &mut Collect) {
+/// Training curves need only the run folders: pretraining then fine-tuning on one axis, of
+/// each cell's first seed.
+fn training_figures(
+    dir: &Path,
+    results: Option<&Results>,
+    archs: &[Arch],
+    out: &Path,
+    c: &mut Collect,
+) {
     for &arch in archs {
         let file = format!("training_{arch}.png");
-        let r = training_curves(dir, arch, &out.join(&file), &mut c.missing).map(|_| Figure {
-            file: file.clone(),
-            caption: format!(
-                "Training curves of {}: train loss and validation MSE per epoch (deg², log scale); fine-tuning continues each pretraining's epochs.",
-                arch.display_name()
-            ),
-        });
+        let r = training_curves(dir, results, arch, &out.join(&file), &mut c.missing).map(
+            |seeds| Figure {
+                file: file.clone(),
+                caption: format!(
+                    "Training curves of {}: train loss and validation MSE per epoch (deg², log scale) of {seeds}; fine-tuning continues each pretraining's epochs.",
+                    arch.display_name()
+                ),
+            },
+        );
         c.add(r, &file);
     }
 }
 
 /// Figs. 3, 4, 7, 8 come from the attention stage; copied so the folder stands alone.
-fn copied_figures(dir: &Path, out: &Path, c: &mut Collect) {
+fn copied_figures(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
+    let with_shares = results
+        .rows
+        .iter()
+        .map(|r| r.values(|s| s.saliency.map(|v| v[0])).len())
+        .max()
+        .unwrap_or(0);
+    let fig8 = format!(
+        "Fig. 8 — Saliency share per region, without and with the ROI: per model, the mean ± sd over seeds (n={with_shares}) of each seed's mean share over its images."
+    );
     for (file, caption) in [
         (
             files::FIG3,
@@ -177,33 +251,48 @@ fn copied_figures(dir: &Path, out: &Path, c: &mut Collect) {
             files::FIG7,
             "Fig. 7 — Mean Integrated Gradients saliency per model over the sampled test images; one colour scale per architecture (row), each relative to that row's largest value.",
         ),
-        (
-            files::FIG8,
-            "Fig. 8 — Saliency share per region (mean ± sd over images), without and with the ROI.",
-        ),
+        (files::FIG8, &fig8),
     ] {
         let r = copy_figure(&dir.join(files::FIGURES_DIR).join(file), &out.join(file)).map(|_| {
             Figure {
                 file: file.into(),
-                caption: caption.into(),
+                caption: caption.to_string(),
             }
         });
         c.add(r, file);
     }
 }
 
-/// Fig. 5: MSE per strategy and architecture.
+/// Fig. 5: MSE per strategy and architecture, mean ± sd over seeds.
 fn mse_figure(results: &Results, out: &Path, c: &mut Collect) {
-    let mse: Vec<(&str, &str, f64)> = results
+    let mse: Vec<(&str, &str, f64, f64)> = results
         .rows
         .iter()
-        .map(|r| (r.strategy.as_str(), r.arch.display_name(), r.mse_deg2))
+        .filter_map(|r| {
+            let s = r.summary(|s| Some(s.mse_deg2))?;
+            Some((
+                r.strategy.as_str(),
+                r.arch.display_name(),
+                s.mean,
+                s.sd.unwrap_or(0.0),
+            ))
+        })
         .collect();
-    let r = crate::mse_bars(&mse, &out.join("fig5_mse.png"))
+    let n: BTreeSet<usize> = results.rows.iter().map(|r| r.seeds.len()).collect();
+    let n = n.iter().map(usize::to_string).collect::<Vec<_>>().join("–");
+    let caption = if results.rows.iter().all(|r| r.seeds.len() <= 1) {
+        "Fig. 5 — Test MSE (deg²) per strategy and architecture (one seed per cell: no error bars)."
+            .to_string()
+    } else {
+        format!(
+            "Fig. 5 — Test MSE (deg²) per strategy and architecture: mean over seeds, error bars ± one sd over seeds (n={n} seeds per cell)."
+        )
+    };
+    let r = crate::mse_bars_with_sd(&mse, &out.join("fig5_mse.png"))
         .map_err(Into::into)
         .map(|_| Figure {
             file: "fig5_mse.png".into(),
-            caption: "Fig. 5 — Test MSE (deg²) per strategy and architecture.".into(),
+            caption,
         });
     c.add(r, "fig5_mse.png");
 }
@@ -216,14 +305,18 @@ fn fit_figures(
     c: &mut Collect,
 ) {
     for r in &results.rows {
-        let Some(p) = preds.get(&r.run) else { continue };
+        let Some(first) = r.first() else { continue };
+        let Some(p) = preds.get(&first.run) else {
+            continue;
+        };
+        let note = seed_note(first.seed, r.seeds.len());
         let title = format!("{} · {}", r.arch.display_name(), r.strategy);
         let file = format!("fig6_scatter_{}.png", layout::run_name(r.arch, r.strategy));
         let drawn = crate::scatter_fit(
             &p.truth,
             &p.pred,
-            r.slope.unwrap_or(f64::NAN),
-            r.bias_deg.unwrap_or(f64::NAN),
+            first.slope.unwrap_or(f64::NAN),
+            first.bias_deg.unwrap_or(f64::NAN),
             &title,
             &out.join(&file),
         )
@@ -231,26 +324,33 @@ fn fit_figures(
         .map(|_| Figure {
             file: file.clone(),
             caption: format!(
-                "Fig. 6 — {title}: predicted vs true steering on the target test split, least-squares line."
+                "Fig. 6 — {title}, {note}: predicted vs true steering on the test set, least-squares line."
             ),
         });
         c.add(drawn, &file);
     }
     for &arch in &results.config.archs {
-        let mine: Vec<(&str, &Predictions)> = results
+        let mine: Vec<(&str, &Predictions, String)> = results
             .rows
             .iter()
             .filter(|r| r.arch == arch)
-            .filter_map(|r| Some((r.strategy.as_str(), preds.get(&r.run)?)))
+            .filter_map(|r| {
+                let s = r.first()?;
+                Some((
+                    r.strategy.as_str(),
+                    preds.get(&s.run)?,
+                    seed_note(s.seed, r.seeds.len()),
+                ))
+            })
             .collect();
-        let Some(&(_, first)) = mine.first() else {
+        let Some((_, first, note)) = mine.first() else {
             continue;
         };
         let (t, truth) = (&first.t_s, &first.truth);
         let series: Vec<(&str, &[f64])> = mine
             .iter()
-            .filter(|(_, p)| p.t_s == *t)
-            .map(|(strategy, p)| (*strategy, p.pred.as_slice()))
+            .filter(|(_, p, _)| p.t_s == *t)
+            .map(|(strategy, p, _)| (*strategy, p.pred.as_slice()))
             .collect();
         let file = format!("fig6_time_series_{arch}.png");
         let drawn = crate::time_series(t, truth, &series, zoom_of(t), &out.join(&file))
@@ -258,7 +358,7 @@ fn fit_figures(
             .map(|_| Figure {
                 file: file.clone(),
                 caption: format!(
-                    "Fig. 6 — {}: truth and predictions over the target test split (time blocks joined), with a zoomed segment.",
+                    "Fig. 6 — {}, each strategy's {note}: truth and predictions over the test set (test blocks joined), with a zoomed segment.",
                     arch.display_name()
                 ),
             });
@@ -327,16 +427,29 @@ struct Curve {
     finetune_start: Option<f64>,
 }
 
-/// The training curves of `arch`'s runs, each fine-tuning run continuing its pretraining's
-/// epochs; a run whose `metrics.csv` is missing or damaged is left out and listed in
-/// `missing` (an error only when none of them can be read).
-fn training_curves(dir: &Path, arch: Arch, out: &Path, missing: &mut Vec<String>) -> Result<()> {
+/// The training curves of `arch`'s runs (each cell's first seed), each fine-tuning run
+/// continuing its pretraining's epochs; a run whose `metrics.csv` is missing or damaged is
+/// left out and listed in `missing` (an error only when none of them can be read). Returns
+/// which seed the curves show (for the caption).
+fn training_curves(
+    dir: &Path,
+    results: Option<&Results>,
+    arch: Arch,
+    out: &Path,
+    missing: &mut Vec<String>,
+) -> Result<String> {
     let mut owned: Vec<Curve> = Vec::new();
     let mut unread = Vec::new();
+    let mut notes = BTreeSet::new();
     let pretrained = Strategy::ALL.into_iter().filter(|s| !s.finetunes());
     for pre in pretrained {
         let mut read = |s: Strategy| {
-            let path = dir.join(layout::run_dir(arch, s)).join(run_files::METRICS);
+            let Some((run, note)) = first_run(dir, results, arch, s) else {
+                unread.push(format!("no run folder of {arch}-{s}"));
+                return None;
+            };
+            notes.insert(note);
+            let path = dir.join(run).join(run_files::METRICS);
             match read_metrics(&path) {
                 Ok(m) if !m.is_empty() => Some(m),
                 Ok(_) => {
@@ -391,7 +504,11 @@ fn training_curves(dir: &Path, arch: Arch, out: &Path, missing: &mut Vec<String>
         })
         .collect();
     crate::training_curves(&series, out)?;
-    Ok(())
+    Ok(if notes.len() == 1 {
+        notes.into_iter().next().expect("one")
+    } else {
+        "each cell's first seed".to_string()
+    })
 }
 
 /// Fig. 2 for a frame in the middle of the target recording: re-rendered by the simulator with
@@ -404,7 +521,7 @@ fn preprocessing_figure(dir: &Path, results: &Results, out: &Path, c: &mut Colle
         caption: if raw {
             "Fig. 2 — Preprocessing of a simulated left-hand frame: the sky (top rows) is cut, the rest resized to the network input and converted to YUV.".into()
         } else {
-            "Fig. 2 — Preprocessing: a prepared target test frame and its Y, U, V planes (the raw frames are not kept in a .steer file).".into()
+            "Fig. 2 — Preprocessing: a prepared test frame and its Y, U, V planes (the raw frames are not kept in a .steer file).".into()
         },
     });
     c.add(r, file);
@@ -438,11 +555,11 @@ fn draw_preprocessing(dir: &Path, results: &Results, out: &Path) -> Result<bool>
         )?;
         return Ok(true);
     }
-    let ds = open_data(dir, &results.target.path)?;
+    let ds = open_data(dir, &results.test.path)?;
     let i = *ds
         .indices(steerlab_data::Split::Test)
         .first()
-        .context("the target data has no test frame")?;
+        .context("the test set has no test frame")?;
     let m = ds.meta();
     let yuv = ds.image(i);
     let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, m.width, m.height);

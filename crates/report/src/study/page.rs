@@ -7,7 +7,7 @@ use steerlab_spec::run::Session;
 use steerlab_study::{Results, Strategy};
 
 use super::Figure;
-use crate::findings::{FEW_BLOCKS, RESAMPLES};
+use crate::findings::Findings;
 use crate::table::{HEADERS, cells};
 
 const HEAD: &str = "<!DOCTYPE html>\n<html lang=\"en\">\n<head>\n<meta charset=\"utf-8\">\n<title>steerlab report</title>\n<style>\nbody{font-family:sans-serif;max-width:1300px;margin:2em auto;padding:0 1em;color:#222}\ntable{border-collapse:collapse;font-size:14px;margin:.5em 0}td,th{border:1px solid #bbb;padding:4px 8px;text-align:right}th{background:#eee}td:first-child,td:nth-child(2){text-align:left}\ntable.text td{text-align:left}\nfigure{margin:2em 0}img{max-width:100%;border:1px solid #ddd}figcaption{color:#444;margin-top:.4em}\ncode,pre{background:#f6f6f6}.missing{color:#a40000}\n</style>\n</head>\n<body>\n<h1>steerlab: right-hand → left-hand steering study</h1>\n";
@@ -36,7 +36,7 @@ fn thousands(n: usize) -> String {
 /// The whole page.
 pub fn html(
     results: Option<&Results>,
-    findings: &[(String, String)],
+    findings: Option<&Findings>,
     figures: &[Figure],
     missing: &[String],
     provenance: &[(String, Vec<Session>)],
@@ -64,13 +64,29 @@ pub fn html(
     h
 }
 
+/// `seeds 1, 2, 3` or `seed 1`.
+fn seeds_text(seeds: &[u64]) -> String {
+    let list = seeds
+        .iter()
+        .map(u64::to_string)
+        .collect::<Vec<_>>()
+        .join(", ");
+    if seeds.len() == 1 {
+        format!("seed {list}")
+    } else {
+        format!("seeds {list}")
+    }
+}
+
 fn summary(h: &mut String, results: &Results) {
     let _ = writeln!(
         h,
-        "<p>steerlab {} · seed {} · target test split: {} frames · constant predictor (target train mean) MSE {:.3} deg²</p>",
+        "<p>steerlab {} · training {} · test set <code>{}</code>: {} frames in {} blocks · constant predictor (target train mean) MSE {:.3} deg²</p>",
         esc(&results.steerlab_version),
-        results.config.seed,
-        results.rows.first().map_or(0, |r| r.count),
+        seeds_text(&results.config.seeds),
+        esc(&results.test.path),
+        thousands(results.test.splits[2]),
+        results.test_blocks,
         results.constant_baseline_mse_deg2
     );
 }
@@ -92,22 +108,24 @@ fn table_i(h: &mut String, results: &Results) {
         }
         *h += "</tr>\n";
     }
-    *h += "</table>\n<p>Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); best MSE per architecture in bold; shares in % of each image's saliency. Also in <code>table.md</code> and <code>table.csv</code> beside <code>results.json</code>.</p>\n";
+    *h += "</table>\n<p>Every number is the mean ± sample sd over the cell's training seeds (the value alone for one seed); \"Seeds (n)\" is their count per row, and a cell computed for fewer seeds says its own n. Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); lowest mean MSE per architecture in bold; shares in % of each image's saliency, averaged over the model's images. Also in <code>table.md</code> and <code>table.csv</code> (with every seed's value) beside <code>results.json</code>.</p>\n";
 }
 
-fn research_questions(h: &mut String, findings: &[(String, String)]) {
-    if findings.is_empty() {
+fn research_questions(h: &mut String, findings: Option<&Findings>) {
+    let Some(f) = findings else { return };
+    if f.answers.is_empty() {
         return;
     }
-    *h += "<h2>Research questions</h2>\n<ul>\n";
-    for (q, s) in findings {
+    *h += "<h2>Research questions</h2>\n";
+    let _ = writeln!(h, "<p>{}</p>", esc(&f.method));
+    if let Some(w) = &f.warning {
+        let _ = writeln!(h, "<p class=\"missing\"><b>{}</b></p>", esc(w));
+    }
+    *h += "<ul>\n";
+    for (q, s) in &f.answers {
         let _ = writeln!(h, "<li><b>{}</b> {}</li>", esc(q), esc(s));
     }
-    let n = thousands(RESAMPLES);
-    let _ = writeln!(
-        h,
-        "</ul>\n<p>Intervals: 95 % percentile block bootstrap of the MSE difference, resampling the target test split's time blocks ({n} resamples, seeded; below {FEW_BLOCKS} blocks the sentence calls the interval coarse). Saliency-share intervals resample the sampled images (paired, {n} resamples); the images come from few time blocks and neighbours look alike, so those intervals understate the uncertainty: read differences of a point or two as none. One training seed: all intervals cover test-set sampling, not training randomness.</p>"
-    );
+    *h += "</ul>\n";
 }
 
 fn strategies(h: &mut String, results: &Results) {
@@ -158,7 +176,11 @@ fn provenance_section(
     *h += "<h2>Provenance</h2>\n";
     if let Some(results) = results {
         *h += "<ul>\n";
-        for (side, d) in [("source", &results.source), ("target", &results.target)] {
+        for (side, d) in [
+            ("source", &results.source),
+            ("target", &results.target),
+            ("test set", &results.test),
+        ] {
             let _ = writeln!(
                 h,
                 "<li>{side}: <code>{}</code>, {} frames (train/val/test {}/{}/{}), checksum <code>{}</code></li>",
@@ -172,9 +194,10 @@ fn provenance_section(
         }
         let _ = writeln!(
             h,
-            "<li>steerlab {}, seed {}</li>\n</ul>",
+            "<li>steerlab {}, training {}, {} threads per job</li>\n</ul>",
             esc(&results.steerlab_version),
-            results.config.seed
+            seeds_text(&results.config.seeds),
+            results.config.threads_per_job
         );
     }
     if !provenance.is_empty() {

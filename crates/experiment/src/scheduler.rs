@@ -1,0 +1,477 @@
+//! The local scheduler: runs the study's job graph on this machine, up to `jobs` ready jobs at
+//! once, each in its own process (`steerlab experiment run-job DIR ID`) with
+//! `threads_per_job` libtorch threads — or, with [`Executor::InProcess`], one job at a time in
+//! this process. Either way every job computes the same bytes, so `results.json` does not
+//! depend on `--jobs`.
+//!
+//! Finished jobs (done-marker with the current hash) are skipped; a job killed half-way is
+//! redone (a training run resumes from its last checkpoint). A second experiment on a folder
+//! whose scheduler or jobs are alive is refused, naming the job it would collide on.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, Result, bail};
+use serde::{Deserialize, Serialize};
+use steerlab_data::atomic::write_atomic;
+use steerlab_study::jobs::{Graph, Job};
+use steerlab_study::markers::{self, JobState};
+use steerlab_study::{ExperimentConfig, Results};
+
+use crate::Event;
+
+/// How the local scheduler runs a job.
+#[derive(Debug, Clone)]
+pub enum Executor {
+    /// In this process, one job at a time (progress of each training run is reported).
+    InProcess,
+    /// As `EXE experiment run-job DIR ID --device DEVICE`, up to `jobs` at once; a job's
+    /// output goes to `DIR/jobs/logs/ID.log`.
+    Subprocess {
+        /// The steerlab binary.
+        exe: PathBuf,
+        /// The device argument passed on (`cpu`, `cuda`, `cuda:N`).
+        device: String,
+        /// Jobs at once (≥ 1).
+        jobs: usize,
+    },
+}
+
+/// The process that drives an experiment folder (`jobs/scheduler.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+struct Scheduler {
+    host: String,
+    pid: u32,
+    launcher: String,
+}
+
+fn scheduler_path(dir: &Path) -> PathBuf {
+    markers::jobs_dir(dir).join("scheduler.json")
+}
+
+/// Claims `dir` for this process: refuses when another live scheduler or job uses it (naming
+/// the job), then writes `jobs/config.toml`, `jobs/graph.json` and `jobs/scheduler.json`.
+pub fn prepare(cfg: &ExperimentConfig, dir: &Path, launcher: &str) -> Result<Graph> {
+    std::fs::create_dir_all(markers::jobs_dir(dir))
+        .with_context(|| format!("creating {}", markers::jobs_dir(dir).display()))?;
+    // A job process of a scheduler killed a moment ago may still be exiting: look again for a
+    // few seconds before refusing.
+    let t = Instant::now();
+    while let Err(e) = refuse_if_busy(dir) {
+        if t.elapsed() > Duration::from_secs(3) {
+            return Err(e);
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let graph = Graph::of(cfg);
+    write_atomic(&markers::config_path(dir), cfg.to_toml().as_bytes())?;
+    write_atomic(&markers::graph_path(dir), graph.to_json().as_bytes())?;
+    let me = Scheduler {
+        host: markers::host_name(),
+        pid: std::process::id(),
+        launcher: launcher.into(),
+    };
+    write_atomic(
+        &scheduler_path(dir),
+        (serde_json::to_string_pretty(&me)? + "\n").as_bytes(),
+    )?;
+    Ok(graph)
+}
+
+/// An error when a live process of another experiment works in `dir`.
+fn refuse_if_busy(dir: &Path) -> Result<()> {
+    let started = markers::jobs_dir(dir).join("started");
+    if let Ok(entries) = std::fs::read_dir(&started) {
+        for e in entries.flatten() {
+            let Some(s) = std::fs::read_to_string(e.path())
+                .ok()
+                .and_then(|t| serde_json::from_str::<markers::Started>(&t).ok())
+            else {
+                continue;
+            };
+            let id = e
+                .path()
+                .file_stem()
+                .map(|s| s.to_string_lossy().into_owned());
+            let done = markers::jobs_dir(dir)
+                .join("done")
+                .join(e.file_name())
+                .exists();
+            if !done && markers::process_alive(&s) == Some(true) {
+                bail!(
+                    "{}: job {} is running (pid {} on {}) for another steerlab experiment on this folder; wait for it to finish or stop it, then run again",
+                    dir.display(),
+                    id.unwrap_or_default(),
+                    s.pid,
+                    s.host
+                );
+            }
+        }
+    }
+    let p = scheduler_path(dir);
+    if let Some(s) = std::fs::read_to_string(&p)
+        .ok()
+        .and_then(|t| serde_json::from_str::<Scheduler>(&t).ok())
+    {
+        let alive = s.host == markers::host_name()
+            && s.pid != std::process::id()
+            && Path::new(&format!("/proc/{}", s.pid)).exists()
+            && std::fs::read_to_string(format!("/proc/{}/cmdline", s.pid))
+                .is_ok_and(|c| c.contains("steerlab") || c.contains("experiment"));
+        if alive {
+            bail!(
+                "{}: another steerlab experiment (pid {} on {}, {} launcher) is running on this folder; wait for it to finish or stop it, then run again",
+                dir.display(),
+                s.pid,
+                s.host,
+                s.launcher
+            );
+        }
+    }
+    Ok(())
+}
+
+/// Runs (or continues) the experiment `cfg` in `dir` on this machine and returns its
+/// `results.json`. `stop`, once set (Ctrl-C), starts no new job, lets running ones checkpoint
+/// and returns an error saying how to continue.
+pub fn run_local(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    device: tch::Device,
+    stop: &'static AtomicBool,
+    executor: &Executor,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<Results> {
+    let graph = prepare(cfg, dir, "local")?;
+    match executor {
+        Executor::InProcess => {
+            let mut tracker = Tracker::new(&graph, dir, 1);
+            for job in &graph.jobs {
+                if markers::is_done(dir, job) {
+                    continue;
+                }
+                if stop.load(Ordering::Relaxed) {
+                    bail!("interrupted; run the same command again to continue");
+                }
+                on_event(Event::JobStarted { id: &job.id });
+                tracker.running.insert(job.id.clone(), Instant::now());
+                tracker.report(dir, on_event);
+                let t = Instant::now();
+                crate::job::run_job(dir, &job.id, device, stop, "local", on_event)?;
+                tracker.finished(job, t.elapsed().as_secs_f64());
+                on_event(Event::JobFinished {
+                    id: &job.id,
+                    seconds: t.elapsed().as_secs_f64(),
+                });
+            }
+        }
+        Executor::Subprocess { exe, device, jobs } => {
+            run_subprocesses(
+                &graph,
+                dir,
+                exe,
+                device,
+                (*jobs).max(1),
+                cfg,
+                stop,
+                on_event,
+            )?;
+        }
+    }
+    crate::job::write_timings(&graph, dir)?;
+    Ok(Results::read(dir)?)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_subprocesses(
+    graph: &Graph,
+    dir: &Path,
+    exe: &Path,
+    device: &str,
+    n: usize,
+    cfg: &ExperimentConfig,
+    stop: &'static AtomicBool,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<()> {
+    let mut running: Vec<(String, Child, Instant)> = Vec::new();
+    let mut failed: Option<(String, String)> = None;
+    let mut tracker = Tracker::new(graph, dir, n);
+    loop {
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(status) = running[k].1.try_wait()? {
+                let (id, _, t) = running.remove(k);
+                let job = graph.get(&id).expect("a job of the graph");
+                tracker.running.remove(&id);
+                if status.success() && markers::is_done(dir, job) {
+                    let secs = t.elapsed().as_secs_f64();
+                    tracker.finished(job, secs);
+                    on_event(Event::JobFinished {
+                        id: &id,
+                        seconds: secs,
+                    });
+                } else if !stop.load(Ordering::Relaxed) && failed.is_none() {
+                    failed = Some((id.clone(), last_error(dir, job)));
+                }
+            } else {
+                k += 1;
+            }
+        }
+        let halt = failed.is_some() || stop.load(Ordering::Relaxed);
+        if !halt {
+            for job in &graph.jobs {
+                if running.len() >= n {
+                    break;
+                }
+                let ready = !markers::is_done(dir, job)
+                    && !running.iter().any(|(id, _, _)| id == &job.id)
+                    && job
+                        .deps
+                        .iter()
+                        .all(|d| markers::is_done(dir, graph.get(d).expect("a job")));
+                if ready {
+                    let child = spawn(dir, exe, device, job, cfg.threads_per_job)?;
+                    on_event(Event::JobStarted { id: &job.id });
+                    tracker.running.insert(job.id.clone(), Instant::now());
+                    running.push((job.id.clone(), child, Instant::now()));
+                }
+            }
+        }
+        tracker.report(dir, on_event);
+        if running.is_empty() {
+            if let Some((id, why)) = failed {
+                let log = markers::log_path(dir, &id);
+                bail!(
+                    "job {id} failed: {why}\n  its log: {}\n  run the same command again to continue (finished jobs are kept)",
+                    log.display()
+                );
+            }
+            if stop.load(Ordering::Relaxed) {
+                bail!("interrupted; run the same command again to continue");
+            }
+            if graph.jobs.iter().all(|j| markers::is_done(dir, j)) {
+                return Ok(());
+            }
+            bail!(
+                "no job can start: a dependency did not finish (see `steerlab experiment status {}`)",
+                dir.display()
+            );
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// Why a job's process ended without its done marker: its failure marker, else its log's
+/// last line.
+fn last_error(dir: &Path, job: &Job) -> String {
+    if let JobState::Failed(f) = markers::state(dir, job) {
+        return f.error;
+    }
+    std::fs::read_to_string(markers::log_path(dir, &job.id))
+        .ok()
+        .and_then(|l| {
+            l.lines()
+                .rev()
+                .find(|l| !l.trim().is_empty())
+                .map(str::to_string)
+        })
+        .unwrap_or_else(|| "it exited without finishing".into())
+}
+
+fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Result<Child> {
+    let log = markers::log_path(dir, &job.id);
+    if let Some(p) = log.parent() {
+        std::fs::create_dir_all(p).with_context(|| format!("creating {}", p.display()))?;
+    }
+    let out = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
+    let err = out.try_clone()?;
+    let mut cmd = Command::new(exe);
+    cmd.arg("experiment")
+        .arg("run-job")
+        .arg(dir)
+        .arg(&job.id)
+        .arg("--device")
+        .arg(device)
+        .env("OMP_NUM_THREADS", threads.to_string())
+        .env("MKL_NUM_THREADS", threads.to_string())
+        .env_remove("STEERLAB_THREADS")
+        .stdin(Stdio::null())
+        .stdout(out)
+        .stderr(err);
+    // SAFETY: prctl is async-signal-safe; the closure only makes the child die with this
+    // process (a killed scheduler leaves no job running; the next run redoes it).
+    #[cfg(target_os = "linux")]
+    #[allow(unsafe_code)]
+    unsafe {
+        use std::os::unix::process::CommandExt;
+        cmd.pre_exec(|| {
+            libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGKILL);
+            Ok(())
+        });
+    }
+    cmd.spawn()
+        .with_context(|| format!("starting {} for job {}", exe.display(), job.id))
+}
+
+/// Done / running / waiting counts and an ETA from measured job times.
+struct Tracker<'g> {
+    graph: &'g Graph,
+    workers: usize,
+    /// Seconds of finished jobs per cost class.
+    measured: HashMap<String, Vec<f64>>,
+    running: BTreeMap<String, Instant>,
+    last: Option<Instant>,
+}
+
+impl<'g> Tracker<'g> {
+    fn new(graph: &'g Graph, dir: &Path, workers: usize) -> Self {
+        let mut measured: HashMap<String, Vec<f64>> = HashMap::new();
+        for j in &graph.jobs {
+            if let JobState::Done(d) = markers::state(dir, j) {
+                measured.entry(j.cost_class()).or_default().push(d.seconds);
+            }
+        }
+        Self {
+            graph,
+            workers,
+            measured,
+            running: BTreeMap::new(),
+            last: None,
+        }
+    }
+
+    fn finished(&mut self, job: &Job, seconds: f64) {
+        self.running.remove(&job.id);
+        self.measured
+            .entry(job.cost_class())
+            .or_default()
+            .push(seconds);
+    }
+
+    fn estimate(&self, job: &Job) -> Option<f64> {
+        let v = self.measured.get(&job.cost_class())?;
+        Some(v.iter().sum::<f64>() / v.len() as f64)
+    }
+
+    fn report(&mut self, dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) {
+        if self
+            .last
+            .is_some_and(|t| t.elapsed() < Duration::from_secs(2))
+        {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let (mut done, mut waiting) = (0, 0);
+        let mut left = 0.0;
+        let mut known = true;
+        for j in &self.graph.jobs {
+            if markers::is_done(dir, j) {
+                done += 1;
+                continue;
+            }
+            let est = self.estimate(j);
+            known &= est.is_some();
+            let est = est.unwrap_or(0.0);
+            match self.running.get(&j.id) {
+                Some(t) => left += (est - t.elapsed().as_secs_f64()).max(0.0),
+                None => {
+                    waiting += 1;
+                    left += est;
+                }
+            }
+        }
+        on_event(Event::Jobs {
+            done,
+            running: self.running.len(),
+            waiting,
+            eta_s: known.then_some(left / self.workers as f64),
+        });
+    }
+}
+
+/// Submits the experiment `cfg` in `dir` to Slurm ([`crate::slurm`]), waits for its jobs and
+/// returns its `results.json`. Jobs already done are not submitted again.
+pub fn run_slurm(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    opts: &crate::slurm::SlurmOptions,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<Results> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let dir = &dir
+        .canonicalize()
+        .with_context(|| format!("resolving {}", dir.display()))?;
+    let graph = prepare(cfg, dir, "slurm")?;
+    let sub = crate::slurm::submit(dir, &graph, opts)?;
+    on_event(Event::Note(&format!(
+        "submitted {} jobs to Slurm; `steerlab experiment status {}` shows them",
+        sub.jobs.len(),
+        dir.display()
+    )));
+    crate::slurm::wait(
+        dir,
+        &graph,
+        &sub,
+        Duration::from_secs(1),
+        &mut |done, running, waiting| {
+            on_event(Event::Jobs {
+                done,
+                running,
+                waiting,
+                eta_s: None,
+            })
+        },
+    )?;
+    crate::job::write_timings(&graph, dir)?;
+    Ok(Results::read(dir)?)
+}
+
+/// `steerlab experiment status DIR`: per stage how many jobs are done, running, failed or
+/// waiting, then every job that is not done, with its pid or Slurm id, error and log.
+pub fn status(dir: &Path) -> Result<String> {
+    let cfg = crate::job::read_config(dir)?;
+    let graph = Graph::of(&cfg);
+    let mut counts: BTreeMap<&str, [usize; 4]> = BTreeMap::new();
+    let mut lines = Vec::new();
+    for j in &graph.jobs {
+        let c = counts.entry(j.stage()).or_default();
+        match markers::state(dir, j) {
+            JobState::Done(_) => c[0] += 1,
+            JobState::Started(s) => {
+                let alive = markers::process_alive(&s);
+                let what = match (alive, &s.slurm_job_id) {
+                    (Some(true), _) => format!("running (pid {} on {})", s.pid, s.host),
+                    (Some(false), _) => "killed before it finished (the next run redoes it)".into(),
+                    (None, Some(id)) => format!("running on {} (Slurm job {id})", s.host),
+                    (None, None) => format!("running on {} (pid {})", s.host, s.pid),
+                };
+                if alive == Some(false) {
+                    c[3] += 1;
+                } else {
+                    c[1] += 1;
+                }
+                lines.push(format!("  {:<40} {what}", j.id));
+            }
+            JobState::Failed(f) => {
+                c[2] += 1;
+                lines.push(format!(
+                    "  {:<40} FAILED: {}\n  {:<40} log: {}",
+                    j.id, f.error, "", f.log
+                ));
+            }
+            JobState::Waiting => c[3] += 1,
+        }
+    }
+    let mut text = format!("{}: {} jobs\n", dir.display(), graph.jobs.len());
+    for (stage, [d, r, f, w]) in &counts {
+        text += &format!("  {stage:<10} {d:>4} done {r:>4} running {f:>4} failed {w:>4} waiting\n");
+    }
+    for l in lines {
+        text += &l;
+        text.push('\n');
+    }
+    Ok(text)
+}

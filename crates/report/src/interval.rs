@@ -1,0 +1,761 @@
+//! Seed-paired intervals of a difference between two training strategies, counting both
+//! sources of variation: training randomness (the seeds) and test-set sampling (the test
+//! blocks). Pure functions; the findings ([`crate::findings`]) feed them per-block sums read
+//! from the run folders.
+//!
+//! ## The estimator
+//!
+//! Strategy A (the baseline) and strategy B were each trained once per seed `s = 1 … n` and
+//! evaluated on one shared test set of `B` blocks (a route, or a time block of a drive: the
+//! unit inside which frames are correlated). A metric that is a weighted mean over test items
+//! (the MSE: squared errors over frames; a saliency share: shares over images) is given per
+//! seed and block as a sum of the paired differences `Δ[s][b] = Σ_{i∈b} (x_B,i − x_A,i)` and a
+//! weight `w[s][b]` (frames or images of the block). Then
+//!
+//! - `d_s = Σ_b Δ[s][b] / W_s` (with `W_s = Σ_b w[s][b]`) is seed `s`'s paired difference and
+//!   `d̄` their mean;
+//! - `a = s²_seed / n`, where `s²_seed` is the sample variance of the `d_s`: training
+//!   randomness. All seeds share the test set, so the spread between seeds does not contain
+//!   the test set's sampling variance;
+//! - `b = s²_test`, the sampling variance of `d̄` over test sets, from the blocks: `d̄` is a
+//!   ratio (frame-weighted) mean, whose linearisation gives seed `s` in block `b` the
+//!   influence `z[s][b] = (Δ[s][b] − d_s · w[s][b]) / W_s` (`Σ_b z[s][b] = 0`). The cluster
+//!   variance of the seed-averaged influences `z̄_b`, `B/(B−1) · Σ_b z̄_b²`, is the analytic
+//!   counterpart of a block bootstrap of `d̄` (whose variance converges to `(B−1)/B` times
+//!   it): exact, free of a resampling seed, and fast enough for the coverage test. Its
+//!   expectation holds, besides the test set's common effect, `1/n` of the seed × block
+//!   interaction (each seed's model errs differently on each route), which the spread of the
+//!   `d_s` already contains; counting it twice made the interval cover 98–99 % in the
+//!   coverage test. So `b` subtracts the interaction's share,
+//!   `B/(B−1) · Σ_b Σ_s (z[s][b] − z̄_b)² / (n (n − 1))` (a method-of-moments, two-way
+//!   ANOVA estimate), truncated at 0; with one seed nothing is subtracted;
+//! - the interval is `d̄ ± t_{ν, 0.975} · √(a + b)` with the Satterthwaite degrees of freedom
+//!   `ν = (a + b)² / (a² / (n − 1) + b² / (B − 1))`.
+//!
+//! With one seed the seed term cannot be estimated: the interval is the test-only one
+//! (`ν = B − 1`), labelled "one seed: training randomness not counted".
+//!
+//! The smallest difference the comparison could detect with 80 % power (two-sided 5 % test),
+//! from the study's own variances, is `MDD = (t_{ν, 0.975} + t_{ν, 0.80}) · √(a + b)`.
+//!
+//! The coverage test in this module simulates studies with skewed (squared-error) per-frame
+//! errors, AR(1)-correlated frames within 20 blocks, per-seed training effects and a strategy ×
+//! block interaction, with a true difference of 0, and checks that the interval contains 0 in
+//! 92–98 % of 1,000 studies for 3 and for 5 seeds (`examples/interval_coverage.rs` prints the
+//! coverage and the power).
+//!
+//! Student-t quantiles are computed here ([`t_quantile`]: the regularised incomplete beta
+//! function by its continued fraction, inverted by bisection) rather than with a statistics
+//! crate: two functions did not justify a dependency tree (`statrs` brings `nalgebra`) on a
+//! two-core build machine.
+
+use std::collections::BTreeMap;
+
+/// A seed-paired comparison's interval of the difference `B − A` of a metric.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PairedInterval {
+    /// `d̄`: the mean over seeds of the per-seed paired difference.
+    pub diff: f64,
+    /// Seeds paired.
+    pub seeds: usize,
+    /// Test blocks (or, for a test variance not computed from blocks, its degrees of freedom
+    /// plus one).
+    pub blocks: usize,
+    /// `s²_seed / n`, the training-randomness part of the variance of `d̄`; `None` with one
+    /// seed (not estimable).
+    pub seed_var: Option<f64>,
+    /// `s²_test`, the test-set sampling part of the variance of `d̄`.
+    pub test_var: f64,
+    /// Standard error `√(seed_var + test_var)`.
+    pub se: f64,
+    /// Satterthwaite degrees of freedom (infinite when both variances are 0).
+    pub df: f64,
+    /// The 95 % interval `d̄ ± t_{ν,0.975} · se`.
+    pub ci95: [f64; 2],
+    /// The smallest true difference detectable with 80 % power at the 5 % level:
+    /// `(t_{ν,0.975} + t_{ν,0.80}) · se`.
+    pub mdd80: f64,
+}
+
+impl PairedInterval {
+    /// Whether the interval contains 0 ("no significant difference").
+    pub fn contains_zero(&self) -> bool {
+        self.ci95[0] <= 0.0 && 0.0 <= self.ci95[1]
+    }
+
+    /// Whether only one seed was paired, so the interval counts test-set sampling only.
+    pub fn one_seed(&self) -> bool {
+        self.seed_var.is_none()
+    }
+}
+
+/// The test-set sampling variance of a seed-averaged difference and the degrees of freedom it
+/// rests on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TestVariance {
+    /// Variance of `d̄` over test sets.
+    pub var: f64,
+    /// Degrees of freedom of that estimate (blocks − 1 for a block variance).
+    pub df: f64,
+}
+
+/// Per-block sums of paired differences of one metric: `delta[s][b]` and weights `w[s][b]`
+/// (seed `s`, block `b`; see the module docs). Build it with [`BlockSums::from_items`] or
+/// [`BlockSums::push_seed`].
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct BlockSums {
+    delta: Vec<Vec<f64>>,
+    weight: Vec<Vec<f64>>,
+    blocks: usize,
+}
+
+impl BlockSums {
+    /// No seeds yet, over `blocks` blocks.
+    pub fn new(blocks: usize) -> Self {
+        Self {
+            delta: Vec::new(),
+            weight: Vec::new(),
+            blocks,
+        }
+    }
+
+    /// Adds one seed's per-block sums of `x_B − x_A` and weights (both of length `blocks`).
+    ///
+    /// # Panics
+    ///
+    /// When a slice's length is not the block count.
+    pub fn push_seed(&mut self, delta: Vec<f64>, weight: Vec<f64>) {
+        assert_eq!(delta.len(), self.blocks, "delta per block");
+        assert_eq!(weight.len(), self.blocks, "weight per block");
+        self.delta.push(delta);
+        self.weight.push(weight);
+    }
+
+    /// From per-item paired values: for each seed, `(block key, x_A, x_B)` per item (a frame
+    /// and its squared errors under both models, an image and its shares). Blocks are the
+    /// distinct keys over all seeds, in key order; every item weighs 1.
+    pub fn from_items<K: Ord + Clone>(seeds: &[Vec<(K, f64, f64)>]) -> Self {
+        let keys: BTreeMap<K, usize> = {
+            let mut m = BTreeMap::new();
+            for (k, _, _) in seeds.iter().flatten() {
+                m.entry(k.clone()).or_insert(0);
+            }
+            m.into_keys().enumerate().map(|(i, k)| (k, i)).collect()
+        };
+        let mut out = Self::new(keys.len());
+        for items in seeds {
+            let mut delta = vec![0.0; keys.len()];
+            let mut weight = vec![0.0; keys.len()];
+            for (k, a, b) in items {
+                let i = keys[k];
+                delta[i] += b - a;
+                weight[i] += 1.0;
+            }
+            out.push_seed(delta, weight);
+        }
+        out
+    }
+
+    /// Seeds added.
+    pub fn seeds(&self) -> usize {
+        self.delta.len()
+    }
+
+    /// Blocks.
+    pub fn blocks(&self) -> usize {
+        self.blocks
+    }
+
+    /// Blocks that hold at least one item of some seed.
+    pub fn used_blocks(&self) -> usize {
+        (0..self.blocks)
+            .filter(|&b| self.weight.iter().any(|w| w[b] > 0.0))
+            .count()
+    }
+
+    /// Shifts every item's `x_B` by `shift` (adds `shift · w` to each block's difference): a
+    /// true difference of `shift` added to the metric, as the power calculation uses it.
+    pub fn shifted(&self, shift: f64) -> Self {
+        let mut s = self.clone();
+        for (d, w) in s.delta.iter_mut().zip(&self.weight) {
+            for (d, w) in d.iter_mut().zip(w) {
+                *d += shift * w;
+            }
+        }
+        s
+    }
+
+    /// Each seed's paired difference `d_s` (`None` for a seed without items).
+    pub fn per_seed(&self) -> Vec<Option<f64>> {
+        self.delta
+            .iter()
+            .zip(&self.weight)
+            .map(|(d, w)| {
+                let ws: f64 = w.iter().sum();
+                (ws > 0.0).then(|| d.iter().sum::<f64>() / ws)
+            })
+            .collect()
+    }
+
+    /// The test-set sampling variance of the seed-averaged difference over the used blocks
+    /// (module docs): the cluster variance of the seed-averaged block influences, less the
+    /// seed × block interaction that [`seed_paired_interval`]'s seed term already counts;
+    /// `None` without seeds, with a seed without items, or with fewer than 2 used blocks.
+    pub fn test_variance(&self) -> Option<TestVariance> {
+        let d: Vec<f64> = self.per_seed().into_iter().collect::<Option<_>>()?;
+        let n = d.len();
+        let used = self.used_blocks();
+        if n == 0 || used < 2 {
+            return None;
+        }
+        let totals: Vec<f64> = self.weight.iter().map(|w| w.iter().sum()).collect();
+        let (mut common, mut interaction) = (0.0, 0.0);
+        for b in 0..self.blocks {
+            if self.weight.iter().all(|w| w[b] == 0.0) {
+                continue;
+            }
+            let z: Vec<f64> = (0..n)
+                .map(|s| (self.delta[s][b] - d[s] * self.weight[s][b]) / totals[s])
+                .collect();
+            let mean = z.iter().sum::<f64>() / n as f64;
+            common += mean * mean;
+            interaction += z.iter().map(|v| (v - mean).powi(2)).sum::<f64>();
+        }
+        let k = used as f64;
+        let mut var = k / (k - 1.0) * common;
+        if n > 1 {
+            // E[Σ_b z̄_b²] = (common test effect) + (interaction)/n, and the interaction is
+            // also in the spread of the d_s (s²_seed): take it out here so it counts once.
+            let nf = n as f64;
+            var = (var - k / (k - 1.0) * interaction / (nf * (nf - 1.0))).max(0.0);
+        }
+        Some(TestVariance { var, df: k - 1.0 })
+    }
+
+    /// The seed-paired interval ([`seed_paired_interval`]) of these sums.
+    pub fn interval(&self) -> Option<PairedInterval> {
+        let d: Vec<f64> = self.per_seed().into_iter().collect::<Option<_>>()?;
+        let t = self.test_variance()?;
+        seed_paired_interval(&d, t)
+    }
+}
+
+/// The seed-paired interval from the per-seed differences `d_s` and the test-set variance of
+/// their mean (module docs); `None` when `d` is empty or a number is not finite.
+pub fn seed_paired_interval(d: &[f64], test: TestVariance) -> Option<PairedInterval> {
+    let n = d.len();
+    if n == 0 || d.iter().any(|v| !v.is_finite()) || !test.var.is_finite() || test.var < 0.0 {
+        return None;
+    }
+    let mean = d.iter().sum::<f64>() / n as f64;
+    let seed_var = (n > 1)
+        .then(|| d.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1) as f64 / n as f64);
+    let a = seed_var.unwrap_or(0.0);
+    let b = test.var;
+    let df = match seed_var {
+        _ if a + b == 0.0 => f64::INFINITY,
+        Some(_) => {
+            let den = a * a / (n - 1) as f64 + if b > 0.0 { b * b / test.df } else { 0.0 };
+            (a + b).powi(2) / den
+        }
+        None => test.df,
+    };
+    let se = (a + b).sqrt();
+    let t975 = t_quantile(0.975, df);
+    let t80 = t_quantile(0.80, df);
+    Some(PairedInterval {
+        diff: mean,
+        seeds: n,
+        blocks: test.df.round() as usize + 1,
+        seed_var,
+        test_var: b,
+        se,
+        df,
+        ci95: [mean - t975 * se, mean + t975 * se],
+        mdd80: (t975 + t80) * se,
+    })
+}
+
+/// The `p`-quantile of Student's t distribution with `df` degrees of freedom (`df > 0`, not
+/// necessarily an integer; infinite `df` gives the standard normal quantile), for
+/// `0 < p < 1`. Accurate to about 1e-10 relative.
+///
+/// # Panics
+///
+/// When `p` is not in (0, 1) or `df` is not positive.
+pub fn t_quantile(p: f64, df: f64) -> f64 {
+    assert!(p > 0.0 && p < 1.0, "p = {p} must be in (0, 1)");
+    assert!(df > 0.0, "df = {df} must be positive");
+    if p == 0.5 {
+        return 0.0;
+    }
+    if p < 0.5 {
+        return -t_quantile(1.0 - p, df);
+    }
+    if df > 1e7 {
+        return normal_quantile(p);
+    }
+    // For t > 0: P(T > t) = I_x(ν/2, 1/2) / 2 with x = ν / (ν + t²), decreasing in t.
+    // Solve I_x = 2(1 − p) for x by bisection (I_x increases with x).
+    let target = 2.0 * (1.0 - p);
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi {
+            break;
+        }
+        if inc_beta(mid, df / 2.0, 0.5) < target {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let x = 0.5 * (lo + hi);
+    (df * (1.0 - x) / x).sqrt()
+}
+
+/// The standard normal quantile (P. J. Acklam's rational approximation, refined by one Halley
+/// step on the complementary error function).
+fn normal_quantile(p: f64) -> f64 {
+    const A: [f64; 6] = [
+        -3.969_683_028_665_376e1,
+        2.209_460_984_245_205e2,
+        -2.759_285_104_469_687e2,
+        1.383_577_518_672_69e2,
+        -3.066_479_806_614_716e1,
+        2.506_628_277_459_239,
+    ];
+    const B: [f64; 5] = [
+        -5.447_609_879_822_406e1,
+        1.615_858_368_580_409e2,
+        -1.556_989_798_598_866e2,
+        6.680_131_188_771_972e1,
+        -1.328_068_155_288_572e1,
+    ];
+    const C: [f64; 6] = [
+        -7.784_894_002_430_293e-3,
+        -3.223_964_580_411_365e-1,
+        -2.400_758_277_161_838,
+        -2.549_732_539_343_734,
+        4.374_664_141_464_968,
+        2.938_163_982_698_783,
+    ];
+    const D: [f64; 4] = [
+        7.784_695_709_041_462e-3,
+        3.224_671_290_700_398e-1,
+        2.445_134_137_142_996,
+        3.754_408_661_907_416,
+    ];
+    let tail = |q: f64| {
+        let r = (-2.0 * q.ln()).sqrt();
+        (((((C[0] * r + C[1]) * r + C[2]) * r + C[3]) * r + C[4]) * r + C[5])
+            / ((((D[0] * r + D[1]) * r + D[2]) * r + D[3]) * r + 1.0)
+    };
+    let x = if p < 0.02425 {
+        tail(p)
+    } else if p > 1.0 - 0.02425 {
+        -tail(1.0 - p)
+    } else {
+        let q = p - 0.5;
+        let r = q * q;
+        (((((A[0] * r + A[1]) * r + A[2]) * r + A[3]) * r + A[4]) * r + A[5]) * q
+            / (((((B[0] * r + B[1]) * r + B[2]) * r + B[3]) * r + B[4]) * r + 1.0)
+    };
+    // Halley refinement with Φ(x) = erfc(−x/√2)/2.
+    let e = 0.5 * erfc(-x / std::f64::consts::SQRT_2) - p;
+    let u = e * (2.0 * std::f64::consts::PI).sqrt() * (x * x / 2.0).exp();
+    x - u / (1.0 + x * u / 2.0)
+}
+
+/// The complementary error function (W. J. Cody's rational Chebyshev approximation as in
+/// Numerical Recipes' `erfcc`, fractional error below 1.2e-7; one Halley step on top of
+/// Acklam's approximation makes the normal quantile accurate to about 1e-9).
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let r = t
+        * (-z * z - 1.265_512_23
+            + t * (1.000_023_68
+                + t * (0.374_091_96
+                    + t * (0.096_784_18
+                        + t * (-0.186_288_06
+                            + t * (0.278_868_07
+                                + t * (-1.135_203_98
+                                    + t * (1.488_515_87
+                                        + t * (-0.822_152_23 + t * 0.170_872_77)))))))))
+            .exp();
+    if x >= 0.0 { r } else { 2.0 - r }
+}
+
+/// `ln Γ(x)` for `x > 0` (Lanczos approximation, g = 7, 9 terms; about 1e-15 relative).
+fn ln_gamma(x: f64) -> f64 {
+    const G: f64 = 7.0;
+    const COEF: [f64; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        // Reflection: Γ(x) Γ(1 − x) = π / sin(πx).
+        let pi = std::f64::consts::PI;
+        return (pi / (pi * x).sin()).ln() - ln_gamma(1.0 - x);
+    }
+    let x = x - 1.0;
+    let mut a = COEF[0];
+    let t = x + G + 0.5;
+    for (i, c) in COEF.iter().enumerate().skip(1) {
+        a += c / (x + i as f64);
+    }
+    0.5 * (2.0 * std::f64::consts::PI).ln() + (x + 0.5) * t.ln() - t + a.ln()
+}
+
+/// The regularised incomplete beta function `I_x(a, b)` (continued fraction by the modified
+/// Lentz method, as in Numerical Recipes' `betai`).
+fn inc_beta(x: f64, a: f64, b: f64) -> f64 {
+    if x <= 0.0 {
+        return 0.0;
+    }
+    if x >= 1.0 {
+        return 1.0;
+    }
+    let ln_front = ln_gamma(a + b) - ln_gamma(a) - ln_gamma(b) + a * x.ln() + b * (1.0 - x).ln();
+    let front = ln_front.exp();
+    if x < (a + 1.0) / (a + b + 2.0) {
+        front * beta_cf(x, a, b) / a
+    } else {
+        1.0 - front * beta_cf(1.0 - x, b, a) / b
+    }
+}
+
+fn beta_cf(x: f64, a: f64, b: f64) -> f64 {
+    const TINY: f64 = 1e-300;
+    let (qab, qap, qam) = (a + b, a + 1.0, a - 1.0);
+    let mut c = 1.0;
+    let floor = |v: f64| if v.abs() < TINY { TINY } else { v };
+    let mut d = 1.0 / floor(1.0 - qab * x / qap);
+    let mut h = d;
+    // One Lentz step with coefficient `aa`: returns the factor that multiplies `h`.
+    let step = |aa: f64, c: &mut f64, d: &mut f64| {
+        *d = 1.0 / floor(1.0 + aa * *d);
+        *c = floor(1.0 + aa / *c);
+        *d * *c
+    };
+    for m in 1..10_000 {
+        let m = m as f64;
+        let m2 = 2.0 * m;
+        h *= step(m * (b - m) * x / ((qam + m2) * (a + m2)), &mut c, &mut d);
+        let del = step(
+            -(a + m) * (qab + m) * x / ((a + m2) * (qap + m2)),
+            &mut c,
+            &mut d,
+        );
+        h *= del;
+        if (del - 1.0).abs() < 1e-15 {
+            break;
+        }
+    }
+    h
+}
+
+/// Simulated studies for the coverage and power of [`BlockSums::interval`]: the model of the
+/// coverage test, shared with `examples/interval_coverage.rs`.
+pub mod simulation {
+    use rand_chacha::ChaCha8Rng;
+    use rand_chacha::rand_core::{Rng, SeedableRng};
+
+    use super::BlockSums;
+
+    /// Test blocks (routes) per simulated study: the default study's 20.
+    pub const BLOCKS: usize = 20;
+    /// Frames of a block: uniform in this range.
+    pub const FRAMES: (usize, usize) = (50, 100);
+    /// AR(1) correlation of neighbouring frames within a block.
+    pub const RHO: f64 = 0.9;
+
+    /// Standard normal draws (Box–Muller) from a seeded ChaCha8.
+    pub struct Normal {
+        rng: ChaCha8Rng,
+        spare: Option<f64>,
+    }
+
+    impl Normal {
+        /// Seeded.
+        pub fn new(seed: u64) -> Self {
+            Self {
+                rng: ChaCha8Rng::seed_from_u64(seed),
+                spare: None,
+            }
+        }
+
+        /// Uniform in (0, 1).
+        pub fn uniform(&mut self) -> f64 {
+            ((self.rng.next_u64() >> 11) as f64 + 0.5) / (1u64 << 53) as f64
+        }
+
+        /// One N(0, 1) draw.
+        pub fn draw(&mut self) -> f64 {
+            if let Some(z) = self.spare.take() {
+                return z;
+            }
+            let (u, v) = (self.uniform(), self.uniform());
+            let r = (-2.0 * u.ln()).sqrt();
+            let th = 2.0 * std::f64::consts::PI * v;
+            self.spare = Some(r * th.sin());
+            r * th.cos()
+        }
+    }
+
+    /// One simulated study with `seeds` seeds and a true difference of 0: the per-block sums
+    /// of the paired squared-error differences (B − A).
+    ///
+    /// The model: a block `b` (a route) has `m_b` frames, a difficulty scale `σ_b`
+    /// (log-normal) and, per strategy, an interaction `γ_{X,b}` (the strategy is better or
+    /// worse on that route). Frame `t`'s error of strategy X, seed s is
+    /// `σ_b · (h_{b,t} + γ_{X,b} + u_{X,s} + 0.7 · ε_{X,s,b,t})`, where `h` (shared by all
+    /// models: a hard stretch is hard for every model) and `ε` (the model's own error) are
+    /// AR(1) with ρ = [`RHO`] and `u_{X,s}` is the seed's training effect (a bias). The
+    /// squared error is the per-frame metric: skewed like a real squared error. A and B are
+    /// exchangeable, so the population difference of their MSEs is 0, while the sampled test
+    /// set (its `σ_b`, `γ_b`) and the seeds both move the observed one.
+    pub fn null_study(g: &mut Normal, seeds: usize) -> BlockSums {
+        let mut sums = BlockSums::new(BLOCKS);
+        let mut delta = vec![vec![0.0; BLOCKS]; seeds];
+        let mut weight = vec![vec![0.0; BLOCKS]; seeds];
+        let u: Vec<[f64; 2]> = (0..seeds)
+            .map(|_| [0.5 * g.draw(), 0.5 * g.draw()])
+            .collect();
+        let innov = (1.0 - RHO * RHO).sqrt();
+        for b in 0..BLOCKS {
+            let m = FRAMES.0 + (g.uniform() * (FRAMES.1 - FRAMES.0 + 1) as f64) as usize;
+            let m = m.min(FRAMES.1);
+            let sigma = (0.4 * g.draw()).exp();
+            let gamma = [0.4 * g.draw(), 0.4 * g.draw()];
+            let mut h = g.draw();
+            let mut eps: Vec<[f64; 2]> = (0..seeds).map(|_| [g.draw(), g.draw()]).collect();
+            for t in 0..m {
+                if t > 0 {
+                    h = RHO * h + innov * g.draw();
+                    for e in eps.iter_mut() {
+                        e[0] = RHO * e[0] + innov * g.draw();
+                        e[1] = RHO * e[1] + innov * g.draw();
+                    }
+                }
+                for s in 0..seeds {
+                    let err = |x: usize| sigma * (h + gamma[x] + u[s][x] + 0.7 * eps[s][x]);
+                    let (ea, eb) = (err(0), err(1));
+                    delta[s][b] += eb * eb - ea * ea;
+                    weight[s][b] += 1.0;
+                }
+            }
+        }
+        for (d, w) in delta.into_iter().zip(weight) {
+            sums.push_seed(d, w);
+        }
+        sums
+    }
+
+    /// Coverage and power of the interval over `studies` simulated studies of `seeds` seeds.
+    #[derive(Debug, Clone, PartialEq)]
+    pub struct Coverage {
+        /// Seeds per study.
+        pub seeds: usize,
+        /// Studies simulated.
+        pub studies: usize,
+        /// Share of null studies whose interval contains 0.
+        pub coverage: f64,
+        /// The sd of the per-seed paired difference `d_s` (√ of the mean over studies of the
+        /// within-study variance of `d_s`): the unit of the power's shifts.
+        pub seed_sd: f64,
+        /// (shift in units of `seed_sd`, share of studies whose interval excludes 0 when B's
+        /// per-frame squared errors are shifted by it).
+        pub power: Vec<(f64, f64)>,
+        /// Mean over studies of the minimum detectable difference, in units of `seed_sd`.
+        pub mean_mdd80: f64,
+    }
+
+    impl Coverage {
+        /// A Markdown table row: `| seeds | coverage | power at each shift … | mean MDD |`.
+        pub fn markdown_row(&self) -> String {
+            let power: Vec<String> = self
+                .power
+                .iter()
+                .map(|(_, p)| format!("{:.1} %", 100.0 * p))
+                .collect();
+            format!(
+                "| {} | {:.1} % | {} | {:.2} sd |",
+                self.seeds,
+                100.0 * self.coverage,
+                power.join(" | "),
+                self.mean_mdd80
+            )
+        }
+    }
+
+    /// Simulates `studies` studies of `seeds` seeds (seeded by `seed`) and measures the
+    /// coverage of 0 and the power at `shifts` (in sd of the per-seed paired difference).
+    pub fn coverage(seeds: usize, studies: usize, shifts: &[f64], seed: u64) -> Coverage {
+        let mut g = Normal::new(seed);
+        let all: Vec<BlockSums> = (0..studies).map(|_| null_study(&mut g, seeds)).collect();
+        let mut covered = 0usize;
+        let mut var_sum = 0.0;
+        let mut mdd = 0.0;
+        for s in &all {
+            let i = s.interval().expect("a simulated study has an interval");
+            covered += usize::from(i.contains_zero());
+            var_sum += i.seed_var.expect("several seeds") * seeds as f64;
+            mdd += i.mdd80;
+        }
+        let seed_sd = (var_sum / studies as f64).sqrt();
+        let power = shifts
+            .iter()
+            .map(|&k| {
+                let hits = all
+                    .iter()
+                    .filter(|s| {
+                        !s.shifted(k * seed_sd)
+                            .interval()
+                            .expect("an interval")
+                            .contains_zero()
+                    })
+                    .count();
+                (k, hits as f64 / studies as f64)
+            })
+            .collect();
+        Coverage {
+            seeds,
+            studies,
+            coverage: covered as f64 / studies as f64,
+            seed_sd,
+            power,
+            mean_mdd80: mdd / studies as f64 / seed_sd,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn t_quantiles_match_tables() {
+        // Reference values: R's qt(p, df), checked by numerical integration of the density.
+        for (p, df, q) in [
+            (0.975, 2.0, 4.302_652_729_911_275),
+            (0.975, 4.0, 2.776_445_105_197_793),
+            (0.975, 19.0, 2.093_024_054_408_263),
+            (0.975, 1.0, 12.706_204_736_174_7),
+            (0.80, 2.0, 1.060_660_171_779_821),
+            (0.80, 19.0, 0.860_950_550_268_933),
+            (0.975, 3.5, 2.940_088_637_982_54),
+            (0.975, f64::INFINITY, 1.959_963_984_540_054),
+            (0.80, 1e9, 0.841_621_233_572_914_3),
+        ] {
+            let got = t_quantile(p, df);
+            assert!(
+                (got - q).abs() < 1e-7 * q.max(1.0),
+                "t({p}, {df}) = {got}, not {q}"
+            );
+        }
+        assert_eq!(t_quantile(0.5, 3.0), 0.0);
+        assert!((t_quantile(0.025, 4.0) + 2.776_445_105_197_793).abs() < 1e-7);
+        // Large df approaches the normal quantile from above.
+        let big = t_quantile(0.975, 5e6);
+        assert!(big > 1.959_963_98 && big < 1.959_965, "{big}");
+    }
+
+    #[test]
+    fn identical_models_give_a_zero_width_interval_at_zero() {
+        let items: Vec<Vec<(u32, f64, f64)>> = (0..3)
+            .map(|_| (0..40).map(|i| (i / 10, i as f64, i as f64)).collect())
+            .collect();
+        let i = BlockSums::from_items(&items).interval().unwrap();
+        assert_eq!((i.diff, i.ci95, i.seeds, i.blocks), (0.0, [0.0, 0.0], 3, 4));
+        assert!(i.contains_zero() && i.df.is_infinite());
+    }
+
+    #[test]
+    fn a_hand_computed_study() {
+        // Two seeds, two blocks of one frame each, weights 1: Δ[s][b].
+        let mut s = BlockSums::new(2);
+        s.push_seed(vec![1.0, 3.0], vec![1.0, 1.0]); // d_1 = 2
+        s.push_seed(vec![2.0, 6.0], vec![1.0, 1.0]); // d_2 = 4
+        assert_eq!(s.per_seed(), vec![Some(2.0), Some(4.0)]);
+        // z[s][b] = (Δ − d_s)/2: seed 1 (−0.5, +0.5), seed 2 (−1, +1); z̄ = (−0.75, +0.75).
+        // Cluster variance 2 · (2 · 0.75²) = 2.25, less the interaction counted by the seed
+        // term: 2 · (4 · 0.25²) / (2 · 1) = 0.25; b = 2.
+        let t = s.test_variance().unwrap();
+        assert!((t.var - 2.0).abs() < 1e-12, "{t:?}");
+        assert_eq!(t.df, 1.0);
+        let i = s.interval().unwrap();
+        // a = var(2, 4) / 2 = 1; ν = 3² / (1²/1 + 2²/1) = 1.8.
+        let nu = 1.8;
+        assert!((i.df - nu).abs() < 1e-12, "{}", i.df);
+        assert!((i.se - 3f64.sqrt()).abs() < 1e-12);
+        let h = t_quantile(0.975, nu) * i.se;
+        assert!((i.ci95[0] - (3.0 - h)).abs() < 1e-9 && (i.ci95[1] - (3.0 + h)).abs() < 1e-9);
+        let mdd = (t_quantile(0.975, nu) + t_quantile(0.8, nu)) * i.se;
+        assert!((i.mdd80 - mdd).abs() < 1e-9);
+        assert_eq!(i.seed_var, Some(1.0));
+    }
+
+    #[test]
+    fn one_seed_gives_the_test_only_interval() {
+        let items = vec![
+            (0..60)
+                .map(|i| (i / 10, 1.0, 1.0 + (i % 3) as f64))
+                .collect(),
+        ];
+        let s = BlockSums::from_items(&items);
+        let i = s.interval().unwrap();
+        assert!(i.one_seed() && i.seed_var.is_none());
+        assert_eq!(i.df, 5.0);
+        assert_eq!(i.test_var, s.test_variance().unwrap().var);
+        assert!((i.diff - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_shift_moves_the_difference_and_not_the_variances() {
+        let mut g = simulation::Normal::new(3);
+        let s = simulation::null_study(&mut g, 3);
+        let (a, b) = (s.interval().unwrap(), s.shifted(2.5).interval().unwrap());
+        assert!((b.diff - a.diff - 2.5).abs() < 1e-9);
+        assert!((b.se - a.se).abs() < 1e-9 * a.se.max(1.0));
+    }
+
+    #[test]
+    fn too_few_blocks_or_no_items_give_none() {
+        let one_block = vec![vec![(0u8, 1.0, 2.0), (0, 1.0, 3.0)]];
+        assert!(BlockSums::from_items(&one_block).interval().is_none());
+        let empty: Vec<Vec<(u8, f64, f64)>> = vec![vec![]];
+        assert!(BlockSums::from_items(&empty).interval().is_none());
+        assert!(seed_paired_interval(&[], TestVariance { var: 1.0, df: 3.0 }).is_none());
+    }
+
+    /// The coverage test: 1,000 simulated null studies (a true difference of 0) per seed
+    /// count; the interval must contain 0 in 92–98 % of them. Power grows with the shift.
+    #[test]
+    fn coverage_of_zero_is_near_95_percent_for_3_and_5_seeds() {
+        for (seeds, seed) in [(3, 14), (5, 15)] {
+            let c = simulation::coverage(seeds, 1000, &[1.0, 2.0, 4.0], seed);
+            // | seeds | coverage | power at 1, 2, 4 sd | mean MDD |
+            eprintln!("{}", c.markdown_row());
+            assert!(
+                (0.92..=0.98).contains(&c.coverage),
+                "{seeds} seeds: coverage {}",
+                c.coverage
+            );
+            assert!(
+                c.power.windows(2).all(|w| w[1].1 > w[0].1),
+                "power must grow with the shift: {:?}",
+                c.power
+            );
+            assert!(c.power[2].1 > 0.5, "{:?}", c.power);
+        }
+    }
+}

@@ -1,0 +1,410 @@
+//! The study as a graph of jobs: data → pretraining (arch, flip, seed) → fine-tuning →
+//! evaluation → saliency → report. Every job has an id (a file-name- and Slurm-safe string),
+//! the ids it depends on, and a hash of everything it reads: its part of the configuration,
+//! `threads_per_job` and the hashes of the jobs it depends on. A job whose done-marker holds its
+//! current hash is finished; a change of the configuration changes exactly the hashes of the
+//! affected jobs and their dependants, which are then redone.
+//!
+//! Markers live in `DIR/jobs/` ([`markers`](crate::markers)), one file per job, so that jobs
+//! running on several machines of a cluster never share a lock.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+use steerlab_spec::Arch;
+
+use crate::config::ExperimentConfig;
+use crate::layout::files;
+use crate::plan::{PlannedRun, plan};
+use crate::strategy::Side;
+
+/// What a job does.
+#[derive(Debug, Clone, PartialEq)]
+pub enum JobKind {
+    /// Simulates (and selects) a dataset, or checks the user's `.steer` file.
+    Data(DataJob),
+    /// Trains one run (pretraining or fine-tuning).
+    Train(PlannedRun),
+    /// Evaluates a run's best checkpoint on the test set.
+    Eval(PlannedRun),
+    /// Saliency and lane regions of a run's model on its sample of test images.
+    Saliency(PlannedRun),
+    /// `results.json`, Table I, the figures, the findings and the HTML report.
+    Report,
+}
+
+/// The three datasets of a study.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum DataJob {
+    /// The right-hand drive.
+    Source,
+    /// The left-hand drive (train / val, and test when it has no held-out routes).
+    Target,
+    /// The held-out left-hand routes.
+    Test,
+}
+
+impl DataJob {
+    /// `source`, `target`, `test`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            DataJob::Source => "source",
+            DataJob::Target => "target",
+            DataJob::Test => "test",
+        }
+    }
+}
+
+/// One job of the graph.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Job {
+    /// `data-source`, `train-pilotnet-source-s1`, `eval-…`, `saliency-…`, `report`.
+    pub id: String,
+    /// What it does.
+    pub kind: JobKind,
+    /// The jobs that must finish first.
+    pub deps: Vec<String>,
+    /// SHA-256 (hex) of its inputs and of its dependencies' hashes.
+    pub hash: String,
+}
+
+impl Job {
+    /// The stage: `data`, `train`, `eval`, `saliency` or `report`.
+    pub fn stage(&self) -> &'static str {
+        match self.kind {
+            JobKind::Data(_) => "data",
+            JobKind::Train(_) => "train",
+            JobKind::Eval(_) => "eval",
+            JobKind::Saliency(_) => "saliency",
+            JobKind::Report => "report",
+        }
+    }
+
+    /// The planned run of a train, eval or saliency job.
+    pub fn run(&self) -> Option<&PlannedRun> {
+        match &self.kind {
+            JobKind::Train(r) | JobKind::Eval(r) | JobKind::Saliency(r) => Some(r),
+            _ => None,
+        }
+    }
+
+    /// Jobs of the same cost class share it (an ETA guesses a waiting job's time from the
+    /// finished jobs of its class): stage, architecture and training stage.
+    pub fn cost_class(&self) -> String {
+        match self.run() {
+            Some(r) => format!("{}-{}-{:?}", self.stage(), r.arch, r.stage),
+            None => self.id.clone(),
+        }
+    }
+}
+
+/// Where the three datasets of a study are, relative to the experiment folder (or as the
+/// user gave them).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DataPaths {
+    /// The right-hand `.steer` file.
+    pub source: String,
+    /// The left-hand `.steer` file.
+    pub target: String,
+    /// The file of the test set (its Test split): the held-out routes, or `target`.
+    pub test: String,
+}
+
+impl DataPaths {
+    /// The paths of `cfg`'s datasets.
+    pub fn of(cfg: &ExperimentConfig) -> Self {
+        let side = |c: &crate::DataConfig, name: &str| match &c.steer {
+            Some(p) => p.display().to_string(),
+            None => format!("{}/{name}.steer", files::DATA_DIR),
+        };
+        let target = side(&cfg.target, "target");
+        let test = if cfg.target.test_routes.is_some() && cfg.target.steer.is_none() {
+            format!("{}/target-test.steer", files::DATA_DIR)
+        } else {
+            target.clone()
+        };
+        Self {
+            source: side(&cfg.source, "source"),
+            target,
+            test,
+        }
+    }
+}
+
+/// The whole graph, in an order where every job comes after its dependencies.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Graph {
+    /// The jobs.
+    pub jobs: Vec<Job>,
+}
+
+/// `train-<arch>-<strategy>-s<seed>` and the like.
+fn run_job_id(stage: &str, r: &PlannedRun) -> String {
+    format!("{stage}-{}-s{}", r.name(), r.seed)
+}
+
+/// SHA-256 of `value`'s JSON, hex.
+fn hash_of(value: &serde_json::Value) -> String {
+    let digest = Sha256::digest(value.to_string().as_bytes());
+    digest.iter().map(|b| format!("{b:02x}")).collect()
+}
+
+fn to_value<T: Serialize>(t: &T) -> serde_json::Value {
+    serde_json::to_value(t).expect("config types serialise")
+}
+
+impl Graph {
+    /// The graph of `cfg`.
+    pub fn of(cfg: &ExperimentConfig) -> Self {
+        let mut jobs: Vec<Job> = Vec::new();
+        let threads = cfg.threads_per_job;
+        let hash_of_id = |jobs: &[Job], id: &str| -> String {
+            jobs.iter()
+                .find(|j| j.id == id)
+                .map(|j| j.hash.clone())
+                .expect("dependencies come first")
+        };
+        let push = |jobs: &mut Vec<Job>,
+                    id: String,
+                    kind: JobKind,
+                    deps: Vec<String>,
+                    inputs: serde_json::Value| {
+            let dep_hashes: Vec<String> = deps.iter().map(|d| hash_of_id(jobs, d)).collect();
+            let hash = hash_of(&serde_json::json!({
+                "id": id,
+                "inputs": inputs,
+                "threads_per_job": threads,
+                "deps": dep_hashes,
+            }));
+            jobs.push(Job {
+                id,
+                kind,
+                deps,
+                hash,
+            });
+        };
+        let mut drive = cfg.target.clone();
+        drive.test_routes = None;
+        push(
+            &mut jobs,
+            "data-source".into(),
+            JobKind::Data(DataJob::Source),
+            vec![],
+            serde_json::json!({"domain": "right-hand", "data": to_value(&cfg.source)}),
+        );
+        push(
+            &mut jobs,
+            "data-target".into(),
+            JobKind::Data(DataJob::Target),
+            vec![],
+            serde_json::json!({"domain": "left-hand", "data": to_value(&drive)}),
+        );
+        let routes = cfg.target.test_routes.is_some() && cfg.target.steer.is_none();
+        let test_job = if routes {
+            push(
+                &mut jobs,
+                "data-test".into(),
+                JobKind::Data(DataJob::Test),
+                vec![],
+                serde_json::json!({"domain": "left-hand", "data": to_value(&cfg.target)}),
+            );
+            "data-test"
+        } else {
+            "data-target"
+        };
+        let runs = plan(cfg);
+        let mut finals = Vec::new();
+        for r in &runs {
+            let data = match r.data {
+                Side::Source => "data-source",
+                Side::Target => "data-target",
+            };
+            let mut deps = vec![data.to_string()];
+            if let Some(init) = &r.init {
+                let from = runs
+                    .iter()
+                    .find(|p| &p.dir() == init)
+                    .expect("a fine-tuned run starts from a planned run");
+                deps.push(run_job_id("train", from));
+            }
+            let train = run_job_id("train", r);
+            push(
+                &mut jobs,
+                train.clone(),
+                JobKind::Train(r.clone()),
+                deps,
+                serde_json::json!({
+                    "arch": r.arch.to_string(),
+                    "strategy": r.strategy.to_string(),
+                    "flip": r.flip,
+                    "hyper": to_value(&r.hyper),
+                    "seed": r.seed,
+                    "precision": to_value(&cfg.precision),
+                }),
+            );
+            let eval = run_job_id("eval", r);
+            push(
+                &mut jobs,
+                eval.clone(),
+                JobKind::Eval(r.clone()),
+                vec![train.clone(), test_job.into(), "data-target".into()],
+                serde_json::json!({"eval_batch": cfg.eval_batch}),
+            );
+            finals.push(eval);
+            if cfg.attention.samples > 0 {
+                let sal = run_job_id("saliency", r);
+                push(
+                    &mut jobs,
+                    sal.clone(),
+                    JobKind::Saliency(r.clone()),
+                    vec![train, test_job.into()],
+                    serde_json::json!({
+                        "attention": to_value(&cfg.attention),
+                        "images": saliency_images(cfg, r.arch),
+                    }),
+                );
+                finals.push(sal);
+            }
+        }
+        push(
+            &mut jobs,
+            "report".into(),
+            JobKind::Report,
+            finals,
+            serde_json::json!({"config": to_value(cfg)}),
+        );
+        Graph { jobs }
+    }
+
+    /// The job `id`.
+    pub fn get(&self, id: &str) -> Option<&Job> {
+        self.jobs.iter().find(|j| j.id == id)
+    }
+
+    /// The graph as written to `jobs/graph.json` (id, stage, dependencies, hash of each job).
+    pub fn to_json(&self) -> String {
+        let jobs: Vec<serde_json::Value> = self
+            .jobs
+            .iter()
+            .map(|j| {
+                serde_json::json!({
+                    "id": j.id,
+                    "stage": j.stage(),
+                    "deps": j.deps,
+                    "hash": j.hash,
+                })
+            })
+            .collect();
+        serde_json::to_string_pretty(&serde_json::json!({ "jobs": jobs })).expect("json") + "\n"
+    }
+
+    /// The longest chain of dependent jobs by `seconds(job)` (the critical path), from the
+    /// first job to the last, and its total seconds.
+    pub fn critical_path(&self, seconds: impl Fn(&Job) -> f64) -> (Vec<String>, f64) {
+        let mut best: Vec<(f64, Option<usize>)> = Vec::with_capacity(self.jobs.len());
+        for j in &self.jobs {
+            let (from, t) = j
+                .deps
+                .iter()
+                .filter_map(|d| self.jobs.iter().position(|x| &x.id == d))
+                .map(|i| (Some(i), best[i].0))
+                .fold((None, 0.0), |acc, x| if x.1 > acc.1 { x } else { acc });
+            best.push((t + seconds(j), from));
+        }
+        let Some(mut at) = (0..best.len()).max_by(|&a, &b| best[a].0.total_cmp(&best[b].0)) else {
+            return (Vec::new(), 0.0);
+        };
+        let total = best[at].0;
+        let mut path = vec![self.jobs[at].id.clone()];
+        while let Some(prev) = best[at].1 {
+            path.push(self.jobs[prev].id.clone());
+            at = prev;
+        }
+        path.reverse();
+        (path, total)
+    }
+}
+
+/// Test images per saliency job of `arch`: `attention.samples` for PilotNet,
+/// `attention.resnet18_samples` (at most `samples`) for ResNet-18.
+pub fn saliency_images(cfg: &ExperimentConfig, arch: Arch) -> usize {
+    match arch {
+        Arch::PilotNet => cfg.attention.samples,
+        Arch::ResNet18 => cfg.attention.resnet18_samples.min(cfg.attention.samples),
+    }
+}
+
+/// The seed of a saliency job's image sample: the attention seed mixed with the training
+/// seed, so that every seed looks at its own images (the sample is spread over seeds) while
+/// all strategies of one seed and architecture look at the same ones (their shares are paired).
+pub fn saliency_sample_seed(cfg: &ExperimentConfig, seed: u64) -> u64 {
+    cfg.attention
+        .seed
+        .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+        .wrapping_add(seed)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_graph_orders_dependencies_first_and_names_every_job_once() {
+        let cfg = ExperimentConfig::quick();
+        let g = Graph::of(&cfg);
+        let mut seen = std::collections::HashSet::new();
+        for j in &g.jobs {
+            for d in &j.deps {
+                assert!(
+                    seen.contains(d.as_str()),
+                    "{} before its dependency {d}",
+                    j.id
+                );
+            }
+            assert!(seen.insert(j.id.as_str()), "{} twice", j.id);
+        }
+        let n = cfg.archs.len() * 4 * cfg.seeds.len();
+        assert_eq!(g.jobs.len(), 3 + 3 * n + 1);
+        let ff = g.get("train-pilotnet-finetuned-flipped-s2").unwrap();
+        assert_eq!(ff.deps, ["data-target", "train-pilotnet-source-flipped-s2"]);
+        assert_eq!(g.jobs.last().unwrap().id, "report");
+    }
+
+    #[test]
+    fn a_change_redoes_exactly_the_affected_jobs_and_their_dependants() {
+        let a = ExperimentConfig::quick();
+        let mut b = a.clone();
+        b.finetune.pilotnet.lr *= 2.0;
+        let (ga, gb) = (Graph::of(&a), Graph::of(&b));
+        let changed: Vec<&str> = ga
+            .jobs
+            .iter()
+            .zip(&gb.jobs)
+            .filter(|(x, y)| x.hash != y.hash)
+            .map(|(x, _)| x.id.as_str())
+            .collect();
+        for id in &changed {
+            assert!(
+                id.contains("pilotnet-finetuned") || *id == "report",
+                "{id} changed"
+            );
+        }
+        // Both fine-tuned PilotNet cells × 2 seeds × (train, eval, saliency), and the report.
+        assert_eq!(changed.len(), 2 * 2 * 3 + 1, "{changed:?}");
+        let mut c = a.clone();
+        c.threads_per_job = 2;
+        let gc = Graph::of(&c);
+        assert!(ga.jobs.iter().zip(&gc.jobs).all(|(x, y)| x.hash != y.hash));
+        assert_eq!(Graph::of(&a), ga, "hashes are deterministic");
+    }
+
+    #[test]
+    fn the_critical_path_is_the_longest_chain() {
+        let g = Graph::of(&ExperimentConfig::quick());
+        let (path, total) = g.critical_path(|j| if j.stage() == "train" { 10.0 } else { 1.0 });
+        // data, pretrain, fine-tune, eval or saliency, report.
+        assert_eq!(total, 1.0 + 10.0 + 10.0 + 1.0 + 1.0);
+        assert_eq!(path.first().map(String::as_str), Some("data-source"));
+        assert_eq!(path.last().map(String::as_str), Some("report"));
+    }
+}
