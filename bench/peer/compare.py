@@ -417,7 +417,10 @@ def end_to_end(exp_dir):
         return None
     p = os.path.join(exp_dir, "timings.json")
     with open(p) as f:
-        stages = json.load(f)
+        t = json.load(f)
+    # Since the job graph: {"jobs": [...], "job_seconds_total", "critical_path_seconds"};
+    # before it: a list of stages.
+    stages = t["jobs"] if isinstance(t, dict) else t
     total = sum(s["seconds"] for s in stages)
     return {"source": p, "stages": stages, "total_s": total}
 

@@ -325,7 +325,7 @@ fn eval_and_export_accept_experiment_runs() {
         .args(["eval", "--model"])
         .arg(&run)
         .arg("--data")
-        .arg(dir.join("data/target.steer"))
+        .arg(dir.join("data/target-test.steer"))
         .arg("--out")
         .arg(&out)
         .assert()
@@ -746,7 +746,7 @@ fn safetensors_with(path: &Path, name: &str, shape: &[usize]) {
 fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
     let dir = quick();
     let tmp = tempfile::tempdir().unwrap();
-    let data = dir.join("data/target.steer");
+    let data = dir.join("data/target-test.steer");
     // A copy of a finished run whose `best` checkpoint is cut in half, then overwritten with
     // garbage: eval names the file and the problem.
     let run = tmp.path().join("run");
@@ -832,7 +832,7 @@ fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
 fn saliency_of_dataset_samples_and_of_given_images() {
     let dir = quick();
     let tmp = tempfile::tempdir().unwrap();
-    let data = dir.join("data/target.steer");
+    let data = dir.join("data/target-test.steer");
     let run = dir.join("runs/pilotnet-finetuned/seed-1");
     // More samples than the split: all are used, and the note says so.
     let out = tmp.path().join("ds");
@@ -1081,4 +1081,192 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     for i in 0..phases.len() + 1 {
         let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));
     }
+}
+
+/// `--print-config` of `--quick`, edited by `edit`, written to `path`.
+fn quick_config(path: &Path, edit: impl Fn(String) -> String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
+        .args(["experiment", "--quick", "--print-config"])
+        .output()
+        .unwrap();
+    std::fs::write(path, edit(String::from_utf8(out.stdout).unwrap())).unwrap();
+}
+
+/// A one-seed PilotNet-only `--quick` without saliency: the smallest real study.
+fn tiny(toml: String) -> String {
+    toml.replacen("seeds = [1, 2]", "seeds = [1]", 1)
+        .replacen(
+            "archs = [\"pilotnet\", \"resnet18\"]",
+            "archs = [\"pilotnet\"]",
+            1,
+        )
+        .replacen("[attention]\nsamples = 6", "[attention]\nsamples = 0", 1)
+}
+
+/// A second experiment on a folder whose jobs are running is refused, naming the job.
+#[test]
+fn a_second_experiment_on_a_busy_folder_is_refused() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cfg = tmp.path().join("tiny.toml");
+    quick_config(&cfg, tiny);
+    let dir = tmp.path().join("exp");
+    let mut first = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
+        .args([
+            "-q",
+            "experiment",
+            "--jobs",
+            "2",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .arg(&cfg)
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    while !dir.join("jobs/started/data-source.json").exists() {
+        assert!(
+            t.elapsed().as_secs() < 60,
+            "the first experiment never started"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(5));
+    }
+    let second = steerlab()
+        .args([
+            "-q",
+            "experiment",
+            "--jobs",
+            "2",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .arg(&cfg)
+        .assert()
+        .failure()
+        .get_output()
+        .stderr
+        .clone();
+    let err = String::from_utf8_lossy(&second);
+    let _ = first.kill();
+    let _ = first.wait();
+    assert!(
+        err.contains("is running") && (err.contains("job ") || err.contains("experiment (pid")),
+        "{err}"
+    );
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+/// The same jobs on a real one-node Slurm cluster (`scripts/slurm-cluster.sh`, Debian's
+/// slurm-wlm and munge, as root): `--quick --launcher slurm` writes the same `results.json` as
+/// the local fixture; a job that fails is named with its log, and the same command run again
+/// resumes. Skipped without `sbatch`, unless `STEERLAB_REQUIRE_SLURM=1` (CI) makes that a
+/// failure.
+#[test]
+fn slurm_runs_the_same_jobs_to_the_same_bytes() {
+    let have = std::process::Command::new("sh")
+        .args(["-c", "command -v sbatch slurmctld slurmd munged"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !have {
+        assert!(
+            std::env::var_os("STEERLAB_REQUIRE_SLURM").is_none(),
+            "STEERLAB_REQUIRE_SLURM is set but Slurm (sbatch, slurmctld, slurmd, munged) is not installed"
+        );
+        eprintln!("skipped: Slurm is not installed (apt-get install slurm-wlm munge)");
+        return;
+    }
+    let expected = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let tmp = tempfile::tempdir().unwrap();
+    let state = tmp.path().join("slurm");
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/slurm-cluster.sh");
+    struct Cluster<'a>(&'a Path, &'a Path);
+    impl Drop for Cluster<'_> {
+        fn drop(&mut self) {
+            let _ = std::process::Command::new(self.0)
+                .arg("stop")
+                .arg(self.1)
+                .status();
+        }
+    }
+    let ok = std::process::Command::new(&script)
+        .arg("start")
+        .arg(&state)
+        .status()
+        .unwrap()
+        .success();
+    assert!(ok, "the one-node cluster did not start");
+    let _cluster = Cluster(&script, &state);
+    let conf = state.join("slurm.conf");
+    let dir = tmp.path().join("exp");
+    steerlab()
+        .args([
+            "-q",
+            "experiment",
+            "--quick",
+            "--launcher",
+            "slurm",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .env("SLURM_CONF", &conf)
+        .timeout(std::time::Duration::from_secs(900))
+        .assert()
+        .success();
+    assert!(std::fs::read_to_string(dir.join("results.json")).unwrap() == expected);
+    steerlab()
+        .args(["experiment", "status"])
+        .arg(&dir)
+        .assert()
+        .success()
+        .stdout(contains("0 failed").and(contains("0 waiting")));
+
+    // A failing job: the user's source file does not exist yet.
+    let source = tmp.path().join("source.steer");
+    let cfg = tmp.path().join("tiny.toml");
+    quick_config(&cfg, |t| {
+        tiny(t).replacen(
+            "[source]\n",
+            &format!("[source]\nsteer = {:?}\n", source.display().to_string()),
+            1,
+        )
+    });
+    let failing = tmp.path().join("failing");
+    let run = || {
+        steerlab()
+            .args([
+                "-q",
+                "experiment",
+                "--launcher",
+                "slurm",
+                "--device",
+                "cpu",
+                "--out",
+            ])
+            .arg(&failing)
+            .arg(&cfg)
+            .env("SLURM_CONF", &conf)
+            .timeout(std::time::Duration::from_secs(600))
+            .assert()
+    };
+    let out = run().failure().get_output().stderr.clone();
+    let err = String::from_utf8_lossy(&out);
+    assert!(
+        err.contains("job data-source")
+            && err.contains("source.steer")
+            && err.contains("jobs/logs/data-source.log")
+            && err.contains("again"),
+        "{err}"
+    );
+    std::fs::copy(quick().join("data/source.steer"), &source).unwrap();
+    run().success();
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(failing.join("results.json")).unwrap())
+            .unwrap();
+    assert_eq!(r["rows"].as_array().unwrap().len(), 4);
 }

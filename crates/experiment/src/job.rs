@@ -38,16 +38,21 @@ pub fn read_config(dir: &Path) -> Result<ExperimentConfig> {
     Ok(ExperimentConfig::read(&p)?)
 }
 
-/// Runs job `id` of the experiment in `dir` (see the module docs). `launcher` (`local` or
-/// `slurm`) is recorded in its start marker. Returns `false` when it was already done.
+/// Runs job `id` of the experiment in `dir` (see the module docs). Its start marker records
+/// the launcher: `slurm` inside a Slurm job (`SLURM_JOB_ID` set), else `local`. Returns
+/// `false` when it was already done.
 pub fn run_job(
     dir: &Path,
     id: &str,
     device: tch::Device,
     stop: &'static AtomicBool,
-    launcher: &str,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<bool> {
+    let launcher = if std::env::var_os("SLURM_JOB_ID").is_some() {
+        "slurm"
+    } else {
+        "local"
+    };
     let cfg = read_config(dir)?;
     let graph = Graph::of(&cfg);
     let Some(job) = graph.get(id) else {

@@ -25,21 +25,19 @@ use std::path::Path;
 
 pub use dry_run::dry_run;
 pub use job::run_job;
-pub use scheduler::{Executor, run_local, status};
+pub use scheduler::{Executor, Launch, launch, run_local, status};
 use steerlab_nn::train::TrainEvent;
 use steerlab_study::Side;
 
 /// What the experiment is doing, for a progress display.
 #[derive(Debug)]
 pub enum Event<'a> {
-    /// A side's dataset is ready (`cached`: it existed with the same specification).
+    /// A side's dataset is ready.
     Data {
         /// Which side.
         side: Side,
         /// The `.steer` file.
         path: &'a Path,
-        /// Whether it was reused.
-        cached: bool,
     },
     /// Simulating a side: `frames` of `total` rendered.
     Simulating {
@@ -66,7 +64,7 @@ pub enum Event<'a> {
     },
     /// A training event of the current run.
     Train(TrainEvent),
-    /// A model's attention analysis starts (`reused`: a saved one matches and is kept).
+    /// A model's attention analysis starts.
     Attention {
         /// `<arch>-<strategy>`.
         name: &'a str,
@@ -74,8 +72,6 @@ pub enum Event<'a> {
         method: &'a str,
         /// Images analysed.
         images: usize,
-        /// Whether the saved analysis was reused.
-        reused: bool,
     },
     /// Something the user should know that is not an error.
     Note(&'a str),

@@ -156,11 +156,7 @@ pub(crate) fn dataset(
         block_s: c.block_s,
     };
     simulate(&data_dir, name, side, &sim, c, &split, &out, on_event)?;
-    on_event(Event::Data {
-        side,
-        path: &out,
-        cached: false,
-    });
+    on_event(Event::Data { side, path: &out });
     Ok(out)
 }
 
@@ -243,7 +239,6 @@ pub(crate) fn test_routes(
     on_event(Event::Data {
         side: Side::Target,
         path: &out,
-        cached: false,
     });
     Ok(out)
 }

@@ -134,6 +134,62 @@ fn refuse_if_busy(dir: &Path) -> Result<()> {
     Ok(())
 }
 
+/// Where [`launch`] runs the jobs.
+#[derive(Debug, Clone)]
+pub enum Launch {
+    /// This machine: `jobs` at once (default: cores ÷ `threads_per_job`); 1 runs them in this
+    /// process ([`Executor::InProcess`]), more as job processes ([`Executor::Subprocess`]).
+    Local {
+        /// Jobs at once.
+        jobs: Option<usize>,
+    },
+    /// A Slurm cluster ([`run_slurm`]), `extra` flags passed to every `sbatch`.
+    Slurm {
+        /// Extra sbatch flags (partition, account, time, …).
+        extra: Vec<String>,
+    },
+}
+
+/// Runs (or continues) the experiment `cfg` in `dir` where `how` says, the jobs calling `exe`
+/// (the steerlab binary) with `--device device_arg` when they run as their own processes.
+#[allow(clippy::too_many_arguments)]
+pub fn launch(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    device: tch::Device,
+    device_arg: &str,
+    exe: &Path,
+    stop: &'static AtomicBool,
+    how: Launch,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<Results> {
+    match how {
+        Launch::Slurm { extra } => {
+            let opts = crate::slurm::SlurmOptions {
+                cpus_per_task: cfg.threads_per_job,
+                gpu: device.is_cuda(),
+                extra,
+                ..crate::slurm::SlurmOptions::new(exe, device_arg)
+            };
+            run_slurm(cfg, dir, &opts, on_event)
+        }
+        Launch::Local { jobs } => {
+            let cores = std::thread::available_parallelism().map_or(1, usize::from);
+            let jobs = jobs.unwrap_or((cores / cfg.threads_per_job).max(1));
+            let executor = if jobs <= 1 {
+                Executor::InProcess
+            } else {
+                Executor::Subprocess {
+                    exe: exe.to_path_buf(),
+                    device: device_arg.into(),
+                    jobs,
+                }
+            };
+            run_local(cfg, dir, device, stop, &executor, on_event)
+        }
+    }
+}
+
 /// Runs (or continues) the experiment `cfg` in `dir` on this machine and returns its
 /// `results.json`. `stop`, once set (Ctrl-C), starts no new job, lets running ones checkpoint
 /// and returns an error saying how to continue.
@@ -160,7 +216,7 @@ pub fn run_local(
                 tracker.running.insert(job.id.clone(), Instant::now());
                 tracker.report(dir, on_event);
                 let t = Instant::now();
-                crate::job::run_job(dir, &job.id, device, stop, "local", on_event)?;
+                crate::job::run_job(dir, &job.id, device, stop, on_event)?;
                 tracker.finished(job, t.elapsed().as_secs_f64());
                 on_event(Event::JobFinished {
                     id: &job.id,

@@ -44,7 +44,6 @@ pub(crate) fn saliency_job(
         name: &name,
         method: a.saliency.method.as_str(),
         images: frames.len(),
-        reused: false,
     });
     let (model, _) = steerlab_nn::load_model(run_dir.join(run_files::BEST), device)
         .with_context(|| format!("loading {}", run_dir.display()))?;

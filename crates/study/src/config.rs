@@ -45,12 +45,16 @@ pub struct ExperimentConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AttentionConfig {
-    /// Test images sampled (seeded) for every PilotNet model (all of them if the split is
-    /// smaller); 0 skips the attention stage.
+    /// Test images sampled (seeded) for every PilotNet model, per seed (all of them if the
+    /// test set is smaller); 0 skips saliency. Every seed draws its own sample; all strategies
+    /// of one seed see the same images, so their shares are paired.
     pub samples: usize,
-    /// Images for every ResNet-18 model: a seeded subset of the PilotNet sample when smaller
-    /// (ResNet-18's Integrated Gradients cost ~10× more per image; the default, 100, is the
-    /// whole sample: 4 × 100 ResNet-18 maps took 4 min on 2 cores).
+    /// Images for every ResNet-18 model, per seed: the first of the same seed's PilotNet sample
+    /// (at most `samples`). ResNet-18's Integrated Gradients cost ~10× more per image, so the
+    /// default, 34, spreads about 100 images per cell over the default 3 seeds: a seed's mean
+    /// share then has a standard error of about sd/√34 (≈ 1–2 points for the 5–10-point
+    /// image-to-image sd of the quick and default studies), below the seed-to-seed spread the
+    /// intervals count.
     pub resnet18_samples: usize,
     /// Seed of the samples.
     pub seed: u64,
@@ -65,7 +69,7 @@ impl Default for AttentionConfig {
     fn default() -> Self {
         Self {
             samples: 100,
-            resnet18_samples: 100,
+            resnet18_samples: 34,
             seed: 0,
             saliency: SaliencyConfig::default(),
             lanes: LaneDetectorConfig::default(),
@@ -331,13 +335,13 @@ impl ExperimentConfig {
         Self {
             seeds: vec![1, 2],
             source: DataConfig {
-                frames: 240,
+                frames: 160,
                 block_s: 4.0,
                 ..d.source.clone()
             },
             target: DataConfig {
-                frames: 520,
-                select: Some(150),
+                frames: 400,
+                select: Some(100),
                 block_s: 1.5,
                 test_routes: Some(TestRoutes::consecutive(1001, 5, 4.0)),
                 ..d.target.clone()

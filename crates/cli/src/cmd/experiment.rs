@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum, ValueHint};
-use steerlab_experiment::{Event, Executor};
+use steerlab_experiment::Event;
 use steerlab_study::ExperimentConfig;
 
 use super::device::{device_name, parse_device};
@@ -104,15 +104,8 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         Some(JobCommand::RunJob { dir, id, device }) => {
             install_ctrl_c();
             let device = parse_device(device.as_deref())?;
-            let launcher = if std::env::var_os("SLURM_JOB_ID").is_some() {
-                "slurm"
-            } else {
-                "local"
-            };
             let mut display = Display::new(ui);
-            steerlab_experiment::run_job(&dir, &id, device, &STOP, launcher, &mut |e| {
-                display.event(e)
-            })?;
+            steerlab_experiment::run_job(&dir, &id, device, &STOP, &mut |e| display.event(e))?;
             return Ok(());
         }
         None => {}
@@ -152,42 +145,30 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     install_ctrl_c();
     let t = std::time::Instant::now();
     let mut display = Display::new(ui);
-    let device_arg = a.device.clone().unwrap_or_else(|| device_name(device));
-    let results = if a.launcher == Launcher::Slurm {
-        let opts = steerlab_experiment::slurm::SlurmOptions {
-            exe: std::env::current_exe()?,
-            device: device_arg,
-            cpus_per_task: cfg.threads_per_job,
-            gpu: device.is_cuda(),
+    let launch = match a.launcher {
+        Launcher::Slurm => steerlab_experiment::Launch::Slurm {
             extra: a.sbatch_arg,
-            sbatch: "sbatch".into(),
-        };
-        steerlab_experiment::scheduler::run_slurm(&cfg, &out, &opts, &mut |e| display.event(e))?
-    } else {
-        let cores = std::thread::available_parallelism().map_or(1, usize::from);
-        let jobs = a
-            .jobs
-            .map_or((cores / cfg.threads_per_job).max(1), usize::from);
-        let executor = if jobs == 1 {
-            Executor::InProcess
-        } else {
-            Executor::Subprocess {
-                exe: std::env::current_exe()?,
-                device: device_arg,
-                jobs,
-            }
-        };
-        steerlab_experiment::run_local(&cfg, &out, device, &STOP, &executor, &mut |e| {
-            display.event(e)
-        })?
+        },
+        Launcher::Local => steerlab_experiment::Launch::Local {
+            jobs: a.jobs.map(usize::from),
+        },
     };
-    let index = out
-        .join(steerlab_study::layout::files::REPORT_DIR)
-        .join(steerlab_study::layout::files::REPORT_INDEX);
+    let device_arg = a.device.clone().unwrap_or_else(|| device_name(device));
+    let exe = std::env::current_exe()?;
+    let results = steerlab_experiment::launch(
+        &cfg,
+        &out,
+        device,
+        &device_arg,
+        &exe,
+        &STOP,
+        launch,
+        &mut |e| display.event(e),
+    )?;
     if ui.verbose() {
         println!("{}", steerlab_report::table::markdown(&results.rows));
         println!(
-            "constant predictor (target train mean) on the target test split: MSE {:.3} deg²",
+            "constant predictor (target train mean) on the test set: MSE {:.3} deg²",
             results.constant_baseline_mse_deg2
         );
         println!(
@@ -195,7 +176,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
             out.display(),
             t.elapsed().as_secs_f64() / 60.0
         );
-        println!("report: {}", index.display());
+        println!("report: {}", out.join("report/index.html").display());
     }
     Ok(())
 }
@@ -231,17 +212,12 @@ impl<'a> Display<'a> {
                 });
                 bar.set_position(frames as u64);
             }
-            Event::Data { side, path, cached } => {
+            Event::Data { side, path } => {
                 if let Some(b) = self.sim.take() {
                     b.finish_and_clear();
                 }
                 if say {
-                    let name = side.as_str();
-                    if cached {
-                        eprintln!("{name} data: {} (exists)", path.display());
-                    } else {
-                        eprintln!("{name} data: {}", path.display());
-                    }
+                    eprintln!("{} data: {}", side.as_str(), path.display());
                 }
             }
             Event::RunSkipped { name } if say => eprintln!("{name}: complete, skipped"),
@@ -253,14 +229,7 @@ impl<'a> Display<'a> {
                 name,
                 method,
                 images,
-                reused,
-            } if say => {
-                if reused {
-                    eprintln!("{name}: saliency complete, skipped");
-                } else {
-                    eprintln!("{name}: {method} of {images} test images");
-                }
-            }
+            } if say => eprintln!("{name}: {method} of {images} test images"),
             Event::Note(n) if say => eprintln!("{n}"),
             Event::JobFinished { id, seconds } if say => eprintln!("done {id} ({seconds:.1} s)"),
             Event::Jobs {
