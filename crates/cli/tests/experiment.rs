@@ -108,11 +108,9 @@ fn quick_experiment_fills_all_eight_rows_with_every_seed() {
             }
         }
     }
-    assert!(
-        !std::fs::read_to_string(dir.join("results.json"))
-            .unwrap()
-            .contains("seconds")
-    );
+    // No timings, hosts or dates in results.json (its only `seconds` is the routes' length).
+    let text = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    assert!(!text.contains("host") && !text.contains("critical_path") && !text.contains(" UTC"));
     for f in [
         "fig3_regions.png",
         "fig4_roi_regions.png",
@@ -335,7 +333,13 @@ fn eval_and_export_accept_experiment_runs() {
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
     let b: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(run.join("eval.json")).unwrap()).unwrap();
-    assert_eq!(a["mse_deg2"], b["mse_deg2"]);
+    // The same model and frames; `eval` runs at the default thread count, the job at
+    // threads_per_job = 1, so float sums may differ in the last digits.
+    let (a, b) = (
+        a["mse_deg2"].as_f64().unwrap(),
+        b["mse_deg2"].as_f64().unwrap(),
+    );
+    assert!((a - b).abs() <= 1e-6 * b.abs(), "{a} vs {b}");
     let st = dir.join("pilotnet.safetensors");
     steerlab()
         .args(["export", "--model"])
@@ -560,7 +564,9 @@ fn report_of_a_partial_folder_draws_what_exists_and_lists_what_is_missing() {
         .stderr(
             contains("report: missing")
                 .and(contains("resnet18-finetuned-flipped"))
-                .and(contains("pilotnet-source/predictions.csv: no predictions"))
+                .and(contains(
+                    "pilotnet-source/seed-1/predictions.csv: no predictions",
+                ))
                 .and(contains("metrics.csv: line 2: bad val_mse_deg2"))
                 .and(contains("panicked").not()),
         );
@@ -569,8 +575,8 @@ fn report_of_a_partial_folder_draws_what_exists_and_lists_what_is_missing() {
     let missing = &missing[..missing.find("<h2>Figures").unwrap()];
     for needle in [
         "resnet18-finetuned-flipped",
-        "pilotnet-source/predictions.csv",
-        "pilotnet-finetuned/metrics.csv",
+        "pilotnet-source/seed-1/predictions.csv",
+        "pilotnet-finetuned/seed-1/metrics.csv",
     ] {
         assert!(missing.contains(needle), "{needle}: {missing}");
     }
@@ -747,6 +753,7 @@ fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
     let dir = quick();
     let tmp = tempfile::tempdir().unwrap();
     let data = dir.join("data/target-test.steer");
+    let train_data = dir.join("data/target.steer");
     // A copy of a finished run whose `best` checkpoint is cut in half, then overwritten with
     // garbage: eval names the file and the problem.
     let run = tmp.path().join("run");
@@ -800,7 +807,7 @@ fn damaged_checkpoints_and_misfitting_weight_files_are_named() {
                 "-q", "train", "--arch", "pilotnet", "--epochs", "1", "--device", "cpu",
             ])
             .arg("--data")
-            .arg(&data)
+            .arg(&train_data)
             .arg("--init-weights")
             .arg(weights)
             .arg("--out")
@@ -963,10 +970,11 @@ fn report_links_resolve_to_non_blank_figures() {
     let findings = std::fs::read_to_string(dir.join("findings.md")).unwrap();
     let lines: Vec<&str> = findings.lines().filter(|l| l.starts_with("- ")).collect();
     assert_eq!(lines.len(), 6, "{findings}");
+    assert!(findings.contains("unadjusted, 95 % each") && findings.contains("fewer than 20"));
     assert!(
         lines
             .iter()
-            .all(|l| l.contains("95 % block-bootstrap interval [") && l.contains("the interval")),
+            .all(|l| l.contains("95 % interval [") && l.contains("over 2 seeds and 5 test blocks")),
         "{findings}"
     );
     assert!(html.contains("Research questions"));

@@ -37,13 +37,35 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
             .select
             .map_or("all".to_string(), |n| n.to_string())
     ));
+    println(format!(
+        "seeds: {:?} (every cell trained once per seed); test set: {}",
+        cfg.seeds,
+        cfg.target
+            .test_routes
+            .as_ref()
+            .map_or("the target's test split".to_string(), |r| format!(
+                "{} held-out routes of {} s",
+                r.road_seeds.len(),
+                r.seconds
+            ))
+    ));
     let mut total = 0.0;
     for &arch in &cfg.archs {
         let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
         let s_per_img = measure(arch, pre.batch, device)?;
         for (stage, h, c, runs) in [
-            ("pretrain", pre, &cfg.source, runs_of(Stage::Pretrain)),
-            ("finetune", fine, &cfg.target, runs_of(Stage::Finetune)),
+            (
+                "pretrain",
+                pre,
+                &cfg.source,
+                runs_of(Stage::Pretrain) * cfg.seeds.len() as u64,
+            ),
+            (
+                "finetune",
+                fine,
+                &cfg.target,
+                runs_of(Stage::Finetune) * cfg.seeds.len() as u64,
+            ),
         ] {
             let passes = runs * h.epochs * train_frames(c);
             let val = runs * h.epochs * val_frames(c);
@@ -69,7 +91,7 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
 
 const WARMUP_STEPS: usize = 3;
 
-/// Runs per architecture in `stage`.
+/// Runs per architecture and seed in `stage`.
 fn runs_of(stage: Stage) -> u64 {
     Strategy::ALL
         .iter()

@@ -43,7 +43,7 @@ pub struct ExperimentArgs {
     precision: Option<crate::cmd::train::PrecisionArg>,
     /// Training seeds (overrides the config's `seeds`): a comma list `1,2,3` or a range `1..=5`.
     #[arg(long, value_parser = parse_seeds)]
-    seeds: Option<Vec<u64>>,
+    seeds: Option<Seeds>,
     /// Jobs run at once on this machine (default: cores ÷ threads_per_job); 1 runs them in
     /// this process, one after another.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
@@ -90,8 +90,14 @@ enum JobCommand {
     },
 }
 
-fn parse_seeds(s: &str) -> Result<Vec<u64>, String> {
-    steerlab_study::parse_seeds(s).map_err(|e| e.reason)
+/// A `--seeds` list.
+#[derive(Debug, Clone)]
+struct Seeds(Vec<u64>);
+
+fn parse_seeds(s: &str) -> Result<Seeds, String> {
+    steerlab_study::parse_seeds(s)
+        .map(Seeds)
+        .map_err(|e| e.reason)
 }
 
 /// Runs `steerlab experiment`.
@@ -121,7 +127,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         cfg.precision = p.into();
     }
     if let Some(s) = a.seeds {
-        cfg.seeds = s;
+        cfg.seeds = s.0;
     }
     if a.print_config {
         print!("{}", cfg.to_toml());
