@@ -961,6 +961,10 @@ fn report_links_resolve_to_non_blank_figures() {
         "finetuned-flipped",
         // The machine, from each run's provenance.json.
         "Torch threads",
+        // Every job's time, the critical path marked.
+        "<h2>Timings</h2>",
+        "train-resnet18-source-s1",
+        "●",
         " UTC</td>",
     ] {
         assert!(html.contains(needle), "{needle}");

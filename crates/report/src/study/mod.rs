@@ -105,12 +105,17 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
     let provenance = inputs::provenance(dir, &mut c.missing);
     paper_order(&mut c.figures);
     let index = out.join(files::REPORT_INDEX);
+    // Timings are optional (an older folder, or a report before the jobs finished).
+    let timings: Option<serde_json::Value> = std::fs::read_to_string(dir.join(files::TIMINGS_JSON))
+        .ok()
+        .and_then(|t| serde_json::from_str(&t).ok());
     let page = page::html(
         results.as_ref(),
         findings.as_ref(),
         &c.figures,
         &c.missing,
         &provenance,
+        timings.as_ref(),
     );
     write_atomic(&index, page.as_bytes())?;
     finish(dir, index, &c)

@@ -40,6 +40,7 @@ pub fn html(
     figures: &[Figure],
     missing: &[String],
     provenance: &[(String, Vec<Session>)],
+    timings: Option<&serde_json::Value>,
 ) -> String {
     let mut h = String::from(HEAD);
     if let Some(results) = results {
@@ -60,8 +61,48 @@ pub fn html(
         );
     }
     provenance_section(&mut h, results, provenance);
+    if let Some(t) = timings {
+        timings_section(&mut h, t);
+    }
     h += "<p>Run folders hold <code>config.toml</code>, <code>metrics.csv</code>, <code>eval.json</code>, <code>predictions.csv</code>, <code>provenance.json</code> and <code>saliency/</code>.</p>\n</body>\n</html>\n";
     h
+}
+
+/// The jobs' wall times from `timings.json` (`{"jobs": [{"stage", "seconds", "host",
+/// "critical_path"}], "job_seconds_total", "critical_path_seconds"}`), critical-path jobs
+/// marked.
+fn timings_section(h: &mut String, t: &serde_json::Value) {
+    let Some(jobs) = t.get("jobs").and_then(|j| j.as_array()) else {
+        return;
+    };
+    let num = |k: &str| t.get(k).and_then(serde_json::Value::as_f64).unwrap_or(0.0);
+    *h += "<h2>Timings</h2>\n";
+    let _ = writeln!(
+        h,
+        "<p>{} jobs, {:.1} min of job time in all; the critical path (the longest chain of dependent jobs, marked ●: the least wall time any number of workers could reach) takes {:.1} min.</p>",
+        jobs.len(),
+        num("job_seconds_total") / 60.0,
+        num("critical_path_seconds") / 60.0
+    );
+    *h += "<table>\n<tr><th>Job</th><th>Seconds</th><th>Host</th><th>Critical path</th></tr>\n";
+    for j in jobs {
+        let s = |k: &str| j.get(k).and_then(|v| v.as_str()).unwrap_or("");
+        let _ = writeln!(
+            h,
+            "<tr><td>{}</td><td>{:.1}</td><td>{}</td><td>{}</td></tr>",
+            esc(s("stage")),
+            j.get("seconds")
+                .and_then(serde_json::Value::as_f64)
+                .unwrap_or(0.0),
+            esc(s("host")),
+            if j.get("critical_path").and_then(serde_json::Value::as_bool) == Some(true) {
+                "●"
+            } else {
+                ""
+            }
+        );
+    }
+    *h += "</table>\n";
 }
 
 /// `seeds 1, 2, 3` or `seed 1`.
