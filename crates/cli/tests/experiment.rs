@@ -196,20 +196,13 @@ fn two_jobs_at_once_write_the_same_bytes_as_one() {
     // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
     // fine-tuned PilotNet jobs and the report.
     let cfg = dir.join("changed.toml");
-    let mut toml = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
-        .args(["experiment", "--quick", "--print-config"])
-        .output()
-        .unwrap()
-        .stdout;
-    toml = String::from_utf8(toml)
-        .unwrap()
-        .replacen(
+    quick_config(&cfg, |t| {
+        t.replacen(
             "[finetune.pilotnet]\nlr = 0.0001",
             "[finetune.pilotnet]\nlr = 0.0002",
             1,
         )
-        .into_bytes();
-    std::fs::write(&cfg, toml).unwrap();
+    });
     let out = steerlab()
         .args([
             "-v",

@@ -223,25 +223,38 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
 /// `timings.json`: every finished job's seconds and host, and the critical path (the longest
 /// chain of dependent jobs: the least wall time any number of workers could reach).
 pub(crate) fn write_timings(graph: &Graph, dir: &Path) -> Result<()> {
-    let seconds = |j: &Job| match markers::state(dir, j) {
-        JobState::Done(d) => d.seconds,
-        _ => 0.0,
-    };
-    let (path, critical) = graph.critical_path(seconds);
+    // One read of each job's markers.
+    let done: Vec<Option<markers::Done>> = graph
+        .jobs
+        .iter()
+        .map(|j| match markers::state(dir, j) {
+            JobState::Done(d) => Some(d),
+            _ => None,
+        })
+        .collect();
+    let seconds_of = |i: usize| done[i].as_ref().map_or(0.0, |d| d.seconds);
+    let (path, critical) = graph.critical_path(|j| {
+        graph
+            .jobs
+            .iter()
+            .position(|x| x.id == j.id)
+            .map_or(0.0, seconds_of)
+    });
     let jobs: Vec<serde_json::Value> = graph
         .jobs
         .iter()
-        .filter_map(|j| match markers::state(dir, j) {
-            JobState::Done(d) => Some(serde_json::json!({
+        .zip(&done)
+        .filter_map(|(j, d)| {
+            let d = d.as_ref()?;
+            Some(serde_json::json!({
                 "stage": j.id,
                 "seconds": d.seconds,
                 "host": d.host,
                 "critical_path": path.contains(&j.id),
-            })),
-            _ => None,
+            }))
         })
         .collect();
-    let total: f64 = graph.jobs.iter().map(seconds).sum();
+    let total: f64 = (0..graph.jobs.len()).map(seconds_of).sum();
     let json = serde_json::json!({
         "jobs": jobs,
         "job_seconds_total": total,

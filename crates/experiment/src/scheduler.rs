@@ -8,7 +8,7 @@
 //! redone (a training run resumes from its last checkpoint). A second experiment on a folder
 //! whose scheduler or jobs are alive is refused, naming the job it would collide on.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::{BTreeMap, HashMap, HashSet};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -83,33 +83,13 @@ pub fn prepare(cfg: &ExperimentConfig, dir: &Path, launcher: &str) -> Result<Gra
 
 /// An error when a live process of another experiment works in `dir`.
 fn refuse_if_busy(dir: &Path) -> Result<()> {
-    let started = markers::jobs_dir(dir).join("started");
-    if let Ok(entries) = std::fs::read_dir(&started) {
-        for e in entries.flatten() {
-            let Some(s) = std::fs::read_to_string(e.path())
-                .ok()
-                .and_then(|t| serde_json::from_str::<markers::Started>(&t).ok())
-            else {
-                continue;
-            };
-            let id = e
-                .path()
-                .file_stem()
-                .map(|s| s.to_string_lossy().into_owned());
-            let done = markers::jobs_dir(dir)
-                .join("done")
-                .join(e.file_name())
-                .exists();
-            if !done && markers::process_alive(&s) == Some(true) {
-                bail!(
-                    "{}: job {} is running (pid {} on {}) for another steerlab experiment on this folder; wait for it to finish or stop it, then run again",
-                    dir.display(),
-                    id.unwrap_or_default(),
-                    s.pid,
-                    s.host
-                );
-            }
-        }
+    if let Some((id, s)) = markers::live_starts(dir).into_iter().next() {
+        bail!(
+            "{}: job {id} is running (pid {} on {}) for another steerlab experiment on this folder; wait for it to finish or stop it, then run again",
+            dir.display(),
+            s.pid,
+            s.host
+        );
     }
     let p = scheduler_path(dir);
     if let Some(s) = std::fs::read_to_string(&p)
@@ -206,7 +186,7 @@ pub fn run_local(
         Executor::InProcess => {
             let mut tracker = Tracker::new(&graph, dir, 1);
             for job in &graph.jobs {
-                if markers::is_done(dir, job) {
+                if tracker.is_done(&job.id) {
                     continue;
                 }
                 if stop.load(Ordering::Relaxed) {
@@ -214,7 +194,7 @@ pub fn run_local(
                 }
                 on_event(Event::JobStarted { id: &job.id });
                 tracker.running.insert(job.id.clone(), Instant::now());
-                tracker.report(dir, on_event);
+                tracker.report(on_event);
                 let t = Instant::now();
                 crate::job::run_job(dir, &job.id, device, stop, on_event)?;
                 tracker.finished(job, t.elapsed().as_secs_f64());
@@ -282,13 +262,7 @@ fn run_subprocesses(
                 if running.len() >= n {
                     break;
                 }
-                let ready = !markers::is_done(dir, job)
-                    && !running.iter().any(|(id, _, _)| id == &job.id)
-                    && job
-                        .deps
-                        .iter()
-                        .all(|d| markers::is_done(dir, graph.get(d).expect("a job")));
-                if ready {
+                if tracker.ready(job) {
                     let child = spawn(dir, exe, device, job, cfg.threads_per_job)?;
                     on_event(Event::JobStarted { id: &job.id });
                     tracker.running.insert(job.id.clone(), Instant::now());
@@ -296,7 +270,7 @@ fn run_subprocesses(
                 }
             }
         }
-        tracker.report(dir, on_event);
+        tracker.report(on_event);
         if running.is_empty() {
             if let Some((id, why)) = failed {
                 let log = markers::log_path(dir, &id);
@@ -308,7 +282,7 @@ fn run_subprocesses(
             if stop.load(Ordering::Relaxed) {
                 bail!("interrupted; run the same command again to continue");
             }
-            if graph.jobs.iter().all(|j| markers::is_done(dir, j)) {
+            if graph.jobs.iter().all(|j| tracker.is_done(&j.id)) {
                 return Ok(());
             }
             bail!(
@@ -378,6 +352,8 @@ struct Tracker<'g> {
     workers: usize,
     /// Seconds of finished jobs per cost class.
     measured: HashMap<String, Vec<f64>>,
+    /// Jobs done (read from the markers once, then kept up to date by [`Tracker::finished`]).
+    done: HashSet<String>,
     running: BTreeMap<String, Instant>,
     last: Option<Instant>,
 }
@@ -385,15 +361,18 @@ struct Tracker<'g> {
 impl<'g> Tracker<'g> {
     fn new(graph: &'g Graph, dir: &Path, workers: usize) -> Self {
         let mut measured: HashMap<String, Vec<f64>> = HashMap::new();
+        let mut done = HashSet::new();
         for j in &graph.jobs {
             if let JobState::Done(d) = markers::state(dir, j) {
                 measured.entry(j.cost_class()).or_default().push(d.seconds);
+                done.insert(j.id.clone());
             }
         }
         Self {
             graph,
             workers,
             measured,
+            done,
             running: BTreeMap::new(),
             last: None,
         }
@@ -401,10 +380,22 @@ impl<'g> Tracker<'g> {
 
     fn finished(&mut self, job: &Job, seconds: f64) {
         self.running.remove(&job.id);
+        self.done.insert(job.id.clone());
         self.measured
             .entry(job.cost_class())
             .or_default()
             .push(seconds);
+    }
+
+    fn is_done(&self, id: &str) -> bool {
+        self.done.contains(id)
+    }
+
+    /// Whether `job` can start: not done, not running, its dependencies done.
+    fn ready(&self, job: &Job) -> bool {
+        !self.is_done(&job.id)
+            && !self.running.contains_key(&job.id)
+            && job.deps.iter().all(|d| self.is_done(d))
     }
 
     fn estimate(&self, job: &Job) -> Option<f64> {
@@ -412,7 +403,7 @@ impl<'g> Tracker<'g> {
         Some(v.iter().sum::<f64>() / v.len() as f64)
     }
 
-    fn report(&mut self, dir: &Path, on_event: &mut dyn FnMut(Event<'_>)) {
+    fn report(&mut self, on_event: &mut dyn FnMut(Event<'_>)) {
         if self
             .last
             .is_some_and(|t| t.elapsed() < Duration::from_secs(2))
@@ -424,7 +415,7 @@ impl<'g> Tracker<'g> {
         let mut left = 0.0;
         let mut known = true;
         for j in &self.graph.jobs {
-            if markers::is_done(dir, j) {
+            if self.is_done(&j.id) {
                 done += 1;
                 continue;
             }

@@ -194,6 +194,29 @@ pub fn process_alive(s: &Started) -> Option<bool> {
     Some(Path::new(&format!("/proc/{}", s.pid)).exists())
 }
 
+/// Every job whose start marker (of any hash) names a live process on this host and that has
+/// no done marker: what another experiment on the folder would collide with.
+pub fn live_starts(dir: &Path) -> Vec<(String, Started)> {
+    let Ok(entries) = std::fs::read_dir(jobs_dir(dir).join("started")) else {
+        return Vec::new();
+    };
+    let mut live = Vec::new();
+    for e in entries.flatten() {
+        let path = e.path();
+        let (Some(id), Some(s)) = (
+            path.file_stem().map(|s| s.to_string_lossy().into_owned()),
+            read::<Started>(&path),
+        ) else {
+            continue;
+        };
+        if !marker_path(dir, "done", &id).exists() && process_alive(&s) == Some(true) {
+            live.push((id, s));
+        }
+    }
+    live.sort_by(|a, b| a.0.cmp(&b.0));
+    live
+}
+
 /// This machine's host name.
 pub fn host_name() -> String {
     std::fs::read_to_string("/proc/sys/kernel/hostname")
