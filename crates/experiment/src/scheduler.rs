@@ -60,7 +60,7 @@ pub fn prepare(cfg: &ExperimentConfig, dir: &Path, launcher: &str) -> Result<Gra
     // A job process of a scheduler killed a moment ago may still be exiting: look again for a
     // few seconds before refusing.
     let t = Instant::now();
-    while let Err(e) = refuse_if_busy(dir) {
+    while let Err(e) = refuse_if_busy(dir, launcher) {
         if t.elapsed() > Duration::from_secs(3) {
             return Err(e);
         }
@@ -81,9 +81,14 @@ pub fn prepare(cfg: &ExperimentConfig, dir: &Path, launcher: &str) -> Result<Gra
     Ok(graph)
 }
 
-/// An error when a live process of another experiment works in `dir`.
-fn refuse_if_busy(dir: &Path) -> Result<()> {
-    if let Some((id, s)) = markers::live_starts(dir).into_iter().next() {
+/// An error when a live process of another experiment works in `dir`. A Slurm submission
+/// does not refuse the live jobs of an earlier Slurm submission: [`crate::slurm::submit`]
+/// adopts those with the same inputs and names those with other inputs.
+fn refuse_if_busy(dir: &Path, launcher: &str) -> Result<()> {
+    let live = markers::live_starts(dir)
+        .into_iter()
+        .find(|(_, s)| !(launcher == "slurm" && s.launcher == "slurm"));
+    if let Some((id, s)) = live {
         bail!(
             "{}: job {id} is running (pid {} on {}) for another steerlab experiment on this folder; wait for it to finish or stop it, then run again",
             dir.display(),
@@ -521,4 +526,52 @@ pub fn status(dir: &Path) -> Result<String> {
         text.push('\n');
     }
     Ok(text)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Writes a start marker of `id` for the live process `pid` run by `launcher`.
+    fn started(dir: &Path, id: &str, pid: u32, launcher: &str) {
+        let s = markers::Started {
+            hash: "h".into(),
+            host: markers::host_name(),
+            pid,
+            started_unix_s: 0.0,
+            launcher: launcher.into(),
+            slurm_job_id: None,
+        };
+        let d = markers::jobs_dir(dir).join("started");
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(
+            d.join(format!("{id}.json")),
+            serde_json::to_string(&s).unwrap(),
+        )
+        .unwrap();
+    }
+
+    /// A Slurm job of an earlier submission still running blocks a local run on the folder
+    /// but not a new Slurm submission (which adopts it); a local job blocks both.
+    #[test]
+    fn live_slurm_jobs_block_a_local_run_but_not_a_resubmission() {
+        let tmp = tempfile::tempdir().unwrap();
+        let cfg = ExperimentConfig::quick();
+        let mut child = std::process::Command::new("sleep")
+            .arg("60")
+            .spawn()
+            .unwrap();
+        started(tmp.path(), "data-test", child.id(), "slurm");
+        let err = prepare(&cfg, tmp.path(), "local").unwrap_err().to_string();
+        assert!(
+            err.contains("job data-test is running") && err.contains(&child.id().to_string()),
+            "{err}"
+        );
+        prepare(&cfg, tmp.path(), "slurm").unwrap();
+        started(tmp.path(), "data-test", child.id(), "local");
+        let err = prepare(&cfg, tmp.path(), "slurm").unwrap_err().to_string();
+        assert!(err.contains("job data-test is running"), "{err}");
+        let _ = child.kill();
+        let _ = child.wait();
+    }
 }
