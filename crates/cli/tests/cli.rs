@@ -439,3 +439,44 @@ fn prepare_lists_appended_sessions() {
     );
     assert!(text.contains("40 written"), "{text}");
 }
+
+/// libtorch's CUDA backend is linked and loaded wherever the libtorch in use has one, GPU or
+/// not (the message below is read from the process's own `/proc/self/maps`); without a GPU,
+/// `--device cuda` is a clear error, and no `--device` picks the CPU and says why.
+#[test]
+fn cuda_backend_is_loaded_and_the_cpu_fallback_says_why() {
+    let has_backend = Path::new(env!("STEERLAB_LIBTORCH_LIB"))
+        .join("libtorch_cuda.so")
+        .exists();
+    let status = if has_backend {
+        "libtorch's CUDA backend is loaded but sees no GPU"
+    } else {
+        "this libtorch has no CUDA backend"
+    };
+    let d = tempfile::tempdir().unwrap();
+    let data = d.path().join("d.steer");
+    steerlab_data::test_util::TinySteer::new(40).write(&data);
+    let train = |device: Option<&str>, out: &str| {
+        let mut c = Command::cargo_bin("steerlab").unwrap();
+        c.env_remove("STEERLAB_DEVICE")
+            .args(["--threads", "1", "train", "--arch", "pilotnet"])
+            .args(["--epochs", "1", "--batch", "8", "--data"])
+            .arg(&data)
+            .arg("--out")
+            .arg(d.path().join(out));
+        if let Some(dev) = device {
+            c.args(["--device", dev]);
+        }
+        c.assert()
+    };
+    if tch::Cuda::is_available() {
+        eprintln!("a GPU is present: the CPU-only half of this test does not apply");
+        return;
+    }
+    train(Some("cuda"), "gpu")
+        .failure()
+        .stderr(contains("--device cuda: no CUDA device is available").and(contains(status)));
+    train(None, "auto").success().stderr(contains(format!(
+        "device: cpu (no --device given; {status}"
+    )));
+}

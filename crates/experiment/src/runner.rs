@@ -28,7 +28,7 @@ pub(crate) fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> Trai
         epochs: planned.hyper.epochs,
         seed: planned.seed,
         flip: planned.flip,
-        precision: cfg.precision,
+        precision: cfg.precision.resolve(),
         ..base
     }
 }

@@ -29,7 +29,8 @@ pub enum Executor {
     /// In this process, one job at a time (progress of each training run is reported).
     InProcess,
     /// As `EXE experiment run-job DIR ID --device DEVICE`, up to `jobs` at once; a job's
-    /// output goes to `DIR/jobs/logs/ID.log`.
+    /// output goes to `DIR/jobs/logs/ID.log`. With `device` `cuda` on a machine with several
+    /// GPUs, each job gets its own `cuda:N` (the least busy GPU; [`GpuPool`]).
     Subprocess {
         /// The steerlab binary.
         exe: PathBuf,
@@ -67,7 +68,11 @@ pub fn prepare(cfg: &ExperimentConfig, dir: &Path, launcher: &str) -> Result<Gra
         std::thread::sleep(Duration::from_millis(100));
     }
     let graph = Graph::of(cfg);
-    write_atomic(&markers::config_path(dir), cfg.to_toml().as_bytes())?;
+    // The jobs read this copy (on any node): `precision = "auto"` is resolved here, once.
+    write_atomic(
+        &markers::config_path(dir),
+        cfg.resolved().to_toml().as_bytes(),
+    )?;
     write_atomic(&markers::graph_path(dir), graph.to_json().as_bytes())?;
     let me = Scheduler {
         host: markers::host_name(),
@@ -160,7 +165,12 @@ pub fn launch(
         }
         Launch::Local { jobs } => {
             let cores = std::thread::available_parallelism().map_or(1, usize::from);
-            let jobs = jobs.unwrap_or((cores / cfg.threads_per_job).max(1));
+            let gpus = GpuPool::new(device_arg, tch::Cuda::device_count().max(0) as usize);
+            let default = match &gpus {
+                Some(pool) => pool.len(),
+                None => (cores / cfg.threads_per_job).max(1),
+            };
+            let jobs = jobs.unwrap_or(default);
             let executor = if jobs <= 1 {
                 Executor::InProcess
             } else {
@@ -239,12 +249,21 @@ fn run_subprocesses(
 ) -> Result<()> {
     let mut running: Vec<(String, Child, Instant)> = Vec::new();
     let mut failed: Option<(String, String)> = None;
+    let count = if device == "cuda" {
+        tch::Cuda::device_count().max(0) as usize
+    } else {
+        0
+    };
+    let mut gpus = GpuPool::new(device, count);
     let mut tracker = Tracker::new(graph, dir, n);
     loop {
         let mut k = 0;
         while k < running.len() {
             if let Some(status) = running[k].1.try_wait()? {
                 let (id, _, t) = running.remove(k);
+                if let Some(pool) = &mut gpus {
+                    pool.release(&id);
+                }
                 let job = graph.get(&id).expect("a job of the graph");
                 tracker.running.remove(&id);
                 if status.success() && markers::is_done(dir, job) {
@@ -268,7 +287,11 @@ fn run_subprocesses(
                     break;
                 }
                 if tracker.ready(job) {
-                    let child = spawn(dir, exe, device, job, cfg.threads_per_job)?;
+                    let dev = match &mut gpus {
+                        Some(pool) => pool.take(&job.id),
+                        None => device.to_string(),
+                    };
+                    let child = spawn(dir, exe, &dev, job, cfg.threads_per_job)?;
                     on_event(Event::JobStarted { id: &job.id });
                     tracker.running.insert(job.id.clone(), Instant::now());
                     running.push((job.id.clone(), child, Instant::now()));
@@ -296,6 +319,55 @@ fn run_subprocesses(
             );
         }
         std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// The GPUs of a machine shared out to job processes, one job per GPU while there are free
+/// ones, then the least busy: `None` unless the device asked for is plain `cuda` and the
+/// machine has more than one GPU (`cuda:N` pins every job to that GPU; one GPU needs no
+/// sharing out).
+#[derive(Debug)]
+pub struct GpuPool {
+    /// Jobs running on each GPU.
+    load: Vec<usize>,
+    /// The GPU of each running job.
+    of: HashMap<String, usize>,
+}
+
+impl GpuPool {
+    /// The pool for the device argument `device` on a machine with `count` GPUs.
+    pub fn new(device: &str, count: usize) -> Option<Self> {
+        (device == "cuda" && count > 1).then(|| Self {
+            load: vec![0; count],
+            of: HashMap::new(),
+        })
+    }
+
+    /// GPUs in the pool.
+    pub fn len(&self) -> usize {
+        self.load.len()
+    }
+
+    /// Whether the pool has no GPU (never: a pool has at least two).
+    pub fn is_empty(&self) -> bool {
+        self.load.is_empty()
+    }
+
+    /// The device argument of job `id`: `cuda:N` of the least busy GPU (lowest N on ties).
+    pub fn take(&mut self, id: &str) -> String {
+        let n = (0..self.load.len())
+            .min_by_key(|&i| (self.load[i], i))
+            .expect("a pool has GPUs");
+        self.load[n] += 1;
+        self.of.insert(id.to_string(), n);
+        format!("cuda:{n}")
+    }
+
+    /// Job `id` ended: its GPU is free again.
+    pub fn release(&mut self, id: &str) {
+        if let Some(n) = self.of.remove(id) {
+            self.load[n] -= 1;
+        }
     }
 }
 
@@ -553,6 +625,22 @@ mod tests {
 
     /// A Slurm job of an earlier submission still running blocks a local run on the folder
     /// but not a new Slurm submission (which adopts it); a local job blocks both.
+    #[test]
+    fn each_job_gets_the_least_busy_gpu() {
+        assert!(GpuPool::new("cuda", 1).is_none());
+        assert!(GpuPool::new("cuda:1", 4).is_none());
+        assert!(GpuPool::new("cpu", 4).is_none());
+        let mut p = GpuPool::new("cuda", 3).unwrap();
+        assert_eq!(p.len(), 3);
+        let got: Vec<String> = ["a", "b", "c", "d"].iter().map(|j| p.take(j)).collect();
+        assert_eq!(got, ["cuda:0", "cuda:1", "cuda:2", "cuda:0"]);
+        p.release("b");
+        assert_eq!(p.take("e"), "cuda:1");
+        p.release("a");
+        p.release("d");
+        assert_eq!(p.take("f"), "cuda:0");
+    }
+
     #[test]
     fn live_slurm_jobs_block_a_local_run_but_not_a_resubmission() {
         let tmp = tempfile::tempdir().unwrap();

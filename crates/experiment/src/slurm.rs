@@ -54,7 +54,8 @@ pub struct SlurmOptions {
     pub device: String,
     /// `--cpus-per-task` of every job (the study's `threads_per_job`); at least 1.
     pub cpus_per_task: usize,
-    /// Whether every job asks for one GPU (`--gres=gpu:1`, for `--device cuda`).
+    /// Whether every job that runs a model (train, eval, saliency) asks for one GPU
+    /// (`--gres=gpu:1`, for `--device cuda`); data and report jobs never do.
     pub gpu: bool,
     /// Flags passed to every `sbatch` after steerlab's own (so they can override them):
     /// `--partition=…`, `--account=…`, `--time=…`.
@@ -177,7 +178,8 @@ fn read_submitted(dir: &Path) -> Result<Option<SubmittedFile>> {
 /// Submits every job of `graph` that is not done ([`markers::is_done`]), in graph order: each
 /// with `--dependency=afterok:` on the Slurm jobs of its unfinished dependencies,
 /// `--job-name=steerlab-<id>`, `--output` its log, `--chdir` the (absolute) experiment folder,
-/// `--cpus-per-task`, `--gres=gpu:1` with [`SlurmOptions::gpu`], `--kill-on-invalid-dep=yes`,
+/// `--cpus-per-task`, `--gres=gpu:1` with [`SlurmOptions::gpu`] for the jobs that run a model,
+/// `--kill-on-invalid-dep=yes`,
 /// then [`SlurmOptions::extra`], and its batch script `jobs/slurm/<id>.sh` (written
 /// atomically), which execs `EXE experiment run-job DIR ID --device DEVICE`. Jobs of the
 /// previous submission still queued or running with the same hash are adopted instead of
@@ -328,7 +330,16 @@ pub fn submit(dir: &Path, graph: &Graph, opts: &SlurmOptions) -> Result<Submissi
             write_atomic(&script, text.as_bytes())
                 .with_context(|| format!("writing {}", script.display()))?;
             let log = markers::log_path(&dir, &job.id);
-            let args = sbatch_args(&job.id, utf8(&script)?, utf8(&log)?, &dir_s, &deps, opts);
+            let gpu = opts.gpu && job.run().is_some();
+            let args = sbatch_args(
+                &job.id,
+                utf8(&script)?,
+                utf8(&log)?,
+                &dir_s,
+                &deps,
+                gpu,
+                opts,
+            );
             let out = Command::new(&sbatch)
                 .args(&args)
                 .output()
@@ -754,13 +765,15 @@ fn batch_script(exe: &str, dir: &str, id: &str, device: &str) -> String {
     )
 }
 
-/// The arguments of `sbatch` for job `id`, with `deps` the Slurm ids it waits for.
+/// The arguments of `sbatch` for job `id`, with `deps` the Slurm ids it waits for and `gpu`
+/// whether it asks for a GPU.
 fn sbatch_args(
     id: &str,
     script: &str,
     log: &str,
     dir: &str,
     deps: &[String],
+    gpu: bool,
     opts: &SlurmOptions,
 ) -> Vec<String> {
     let mut a = vec![
@@ -773,7 +786,7 @@ fn sbatch_args(
         format!("--cpus-per-task={}", opts.cpus_per_task.max(1)),
         "--kill-on-invalid-dep=yes".to_string(),
     ];
-    if opts.gpu {
+    if gpu {
         a.push("--gres=gpu:1".into());
     }
     if !deps.is_empty() {
@@ -902,6 +915,7 @@ mod tests {
             "/d/jobs/logs/eval-pilotnet-source-s1.log",
             "/d",
             &["12".into(), "15".into()],
+            o.gpu,
             &o,
         );
         assert_eq!(
@@ -922,12 +936,14 @@ mod tests {
                 "/d/jobs/slurm/eval-pilotnet-source-s1.sh",
             ]
         );
-        let b = sbatch_args("data-source", "/s.sh", "/l.log", "/d", &[], &opts());
+        // A data job asks for no GPU even with --device cuda.
+        let b = sbatch_args("data-source", "/s.sh", "/l.log", "/d", &[], false, &o);
         assert!(
             !b.iter()
                 .any(|x| x.starts_with("--dependency") || x.starts_with("--gres"))
         );
-        assert!(b.contains(&"--cpus-per-task=1".to_string()));
+        let c = sbatch_args("data-source", "/s.sh", "/l.log", "/d", &[], false, &opts());
+        assert!(c.contains(&"--cpus-per-task=1".to_string()));
     }
 
     #[test]

@@ -2,6 +2,7 @@
 //! `.steer` frames into tensors, Adam with Keras-style L2 regularisation, checkpoints and
 //! PyTorch-compatible safetensors weight files.
 //!
+//! - [`backend`]: whether libtorch's CUDA backend is loaded, and why the CPU is used.
 //! - [`model`]: [`model::SteeringModel`] of either [`model::Arch`], and the one input
 //!   normalisation [`model::normalize_batch`].
 //! - [`data`]: [`data::SteeringBatcher`] → [`data::SteeringBatch`].
@@ -24,6 +25,7 @@
 //!   [arXiv:1412.6980](https://arxiv.org/abs/1412.6980).
 #![deny(missing_docs)]
 
+pub mod backend;
 pub mod checkpoint;
 pub mod data;
 pub mod error;
@@ -41,7 +43,8 @@ pub use checkpoint::{
 pub use data::{BatchItem, SteeringBatch, SteeringBatcher};
 pub use error::{NnError, Result};
 pub use model::{
-    Activation, Arch, ModelConfig, PilotNetConfig, Precision, SteeringModel, normalize_batch,
+    Activation, Arch, ModelConfig, PilotNetConfig, Precision, PrecisionChoice, SteeringModel,
+    normalize_batch,
 };
 pub use optim::{Adam, AdamConfig};
 

@@ -1105,6 +1105,7 @@ fn write_provenance(run_dir: &Path, kind: &str, device: Device) -> Result<()> {
             .map(|n| n.get() as u64),
         torch_threads: Some(i64::from(tch::get_num_threads())),
         device: Some(device_name(device)),
+        gpu: crate::backend::gpu_description(device),
         steerlab_version: Some(env!("CARGO_PKG_VERSION").to_string()),
     });
     let text = provenance.to_json();

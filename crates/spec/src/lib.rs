@@ -14,5 +14,5 @@ pub mod run;
 pub mod saliency;
 
 pub use error::SpecError;
-pub use model::{Arch, Precision};
+pub use model::{Arch, Precision, PrecisionChoice, cpu_has_native_bf16};
 pub use saliency::SaliencyConfig;

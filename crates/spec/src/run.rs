@@ -95,6 +95,9 @@ pub struct Session {
     /// `cpu`, `cuda:N`, …
     #[serde(default)]
     pub device: Option<String>,
+    /// The GPU's model and driver (`nvidia-smi`), for a CUDA device; absent on the CPU.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub gpu: Option<String>,
     /// steerlab's version.
     #[serde(default)]
     pub steerlab_version: Option<String>,

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use steerlab_lanes::LaneDetectorConfig;
-use steerlab_spec::{Arch, Precision, SaliencyConfig};
+use steerlab_spec::{Arch, PrecisionChoice, SaliencyConfig};
 
 use crate::error::StudyError;
 use crate::strategy::Stage;
@@ -37,8 +37,11 @@ pub struct ExperimentConfig {
     pub eval_batch: usize,
     /// Saliency and lane regions on the target test split (Table I's attention columns).
     pub attention: AttentionConfig,
-    /// Arithmetic of every training step (`fp32` or `bf16-mixed`); evaluation is fp32.
-    pub precision: Precision,
+    /// Arithmetic of every training step: `auto` (the default: bf16-mixed on CPUs with
+    /// native bfloat16, else fp32; [`PrecisionChoice::resolve`]), `fp32` or `bf16-mixed`.
+    /// Evaluation and saliency are fp32. A study folder records the resolved value in
+    /// `jobs/config.toml`, so its jobs (on any node) train alike.
+    pub precision: PrecisionChoice,
 }
 
 /// The attention stage: which test images, how saliency is computed, how lanes are found.
@@ -290,8 +293,9 @@ impl Default for ExperimentConfig {
     /// The default scale: a 5-minute right-hand drive at 10 FPS, a 5-minute left-hand drive at
     /// 26 FPS with 1,500 frames selected; the paper's learning rates and L2, batch 32 (our data
     /// are 15–30× smaller than the paper's, so batch 128 would leave too few optimiser steps)
-    /// and fewer epochs (PilotNet 15 + 15, ResNet-18 3 + 4), so that training takes about
-    /// 11 minutes on 2 cores.
+    /// and fewer epochs (PilotNet 15 + 15, ResNet-18 3 + 4); 3 seeds, trained in bf16-mixed
+    /// where the CPU has native bfloat16 (`precision = "auto"`): the whole study takes 26
+    /// minutes on a 2-core AMX Xeon (41 at fp32).
     fn default() -> Self {
         Self {
             seeds: vec![1, 2, 3],
@@ -322,7 +326,7 @@ impl Default for ExperimentConfig {
             .with_batch(32, 32),
             eval_batch: 256,
             attention: AttentionConfig::default(),
-            precision: Precision::Fp32,
+            precision: PrecisionChoice::Auto,
         }
     }
 }
@@ -409,6 +413,16 @@ impl ExperimentConfig {
             error,
         })?;
         Ok(cfg)
+    }
+
+    /// This configuration with its machine-dependent choices made for this machine
+    /// (`precision = "auto"` → `fp32` or `bf16-mixed`): what a study folder records in
+    /// `jobs/config.toml` and `results.json`.
+    pub fn resolved(&self) -> Self {
+        Self {
+            precision: self.precision.resolve().into(),
+            ..self.clone()
+        }
     }
 
     /// The hyper-parameters of `arch` in `stage`.

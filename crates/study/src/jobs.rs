@@ -239,7 +239,7 @@ impl Graph {
                     "flip": r.flip,
                     "hyper": to_value(&r.hyper),
                     "seed": r.seed,
-                    "precision": to_value(&cfg.precision),
+                    "precision": to_value(&cfg.precision.resolve()),
                 }),
             );
             let eval = run_job_id("eval", r);
@@ -271,7 +271,9 @@ impl Graph {
             "report".into(),
             JobKind::Report,
             finals,
-            serde_json::json!({"config": to_value(cfg)}),
+            // Resolved: the jobs read the resolved copy (`jobs/config.toml`), so that a folder
+            // prepared with `precision = "auto"` hashes alike in the scheduler and the jobs.
+            serde_json::json!({"config": to_value(&cfg.resolved())}),
         );
         Graph { jobs }
     }
@@ -368,6 +370,32 @@ mod tests {
         let ff = g.get("train-pilotnet-finetuned-flipped-s2").unwrap();
         assert_eq!(ff.deps, ["data-target", "train-pilotnet-source-flipped-s2"]);
         assert_eq!(g.jobs.last().unwrap().id, "report");
+    }
+
+    /// The scheduler builds the graph from the config as given, the jobs from the resolved
+    /// copy in `jobs/config.toml`: both must hash alike. The precision changes exactly the
+    /// training jobs and their dependants.
+    #[test]
+    fn auto_precision_hashes_as_its_resolved_value() {
+        use steerlab_spec::PrecisionChoice;
+        let auto = ExperimentConfig {
+            precision: PrecisionChoice::Auto,
+            ..ExperimentConfig::quick()
+        };
+        assert_eq!(Graph::of(&auto), Graph::of(&auto.resolved()));
+        let fp32 = ExperimentConfig {
+            precision: PrecisionChoice::Fp32,
+            ..auto.clone()
+        };
+        let bf16 = ExperimentConfig {
+            precision: PrecisionChoice::Bf16Mixed,
+            ..auto
+        };
+        let (ga, gb) = (Graph::of(&fp32), Graph::of(&bf16));
+        for (ja, jb) in ga.jobs.iter().zip(&gb.jobs) {
+            let data = ja.id.starts_with("data-");
+            assert_eq!(ja.hash == jb.hash, data, "{}", ja.id);
+        }
     }
 
     #[test]

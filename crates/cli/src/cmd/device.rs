@@ -9,7 +9,10 @@ pub fn parse_device(s: Option<&str>) -> Result<tch::Device> {
         Some("cpu") => tch::Device::Cpu,
         Some("cuda") => {
             if !tch::Cuda::is_available() {
-                bail!("--device cuda: no CUDA device is available (tch sees none)");
+                bail!(
+                    "--device cuda: no CUDA device is available: {}",
+                    steerlab_nn::backend::cuda_status()
+                );
             }
             tch::Device::Cuda(0)
         }
@@ -17,7 +20,10 @@ pub fn parse_device(s: Option<&str>) -> Result<tch::Device> {
             Some(Ok(n)) => {
                 let count = tch::Cuda::device_count() as usize;
                 if n >= count {
-                    bail!("--device {other}: only {count} CUDA device(s) available");
+                    bail!(
+                        "--device {other}: only {count} CUDA device(s) available ({})",
+                        steerlab_nn::backend::cuda_status()
+                    );
                 }
                 tch::Device::Cuda(n)
             }
@@ -25,6 +31,20 @@ pub fn parse_device(s: Option<&str>) -> Result<tch::Device> {
         },
     };
     Ok(d)
+}
+
+/// The device line a subcommand prints: its name, and when none was asked for (`asked` is
+/// `None`) why it was chosen, e.g. `cpu (no --device given; libtorch's CUDA backend is loaded
+/// but sees no GPU …)`.
+pub fn device_line(asked: Option<&str>, d: tch::Device) -> String {
+    match asked {
+        Some(_) => device_name(d),
+        None => format!(
+            "{} (no --device given; {})",
+            device_name(d),
+            steerlab_nn::backend::cuda_status()
+        ),
+    }
 }
 
 /// A device's name as the user writes it.

@@ -9,7 +9,7 @@ use clap::{Args, Subcommand, ValueEnum, ValueHint};
 use steerlab_experiment::Event;
 use steerlab_study::ExperimentConfig;
 
-use super::device::{device_name, parse_device};
+use super::device::{device_line, device_name, parse_device};
 use super::train::{Progress, STOP, install_ctrl_c};
 use crate::progress::Ui;
 
@@ -144,7 +144,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     if ui.verbose() {
         eprintln!(
             "device: {}; experiment folder: {}",
-            device_name(device),
+            device_line(a.device.as_deref(), device),
             out.display()
         );
     }

@@ -9,7 +9,7 @@ use steerlab_data::SteerDataset;
 use steerlab_nn::train::{Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, TrainSummary};
 use steerlab_nn::{Activation, Arch};
 
-use super::device::{device_name, parse_device};
+use super::device::{device_line, parse_device};
 use crate::progress::Ui;
 
 /// Architectures.
@@ -40,6 +40,8 @@ enum ActivationArg {
 /// Training arithmetic (see `steerlab_nn::Precision`).
 #[derive(Clone, Copy, Debug, ValueEnum)]
 pub(crate) enum PrecisionArg {
+    /// bf16-mixed on CPUs with native bfloat16 (AMX-BF16, AVX-512 BF16), else fp32.
+    Auto,
     /// fp32 throughout.
     Fp32,
     /// bfloat16 convolutions and linear layers (AMX / AVX-512 BF16 CPUs, recent GPUs), fp32
@@ -48,12 +50,19 @@ pub(crate) enum PrecisionArg {
     Bf16Mixed,
 }
 
-impl From<PrecisionArg> for steerlab_nn::Precision {
+impl From<PrecisionArg> for steerlab_nn::PrecisionChoice {
     fn from(p: PrecisionArg) -> Self {
         match p {
-            PrecisionArg::Fp32 => steerlab_nn::Precision::Fp32,
-            PrecisionArg::Bf16Mixed => steerlab_nn::Precision::Bf16Mixed,
+            PrecisionArg::Auto => Self::Auto,
+            PrecisionArg::Fp32 => Self::Fp32,
+            PrecisionArg::Bf16Mixed => Self::Bf16Mixed,
         }
+    }
+}
+
+impl From<PrecisionArg> for steerlab_nn::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        steerlab_nn::PrecisionChoice::from(p).resolve()
     }
 }
 
@@ -121,7 +130,7 @@ pub static STOP: AtomicBool = AtomicBool::new(false);
 pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
     let device = parse_device(a.device.as_deref())?;
     if ui.verbose() {
-        eprintln!("device: {}", device_name(device));
+        eprintln!("device: {}", device_line(a.device.as_deref(), device));
     }
     install_ctrl_c();
     let opts = TrainOptions {

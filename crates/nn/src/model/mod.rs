@@ -29,7 +29,7 @@ use tch::{Device, Kind, Tensor};
 use crate::error::{NnError, Result};
 pub use pilotnet::{Activation, PilotNet, PilotNetConfig};
 pub use resnet::{ResNet18, ResNet18Config};
-pub use steerlab_spec::{Arch, Precision};
+pub use steerlab_spec::{Arch, Precision, PrecisionChoice};
 
 /// Channels of a model input frame (Y, U, V).
 pub const INPUT_CHANNELS: i64 = 3;

@@ -187,12 +187,12 @@ fn found_run(dir: &Path, arch: Arch, strategy: Strategy) -> Option<(String, Stri
 }
 
 /// Every run's predictions, read once (Fig. 6 and the research questions use them).
-struct AllPredictions {
-    found: BTreeMap<String, Predictions>,
-    unread: Vec<String>,
+pub(crate) struct AllPredictions {
+    pub(crate) found: BTreeMap<String, Predictions>,
+    pub(crate) unread: Vec<String>,
 }
 
-fn read_all_predictions(dir: &Path, results: &Results) -> AllPredictions {
+pub(crate) fn read_all_predictions(dir: &Path, results: &Results) -> AllPredictions {
     let mut p = AllPredictions {
         found: BTreeMap::new(),
         unread: Vec::new(),

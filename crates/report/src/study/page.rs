@@ -247,6 +247,10 @@ fn provenance_section(
         let num = |v: Option<String>| v.unwrap_or_else(|| "—".into());
         for (run, sessions) in provenance {
             for s in sessions {
+                let device = match (&s.device, &s.gpu) {
+                    (Some(d), Some(g)) => Some(format!("{d} ({g})")),
+                    (d, _) => d.clone(),
+                };
                 let _ = writeln!(
                     h,
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
@@ -257,7 +261,7 @@ fn provenance_section(
                     text(&s.cpu),
                     num(s.cpus.map(|c| c.to_string())),
                     num(s.torch_threads.map(|t| t.to_string())),
-                    text(&s.device),
+                    text(&device),
                     text(&s.steerlab_version)
                 );
             }

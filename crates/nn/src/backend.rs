@@ -1,0 +1,94 @@
+//! Which libtorch backends this process has: whether libtorch's CUDA backend
+//! (`libtorch_cuda.so`) is loaded, and how many GPUs it sees.
+//!
+//! libtorch registers its CUDA backend when `libtorch_cuda.so` is loaded. Nothing in the
+//! program calls into that library directly, so a linker that drops unused libraries
+//! (`--as-needed`, the default for Rust binaries on Linux) would leave it out, and
+//! `tch::Cuda::is_available()` would say "no" on a machine with a GPU. The `steerlab` and
+//! `steerlab-bench` build scripts therefore link it with `--no-as-needed` whenever the libtorch
+//! folder has one (a CPU-only libtorch has none and builds and runs unchanged).
+
+/// The CUDA backend of this process: `Some(true)` when `libtorch_cuda.so` is mapped (Linux,
+/// from `/proc/self/maps`), `Some(false)` when it is not, `None` where the maps cannot be
+/// read (other systems).
+pub fn cuda_backend_loaded() -> Option<bool> {
+    let maps = std::fs::read_to_string("/proc/self/maps").ok()?;
+    Some(maps_have_cuda_backend(&maps))
+}
+
+/// Whether the text of a `/proc/PID/maps` maps `libtorch_cuda.so`.
+fn maps_have_cuda_backend(maps: &str) -> bool {
+    maps.lines().any(|l| {
+        l.split_whitespace()
+            .nth(5)
+            .and_then(|p| p.rsplit('/').next())
+            .is_some_and(|f| f == "libtorch_cuda.so")
+    })
+}
+
+/// Why the CPU is used when no device was asked for, or why `cuda` is refused: the CUDA
+/// backend's state in words (e.g. "libtorch's CUDA backend is loaded but sees no GPU").
+pub fn cuda_status() -> String {
+    let n = tch::Cuda::device_count();
+    match (n, cuda_backend_loaded()) {
+        (n, _) if n > 0 => format!("{n} CUDA device(s)"),
+        (_, Some(true)) => "libtorch's CUDA backend is loaded but sees no GPU; check the driver \
+             with nvidia-smi, and CUDA_VISIBLE_DEVICES"
+            .into(),
+        (_, Some(false)) => {
+            "this libtorch has no CUDA backend (libtorch_cuda.so is not loaded: a CPU-only build)"
+                .into()
+        }
+        (_, None) => "libtorch sees no CUDA device".into(),
+    }
+}
+
+/// The GPU `device` runs on, as `nvidia-smi` names it with its driver version (e.g.
+/// `NVIDIA H100 80GB HBM3, driver 550.54.15`), for provenance; `None` for the CPU or where
+/// `nvidia-smi` is missing or fails.
+pub fn gpu_description(device: tch::Device) -> Option<String> {
+    let tch::Device::Cuda(n) = device else {
+        return None;
+    };
+    let out = std::process::Command::new("nvidia-smi")
+        .args([
+            "--query-gpu=name,driver_version",
+            "--format=csv,noheader",
+            &format!("--id={n}"),
+        ])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    let line = text.lines().next()?.trim();
+    let (name, driver) = line.rsplit_once(',')?;
+    Some(format!("{}, driver {}", name.trim(), driver.trim()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn maps_lines_name_the_cuda_backend_by_file_name() {
+        let with = "7f00-7f10 r-xp 00000000 08:01 123 /venv/torch/lib/libtorch_cuda.so\n";
+        let without = "7f00-7f10 r-xp 00000000 08:01 123 /venv/torch/lib/libtorch_cpu.so\n\
+                       7f20-7f30 r--p 00000000 08:01 124 /tmp/libtorch_cuda.so.bak\n\
+                       7f40-7f50 rw-p 00000000 00:00 0 \n";
+        assert!(maps_have_cuda_backend(with));
+        assert!(!maps_have_cuda_backend(without));
+    }
+
+    /// This test binary links libtorch like the `steerlab` binary only when its own crate's
+    /// build script asks for it; here the point is that the query runs and agrees with the
+    /// device count.
+    #[test]
+    fn cuda_status_agrees_with_the_device_count() {
+        let s = cuda_status();
+        assert_eq!(
+            tch::Cuda::device_count() > 0,
+            s.ends_with("CUDA device(s)"),
+            "{s}"
+        );
+    }
+}
