@@ -292,6 +292,19 @@ fn two_seeds_pair_and_one_seed_is_labelled() {
     assert!(html.contains("one seed per cell: no error bars"), "{html}");
 }
 
+/// A folder that did not record its block count (an upgraded one-seed folder) gets it from
+/// its test set, not "0 blocks".
+#[test]
+fn an_unrecorded_block_count_is_counted_from_the_test_set() {
+    let d = tempfile::tempdir().unwrap();
+    let mut r = fixture_with(d.path(), &[Arch::PilotNet], &[1], 6);
+    r.test_blocks = 0;
+    std::fs::write(d.path().join(files::RESULTS_JSON), r.to_json()).unwrap();
+    let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
+    assert!(html.contains(" in 6 blocks"), "{html}");
+    assert!(!html.contains(" in 0 blocks"), "{html}");
+}
+
 #[test]
 fn fewer_than_20_test_blocks_warn_that_intervals_are_coarse() {
     let d = tempfile::tempdir().unwrap();

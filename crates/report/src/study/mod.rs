@@ -60,7 +60,15 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         missing: Vec::new(),
     };
     let results = if results_path.exists() {
-        Some(Results::read(dir)?)
+        let mut r = Results::read(dir)?;
+        if r.test_blocks == 0 {
+            // A one-seed (schema 1) folder did not record its blocks: count them from the
+            // test set, as the findings do.
+            if let Ok(b) = crate::findings::TestBlocks::read(dir, &r) {
+                r.test_blocks = b.count;
+            }
+        }
+        Some(r)
     } else {
         c.missing.push(format!(
             "{}: not written yet (the experiment has not finished evaluating; run `steerlab experiment --out {}` again to continue it)",
