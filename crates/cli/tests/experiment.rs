@@ -138,12 +138,23 @@ fn quick_experiment_fills_all_eight_rows_with_every_seed() {
 }
 
 /// The numbers of `--quick` (its Table I rows, data checksums and split counts) against the
-/// golden file: a change of any number is deliberate, and the golden file is then rewritten
-/// (`STEERLAB_BLESS=1`).
+/// golden file of the precision `auto` resolves to on this machine
+/// (`quick_results.bf16-mixed.json` on CPUs with native bfloat16, `quick_results.fp32.json`
+/// elsewhere): a change of any number is deliberate, and the golden file is then rewritten
+/// (`STEERLAB_BLESS=1`; `STEERLAB_PRECISION=fp32` makes the fixture, and so the golden file
+/// compared or rewritten, fp32 on any machine).
 #[test]
 fn quick_results_match_the_golden_file() {
     let got = std::fs::read_to_string(quick().join("results.json")).unwrap();
-    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/golden/quick_results.json");
+    use steerlab_nn::PrecisionChoice;
+    let choice = match std::env::var("STEERLAB_PRECISION").as_deref() {
+        Ok("fp32") => PrecisionChoice::Fp32,
+        Ok("bf16-mixed") => PrecisionChoice::Bf16Mixed,
+        _ => PrecisionChoice::Auto,
+    };
+    let precision = choice.resolve();
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(format!("tests/golden/quick_results.{precision}.json"));
     if std::env::var_os("STEERLAB_BLESS").is_some() {
         std::fs::write(&golden, &got).unwrap();
     }

@@ -39,7 +39,7 @@ pub struct ExperimentArgs {
     device: Option<String>,
     /// Arithmetic of the training steps (overrides the config's `precision`); evaluation is
     /// always fp32.
-    #[arg(long, value_enum)]
+    #[arg(long, value_enum, env = "STEERLAB_PRECISION")]
     precision: Option<crate::cmd::train::PrecisionArg>,
     /// Training seeds (overrides the config's `seeds`): a comma list `1,2,3` or a range `1..=5`.
     #[arg(long, value_parser = parse_seeds)]
