@@ -52,7 +52,7 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
     let mut total = 0.0;
     for &arch in &cfg.archs {
         let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
-        let s_per_img = measure(arch, pre.batch, device)?;
+        let s_per_img = measure(arch, pre.batch, cfg.precision.resolve(), device)?;
         for (stage, h, c, runs) in [
             (
                 "pretrain",
@@ -81,10 +81,11 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
         }
     }
     println(format!(
-        "total training ETA on {}: {:.1} h (from a {}-step warm-up per architecture)",
+        "total training ETA on {}: {:.1} h (from a {}-step {} warm-up per architecture)",
         steerlab_nn::train::device_name(device),
         total / 3600.0,
-        WARMUP_STEPS
+        WARMUP_STEPS,
+        cfg.precision.resolve()
     ));
     Ok(text)
 }
@@ -99,8 +100,14 @@ fn runs_of(stage: Stage) -> u64 {
         .count() as u64
 }
 
-/// Seconds per training image (forward + backward + Adam) at `batch`, measured.
-fn measure(arch: Arch, batch: usize, device: tch::Device) -> Result<f64> {
+/// Seconds per training image (forward + backward + Adam) at `batch` and `precision`,
+/// measured.
+fn measure(
+    arch: Arch,
+    batch: usize,
+    precision: steerlab_nn::Precision,
+    device: tch::Device,
+) -> Result<f64> {
     tch::manual_seed(0);
     let model = steerlab_nn::ModelConfig::new(arch).init(device)?;
     let mut adam = steerlab_nn::Adam::new(model.var_store(), steerlab_nn::AdamConfig::default())?;
@@ -114,7 +121,7 @@ fn measure(arch: Arch, batch: usize, device: tch::Device) -> Result<f64> {
     let y = tch::Tensor::zeros([batch as i64, 1], (tch::Kind::Float, device));
     let mut step = || {
         adam.zero_grad();
-        let loss = (model.forward_t(&x, true) - &y)
+        let loss = (model.forward_in(&x, true, precision) - &y)
             .square()
             .mean(tch::Kind::Float);
         loss.backward();
