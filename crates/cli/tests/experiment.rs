@@ -146,13 +146,11 @@ fn quick_experiment_fills_all_eight_rows_with_every_seed() {
 #[test]
 fn quick_results_match_the_golden_file() {
     let got = std::fs::read_to_string(quick().join("results.json")).unwrap();
-    use steerlab_nn::PrecisionChoice;
-    let choice = match std::env::var("STEERLAB_PRECISION").as_deref() {
-        Ok("fp32") => PrecisionChoice::Fp32,
-        Ok("bf16-mixed") => PrecisionChoice::Bf16Mixed,
-        _ => PrecisionChoice::Auto,
-    };
-    let precision = choice.resolve();
+    let precision = std::env::var("STEERLAB_PRECISION")
+        .ok()
+        .and_then(|s| s.parse::<steerlab_nn::PrecisionChoice>().ok())
+        .unwrap_or_default()
+        .resolve();
     let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join(format!("tests/golden/quick_results.{precision}.json"));
     if std::env::var_os("STEERLAB_BLESS").is_some() {

@@ -50,9 +50,10 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
             ))
     ));
     let mut total = 0.0;
+    let precision = cfg.precision.resolve();
     for &arch in &cfg.archs {
         let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
-        let s_per_img = measure(arch, pre.batch, cfg.precision.resolve(), device)?;
+        let s_per_img = measure(arch, pre.batch, precision, device)?;
         for (stage, h, c, runs) in [
             (
                 "pretrain",
@@ -85,7 +86,7 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
         steerlab_nn::train::device_name(device),
         total / 3600.0,
         WARMUP_STEPS,
-        cfg.precision.resolve()
+        precision
     ));
     Ok(text)
 }

@@ -165,8 +165,7 @@ pub fn launch(
         }
         Launch::Local { jobs } => {
             let cores = std::thread::available_parallelism().map_or(1, usize::from);
-            let gpus = GpuPool::new(device_arg, tch::Cuda::device_count().max(0) as usize);
-            let default = match &gpus {
+            let default = match GpuPool::of_machine(device_arg) {
                 Some(pool) => pool.len(),
                 None => (cores / cfg.threads_per_job).max(1),
             };
@@ -249,12 +248,7 @@ fn run_subprocesses(
 ) -> Result<()> {
     let mut running: Vec<(String, Child, Instant)> = Vec::new();
     let mut failed: Option<(String, String)> = None;
-    let count = if device == "cuda" {
-        tch::Cuda::device_count().max(0) as usize
-    } else {
-        0
-    };
-    let mut gpus = GpuPool::new(device, count);
+    let mut gpus = GpuPool::of_machine(device);
     let mut tracker = Tracker::new(graph, dir, n);
     loop {
         let mut k = 0;
@@ -341,6 +335,14 @@ impl GpuPool {
             load: vec![0; count],
             of: HashMap::new(),
         })
+    }
+
+    /// [`GpuPool::new`] with this machine's GPU count.
+    pub fn of_machine(device: &str) -> Option<Self> {
+        if device != "cuda" {
+            return None;
+        }
+        Self::new(device, tch::Cuda::device_count().max(0) as usize)
     }
 
     /// GPUs in the pool.
@@ -623,8 +625,6 @@ mod tests {
         .unwrap();
     }
 
-    /// A Slurm job of an earlier submission still running blocks a local run on the folder
-    /// but not a new Slurm submission (which adopts it); a local job blocks both.
     #[test]
     fn each_job_gets_the_least_busy_gpu() {
         assert!(GpuPool::new("cuda", 1).is_none());
@@ -641,6 +641,8 @@ mod tests {
         assert_eq!(p.take("f"), "cuda:0");
     }
 
+    /// A Slurm job of an earlier submission still running blocks a local run on the folder
+    /// but not a new Slurm submission (which adopts it); a local job blocks both.
     #[test]
     fn live_slurm_jobs_block_a_local_run_but_not_a_resubmission() {
         let tmp = tempfile::tempdir().unwrap();

@@ -156,6 +156,24 @@ impl PrecisionChoice {
     }
 }
 
+impl FromStr for PrecisionChoice {
+    type Err = SpecError;
+
+    /// `auto`, or a [`Precision`] name.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        if s.eq_ignore_ascii_case("auto") {
+            return Ok(PrecisionChoice::Auto);
+        }
+        s.parse::<Precision>()
+            .map(Self::from)
+            .map_err(|_| SpecError::InvalidConfig {
+                key: "precision".into(),
+                value: s.into(),
+                reason: "expected auto, fp32 or bf16-mixed".into(),
+            })
+    }
+}
+
 impl From<Precision> for PrecisionChoice {
     fn from(p: Precision) -> Self {
         match p {
@@ -173,9 +191,12 @@ impl fmt::Display for PrecisionChoice {
 
 /// Whether this machine's CPU has native bfloat16 arithmetic: the `amx_bf16` or
 /// `avx512_bf16` flag in `/proc/cpuinfo` (Linux; `false` elsewhere, and where the file
-/// cannot be read).
+/// cannot be read). Read once per process.
 pub fn cpu_has_native_bf16() -> bool {
-    std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|t| cpuinfo_has_native_bf16(&t))
+    static HAS: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *HAS.get_or_init(|| {
+        std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|t| cpuinfo_has_native_bf16(&t))
+    })
 }
 
 /// [`cpu_has_native_bf16`] of the text of a `/proc/cpuinfo`.
@@ -224,5 +245,14 @@ mod tests {
             assert_eq!(serde_json::from_str::<T>(&text).unwrap().p, c);
         }
         assert_eq!(PrecisionChoice::default(), PrecisionChoice::Auto);
+        assert_eq!(
+            "auto".parse::<PrecisionChoice>().unwrap(),
+            PrecisionChoice::Auto
+        );
+        assert_eq!(
+            "bf16-mixed".parse::<PrecisionChoice>().unwrap(),
+            PrecisionChoice::Bf16Mixed
+        );
+        assert!("fp16".parse::<PrecisionChoice>().is_err());
     }
 }

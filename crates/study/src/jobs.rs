@@ -154,8 +154,12 @@ fn to_value<T: Serialize>(t: &T) -> serde_json::Value {
 }
 
 impl Graph {
-    /// The graph of `cfg`.
+    /// The graph of `cfg`, with its machine-dependent choices resolved
+    /// ([`ExperimentConfig::resolved`]): the scheduler builds it from the config as given, the
+    /// jobs from the resolved copy in `jobs/config.toml`, and both must hash alike.
     pub fn of(cfg: &ExperimentConfig) -> Self {
+        let resolved = cfg.resolved();
+        let cfg = &resolved;
         let mut jobs: Vec<Job> = Vec::new();
         let threads = cfg.threads_per_job;
         let hash_of_id = |jobs: &[Job], id: &str| -> String {
@@ -239,7 +243,7 @@ impl Graph {
                     "flip": r.flip,
                     "hyper": to_value(&r.hyper),
                     "seed": r.seed,
-                    "precision": to_value(&cfg.precision.resolve()),
+                    "precision": to_value(&cfg.precision),
                 }),
             );
             let eval = run_job_id("eval", r);
@@ -271,9 +275,7 @@ impl Graph {
             "report".into(),
             JobKind::Report,
             finals,
-            // Resolved: the jobs read the resolved copy (`jobs/config.toml`), so that a folder
-            // prepared with `precision = "auto"` hashes alike in the scheduler and the jobs.
-            serde_json::json!({"config": to_value(&cfg.resolved())}),
+            serde_json::json!({"config": to_value(cfg)}),
         );
         Graph { jobs }
     }
