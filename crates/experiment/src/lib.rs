@@ -14,6 +14,7 @@
 //! Timings go to `timings.json`, never into `results.json`.
 
 pub mod attention;
+pub mod drive;
 mod dry_run;
 pub mod job;
 mod runner;

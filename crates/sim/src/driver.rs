@@ -74,15 +74,96 @@ pub(crate) struct Trajectory {
     pub vehicles: Vec<VehicleSnap>,
 }
 
-#[derive(Debug, Clone, Copy)]
-struct Car {
-    x: f64,
-    y: f64,
-    psi: f64,
-    v: f64,
-    delta: f64,
-    s: f64,
-    d: f64,
+/// The ego car's physical state at one physics step (rear-axle reference).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Car {
+    /// World position of the rear axle, m.
+    pub x: f64,
+    /// World position of the rear axle, m.
+    pub y: f64,
+    /// Heading, rad.
+    pub psi: f64,
+    /// Speed, m/s.
+    pub v: f64,
+    /// Road-wheel angle, rad, positive = left.
+    pub delta: f64,
+    /// Arc length of the rear axle on the reference line, m.
+    pub s: f64,
+    /// Lateral position of the rear axle, m (left positive).
+    pub d: f64,
+}
+
+impl Car {
+    /// The car at arc length `s` on the lateral line `d`, aligned with the road, steering for
+    /// the road's curvature, at speed `v`.
+    pub fn on_road(road: &Road, s: f64, d: f64, v: f64) -> Car {
+        let [x, y] = road.point(s, d);
+        Car {
+            x,
+            y,
+            psi: road.pose(s)[2],
+            v,
+            delta: (WHEELBASE_M * road.curvature(s)).atan(),
+            s,
+            d,
+        }
+    }
+
+    /// The pure-pursuit road-wheel command towards the lateral line `d_target`, rad.
+    pub fn pursuit(&self, road: &Road, d_target: f64) -> f64 {
+        let ld = 6.0 + 0.7 * self.v;
+        let [tx, ty] = road.point(self.s + ld, d_target);
+        let (dx, dy) = (tx - self.x, ty - self.y);
+        let fx = dx * self.psi.cos() + dy * self.psi.sin();
+        let fy = -dx * self.psi.sin() + dy * self.psi.cos();
+        let alpha = fy.atan2(fx);
+        let dist = (fx * fx + fy * fy).sqrt().max(1.0);
+        (2.0 * WHEELBASE_M * alpha.sin() / dist).atan()
+    }
+
+    /// One physics step of `dt` s: the position and heading move with the current speed and
+    /// road-wheel angle (midpoint heading), which then become `delta` and `v`.
+    pub fn advance(&self, road: &Road, delta: f64, v: f64, dt: f64) -> Car {
+        let mut next = *self;
+        next.delta = delta;
+        next.v = v;
+        let mid_psi = self.psi + 0.5 * self.v * self.delta.tan() / WHEELBASE_M * dt;
+        next.x += self.v * mid_psi.cos() * dt;
+        next.y += self.v * mid_psi.sin() * dt;
+        next.psi += self.v * self.delta.tan() / WHEELBASE_M * dt;
+        let (s, d) = road.project(next.x, next.y, self.s + self.v * dt);
+        next.s = s;
+        next.d = d;
+        next
+    }
+
+    /// The state a fraction `f` of the way to `next`.
+    pub fn lerp(&self, next: &Car, f: f64) -> Car {
+        let lerp = |a: f64, b: f64| a + f * (b - a);
+        Car {
+            x: lerp(self.x, next.x),
+            y: lerp(self.y, next.y),
+            psi: lerp(self.psi, next.psi),
+            v: lerp(self.v, next.v),
+            delta: lerp(self.delta, next.delta),
+            s: lerp(self.s, next.s),
+            d: lerp(self.d, next.d),
+        }
+    }
+
+    /// Camera position (x, y) and heading.
+    pub fn camera(&self) -> [f64; 3] {
+        [
+            self.x + CAMERA_AHEAD_M * self.psi.cos(),
+            self.y + CAMERA_AHEAD_M * self.psi.sin(),
+            self.psi,
+        ]
+    }
+
+    /// Steering-wheel angle, degrees, positive = left.
+    pub fn steering_deg(&self) -> f64 {
+        (self.delta * STEERING_RATIO).to_degrees()
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -93,6 +174,92 @@ struct Other {
     v_want: f64,
     oncoming: bool,
     look: u32,
+}
+
+/// The other vehicles, updated every 0.1 s of simulated time around the ego car.
+#[derive(Debug, Clone)]
+pub(crate) struct Traffic {
+    others: Vec<Other>,
+    /// Physics steps between updates.
+    every: u64,
+    dt: f64,
+    /// Physics step of the last update.
+    last: u64,
+}
+
+impl Traffic {
+    /// No traffic yet, for physics at `physics_hz`.
+    pub fn new(physics_hz: f64) -> Self {
+        Self {
+            others: Vec::new(),
+            every: ((0.1 * physics_hz).round() as u64).max(1),
+            dt: 1.0 / physics_hz,
+            last: 0,
+        }
+    }
+
+    /// Called before physics step `k`: updates the traffic when `k` is an update step.
+    pub fn tick(&mut self, road: &Road, k: u64, car: &Car, rng: &mut ChaCha8Rng) {
+        if k % self.every == 0 {
+            update_traffic(
+                road,
+                &mut self.others,
+                car,
+                rng,
+                self.every as f64 * self.dt,
+            );
+            self.last = k;
+        }
+    }
+
+    /// Appends every vehicle's position at time `t` s (at or after the last update) to `out`.
+    pub fn snapshot(&self, road: &Road, t: f64, out: &mut Vec<VehicleSnap>) {
+        let lay = &road.layout;
+        let since = t - self.last as f64 * self.dt;
+        for o in &self.others {
+            let s = if o.oncoming {
+                o.s - o.v * since
+            } else {
+                o.s + o.v * since
+            };
+            let d = if o.oncoming {
+                lay.d_of_oncoming_q(lay.lane_centre_q(o.lane))
+            } else {
+                lay.d_of_q(lay.lane_centre_q(o.lane))
+            };
+            out.push(VehicleSnap {
+                s,
+                d,
+                oncoming: o.oncoming,
+                look: o.look,
+            });
+        }
+    }
+}
+
+/// The frame at time `t` of the car in state `c` (the lane centre at `lane_d`), with the
+/// traffic appended to `vehicles`.
+pub(crate) fn frame_state(
+    road: &Road,
+    lane_d: f64,
+    c: &Car,
+    t: f64,
+    traffic: &Traffic,
+    vehicles: &mut Vec<VehicleSnap>,
+) -> FrameState {
+    let cam = c.camera();
+    let (s_cam, _) = road.project(cam[0], cam[1], c.s + CAMERA_AHEAD_M);
+    let start = vehicles.len();
+    traffic.snapshot(road, t, vehicles);
+    FrameState {
+        t,
+        cam,
+        s_cam,
+        lane_offset_m: c.d - lane_d,
+        speed_mps: c.v,
+        steering_deg: c.steering_deg(),
+        vehicles: start..vehicles.len(),
+    }
 }
 
 /// Parameters of the simulation of one run.
@@ -112,6 +279,79 @@ pub(crate) fn normal(rng: &mut ChaCha8Rng) -> f64 {
     (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
 }
 
+/// Road-wheel lag of the human driver, s.
+pub(crate) const TAU_LAG_S: f64 = 0.18;
+
+/// The human-like driver: pure pursuit plus noise, a wandering lateral bias and a speed
+/// target, each an Ornstein–Uhlenbeck process drawn from the driver stream.
+#[derive(Debug, Clone)]
+pub(crate) struct Driver {
+    noise: f64,
+    bias: f64,
+    v_target: f64,
+    /// Whether the lateral bias is applied (off for recovery trials).
+    pub with_bias: bool,
+}
+
+impl Driver {
+    const TAU_NOISE: f64 = 0.6;
+    const SIGMA_NOISE: f64 = 0.0006; // rad road-wheel ≈ 0.5° at the steering wheel
+    const TAU_BIAS: f64 = 8.0;
+    const SIGMA_BIAS: f64 = 0.15;
+    const TAU_V: f64 = 25.0;
+    const SIGMA_V: f64 = 2.0;
+
+    /// A driver at speed target `v0`.
+    pub fn new(v0: f64) -> Self {
+        Self {
+            noise: 0.0,
+            bias: 0.0,
+            v_target: v0,
+            with_bias: true,
+        }
+    }
+
+    /// Puts the lateral bias back on the lane centre (after an intervention's reset).
+    pub fn reset_bias(&mut self) {
+        self.bias = 0.0;
+    }
+
+    /// The first speed of a drive, drawn from the driver stream.
+    pub fn initial_speed(rng: &mut ChaCha8Rng) -> f64 {
+        rng.random_range(26.0..32.0)
+    }
+
+    /// One physics step of `dt`: draws the noise processes and returns the next road-wheel
+    /// angle (the lagged command) and the next speed of `car` steering for the lane at `lane_d`.
+    pub fn step(
+        &mut self,
+        road: &Road,
+        car: &Car,
+        lane_d: f64,
+        rng: &mut ChaCha8Rng,
+        dt: f64,
+    ) -> (f64, f64) {
+        let bias = if self.with_bias { self.bias } else { 0.0 };
+        let cmd = car.pursuit(road, lane_d + road.layout.side * bias);
+        // Noise processes (exact OU discretisation).
+        let a = (-dt / Self::TAU_NOISE).exp();
+        self.noise = a * self.noise + Self::SIGMA_NOISE * (1.0 - a * a).sqrt() * normal(rng);
+        let ab = (-dt / Self::TAU_BIAS).exp();
+        self.bias = ab * self.bias + Self::SIGMA_BIAS * (1.0 - ab * ab).sqrt() * normal(rng);
+        let av = (-dt / Self::TAU_V).exp();
+        self.v_target = 29.0
+            + av * (self.v_target - 29.0)
+            + Self::SIGMA_V * (1.0 - av * av).sqrt() * normal(rng);
+        self.v_target = self.v_target.clamp(25.0, 33.0);
+        let delta = car.delta + (cmd + self.noise - car.delta) * (1.0 - (-dt / TAU_LAG_S).exp());
+        let v = (car.v + (self.v_target - car.v) * (dt / 4.0)).clamp(24.0, 34.0);
+        (delta, v)
+    }
+}
+
+/// The arc length where every drive starts, m.
+pub(crate) const START_S: f64 = 30.0;
+
 /// Simulates the ego car and traffic over the run.
 pub(crate) fn simulate(
     road: &Road,
@@ -123,87 +363,21 @@ pub(crate) fn simulate(
     let lane_d = lay.d_of_q(lay.lane_centre_q(lay.ego_lane));
     let dt = 1.0 / p.physics_hz;
     // Initial state: on the lane centre, aligned with the road, cornering.
-    let s0 = 30.0;
-    let [x0, y0] = road.point(s0, lane_d);
-    let psi0 = road.pose(s0)[2];
-    let v0 = driver_rng.random_range(26.0..32.0);
-    let mut car = Car {
-        x: x0,
-        y: y0,
-        psi: psi0,
-        v: v0,
-        delta: (WHEELBASE_M * road.curvature(s0)).atan(),
-        s: s0,
-        d: lane_d,
-    };
-    let mut v_target = v0;
-    let mut noise = 0.0_f64;
-    let mut bias = 0.0_f64;
-    const TAU_NOISE: f64 = 0.6;
-    const SIGMA_NOISE: f64 = 0.0006; // rad road-wheel ≈ 0.5° at the steering wheel
-    const TAU_LAG: f64 = 0.18;
-    const TAU_BIAS: f64 = 8.0;
-    const SIGMA_BIAS: f64 = 0.15;
-    const TAU_V: f64 = 25.0;
-    const SIGMA_V: f64 = 2.0;
-
-    let mut others: Vec<Other> = Vec::new();
+    let v0 = Driver::initial_speed(driver_rng);
+    let mut car = Car::on_road(road, START_S, lane_d, v0);
+    let mut driver = Driver::new(v0);
+    let mut traffic = Traffic::new(p.physics_hz);
     let mut traj = Trajectory {
         frames: Vec::with_capacity(p.frames),
         vehicles: Vec::new(),
     };
-    let traffic_every = ((0.1 * p.physics_hz).round() as u64).max(1);
     let mut next_frame = 0usize;
     let mut k: u64 = 0;
-    let snap_cam = |c: &Car| -> [f64; 3] {
-        [
-            c.x + CAMERA_AHEAD_M * c.psi.cos(),
-            c.y + CAMERA_AHEAD_M * c.psi.sin(),
-            c.psi,
-        ]
-    };
     while next_frame < p.frames {
         let t0 = k as f64 * dt;
-        // Traffic update (piecewise constant speeds between updates).
-        if k % traffic_every == 0 {
-            update_traffic(
-                road,
-                &mut others,
-                &car,
-                traffic_rng,
-                traffic_every as f64 * dt,
-            );
-        }
-        // Controller.
-        let ld = 6.0 + 0.7 * car.v;
-        let [tx, ty] = road.point(car.s + ld, lane_d + road.layout.side * bias);
-        let (dx, dy) = (tx - car.x, ty - car.y);
-        let fx = dx * car.psi.cos() + dy * car.psi.sin();
-        let fy = -dx * car.psi.sin() + dy * car.psi.cos();
-        let alpha = fy.atan2(fx);
-        let dist = (fx * fx + fy * fy).sqrt().max(1.0);
-        let cmd = (2.0 * WHEELBASE_M * alpha.sin() / dist).atan();
-        // Noise processes (exact OU discretisation).
-        let a = (-dt / TAU_NOISE).exp();
-        noise = a * noise + SIGMA_NOISE * (1.0 - a * a).sqrt() * normal(driver_rng);
-        let ab = (-dt / TAU_BIAS).exp();
-        bias = ab * bias + SIGMA_BIAS * (1.0 - ab * ab).sqrt() * normal(driver_rng);
-        let av = (-dt / TAU_V).exp();
-        v_target =
-            29.0 + av * (v_target - 29.0) + SIGMA_V * (1.0 - av * av).sqrt() * normal(driver_rng);
-        v_target = v_target.clamp(25.0, 33.0);
-        // Integrate.
-        let mut next = car;
-        next.delta += (cmd + noise - car.delta) * (1.0 - (-dt / TAU_LAG).exp());
-        next.v += (v_target - car.v) * (dt / 4.0);
-        next.v = next.v.clamp(24.0, 34.0);
-        let mid_psi = car.psi + 0.5 * car.v * car.delta.tan() / WHEELBASE_M * dt;
-        next.x += car.v * mid_psi.cos() * dt;
-        next.y += car.v * mid_psi.sin() * dt;
-        next.psi += car.v * car.delta.tan() / WHEELBASE_M * dt;
-        let (s, d) = road.project(next.x, next.y, car.s + car.v * dt);
-        next.s = s;
-        next.d = d;
+        traffic.tick(road, k, &car, traffic_rng);
+        let (delta, v) = driver.step(road, &car, lane_d, driver_rng, dt);
+        let next = car.advance(road, delta, v, dt);
         let t1 = (k + 1) as f64 * dt;
         // Frames with timestamps in [t0, t1).
         while next_frame < p.frames {
@@ -212,47 +386,9 @@ pub(crate) fn simulate(
                 break;
             }
             let f = ((tf - t0) / dt).clamp(0.0, 1.0);
-            let lerp = |a: f64, b: f64| a + f * (b - a);
-            let c = Car {
-                x: lerp(car.x, next.x),
-                y: lerp(car.y, next.y),
-                psi: lerp(car.psi, next.psi),
-                v: lerp(car.v, next.v),
-                delta: lerp(car.delta, next.delta),
-                s: lerp(car.s, next.s),
-                d: lerp(car.d, next.d),
-            };
-            let cam = snap_cam(&c);
-            let (s_cam, _) = road.project(cam[0], cam[1], c.s + CAMERA_AHEAD_M);
-            let start = traj.vehicles.len();
-            let since = tf - (k - k % traffic_every) as f64 * dt;
-            for o in &others {
-                let s = if o.oncoming {
-                    o.s - o.v * since
-                } else {
-                    o.s + o.v * since
-                };
-                let d = if o.oncoming {
-                    lay.d_of_oncoming_q(lay.lane_centre_q(o.lane))
-                } else {
-                    lay.d_of_q(lay.lane_centre_q(o.lane))
-                };
-                traj.vehicles.push(VehicleSnap {
-                    s,
-                    d,
-                    oncoming: o.oncoming,
-                    look: o.look,
-                });
-            }
-            traj.frames.push(FrameState {
-                t: tf,
-                cam,
-                s_cam,
-                lane_offset_m: c.d - lane_d,
-                speed_mps: c.v,
-                steering_deg: (c.delta * STEERING_RATIO).to_degrees(),
-                vehicles: start..traj.vehicles.len(),
-            });
+            let c = car.lerp(&next, f);
+            let st = frame_state(road, lane_d, &c, tf, &traffic, &mut traj.vehicles);
+            traj.frames.push(st);
             next_frame += 1;
         }
         car = next;

@@ -43,7 +43,9 @@
 //! Dynamics and Control*, Springer 2012 (the kinematic bicycle model).
 #![deny(missing_docs)]
 
+pub mod closed_loop;
 pub mod conditions;
+pub mod drive_metrics;
 mod driver;
 mod font;
 mod render;
@@ -65,8 +67,11 @@ use steerlab_data::{
     DataError, DatasetMeta, FrameLanes, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter,
 };
 
+pub use crate::closed_loop::{
+    ClosedLoop, DriveOptions, DriveStep, Intervention, LineSide, Pilot, PreparedFrame,
+};
 pub use crate::conditions::{Conditions, InvalidCondition, PRESETS};
-use crate::driver::{DriveParams, Trajectory};
+use crate::driver::{DriveParams, FrameState, Trajectory, VehicleSnap};
 use crate::render::{Camera, Scene, View};
 use crate::rng::{Stream, stream_rng};
 use crate::road::Road;
@@ -381,17 +386,7 @@ impl Sim {
         let dom = cfg.domain.index();
         let duration = cfg.frames as f64 / cfg.fps;
         let length = 200.0 + duration * 35.0 + 1200.0;
-        let road = Road::generate(
-            &mut stream_rng(cfg.seed, dom, Stream::Road),
-            cfg.domain,
-            length,
-            cfg.lanes_per_direction,
-        );
-        let scenery = Scenery::generate(
-            &mut stream_rng(cfg.seed, dom, Stream::Scenery),
-            cfg.domain,
-            &road,
-        );
+        let (road, scenery) = road_and_scenery(cfg, length);
         let traj = driver::simulate(
             &road,
             &DriveParams {
@@ -419,13 +414,7 @@ impl Sim {
     }
 
     fn scene(&self) -> Scene<'_> {
-        Scene {
-            road: &self.road,
-            scenery: &self.scenery,
-            cam: self.cam,
-            median_line: self.scenery.palette.median_line,
-            cond: (&self.cfg.conditions).into(),
-        }
+        scene_of(&self.cfg, self.cam, &self.road, &self.scenery)
     }
 
     fn info(&self, index: usize) -> SimFrameInfo {
@@ -461,6 +450,73 @@ impl Sim {
             steering_mean_deg: (s.iter().sum::<f64>() / n) as f32,
             lanes_per_direction: self.road.layout.lanes,
         }
+    }
+}
+
+/// The road (at least `length_m` long) and scenery of the run `cfg`: the same for every
+/// length up to the shorter one's end.
+fn road_and_scenery(cfg: &SimConfig, length_m: f64) -> (Road, Scenery) {
+    let dom = cfg.domain.index();
+    let road = Road::generate(
+        &mut stream_rng(cfg.seed, dom, Stream::Road),
+        cfg.domain,
+        length_m,
+        cfg.lanes_per_direction,
+    );
+    let scenery = Scenery::generate(
+        &mut stream_rng(cfg.seed, dom, Stream::Scenery),
+        cfg.domain,
+        &road,
+    );
+    (road, scenery)
+}
+
+/// The scene of a run's road and scenery, as `cfg`'s camera sees it.
+fn scene_of<'a>(cfg: &SimConfig, cam: Camera, road: &'a Road, scenery: &'a Scenery) -> Scene<'a> {
+    Scene {
+        road,
+        scenery,
+        cam,
+        median_line: scenery.palette.median_line,
+        cond: (&cfg.conditions).into(),
+    }
+}
+
+/// How the `.steer` path renders a frame: the native rows below the crop at
+/// `steer_supersample` × the prepared size, box-averaged to the prepared size.
+#[derive(Debug, Clone, Copy)]
+struct PreparedView {
+    view: View,
+    ss: usize,
+    w: usize,
+    h: usize,
+}
+
+impl PreparedView {
+    fn new(cfg: &SimConfig, cam: &Camera, preprocess: &PreprocessConfig) -> Self {
+        let ss = cfg.steer_supersample as usize;
+        let (w, h) = (preprocess.width as usize, preprocess.height as usize);
+        let crop = preprocess.crop_for_height(cfg.height) as f64;
+        Self {
+            view: View::below(cam, crop, w * ss, h * ss),
+            ss,
+            w,
+            h,
+        }
+    }
+
+    /// The prepared frame as interleaved RGB and as planar YUV.
+    fn render(
+        &self,
+        scene: &Scene,
+        st: &FrameState,
+        vehicles: &[VehicleSnap],
+    ) -> (Vec<u8>, Vec<u8>) {
+        let rgb = render::render(scene, st, vehicles, &self.view);
+        let small = box_downsample(&rgb, self.w * self.ss, self.h * self.ss, self.ss);
+        let mut yuv = vec![0u8; small.len()];
+        steerlab_data::color::rgb_interleaved_to_yuv_planar(&small, &mut yuv);
+        (small, yuv)
     }
 }
 
@@ -727,20 +783,16 @@ pub fn synth_to_steer(
     meta.has_lanes = true;
     meta.split = split.clone();
     let mut writer = SteerWriter::create(out, meta)?;
-    let ss = cfg.steer_supersample as usize;
-    let (pw, ph) = (preprocess.width as usize, preprocess.height as usize);
-    let crop = preprocess.crop_for_height(cfg.height) as f64;
-    let view = View::below(&sim.cam, crop, pw * ss, ph * ss);
+    let view = PreparedView::new(cfg, &sim.cam, preprocess);
     let mut done = 0;
     while done < cfg.frames {
         let end = (done + CHUNK * 2).min(cfg.frames);
         let items: Vec<(Vec<u8>, FrameRecord)> = (done..end)
             .into_par_iter()
             .map(|i| {
-                let rgb = sim.render(i, &view);
-                let small = box_downsample(&rgb, pw * ss, ph * ss, ss);
-                let mut yuv = vec![0u8; preprocess.frame_bytes()];
-                steerlab_data::color::rgb_interleaved_to_yuv_planar(&small, &mut yuv);
+                let st = &sim.traj.frames[i];
+                let vehicles = &sim.traj.vehicles[st.vehicles.clone()];
+                let (_, yuv) = view.render(&sim.scene(), st, vehicles);
                 let info = sim.info(i);
                 let lanes = info.lanes.map(|[x, y]| {
                     let (px, py) = preprocess.map_point(cfg.width, cfg.height, x, y);
