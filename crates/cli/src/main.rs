@@ -49,6 +49,11 @@ enum Command {
     Export(cmd::export::ExportArgs),
     /// Saliency maps (Integrated Gradients, …) and Left / Center / Right attention shares.
     Saliency(cmd::saliency::SaliencyArgs),
+    /// A saliency movie (H.264, needs ffmpeg): frames, heat maps, predicted and true wheels.
+    Movie(cmd::movie::MovieArgs),
+    /// A model drives a simulated route in closed loop: NVIDIA autonomy, interventions/km,
+    /// lane keeping, recovery; drive.json, drive.csv and optionally a movie.
+    Drive(cmd::drive::DriveArgs),
     /// Regenerate an experiment's HTML report and figures (DIR/report/index.html).
     Report(cmd::report::ReportArgs),
     /// Lane lines, road ROI and Left / Center / Right regions of frames (Canny + line fit).
@@ -74,6 +79,8 @@ fn main() -> ExitCode {
         Command::Predict(a) => cmd::predict::run(a, &ui),
         Command::Export(a) => cmd::export::run(a, &ui),
         Command::Saliency(a) => cmd::saliency::run(a, &ui),
+        Command::Movie(a) => cmd::movie::run(a, &ui),
+        Command::Drive(a) => cmd::drive::run(a, &ui),
         Command::Lanes(a) => cmd::lanes::run(a, &ui),
         Command::Report(a) => cmd::report::run(a, &ui),
     };

@@ -242,7 +242,8 @@ fn two_jobs_at_once_write_the_same_bytes_as_one() {
             "{id} redone: {err}"
         );
     }
-    assert_eq!(redone.len(), 2 * 2 * 3 + 1, "{redone:?}");
+    // train, eval, saliency and drive of 2 strategies × 2 seeds, and the report.
+    assert_eq!(redone.len(), 2 * 2 * 4 + 1, "{redone:?}");
     let _ = std::fs::remove_dir_all(&dir);
 }
 

@@ -241,11 +241,14 @@ fn reference_drive(spec: &DriveSpec) -> Result<DriveMetrics> {
     ))
 }
 
+/// The model as a pilot: its command for a camera frame, degrees.
+type FramePilot<'a> = &'a mut dyn FnMut(&PreparedFrame) -> Result<f64>;
+
 /// Recovery trials of `pilot` (the model), or of the reference driver when `None`.
 fn recovery(
     spec: &DriveSpec,
     pre: &PreprocessConfig,
-    mut pilot: Option<&mut dyn FnMut(&PreparedFrame) -> Result<f64>>,
+    mut pilot: Option<FramePilot<'_>>,
     stop: Option<&AtomicBool>,
 ) -> Result<RecoveryMetrics> {
     let r = &spec.recovery;
@@ -322,3 +325,109 @@ pub fn write_drive(out: &Path, report: &DriveReport, steps: &[(DriveStep, f64)])
 
 /// Default seconds per intervention, re-exported for callers.
 pub const DEFAULT_PENALTY_S: f64 = PENALTY_S;
+
+/// The folder of a study run's drive of `route`: `RUN/drive/route-<seed>/`.
+pub fn study_drive_dir(
+    dir: &Path,
+    planned: &steerlab_study::PlannedRun,
+    route: u64,
+) -> std::path::PathBuf {
+    dir.join(planned.dir())
+        .join("drive")
+        .join(format!("route-{route}"))
+}
+
+/// The drive of `route` in the study `cfg`: left-hand, the target side's conditions, the
+/// drive stage's length, frame rate and recovery trials, NVIDIA's 6 s penalty.
+pub fn study_spec(cfg: &steerlab_study::ExperimentConfig, route: u64) -> DriveSpec {
+    DriveSpec {
+        sim: SimConfig {
+            domain: steerlab_sim::Domain::LeftHand,
+            seed: route,
+            fps: cfg.drive.fps,
+            conditions: cfg.target.conditions.clone(),
+            ..SimConfig::default()
+        },
+        options: DriveOptions {
+            km: cfg.drive.km_per_route,
+            ..DriveOptions::default()
+        },
+        penalty_s: PENALTY_S,
+        recovery: RecoverySpec {
+            trials: cfg.drive.recovery_trials,
+            ..RecoverySpec::default()
+        },
+    }
+}
+
+/// The drive job of `planned`: its best model drives every route of the drive stage;
+/// `RUN/drive/route-<seed>/drive.json` and `drive.csv` each. Stopped (Ctrl-C), it fails
+/// without writing the route in progress (a rerun drives it again).
+pub(crate) fn study_drive_job(
+    cfg: &steerlab_study::ExperimentConfig,
+    dir: &Path,
+    planned: &steerlab_study::PlannedRun,
+    device: tch::Device,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let run_dir = dir.join(planned.dir());
+    let best = run_dir.join(steerlab_spec::run::files::BEST);
+    let (model, _) = steerlab_nn::load_model(&best, device)
+        .with_context(|| format!("loading {}", best.display()))?;
+    let data = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
+    let pre = steerlab_data::SteerDataset::open_unverified(&data)
+        .with_context(|| format!("reading {}", data.display()))?
+        .meta()
+        .preprocessing
+        .clone();
+    let name = planned.dir();
+    for &route in &cfg.drive.routes {
+        let spec = study_spec(cfg, route);
+        let (report, steps) = drive(&model, &name, &pre, &spec, device, Some(stop), &mut |_| {
+            Ok(())
+        })?;
+        if report.partial {
+            bail!("stopped while driving route {route}");
+        }
+        write_drive(&study_drive_dir(dir, planned, route), &report, &steps)?;
+    }
+    Ok(())
+}
+
+/// A study run's driving figures over all its routes pooled.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveSummary {
+    /// NVIDIA autonomy of the pooled drives, %.
+    pub autonomy_pct: f64,
+    /// Interventions per km of the pooled drives.
+    pub interventions_per_km: f64,
+    /// Km driven.
+    pub km: f64,
+}
+
+/// Reads a run's `drive.json` of `route`.
+pub fn read_drive(path: &Path) -> Result<DriveReport> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+/// The pooled driving figures of `planned`'s drives of the study's routes.
+pub(crate) fn study_drive_summary(
+    cfg: &steerlab_study::ExperimentConfig,
+    dir: &Path,
+    planned: &steerlab_study::PlannedRun,
+) -> Result<DriveSummary> {
+    let (mut n, mut secs, mut km) = (0u64, 0.0, 0.0);
+    for &route in &cfg.drive.routes {
+        let r = read_drive(&study_drive_dir(dir, planned, route).join(files::DRIVE_JSON))?;
+        n += r.metrics.interventions;
+        secs += r.metrics.elapsed_s;
+        km += r.metrics.km;
+    }
+    Ok(DriveSummary {
+        autonomy_pct: steerlab_sim::drive_metrics::autonomy_pct(n, secs, PENALTY_S),
+        interventions_per_km: if km > 0.0 { n as f64 / km } else { 0.0 },
+        km,
+    })
+}

@@ -147,6 +147,9 @@ fn execute(
             let test = open(dir, &paths.test)?;
             crate::stage::saliency_job(cfg, dir, &test, planned, device, on_event)?;
         }
+        JobKind::Drive(planned) => {
+            crate::drive::study_drive_job(cfg, dir, planned, device, stop)?;
+        }
         JobKind::Report => {
             report(cfg, graph, dir, &paths)?;
         }
@@ -168,7 +171,12 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
             .with_context(|| format!("reading {}", eval.display()))?;
         let rep: steerlab_nn::eval::EvalReport =
             serde_json::from_str(&text).with_context(|| format!("parsing {}", eval.display()))?;
-        let seed_row = runner::seed_row(&planned, &rep);
+        let mut seed_row = runner::seed_row(&planned, &rep);
+        if !cfg.drive.routes.is_empty() {
+            let d = crate::drive::study_drive_summary(cfg, dir, &planned)?;
+            seed_row.autonomy_pct = Some(d.autonomy_pct);
+            seed_row.interventions_per_km = Some(d.interventions_per_km);
+        }
         match rows
             .iter_mut()
             .find(|r| r.arch == planned.arch && r.strategy == planned.strategy)

@@ -118,6 +118,8 @@ pub(crate) fn seed_row(planned: &PlannedRun, rep: &steerlab_nn::eval::EvalReport
         saliency_sd: None,
         saliency_roi_sd: None,
         saliency_images: None,
+        autonomy_pct: None,
+        interventions_per_km: None,
     }
 }
 

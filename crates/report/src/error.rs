@@ -5,8 +5,9 @@ use std::path::PathBuf;
 /// Result of a figure function: the path of the written PNG, or why it was not written.
 pub type Result<T, E = ReportError> = std::result::Result<T, E>;
 
-/// Why a figure could not be drawn. Every variant names the output file; input errors also
-/// name the argument (e.g. `preds[1].values`) and the offending value.
+/// Why a figure or a movie could not be drawn or written. Every variant names the output file
+/// (except [`ReportError::Frame`]: a movie frame is composed in memory, before any file);
+/// input errors also name the argument (e.g. `preds[1].values`) and the offending value.
 #[derive(Debug, thiserror::Error)]
 pub enum ReportError {
     /// An input that must hold data is empty.
@@ -90,4 +91,45 @@ pub enum ReportError {
         /// The encoder error.
         source: image::ImageError,
     },
+    /// A movie frame handed to [`crate::movie::compose`] is inconsistent (no file yet).
+    #[error("movie frame: invalid `{arg}`: {reason}")]
+    Frame {
+        /// The field of [`crate::movie::MovieFrame`] (or `scale`).
+        arg: String,
+        /// What is wrong, with the bad value.
+        reason: String,
+    },
+    /// An external program (ffmpeg, ffprobe) is not on `PATH`.
+    #[error("{tool} not found on PATH: install ffmpeg (apt install ffmpeg) to {action} {}", path.display())]
+    ToolMissing {
+        /// The movie that was to be written or read.
+        path: PathBuf,
+        /// The program, `ffmpeg` or `ffprobe`.
+        tool: &'static str,
+        /// `write` or `read`.
+        action: &'static str,
+    },
+    /// An external program (ffmpeg, ffprobe) could not be started, died, or exited with an
+    /// error.
+    #[error("{}: {tool} {reason}{}", path.display(), stderr_tail(stderr))]
+    Tool {
+        /// The movie that was being written or read.
+        path: PathBuf,
+        /// The program, `ffmpeg` or `ffprobe`.
+        tool: &'static str,
+        /// What happened, e.g. `exited with exit status: 1`.
+        reason: String,
+        /// The end of the program's error output (may be empty).
+        stderr: String,
+    },
+}
+
+/// `"; its output ended with: …"` for a non-empty error output, else nothing.
+fn stderr_tail(stderr: &str) -> String {
+    let s = stderr.trim();
+    if s.is_empty() {
+        String::new()
+    } else {
+        format!("; its output ended with:\n{s}")
+    }
 }

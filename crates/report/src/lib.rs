@@ -44,6 +44,7 @@ pub mod findings;
 pub mod font;
 mod histogram;
 pub mod interval;
+pub mod movie;
 pub mod palette;
 mod preprocess;
 mod preview;

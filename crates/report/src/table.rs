@@ -6,7 +6,7 @@
 use steerlab_study::{Row, SeedRow, Summary};
 
 /// Column headers of the Markdown and HTML table.
-pub const HEADERS: [&str; 15] = [
+pub const HEADERS: [&str; 17] = [
     "Model",
     "Strategy",
     "Seeds (n)",
@@ -21,6 +21,8 @@ pub const HEADERS: [&str; 15] = [
     "Center % (ROI)",
     "Right % (ROI)",
     "Bias (deg)",
+    "Autonomy %",
+    "Interventions/km",
     "Collapsed",
 ];
 
@@ -35,7 +37,7 @@ struct Metric {
 }
 
 /// The numeric columns after "Seeds (n)", in [`HEADERS`] order (Collapsed is not one).
-const METRICS: [Metric; 11] = [
+const METRICS: [Metric; 13] = [
     Metric {
         csv: "slope",
         digits: 4,
@@ -90,6 +92,16 @@ const METRICS: [Metric; 11] = [
         csv: "bias_deg",
         digits: 3,
         value: |s| s.bias_deg,
+    },
+    Metric {
+        csv: "autonomy_pct",
+        digits: 1,
+        value: |s| s.autonomy_pct,
+    },
+    Metric {
+        csv: "interventions_per_km",
+        digits: 2,
+        value: |s| s.interventions_per_km,
     },
 ];
 
@@ -316,6 +328,8 @@ mod tests {
             saliency_sd: None,
             saliency_roi_sd: None,
             saliency_images: None,
+            autonomy_pct: None,
+            interventions_per_km: None,
         }
     }
 
@@ -375,7 +389,9 @@ mod tests {
         assert_eq!(c[7].text, "21.0 ± 1.4 (n=2)");
         assert_eq!(c[8].text, "58.0 ± 2.8 (n=2)");
         assert!(c[10].missing && c[10].summary.is_none());
-        assert_eq!(c[14].text, "1 of 3");
+        assert_eq!(c[16].text, "1 of 3");
+        // No drives: the driving columns are missing.
+        assert!(c[14].missing && c[15].missing);
         let md = markdown(&[r]);
         assert!(
             md.contains("| PilotNet | finetuned | 3 | 0.5000 ± 0.0000 | — | **0.700 ± 0.100** | "),

@@ -139,6 +139,8 @@ fn fixture_with(dir: &Path, archs: &[Arch], seeds: &[u64], routes: u32) -> Resul
                     saliency_sd: None,
                     saliency_roi_sd: None,
                     saliency_images: None,
+                    autonomy_pct: None,
+                    interventions_per_km: None,
                 });
             }
             rows.push(row);

@@ -242,7 +242,7 @@ impl DriveOptions {
         if !(self.actuator_lag_s.is_finite() && (0.0..=2.0).contains(&self.actuator_lag_s)) {
             return Err(bad("actuator_lag_s", self.actuator_lag_s, "must be 0–2 s"));
         }
-        if !(self.intervention_threshold_m > 0.0) {
+        if self.intervention_threshold_m.is_nan() || self.intervention_threshold_m <= 0.0 {
             return Err(bad(
                 "intervention_threshold_m",
                 self.intervention_threshold_m,

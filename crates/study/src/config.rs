@@ -42,6 +42,40 @@ pub struct ExperimentConfig {
     /// Evaluation and saliency are fp32. A study folder records the resolved value in
     /// `jobs/config.toml`, so its jobs (on any node) train alike.
     pub precision: PrecisionChoice,
+    /// Closed-loop driving of every model on held-out left-hand routes (Table I's Autonomy and
+    /// Interventions/km columns).
+    pub drive: DriveConfig,
+}
+
+/// The drive stage: every model (every seed) drives the same held-out left-hand routes in
+/// closed loop ([`steerlab_sim::closed_loop`]): NVIDIA's autonomy and interventions per km.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct DriveConfig {
+    /// Road seeds of the routes (none: no drive jobs). A route is the test unit of the
+    /// driving figures.
+    pub routes: Vec<u64>,
+    /// Length of every route, km.
+    pub km_per_route: f64,
+    /// Camera frame rate of the drives, Hz (the left-hand data's 26 by default).
+    pub fps: f64,
+    /// Recovery trials per route (±0.5 m, ±3° starts; 0: none).
+    pub recovery_trials: usize,
+}
+
+impl Default for DriveConfig {
+    /// Four held-out routes of 150 m (0.6 km per model, about 21 s of driving; the road seeds
+    /// of the test set's first four routes), no recovery trials: what the 4-minute share of
+    /// the default study's time budget affords on 2 cores (measured: PilotNet drives 89
+    /// camera frames/s per thread, ResNet-18 19; `steerlab drive` runs 20 recovery trials).
+    fn default() -> Self {
+        Self {
+            routes: (1001..1005).collect(),
+            km_per_route: 0.15,
+            fps: 26.0,
+            recovery_trials: 0,
+        }
+    }
 }
 
 /// The attention stage: which test images, how saliency is computed, how lanes are found.
@@ -327,6 +361,7 @@ impl Default for ExperimentConfig {
             eval_batch: 256,
             attention: AttentionConfig::default(),
             precision: PrecisionChoice::Auto,
+            drive: DriveConfig::default(),
         }
     }
 }
@@ -356,6 +391,11 @@ impl ExperimentConfig {
                 samples: 6,
                 resnet18_samples: 2,
                 ..AttentionConfig::default()
+            },
+            drive: DriveConfig {
+                routes: vec![1001, 1002],
+                km_per_route: 0.05,
+                ..DriveConfig::default()
             },
             ..d
         }
@@ -451,6 +491,26 @@ impl ExperimentConfig {
                 self.threads_per_job.to_string(),
                 "must be between 1 and 1024",
             );
+        }
+        let dr = &self.drive;
+        if !(dr.km_per_route.is_finite() && dr.km_per_route > 0.0 && dr.km_per_route <= 100.0) {
+            return bad(
+                "drive.km_per_route".into(),
+                dr.km_per_route.to_string(),
+                "must be in (0, 100] km",
+            );
+        }
+        if !(dr.fps.is_finite() && dr.fps > 0.0 && dr.fps <= 100.0) {
+            return bad(
+                "drive.fps".into(),
+                dr.fps.to_string(),
+                "must be in (0, 100] Hz (at most one frame per physics step)",
+            );
+        }
+        if !dr.routes.is_empty()
+            && let Err(reason) = check_seeds(&dr.routes)
+        {
+            return bad("drive.routes".into(), format!("{:?}", dr.routes), &reason);
         }
         if self.archs.is_empty() {
             return bad(

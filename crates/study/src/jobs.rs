@@ -28,6 +28,8 @@ pub enum JobKind {
     Eval(PlannedRun),
     /// Saliency and lane regions of a run's model on its sample of test images.
     Saliency(PlannedRun),
+    /// A run's model drives the held-out left-hand routes in closed loop.
+    Drive(PlannedRun),
     /// `results.json`, Table I, the figures, the findings and the HTML report.
     Report,
 }
@@ -69,21 +71,24 @@ pub struct Job {
 }
 
 impl Job {
-    /// The stage: `data`, `train`, `eval`, `saliency` or `report`.
+    /// The stage: `data`, `train`, `eval`, `saliency`, `drive` or `report`.
     pub fn stage(&self) -> &'static str {
         match self.kind {
             JobKind::Data(_) => "data",
             JobKind::Train(_) => "train",
             JobKind::Eval(_) => "eval",
             JobKind::Saliency(_) => "saliency",
+            JobKind::Drive(_) => "drive",
             JobKind::Report => "report",
         }
     }
 
-    /// The planned run of a train, eval or saliency job.
+    /// The planned run of a train, eval, saliency or drive job.
     pub fn run(&self) -> Option<&PlannedRun> {
         match &self.kind {
-            JobKind::Train(r) | JobKind::Eval(r) | JobKind::Saliency(r) => Some(r),
+            JobKind::Train(r) | JobKind::Eval(r) | JobKind::Saliency(r) | JobKind::Drive(r) => {
+                Some(r)
+            }
             _ => None,
         }
     }
@@ -261,13 +266,28 @@ impl Graph {
                     &mut jobs,
                     sal.clone(),
                     JobKind::Saliency(r.clone()),
-                    vec![train, test_job.into()],
+                    vec![train.clone(), test_job.into()],
                     serde_json::json!({
                         "attention": to_value(&cfg.attention),
                         "images": saliency_images(cfg, r.arch),
                     }),
                 );
                 finals.push(sal);
+            }
+            if !cfg.drive.routes.is_empty() {
+                let drive = run_job_id("drive", r);
+                push(
+                    &mut jobs,
+                    drive.clone(),
+                    JobKind::Drive(r.clone()),
+                    vec![train],
+                    serde_json::json!({
+                        "domain": "left-hand",
+                        "drive": to_value(&cfg.drive),
+                        "conditions": to_value(&cfg.target.conditions),
+                    }),
+                );
+                finals.push(drive);
             }
         }
         push(
@@ -368,7 +388,7 @@ mod tests {
             assert!(seen.insert(j.id.as_str()), "{} twice", j.id);
         }
         let n = cfg.archs.len() * 4 * cfg.seeds.len();
-        assert_eq!(g.jobs.len(), 3 + 3 * n + 1);
+        assert_eq!(g.jobs.len(), 3 + 4 * n + 1);
         let ff = g.get("train-pilotnet-finetuned-flipped-s2").unwrap();
         assert_eq!(ff.deps, ["data-target", "train-pilotnet-source-flipped-s2"]);
         assert_eq!(g.jobs.last().unwrap().id, "report");

@@ -249,6 +249,12 @@ pub struct SeedRow {
     pub saliency_roi_sd: Option<[f64; 3]>,
     /// Images the shares are averaged over.
     pub saliency_images: Option<usize>,
+    /// NVIDIA autonomy over all the drive stage's routes pooled, % (none: no drives).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub autonomy_pct: Option<f64>,
+    /// Interventions per km over all routes pooled.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub interventions_per_km: Option<f64>,
 }
 
 /// The one-seed format (schema version 1), read and converted to the current one.
@@ -335,6 +341,8 @@ mod v1 {
                             saliency_sd: r.model.saliency_sd,
                             saliency_roi_sd: r.model.saliency_roi_sd,
                             saliency_images: r.model.saliency_images,
+                            autonomy_pct: None,
+                            interventions_per_km: None,
                         }],
                     })
                     .collect(),

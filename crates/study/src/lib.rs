@@ -26,7 +26,8 @@ pub mod plan;
 pub mod strategy;
 
 pub use config::{
-    AttentionConfig, DataConfig, ExperimentConfig, Hyper, PerArch, TestRoutes, parse_seeds,
+    AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, PerArch, TestRoutes,
+    parse_seeds,
 };
 pub use error::StudyError;
 pub use layout::{DataInfo, Results, Row, SeedRow, Summary};

@@ -1,12 +1,14 @@
 //! One module per subcommand.
 
 pub mod device;
+pub mod drive;
 pub mod eval;
 pub mod experiment;
 pub mod export;
 pub mod inspect;
 pub mod lanes;
 pub mod lanes_opts;
+pub mod movie;
 pub mod predict;
 pub mod prepare;
 pub mod report;

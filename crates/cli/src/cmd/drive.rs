@@ -1,0 +1,274 @@
+//! `steerlab drive`: a trained model drives a simulated route in closed loop.
+
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+use anyhow::{Context, Result, bail};
+use clap::{Args, ValueHint};
+use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
+use steerlab_nn::Arch;
+use steerlab_nn::saliency::{Method, SaliencyConfig};
+use steerlab_report::movie::{self, MovieFrame, VideoWriter};
+use steerlab_sim::{Domain, DriveOptions, SimConfig};
+
+use super::device::parse_device;
+use super::export::CheckpointArg;
+use super::train::{STOP, install_ctrl_c};
+use crate::progress::Ui;
+
+/// Arguments of `steerlab drive`.
+#[derive(Args, Debug)]
+pub struct DriveArgs {
+    /// The run folder of the model.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    model: PathBuf,
+    /// Checkpoint to drive with.
+    #[arg(long, value_enum, default_value = "best")]
+    checkpoint: CheckpointArg,
+    /// Driving side of the route: left-hand or right-hand.
+    #[arg(long)]
+    domain: Domain,
+    /// Road seed of the route (its road, scenery, traffic and speed profile). The study's
+    /// held-out left-hand routes are 1001, 1002, …
+    #[arg(long, default_value_t = 1001)]
+    route_seed: u64,
+    /// Length of the drive, km.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    km: f64,
+    /// Start this far from the lane centre, m (positive = left).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    start_offset_m: f64,
+    /// Start at this heading relative to the lane, degrees (positive = left).
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    start_yaw_deg: f64,
+    /// Camera frame rate, Hz (the study's left-hand data: 26).
+    #[arg(long, default_value_t = 26.0)]
+    fps: f64,
+    /// Steering actuator lag, s (0: none; the labels already include the driver's lag).
+    #[arg(long, default_value_t = 0.0)]
+    actuator_lag_s: f64,
+    /// An intervention when the car's centre is farther than this from the lane centre, m.
+    #[arg(long, default_value_t = 1.0)]
+    intervention_threshold_m: f64,
+    /// Seconds charged per intervention in the autonomy figure.
+    #[arg(long, default_value_t = drive::DEFAULT_PENALTY_S)]
+    penalty_s: f64,
+    /// Recovery trials from ±0.5 m, ±3° starts (0: none).
+    #[arg(long, default_value_t = 20)]
+    recovery_trials: usize,
+    /// Also write an H.264 movie of the drive (needs ffmpeg): camera, saliency
+    /// (VisualBackProp for PilotNet, gradient for ResNet-18), model and reference wheels,
+    /// lateral offset, interventions.
+    #[arg(long, value_hint = ValueHint::FilePath)]
+    video: Option<PathBuf>,
+    /// cpu, cuda or cuda:N.
+    #[arg(long, env = "STEERLAB_DEVICE")]
+    device: Option<String>,
+    /// Output folder: drive.json and drive.csv.
+    #[arg(long, value_hint = ValueHint::DirPath)]
+    out: PathBuf,
+}
+
+/// One frame kept for the movie.
+struct Kept {
+    rgb: Vec<u8>,
+    map: Vec<f32>,
+    model_deg: f64,
+    reference_deg: f64,
+    offset_m: f64,
+    interventions: usize,
+    now: bool,
+    t_s: f64,
+}
+
+/// Runs `steerlab drive`.
+pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
+    let device = parse_device(a.device.as_deref())?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
+    let probe = a.out.join(".steerlab-write-test");
+    std::fs::write(&probe, b"")
+        .with_context(|| format!("the output folder {} is not writable", a.out.display()))?;
+    let _ = std::fs::remove_file(&probe);
+    if let Some(v) = &a.video
+        && movie::find_program("ffmpeg", None).is_none()
+    {
+        bail!(
+            "ffmpeg not found on PATH: install ffmpeg (apt install ffmpeg) to write {}",
+            v.display()
+        );
+    }
+    let ckpt = a.checkpoint.path(&a.model);
+    let (model, _) = steerlab_nn::load_model(&ckpt, device)
+        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let pre = super::predict::run_preprocessing(&a.model)?;
+    let spec = DriveSpec {
+        sim: SimConfig {
+            domain: a.domain,
+            seed: a.route_seed,
+            fps: a.fps,
+            ..SimConfig::default()
+        },
+        options: DriveOptions {
+            km: a.km,
+            start_offset_m: a.start_offset_m,
+            start_yaw_deg: a.start_yaw_deg,
+            actuator_lag_s: a.actuator_lag_s,
+            intervention_threshold_m: a.intervention_threshold_m,
+            ..DriveOptions::default()
+        },
+        penalty_s: a.penalty_s,
+        recovery: RecoverySpec {
+            trials: a.recovery_trials,
+            ..RecoverySpec::default()
+        },
+    };
+    spec.sim.validate()?;
+    spec.options.validate()?;
+    install_ctrl_c();
+    let name = a.model.display().to_string();
+    let method = match model.arch() {
+        Arch::PilotNet => Method::VisualBackProp,
+        _ => Method::Gradient,
+    };
+    let saliency = SaliencyConfig::new(method);
+    let bar = ui.bar((a.km * 1000.0).round() as u64, "driving (m)");
+    let mut kept: Vec<Kept> = Vec::new();
+    let mut last_iv = 0;
+    let t0 = std::time::Instant::now();
+    let (report, steps) =
+        drive::drive(&model, &name, &pre, &spec, device, Some(&STOP), &mut |f| {
+            bar.set_position(f.step.distance_m.max(0.0) as u64);
+            if a.video.is_some() {
+                let x = tch::Tensor::from_slice(&f.frame.yuv).view([
+                    1,
+                    3,
+                    f.frame.height as i64,
+                    f.frame.width as i64,
+                ]);
+                let e = steerlab_nn::saliency::explain(&model, &x, &saliency)?;
+                kept.push(Kept {
+                    rgb: f.frame.rgb.clone(),
+                    map: e.map(0)?,
+                    model_deg: f.model_deg,
+                    reference_deg: f.step.reference_deg,
+                    offset_m: f.step.lateral_offset_m,
+                    interventions: f.interventions,
+                    now: f.interventions > last_iv,
+                    t_s: f.step.t_s,
+                });
+                last_iv = f.interventions;
+            }
+            Ok(())
+        })?;
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    drive::write_drive(&a.out, &report, &steps)?;
+    if let Some(path) = &a.video {
+        write_movie(path, &kept, &report, method, a.fps)?;
+    }
+    let m = &report.metrics;
+    let r = &report.reference;
+    let mut text = format!(
+        "{}: {:.2} km of {} route {} in {:.0} s ({:.0} frames/s){}\n\
+         autonomy {:.1} % ({} interventions, {:.2} /km [{:.2}, {:.2}]); reference driver {:.1} %\n\
+         |offset| mean {:.2} m, p95 {:.2} m; over a line {:.1} s median side, {:.1} s shoulder side\n",
+        name,
+        m.km,
+        a.domain,
+        a.route_seed,
+        m.elapsed_s,
+        steps.len() as f64 / wall.max(1e-9),
+        if report.partial {
+            " — PARTIAL (stopped)"
+        } else {
+            ""
+        },
+        m.autonomy_pct,
+        m.interventions,
+        m.interventions_per_km.rate,
+        m.interventions_per_km.lo,
+        m.interventions_per_km.hi,
+        r.autonomy_pct,
+        m.offset_mean_abs_m,
+        m.offset_p95_abs_m,
+        m.over_line_median_s,
+        m.over_line_shoulder_s,
+    );
+    if let (Some(rc), Some(rr)) = (&report.recovery, &report.reference_recovery) {
+        text += &format!(
+            "recovery {} of {} ({:.0} % [{:.0}, {:.0}]); reference {} of {}\n",
+            rc.recovered,
+            rc.trials,
+            100.0 * rc.share.rate,
+            100.0 * rc.share.lo,
+            100.0 * rc.share.hi,
+            rr.recovered,
+            rr.trials
+        );
+    }
+    text += &format!("wrote {}", a.out.join(drive::files::DRIVE_JSON).display());
+    println!("{text}");
+    if STOP.load(Ordering::Relaxed) {
+        bail!(
+            "stopped: {} holds the drive so far (partial)",
+            a.out.display()
+        );
+    }
+    Ok(())
+}
+
+/// Writes the movie of a drive.
+fn write_movie(
+    path: &std::path::Path,
+    kept: &[Kept],
+    report: &drive::DriveReport,
+    method: Method,
+    fps: f64,
+) -> Result<()> {
+    let Some(first) = kept.first() else {
+        bail!("no frames to write to {}", path.display());
+    };
+    let (w, h) = (200u32, 66u32);
+    debug_assert_eq!(first.rgb.len(), (w * h * 3) as usize);
+    let scale = 4;
+    let (mw, mh) = movie::movie_size(w, h, scale);
+    let mut v: Vec<f32> = kept
+        .iter()
+        .flat_map(|k| k.map.iter().copied())
+        .filter(|x| x.is_finite())
+        .step_by(7)
+        .collect();
+    v.sort_by(f32::total_cmp);
+    let max = v
+        .get(((v.len() as f64 * 0.99) as usize).min(v.len().saturating_sub(1)))
+        .copied()
+        .unwrap_or(0.0);
+    let caption = format!(
+        "{} · {} · {} route {} · {}",
+        report.model, report.arch, report.domain, report.route_seed, method
+    );
+    let mut writer = VideoWriter::create(path, mw, mh, fps)?;
+    for k in kept {
+        let img = movie::compose(
+            &MovieFrame {
+                saliency: Some(&k.map),
+                saliency_max: Some(max),
+                predicted_deg: k.model_deg,
+                truth_deg: Some(k.reference_deg),
+                truth_label: "reference",
+                lateral_offset_m: Some(k.offset_m),
+                interventions: Some(k.interventions as u32),
+                intervention_now: k.now,
+                caption: &caption,
+                time_s: k.t_s,
+                ..MovieFrame::new(&k.rgb, w, h)
+            },
+            scale,
+        )?;
+        writer.push(&img)?;
+    }
+    let n = writer.finish()?;
+    eprintln!("wrote {} ({n} frames)", path.display());
+    Ok(())
+}
