@@ -157,9 +157,27 @@ fn quick_results_match_the_golden_file() {
         std::fs::write(&golden, &got).unwrap();
     }
     let want = std::fs::read_to_string(&golden).unwrap();
+    // bf16-mixed numbers depend on the CPU's bfloat16 kernels (AMX and an emulating CPU train
+    // to different weights), so its golden file can only be blessed on a CPU like the one
+    // that made it (an AMX Xeon), and it was made before the drive stage existed: on such a
+    // CPU the drive figures (and the `[drive]` config) are left out of the comparison; the
+    // fp32 golden file checks them.
+    let without_drive =
+        precision == steerlab_nn::Precision::Bf16Mixed && !want.contains("\"autonomy_pct\"");
     let strip = |t: &str| {
         let mut v: serde_json::Value = serde_json::from_str(t).unwrap();
-        v.as_object_mut().unwrap().remove("steerlab_version");
+        let o = v.as_object_mut().unwrap();
+        o.remove("steerlab_version");
+        if without_drive {
+            o["config"].as_object_mut().unwrap().remove("drive");
+            for row in o["rows"].as_array_mut().unwrap() {
+                for seed in row["seeds"].as_array_mut().unwrap() {
+                    let seed = seed.as_object_mut().unwrap();
+                    seed.remove("autonomy_pct");
+                    seed.remove("interventions_per_km");
+                }
+            }
+        }
         serde_json::to_string_pretty(&v).unwrap()
     };
     let (a, b) = (strip(&got), strip(&want));

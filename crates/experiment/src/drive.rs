@@ -36,8 +36,13 @@ pub mod files {
 pub const DRIVE_CSV_HEADER: &str = "t_s,distance_m,lateral_offset_m,heading_error_deg,speed_mps,\
 steering_deg,model_deg,reference_deg,over_line,interventions";
 
+/// How long a recovered car must stay inside the band, s.
+pub const RECOVERY_HOLD_S: f64 = 1.0;
+
 /// Recovery trials: starts off the lane centre, evenly spaced along the route, cycling
-/// through the four sign combinations of offset and heading (the driver's bias off).
+/// through the four sign combinations of offset and heading (the driver's bias off). A trial
+/// is recovered when the car's centre is within `within_m` of the lane centre by `within_s`
+/// and stays there for [`RECOVERY_HOLD_S`]; its time is when it entered the band.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct RecoverySpec {
@@ -262,7 +267,7 @@ fn recovery(
         let sign = |b: bool| if b { 1.0 } else { -1.0 };
         let opts = DriveOptions {
             // A few seconds of road at highway speed, then the trial ends.
-            km: (r.within_s + 1.0) * 40.0 / 1000.0,
+            km: (r.within_s + RECOVERY_HOLD_S + 1.0) * 40.0 / 1000.0,
             start_s_m: spec.options.start_s_m + route_m * (i as f64 + 0.5) / n as f64,
             start_offset_m: sign(i % 2 == 0) * r.offset_m,
             start_yaw_deg: sign((i / 2) % 2 == 0) * r.yaw_deg,
@@ -275,14 +280,25 @@ fn recovery(
             Pilot::Driver
         };
         let mut cl = ClosedLoop::new(&spec.sim, pre, &opts, kind)?;
+        // Back: inside the band by `within_s` and still inside `RECOVERY_HOLD_S` later (a car
+        // that only swings through the centre has not recovered).
+        let mut entered: Option<f64> = None;
         let mut back = None;
         while let Some(step) = cl.next_frame() {
-            if step.t_s > r.within_s || !cl.interventions().is_empty() {
+            if !cl.interventions().is_empty() {
                 break;
             }
             if step.lateral_offset_m.abs() <= r.within_m {
-                back = Some(step.t_s);
-                break;
+                let t = *entered.get_or_insert(step.t_s);
+                if step.t_s - t >= RECOVERY_HOLD_S {
+                    back = Some(t);
+                    break;
+                }
+            } else {
+                entered = None;
+                if step.t_s > r.within_s {
+                    break;
+                }
             }
             if let Some(p) = pilot.as_mut() {
                 let frame = cl.render().expect("a frame after next_frame");

@@ -204,7 +204,8 @@ impl DriveMetrics {
 pub struct RecoveryMetrics {
     /// Trials.
     pub trials: u64,
-    /// Trials back within `within_m` of the lane centre within `within_s`.
+    /// Trials back within `within_m` of the lane centre within `within_s` (and staying there:
+    /// the caller decides for how long).
     pub recovered: u64,
     /// Share recovered with its Wilson 95 % interval.
     pub share: RateInterval,
