@@ -148,3 +148,37 @@ fn bad_drive_inputs_name_the_option() {
     assert!(!o.status.success());
     assert!(stderr(&o).contains("no-such-run"), "{}", stderr(&o));
 }
+
+#[test]
+fn ctrl_c_writes_the_drive_so_far_marked_partial() {
+    let (dir, run) = trained();
+    let out = dir.join("partial");
+    let child = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
+        .args(["-q", "--threads", "1", "drive", "--model"])
+        .arg(run)
+        .args(["--domain", "left-hand", "--device", "cpu", "--km", "50"])
+        .args(["--recovery-trials", "0", "--out"])
+        .arg(&out)
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // 50 km take many minutes; stop it after a few seconds of driving.
+    std::thread::sleep(std::time::Duration::from_secs(4));
+    let sent = std::process::Command::new("kill")
+        .args(["-INT", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(sent.success());
+    let o = child.wait_with_output().unwrap();
+    assert!(!o.status.success(), "a stopped drive exits non-zero");
+    assert!(stderr(&o).contains("partial"), "{}", stderr(&o));
+    let json: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("drive.json")).unwrap()).unwrap();
+    assert_eq!(json["partial"].as_bool(), Some(true));
+    let frames = json["metrics"]["frames"].as_u64().unwrap();
+    let km = json["metrics"]["km"].as_f64().unwrap();
+    assert!(frames > 0 && km < 50.0, "{frames} frames, {km} km");
+    let csv = std::fs::read_to_string(out.join("drive.csv")).unwrap();
+    assert_eq!(csv.lines().count() as u64, frames + 1);
+}

@@ -49,6 +49,19 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
                 r.seconds
             ))
     ));
+    let models = steerlab_study::plan(cfg).len();
+    let d = &cfg.drive;
+    if d.routes.is_empty() {
+        println("drive: none (no [drive] routes)".into());
+    } else {
+        println(format!(
+            "drive: {models} models × {} left-hand routes × {} km = {:.1} km of closed-loop driving at {} FPS",
+            d.routes.len(),
+            d.km_per_route,
+            models as f64 * d.routes.len() as f64 * d.km_per_route,
+            d.fps
+        ));
+    }
     let mut total = 0.0;
     let precision = cfg.precision.resolve();
     for &arch in &cfg.archs {

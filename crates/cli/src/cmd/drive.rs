@@ -83,6 +83,8 @@ struct Kept {
 
 /// Runs `steerlab drive`.
 pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
+    // Ctrl-C from here on ends the drive and writes what was driven (marked partial).
+    install_ctrl_c();
     let device = parse_device(a.device.as_deref())?;
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("creating the output folder {}", a.out.display()))?;
@@ -125,7 +127,6 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     };
     spec.sim.validate()?;
     spec.options.validate()?;
-    install_ctrl_c();
     let name = a.model.display().to_string();
     let method = match model.arch() {
         Arch::PilotNet => Method::VisualBackProp,
