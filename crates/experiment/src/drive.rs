@@ -447,3 +447,36 @@ pub(crate) fn study_drive_summary(
         km,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn frames_the_model_cannot_read_are_refused_naming_both_sizes() {
+        let small = PreprocessConfig {
+            width: 100,
+            height: 34,
+            ..PreprocessConfig::default()
+        };
+        let e = check_preprocessing(&small, "runs/x")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("runs/x") && e.contains("100×34") && e.contains("200×66"),
+            "{e}"
+        );
+        assert!(check_preprocessing(&PreprocessConfig::default(), "runs/x").is_ok());
+    }
+
+    #[test]
+    fn the_study_drives_left_hand_routes_at_its_settings() {
+        let cfg = steerlab_study::ExperimentConfig::default();
+        let s = study_spec(&cfg, 1003);
+        assert_eq!(s.sim.domain, steerlab_sim::Domain::LeftHand);
+        assert_eq!(s.sim.seed, 1003);
+        assert_eq!(s.options.km, cfg.drive.km_per_route);
+        assert_eq!(s.penalty_s, 6.0);
+        assert_eq!(s.options.intervention_threshold_m, 1.0);
+    }
+}
