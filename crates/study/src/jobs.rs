@@ -439,8 +439,9 @@ mod tests {
                 "{id} changed"
             );
         }
-        // Both fine-tuned PilotNet cells × 2 seeds × (train, eval, saliency), and the report.
-        assert_eq!(changed.len(), 2 * 2 * 3 + 1, "{changed:?}");
+        // Both fine-tuned PilotNet cells × 2 seeds × (train, eval, saliency, drive), and the
+        // report.
+        assert_eq!(changed.len(), 2 * 2 * 4 + 1, "{changed:?}");
         let mut c = a.clone();
         c.threads_per_job = 2;
         let gc = Graph::of(&c);
