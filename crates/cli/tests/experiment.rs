@@ -175,6 +175,7 @@ fn quick_results_match_the_golden_file() {
                     let seed = seed.as_object_mut().unwrap();
                     seed.remove("autonomy_pct");
                     seed.remove("interventions_per_km");
+                    seed.remove("drive_routes");
                 }
             }
         }
@@ -188,81 +189,6 @@ fn quick_results_match_the_golden_file() {
         golden.display(),
         line.map(|l| l + 1)
     );
-}
-
-/// `results.json` does not depend on how many jobs run at once: `--jobs 2` (two job
-/// processes) writes the same bytes as the fixture's `--jobs 1` (in this process).
-#[test]
-fn two_jobs_at_once_write_the_same_bytes_as_one() {
-    let expected = std::fs::read_to_string(quick().join("results.json")).unwrap();
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("quick-jobs2-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    steerlab()
-        .args([
-            "-q",
-            "experiment",
-            "--quick",
-            "--jobs",
-            "2",
-            "--device",
-            "cpu",
-            "--out",
-        ])
-        .arg(&dir)
-        .assert()
-        .success();
-    assert!(std::fs::read_to_string(dir.join("results.json")).unwrap() == expected);
-    for f in ["table.md", "table.csv", "findings.md"] {
-        assert_eq!(
-            std::fs::read_to_string(dir.join(f)).unwrap(),
-            std::fs::read_to_string(quick().join(f)).unwrap(),
-            "{f}"
-        );
-    }
-    // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
-    // fine-tuned PilotNet jobs and the report.
-    let cfg = dir.join("changed.toml");
-    quick_config(&cfg, |t| {
-        t.replacen(
-            "[finetune.pilotnet]\nlr = 0.0001",
-            "[finetune.pilotnet]\nlr = 0.0002",
-            1,
-        )
-    });
-    let out = steerlab()
-        .args([
-            "-v",
-            "experiment",
-            "--jobs",
-            "2",
-            "--device",
-            "cpu",
-            "--out",
-        ])
-        .arg(&dir)
-        .arg(&cfg)
-        .assert()
-        .success()
-        .get_output()
-        .stderr
-        .clone();
-    let err = String::from_utf8_lossy(&out);
-    let redone: Vec<&str> = err
-        .lines()
-        .filter_map(|l| l.strip_prefix("done "))
-        .map(|l| l.split(' ').next().unwrap())
-        .collect();
-    assert!(!redone.is_empty(), "{err}");
-    for id in &redone {
-        assert!(
-            id.contains("pilotnet-finetuned") || *id == "report",
-            "{id} redone: {err}"
-        );
-    }
-    // train, eval, saliency and drive of 2 strategies × 2 seeds, and the report.
-    assert_eq!(redone.len(), 2 * 2 * 4 + 1, "{redone:?}");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
@@ -1018,9 +944,10 @@ fn report_links_resolve_to_non_blank_figures() {
 /// Determinism and resumption of the whole study under the scheduler: a `--quick --jobs 2` run
 /// in a fresh folder, its scheduler killed with SIGKILL at seeded random moments of four
 /// phases (data, PilotNet training, ResNet-18 training, evaluation) and restarted each time
-/// (its job processes die with it), ends with a `results.json` identical to the shared
-/// fixture's uninterrupted `--jobs 1` one; no restart redoes a job that was done when it was
-/// killed.
+/// (its job processes die with it), ends with a `results.json` (and tables and findings)
+/// identical to the shared fixture's uninterrupted `--jobs 1` one, so the number of jobs at
+/// once does not change a byte; no restart redoes a job that was done when it was killed. A
+/// changed setting then redoes exactly the jobs it affects.
 #[test]
 fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     use std::os::unix::process::ExitStatusExt;
@@ -1106,10 +1033,61 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
         got == expected,
         "results.json differs from the uninterrupted run's"
     );
+    // `--jobs 2` (two job processes) writes the same tables and findings as the fixture's
+    // `--jobs 1` (in this process).
+    for f in ["table.md", "table.csv", "findings.md"] {
+        assert_eq!(
+            std::fs::read_to_string(dir.join(f)).unwrap(),
+            std::fs::read_to_string(quick().join(f)).unwrap(),
+            "{f}"
+        );
+    }
     eprintln!(
         "{kills} kills survived; {:.0} s",
         t0.elapsed().as_secs_f64()
     );
+    // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
+    // fine-tuned PilotNet jobs and the report.
+    let cfg = dir.join("changed.toml");
+    quick_config(&cfg, |t| {
+        t.replacen(
+            "[finetune.pilotnet]\nlr = 0.0001",
+            "[finetune.pilotnet]\nlr = 0.0002",
+            1,
+        )
+    });
+    let out = steerlab()
+        .args([
+            "-v",
+            "experiment",
+            "--jobs",
+            "2",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .arg(&cfg)
+        .assert()
+        .success()
+        .get_output()
+        .stderr
+        .clone();
+    let err = String::from_utf8_lossy(&out);
+    let redone: Vec<&str> = err
+        .lines()
+        .filter_map(|l| l.strip_prefix("done "))
+        .map(|l| l.split(' ').next().unwrap())
+        .collect();
+    assert!(!redone.is_empty(), "{err}");
+    for id in &redone {
+        assert!(
+            id.contains("pilotnet-finetuned") || *id == "report",
+            "{id} redone: {err}"
+        );
+    }
+    // train, eval, saliency and drive of 2 strategies × 2 seeds, and the report.
+    assert_eq!(redone.len(), 2 * 2 * 4 + 1, "{redone:?}");
     let _ = std::fs::remove_dir_all(&dir);
     for i in 0..phases.len() + 1 {
         let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));

@@ -26,15 +26,10 @@ pub const DRIVE_SCHEMA_VERSION: u32 = 1;
 
 /// File names of a drive folder.
 pub mod files {
-    /// The figures and settings.
-    pub const DRIVE_JSON: &str = "drive.json";
-    /// One row per camera frame.
-    pub const DRIVE_CSV: &str = "drive.csv";
+    pub use steerlab_spec::run::files::{DRIVE_CSV, DRIVE_DIR, DRIVE_JSON};
 }
 
-/// Header of `drive.csv`.
-pub const DRIVE_CSV_HEADER: &str = "t_s,distance_m,lateral_offset_m,heading_error_deg,speed_mps,\
-steering_deg,model_deg,reference_deg,over_line,interventions";
+pub use steerlab_spec::run::DRIVE_CSV_HEADER;
 
 /// How long a recovered car must stay inside the band, s.
 pub const RECOVERY_HOLD_S: f64 = 1.0;
@@ -349,7 +344,7 @@ pub fn study_drive_dir(
     route: u64,
 ) -> std::path::PathBuf {
     dir.join(planned.dir())
-        .join("drive")
+        .join(files::DRIVE_DIR)
         .join(format!("route-{route}"))
 }
 
@@ -410,8 +405,8 @@ pub(crate) fn study_drive_job(
     Ok(())
 }
 
-/// A study run's driving figures over all its routes pooled.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A study run's driving figures over all its routes pooled, and per route.
+#[derive(Debug, Clone, PartialEq)]
 pub struct DriveSummary {
     /// NVIDIA autonomy of the pooled drives, %.
     pub autonomy_pct: f64,
@@ -419,6 +414,8 @@ pub struct DriveSummary {
     pub interventions_per_km: f64,
     /// Km driven.
     pub km: f64,
+    /// Each route's drive, in the study's route order.
+    pub routes: Vec<steerlab_study::RouteDrive>,
 }
 
 /// Reads a run's `drive.json` of `route`.
@@ -435,16 +432,25 @@ pub(crate) fn study_drive_summary(
     planned: &steerlab_study::PlannedRun,
 ) -> Result<DriveSummary> {
     let (mut n, mut secs, mut km) = (0u64, 0.0, 0.0);
+    let mut routes = Vec::with_capacity(cfg.drive.routes.len());
     for &route in &cfg.drive.routes {
         let r = read_drive(&study_drive_dir(dir, planned, route).join(files::DRIVE_JSON))?;
         n += r.metrics.interventions;
         secs += r.metrics.elapsed_s;
         km += r.metrics.km;
+        routes.push(steerlab_study::RouteDrive {
+            route,
+            km: r.metrics.km,
+            elapsed_s: r.metrics.elapsed_s,
+            interventions: r.metrics.interventions,
+            autonomy_pct: r.metrics.autonomy_pct,
+        });
     }
     Ok(DriveSummary {
         autonomy_pct: steerlab_sim::drive_metrics::autonomy_pct(n, secs, PENALTY_S),
         interventions_per_km: if km > 0.0 { n as f64 / km } else { 0.0 },
         km,
+        routes,
     })
 }
 

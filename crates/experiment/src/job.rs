@@ -176,6 +176,7 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
             let d = crate::drive::study_drive_summary(cfg, dir, &planned)?;
             seed_row.autonomy_pct = Some(d.autonomy_pct);
             seed_row.interventions_per_km = Some(d.interventions_per_km);
+            seed_row.drive_routes = d.routes;
         }
         match rows
             .iter_mut()

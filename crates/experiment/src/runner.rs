@@ -120,6 +120,7 @@ pub(crate) fn seed_row(planned: &PlannedRun, rep: &steerlab_nn::eval::EvalReport
         saliency_images: None,
         autonomy_pct: None,
         interventions_per_km: None,
+        drive_routes: Vec::new(),
     }
 }
 

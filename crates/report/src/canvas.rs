@@ -117,14 +117,21 @@ pub(crate) fn draw_mesh(
         .configure_mesh()
         .x_desc(x_desc)
         .y_desc(y_desc)
-        .x_label_formatter(&|v| fmt_tick(*v))
-        .y_label_formatter(&|v| fmt_tick(*v))
+        .x_label_formatter(&|v| fmt_tick(linear_tick(*v)))
+        .y_label_formatter(&|v| fmt_tick(linear_tick(*v)))
         .label_style(text(TICK_PX))
         .axis_desc_style(text(AXIS_PX))
         .bold_line_style(RGBColor(225, 225, 225))
         .light_line_style(TRANSPARENT)
         .draw()
         .ctx(path)
+}
+
+/// A linear axis's tick with rounding noise removed: plotters computes the tick at 0 as a sum
+/// of steps, which can come out as `−2.2×10⁻¹⁶`; no figure of the report has an axis that
+/// spans less than 10⁻⁹.
+fn linear_tick(v: f64) -> f64 {
+    if v.abs() < 1e-12 { 0.0 } else { v }
 }
 
 /// Regular text of `px` pixels in the embedded font.

@@ -14,6 +14,11 @@
 //!   over images divided by its image count, which treats images as independent and so
 //!   understates it (images from one route look alike); the sentence says so.
 //!
+//! - **Driving** (where the models drove the drive stage's routes): per seed, the
+//!   interventions per route, the **route** as the test block ([`crate::driving`]); and per
+//!   architecture, whether the fine-tuned strategy of lower MSE also drives better, with the
+//!   rank association of MSE and autonomy.
+//!
 //! The intervals form a family (per architecture and question: the MSE and six shares); they
 //! are unadjusted, 95 % each, and the text says so. Where an interval contains 0 the text says
 //! "no significant difference"; every comparison also states the smallest difference it could
@@ -65,6 +70,9 @@ pub const QUESTIONS: [Question; 3] = [
         text: "Does fine-tuning from the mirrored pretraining beat fine-tuning from the plain one?",
     },
 ];
+
+/// The question asked of the closed-loop drives (Codevilla et al., ECCV 2018).
+pub const OFFLINE_VS_DRIVING: &str = "Does the better offline strategy also drive better?";
 
 /// The test-MSE comparison of two strategies of one architecture.
 #[derive(Debug, Clone, PartialEq)]
@@ -509,7 +517,16 @@ pub fn answer(
                 text += " ";
                 text += &share_sentence(&whole, &roi);
             }
+            if let Some(d) = crate::driving::compare_drives(a, b) {
+                intervals += 1;
+                text += " ";
+                text += &crate::driving::drive_sentence(&d);
+            }
             answers.push((q.text.to_string(), text));
+        }
+        if let Some(text) = crate::driving::offline_vs_driving(results, arch) {
+            intervals += 1;
+            answers.push((OFFLINE_VS_DRIVING.to_string(), text));
         }
     }
     let seeds = seeds_used

@@ -39,6 +39,7 @@
 mod bars;
 mod canvas;
 pub mod colormap;
+pub mod driving;
 mod error;
 pub mod findings;
 pub mod font;

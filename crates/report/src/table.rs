@@ -330,6 +330,7 @@ mod tests {
             saliency_images: None,
             autonomy_pct: None,
             interventions_per_km: None,
+            drive_routes: Vec::new(),
         }
     }
 

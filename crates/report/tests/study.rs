@@ -9,9 +9,11 @@ use steerlab_data::steer::FrameRecord;
 use steerlab_data::test_util::TinySteer;
 use steerlab_data::{Split, SteerDataset};
 use steerlab_spec::Arch;
-use steerlab_spec::run::{METRICS_HEADER, PREDICTIONS_HEADER, files as run_files};
+use steerlab_spec::run::{
+    DRIVE_CSV_HEADER, METRICS_HEADER, PREDICTIONS_HEADER, files as run_files,
+};
 use steerlab_study::layout::{self, SCHEMA_VERSION, files};
-use steerlab_study::{DataInfo, ExperimentConfig, Results, Row, SeedRow, Strategy};
+use steerlab_study::{DataInfo, ExperimentConfig, Results, RouteDrive, Row, SeedRow, Strategy};
 
 fn info(dir: &Path, ds: &SteerDataset) -> DataInfo {
     let mut splits = [0usize; 3];
@@ -141,6 +143,7 @@ fn fixture_with(dir: &Path, archs: &[Arch], seeds: &[u64], routes: u32) -> Resul
                     saliency_images: None,
                     autonomy_pct: None,
                     interventions_per_km: None,
+                    drive_routes: Vec::new(),
                 });
             }
             rows.push(row);
@@ -400,4 +403,143 @@ fn a_run_without_validation_frames_keeps_its_training_curve() {
         "{missing:?}"
     );
     assert!(html.contains("training_pilotnet.png"), "{html}");
+}
+
+/// Closed-loop drives added to a fixture: every model drives `routes` routes of 0.5 km; the
+/// source strategies need about 10 interventions per km, the fine-tuned ones about 1 (the two
+/// alike, varying by seed and route); the first seed of each strategy gets a `drive.csv` of the
+/// first route.
+fn with_drives(dir: &Path, results: &mut Results, routes: &[u64]) {
+    results.config.drive.routes = routes.to_vec();
+    for row in &mut results.rows {
+        let k = Strategy::ALL
+            .iter()
+            .position(|&s| s == row.strategy)
+            .unwrap() as u64;
+        for (pos, seed) in row.seeds.iter_mut().enumerate() {
+            let per_route = |route: u64| -> u64 {
+                let base = if row.strategy.finetunes() { 0.5 } else { 5.0 };
+                (base * (1.0 + 0.6 * noise(k, seed.seed, route))).round() as u64
+            };
+            seed.drive_routes = routes
+                .iter()
+                .map(|&route| {
+                    let n = per_route(route);
+                    RouteDrive {
+                        route,
+                        km: 0.5,
+                        elapsed_s: 20.0,
+                        interventions: n,
+                        autonomy_pct: (100.0 * (1.0 - n as f64 * 6.0 / 20.0)).max(0.0),
+                    }
+                })
+                .collect();
+            let n: u64 = seed.drive_routes.iter().map(|r| r.interventions).sum();
+            let secs = 20.0 * routes.len() as f64;
+            seed.autonomy_pct = Some((100.0 * (1.0 - n as f64 * 6.0 / secs)).max(0.0));
+            seed.interventions_per_km = Some(n as f64 / (0.5 * routes.len() as f64));
+            if pos == 0 {
+                let out = dir
+                    .join(&seed.run)
+                    .join("drive")
+                    .join(format!("route-{}", routes[0]));
+                std::fs::create_dir_all(&out).unwrap();
+                let mut csv = format!("{DRIVE_CSV_HEADER}\n");
+                let mut count = 0;
+                for f in 0..200 {
+                    let d = f as f64 * 2.5;
+                    let off = 0.8 * (d / 40.0 + k as f64).sin();
+                    if f % 70 == 69 && !row.strategy.finetunes() {
+                        count += 1;
+                    }
+                    csv += &format!(
+                        "{:.4},{d:.3},{off:.4},0.0,25.0,1.0,1.0,1.0,,{count}\n",
+                        f as f64 * 0.1
+                    );
+                }
+                std::fs::write(out.join(run_files::DRIVE_CSV), csv).unwrap();
+            }
+        }
+    }
+    std::fs::write(dir.join(files::RESULTS_JSON), results.to_json()).unwrap();
+}
+
+#[test]
+fn drives_give_route_level_findings_and_the_closed_loop_figures() {
+    let d = tempfile::tempdir().unwrap();
+    let mut r = fixture(d.path(), &[Arch::PilotNet]);
+    with_drives(d.path(), &mut r, &[1001, 1002, 1003, 1004, 1005, 1006]);
+    let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
+    let missing = missing_items(&html);
+    assert!(
+        missing.iter().all(|m| m.contains("figures/fig")),
+        "{missing:?}"
+    );
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    // Fine-tuning needs far fewer interventions: significant, with the route as the unit.
+    let q1 = findings
+        .lines()
+        .find(|l| l.contains("PilotNet: finetuned lowered the test MSE"))
+        .expect(&findings);
+    assert!(
+        q1.contains("the route as the test unit): finetuned needed")
+            && q1.contains("over 3 seeds and 6 routes, unadjusted: significant"),
+        "{q1}"
+    );
+    // The better offline strategy of the two fine-tuned ones: not measurably better in
+    // closed loop (both about 1 /km), with ρ and τ_b and their bootstrap intervals.
+    let q = findings
+        .lines()
+        .find(|l| l.starts_with("- Does the better offline strategy also drive better?"))
+        .expect(&findings);
+    assert!(q.contains("not measurably"), "{q}");
+    assert!(
+        q.contains("over all strategies (12 models of 4 strategies): Spearman's ρ"),
+        "{q}"
+    );
+    assert!(
+        q.contains("over the fine-tuned strategies only (6 models of 2 strategies)")
+            && q.contains("with 2 strategies as clusters the interval is a rough guide"),
+        "{q}"
+    );
+    // Source models: high MSE and low autonomy, so over all strategies ρ is clearly negative.
+    let all = steerlab_report::driving::associate(
+        &Results::read(d.path()).unwrap(),
+        Arch::PilotNet,
+        steerlab_report::driving::Subset::All,
+    )
+    .unwrap();
+    let rho = all.spearman.unwrap();
+    assert!(rho.value < -0.5, "{rho:?}");
+    assert!(
+        rho.ci95[0] <= rho.value && rho.value <= rho.ci95[1],
+        "{rho:?}"
+    );
+    for f in [
+        "drive_offset_pilotnet.png",
+        "drive_mse_autonomy_pilotnet.png",
+    ] {
+        assert!(html.contains(f), "{f} in the page");
+        let img = image::open(d.path().join("report").join(f))
+            .unwrap()
+            .to_rgb8();
+        assert!(img.pixels().any(|p| p.0 != [255, 255, 255]), "{f} blank");
+    }
+    assert!(html.contains("crosses mark interventions"), "{html}");
+    // A drive.csv that is gone is named under "Missing", the rest still drawn.
+    std::fs::remove_file(
+        d.path()
+            .join(layout::run_dir(Arch::PilotNet, Strategy::Source, 1))
+            .join("drive/route-1001/drive.csv"),
+    )
+    .unwrap();
+    let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
+    let missing = missing_items(&html);
+    assert!(
+        missing
+            .iter()
+            .any(|m| m.contains("pilotnet-source/seed-1/drive/route-1001/drive.csv")),
+        "{missing:?}"
+    );
+    assert!(html.contains("drive_offset_pilotnet.png"), "{html}");
 }

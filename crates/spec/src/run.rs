@@ -48,7 +48,20 @@ pub mod files {
     pub const MEAN_MAP_NPY: &str = "mean_map.npy";
     /// In [`SALIENCY_DIR`]: the mean map drawn over the mean frame.
     pub const MEAN_MAP_PNG: &str = "mean_map.png";
+    /// A study run's closed-loop drives: `drive/route-<seed>/` each.
+    pub const DRIVE_DIR: &str = "drive";
+    /// A drive's figures and settings.
+    pub const DRIVE_JSON: &str = "drive.json";
+    /// A drive's camera frames, one row each ([`super::DRIVE_CSV_HEADER`]).
+    pub const DRIVE_CSV: &str = "drive.csv";
 }
+
+/// Header of a drive's `drive.csv`: time, distance, the car's lateral offset from the lane
+/// centre (positive = left) and heading error, speed, the steering applied, the model's and
+/// the reference driver's command, the line the car is over (`median`, `shoulder` or empty),
+/// and the interventions so far.
+pub const DRIVE_CSV_HEADER: &str = "t_s,distance_m,lateral_offset_m,heading_error_deg,speed_mps,\
+steering_deg,model_deg,reference_deg,over_line,interventions";
 
 /// Columns of `metrics.csv`.
 pub const METRICS_COLUMNS: [&str; 4] = ["epoch", "train_loss_deg2", "val_mse_deg2", "lr"];

@@ -255,6 +255,25 @@ pub struct SeedRow {
     /// Interventions per km over all routes pooled.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub interventions_per_km: Option<f64>,
+    /// Each route's drive, in the drive stage's route order: the test units of the driving
+    /// findings (the route, as the test block is for the MSE).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub drive_routes: Vec<RouteDrive>,
+}
+
+/// One route's closed-loop drive of a model (`RUN/drive/route-<seed>/drive.json`, summed).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RouteDrive {
+    /// The route's simulator seed.
+    pub route: u64,
+    /// Km driven.
+    pub km: f64,
+    /// Seconds driven.
+    pub elapsed_s: f64,
+    /// Interventions (the car's centre more than the threshold from the lane centre).
+    pub interventions: u64,
+    /// NVIDIA autonomy of this route, %.
+    pub autonomy_pct: f64,
 }
 
 /// The one-seed format (schema version 1), read and converted to the current one.
@@ -343,6 +362,7 @@ mod v1 {
                             saliency_images: r.model.saliency_images,
                             autonomy_pct: None,
                             interventions_per_km: None,
+                            drive_routes: Vec::new(),
                         }],
                     })
                     .collect(),

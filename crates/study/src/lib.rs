@@ -30,6 +30,6 @@ pub use config::{
     parse_seeds,
 };
 pub use error::StudyError;
-pub use layout::{DataInfo, Results, Row, SeedRow, Summary};
+pub use layout::{DataInfo, Results, RouteDrive, Row, SeedRow, Summary};
 pub use plan::{PlannedRun, plan};
 pub use strategy::{Side, Stage, Strategy};

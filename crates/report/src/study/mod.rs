@@ -16,7 +16,7 @@ use steerlab_spec::run::files as run_files;
 use steerlab_study::layout::{self, files};
 use steerlab_study::{Results, Strategy};
 
-pub use inputs::{Predictions, open_data, read_metrics, read_predictions};
+pub use inputs::{Predictions, open_data, read_columns, read_metrics, read_predictions};
 
 /// One figure of the report: file name (in `DIR/report/`) and caption.
 #[derive(Debug, Clone, PartialEq)]
@@ -92,6 +92,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         mse_figure(results, &out, &mut c);
         fit_figures(results, &preds.found, &out, &mut c);
         histogram_figure(dir, results, &out, &mut c);
+        driving_figures(dir, results, &out, &mut c);
         findings = match crate::findings::answer(dir, results, &preds.found) {
             Ok(f) => Some(f),
             Err(e) => {
@@ -376,6 +377,99 @@ fn fit_figures(
                 ),
             });
         c.add(drawn, &file);
+    }
+}
+
+/// The closed-loop figures per architecture, where the models drove: the lateral offset over
+/// distance of each strategy's first seed on the first route, and autonomy against test MSE of
+/// every model, with the rank association in the caption.
+fn driving_figures(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
+    use crate::driving::{self, ModelPoints, OffsetTrace, Subset};
+    let Some(&route) = results.config.drive.routes.first() else {
+        return;
+    };
+    let threshold = steerlab_sim::DriveOptions::default().intervention_threshold_m;
+    for &arch in &results.config.archs {
+        let rows: Vec<&steerlab_study::Row> =
+            results.rows.iter().filter(|r| r.arch == arch).collect();
+        if !rows
+            .iter()
+            .any(|r| r.seeds.iter().any(|s| s.autonomy_pct.is_some()))
+        {
+            continue;
+        }
+        let mut read = Vec::new();
+        for r in &rows {
+            let Some(first) = r.first() else { continue };
+            let csv = driving::route_dir(dir, &first.run, route).join(run_files::DRIVE_CSV);
+            match driving::read_offsets(&csv) {
+                Ok(t) => read.push((format!("{} (seed {})", r.strategy, first.seed), t)),
+                Err(e) => c.missing.push(format!("{}: {e:#}", csv.display())),
+            }
+        }
+        if !read.is_empty() {
+            let traces: Vec<OffsetTrace<'_>> = read
+                .iter()
+                .map(|(label, (d, off, at))| OffsetTrace {
+                    label,
+                    distance_m: d,
+                    offset_m: off,
+                    interventions_m: at,
+                })
+                .collect();
+            let file = format!("drive_offset_{arch}.png");
+            let title = format!("{} · route {route}", arch.display_name());
+            let r = driving::lateral_offset_figure(&traces, threshold, &title, &out.join(&file))
+                .map_err(Into::into)
+                .map(|_| Figure {
+                    file: file.clone(),
+                    caption: format!(
+                        "Closed loop — {}: the car's lateral offset from the lane centre over distance on held-out left-hand route {route}, each strategy's first seed; crosses mark interventions (the car reset to the reference driver's pose), dashed lines the ±{threshold} m threshold.",
+                        arch.display_name()
+                    ),
+                });
+            c.add(r, &file);
+        }
+        let groups: Vec<(String, Vec<(f64, f64)>)> = rows
+            .iter()
+            .map(|r| {
+                let p = r
+                    .seeds
+                    .iter()
+                    .filter_map(|s| Some((s.mse_deg2, s.autonomy_pct?)))
+                    .collect();
+                (r.strategy.to_string(), p)
+            })
+            .collect();
+        let points: Vec<ModelPoints<'_>> = groups
+            .iter()
+            .filter(|g| !g.1.is_empty())
+            .map(|(label, points)| ModelPoints { label, points })
+            .collect();
+        let rho = |subset| {
+            driving::associate(results, arch, subset)
+                .and_then(|a| a.spearman)
+                .map_or("undefined".to_string(), |c| {
+                    format!("{:+.2} [{:+.2}, {:+.2}]", c.value, c.ci95[0], c.ci95[1])
+                })
+        };
+        let file = format!("drive_mse_autonomy_{arch}.png");
+        let title = format!(
+            "{} · offline MSE vs closed-loop autonomy",
+            arch.display_name()
+        );
+        let r = driving::mse_autonomy_figure(&points, &title, &out.join(&file))
+            .map_err(Into::into)
+            .map(|_| Figure {
+                file: file.clone(),
+                caption: format!(
+                    "Closed loop — {}: autonomy against test MSE, one dot per model (seed). Spearman's ρ {} over all strategies, {} over the fine-tuned ones (95 % cluster-bootstrap intervals over strategies; see the findings).",
+                    arch.display_name(),
+                    rho(Subset::All),
+                    rho(Subset::FineTuned)
+                ),
+            });
+        c.add(r, &file);
     }
 }
 

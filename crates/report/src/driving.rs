@@ -1,0 +1,671 @@
+//! Closed-loop driving in the findings and the report: seed-paired intervals of the
+//! interventions per km with the **route** as the test unit, the rank association between
+//! offline MSE and autonomy (the question of Codevilla et al., "On Offline Evaluation of
+//! Vision-based Driving Models", ECCV 2018, asked of this study), and the two driving figures.
+//!
+//! ## Interventions per km
+//!
+//! Every model of a study drives the same held-out routes (`[drive] routes`, equal length).
+//! For two strategies of one architecture and each seed both drove, the per-route difference
+//! of interventions and the route's km are the block sums of [`crate::interval`], so `d_s` is
+//! the difference of the pooled interventions per km and the test-set variance comes from the
+//! routes: the interval counts training randomness (seeds) and route sampling.
+//!
+//! ## MSE against autonomy
+//!
+//! Per architecture, each model (strategy × seed) is one point (test MSE, autonomy %).
+//! Spearman's ρ (Pearson's r of mid-ranks) and Kendall's τ_b (which corrects for ties, as
+//! when several models drive at 100 % autonomy) are given over all strategies and over the
+//! fine-tuned strategies only (the source models' much larger MSE would otherwise make ρ
+//! trivially large). Their 95 % intervals come from a cluster bootstrap over **strategies**
+//! (seeds of one strategy are not independent evidence about the association between
+//! strategies): [`BOOTSTRAP_RESAMPLES`] resamples of the strategies with replacement, each
+//! taking all of a drawn strategy's models, seeded, percentile interval; resamples on which
+//! a coefficient is undefined (all MSEs or all autonomies equal) are dropped and counted.
+//! With two strategies the bootstrap has three distinct resamples, so the interval is only a
+//! rough guide; the sentence says how many strategies it rests on.
+
+use std::path::{Path, PathBuf};
+
+use plotters::prelude::*;
+use rand_chacha::ChaCha8Rng;
+use rand_chacha::rand_core::{Rng, SeedableRng};
+use steerlab_spec::Arch;
+use steerlab_spec::run::files as run_files;
+use steerlab_study::{Results, Row, Strategy};
+
+use crate::FIGURE_SIZE;
+use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::error::Result;
+use crate::interval::{BlockSums, PairedInterval};
+use crate::palette;
+use crate::validate::{finite, invalid, min_max, non_empty};
+
+/// Cluster-bootstrap resamples of the MSE–autonomy association.
+pub const BOOTSTRAP_RESAMPLES: usize = 2000;
+
+/// The seed of the cluster bootstrap (fixed: the report is deterministic).
+const BOOTSTRAP_SEED: u64 = 0x5eed_d21e;
+
+/// The seed-paired comparison of two strategies' drives.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DriveComparison {
+    /// Baseline strategy.
+    pub baseline: Strategy,
+    /// Compared strategy.
+    pub strategy: Strategy,
+    /// Mean over the paired seeds of the baseline's pooled interventions per km.
+    pub baseline_per_km: f64,
+    /// Mean over the paired seeds of the compared strategy's pooled interventions per km.
+    pub per_km: f64,
+    /// Mean over the paired seeds of the baseline's autonomy, %.
+    pub baseline_autonomy_pct: f64,
+    /// Mean over the paired seeds of the compared strategy's autonomy, %.
+    pub autonomy_pct: f64,
+    /// Km each model drove (the routes together).
+    pub km: f64,
+    /// The seed-paired interval of `per_km − baseline_per_km` (negative = the compared
+    /// strategy needs fewer interventions), routes as the test blocks.
+    pub interval: PairedInterval,
+}
+
+/// The driving comparison of rows `a` (baseline) and `b` over the seeds whose models both
+/// drove the same routes; `None` when no seed has both drives.
+pub fn compare_drives(a: &Row, b: &Row) -> Option<DriveComparison> {
+    let pairs: Vec<_> = a
+        .seeds
+        .iter()
+        .filter_map(|sa| {
+            let sb = b.seeds.iter().find(|sb| sb.seed == sa.seed)?;
+            let same = !sa.drive_routes.is_empty()
+                && sa.drive_routes.len() == sb.drive_routes.len()
+                && sa
+                    .drive_routes
+                    .iter()
+                    .zip(&sb.drive_routes)
+                    .all(|(x, y)| x.route == y.route);
+            same.then_some((sa, sb))
+        })
+        .collect();
+    let routes = pairs.first()?.0.drive_routes.len();
+    if pairs.iter().any(|(sa, _)| sa.drive_routes.len() != routes) {
+        return None;
+    }
+    let mut sums = BlockSums::new(routes);
+    let (mut ka, mut kb, mut aa, mut ab, mut km) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    for (sa, sb) in &pairs {
+        let delta = sa
+            .drive_routes
+            .iter()
+            .zip(&sb.drive_routes)
+            .map(|(x, y)| y.interventions as f64 - x.interventions as f64)
+            .collect();
+        let weight: Vec<f64> = sa.drive_routes.iter().map(|x| x.km).collect();
+        let total: f64 = weight.iter().sum();
+        let per_km = |s: &steerlab_study::SeedRow| {
+            s.drive_routes
+                .iter()
+                .map(|r| r.interventions as f64)
+                .sum::<f64>()
+                / total
+        };
+        ka += per_km(sa);
+        kb += per_km(sb);
+        aa += sa.autonomy_pct.unwrap_or(f64::NAN);
+        ab += sb.autonomy_pct.unwrap_or(f64::NAN);
+        km += total;
+        sums.push_seed(delta, weight);
+    }
+    let n = pairs.len() as f64;
+    Some(DriveComparison {
+        baseline: a.strategy,
+        strategy: b.strategy,
+        baseline_per_km: ka / n,
+        per_km: kb / n,
+        baseline_autonomy_pct: aa / n,
+        autonomy_pct: ab / n,
+        km: km / n,
+        interval: sums.interval()?,
+    })
+}
+
+/// The driving sentence of a comparison.
+pub fn drive_sentence(c: &DriveComparison) -> String {
+    let i = &c.interval;
+    let over = if i.one_seed() {
+        format!(
+            "over {} routes (one seed: training randomness not counted)",
+            i.blocks
+        )
+    } else {
+        format!("over {} seeds and {} routes", i.seeds, i.blocks)
+    };
+    let means = if i.one_seed() { "" } else { "mean over seeds " };
+    let verdict = if i.diff == 0.0 && i.se == 0.0 {
+        "no difference at all (both drove exactly as often without intervention)".to_string()
+    } else {
+        crate::findings::verdict(i).to_string()
+    };
+    format!(
+        "Driving ({:.2} km per model, the route as the test unit): {} needed {:.1} interventions/km against {}'s {:.1} ({means}autonomy {:.1} % vs {:.1} %; seed-paired difference {:+.1} /km, 95 % interval [{:+.1}, {:+.1}] {over}, unadjusted: {verdict}; smallest difference detectable with 80 % power: {:.1} /km).",
+        c.km,
+        c.strategy,
+        c.per_km,
+        c.baseline,
+        c.baseline_per_km,
+        c.autonomy_pct,
+        c.baseline_autonomy_pct,
+        i.diff,
+        i.ci95[0],
+        i.ci95[1],
+        i.mdd80,
+    )
+}
+
+/// Mid-ranks (1-based; tied values share the mean of their ranks).
+fn ranks(v: &[f64]) -> Vec<f64> {
+    let mut idx: Vec<usize> = (0..v.len()).collect();
+    idx.sort_by(|&a, &b| v[a].total_cmp(&v[b]));
+    let mut r = vec![0.0; v.len()];
+    let mut i = 0;
+    while i < idx.len() {
+        let mut j = i;
+        while j + 1 < idx.len() && v[idx[j + 1]] == v[idx[i]] {
+            j += 1;
+        }
+        let mid = (i + j) as f64 / 2.0 + 1.0;
+        for &k in &idx[i..=j] {
+            r[k] = mid;
+        }
+        i = j + 1;
+    }
+    r
+}
+
+/// Pearson's r; `None` when either side is constant or there are fewer than 2 points.
+fn pearson(x: &[f64], y: &[f64]) -> Option<f64> {
+    let n = x.len() as f64;
+    if x.len() < 2 || x.len() != y.len() {
+        return None;
+    }
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx).powi(2);
+        syy += (b - my).powi(2);
+    }
+    (sxx > 0.0 && syy > 0.0).then(|| sxy / (sxx * syy).sqrt())
+}
+
+/// Spearman's ρ: Pearson's r of the mid-ranks; `None` when either side is constant.
+pub fn spearman(x: &[f64], y: &[f64]) -> Option<f64> {
+    pearson(&ranks(x), &ranks(y))
+}
+
+/// Kendall's τ_b: `(concordant − discordant) / √((n₀ − n₁)(n₀ − n₂))` with `n₀` the pairs and
+/// `n₁`, `n₂` the pairs tied in x and in y; `None` when either side is constant.
+pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> Option<f64> {
+    if x.len() != y.len() || x.len() < 2 {
+        return None;
+    }
+    let (mut s, mut tx, mut ty, mut n0) = (0i64, 0i64, 0i64, 0i64);
+    for i in 0..x.len() {
+        for j in i + 1..x.len() {
+            n0 += 1;
+            let dx = (x[i] - x[j]).partial_cmp(&0.0)? as i64;
+            let dy = (y[i] - y[j]).partial_cmp(&0.0)? as i64;
+            if dx == 0 {
+                tx += 1;
+            }
+            if dy == 0 {
+                ty += 1;
+            }
+            s += dx * dy;
+        }
+    }
+    let d = ((n0 - tx) as f64 * (n0 - ty) as f64).sqrt();
+    (d > 0.0).then(|| s as f64 / d)
+}
+
+/// Which models an association is computed over.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Subset {
+    /// Every strategy of the architecture.
+    All,
+    /// The fine-tuned strategies only.
+    FineTuned,
+}
+
+impl Subset {
+    fn describe(self) -> &'static str {
+        match self {
+            Subset::All => "all strategies",
+            Subset::FineTuned => "the fine-tuned strategies only",
+        }
+    }
+
+    fn admits(self, s: Strategy) -> bool {
+        match self {
+            Subset::All => true,
+            Subset::FineTuned => s.finetunes(),
+        }
+    }
+}
+
+/// A rank coefficient and its cluster-bootstrap interval.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Coefficient {
+    /// On all the models.
+    pub value: f64,
+    /// The 95 % percentile interval over the resamples where it was defined.
+    pub ci95: [f64; 2],
+    /// Resamples on which it was defined.
+    pub resamples: usize,
+}
+
+/// The rank association between test MSE and autonomy of one architecture's models.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Association {
+    /// Architecture.
+    pub arch: Arch,
+    /// The models it is computed over.
+    pub subset: Subset,
+    /// Models (points).
+    pub models: usize,
+    /// Strategies (bootstrap clusters).
+    pub strategies: usize,
+    /// Models that drove at 100 % autonomy (ties).
+    pub at_full_autonomy: usize,
+    /// Spearman's ρ (`None`: MSE or autonomy constant over the models).
+    pub spearman: Option<Coefficient>,
+    /// Kendall's τ_b.
+    pub kendall: Option<Coefficient>,
+}
+
+/// The models of `arch` in `subset` with both a test MSE and an autonomy, grouped by
+/// strategy: `(strategy, [(mse, autonomy)])`.
+fn points(results: &Results, arch: Arch, subset: Subset) -> Vec<(Strategy, Vec<(f64, f64)>)> {
+    results
+        .rows
+        .iter()
+        .filter(|r| r.arch == arch && subset.admits(r.strategy))
+        .map(|r| {
+            let p = r
+                .seeds
+                .iter()
+                .filter_map(|s| Some((s.mse_deg2, s.autonomy_pct?)))
+                .collect::<Vec<_>>();
+            (r.strategy, p)
+        })
+        .filter(|(_, p)| !p.is_empty())
+        .collect()
+}
+
+/// The association of `arch`'s models in `subset`; `None` with fewer than two strategies
+/// or three models.
+pub fn associate(results: &Results, arch: Arch, subset: Subset) -> Option<Association> {
+    let clusters = points(results, arch, subset);
+    let all: Vec<(f64, f64)> = clusters.iter().flat_map(|c| c.1.clone()).collect();
+    if clusters.len() < 2 || all.len() < 3 {
+        return None;
+    }
+    let split = |p: &[(f64, f64)]| -> (Vec<f64>, Vec<f64>) { p.iter().copied().unzip() };
+    let (x, y) = split(&all);
+    let mut rng = ChaCha8Rng::seed_from_u64(BOOTSTRAP_SEED);
+    let (mut rhos, mut taus) = (Vec::new(), Vec::new());
+    let k = clusters.len() as u64;
+    for _ in 0..BOOTSTRAP_RESAMPLES {
+        let mut draw = Vec::with_capacity(all.len());
+        for _ in 0..k {
+            draw.extend_from_slice(&clusters[(rng.next_u64() % k) as usize].1);
+        }
+        let (bx, by) = split(&draw);
+        rhos.extend(spearman(&bx, &by));
+        taus.extend(kendall_tau_b(&bx, &by));
+    }
+    let coefficient = |value: Option<f64>, mut boot: Vec<f64>| {
+        let value = value?;
+        if boot.is_empty() {
+            return None;
+        }
+        boot.sort_by(f64::total_cmp);
+        let q = |p: f64| boot[((p * (boot.len() - 1) as f64).round()) as usize];
+        Some(Coefficient {
+            value,
+            ci95: [q(0.025), q(0.975)],
+            resamples: boot.len(),
+        })
+    };
+    Some(Association {
+        arch,
+        subset,
+        models: all.len(),
+        strategies: clusters.len(),
+        at_full_autonomy: y.iter().filter(|&&a| a >= 100.0).count(),
+        spearman: coefficient(spearman(&x, &y), rhos),
+        kendall: coefficient(kendall_tau_b(&x, &y), taus),
+    })
+}
+
+/// The sentence of an association.
+pub fn association_sentence(a: &Association) -> String {
+    let coef = |name: &str, c: &Option<Coefficient>| match c {
+        Some(c) => format!(
+            "{name} {:+.2} [{:+.2}, {:+.2}]",
+            c.value, c.ci95[0], c.ci95[1]
+        ),
+        None => format!("{name} undefined (MSE or autonomy equal for every model)"),
+    };
+    let ties = if a.at_full_autonomy > 1 {
+        format!(
+            "; {} models tie at 100 % autonomy, which τ_b accounts for",
+            a.at_full_autonomy
+        )
+    } else {
+        String::new()
+    };
+    let coarse = if a.strategies < 4 {
+        format!(
+            "; with {} strategies as clusters the interval is a rough guide",
+            a.strategies
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "Offline MSE against autonomy over {} ({} models of {} strategies): {}, {} (95 % cluster-bootstrap intervals over strategies, {} resamples{ties}{coarse}; negative = lower MSE goes with more autonomy).",
+        a.subset.describe(),
+        a.models,
+        a.strategies,
+        coef("Spearman's ρ", &a.spearman),
+        coef("Kendall's τ_b", &a.kendall),
+        BOOTSTRAP_RESAMPLES,
+    )
+}
+
+/// "Does the better offline strategy also drive better?" for `arch`: among the fine-tuned
+/// strategies, the one of lower mean test MSE against the other in closed loop, with the
+/// associations. `None` when the architecture has no two fine-tuned rows that drove.
+pub fn offline_vs_driving(results: &Results, arch: Arch) -> Option<String> {
+    let tuned: Vec<&Row> = results
+        .rows
+        .iter()
+        .filter(|r| r.arch == arch && r.strategy.finetunes())
+        .collect();
+    let [x, y] = tuned[..] else { return None };
+    let mse = |r: &Row| r.summary(|s| Some(s.mse_deg2)).map(|s| s.mean);
+    let (mx, my) = (mse(x)?, mse(y)?);
+    let (better, other) = if mx <= my { (x, y) } else { (y, x) };
+    let c = compare_drives(other, better)?;
+    let i = &c.interval;
+    let verdict = if i.ci95[1] < 0.0 {
+        "yes: it also needs significantly fewer interventions"
+    } else if i.ci95[0] > 0.0 {
+        "no: it needs significantly more interventions"
+    } else {
+        "not measurably: no significant difference in interventions"
+    };
+    let mut s = format!(
+        "{}: {} has the lower test MSE ({:.3} vs {:.3} deg², mean over seeds); in closed loop, {verdict}. {}",
+        arch.display_name(),
+        better.strategy,
+        mse(better)?,
+        mse(other)?,
+        drive_sentence(&c)
+    );
+    for subset in [Subset::All, Subset::FineTuned] {
+        if let Some(a) = associate(results, arch, subset) {
+            s += " ";
+            s += &association_sentence(&a);
+        }
+    }
+    Some(s)
+}
+
+/// One strategy's drive in the lateral-offset figure: distance (m), lateral offset (m,
+/// positive = left of the lane centre) per camera frame, and the distances of its
+/// interventions.
+pub struct OffsetTrace<'a> {
+    /// Legend label.
+    pub label: &'a str,
+    /// Distance along the route, m.
+    pub distance_m: &'a [f64],
+    /// Lateral offset from the lane centre, m.
+    pub offset_m: &'a [f64],
+    /// Where interventions happened, m.
+    pub interventions_m: &'a [f64],
+}
+
+/// Draws the lateral offset of each trace over distance, the intervention threshold
+/// (`± threshold_m`, dashed) and each intervention (a cross at the threshold on the side it
+/// left). Writes a [`FIGURE_SIZE`] PNG to `out` and returns its path.
+///
+/// # Errors
+///
+/// [`ReportError`](crate::ReportError) naming `out` and the argument when there is no trace,
+/// a trace is empty or of mismatched lengths, a value is not finite, or the threshold is not
+/// positive; or when drawing or writing fails.
+pub fn lateral_offset_figure(
+    traces: &[OffsetTrace<'_>],
+    threshold_m: f64,
+    title: &str,
+    out: &Path,
+) -> Result<PathBuf> {
+    non_empty(out, "traces", traces.len())?;
+    if !(threshold_m > 0.0 && threshold_m.is_finite()) {
+        return Err(invalid(
+            out,
+            "threshold_m",
+            format!("must be positive and finite, got {threshold_m}"),
+        ));
+    }
+    for t in traces {
+        non_empty(out, t.label, t.distance_m.len())?;
+        crate::validate::same_len(
+            out,
+            "offset_m",
+            "distance_m",
+            t.distance_m.len(),
+            t.offset_m.len(),
+        )?;
+        finite(out, "distance_m", t.distance_m.iter().copied())?;
+        finite(out, "offset_m", t.offset_m.iter().copied())?;
+        finite(out, "interventions_m", t.interventions_m.iter().copied())?;
+    }
+    let (x0, x1) = min_max(traces.iter().flat_map(|t| t.distance_m.iter().copied()));
+    let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+    let (lo, hi) = min_max(
+        traces
+            .iter()
+            .flat_map(|t| t.offset_m.iter().copied())
+            .chain([-threshold_m, threshold_m]),
+    );
+    let pad = (hi - lo) * 0.08;
+    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
+    let path = canvas.path.clone();
+    {
+        let root = canvas.area();
+        let mut items: Vec<(String, Swatch)> = traces
+            .iter()
+            .enumerate()
+            .map(|(k, t)| {
+                (
+                    format!("{} ({} interventions)", t.label, t.interventions_m.len()),
+                    Swatch::Line(palette::series(k), 3, false),
+                )
+            })
+            .collect();
+        items.push((
+            format!("intervention threshold ±{threshold_m} m"),
+            Swatch::Line(palette::GREY, 2, true),
+        ));
+        let body = canvas::header(&root, Some(title), &items, &path)?;
+        let mut chart = ChartBuilder::on(&body)
+            .margin(20)
+            .margin_right(40)
+            .x_label_area_size(70)
+            .y_label_area_size(90)
+            .build_cartesian_2d(x0..x1, (lo - pad)..(hi + pad))
+            .ctx(&path)?;
+        canvas::draw_mesh(
+            &mut chart,
+            "distance along the route (m)",
+            "lateral offset from the lane centre (m, + = left)",
+            &path,
+        )?;
+        for y in [-threshold_m, threshold_m] {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(x0, y), (x1, y)],
+                    10,
+                    6,
+                    palette::GREY.stroke_width(2),
+                ))
+                .ctx(&path)?;
+        }
+        for (k, t) in traces.iter().enumerate() {
+            let colour = palette::series(k);
+            chart
+                .draw_series(LineSeries::new(
+                    t.distance_m.iter().copied().zip(t.offset_m.iter().copied()),
+                    colour.stroke_width(2),
+                ))
+                .ctx(&path)?;
+            let at = |d: f64| {
+                let i = t.distance_m.partition_point(|&x| x < d);
+                t.offset_m[i.min(t.offset_m.len() - 1)]
+            };
+            chart
+                .draw_series(t.interventions_m.iter().map(|&d| {
+                    let y = if at(d) >= 0.0 {
+                        threshold_m
+                    } else {
+                        -threshold_m
+                    };
+                    Cross::new((d, y), 7, colour.stroke_width(3))
+                }))
+                .ctx(&path)?;
+        }
+        root.present().ctx(&path)?;
+    }
+    canvas.save()
+}
+
+/// One strategy's models in the MSE–autonomy figure.
+pub struct ModelPoints<'a> {
+    /// Legend label.
+    pub label: &'a str,
+    /// (test MSE deg², autonomy %) per model (seed).
+    pub points: &'a [(f64, f64)],
+}
+
+/// Draws autonomy against test MSE, one dot per model, one colour per strategy. Writes a
+/// [`FIGURE_SIZE`] PNG to `out` and returns its path.
+///
+/// # Errors
+///
+/// [`ReportError`](crate::ReportError) naming `out` when there are no points or a value is
+/// not finite; or when drawing or writing fails.
+pub fn mse_autonomy_figure(groups: &[ModelPoints<'_>], title: &str, out: &Path) -> Result<PathBuf> {
+    let all: Vec<(f64, f64)> = groups
+        .iter()
+        .flat_map(|g| g.points.iter().copied())
+        .collect();
+    non_empty(out, "points", all.len())?;
+    finite(out, "points", all.iter().flat_map(|p| [p.0, p.1]))?;
+    let (x0, x1) = min_max(all.iter().map(|p| p.0));
+    let xpad = ((x1 - x0) * 0.08).max(0.05 * x1.abs().max(1e-3));
+    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
+    let path = canvas.path.clone();
+    {
+        let root = canvas.area();
+        let items: Vec<(String, Swatch)> = groups
+            .iter()
+            .enumerate()
+            .map(|(k, g)| {
+                (
+                    format!("{} (n = {})", g.label, g.points.len()),
+                    Swatch::Dot(palette::series(k)),
+                )
+            })
+            .collect();
+        let body = canvas::header(&root, Some(title), &items, &path)?;
+        let mut chart = ChartBuilder::on(&body)
+            .margin(20)
+            .margin_right(40)
+            .x_label_area_size(70)
+            .y_label_area_size(90)
+            .build_cartesian_2d((x0 - xpad)..(x1 + xpad), -4.0..104.0)
+            .ctx(&path)?;
+        canvas::draw_mesh(
+            &mut chart,
+            "offline test MSE (deg²)",
+            "closed-loop autonomy (%)",
+            &path,
+        )?;
+        for (k, g) in groups.iter().enumerate() {
+            let dot = palette::series(k).mix(0.8).filled();
+            chart
+                .draw_series(g.points.iter().map(|&p| Circle::new(p, 7, dot)))
+                .ctx(&path)?;
+        }
+        root.present().ctx(&path)?;
+    }
+    canvas.save()
+}
+
+/// A drive's `drive.csv` of a study run: distances, lateral offsets and the distances at
+/// which the intervention count went up.
+pub fn read_offsets(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+    let cols =
+        crate::study::read_columns(path, &["distance_m", "lateral_offset_m", "interventions"])?;
+    let [d, off, n]: [Vec<f64>; 3] = cols.try_into().expect("three columns");
+    anyhow::ensure!(!d.is_empty(), "{}: no frames", path.display());
+    let mut at = Vec::new();
+    let mut last = 0.0;
+    for (k, &c) in n.iter().enumerate() {
+        if c > last {
+            at.push(d[k]);
+        }
+        last = c;
+    }
+    Ok((d, off, at))
+}
+
+/// A study run's drive folder of `route`: `RUN/drive/route-<seed>/`.
+pub fn route_dir(dir: &Path, run: &str, route: u64) -> PathBuf {
+    dir.join(run)
+        .join(run_files::DRIVE_DIR)
+        .join(format!("route-{route}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn mid_ranks_share_ties() {
+        assert_eq!(ranks(&[3.0, 1.0, 3.0, 2.0]), vec![3.5, 1.0, 3.5, 2.0]);
+    }
+
+    #[test]
+    fn rank_coefficients_match_hand_computed_values() {
+        // Perfectly monotone decreasing: ρ = τ = −1.
+        let x = [1.0, 2.0, 3.0, 4.0, 5.0];
+        let y = [9.0, 7.0, 5.0, 2.0, 1.0];
+        assert_eq!(spearman(&x, &y), Some(-1.0));
+        assert_eq!(kendall_tau_b(&x, &y), Some(-1.0));
+        // One swapped pair of five: τ = (9 − 1)/10 = 0.8; ρ = 1 − 6·2/(5·24) = 0.9.
+        let y = [1.0, 3.0, 2.0, 4.0, 5.0];
+        assert!((kendall_tau_b(&x, &y).unwrap() - 0.8).abs() < 1e-12);
+        assert!((spearman(&x, &y).unwrap() - 0.9).abs() < 1e-12);
+        // Ties in y (three models at 100 %): of the 6 pairs of x = [1, 2, 3, 4] and
+        // y = [50, 100, 100, 100], the three with the first model are concordant and the
+        // other three tied in y: S = 3, n1 = 0, n2 = 3, so τ_b = 3/√(6·3).
+        let t = kendall_tau_b(&[1.0, 2.0, 3.0, 4.0], &[50.0, 100.0, 100.0, 100.0]).unwrap();
+        assert!((t - 3.0 / 18f64.sqrt()).abs() < 1e-12, "{t}");
+        assert_eq!(spearman(&x, &[1.0; 5]), None);
+        assert_eq!(kendall_tau_b(&x, &[1.0; 5]), None);
+    }
+}
