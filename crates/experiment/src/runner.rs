@@ -192,6 +192,8 @@ pub(crate) fn test_routes(
             frames,
             sim_seed: seed,
             select: density.map(|d| ((frames as f64 * d).round() as usize).clamp(1, frames)),
+            // The test routes are recorded driving only.
+            recovery: steerlab_sim::RecoveryViews::default(),
             ..c.clone()
         };
         let sim = route

@@ -111,7 +111,11 @@ impl Car {
 
     /// The pure-pursuit road-wheel command towards the lateral line `d_target`, rad.
     pub fn pursuit(&self, road: &Road, d_target: f64) -> f64 {
-        let ld = 6.0 + 0.7 * self.v;
+        self.pursuit_at(road, d_target, 6.0 + 0.7 * self.v)
+    }
+
+    /// [`Car::pursuit`] at the look-ahead distance `ld` m.
+    pub fn pursuit_at(&self, road: &Road, d_target: f64, ld: f64) -> f64 {
         let [tx, ty] = road.point(self.s + ld, d_target);
         let (dx, dy) = (tx - self.x, ty - self.y);
         let fx = dx * self.psi.cos() + dy * self.psi.sin();

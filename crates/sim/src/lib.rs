@@ -48,6 +48,7 @@ pub mod conditions;
 pub mod drive_metrics;
 mod driver;
 mod font;
+pub mod recovery;
 mod render;
 mod rng;
 mod road;
@@ -72,6 +73,7 @@ pub use crate::closed_loop::{
 };
 pub use crate::conditions::{Conditions, InvalidCondition, PRESETS};
 use crate::driver::{DriveParams, FrameState, Trajectory, VehicleSnap};
+pub use crate::recovery::RecoveryViews;
 use crate::render::{Camera, Scene, View};
 use crate::rng::{Stream, stream_rng};
 use crate::road::Road;
@@ -203,6 +205,11 @@ pub struct SimConfig {
     /// `sim_config.json` when all off.
     #[serde(skip_serializing_if = "Conditions::is_clean")]
     pub conditions: Conditions,
+    /// Recovery views ([`recovery`]): extra frames seen from shifted and rotated poses,
+    /// labelled with the steering back to the lane centre; off by default (and then omitted
+    /// from `sim_config.json`). Written to `.steer` output only.
+    #[serde(skip_serializing_if = "RecoveryViews::is_off")]
+    pub recovery: RecoveryViews,
 }
 
 impl Default for SimConfig {
@@ -223,6 +230,7 @@ impl Default for SimConfig {
             jpeg_quality: 90,
             steer_supersample: 2,
             conditions: Conditions::default(),
+            recovery: RecoveryViews::default(),
         }
     }
 }
@@ -313,6 +321,9 @@ impl SimConfig {
         if let Err(e) = self.conditions.validate() {
             return Err(bad(condition_field(e.key), e.value, e.reason));
         }
+        if let Err((field, value, reason)) = self.recovery.check() {
+            return Err(bad(field, value, reason));
+        }
         if !(1..=8).contains(&self.steer_supersample) {
             return Err(bad(
                 "steer_supersample",
@@ -352,6 +363,9 @@ pub struct SynthSummary {
     pub steering_mean_deg: f32,
     /// Lanes per direction of this run's highway.
     pub lanes_per_direction: u8,
+    /// Recovery views written besides the recorded frames (`.steer` output).
+    #[serde(default)]
+    pub recovery_views: usize,
 }
 
 /// Labels and ground truth of one rendered frame.
@@ -449,6 +463,7 @@ impl Sim {
             steering_max_deg: s.iter().copied().fold(f64::NEG_INFINITY, f64::max) as f32,
             steering_mean_deg: (s.iter().sum::<f64>() / n) as f32,
             lanes_per_direction: self.road.layout.lanes,
+            recovery_views: 0,
         }
     }
 }
@@ -572,6 +587,13 @@ pub fn synth_to_folder(
     out_dir: &Path,
     progress: &(dyn Fn(usize) + Sync),
 ) -> Result<SynthSummary, SimError> {
+    if !cfg.recovery.is_off() {
+        return Err(SimError::InvalidConfig {
+            field: "recovery.share",
+            value: cfg.recovery.share.to_string(),
+            reason: "recovery views are written to .steer output only (give a .steer path)".into(),
+        });
+    }
     let sim = Sim::new(cfg)?;
     let frames_dir = out_dir.join("frames");
     fs::create_dir_all(&frames_dir).map_err(io_err(&frames_dir))?;
@@ -784,45 +806,111 @@ pub fn synth_to_steer(
     meta.split = split.clone();
     let mut writer = SteerWriter::create(out, meta)?;
     let view = PreparedView::new(cfg, &sim.cam, preprocess);
+    let views = recovery_draws(cfg);
+    let mut recovery_rows = Vec::new();
+    let mut written = 0usize;
     let mut done = 0;
     while done < cfg.frames {
         let end = (done + CHUNK * 2).min(cfg.frames);
-        let items: Vec<(Vec<u8>, FrameRecord)> = (done..end)
+        let items: Vec<Vec<(Vec<u8>, FrameRecord)>> = (done..end)
             .into_par_iter()
             .map(|i| {
                 let st = &sim.traj.frames[i];
-                let vehicles = &sim.traj.vehicles[st.vehicles.clone()];
-                let (_, yuv) = view.render(&sim.scene(), st, vehicles);
-                let info = sim.info(i);
-                let lanes = info.lanes.map(|[x, y]| {
-                    let (px, py) = preprocess.map_point(cfg.width, cfg.height, x, y);
-                    [px, py]
-                });
-                let rec = FrameRecord {
-                    steering_deg: info.steering_deg,
-                    timestamp_s: info.timestamp_s,
-                    sequence_id: 0,
-                    speed_mps: Some(info.speed_mps),
-                    lanes: Some(lanes),
-                };
-                (yuv, rec)
+                let shifted = views[i]
+                    .map(|(dd, dpsi)| recovery::view(&sim.road, st, dd, dpsi, &cfg.recovery));
+                std::iter::once(st)
+                    .chain(shifted.as_ref())
+                    .map(|st| {
+                        let vehicles = &sim.traj.vehicles[st.vehicles.clone()];
+                        let (_, yuv) = view.render(&sim.scene(), st, vehicles);
+                        let lanes = render::frame_lanes(&sim.scene(), st, cfg.lanes_max_dist_m)
+                            .map(|[x, y]| {
+                                let (px, py) = preprocess.map_point(cfg.width, cfg.height, x, y);
+                                [px, py]
+                            });
+                        let rec = FrameRecord {
+                            steering_deg: st.steering_deg as f32,
+                            timestamp_s: st.t,
+                            sequence_id: 0,
+                            speed_mps: Some(st.speed_mps as f32),
+                            lanes: Some(lanes),
+                        };
+                        (yuv, rec)
+                    })
+                    .collect()
             })
             .collect();
-        for (img, rec) in &items {
-            writer.push(img, rec)?;
+        for (k, frame) in items.iter().enumerate() {
+            for (j, (img, rec)) in frame.iter().enumerate() {
+                writer.push(img, rec)?;
+                if j > 0 {
+                    let (dd, dpsi) = views[done + k].expect("a drawn view");
+                    recovery_rows.push((written, written - 1, dd, dpsi, rec.steering_deg));
+                }
+                written += 1;
+            }
         }
         done = end;
         progress(done);
     }
     writer.finish()?;
     let mut conds = ConditionsCsv::create(&conditions_sidecar(out))?;
-    for i in 0..cfg.frames {
+    for i in 0..written {
         conds.row(&i.to_string(), &cfg.conditions)?;
     }
     conds.commit()?;
-    let summary = sim.summary();
-    tracing::info!(frames = summary.frames, out = %out.display(), "wrote simulator .steer");
+    let side = recovery_sidecar(out);
+    if cfg.recovery.is_off() {
+        match fs::remove_file(&side) {
+            Ok(()) => {}
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+            Err(e) => return Err(io_err(&side)(e)),
+        }
+    } else {
+        let mut csv = String::from(RECOVERY_CSV_HEADER);
+        csv.push('\n');
+        for (frame, origin, dd, dpsi, label) in &recovery_rows {
+            csv += &format!(
+                "{frame},{origin},{dd:.4},{:.4},{label:.4}\n",
+                dpsi.to_degrees()
+            );
+        }
+        write_atomic(&side, csv.as_bytes())?;
+    }
+    let mut summary = sim.summary();
+    summary.recovery_views = recovery_rows.len();
+    tracing::info!(frames = summary.frames, recovery_views = summary.recovery_views, out = %out.display(), "wrote simulator .steer");
     Ok(summary)
+}
+
+/// Header of a `.steer` file's recovery sidecar ([`recovery_sidecar`]): the view's frame
+/// index in the file, the index of the recorded frame it was rendered from, its shift (m,
+/// left positive), rotation (degrees, left positive) and label.
+pub const RECOVERY_CSV_HEADER: &str = "frame,origin,offset_m,yaw_deg,steering_deg";
+
+/// Where [`synth_to_steer`] lists the recovery views of `steer` (when the run has any):
+/// `NAME.steer` → `NAME.recovery.csv` ([`RECOVERY_CSV_HEADER`]).
+pub fn recovery_sidecar(steer: &Path) -> PathBuf {
+    steer.with_extension("recovery.csv")
+}
+
+/// Per recorded frame of `cfg`, its recovery view's (shift m, rotation rad), or `None`: drawn
+/// in frame order from the run's recovery stream (no other stream is touched).
+fn recovery_draws(cfg: &SimConfig) -> Vec<Option<(f64, f64)>> {
+    use rand::RngExt;
+    let r = &cfg.recovery;
+    if r.is_off() {
+        return vec![None; cfg.frames];
+    }
+    let mut rng = stream_rng(cfg.seed, cfg.domain.index(), Stream::Recovery);
+    (0..cfg.frames)
+        .map(|_| {
+            let take = rng.random::<f64>() < r.share;
+            let dd = (2.0 * rng.random::<f64>() - 1.0) * r.max_offset_m;
+            let dpsi = ((2.0 * rng.random::<f64>() - 1.0) * r.max_yaw_deg).to_radians();
+            take.then_some((dd, dpsi))
+        })
+        .collect()
 }
 
 /// Averages each `k × k` block of an interleaved RGB image `w × h` (multiples of `k`).

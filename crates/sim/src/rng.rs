@@ -24,6 +24,8 @@ pub(crate) enum Stream {
     Traffic = 3,
     /// Driver noise and speed choice.
     Driver = 4,
+    /// Which frames get a recovery view, and its shift and rotation.
+    Recovery = 5,
 }
 
 /// SplitMix64 finaliser: a bijective 64-bit mix.

@@ -360,3 +360,76 @@ fn conditions_change_the_frames_are_recorded_and_are_validated() {
         "{e}"
     );
 }
+
+/// Recovery views: with `share` 0.5 about half the recorded frames get a view right after
+/// them; the recorded frames are byte-identical to the run without views (images, labels,
+/// timestamps); a view shares its origin's timestamp and split, is listed in the sidecar with
+/// its shift, and is labelled to steer back (a view left of the lane steers right of its
+/// origin's label, beyond 1° at the wheel per 0.1 m of shift); folder output refuses views.
+#[test]
+fn recovery_views_are_added_beside_unchanged_recorded_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let (plain, aug) = (dir.path().join("plain.steer"), dir.path().join("aug.steer"));
+    let cfg = small(Domain::LeftHand, 3, 40);
+    to_steer(&cfg, &plain);
+    let mut with = cfg.clone();
+    with.recovery.share = 0.5;
+    to_steer(&with, &aug);
+    assert!(!steerlab_sim::recovery_sidecar(&plain).exists());
+    let (p, a) = (
+        SteerDataset::open(&plain).unwrap(),
+        SteerDataset::open(&aug).unwrap(),
+    );
+    let side = std::fs::read_to_string(steerlab_sim::recovery_sidecar(&aug)).unwrap();
+    let mut lines = side.lines();
+    assert_eq!(lines.next(), Some(steerlab_sim::RECOVERY_CSV_HEADER));
+    let views: Vec<(usize, usize, f64, f64, f64)> = lines
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            (
+                f[0].parse().unwrap(),
+                f[1].parse().unwrap(),
+                f[2].parse().unwrap(),
+                f[3].parse().unwrap(),
+                f[4].parse().unwrap(),
+            )
+        })
+        .collect();
+    assert!((10..=30).contains(&views.len()), "{} views", views.len());
+    assert_eq!(a.len(), p.len() + views.len());
+    let is_view: Vec<bool> = (0..a.len())
+        .map(|i| views.iter().any(|v| v.0 == i))
+        .collect();
+    let recorded: Vec<usize> = (0..a.len()).filter(|&i| !is_view[i]).collect();
+    assert_eq!(recorded.len(), p.len());
+    for (k, &i) in recorded.iter().enumerate() {
+        assert!(a.image(i) == p.image(k), "recorded frame {k} changed");
+        assert_eq!(a.steering_deg()[i], p.steering_deg()[k]);
+        assert_eq!(a.timestamps_s()[i], p.timestamps_s()[k]);
+    }
+    for &(frame, origin, dd, yaw_deg, label) in &views {
+        assert_eq!(origin + 1, frame);
+        assert!(dd.abs() <= 0.6 && yaw_deg.abs() <= 4.0);
+        assert_eq!(a.timestamps_s()[frame], a.timestamps_s()[origin]);
+        assert_eq!(a.splits()[frame], a.splits()[origin]);
+        assert!(a.image(frame) != a.image(origin));
+        assert!((a.steering_deg()[frame] as f64 - label).abs() < 1e-3);
+        // A pure shift (rotation small) steers back towards the lane centre.
+        if dd.abs() > 0.3 && yaw_deg.abs() < 1.0 {
+            let back = a.steering_deg()[frame] - a.steering_deg()[origin];
+            assert!(
+                back as f64 * dd.signum() < -10.0 * dd.abs(),
+                "{dd} m → {back}°"
+            );
+        }
+    }
+    let conds = steerlab_sim::read_conditions_csv(&steerlab_sim::conditions_sidecar(&aug)).unwrap();
+    assert_eq!(conds.len(), a.len());
+    let e = synth_to_folder(&with, &dir.path().join("folder"), &|_| {})
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("recovery") && e.contains(".steer"), "{e}");
+    with.recovery.share = 1.5;
+    let e = with.validate().unwrap_err().to_string();
+    assert!(e.contains("recovery.share") && e.contains("1.5"), "{e}");
+}

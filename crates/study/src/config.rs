@@ -140,6 +140,12 @@ pub struct DataConfig {
     /// Held-out simulated routes that form the test set of a simulated side (then its own
     /// drive should be split train / val only). `None`: the test set is the drive's test split.
     pub test_routes: Option<TestRoutes>,
+    /// Recovery views of a simulated side's drive (NVIDIA's viewpoint augmentation, rendered
+    /// exactly; `steerlab_sim::recovery`): off by default, the paper's method, and then
+    /// omitted from the printed configuration. Never added to the held-out test routes; not
+    /// combinable with `select` (selection by steering variation would favour the views).
+    #[serde(skip_serializing_if = "steerlab_sim::RecoveryViews::is_off")]
+    pub recovery: steerlab_sim::RecoveryViews,
 }
 
 /// Held-out simulated routes: one short drive per road seed, each selected by steering
@@ -288,6 +294,7 @@ impl DataConfig {
             fps: self.fps,
             seed: self.sim_seed,
             conditions: self.conditions.clone(),
+            recovery: self.recovery.clone(),
             ..steerlab_sim::SimConfig::default()
         })
     }
@@ -306,6 +313,7 @@ impl Default for DataConfig {
             block_s: 15.0,
             conditions: steerlab_sim::Conditions::default(),
             test_routes: None,
+            recovery: steerlab_sim::RecoveryViews::default(),
         }
     }
 }
@@ -550,6 +558,27 @@ impl ExperimentConfig {
                     e.reason,
                 );
             }
+            if let Err((field, value, reason)) = d.recovery.check() {
+                return bad(key(field), value.to_string(), reason);
+            }
+            if !d.recovery.is_off() {
+                if d.steer.is_some() {
+                    return bad(
+                        key("recovery.share"),
+                        d.recovery.share.to_string(),
+                        "recovery views are rendered by the simulator: a user's .steer has none to add; remove recovery or steer",
+                    );
+                }
+                if let Some(n) = d.select {
+                    return bad(
+                        key("recovery.share"),
+                        d.recovery.share.to_string(),
+                        &format!(
+                            "is not combinable with select = {n}: selection by steering variation would favour the recovery views; remove one"
+                        ),
+                    );
+                }
+            }
             if let Some(r) = &d.test_routes {
                 if d.steer.is_some() {
                     return bad(
@@ -751,6 +780,33 @@ mod tests {
                 .conditions
                 .shadows,
             0.5
+        );
+        // Recovery views: on the source side (no selection) they reach the simulator; with
+        // the target's selection, or out of range, they are refused naming the key.
+        let ok = ExperimentConfig::parse("[source.recovery]\nshare = 0.3\n", p).unwrap();
+        let sim = ok
+            .source
+            .sim_config(steerlab_sim::Domain::RightHand)
+            .unwrap();
+        assert_eq!(sim.recovery.share, 0.3);
+        assert!(ok.to_toml().contains("[source.recovery]"));
+        assert!(!ExperimentConfig::default().to_toml().contains(".recovery]"));
+        let e = ExperimentConfig::parse(
+            "[target]\nselect = 100\n[target.recovery]\nshare = 0.3\n",
+            p,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(
+            e.contains("target.recovery.share") && e.contains("select = 100"),
+            "{e}"
+        );
+        let e = ExperimentConfig::parse("[source.recovery]\nshare = 0.3\nmax_yaw_deg = 20.0\n", p)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("source.recovery.max_yaw_deg") && e.contains("20"),
+            "{e}"
         );
         let e = ExperimentConfig::parse("[target]\nfps = nan\n", p)
             .unwrap_err()

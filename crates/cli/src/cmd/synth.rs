@@ -71,6 +71,17 @@ pub struct SynthArgs {
     /// Dusk (dim light, sensor noise), 0–1.
     #[arg(long)]
     dusk: Option<f64>,
+    /// Recovery views (NVIDIA's viewpoint augmentation, rendered exactly; .steer output only):
+    /// the probability, 0–1, that a recorded frame also gets a view from a shifted and rotated
+    /// pose, labelled with the steering back to the lane centre (0 = off).
+    #[arg(long, default_value_t = 0.0)]
+    recovery_share: f64,
+    /// Largest sideways shift of a recovery view, m (uniform in ±this).
+    #[arg(long, default_value_t = 0.6)]
+    recovery_offset_m: f64,
+    /// Largest rotation of a recovery view, degrees (uniform in ±this).
+    #[arg(long, default_value_t = 4.0)]
+    recovery_yaw_deg: f64,
 }
 
 impl SynthArgs {
@@ -115,8 +126,22 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
         width: a.width,
         height: a.height,
         conditions: a.conditions()?,
+        recovery: steerlab_sim::RecoveryViews {
+            share: a.recovery_share,
+            max_offset_m: a.recovery_offset_m,
+            max_yaw_deg: a.recovery_yaw_deg,
+            ..steerlab_sim::RecoveryViews::default()
+        },
         ..SimConfig::default()
     };
+    if let Err((field, value, reason)) = cfg.recovery.check() {
+        let option = match field {
+            "recovery.share" => "--recovery-share",
+            "recovery.max_offset_m" => "--recovery-offset-m",
+            _ => "--recovery-yaw-deg",
+        };
+        anyhow::bail!("{option} {value}: {reason}");
+    }
     cfg.validate()?;
     let bar = ui.bar(a.frames as u64, "synth");
     let t0 = Instant::now();
@@ -153,6 +178,13 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
             "steering_deg: min {:.2}, mean {:.2}, max {:.2}",
             summary.steering_min_deg, summary.steering_mean_deg, summary.steering_max_deg
         );
+        if summary.recovery_views > 0 {
+            println!(
+                "{} recovery views besides the recorded frames (listed in {})",
+                summary.recovery_views,
+                steerlab_sim::recovery_sidecar(&a.out).display()
+            );
+        }
     }
     Ok(())
 }
