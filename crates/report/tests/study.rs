@@ -445,13 +445,11 @@ fn with_drives(dir: &Path, results: &mut Results, routes: &[u64]) {
                     .join(format!("route-{}", routes[0]));
                 std::fs::create_dir_all(&out).unwrap();
                 let mut csv = format!("{DRIVE_CSV_HEADER}\n");
-                let mut count = 0;
                 for f in 0..200 {
                     let d = f as f64 * 2.5;
                     let off = 0.8 * (d / 40.0 + k as f64).sin();
-                    if f % 70 == 69 && !row.strategy.finetunes() {
-                        count += 1;
-                    }
+                    // Interventions since the previous frame.
+                    let count = u32::from(f % 70 == 69 && !row.strategy.finetunes());
                     csv += &format!(
                         "{:.4},{d:.3},{off:.4},0.0,25.0,1.0,1.0,1.0,,{count}\n",
                         f as f64 * 0.1
@@ -526,6 +524,15 @@ fn drives_give_route_level_findings_and_the_closed_loop_figures() {
         assert!(img.pixels().any(|p| p.0 != [255, 255, 255]), "{f} blank");
     }
     assert!(html.contains("crosses mark interventions"), "{html}");
+    // The source model's two interventions on its first route (frames 69 and 139), none for
+    // the fine-tuned one.
+    let (_, _, at) = steerlab_report::driving::read_offsets(
+        &d.path()
+            .join(layout::run_dir(Arch::PilotNet, Strategy::Source, 1))
+            .join("drive/route-1001/drive.csv"),
+    )
+    .unwrap();
+    assert_eq!(at, vec![69.0 * 2.5, 139.0 * 2.5]);
     // A drive.csv that is gone is named under "Missing", the rest still drawn.
     std::fs::remove_file(
         d.path()

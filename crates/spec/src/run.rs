@@ -59,7 +59,7 @@ pub mod files {
 /// Header of a drive's `drive.csv`: time, distance, the car's lateral offset from the lane
 /// centre (positive = left) and heading error, speed, the steering applied, the model's and
 /// the reference driver's command, the line the car is over (`median`, `shoulder` or empty),
-/// and the interventions so far.
+/// and the interventions since the previous frame.
 pub const DRIVE_CSV_HEADER: &str = "t_s,distance_m,lateral_offset_m,heading_error_deg,speed_mps,\
 steering_deg,model_deg,reference_deg,over_line,interventions";
 
