@@ -8,9 +8,12 @@
 //!    [`NOISY_SIGMA`] the luma is blurred with a 3×3 binomial kernel first;
 //! 2. **derives the thresholds from the frame**: the median `m` of the ROI's gradient
 //!    magnitude (σ = 1.4 blur, Sobel, L2, as Canny computes it) sets
-//!    `low = clamp(2.5 m, 6, 40)`, `high = 2.5 low` (the median-based rule of thumb of
+//!    `low = clamp(2.5 m, 6, 15)`, `high = 2.5 low` (the median-based rule of thumb of
 //!    automatic Canny, e.g. Fang et al. 2009; on the clean simulator `m` is ≈ 3–6, so the
-//!    thresholds stay near the paper's);
+//!    thresholds stay near the paper's). The cap at the paper's 15 / 37.5 matters: on coarse
+//!    asphalt `m` is ≈ 12, and thresholds that rise with the texture lose the faint far dashes
+//!    of a dashed line (within 4 px on `grain`: 75 % uncapped, 97 % capped, 300 frames); the
+//!    texture's own edges are removed by the marking filters below instead;
 //! 3. **keeps only edges of painted-line-like structures**: a pixel is on a marking when it is
 //!    brighter than both its neighbours at ± `d` columns by a margin (the "dark–light–dark"
 //!    filter of road-marking extraction, Veit et al., ITSC 2008, with `d` the painted line's
@@ -19,10 +22,18 @@
 //!    frame's robust σ of the filter response (at least [`MIN_BAR_MARGIN`]). An edge pixel is
 //!    kept when a marking pixel lies within the line's half-width + 2 px on its row: dark
 //!    cracks, shadow and patch borders (steps, not bright bars) drop out;
-//! 4. **keeps edges oriented towards the vanishing region**: the edge's direction (normal to
+//! 4. **pairs the edges of a bar**: a painted line has a rising edge (dark → bright, going
+//!    right) and a falling edge at most its width apart; an edge pixel is kept only when an
+//!    edge pixel of the opposite polarity lies on its side of the bar within
+//!    1.5 × the line's width + 3 px on the same row (the paired-edge test of lane-marking
+//!    extraction, Veit et al. 2008). Bright blobs wider than a line — puddles reflecting the
+//!    sky, pale patches, a glare sheen — have no partner edge close enough and drop out
+//!    (within 4 px on `wet`: 52 % → 67 %, clean 98.7 % → 99.3 %; it costs some shadowed
+//!    dashes, `shadows` 91 % → 88 %);
+//! 5. **keeps edges oriented towards the vanishing region**: the edge's direction (normal to
 //!    its gradient) extended to the horizon row must meet it within −20 … 120 % of the width
 //!    (transverse cracks, shadow bands and patch ends point elsewhere);
-//! 5. **drops short fragments**: 8-connected edge components with fewer than
+//! 6. **drops short fragments**: 8-connected edge components with fewer than
 //!    [`MIN_COMPONENT_PX`] pixels.
 //!
 //! The line fit, tracking and fallbacks that follow are those of the fixed mode.
@@ -165,7 +176,7 @@ pub(crate) fn adaptive_edges(
         })
         .collect();
     let m = median(mags);
-    let low = (2.5 * m).clamp(6.0, 40.0);
+    let low = (2.5 * m).clamp(6.0, 15.0);
     let canny = CannyOptions::new(low, 2.5 * low);
     let edges = canny_luma(&src, w, h, &canny)?;
     // 3. Marking pixels: dark–light–dark in luma or yellowness.
@@ -210,11 +221,29 @@ pub(crate) fn adaptive_edges(
     let marking: Vec<bool> = (0..wu * hu)
         .map(|i| resp_l[i] > bar_margin || (yellow.is_some() && resp_y[i] > y_margin))
         .collect();
-    // 3–4. Filter the edge pixels.
+    // Horizontal gradient sign of each edge pixel: +1 dark → bright going right (a bar's
+    // left edge), −1 bright → dark (its right edge), 0 no edge.
+    let polarity: Vec<i8> = (0..wu * hu)
+        .map(|i| {
+            if edges.as_raw()[i] == 0 {
+                return 0;
+            }
+            let gx = grad(i % wu, i / wu).0;
+            if gx > 0.0 {
+                1
+            } else if gx < 0.0 {
+                -1
+            } else {
+                0
+            }
+        })
+        .collect();
+    // 3–5. Filter the edge pixels.
     let mut keep = vec![0u8; wu * hu];
     let mut before = 0;
     for y in 0..hu {
         let reach = bar_d(y) / 2 + 2;
+        let pair = pair_reach(y as f32 + 0.5 - horizon_y);
         for x in 0..wu {
             if edges.as_raw()[y * wu + x] == 0 || !in_roi(x, y) {
                 continue;
@@ -222,6 +251,17 @@ pub(crate) fn adaptive_edges(
             before += 1;
             let (a, b) = (x.saturating_sub(reach), (x + reach).min(wu - 1));
             if !(a..=b).any(|k| marking[y * wu + k]) {
+                continue;
+            }
+            // The bar's other edge, of the opposite polarity, within a line's width.
+            let pol = polarity[y * wu + x];
+            let partner = |k: usize| polarity[y * wu + k] == -pol;
+            let paired = match pol {
+                1 => (x + 1..=(x + pair).min(wu - 1)).any(partner),
+                -1 => (x.saturating_sub(pair)..x).any(partner),
+                _ => false,
+            };
+            if !paired {
                 continue;
             }
             let (gx, gy) = grad(x, y);
@@ -237,7 +277,7 @@ pub(crate) fn adaptive_edges(
             keep[y * wu + x] = 255;
         }
     }
-    // 5. Short fragments.
+    // 6. Short fragments.
     drop_small_components(&mut keep, wu, hu, MIN_COMPONENT_PX);
     let after = keep.iter().filter(|&&p| p != 0).count();
     let stats = AdaptiveStats {
@@ -252,6 +292,12 @@ pub(crate) fn adaptive_edges(
         GrayImage::from_raw(w, h, keep).expect("one byte per pixel"),
         stats,
     ))
+}
+
+/// Largest horizontal distance, px, between the two edges of a painted line at `v` rows below
+/// the horizon: 1.5 × its width ([`LINE_WIDTH_PER_V`] is the half-width) plus 3 px.
+fn pair_reach(v: f32) -> usize {
+    (3.0 * LINE_WIDTH_PER_V * v.max(0.0) + 3.0).round() as usize
 }
 
 /// 3×3 binomial blur (1 2 1)² / 16, borders replicated.

@@ -14,6 +14,8 @@
 //! in it (no fallback) and both scores reach [`TrustPolicy::min_confidence`] (default
 //! [`DEFAULT_MIN_CONFIDENCE`]). [`TrustPolicy::use_fallbacks`] (default false) instead uses
 //! every frame that has two lines, fallbacks included — the behaviour before trust existed.
+//! A share over fewer than [`TrustPolicy::min_frames`] used frames (default
+//! [`DEFAULT_MIN_FRAMES`]) is too thin to draw a finding from ([`TrustCounts::is_enough`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -28,6 +30,10 @@ pub const RESIDUAL_SCALE_PX: f32 = 1.0;
 pub const PRIOR_SCALE_PX: f32 = 6.0;
 /// Default [`TrustPolicy::min_confidence`].
 pub const DEFAULT_MIN_CONFIDENCE: f32 = 0.35;
+/// Default [`TrustPolicy::min_frames`]: the fewest used frames a region-share finding is drawn
+/// from (a mean share over 30 frames has a standard error of about a fifth of the frames'
+/// standard deviation).
+pub const DEFAULT_MIN_FRAMES: usize = 30;
 
 /// The confidence of one fitted line.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -76,6 +82,8 @@ pub struct TrustPolicy {
     /// Use every frame with two lines, fallbacks (previous frame, dataset median) included,
     /// instead of the trusted ones only (default false).
     pub use_fallbacks: bool,
+    /// The fewest used frames a finding is drawn from (default [`DEFAULT_MIN_FRAMES`]).
+    pub min_frames: usize,
 }
 
 impl Default for TrustPolicy {
@@ -83,6 +91,7 @@ impl Default for TrustPolicy {
         Self {
             min_confidence: DEFAULT_MIN_CONFIDENCE,
             use_fallbacks: false,
+            min_frames: DEFAULT_MIN_FRAMES,
         }
     }
 }
@@ -143,6 +152,11 @@ impl TrustCounts {
     /// Frames excluded from the shares.
     pub fn excluded(&self) -> usize {
         self.frames - self.used
+    }
+
+    /// Whether enough frames are used to draw a finding: at least `policy.min_frames`.
+    pub fn is_enough(&self, policy: &TrustPolicy) -> bool {
+        self.used >= policy.min_frames
     }
 }
 
@@ -250,6 +264,8 @@ mod tests {
             (3, 1, 1, 1, 1)
         );
         assert_eq!(c.excluded(), 2);
+        assert!(!c.is_enough(&p));
+        assert!(c.is_enough(&TrustPolicy { min_frames: 1, ..p }));
         let all = TrustPolicy {
             use_fallbacks: true,
             ..p

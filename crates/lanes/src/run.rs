@@ -257,13 +257,21 @@ impl std::fmt::Display for DatasetDetection {
         let fallbacks = if p.use_fallbacks { "used" } else { "not used" };
         write!(
             f,
-            "  trust      {} trusted, {} low confidence, {} not detected; {} used, {} excluded (min confidence {}, fallbacks {fallbacks})",
+            "  trust      {} trusted, {} low confidence, {} not detected; {} used, {} excluded (min confidence {}, fallbacks {fallbacks}){}",
             t.trusted,
             t.low_confidence,
             t.not_detected,
             t.used,
             t.excluded(),
             p.min_confidence,
+            if t.is_enough(&p) {
+                String::new()
+            } else {
+                format!(
+                    "; fewer than {} used frames: too few to draw region-share findings from",
+                    p.min_frames
+                )
+            },
         )?;
         if let Some(acc) = &self.accuracy {
             write!(
@@ -636,6 +644,8 @@ fn dataset(
         "median_right": seq.median_right,
         "accuracy": detection.accuracy,
         "trust": detection.trust,
+        "excluded": detection.trust.excluded(),
+        "enough_frames": detection.trust.is_enough(policy),
         "policy": policy,
         "conditions": conditions,
         "samples": samples,
@@ -807,6 +817,9 @@ mod tests {
             serde_json::from_str(&std::fs::read_to_string(&d.json).unwrap()).unwrap();
         assert_eq!(j["samples"].as_array().unwrap().len(), 2);
         assert_eq!(j["split"], "test");
+        let t = &d.detection.trust;
+        assert_eq!(j["excluded"], t.frames - t.used);
+        assert_eq!(j["enough_frames"], t.used >= opts.policy.min_frames);
         let out = &opts.out;
         for &i in &d.samples {
             assert!(out.join(format!("frame{i:06}.overlay.png")).exists());

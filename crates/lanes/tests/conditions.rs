@@ -4,8 +4,8 @@
 
 use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
 use steerlab_lanes::{
-    DetectionMode, LaneDetector, LaneDetectorConfig, LineSource, TrustPolicy,
-    lane_accuracy_by_group,
+    ConditionAccuracy, DetectionMode, LaneDetector, LaneDetectorConfig, LineSource, TrustPolicy,
+    condition_table, lane_accuracy_by_group,
 };
 use steerlab_sim::{Conditions, Domain, SimConfig, synth_to_steer};
 
@@ -17,71 +17,108 @@ fn detector(mode: DetectionMode) -> LaneDetector {
     .unwrap()
 }
 
-/// (within 4 px, trusted share, trusted-within-4-px) of `frames` frames of `preset`.
-fn measure(preset: &str, mode: DetectionMode, frames: usize) -> (f64, f64, f64) {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("c.steer");
-    let cfg = SimConfig {
-        domain: Domain::RightHand,
-        seed: 41,
-        frames,
-        conditions: Conditions::preset(preset).unwrap(),
-        ..SimConfig::default()
-    };
-    synth_to_steer(
-        &cfg,
-        &path,
-        &PreprocessConfig::default(),
-        &SplitOptions::default(),
-        &|_| {},
-    )
-    .unwrap();
-    let ds = SteerDataset::open(&path).unwrap();
+/// The per-condition row of `preset` over two small seeded runs (100 frames of each domain).
+fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
     let det = detector(mode);
-    let idx: Vec<usize> = (0..ds.len()).collect();
-    let s = det.detect_dataset(&ds, &idx).unwrap();
-    let truth: Vec<_> = idx.iter().map(|&i| ds.lanes(i)).collect();
-    let groups = vec![preset.to_string(); idx.len()];
+    let (mut lanes, mut conf, mut truth) = (Vec::new(), Vec::new(), Vec::new());
+    for (domain, seed) in [(Domain::RightHand, 41u64), (Domain::LeftHand, 42)] {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("c.steer");
+        let cfg = SimConfig {
+            domain,
+            seed,
+            frames: 100,
+            conditions: Conditions::preset(preset).unwrap(),
+            ..SimConfig::default()
+        };
+        synth_to_steer(
+            &cfg,
+            &path,
+            &PreprocessConfig::default(),
+            &SplitOptions::default(),
+            &|_| {},
+        )
+        .unwrap();
+        let ds = SteerDataset::open(&path).unwrap();
+        let idx: Vec<usize> = (0..ds.len()).collect();
+        let s = det.detect_dataset(&ds, &idx).unwrap();
+        lanes.extend(s.lanes);
+        conf.extend(s.confidence);
+        truth.extend(idx.iter().map(|&i| ds.lanes(i)));
+    }
+    let groups = vec![format!("{preset} ({mode})"); lanes.len()];
     let rows = lane_accuracy_by_group(
-        &s.lanes,
-        &s.confidence,
+        &lanes,
+        &conf,
         &truth,
         &groups,
         66,
         &det.config().roi,
         &TrustPolicy::default(),
     );
-    let r = &rows[0];
-    (
-        r.accuracy.within_tolerance_rate,
-        r.trust.trusted as f64 / r.trust.frames as f64,
-        r.trusted_within_rate,
-    )
+    rows.into_iter().next().unwrap()
 }
 
+/// The per-condition targets as floors on 200 seeded frames per condition (within
+/// 4 px at the bottom row, both lines detected): the clean simulator ≥ 99 % in the paper's
+/// fixed mode (the study's) and in the adaptive mode; ≥ 95 % on grain and cracks in the
+/// adaptive mode. Patches, shadows and wet road do not reach 95 % (measured on these sets:
+/// patches 90.5 %, shadows 76.5 %, wet 19 %; docs/conventions.md has the larger table), so
+/// their floors are what the detector does now, to catch regressions. The lines the policy
+/// trusts are right (≥ 85 % within 4 px) everywhere but on the wet road, where puddles
+/// reflecting the sky make confident wrong lines (36 % on these sets: an open gap). Faded
+/// markings and glare lose lines, but the trusted ones are right. The table is printed (`cargo test -p steerlab-lanes --test conditions --
+/// --nocapture`).
 #[test]
 fn per_condition_accuracy_floors() {
-    // Measured on 600 frames per condition (README table): fixed clean 99.0 %; adaptive clean
-    // 98.5 %, cracks 98.3 %, patches 95.2 %, shadows 90.5 %; trusted lines within 4 px ≥ 97 %
-    // on every condition but wet. Floors leave room for the 60-frame sets.
-    let n = 60;
-    let (clean, _, _) = measure("clean", DetectionMode::Fixed, n);
-    assert!(clean >= 0.95, "fixed clean {clean}");
-    for (preset, floor) in [
-        ("clean", 0.93),
-        ("cracks", 0.9),
-        ("patches", 0.85),
-        ("shadows", 0.8),
-    ] {
-        let (w, _, _) = measure(preset, DetectionMode::Adaptive, n);
-        assert!(w >= floor, "adaptive {preset}: {w} < {floor}");
+    let cases: [(&str, DetectionMode, f64); 7] = [
+        ("clean", DetectionMode::Fixed, 0.99),
+        ("clean", DetectionMode::Adaptive, 0.99),
+        ("grain", DetectionMode::Adaptive, 0.95),
+        ("cracks", DetectionMode::Adaptive, 0.95),
+        ("patches", DetectionMode::Adaptive, 0.88),
+        ("shadows", DetectionMode::Adaptive, 0.75),
+        ("wet", DetectionMode::Adaptive, 0.15),
+    ];
+    let mut rows = Vec::new();
+    for (preset, mode, floor) in cases {
+        let r = measure(preset, mode);
+        rows.push((r, floor));
+    }
+    let honest: Vec<ConditionAccuracy> = ["faded", "glare"]
+        .iter()
+        .map(|p| measure(p, DetectionMode::Adaptive))
+        .collect();
+    let all: Vec<ConditionAccuracy> = rows
+        .iter()
+        .map(|(r, _)| r.clone())
+        .chain(honest.iter().cloned())
+        .collect();
+    eprintln!("{}", condition_table(&all));
+    for (r, floor) in &rows {
+        let w = r.accuracy.within_tolerance_rate;
+        assert_eq!(r.accuracy.frames, 200, "{}", r.condition);
+        assert!(w >= *floor, "{}: within 4 px {w} < {floor}", r.condition);
+        // Trusted lines are right, but for the wet road's (see above).
+        let trusted_floor = if r.condition.starts_with("wet") {
+            0.3
+        } else {
+            0.85
+        };
+        assert!(
+            r.trusted_within_rate >= trusted_floor,
+            "{}: {r:?}",
+            r.condition
+        );
     }
     // Faded markings and glare: fewer lines found, but the trusted ones are right.
-    for preset in ["faded", "glare"] {
-        let (_, trusted, tw) = measure(preset, DetectionMode::Adaptive, n);
+    for r in &honest {
+        let trusted = r.trust.trusted as f64 / r.trust.frames as f64;
         assert!(
-            trusted > 0.1 && tw >= 0.9,
-            "{preset}: trusted {trusted}, within {tw}"
+            trusted > 0.2 && r.trusted_within_rate >= 0.95,
+            "{}: trusted {trusted}, within {}",
+            r.condition,
+            r.trusted_within_rate
         );
     }
 }

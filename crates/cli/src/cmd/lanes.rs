@@ -27,6 +27,9 @@ pub struct LanesArgs {
     /// Smallest confidence of each line of a trusted frame (0–1).
     #[arg(long, default_value_t = steerlab_lanes::confidence::DEFAULT_MIN_CONFIDENCE)]
     min_confidence: f32,
+    /// The fewest used frames a region-share finding is drawn from (fewer are reported).
+    #[arg(long, default_value_t = steerlab_lanes::confidence::DEFAULT_MIN_FRAMES)]
+    min_frames: usize,
     /// Split of the dataset (train, val, test).
     #[arg(long, default_value = "test")]
     split: Split,
@@ -56,6 +59,7 @@ pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
         policy: TrustPolicy {
             min_confidence: a.min_confidence,
             use_fallbacks: a.use_fallbacks,
+            min_frames: a.min_frames,
         },
         out: a.out,
     };
