@@ -917,17 +917,33 @@ fn report_links_resolve_to_non_blank_figures() {
         assert!(html.contains(needle), "{needle}");
     }
     assert!(!html.contains(">Missing</h2>"), "{html}");
-    // One sentence per research question and architecture, each with its interval.
+    // One sentence per research question and architecture, each with its interval, offline
+    // (test blocks) and in closed loop (routes); and per architecture, whether the better
+    // offline strategy also drives better.
     let findings = std::fs::read_to_string(dir.join("findings.md")).unwrap();
     let lines: Vec<&str> = findings.lines().filter(|l| l.starts_with("- ")).collect();
-    assert_eq!(lines.len(), 6, "{findings}");
+    assert_eq!(lines.len(), 8, "{findings}");
     assert!(findings.contains("unadjusted, 95 % each") && findings.contains("fewer than 20"));
+    let (offline_vs_driving, questions): (Vec<&str>, Vec<&str>) = lines
+        .into_iter()
+        .partition(|l| l.starts_with("- Does the better offline strategy also drive better?"));
+    assert_eq!(offline_vs_driving.len(), 2, "{findings}");
     assert!(
-        lines
-            .iter()
-            .all(|l| l.contains("95 % interval [") && l.contains("over 2 seeds and 5 test blocks")),
+        questions.iter().all(|l| l.contains("95 % interval [")
+            && l.contains("over 2 seeds and 5 test blocks")
+            && l.contains("the route as the test unit")
+            && l.contains("over 2 seeds and 2 routes")),
         "{findings}"
     );
+    assert!(
+        offline_vs_driving
+            .iter()
+            .all(|l| l.contains("Spearman's ρ") && l.contains("Kendall's τ_b")),
+        "{findings}"
+    );
+    for f in ["drive_offset_pilotnet.png", "drive_mse_autonomy_resnet18.png"] {
+        assert!(html.contains(f), "{f}");
+    }
     assert!(html.contains("Research questions"));
     // `steerlab report` regenerates it; a corrupted results.json names file, line and column.
     let copy = tempfile::tempdir().unwrap();
