@@ -941,7 +941,10 @@ fn report_links_resolve_to_non_blank_figures() {
             .all(|l| l.contains("Spearman's ρ") && l.contains("Kendall's τ_b")),
         "{findings}"
     );
-    for f in ["drive_offset_pilotnet.png", "drive_mse_autonomy_resnet18.png"] {
+    for f in [
+        "drive_offset_pilotnet.png",
+        "drive_mse_autonomy_resnet18.png",
+    ] {
         assert!(html.contains(f), "{f}");
     }
     assert!(html.contains("Research questions"));
