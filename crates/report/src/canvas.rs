@@ -127,6 +127,26 @@ pub(crate) fn draw_mesh(
         .ctx(path)
 }
 
+/// The report's standard `f64` × `f64` chart on `body`: its margins and label areas, and the
+/// mesh of [`draw_mesh`] with the axis descriptions `x_desc` and `y_desc`.
+pub(crate) fn chart<'a, 'b>(
+    body: &'a Area<'b>,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    (x_desc, y_desc): (&str, &str),
+    path: &Path,
+) -> Result<ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+    let mut chart = ChartBuilder::on(body)
+        .margin(20)
+        .margin_right(40)
+        .x_label_area_size(70)
+        .y_label_area_size(90)
+        .build_cartesian_2d(x, y)
+        .ctx(path)?;
+    draw_mesh(&mut chart, x_desc, y_desc, path)?;
+    Ok(chart)
+}
+
 /// A linear axis's tick with rounding noise removed: plotters computes the tick at 0 as a sum
 /// of steps, which can come out as `−2.2×10⁻¹⁶`; no figure of the report has an axis that
 /// spans less than 10⁻⁹.

@@ -501,17 +501,14 @@ pub fn lateral_offset_figure(
             Swatch::Line(palette::GREY, 2, true),
         ));
         let body = canvas::header(&root, Some(title), &items, &path)?;
-        let mut chart = ChartBuilder::on(&body)
-            .margin(20)
-            .margin_right(40)
-            .x_label_area_size(70)
-            .y_label_area_size(90)
-            .build_cartesian_2d(x0..x1, (lo - pad)..(hi + pad))
-            .ctx(&path)?;
-        canvas::draw_mesh(
-            &mut chart,
-            "distance along the route (m)",
-            "lateral offset from the lane centre (m, + = left)",
+        let mut chart = canvas::chart(
+            &body,
+            x0..x1,
+            (lo - pad)..(hi + pad),
+            (
+                "distance along the route (m)",
+                "lateral offset from the lane centre (m, + = left)",
+            ),
             &path,
         )?;
         for y in [-threshold_m, threshold_m] {
@@ -591,17 +588,11 @@ pub fn mse_autonomy_figure(groups: &[ModelPoints<'_>], title: &str, out: &Path) 
             })
             .collect();
         let body = canvas::header(&root, Some(title), &items, &path)?;
-        let mut chart = ChartBuilder::on(&body)
-            .margin(20)
-            .margin_right(40)
-            .x_label_area_size(70)
-            .y_label_area_size(90)
-            .build_cartesian_2d((x0 - xpad)..(x1 + xpad), -4.0..104.0)
-            .ctx(&path)?;
-        canvas::draw_mesh(
-            &mut chart,
-            "offline test MSE (deg²)",
-            "closed-loop autonomy (%)",
+        let mut chart = canvas::chart(
+            &body,
+            (x0 - xpad)..(x1 + xpad),
+            -4.0..104.0,
+            ("offline test MSE (deg²)", "closed-loop autonomy (%)"),
             &path,
         )?;
         for (k, g) in groups.iter().enumerate() {

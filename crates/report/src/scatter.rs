@@ -74,17 +74,14 @@ pub fn scatter_fit(
             (fit_label, Swatch::Line(palette::VERMILLION, 3, false)),
         ];
         let body = canvas::header(&root, Some(title), &items, &path)?;
-        let mut chart = ChartBuilder::on(&body)
-            .margin(20)
-            .margin_right(40)
-            .x_label_area_size(70)
-            .y_label_area_size(90)
-            .build_cartesian_2d(lo..hi, lo..hi)
-            .ctx(&path)?;
-        canvas::draw_mesh(
-            &mut chart,
-            "true steering_deg (°, positive = left)",
-            "predicted steering_deg (°)",
+        let mut chart = canvas::chart(
+            &body,
+            lo..hi,
+            lo..hi,
+            (
+                "true steering_deg (°, positive = left)",
+                "predicted steering_deg (°)",
+            ),
             &path,
         )?;
         let dot = palette::BLUE.mix(0.35).filled();
