@@ -491,7 +491,12 @@ pub fn lateral_offset_figure(
             .enumerate()
             .map(|(k, t)| {
                 (
-                    format!("{} ({} interventions)", t.label, t.interventions_m.len()),
+                    format!(
+                        "{} ({} intervention{})",
+                        t.label,
+                        t.interventions_m.len(),
+                        if t.interventions_m.len() == 1 { "" } else { "s" }
+                    ),
                     Swatch::Line(palette::series(k), 3, false),
                 )
             })
