@@ -495,7 +495,11 @@ pub fn lateral_offset_figure(
                         "{} ({} intervention{})",
                         t.label,
                         t.interventions_m.len(),
-                        if t.interventions_m.len() == 1 { "" } else { "s" }
+                        if t.interventions_m.len() == 1 {
+                            ""
+                        } else {
+                            "s"
+                        }
                     ),
                     Swatch::Line(palette::series(k), 3, false),
                 )
