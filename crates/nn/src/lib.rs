@@ -12,6 +12,9 @@
 //! - [`safetensors`]: the file format both use.
 //! - [`saliency`]: Integrated Gradients, gradient, SmoothGrad and VisualBackProp saliency maps
 //!   ([`saliency::explain`]), mean maps and `.npy` output.
+//! - [`adapt`]: domain-adaptation building blocks: Deep CORAL loss, DANN's gradient reversal,
+//!   domain classifier, domain loss and λ schedule, the L2-SP penalty, and AdaBN's batch-norm
+//!   statistics.
 //!
 //! Steering angles are steering-wheel degrees, positive = left, everywhere.
 //!
@@ -25,6 +28,7 @@
 //!   [arXiv:1412.6980](https://arxiv.org/abs/1412.6980).
 #![deny(missing_docs)]
 
+pub mod adapt;
 pub mod backend;
 pub mod checkpoint;
 pub mod data;

@@ -1,6 +1,7 @@
 //! Compares two study folders of the same test set cell by cell, seed-paired (study B's model
-//! of seed *s* against study A's): the test MSE and the six region shares with the findings'
-//! 95 % intervals (`steerlab_report::findings::compare_studies`). This is how the default
+//! of seed *s* against study A's): the test MSE, the six region shares and the closed-loop
+//! interventions per km with the findings' 95 % intervals
+//! (`steerlab_report::findings::compare_studies`). This is how the default
 //! `precision = "auto"` (bf16-mixed training on CPUs with native bfloat16) was checked against
 //! fp32 (docs/conventions.md).
 //!
@@ -41,8 +42,14 @@ fn main() -> anyhow::Result<()> {
         .flat_map(|c| c.shares.iter().chain(&c.shares_roi))
         .filter(|s| !s.interval.contains_zero())
         .count();
+    let drives: Vec<_> = cells.iter().filter_map(|c| c.drive.as_ref()).collect();
+    let drive_sig = drives
+        .iter()
+        .filter(|d| !d.interval.contains_zero())
+        .count();
     println!(
-        "\n{mse} of {n} MSE differences and {sig} of {shares} share differences are significant (unadjusted, 95 % each; about 5 % are expected by chance when nothing differs)."
+        "\n{mse} of {n} MSE differences, {sig} of {shares} share differences and {drive_sig} of {} interventions/km differences are significant (unadjusted, 95 % each; about 5 % are expected by chance when nothing differs).",
+        drives.len()
     );
     Ok(())
 }

@@ -554,6 +554,9 @@ pub struct CellComparison {
     pub shares: Vec<ShareComparison>,
     /// Region shares of B − A, with the ROI.
     pub shares_roi: Vec<ShareComparison>,
+    /// Interventions per km of B − A in closed loop (the routes as the test unit; `None` when
+    /// the two did not drive the same routes).
+    pub drive: Option<crate::driving::DriveComparison>,
 }
 
 /// Compares two studies of the same test set cell by cell (e.g. the same config at fp32 and
@@ -607,22 +610,25 @@ pub fn compare_studies(a_dir: &Path, b_dir: &Path) -> anyhow::Result<Vec<CellCom
             continue;
         };
         let (shares, shares_roi) = compare_shares(Path::new(""), &ra, &rb, &blocks);
+        let drive = crate::driving::compare_drives(&ra, &rb);
         out.push(CellComparison {
             arch: ra.arch,
             strategy: ra.strategy,
             mse,
             shares,
             shares_roi,
+            drive,
         });
     }
     Ok(out)
 }
 
 /// The Markdown table of [`compare_studies`]: per cell the MSE of A and B, the difference
-/// with its interval and verdict, and the share differences (whole image, then ROI).
+/// with its interval and verdict, the share differences (whole image, then ROI), and the
+/// closed-loop interventions per km of A and B with the difference's interval and verdict.
 pub fn comparison_markdown(cells: &[CellComparison]) -> String {
     let mut md = String::from(
-        "| Model | Strategy | Seeds | MSE A (deg²) | MSE B (deg²) | B − A (deg²) [95 %] | MSE | Shares B − A, points (L, C, R; ROI L, C, R) | Shares |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| Model | Strategy | Seeds | MSE A (deg²) | MSE B (deg²) | B − A (deg²) [95 %] | MSE | Shares B − A, points (L, C, R; ROI L, C, R) | Shares | Interventions/km A → B, B − A [95 %] | Driving |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for c in cells {
         let i = &c.mse.interval;
@@ -637,8 +643,21 @@ pub fn comparison_markdown(cells: &[CellComparison]) -> String {
             })
             .collect();
         let significant = all.iter().filter(|s| !s.interval.contains_zero()).count();
+        let (drive, drive_verdict) = c.drive.as_ref().map_or_else(
+            || ("–".to_string(), "–"),
+            |d| {
+                let j = &d.interval;
+                (
+                    format!(
+                        "{:.2} → {:.2}, {:+.2} [{:+.2}, {:+.2}]",
+                        d.baseline_per_km, d.per_km, j.diff, j.ci95[0], j.ci95[1]
+                    ),
+                    verdict(j),
+                )
+            },
+        );
         md += &format!(
-            "| {} | {} | {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {} | {} | {} of {} significant |\n",
+            "| {} | {} | {} | {:.3} | {:.3} | {:+.3} [{:+.3}, {:+.3}] | {} | {} | {} of {} significant | {drive} | {drive_verdict} |\n",
             c.arch.display_name(),
             c.strategy,
             i.seeds,

@@ -550,3 +550,31 @@ fn drives_give_route_level_findings_and_the_closed_loop_figures() {
     );
     assert!(html.contains("drive_offset_pilotnet.png"), "{html}");
 }
+
+/// Two studies compared cell by cell: a study against an identical copy differs by nothing,
+/// in MSE and in closed loop, and the table has the driving column.
+#[test]
+fn a_study_compared_with_its_copy_differs_by_nothing() {
+    let (a, b) = (tempfile::tempdir().unwrap(), tempfile::tempdir().unwrap());
+    for d in [&a, &b] {
+        let mut r = fixture(d.path(), &[Arch::PilotNet]);
+        with_drives(d.path(), &mut r, &[1001, 1002, 1003]);
+    }
+    let cells = steerlab_report::findings::compare_studies(a.path(), b.path()).unwrap();
+    assert_eq!(cells.len(), 4);
+    for c in &cells {
+        assert_eq!(c.mse.interval.diff, 0.0, "{c:?}");
+        let d = c
+            .drive
+            .as_ref()
+            .expect("both studies drove the same routes");
+        assert_eq!(d.interval.diff, 0.0, "{d:?}");
+        assert_eq!(d.per_km, d.baseline_per_km);
+    }
+    let md = steerlab_report::findings::comparison_markdown(&cells);
+    assert!(
+        md.contains("| Interventions/km A → B, B − A [95 %] | Driving |"),
+        "{md}"
+    );
+    assert_eq!(md.lines().count(), 2 + 4, "{md}");
+}
