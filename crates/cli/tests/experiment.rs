@@ -12,6 +12,34 @@ fn steerlab() -> Command {
     Command::cargo_bin("steerlab").unwrap()
 }
 
+/// A one-seed PilotNet-only `--quick` (saliency and drives kept), run with `--jobs 1` (in
+/// this process) once for the tests that rerun a study another way (killed and resumed, on
+/// Slurm) and compare bytes: every stage of the graph at a tenth of the quick study's cost.
+fn small() -> &'static Path {
+    static DIR: OnceLock<PathBuf> = OnceLock::new();
+    DIR.get_or_init(|| {
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
+            .join(format!("small-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        quick_config(&dir.with_extension("toml"), small_toml);
+        steerlab()
+            .args([
+                "-q",
+                "experiment",
+                "--jobs",
+                "1",
+                "--device",
+                "cpu",
+                "--out",
+            ])
+            .arg(&dir)
+            .arg(dir.with_extension("toml"))
+            .assert()
+            .success();
+        dir
+    })
+}
+
 /// The quick experiment folder, made once for all tests of this file.
 fn quick() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
@@ -960,21 +988,22 @@ fn report_links_resolve_to_non_blank_figures() {
         .stderr(contains("results.json: line 2, column").and(contains("panicked").not()));
 }
 
-/// Determinism and resumption of the whole study under the scheduler: a `--quick --jobs 2` run
-/// in a fresh folder, its scheduler killed with SIGKILL at seeded random moments of four
-/// phases (data, PilotNet training, ResNet-18 training, evaluation) and restarted each time
+/// Determinism and resumption of the whole study under the scheduler: the [`small`] study run
+/// with `--jobs 2` in a fresh folder, its scheduler killed with SIGKILL at seeded random
+/// moments of four phases (data, pretraining, fine-tuning, evaluation) and restarted each time
 /// (its job processes die with it), ends with a `results.json` (and tables and findings)
-/// identical to the shared fixture's uninterrupted `--jobs 1` one, so the number of jobs at
-/// once does not change a byte; no restart redoes a job that was done when it was killed. A
-/// changed setting then redoes exactly the jobs it affects.
+/// identical to the uninterrupted `--jobs 1` one, so the number of jobs at once does not
+/// change a byte; no restart redoes a job that was done when it was killed. A changed setting
+/// then redoes exactly the jobs it affects.
 #[test]
-fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
+fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
     use std::os::unix::process::ExitStatusExt;
     use std::time::{Duration, Instant};
-    let expected = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let expected = std::fs::read_to_string(small().join("results.json")).unwrap();
     let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("quick-killed-{}", std::process::id()));
+        .join(format!("small-killed-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
+    let small_cfg = small().with_extension("toml");
     let done_jobs = || -> Vec<String> {
         std::fs::read_dir(dir.join("jobs/done"))
             .map(|d| {
@@ -991,8 +1020,8 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     let phases = [
         "data/source.steer",
         "runs/pilotnet-source-flipped/seed-1/config.toml",
-        "runs/resnet18-source/seed-1/config.toml",
-        "runs/resnet18-finetuned-flipped/seed-1/predictions.csv",
+        "runs/pilotnet-finetuned/seed-1/config.toml",
+        "runs/pilotnet-finetuned-flipped/seed-1/predictions.csv",
     ];
     let mut seed = 0x1234_5678_9abc_def0u64;
     let mut kills = 0;
@@ -1004,7 +1033,6 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
             .args([
                 "-v",
                 "experiment",
-                "--quick",
                 "--jobs",
                 "2",
                 "--device",
@@ -1012,6 +1040,7 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
                 "--out",
             ])
             .arg(&dir)
+            .arg(&small_cfg)
             .env_remove("STEERLAB_THREADS")
             .stdout(std::process::Stdio::null())
             .stderr(std::fs::File::create(&log).unwrap())
@@ -1057,7 +1086,7 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     for f in ["table.md", "table.csv", "findings.md"] {
         assert_eq!(
             std::fs::read_to_string(dir.join(f)).unwrap(),
-            std::fs::read_to_string(quick().join(f)).unwrap(),
+            std::fs::read_to_string(small().join(f)).unwrap(),
             "{f}"
         );
     }
@@ -1067,9 +1096,9 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
     );
     // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
     // fine-tuned PilotNet jobs and the report.
-    let cfg = dir.join("changed.toml");
+    let cfg = dir.with_extension("changed.toml");
     quick_config(&cfg, |t| {
-        t.replacen(
+        small_toml(t).replacen(
             "[finetune.pilotnet]\nlr = 0.0001",
             "[finetune.pilotnet]\nlr = 0.0002",
             1,
@@ -1105,8 +1134,8 @@ fn quick_experiment_is_deterministic_and_a_killed_one_ends_the_same() {
             "{id} redone: {err}"
         );
     }
-    // train, eval, saliency and drive of 2 strategies × 2 seeds, and the report.
-    assert_eq!(redone.len(), 2 * 2 * 4 + 1, "{redone:?}");
+    // train, eval, saliency and drive of 2 strategies × 1 seed, and the report.
+    assert_eq!(redone.len(), 2 * 4 + 1, "{redone:?}");
     let _ = std::fs::remove_dir_all(&dir);
     for i in 0..phases.len() + 1 {
         let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));
@@ -1122,15 +1151,18 @@ fn quick_config(path: &Path, edit: impl Fn(String) -> String) {
     std::fs::write(path, edit(String::from_utf8(out.stdout).unwrap())).unwrap();
 }
 
+/// `--quick` with one seed and PilotNet only: the study of [`small`].
+fn small_toml(toml: String) -> String {
+    toml.replacen("seeds = [1, 2]", "seeds = [1]", 1).replacen(
+        "archs = [\"pilotnet\", \"resnet18\"]",
+        "archs = [\"pilotnet\"]",
+        1,
+    )
+}
+
 /// A one-seed PilotNet-only `--quick` without saliency: the smallest real study.
 fn tiny(toml: String) -> String {
-    toml.replacen("seeds = [1, 2]", "seeds = [1]", 1)
-        .replacen(
-            "archs = [\"pilotnet\", \"resnet18\"]",
-            "archs = [\"pilotnet\"]",
-            1,
-        )
-        .replacen("[attention]\nsamples = 6", "[attention]\nsamples = 0", 1)
+    small_toml(toml).replacen("[attention]\nsamples = 6", "[attention]\nsamples = 0", 1)
 }
 
 /// A second experiment on a folder whose jobs are running is refused, naming the job.
@@ -1191,8 +1223,8 @@ fn a_second_experiment_on_a_busy_folder_is_refused() {
 }
 
 /// The same jobs on a real one-node Slurm cluster (`scripts/slurm-cluster.sh`, Debian's
-/// slurm-wlm and munge, as root): `--quick --launcher slurm` writes the same `results.json` as
-/// the local fixture; a job that fails is named with its log, and the same command run again
+/// slurm-wlm and munge, as root): `--launcher slurm` writes the same `results.json` as the
+/// local [`small`] study; a job that fails is named with its log, and the same command run again
 /// resumes. Skipped without `sbatch`, unless `STEERLAB_REQUIRE_SLURM=1` (CI) makes that a
 /// failure.
 #[test]
@@ -1209,7 +1241,7 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
         eprintln!("skipped: Slurm is not installed (apt-get install slurm-wlm munge)");
         return;
     }
-    let expected = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let expected = std::fs::read_to_string(small().join("results.json")).unwrap();
     let tmp = tempfile::tempdir().unwrap();
     let state = tmp.path().join("slurm");
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/slurm-cluster.sh");
@@ -1236,7 +1268,6 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
         .args([
             "-q",
             "experiment",
-            "--quick",
             "--launcher",
             "slurm",
             "--device",
@@ -1244,6 +1275,7 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
             "--out",
         ])
         .arg(&dir)
+        .arg(small().with_extension("toml"))
         .env("SLURM_CONF", &conf)
         .timeout(std::time::Duration::from_secs(900))
         .assert()
@@ -1293,7 +1325,7 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
             && err.contains("again"),
         "{err}"
     );
-    std::fs::copy(quick().join("data/source.steer"), &source).unwrap();
+    std::fs::copy(small().join("data/source.steer"), &source).unwrap();
     run().success();
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(failing.join("results.json")).unwrap())

@@ -17,6 +17,7 @@ pub mod attention;
 pub mod drive;
 mod dry_run;
 pub mod job;
+pub mod movie;
 mod runner;
 pub mod scheduler;
 pub mod slurm;

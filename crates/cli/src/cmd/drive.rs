@@ -6,9 +6,8 @@ use std::sync::atomic::Ordering;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
-use steerlab_nn::Arch;
-use steerlab_nn::saliency::{Method, SaliencyConfig};
-use steerlab_report::movie::{self, MovieFrame, VideoWriter};
+use steerlab_experiment::movie::DriveMovie;
+use steerlab_report::movie;
 use steerlab_sim::{Domain, DriveOptions, SimConfig};
 
 use super::device::parse_device;
@@ -69,18 +68,6 @@ pub struct DriveArgs {
     out: PathBuf,
 }
 
-/// One frame kept for the movie.
-struct Kept {
-    rgb: Vec<u8>,
-    map: Vec<f32>,
-    model_deg: f64,
-    reference_deg: f64,
-    offset_m: f64,
-    interventions: usize,
-    now: bool,
-    t_s: f64,
-}
-
 /// Runs `steerlab drive`.
 pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     // Ctrl-C from here on ends the drive and writes what was driven (marked partial).
@@ -128,45 +115,23 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     spec.sim.validate()?;
     spec.options.validate()?;
     let name = a.model.display().to_string();
-    let method = match model.arch() {
-        Arch::PilotNet => Method::VisualBackProp,
-        _ => Method::Gradient,
-    };
-    let saliency = SaliencyConfig::new(method);
     let bar = ui.bar((a.km * 1000.0).round() as u64, "driving (m)");
-    let mut kept: Vec<Kept> = Vec::new();
-    let mut last_iv = 0;
+    let mut video = a.video.as_ref().map(|_| DriveMovie::new(model.arch()));
     let t0 = std::time::Instant::now();
     let (report, steps) =
         drive::drive(&model, &name, &pre, &spec, device, Some(&STOP), &mut |f| {
             bar.set_position(f.step.distance_m.max(0.0) as u64);
-            if a.video.is_some() {
-                let x = tch::Tensor::from_slice(&f.frame.yuv).view([
-                    1,
-                    3,
-                    f.frame.height as i64,
-                    f.frame.width as i64,
-                ]);
-                let e = steerlab_nn::saliency::explain(&model, &x, &saliency)?;
-                kept.push(Kept {
-                    rgb: f.frame.rgb.clone(),
-                    map: e.map(0)?,
-                    model_deg: f.model_deg,
-                    reference_deg: f.step.reference_deg,
-                    offset_m: f.step.lateral_offset_m,
-                    interventions: f.interventions,
-                    now: f.interventions > last_iv,
-                    t_s: f.step.t_s,
-                });
-                last_iv = f.interventions;
+            if let Some(v) = video.as_mut() {
+                v.record(&model, &f)?;
             }
             Ok(())
         })?;
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
     drive::write_drive(&a.out, &report, &steps)?;
-    if let Some(path) = &a.video {
-        write_movie(path, &kept, &report, method, a.fps)?;
+    if let (Some(path), Some(v)) = (&a.video, &video) {
+        let n = v.write(path, &report, a.fps)?;
+        eprintln!("wrote {} ({n} frames)", path.display());
     }
     let m = &report.metrics;
     let r = &report.reference;
@@ -216,60 +181,5 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
             a.out.display()
         );
     }
-    Ok(())
-}
-
-/// Writes the movie of a drive.
-fn write_movie(
-    path: &std::path::Path,
-    kept: &[Kept],
-    report: &drive::DriveReport,
-    method: Method,
-    fps: f64,
-) -> Result<()> {
-    let Some(first) = kept.first() else {
-        bail!("no frames to write to {}", path.display());
-    };
-    let (w, h) = (200u32, 66u32);
-    debug_assert_eq!(first.rgb.len(), (w * h * 3) as usize);
-    let scale = 4;
-    let (mw, mh) = movie::movie_size(w, h, scale);
-    let mut v: Vec<f32> = kept
-        .iter()
-        .flat_map(|k| k.map.iter().copied())
-        .filter(|x| x.is_finite())
-        .step_by(7)
-        .collect();
-    v.sort_by(f32::total_cmp);
-    let max = v
-        .get(((v.len() as f64 * 0.99) as usize).min(v.len().saturating_sub(1)))
-        .copied()
-        .unwrap_or(0.0);
-    let caption = format!(
-        "{} · {} · {} route {} · {}",
-        report.model, report.arch, report.domain, report.route_seed, method
-    );
-    let mut writer = VideoWriter::create(path, mw, mh, fps)?;
-    for k in kept {
-        let img = movie::compose(
-            &MovieFrame {
-                saliency: Some(&k.map),
-                saliency_max: Some(max),
-                predicted_deg: k.model_deg,
-                truth_deg: Some(k.reference_deg),
-                truth_label: "reference",
-                lateral_offset_m: Some(k.offset_m),
-                interventions: Some(k.interventions as u32),
-                intervention_now: k.now,
-                caption: &caption,
-                time_s: k.t_s,
-                ..MovieFrame::new(&k.rgb, w, h)
-            },
-            scale,
-        )?;
-        writer.push(&img)?;
-    }
-    let n = writer.finish()?;
-    eprintln!("wrote {} ({n} frames)", path.display());
     Ok(())
 }
