@@ -115,6 +115,55 @@ pub struct DriveReport {
     pub partial: bool,
 }
 
+impl DriveReport {
+    /// The drive in a few lines for a terminal: km, route, seconds and `frames_per_s` (the
+    /// loop's measured speed), autonomy with interventions per km and their interval, the
+    /// reference driver's autonomy, offsets, time over a line by side, and the recovery
+    /// trials when they ran. Each line ends with a newline.
+    pub fn summary(&self, frames_per_s: f64) -> String {
+        let (m, r) = (&self.metrics, &self.reference);
+        let mut text = format!(
+            "{}: {:.2} km of {} route {} in {:.0} s ({:.0} frames/s){}\n\
+             autonomy {:.1} % ({} interventions, {:.2} /km [{:.2}, {:.2}]); reference driver {:.1} %\n\
+             |offset| mean {:.2} m, p95 {:.2} m; over a line {:.1} s median side, {:.1} s shoulder side\n",
+            self.model,
+            m.km,
+            self.domain,
+            self.route_seed,
+            m.elapsed_s,
+            frames_per_s,
+            if self.partial {
+                " — PARTIAL (stopped)"
+            } else {
+                ""
+            },
+            m.autonomy_pct,
+            m.interventions,
+            m.interventions_per_km.rate,
+            m.interventions_per_km.lo,
+            m.interventions_per_km.hi,
+            r.autonomy_pct,
+            m.offset_mean_abs_m,
+            m.offset_p95_abs_m,
+            m.over_line_median_s,
+            m.over_line_shoulder_s,
+        );
+        if let (Some(rc), Some(rr)) = (&self.recovery, &self.reference_recovery) {
+            text += &format!(
+                "recovery {} of {} ({:.0} % [{:.0}, {:.0}]); reference {} of {}\n",
+                rc.recovered,
+                rc.trials,
+                100.0 * rc.share.rate,
+                100.0 * rc.share.lo,
+                100.0 * rc.share.hi,
+                rr.recovered,
+                rr.trials
+            );
+        }
+        text
+    }
+}
+
 /// One camera frame of the model's drive, for a movie.
 pub struct DriveFrame<'a> {
     /// The car's state at the frame.

@@ -133,46 +133,7 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
         let n = v.write(path, &report, a.fps)?;
         eprintln!("wrote {} ({n} frames)", path.display());
     }
-    let m = &report.metrics;
-    let r = &report.reference;
-    let mut text = format!(
-        "{}: {:.2} km of {} route {} in {:.0} s ({:.0} frames/s){}\n\
-         autonomy {:.1} % ({} interventions, {:.2} /km [{:.2}, {:.2}]); reference driver {:.1} %\n\
-         |offset| mean {:.2} m, p95 {:.2} m; over a line {:.1} s median side, {:.1} s shoulder side\n",
-        name,
-        m.km,
-        a.domain,
-        a.route_seed,
-        m.elapsed_s,
-        steps.len() as f64 / wall.max(1e-9),
-        if report.partial {
-            " — PARTIAL (stopped)"
-        } else {
-            ""
-        },
-        m.autonomy_pct,
-        m.interventions,
-        m.interventions_per_km.rate,
-        m.interventions_per_km.lo,
-        m.interventions_per_km.hi,
-        r.autonomy_pct,
-        m.offset_mean_abs_m,
-        m.offset_p95_abs_m,
-        m.over_line_median_s,
-        m.over_line_shoulder_s,
-    );
-    if let (Some(rc), Some(rr)) = (&report.recovery, &report.reference_recovery) {
-        text += &format!(
-            "recovery {} of {} ({:.0} % [{:.0}, {:.0}]); reference {} of {}\n",
-            rc.recovered,
-            rc.trials,
-            100.0 * rc.share.rate,
-            100.0 * rc.share.lo,
-            100.0 * rc.share.hi,
-            rr.recovered,
-            rr.trials
-        );
-    }
+    let mut text = report.summary(steps.len() as f64 / wall.max(1e-9));
     text += &format!("wrote {}", a.out.join(drive::files::DRIVE_JSON).display());
     println!("{text}");
     if STOP.load(Ordering::Relaxed) {
