@@ -19,7 +19,7 @@ use steerlab_spec::run::files as run_files;
 use steerlab_study::jobs::{DataJob, DataPaths, Graph, Job, JobKind};
 use steerlab_study::layout::{SCHEMA_VERSION, files};
 use steerlab_study::markers::{self, JobState};
-use steerlab_study::{ExperimentConfig, Results, Row, Side};
+use steerlab_study::{ExperimentConfig, Method, Results, Row, Side};
 
 use crate::Event;
 use crate::runner;
@@ -127,11 +127,30 @@ fn execute(
                     Side::Target => &paths.target,
                 },
             )?;
+            let method = planned.strategy.recipe().method;
+            if method == Method::AdaBn {
+                return runner::adabn_run(dir, planned, &data, device, on_event);
+            }
+            // Joint, CORAL and DANN train on the source side with the target frames too.
+            let target = if planned.data == Side::Source && method != Method::Supervised {
+                Some(open(dir, &paths.target)?)
+            } else {
+                None
+            };
             let opts = TrainOptions {
                 device,
                 stop: Some(stop),
             };
-            runner::train_run(cfg, dir, planned, &data, &opts, resume, on_event)?;
+            runner::train_run(
+                cfg,
+                dir,
+                planned,
+                &data,
+                target.as_ref(),
+                &opts,
+                resume,
+                on_event,
+            )?;
         }
         JobKind::Eval(planned) => {
             let test = open(dir, &paths.test)?;

@@ -7,10 +7,14 @@ use anyhow::{Context, Result, bail};
 use steerlab_data::select::{SelectOptions, select_by_steering_variation};
 use steerlab_data::steer::write_subset;
 use steerlab_data::{PreprocessConfig, Split, SplitOptions, SteerDataset};
-use steerlab_nn::train::{Init, RunConfig, TrainConfig, TrainOptions, files as run_files};
+use steerlab_nn::train::{
+    AdaptConfig, AdaptMethod, Init, RunConfig, TrainConfig, TrainOptions, files as run_files,
+};
 use steerlab_sim::Domain;
 use steerlab_study::layout::files;
-use steerlab_study::{DataConfig, DataInfo, ExperimentConfig, PlannedRun, SeedRow, Side, Stage};
+use steerlab_study::{
+    DataConfig, DataInfo, ExperimentConfig, Method, PlannedRun, SeedRow, Side, Stage,
+};
 
 use crate::Event;
 
@@ -20,27 +24,107 @@ pub(crate) fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> Trai
         Stage::Finetune => TrainConfig::finetune_defaults(),
         Stage::Pretrain => TrainConfig::default(),
     };
+    let a = &cfg.adapt;
+    let adapt = |method| {
+        Some(AdaptConfig {
+            lambda: match method {
+                AdaptMethod::Coral => a.coral_lambda,
+                AdaptMethod::Dann => a.dann_lambda,
+                AdaptMethod::Joint => 0.0,
+            },
+            hidden: a.dann_hidden,
+            target_share: a.joint_target_share,
+            ..AdaptConfig::new(method)
+        })
+    };
+    let method = planned.strategy.recipe().method;
+    let l2_sp = method == Method::L2Sp;
     TrainConfig {
         arch: planned.arch,
         lr: planned.hyper.lr,
-        l2: planned.hyper.l2,
+        l2: match (l2_sp, a.l2_sp_alpha) {
+            (true, Some(alpha)) => alpha,
+            _ => planned.hyper.l2,
+        },
         batch_size: planned.hyper.batch,
         epochs: planned.hyper.epochs,
         seed: planned.seed,
         flip: planned.flip,
         precision: cfg.precision.resolve(),
+        adapt: match method {
+            Method::Joint => adapt(AdaptMethod::Joint),
+            Method::Coral => adapt(AdaptMethod::Coral),
+            Method::Dann => adapt(AdaptMethod::Dann),
+            Method::Supervised | Method::AdaBn | Method::L2Sp => None,
+        },
+        l2_sp,
         ..base
     }
 }
 
+/// The AdaBN "run" of `planned`: its source model with every batch-norm layer's statistics
+/// re-estimated on the target train frames (never their labels), written as the run's
+/// `best.safetensors` with `adabn.json` (frames, passes, layers, the source run and the target
+/// file's checksum). No training, so no `metrics.csv`.
+pub(crate) fn adabn_run(
+    dir: &Path,
+    planned: &PlannedRun,
+    target: &SteerDataset,
+    device: tch::Device,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<()> {
+    let name = planned.seeded_name();
+    let run_dir = dir.join(planned.dir());
+    let record = run_dir.join(ADABN_JSON);
+    if record.exists() && run_dir.join(run_files::BEST).exists() {
+        on_event(Event::RunSkipped { name: &name });
+        return Ok(());
+    }
+    let from = planned
+        .init
+        .as_ref()
+        .context("an AdaBN run starts from the source model")?;
+    let source_best = dir.join(from).join(run_files::BEST);
+    let (model, meta) = steerlab_nn::load_model(&source_best, device)
+        .with_context(|| format!("loading {}", source_best.display()))?;
+    let frames = target.indices(Split::Train);
+    let report = steerlab_nn::adapt::adapt_batch_norm(&model, target, &frames)
+        .with_context(|| format!("AdaBN of {name} on {}", target.path().display()))?;
+    std::fs::create_dir_all(&run_dir)
+        .with_context(|| format!("creating {}", run_dir.display()))?;
+    steerlab_nn::save_checkpoint(run_dir.join(run_files::BEST), &model, None, &meta.state)?;
+    let json = serde_json::json!({
+        "strategy": planned.strategy.to_string(),
+        "source_run": from,
+        "target": target.path().display().to_string(),
+        "target_checksum": target.checksum(),
+        "target_frames": report.frames,
+        "passes": report.passes,
+        "batch_norm_layers": report.layers,
+    });
+    steerlab_data::atomic::write_atomic(
+        &record,
+        serde_json::to_string_pretty(&json)
+            .expect("plain JSON")
+            .as_bytes(),
+    )
+    .with_context(|| format!("writing {}", record.display()))?;
+    Ok(())
+}
+
+/// The record of an AdaBN run (`RUN/adabn.json`).
+pub(crate) const ADABN_JSON: &str = "adabn.json";
+
 /// Trains `planned`; `resume` (the job was started before with the same inputs and killed):
 /// continues from its last checkpoint, else trains afresh (clearing what an older
 /// configuration left in the run folder).
+#[allow(clippy::too_many_arguments)]
 pub(crate) fn train_run(
     cfg: &ExperimentConfig,
     dir: &Path,
     planned: &PlannedRun,
     data: &SteerDataset,
+    target: Option<&SteerDataset>,
     opts: &TrainOptions,
     resume: bool,
     on_event: &mut dyn FnMut(Event<'_>),
@@ -65,14 +149,14 @@ pub(crate) fn train_run(
     });
     let mut forward = |e| on_event(Event::Train(e));
     let summary = if run_dir.join(run_files::LAST).exists() {
-        steerlab_nn::train::resume(&run_dir, data, opts, &mut forward)
+        steerlab_nn::train::resume_adapted(&run_dir, data, target, opts, &mut forward)
     } else {
         if run_dir.exists() {
             std::fs::remove_dir_all(&run_dir)
                 .with_context(|| format!("clearing the unfinished {}", run_dir.display()))?;
         }
         let init = planned.init.as_ref().map(|from| Init::Run(dir.join(from)));
-        steerlab_nn::train::train(&tc, data, &run_dir, init, opts, &mut forward)
+        steerlab_nn::train::train_adapted(&tc, data, target, &run_dir, init, opts, &mut forward)
     }
     .with_context(|| format!("training {}", run_dir.display()))?;
     if summary.stopped {

@@ -21,7 +21,10 @@ use std::collections::HashMap;
 
 use tch::{Kind, Reduction, Tensor, nn};
 
-use crate::{NnError, Result};
+use steerlab_data::SteerDataset;
+
+use crate::model::channels_last;
+use crate::{NnError, Result, SteeringBatcher, SteeringModel};
 
 /// An [`NnError::InvalidConfig`] for `key` = `value`.
 fn invalid(key: &str, value: impl ToString, reason: &str) -> NnError {
@@ -296,6 +299,91 @@ pub fn l2_sp_penalty(
         )
     })?;
     Ok(total * alpha)
+}
+
+/// Frames per forward pass of [`adapt_batch_norm`]: a target set up to this size gets its
+/// statistics from one pass (Li et al.'s AdaBN exactly).
+pub const ADABN_CHUNK: usize = 512;
+
+/// What [`adapt_batch_norm`] did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct AdaBnReport {
+    /// Target frames whose statistics were taken.
+    pub frames: usize,
+    /// Forward passes (chunks of at most [`ADABN_CHUNK`] frames).
+    pub passes: usize,
+    /// Batch-norm layers re-estimated (running mean and variance each).
+    pub layers: usize,
+}
+
+/// AdaBN (Li et al. 2016): replaces every batch-norm layer's running mean and variance of a
+/// ResNet-18 `model` by the statistics of the target frames `indices` of `data` (read as
+/// recorded, never their steering labels). Each layer sees the activations of the layers
+/// before it in training mode, i.e. normalised by the target batch's own statistics, as in
+/// the reference algorithm. Up to [`ADABN_CHUNK`] frames this is one pass and the statistics
+/// are exact; a larger set runs in chunks and each statistic is the frame-weighted mean of the
+/// chunks' (the unbiased per-chunk variance, as PyTorch's cumulative `momentum=None`
+/// averaging does, weighted by chunk size). The learned weights are untouched.
+///
+/// Errors: [`NnError::InvalidConfig`] for PilotNet (it has no batch norm, so AdaBN would
+/// leave it unchanged) or fewer than 2 frames; the batcher's errors for bad frames.
+pub fn adapt_batch_norm(
+    model: &SteeringModel,
+    data: &SteerDataset,
+    indices: &[usize],
+) -> Result<AdaBnReport> {
+    let net = model.resnet().ok_or_else(|| {
+        invalid(
+            "strategy",
+            "adabn on pilotnet",
+            "PilotNet has no batch-norm layers, so AdaBN would leave the model unchanged; use it with resnet18",
+        )
+    })?;
+    if indices.len() < 2 {
+        return Err(invalid(
+            "AdaBN target frames",
+            indices.len(),
+            "expected at least 2 frames to estimate a variance",
+        ));
+    }
+    let stats: Vec<(String, Tensor)> = {
+        let mut v: Vec<(String, Tensor)> = model
+            .var_store()
+            .variables()
+            .into_iter()
+            .filter(|(name, _)| name.ends_with(".running_mean") || name.ends_with(".running_var"))
+            .collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    };
+    let batcher = SteeringBatcher::new(model.device());
+    // Keep the last chunk at ≥ 2 frames (a variance needs two).
+    let passes = indices.len().div_ceil(ADABN_CHUNK);
+    let per = indices.len().div_ceil(passes);
+    let mut sums: Vec<Tensor> = stats
+        .iter()
+        .map(|(_, t)| t.zeros_like().to_kind(Kind::Double))
+        .collect();
+    for chunk in indices.chunks(per) {
+        let b = batcher.batch_indices(data, chunk, false)?;
+        net.recalibrate_batch_norm(&channels_last(&b.images));
+        tch::no_grad(|| {
+            for (sum, (_, t)) in sums.iter_mut().zip(&stats) {
+                let _ = sum.g_add_(&(t.to_kind(Kind::Double) * chunk.len() as f64));
+            }
+        });
+    }
+    tch::no_grad(|| {
+        for (sum, (_, t)) in sums.iter().zip(&stats) {
+            let mut t = t.shallow_clone();
+            t.copy_(&(sum / indices.len() as f64).to_kind(t.kind()));
+        }
+    });
+    Ok(AdaBnReport {
+        frames: indices.len(),
+        passes,
+        layers: stats.len() / 2,
+    })
 }
 
 /// AdaBN's statistics of `features` `[N, C]` or `[N, C, ...]` (e.g. NCHW): per-channel mean

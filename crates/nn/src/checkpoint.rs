@@ -91,11 +91,28 @@ fn model_metadata(model: &SteeringModel) -> BTreeMap<String, String> {
     ])
 }
 
+/// Name prefix of the training-only variables a checkpoint may hold besides the model's
+/// (DANN's domain classifier, `domain.fc1.weight` …): restored on resume, skipped when only
+/// the model is loaded.
+pub const TRAINING_ONLY_PREFIX: &str = "domain.";
+
 /// Writes a checkpoint of `model`, `adam` (if any) and `state` to `path`, atomically.
 pub fn save_checkpoint(
     path: impl AsRef<Path>,
     model: &SteeringModel,
     adam: Option<&Adam>,
+    state: &TrainState,
+) -> Result<()> {
+    save_checkpoint_with(path, model, adam, &[], state)
+}
+
+/// [`save_checkpoint`] with training-only variables `extra` (names starting with
+/// [`TRAINING_ONLY_PREFIX`]) stored beside the model's.
+pub fn save_checkpoint_with(
+    path: impl AsRef<Path>,
+    model: &SteeringModel,
+    adam: Option<&Adam>,
+    extra: &[(String, Tensor)],
     state: &TrainState,
 ) -> Result<()> {
     let meta = CheckpointMeta {
@@ -111,6 +128,10 @@ pub fn save_checkpoint(
         serde_json::to_string(&meta).expect("plain struct"),
     );
     let mut tensors = model.named_variables();
+    for (name, t) in extra {
+        debug_assert!(name.starts_with(TRAINING_ONLY_PREFIX), "{name}");
+        tensors.push((name.clone(), t.shallow_clone()));
+    }
     if let Some(adam) = adam {
         tensors.extend(adam.export_state());
     }
@@ -191,6 +212,18 @@ pub fn load_checkpoint(
     model: &mut SteeringModel,
     adam: Option<&mut Adam>,
 ) -> Result<CheckpointMeta> {
+    load_checkpoint_with(path, model, adam, None)
+}
+
+/// [`load_checkpoint`] that also restores the training-only variables `extra` (by name, e.g.
+/// DANN's domain classifier) saved by [`save_checkpoint_with`]. Without `extra`, such
+/// tensors in the file are skipped.
+pub fn load_checkpoint_with(
+    path: impl AsRef<Path>,
+    model: &mut SteeringModel,
+    adam: Option<&mut Adam>,
+    extra: Option<&[(String, Tensor)]>,
+) -> Result<CheckpointMeta> {
     let path = path.as_ref();
     let file = SafeTensorsFile::read(path)?;
     let meta = parse_meta(&file)?;
@@ -229,6 +262,10 @@ pub fn load_checkpoint(
         check_tensor(&file, name, &var.size(), var.kind())?;
         known.insert(name.clone());
     }
+    for (name, var) in extra.unwrap_or_default() {
+        check_tensor(&file, name, &var.size(), var.kind())?;
+        known.insert(name.clone());
+    }
     let adam_spec = adam.as_ref().map(|a| a.state_spec()).unwrap_or_default();
     for (name, shape, kind) in &adam_spec {
         check_tensor(&file, name, shape, *kind)?;
@@ -236,7 +273,8 @@ pub fn load_checkpoint(
     }
     for (name, info) in file.tensors() {
         // Adam tensors are skipped (not rejected) when no optimiser is restored (evaluation).
-        let skipped = adam.is_none() && name.starts_with("adam.");
+        let skipped = (adam.is_none() && name.starts_with("adam."))
+            || (extra.is_none() && name.starts_with(TRAINING_ONLY_PREFIX));
         if !known.contains(name) && !skipped {
             return Err(NnError::UnexpectedTensor {
                 path: path.into(),
@@ -251,6 +289,10 @@ pub fn load_checkpoint(
     for (name, _) in &vars {
         values.push(file.tensor(name)?);
     }
+    let mut extra_values = Vec::new();
+    for (name, _) in extra.unwrap_or_default() {
+        extra_values.push(file.tensor(name)?);
+    }
     if let Some(adam) = adam {
         let mut state = BTreeMap::new();
         for (name, _, _) in &adam_spec {
@@ -262,6 +304,9 @@ pub fn load_checkpoint(
         }
     }
     for ((_, var), value) in vars.iter().zip(&values) {
+        copy_into(var, value);
+    }
+    for ((_, var), value) in extra.unwrap_or_default().iter().zip(&extra_values) {
         copy_into(var, value);
     }
     model.set_target_scale_deg(meta.model.target_scale_deg);

@@ -139,6 +139,8 @@ struct Param {
     m: Tensor,
     v: Tensor,
     l2: bool,
+    /// L2-SP: the value the penalty pulls this weight towards (zero when absent).
+    anchor: Option<Tensor>,
 }
 
 /// Adam with L2-regularised weights; see the module docs.
@@ -166,6 +168,7 @@ impl Adam {
                     l2: is_regularised(&name, &var.size()),
                     m: var.zeros_like(),
                     v: var.zeros_like(),
+                    anchor: None,
                     name,
                     var,
                 })
@@ -176,6 +179,71 @@ impl Adam {
             step: 0,
             params,
         })
+    }
+
+    /// Adds the trainable variables of another store (e.g. DANN's domain classifier), under
+    /// their names there, which must not clash with the variables already optimised.
+    pub fn add_var_store(&mut self, vs: &nn::VarStore) -> Result<()> {
+        let mut vars: Vec<(String, Tensor)> = vs
+            .variables()
+            .into_iter()
+            .filter(|(_, t)| t.requires_grad())
+            .collect();
+        vars.sort_by(|a, b| a.0.cmp(&b.0));
+        for (name, _) in &vars {
+            if self.params.iter().any(|p| &p.name == name) {
+                return Err(NnError::OptimizerState {
+                    name: name.clone(),
+                    reason: "two optimised variables have this name".into(),
+                });
+            }
+        }
+        tch::no_grad(|| {
+            for (name, var) in vars {
+                self.params.push(Param {
+                    l2: is_regularised(&name, &var.size()),
+                    m: var.zeros_like(),
+                    v: var.zeros_like(),
+                    anchor: None,
+                    name,
+                    var,
+                });
+            }
+        });
+        self.params.sort_by(|a, b| a.name.cmp(&b.name));
+        Ok(())
+    }
+
+    /// L2-SP (Li, Grandvalet & Davoine, ICML 2018): the L2 penalty of every regularised
+    /// weight becomes `λ·Σ(w − w₀)²`, pulling it towards its value in `start` (the pretrained
+    /// weights, by name) instead of towards zero; its gradient `2λ(w − w₀)` is added in
+    /// [`Adam::step`] as the plain penalty's is. Every regularised weight must be in `start`
+    /// with its shape.
+    pub fn anchor_to(&mut self, start: &[(String, Tensor)]) -> Result<()> {
+        let find = |name: &str| start.iter().find(|(n, _)| n == name).map(|(_, t)| t);
+        for p in self.params.iter().filter(|p| p.l2) {
+            let w0 = find(&p.name).ok_or_else(|| NnError::OptimizerState {
+                name: p.name.clone(),
+                reason: "L2-SP: the starting weights have no variable of this name".into(),
+            })?;
+            if w0.size() != p.var.size() {
+                return Err(NnError::OptimizerState {
+                    name: p.name.clone(),
+                    reason: format!(
+                        "L2-SP: shape {:?}, but its starting value has shape {:?}",
+                        p.var.size(),
+                        w0.size()
+                    ),
+                });
+            }
+        }
+        tch::no_grad(|| {
+            for p in self.params.iter_mut().filter(|p| p.l2) {
+                let w0 = find(&p.name).expect("checked above");
+                p.anchor = Some(w0.detach().to_device(p.var.device()).to_kind(p.var.kind()).copy());
+            }
+        });
+        Ok(())
     }
 
     /// The hyper-parameters.
@@ -219,7 +287,10 @@ impl Adam {
             self.params
                 .iter()
                 .filter(|p| p.l2)
-                .map(|p| p.var.square().sum(Kind::Double).double_value(&[]))
+                .map(|p| match &p.anchor {
+                    None => p.var.square().sum(Kind::Double).double_value(&[]),
+                    Some(w0) => (&p.var - w0).square().sum(Kind::Double).double_value(&[]),
+                })
                 .sum::<f64>()
                 * self.config.l2
         })
@@ -253,10 +324,10 @@ impl Adam {
                 if !grad.defined() {
                     continue;
                 }
-                let g = if p.l2 && l2 > 0.0 {
-                    grad + &p.var * (2.0 * l2)
-                } else {
-                    grad
+                let g = match (&p.anchor, p.l2 && l2 > 0.0) {
+                    (_, false) => grad,
+                    (None, true) => grad + &p.var * (2.0 * l2),
+                    (Some(w0), true) => grad + (&p.var - w0) * (2.0 * l2),
                 };
                 // torch.optim.Adam (_single_tensor_adam), op for op.
                 let _ = p.m.lerp_(&g, 1.0 - beta1);

@@ -53,6 +53,28 @@
 //! `flip` mirrors every frame (the paper's flipped U.S. data); with `augment_flip` too, the
 //! chosen half of each batch is mirrored back.
 //!
+//! # Domain adaptation (a second, target dataset)
+//!
+//! [`train_adapted`] trains with a second dataset, the target domain's, as
+//! [`TrainConfig::adapt`] says ([`AdaptMethod`]): `joint` mixes labelled target frames into
+//! every batch (a fixed share, [`AdaptConfig::target_share`]); `coral` and `dann` add an
+//! unsupervised alignment term on the features the head reads
+//! ([`SteeringModel::forward_features_in`]) and never read a target label. Each step runs one
+//! forward pass on the source batch and the target batch concatenated (batch norm sees both, as
+//! in TLlib). An adapted epoch is ⌈n / b⌉ full batches drawn from a *stream*: the
+//! concatenation of seeded shuffles of the train split (cycle *c* shuffled with key
+//! `(seed, c, purpose, 0)`), position `(epoch · batches + batch) · b`; the target side is a
+//! second stream over its train split (purpose 3), so resuming needs nothing but the step.
+//! Checkpoints are chosen on the **source** validation split (`coral`, `dann`), or on the
+//! source and target validation frames pooled (`joint`, which uses target labels anyway).
+//! DANN's domain classifier and its Adam moments live in `last.safetensors` under
+//! `domain.*` (not in `best`, which holds the steering model only).
+//!
+//! [`TrainConfig::batches_per_epoch`] draws a fixed number of batches per epoch from the
+//! stream instead (the label budget: every subset size trains for the same number of steps),
+//! and [`TrainConfig::l2_sp`] anchors the L2 penalty at the starting weights (L2-SP,
+//! [`Adam::anchor_to`]).
+//!
 //! # Global state
 //!
 //! Training sets libtorch's global random generator ([`tch::manual_seed`]) from the seed before
@@ -87,7 +109,11 @@ use serde::{Deserialize, Serialize};
 use steerlab_data::{Split, SteerDataset};
 use tch::{Device, Kind};
 
-use crate::checkpoint::{TrainState, import_safetensors, load_checkpoint, save_checkpoint};
+use crate::adapt::{DomainClassifier, coral_loss, dann_lambda, domain_loss, grad_reverse};
+use crate::checkpoint::{
+    TRAINING_ONLY_PREFIX, TrainState, import_safetensors, load_checkpoint, load_checkpoint_with,
+    save_checkpoint, save_checkpoint_with,
+};
 use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
 use crate::model::{
@@ -105,6 +131,8 @@ const RNG_SCHEME: &str = "chacha8 key = le64(seed) | le64(epoch) | le64(purpose)
 const PURPOSE_ORDER: u64 = 0;
 const PURPOSE_AUGMENT: u64 = 1;
 const PURPOSE_TORCH: u64 = 2;
+const PURPOSE_TARGET_ORDER: u64 = 3;
+const PURPOSE_CLASSIFIER: u64 = 4;
 
 /// Hyper-parameters of a training run. The defaults are the paper's pretraining values (Adam
 /// lr 1e-4, L2 1e-3, batch 128, 50 epochs); [`TrainConfig::finetune_defaults`] gives the
@@ -138,6 +166,94 @@ pub struct TrainConfig {
     /// Arithmetic of the training steps' forward and backward passes ([`Precision`]); the
     /// weights, Adam and every evaluation (validation, test, saliency) stay fp32.
     pub precision: Precision,
+    /// Domain adaptation with a target dataset ([`train_adapted`]); absent: one dataset.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub adapt: Option<AdaptConfig>,
+    /// L2-SP: the L2 penalty `l2·Σ(w − w₀)²` pulls every regularised weight towards its
+    /// starting value `w₀` (needs an [`Init`]) instead of towards zero.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub l2_sp: bool,
+    /// Batches per epoch, drawn from the stream of shuffles of the train split (see the module
+    /// docs); absent: one pass over the split (an adapted run: ⌈n / b⌉ batches of the stream).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub batches_per_epoch: Option<u64>,
+}
+
+/// Which domain-adaptation method a run with a target dataset trains with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AdaptMethod {
+    /// Joint training: every batch mixes labelled source and target frames.
+    Joint,
+    /// Deep CORAL (Sun & Saenko 2016): source MSE + λ·CORAL(source, target features).
+    Coral,
+    /// DANN (Ganin et al. 2016): source MSE + a domain classifier's loss behind a gradient
+    /// reversal layer of coefficient λ·(2 / (1 + e^(−10p)) − 1) at training progress p.
+    Dann,
+}
+
+impl AdaptMethod {
+    /// The name in configuration files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            AdaptMethod::Joint => "joint",
+            AdaptMethod::Coral => "coral",
+            AdaptMethod::Dann => "dann",
+        }
+    }
+
+    /// Whether the method reads the target frames' steering labels (only `joint`).
+    pub fn uses_target_labels(self) -> bool {
+        self == AdaptMethod::Joint
+    }
+}
+
+/// Settings of [`TrainConfig::adapt`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AdaptConfig {
+    /// The method.
+    pub method: AdaptMethod,
+    /// CORAL's weight, or DANN's largest reversal coefficient; finite, ≥ 0 (joint: unused).
+    pub lambda: f64,
+    /// Hidden width of DANN's domain classifier (≥ 1).
+    pub hidden: i64,
+    /// Joint: the share of each batch drawn from the target train split, in (0, 1); the batch
+    /// takes `round(batch_size · share)` target frames (at least 1, and at least 1 source).
+    pub target_share: f64,
+}
+
+impl AdaptConfig {
+    /// `method` with the references' defaults: λ = 1 (Deep CORAL's and TLlib's trade-off),
+    /// a 256-wide classifier ([`crate::adapt::DomainClassifier::DEFAULT_HIDDEN`]), half of
+    /// each joint batch from the target side.
+    pub fn new(method: AdaptMethod) -> Self {
+        Self {
+            method,
+            lambda: 1.0,
+            hidden: crate::adapt::DomainClassifier::DEFAULT_HIDDEN,
+            target_share: 0.5,
+        }
+    }
+
+    /// Target frames in a batch of `batch_size`: the whole batch size for CORAL and DANN
+    /// (equal batches per domain), `round(batch_size · target_share)` in `1..batch_size` for
+    /// joint training.
+    pub fn target_per_batch(&self, batch_size: usize) -> usize {
+        match self.method {
+            AdaptMethod::Joint => ((batch_size as f64 * self.target_share).round() as usize)
+                .clamp(1, batch_size.saturating_sub(1).max(1)),
+            AdaptMethod::Coral | AdaptMethod::Dann => batch_size,
+        }
+    }
+
+    /// Source frames in a batch of `batch_size`.
+    pub fn source_per_batch(&self, batch_size: usize) -> usize {
+        match self.method {
+            AdaptMethod::Joint => batch_size - self.target_per_batch(batch_size),
+            AdaptMethod::Coral | AdaptMethod::Dann => batch_size,
+        }
+    }
 }
 
 impl Default for TrainConfig {
@@ -155,6 +271,9 @@ impl Default for TrainConfig {
             flip: false,
             augment_flip: false,
             precision: Precision::Fp32,
+            adapt: None,
+            l2_sp: false,
+            batches_per_epoch: None,
         }
     }
 }
@@ -209,6 +328,38 @@ impl TrainConfig {
         }
         if self.seed > i64::MAX as u64 {
             return bad("seed", self.seed.to_string(), "must be below 2^63");
+        }
+        if self.batches_per_epoch == Some(0) {
+            return bad("batches_per_epoch", "0".into(), "must be at least 1");
+        }
+        if let Some(a) = &self.adapt {
+            if !(a.lambda.is_finite() && a.lambda >= 0.0) {
+                return bad(
+                    "adapt.lambda",
+                    a.lambda.to_string(),
+                    "must be a finite number ≥ 0",
+                );
+            }
+            if a.hidden < 1 {
+                return bad("adapt.hidden", a.hidden.to_string(), "must be at least 1");
+            }
+            if !(a.target_share > 0.0 && a.target_share < 1.0) {
+                return bad(
+                    "adapt.target_share",
+                    a.target_share.to_string(),
+                    "must lie strictly between 0 and 1",
+                );
+            }
+            if a.method == AdaptMethod::Joint && self.batch_size < 2 {
+                return bad(
+                    "batch_size",
+                    self.batch_size.to_string(),
+                    "joint training needs at least 2 frames per batch (one of each domain)",
+                );
+            }
+        }
+        if self.l2_sp && self.l2 == 0.0 {
+            tracing::warn!("l2_sp with l2 = 0: the penalty is off, as for plain fine-tuning");
         }
         self.model_config().validate()?;
         self.adam_config().validate()
@@ -270,6 +421,9 @@ pub struct RunConfig {
     pub best: BestCheckpoint,
     /// The training data.
     pub data: DataRecord,
+    /// The target-domain data of an adapted run ([`train_adapted`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub target: Option<DataRecord>,
     /// Where the initial weights came from (absent: freshly initialised from the seed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init: Option<Init>,
@@ -445,9 +599,36 @@ pub fn train(
     opts: &TrainOptions<'_>,
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary> {
+    train_adapted(cfg, data, None, run_dir, init, opts, progress)
+}
+
+/// [`train`] with a second, target-domain dataset `target`, used as [`TrainConfig::adapt`]
+/// says (see the module docs): `target` is required exactly when `cfg.adapt` is set. CORAL and
+/// DANN read only the target frames' images (train split); joint training also their labels.
+///
+/// Errors, besides [`train`]'s: `target` given without `cfg.adapt` or missing with it, an
+/// empty target train split, [`TrainConfig::l2_sp`] without an `init`.
+pub fn train_adapted(
+    cfg: &TrainConfig,
+    data: &SteerDataset,
+    target: Option<&SteerDataset>,
+    run_dir: impl AsRef<Path>,
+    init: Option<Init>,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
     let run_dir = run_dir.as_ref();
     cfg.validate()?;
+    if cfg.l2_sp && init.is_none() {
+        return Err(NnError::InvalidConfig {
+            key: "l2_sp".into(),
+            value: "true".into(),
+            reason: "L2-SP pulls towards the starting weights: give the run to start from (init)"
+                .into(),
+        });
+    }
     let splits = Splits::of(data)?;
+    let target_side = TargetSide::of(cfg, target)?;
     for name in [files::CONFIG, files::LAST] {
         if run_dir.join(name).exists() {
             return Err(NnError::RunFolder {
@@ -463,25 +644,46 @@ pub fn train(
     let model = initial_model(cfg, init.as_ref(), opts.device)?;
     let mut resolved = *cfg;
     resolved.target_scale_deg = model.target_scale_deg();
-    let data_path = std::fs::canonicalize(data.path()).unwrap_or_else(|_| data.path().into());
+    let has_val = !splits.val.is_empty()
+        || target_side
+            .as_ref()
+            .is_some_and(|t| t.validates && !t.val.is_empty());
     let run_cfg = RunConfig {
         steerlab_version: env!("CARGO_PKG_VERSION").into(),
-        best: if splits.val.is_empty() {
-            BestCheckpoint::LastEpoch
-        } else {
+        best: if has_val {
             BestCheckpoint::LowestValMse
+        } else {
+            BestCheckpoint::LastEpoch
         },
-        data: DataRecord {
-            path: data_path,
-            checksum: data.checksum(),
-            frames: data.len() as u64,
-        },
+        data: DataRecord::of(data),
+        target: target.map(DataRecord::of),
         init,
         train: resolved,
     };
     run_cfg.write(run_dir)?;
     write_provenance(run_dir, "train", opts.device)?;
-    start(resolved, data, splits, run_dir, model, opts, progress)
+    start(
+        resolved,
+        data,
+        splits,
+        target_side,
+        run_dir,
+        model,
+        opts,
+        progress,
+    )
+}
+
+impl DataRecord {
+    /// The record of `data` (its path made absolute when it can be).
+    fn of(data: &SteerDataset) -> Self {
+        let path = std::fs::canonicalize(data.path()).unwrap_or_else(|_| data.path().into());
+        Self {
+            path,
+            checksum: data.checksum(),
+            frames: data.len() as u64,
+        }
+    }
 }
 
 /// The weights a run starts from: initialised from the seed, then `init` loaded (see
@@ -517,16 +719,25 @@ fn initial_model(cfg: &TrainConfig, init: Option<&Init>, device: Device) -> Resu
 }
 
 /// Trains `model` (fresh from [`initial_model`]) from epoch 1.
-fn start(
+#[allow(clippy::too_many_arguments)]
+fn start<'a>(
     resolved: TrainConfig,
-    data: &SteerDataset,
+    data: &'a SteerDataset,
     splits: Splits,
-    run_dir: &Path,
+    target: Option<TargetSide<'a>>,
+    run_dir: &'a Path,
     model: SteeringModel,
     opts: &TrainOptions<'_>,
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary> {
-    let adam = Adam::new(model.var_store(), resolved.adam_config())?;
+    let mut adam = Adam::new(model.var_store(), resolved.adam_config())?;
+    if resolved.l2_sp {
+        adam.anchor_to(&model.named_variables())?;
+    }
+    let classifier = Classifier::new(&resolved, &model, opts.device)?;
+    if let Some(c) = &classifier {
+        adam.add_var_store(&c.vs)?;
+    }
     let state = TrainState {
         seed: resolved.seed,
         rng_state: serde_json::to_value(Progress::new()).expect("plain struct"),
@@ -536,6 +747,8 @@ fn start(
         cfg: resolved,
         data,
         splits,
+        target,
+        classifier,
         run_dir,
         model,
         adam,
@@ -561,6 +774,19 @@ pub fn resume(
     opts: &TrainOptions<'_>,
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary> {
+    resume_adapted(run_dir, data, None, opts, progress)
+}
+
+/// [`resume`] of a run started by [`train_adapted`]: `target` must be the same target file
+/// (its checksum is checked against `config.toml`'s), and is required exactly when the run
+/// has one.
+pub fn resume_adapted(
+    run_dir: impl AsRef<Path>,
+    data: &SteerDataset,
+    target: Option<&SteerDataset>,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
     let run_dir = run_dir.as_ref();
     let config_path = run_dir.join(files::CONFIG);
     if !config_path.exists() {
@@ -581,8 +807,21 @@ pub fn resume(
             found_checksum: checksum,
         });
     }
+    if let (Some(t), Some(rec)) = (target, &run_cfg.target) {
+        let checksum = t.checksum();
+        if checksum != rec.checksum {
+            return Err(NnError::DataMismatch {
+                config: config_path,
+                expected_path: rec.path.display().to_string(),
+                expected_checksum: rec.checksum.clone(),
+                found_path: t.path().display().to_string(),
+                found_checksum: checksum,
+            });
+        }
+    }
     let cfg = run_cfg.train;
     let splits = Splits::of(data)?;
+    let target_side = TargetSide::of(&cfg, target)?;
     let last = run_dir.join(files::LAST);
     if !last.exists() {
         // Stopped before the first checkpoint (killed during epoch 1): nothing was saved
@@ -590,12 +829,34 @@ pub fn resume(
         tracing::info!(run = %run_dir.display(), "no checkpoint yet: starting the run over");
         write_provenance(run_dir, "resume", opts.device)?;
         let model = initial_model(&cfg, run_cfg.init.as_ref(), opts.device)?;
-        return start(cfg, data, splits, run_dir, model, opts, progress);
+        return start(
+            cfg,
+            data,
+            splits,
+            target_side,
+            run_dir,
+            model,
+            opts,
+            progress,
+        );
     }
-    tch::manual_seed(cfg.seed as i64);
-    let mut model = cfg.model_config().init(opts.device)?;
+    // L2-SP's anchors are the starting weights, rebuilt as the run began.
+    let mut model = if cfg.l2_sp {
+        initial_model(&cfg, run_cfg.init.as_ref(), opts.device)?
+    } else {
+        tch::manual_seed(cfg.seed as i64);
+        cfg.model_config().init(opts.device)?
+    };
     let mut adam = Adam::new(model.var_store(), cfg.adam_config())?;
-    let meta = load_checkpoint(&last, &mut model, Some(&mut adam))?;
+    if cfg.l2_sp {
+        adam.anchor_to(&model.named_variables())?;
+    }
+    let classifier = Classifier::new(&cfg, &model, opts.device)?;
+    if let Some(c) = &classifier {
+        adam.add_var_store(&c.vs)?;
+    }
+    let extra = classifier.as_ref().map(Classifier::variables);
+    let meta = load_checkpoint_with(&last, &mut model, Some(&mut adam), extra.as_deref())?;
     let progress_state: Progress =
         serde_json::from_value(meta.state.rng_state.clone()).map_err(|e| NnError::BadMetadata {
             path: last.clone(),
@@ -626,6 +887,8 @@ pub fn resume(
         cfg,
         data,
         splits,
+        target: target_side,
+        classifier,
         run_dir,
         model,
         adam,
@@ -662,6 +925,95 @@ impl Splits {
     }
 }
 
+/// The target dataset of an adapted run and its train (and, for joint training, val) indices.
+struct TargetSide<'a> {
+    data: &'a SteerDataset,
+    adapt: AdaptConfig,
+    train: Vec<usize>,
+    val: Vec<usize>,
+    /// Whether its val frames count in the validation MSE (joint training only: the
+    /// unsupervised methods select on the source's).
+    validates: bool,
+}
+
+impl<'a> TargetSide<'a> {
+    fn of(cfg: &TrainConfig, target: Option<&'a SteerDataset>) -> Result<Option<Self>> {
+        let bad = |value: &str, reason: &str| NnError::InvalidConfig {
+            key: "adapt".into(),
+            value: value.into(),
+            reason: reason.into(),
+        };
+        match (cfg.adapt, target) {
+            (None, None) => Ok(None),
+            (None, Some(t)) => Err(bad(
+                "none",
+                &format!(
+                    "a target dataset ({}) was given but the run has no adaptation method",
+                    t.path().display()
+                ),
+            )),
+            (Some(a), None) => Err(bad(
+                a.method.as_str(),
+                "this method trains with a target dataset, and none was given",
+            )),
+            (Some(adapt), Some(data)) => {
+                SteeringBatcher::check_dataset(data)?;
+                let train = data.indices(Split::Train);
+                if train.len() < 2 {
+                    return Err(NnError::EmptySplit {
+                        path: data.path().into(),
+                        split: Split::Train.name().into(),
+                        frames: data.len(),
+                    });
+                }
+                let validates = adapt.method.uses_target_labels();
+                Ok(Some(Self {
+                    data,
+                    adapt,
+                    train,
+                    val: if validates {
+                        data.indices(Split::Val)
+                    } else {
+                        Vec::new()
+                    },
+                    validates,
+                }))
+            }
+        }
+    }
+}
+
+/// DANN's domain classifier, in its own variable store (names `domain.*`), trained by the
+/// run's Adam.
+struct Classifier {
+    vs: tch::nn::VarStore,
+    net: DomainClassifier,
+}
+
+impl Classifier {
+    /// The classifier of a DANN run (`None` otherwise), initialised from the seed.
+    fn new(cfg: &TrainConfig, model: &SteeringModel, device: Device) -> Result<Option<Self>> {
+        let Some(a) = cfg.adapt.filter(|a| a.method == AdaptMethod::Dann) else {
+            return Ok(None);
+        };
+        tch::manual_seed(derived_seed(cfg.seed, 0, PURPOSE_CLASSIFIER, 0));
+        let vs = tch::nn::VarStore::new(device);
+        let net = DomainClassifier::new(
+            &(vs.root() / TRAINING_ONLY_PREFIX.trim_end_matches('.')),
+            model.feature_dim(),
+            a.hidden,
+        )?;
+        Ok(Some(Self { vs, net }))
+    }
+
+    /// Its variables by name, sorted.
+    fn variables(&self) -> Vec<(String, tch::Tensor)> {
+        let mut v: Vec<(String, tch::Tensor)> = self.vs.variables().into_iter().collect();
+        v.sort_by(|a, b| a.0.cmp(&b.0));
+        v
+    }
+}
+
 /// What the checkpoint's `rng_state` holds besides the scheme: the running sums of the epoch in
 /// progress and the best epoch so far (f64 as IEEE bits, so they round-trip exactly).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -694,6 +1046,8 @@ struct Run<'a> {
     cfg: TrainConfig,
     data: &'a SteerDataset,
     splits: Splits,
+    target: Option<TargetSide<'a>>,
+    classifier: Option<Classifier>,
     run_dir: &'a Path,
     model: SteeringModel,
     adam: Adam,
@@ -707,10 +1061,16 @@ struct Run<'a> {
 impl Run<'_> {
     fn save_last(&mut self) -> Result<()> {
         self.state.rng_state = serde_json::to_value(&self.progress).expect("plain struct");
-        save_checkpoint(
+        let extra = self
+            .classifier
+            .as_ref()
+            .map(Classifier::variables)
+            .unwrap_or_default();
+        save_checkpoint_with(
             self.run_dir.join(files::LAST),
             &self.model,
             Some(&self.adam),
+            &extra,
             &self.state,
         )
     }
@@ -727,6 +1087,65 @@ impl Run<'_> {
         }
     }
 
+    /// The loss of one training batch (source `items`, plus the target side's batch of an
+    /// adapted run): the tensor to differentiate, the value reported as the training loss (the
+    /// steering MSE: of both domains for joint training, of the source for CORAL and DANN) and
+    /// the frames it averages over.
+    fn batch_loss(
+        &self,
+        batcher: &SteeringBatcher,
+        items: &[BatchItem],
+        epoch: u64,
+        b: u64,
+        batches: u64,
+    ) -> Result<(tch::Tensor, f64, usize)> {
+        let batch = batcher.batch(self.data, items)?;
+        tch::manual_seed(derived_seed(self.cfg.seed, epoch, PURPOSE_TORCH, b));
+        let target = self.model.target_from_deg(&batch.steering_deg);
+        let mean = tch::Reduction::Mean;
+        let Some(t) = &self.target else {
+            let loss = self
+                .model
+                .forward_in(&batch.images, true, self.cfg.precision)
+                .mse_loss(&target, mean);
+            let value = loss.double_value(&[]);
+            return Ok((loss, value, items.len()));
+        };
+        let k = t.adapt.target_per_batch(self.cfg.batch_size);
+        let start = (epoch * batches + b) * k as u64;
+        let t_idx = stream_items(&t.train, self.cfg.seed, PURPOSE_TARGET_ORDER, start, k);
+        let t_batch = batcher.batch_indices(t.data, &t_idx, false)?;
+        let xs = tch::Tensor::cat(&[&batch.images, &t_batch.images], 0);
+        let (features, out) = self
+            .model
+            .forward_features_in(&xs, true, self.cfg.precision);
+        let (ns, nt) = (items.len() as i64, k as i64);
+        if t.adapt.method == AdaptMethod::Joint {
+            let t_target = self.model.target_from_deg(&t_batch.steering_deg);
+            let loss = out.mse_loss(&tch::Tensor::cat(&[&target, &t_target], 0), mean);
+            let value = loss.double_value(&[]);
+            return Ok((loss, value, items.len() + k));
+        }
+        // CORAL and DANN: the target batch's labels are never read.
+        let task = out.narrow(0, 0, ns).mse_loss(&target, mean);
+        let value = task.double_value(&[]);
+        let (f_s, f_t) = (features.narrow(0, 0, ns), features.narrow(0, ns, nt));
+        let align = match t.adapt.method {
+            AdaptMethod::Coral => coral_loss(&f_s, &f_t)? * t.adapt.lambda,
+            AdaptMethod::Dann | AdaptMethod::Joint => {
+                let total_steps = (self.cfg.epochs * batches) as f64;
+                let coeff = t.adapt.lambda * dann_lambda(self.state.step as f64 / total_steps);
+                let c = self
+                    .classifier
+                    .as_ref()
+                    .expect("a DANN run builds its classifier");
+                let logits = c.net.logits(&grad_reverse(&features, coeff)?)?;
+                domain_loss(&logits.narrow(0, 0, ns), &logits.narrow(0, ns, nt))?
+            }
+        };
+        Ok((task + align, value, items.len()))
+    }
+
     fn train_epochs(
         &mut self,
         opts: &TrainOptions<'_>,
@@ -734,7 +1153,16 @@ impl Run<'_> {
     ) -> Result<TrainSummary> {
         let bs = self.cfg.batch_size;
         let n_train = self.splits.train.len();
-        let batches = n_train.div_ceil(bs) as u64;
+        // Adapted and fixed-step runs draw their batches from the stream (module docs).
+        let stream = self.target.is_some() || self.cfg.batches_per_epoch.is_some();
+        let src_bs = self
+            .target
+            .as_ref()
+            .map_or(bs, |t| t.adapt.source_per_batch(bs));
+        let batches = self
+            .cfg
+            .batches_per_epoch
+            .unwrap_or(n_train.div_ceil(src_bs) as u64);
         let batcher = SteeringBatcher::new(self.model.device());
         let scale2 = self.model.target_scale_deg().powi(2);
         let seed = self.cfg.seed;
@@ -742,7 +1170,13 @@ impl Run<'_> {
         if self.state.epoch >= self.cfg.epochs {
             return Ok(self.summary(false, done));
         }
-        let validate = !self.splits.val.is_empty();
+        let val_frames = self.splits.val.len()
+            + self
+                .target
+                .as_ref()
+                .filter(|t| t.validates)
+                .map_or(0, |t| t.val.len());
+        let validate = val_frames > 0;
         if !validate {
             tracing::warn!(
                 data = %self.data.path().display(),
@@ -756,11 +1190,15 @@ impl Run<'_> {
             epochs: self.cfg.epochs,
             batches_per_epoch: batches,
             train_frames: n_train,
-            val_frames: self.splits.val.len(),
+            val_frames,
         });
         while self.state.epoch < self.cfg.epochs {
             let epoch = self.state.epoch;
-            let order = epoch_order(&self.splits.train, seed, epoch);
+            let order = if stream {
+                Vec::new()
+            } else {
+                epoch_order(&self.splits.train, seed, epoch)
+            };
             let started = Instant::now();
             let mut images = 0usize;
             let mut loss_sum = f64::from_bits(self.progress.epoch_loss_sum_bits);
@@ -777,18 +1215,27 @@ impl Run<'_> {
                     });
                     return Ok(self.summary(true, done));
                 }
-                let lo = b as usize * bs;
-                let chunk = &order[lo..(lo + bs).min(n_train)];
+                let streamed;
+                let chunk: &[usize] = if stream {
+                    let start = (epoch * batches + b) * src_bs as u64;
+                    streamed =
+                        stream_items(&self.splits.train, seed, PURPOSE_ORDER, start, src_bs);
+                    &streamed
+                } else {
+                    let lo = b as usize * bs;
+                    &order[lo..(lo + bs).min(n_train)]
+                };
                 let items = batch_items(chunk, &self.cfg, epoch, b);
-                let batch = batcher.batch(self.data, &items)?;
-                tch::manual_seed(derived_seed(seed, epoch, PURPOSE_TORCH, b));
                 self.adam.zero_grad();
-                let target = self.model.target_from_deg(&batch.steering_deg);
-                let loss = self
-                    .model
-                    .forward_in(&batch.images, true, self.cfg.precision)
-                    .mse_loss(&target, tch::Reduction::Mean);
-                let value = poison(self.state.step + 1, loss.double_value(&[]));
+                let (loss, value, batch_frames) =
+                    self.batch_loss(&batcher, &items, epoch, b, batches)?;
+                let value = poison(self.state.step + 1, value);
+                let total = if self.target.is_some() {
+                    loss.double_value(&[])
+                } else {
+                    value
+                };
+                let value = if total.is_finite() { value } else { total };
                 if !value.is_finite() {
                     return Err(NnError::NonFiniteLoss {
                         what: "training loss".into(),
@@ -802,9 +1249,9 @@ impl Run<'_> {
                 self.adam.step();
                 self.state.step += 1;
                 self.state.position = b + 1;
-                loss_sum += value * chunk.len() as f64;
-                frames += chunk.len() as u64;
-                images += chunk.len();
+                loss_sum += value * batch_frames as f64;
+                frames += batch_frames as u64;
+                images += batch_frames;
                 tracing::debug!(
                     epoch = epoch + 1,
                     batch = b + 1,
@@ -826,9 +1273,13 @@ impl Run<'_> {
             let val = if validate {
                 progress(TrainEvent::Validating {
                     epoch: epoch + 1,
-                    frames: self.splits.val.len(),
+                    frames: val_frames,
                 });
-                let val = validation_mse(&self.model, self.data, &self.splits.val, bs, &batcher)?;
+                let mut sets = vec![(self.data, self.splits.val.as_slice())];
+                if let Some(t) = self.target.as_ref().filter(|t| t.validates) {
+                    sets.push((t.data, t.val.as_slice()));
+                }
+                let val = validation_mse(&self.model, &sets, bs, &batcher)?;
                 if !val.is_finite() {
                     return Err(NnError::NonFiniteLoss {
                         what: "validation MSE".into(),
@@ -908,24 +1359,47 @@ impl Run<'_> {
     }
 }
 
-/// The validation MSE in degrees² of `model` on `indices` (evaluation mode, no gradients).
+/// The validation MSE in degrees² of `model` on the frames `indices` of each dataset of
+/// `sets`, pooled (evaluation mode, no gradients).
 fn validation_mse(
     model: &SteeringModel,
-    data: &SteerDataset,
-    indices: &[usize],
+    sets: &[(&SteerDataset, &[usize])],
     batch: usize,
     batcher: &SteeringBatcher,
 ) -> Result<f64> {
     let mut sum = 0.0;
-    for chunk in indices.chunks(batch) {
-        let b = batcher.batch_indices(data, chunk, false)?;
-        let pred = model.predict_deg(&b.images)?; // [n, 1] degrees
-        sum += (pred - &b.steering_deg)
-            .square()
-            .sum(Kind::Double)
-            .double_value(&[]);
+    let mut count = 0;
+    for (data, indices) in sets {
+        for chunk in indices.chunks(batch) {
+            let b = batcher.batch_indices(data, chunk, false)?;
+            let pred = model.predict_deg(&b.images)?; // [n, 1] degrees
+            sum += (pred - &b.steering_deg)
+                .square()
+                .sum(Kind::Double)
+                .double_value(&[]);
+        }
+        count += indices.len();
     }
-    Ok(sum / indices.len() as f64)
+    Ok(sum / count as f64)
+}
+
+/// Positions `start..start + count` of the stream of `train`: the concatenation of its
+/// shuffles, cycle `c` shuffled with the generator of `(seed, c, purpose, 0)`.
+fn stream_items(train: &[usize], seed: u64, purpose: u64, start: u64, count: usize) -> Vec<usize> {
+    let n = train.len() as u64;
+    let mut out = Vec::with_capacity(count);
+    let mut perm: Vec<usize> = Vec::new();
+    let mut cycle = None;
+    for pos in start..start + count as u64 {
+        let c = pos / n;
+        if cycle != Some(c) {
+            perm = train.to_vec();
+            shuffle(&mut rng_for(seed, c, purpose, 0), &mut perm);
+            cycle = Some(c);
+        }
+        out.push(perm[(pos % n) as usize]);
+    }
+    out
 }
 
 /// The ChaCha8 generator of `(seed, epoch, purpose, batch)` (see the module docs).
@@ -1181,6 +1655,7 @@ mod tests {
                 checksum: "deadbeef".into(),
                 frames: 12,
             },
+            target: None,
             init: Some(Init::Run("/runs/src".into())),
             train: TrainConfig {
                 lr: 3.3e-5,

@@ -9,7 +9,7 @@ use steerlab_lanes::LaneDetectorConfig;
 use steerlab_spec::{Arch, PrecisionChoice, SaliencyConfig};
 
 use crate::error::StudyError;
-use crate::strategy::Stage;
+use crate::strategy::{Stage, Strategy};
 
 /// The whole experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -45,6 +45,78 @@ pub struct ExperimentConfig {
     /// Closed-loop driving of every model on held-out left-hand routes (Table I's Autonomy and
     /// Interventions/km columns).
     pub drive: DriveConfig,
+    /// Domain-adaptation baselines beyond the paper's four strategies (`[adapt]`).
+    pub adapt: AdaptConfig,
+}
+
+/// The domain-adaptation baselines of the study (`[adapt]`): which strategies beyond the
+/// paper's four each architecture runs, and their hyper-parameters, chosen once from the
+/// references and recorded here. They train with the stage tables' learning rate, L2, batch
+/// and epochs (`joint`, `coral`, `dann` those of `pretrain`, `l2-sp` those of `finetune`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AdaptConfig {
+    /// Strategies beyond the paper's for PilotNet (`adabn` is refused: no batch norm).
+    pub pilotnet: Vec<Strategy>,
+    /// Strategies beyond the paper's for ResNet-18.
+    pub resnet18: Vec<Strategy>,
+    /// Weight λ of the CORAL loss (Sun & Saenko: 1, CORAL and task losses of a similar size).
+    pub coral_lambda: f64,
+    /// Largest coefficient λ of DANN's gradient reversal, reached by the schedule
+    /// 2/(1 + e^(−10p)) − 1 (Ganin et al.: 1).
+    pub dann_lambda: f64,
+    /// Hidden width of DANN's domain classifier (two hidden layers; TLlib's design, 256 wide
+    /// for PilotNet's 1,152 and ResNet-18's 512 features).
+    pub dann_hidden: i64,
+    /// Share of every `joint` batch drawn from the labelled target train split (TLlib's equal
+    /// batches per domain: 0.5).
+    pub joint_target_share: f64,
+    /// L2-SP's coefficient α in the Keras form α·Σ(w − w₀)²; absent: the architecture's
+    /// fine-tuning `l2` (the paper's 1e-4), so `l2-sp` differs from `finetuned` only in
+    /// where the penalty pulls.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub l2_sp_alpha: Option<f64>,
+}
+
+impl Default for AdaptConfig {
+    /// No baselines (the paper's study); the references' hyper-parameters.
+    fn default() -> Self {
+        Self {
+            pilotnet: Vec::new(),
+            resnet18: Vec::new(),
+            coral_lambda: 1.0,
+            dann_lambda: 1.0,
+            dann_hidden: 256,
+            joint_target_share: 0.5,
+            l2_sp_alpha: None,
+        }
+    }
+}
+
+impl AdaptConfig {
+    /// The baselines of `arch`.
+    pub fn strategies(&self, arch: Arch) -> &[Strategy] {
+        match arch {
+            Arch::PilotNet => &self.pilotnet,
+            Arch::ResNet18 => &self.resnet18,
+        }
+    }
+
+    /// Every baseline for both architectures (`--suite full`): joint, CORAL, DANN and L2-SP
+    /// for each, AdaBN for ResNet-18.
+    pub fn full() -> Self {
+        let all: Vec<Strategy> = Strategy::BEYOND_PAPER
+            .into_iter()
+            .filter(|s| *s != Strategy::AdaBn)
+            .collect();
+        let mut resnet18 = all.clone();
+        resnet18.insert(3, Strategy::AdaBn);
+        Self {
+            pilotnet: all,
+            resnet18,
+            ..Self::default()
+        }
+    }
 }
 
 /// The drive stage: every model (every seed) drives the same held-out left-hand routes in
@@ -370,6 +442,15 @@ impl Default for ExperimentConfig {
             attention: AttentionConfig::default(),
             precision: PrecisionChoice::Auto,
             drive: DriveConfig::default(),
+            adapt: AdaptConfig {
+                pilotnet: vec![
+                    Strategy::Joint,
+                    Strategy::Coral,
+                    Strategy::Dann,
+                    Strategy::L2Sp,
+                ],
+                ..AdaptConfig::default()
+            },
         }
     }
 }
@@ -404,6 +485,10 @@ impl ExperimentConfig {
                 routes: vec![1001, 1002],
                 km_per_route: 0.05,
                 ..DriveConfig::default()
+            },
+            adapt: AdaptConfig {
+                resnet18: vec![Strategy::AdaBn],
+                ..d.adapt.clone()
             },
             ..d
         }
@@ -519,6 +604,49 @@ impl ExperimentConfig {
             && let Err(reason) = check_seeds(&dr.routes)
         {
             return bad("drive.routes".into(), format!("{:?}", dr.routes), &reason);
+        }
+        let a = &self.adapt;
+        for arch in Arch::ALL {
+            let list = a.strategies(arch);
+            let key = format!("adapt.{arch}");
+            for (i, s) in list.iter().enumerate() {
+                if s.is_papers() {
+                    return bad(
+                        key,
+                        s.to_string(),
+                        "is one of the paper's four strategies, which every study runs; list only joint, coral, dann, adabn, l2-sp",
+                    );
+                }
+                if list[..i].contains(s) {
+                    return bad(key, s.to_string(), "is listed twice");
+                }
+                if let Err(reason) = s.check_arch(arch) {
+                    return bad(key, s.to_string(), &reason);
+                }
+            }
+        }
+        for (key, v) in [
+            ("adapt.coral_lambda", a.coral_lambda),
+            ("adapt.dann_lambda", a.dann_lambda),
+            ("adapt.l2_sp_alpha", a.l2_sp_alpha.unwrap_or(0.0)),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(key.into(), v.to_string(), "must be a finite number ≥ 0");
+            }
+        }
+        if !(1..=65_536).contains(&a.dann_hidden) {
+            return bad(
+                "adapt.dann_hidden".into(),
+                a.dann_hidden.to_string(),
+                "must be between 1 and 65536",
+            );
+        }
+        if !(a.joint_target_share > 0.0 && a.joint_target_share < 1.0) {
+            return bad(
+                "adapt.joint_target_share".into(),
+                a.joint_target_share.to_string(),
+                "must lie strictly between 0 and 1",
+            );
         }
         if self.archs.is_empty() {
             return bad(

@@ -15,7 +15,7 @@ use steerlab_spec::Arch;
 use crate::config::ExperimentConfig;
 use crate::layout::files;
 use crate::plan::{PlannedRun, plan};
-use crate::strategy::Side;
+use crate::strategy::{Method, Side};
 
 /// What a job does.
 #[derive(Debug, Clone, PartialEq)]
@@ -148,6 +148,18 @@ fn run_job_id(stage: &str, r: &PlannedRun) -> String {
     format!("{stage}-{}-s{}", r.name(), r.seed)
 }
 
+/// The `[adapt]` settings a baseline's run depends on.
+fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
+    let a = &cfg.adapt;
+    match r.strategy.recipe().method {
+        Method::Coral => serde_json::json!({"coral_lambda": a.coral_lambda}),
+        Method::Dann => serde_json::json!({"dann_lambda": a.dann_lambda, "dann_hidden": a.dann_hidden}),
+        Method::Joint => serde_json::json!({"joint_target_share": a.joint_target_share}),
+        Method::L2Sp => serde_json::json!({"l2_sp_alpha": a.l2_sp_alpha}),
+        Method::AdaBn | Method::Supervised => serde_json::json!({}),
+    }
+}
+
 /// SHA-256 of `value`'s JSON, hex.
 fn hash_of(value: &serde_json::Value) -> String {
     let digest = Sha256::digest(value.to_string().as_bytes());
@@ -229,6 +241,11 @@ impl Graph {
                 Side::Target => "data-target",
             };
             let mut deps = vec![data.to_string()];
+            let method = r.strategy.recipe().method;
+            // Joint, CORAL and DANN train on the source side with the target frames too.
+            if r.data == Side::Source && method != Method::Supervised {
+                deps.push("data-target".into());
+            }
             if let Some(init) = &r.init {
                 let from = runs
                     .iter()
@@ -237,20 +254,20 @@ impl Graph {
                 deps.push(run_job_id("train", from));
             }
             let train = run_job_id("train", r);
-            push(
-                &mut jobs,
-                train.clone(),
-                JobKind::Train(r.clone()),
-                deps,
-                serde_json::json!({
-                    "arch": r.arch.to_string(),
-                    "strategy": r.strategy.to_string(),
-                    "flip": r.flip,
-                    "hyper": to_value(&r.hyper),
-                    "seed": r.seed,
-                    "precision": to_value(&cfg.precision),
-                }),
-            );
+            let mut inputs = serde_json::json!({
+                "arch": r.arch.to_string(),
+                "strategy": r.strategy.to_string(),
+                "flip": r.flip,
+                "hyper": to_value(&r.hyper),
+                "seed": r.seed,
+                "precision": to_value(&cfg.precision),
+            });
+            // The baselines' settings are inputs of their runs only (the paper's keep their
+            // hashes).
+            if method != Method::Supervised {
+                inputs["adapt"] = adapt_inputs(cfg, r);
+            }
+            push(&mut jobs, train.clone(), JobKind::Train(r.clone()), deps, inputs);
             let eval = run_job_id("eval", r);
             push(
                 &mut jobs,

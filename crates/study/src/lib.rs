@@ -25,11 +25,9 @@ pub mod markers;
 pub mod plan;
 pub mod strategy;
 
-pub use config::{
-    AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, PerArch, TestRoutes,
-    parse_seeds,
-};
+pub use config::{AdaptConfig, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, PerArch, TestRoutes,
+    parse_seeds,};
 pub use error::StudyError;
 pub use layout::{DataInfo, Results, RouteDrive, Row, SeedRow, Summary};
 pub use plan::{PlannedRun, plan};
-pub use strategy::{Side, Stage, Strategy};
+pub use strategy::{Method, Side, Stage, Strategy};

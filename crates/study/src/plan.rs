@@ -45,14 +45,23 @@ impl PlannedRun {
     }
 }
 
+/// The strategies `cfg` runs for `arch`, in [`Strategy::ALL`]'s order: the paper's four and
+/// the architecture's baselines of `[adapt]`.
+pub fn strategies(cfg: &ExperimentConfig, arch: Arch) -> Vec<Strategy> {
+    Strategy::ALL
+        .into_iter()
+        .filter(|s| s.is_papers() || cfg.adapt.strategies(arch).contains(s))
+        .collect()
+}
+
 /// Every run of `cfg`: per architecture (in the config's order), per seed (in the config's
-/// order), the strategies in [`Strategy::ALL`]'s order. A fine-tuned run of seed *s* starts
-/// from the pretraining run of seed *s*.
+/// order), its [`strategies`]. A fine-tuned run of seed *s* starts from the pretraining run
+/// of seed *s*.
 pub fn plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
     let mut runs = Vec::new();
     for &arch in &cfg.archs {
         for &seed in &cfg.seeds {
-            for strategy in Strategy::ALL {
+            for strategy in strategies(cfg, arch) {
                 let r = strategy.recipe();
                 runs.push(PlannedRun {
                     arch,
@@ -75,9 +84,42 @@ mod tests {
     use super::*;
 
     #[test]
+    fn baselines_follow_the_papers_strategies_per_architecture() {
+        let cfg = ExperimentConfig {
+            seeds: vec![1],
+            ..ExperimentConfig::quick()
+        };
+        let names: Vec<String> = plan(&cfg).iter().map(PlannedRun::name).collect();
+        assert_eq!(
+            names,
+            [
+                "pilotnet-source",
+                "pilotnet-source-flipped",
+                "pilotnet-finetuned",
+                "pilotnet-finetuned-flipped",
+                "pilotnet-joint",
+                "pilotnet-coral",
+                "pilotnet-dann",
+                "pilotnet-l2-sp",
+                "resnet18-source",
+                "resnet18-source-flipped",
+                "resnet18-finetuned",
+                "resnet18-finetuned-flipped",
+                "resnet18-adabn",
+            ]
+        );
+        let p = plan(&cfg);
+        assert_eq!(p[7].init.as_deref(), Some("runs/pilotnet-source/seed-1"));
+        assert_eq!(p[7].hyper, cfg.finetune.pilotnet);
+        assert_eq!(p[5].hyper, cfg.pretrain.pilotnet);
+        assert!(p[5].init.is_none() && p[5].data == Side::Source);
+    }
+
+    #[test]
     fn the_default_plan_is_four_strategies_per_architecture_in_order() {
         let cfg = ExperimentConfig {
             seeds: vec![7],
+            adapt: Default::default(),
             ..ExperimentConfig::default()
         };
         let p = plan(&cfg);
@@ -110,6 +152,7 @@ mod tests {
         let cfg = ExperimentConfig {
             seeds: vec![3, 1],
             archs: vec![Arch::PilotNet],
+            adapt: Default::default(),
             ..ExperimentConfig::default()
         };
         let p = plan(&cfg);

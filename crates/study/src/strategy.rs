@@ -1,6 +1,11 @@
 //! The training strategies of the study, as one type: each knows its training recipe (which
-//! data it trains on, whether mirrored, which run it starts from) and its description in
-//! Fig. 1. Adding a strategy is one variant, its name and its [`Strategy::recipe`].
+//! data it trains on, whether mirrored, which run it starts from, which method) and its
+//! description in Fig. 1. Adding a strategy is one variant, its name and its
+//! [`Strategy::recipe`].
+//!
+//! Besides the paper's four ([`Strategy::PAPER`]) there are the field's domain-adaptation
+//! baselines ([`Strategy::BEYOND_PAPER`]): joint training, Deep CORAL, DANN, AdaBN and L2-SP
+//! fine-tuning.
 
 use std::fmt;
 use std::str::FromStr;
@@ -23,6 +28,49 @@ pub enum Strategy {
     /// [`Strategy::SourceFlipped`], then fine-tuned on the target train split.
     #[serde(rename = "finetuned-flipped")]
     FinetunedFlipped,
+    /// From scratch on the source train split and the labelled target train split together,
+    /// mixed in every batch.
+    #[serde(rename = "joint")]
+    Joint,
+    /// From scratch: source MSE + λ·CORAL of source and (unlabelled) target features.
+    #[serde(rename = "coral")]
+    Coral,
+    /// From scratch: source MSE + a domain classifier behind gradient reversal (DANN); the
+    /// target frames unlabelled.
+    #[serde(rename = "dann")]
+    Dann,
+    /// [`Strategy::Source`] with its batch-norm statistics re-estimated on unlabelled target
+    /// frames (ResNet-18 only).
+    #[serde(rename = "adabn")]
+    AdaBn,
+    /// [`Strategy::Source`] fine-tuned on the target train split with the L2 penalty pulling
+    /// towards the pretrained weights (L2-SP).
+    #[serde(rename = "l2-sp")]
+    L2Sp,
+}
+
+/// How a strategy's run learns from its data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Method {
+    /// Supervised steering MSE on one dataset (the paper's strategies).
+    Supervised,
+    /// Joint training on source and target labels.
+    Joint,
+    /// Deep CORAL, target unlabelled.
+    Coral,
+    /// DANN, target unlabelled.
+    Dann,
+    /// AdaBN: no training, batch-norm statistics from unlabelled target frames.
+    AdaBn,
+    /// Supervised fine-tuning with the L2-SP penalty.
+    L2Sp,
+}
+
+impl Method {
+    /// Whether the run reads target steering labels.
+    pub fn uses_target_labels(self) -> bool {
+        !matches!(self, Method::Coral | Method::Dann | Method::AdaBn)
+    }
 }
 
 /// Which training stage a run is: its hyper-parameters come from the config's `pretrain` or
@@ -66,16 +114,57 @@ pub struct Recipe {
     pub mirror: bool,
     /// The run (of the same architecture) whose best weights it starts from.
     pub init: Option<Strategy>,
+    /// How it learns.
+    pub method: Method,
 }
 
 impl Strategy {
-    /// Every strategy, in the paper's order (a run's `init` comes before it).
-    pub const ALL: [Strategy; 4] = [
+    /// The paper's four strategies, in its order (a run's `init` comes before it).
+    pub const PAPER: [Strategy; 4] = [
         Strategy::Source,
         Strategy::SourceFlipped,
         Strategy::Finetuned,
         Strategy::FinetunedFlipped,
     ];
+
+    /// The domain-adaptation baselines beyond the paper.
+    pub const BEYOND_PAPER: [Strategy; 5] = [
+        Strategy::Joint,
+        Strategy::Coral,
+        Strategy::Dann,
+        Strategy::AdaBn,
+        Strategy::L2Sp,
+    ];
+
+    /// Every strategy: the paper's, then the baselines (a run's `init` comes before it).
+    pub const ALL: [Strategy; 9] = [
+        Strategy::Source,
+        Strategy::SourceFlipped,
+        Strategy::Finetuned,
+        Strategy::FinetunedFlipped,
+        Strategy::Joint,
+        Strategy::Coral,
+        Strategy::Dann,
+        Strategy::AdaBn,
+        Strategy::L2Sp,
+    ];
+
+    /// Whether it is one of the paper's four.
+    pub fn is_papers(self) -> bool {
+        Strategy::PAPER.contains(&self)
+    }
+
+    /// Whether it applies to `arch`: AdaBN needs batch norm, which PilotNet has not.
+    pub fn check_arch(self, arch: steerlab_spec::Arch) -> Result<(), String> {
+        if self == Strategy::AdaBn && arch == steerlab_spec::Arch::PilotNet {
+            return Err(
+                "adabn re-estimates batch-norm statistics, and PilotNet has no batch norm \
+                 (it would be the source model unchanged): use it with resnet18"
+                    .into(),
+            );
+        }
+        Ok(())
+    }
 
     /// The name in files and tables.
     pub fn as_str(self) -> &'static str {
@@ -84,29 +173,46 @@ impl Strategy {
             Strategy::SourceFlipped => "source-flipped",
             Strategy::Finetuned => "finetuned",
             Strategy::FinetunedFlipped => "finetuned-flipped",
+            Strategy::Joint => "joint",
+            Strategy::Coral => "coral",
+            Strategy::Dann => "dann",
+            Strategy::AdaBn => "adabn",
+            Strategy::L2Sp => "l2-sp",
         }
     }
 
     /// How the strategy's run is trained: the one place that defines it.
     pub fn recipe(self) -> Recipe {
-        let pretrain = |mirror| Recipe {
+        let pretrain = |mirror, method| Recipe {
             stage: Stage::Pretrain,
             data: Side::Source,
             mirror,
             init: None,
+            method,
         };
-        let finetune = |from| Recipe {
+        let finetune = |from, method| Recipe {
             stage: Stage::Finetune,
             data: Side::Target,
             mirror: false,
             init: Some(from),
+            method,
         };
         match self {
-            Strategy::Source => pretrain(false),
-            Strategy::SourceFlipped => pretrain(true),
-            Strategy::Finetuned => finetune(Strategy::Source),
-            Strategy::FinetunedFlipped => finetune(Strategy::SourceFlipped),
+            Strategy::Source => pretrain(false, Method::Supervised),
+            Strategy::SourceFlipped => pretrain(true, Method::Supervised),
+            Strategy::Finetuned => finetune(Strategy::Source, Method::Supervised),
+            Strategy::FinetunedFlipped => finetune(Strategy::SourceFlipped, Method::Supervised),
+            Strategy::Joint => pretrain(false, Method::Joint),
+            Strategy::Coral => pretrain(false, Method::Coral),
+            Strategy::Dann => pretrain(false, Method::Dann),
+            Strategy::AdaBn => finetune(Strategy::Source, Method::AdaBn),
+            Strategy::L2Sp => finetune(Strategy::Source, Method::L2Sp),
         }
+    }
+
+    /// Whether its run reads target steering labels (all but CORAL, DANN and AdaBN).
+    pub fn uses_target_labels(self) -> bool {
+        self.recipe().method.uses_target_labels()
     }
 
     /// Whether the run fine-tunes another one.
@@ -141,7 +247,21 @@ impl Strategy {
 
     /// Fig. 1: the fine-tuning data, if it fine-tunes.
     pub fn finetuning_data(self) -> Option<&'static str> {
-        self.finetunes().then_some("left-hand (target) train split")
+        match self {
+            Strategy::AdaBn => Some("left-hand train frames, unlabelled: batch-norm statistics only"),
+            Strategy::L2Sp => Some("left-hand (target) train split, L2 towards the pretrained weights"),
+            _ => self.finetunes().then_some("left-hand (target) train split"),
+        }
+    }
+
+    /// Fig. 1: how the target domain enters a from-scratch baseline (joint, CORAL, DANN).
+    pub fn target_data(self) -> Option<&'static str> {
+        match self {
+            Strategy::Joint => Some("left-hand train split, labelled, mixed into every batch"),
+            Strategy::Coral => Some("left-hand train frames, unlabelled: CORAL on the features"),
+            Strategy::Dann => Some("left-hand train frames, unlabelled: domain classifier, gradient reversal"),
+            _ => None,
+        }
     }
 }
 
@@ -154,7 +274,8 @@ impl fmt::Display for Strategy {
 /// An unknown strategy name.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error(
-    "unknown strategy {0:?}: expected one of source, source-flipped, finetuned, finetuned-flipped"
+    "unknown strategy {0:?}: expected one of source, source-flipped, finetuned, \
+     finetuned-flipped, joint, coral, dann, adabn, l2-sp"
 )]
 pub struct UnknownStrategy(pub String);
 
@@ -179,7 +300,11 @@ mod tests {
             assert_eq!(s.as_str().parse::<Strategy>().unwrap(), s);
             assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{s}\""));
         }
-        assert!("fine-tuned".parse::<Strategy>().is_err());
+        let e = "fine-tuned".parse::<Strategy>().unwrap_err().to_string();
+        assert!(e.contains("l2-sp") && e.contains("finetuned-flipped"), "{e}");
+        assert_eq!(Strategy::ALL.len(), Strategy::PAPER.len() + Strategy::BEYOND_PAPER.len());
+        assert!(Strategy::AdaBn.check_arch(steerlab_spec::Arch::PilotNet).is_err());
+        assert!(!Strategy::Coral.uses_target_labels() && Strategy::Joint.uses_target_labels());
     }
 
     #[test]

@@ -363,6 +363,45 @@ impl SteeringModel {
         cast(&out, Kind::Float)
     }
 
+    /// [`SteeringModel::forward_in`] that also returns the features the regression head reads:
+    /// PilotNet's flattened conv5 output (1,152 values), ResNet-18's globally pooled 512
+    /// (what CORAL and DANN align; see [`crate::adapt`]). Both outputs are fp32.
+    ///
+    /// # Shapes
+    /// - `xs`: as [`SteeringModel::forward_t`]
+    /// - output: features `[batch_size, SteeringModel::feature_dim()]`, output `[batch_size, 1]`
+    pub fn forward_features_in(
+        &self,
+        xs: &Tensor,
+        train: bool,
+        precision: Precision,
+    ) -> (Tensor, Tensor) {
+        let xs = &channels_last(xs);
+        let kind = compute_kind(precision);
+        let (features, out) = match &self.net {
+            Net::PilotNet(n) => n.forward_features_in(xs, train, kind),
+            Net::ResNet18(n) => n.forward_features_in(xs, train, kind),
+        };
+        (cast(&features, Kind::Float), cast(&out, Kind::Float))
+    }
+
+    /// ResNet-18's [`ResNet18::recalibrate_batch_norm`]; `None` for PilotNet (no batch norm).
+    pub(crate) fn resnet(&self) -> Option<&ResNet18> {
+        match &self.net {
+            Net::PilotNet(_) => None,
+            Net::ResNet18(n) => Some(n),
+        }
+    }
+
+    /// Width of the features of [`SteeringModel::forward_features_in`]: 1,152 (PilotNet) or
+    /// 512 (ResNet-18).
+    pub fn feature_dim(&self) -> i64 {
+        match self.arch() {
+            Arch::PilotNet => 1152,
+            Arch::ResNet18 => 512,
+        }
+    }
+
     /// The post-activation feature maps of PilotNet's five convolutions, shallowest first
     /// ([`PilotNet::feature_maps`], for VisualBackProp); `None` for ResNet-18.
     ///

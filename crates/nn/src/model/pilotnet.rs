@@ -222,21 +222,38 @@ impl PilotNet {
     /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
     /// - output: `[batch_size, 1]`, in `kind` (or fp32)
     pub fn forward_in(&self, xs: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
+        self.forward_features_in(xs, train, kind).1
+    }
+
+    /// [`PilotNet::forward_in`] that also returns the flattened convolutional features the
+    /// fully connected head reads (what CORAL and DANN align).
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
+    /// - output: features `[batch_size, 1152]` and the network output `[batch_size, 1]`, in
+    ///   `kind` (or fp32)
+    pub fn forward_features_in(
+        &self,
+        xs: &Tensor,
+        train: bool,
+        kind: Option<Kind>,
+    ) -> (Tensor, Tensor) {
         let act = |t: Tensor| self.config.activation.apply(&t);
-        let drop = |t: Tensor| {
+        let drop = |t: &Tensor| {
             if self.config.dropout > 0.0 {
                 t.dropout(self.config.dropout, train)
             } else {
-                t
+                t.shallow_clone()
             }
         };
-        let fc = |t: Tensor, l: &nn::Linear| linear_in(l, &drop(t), kind);
+        let fc = |t: &Tensor, l: &nn::Linear| linear_in(l, &drop(t), kind);
         let [_, _, _, _, x] = self.feature_maps_in(xs, kind); // x: conv5, [N, 64, 1, 18]
-        let x = x.flatten(1, -1); // [N, 1152]
-        let x = act(fc(x, &self.fc1)); // [N, 100]
-        let x = act(fc(x, &self.fc2)); // [N, 50]
-        let x = act(fc(x, &self.fc3)); // [N, 10]
-        fc(x, &self.fc4) // [N, 1]
+        let features = x.flatten(1, -1); // [N, 1152]
+        let x = act(fc(&features, &self.fc1)); // [N, 100]
+        let x = act(fc(&x, &self.fc2)); // [N, 50]
+        let x = act(fc(&x, &self.fc3)); // [N, 10]
+        let out = fc(&x, &self.fc4); // [N, 1]
+        (features, out)
     }
 }
 

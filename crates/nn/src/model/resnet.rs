@@ -33,7 +33,7 @@ use tch::Tensor;
 
 use crate::model::{PYTORCH_KAIMING_UNIFORM, conv_in, linear_in, pytorch_bias_init};
 use tch::Kind;
-use tch::nn::{self, ModuleT};
+use tch::nn::{self, BatchNormConfig, ModuleT};
 
 /// Trainable parameters of ResNet-18 with a one-output head (batch-norm running statistics are
 /// buffers, not parameters).
@@ -147,17 +147,50 @@ impl Block {
         }
     }
 
-    fn forward(&self, xs: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
-        let ys = conv_in(&self.conv1, xs, self.stride, 1, kind)
-            .apply_t(&self.bn1, train)
-            .relu_();
-        let mut ys = conv_in(&self.conv2, &ys, 1, 1, kind).apply_t(&self.bn2, train);
+    fn forward(&self, xs: &Tensor, bn: BnMode, kind: Option<Kind>) -> Tensor {
+        let ys = bn.apply(&self.bn1, &conv_in(&self.conv1, xs, self.stride, 1, kind)).relu_();
+        let mut ys = bn.apply(&self.bn2, &conv_in(&self.conv2, &ys, 1, 1, kind));
         let identity = match &self.downsample {
-            Some((c, bn)) => conv_in(c, xs, self.stride, 0, kind).apply_t(bn, train),
+            Some((c, b)) => bn.apply(b, &conv_in(c, xs, self.stride, 0, kind)),
             None => xs.shallow_clone(),
         };
         let _ = ys.g_add_(&identity);
         ys.relu_()
+    }
+}
+
+/// How batch norm runs in a forward pass: batch statistics (`train`, updating the running ones
+/// with `momentum`) or the running statistics.
+#[derive(Debug, Clone, Copy)]
+struct BnMode {
+    train: bool,
+    momentum: f64,
+}
+
+impl BnMode {
+    /// tch's (and PyTorch's) default: momentum 0.1.
+    fn of(train: bool) -> Self {
+        Self {
+            train,
+            momentum: BatchNormConfig::default().momentum,
+        }
+    }
+
+    /// `bn` applied to `xs`: the call tch's `BatchNorm::forward_t` makes (the layers are
+    /// built with the default configuration), with this mode's momentum.
+    fn apply(self, bn: &nn::BatchNorm, xs: &Tensor) -> Tensor {
+        let c = BatchNormConfig::default();
+        Tensor::batch_norm(
+            xs,
+            bn.ws.as_ref(),
+            bn.bs.as_ref(),
+            Some(&bn.running_mean),
+            Some(&bn.running_var),
+            self.train,
+            self.momentum,
+            c.eps,
+            c.cudnn_enabled,
+        )
     }
 }
 
@@ -214,16 +247,56 @@ impl ResNet18 {
     /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
     /// - output: `[batch_size, outputs]`, in `kind` (or fp32)
     pub fn forward_in(&self, xs: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
+        self.forward_features_in(xs, train, kind).1
+    }
+
+    /// [`ResNet18::forward_in`] that also returns the pooled features the head reads (what
+    /// CORAL and DANN align).
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
+    /// - output: features `[batch_size, 512]` and the network output `[batch_size, outputs]`
+    pub fn forward_features_in(
+        &self,
+        xs: &Tensor,
+        train: bool,
+        kind: Option<Kind>,
+    ) -> (Tensor, Tensor) {
+        self.forward_bn(xs, BnMode::of(train), kind)
+    }
+
+    /// One forward pass in training mode that *replaces* every batch-norm layer's running
+    /// statistics by those of this batch (momentum 1: mean, and variance with the unbiased
+    /// `n − 1` denominator, as PyTorch keeps them): what AdaBN
+    /// ([`crate::adapt::adapt_batch_norm`]) runs on target frames. No gradients are kept.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]; batch_size ≥ 2
+    pub fn recalibrate_batch_norm(&self, xs: &Tensor) {
+        tch::no_grad(|| {
+            let _ = self.forward_bn(
+                xs,
+                BnMode {
+                    train: true,
+                    momentum: 1.0,
+                },
+                None,
+            );
+        });
+    }
+
+    fn forward_bn(&self, xs: &Tensor, bn: BnMode, kind: Option<Kind>) -> (Tensor, Tensor) {
         let n = &self.net;
-        let mut x = conv_in(&n.conv1, xs, 2, 3, kind)
-            .apply_t(&n.bn1, train)
+        let mut x = bn
+            .apply(&n.bn1, &conv_in(&n.conv1, xs, 2, 3, kind))
             .relu_()
             .max_pool2d([3, 3], [2, 2], [1, 1], [1, 1], false);
         for b in &n.blocks {
-            x = b.forward(&x, train, kind);
+            x = b.forward(&x, bn, kind);
         }
-        let x = x.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
-        linear_in(&n.fc, &x, kind)
+        let features = x.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
+        let out = linear_in(&n.fc, &features, kind);
+        (features, out)
     }
 }
 
