@@ -56,34 +56,45 @@ fn quick() -> &'static Path {
     })
 }
 
+/// The rows of `--quick`'s Table I: the paper's four strategies per architecture, then the
+/// domain-adaptation baselines of its `[adapt]` table (marked †).
+const QUICK_ROWS: [(&str, &str); 13] = [
+    ("PilotNet", "source"),
+    ("PilotNet", "source-flipped"),
+    ("PilotNet", "finetuned"),
+    ("PilotNet", "finetuned-flipped"),
+    ("PilotNet", "joint †"),
+    ("PilotNet", "coral †"),
+    ("PilotNet", "dann †"),
+    ("PilotNet", "l2-sp †"),
+    ("ResNet-18", "source"),
+    ("ResNet-18", "source-flipped"),
+    ("ResNet-18", "finetuned"),
+    ("ResNet-18", "finetuned-flipped"),
+    ("ResNet-18", "adabn †"),
+];
+
 #[test]
-fn quick_experiment_fills_all_eight_rows_with_every_seed() {
+fn quick_experiment_fills_every_row_with_every_seed() {
     let dir = quick();
     let table = std::fs::read_to_string(dir.join("table.md")).unwrap();
     let rows: Vec<&str> = table
         .lines()
         .filter(|l| l.starts_with("| PilotNet") || l.starts_with("| ResNet-18"))
         .collect();
-    assert_eq!(rows.len(), 8, "{table}");
-    for (arch, k) in [("PilotNet", 0), ("ResNet-18", 4)] {
-        for (i, s) in ["source", "source-flipped", "finetuned", "finetuned-flipped"]
-            .iter()
-            .enumerate()
-        {
-            assert!(
-                rows[k + i].starts_with(&format!("| {arch} | {s} |")),
-                "{table}"
-            );
-            assert!(rows[k + i].contains('±'), "mean ± sd over seeds: {table}");
-        }
+    assert_eq!(rows.len(), QUICK_ROWS.len(), "{table}");
+    for (row, (arch, s)) in rows.iter().zip(QUICK_ROWS) {
+        assert!(row.starts_with(&format!("| {arch} | {s} |")), "{table}");
+        assert!(row.contains('±'), "mean ± sd over seeds: {table}");
     }
+    assert!(table.contains("† Beyond the paper"), "{table}");
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
     assert_eq!(results["schema_version"], 2);
     assert_eq!(results["test"]["path"], "data/target-test.steer");
     assert_eq!(results["test_blocks"], 5, "one block per held-out route");
     let rows = results["rows"].as_array().unwrap();
-    assert_eq!(rows.len(), 8);
+    assert_eq!(rows.len(), QUICK_ROWS.len());
     let n = rows[0]["seeds"][0]["count"].as_u64().unwrap();
     assert!(results["constant_baseline_mse_deg2"].as_f64().unwrap() > 0.0);
     for r in rows {
@@ -103,15 +114,16 @@ fn quick_experiment_fills_all_eight_rows_with_every_seed() {
                 "{}",
                 run.display()
             );
-            for f in [
-                "config.toml",
-                "metrics.csv",
-                "timings.csv",
-                "best.safetensors",
-                "last.safetensors",
-                "eval.json",
-                "predictions.csv",
-            ] {
+            // AdaBN trains nothing: its record replaces the training files.
+            let trained: &[&str] = if r["strategy"] == "adabn" {
+                &["adabn.json"]
+            } else {
+                &["config.toml", "metrics.csv", "timings.csv", "last.safetensors"]
+            };
+            for f in trained
+                .iter()
+                .chain(&["best.safetensors", "eval.json", "predictions.csv"])
+            {
                 assert!(run.join(f).is_file(), "{} lacks {f}", run.display());
             }
             // The attention columns are filled for every model, shares summing to 100 %.
@@ -192,10 +204,21 @@ fn quick_results_match_the_golden_file() {
     // fp32 golden file checks them.
     let without_drive =
         precision == steerlab_nn::Precision::Bf16Mixed && !want.contains("\"autonomy_pct\"");
+    // The bf16 golden file also predates the domain-adaptation baselines: their rows and
+    // `[adapt]` are left out of the comparison where it lacks them.
+    let without_adapt = !want.contains("\"adapt\"");
     let strip = |t: &str| {
         let mut v: serde_json::Value = serde_json::from_str(t).unwrap();
         let o = v.as_object_mut().unwrap();
         o.remove("steerlab_version");
+        if without_adapt {
+            o["config"].as_object_mut().unwrap().remove("adapt");
+            let paper = ["source", "source-flipped", "finetuned", "finetuned-flipped"];
+            o["rows"]
+                .as_array_mut()
+                .unwrap()
+                .retain(|r| paper.iter().any(|p| r["strategy"] == *p));
+        }
         if without_drive {
             o["config"].as_object_mut().unwrap().remove("drive");
             for row in o["rows"].as_array_mut().unwrap() {
@@ -1095,7 +1118,8 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
         t0.elapsed().as_secs_f64()
     );
     // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
-    // fine-tuned PilotNet jobs and the report.
+    // PilotNet jobs of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp) and the
+    // report.
     let cfg = dir.with_extension("changed.toml");
     quick_config(&cfg, |t| {
         small_toml(t).replacen(
@@ -1130,12 +1154,12 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
     assert!(!redone.is_empty(), "{err}");
     for id in &redone {
         assert!(
-            id.contains("pilotnet-finetuned") || *id == "report",
+            id.contains("pilotnet-finetuned") || id.contains("pilotnet-l2-sp") || *id == "report",
             "{id} redone: {err}"
         );
     }
-    // train, eval, saliency and drive of 2 strategies × 1 seed, and the report.
-    assert_eq!(redone.len(), 2 * 4 + 1, "{redone:?}");
+    // train, eval, saliency and drive of 3 strategies × 1 seed, and the report.
+    assert_eq!(redone.len(), 3 * 4 + 1, "{redone:?}");
     let _ = std::fs::remove_dir_all(&dir);
     for i in 0..phases.len() + 1 {
         let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));
@@ -1151,13 +1175,18 @@ fn quick_config(path: &Path, edit: impl Fn(String) -> String) {
     std::fs::write(path, edit(String::from_utf8(out.stdout).unwrap())).unwrap();
 }
 
-/// `--quick` with one seed and PilotNet only: the study of [`small`].
+/// `--quick` with one seed and PilotNet only, and of the baselines only the two with the most
+/// state to resume (DANN's domain classifier, L2-SP's anchors): the study of [`small`].
 fn small_toml(toml: String) -> String {
-    toml.replacen("seeds = [1, 2]", "seeds = [1]", 1).replacen(
-        "archs = [\"pilotnet\", \"resnet18\"]",
-        "archs = [\"pilotnet\"]",
-        1,
-    )
+    let baselines = "pilotnet = [\"joint\", \"coral\", \"dann\", \"l2-sp\"]";
+    assert!(toml.contains(baselines), "{toml}");
+    toml.replacen("seeds = [1, 2]", "seeds = [1]", 1)
+        .replacen(
+            "archs = [\"pilotnet\", \"resnet18\"]",
+            "archs = [\"pilotnet\"]",
+            1,
+        )
+        .replacen(baselines, "pilotnet = [\"dann\", \"l2-sp\"]", 1)
 }
 
 /// A one-seed PilotNet-only `--quick` without saliency: the smallest real study.

@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use anyhow::Result;
 use steerlab_nn::Arch;
-use steerlab_study::{DataConfig, ExperimentConfig, Stage, Strategy};
+use steerlab_study::{DataConfig, ExperimentConfig, Method, Stage};
 
 /// Sizes, image passes and an ETA from a measured warm-up (`--dry-run`), as lines of text.
 pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
@@ -72,22 +72,22 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
                 "pretrain",
                 pre,
                 &cfg.source,
-                runs_of(Stage::Pretrain) * cfg.seeds.len() as u64,
+                runs_of(cfg, arch, Stage::Pretrain) * cfg.seeds.len() as f64,
             ),
             (
                 "finetune",
                 fine,
                 &cfg.target,
-                runs_of(Stage::Finetune) * cfg.seeds.len() as u64,
+                runs_of(cfg, arch, Stage::Finetune) * cfg.seeds.len() as f64,
             ),
         ] {
-            let passes = runs * h.epochs * train_frames(c);
-            let val = runs * h.epochs * val_frames(c);
+            let passes = (runs * (h.epochs * train_frames(c)) as f64).round() as u64;
+            let val = (runs * (h.epochs * val_frames(c)) as f64).round() as u64;
             // Validation is forward only: about a third of a training pass.
             let secs = s_per_img * (passes as f64 + val as f64 / 3.0);
             total += secs;
             println(format!(
-                "{arch} {stage}: {runs} runs × {} epochs × {} frames = {passes} training image passes (+{val} validation); ETA {:.1} h",
+                "{arch} {stage}: {runs} run-equivalents × {} epochs × {} frames = {passes} training image passes (+{val} validation); ETA {:.1} h",
                 h.epochs,
                 train_frames(c),
                 secs / 3600.0
@@ -106,12 +106,20 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
 
 const WARMUP_STEPS: usize = 3;
 
-/// Runs per architecture and seed in `stage`.
-fn runs_of(stage: Stage) -> u64 {
-    Strategy::ALL
-        .iter()
+/// Runs of `arch` per seed in `stage`, in units of a plain run's image passes: joint, CORAL
+/// and DANN pass a target batch beside every source batch (twice the images; joint at the
+/// default half share), AdaBN trains nothing.
+fn runs_of(cfg: &ExperimentConfig, arch: Arch, stage: Stage) -> f64 {
+    steerlab_study::plan::strategies(cfg, arch)
+        .into_iter()
         .filter(|s| s.recipe().stage == stage)
-        .count() as u64
+        .map(|s| match s.recipe().method {
+            Method::Supervised | Method::L2Sp => 1.0,
+            Method::Coral | Method::Dann => 2.0,
+            Method::Joint => 1.0 / (1.0 - cfg.adapt.joint_target_share),
+            Method::AdaBn => 0.0,
+        })
+        .sum()
 }
 
 /// Seconds per training image (forward + backward + Adam) at `batch` and `precision`,

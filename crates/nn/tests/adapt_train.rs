@@ -38,12 +38,22 @@ fn adapted(method: AdaptMethod) -> TrainConfig {
     }
 }
 
+/// Training seeds libtorch's global generator (and reads it while initialising weights), which
+/// the test threads of this binary share: the tests that compare runs bit for bit hold this
+/// lock so no other test reseeds the generator in the middle of their runs.
+static LIBTORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    LIBTORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
 fn coral_and_dann_never_read_a_target_label_and_joint_does() {
+    let _serial = serial();
     tch::set_num_threads(1);
     let (dir, source) = common::tiny(40, 1);
     let zeros = target(&dir.path().join("t0.steer"), 30, 7, 0.0);
@@ -74,6 +84,7 @@ fn coral_and_dann_never_read_a_target_label_and_joint_does() {
 
 #[test]
 fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
+    let _serial = serial();
     tch::set_num_threads(1);
     let (dir, source) = common::tiny(40, 2);
     let tgt = target(&dir.path().join("t.steer"), 30, 9, 1.5);
@@ -137,6 +148,7 @@ fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
 
 #[test]
 fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
+    let _serial = serial();
     tch::manual_seed(3);
     let model = ModelConfig::new(Arch::PilotNet).init(Device::Cpu).unwrap();
     let start: Vec<(String, Tensor)> = model
@@ -193,6 +205,7 @@ fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
 
 #[test]
 fn adabn_writes_the_target_statistics_into_batch_norm() {
+    let _serial = serial();
     let (dir, _) = common::tiny(4, 1);
     let tgt = target(&dir.path().join("t.steer"), 24, 5, 0.0);
     tch::manual_seed(1);
@@ -210,7 +223,10 @@ fn adabn_writes_the_target_statistics_into_batch_norm() {
         .conv2d(&vars["conv1.weight"], None::<Tensor>, [2, 2], [3, 3], [1, 1], 1);
     let (mean, var) = batch_norm_statistics(&conv1).unwrap();
     // Differences relative to the activations' scale (their largest standard deviation and
-    // variance): the means are near 0, and the two convolutions sum in other orders.
+    // variance): the means are near 0, and the two convolutions (channels-last inside the
+    // model, contiguous here) sum in other orders, so float32 rounding differs by up to ~1e-5
+    // of the scale (measured); the PyTorch agreement of the statistics themselves is
+    // `adapt_pytorch.rs`'s.
     let sd = var.sqrt().max().double_value(&[]);
     let largest = |t: Tensor| t.abs().max().double_value(&[]);
     let (dm, dv) = (
@@ -218,7 +234,7 @@ fn adabn_writes_the_target_statistics_into_batch_norm() {
         largest(&vars["bn1.running_var"] - &var) / (sd * sd),
     );
     assert!(
-        dm < 1e-5 && dv < 1e-5,
+        dm < 1e-4 && dv < 1e-4,
         "relative differences: mean {dm:e}, variance {dv:e}; mean {:?} vs {:?}",
         vars["bn1.running_mean"].narrow(0, 0, 3),
         mean.narrow(0, 0, 3)

@@ -52,8 +52,11 @@ pub struct Question {
     pub text: &'static str,
 }
 
-/// The paper's three questions.
-pub const QUESTIONS: [Question; 3] = [
+/// The paper's three questions, then those of the domain-adaptation baselines (asked where the
+/// study ran them): each unsupervised method against mirroring (neither reads a target label)
+/// and against the source model, and the label-using ones against plain fine-tuning. The pairs
+/// are named here, before any result, so no comparison is picked on the test set.
+pub const QUESTIONS: [Question; 11] = [
     Question {
         baseline: Strategy::Source,
         compared: Strategy::Finetuned,
@@ -68,6 +71,46 @@ pub const QUESTIONS: [Question; 3] = [
         baseline: Strategy::Finetuned,
         compared: Strategy::FinetunedFlipped,
         text: "Does fine-tuning from the mirrored pretraining beat fine-tuning from the plain one?",
+    },
+    Question {
+        baseline: Strategy::SourceFlipped,
+        compared: Strategy::Coral,
+        text: "(Beyond the paper) Does Deep CORAL beat mirroring, both without target labels?",
+    },
+    Question {
+        baseline: Strategy::SourceFlipped,
+        compared: Strategy::Dann,
+        text: "(Beyond the paper) Does DANN beat mirroring, both without target labels?",
+    },
+    Question {
+        baseline: Strategy::SourceFlipped,
+        compared: Strategy::AdaBn,
+        text: "(Beyond the paper) Does AdaBN beat mirroring, both without target labels?",
+    },
+    Question {
+        baseline: Strategy::Source,
+        compared: Strategy::Coral,
+        text: "(Beyond the paper) Does Deep CORAL improve on the right-hand model?",
+    },
+    Question {
+        baseline: Strategy::Source,
+        compared: Strategy::Dann,
+        text: "(Beyond the paper) Does DANN improve on the right-hand model?",
+    },
+    Question {
+        baseline: Strategy::Source,
+        compared: Strategy::AdaBn,
+        text: "(Beyond the paper) Does AdaBN improve on the right-hand model?",
+    },
+    Question {
+        baseline: Strategy::Finetuned,
+        compared: Strategy::L2Sp,
+        text: "(Beyond the paper) Does L2-SP fine-tuning beat plain fine-tuning?",
+    },
+    Question {
+        baseline: Strategy::Finetuned,
+        compared: Strategy::Joint,
+        text: "(Beyond the paper) Does joint training on both domains beat fine-tuning?",
     },
 ];
 

@@ -177,9 +177,14 @@ pub fn cells(rows: &[Row]) -> Vec<Vec<Cell>> {
                     .iter()
                     .filter(|o| o.arch == r.arch)
                     .all(|o| mean_mse(o) >= mean_mse(r));
+            let strategy = if r.strategy.is_papers() {
+                r.strategy.to_string()
+            } else {
+                format!("{} {BEYOND_PAPER_MARK}", r.strategy)
+            };
             let mut c = vec![
                 Cell::text(r.arch.display_name()),
-                Cell::text(r.strategy.as_str()),
+                Cell::text(strategy),
                 Cell::text(n.to_string()),
             ];
             for m in &METRICS {
@@ -197,8 +202,14 @@ pub fn cells(rows: &[Row]) -> Vec<Vec<Cell>> {
         .collect()
 }
 
+/// The mark of a strategy beyond the paper's four in Table I (its footnote says what it is).
+pub const BEYOND_PAPER_MARK: &str = "†";
+
+/// The footnote of [`BEYOND_PAPER_MARK`].
+pub const BEYOND_PAPER_NOTE: &str = "† Beyond the paper: the field's domain-adaptation baselines (joint training; Deep CORAL, DANN and AdaBN without target labels; L2-SP fine-tuning), trained, tested, explained and driven exactly like the paper's four strategies.";
+
 /// Table I as Markdown: mean ± sd over seeds per cell, n per row, the lowest mean MSE per
-/// architecture in bold.
+/// architecture in bold; a footnote when rows beyond the paper are present.
 pub fn markdown(rows: &[Row]) -> String {
     let mut s = format!(
         "| {} |\n|{}|\n",
@@ -217,6 +228,9 @@ pub fn markdown(rows: &[Row]) -> String {
             })
             .collect();
         s += &format!("| {} |\n", c.join(" | "));
+    }
+    if rows.iter().any(|r| !r.strategy.is_papers()) {
+        s += &format!("\n{BEYOND_PAPER_NOTE}\n");
     }
     s
 }
@@ -401,6 +415,22 @@ mod tests {
     }
 
     #[test]
+    fn rows_beyond_the_paper_are_marked_and_explained() {
+        let rows = vec![
+            row(Arch::PilotNet, Strategy::Source, &[4.0]),
+            row(Arch::PilotNet, Strategy::Coral, &[3.0]),
+        ];
+        let md = markdown(&rows);
+        assert!(md.contains("| coral † |"), "{md}");
+        assert!(md.contains("| source |"), "{md}");
+        assert!(md.ends_with(&format!("{BEYOND_PAPER_NOTE}\n")), "{md}");
+        let paper_only = markdown(&rows[..1]);
+        assert!(!paper_only.contains('†'), "{paper_only}");
+        // The CSV keeps the plain names (a data frame's key).
+        assert!(csv(&rows).contains(",coral,"));
+    }
+
+    #[test]
     fn csv_has_mean_sd_and_per_seed_columns() {
         let mut rows = vec![
             row(Arch::PilotNet, Strategy::Source, &[4.0, 5.0]),
@@ -443,7 +473,7 @@ mod tests {
     fn table_snapshot() {
         let mut rows = Vec::new();
         for (k, &arch) in Arch::ALL.iter().enumerate() {
-            for (j, &strategy) in Strategy::ALL.iter().enumerate() {
+            for (j, &strategy) in Strategy::PAPER.iter().enumerate() {
                 let base = 0.5 + (j as f64 - 1.5).powi(2) * (k + 1) as f64;
                 let mut r = row(arch, strategy, &[base, base * 1.1, base * 0.85]);
                 for (i, s) in r.seeds.iter_mut().enumerate() {

@@ -404,10 +404,18 @@ mod tests {
             }
             assert!(seen.insert(j.id.as_str()), "{} twice", j.id);
         }
-        let n = cfg.archs.len() * 4 * cfg.seeds.len();
+        // 4 + 4 PilotNet and 4 + 1 ResNet-18 runs per seed, each trained, evaluated,
+        // explained and driven.
+        let n = (8 + 5) * cfg.seeds.len();
         assert_eq!(g.jobs.len(), 3 + 4 * n + 1);
         let ff = g.get("train-pilotnet-finetuned-flipped-s2").unwrap();
         assert_eq!(ff.deps, ["data-target", "train-pilotnet-source-flipped-s2"]);
+        // The from-scratch baselines read the target frames too; AdaBN and L2-SP start from
+        // the source model.
+        let coral = g.get("train-pilotnet-coral-s1").unwrap();
+        assert_eq!(coral.deps, ["data-source", "data-target"]);
+        let adabn = g.get("train-resnet18-adabn-s2").unwrap();
+        assert_eq!(adabn.deps, ["data-target", "train-resnet18-source-s2"]);
         assert_eq!(g.jobs.last().unwrap().id, "report");
     }
 
@@ -452,13 +460,26 @@ mod tests {
             .collect();
         for id in &changed {
             assert!(
-                id.contains("pilotnet-finetuned") || *id == "report",
+                id.contains("pilotnet-finetuned") || id.contains("pilotnet-l2-sp") || *id == "report",
                 "{id} changed"
             );
         }
-        // Both fine-tuned PilotNet cells × 2 seeds × (train, eval, saliency, drive), and the
-        // report.
-        assert_eq!(changed.len(), 2 * 2 * 4 + 1, "{changed:?}");
+        // The PilotNet cells of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp) × 2
+        // seeds × (train, eval, saliency, drive), and the report.
+        assert_eq!(changed.len(), 3 * 2 * 4 + 1, "{changed:?}");
+        // A baseline's own setting redoes its cell only.
+        let mut d = a.clone();
+        d.adapt.coral_lambda = 0.5;
+        let gd = Graph::of(&d);
+        let changed: Vec<&str> = ga
+            .jobs
+            .iter()
+            .zip(&gd.jobs)
+            .filter(|(x, y)| x.hash != y.hash)
+            .map(|(x, _)| x.id.as_str())
+            .collect();
+        assert_eq!(changed.len(), 2 * 4 + 1, "{changed:?}");
+        assert!(changed.iter().all(|id| id.contains("coral") || *id == "report"));
         let mut c = a.clone();
         c.threads_per_job = 2;
         let gc = Graph::of(&c);

@@ -548,7 +548,17 @@ fn training_curves(
     let mut owned: Vec<Curve> = Vec::new();
     let mut unread = Vec::new();
     let mut notes = BTreeSet::new();
-    let pretrained = Strategy::ALL.into_iter().filter(|s| !s.finetunes());
+    // The strategies the study ran for `arch` (all of the paper's without `results.json`);
+    // AdaBN trains nothing, so it has no curve.
+    let ran = |s: Strategy| {
+        s != Strategy::AdaBn
+            && results.map_or(s.is_papers(), |r| {
+                r.rows.iter().any(|row| row.arch == arch && row.strategy == s)
+            })
+    };
+    let pretrained = Strategy::ALL
+        .into_iter()
+        .filter(|&s| !s.finetunes() && ran(s));
     for pre in pretrained {
         let mut read = |s: Strategy| {
             let Some((run, note)) = first_run(dir, results, arch, s) else {
@@ -580,7 +590,7 @@ fn training_curves(
         }
         for fine in Strategy::ALL
             .into_iter()
-            .filter(|s| s.starts_from() == Some(pre))
+            .filter(|&s| s.starts_from() == Some(pre) && ran(s))
         {
             if let Some(f) = read(fine) {
                 owned.push(Curve {

@@ -175,17 +175,34 @@ fn strategies(h: &mut String, results: &Results) {
         let _ = write!(h, "<th>{} epochs (lr)</th>", esc(arch.display_name()));
     }
     *h += "</tr>\n";
-    for s in Strategy::ALL {
+    let ran = |s: Strategy| results.rows.iter().any(|r| r.strategy == s);
+    for s in Strategy::ALL
+        .into_iter()
+        .filter(|&s| s.is_papers() || ran(s))
+    {
+        let name = if s.is_papers() {
+            s.to_string()
+        } else {
+            format!("{s} {}", crate::table::BEYOND_PAPER_MARK)
+        };
+        let pretraining = match s.target_data() {
+            Some(t) => format!("{}; {t}", s.pretraining_data()),
+            None => s.pretraining_data().to_string(),
+        };
         let _ = write!(
             h,
             "<tr><td>{}</td><td>{}</td><td>{}</td>",
-            esc(s.as_str()),
-            esc(s.pretraining_data()),
+            esc(&name),
+            esc(&pretraining),
             esc(s.finetuning_data().unwrap_or("—"))
         );
         for &arch in &results.config.archs {
             let p = results.config.pretrain.get(arch);
-            let cell = if s.finetunes() {
+            let cell = if !results.rows.iter().any(|r| r.arch == arch && r.strategy == s) {
+                "—".to_string()
+            } else if s == Strategy::AdaBn {
+                format!("{} ({}) + batch-norm statistics", p.epochs, p.lr)
+            } else if s.finetunes() {
                 let f = results.config.finetune.get(arch);
                 format!("{} ({}) + {} ({})", p.epochs, p.lr, f.epochs, f.lr)
             } else {
@@ -195,7 +212,12 @@ fn strategies(h: &mut String, results: &Results) {
         }
         *h += "</tr>\n";
     }
-    *h += "</table>\n<p>Every model is evaluated on the left-hand (target) test split. Fine-tuning starts from the weights of the pretraining run above it and trains every layer.</p>\n";
+    *h += "</table>\n<p>Every model is evaluated on the left-hand (target) test split. Fine-tuning starts from the weights of the pretraining run above it and trains every layer.";
+    if results.rows.iter().any(|r| !r.strategy.is_papers()) {
+        *h += " ";
+        *h += &esc(crate::table::BEYOND_PAPER_NOTE);
+    }
+    *h += "</p>\n";
 }
 
 fn missing_section(h: &mut String, missing: &[String]) {
