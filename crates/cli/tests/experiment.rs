@@ -1118,8 +1118,8 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
         t0.elapsed().as_secs_f64()
     );
     // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
-    // PilotNet jobs of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp) and the
-    // report.
+    // PilotNet jobs of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp, and the
+    // budget runs of finetuned-flipped) and the report.
     let cfg = dir.with_extension("changed.toml");
     quick_config(&cfg, |t| {
         small_toml(t).replacen(
@@ -1158,8 +1158,9 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
             "{id} redone: {err}"
         );
     }
-    // train, eval, saliency and drive of 3 strategies × 1 seed, and the report.
-    assert_eq!(redone.len(), 3 * 4 + 1, "{redone:?}");
+    // train, eval, saliency and drive of 3 strategies × 1 seed, train, eval and drive of the
+    // 2 budget runs, and the report.
+    assert_eq!(redone.len(), 3 * 4 + 2 * 3 + 1, "{redone:?}");
     let _ = std::fs::remove_dir_all(&dir);
     for i in 0..phases.len() + 1 {
         let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));

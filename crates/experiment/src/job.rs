@@ -19,7 +19,9 @@ use steerlab_spec::run::files as run_files;
 use steerlab_study::jobs::{DataJob, DataPaths, Graph, Job, JobKind};
 use steerlab_study::layout::{SCHEMA_VERSION, files};
 use steerlab_study::markers::{self, JobState};
-use steerlab_study::{ExperimentConfig, Method, Results, Row, Side};
+use steerlab_study::{
+    BudgetRow, ExperimentConfig, Method, PlannedRun, Results, Row, SeedRow, Side,
+};
 
 use crate::Event;
 use crate::runner;
@@ -119,12 +121,21 @@ fn execute(
         JobKind::Data(DataJob::Test) => {
             runner::test_routes(dir, &cfg.target, on_event)?;
         }
+        JobKind::Data(DataJob::Budget) => {
+            let target = open(dir, &paths.target)?;
+            runner::budget_subsets(cfg, dir, &target, on_event)?;
+        }
         JobKind::Train(planned) => {
+            // A budget run reads its subset of the target train split instead of the target.
+            let target_path = match planned.budget {
+                Some(size) => DataPaths::budget(planned.seed, size),
+                None => paths.target.clone(),
+            };
             let data = open(
                 dir,
                 match planned.data {
                     Side::Source => &paths.source,
-                    Side::Target => &paths.target,
+                    Side::Target => &target_path,
                 },
             )?;
             let method = planned.strategy.recipe().method;
@@ -133,9 +144,18 @@ fn execute(
             }
             // Joint, CORAL and DANN train on the source side with the target frames too.
             let target = if planned.data == Side::Source && method != Method::Supervised {
-                Some(open(dir, &paths.target)?)
+                Some(open(dir, &target_path)?)
             } else {
                 None
+            };
+            // Every budget trains the steps of the whole target train split.
+            let budget_batches = match (planned.budget, planned.data) {
+                (Some(_), Side::Target) => {
+                    let full = open(dir, &paths.target)?;
+                    let frames = full.indices(Split::Train).len();
+                    Some(frames.div_ceil(planned.hyper.batch) as u64)
+                }
+                _ => None,
             };
             let opts = TrainOptions {
                 device,
@@ -147,6 +167,7 @@ fn execute(
                 planned,
                 &data,
                 target.as_ref(),
+                budget_batches,
                 &opts,
                 resume,
                 on_event,
@@ -185,18 +206,7 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
     let test = open(dir, &paths.test)?;
     let mut rows: Vec<Row> = Vec::new();
     for planned in steerlab_study::plan(cfg) {
-        let eval = dir.join(planned.dir()).join(run_files::EVAL);
-        let text = std::fs::read_to_string(&eval)
-            .with_context(|| format!("reading {}", eval.display()))?;
-        let rep: steerlab_nn::eval::EvalReport =
-            serde_json::from_str(&text).with_context(|| format!("parsing {}", eval.display()))?;
-        let mut seed_row = runner::seed_row(&planned, &rep);
-        if !cfg.drive.routes.is_empty() {
-            let d = crate::drive::study_drive_summary(cfg, dir, &planned)?;
-            seed_row.autonomy_pct = Some(d.autonomy_pct);
-            seed_row.interventions_per_km = Some(d.interventions_per_km);
-            seed_row.drive_routes = d.routes;
-        }
+        let seed_row = read_seed_row(cfg, dir, &planned)?;
         match rows
             .iter_mut()
             .find(|r| r.arch == planned.arch && r.strategy == planned.strategy)
@@ -211,6 +221,24 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
     }
     if cfg.attention.samples > 0 {
         crate::stage::attention_figures(cfg, dir, &test, &mut rows)?;
+    }
+    let mut budget: Vec<BudgetRow> = Vec::new();
+    for planned in steerlab_study::budget_plan(cfg) {
+        let size = planned.budget.expect("a budget run has a budget");
+        let seed_row = read_seed_row(cfg, dir, &planned)?;
+        let subset = open(dir, &DataPaths::budget(planned.seed, size))?;
+        match budget.iter_mut().find(|r| {
+            r.arch == planned.arch && r.strategy == planned.strategy && r.size == size
+        }) {
+            Some(r) => r.seeds.push(seed_row),
+            None => budget.push(BudgetRow {
+                arch: planned.arch,
+                strategy: planned.strategy,
+                size,
+                frames: subset.len(),
+                seeds: vec![seed_row],
+            }),
+        }
     }
     let idx = test.indices(Split::Test);
     let blocks = steerlab_data::split::time_blocks(
@@ -233,6 +261,7 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
         test_blocks,
         constant_baseline_mse_deg2: runner::constant_baseline(&target, &test),
         rows,
+        budget,
     };
     write_atomic(&dir.join(files::RESULTS_JSON), results.to_json().as_bytes())?;
     write_atomic(
@@ -246,6 +275,23 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
     write_timings(graph, dir)?;
     steerlab_report::write_report(dir)?;
     Ok(())
+}
+
+/// The Table I figures of one model: its `eval.json` and, with a drive stage, its drives.
+fn read_seed_row(cfg: &ExperimentConfig, dir: &Path, planned: &PlannedRun) -> Result<SeedRow> {
+    let eval = dir.join(planned.dir()).join(run_files::EVAL);
+    let text =
+        std::fs::read_to_string(&eval).with_context(|| format!("reading {}", eval.display()))?;
+    let rep: steerlab_nn::eval::EvalReport =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", eval.display()))?;
+    let mut seed_row = runner::seed_row(planned, &rep);
+    if !cfg.drive.routes.is_empty() {
+        let d = crate::drive::study_drive_summary(cfg, dir, planned)?;
+        seed_row.autonomy_pct = Some(d.autonomy_pct);
+        seed_row.interventions_per_km = Some(d.interventions_per_km);
+        seed_row.drive_routes = d.routes;
+    }
+    Ok(seed_row)
 }
 
 /// `timings.json`: every finished job's seconds and host, and the critical path (the longest

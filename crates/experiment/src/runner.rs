@@ -18,8 +18,14 @@ use steerlab_study::{
 
 use crate::Event;
 
-/// The training configuration of a planned run.
-pub(crate) fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> TrainConfig {
+/// The training configuration of a planned run. A budget run on target frames draws
+/// `budget_batches` batches per epoch (those of the whole target train split), so every
+/// budget trains for the same number of steps.
+pub(crate) fn train_config(
+    cfg: &ExperimentConfig,
+    planned: &PlannedRun,
+    budget_batches: Option<u64>,
+) -> TrainConfig {
     let base = match planned.stage {
         Stage::Finetune => TrainConfig::finetune_defaults(),
         Stage::Pretrain => TrainConfig::default(),
@@ -58,6 +64,7 @@ pub(crate) fn train_config(cfg: &ExperimentConfig, planned: &PlannedRun) -> Trai
             Method::Supervised | Method::AdaBn | Method::L2Sp => None,
         },
         l2_sp,
+        batches_per_epoch: budget_batches,
         ..base
     }
 }
@@ -112,6 +119,52 @@ pub(crate) fn adabn_run(
     Ok(())
 }
 
+/// The label-budget subsets (`data-budget`): for every seed and size of `[budget]`, the
+/// nested subset of the target train split ([`steerlab_study::budget`]) written as
+/// `data/budget/seed-<s>/n-<N>.steer`, every frame in its Train split (the runs have no
+/// validation frames: N counts every label they read).
+pub(crate) fn budget_subsets(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    target: &SteerDataset,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<()> {
+    use steerlab_study::budget::{block_order, nested_subset, train_blocks};
+    let blocks = train_blocks(target);
+    let train_frames: usize = blocks.iter().map(Vec::len).sum();
+    let all_train = SplitOptions {
+        fractions: [1.0, 0.0, 0.0],
+        block_s: target.meta().split.block_s,
+    };
+    for &seed in &cfg.seeds {
+        let order = block_order(blocks.len(), seed);
+        for &size in &cfg.budget.sizes {
+            let n = size.frames(train_frames).map_err(|e| {
+                anyhow::anyhow!("[budget] sizes: {e} ({})", target.path().display())
+            })?;
+            let out = dir.join(steerlab_study::jobs::DataPaths::budget(seed, size));
+            let subset = nested_subset(&blocks, &order, n);
+            write_subset(
+                target,
+                &subset,
+                &out,
+                &all_train,
+                format!(
+                    "{} — label budget {} of {train_frames} train frames, seed {seed}",
+                    target.meta().source,
+                    size.label()
+                ),
+            )
+            .with_context(|| format!("writing {}", out.display()))?;
+            on_event(Event::Data {
+                side: Side::Target,
+                path: &out,
+            });
+        }
+    }
+    Ok(())
+}
+
 /// The record of an AdaBN run (`RUN/adabn.json`).
 pub(crate) const ADABN_JSON: &str = "adabn.json";
 
@@ -125,13 +178,14 @@ pub(crate) fn train_run(
     planned: &PlannedRun,
     data: &SteerDataset,
     target: Option<&SteerDataset>,
+    budget_batches: Option<u64>,
     opts: &TrainOptions,
     resume: bool,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<()> {
     let name = planned.seeded_name();
     let run_dir = dir.join(planned.dir());
-    let tc = train_config(cfg, planned);
+    let tc = train_config(cfg, planned, budget_batches);
     let same = run_dir.join(run_files::CONFIG).exists()
         && RunConfig::read(&run_dir).is_ok_and(|have| have.train == tc);
     if !(resume && same) && run_dir.exists() {

@@ -571,6 +571,10 @@ pub fn answer(
             intervals += 1;
             answers.push((OFFLINE_VS_DRIVING.to_string(), text));
         }
+        if let Some((question, text, n)) = budget_finding(results, arch, preds, &blocks)? {
+            intervals += n;
+            answers.push((question, text));
+        }
     }
     let seeds = seeds_used
         .iter()
@@ -582,6 +586,91 @@ pub fn answer(
         warning: few_blocks_warning(blocks.count),
         answers,
     })
+}
+
+/// The budget finding of `arch`: the comparison `[budget] compare = [a, b]` named before any
+/// result, the smallest budget N at which `a` trained on N labels has a significantly lower
+/// test MSE than Table I's `b`, seed-paired like every MSE question, with every budget's
+/// interval. `None` without budget rows for `arch`; the question, the sentence and the number
+/// of intervals otherwise.
+fn budget_finding(
+    results: &Results,
+    arch: steerlab_spec::Arch,
+    preds: &BTreeMap<String, Predictions>,
+    blocks: &TestBlocks,
+) -> anyhow::Result<Option<(String, String, usize)>> {
+    let [a, b] = results.config.budget.compare;
+    let mut points: Vec<&steerlab_study::BudgetRow> = results
+        .budget
+        .iter()
+        .filter(|r| r.arch == arch && r.strategy == a)
+        .collect();
+    if points.is_empty() {
+        return Ok(None);
+    }
+    points.sort_by_key(|r| r.frames);
+    let question = format!(
+        "(Beyond the paper, named before the results) From how many labelled left-hand frames does {a} beat {b}?"
+    );
+    let model = arch.display_name();
+    let Some(base) = results
+        .rows
+        .iter()
+        .find(|r| r.arch == arch && r.strategy == b)
+    else {
+        return Ok(Some((
+            question,
+            format!("{model}: {b} is not part of this study, so the comparison was not made."),
+            0,
+        )));
+    };
+    let mut first = None;
+    let mut clauses = Vec::new();
+    for p in &points {
+        let Some(c) = compare_mse(base, &p.as_row(), preds, blocks)? else {
+            continue;
+        };
+        let i = &c.interval;
+        if first.is_none() && !i.contains_zero() && i.diff < 0.0 {
+            first = Some(p.frames);
+        }
+        clauses.push((
+            i.clone(),
+            format!(
+                "N = {}: {:.3} vs {:.3} deg², {:+.3} [{:+.3}, {:+.3}], {}",
+                p.frames,
+                c.mse_deg2,
+                c.baseline_mse_deg2,
+                i.diff,
+                i.ci95[0],
+                i.ci95[1],
+                verdict(i)
+            ),
+        ));
+    }
+    let Some((last, _)) = clauses.last() else {
+        return Ok(None);
+    };
+    let unit = over(last, "test blocks");
+    let largest = points.last().map_or(0, |p| p.frames);
+    let head = match first {
+        Some(n) => format!(
+            "{model}: {a} has a significantly lower test MSE than {b} from N = {n} labelled target frames on"
+        ),
+        None => format!(
+            "{model}: at no budget up to N = {largest} does {a} have a significantly lower test MSE than {b}"
+        ),
+    };
+    let n = clauses.len();
+    let list: Vec<String> = clauses.into_iter().map(|(_, t)| t).collect();
+    Ok(Some((
+        question,
+        format!(
+            "{head} (seed-paired differences of {a} − {b}, 95 % intervals {unit}, unadjusted; every budget trained the same number of optimiser steps, N counting every target label read: {}).",
+            list.join("; ")
+        ),
+        n,
+    )))
 }
 
 /// One cell of [`compare_studies`]: study B's model against study A's, seed by seed.

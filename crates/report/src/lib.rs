@@ -38,6 +38,7 @@
 
 mod bars;
 mod canvas;
+pub mod budget;
 pub mod colormap;
 pub mod driving;
 mod error;

@@ -159,6 +159,7 @@ fn fixture_with(dir: &Path, archs: &[Arch], seeds: &[u64], routes: u32) -> Resul
         test_blocks: routes as usize,
         constant_baseline_mse_deg2: 1.5,
         rows,
+        budget: Vec::new(),
     };
     std::fs::write(dir.join(files::RESULTS_JSON), results.to_json()).unwrap();
     results

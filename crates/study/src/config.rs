@@ -47,6 +47,126 @@ pub struct ExperimentConfig {
     pub drive: DriveConfig,
     /// Domain-adaptation baselines beyond the paper's four strategies (`[adapt]`).
     pub adapt: AdaptConfig,
+    /// The label-budget curve (`[budget]`): the label-using strategies trained on N labelled
+    /// target frames.
+    pub budget: BudgetConfig,
+}
+
+/// One label budget: a number of labelled target train frames, or all of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum BudgetSize {
+    /// N frames.
+    Frames(usize),
+    /// The whole target train split (`"all"`).
+    All(AllFrames),
+}
+
+/// The keyword `"all"` of [`BudgetSize::All`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum AllFrames {
+    /// `"all"`.
+    #[serde(rename = "all")]
+    All,
+}
+
+impl BudgetSize {
+    /// The whole target train split.
+    pub const ALL: BudgetSize = BudgetSize::All(AllFrames::All);
+
+    /// `50` or `all`: the suffix of its run folders (`-b50`, `-ball`) and its label.
+    pub fn label(self) -> String {
+        match self {
+            BudgetSize::Frames(n) => n.to_string(),
+            BudgetSize::All(_) => "all".into(),
+        }
+    }
+
+    /// Its frames of a target train split of `train_frames`, or an error naming both
+    /// numbers when it asks for more.
+    pub fn frames(self, train_frames: usize) -> Result<usize, String> {
+        match self {
+            BudgetSize::All(_) => Ok(train_frames),
+            BudgetSize::Frames(n) if n <= train_frames => Ok(n),
+            BudgetSize::Frames(n) => Err(format!(
+                "a label budget of {n} frames is more than the {train_frames} frames of the target train split"
+            )),
+        }
+    }
+}
+
+/// Parses `--budget`: comma-separated frame counts and `all`, e.g. `50,150,500,all`.
+pub fn parse_budget(s: &str) -> Result<Vec<BudgetSize>, ConfigError> {
+    let bad = |reason: String| ConfigError {
+        key: "budget.sizes".into(),
+        value: format!("{s:?}"),
+        reason,
+    };
+    let mut out = Vec::new();
+    for t in s.split(',').map(str::trim) {
+        let size = if t == "all" {
+            BudgetSize::ALL
+        } else {
+            BudgetSize::Frames(t.parse::<usize>().map_err(|_| {
+                bad(format!("{t:?} is neither a number of frames nor `all`"))
+            })?)
+        };
+        out.push(size);
+    }
+    check_budget(&out).map_err(bad)?;
+    Ok(out)
+}
+
+/// Budgets must be at least 2 frames, distinct.
+fn check_budget(sizes: &[BudgetSize]) -> Result<(), String> {
+    for (i, s) in sizes.iter().enumerate() {
+        if let BudgetSize::Frames(n) = s
+            && *n < 2
+        {
+            return Err(format!("a budget of {n} frames is too small (at least 2)"));
+        }
+        if sizes[..i].contains(s) {
+            return Err(format!("the budget {} is repeated", s.label()));
+        }
+    }
+    Ok(())
+}
+
+/// The label-budget curve (`[budget]`): every label-using strategy of `strategies` is trained,
+/// for every seed and architecture of `archs`, on N labelled frames of the target train
+/// split for each N of `sizes`. N counts every target label the run reads: the subsets have no
+/// validation frames, so the runs keep their last epoch (`best` = `last`). Every budget trains
+/// for the same number of optimiser steps: those of the fine-tuning stage on the whole target
+/// train split (⌈train frames / batch⌉ × epochs; joint training: its own, which do not depend
+/// on N). The subsets are contiguous time blocks of the target train split (the split's
+/// blocks), drawn in an order seeded per training seed, nested (N = 50 ⊂ 150 ⊂ …), the last
+/// block truncated to reach N. N = 0 is the source model: plotted from Table I, not trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BudgetConfig {
+    /// The budgets (frames, or `"all"`); empty: no budget curve.
+    pub sizes: Vec<BudgetSize>,
+    /// The label-using strategies trained at every budget (finetuned, finetuned-flipped,
+    /// l2-sp, joint).
+    pub strategies: Vec<Strategy>,
+    /// Architectures of the curve (those also in the study's `archs`).
+    pub archs: Vec<Arch>,
+    /// The budget finding's comparison, named before any result: the smallest N at which
+    /// `compare[0]` (a budget strategy) has a significantly lower test MSE than `compare[1]`
+    /// (a Table I strategy of the study, typically a label-free one), seed-paired.
+    pub compare: [Strategy; 2],
+}
+
+impl Default for BudgetConfig {
+    /// No budget curve.
+    fn default() -> Self {
+        Self {
+            sizes: Vec::new(),
+            strategies: vec![Strategy::Finetuned, Strategy::FinetunedFlipped],
+            archs: vec![Arch::PilotNet],
+            compare: [Strategy::FinetunedFlipped, Strategy::SourceFlipped],
+        }
+    }
 }
 
 /// The domain-adaptation baselines of the study (`[adapt]`): which strategies beyond the
@@ -451,6 +571,14 @@ impl Default for ExperimentConfig {
                 ],
                 ..AdaptConfig::default()
             },
+            budget: BudgetConfig {
+                sizes: vec![
+                    BudgetSize::Frames(50),
+                    BudgetSize::Frames(150),
+                    BudgetSize::Frames(500),
+                ],
+                ..BudgetConfig::default()
+            },
         }
     }
 }
@@ -489,6 +617,11 @@ impl ExperimentConfig {
             adapt: AdaptConfig {
                 resnet18: vec![Strategy::AdaBn],
                 ..d.adapt.clone()
+            },
+            budget: BudgetConfig {
+                sizes: vec![BudgetSize::Frames(20), BudgetSize::Frames(60)],
+                strategies: vec![Strategy::FinetunedFlipped],
+                ..d.budget.clone()
             },
             ..d
         }
@@ -604,6 +737,26 @@ impl ExperimentConfig {
             && let Err(reason) = check_seeds(&dr.routes)
         {
             return bad("drive.routes".into(), format!("{:?}", dr.routes), &reason);
+        }
+        let b = &self.budget;
+        if let Err(reason) = check_budget(&b.sizes) {
+            return bad("budget.sizes".into(), format!("{:?}", b.sizes), &reason);
+        }
+        for s in &b.strategies {
+            if !s.uses_target_labels() || !(s.finetunes() || *s == Strategy::Joint) {
+                return bad(
+                    "budget.strategies".into(),
+                    s.to_string(),
+                    "is not a label-using strategy: list finetuned, finetuned-flipped, l2-sp or joint",
+                );
+            }
+        }
+        if !b.sizes.is_empty() && !b.strategies.contains(&b.compare[0]) {
+            return bad(
+                "budget.compare".into(),
+                b.compare[0].to_string(),
+                "the first strategy of the comparison must be one of budget.strategies",
+            );
         }
         let a = &self.adapt;
         for arch in Arch::ALL {

@@ -14,7 +14,7 @@ use steerlab_spec::Arch;
 
 use crate::config::ExperimentConfig;
 use crate::layout::files;
-use crate::plan::{PlannedRun, plan};
+use crate::plan::{PlannedRun, budget_plan, plan};
 use crate::strategy::{Method, Side};
 
 /// What a job does.
@@ -44,6 +44,8 @@ pub enum DataJob {
     Target,
     /// The held-out left-hand routes.
     Test,
+    /// The label-budget subsets of the target train split, per seed and size.
+    Budget,
 }
 
 impl DataJob {
@@ -53,6 +55,7 @@ impl DataJob {
             DataJob::Source => "source",
             DataJob::Target => "target",
             DataJob::Test => "test",
+            DataJob::Budget => "budget",
         }
     }
 }
@@ -133,6 +136,16 @@ impl DataPaths {
             target,
             test,
         }
+    }
+
+    /// The subset of `size` labelled target train frames drawn for `seed`:
+    /// `data/budget/seed-<s>/n-<N>.steer`.
+    pub fn budget(seed: u64, size: crate::BudgetSize) -> String {
+        format!(
+            "{}/budget/seed-{seed}/n-{}.steer",
+            files::DATA_DIR,
+            size.label()
+        )
     }
 }
 
@@ -307,6 +320,67 @@ impl Graph {
                 finals.push(drive);
             }
         }
+        let budget = budget_plan(cfg);
+        if !budget.is_empty() {
+            push(
+                &mut jobs,
+                "data-budget".into(),
+                JobKind::Data(DataJob::Budget),
+                vec!["data-target".into()],
+                serde_json::json!({"sizes": to_value(&cfg.budget.sizes), "seeds": cfg.seeds}),
+            );
+        }
+        for r in &budget {
+            let method = r.strategy.recipe().method;
+            let mut deps = vec!["data-budget".to_string()];
+            if r.data == Side::Source {
+                deps.push("data-source".into());
+            }
+            if let Some(init) = &r.init {
+                let from = runs
+                    .iter()
+                    .find(|p| &p.dir() == init)
+                    .expect("a budget run starts from a Table I run");
+                deps.push(run_job_id("train", from));
+            }
+            let train = run_job_id("train", r);
+            let mut inputs = serde_json::json!({
+                "arch": r.arch.to_string(),
+                "strategy": r.strategy.to_string(),
+                "budget": r.budget.map(|b| b.label()),
+                "hyper": to_value(&r.hyper),
+                "seed": r.seed,
+                "precision": to_value(&cfg.precision),
+            });
+            if method != Method::Supervised {
+                inputs["adapt"] = adapt_inputs(cfg, r);
+            }
+            push(&mut jobs, train.clone(), JobKind::Train(r.clone()), deps, inputs);
+            let eval = run_job_id("eval", r);
+            push(
+                &mut jobs,
+                eval.clone(),
+                JobKind::Eval(r.clone()),
+                vec![train.clone(), test_job.into(), "data-target".into()],
+                serde_json::json!({"eval_batch": cfg.eval_batch}),
+            );
+            finals.push(eval);
+            if !cfg.drive.routes.is_empty() {
+                let drive = run_job_id("drive", r);
+                push(
+                    &mut jobs,
+                    drive.clone(),
+                    JobKind::Drive(r.clone()),
+                    vec![train],
+                    serde_json::json!({
+                        "domain": "left-hand",
+                        "drive": to_value(&cfg.drive),
+                        "conditions": to_value(&cfg.target.conditions),
+                    }),
+                );
+                finals.push(drive);
+            }
+        }
         push(
             &mut jobs,
             "report".into(),
@@ -407,7 +481,14 @@ mod tests {
         // 4 + 4 PilotNet and 4 + 1 ResNet-18 runs per seed, each trained, evaluated,
         // explained and driven.
         let n = (8 + 5) * cfg.seeds.len();
-        assert_eq!(g.jobs.len(), 3 + 4 * n + 1);
+        // The budget curve: its data job, and train, eval and drive of each of its runs.
+        let budget = 1 + 3 * budget_plan(&cfg).len();
+        assert_eq!(g.jobs.len(), 3 + 4 * n + budget + 1);
+        let b = g.get("train-pilotnet-finetuned-flipped-b20-s2").unwrap();
+        assert_eq!(
+            b.deps,
+            ["data-budget", "train-pilotnet-source-flipped-s2"]
+        );
         let ff = g.get("train-pilotnet-finetuned-flipped-s2").unwrap();
         assert_eq!(ff.deps, ["data-target", "train-pilotnet-source-flipped-s2"]);
         // The from-scratch baselines read the target frames too; AdaBN and L2-SP start from
@@ -465,8 +546,9 @@ mod tests {
             );
         }
         // The PilotNet cells of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp) × 2
-        // seeds × (train, eval, saliency, drive), and the report.
-        assert_eq!(changed.len(), 3 * 2 * 4 + 1, "{changed:?}");
+        // seeds × (train, eval, saliency, drive), the budget runs (2 sizes × 2 seeds × train,
+        // eval, drive) and the report.
+        assert_eq!(changed.len(), 3 * 2 * 4 + 2 * 2 * 3 + 1, "{changed:?}");
         // A baseline's own setting redoes its cell only.
         let mut d = a.clone();
         d.adapt.coral_lambda = 0.5;

@@ -13,23 +13,24 @@
 //!   report/          index.html and its figures
 //! ```
 //!
-//! The layout leaves room for what later versions add inside a cell's folder: label-budget
-//! variants (`runs/<arch>-<strategy>-b<N>/seed-<s>/`) and closed-loop drives of a run
-//! (`…/drive/`).
+//! The runs of the label-budget curve are `runs/<arch>-<strategy>-b<N>/seed-<s>/`
+//! (`-ball`: the whole target train split), their subsets of the target train split
+//! `data/budget/seed-<s>/n-<N>.steer`; a run's closed-loop drives are in `…/drive/`.
 
 use std::path::Path;
 
 use serde::{Deserialize, Serialize};
 use steerlab_spec::Arch;
 
-use crate::config::ExperimentConfig;
+use crate::config::{BudgetSize, ExperimentConfig};
 use crate::error::StudyError;
 use crate::strategy::Strategy;
 
-/// The version of `results.json`'s schema. Version 2 keeps every seed of a cell
-/// ([`Row::seeds`]) and names the test set ([`Results::test`]); version 1 (one seed per cell,
-/// also a file without the field) is read and converted ([`Results::read`]).
-pub const SCHEMA_VERSION: u32 = 2;
+/// The version of `results.json`'s schema. Version 3 adds the label-budget curve
+/// ([`Results::budget`]); version 2 keeps every seed of a cell ([`Row::seeds`]) and names the
+/// test set ([`Results::test`]) and reads as version 3 without a curve; version 1 (one seed
+/// per cell, also a file without the field) is read and converted ([`Results::read`]).
+pub const SCHEMA_VERSION: u32 = 3;
 
 /// File and folder names of an experiment folder.
 pub mod files {
@@ -68,6 +69,12 @@ pub mod files {
 /// `<arch>-<strategy>`.
 pub fn run_name(arch: Arch, strategy: Strategy) -> String {
     format!("{arch}-{strategy}")
+}
+
+/// `<arch>-<strategy>-b<N>` (`-ball` for the whole train split): a run of the label-budget
+/// curve.
+pub fn budget_run_name(arch: Arch, strategy: Strategy, budget: BudgetSize) -> String {
+    format!("{arch}-{strategy}-b{}", budget.label())
 }
 
 /// `runs/<arch>-<strategy>/seed-<seed>`, relative to the experiment folder.
@@ -119,6 +126,37 @@ pub struct Results {
     pub constant_baseline_mse_deg2: f64,
     /// Table I rows: one per (architecture, strategy), each with every seed.
     pub rows: Vec<Row>,
+    /// The label-budget curve: one row per (architecture, strategy, budget), each with every
+    /// seed (absent without `[budget]` sizes).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub budget: Vec<BudgetRow>,
+}
+
+/// One point of the label-budget curve: a strategy of an architecture trained on `frames`
+/// labelled target frames, every seed's model.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BudgetRow {
+    /// Architecture.
+    pub arch: Arch,
+    /// Strategy.
+    pub strategy: Strategy,
+    /// The budget as configured (`50`, `"all"`).
+    pub size: BudgetSize,
+    /// Labelled target frames it trained on (every target label it read).
+    pub frames: usize,
+    /// Every seed's model, in the config's seed order (attention columns empty).
+    pub seeds: Vec<SeedRow>,
+}
+
+impl BudgetRow {
+    /// The seeds' values of `f` as a [`Row`] would give them.
+    pub fn as_row(&self) -> Row {
+        Row {
+            arch: self.arch,
+            strategy: self.strategy,
+            seeds: self.seeds.clone(),
+        }
+    }
 }
 
 impl Results {
@@ -366,6 +404,7 @@ mod v1 {
                         }],
                     })
                     .collect(),
+                budget: Vec::new(),
             }
         }
     }

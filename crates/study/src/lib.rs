@@ -17,6 +17,7 @@
 #![deny(missing_docs)]
 
 pub mod attention;
+pub mod budget;
 pub mod config;
 pub mod error;
 pub mod jobs;
@@ -25,9 +26,9 @@ pub mod markers;
 pub mod plan;
 pub mod strategy;
 
-pub use config::{AdaptConfig, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, PerArch, TestRoutes,
+pub use config::{AdaptConfig, BudgetConfig, BudgetSize, parse_budget, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, PerArch, TestRoutes,
     parse_seeds,};
 pub use error::StudyError;
-pub use layout::{DataInfo, Results, RouteDrive, Row, SeedRow, Summary};
-pub use plan::{PlannedRun, plan};
+pub use layout::{BudgetRow, DataInfo, Results, RouteDrive, Row, SeedRow, Summary};
+pub use plan::{PlannedRun, budget_plan, plan};
 pub use strategy::{Method, Side, Stage, Strategy};

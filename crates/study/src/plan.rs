@@ -3,7 +3,7 @@
 
 use steerlab_spec::Arch;
 
-use crate::config::{ExperimentConfig, Hyper};
+use crate::config::{BudgetSize, ExperimentConfig, Hyper};
 use crate::layout;
 use crate::strategy::{Side, Stage, Strategy};
 
@@ -26,12 +26,18 @@ pub struct PlannedRun {
     pub init: Option<String>,
     /// The training seed.
     pub seed: u64,
+    /// The label budget of a run of the budget curve (`None`: a Table I run).
+    pub budget: Option<BudgetSize>,
 }
 
 impl PlannedRun {
-    /// `<arch>-<strategy>`, the cell's name in logs and figures.
+    /// `<arch>-<strategy>` (a budget run: `<arch>-<strategy>-b<N>`), the cell's name in logs
+    /// and figures.
     pub fn name(&self) -> String {
-        layout::run_name(self.arch, self.strategy)
+        match self.budget {
+            None => layout::run_name(self.arch, self.strategy),
+            Some(b) => layout::budget_run_name(self.arch, self.strategy, b),
+        }
     }
 
     /// `<arch>-<strategy>/seed-<s>`, the run's name in logs and job ids.
@@ -41,8 +47,41 @@ impl PlannedRun {
 
     /// The run folder relative to the experiment folder ([`layout::run_dir`]).
     pub fn dir(&self) -> String {
-        layout::run_dir(self.arch, self.strategy, self.seed)
+        format!("{}/{}/seed-{}", layout::files::RUNS_DIR, self.name(), self.seed)
     }
+}
+
+/// The runs of the label-budget curve of `cfg` (`[budget]`): per architecture of both
+/// `archs` and `budget.archs`, per seed, per budget strategy (in [`Strategy::ALL`]'s order),
+/// per size (in the config's order). A run starts from the Table I run its strategy starts
+/// from, of the same seed.
+pub fn budget_plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
+    let b = &cfg.budget;
+    let mut runs = Vec::new();
+    for &arch in cfg.archs.iter().filter(|a| b.archs.contains(a)) {
+        for &seed in &cfg.seeds {
+            for strategy in Strategy::ALL
+                .into_iter()
+                .filter(|s| b.strategies.contains(s))
+            {
+                let r = strategy.recipe();
+                for &size in &b.sizes {
+                    runs.push(PlannedRun {
+                        arch,
+                        strategy,
+                        stage: r.stage,
+                        data: r.data,
+                        flip: r.mirror,
+                        hyper: cfg.hyper(r.stage, arch),
+                        init: r.init.map(|from| layout::run_dir(arch, from, seed)),
+                        seed,
+                        budget: Some(size),
+                    });
+                }
+            }
+        }
+    }
+    runs
 }
 
 /// The strategies `cfg` runs for `arch`, in [`Strategy::ALL`]'s order: the paper's four and
@@ -72,6 +111,7 @@ pub fn plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
                     hyper: cfg.hyper(r.stage, arch),
                     init: r.init.map(|from| layout::run_dir(arch, from, seed)),
                     seed,
+                    budget: None,
                 });
             }
         }
@@ -82,6 +122,27 @@ pub fn plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_budget_curve_fine_tunes_from_the_seeds_source_models() {
+        let cfg = ExperimentConfig::quick();
+        let b = budget_plan(&cfg);
+        let dirs: Vec<String> = b.iter().map(PlannedRun::dir).collect();
+        assert_eq!(
+            dirs,
+            [
+                "runs/pilotnet-finetuned-flipped-b20/seed-1",
+                "runs/pilotnet-finetuned-flipped-b60/seed-1",
+                "runs/pilotnet-finetuned-flipped-b20/seed-2",
+                "runs/pilotnet-finetuned-flipped-b60/seed-2",
+            ]
+        );
+        assert_eq!(
+            b[2].init.as_deref(),
+            Some("runs/pilotnet-source-flipped/seed-2")
+        );
+        assert!(plan(&cfg).iter().all(|r| r.budget.is_none()));
+    }
 
     #[test]
     fn baselines_follow_the_papers_strategies_per_architecture() {

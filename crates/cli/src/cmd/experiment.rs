@@ -44,6 +44,16 @@ pub struct ExperimentArgs {
     /// Training seeds (overrides the config's `seeds`): a comma list `1,2,3` or a range `1..=5`.
     #[arg(long, value_parser = parse_seeds)]
     seeds: Option<Seeds>,
+    /// Label budgets of the budget curve (overrides `[budget] sizes`): frame counts and `all`,
+    /// e.g. `50,150,500,all`.
+    #[arg(long, value_parser = parse_budget)]
+    budget: Option<Budget>,
+    /// The strategies beyond the paper's four: `full` runs every domain-adaptation baseline
+    /// for both architectures and the budget curve of all four label-using strategies at
+    /// 50,150,500,all; `paper` runs none (the paper's four strategies only). Default: the
+    /// config's `[adapt]` and `[budget]`.
+    #[arg(long, value_enum)]
+    suite: Option<Suite>,
     /// Jobs run at once on this machine (default: cores ÷ threads_per_job); 1 runs them in
     /// this process, one after another.
     #[arg(long, value_parser = clap::value_parser!(u16).range(1..))]
@@ -90,6 +100,57 @@ enum JobCommand {
     },
 }
 
+/// `--suite`: which strategies beyond the paper's four a study runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum Suite {
+    /// The paper's four strategies only.
+    Paper,
+    /// Every baseline for both architectures, and the whole budget curve.
+    Full,
+}
+
+impl Suite {
+    fn apply(self, cfg: &mut ExperimentConfig) {
+        use steerlab_study::{AdaptConfig, BudgetSize, Strategy};
+        match self {
+            Suite::Paper => {
+                cfg.adapt.pilotnet.clear();
+                cfg.adapt.resnet18.clear();
+                cfg.budget.sizes.clear();
+            }
+            Suite::Full => {
+                let full = AdaptConfig::full();
+                cfg.adapt.pilotnet = full.pilotnet;
+                cfg.adapt.resnet18 = full.resnet18;
+                cfg.budget.sizes = vec![
+                    BudgetSize::Frames(50),
+                    BudgetSize::Frames(150),
+                    BudgetSize::Frames(500),
+                    BudgetSize::ALL,
+                ];
+                cfg.budget.strategies = vec![
+                    Strategy::Finetuned,
+                    Strategy::FinetunedFlipped,
+                    Strategy::Joint,
+                    Strategy::L2Sp,
+                ];
+                cfg.budget.archs = steerlab_nn::Arch::ALL.to_vec();
+                cfg.budget.compare = [Strategy::FinetunedFlipped, Strategy::Coral];
+            }
+        }
+    }
+}
+
+/// A `--budget` list.
+#[derive(Debug, Clone)]
+struct Budget(Vec<steerlab_study::BudgetSize>);
+
+fn parse_budget(s: &str) -> Result<Budget, String> {
+    steerlab_study::parse_budget(s)
+        .map(Budget)
+        .map_err(|e| e.reason)
+}
+
 /// A `--seeds` list.
 #[derive(Debug, Clone)]
 struct Seeds(Vec<u64>);
@@ -129,6 +190,14 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     if let Some(s) = a.seeds {
         cfg.seeds = s.0;
     }
+    if let Some(suite) = a.suite {
+        suite.apply(&mut cfg);
+    }
+    if let Some(b) = a.budget {
+        cfg.budget.sizes = b.0;
+    }
+    cfg.validate()
+        .map_err(|e| anyhow::anyhow!("invalid option: {e}"))?;
     if a.print_config {
         print!("{}", cfg.to_toml());
         return Ok(());

@@ -93,6 +93,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         fit_figures(results, &preds.found, &out, &mut c);
         histogram_figure(dir, results, &out, &mut c);
         driving_figures(dir, results, &out, &mut c);
+        budget_figures(results, &out, &mut c);
         findings = match crate::findings::answer(dir, results, &preds.found) {
             Ok(f) => Some(f),
             Err(e) => {
@@ -206,7 +207,8 @@ pub(crate) fn read_all_predictions(dir: &Path, results: &Results) -> AllPredicti
         found: BTreeMap::new(),
         unread: Vec::new(),
     };
-    for s in results.rows.iter().flat_map(|r| &r.seeds) {
+    let budget = results.budget.iter().flat_map(|r| &r.seeds);
+    for s in results.rows.iter().flat_map(|r| &r.seeds).chain(budget) {
         match read_predictions(&dir.join(&s.run).join(run_files::PREDICTIONS)) {
             Ok(x) => {
                 p.found.insert(s.run.clone(), x);
@@ -383,6 +385,35 @@ fn fit_figures(
 /// The closed-loop figures per architecture, where the models drove: the lateral offset over
 /// distance of each strategy's first seed on the first route, and autonomy against test MSE of
 /// every model, with the rank association in the caption.
+/// The label-budget curve's figures (test MSE, and autonomy where the models drove).
+fn budget_figures(results: &Results, out: &Path, c: &mut Collect) {
+    if results.budget.is_empty() {
+        return;
+    }
+    match crate::budget::budget_figures(results, out) {
+        Ok(paths) => {
+            for p in paths {
+                let file = p
+                    .file_name()
+                    .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+                let what = if file.starts_with("budget_mse") {
+                    "test MSE"
+                } else {
+                    "closed-loop autonomy"
+                };
+                let [a, b] = results.config.budget.compare;
+                c.figures.push(Figure {
+                    caption: format!(
+                        "Label budget (beyond the paper): {what} against the number N of labelled left-hand frames each label-using strategy was trained on (every label it read; the same number of optimiser steps at every N), mean and 95 % t interval over seeds; N = 0 is the model it starts from. Dashed: the study's models trained without target labels. The budget finding compares {a} with {b}, as named in [budget] before any result."
+                    ),
+                    file,
+                });
+            }
+        }
+        Err(e) => c.missing.push(format!("label-budget figures: {e:#}")),
+    }
+}
+
 fn driving_figures(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
     use crate::driving::{self, ModelPoints, OffsetTrace, Subset};
     let Some(&route) = results.config.drive.routes.first() else {
