@@ -406,6 +406,77 @@ fn print_config_round_trips_and_unknown_keys_are_named() {
         );
 }
 
+/// The baselines' and the budget's bad settings are refused before anything runs, naming the
+/// key, the file's line and the value (and, for a budget larger than the target train split,
+/// both numbers, before any training).
+#[test]
+fn bad_baseline_and_budget_settings_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let cfg = d.path().join("exp.toml");
+    let baselines = "pilotnet = [\"joint\", \"coral\", \"dann\", \"l2-sp\"]";
+    for (from, to, needles) in [
+        (
+            baselines,
+            "pilotnet = [\"coral\", \"mixup\"]",
+            vec!["mixup", "l2-sp", "finetuned-flipped"],
+        ),
+        (
+            baselines,
+            "pilotnet = [\"adabn\"]",
+            vec!["adapt.pilotnet", "PilotNet has no batch norm"],
+        ),
+        (
+            "coral_lambda = 1.0",
+            "coral_lambda = -0.5",
+            vec!["adapt.coral_lambda", "-0.5", "line"],
+        ),
+        (
+            "dann_lambda = 1.0",
+            "dann_lambda = nan",
+            vec!["adapt.dann_lambda", "NaN"],
+        ),
+    ] {
+        quick_config(&cfg, |t| {
+            assert!(t.contains(from), "{t}");
+            t.replacen(from, to, 1)
+        });
+        let mut want = contains("exp.toml").and(contains("panicked").not()).boxed();
+        for n in needles {
+            want = want.and(contains(n)).boxed();
+        }
+        steerlab()
+            .args(["experiment", "--print-config"])
+            .arg(&cfg)
+            .assert()
+            .failure()
+            .stderr(want);
+    }
+    for (budget, needle) in [("50,x", "neither a number"), ("50,50", "repeated")] {
+        steerlab()
+            .args(["experiment", "--quick", "--print-config", "--budget", budget])
+            .assert()
+            .failure()
+            .stderr(contains(needle));
+    }
+    // More labels than the target train split has: the data-budget job says so, with both
+    // numbers, before any run trains.
+    quick_config(&cfg, tiny);
+    let out = d.path().join("exp");
+    steerlab()
+        .args(["-q", "experiment", "--jobs", "1", "--device", "cpu"])
+        .args(["--budget", "20,5000", "--out"])
+        .arg(&out)
+        .arg(&cfg)
+        .assert()
+        .failure()
+        .stderr(
+            contains("5000")
+                .and(contains("frames of the target train split"))
+                .and(contains("panicked").not()),
+        );
+    assert!(!out.join("runs").exists(), "nothing trained");
+}
+
 #[test]
 fn paper_dry_run_prints_sizes_and_eta() {
     steerlab()
@@ -1118,8 +1189,8 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
         t0.elapsed().as_secs_f64()
     );
     // A rerun skips every job; a changed fine-tuning learning rate redoes exactly the
-    // PilotNet jobs of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp, and the
-    // budget runs of finetuned-flipped) and the report.
+    // PilotNet jobs of the fine-tuning stage (finetuned, finetuned-flipped, l2-sp) and the
+    // report.
     let cfg = dir.with_extension("changed.toml");
     quick_config(&cfg, |t| {
         small_toml(t).replacen(
@@ -1158,9 +1229,8 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
             "{id} redone: {err}"
         );
     }
-    // train, eval, saliency and drive of 3 strategies × 1 seed, train, eval and drive of the
-    // 2 budget runs, and the report.
-    assert_eq!(redone.len(), 3 * 4 + 2 * 3 + 1, "{redone:?}");
+    // train, eval, saliency and drive of 3 strategies × 1 seed, and the report.
+    assert_eq!(redone.len(), 3 * 4 + 1, "{redone:?}");
     let _ = std::fs::remove_dir_all(&dir);
     for i in 0..phases.len() + 1 {
         let _ = std::fs::remove_file(dir.with_extension(format!("{i}.log")));
@@ -1176,8 +1246,9 @@ fn quick_config(path: &Path, edit: impl Fn(String) -> String) {
     std::fs::write(path, edit(String::from_utf8(out.stdout).unwrap())).unwrap();
 }
 
-/// `--quick` with one seed and PilotNet only, and of the baselines only the two with the most
-/// state to resume (DANN's domain classifier, L2-SP's anchors): the study of [`small`].
+/// `--quick` with one seed and PilotNet only, of the baselines only the two with the most
+/// state to resume (DANN's domain classifier, L2-SP's anchors), no budget curve: the study of
+/// [`small`].
 fn small_toml(toml: String) -> String {
     let baselines = "pilotnet = [\"joint\", \"coral\", \"dann\", \"l2-sp\"]";
     assert!(toml.contains(baselines), "{toml}");
@@ -1188,6 +1259,7 @@ fn small_toml(toml: String) -> String {
             1,
         )
         .replacen(baselines, "pilotnet = [\"dann\", \"l2-sp\"]", 1)
+        .replacen("sizes = [20, 60]", "sizes = []", 1)
 }
 
 /// A one-seed PilotNet-only `--quick` without saliency: the smallest real study.

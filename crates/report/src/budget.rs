@@ -253,7 +253,7 @@ pub fn budget_figures(results: &Results, figures: &Path) -> Result<Vec<PathBuf>>
                 Metric::Autonomy => "autonomy",
             };
             let title = format!(
-                "{} · {what} against labelled target frames · mean and 95 % t interval over seeds",
+                "{} · {what} vs labelled target frames (mean, 95 % t interval over seeds)",
                 arch.display_name()
             );
             out.push(budget_figure(

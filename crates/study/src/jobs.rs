@@ -246,6 +246,18 @@ impl Graph {
         } else {
             "data-target"
         };
+        // The budget subsets come with the data, so a budget larger than the target train
+        // split fails before any training.
+        let budget = budget_plan(cfg);
+        if !budget.is_empty() {
+            push(
+                &mut jobs,
+                "data-budget".into(),
+                JobKind::Data(DataJob::Budget),
+                vec!["data-target".into()],
+                serde_json::json!({"sizes": to_value(&cfg.budget.sizes), "seeds": cfg.seeds}),
+            );
+        }
         let runs = plan(cfg);
         let mut finals = Vec::new();
         for r in &runs {
@@ -319,16 +331,6 @@ impl Graph {
                 );
                 finals.push(drive);
             }
-        }
-        let budget = budget_plan(cfg);
-        if !budget.is_empty() {
-            push(
-                &mut jobs,
-                "data-budget".into(),
-                JobKind::Data(DataJob::Budget),
-                vec!["data-target".into()],
-                serde_json::json!({"sizes": to_value(&cfg.budget.sizes), "seeds": cfg.seeds}),
-            );
         }
         for r in &budget {
             let method = r.strategy.recipe().method;
