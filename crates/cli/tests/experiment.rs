@@ -118,7 +118,12 @@ fn quick_experiment_fills_every_row_with_every_seed() {
             let trained: &[&str] = if r["strategy"] == "adabn" {
                 &["adabn.json"]
             } else {
-                &["config.toml", "metrics.csv", "timings.csv", "last.safetensors"]
+                &[
+                    "config.toml",
+                    "metrics.csv",
+                    "timings.csv",
+                    "last.safetensors",
+                ]
             };
             for f in trained
                 .iter()
@@ -453,7 +458,13 @@ fn bad_baseline_and_budget_settings_are_refused() {
     }
     for (budget, needle) in [("50,x", "neither a number"), ("50,50", "repeated")] {
         steerlab()
-            .args(["experiment", "--quick", "--print-config", "--budget", budget])
+            .args([
+                "experiment",
+                "--quick",
+                "--print-config",
+                "--budget",
+                budget,
+            ])
             .assert()
             .failure()
             .stderr(contains(needle));

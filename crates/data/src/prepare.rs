@@ -6,6 +6,13 @@
 //! ([`crate::select`]); decode and preprocess only the frames kept ([`crate::preprocess`],
 //! in parallel chunks, so memory stays flat); write them streaming to `.steer` with time-block
 //! splits ([`crate::split`]).
+//!
+//! **Unlabelled recordings** ([`PrepareOptions::unlabelled`]): a video without a steering log
+//! or a folder of image frames without a label file is read by
+//! [`crate::readers::read_unlabelled`] (image frames timed at `i / fps`, `fps` being
+//! `reader.source_fps`, else [`PrepareOptions::fps`]) and written with steering 0.0 and
+//! [`DatasetMeta::labelled`] `false`. Time ranges, resampling and splits work as for labelled
+//! data; selection by steering variation needs labels and is an error.
 
 use std::path::{Path, PathBuf};
 
@@ -16,6 +23,7 @@ use crate::error::{DataError, Result};
 use crate::preprocess::{PreprocessConfig, Preprocessor};
 use crate::readers::{
     Format, ImageRef, ReaderOptions, Recording, Sample, SequenceInfo, Skipped, read_recording,
+    read_unlabelled,
 };
 use crate::select::{SelectOptions, Selection, select_by_steering_variation};
 use crate::split::{Split, SplitOptions};
@@ -41,6 +49,9 @@ pub struct PrepareOptions {
     pub select: Option<SelectOptions>,
     /// Train / val / test split.
     pub split: SplitOptions,
+    /// Read the input as an unlabelled recording (a video without steering log, or a folder
+    /// of image frames without labels; see the module docs). `select` must then be `None`.
+    pub unlabelled: bool,
 }
 
 /// What [`prepare`] did, for the user.
@@ -82,7 +93,29 @@ pub fn prepare(
 ) -> Result<PrepareReport> {
     opts.preprocess.validate()?;
     opts.split.validate()?;
-    let rec = read_recording(input, opts.format, &opts.reader)?;
+    let rec = if opts.unlabelled {
+        if let Some(sel) = &opts.select {
+            return Err(DataError::option(
+                "select",
+                sel.count,
+                "selecting frames by steering variation needs steering labels, and an \
+                 unlabelled recording has none (its steering is stored as 0); subsample it \
+                 uniformly in time with --fps F instead",
+            ));
+        }
+        if let Some(fps) = opts.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+            return Err(DataError::option(
+                "fps",
+                fps,
+                "must be a positive number of frames per second",
+            ));
+        }
+        let mut reader = opts.reader.clone();
+        reader.source_fps = reader.source_fps.or(opts.fps);
+        read_unlabelled(input, opts.format, &reader)?
+    } else {
+        read_recording(input, opts.format, &opts.reader)?
+    };
     let read = rec.samples.len();
     let mut keep: Vec<usize> = (0..read).collect();
     let ts = |idx: &[usize]| {
@@ -129,6 +162,7 @@ pub fn prepare(
     let mut meta = DatasetMeta::yuv(opts.preprocess.clone(), rec.description.clone());
     meta.split = opts.split.clone();
     meta.has_lanes = keep.iter().any(|&i| rec.samples[i].lanes.is_some());
+    meta.labelled = rec.labelled;
     let (header, bad_images, frame_size) = write_frames(&rec, &keep, out, meta, opts, progress)?;
     let mut split_counts = [0usize; 3];
     let ds = crate::steer::SteerDataset::open_unverified(out)?;
@@ -164,7 +198,8 @@ fn decode_file(path: &Path, line: u64, label: &Path) -> std::result::Result<RgbI
     let err = |m: String| DataError::Image {
         path: path.into(),
         message: m,
-        referenced_by: Some((label.into(), line)),
+        // Line 0: no label file lists the image (unlabelled image frames).
+        referenced_by: (line > 0).then(|| (label.into(), line)),
     };
     let reader = image::ImageReader::open(path)
         .map_err(|e| err(format!("cannot open: {e}")))?
@@ -264,7 +299,7 @@ fn write_frames(
                             "image is {}×{} but the first frame is {}×{}: all frames of a recording must have one size",
                             dims.0, dims.1, want.0, want.1
                         ),
-                        referenced_by: Some((rec.label_file.clone(), s.line)),
+                        referenced_by: (s.line > 0).then(|| (rec.label_file.clone(), s.line)),
                     };
                     if opts.reader.skip_bad {
                         bad.push(Skipped {

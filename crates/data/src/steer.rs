@@ -103,6 +103,27 @@ pub struct DatasetMeta {
     pub split: SplitOptions,
     /// Whether per-frame ground-truth lanes are stored.
     pub has_lanes: bool,
+    /// Whether the frames carry steering labels. `false` for an unlabelled recording (video or
+    /// image frames without a steering log, `steerlab prepare --unlabelled`): its
+    /// `steering_deg` section holds 0.0 for every frame (the format requires finite values)
+    /// and means nothing. The header key `labelled` is written only when `false`, so labelled
+    /// files keep the header they had before the key existed and every file without the key
+    /// reads as labelled.
+    #[serde(
+        default = "labelled_default",
+        skip_serializing_if = "is_labelled_default"
+    )]
+    pub labelled: bool,
+}
+
+/// [`DatasetMeta::labelled`] of a header without the key: labelled.
+fn labelled_default() -> bool {
+    true
+}
+
+/// Whether [`DatasetMeta::labelled`] has its default (`true`), so that the key is left out.
+fn is_labelled_default(labelled: &bool) -> bool {
+    *labelled
 }
 
 impl DatasetMeta {
@@ -118,6 +139,7 @@ impl DatasetMeta {
             source_frame_size: None,
             split: SplitOptions::default(),
             has_lanes: false,
+            labelled: true,
         }
     }
 
@@ -256,6 +278,15 @@ impl SteerWriter {
             return Err(DataError::Invalid(format!(
                 "frame {}: steering_deg {} / timestamp_s {} must be finite",
                 self.written, rec.steering_deg, rec.timestamp_s
+            )));
+        }
+        if !self.meta.labelled && rec.steering_deg != 0.0 {
+            return Err(DataError::Invalid(format!(
+                "{}: frame {}: steering_deg {} in an unlabelled dataset (meta.labelled = false \
+                 stores 0.0 for every frame)",
+                self.path.display(),
+                self.written,
+                rec.steering_deg
             )));
         }
         self.write(image)?;
@@ -544,6 +575,15 @@ impl SteerDataset {
                 steering[i]
             )));
         }
+        if !m.labelled {
+            if let Some(i) = steering.iter().position(|&v| v != 0.0) {
+                return Err(bad(format!(
+                    "frame {i}: steering_deg {} in an unlabelled dataset (`labelled` false), \
+                     which stores 0.0 for every frame",
+                    steering[i]
+                )));
+            }
+        }
         Ok(Self {
             path: path.to_path_buf(),
             map,
@@ -571,6 +611,13 @@ impl SteerDataset {
         &self.header.meta
     }
 
+    /// Whether the frames carry steering labels ([`DatasetMeta::labelled`]). For an
+    /// unlabelled recording [`SteerDataset::steering_deg`] is 0.0 everywhere and means
+    /// nothing: train, evaluate or select by steering only on labelled data.
+    pub fn is_labelled(&self) -> bool {
+        self.header.meta.labelled
+    }
+
     /// Number of frames.
     pub fn len(&self) -> usize {
         self.header.count as usize
@@ -588,7 +635,8 @@ impl SteerDataset {
         &self.map[off..off + fb]
     }
 
-    /// Steering angles (degrees, positive = left) of all frames.
+    /// Steering angles (degrees, positive = left) of all frames; 0.0 everywhere, meaning
+    /// nothing, when the dataset is unlabelled ([`SteerDataset::is_labelled`]).
     pub fn steering_deg(&self) -> &[f32] {
         &self.steering
     }
@@ -668,8 +716,8 @@ fn read_vec<T, const N: usize>(bytes: &[u8], f: fn([u8; N]) -> T) -> Vec<T> {
 }
 
 /// Writes the frames `indices` of `src` (in that order) to a new `.steer` file `out`, with
-/// splits assigned anew by `split` over the kept frames; images, labels and lanes are copied
-/// unchanged. This is how a selection (`--select`) is applied to an already packed recording.
+/// splits assigned anew by `split` over the kept frames; images, labels, lanes and whether the
+/// frames are labelled ([`DatasetMeta::labelled`]) are copied unchanged. This is how a selection (`--select`) is applied to an already packed recording.
 pub fn write_subset(
     src: &SteerDataset,
     indices: &[usize],
@@ -743,5 +791,188 @@ mod subset_tests {
         assert_eq!(b.meta().source, "subset");
         assert!(b.splits().contains(&Split::Test));
         assert!(write_subset(&src, &[99], &q, &split, "x").is_err());
+    }
+}
+
+#[cfg(test)]
+mod labelled_tests {
+    use super::*;
+
+    /// Writes `n` frames of 4×2 pixels with `meta` and `steering(i)`; returns the file's bytes.
+    fn write(path: &Path, meta: DatasetMeta, n: u8, steering: impl Fn(u8) -> f32) -> Vec<u8> {
+        let mut w = SteerWriter::create(path, meta).unwrap();
+        for i in 0..n {
+            let rec = FrameRecord {
+                steering_deg: steering(i),
+                timestamp_s: i as f64 * 0.1,
+                sequence_id: 0,
+                speed_mps: None,
+                lanes: None,
+            };
+            w.push(&[i; 24], &rec).unwrap();
+        }
+        w.finish().unwrap();
+        std::fs::read(path).unwrap()
+    }
+
+    fn small_meta() -> DatasetMeta {
+        let pre = PreprocessConfig {
+            width: 4,
+            height: 2,
+            ..PreprocessConfig::default()
+        };
+        DatasetMeta::yuv(pre, "t")
+    }
+
+    /// The JSON header bytes of a `.steer` file.
+    fn header_bytes(b: &[u8]) -> &[u8] {
+        let off = u64::from_le_bytes(b[16..24].try_into().unwrap()) as usize;
+        let len = u64::from_le_bytes(b[24..32].try_into().unwrap()) as usize;
+        &b[off..off + len]
+    }
+
+    #[test]
+    fn labelled_header_bytes_are_unchanged() {
+        let d = tempfile::tempdir().unwrap();
+        let b = write(&d.path().join("a.steer"), small_meta(), 2, |i| i as f32);
+        // Byte for byte what the writer produced before `labelled` existed: no such key.
+        let want = format!(
+            r#"{{
+  "count": 2,
+  "meta": {{
+    "height": 2,
+    "width": 4,
+    "channels": 3,
+    "color_space": "yuv-bt601-full",
+    "preprocessing": {{
+      "crop_top_px": 400,
+      "reference_height_px": 1200,
+      "width": 4,
+      "height": 2,
+      "filter": "area"
+    }},
+    "source": "t",
+    "source_frame_size": null,
+    "split": {{
+      "fractions": [
+        0.7,
+        0.15,
+        0.15
+      ],
+      "block_s": 30.0
+    }},
+    "has_lanes": false
+  }},
+  "sections": {{
+    "images": {{
+      "offset": 64,
+      "len": 48
+    }},
+    "steering_deg": {{
+      "offset": 112,
+      "len": 8
+    }},
+    "timestamp_s": {{
+      "offset": 120,
+      "len": 16
+    }},
+    "sequence_id": {{
+      "offset": 136,
+      "len": 8
+    }},
+    "split": {{
+      "offset": 144,
+      "len": 2
+    }},
+    "speed_mps": {{
+      "offset": 152,
+      "len": 8
+    }},
+    "lanes": null
+  }},
+  "writer": "steerlab {}"
+}}"#,
+            env!("CARGO_PKG_VERSION")
+        );
+        assert_eq!(std::str::from_utf8(header_bytes(&b)).unwrap(), want);
+        let ds = SteerDataset::open(d.path().join("a.steer")).unwrap();
+        assert!(ds.is_labelled() && ds.meta().labelled);
+        assert_eq!(ds.steering_deg(), &[0.0, 1.0]);
+    }
+
+    #[test]
+    fn header_without_the_key_reads_as_labelled() {
+        let mut json: serde_json::Value = serde_json::to_value(small_meta()).unwrap();
+        assert!(
+            json.get("labelled").is_none(),
+            "labelled meta writes no key"
+        );
+        let meta: DatasetMeta = serde_json::from_value(json.clone()).unwrap();
+        assert!(meta.labelled);
+        json["labelled"] = false.into();
+        let meta: DatasetMeta = serde_json::from_value(json.clone()).unwrap();
+        assert!(!meta.labelled);
+        json["labelled"] = true.into();
+        let meta: DatasetMeta = serde_json::from_value(json).unwrap();
+        assert!(meta.labelled);
+    }
+
+    #[test]
+    fn unlabelled_flag_round_trips_and_survives_subsets() {
+        let d = tempfile::tempdir().unwrap();
+        let mut meta = small_meta();
+        meta.labelled = false;
+        let p = d.path().join("u.steer");
+        let b = write(&p, meta, 6, |_| 0.0);
+        let json: serde_json::Value = serde_json::from_slice(header_bytes(&b)).unwrap();
+        assert_eq!(json["meta"]["labelled"], serde_json::Value::Bool(false));
+        let ds = SteerDataset::open(&p).unwrap();
+        assert!(!ds.is_labelled());
+        assert_eq!(ds.steering_deg(), &[0.0; 6]);
+        assert_eq!(ds.frame(3, true).steering_deg, 0.0);
+
+        let q = d.path().join("sub.steer");
+        write_subset(&ds, &[1, 2, 5], &q, &SplitOptions::default(), "subset").unwrap();
+        let sub = SteerDataset::open(&q).unwrap();
+        assert!(!sub.is_labelled());
+        assert_eq!(sub.len(), 3);
+        assert_eq!(sub.image(2), &[5u8; 24]);
+
+        // A labelled source stays labelled.
+        let l = d.path().join("l.steer");
+        write(&l, small_meta(), 3, |i| i as f32);
+        let src = SteerDataset::open(&l).unwrap();
+        let r = d.path().join("lsub.steer");
+        write_subset(&src, &[0, 2], &r, &SplitOptions::default(), "subset").unwrap();
+        let lsub = SteerDataset::open(&r).unwrap();
+        assert!(lsub.is_labelled());
+        assert!(
+            !String::from_utf8_lossy(header_bytes(&std::fs::read(&r).unwrap()))
+                .contains("labelled")
+        );
+    }
+
+    #[test]
+    fn unlabelled_steering_must_be_zero() {
+        let d = tempfile::tempdir().unwrap();
+        let mut meta = small_meta();
+        meta.labelled = false;
+        let p = d.path().join("u.steer");
+        let mut w = SteerWriter::create(&p, meta).unwrap();
+        let rec = FrameRecord {
+            steering_deg: 2.5,
+            timestamp_s: 0.0,
+            sequence_id: 0,
+            speed_mps: None,
+            lanes: None,
+        };
+        let e = w.push(&[0; 24], &rec).unwrap_err().to_string();
+        assert!(
+            e.contains("u.steer")
+                && e.contains("frame 0")
+                && e.contains("2.5")
+                && e.contains("unlabelled"),
+            "{e}"
+        );
     }
 }

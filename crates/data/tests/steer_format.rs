@@ -418,6 +418,26 @@ fn inconsistent_headers_are_rejected() {
     expect_err(d, "hlen.steer", &long, "lies outside");
 }
 
+/// `meta.labelled`: absent (every labelled file) or `true` reads as labelled; `false` on a file
+/// whose angles are not all 0.0 is rejected, naming the frame and value.
+#[test]
+fn labelled_key_is_checked() {
+    let (dir, _, bytes) = sample(false);
+    let d = dir.path();
+    let (hoff, hlen) = header_span(&bytes);
+    let header: serde_json::Value = serde_json::from_slice(&bytes[hoff..hoff + hlen]).unwrap();
+    assert!(header["meta"].get("labelled").is_none());
+    let explicit = patch_header(&bytes, |h| h["meta"]["labelled"] = true.into());
+    let p = d.join("explicit.steer");
+    std::fs::write(&p, &explicit).unwrap();
+    assert!(SteerDataset::open(&p).unwrap().is_labelled());
+    let claims = patch_header(&bytes, |h| h["meta"]["labelled"] = false.into());
+    let e = expect_err(d, "claims.steer", &claims, "in an unlabelled dataset");
+    assert!(e.contains("frame 0") && e.contains("-14.625"), "{e}");
+    let not_bool = patch_header(&bytes, |h| h["meta"]["labelled"] = "no".into());
+    expect_err(d, "notbool.steer", &not_bool, "header is not valid");
+}
+
 /// A crafted header whose frame size overflows `usize` must be an error, not a panic
 /// (regression: the product was once computed unchecked).
 #[test]

@@ -227,9 +227,10 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
         let size = planned.budget.expect("a budget run has a budget");
         let seed_row = read_seed_row(cfg, dir, &planned)?;
         let subset = open(dir, &DataPaths::budget(planned.seed, size))?;
-        match budget.iter_mut().find(|r| {
-            r.arch == planned.arch && r.strategy == planned.strategy && r.size == size
-        }) {
+        match budget
+            .iter_mut()
+            .find(|r| r.arch == planned.arch && r.strategy == planned.strategy && r.size == size)
+        {
             Some(r) => r.seeds.push(seed_row),
             None => budget.push(BudgetRow {
                 arch: planned.arch,

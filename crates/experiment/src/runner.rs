@@ -97,8 +97,7 @@ pub(crate) fn adabn_run(
     let frames = target.indices(Split::Train);
     let report = steerlab_nn::adapt::adapt_batch_norm(&model, target, &frames)
         .with_context(|| format!("AdaBN of {name} on {}", target.path().display()))?;
-    std::fs::create_dir_all(&run_dir)
-        .with_context(|| format!("creating {}", run_dir.display()))?;
+    std::fs::create_dir_all(&run_dir).with_context(|| format!("creating {}", run_dir.display()))?;
     steerlab_nn::save_checkpoint(run_dir.join(run_files::BEST), &model, None, &meta.state)?;
     let json = serde_json::json!({
         "strategy": planned.strategy.to_string(),
@@ -277,7 +276,14 @@ pub(crate) fn dataset(
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<PathBuf> {
     if let Some(p) = &c.steer {
-        SteerDataset::open(p).with_context(|| format!("reading {}", p.display()))?;
+        let d = SteerDataset::open(p).with_context(|| format!("reading {}", p.display()))?;
+        if !d.is_labelled() {
+            bail!(
+                "{}: [{}] steer has no steering labels (an unlabelled recording); the study trains on the source's labels and fine-tunes and evaluates on the target's, so both sides need labelled recordings",
+                p.display(),
+                side.as_str()
+            );
+        }
         return Ok(p.clone());
     }
     let name = side.as_str();

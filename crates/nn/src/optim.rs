@@ -240,7 +240,12 @@ impl Adam {
         tch::no_grad(|| {
             for p in self.params.iter_mut().filter(|p| p.l2) {
                 let w0 = find(&p.name).expect("checked above");
-                p.anchor = Some(w0.detach().to_device(p.var.device()).to_kind(p.var.kind()).copy());
+                p.anchor = Some(
+                    w0.detach()
+                        .to_device(p.var.device())
+                        .to_kind(p.var.kind())
+                        .copy(),
+                );
             }
         });
         Ok(())

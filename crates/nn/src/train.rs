@@ -629,6 +629,7 @@ pub fn train_adapted(
     }
     let splits = Splits::of(data)?;
     let target_side = TargetSide::of(cfg, target)?;
+    check_labels(data, cfg, target)?;
     for name in [files::CONFIG, files::LAST] {
         if run_dir.join(name).exists() {
             return Err(NnError::RunFolder {
@@ -925,6 +926,33 @@ impl Splits {
     }
 }
 
+/// Refuses training on a file without steering labels (an unlabelled recording, e.g. prepared
+/// with `--unlabelled`) where the labels would be read: the training data always, the target
+/// data of joint training. CORAL and DANN read only the target's images.
+fn check_labels(
+    data: &SteerDataset,
+    cfg: &TrainConfig,
+    target: Option<&SteerDataset>,
+) -> Result<()> {
+    let refuse = |d: &SteerDataset, why: &str| NnError::InvalidConfig {
+        key: "data".into(),
+        value: d.path().display().to_string(),
+        reason: format!(
+            "has no steering labels (an unlabelled recording): {why}; unlabelled frames can only be the target of coral, dann or adabn"
+        ),
+    };
+    if !data.is_labelled() {
+        return Err(refuse(data, "training learns from its data's labels"));
+    }
+    if let (Some(a), Some(t)) = (cfg.adapt, target)
+        && a.method.uses_target_labels()
+        && !t.is_labelled()
+    {
+        return Err(refuse(t, "joint training reads the target labels"));
+    }
+    Ok(())
+}
+
 /// The target dataset of an adapted run and its train (and, for joint training, val) indices.
 struct TargetSide<'a> {
     data: &'a SteerDataset,
@@ -1218,8 +1246,7 @@ impl Run<'_> {
                 let streamed;
                 let chunk: &[usize] = if stream {
                     let start = (epoch * batches + b) * src_bs as u64;
-                    streamed =
-                        stream_items(&self.splits.train, seed, PURPOSE_ORDER, start, src_bs);
+                    streamed = stream_items(&self.splits.train, seed, PURPOSE_ORDER, start, src_bs);
                     &streamed
                 } else {
                     let lo = b as usize * bs;

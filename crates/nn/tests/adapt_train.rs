@@ -70,10 +70,17 @@ fn coral_and_dann_never_read_a_target_label_and_joint_does() {
         let (a, b) = (run("0", &zeros), run("1000", &thousands));
         let same = |f: &str| read(&a.join(f)) == read(&b.join(f));
         if method.uses_target_labels() {
-            assert!(!same(files::BEST), "joint training must learn from the labels");
+            assert!(
+                !same(files::BEST),
+                "joint training must learn from the labels"
+            );
         } else {
             for f in [files::BEST, files::LAST, files::METRICS] {
-                assert!(same(f), "{}: {f} depends on the target labels", method.as_str());
+                assert!(
+                    same(f),
+                    "{}: {f} depends on the target labels",
+                    method.as_str()
+                );
             }
             // The record of the run names the target file (and so differs).
             let rc = RunConfig::read(&a).unwrap();
@@ -134,7 +141,9 @@ fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
         }
     }
     // DANN's classifier is in `last` (to resume) but not in `best`, which loads as a model.
-    let last = steerlab_nn::safetensors::SafeTensorsFile::read(dir.path().join("dann-a/last.safetensors")).unwrap();
+    let last =
+        steerlab_nn::safetensors::SafeTensorsFile::read(dir.path().join("dann-a/last.safetensors"))
+            .unwrap();
     assert!(last.tensors().keys().any(|k| k == "domain.fc1.weight"));
     let (_, meta) = load_model(dir.path().join("dann-a").join(files::BEST), Device::Cpu).unwrap();
     assert_eq!(meta.model.arch, Arch::PilotNet);
@@ -165,8 +174,7 @@ fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
     let other = ModelConfig::new(Arch::PilotNet).init(Device::Cpu).unwrap();
     tch::no_grad(|| {
         for (n, v) in other.var_store().variables() {
-            v.shallow_clone()
-                .copy_(&model.var_store().variables()[&n]);
+            v.shallow_clone().copy_(&model.var_store().variables()[&n]);
         }
     });
     let alpha = 0.3;
@@ -174,14 +182,25 @@ fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
     let ys = Tensor::rand([4, 1], (Kind::Float, Device::Cpu));
 
     // A: the optimiser's L2-SP.
-    let mut a = Adam::new(model.var_store(), AdamConfig::default().with_lr(0.01).with_l2(alpha)).unwrap();
+    let mut a = Adam::new(
+        model.var_store(),
+        AdamConfig::default().with_lr(0.01).with_l2(alpha),
+    )
+    .unwrap();
     a.anchor_to(&start).unwrap();
     a.zero_grad();
-    model.forward_t(&xs, false).mse_loss(&ys, tch::Reduction::Mean).backward();
+    model
+        .forward_t(&xs, false)
+        .mse_loss(&ys, tch::Reduction::Mean)
+        .backward();
     a.step();
 
     // B: no L2 in the optimiser, the penalty in the loss through autograd.
-    let mut b = Adam::new(other.var_store(), AdamConfig::default().with_lr(0.01).with_l2(0.0)).unwrap();
+    let mut b = Adam::new(
+        other.var_store(),
+        AdamConfig::default().with_lr(0.01).with_l2(0.0),
+    )
+    .unwrap();
     b.zero_grad();
     let regularised: std::collections::HashMap<String, Tensor> = other
         .named_variables()
@@ -189,7 +208,9 @@ fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
         .filter(|(n, t)| steerlab_nn::optim::is_regularised(n, &t.size()))
         .collect();
     let start_map: std::collections::HashMap<String, Tensor> = start.into_iter().collect();
-    let loss = other.forward_t(&xs, false).mse_loss(&ys, tch::Reduction::Mean)
+    let loss = other
+        .forward_t(&xs, false)
+        .mse_loss(&ys, tch::Reduction::Mean)
         + l2_sp_penalty(&regularised, &start_map, alpha).unwrap();
     loss.backward();
     b.step();
@@ -217,10 +238,17 @@ fn adabn_writes_the_target_statistics_into_batch_norm() {
     assert_eq!(report.frames, idx.len());
     assert_eq!((report.passes, report.layers), (1, 20));
     // bn1 normalises conv1 of the frames: its running statistics are theirs.
-    let b = SteeringBatcher::new(Device::Cpu).batch_indices(&tgt, &idx, false).unwrap();
-    let conv1 = b
-        .images
-        .conv2d(&vars["conv1.weight"], None::<Tensor>, [2, 2], [3, 3], [1, 1], 1);
+    let b = SteeringBatcher::new(Device::Cpu)
+        .batch_indices(&tgt, &idx, false)
+        .unwrap();
+    let conv1 = b.images.conv2d(
+        &vars["conv1.weight"],
+        None::<Tensor>,
+        [2, 2],
+        [3, 3],
+        [1, 1],
+        1,
+    );
     let (mean, var) = batch_norm_statistics(&conv1).unwrap();
     // Differences relative to the activations' scale (their largest standard deviation and
     // variance): the means are near 0, and the two convolutions (channels-last inside the
@@ -239,11 +267,16 @@ fn adabn_writes_the_target_statistics_into_batch_norm() {
         vars["bn1.running_mean"].narrow(0, 0, 3),
         mean.narrow(0, 0, 3)
     );
-    assert!(vars["fc.weight"].equal(&weight_before), "AdaBN changes no weight");
+    assert!(
+        vars["fc.weight"].equal(&weight_before),
+        "AdaBN changes no weight"
+    );
 
     // PilotNet has no batch norm: a clear error, not a silent no-op.
     let pilot = ModelConfig::new(Arch::PilotNet).init(Device::Cpu).unwrap();
-    let e = adapt_batch_norm(&pilot, &tgt, &idx).unwrap_err().to_string();
+    let e = adapt_batch_norm(&pilot, &tgt, &idx)
+        .unwrap_err()
+        .to_string();
     assert!(e.contains("PilotNet has no batch-norm"), "{e}");
 }
 
@@ -253,8 +286,16 @@ fn bad_adaptation_settings_are_refused_with_the_key() {
     let tgt = target(&dir.path().join("t.steer"), 20, 4, 0.0);
     let opts = TrainOptions::default();
     let err = |cfg: &TrainConfig, t: Option<&SteerDataset>, init: Option<Init>, name: &str| {
-        train_adapted(cfg, &source, t, dir.path().join(name), init, &opts, &mut |_| {})
-            .unwrap_err()
+        train_adapted(
+            cfg,
+            &source,
+            t,
+            dir.path().join(name),
+            init,
+            &opts,
+            &mut |_| {},
+        )
+        .unwrap_err()
     };
     for (lambda, name) in [(-1.0, "neg"), (f64::NAN, "nan"), (f64::INFINITY, "inf")] {
         let mut cfg = adapted(AdaptMethod::Coral);

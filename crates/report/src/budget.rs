@@ -98,8 +98,8 @@ pub fn curve(results: &Results, arch: Arch, metric: Metric) -> (Vec<BudgetLine>,
         // the source model).
         let start = s.starts_from().unwrap_or(Strategy::Source);
         if rows.iter().any(|r| r.strategy == s)
-            && let Some(p) = row(results, arch, start)
-                .and_then(|r| mean_interval(&values(&r.seeds, metric)))
+            && let Some(p) =
+                row(results, arch, start).and_then(|r| mean_interval(&values(&r.seeds, metric)))
         {
             points.push((0.0, p.0, p.1, p.2));
         }
@@ -221,7 +221,11 @@ pub fn budget_figure(
                 )
                 .ctx(&path)?;
             chart
-                .draw_series(l.points.iter().map(|p| Circle::new((p.0, p.1), 6, c.filled())))
+                .draw_series(
+                    l.points
+                        .iter()
+                        .map(|p| Circle::new((p.0, p.1), 6, c.filled())),
+                )
                 .ctx(&path)?;
         }
         root.present().ctx(&path)?;
@@ -289,19 +293,33 @@ mod tests {
         let lines = vec![
             BudgetLine {
                 label: "finetuned".into(),
-                points: vec![(0.0, 2.5, 2.3, 2.7), (50.0, 2.2, 2.0, 2.4), (150.0, 1.9, 1.7, 2.1)],
+                points: vec![
+                    (0.0, 2.5, 2.3, 2.7),
+                    (50.0, 2.2, 2.0, 2.4),
+                    (150.0, 1.9, 1.7, 2.1),
+                ],
             },
             BudgetLine {
                 label: "finetuned-flipped".into(),
-                points: vec![(0.0, 2.4, 1.7, 3.1), (50.0, 1.8, 1.5, 2.1), (150.0, 1.5, 1.3, 1.7)],
+                points: vec![
+                    (0.0, 2.4, 1.7, 3.1),
+                    (50.0, 1.8, 1.5, 2.1),
+                    (150.0, 1.5, 1.3, 1.7),
+                ],
             },
         ];
         let refs = vec![Reference {
             label: "coral (no target labels)".into(),
             value: 2.1,
         }];
-        let p = budget_figure(&lines, &refs, Metric::Mse, "budget", &dir.path().join("b.png"))
-            .unwrap();
+        let p = budget_figure(
+            &lines,
+            &refs,
+            Metric::Mse,
+            "budget",
+            &dir.path().join("b.png"),
+        )
+        .unwrap();
         let img = image::open(&p).unwrap();
         assert_eq!((img.width(), img.height()), FIGURE_SIZE);
         let e = budget_figure(&[], &refs, Metric::Mse, "t", &dir.path().join("c.png"))

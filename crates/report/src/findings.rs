@@ -635,7 +635,7 @@ fn budget_finding(
             first = Some(p.frames);
         }
         clauses.push((
-            i.clone(),
+            *i,
             format!(
                 "N = {}: {:.3} vs {:.3} deg², {:+.3} [{:+.3}, {:+.3}], {}",
                 p.frames,

@@ -37,8 +37,8 @@
 #![deny(missing_docs)]
 
 mod bars;
-mod canvas;
 pub mod budget;
+mod canvas;
 pub mod colormap;
 pub mod driving;
 mod error;

@@ -33,11 +33,11 @@ pub fn block_order(blocks: usize, seed: u64) -> Vec<usize> {
         h.update(b"steerlab budget");
         h.update(seed.to_le_bytes());
         h.update((b as u64).to_le_bytes());
-        h.finalize()
+        h.finalize().to_vec()
     };
-    let mut order: Vec<(usize, _)> = (0..blocks).map(|b| (b, key(b))).collect();
-    order.sort_by(|a, b| a.1.cmp(&b.1));
-    order.into_iter().map(|(b, _)| b).collect()
+    let mut order: Vec<usize> = (0..blocks).collect();
+    order.sort_by_cached_key(|&b| key(b));
+    order
 }
 
 /// The first `n` frames of the blocks taken in `order` (each block's frames in time order, the
@@ -73,7 +73,11 @@ mod tests {
         // One whole block and the first half of the next, in time order.
         let whole = &blocks[order[0]];
         assert!(whole.iter().all(|i| small.contains(i)));
-        let part: Vec<usize> = small.iter().copied().filter(|i| !whole.contains(i)).collect();
+        let part: Vec<usize> = small
+            .iter()
+            .copied()
+            .filter(|i| !whole.contains(i))
+            .collect();
         assert_eq!(part, blocks[order[1]][..5]);
         assert_eq!(nested_subset(&blocks, &order, 60).len(), 60);
     }

@@ -107,9 +107,10 @@ pub fn parse_budget(s: &str) -> Result<Vec<BudgetSize>, ConfigError> {
         let size = if t == "all" {
             BudgetSize::ALL
         } else {
-            BudgetSize::Frames(t.parse::<usize>().map_err(|_| {
-                bad(format!("{t:?} is neither a number of frames nor `all`"))
-            })?)
+            BudgetSize::Frames(
+                t.parse::<usize>()
+                    .map_err(|_| bad(format!("{t:?} is neither a number of frames nor `all`")))?,
+            )
         };
         out.push(size);
     }

@@ -166,7 +166,9 @@ fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
     let a = &cfg.adapt;
     match r.strategy.recipe().method {
         Method::Coral => serde_json::json!({"coral_lambda": a.coral_lambda}),
-        Method::Dann => serde_json::json!({"dann_lambda": a.dann_lambda, "dann_hidden": a.dann_hidden}),
+        Method::Dann => {
+            serde_json::json!({"dann_lambda": a.dann_lambda, "dann_hidden": a.dann_hidden})
+        }
         Method::Joint => serde_json::json!({"joint_target_share": a.joint_target_share}),
         Method::L2Sp => serde_json::json!({"l2_sp_alpha": a.l2_sp_alpha}),
         Method::AdaBn | Method::Supervised => serde_json::json!({}),
@@ -292,7 +294,13 @@ impl Graph {
             if method != Method::Supervised {
                 inputs["adapt"] = adapt_inputs(cfg, r);
             }
-            push(&mut jobs, train.clone(), JobKind::Train(r.clone()), deps, inputs);
+            push(
+                &mut jobs,
+                train.clone(),
+                JobKind::Train(r.clone()),
+                deps,
+                inputs,
+            );
             let eval = run_job_id("eval", r);
             push(
                 &mut jobs,
@@ -357,7 +365,13 @@ impl Graph {
             if method != Method::Supervised {
                 inputs["adapt"] = adapt_inputs(cfg, r);
             }
-            push(&mut jobs, train.clone(), JobKind::Train(r.clone()), deps, inputs);
+            push(
+                &mut jobs,
+                train.clone(),
+                JobKind::Train(r.clone()),
+                deps,
+                inputs,
+            );
             let eval = run_job_id("eval", r);
             push(
                 &mut jobs,
@@ -487,10 +501,7 @@ mod tests {
         let budget = 1 + 3 * budget_plan(&cfg).len();
         assert_eq!(g.jobs.len(), 3 + 4 * n + budget + 1);
         let b = g.get("train-pilotnet-finetuned-flipped-b20-s2").unwrap();
-        assert_eq!(
-            b.deps,
-            ["data-budget", "train-pilotnet-source-flipped-s2"]
-        );
+        assert_eq!(b.deps, ["data-budget", "train-pilotnet-source-flipped-s2"]);
         let ff = g.get("train-pilotnet-finetuned-flipped-s2").unwrap();
         assert_eq!(ff.deps, ["data-target", "train-pilotnet-source-flipped-s2"]);
         // The from-scratch baselines read the target frames too; AdaBN and L2-SP start from
@@ -543,7 +554,9 @@ mod tests {
             .collect();
         for id in &changed {
             assert!(
-                id.contains("pilotnet-finetuned") || id.contains("pilotnet-l2-sp") || *id == "report",
+                id.contains("pilotnet-finetuned")
+                    || id.contains("pilotnet-l2-sp")
+                    || *id == "report",
                 "{id} changed"
             );
         }
@@ -563,7 +576,11 @@ mod tests {
             .map(|(x, _)| x.id.as_str())
             .collect();
         assert_eq!(changed.len(), 2 * 4 + 1, "{changed:?}");
-        assert!(changed.iter().all(|id| id.contains("coral") || *id == "report"));
+        assert!(
+            changed
+                .iter()
+                .all(|id| id.contains("coral") || *id == "report")
+        );
         let mut c = a.clone();
         c.threads_per_job = 2;
         let gc = Graph::of(&c);

@@ -26,8 +26,10 @@ pub mod markers;
 pub mod plan;
 pub mod strategy;
 
-pub use config::{AdaptConfig, BudgetConfig, BudgetSize, parse_budget, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, PerArch, TestRoutes,
-    parse_seeds,};
+pub use config::{
+    AdaptConfig, AttentionConfig, BudgetConfig, BudgetSize, DataConfig, DriveConfig,
+    ExperimentConfig, Hyper, PerArch, TestRoutes, parse_budget, parse_seeds,
+};
 pub use error::StudyError;
 pub use layout::{BudgetRow, DataInfo, Results, RouteDrive, Row, SeedRow, Summary};
 pub use plan::{PlannedRun, budget_plan, plan};

@@ -47,7 +47,12 @@ impl PlannedRun {
 
     /// The run folder relative to the experiment folder ([`layout::run_dir`]).
     pub fn dir(&self) -> String {
-        format!("{}/{}/seed-{}", layout::files::RUNS_DIR, self.name(), self.seed)
+        format!(
+            "{}/{}/seed-{}",
+            layout::files::RUNS_DIR,
+            self.name(),
+            self.seed
+        )
     }
 }
 

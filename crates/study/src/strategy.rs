@@ -248,8 +248,12 @@ impl Strategy {
     /// Fig. 1: the fine-tuning data, if it fine-tunes.
     pub fn finetuning_data(self) -> Option<&'static str> {
         match self {
-            Strategy::AdaBn => Some("left-hand train frames, unlabelled: batch-norm statistics only"),
-            Strategy::L2Sp => Some("left-hand (target) train split, L2 towards the pretrained weights"),
+            Strategy::AdaBn => {
+                Some("left-hand train frames, unlabelled: batch-norm statistics only")
+            }
+            Strategy::L2Sp => {
+                Some("left-hand (target) train split, L2 towards the pretrained weights")
+            }
             _ => self.finetunes().then_some("left-hand (target) train split"),
         }
     }
@@ -259,7 +263,9 @@ impl Strategy {
         match self {
             Strategy::Joint => Some("left-hand train split, labelled, mixed into every batch"),
             Strategy::Coral => Some("left-hand train frames, unlabelled: CORAL on the features"),
-            Strategy::Dann => Some("left-hand train frames, unlabelled: domain classifier, gradient reversal"),
+            Strategy::Dann => {
+                Some("left-hand train frames, unlabelled: domain classifier, gradient reversal")
+            }
             _ => None,
         }
     }
@@ -301,9 +307,19 @@ mod tests {
             assert_eq!(serde_json::to_string(&s).unwrap(), format!("\"{s}\""));
         }
         let e = "fine-tuned".parse::<Strategy>().unwrap_err().to_string();
-        assert!(e.contains("l2-sp") && e.contains("finetuned-flipped"), "{e}");
-        assert_eq!(Strategy::ALL.len(), Strategy::PAPER.len() + Strategy::BEYOND_PAPER.len());
-        assert!(Strategy::AdaBn.check_arch(steerlab_spec::Arch::PilotNet).is_err());
+        assert!(
+            e.contains("l2-sp") && e.contains("finetuned-flipped"),
+            "{e}"
+        );
+        assert_eq!(
+            Strategy::ALL.len(),
+            Strategy::PAPER.len() + Strategy::BEYOND_PAPER.len()
+        );
+        assert!(
+            Strategy::AdaBn
+                .check_arch(steerlab_spec::Arch::PilotNet)
+                .is_err()
+        );
         assert!(!Strategy::Coral.uses_target_labels() && Strategy::Joint.uses_target_labels());
     }
 

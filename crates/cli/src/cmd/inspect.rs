@@ -84,27 +84,31 @@ pub fn run(a: InspectArgs, _ui: &Ui) -> Result<()> {
         "  splits     train {}, val {}, test {} ({} s blocks, target {:?})",
         counts[0], counts[1], counts[2], m.split.block_s, m.split.fractions
     );
-    let st = ds.steering_deg();
-    let sign = if a.mirrored { -1.0 } else { 1.0 };
-    let st: Vec<f32> = st.iter().map(|v| v * sign).collect();
-    let min = st.iter().cloned().fold(f32::INFINITY, f32::min);
-    let max = st.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
-    let mean = st.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
-    let sd = (st.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-    println!(
-        "  steering   min {min:.2}, mean {mean:.2}, sd {sd:.2}, max {max:.2} steering_deg (positive = left){}",
-        if a.mirrored { ", mirrored" } else { "" }
-    );
-    println!(
-        "  lanes      {}",
-        if m.has_lanes {
-            "ground truth stored"
-        } else {
-            "none"
-        }
-    );
-    println!("steering histogram (steering_deg):");
-    print!("{}", Histogram::symmetric_for(&st, a.bins)?.render_text(40));
+    let lanes = if m.has_lanes {
+        "ground truth stored"
+    } else {
+        "none"
+    };
+    if ds.is_labelled() {
+        let st = ds.steering_deg();
+        let sign = if a.mirrored { -1.0 } else { 1.0 };
+        let st: Vec<f32> = st.iter().map(|v| v * sign).collect();
+        let min = st.iter().cloned().fold(f32::INFINITY, f32::min);
+        let max = st.iter().cloned().fold(f32::NEG_INFINITY, f32::max);
+        let mean = st.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+        let sd = (st.iter().map(|&v| (v as f64 - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        println!(
+            "  steering   min {min:.2}, mean {mean:.2}, sd {sd:.2}, max {max:.2} steering_deg (positive = left){}",
+            if a.mirrored { ", mirrored" } else { "" }
+        );
+        println!("  lanes      {lanes}");
+        println!("steering histogram (steering_deg):");
+        print!("{}", Histogram::symmetric_for(&st, a.bins)?.render_text(40));
+    } else {
+        // The stored 0.0 angles mean nothing: no statistics, no histogram.
+        println!("  labels     none (unlabelled recording: steering is not recorded)");
+        println!("  lanes      {lanes}");
+    }
     let preview = a.preview.clone().unwrap_or_else(|| {
         let mut p = a.data.clone().into_os_string();
         p.push(".preview.png");

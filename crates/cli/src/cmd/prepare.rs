@@ -24,6 +24,8 @@ enum FormatArg {
     Udacity,
     /// Video file plus steering log.
     Video,
+    /// Folder of image frames without labels (with --unlabelled).
+    Frames,
 }
 
 /// Udacity cameras.
@@ -47,7 +49,9 @@ pub struct PrepareArgs {
     /// Rows cropped from the top of a 1200-row frame (scaled for other heights).
     #[arg(long, default_value_t = 400)]
     crop_top: u32,
-    /// Resample the recording to this frame rate.
+    /// Resample the recording to this frame rate. With --unlabelled and a folder of image
+    /// frames (and no --source-fps), also the rate the frames were taken at: frame i (in
+    /// file-name order) is at i / FPS seconds.
     #[arg(long)]
     fps: Option<f64>,
     /// Keep only these stretches: CSV with header `start_s,end_s[,label]`.
@@ -94,6 +98,11 @@ pub struct PrepareArgs {
     /// time goes back or jumps forward by more than this, seconds.
     #[arg(long, default_value_t = steerlab_data::readers::SESSION_GAP_S)]
     session_gap_s: f64,
+    /// The recording has no steering labels: a video without a steering log, or a folder of
+    /// image frames without a label file (then --fps is required). Steering is stored as 0
+    /// and the file is marked unlabelled; --select (which needs labels) is refused.
+    #[arg(long)]
+    unlabelled: bool,
     /// Output .steer file.
     #[arg(long, value_hint = ValueHint::FilePath)]
     out: PathBuf,
@@ -105,6 +114,8 @@ fn with_flag(e: DataError, a: &PrepareArgs) -> anyhow::Error {
     let flag = match &e {
         DataError::InvalidOption { key, value, .. } => match key.as_str() {
             "select.count" => Some(format!("--select {value} with --min-gap-s {}", a.min_gap_s)),
+            "select" => Some(format!("--select {value} with --unlabelled")),
+            "reader.source_fps" => Some(format!("--source-fps {value}")),
             "select.min_gap_s" => Some(format!("--min-gap-s {value}")),
             "split.fractions" => Some(format!("--split {:?}", a.split)),
             "split.block_s" => Some(format!("--block-s {value}")),
@@ -129,6 +140,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             FormatArg::Sullychen => Format::SullyChen,
             FormatArg::Udacity => Format::Udacity,
             FormatArg::Video => Format::Video,
+            FormatArg::Frames => Format::Frames,
         }),
         reader: ReaderOptions {
             norm_range_deg: a.norm_range_deg,
@@ -161,6 +173,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| with_flag(e, &a))?,
             block_s: a.block_s,
         },
+        unlabelled: a.unlabelled,
     };
     let bar = ui.bar(0, "prepare");
     let t0 = Instant::now();
@@ -188,6 +201,9 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
         report.header.meta.width,
         report.header.meta.height
     );
+    if !report.header.meta.labelled {
+        println!("labels: none (unlabelled recording: steering is not recorded, stored as 0)");
+    }
     if report.sequences.len() > 1 {
         println!(
             "sequences: {} (by sequence_id, or where the time goes back or jumps more than --session-gap-s {} s):",

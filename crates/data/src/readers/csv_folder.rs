@@ -182,6 +182,7 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         sequences,
         skipped: errors.skipped,
         video: None,
+        labelled: true,
     })
 }
 

@@ -7,6 +7,14 @@
 //! | [`Format::SullyChen`] (`data.txt`) | `12.jpg 3.24` or `12.jpg 3.24,2018-07-01 17:09:44:912` | steering-wheel degrees, positive = right in that dataset, so negated |
 //! | [`Format::Udacity`] (`driving_log.csv`) | no header: center,left,right,steering,throttle,brake,speed | normalised road-wheel angle, positive = right: `−v × norm_range_deg × steering_ratio` |
 //! | [`Format::Video`] | a video file (decoded by `ffmpeg`) + CSV log `timestamp_s,steering_deg` | as logged, linearly interpolated to frame times |
+//! | [`Format::Frames`] | a folder of image frames, no label file (only [`read_unlabelled`]) | none: unlabelled, steering 0.0 |
+//!
+//! **Unlabelled recordings** ([`read_unlabelled`], `steerlab prepare --unlabelled`): a video
+//! with no steering log, or a folder of image frames with no label file
+//! ([`frames`]). Frames are timed by the video's frame rate, or for image frames at `i / fps`
+//! in the natural order of their names; steering is 0.0 for every frame and
+//! [`Recording::labelled`] is `false` (and so is the `.steer` file's
+//! [`crate::steer::DatasetMeta::labelled`]).
 //!
 //! **Sequences.** Timestamps must increase within a sequence (drive). A generic CSV may say
 //! which sequence each frame belongs to (`sequence_id`); label files without one (Udacity,
@@ -25,6 +33,7 @@ use crate::error::{DataError, Result};
 use crate::lanes::FrameLanes;
 
 pub mod csv_folder;
+pub mod frames;
 pub mod sullychen;
 pub mod udacity;
 pub mod video;
@@ -59,6 +68,9 @@ pub enum Format {
     Udacity,
     /// Video file plus steering log.
     Video,
+    /// A folder of image frames without labels: an unlabelled recording, read only by
+    /// [`read_unlabelled`].
+    Frames,
 }
 
 impl std::fmt::Display for Format {
@@ -68,6 +80,7 @@ impl std::fmt::Display for Format {
             Format::SullyChen => "sullychen",
             Format::Udacity => "udacity",
             Format::Video => "video",
+            Format::Frames => "frames",
         })
     }
 }
@@ -277,6 +290,9 @@ pub struct Recording {
     pub video: Option<video::VideoInfo>,
     /// One-line description (format, path, conversion) for provenance.
     pub description: String,
+    /// Whether the samples carry steering labels; `false` for an unlabelled recording
+    /// ([`read_unlabelled`]), whose samples all have steering 0.0.
+    pub labelled: bool,
 }
 
 const VIDEO_EXTENSIONS: [&str; 7] = ["mp4", "mkv", "avi", "mov", "webm", "m4v", "h264"];
@@ -332,7 +348,9 @@ pub fn detect_format(input: &Path) -> Result<Format> {
             path: input.into(),
             message:
                 "no recording found: expected labels.csv (generic CSV), data.txt (SullyChen), \
-                      driving_log.csv (Udacity) or a video file with a steering log"
+                      driving_log.csv (Udacity) or a video file with a steering log; for a \
+                      recording without steering labels (a video or a folder of image frames), \
+                      pass --unlabelled"
                     .into(),
         }),
         _ => Err(DataError::Format {
@@ -372,6 +390,14 @@ pub fn read_recording(
         Format::SullyChen => sullychen::read(&in_dir("data.txt"), opts)?,
         Format::Udacity => udacity::read(&in_dir("driving_log.csv"), opts)?,
         Format::Video => video::read(input, opts)?,
+        Format::Frames => {
+            return Err(DataError::Format {
+                path: input.into(),
+                message: "a folder of image frames has no steering labels; pass --unlabelled \
+                          (and --fps F) to prepare it as an unlabelled recording"
+                    .into(),
+            });
+        }
     };
     tracing::info!(
         format = %rec.format,
@@ -379,6 +405,101 @@ pub fn read_recording(
         sequences = rec.sequences.len(),
         skipped = rec.skipped.len(),
         "read recording"
+    );
+    Ok(rec)
+}
+
+/// Reads `input` as an unlabelled recording (see the module docs): a video file with no
+/// steering log, a folder holding one video, or a folder of image frames timed at
+/// `i / opts.source_fps` ([`frames`]). `format` may force [`Format::Video`] or
+/// [`Format::Frames`]; the labelled formats are an error, and so is a steering log
+/// (`opts.steering_log`). A label file in the folder is ignored (with a warning).
+pub fn read_unlabelled(
+    input: &Path,
+    format: Option<Format>,
+    opts: &ReaderOptions,
+) -> Result<Recording> {
+    opts.validate()?;
+    if let Some(log) = &opts.steering_log {
+        return Err(DataError::Invalid(format!(
+            "{}: --steering-log {} gives steering labels, but the recording is read as \
+             unlabelled (--unlabelled); drop one of the two",
+            input.display(),
+            log.display()
+        )));
+    }
+    let rec = match format {
+        Some(Format::Video) => video::read_unlabelled(input)?,
+        Some(Format::Frames) => frames::read(input, opts)?,
+        Some(f) => {
+            return Err(DataError::Format {
+                path: input.into(),
+                message: format!(
+                    "format {f} is read with its labels; an unlabelled recording (--unlabelled) \
+                     is a video or a folder of image frames"
+                ),
+            });
+        }
+        None if input.is_file() => {
+            if !is_video(input) {
+                return Err(DataError::Format {
+                    path: input.into(),
+                    message: format!(
+                        "not a video file (expected .{}); an unlabelled recording \
+                         (--unlabelled) is a video or a folder of image frames",
+                        VIDEO_EXTENSIONS.join(", .")
+                    ),
+                });
+            }
+            video::read_unlabelled(input)?
+        }
+        None => {
+            if !input.is_dir() {
+                return Err(DataError::io(
+                    input,
+                    std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
+                ));
+            }
+            for name in ["labels.csv", "data.txt", "driving_log.csv"] {
+                if input.join(name).is_file() {
+                    tracing::warn!(
+                        "{}: ignoring the label file {name}: the recording is read as unlabelled \
+                         (--unlabelled)",
+                        input.display()
+                    );
+                }
+            }
+            let videos = video::videos_in(input)?;
+            let images = frames::images_in(input)?;
+            match (videos.len(), images.len()) {
+                (0, 0) => {
+                    return Err(DataError::Format {
+                        path: input.into(),
+                        message: format!(
+                            "no unlabelled recording found: expected a video file or image \
+                             frames (.{}) in this folder",
+                            frames::IMAGE_EXTENSIONS.join(", .")
+                        ),
+                    });
+                }
+                (0, _) => frames::read(input, opts)?,
+                (_, 0) => video::read_unlabelled(input)?,
+                (v, i) => {
+                    return Err(DataError::Format {
+                        path: input.into(),
+                        message: format!(
+                            "ambiguous input: {v} video file(s) and {i} image frames; pass the \
+                             video file as --input, or --format video|frames"
+                        ),
+                    });
+                }
+            }
+        }
+    };
+    tracing::info!(
+        format = %rec.format,
+        samples = rec.samples.len(),
+        "read unlabelled recording"
     );
     Ok(rec)
 }

@@ -11,6 +11,9 @@
 //!
 //! The input is the video file (log: `--steering-log`, else `<stem>.csv` beside it) or a folder
 //! holding one video (log: `--steering-log`, `<stem>.csv` or `steering.csv`).
+//!
+//! Without a log, [`read_unlabelled`] reads every frame as an unlabelled recording
+//! (`steerlab prepare --unlabelled`): same decoding and timing, steering 0.0.
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -236,7 +239,8 @@ fn find_log(input: &Path, video: &Path, opts: &ReaderOptions) -> Result<PathBuf>
     Err(DataError::Format {
         path: video.into(),
         message: format!(
-            "no steering log found (tried {}); pass --steering-log FILE (CSV timestamp_s,steering_deg)",
+            "no steering log found (tried {}); pass --steering-log FILE (CSV timestamp_s,steering_deg), \
+             or --unlabelled to prepare the video without steering labels",
             tried
                 .iter()
                 .map(|p| p.display().to_string())
@@ -321,8 +325,8 @@ pub fn interpolate(log: &[(f64, f64)], t: f64, max_gap_s: f64) -> Option<f64> {
     Some(s0 + (s1 - s0) * (t - t0) / (t1 - t0))
 }
 
-/// Reads a video recording.
-pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
+/// The video of `input`: the file itself, or the one video in a folder.
+fn video_of(input: &Path) -> Result<PathBuf> {
     let video = if input.is_dir() {
         let v = videos_in(input)?;
         match v.len() {
@@ -355,16 +359,69 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
             std::io::Error::new(std::io::ErrorKind::NotFound, "video not found"),
         ));
     }
-    let log_path = find_log(input, &video, opts)?;
-    let log = read_log(&log_path)?;
-    let mut info = probe(&video)?;
+    Ok(video)
+}
+
+/// [`probe`], counting the frames by decoding when the container does not say.
+fn probe_counted(video: &Path) -> Result<VideoInfo> {
+    let mut info = probe(video)?;
     if info.frames == 0 {
-        // Count by decoding (containers without packet counts).
         let mut dec = VideoFrames::open(&info)?;
         while dec.next_frame()?.is_some() {
             info.frames += 1;
         }
     }
+    Ok(info)
+}
+
+/// Reads a video without a steering log as an unlabelled recording: every frame, frame `i`
+/// at `i / fps` seconds, steering 0.0, [`Recording::labelled`] `false`. `input` is the video
+/// file or a folder holding one video.
+pub fn read_unlabelled(input: &Path) -> Result<Recording> {
+    let video = video_of(input)?;
+    let info = probe_counted(&video)?;
+    if info.frames == 0 {
+        return Err(DataError::Image {
+            path: video,
+            message: "the video has no frames".into(),
+            referenced_by: None,
+        });
+    }
+    let samples: Vec<Sample> = (0..info.frames)
+        .map(|i| Sample {
+            image: ImageRef::VideoFrame(i),
+            steering_deg: 0.0,
+            timestamp_s: i as f64 / info.fps,
+            sequence_id: 0,
+            speed_mps: None,
+            lanes: None,
+            line: 0,
+        })
+        .collect();
+    Ok(Recording {
+        format: Format::Video,
+        label_file: video.clone(),
+        description: format!(
+            "unlabelled video {} ({}×{}, {:.3} FPS, no steering log)",
+            video.display(),
+            info.width,
+            info.height,
+            info.fps
+        ),
+        sequences: super::sequence_infos(&samples, &[]),
+        samples,
+        skipped: Vec::new(),
+        video: Some(info),
+        labelled: false,
+    })
+}
+
+/// Reads a video recording.
+pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
+    let video = video_of(input)?;
+    let log_path = find_log(input, &video, opts)?;
+    let log = read_log(&log_path)?;
+    let info = probe_counted(&video)?;
     let mut skipped: Vec<Skipped> = Vec::new();
     let mut samples = Vec::new();
     for i in 0..info.frames {
@@ -404,6 +461,7 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
         samples,
         skipped,
         video: Some(info),
+        labelled: true,
     })
 }
 

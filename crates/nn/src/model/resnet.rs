@@ -148,7 +148,9 @@ impl Block {
     }
 
     fn forward(&self, xs: &Tensor, bn: BnMode, kind: Option<Kind>) -> Tensor {
-        let ys = bn.apply(&self.bn1, &conv_in(&self.conv1, xs, self.stride, 1, kind)).relu_();
+        let ys = bn
+            .apply(&self.bn1, &conv_in(&self.conv1, xs, self.stride, 1, kind))
+            .relu_();
         let mut ys = bn.apply(&self.bn2, &conv_in(&self.conv2, &ys, 1, 1, kind));
         let identity = match &self.downsample {
             Some((c, b)) => bn.apply(b, &conv_in(c, xs, self.stride, 0, kind)),

@@ -584,7 +584,9 @@ fn training_curves(
     let ran = |s: Strategy| {
         s != Strategy::AdaBn
             && results.map_or(s.is_papers(), |r| {
-                r.rows.iter().any(|row| row.arch == arch && row.strategy == s)
+                r.rows
+                    .iter()
+                    .any(|row| row.arch == arch && row.strategy == s)
             })
     };
     let pretrained = Strategy::ALL

@@ -198,7 +198,11 @@ fn strategies(h: &mut String, results: &Results) {
         );
         for &arch in &results.config.archs {
             let p = results.config.pretrain.get(arch);
-            let cell = if !results.rows.iter().any(|r| r.arch == arch && r.strategy == s) {
+            let cell = if !results
+                .rows
+                .iter()
+                .any(|r| r.arch == arch && r.strategy == s)
+            {
                 "—".to_string()
             } else if s == Strategy::AdaBn {
                 format!("{} ({}) + batch-norm statistics", p.epochs, p.lr)
