@@ -280,6 +280,86 @@ fn adabn_writes_the_target_statistics_into_batch_norm() {
     assert!(e.contains("PilotNet has no batch-norm"), "{e}");
 }
 
+/// `n` frames seeded by `seed` in an unlabelled `.steer` file (a recording without a steering
+/// log: its header says so, every angle is 0).
+fn unlabelled(path: &Path, n: usize, seed: u64) -> SteerDataset {
+    let mut meta = steerlab_data::DatasetMeta::yuv(Default::default(), "unlabelled test video");
+    meta.labelled = false;
+    meta.split = steerlab_data::SplitOptions {
+        fractions: [0.7, 0.15, 0.15],
+        block_s: 0.5,
+    };
+    let mut w = steerlab_data::SteerWriter::create(path, meta).unwrap();
+    for i in 0..n {
+        let rec = steerlab_data::FrameRecord {
+            steering_deg: 0.0,
+            timestamp_s: i as f64 * 0.1,
+            sequence_id: 0,
+            speed_mps: None,
+            lanes: None,
+        };
+        w.push(&common::frame(seed * 1_000_003 + i as u64).0, &rec)
+            .unwrap();
+    }
+    w.finish().unwrap();
+    SteerDataset::open(path).unwrap()
+}
+
+#[test]
+fn unlabelled_recordings_serve_only_the_unsupervised_methods() {
+    let _serial = serial();
+    let (dir, source) = common::tiny(40, 5);
+    let video = unlabelled(&dir.path().join("video.steer"), 30, 6);
+    assert!(!video.is_labelled());
+    let opts = TrainOptions::default();
+    let mut cfg = adapted(AdaptMethod::Coral);
+    cfg.epochs = 1;
+    train_adapted(
+        &cfg,
+        &source,
+        Some(&video),
+        dir.path().join("coral"),
+        None,
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap();
+    let joint = TrainConfig {
+        adapt: Some(AdaptConfig::new(AdaptMethod::Joint)),
+        ..cfg
+    };
+    let e = train_adapted(
+        &joint,
+        &source,
+        Some(&video),
+        dir.path().join("joint"),
+        None,
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("video.steer") && e.contains("no steering labels") && e.contains("joint"),
+        "{e}"
+    );
+    let plain = TrainConfig { adapt: None, ..cfg };
+    let e = train(
+        &plain,
+        &video,
+        dir.path().join("plain"),
+        None,
+        &opts,
+        &mut |_| {},
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        e.contains("video.steer") && e.contains("no steering labels"),
+        "{e}"
+    );
+}
+
 #[test]
 fn bad_adaptation_settings_are_refused_with_the_key() {
     let (dir, source) = common::tiny(40, 3);
