@@ -563,23 +563,15 @@ impl Default for ExperimentConfig {
             attention: AttentionConfig::default(),
             precision: PrecisionChoice::Auto,
             drive: DriveConfig::default(),
+            // What the default study's 6-minute share affords on a 2-core CPU at fp32: AdaBN
+            // for ResNet-18 (no training; a label-free adaptation against mirroring), about 4
+            // minutes. The from-scratch baselines cost 1.7–1.8 source pretrainings each and
+            // every budget run a fine-tuning, per seed (measured): `--suite full` runs them.
             adapt: AdaptConfig {
-                pilotnet: vec![
-                    Strategy::Joint,
-                    Strategy::Coral,
-                    Strategy::Dann,
-                    Strategy::L2Sp,
-                ],
+                resnet18: vec![Strategy::AdaBn],
                 ..AdaptConfig::default()
             },
-            budget: BudgetConfig {
-                sizes: vec![
-                    BudgetSize::Frames(50),
-                    BudgetSize::Frames(150),
-                    BudgetSize::Frames(500),
-                ],
-                ..BudgetConfig::default()
-            },
+            budget: BudgetConfig::default(),
         }
     }
 }
@@ -616,6 +608,12 @@ impl ExperimentConfig {
                 ..DriveConfig::default()
             },
             adapt: AdaptConfig {
+                pilotnet: vec![
+                    Strategy::Joint,
+                    Strategy::Coral,
+                    Strategy::Dann,
+                    Strategy::L2Sp,
+                ],
                 resnet18: vec![Strategy::AdaBn],
                 ..d.adapt.clone()
             },
