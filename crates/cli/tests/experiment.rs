@@ -90,7 +90,7 @@ fn quick_experiment_fills_every_row_with_every_seed() {
     assert!(table.contains("† Beyond the paper"), "{table}");
     let results: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
-    assert_eq!(results["schema_version"], 2);
+    assert_eq!(results["schema_version"], 3);
     assert_eq!(results["test"]["path"], "data/target-test.steer");
     assert_eq!(results["test_blocks"], 5, "one block per held-out route");
     let rows = results["rows"].as_array().unwrap();
@@ -433,7 +433,7 @@ fn bad_baseline_and_budget_settings_are_refused() {
         (
             "coral_lambda = 1.0",
             "coral_lambda = -0.5",
-            vec!["adapt.coral_lambda", "-0.5", "line"],
+            vec!["adapt.coral_lambda", "-0.5"],
         ),
         (
             "dann_lambda = 1.0",
@@ -446,6 +446,12 @@ fn bad_baseline_and_budget_settings_are_refused() {
             t.replacen(from, to, 1)
         });
         let mut want = contains("exp.toml").and(contains("panicked").not()).boxed();
+        if from.contains("lambda") {
+            // A bad value names the line of its key (`exp.toml:117: `).
+            want = want
+                .and(predicates::str::is_match(r"exp\.toml:\d+: ").unwrap())
+                .boxed();
+        }
         for n in needles {
             want = want.and(contains(n)).boxed();
         }
@@ -1055,8 +1061,19 @@ fn report_links_resolve_to_non_blank_figures() {
     // offline strategy also drives better.
     let findings = std::fs::read_to_string(dir.join("findings.md")).unwrap();
     let lines: Vec<&str> = findings.lines().filter(|l| l.starts_with("- ")).collect();
-    assert_eq!(lines.len(), 8, "{findings}");
+    // PilotNet: the paper's 3 questions, 6 of its baselines (coral and dann against mirroring
+    // and against source, l2-sp and joint against finetuned) and the budget question;
+    // ResNet-18: 3 and 2 of AdaBN; one offline-vs-driving finding each.
+    assert_eq!(lines.len(), 3 + 6 + 1 + 3 + 2 + 2, "{findings}");
     assert!(findings.contains("unadjusted, 95 % each") && findings.contains("fewer than 20"));
+    let (budget, lines): (Vec<&str>, Vec<&str>) = lines
+        .into_iter()
+        .partition(|l| l.starts_with("- (Beyond the paper, named before the results)"));
+    assert_eq!(budget.len(), 1, "{findings}");
+    assert!(
+        budget[0].contains("finetuned-flipped") && budget[0].contains("N = 20"),
+        "{findings}"
+    );
     let (offline_vs_driving, questions): (Vec<&str>, Vec<&str>) = lines
         .into_iter()
         .partition(|l| l.starts_with("- Does the better offline strategy also drive better?"));
@@ -1443,5 +1460,6 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
     let r: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(failing.join("results.json")).unwrap())
             .unwrap();
-    assert_eq!(r["rows"].as_array().unwrap().len(), 4);
+    // The paper's four and the small study's two baselines.
+    assert_eq!(r["rows"].as_array().unwrap().len(), 6);
 }

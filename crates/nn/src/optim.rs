@@ -156,13 +156,22 @@ impl Adam {
     /// running statistics and frozen variables are left out), moments zero, step 0.
     pub fn new(vs: &nn::VarStore, config: AdamConfig) -> Result<Self> {
         config.validate()?;
+        Ok(Self {
+            config,
+            step: 0,
+            params: Self::params_of(vs),
+        })
+    }
+
+    /// The trainable variables of `vs`, sorted by name, moments zero.
+    fn params_of(vs: &nn::VarStore) -> Vec<Param> {
         let mut vars: Vec<(String, Tensor)> = vs
             .variables()
             .into_iter()
             .filter(|(_, t)| t.requires_grad())
             .collect();
         vars.sort_by(|a, b| a.0.cmp(&b.0));
-        let params = tch::no_grad(|| {
+        tch::no_grad(|| {
             vars.into_iter()
                 .map(|(name, var)| Param {
                     l2: is_regularised(&name, &var.size()),
@@ -173,43 +182,23 @@ impl Adam {
                     var,
                 })
                 .collect()
-        });
-        Ok(Self {
-            config,
-            step: 0,
-            params,
         })
     }
 
     /// Adds the trainable variables of another store (e.g. DANN's domain classifier), under
     /// their names there, which must not clash with the variables already optimised.
     pub fn add_var_store(&mut self, vs: &nn::VarStore) -> Result<()> {
-        let mut vars: Vec<(String, Tensor)> = vs
-            .variables()
-            .into_iter()
-            .filter(|(_, t)| t.requires_grad())
-            .collect();
-        vars.sort_by(|a, b| a.0.cmp(&b.0));
-        for (name, _) in &vars {
-            if self.params.iter().any(|p| &p.name == name) {
-                return Err(NnError::OptimizerState {
-                    name: name.clone(),
-                    reason: "two optimised variables have this name".into(),
-                });
-            }
+        let added = Self::params_of(vs);
+        if let Some(p) = added
+            .iter()
+            .find(|p| self.params.iter().any(|q| q.name == p.name))
+        {
+            return Err(NnError::OptimizerState {
+                name: p.name.clone(),
+                reason: "two optimised variables have this name".into(),
+            });
         }
-        tch::no_grad(|| {
-            for (name, var) in vars {
-                self.params.push(Param {
-                    l2: is_regularised(&name, &var.size()),
-                    m: var.zeros_like(),
-                    v: var.zeros_like(),
-                    anchor: None,
-                    name,
-                    var,
-                });
-            }
-        });
+        self.params.extend(added);
         self.params.sort_by(|a, b| a.name.cmp(&b.name));
         Ok(())
     }

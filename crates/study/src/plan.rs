@@ -31,6 +31,29 @@ pub struct PlannedRun {
 }
 
 impl PlannedRun {
+    /// The run of `strategy`'s recipe for (`arch`, `seed`), with `cfg`'s hyper-parameters of
+    /// its stage, starting from the Table I run of the same seed its recipe names.
+    fn new(
+        cfg: &ExperimentConfig,
+        arch: Arch,
+        strategy: Strategy,
+        seed: u64,
+        budget: Option<BudgetSize>,
+    ) -> Self {
+        let r = strategy.recipe();
+        Self {
+            arch,
+            strategy,
+            stage: r.stage,
+            data: r.data,
+            flip: r.mirror,
+            hyper: cfg.hyper(r.stage, arch),
+            init: r.init.map(|from| layout::run_dir(arch, from, seed)),
+            seed,
+            budget,
+        }
+    }
+
     /// `<arch>-<strategy>` (a budget run: `<arch>-<strategy>-b<N>`), the cell's name in logs
     /// and figures.
     pub fn name(&self) -> String {
@@ -69,19 +92,8 @@ pub fn budget_plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
                 .into_iter()
                 .filter(|s| b.strategies.contains(s))
             {
-                let r = strategy.recipe();
                 for &size in &b.sizes {
-                    runs.push(PlannedRun {
-                        arch,
-                        strategy,
-                        stage: r.stage,
-                        data: r.data,
-                        flip: r.mirror,
-                        hyper: cfg.hyper(r.stage, arch),
-                        init: r.init.map(|from| layout::run_dir(arch, from, seed)),
-                        seed,
-                        budget: Some(size),
-                    });
+                    runs.push(PlannedRun::new(cfg, arch, strategy, seed, Some(size)));
                 }
             }
         }
@@ -106,18 +118,7 @@ pub fn plan(cfg: &ExperimentConfig) -> Vec<PlannedRun> {
     for &arch in &cfg.archs {
         for &seed in &cfg.seeds {
             for strategy in strategies(cfg, arch) {
-                let r = strategy.recipe();
-                runs.push(PlannedRun {
-                    arch,
-                    strategy,
-                    stage: r.stage,
-                    data: r.data,
-                    flip: r.mirror,
-                    hyper: cfg.hyper(r.stage, arch),
-                    init: r.init.map(|from| layout::run_dir(arch, from, seed)),
-                    seed,
-                    budget: None,
-                });
+                runs.push(PlannedRun::new(cfg, arch, strategy, seed, None));
             }
         }
     }
