@@ -384,14 +384,15 @@ pub fn association_sentence(a: &Association) -> String {
     )
 }
 
-/// "Does the better offline strategy also drive better?" for `arch`: among the fine-tuned
-/// strategies, the one of lower mean test MSE against the other in closed loop, with the
-/// associations. `None` when the architecture has no two fine-tuned rows that drove.
+/// "Does the better offline strategy also drive better?" for `arch`: of the paper's two
+/// fine-tuned strategies, the one of lower mean test MSE against the other in closed loop,
+/// with the associations (over every strategy the study ran). `None` when the architecture
+/// has not both fine-tuned rows, or they did not drive.
 pub fn offline_vs_driving(results: &Results, arch: Arch) -> Option<String> {
     let tuned: Vec<&Row> = results
         .rows
         .iter()
-        .filter(|r| r.arch == arch && r.strategy.finetunes())
+        .filter(|r| r.arch == arch && r.strategy.finetunes() && r.strategy.is_papers())
         .collect();
     let [x, y] = tuned[..] else { return None };
     let mse = |r: &Row| r.summary(|s| Some(s.mse_deg2)).map(|s| s.mean);
