@@ -41,7 +41,7 @@ fn noise(a: u64, b: u64, c: u64) -> f64 {
     (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0
 }
 
-/// The error scale of each strategy (in `Strategy::ALL` order): fine-tuning clearly beats the
+/// The error scale of each strategy (in `Strategy::PAPER` order): fine-tuning clearly beats the
 /// source model, while finetuned and finetuned-flipped differ by less than their seeds do.
 const SCALE: [f64; 4] = [1.0, 1.1, 0.5, 0.5];
 
@@ -83,7 +83,7 @@ fn fixture_with(dir: &Path, archs: &[Arch], seeds: &[u64], routes: u32) -> Resul
     let frames = test.indices(Split::Test);
     let mut rows = Vec::new();
     for (a, &arch) in archs.iter().enumerate() {
-        for (k, strategy) in Strategy::ALL.into_iter().enumerate() {
+        for (k, strategy) in Strategy::PAPER.into_iter().enumerate() {
             let mut row = Row {
                 arch,
                 strategy,
@@ -413,7 +413,7 @@ fn a_run_without_validation_frames_keeps_its_training_curve() {
 fn with_drives(dir: &Path, results: &mut Results, routes: &[u64]) {
     results.config.drive.routes = routes.to_vec();
     for row in &mut results.rows {
-        let k = Strategy::ALL
+        let k = Strategy::PAPER
             .iter()
             .position(|&s| s == row.strategy)
             .unwrap() as u64;
