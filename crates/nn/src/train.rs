@@ -719,6 +719,24 @@ fn initial_model(cfg: &TrainConfig, init: Option<&Init>, device: Device) -> Resu
     Ok(model)
 }
 
+/// The run's Adam over `model` (at its starting weights: L2-SP anchors there) and, for DANN,
+/// the domain classifier it also trains.
+fn optimiser(
+    cfg: &TrainConfig,
+    model: &SteeringModel,
+    device: Device,
+) -> Result<(Adam, Option<Classifier>)> {
+    let mut adam = Adam::new(model.var_store(), cfg.adam_config())?;
+    if cfg.l2_sp {
+        adam.anchor_to(&model.named_variables())?;
+    }
+    let classifier = Classifier::new(cfg, model, device)?;
+    if let Some(c) = &classifier {
+        adam.add_var_store(&c.vs)?;
+    }
+    Ok((adam, classifier))
+}
+
 /// Trains `model` (fresh from [`initial_model`]) from epoch 1.
 #[allow(clippy::too_many_arguments)]
 fn start<'a>(
@@ -731,14 +749,7 @@ fn start<'a>(
     opts: &TrainOptions<'_>,
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary> {
-    let mut adam = Adam::new(model.var_store(), resolved.adam_config())?;
-    if resolved.l2_sp {
-        adam.anchor_to(&model.named_variables())?;
-    }
-    let classifier = Classifier::new(&resolved, &model, opts.device)?;
-    if let Some(c) = &classifier {
-        adam.add_var_store(&c.vs)?;
-    }
+    let (adam, classifier) = optimiser(&resolved, &model, opts.device)?;
     let state = TrainState {
         seed: resolved.seed,
         rng_state: serde_json::to_value(Progress::new()).expect("plain struct"),
@@ -848,14 +859,7 @@ pub fn resume_adapted(
         tch::manual_seed(cfg.seed as i64);
         cfg.model_config().init(opts.device)?
     };
-    let mut adam = Adam::new(model.var_store(), cfg.adam_config())?;
-    if cfg.l2_sp {
-        adam.anchor_to(&model.named_variables())?;
-    }
-    let classifier = Classifier::new(&cfg, &model, opts.device)?;
-    if let Some(c) = &classifier {
-        adam.add_var_store(&c.vs)?;
-    }
+    let (mut adam, classifier) = optimiser(&cfg, &model, opts.device)?;
     let extra = classifier.as_ref().map(Classifier::variables);
     let meta = load_checkpoint_with(&last, &mut model, Some(&mut adam), extra.as_deref())?;
     let progress_state: Progress =
