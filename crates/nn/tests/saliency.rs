@@ -34,8 +34,13 @@ fn completeness_is_exact_for_a_pilotnet_shaped_linear_function() {
     let (_dir, ds) = common::tiny(12, 3);
     let xs = dataset_inputs(&ds, &[0, 5, 11]);
     for seed in 0..3 {
-        tch::manual_seed(seed);
-        let w = Tensor::randn([1, 3, 66, 200], (Kind::Float, Device::Cpu)) * 0.01;
+        // Weights of mixed sign from a formula, not from libtorch's global generator: the other
+        // tests of this binary draw from that generator on their own threads.
+        let w = (Tensor::arange(3 * 66 * 200, (Kind::Float, Device::Cpu))
+            * (0.7311 * (seed + 1) as f64))
+            .sin()
+            .reshape([1, 3, 66, 200])
+            * 0.01;
         for baseline in Baseline::ALL {
             let x0 = baseline.of(&xs, 5.0).unwrap();
             for (integration, steps) in [
@@ -49,12 +54,24 @@ fn completeness_is_exact_for_a_pilotnet_shaped_linear_function() {
                     batch: 32,
                 };
                 let out = integrated_gradients(linear(&w, -0.4), &xs, &x0, &opts).unwrap();
-                for (i, r) in out.completeness.delta_rel.iter().enumerate() {
-                    let r = r.expect("f(x) ≠ f(x′)");
-                    assert!(r <= 1e-4, "{baseline} {integration} image {i}: {r}");
-                }
                 // The attributions of a linear function are (x − x′) ⊙ w.
                 let want = (&xs - &x0) * &w;
+                // δ is float32 rounding only, so it is bounded against the terms' scale
+                // Σ|w ⊙ (x − x′)|: `f(x) − f(x′)` itself can cancel to near zero (a blur
+                // baseline), which makes `delta_rel` ill-conditioned.
+                let scale = Vec::<f64>::try_from(
+                    want.abs()
+                        .to_kind(Kind::Double)
+                        .flatten(1, -1)
+                        .sum_dim_intlist(1, false, Kind::Double),
+                )
+                .unwrap();
+                for (i, (d, s)) in out.completeness.delta.iter().zip(&scale).enumerate() {
+                    assert!(
+                        d.abs() <= 1e-5 * s,
+                        "{baseline} {integration} image {i}: |δ| = {d:e} against Σ|terms| = {s:e}"
+                    );
+                }
                 assert!(out.attributions.allclose(&want, 1e-4, 1e-6, false));
             }
         }
