@@ -38,22 +38,13 @@ fn adapted(method: AdaptMethod) -> TrainConfig {
     }
 }
 
-/// Training seeds libtorch's global generator (and reads it while initialising weights), which
-/// the test threads of this binary share: the tests that compare runs bit for bit hold this
-/// lock so no other test reseeds the generator in the middle of their runs.
-static LIBTORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
-fn serial() -> std::sync::MutexGuard<'static, ()> {
-    LIBTORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
-}
-
 fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
 }
 
 #[test]
 fn coral_and_dann_never_read_a_target_label_and_joint_does() {
-    let _serial = serial();
+    let _serial = common::serial();
     tch::set_num_threads(1);
     let (dir, source) = common::tiny(40, 1);
     let zeros = target(&dir.path().join("t0.steer"), 30, 7, 0.0);
@@ -91,7 +82,7 @@ fn coral_and_dann_never_read_a_target_label_and_joint_does() {
 
 #[test]
 fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
-    let _serial = serial();
+    let _serial = common::serial();
     tch::set_num_threads(1);
     let (dir, source) = common::tiny(40, 2);
     let tgt = target(&dir.path().join("t.steer"), 30, 9, 1.5);
@@ -157,7 +148,7 @@ fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
 
 #[test]
 fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
-    let _serial = serial();
+    let _serial = common::serial();
     tch::manual_seed(3);
     let model = ModelConfig::new(Arch::PilotNet).init(Device::Cpu).unwrap();
     let start: Vec<(String, Tensor)> = model
@@ -225,8 +216,8 @@ fn l2_sp_step_equals_adam_on_the_loss_plus_the_autograd_penalty() {
 }
 
 #[test]
-fn adabn_writes_the_target_statistics_into_batch_norm() {
-    let _serial = serial();
+fn adabn_writes_the_target_statistics_into_batch_norm_and_reads_no_label() {
+    let _serial = common::serial();
     let (dir, _) = common::tiny(4, 1);
     let tgt = target(&dir.path().join("t.steer"), 24, 5, 0.0);
     tch::manual_seed(1);
@@ -272,6 +263,22 @@ fn adabn_writes_the_target_statistics_into_batch_norm() {
         "AdaBN changes no weight"
     );
 
+    // AdaBN never reads a label: the same frames labelled 1000° give the same model, every
+    // tensor bit for bit.
+    let thousands = target(&dir.path().join("t1000.steer"), 24, 5, 1000.0);
+    assert_ne!(tgt.checksum(), thousands.checksum());
+    tch::manual_seed(1);
+    let other = ModelConfig::new(Arch::ResNet18).init(Device::Cpu).unwrap();
+    adapt_batch_norm(&other, &thousands, &thousands.indices(Split::Train)).unwrap();
+    let other_vars = other.var_store().variables();
+    assert_eq!(other_vars.len(), vars.len());
+    for (name, t) in &vars {
+        assert!(
+            t.equal(&other_vars[name]),
+            "{name} depends on the target labels"
+        );
+    }
+
     // PilotNet has no batch norm: a clear error, not a silent no-op.
     let pilot = ModelConfig::new(Arch::PilotNet).init(Device::Cpu).unwrap();
     let e = adapt_batch_norm(&pilot, &tgt, &idx)
@@ -307,7 +314,7 @@ fn unlabelled(path: &Path, n: usize, seed: u64) -> SteerDataset {
 
 #[test]
 fn unlabelled_recordings_serve_only_the_unsupervised_methods() {
-    let _serial = serial();
+    let _serial = common::serial();
     let (dir, source) = common::tiny(40, 5);
     let video = unlabelled(&dir.path().join("video.steer"), 30, 6);
     assert!(!video.is_labelled());

@@ -46,6 +46,7 @@ fn assert_same_tensors(a: &Path, b: &Path) {
 
 #[test]
 fn stopped_and_resumed_run_matches_an_uninterrupted_run() {
+    let _serial = common::serial();
     // Bit-exactness holds for a fixed thread count. The tests of this binary run in parallel
     // threads of one process, and with OMP_WAIT_POLICY=PASSIVE (as `make test` sets it) two
     // identical runs here came out different in the last bits while other tests used
@@ -288,6 +289,7 @@ fn stopped_and_resumed_run_matches_an_uninterrupted_run() {
 
 #[test]
 fn empty_train_split_is_an_error_naming_dataset_and_split() {
+    let _serial = common::serial();
     let dir = tempfile::tempdir().unwrap();
     // Every block goes to val.
     let ds = TinySteer::new(40)
@@ -316,6 +318,7 @@ fn empty_train_split_is_an_error_naming_dataset_and_split() {
 /// epoch's weights are the best, and the run's files say there was no validation.
 #[test]
 fn no_validation_frames_trains_with_best_equal_to_last() {
+    let _serial = common::serial();
     tch::set_num_threads(1);
     let dir = tempfile::tempdir().unwrap();
     // 4 s of frames in one 30 s block: everything lands in train.
@@ -409,6 +412,7 @@ fn no_validation_frames_trains_with_best_equal_to_last() {
 /// `steerlab_data::atomic` (`.NAME.tmp-PID-N`) and steerlab 0.1's (`.NAME.tmp-PID`).
 #[test]
 fn resume_removes_stale_temporaries_of_both_name_schemes() {
+    let _serial = common::serial();
     let (dir, ds) = common::tiny(24, 2);
     let run = dir.path().join("run");
     let cfg = TrainConfig {
@@ -435,6 +439,7 @@ fn resume_removes_stale_temporaries_of_both_name_schemes() {
 
 #[test]
 fn flipped_and_augmented_training_runs_and_is_recorded() {
+    let _serial = common::serial();
     let (dir, ds) = common::tiny(24, 4);
     let cfg = TrainConfig {
         epochs: 1,
@@ -452,6 +457,7 @@ fn flipped_and_augmented_training_runs_and_is_recorded() {
 
 #[test]
 fn bf16_mixed_training_learns_keeps_fp32_weights_and_is_recorded() {
+    let _serial = common::serial();
     let (dir, ds) = common::tiny(40, 4);
     for arch in [Arch::PilotNet, Arch::ResNet18] {
         let cfg = TrainConfig {

@@ -16,14 +16,16 @@
 //! Per architecture, each model (strategy × seed) is one point (test MSE, autonomy %).
 //! Spearman's ρ (Pearson's r of mid-ranks) and Kendall's τ_b (which corrects for ties, as
 //! when several models drive at 100 % autonomy) are given over all strategies and over the
-//! fine-tuned strategies only (the source models' much larger MSE would otherwise make ρ
-//! trivially large). Their 95 % intervals come from a cluster bootstrap over **strategies**
-//! (seeds of one strategy are not independent evidence about the association between
-//! strategies): [`BOOTSTRAP_RESAMPLES`] resamples of the strategies with replacement, each
-//! taking all of a drawn strategy's models, seeded, percentile interval; resamples on which
-//! a coefficient is undefined (all MSEs or all autonomies equal) are dropped and counted.
-//! With two strategies the bootstrap has three distinct resamples, so the interval is only a
-//! rough guide; the sentence says how many strategies it rests on.
+//! fine-tuned strategies only, those that fine-tune on target labels (the source models' much
+//! larger MSE would otherwise make ρ trivially large; AdaBN, a source model with re-estimated
+//! batch norm, is a source model here). Their 95 % intervals come from a cluster bootstrap
+//! over **strategies** (seeds of one strategy are not independent evidence about the
+//! association between strategies): [`BOOTSTRAP_RESAMPLES`] resamples of the strategies
+//! with replacement, each taking all of a drawn strategy's models, seeded, percentile
+//! interval; resamples on which a coefficient is undefined (all MSEs or all autonomies
+//! equal) are dropped and counted. With two strategies the bootstrap has three distinct
+//! resamples, so the interval is only a rough guide; the sentence says how many strategies it
+//! rests on.
 
 use std::path::{Path, PathBuf};
 
@@ -233,7 +235,8 @@ pub fn kendall_tau_b(x: &[f64], y: &[f64]) -> Option<f64> {
 pub enum Subset {
     /// Every strategy of the architecture.
     All,
-    /// The fine-tuned strategies only.
+    /// The strategies that fine-tune a pretrained model on target labels (finetuned,
+    /// finetuned-flipped, l2-sp; not AdaBN, which reads no label).
     FineTuned,
 }
 
@@ -248,7 +251,7 @@ impl Subset {
     fn admits(self, s: Strategy) -> bool {
         match self {
             Subset::All => true,
-            Subset::FineTuned => s.finetunes(),
+            Subset::FineTuned => s.finetunes() && s.uses_target_labels(),
         }
     }
 }
@@ -644,6 +647,23 @@ pub fn route_dir(dir: &Path, run: &str, route: u64) -> PathBuf {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_fine_tuned_subset_is_the_strategies_fine_tuning_on_target_labels() {
+        let admitted: Vec<Strategy> = Strategy::ALL
+            .into_iter()
+            .filter(|&s| Subset::FineTuned.admits(s))
+            .collect();
+        assert_eq!(
+            admitted,
+            [
+                Strategy::Finetuned,
+                Strategy::FinetunedFlipped,
+                Strategy::L2Sp
+            ]
+        );
+        assert!(Strategy::ALL.into_iter().all(|s| Subset::All.admits(s)));
+    }
 
     #[test]
     fn mid_ranks_share_ties() {

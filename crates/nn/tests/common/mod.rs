@@ -87,3 +87,15 @@ pub fn tiny(n: usize, seed: u64) -> (tempfile::TempDir, SteerDataset) {
     let ds = write_dataset(&dir.path().join("data.steer"), n, seed, 0.5);
     (dir, ds)
 }
+
+/// Training seeds libtorch's global generator (and reads it while initialising weights), which
+/// the test threads of one binary share: the tests that compare runs bit for bit, and every
+/// test that trains beside them, hold this lock so no other test reseeds the generator in the
+/// middle of their runs.
+static LIBTORCH_RNG: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Holds [`LIBTORCH_RNG`] (a panicking holder does not poison it for the others).
+#[allow(dead_code)] // not every test binary trains
+pub fn serial() -> std::sync::MutexGuard<'static, ()> {
+    LIBTORCH_RNG.lock().unwrap_or_else(|e| e.into_inner())
+}
