@@ -505,6 +505,19 @@ fn paper_dry_run_prints_sizes_and_eta() {
                 .and(contains("30000 selected"))
                 .and(contains("ETA")),
         );
+    // The budget curve's runs are counted: --quick's budget strategy × 2 budgets × 2 seeds.
+    let out = steerlab()
+        .args(["experiment", "--quick", "--budget", "20,all", "--dry-run"])
+        .args(["--device", "cpu"])
+        .assert()
+        .success()
+        .get_output()
+        .clone();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        text.contains("pilotnet budget: 4 runs (strategies × budgets × seeds = 1 × 2 × 2)"),
+        "{text}"
+    );
 }
 
 #[test]

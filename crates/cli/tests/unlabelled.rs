@@ -203,3 +203,89 @@ fn unlabelled_errors() {
     let err = prepare_fails(&empty, &["--unlabelled", "--fps", "10"], &out);
     assert!(err.contains("no unlabelled recording found"), "{err}");
 }
+
+/// `steerlab train --adapt coral` adapts to an unlabelled recording (CORAL reads no target
+/// label), resumes with it, and a label-using method (joint training) refuses it by name.
+#[test]
+fn train_adapts_to_an_unlabelled_recording_and_joint_refuses_it() {
+    let d = tempfile::tempdir().unwrap();
+    let frames = d.path().join("frames");
+    frame_folder(&frames, 12);
+    let target = d.path().join("video.steer");
+    steerlab()
+        .args(["prepare", "--unlabelled", "--fps", "10", "--block-s", "0.3"])
+        .arg("--input")
+        .arg(&frames)
+        .arg("--out")
+        .arg(&target)
+        .assert()
+        .success();
+    let source = d.path().join("source.steer");
+    // 4 s at 10 FPS in the default 30 s blocks: every source frame is a train frame.
+    steerlab_data::test_util::TinySteer::new(40).write(&source);
+    let train = |method: &str, run: &Path, epochs: &str| {
+        let mut c = steerlab();
+        c.args([
+            "--threads",
+            "1",
+            "train",
+            "--arch",
+            "pilotnet",
+            "--device",
+            "cpu",
+        ])
+        .args(["--epochs", epochs, "--batch", "8", "--adapt", method])
+        .arg("--data")
+        .arg(&source)
+        .arg("--target")
+        .arg(&target)
+        .arg("--out")
+        .arg(run);
+        c.assert()
+    };
+
+    let run = d.path().join("coral");
+    train("coral", &run, "1").success();
+    let config = std::fs::read_to_string(run.join("config.toml")).unwrap();
+    assert!(
+        config.contains("[target]")
+            && config.contains("video.steer")
+            && config.contains("method = \"coral\""),
+        "{config}"
+    );
+    let metrics = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert_eq!(metrics.lines().count(), 2, "{metrics}");
+    // Resuming a finished run reopens its target from config.toml and trains nothing more.
+    steerlab()
+        .args(["--threads", "1", "train", "--device", "cpu", "--resume"])
+        .arg(&run)
+        .assert()
+        .success();
+    let after = std::fs::read_to_string(run.join("metrics.csv")).unwrap();
+    assert_eq!(after, metrics);
+
+    let joint = d.path().join("joint");
+    let out = train("joint", &joint, "1").failure().get_output().clone();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("video.steer")
+            && err.contains("no steering labels")
+            && !err.contains("panicked"),
+        "{err}"
+    );
+
+    // --target without a method says which flag is missing.
+    let out = steerlab()
+        .args(["train", "--arch", "pilotnet", "--device", "cpu", "--data"])
+        .arg(&source)
+        .arg("--target")
+        .arg(&target)
+        .arg("--out")
+        .arg(d.path().join("none"))
+        .assert()
+        .failure()
+        .get_output()
+        .clone();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--adapt"), "{err}");
+}

@@ -49,7 +49,8 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
                 r.seconds
             ))
     ));
-    let models = steerlab_study::plan(cfg).len();
+    let budget = steerlab_study::plan::budget_plan(cfg);
+    let models = steerlab_study::plan(cfg).len() + budget.len();
     let d = &cfg.drive;
     if d.routes.is_empty() {
         println("drive: none (no [drive] routes)".into());
@@ -93,6 +94,34 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
                 secs / 3600.0
             ));
         }
+        // Every budget run trains the steps of its strategy's run on the whole split (a
+        // fine-tuning: those of the target train split), without validation.
+        let runs: Vec<_> = budget.iter().filter(|r| r.arch == arch).collect();
+        if !runs.is_empty() {
+            let passes: f64 = runs
+                .iter()
+                .map(|r| {
+                    let weight = weight_of(cfg, r.strategy.recipe().method);
+                    match r.strategy.recipe().stage {
+                        Stage::Pretrain => weight * (pre.epochs * train_frames(&cfg.source)) as f64,
+                        Stage::Finetune => {
+                            weight * (fine.epochs * train_frames(&cfg.target)) as f64
+                        }
+                    }
+                })
+                .sum();
+            let secs = s_per_img * passes;
+            total += secs;
+            println(format!(
+                "{arch} budget: {} runs (strategies × budgets × seeds = {} × {} × {}) = {} training image passes (no validation); ETA {:.1} h",
+                runs.len(),
+                cfg.budget.strategies.len(),
+                cfg.budget.sizes.len(),
+                cfg.seeds.len(),
+                passes.round() as u64,
+                secs / 3600.0
+            ));
+        }
     }
     println(format!(
         "total training ETA on {}: {:.1} h (from a {}-step {} warm-up per architecture)",
@@ -113,13 +142,18 @@ fn runs_of(cfg: &ExperimentConfig, arch: Arch, stage: Stage) -> f64 {
     steerlab_study::plan::strategies(cfg, arch)
         .into_iter()
         .filter(|s| s.recipe().stage == stage)
-        .map(|s| match s.recipe().method {
-            Method::Supervised | Method::L2Sp => 1.0,
-            Method::Coral | Method::Dann => 2.0,
-            Method::Joint => 1.0 / (1.0 - cfg.adapt.joint_target_share),
-            Method::AdaBn => 0.0,
-        })
+        .map(|s| weight_of(cfg, s.recipe().method))
         .sum()
+}
+
+/// A run of `method` in units of a plain run's image passes.
+fn weight_of(cfg: &ExperimentConfig, method: Method) -> f64 {
+    match method {
+        Method::Supervised | Method::L2Sp => 1.0,
+        Method::Coral | Method::Dann => 2.0,
+        Method::Joint => 1.0 / (1.0 - cfg.adapt.joint_target_share),
+        Method::AdaBn => 0.0,
+    }
 }
 
 /// Seconds per training image (forward + backward + Adam) at `batch` and `precision`,

@@ -6,7 +6,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::SteerDataset;
-use steerlab_nn::train::{Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, TrainSummary};
+use steerlab_nn::train::{
+    AdaptConfig, AdaptMethod, Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
+};
 use steerlab_nn::{Activation, Arch};
 
 use super::device::{device_line, parse_device};
@@ -66,6 +68,28 @@ impl From<PrecisionArg> for steerlab_nn::Precision {
     }
 }
 
+/// Domain-adaptation methods of `steerlab train --adapt` (AdaBN needs no training: it is the
+/// study's `adabn` strategy).
+#[derive(Clone, Copy, Debug, ValueEnum)]
+enum AdaptArg {
+    /// Joint training on the labelled source and target train splits (mixed batches).
+    Joint,
+    /// Deep CORAL: source MSE + λ·CORAL of the conv features; target labels never read.
+    Coral,
+    /// DANN: a domain classifier behind gradient reversal; target labels never read.
+    Dann,
+}
+
+impl From<AdaptArg> for AdaptMethod {
+    fn from(a: AdaptArg) -> Self {
+        match a {
+            AdaptArg::Joint => AdaptMethod::Joint,
+            AdaptArg::Coral => AdaptMethod::Coral,
+            AdaptArg::Dann => AdaptMethod::Dann,
+        }
+    }
+}
+
 /// Arguments of `steerlab train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
@@ -115,7 +139,29 @@ pub struct TrainArgs {
     /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
     #[arg(long, env = "STEERLAB_DEVICE")]
     device: Option<String>,
-    /// Continue the interrupted run in this folder.
+    /// Adapt to a second domain while training on --data (the source): joint training, Deep
+    /// CORAL or DANN; needs --target.
+    #[arg(long, value_enum, requires = "target", conflicts_with = "resume")]
+    adapt: Option<AdaptArg>,
+    /// The target-domain data (.steer) of --adapt; an unlabelled recording
+    /// (`prepare --unlabelled`) serves coral and dann.
+    #[arg(long, value_hint = ValueHint::FilePath)]
+    target: Option<PathBuf>,
+    /// CORAL's weight λ, or DANN's largest gradient-reversal coefficient (default 1).
+    #[arg(long, requires = "adapt")]
+    adapt_lambda: Option<f64>,
+    /// Hidden width of DANN's domain classifier (default 256).
+    #[arg(long, requires = "adapt")]
+    dann_hidden: Option<i64>,
+    /// Joint training: the share of every batch drawn from the target (default 0.5).
+    #[arg(long, requires = "adapt")]
+    target_share: Option<f64>,
+    /// L2-SP fine-tuning: the L2 penalty (--l2) pulls the weights towards the --init run's
+    /// instead of towards zero.
+    #[arg(long, requires = "init")]
+    l2_sp: bool,
+    /// Continue the interrupted run in this folder (an adapted run reopens its target file,
+    /// or --target).
     #[arg(long, value_hint = ValueHint::DirPath, conflicts_with_all = ["arch", "init", "init_weights"])]
     resume: Option<PathBuf>,
     /// The run folder to create.
@@ -141,9 +187,16 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         let cfg = RunConfig::read(run).with_context(|| format!("reading run {}", run.display()))?;
         let data_path = a.data.clone().unwrap_or(cfg.data.path.clone());
         let data = open(&data_path)?;
+        let target = match (&a.target, &cfg.target) {
+            (Some(p), _) => Some(open(p)?),
+            (None, Some(t)) => Some(open(&t.path)?),
+            (None, None) => None,
+        };
         let mut bar = Progress::new(ui);
-        steerlab_nn::train::resume(run, &data, &opts, &mut |e| bar.event(e))
-            .with_context(|| format!("resuming {}", run.display()))?
+        steerlab_nn::train::resume_adapted(run, &data, target.as_ref(), &opts, &mut |e| {
+            bar.event(e)
+        })
+        .with_context(|| format!("resuming {}", run.display()))?
     } else {
         let (Some(arch), Some(data_path), Some(out)) = (a.arch, a.data.clone(), a.out.clone())
         else {
@@ -176,13 +229,35 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
                 },
                 dropout: a.dropout,
             },
+            adapt: a.adapt.map(|m| {
+                let d = AdaptConfig::new(m.into());
+                AdaptConfig {
+                    lambda: a.adapt_lambda.unwrap_or(d.lambda),
+                    hidden: a.dann_hidden.unwrap_or(d.hidden),
+                    target_share: a.target_share.unwrap_or(d.target_share),
+                    ..d
+                }
+            }),
+            l2_sp: a.l2_sp,
             ..base
         };
+        if a.target.is_some() && a.adapt.is_none() {
+            bail!("--target is the second domain of --adapt joint|coral|dann: pass --adapt");
+        }
         let data = open(&data_path)?;
+        let target = a.target.as_deref().map(open).transpose()?;
         let mut bar = Progress::new(ui);
-        steerlab_nn::train::train(&cfg, &data, &out, init, &opts, &mut |e| bar.event(e))
-            .map_err(|e| with_flag(e, &cfg))
-            .with_context(|| format!("training {}", out.display()))?
+        steerlab_nn::train::train_adapted(
+            &cfg,
+            &data,
+            target.as_ref(),
+            &out,
+            init,
+            &opts,
+            &mut |e| bar.event(e),
+        )
+        .map_err(|e| with_flag(e, &cfg))
+        .with_context(|| format!("training {}", out.display()))?
     };
     report(&summary, ui);
     Ok(())
@@ -204,6 +279,9 @@ fn with_flag(e: steerlab_nn::NnError, cfg: &TrainConfig) -> anyhow::Error {
             "lr" => Some("--lr"),
             "l2" => Some("--l2"),
             "pilotnet.dropout" => Some("--dropout"),
+            "adapt.lambda" => Some("--adapt-lambda"),
+            "adapt.hidden" => Some("--dann-hidden"),
+            "adapt.target_share" => Some("--target-share"),
             _ => None,
         }
         .map(|flag| format!("{flag} {value}")),
