@@ -241,9 +241,6 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             l2_sp: a.l2_sp,
             ..base
         };
-        if a.target.is_some() && a.adapt.is_none() {
-            bail!("--target is the second domain of --adapt joint|coral|dann: pass --adapt");
-        }
         let data = open(&data_path)?;
         let target = a.target.as_deref().map(open).transpose()?;
         let mut bar = Progress::new(ui);
@@ -279,6 +276,8 @@ fn with_flag(e: steerlab_nn::NnError, cfg: &TrainConfig) -> anyhow::Error {
             "lr" => Some("--lr"),
             "l2" => Some("--l2"),
             "pilotnet.dropout" => Some("--dropout"),
+            // A target without a method: the library refuses it under `adapt`.
+            "adapt" => Some("--adapt"),
             "adapt.lambda" => Some("--adapt-lambda"),
             "adapt.hidden" => Some("--dann-hidden"),
             "adapt.target_share" => Some("--target-share"),
