@@ -126,9 +126,10 @@ fn safetensors(path: &Path, tensors: &[(&str, &str, &[u64], Vec<u8>)], meta: &[(
 fn trained() -> &'static (PathBuf, PathBuf) {
     static RUN: OnceLock<(PathBuf, PathBuf)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("bad-inputs-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir = steerlab_data::test_util::fixture_dir(
+            Path::new(env!("CARGO_TARGET_TMPDIR")),
+            "bad-inputs",
+        );
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("d.steer");
         steer_file(&data, 40);

@@ -480,3 +480,37 @@ fn cuda_backend_is_loaded_and_the_cpu_fallback_says_why() {
         "device: cpu (no --device given; {status}"
     )));
 }
+
+/// The trust flags of `steerlab saliency` and `steerlab lanes` are checked before any file is
+/// read, naming the flag and its range.
+#[test]
+fn trust_flags_out_of_range_are_refused() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("out");
+    for (cmd, extra) in [
+        (
+            "saliency",
+            &["--model", "nowhere", "--data", "none.steer"][..],
+        ),
+        ("lanes", &["--image", "none.png"][..]),
+    ] {
+        steerlab()
+            .arg(cmd)
+            .args(extra)
+            .args(["--min-confidence", "1.5", "--out"])
+            .arg(&out)
+            .assert()
+            .failure()
+            .stderr(contains(
+                "--min-confidence 1.5: must be a score from 0 to 1",
+            ));
+        steerlab()
+            .arg(cmd)
+            .args(extra)
+            .args(["--min-frames", "0", "--out"])
+            .arg(&out)
+            .assert()
+            .failure()
+            .stderr(contains("--min-frames 0: must be at least 1 frame"));
+    }
+}

@@ -18,9 +18,8 @@ fn steerlab() -> Command {
 fn small() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("small-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir =
+            steerlab_data::test_util::fixture_dir(Path::new(env!("CARGO_TARGET_TMPDIR")), "small");
         quick_config(&dir.with_extension("toml"), small_toml);
         steerlab()
             .args([
@@ -44,9 +43,8 @@ fn small() -> &'static Path {
 fn quick() -> &'static Path {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("quick-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir =
+            steerlab_data::test_util::fixture_dir(Path::new(env!("CARGO_TARGET_TMPDIR")), "quick");
         steerlab()
             .args(["-q", "experiment", "--quick", "--device", "cpu", "--out"])
             .arg(&dir)
@@ -212,6 +210,9 @@ fn quick_results_match_the_golden_file() {
     // The bf16 golden file also predates the domain-adaptation baselines: their rows and
     // `[adapt]` are left out of the comparison where it lacks them.
     let without_adapt = !want.contains("\"adapt\"");
+    // ... and the trust policy of the attention stage (`[attention.trust]`; every image of
+    // --quick's samples is trusted, so its shares are those of the older files).
+    let without_trust = !want.contains("\"min_confidence\"");
     let strip = |t: &str| {
         let mut v: serde_json::Value = serde_json::from_str(t).unwrap();
         let o = v.as_object_mut().unwrap();
@@ -223,6 +224,12 @@ fn quick_results_match_the_golden_file() {
                 .as_array_mut()
                 .unwrap()
                 .retain(|r| paper.iter().any(|p| r["strategy"] == *p));
+        }
+        if without_trust {
+            o["config"]["attention"]
+                .as_object_mut()
+                .unwrap()
+                .remove("trust");
         }
         if without_drive {
             o["config"].as_object_mut().unwrap().remove("drive");
@@ -1135,9 +1142,10 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
     use std::os::unix::process::ExitStatusExt;
     use std::time::{Duration, Instant};
     let expected = std::fs::read_to_string(small().join("results.json")).unwrap();
-    let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-        .join(format!("small-killed-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = steerlab_data::test_util::fixture_dir(
+        Path::new(env!("CARGO_TARGET_TMPDIR")),
+        "small-killed",
+    );
     let small_cfg = small().with_extension("toml");
     let done_jobs = || -> Vec<String> {
         std::fs::read_dir(dir.join("jobs/done"))

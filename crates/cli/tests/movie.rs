@@ -20,9 +20,8 @@ fn steerlab() -> Command {
 fn trained() -> &'static (PathBuf, PathBuf, PathBuf) {
     static RUN: OnceLock<(PathBuf, PathBuf, PathBuf)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR"))
-            .join(format!("movie-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
+        let dir =
+            steerlab_data::test_util::fixture_dir(Path::new(env!("CARGO_TARGET_TMPDIR")), "movie");
         std::fs::create_dir_all(&dir).unwrap();
         let data = dir.join("d.steer");
         TinySteer::new(60).split([0.6, 0.2, 0.2], 1.0).write(&data);

@@ -25,7 +25,7 @@
 //! Writing panics on an error (with the path in the message): these are fixtures, where a
 //! failure is the test's failure.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use crate::preprocess::PreprocessConfig;
 use crate::split::SplitOptions;
@@ -191,6 +191,37 @@ pub fn tiny_steer(path: &Path, frames: usize) -> SteerHeader {
     TinySteer::new(frames).write(path)
 }
 
+/// A fresh fixture folder `parent/prefix-<this process id>` for a test binary's shared
+/// fixture (a `OnceLock` that no test can clean up after): any earlier folder of that name
+/// is removed, and so is every `prefix-<pid>` folder (and its `.toml` sibling) left by a test
+/// process that no longer runs (and their `prefix-<pid>.*` files), so repeated `cargo test` runs do not fill the disk with
+/// studies of gigabytes each. Folders of processes still running are left alone.
+pub fn fixture_dir(parent: &Path, prefix: &str) -> PathBuf {
+    let own = std::process::id();
+    if let Ok(entries) = std::fs::read_dir(parent) {
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let Some(rest) = name.to_str().and_then(|n| n.strip_prefix(prefix)) else {
+                continue;
+            };
+            let Some(pid) = rest.strip_prefix('-') else {
+                continue;
+            };
+            // `quick-123`, `quick-123.toml`, `quick-123.changed.toml`.
+            let Ok(pid) = pid.split('.').next().unwrap_or(pid).parse::<u32>() else {
+                continue;
+            };
+            if pid != own && !Path::new(&format!("/proc/{pid}")).exists() {
+                let path = entry.path();
+                let _ = std::fs::remove_dir_all(&path).or_else(|_| std::fs::remove_file(&path));
+            }
+        }
+    }
+    let dir = parent.join(format!("{prefix}-{own}"));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -222,5 +253,25 @@ mod tests {
         let f = ds.frame(3, false);
         assert_eq!((f.image.len(), f.image[0], f.image[1]), (144, 4, 0));
         assert_eq!((f.steering_deg, f.timestamp_s), (4.0, 1.5));
+    }
+
+    #[test]
+    fn fixture_dir_removes_folders_of_finished_processes_only() {
+        let d = tempfile::tempdir().unwrap();
+        // pid 1 always runs; u32::MAX - 1 never does (above any pid_max).
+        let live = d.path().join("quick-1");
+        let dead = d.path().join(format!("quick-{}", u32::MAX - 1));
+        let dead_toml = d
+            .path()
+            .join(format!("quick-{}.changed.toml", u32::MAX - 1));
+        let other = d.path().join(format!("quicker-{}", u32::MAX - 1));
+        for dir in [&live, &dead, &other] {
+            std::fs::create_dir_all(dir.join("runs")).unwrap();
+        }
+        std::fs::write(&dead_toml, "x").unwrap();
+        let own = fixture_dir(d.path(), "quick");
+        assert_eq!(own, d.path().join(format!("quick-{}", std::process::id())));
+        assert!(live.exists() && other.exists());
+        assert!(!dead.exists() && !dead_toml.exists());
     }
 }

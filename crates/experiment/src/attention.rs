@@ -12,7 +12,7 @@ use steerlab_data::preprocess::yuv_planar_to_image;
 use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::regions::{RegionShares, share_stats};
 use steerlab_lanes::sequence::{FallbackCounts, SequenceLanes};
-use steerlab_lanes::{FrameRegions, LaneDetector};
+use steerlab_lanes::{FrameRegions, LaneDetector, TrustCounts, TrustPolicy};
 use steerlab_nn::SteeringModel;
 use steerlab_nn::saliency::{
     SaliencyConfig, explain, explain_frames, write_attributions_npy, write_map_npy,
@@ -40,23 +40,52 @@ impl SplitLanes {
         Ok(Self { indices, lanes })
     }
 
-    /// The regions of dataset frame `frame` (without and with the ROI), or why there are none.
+    /// The regions of dataset frame `frame` (without and with the ROI), or why there are none:
+    /// not in the split, lines that `policy` does not use (named with their sources and
+    /// confidences), or lines the regions cannot be drawn from.
     pub fn regions(
         &self,
         frame: usize,
         detector: &LaneDetector,
+        policy: &TrustPolicy,
     ) -> std::result::Result<FrameRegions, String> {
         let pos = self
             .indices
             .binary_search(&frame)
             .map_err(|_| format!("frame {frame} is not in the split"))?;
+        let lanes = &self.lanes.lanes[pos];
+        let conf = self.lanes.confidence_at(pos);
+        if !policy.is_used(lanes, &conf) {
+            let score = |c: Option<steerlab_lanes::LineConfidence>| {
+                c.map_or("none".to_string(), |c| format!("{:.2}", c.score))
+            };
+            return Err(format!(
+                "lane lines not trusted (left {}, confidence {}; right {}, confidence {}; the policy needs both detected in the frame with confidence ≥ {})",
+                lanes.left.source.as_str(),
+                score(conf.left),
+                lanes.right.source.as_str(),
+                score(conf.right),
+                policy.min_confidence
+            ));
+        }
         FrameRegions::new(
             self.lanes.width,
             self.lanes.height,
-            &self.lanes.lanes[pos],
+            lanes,
             &detector.config().roi,
         )
         .map_err(|e| e.to_string())
+    }
+
+    /// Trust counts of `policy` over the frames `frames` of the split.
+    pub fn trust_of(&self, frames: &[usize], policy: &TrustPolicy) -> TrustCounts {
+        let pos: Vec<usize> = frames
+            .iter()
+            .filter_map(|f| self.indices.binary_search(f).ok())
+            .collect();
+        let lanes: Vec<_> = pos.iter().map(|&p| self.lanes.lanes[p]).collect();
+        let conf: Vec<_> = pos.iter().map(|&p| self.lanes.confidence_at(p)).collect();
+        policy.counts(&lanes, &conf)
     }
 
     /// Fallback counts over the frames `frames` of the split.
@@ -81,7 +110,9 @@ pub struct Attention {
     pub mean_frame: RgbImage,
 }
 
-/// Analyses `model` on dataset `frames` (indices into `ds`, all in the split of `lanes`).
+/// Analyses `model` on dataset `frames` (indices into `ds`, all in the split of `lanes`);
+/// the region shares of the frames whose lines `policy` does not use are left out (the
+/// image's `no_shares` says why) and counted in the report's `trust`.
 #[allow(clippy::too_many_arguments)]
 pub fn analyse(
     model: &SteeringModel,
@@ -93,6 +124,7 @@ pub fn analyse(
     cfg: &SaliencyConfig,
     detector: &LaneDetector,
     lanes: &SplitLanes,
+    policy: &TrustPolicy,
 ) -> Result<Attention> {
     let ex = explain_frames(model, ds, frames, cfg)
         .with_context(|| format!("saliency of {}", model_dir.display()))?;
@@ -111,7 +143,7 @@ pub fn analyse(
             shares_roi: None,
             no_shares: None,
         };
-        match lanes.regions(frame, detector) {
+        match lanes.regions(frame, detector, policy) {
             Ok(regions) => {
                 let (s, s_roi) = regions.shares(&map);
                 let mut why = Vec::new();
@@ -156,6 +188,8 @@ pub fn analyse(
         saliency: *cfg,
         summary: ex.summary(),
         lanes: lanes.counts_of(frames),
+        trust_policy: *policy,
+        trust: lanes.trust_of(frames, policy),
         shares: share_stats(&all),
         shares_roi: share_stats(&all_roi),
         images,

@@ -57,6 +57,7 @@ pub(crate) fn saliency_job(
         &a.saliency,
         &detector,
         &lanes,
+        &a.trust,
     )?;
     attention::write_files(&att, &out)?;
     attention::heatmap_png(

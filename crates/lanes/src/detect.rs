@@ -163,6 +163,19 @@ pub enum LineSource {
     Missing,
 }
 
+impl LineSource {
+    /// The name `saliency.json` and the lanes report use (`detected`, `previous-frame`, …).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Detected => "detected",
+            Self::PreviousFrame => "previous-frame",
+            Self::DatasetMedian => "dataset-median",
+            Self::DefaultLine => "default-line",
+            Self::Missing => "missing",
+        }
+    }
+}
+
 /// One side's line and where it came from.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SideLine {

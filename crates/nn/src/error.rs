@@ -38,6 +38,15 @@ pub enum NnError {
         found_bytes: u64,
     },
 
+    /// A dataset file (`.steer`) could not be opened.
+    #[error("reading {}: {source}", path.display())]
+    Dataset {
+        /// The file.
+        path: PathBuf,
+        /// Why (boxed: the data crate's error is large).
+        source: Box<steerlab_data::DataError>,
+    },
+
     /// A safetensors file whose header is not valid.
     #[error("{}: not a valid safetensors file: {reason}", path.display())]
     Corrupt {

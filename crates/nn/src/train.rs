@@ -299,6 +299,16 @@ impl TrainConfig {
         }
     }
 
+    /// The defaults of a run that starts from another run's weights ([`Init`]:
+    /// [`TrainConfig::finetune_defaults`]) or from scratch ([`TrainConfig::default`]).
+    pub fn defaults_for(fine_tuning: bool) -> Self {
+        if fine_tuning {
+            Self::finetune_defaults()
+        } else {
+            Self::default()
+        }
+    }
+
     /// The model configuration.
     pub fn model_config(&self) -> ModelConfig {
         ModelConfig::new(self.arch)
@@ -772,6 +782,60 @@ fn start<'a>(
     run.train_epochs(opts, progress)
 }
 
+/// The `config.toml` of the run folder `run_dir`, or [`NnError::RunFolder`] when it has none.
+fn read_run_folder(run_dir: &Path) -> Result<RunConfig> {
+    if !run_dir.join(files::CONFIG).exists() {
+        return Err(NnError::RunFolder {
+            path: run_dir.into(),
+            reason: format!("no {} here: not a run folder", files::CONFIG),
+        });
+    }
+    RunConfig::read(run_dir)
+}
+
+/// Checks that `found` is the data `rec` of the run's `config` names (by checksum).
+fn same_data(config: &Path, rec: &DataRecord, found: &SteerDataset) -> Result<()> {
+    let checksum = found.checksum();
+    if checksum == rec.checksum {
+        return Ok(());
+    }
+    Err(NnError::DataMismatch {
+        config: config.into(),
+        expected_path: rec.path.display().to_string(),
+        expected_checksum: rec.checksum.clone(),
+        found_path: found.path().display().to_string(),
+        found_checksum: checksum,
+    })
+}
+
+/// [`resume_adapted`] of the run folder `run_dir` with the files its `config.toml` names:
+/// the training data, or `data` where given (the same file moved: its checksum must match),
+/// and an adapted run's target, or `target` where given. A file that cannot be opened is
+/// [`NnError::Dataset`], naming it.
+pub fn resume_folder(
+    run_dir: impl AsRef<Path>,
+    data: Option<&Path>,
+    target: Option<&Path>,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
+    let run_dir = run_dir.as_ref();
+    let cfg = read_run_folder(run_dir)?;
+    let open = |p: &Path| {
+        SteerDataset::open(p).map_err(|source| NnError::Dataset {
+            path: p.into(),
+            source: Box::new(source),
+        })
+    };
+    let data = open(data.unwrap_or(&cfg.data.path))?;
+    let target = match (target, &cfg.target) {
+        (Some(p), _) => Some(open(p)?),
+        (None, Some(t)) => Some(open(&t.path)?),
+        (None, None) => None,
+    };
+    resume_adapted(run_dir, &data, target.as_ref(), opts, progress)
+}
+
 /// Continues the run in `run_dir` from its `last` checkpoint on `data` (the same file: its
 /// checksum must match the one in `config.toml`), to the same weights and `metrics.csv` as an
 /// uninterrupted run (bit-exact on the CPU with the same thread count). A finished run returns
@@ -801,35 +865,11 @@ pub fn resume_adapted(
 ) -> Result<TrainSummary> {
     let run_dir = run_dir.as_ref();
     let config_path = run_dir.join(files::CONFIG);
-    if !config_path.exists() {
-        return Err(NnError::RunFolder {
-            path: run_dir.into(),
-            reason: format!("no {} here: not a run folder", files::CONFIG),
-        });
-    }
-    let run_cfg = RunConfig::read(run_dir)?;
+    let run_cfg = read_run_folder(run_dir)?;
     remove_stale_temporaries(run_dir)?;
-    let checksum = data.checksum();
-    if checksum != run_cfg.data.checksum {
-        return Err(NnError::DataMismatch {
-            config: config_path,
-            expected_path: run_cfg.data.path.display().to_string(),
-            expected_checksum: run_cfg.data.checksum,
-            found_path: data.path().display().to_string(),
-            found_checksum: checksum,
-        });
-    }
+    same_data(&config_path, &run_cfg.data, data)?;
     if let (Some(t), Some(rec)) = (target, &run_cfg.target) {
-        let checksum = t.checksum();
-        if checksum != rec.checksum {
-            return Err(NnError::DataMismatch {
-                config: config_path,
-                expected_path: rec.path.display().to_string(),
-                expected_checksum: rec.checksum.clone(),
-                found_path: t.path().display().to_string(),
-                found_checksum: checksum,
-            });
-        }
+        same_data(&config_path, rec, t)?;
     }
     let cfg = run_cfg.train;
     let splits = Splits::of(data)?;

@@ -400,14 +400,8 @@ type SeedImages = (Vec<(usize, f64)>, Vec<(usize, f64)>);
 /// The region names of the share comparisons.
 const REGIONS: [&str; 3] = ["Left", "Center", "Right"];
 
-/// The share comparisons (whole image, ROI) of rows `a` and `b` over the paired seeds that
-/// have both attention analyses; empty when none has.
-fn compare_shares(
-    dir: &Path,
-    a: &Row,
-    b: &Row,
-    blocks: &TestBlocks,
-) -> (Vec<ShareComparison>, Vec<ShareComparison>) {
+/// The attention analyses (`saliency.json`) of rows `a` and `b` for the seeds that have both.
+fn attention_pairs(dir: &Path, a: &Row, b: &Row) -> Vec<(AttentionReport, AttentionReport)> {
     let read = |run: &str| {
         let path = dir
             .join(run)
@@ -415,12 +409,43 @@ fn compare_shares(
             .join(run_files::SALIENCY_JSON);
         AttentionReport::read(&path).ok()
     };
-    let pairs: Vec<(AttentionReport, AttentionReport)> = paired_seeds(a, b)
+    paired_seeds(a, b)
         .into_iter()
         .filter_map(|(_, ra, rb)| Some((read(ra)?, read(rb)?)))
+        .collect()
+}
+
+/// Why no share comparison is drawn from `pairs`: some model's shares rest on fewer images
+/// with trusted lane lines than its policy's minimum (`None` when every model has enough).
+fn thin_shares(pairs: &[(AttentionReport, AttentionReport)]) -> Option<String> {
+    let reports: Vec<&AttentionReport> = pairs.iter().flat_map(|(a, b)| [a, b]).collect();
+    let thin: Vec<&&AttentionReport> = reports.iter().filter(|r| !r.has_enough_shares()).collect();
+    let first = thin.first()?;
+    let used: Vec<String> = reports
+        .iter()
+        .map(|r| format!("{}/{}", r.trust.used, r.samples))
         .collect();
+    Some(format!(
+        "No saliency-share finding: {} of the {} models have their shares from fewer than {} images with trusted lane lines (used/analysed images per model: {}).",
+        thin.len(),
+        reports.len(),
+        first.trust_policy.min_frames,
+        used.join(", ")
+    ))
+}
+
+/// The share comparisons (whole image, ROI) of rows `a` and `b` over the paired seeds that
+/// have both attention analyses; empty when none has, or when some model's shares rest on
+/// too few images ([`AttentionReport::has_enough_shares`]).
+fn compare_shares(
+    dir: &Path,
+    a: &Row,
+    b: &Row,
+    blocks: &TestBlocks,
+) -> (Vec<ShareComparison>, Vec<ShareComparison>) {
+    let pairs = attention_pairs(dir, a, b);
     let mut out = (Vec::new(), Vec::new());
-    if pairs.is_empty() {
+    if pairs.is_empty() || thin_shares(&pairs).is_some() {
         return out;
     }
     for roi in [false, true] {
@@ -559,6 +584,9 @@ pub fn answer(
             if !whole.is_empty() || !roi.is_empty() {
                 text += " ";
                 text += &share_sentence(&whole, &roi);
+            } else if let Some(note) = thin_shares(&attention_pairs(dir, a, b)) {
+                text += " ";
+                text += &note;
             }
             if let Some(d) = crate::driving::compare_drives(a, b) {
                 intervals += 1;

@@ -232,7 +232,39 @@ pub fn markdown(rows: &[Row]) -> String {
     if rows.iter().any(|r| !r.strategy.is_papers()) {
         s += &format!("\n{BEYOND_PAPER_NOTE}\n");
     }
+    if let Some(note) = shares_note(rows) {
+        s += &format!("\n{note}\n");
+    }
     s
+}
+
+/// The note on the saliency shares' images: per architecture, the fewest and most test
+/// images a model's shares are averaged over (those whose lane lines were trusted; the
+/// others are excluded and counted in each model's `saliency.json`).
+fn shares_note(rows: &[Row]) -> Option<String> {
+    let mut parts = Vec::new();
+    for arch in steerlab_spec::Arch::ALL {
+        let n: Vec<usize> = rows
+            .iter()
+            .filter(|r| r.arch == arch)
+            .flat_map(|r| &r.seeds)
+            .filter_map(|s| s.saliency_images)
+            .collect();
+        if let (Some(lo), Some(hi)) = (n.iter().min(), n.iter().max()) {
+            let range = if lo == hi {
+                lo.to_string()
+            } else {
+                format!("{lo}–{hi}")
+            };
+            parts.push(format!("{} {range}", arch.display_name()));
+        }
+    }
+    (!parts.is_empty()).then(|| {
+        format!(
+            "Saliency shares: the mean over each model's test images whose two lane lines were detected and trusted; images per model: {} (the excluded ones are counted in each model's `saliency/saliency.json`).",
+            parts.join(", ")
+        )
+    })
 }
 
 /// The seeds of all rows, in first-appearance order: the per-seed columns of [`csv`].

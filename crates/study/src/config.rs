@@ -5,7 +5,7 @@
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
-use steerlab_lanes::LaneDetectorConfig;
+use steerlab_lanes::{LaneDetectorConfig, TrustPolicy};
 use steerlab_spec::{Arch, PrecisionChoice, SaliencyConfig};
 
 use crate::error::StudyError;
@@ -293,6 +293,12 @@ pub struct AttentionConfig {
     pub saliency: SaliencyConfig,
     /// Lane detection: Canny thresholds, ROI, line fitting.
     pub lanes: LaneDetectorConfig,
+    /// Which images' region shares count: by default only those whose two lane lines were
+    /// both detected in the image and are both trusted (confidence ≥ 0.35); the others are
+    /// excluded and counted in `saliency.json`, and a share comparison is drawn only where
+    /// every model has at least `min_frames` (30) used images. `use_fallbacks = true` uses
+    /// every image with two lines, fallbacks (previous frame, dataset median) included.
+    pub trust: TrustPolicy,
 }
 
 impl Default for AttentionConfig {
@@ -303,6 +309,7 @@ impl Default for AttentionConfig {
             seed: 0,
             saliency: SaliencyConfig::default(),
             lanes: LaneDetectorConfig::default(),
+            trust: TrustPolicy::default(),
         }
     }
 }
@@ -600,6 +607,12 @@ impl ExperimentConfig {
             attention: AttentionConfig {
                 samples: 6,
                 resnet18_samples: 2,
+                // A smoke test of the share comparisons on 2–6 images per model (the default
+                // draws no finding from fewer than 30): its numbers are not findings.
+                trust: TrustPolicy {
+                    min_frames: 2,
+                    ..TrustPolicy::default()
+                },
                 ..AttentionConfig::default()
             },
             drive: DriveConfig {
@@ -653,6 +666,37 @@ impl ExperimentConfig {
             },
             ..d
         }
+    }
+
+    /// `--suite paper`: the paper's four strategies only (no baselines, no budget curve).
+    pub fn without_extras(&mut self) {
+        self.adapt.pilotnet.clear();
+        self.adapt.resnet18.clear();
+        self.budget.sizes.clear();
+    }
+
+    /// `--suite full`: every domain-adaptation baseline for both architectures
+    /// ([`AdaptConfig::full`]) and the budget curve of the four label-using strategies
+    /// (fine-tuned, fine-tuned flipped, joint, L2-SP) for both architectures at 50, 150, 500
+    /// and all frames, compared as fine-tuned flipped against CORAL.
+    pub fn with_every_extra(&mut self) {
+        let full = AdaptConfig::full();
+        self.adapt.pilotnet = full.pilotnet;
+        self.adapt.resnet18 = full.resnet18;
+        self.budget.sizes = vec![
+            BudgetSize::Frames(50),
+            BudgetSize::Frames(150),
+            BudgetSize::Frames(500),
+            BudgetSize::ALL,
+        ];
+        self.budget.strategies = vec![
+            Strategy::Finetuned,
+            Strategy::FinetunedFlipped,
+            Strategy::Joint,
+            Strategy::L2Sp,
+        ];
+        self.budget.archs = Arch::ALL.to_vec();
+        self.budget.compare = [Strategy::FinetunedFlipped, Strategy::Coral];
     }
 
     /// Reads a TOML file over the defaults and validates it ([`ExperimentConfig::parse`]).
@@ -947,6 +991,21 @@ impl ExperimentConfig {
         if let Err(e) = self.attention.lanes.validate() {
             return bad("attention.lanes".into(), "(table)".into(), &e.to_string());
         }
+        let t = &self.attention.trust;
+        if !(0.0..=1.0).contains(&t.min_confidence) {
+            return bad(
+                "attention.trust.min_confidence".into(),
+                t.min_confidence.to_string(),
+                "must be a score from 0 to 1",
+            );
+        }
+        if t.min_frames == 0 {
+            return bad(
+                "attention.trust.min_frames".into(),
+                "0".into(),
+                "must be at least 1 image",
+            );
+        }
         Ok(())
     }
 
@@ -1013,6 +1072,29 @@ mod tests {
             let back = ExperimentConfig::parse(&c.to_toml(), Path::new("x.toml")).unwrap();
             assert_eq!(back, c);
         }
+    }
+
+    #[test]
+    fn suites_add_every_extra_or_none() {
+        let mut full = ExperimentConfig::default();
+        full.with_every_extra();
+        full.validate().unwrap();
+        let paper_runs = 2 * 4 * full.seeds.len();
+        // Four baselines for PilotNet, five (AdaBN too) for ResNet-18.
+        assert_eq!(
+            crate::plan(&full).len(),
+            paper_runs + (4 + 5) * full.seeds.len()
+        );
+        // 4 strategies × 2 architectures × 4 budgets, all of them trained.
+        assert_eq!(
+            crate::budget_plan(&full).len(),
+            4 * 2 * 4 * full.seeds.len()
+        );
+        let mut paper = full.clone();
+        paper.without_extras();
+        paper.validate().unwrap();
+        assert_eq!(crate::plan(&paper).len(), paper_runs);
+        assert!(crate::budget_plan(&paper).is_empty());
     }
 
     #[test]

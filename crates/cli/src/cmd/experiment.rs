@@ -111,32 +111,9 @@ enum Suite {
 
 impl Suite {
     fn apply(self, cfg: &mut ExperimentConfig) {
-        use steerlab_study::{AdaptConfig, BudgetSize, Strategy};
         match self {
-            Suite::Paper => {
-                cfg.adapt.pilotnet.clear();
-                cfg.adapt.resnet18.clear();
-                cfg.budget.sizes.clear();
-            }
-            Suite::Full => {
-                let full = AdaptConfig::full();
-                cfg.adapt.pilotnet = full.pilotnet;
-                cfg.adapt.resnet18 = full.resnet18;
-                cfg.budget.sizes = vec![
-                    BudgetSize::Frames(50),
-                    BudgetSize::Frames(150),
-                    BudgetSize::Frames(500),
-                    BudgetSize::ALL,
-                ];
-                cfg.budget.strategies = vec![
-                    Strategy::Finetuned,
-                    Strategy::FinetunedFlipped,
-                    Strategy::Joint,
-                    Strategy::L2Sp,
-                ];
-                cfg.budget.archs = steerlab_nn::Arch::ALL.to_vec();
-                cfg.budget.compare = [Strategy::FinetunedFlipped, Strategy::Coral];
-            }
+            Suite::Paper => cfg.without_extras(),
+            Suite::Full => cfg.with_every_extra(),
         }
     }
 }

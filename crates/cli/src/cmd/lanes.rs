@@ -8,9 +8,9 @@ use clap::{Args, ValueHint};
 use indicatif::ProgressBar;
 use steerlab_data::Split;
 use steerlab_lanes::run::{LanesEvent, Stage};
-use steerlab_lanes::{DatasetSampling, LanesOptions, RunError, TrustPolicy};
+use steerlab_lanes::{DatasetSampling, LanesOptions};
 
-use super::lanes_opts::LaneArgs;
+use super::lanes_opts::{LaneArgs, TrustArgs};
 use crate::progress::Ui;
 
 /// Arguments of `steerlab lanes`.
@@ -20,16 +20,8 @@ pub struct LanesArgs {
     /// several, or simulator data recording conditions, a per-condition table).
     #[arg(long, num_args = 1.., value_hint = ValueHint::FilePath, conflicts_with = "image", required_unless_present = "image")]
     data: Vec<PathBuf>,
-    /// Use every frame with two lines, fallbacks included, instead of only the trusted ones
-    /// (affects the `used` count).
-    #[arg(long)]
-    use_fallbacks: bool,
-    /// Smallest confidence of each line of a trusted frame (0–1).
-    #[arg(long, default_value_t = steerlab_lanes::confidence::DEFAULT_MIN_CONFIDENCE)]
-    min_confidence: f32,
-    /// The fewest used frames a region-share finding is drawn from (fewer are reported).
-    #[arg(long, default_value_t = steerlab_lanes::confidence::DEFAULT_MIN_FRAMES)]
-    min_frames: usize,
+    #[command(flatten)]
+    trust: TrustArgs,
     /// Split of the dataset (train, val, test).
     #[arg(long, default_value = "test")]
     split: Split,
@@ -56,18 +48,13 @@ pub struct LanesArgs {
 pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
     let opts = LanesOptions {
         detector: a.lanes.config()?,
-        policy: TrustPolicy {
-            min_confidence: a.min_confidence,
-            use_fallbacks: a.use_fallbacks,
-            min_frames: a.min_frames,
-        },
+        policy: a.trust.policy()?,
         out: a.out,
     };
     let mut bar: Option<ProgressBar> = None;
     let mut on_event = |e: LanesEvent<'_>| show(e, ui, &mut bar);
     if a.data.is_empty() {
-        steerlab_lanes::lanes_of_images(&a.image, a.prepared, &opts, &mut on_event)
-            .map_err(with_flag)?;
+        steerlab_lanes::lanes_of_images(&a.image, a.prepared, &opts, &mut on_event)?;
         return Ok(());
     }
     let sampling = DatasetSampling {
@@ -75,25 +62,12 @@ pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
         samples: a.samples,
         seed: a.seed,
     };
-    let done = steerlab_lanes::lanes_of_datasets(&a.data, &sampling, &opts, &mut on_event)
-        .map_err(with_flag)?;
+    let done = steerlab_lanes::lanes_of_datasets(&a.data, &sampling, &opts, &mut on_event)?;
     if let Some(t) = done.conditions {
         let (md, json) = (t.markdown_path.display(), t.json_path.display());
         println!("wrote {md} and {json}");
     }
     Ok(())
-}
-
-/// `e` naming the flag its value came from (the library names the option).
-fn with_flag(e: RunError) -> anyhow::Error {
-    match e {
-        RunError::InvalidOption {
-            option: "policy.min_confidence",
-            value,
-            reason,
-        } => anyhow::anyhow!("--min-confidence {value}: {reason}"),
-        e => e.into(),
-    }
 }
 
 /// Shows one event: a progress bar per stage, the numbers of each dataset and image.

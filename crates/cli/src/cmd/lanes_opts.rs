@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use clap::Args;
-use steerlab_lanes::{CannyOptions, DetectionMode, LaneDetectorConfig, Roi};
+use steerlab_lanes::{CannyOptions, DetectionMode, LaneDetectorConfig, Roi, TrustPolicy};
 
 /// Canny thresholds and the road ROI.
 #[derive(Args, Debug, Clone)]
@@ -41,5 +41,40 @@ impl LaneArgs {
         }
         cfg.validate()?;
         Ok(cfg)
+    }
+}
+
+/// Which frames' region shares count (`steerlab lanes`, `steerlab saliency --data`).
+#[derive(Args, Debug)]
+pub struct TrustArgs {
+    /// Use every frame with two lines, fallbacks (previous frame, dataset median) included,
+    /// instead of only the frames whose two lines were detected and are trusted.
+    #[arg(long)]
+    pub use_fallbacks: bool,
+    /// Smallest confidence of each line of a trusted frame (0–1).
+    #[arg(long, default_value_t = steerlab_lanes::confidence::DEFAULT_MIN_CONFIDENCE)]
+    pub min_confidence: f32,
+    /// The fewest used frames a region-share finding is drawn from (fewer are reported).
+    #[arg(long, default_value_t = steerlab_lanes::confidence::DEFAULT_MIN_FRAMES)]
+    pub min_frames: usize,
+}
+
+impl TrustArgs {
+    /// The policy of these flags, or an error naming the flag out of range.
+    pub fn policy(&self) -> Result<TrustPolicy> {
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            anyhow::bail!(
+                "--min-confidence {}: must be a score from 0 to 1",
+                self.min_confidence
+            );
+        }
+        if self.min_frames == 0 {
+            anyhow::bail!("--min-frames 0: must be at least 1 frame");
+        }
+        Ok(TrustPolicy {
+            min_confidence: self.min_confidence,
+            use_fallbacks: self.use_fallbacks,
+            min_frames: self.min_frames,
+        })
     }
 }

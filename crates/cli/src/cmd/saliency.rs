@@ -12,7 +12,7 @@ use steerlab_nn::saliency::{Baseline, Integration, Method, SaliencyConfig, sampl
 
 use super::device::parse_device;
 use super::export::CheckpointArg;
-use super::lanes_opts::LaneArgs;
+use super::lanes_opts::{LaneArgs, TrustArgs};
 use crate::progress::Ui;
 use steerlab_experiment::attention::{self, SplitLanes, heatmap_png};
 
@@ -67,6 +67,8 @@ pub struct SaliencyArgs {
     smoothgrad_stdev: f64,
     #[command(flatten)]
     lanes: LaneArgs,
+    #[command(flatten)]
+    trust: TrustArgs,
     /// cpu, cuda or cuda:N.
     #[arg(long, env = "STEERLAB_DEVICE")]
     device: Option<String>,
@@ -94,6 +96,7 @@ impl SaliencyArgs {
 /// Runs `steerlab saliency`.
 pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
     let cfg = a.config();
+    let policy = a.trust.policy()?;
     cfg.validate()?;
     let detector = LaneDetector::new(a.lanes.config()?)?;
     let device = parse_device(a.device.as_deref())?;
@@ -124,7 +127,7 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
         }
         let lanes = SplitLanes::detect(&detector, &ds, a.split)?;
         let att = attention::analyse(
-            &model, &a.model, &ds, a.split, &frames, a.samples, &cfg, &detector, &lanes,
+            &model, &a.model, &ds, a.split, &frames, a.samples, &cfg, &detector, &lanes, &policy,
         )?;
         attention::write_files(&att, &a.out)?;
         let png = a.out.join("mean_map.png");

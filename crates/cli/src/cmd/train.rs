@@ -7,7 +7,7 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::SteerDataset;
 use steerlab_nn::train::{
-    AdaptConfig, AdaptMethod, Init, RunConfig, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
+    AdaptConfig, AdaptMethod, Init, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
 };
 use steerlab_nn::{Activation, Arch};
 
@@ -184,18 +184,14 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         stop: Some(&STOP),
     };
     let summary = if let Some(run) = &a.resume {
-        let cfg = RunConfig::read(run).with_context(|| format!("reading run {}", run.display()))?;
-        let data_path = a.data.clone().unwrap_or(cfg.data.path.clone());
-        let data = open(&data_path)?;
-        let target = match (&a.target, &cfg.target) {
-            (Some(p), _) => Some(open(p)?),
-            (None, Some(t)) => Some(open(&t.path)?),
-            (None, None) => None,
-        };
         let mut bar = Progress::new(ui);
-        steerlab_nn::train::resume_adapted(run, &data, target.as_ref(), &opts, &mut |e| {
-            bar.event(e)
-        })
+        steerlab_nn::train::resume_folder(
+            run,
+            a.data.as_deref(),
+            a.target.as_deref(),
+            &opts,
+            &mut |e| bar.event(e),
+        )
         .with_context(|| format!("resuming {}", run.display()))?
     } else {
         let (Some(arch), Some(data_path), Some(out)) = (a.arch, a.data.clone(), a.out.clone())
@@ -207,11 +203,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             (_, Some(w)) => Some(Init::Weights(w.clone())),
             _ => None,
         };
-        let base = if a.init.is_some() {
-            TrainConfig::finetune_defaults()
-        } else {
-            TrainConfig::default()
-        };
+        let base = TrainConfig::defaults_for(a.init.is_some());
         let cfg = TrainConfig {
             arch: arch.into(),
             lr: a.lr.unwrap_or(base.lr),
