@@ -494,23 +494,26 @@ fn trust_flags_out_of_range_are_refused() {
         ),
         ("lanes", &["--image", "none.png"][..]),
     ] {
-        steerlab()
-            .arg(cmd)
-            .args(extra)
-            .args(["--min-confidence", "1.5", "--out"])
-            .arg(&out)
-            .assert()
-            .failure()
-            .stderr(contains(
+        for (flag, value, message) in [
+            (
+                "--min-confidence",
+                "1.5",
                 "--min-confidence 1.5: must be a score from 0 to 1",
-            ));
-        steerlab()
-            .arg(cmd)
-            .args(extra)
-            .args(["--min-frames", "0", "--out"])
-            .arg(&out)
-            .assert()
-            .failure()
-            .stderr(contains("--min-frames 0: must be at least 1 frame"));
+            ),
+            (
+                "--min-frames",
+                "0",
+                "--min-frames 0: must be at least 1 frame",
+            ),
+        ] {
+            steerlab()
+                .arg(cmd)
+                .args(extra)
+                .args([flag, value, "--out"])
+                .arg(&out)
+                .assert()
+                .failure()
+                .stderr(contains(message));
+        }
     }
 }
