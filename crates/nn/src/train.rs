@@ -833,7 +833,7 @@ pub fn resume_folder(
         (None, Some(t)) => Some(open(&t.path)?),
         (None, None) => None,
     };
-    resume_adapted(run_dir, &data, target.as_ref(), opts, progress)
+    resume_read(run_dir, cfg, &data, target.as_ref(), opts, progress)
 }
 
 /// Continues the run in `run_dir` from its `last` checkpoint on `data` (the same file: its
@@ -864,8 +864,20 @@ pub fn resume_adapted(
     progress: &mut dyn FnMut(TrainEvent),
 ) -> Result<TrainSummary> {
     let run_dir = run_dir.as_ref();
-    let config_path = run_dir.join(files::CONFIG);
     let run_cfg = read_run_folder(run_dir)?;
+    resume_read(run_dir, run_cfg, data, target, opts, progress)
+}
+
+/// [`resume_adapted`] with the run's `config.toml` already read.
+fn resume_read(
+    run_dir: &Path,
+    run_cfg: RunConfig,
+    data: &SteerDataset,
+    target: Option<&SteerDataset>,
+    opts: &TrainOptions<'_>,
+    progress: &mut dyn FnMut(TrainEvent),
+) -> Result<TrainSummary> {
+    let config_path = run_dir.join(files::CONFIG);
     remove_stale_temporaries(run_dir)?;
     same_data(&config_path, &run_cfg.data, data)?;
     if let (Some(t), Some(rec)) = (target, &run_cfg.target) {

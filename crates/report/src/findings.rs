@@ -443,9 +443,16 @@ fn compare_shares(
     b: &Row,
     blocks: &TestBlocks,
 ) -> (Vec<ShareComparison>, Vec<ShareComparison>) {
-    let pairs = attention_pairs(dir, a, b);
+    compare_share_pairs(&attention_pairs(dir, a, b), blocks)
+}
+
+/// [`compare_shares`] of analyses already read.
+fn compare_share_pairs(
+    pairs: &[(AttentionReport, AttentionReport)],
+    blocks: &TestBlocks,
+) -> (Vec<ShareComparison>, Vec<ShareComparison>) {
     let mut out = (Vec::new(), Vec::new());
-    if pairs.is_empty() || thin_shares(&pairs).is_some() {
+    if pairs.is_empty() || thin_shares(pairs).is_some() {
         return out;
     }
     for roi in [false, true] {
@@ -579,12 +586,13 @@ pub fn answer(
             seeds_used.insert(mse.interval.seeds);
             intervals += 1;
             let mut text = mse_sentence(&mse, arch.display_name());
-            let (whole, roi) = compare_shares(dir, a, b, &blocks);
+            let pairs = attention_pairs(dir, a, b);
+            let (whole, roi) = compare_share_pairs(&pairs, &blocks);
             intervals += whole.len() + roi.len();
             if !whole.is_empty() || !roi.is_empty() {
                 text += " ";
                 text += &share_sentence(&whole, &roi);
-            } else if let Some(note) = thin_shares(&attention_pairs(dir, a, b)) {
+            } else if let Some(note) = thin_shares(&pairs) {
                 text += " ";
                 text += &note;
             }
