@@ -278,12 +278,74 @@ fn truncated_and_foreign_steer_files() {
 }
 
 #[test]
-fn bad_domain_is_a_usage_error() {
+fn bad_domain_side_or_look_is_a_usage_error() {
+    for (args, message) in [
+        (
+            &["--domain", "middle"][..],
+            "unknown side `middle`: expected right-hand or left-hand",
+        ),
+        (
+            &["--side", "middle"][..],
+            "unknown side `middle`: expected right-hand or left-hand",
+        ),
+        (
+            &["--side", "left-hand", "--look", "uk"][..],
+            "unknown look `uk`: expected us or au",
+        ),
+        (
+            &["--domain", "left-hand", "--side", "left-hand"][..],
+            "cannot be used with",
+        ),
+        (
+            &["--domain", "left-hand", "--look", "us"][..],
+            "cannot be used with",
+        ),
+        (&["--look", "us"][..], "--side"),
+    ] {
+        steerlab()
+            .arg("synth")
+            .args(args)
+            .args(["--out", "x"])
+            .assert()
+            .failure()
+            .stderr(contains(message));
+    }
+}
+
+/// `--side` and `--look` give the combinations `--domain` cannot: (left-hand, us) here, which
+/// the dataset's description names; (left-hand, au) is `--domain left-hand`, byte for byte.
+#[test]
+fn synth_side_and_look_apart() {
+    let d = tempfile::tempdir().unwrap();
+    let synth = |args: &[&str], out: &Path| {
+        steerlab()
+            .arg("synth")
+            .args(args)
+            .args(["--frames", "6", "--out"])
+            .arg(out)
+            .assert()
+            .success();
+        std::fs::read(out).unwrap()
+    };
+    let us = synth(
+        &["--side", "left-hand", "--look", "us"],
+        &d.path().join("l-us.steer"),
+    );
+    let au = synth(
+        &["--side", "left-hand", "--look", "au"],
+        &d.path().join("l-au.steer"),
+    );
+    let domain = synth(&["--domain", "left-hand"], &d.path().join("lh.steer"));
+    assert_eq!(au, domain);
+    assert_ne!(us, au);
     steerlab()
-        .args(["synth", "--domain", "middle", "--out", "x"])
+        .arg("inspect")
+        .arg(d.path().join("l-us.steer"))
+        .arg("--preview")
+        .arg(d.path().join("p.png"))
         .assert()
-        .failure()
-        .stderr(contains("middle"));
+        .success()
+        .stdout(contains("left-hand").and(contains("look us")));
 }
 
 #[test]
@@ -481,8 +543,8 @@ fn cuda_backend_is_loaded_and_the_cpu_fallback_says_why() {
     )));
 }
 
-/// The trust flags of `steerlab saliency` and `steerlab lanes` are checked before any file is
-/// read, naming the flag and its range.
+/// The trust flags of `steerlab saliency` and `steerlab lanes` (and the crop of `lanes
+/// --image`) are checked before any file is read, naming the flag and its range.
 #[test]
 fn trust_flags_out_of_range_are_refused() {
     let d = tempfile::tempdir().unwrap();
@@ -516,4 +578,18 @@ fn trust_flags_out_of_range_are_refused() {
                 .stderr(contains(message));
         }
     }
+    // So is a crop of `lanes --image` that leaves no rows.
+    steerlab()
+        .args([
+            "lanes",
+            "--image",
+            "none.png",
+            "--crop-top",
+            "1200",
+            "--out",
+        ])
+        .arg(&out)
+        .assert()
+        .failure()
+        .stderr(contains("--crop-top 1200: must be below 1200"));
 }

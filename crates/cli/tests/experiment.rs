@@ -159,9 +159,26 @@ fn quick_experiment_fills_every_row_with_every_seed() {
         "fig4_roi_regions.png",
         "fig7_mean_saliency.png",
         "fig8_region_shares.png",
+        "lanes_strip.png",
     ] {
         let img = image::open(dir.join("figures").join(f)).unwrap();
         assert!(img.width() >= 400 && img.height() >= 200, "{f}");
+    }
+    // The lane strip lists the sampled test images it shows, each with its trust status.
+    let strip: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("figures/lanes_strip.json")).unwrap(),
+    )
+    .unwrap();
+    let shown = strip["frames"].as_array().unwrap();
+    let sample = strip["sample"].as_u64().unwrap() as usize;
+    assert_eq!(shown.len(), sample.min(8), "{strip}");
+    for f in shown {
+        let status = f["status"].as_str().unwrap();
+        assert!(
+            ["trusted", "low-confidence", "not-detected"].contains(&status),
+            "{f}"
+        );
+        assert_eq!(f["used"], status == "trusted", "{f}");
     }
     // Every job of the graph is done, and the timings name the critical path.
     let timings: serde_json::Value =

@@ -8,7 +8,7 @@ use std::path::Path;
 use anyhow::{Context, Result};
 use image::RgbImage;
 use steerlab_data::{Split, SteerDataset};
-use steerlab_lanes::LaneDetector;
+use steerlab_lanes::{LaneDetector, TrustPolicy};
 use steerlab_nn::Arch;
 use steerlab_nn::saliency::{read_npy, sample_indices};
 use steerlab_spec::run::files as run_files;
@@ -114,6 +114,7 @@ pub(crate) fn attention_figures(
         &sample(cfg, test, arch0, first_seed, &mut |_| {}),
         &detector,
         &lanes,
+        &a.trust,
         &figures,
     )?;
     let three = |s: steerlab_lanes::RegionShares| [s.left, s.center, s.right];
@@ -204,14 +205,17 @@ pub(crate) fn attention_figures(
 }
 
 /// Figs. 3 and 4 for the first sampled test frame whose lines were both detected (else the
-/// first with lines at all).
+/// first with lines at all), and the strip of lane overlays of sampled frames
+/// ([`lane_strip`]).
 fn lane_figures(
     target: &SteerDataset,
     sample: &[usize],
     detector: &LaneDetector,
     lanes: &SplitLanes,
+    policy: &TrustPolicy,
     figures: &Path,
 ) -> Result<()> {
+    lane_strip(target, sample, detector, lanes, policy, figures)?;
     let pos = |f: &usize| lanes.indices.binary_search(f).ok();
     let pick = sample
         .iter()
@@ -236,5 +240,95 @@ fn lane_figures(
     let fig4 =
         steerlab_lanes::overlay::render_fig4(&rgb, &det.edges, &ego, &detector.config().roi, 4)?;
     steerlab_lanes::overlay::save_png(&fig4, &figures.join(files::FIG4))?;
+    Ok(())
+}
+
+/// Panels of the lane strip ([`files::LANE_STRIP`]).
+const STRIP_PANELS: usize = 8;
+/// At most this many of them show frames the trust policy excludes.
+const STRIP_EXCLUDED: usize = 3;
+
+/// The strip of lane overlays a reader checks the region shares against: [`STRIP_PANELS`]
+/// frames of `sample` (the first architecture's first seed's test images), the excluded ones
+/// first (at most [`STRIP_EXCLUDED`]), the rest evenly spaced over the sample, in time order;
+/// each with its lines, regions, ROI and confidence bars
+/// ([`steerlab_lanes::overlay::render_overlay_confidence`]). Writes
+/// [`files::LANE_STRIP`] and, for the report's caption, [`files::LANE_STRIP_JSON`].
+fn lane_strip(
+    target: &SteerDataset,
+    sample: &[usize],
+    detector: &LaneDetector,
+    lanes: &SplitLanes,
+    policy: &TrustPolicy,
+    figures: &Path,
+) -> Result<()> {
+    let mut in_split: Vec<(usize, usize)> = sample
+        .iter()
+        .filter_map(|&f| lanes.indices.binary_search(&f).ok().map(|p| (f, p)))
+        .collect();
+    in_split.sort_unstable();
+    let conf = |p: usize| lanes.lanes.confidence.get(p).copied().unwrap_or_default();
+    let used = |p: usize| policy.is_used(&lanes.lanes.lanes[p], &conf(p));
+    let excluded: Vec<(usize, usize)> = in_split
+        .iter()
+        .copied()
+        .filter(|&(_, p)| !used(p))
+        .collect();
+    let mut pick: Vec<(usize, usize)> = excluded.iter().copied().take(STRIP_EXCLUDED).collect();
+    let rest: Vec<(usize, usize)> = in_split
+        .iter()
+        .copied()
+        .filter(|f| !pick.contains(f))
+        .collect();
+    let want = STRIP_PANELS.saturating_sub(pick.len()).min(rest.len());
+    pick.extend((0..want).map(|k| rest[k * rest.len() / want]));
+    pick.sort_unstable();
+    let m = target.meta();
+    let mut panels = Vec::with_capacity(pick.len());
+    let mut rows = Vec::with_capacity(pick.len());
+    for &(frame, p) in &pick {
+        let yuv = target.image(frame);
+        let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, m.width, m.height);
+        let det = detector.detect_yuv(yuv, m.width, m.height)?;
+        let (ego, c) = (lanes.lanes.lanes[p], conf(p));
+        panels.push(steerlab_lanes::overlay::render_overlay_confidence(
+            &rgb,
+            &det.edges,
+            &ego,
+            &c,
+            &detector.config().roi,
+            policy,
+            2,
+        ));
+        let status = if policy.is_trusted(&ego, &c) {
+            "trusted"
+        } else if ego.both_detected() {
+            "low-confidence"
+        } else {
+            "not-detected"
+        };
+        rows.push(serde_json::json!({
+            "frame": frame,
+            "status": status,
+            "used": used(p),
+            "left_confidence": c.left.map(|c| c.score),
+            "right_confidence": c.right.map(|c| c.score),
+        }));
+    }
+    if panels.is_empty() {
+        tracing::warn!("no sampled test frame in the test split: the lane strip is not drawn");
+        return Ok(());
+    }
+    let strip = steerlab_lanes::overlay::tile(&panels, 2);
+    steerlab_lanes::overlay::save_png(&strip, &figures.join(files::LANE_STRIP))?;
+    let json = serde_json::json!({
+        "sample": in_split.len(),
+        "excluded": excluded.len(),
+        "policy": policy,
+        "frames": rows,
+    });
+    let path = figures.join(files::LANE_STRIP_JSON);
+    steerlab_data::atomic::write_atomic(&path, serde_json::to_string_pretty(&json)?.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

@@ -242,15 +242,25 @@ pub fn render_overlay_confidence(
 
 /// Stacks panels vertically with a 4-px dark gap.
 fn stack(panels: &[RgbImage]) -> RgbImage {
+    tile(panels, 1)
+}
+
+/// Tiles panels row by row, `cols` to a row (at least 1), with a 4-px dark gap; each cell is
+/// as large as the largest panel, panels are placed at its top left.
+pub fn tile(panels: &[RgbImage], cols: usize) -> RgbImage {
     let gap = 4;
-    let w = panels.iter().map(|p| p.width()).max().unwrap_or(0);
-    let h = panels.iter().map(|p| p.height()).sum::<u32>()
-        + gap * panels.len().saturating_sub(1) as u32;
-    let mut out = RgbImage::from_pixel(w, h, Rgb([20, 20, 20]));
-    let mut y = 0;
-    for p in panels {
-        image::imageops::replace(&mut out, p, 0, y as i64);
-        y += p.height() + gap;
+    let cols = cols.max(1).min(panels.len().max(1));
+    let rows = panels.len().div_ceil(cols);
+    let cw = panels.iter().map(|p| p.width()).max().unwrap_or(0);
+    let ch = panels.iter().map(|p| p.height()).max().unwrap_or(0);
+    let span = |n: usize, cell: u32| n as u32 * cell + gap * n.saturating_sub(1) as u32;
+    let mut out = RgbImage::from_pixel(span(cols, cw), span(rows, ch), Rgb([20, 20, 20]));
+    for (k, p) in panels.iter().enumerate() {
+        let (x, y) = (
+            (k % cols) as u32 * (cw + gap),
+            (k / cols) as u32 * (ch + gap),
+        );
+        image::imageops::replace(&mut out, p, x as i64, y as i64);
     }
     out
 }
@@ -303,4 +313,41 @@ pub fn render_fig4(
     draw_side(&mut bottom, &lanes.left, LEFT_LINE_COLOR, s);
     draw_side(&mut bottom, &lanes.right, RIGHT_LINE_COLOR, s);
     Ok(stack(&[top, mid, bottom]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tile_places_panels_row_by_row_with_gaps() {
+        let panel = |v: u8, w: u32, h: u32| RgbImage::from_pixel(w, h, Rgb([v, v, v]));
+        let panels = [
+            panel(100, 10, 5),
+            panel(150, 10, 5),
+            panel(200, 8, 5),
+            panel(250, 10, 3),
+            panel(50, 10, 5),
+        ];
+        let t = tile(&panels, 2);
+        // 2 columns of 10 px, 3 rows of 5 px, 4-px gaps.
+        assert_eq!(t.dimensions(), (24, 23));
+        assert_eq!(t.get_pixel(0, 0)[0], 100);
+        assert_eq!(t.get_pixel(14, 0)[0], 150);
+        assert_eq!(t.get_pixel(0, 9)[0], 200);
+        assert_eq!(
+            t.get_pixel(9, 9)[0],
+            20,
+            "a narrower panel leaves its cell's rest dark"
+        );
+        assert_eq!(t.get_pixel(14, 11)[0], 250);
+        assert_eq!(t.get_pixel(14, 13)[0], 20, "a shorter panel too");
+        assert_eq!(t.get_pixel(0, 18)[0], 50);
+        assert_eq!(t.get_pixel(14, 18)[0], 20, "the last row's empty cell");
+        assert_eq!(t.get_pixel(11, 2)[0], 20, "the gap between columns");
+        // One column is the vertical stack of Figs. 3 and 4; more columns than panels shrink.
+        assert_eq!(tile(&panels[..2], 1).dimensions(), (10, 14));
+        assert_eq!(tile(&panels[..2], 8).dimensions(), (24, 5));
+        assert_eq!(tile(&[], 3).dimensions(), (0, 0));
+    }
 }

@@ -61,6 +61,11 @@ pub struct LanesOptions {
     pub policy: TrustPolicy,
     /// The output folder (created with its parents).
     pub out: PathBuf,
+    /// How [`lanes_of_images`] prepares raw camera images (default: the paper's crop of the
+    /// top 400 of 1,200 rows and 200×66). A camera whose horizon sits elsewhere needs its own
+    /// crop: the detector assumes the horizon near the prepared frame's top row
+    /// ([`crate::detect::PAPER_HORIZON_Y`]).
+    pub preprocess: PreprocessConfig,
 }
 
 impl LanesOptions {
@@ -70,6 +75,7 @@ impl LanesOptions {
             detector: LaneDetectorConfig::default(),
             policy: TrustPolicy::default(),
             out: out.into(),
+            preprocess: PreprocessConfig::default(),
         }
     }
 }
@@ -408,7 +414,7 @@ fn start(opts: &LanesOptions) -> RunResult<LaneDetector> {
 /// Detects the lane lines of camera images and writes, per image `STEM`, `STEM.edges.png`,
 /// `STEM.overlay.png` and `STEM.lanes.json` into `opts.out`.
 ///
-/// Images are cropped and resized like `prepare` does ([`PreprocessConfig::default`]) unless
+/// Images are cropped and resized like `prepare` does (`opts.preprocess`) unless
 /// `prepared`, when each must already be a 200×66 RGB frame. Every image is read before any
 /// file is written. Emits [`LanesEvent::Started`] ([`Stage::Images`]), one
 /// [`LanesEvent::Image`] per image, then [`LanesEvent::Finished`].
@@ -419,8 +425,15 @@ pub fn lanes_of_images(
     on_event: &mut dyn FnMut(LanesEvent<'_>),
 ) -> RunResult<ImagesSummary> {
     let det = start(opts)?;
-    let pre = PreprocessConfig::default();
-    let frames = steerlab_data::preprocess::load_frames(images, prepared, &pre)?;
+    let pre = &opts.preprocess;
+    if !prepared && pre.validate().is_err() {
+        return Err(RunError::InvalidOption {
+            option: "preprocess.crop_top_px",
+            value: pre.crop_top_px.to_string(),
+            reason: "must be below the reference height (1,200 rows by default)",
+        });
+    }
+    let frames = steerlab_data::preprocess::load_frames(images, prepared, pre)?;
     let mut counts = FallbackCounts::default();
     let mut done = Vec::with_capacity(images.len());
     on_event(LanesEvent::Started {
@@ -837,6 +850,54 @@ mod tests {
         let both = lanes_of_datasets(&[data, copy], &sampling, &opts, &mut |_| {}).unwrap();
         assert_eq!(both.datasets[1].json, out.join("copy_lanes.json"));
         assert!(out.join("au_fig3_regions.png").exists());
+    }
+
+    /// A camera whose horizon is 60 % down the frame: the simulator's prepared frames
+    /// (horizon at the top row), upscaled into the lower 40 % of 960×540 images under a plain
+    /// sky. The paper's crop (the top third) leaves the horizon 26 rows down the prepared
+    /// frame, where the detector does not expect it; `--crop-top 720` (60 % of 1,200 rows)
+    /// restores the frames and their lines (measured: 7 of 10 frames within 4 px, against 0
+    /// of 10 with the paper's crop).
+    #[test]
+    fn raw_images_need_the_crop_of_their_camera() {
+        let dir = tempfile::tempdir().unwrap();
+        let data = simulated(dir.path());
+        let ds = SteerDataset::open(&data).unwrap();
+        let frames: Vec<usize> = (0..ds.len()).step_by(6).collect();
+        let mut paths = Vec::new();
+        for &i in &frames {
+            let m = ds.meta();
+            let small = yuv_planar_to_image(ds.image(i), m.width, m.height);
+            let road =
+                image::imageops::resize(&small, 960, 216, image::imageops::FilterType::Triangle);
+            let mut raw = RgbImage::from_pixel(960, 540, image::Rgb([150, 180, 215]));
+            image::imageops::replace(&mut raw, &road, 0, 324);
+            let p = dir.path().join(format!("raw{i:03}.png"));
+            raw.save(&p).unwrap();
+            paths.push(p);
+        }
+        let truth: Vec<_> = frames.iter().map(|&i| ds.lanes(i)).collect();
+        let accuracy = |crop_top_px: u32| {
+            let mut opts = LanesOptions::new(dir.path().join(format!("out{crop_top_px}")));
+            opts.preprocess.crop_top_px = crop_top_px;
+            let done = lanes_of_images(&paths, false, &opts, &mut |_| {}).unwrap();
+            let lanes: Vec<EgoLanes> = done.images.iter().map(|d| d.lanes).collect();
+            let roi = opts.detector.roi.clone();
+            crate::lane_accuracy(&lanes, &truth, 66, &roi, 4.0).within_tolerance_rate
+        };
+        let (paper, matched) = (accuracy(400), accuracy(720));
+        // Single images have no tracking, so not every frame's lines are found (7 of 10 here);
+        // with the paper's crop none is.
+        assert!(matched >= 0.6, "crop 720: {matched}");
+        assert!(paper <= 0.1, "crop 400: {paper}");
+        // A crop of the whole frame is refused, naming the option.
+        let mut opts = LanesOptions::new(dir.path().join("bad"));
+        opts.preprocess.crop_top_px = 1200;
+        let e = lanes_of_images(&paths[..1], false, &opts, &mut |_| {}).unwrap_err();
+        assert!(
+            e.to_string().contains("`preprocess.crop_top_px` = 1200"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -192,7 +192,9 @@ fn a_pilotnet_only_study_reports_nothing_missing_about_resnet18() {
     // about ResNet-18 is (the configuration printed at the end still names its defaults).
     let missing = missing_items(&html);
     assert!(
-        missing.iter().all(|m| m.contains("figures/fig")),
+        missing
+            .iter()
+            .all(|m| m.contains("figures/fig") || m.contains("figures/lanes_strip")),
         "{missing:?}"
     );
     assert!(!html.contains("ResNet-18"), "{html}");
@@ -471,7 +473,9 @@ fn drives_give_route_level_findings_and_the_closed_loop_figures() {
     let html = std::fs::read_to_string(steerlab_report::write_report(d.path()).unwrap()).unwrap();
     let missing = missing_items(&html);
     assert!(
-        missing.iter().all(|m| m.contains("figures/fig")),
+        missing
+            .iter()
+            .all(|m| m.contains("figures/fig") || m.contains("figures/lanes_strip")),
         "{missing:?}"
     );
     let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();

@@ -37,7 +37,7 @@ use crate::driver::{
     Car, Driver, START_S, STEERING_RATIO, TAU_LAG_S, Traffic, VehicleSnap, WHEELBASE_M, frame_state,
 };
 use crate::render::Camera;
-use crate::rng::{Stream, stream_rng};
+use crate::rng::Stream;
 use crate::road::Road;
 use crate::scenery::Scenery;
 use crate::{PreparedView, SimConfig, SimError, road_and_scenery, scene_of};
@@ -307,8 +307,7 @@ impl ClosedLoop {
                 ),
             });
         }
-        let dom = cfg.domain.index();
-        let mut driver_rng = stream_rng(cfg.seed, dom, Stream::Driver);
+        let mut driver_rng = cfg.rng(Stream::Driver);
         let dt = 1.0 / cfg.physics_hz;
         // The reference drive: the driver's own drive from the synth start (bias as asked).
         let v0 = Driver::initial_speed(&mut driver_rng);
@@ -350,7 +349,7 @@ impl ClosedLoop {
             driver,
             driver_rng,
             traffic: Traffic::new(cfg.physics_hz),
-            traffic_rng: stream_rng(cfg.seed, dom, Stream::Traffic),
+            traffic_rng: cfg.rng(Stream::Traffic),
             car,
             next: car,
             k: 0,

@@ -347,7 +347,13 @@ impl Driver {
             + av * (self.v_target - 29.0)
             + Self::SIGMA_V * (1.0 - av * av).sqrt() * normal(rng);
         self.v_target = self.v_target.clamp(25.0, 33.0);
-        let delta = car.delta + (cmd + self.noise - car.delta) * (1.0 - (-dt / TAU_LAG_S).exp());
+        // A mirrored road mirrors the driver's hands too.
+        let noise = if road.mirrored {
+            -self.noise
+        } else {
+            self.noise
+        };
+        let delta = car.delta + (cmd + noise - car.delta) * (1.0 - (-dt / TAU_LAG_S).exp());
         let v = (car.v + (self.v_target - car.v) * (dt / 4.0)).clamp(24.0, 34.0);
         (delta, v)
     }
@@ -526,7 +532,7 @@ mod tests {
     #[test]
     fn trajectory_does_not_depend_on_fps() {
         let mut rng = stream_rng(9, 0, Stream::Road);
-        let road = Road::generate(&mut rng, crate::Domain::RightHand, 5000.0, None);
+        let road = Road::generate(&mut rng, crate::Domain::RightHand, 5000.0, None, false);
         let a = run(&road, 101, 10.0);
         let b = run(&road, 201, 20.0);
         for i in 0..101 {

@@ -123,6 +123,62 @@ impl fmt::Display for Domain {
     }
 }
 
+impl Domain {
+    /// The look a domain has unless [`SimConfig::look`] says otherwise: right-hand traffic
+    /// looks U.S., left-hand traffic Australian (what `--domain` has always meant).
+    pub fn default_look(self) -> Look {
+        match self {
+            Domain::RightHand => Look::Us,
+            Domain::LeftHand => Look::Au,
+        }
+    }
+
+    /// Both sides, in the order of `--side`'s list.
+    pub const ALL: [Domain; 2] = [Domain::RightHand, Domain::LeftHand];
+}
+
+/// How the world looks, independent of the driving side: line colours, vegetation, verge
+/// colours, asphalt tone and sign style.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Look {
+    /// U.S. interstate: a yellow median line, green grass and conifers, dark asphalt or pale
+    /// concrete, distances in miles.
+    Us,
+    /// Australian freeway: all-white lines, dry grass and eucalypts, warmer asphalt,
+    /// distances in km.
+    Au,
+}
+
+impl Look {
+    /// Every look, in the order of `--look`'s list.
+    pub const ALL: [Look; 2] = [Look::Us, Look::Au];
+}
+
+impl FromStr for Look {
+    type Err = SimError;
+    fn from_str(s: &str) -> Result<Self, SimError> {
+        match s.trim().to_ascii_lowercase().as_str() {
+            "us" => Ok(Look::Us),
+            "au" => Ok(Look::Au),
+            _ => Err(SimError::InvalidConfig {
+                field: "look",
+                value: s.to_string(),
+                reason: "expected us or au".into(),
+            }),
+        }
+    }
+}
+
+impl fmt::Display for Look {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Look::Us => "us",
+            Look::Au => "au",
+        })
+    }
+}
+
 /// Errors of the simulator.
 #[derive(Debug, thiserror::Error)]
 pub enum SimError {
@@ -172,8 +228,20 @@ fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> SimError + '_ {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct SimConfig {
-    /// Driving side.
+    /// Driving side: the geometry and traffic rules (ego lane, median side, oncoming
+    /// carriageway, exits, sign side).
     pub domain: Domain,
+    /// How the world looks; `None` (the default, omitted from `sim_config.json`) is the
+    /// domain's own look ([`Domain::default_look`]), so a domain alone renders as it always
+    /// has. [`SimConfig::look`] resolves it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub look: Option<Look>,
+    /// Draw the road, the traffic, the driver and the scenery from streams that do not depend
+    /// on the side: the same seed then gives the same world on both sides, mirrored (the
+    /// routes of the side × look ablation). Off by default (and omitted from
+    /// `sim_config.json`): each side has its own worlds, as it always had.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub shared_world: bool,
     /// Number of frames to produce (≥ 1).
     pub frames: usize,
     /// Frames per second (0 < fps ≤ 1000).
@@ -216,6 +284,8 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             domain: Domain::RightHand,
+            look: None,
+            shared_world: false,
             frames: 2000,
             fps: 10.0,
             seed: 1,
@@ -253,10 +323,36 @@ fn condition_field(key: &str) -> &'static str {
         .map_or("conditions", |i| FIELDS[i])
 }
 
+/// The stream index of [`SimConfig::shared_world`] (the sides' own are 0 and 1).
+const SHARED_WORLD: u64 = 2;
+
 /// Longest simulated drive, s (one day).
 const MAX_DURATION_S: f64 = 86_400.0;
 
 impl SimConfig {
+    /// The look rendered: [`SimConfig::look`] if given, else the domain's own.
+    pub fn look(&self) -> Look {
+        self.look.unwrap_or(self.domain.default_look())
+    }
+
+    /// Sets the look, kept as `None` when it is the domain's own (so `--side left-hand
+    /// --look au` writes the same `sim_config.json` as `--domain left-hand`).
+    pub fn with_look(mut self, look: Look) -> Self {
+        self.look = (look != self.domain.default_look()).then_some(look);
+        self
+    }
+
+    /// The random stream `stream` of this run: per seed and side, or per seed alone with
+    /// [`SimConfig::shared_world`].
+    fn rng(&self, stream: Stream) -> rand_chacha::ChaCha8Rng {
+        let world = if self.shared_world {
+            SHARED_WORLD
+        } else {
+            self.domain.index()
+        };
+        stream_rng(self.seed, world, stream)
+    }
+
     /// Checks every field; the error names the field and the value.
     pub fn validate(&self) -> Result<(), SimError> {
         fn bad(field: &'static str, value: impl fmt::Display, reason: &str) -> SimError {
@@ -397,7 +493,6 @@ struct Sim {
 impl Sim {
     fn new(cfg: &SimConfig) -> Result<Sim, SimError> {
         cfg.validate()?;
-        let dom = cfg.domain.index();
         let duration = cfg.frames as f64 / cfg.fps;
         let length = 200.0 + duration * 35.0 + 1200.0;
         let (road, scenery) = road_and_scenery(cfg, length);
@@ -408,8 +503,8 @@ impl Sim {
                 fps: cfg.fps,
                 physics_hz: cfg.physics_hz,
             },
-            &mut stream_rng(cfg.seed, dom, Stream::Driver),
-            &mut stream_rng(cfg.seed, dom, Stream::Traffic),
+            &mut cfg.rng(Stream::Driver),
+            &mut cfg.rng(Stream::Traffic),
         );
         tracing::debug!(
             domain = %cfg.domain,
@@ -471,18 +566,14 @@ impl Sim {
 /// The road (at least `length_m` long) and scenery of the run `cfg`: the same for every
 /// length up to the shorter one's end.
 fn road_and_scenery(cfg: &SimConfig, length_m: f64) -> (Road, Scenery) {
-    let dom = cfg.domain.index();
     let road = Road::generate(
-        &mut stream_rng(cfg.seed, dom, Stream::Road),
+        &mut cfg.rng(Stream::Road),
         cfg.domain,
         length_m,
         cfg.lanes_per_direction,
+        cfg.shared_world && cfg.domain == Domain::LeftHand,
     );
-    let scenery = Scenery::generate(
-        &mut stream_rng(cfg.seed, dom, Stream::Scenery),
-        cfg.domain,
-        &road,
-    );
+    let scenery = Scenery::generate(&mut cfg.rng(Stream::Scenery), cfg.look(), &road);
     (road, scenery)
 }
 
@@ -797,6 +888,13 @@ pub fn synth_to_steer(
         "steerlab-sim {} seed {} frames {} fps {} {}x{}",
         cfg.domain, cfg.seed, cfg.frames, cfg.fps, cfg.width, cfg.height
     );
+    // The look and a shared world only when asked for (a domain's description is as it was).
+    if let Some(look) = cfg.look {
+        desc.push_str(&format!(" look {look}"));
+    }
+    if cfg.shared_world {
+        desc.push_str(" shared-world");
+    }
     if !cfg.conditions.is_clean() {
         desc.push_str(&format!(" conditions {}", cfg.conditions.label()));
     }
@@ -902,7 +1000,7 @@ fn recovery_draws(cfg: &SimConfig) -> Vec<Option<(f64, f64)>> {
     if r.is_off() {
         return vec![None; cfg.frames];
     }
-    let mut rng = stream_rng(cfg.seed, cfg.domain.index(), Stream::Recovery);
+    let mut rng = cfg.rng(Stream::Recovery);
     (0..cfg.frames)
         .map(|_| {
             let take = rng.random::<f64>() < r.share;

@@ -154,6 +154,7 @@ mod tests {
             Domain::RightHand,
             3000.0,
             None,
+            false,
         )
     }
 

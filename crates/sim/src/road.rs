@@ -79,15 +79,21 @@ pub(crate) struct Road {
     knots: Vec<(f64, f64)>,
     /// Cross-section.
     pub layout: Layout,
+    /// The mirror of the road its stream draws (curvature negated): a left-hand road of a
+    /// shared world ([`crate::SimConfig::shared_world`]), so that it mirrors the right-hand
+    /// road of the same seed. The driver's steering noise is mirrored with it.
+    pub mirrored: bool,
 }
 
 impl Road {
-    /// Generates a road at least `length_m` long for `domain`.
+    /// Generates a road at least `length_m` long for `domain`; `mirror`: negate its curvature
+    /// ([`Road::mirrored`]).
     pub fn generate(
         rng: &mut ChaCha8Rng,
         domain: Domain,
         length_m: f64,
         lanes: Option<u8>,
+        mirror: bool,
     ) -> Road {
         let n = lanes.unwrap_or_else(|| if rng.random_bool(0.5) { 2 } else { 3 });
         // Keep-right (keep-left) rule: the ego car drives in the kerb-side lane, or with three
@@ -134,7 +140,14 @@ impl Road {
                 k = 0.0;
             }
         }
-        Road::with_knots(knots, length_m, layout)
+        if mirror {
+            for k in &mut knots {
+                k.1 = -k.1;
+            }
+        }
+        let mut road = Road::with_knots(knots, length_m, layout);
+        road.mirrored = mirror;
+        road
     }
 
     /// The road whose curvature is piecewise linear through `knots` (s, κ), integrated every
@@ -156,7 +169,12 @@ impl Road {
             y += mid.sin() * STEP;
             th += kap * STEP;
         }
-        Road { pts, knots, layout }
+        Road {
+            pts,
+            knots,
+            layout,
+            mirrored: false,
+        }
     }
 
     /// Length of the reference polyline, m.
@@ -251,7 +269,7 @@ pub(crate) mod tests {
     #[test]
     fn radii_are_in_range_and_curvature_is_continuous() {
         let mut rng = stream_rng(3, 0, Stream::Road);
-        let road = Road::generate(&mut rng, Domain::RightHand, 20_000.0, None);
+        let road = Road::generate(&mut rng, Domain::RightHand, 20_000.0, None, false);
         let mut prev = road.curvature(0.0);
         let mut max_k: f64 = 0.0;
         for i in 1..20_000 {
@@ -266,7 +284,7 @@ pub(crate) mod tests {
     #[test]
     fn projection_inverts_point() {
         let mut rng = stream_rng(5, 0, Stream::Road);
-        let road = Road::generate(&mut rng, Domain::LeftHand, 5000.0, Some(2));
+        let road = Road::generate(&mut rng, Domain::LeftHand, 5000.0, Some(2), false);
         for s in [10.0, 777.7, 2500.0, 4100.3] {
             let [x, y] = road.point(s, 5.5);
             let (s2, d2) = road.project(x, y, s + 3.0);

@@ -1,4 +1,4 @@
-//! What lies beside the road, and how the world looks: per-domain palettes, weather and
+//! What lies beside the road, and how the world looks: per-look palettes, weather and
 //! lighting keyframes, trees, signs, overpasses and exits, all drawn from the scenery stream.
 //!
 //! Right-hand traffic is U.S.-like (green verges, deciduous and conifer trees, a yellow median
@@ -14,14 +14,14 @@
 use rand::RngExt;
 use rand_chacha::ChaCha8Rng;
 
-use crate::Domain;
+use crate::Look;
 use crate::font;
 use crate::road::Road;
 
 /// RGB colour, 0–255 floats.
 pub(crate) type Rgb = [f32; 3];
 
-/// Colours of one domain.
+/// Colours of one look.
 #[derive(Debug, Clone)]
 pub(crate) struct Palette {
     pub asphalt: Rgb,
@@ -45,9 +45,9 @@ fn jitter(rng: &mut ChaCha8Rng, c: Rgb, amount: f32) -> Rgb {
 }
 
 impl Palette {
-    fn new(domain: Domain, rng: &mut ChaCha8Rng) -> Palette {
-        match domain {
-            Domain::RightHand => {
+    fn new(look: Look, rng: &mut ChaCha8Rng) -> Palette {
+        match look {
+            Look::Us => {
                 // Interstates: dark asphalt or pale concrete.
                 let asphalt = if rng.random_bool(0.3) {
                     jitter(rng, [150.0, 148.0, 140.0], 0.08)
@@ -74,7 +74,7 @@ impl Palette {
                     sign_green: [20.0, 110.0, 60.0],
                 }
             }
-            Domain::LeftHand => {
+            Look::Au => {
                 let asphalt = jitter(rng, [112.0, 104.0, 96.0], 0.1);
                 Palette {
                     asphalt,
@@ -244,8 +244,8 @@ const KEY_SPACING_M: f64 = 1200.0;
 
 impl Scenery {
     /// Generates the scenery of `road`.
-    pub fn generate(rng: &mut ChaCha8Rng, domain: Domain, road: &Road) -> Scenery {
-        let palette = Palette::new(domain, rng);
+    pub fn generate(rng: &mut ChaCha8Rng, look: Look, road: &Road) -> Scenery {
+        let palette = Palette::new(look, rng);
         let len = road.length();
         let lay = &road.layout;
         let nkeys = (len / KEY_SPACING_M).ceil() as usize + 2;
@@ -308,11 +308,11 @@ impl Scenery {
                 {
                     continue;
                 }
-                let kind = match domain {
-                    Domain::RightHand if rng.random_bool(0.35) => TreeKind::Conifer,
-                    Domain::RightHand => TreeKind::Round,
-                    Domain::LeftHand if rng.random_bool(0.75) => TreeKind::Eucalypt,
-                    Domain::LeftHand => TreeKind::Round,
+                let kind = match look {
+                    Look::Us if rng.random_bool(0.35) => TreeKind::Conifer,
+                    Look::Us => TreeKind::Round,
+                    Look::Au if rng.random_bool(0.75) => TreeKind::Eucalypt,
+                    Look::Au => TreeKind::Round,
                 };
                 let height = match kind {
                     TreeKind::Eucalypt => rng.random_range(9.0..20.0),
@@ -341,7 +341,7 @@ impl Scenery {
             signs.push(guide_sign(
                 e.s0 - 400.0,
                 lay.d_of_q(sign_q),
-                &[&format!("EXIT {num}"), exit_name(domain, rng)],
+                &[&format!("EXIT {num}"), exit_name(look, rng)],
                 &palette,
             ));
             signs.push(guide_sign(
@@ -355,17 +355,17 @@ impl Scenery {
         while s < len {
             if !exits.iter().any(|e| (s - e.s0).abs() < 600.0) {
                 let d = lay.d_of_q(sign_q);
-                match (domain, rng.random_range(0..3)) {
-                    (Domain::RightHand, 0 | 1) => {
+                match (look, rng.random_range(0..3)) {
+                    (Look::Us, 0 | 1) => {
                         let lim = ["55", "65", "70"][rng.random_range(0..3)];
                         signs.push(speed_sign_us(s, d, lim));
                     }
-                    (Domain::LeftHand, 0 | 1) => {
+                    (Look::Au, 0 | 1) => {
                         let lim = ["100", "110"][rng.random_range(0..2)];
                         signs.push(speed_sign_au(s, d, lim));
                     }
                     _ => {
-                        let t = distance_text(domain, rng);
+                        let t = distance_text(look, rng);
                         signs.push(guide_sign(s, d, &[&t.0, &t.1], &palette));
                     }
                 }
@@ -414,7 +414,7 @@ impl Scenery {
     }
 }
 
-fn exit_name(domain: Domain, rng: &mut ChaCha8Rng) -> &'static str {
+fn exit_name(look: Look, rng: &mut ChaCha8Rng) -> &'static str {
     let us = [
         "MAIN ST",
         "OAK AVE",
@@ -431,15 +431,15 @@ fn exit_name(domain: Domain, rng: &mut ChaCha8Rng) -> &'static str {
         "BYRON BAY",
         "NEWCASTLE",
     ];
-    match domain {
-        Domain::RightHand => us[rng.random_range(0..us.len())],
-        Domain::LeftHand => au[rng.random_range(0..au.len())],
+    match look {
+        Look::Us => us[rng.random_range(0..us.len())],
+        Look::Au => au[rng.random_range(0..au.len())],
     }
 }
 
-fn distance_text(domain: Domain, rng: &mut ChaCha8Rng) -> (String, String) {
-    match domain {
-        Domain::RightHand => {
+fn distance_text(look: Look, rng: &mut ChaCha8Rng) -> (String, String) {
+    match look {
+        Look::Us => {
             let places = ["DENVER", "TOLEDO", "DAYTON", "AUSTIN", "FRESNO"];
             (
                 format!("I-{} NORTH", rng.random_range(5..96)),
@@ -450,7 +450,7 @@ fn distance_text(domain: Domain, rng: &mut ChaCha8Rng) -> (String, String) {
                 ),
             )
         }
-        Domain::LeftHand => {
+        Look::Au => {
             let places = ["SYDNEY", "BRISBANE", "GOSFORD", "ALBURY", "BALLARAT"];
             (
                 format!("M{} NORTH", rng.random_range(1..32)),
@@ -572,13 +572,24 @@ fn back_sign(s: f64, d: f64) -> Sign {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::Domain;
     use crate::rng::{Stream, stream_rng};
 
     #[test]
     fn scenery_is_sorted_and_signs_on_the_outer_side() {
         for domain in [Domain::RightHand, Domain::LeftHand] {
-            let road = Road::generate(&mut stream_rng(2, 0, Stream::Road), domain, 8000.0, None);
-            let sc = Scenery::generate(&mut stream_rng(2, 0, Stream::Scenery), domain, &road);
+            let road = Road::generate(
+                &mut stream_rng(2, 0, Stream::Road),
+                domain,
+                8000.0,
+                None,
+                false,
+            );
+            let sc = Scenery::generate(
+                &mut stream_rng(2, 0, Stream::Scenery),
+                domain.default_look(),
+                &road,
+            );
             assert!(sc.trees.windows(2).all(|w| w[0].s <= w[1].s));
             assert!(!sc.signs.is_empty());
             // Signs on the ego side are on the driver's right in right-hand traffic.

@@ -3,7 +3,7 @@
 use std::path::Path;
 
 use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
-use steerlab_sim::{Domain, SimConfig, render_frame_rgb, synth_to_folder, synth_to_steer};
+use steerlab_sim::{Domain, Look, SimConfig, render_frame_rgb, synth_to_folder, synth_to_steer};
 
 fn small(domain: Domain, seed: u64, frames: usize) -> SimConfig {
     SimConfig {
@@ -432,4 +432,149 @@ fn recovery_views_are_added_beside_unchanged_recorded_frames() {
     with.recovery.share = 1.5;
     let e = with.validate().unwrap_err().to_string();
     assert!(e.contains("recovery.share") && e.contains("1.5"), "{e}");
+}
+
+/// CRC-32 of a file.
+fn crc(path: &Path) -> u32 {
+    crc32fast::hash(&std::fs::read(path).unwrap())
+}
+
+/// `--domain` keeps its meaning (the side with its own look) after the side and the look
+/// became separate factors: the same seed renders the same bytes as before. The CRC-32 values
+/// are those of `steerlab synth --domain D --seed 5 --frames 12 --out D.steer` and `--frames 3
+/// --width 320 --height 200 --out D-dir` at commit 74e0455, the last one with a single domain.
+#[test]
+fn a_domain_renders_the_bytes_it_rendered_before_side_and_look_were_apart() {
+    let dir = tempfile::tempdir().unwrap();
+    for (domain, steer_crc, folder) in [
+        (
+            Domain::RightHand,
+            0x262c_4c90_u32,
+            [
+                0x5636_9f30_u32,
+                0x6a99_649f,
+                0x8dc9_632b,
+                0x814e_2211,
+                0xd0f8_ae74,
+                0x970c_a7b2,
+            ],
+        ),
+        (
+            Domain::LeftHand,
+            0xa9ba_5713,
+            [
+                0x7a3d_80c1,
+                0xc461_f3f7,
+                0x6af7_f95f,
+                0x069b_eda8,
+                0x72b9_97bd,
+                0x7e58_06dd,
+            ],
+        ),
+    ] {
+        // A look given as the side's own is the domain itself.
+        for look in [None, Some(domain.default_look())] {
+            let mut cfg = SimConfig {
+                domain,
+                seed: 5,
+                frames: 12,
+                ..SimConfig::default()
+            };
+            if let Some(l) = look {
+                cfg = cfg.with_look(l);
+            }
+            let steer = dir.path().join(format!("{domain}.steer"));
+            to_steer(&cfg, &steer);
+            assert_eq!(crc(&steer), steer_crc, "{domain} {look:?}");
+            let out = dir.path().join(format!("{domain}-dir"));
+            let small = SimConfig {
+                frames: 3,
+                width: 320,
+                height: 200,
+                ..cfg
+            };
+            synth_to_folder(&small, &out, &|_| {}).unwrap();
+            let files = [
+                "frames/000000.jpg",
+                "frames/000001.jpg",
+                "frames/000002.jpg",
+                "labels.csv",
+                "lanes.csv",
+                "sim_config.json",
+            ];
+            for (f, want) in files.iter().zip(folder) {
+                assert_eq!(crc(&out.join(f)), want, "{domain} {f}");
+            }
+        }
+    }
+}
+
+/// The two factors are what they claim. In a shared world (`shared_world`), a (left-hand,
+/// us) drive is the mirror of the (right-hand, us) drive of the same seed: every frame's lane
+/// lines mirrored within a pixel, the same steering negated, the same palette. A (left-hand,
+/// us) and a (left-hand, au) drive of one seed differ only in appearance: the same lane lines
+/// and steering, other pixels.
+#[test]
+fn side_is_geometry_and_look_is_appearance() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |domain: Domain, look: Look, shared_world: bool, name: &str| {
+        let cfg = SimConfig {
+            shared_world,
+            ..small(domain, 11, 20)
+        }
+        .with_look(look);
+        let path = dir.path().join(format!("{name}.steer"));
+        to_steer(&cfg, &path);
+        SteerDataset::open(&path).unwrap()
+    };
+    let r_us = run(Domain::RightHand, Look::Us, true, "r-us");
+    let l_us = run(Domain::LeftHand, Look::Us, true, "l-us");
+    let w = r_us.meta().width as f32;
+    let mut max_dx = 0f32;
+    for i in 0..r_us.len() {
+        let (a, b) = (r_us.lanes(i).unwrap(), l_us.lanes(i).unwrap());
+        // The mirror swaps the sides: the right-hand drive's left line is the left-hand
+        // drive's right line, at x' = w − x.
+        for (p, q) in a
+            .left
+            .iter()
+            .zip(&b.right)
+            .chain(a.right.iter().zip(&b.left))
+        {
+            assert!((p[1] - q[1]).abs() < 1.0, "frame {i}: {p:?} {q:?}");
+            max_dx = max_dx.max((w - p[0] - q[0]).abs());
+        }
+        assert_eq!(a.left.len(), b.right.len(), "frame {i}");
+        let (sa, sb) = (r_us.steering_deg()[i], l_us.steering_deg()[i]);
+        assert!((sa + sb).abs() < 1e-4, "frame {i}: steering {sa} vs {sb}");
+    }
+    assert!(max_dx < 1.0, "lane lines mirrored within {max_dx} px");
+    // The same palette: the mirrored left-hand frame has the right-hand frame's colours (mean
+    // colour within 2 levels; the pixels differ where asymmetric things are, e.g. sign text).
+    let mean = |ds: &SteerDataset, i: usize| -> [f64; 3] {
+        let img = ds.image(i);
+        let n = img.len() / 3;
+        let mut m = [0.0; 3];
+        for (c, plane) in img.chunks(n).enumerate() {
+            m[c] = plane.iter().map(|&v| v as f64).sum::<f64>() / n as f64;
+        }
+        m
+    };
+    for i in [0, 10, 19] {
+        let (a, b) = (mean(&r_us, i), mean(&l_us, i));
+        for c in 0..3 {
+            assert!(
+                (a[c] - b[c]).abs() < 2.0,
+                "frame {i} plane {c}: {a:?} vs {b:?}"
+            );
+        }
+    }
+    // Look alone: the side's worlds (not shared), one seed.
+    let l_us = run(Domain::LeftHand, Look::Us, false, "l-us-own");
+    let l_au = run(Domain::LeftHand, Look::Au, false, "l-au-own");
+    for i in 0..l_us.len() {
+        assert_eq!(l_us.lanes(i), l_au.lanes(i), "frame {i}");
+        assert_eq!(l_us.steering_deg()[i], l_au.steering_deg()[i], "frame {i}");
+    }
+    assert_ne!(l_us.image(5), l_au.image(5));
 }

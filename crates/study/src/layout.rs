@@ -64,6 +64,10 @@ pub mod files {
     pub const FIG7: &str = "fig7_mean_saliency.png";
     /// Fig. 8 in [`FIGURES_DIR`].
     pub const FIG8: &str = "fig8_region_shares.png";
+    /// Lane overlays of sampled test images (lines, regions, confidence) in [`FIGURES_DIR`].
+    pub const LANE_STRIP: &str = "lanes_strip.png";
+    /// What [`LANE_STRIP`] shows (frame, trust status, confidences), in [`FIGURES_DIR`].
+    pub const LANE_STRIP_JSON: &str = "lanes_strip.json";
 }
 
 /// `<arch>-<strategy>`.

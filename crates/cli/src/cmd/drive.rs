@@ -8,11 +8,12 @@ use clap::{Args, ValueHint};
 use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
 use steerlab_experiment::movie::DriveMovie;
 use steerlab_report::movie;
-use steerlab_sim::{Domain, DriveOptions, SimConfig};
+use steerlab_sim::{DriveOptions, SimConfig};
 
 use super::device::parse_device;
 use super::export::CheckpointArg;
 use super::train::{STOP, install_ctrl_c};
+use super::world_opts::WorldArgs;
 use crate::progress::Ui;
 
 /// Arguments of `steerlab drive`.
@@ -24,9 +25,8 @@ pub struct DriveArgs {
     /// Checkpoint to drive with.
     #[arg(long, value_enum, default_value = "best")]
     checkpoint: CheckpointArg,
-    /// Driving side of the route: left-hand or right-hand.
-    #[arg(long)]
-    domain: Domain,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Road seed of the route (its road, scenery, traffic and speed profile). The study's
     /// held-out left-hand routes are 1001, 1002, …
     #[arg(long, default_value_t = 1001)]
@@ -92,12 +92,11 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
         .with_context(|| format!("loading {}", ckpt.display()))?;
     let pre = super::predict::run_preprocessing(&a.model)?;
     let spec = DriveSpec {
-        sim: SimConfig {
-            domain: a.domain,
+        sim: a.world.apply(SimConfig {
             seed: a.route_seed,
             fps: a.fps,
             ..SimConfig::default()
-        },
+        }),
         options: DriveOptions {
             km: a.km,
             start_offset_m: a.start_offset_m,

@@ -6,7 +6,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueHint};
 use indicatif::ProgressBar;
-use steerlab_data::Split;
+use steerlab_data::{PreprocessConfig, Split};
 use steerlab_lanes::run::{LanesEvent, Stage};
 use steerlab_lanes::{DatasetSampling, LanesOptions};
 
@@ -37,6 +37,17 @@ pub struct LanesArgs {
     /// Images are already prepared 200×66 RGB frames (no crop or resize).
     #[arg(long, requires = "image")]
     prepared: bool,
+    /// Rows cropped from the top of a 1200-row frame (scaled for other heights), as in
+    /// `prepare`: the default 400 is the paper's camera; another camera needs the crop that
+    /// puts its horizon near the top of the prepared frame (e.g. 720 for a dashcam whose
+    /// horizon is 60 % down the image).
+    #[arg(
+        long,
+        default_value_t = 400,
+        requires = "image",
+        conflicts_with = "prepared"
+    )]
+    crop_top: u32,
     #[command(flatten)]
     lanes: LaneArgs,
     /// Output folder.
@@ -46,10 +57,21 @@ pub struct LanesArgs {
 
 /// Runs `steerlab lanes`.
 pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
+    let reference = PreprocessConfig::default().reference_height_px;
+    if a.crop_top >= reference {
+        anyhow::bail!(
+            "--crop-top {}: must be below {reference}, the rows of the frame the crop is measured on",
+            a.crop_top
+        );
+    }
     let opts = LanesOptions {
         detector: a.lanes.config()?,
         policy: a.trust.policy()?,
         out: a.out,
+        preprocess: PreprocessConfig {
+            crop_top_px: a.crop_top,
+            ..PreprocessConfig::default()
+        },
     };
     let mut bar: Option<ProgressBar> = None;
     let mut on_event = |e: LanesEvent<'_>| show(e, ui, &mut bar);

@@ -15,3 +15,4 @@ pub mod report;
 pub mod saliency;
 pub mod synth;
 pub mod train;
+pub mod world_opts;

@@ -6,16 +6,17 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use steerlab_data::{PreprocessConfig, SplitOptions};
-use steerlab_sim::{Conditions, Domain, SimConfig};
+use steerlab_sim::{Conditions, SimConfig};
+
+use super::world_opts::WorldArgs;
 
 use crate::progress::Ui;
 
 /// Arguments of `steerlab synth`.
 #[derive(Args, Debug)]
 pub struct SynthArgs {
-    /// Traffic side: right-hand (U.S.-like) or left-hand (Australia-like).
-    #[arg(long)]
-    domain: Domain,
+    #[command(flatten)]
+    world: WorldArgs,
     /// Number of frames.
     #[arg(long, default_value_t = 2000)]
     frames: usize,
@@ -118,8 +119,7 @@ impl SynthArgs {
 
 /// Runs `steerlab synth`.
 pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
-    let cfg = SimConfig {
-        domain: a.domain,
+    let cfg = a.world.apply(SimConfig {
         frames: a.frames,
         fps: a.fps,
         seed: a.seed,
@@ -133,7 +133,7 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
             ..steerlab_sim::RecoveryViews::default()
         },
         ..SimConfig::default()
-    };
+    });
     if let Err((field, value, reason)) = cfg.recovery.check() {
         let option = match field {
             "recovery.share" => "--recovery-share",
@@ -167,7 +167,7 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
         println!(
             "wrote {} {} frames ({:.1} s of driving, {} lanes per direction) to {} in {:.1} s ({:.0} frames/s)",
             summary.frames,
-            a.domain,
+            a.world.describe(),
             summary.duration_s,
             summary.lanes_per_direction,
             a.out.display(),

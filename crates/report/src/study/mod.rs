@@ -277,6 +277,44 @@ fn copied_figures(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
         });
         c.add(r, file);
     }
+    let strip = copy_figure(
+        &dir.join(files::FIGURES_DIR).join(files::LANE_STRIP),
+        &out.join(files::LANE_STRIP),
+    )
+    .map(|_| Figure {
+        file: files::LANE_STRIP.into(),
+        caption: lane_strip_caption(&dir.join(files::FIGURES_DIR).join(files::LANE_STRIP_JSON)),
+    });
+    c.add(strip, files::LANE_STRIP);
+}
+
+/// The caption of the lane strip, with what `lanes_strip.json` says it shows (a generic one
+/// when that file is missing or unreadable).
+fn lane_strip_caption(json: &Path) -> String {
+    let mut caption = String::from(
+        "Lane overlays of sampled test images (the first architecture's first seed): the left line cyan, the right line magenta (dotted: a fallback), Left / Center / Right tinted blue / green / orange, the ROI red, edges yellow; the bars along the top are each line's confidence (green: trusted, orange: both lines detected but one not confident enough, red: a line not detected; the white tick is the threshold).",
+    );
+    let Some(v) = std::fs::read(json)
+        .ok()
+        .and_then(|b| serde_json::from_slice::<serde_json::Value>(&b).ok())
+    else {
+        return caption;
+    };
+    let frames = v["frames"].as_array().map_or(&[][..], |a| a.as_slice());
+    let shown_excluded = frames.iter().filter(|f| f["used"] == false).count();
+    let (sample, excluded) = (v["sample"].as_u64(), v["excluded"].as_u64());
+    if let (Some(sample), Some(excluded)) = (sample, excluded) {
+        let list = frames
+            .iter()
+            .filter_map(|f| f["frame"].as_u64().map(|i| i.to_string()))
+            .collect::<Vec<_>>()
+            .join(", ");
+        caption.push_str(&format!(
+            " Frames {list}: {} of them excluded from the region shares, of {excluded} excluded among the {sample} sampled images.",
+            shown_excluded
+        ));
+    }
+    caption
 }
 
 /// Fig. 5: MSE per strategy and architecture, mean ± sd over seeds.
