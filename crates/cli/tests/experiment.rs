@@ -211,8 +211,14 @@ fn quick_results_match_the_golden_file() {
         .and_then(|s| s.parse::<steerlab_nn::PrecisionChoice>().ok())
         .unwrap_or_default()
         .resolve();
-    let golden = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(format!("tests/golden/quick_results.{precision}.json"));
+    // libtorch's CPU kernels differ between CPU vendors in the last bits, and training
+    // amplifies that (some baselines' correlations change sign), so AMD CPUs have their own
+    // golden file (blessed on an AMD EPYC); every other CPU uses the one made on an Intel Xeon.
+    let amd = std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|c| c.contains("AuthenticAMD"));
+    let vendor = if amd { ".amd" } else { "" };
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+        "tests/golden/quick_results.{precision}{vendor}.json"
+    ));
     if std::env::var_os("STEERLAB_BLESS").is_some() {
         std::fs::write(&golden, &got).unwrap();
     }
