@@ -211,9 +211,10 @@ fn quick_results_match_the_golden_file() {
         .and_then(|s| s.parse::<steerlab_nn::PrecisionChoice>().ok())
         .unwrap_or_default()
         .resolve();
-    // libtorch's CPU kernels differ between CPU vendors in the last bits, and training
-    // amplifies that (some baselines' correlations change sign), so AMD CPUs have their own
-    // golden file (blessed on an AMD EPYC); every other CPU uses the one made on an Intel Xeon.
+    // libtorch's CPU kernels differ between CPU vendors: PilotNet's --quick numbers agree to
+    // 5e-8 (relative) between an AMD EPYC and the Intel Xeon the fp32 golden file was made on,
+    // ResNet-18's (batch-normed, on --quick's tiny data) differ by up to 41 % of MSE. AMD
+    // CPUs have their own golden file (blessed on an AMD EPYC); other CPUs use the Xeon's.
     let amd = std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|c| c.contains("AuthenticAMD"));
     let vendor = if amd { ".amd" } else { "" };
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
