@@ -133,7 +133,7 @@ impl Domain {
         }
     }
 
-    /// Both sides, in the order of `--side`'s list.
+    /// Both sides, right-hand first.
     pub const ALL: [Domain; 2] = [Domain::RightHand, Domain::LeftHand];
 }
 
@@ -340,6 +340,15 @@ impl SimConfig {
     pub fn with_look(mut self, look: Look) -> Self {
         self.look = (look != self.domain.default_look()).then_some(look);
         self
+    }
+
+    /// The world in words: the side, and the look when it is not the side's own
+    /// (`left-hand`, `left-hand, us look`).
+    pub fn world_label(&self) -> String {
+        match self.look {
+            Some(l) => format!("{}, {l} look", self.domain),
+            None => self.domain.to_string(),
+        }
     }
 
     /// The random stream `stream` of this run: per seed and side, or per seed alone with

@@ -167,7 +167,7 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
         println!(
             "wrote {} {} frames ({:.1} s of driving, {} lanes per direction) to {} in {:.1} s ({:.0} frames/s)",
             summary.frames,
-            a.world.describe(),
+            cfg.world_label(),
             summary.duration_s,
             summary.lanes_per_direction,
             a.out.display(),

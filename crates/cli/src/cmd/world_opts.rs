@@ -39,15 +39,10 @@ fn parse_look(s: &str) -> Result<Look, String> {
 }
 
 impl WorldArgs {
-    /// The side (from `--domain` or `--side`).
-    pub fn side(&self) -> Domain {
-        self.domain.or(self.side).unwrap_or_default()
-    }
-
     /// `cfg` with this world: its side, its look (kept as the side's own when it is) and
     /// `shared_world`.
     pub fn apply(&self, cfg: SimConfig) -> SimConfig {
-        let side = self.side();
+        let side = self.domain.or(self.side).unwrap_or_default();
         let look = self.look.unwrap_or(side.default_look());
         SimConfig {
             domain: side,
@@ -55,15 +50,5 @@ impl WorldArgs {
             ..cfg
         }
         .with_look(look)
-    }
-
-    /// How the world is described in messages: `left-hand`, or `left-hand, us look` when the
-    /// look is not the side's own.
-    pub fn describe(&self) -> String {
-        let side = self.side();
-        match self.look {
-            Some(l) if l != side.default_look() => format!("{side}, {l} look"),
-            _ => side.to_string(),
-        }
     }
 }
