@@ -109,14 +109,14 @@ pub(crate) fn attention_figures(
     let lanes = SplitLanes::detect(&detector, test, Split::Test)?;
     let first_seed = cfg.seeds.first().copied().unwrap_or(1);
     let arch0 = rows.first().map_or(Arch::PilotNet, |r| r.arch);
-    lane_figures(
-        test,
-        &sample(cfg, test, arch0, first_seed, &mut |_| {}),
-        &detector,
-        &lanes,
-        &a.trust,
-        &figures,
-    )?;
+    lane_figures(&LaneSample {
+        target: test,
+        sample: &sample(cfg, test, arch0, first_seed, &mut |_| {}),
+        detector: &detector,
+        lanes: &lanes,
+        policy: &a.trust,
+        figures: &figures,
+    })?;
     let three = |s: steerlab_lanes::RegionShares| [s.left, s.center, s.right];
     let mut panels: Vec<(String, Vec<f32>, RgbImage)> = Vec::new();
     for row in rows.iter_mut() {
@@ -207,15 +207,16 @@ pub(crate) fn attention_figures(
 /// Figs. 3 and 4 for the first sampled test frame whose lines were both detected (else the
 /// first with lines at all), and the strip of lane overlays of sampled frames
 /// ([`lane_strip`]).
-fn lane_figures(
-    target: &SteerDataset,
-    sample: &[usize],
-    detector: &LaneDetector,
-    lanes: &SplitLanes,
-    policy: &TrustPolicy,
-    figures: &Path,
-) -> Result<()> {
-    lane_strip(target, sample, detector, lanes, policy, figures)?;
+fn lane_figures(s: &LaneSample<'_>) -> Result<()> {
+    lane_strip(s)?;
+    let LaneSample {
+        target,
+        sample,
+        detector,
+        lanes,
+        figures,
+        ..
+    } = *s;
     let pos = |f: &usize| lanes.indices.binary_search(f).ok();
     let pick = sample
         .iter()
@@ -243,6 +244,18 @@ fn lane_figures(
     Ok(())
 }
 
+/// What the lane figures are drawn from: the test set, the sampled test images, the detector,
+/// the split's lanes, the trust policy and the figures folder.
+#[derive(Clone, Copy)]
+struct LaneSample<'a> {
+    target: &'a SteerDataset,
+    sample: &'a [usize],
+    detector: &'a LaneDetector,
+    lanes: &'a SplitLanes,
+    policy: &'a TrustPolicy,
+    figures: &'a Path,
+}
+
 /// Panels of the lane strip ([`files::LANE_STRIP`]).
 const STRIP_PANELS: usize = 8;
 /// At most this many of them show frames the trust policy excludes.
@@ -254,14 +267,15 @@ const STRIP_EXCLUDED: usize = 3;
 /// each with its lines, regions, ROI and confidence bars
 /// ([`steerlab_lanes::overlay::render_overlay_confidence`]). Writes
 /// [`files::LANE_STRIP`] and, for the report's caption, [`files::LANE_STRIP_JSON`].
-fn lane_strip(
-    target: &SteerDataset,
-    sample: &[usize],
-    detector: &LaneDetector,
-    lanes: &SplitLanes,
-    policy: &TrustPolicy,
-    figures: &Path,
-) -> Result<()> {
+fn lane_strip(s: &LaneSample<'_>) -> Result<()> {
+    let LaneSample {
+        target,
+        sample,
+        detector,
+        lanes,
+        policy,
+        figures,
+    } = *s;
     let mut in_split: Vec<(usize, usize)> = sample
         .iter()
         .filter_map(|&f| lanes.indices.binary_search(&f).ok().map(|p| (f, p)))
