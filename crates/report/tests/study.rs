@@ -160,6 +160,8 @@ fn fixture_with(dir: &Path, archs: &[Arch], seeds: &[u64], routes: u32) -> Resul
         constant_baseline_mse_deg2: 1.5,
         rows,
         budget: Vec::new(),
+        shift: Vec::new(),
+        shift_data: Vec::new(),
     };
     std::fs::write(dir.join(files::RESULTS_JSON), results.to_json()).unwrap();
     results

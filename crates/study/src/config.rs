@@ -9,6 +9,7 @@ use steerlab_lanes::{LaneDetectorConfig, TrustPolicy};
 use steerlab_spec::{Arch, PrecisionChoice, SaliencyConfig};
 
 use crate::error::StudyError;
+use crate::shift::AblationConfig;
 use crate::strategy::{Stage, Strategy};
 
 /// The whole experiment.
@@ -50,6 +51,11 @@ pub struct ExperimentConfig {
     /// The label-budget curve (`[budget]`): the label-using strategies trained on N labelled
     /// target frames.
     pub budget: BudgetConfig,
+    /// The side × look ablation (`[ablation]`, `--suite shift`): models evaluated in the four
+    /// simulator worlds of (driving side, look). Off by default, and then omitted from the
+    /// printed configuration.
+    #[serde(skip_serializing_if = "AblationConfig::is_off")]
+    pub ablation: AblationConfig,
 }
 
 /// One label budget: a number of labelled target train frames, or all of them.
@@ -320,6 +326,14 @@ impl Default for AttentionConfig {
 pub struct DataConfig {
     /// A prepared `.steer` file to use instead of the simulator (its stored splits are used).
     pub steer: Option<PathBuf>,
+    /// Driving side of a simulated side's world (`right-hand`, `left-hand`); absent: the
+    /// side's own (the source right-hand, the target left-hand).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub side: Option<steerlab_sim::Domain>,
+    /// Look of a simulated side's world (`us`, `au`); absent: its driving side's own (us for
+    /// right-hand, au for left-hand).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub look: Option<steerlab_sim::Look>,
     /// Simulated frames before selection.
     pub frames: usize,
     /// Frame rate of the simulated recording.
@@ -485,18 +499,30 @@ impl PerArch {
 }
 
 impl DataConfig {
-    /// The simulator settings of this side (`domain`), or `None` when it is the user's
-    /// `.steer` file: what `steerlab experiment` simulates, and what the report re-simulates.
+    /// The simulator settings of this side (its `side`, or `domain` when it sets none, and
+    /// its `look`), or `None` when it is the user's `.steer` file: what `steerlab experiment`
+    /// simulates, and what the report re-simulates.
     pub fn sim_config(&self, domain: steerlab_sim::Domain) -> Option<steerlab_sim::SimConfig> {
-        self.steer.is_none().then(|| steerlab_sim::SimConfig {
-            domain,
-            frames: self.frames,
-            fps: self.fps,
-            seed: self.sim_seed,
-            conditions: self.conditions.clone(),
-            recovery: self.recovery.clone(),
-            ..steerlab_sim::SimConfig::default()
+        self.steer.is_none().then(|| {
+            let side = self.side.unwrap_or(domain);
+            steerlab_sim::SimConfig {
+                domain: side,
+                frames: self.frames,
+                fps: self.fps,
+                seed: self.sim_seed,
+                conditions: self.conditions.clone(),
+                recovery: self.recovery.clone(),
+                ..steerlab_sim::SimConfig::default()
+            }
+            .with_look(self.look.unwrap_or(side.default_look()))
         })
+    }
+
+    /// The world of this side's simulated data in words (`left-hand`, `left-hand, us look`),
+    /// `domain` being the side's own.
+    pub fn world_label(&self, domain: steerlab_sim::Domain) -> String {
+        self.sim_config(domain)
+            .map_or_else(|| domain.to_string(), |c| c.world_label())
     }
 }
 
@@ -504,6 +530,8 @@ impl Default for DataConfig {
     fn default() -> Self {
         Self {
             steer: None,
+            side: None,
+            look: None,
             frames: 3000,
             fps: 10.0,
             sim_seed: 1,
@@ -579,6 +607,7 @@ impl Default for ExperimentConfig {
                 ..AdaptConfig::default()
             },
             budget: BudgetConfig::default(),
+            ablation: AblationConfig::default(),
         }
     }
 }
@@ -668,18 +697,28 @@ impl ExperimentConfig {
         }
     }
 
-    /// `--suite paper`: the paper's four strategies only (no baselines, no budget curve).
+    /// `--suite paper`: the paper's four strategies only (no baselines, no budget curve, no
+    /// ablation).
     pub fn without_extras(&mut self) {
         self.adapt.pilotnet.clear();
         self.adapt.resnet18.clear();
         self.budget.sizes.clear();
+        self.ablation.strategies.clear();
+    }
+
+    /// `--suite shift`: the side × look ablation of the plain, mirrored and mirrored
+    /// fine-tuned models ([`AblationConfig::SHIFT`]), on top of the study as configured.
+    pub fn with_shift(&mut self) {
+        self.ablation.strategies = AblationConfig::SHIFT.to_vec();
     }
 
     /// `--suite full`: every domain-adaptation baseline for both architectures
     /// ([`AdaptConfig::full`]) and the budget curve of the four label-using strategies
     /// (fine-tuned, fine-tuned flipped, joint, L2-SP) for both architectures at 50, 150, 500
-    /// and all frames, compared as fine-tuned flipped against CORAL.
+    /// and all frames, compared as fine-tuned flipped against CORAL; and the side × look
+    /// ablation ([`ExperimentConfig::with_shift`]).
     pub fn with_every_extra(&mut self) {
+        self.with_shift();
         let full = AdaptConfig::full();
         self.adapt.pilotnet = full.pilotnet;
         self.adapt.resnet18 = full.resnet18;
@@ -843,6 +882,57 @@ impl ExperimentConfig {
                 a.joint_target_share.to_string(),
                 "must lie strictly between 0 and 1",
             );
+        }
+        let ab = &self.ablation;
+        for (i, s) in ab.strategies.iter().enumerate() {
+            if ab.strategies[..i].contains(s) {
+                return bad("ablation.strategies".into(), s.to_string(), "is listed twice");
+            }
+            if !self
+                .archs
+                .iter()
+                .any(|&arch| crate::plan::strategies(self, arch).contains(s))
+            {
+                return bad(
+                    "ablation.strategies".into(),
+                    s.to_string(),
+                    "is not a strategy this study runs (the paper's four, or a baseline of [adapt])",
+                );
+            }
+        }
+        if !ab.is_off() {
+            if let Some(side) = [("source", &self.source), ("target", &self.target)]
+                .into_iter()
+                .find_map(|(k, d)| d.steer.as_ref().map(|_| k))
+            {
+                return bad(
+                    format!("{side}.steer"),
+                    "(path)".into(),
+                    "the side × look ablation simulates its worlds from the simulator settings of a simulated study; with a user's .steer file, remove [ablation] (or the suite shift)",
+                );
+            }
+            if ab.routes.road_seeds.is_empty() {
+                return bad(
+                    "ablation.routes.road_seeds".into(),
+                    "[]".into(),
+                    "list at least one route seed",
+                );
+            }
+            if let Err(reason) = check_seeds(&ab.routes.road_seeds) {
+                return bad(
+                    "ablation.routes.road_seeds".into(),
+                    format!("{:?}", ab.routes.road_seeds),
+                    &reason,
+                );
+            }
+            let s = ab.routes.seconds;
+            if !(s.is_finite() && s * self.target.fps >= 2.0 && s <= 36_000.0) {
+                return bad(
+                    "ablation.routes.seconds".into(),
+                    s.to_string(),
+                    "must give every route at least 2 frames at the target's fps (and at most 10 h)",
+                );
+            }
         }
         if self.archs.is_empty() {
             return bad(

@@ -15,6 +15,7 @@ use steerlab_spec::Arch;
 use crate::config::ExperimentConfig;
 use crate::layout::files;
 use crate::plan::{PlannedRun, budget_plan, plan};
+use crate::shift::World;
 use crate::strategy::{Method, Side};
 
 /// What a job does.
@@ -30,6 +31,8 @@ pub enum JobKind {
     Saliency(PlannedRun),
     /// A run's model drives the held-out left-hand routes in closed loop.
     Drive(PlannedRun),
+    /// A run's model is evaluated (and drives) in every world of the side × look ablation.
+    Shift(PlannedRun),
     /// `results.json`, Table I, the figures, the findings and the HTML report.
     Report,
 }
@@ -46,16 +49,19 @@ pub enum DataJob {
     Test,
     /// The label-budget subsets of the target train split, per seed and size.
     Budget,
+    /// The held-out routes of one world of the side × look ablation.
+    Shift(World),
 }
 
 impl DataJob {
-    /// `source`, `target`, `test`.
+    /// `source`, `target`, `test`, `budget`, `shift`.
     pub fn as_str(self) -> &'static str {
         match self {
             DataJob::Source => "source",
             DataJob::Target => "target",
             DataJob::Test => "test",
             DataJob::Budget => "budget",
+            DataJob::Shift(_) => "shift",
         }
     }
 }
@@ -74,7 +80,7 @@ pub struct Job {
 }
 
 impl Job {
-    /// The stage: `data`, `train`, `eval`, `saliency`, `drive` or `report`.
+    /// The stage: `data`, `train`, `eval`, `saliency`, `drive`, `shift` or `report`.
     pub fn stage(&self) -> &'static str {
         match self.kind {
             JobKind::Data(_) => "data",
@@ -82,16 +88,19 @@ impl Job {
             JobKind::Eval(_) => "eval",
             JobKind::Saliency(_) => "saliency",
             JobKind::Drive(_) => "drive",
+            JobKind::Shift(_) => "shift",
             JobKind::Report => "report",
         }
     }
 
-    /// The planned run of a train, eval, saliency or drive job.
+    /// The planned run of a train, eval, saliency, drive or shift job.
     pub fn run(&self) -> Option<&PlannedRun> {
         match &self.kind {
-            JobKind::Train(r) | JobKind::Eval(r) | JobKind::Saliency(r) | JobKind::Drive(r) => {
-                Some(r)
-            }
+            JobKind::Train(r)
+            | JobKind::Eval(r)
+            | JobKind::Saliency(r)
+            | JobKind::Drive(r)
+            | JobKind::Shift(r) => Some(r),
             _ => None,
         }
     }
@@ -173,6 +182,21 @@ fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
         Method::L2Sp => serde_json::json!({"l2_sp_alpha": a.l2_sp_alpha}),
         Method::AdaBn | Method::Supervised => serde_json::json!({}),
     }
+}
+
+/// What a drive job reads of `cfg`: the left-hand routes (of the target's side and look when
+/// it sets them), the drive stage and the target's conditions.
+fn drive_inputs(cfg: &ExperimentConfig) -> serde_json::Value {
+    let mut v = serde_json::json!({
+        "domain": "left-hand",
+        "drive": to_value(&cfg.drive),
+        "conditions": to_value(&cfg.target.conditions),
+    });
+    // Only a world set apart changes the hash (the default study's drives keep theirs).
+    if cfg.target.side.is_some() || cfg.target.look.is_some() {
+        v["world"] = serde_json::json!({"side": cfg.target.side, "look": cfg.target.look});
+    }
+    v
 }
 
 /// SHA-256 of `value`'s JSON, hex.
@@ -331,11 +355,7 @@ impl Graph {
                     drive.clone(),
                     JobKind::Drive(r.clone()),
                     vec![train],
-                    serde_json::json!({
-                        "domain": "left-hand",
-                        "drive": to_value(&cfg.drive),
-                        "conditions": to_value(&cfg.target.conditions),
-                    }),
+                    drive_inputs(cfg),
                 );
                 finals.push(drive);
             }
@@ -388,13 +408,48 @@ impl Graph {
                     drive.clone(),
                     JobKind::Drive(r.clone()),
                     vec![train],
-                    serde_json::json!({
-                        "domain": "left-hand",
-                        "drive": to_value(&cfg.drive),
-                        "conditions": to_value(&cfg.target.conditions),
-                    }),
+                    drive_inputs(cfg),
                 );
                 finals.push(drive);
+            }
+        }
+        if !cfg.ablation.is_off() {
+            let mut data_ids = Vec::new();
+            for w in World::ALL {
+                let id = format!("data-shift-{}", w.id());
+                push(
+                    &mut jobs,
+                    id.clone(),
+                    JobKind::Data(DataJob::Shift(w)),
+                    vec![],
+                    serde_json::json!({
+                        "world": w.id(),
+                        "routes": to_value(&cfg.ablation.routes),
+                        "data": to_value(&cfg.target),
+                    }),
+                );
+                data_ids.push(id);
+            }
+            for r in runs
+                .iter()
+                .filter(|r| cfg.ablation.strategies.contains(&r.strategy))
+            {
+                let mut deps = vec![run_job_id("train", r)];
+                deps.extend(data_ids.iter().cloned());
+                // The drives render frames as the target data were prepared.
+                deps.push("data-target".into());
+                let id = run_job_id("shift", r);
+                push(
+                    &mut jobs,
+                    id.clone(),
+                    JobKind::Shift(r.clone()),
+                    deps,
+                    serde_json::json!({
+                        "eval_batch": cfg.eval_batch,
+                        "drive": cfg.ablation.drive.then(|| drive_inputs(cfg)),
+                    }),
+                );
+                finals.push(id);
             }
         }
         push(
@@ -586,6 +641,54 @@ mod tests {
         let gc = Graph::of(&c);
         assert!(ga.jobs.iter().zip(&gc.jobs).all(|(x, y)| x.hash != y.hash));
         assert_eq!(Graph::of(&a), ga, "hashes are deterministic");
+    }
+
+    #[test]
+    fn the_ablation_adds_its_worlds_and_models_and_changes_no_other_job() {
+        let off = ExperimentConfig::default();
+        let mut on = off.clone();
+        on.with_shift();
+        let (a, b) = (Graph::of(&off), Graph::of(&on));
+        for j in &a.jobs {
+            let k = b.get(&j.id).expect("every job stays");
+            if j.id == "report" {
+                assert_ne!(j.hash, k.hash, "the report reads the ablation");
+            } else {
+                assert_eq!(j.hash, k.hash, "{} is not redone", j.id);
+            }
+        }
+        let data: Vec<&str> = b
+            .jobs
+            .iter()
+            .filter(|j| matches!(j.kind, JobKind::Data(DataJob::Shift(_))))
+            .map(|j| j.id.as_str())
+            .collect();
+        assert_eq!(
+            data,
+            [
+                "data-shift-right-us",
+                "data-shift-left-us",
+                "data-shift-left-au",
+                "data-shift-right-au"
+            ]
+        );
+        let shift: Vec<&Job> = b.jobs.iter().filter(|j| j.stage() == "shift").collect();
+        // 3 strategies × 2 architectures × 3 seeds.
+        assert_eq!(shift.len(), 18);
+        let j = b.get("shift-resnet18-finetuned-flipped-s2").unwrap();
+        assert!(j.deps.contains(&"train-resnet18-finetuned-flipped-s2".to_string()));
+        assert!(j.deps.contains(&"data-shift-left-au".to_string()));
+        assert!(b.get("report").unwrap().deps.contains(&j.id));
+        assert!(b.get("shift-resnet18-adabn-s1").is_none());
+        // Driving in every world is an input of the shift jobs only.
+        let mut no_drive = on.clone();
+        no_drive.ablation.drive = false;
+        let c = Graph::of(&no_drive);
+        assert_ne!(c.get(&j.id).unwrap().hash, j.hash);
+        assert_eq!(
+            c.get("data-shift-left-au").unwrap().hash,
+            b.get("data-shift-left-au").unwrap().hash
+        );
     }
 
     #[test]

@@ -16,6 +16,10 @@
 //! The runs of the label-budget curve are `runs/<arch>-<strategy>-b<N>/seed-<s>/`
 //! (`-ball`: the whole target train split), their subsets of the target train split
 //! `data/budget/seed-<s>/n-<N>.steer`; a run's closed-loop drives are in `…/drive/`.
+//!
+//! The side × look ablation's routes are `data/shift/<world>.steer`, a model's evaluation in
+//! a world `runs/<arch>-<strategy>/seed-<s>/shift/<world>/` (`eval.json`, `predictions.csv`,
+//! `drive/route-<seed>/`); Table A is `table_shift.md`.
 
 use std::path::Path;
 
@@ -24,6 +28,7 @@ use steerlab_spec::Arch;
 
 use crate::config::{BudgetSize, ExperimentConfig};
 use crate::error::StudyError;
+use crate::shift::World;
 use crate::strategy::Strategy;
 
 /// The version of `results.json`'s schema. Version 3 adds the label-budget curve
@@ -68,6 +73,8 @@ pub mod files {
     pub const LANE_STRIP: &str = "lanes_strip.png";
     /// What [`LANE_STRIP`] shows (frame, trust status, confidences), in [`FIGURES_DIR`].
     pub const LANE_STRIP_JSON: &str = "lanes_strip.json";
+    /// Table A (the side × look ablation) as Markdown.
+    pub const TABLE_SHIFT_MD: &str = "table_shift.md";
 }
 
 /// `<arch>-<strategy>`.
@@ -134,6 +141,49 @@ pub struct Results {
     /// seed (absent without `[budget]` sizes).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub budget: Vec<BudgetRow>,
+    /// The side × look ablation: one row per (architecture, strategy, world), each with every
+    /// seed (absent without `[ablation]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shift: Vec<ShiftRow>,
+    /// The ablation's routes per world: (world, data provenance, routes) (absent without
+    /// `[ablation]`).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub shift_data: Vec<ShiftData>,
+}
+
+/// One cell of Table A: a strategy's models of an architecture evaluated in one world of the
+/// side × look ablation, every seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShiftRow {
+    /// Architecture.
+    pub arch: Arch,
+    /// Strategy.
+    pub strategy: Strategy,
+    /// The world (`right-us`, `left-au`, …).
+    pub world: World,
+    /// Every seed's model in this world (`run`: the model's run folder; attention columns
+    /// empty; the driving columns filled when the ablation drives).
+    pub seeds: Vec<SeedRow>,
+}
+
+impl ShiftRow {
+    /// The seeds as a [`Row`] would hold them.
+    pub fn as_row(&self) -> Row {
+        Row {
+            arch: self.arch,
+            strategy: self.strategy,
+            seeds: self.seeds.clone(),
+        }
+    }
+}
+
+/// The held-out routes of one world of the ablation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShiftData {
+    /// The world.
+    pub world: World,
+    /// Its `.steer` file.
+    pub data: DataInfo,
 }
 
 /// One point of the label-budget curve: a strategy of an architecture trained on `frames`
@@ -409,6 +459,8 @@ mod v1 {
                     })
                     .collect(),
                 budget: Vec::new(),
+                shift: Vec::new(),
+                shift_data: Vec::new(),
             }
         }
     }

@@ -7,6 +7,7 @@
 //! - [`plan`](mod@plan): the runs an experiment trains, in order.
 //! - [`layout`]: the experiment folder's schema (`results.json`, Table I rows, file names).
 //! - [`attention`]: the schema of a model's `saliency.json`.
+//! - [`shift`]: the side × look ablation's worlds and settings.
 //!
 //! The crate that runs a study is `steerlab-experiment` (it links libtorch); the report
 //! (`steerlab-report`) reads what it wrote through this crate's types.
@@ -24,6 +25,7 @@ pub mod jobs;
 pub mod layout;
 pub mod markers;
 pub mod plan;
+pub mod shift;
 pub mod strategy;
 
 pub use config::{
@@ -31,6 +33,9 @@ pub use config::{
     ExperimentConfig, Hyper, PerArch, TestRoutes, parse_budget, parse_seeds,
 };
 pub use error::StudyError;
-pub use layout::{BudgetRow, DataInfo, Results, RouteDrive, Row, SeedRow, Summary};
+pub use layout::{
+    BudgetRow, DataInfo, Results, RouteDrive, Row, SeedRow, ShiftData, ShiftRow, Summary,
+};
 pub use plan::{PlannedRun, budget_plan, plan};
+pub use shift::{AblationConfig, World};
 pub use strategy::{Method, Side, Stage, Strategy};
