@@ -89,6 +89,12 @@ pub struct DriveReport {
     pub arch: String,
     /// Driving side of the route.
     pub domain: steerlab_sim::Domain,
+    /// Look of the route when it is not its side's own (`--look`; absent: the side's own).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub look: Option<steerlab_sim::Look>,
+    /// Whether the route is drawn from the shared world of both sides (`--shared-world`).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub shared_world: bool,
     /// Road seed of the route.
     pub route_seed: u64,
     /// Camera frame rate, Hz.
@@ -116,6 +122,19 @@ pub struct DriveReport {
 }
 
 impl DriveReport {
+    /// The route's world in words: `left-hand`, `left-hand, us look`, with `, shared world`
+    /// when it is drawn from the shared world.
+    pub fn world_label(&self) -> String {
+        let mut w = match self.look {
+            Some(l) => format!("{}, {l} look", self.domain),
+            None => self.domain.to_string(),
+        };
+        if self.shared_world {
+            w.push_str(", shared world");
+        }
+        w
+    }
+
     /// The drive in a few lines for a terminal: km, route, seconds and `frames_per_s` (the
     /// loop's measured speed), autonomy with interventions per km and their interval, the
     /// reference driver's autonomy, offsets, time over a line by side, and the recovery
@@ -128,7 +147,7 @@ impl DriveReport {
              |offset| mean {:.2} m, p95 {:.2} m; over a line {:.1} s median side, {:.1} s shoulder side\n",
             self.model,
             m.km,
-            self.domain,
+            self.world_label(),
             self.route_seed,
             m.elapsed_s,
             frames_per_s,
@@ -254,6 +273,8 @@ pub fn drive(
         model: model_name.to_string(),
         arch: model.arch().to_string(),
         domain: spec.sim.domain,
+        look: spec.sim.look,
+        shared_world: spec.sim.shared_world,
         route_seed: spec.sim.seed,
         fps: spec.sim.fps,
         physics_hz: spec.sim.physics_hz,
@@ -397,17 +418,39 @@ pub fn study_drive_dir(
         .join(format!("route-{route}"))
 }
 
-/// The drive of `route` in the study `cfg`: left-hand, the target side's conditions, the
-/// drive stage's length, frame rate and recovery trials, NVIDIA's 6 s penalty.
+/// The drive of `route` in the study `cfg`: left-hand (the target's side and look when it
+/// sets them), the target side's conditions, the drive stage's length, frame rate and
+/// recovery trials, NVIDIA's 6 s penalty.
 pub fn study_spec(cfg: &steerlab_study::ExperimentConfig, route: u64) -> DriveSpec {
+    let side = cfg.target.side.unwrap_or(steerlab_sim::Domain::LeftHand);
+    let sim = SimConfig {
+        domain: side,
+        seed: route,
+        fps: cfg.drive.fps,
+        conditions: cfg.target.conditions.clone(),
+        ..SimConfig::default()
+    }
+    .with_look(cfg.target.look.unwrap_or(side.default_look()));
+    study_spec_of(cfg, sim)
+}
+
+/// The drive of `route` in `world` of the side × look ablation: [`study_spec`] in that world,
+/// drawn from the shared world of both sides.
+pub fn ablation_spec(
+    cfg: &steerlab_study::ExperimentConfig,
+    route: u64,
+    world: steerlab_study::World,
+) -> DriveSpec {
+    let spec = study_spec(cfg, route);
     DriveSpec {
-        sim: SimConfig {
-            domain: steerlab_sim::Domain::LeftHand,
-            seed: route,
-            fps: cfg.drive.fps,
-            conditions: cfg.target.conditions.clone(),
-            ..SimConfig::default()
-        },
+        sim: world.sim_config(spec.sim.clone()),
+        ..spec
+    }
+}
+
+fn study_spec_of(cfg: &steerlab_study::ExperimentConfig, sim: SimConfig) -> DriveSpec {
+    DriveSpec {
+        sim,
         options: DriveOptions {
             km: cfg.drive.km_per_route,
             ..DriveOptions::default()
@@ -441,15 +484,29 @@ pub(crate) fn study_drive_job(
         .preprocessing
         .clone();
     let name = planned.dir();
+    drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
+        (study_spec(cfg, route), study_drive_dir(dir, planned, route))
+    })
+}
+
+/// Drives every route of the drive stage with `model`: `spec_and_dir(route)` gives the
+/// route's drive and the folder its `drive.json` and `drive.csv` go to.
+pub(crate) fn drive_routes(
+    cfg: &steerlab_study::ExperimentConfig,
+    model: &SteeringModel,
+    name: &str,
+    pre: &PreprocessConfig,
+    device: tch::Device,
+    stop: &AtomicBool,
+    spec_and_dir: impl Fn(u64) -> (DriveSpec, std::path::PathBuf),
+) -> Result<()> {
     for &route in &cfg.drive.routes {
-        let spec = study_spec(cfg, route);
-        let (report, steps) = drive(&model, &name, &pre, &spec, device, Some(stop), &mut |_| {
-            Ok(())
-        })?;
+        let (spec, out) = spec_and_dir(route);
+        let (report, steps) = drive(model, name, pre, &spec, device, Some(stop), &mut |_| Ok(()))?;
         if report.partial {
             bail!("stopped while driving route {route}");
         }
-        write_drive(&study_drive_dir(dir, planned, route), &report, &steps)?;
+        write_drive(&out, &report, &steps)?;
     }
     Ok(())
 }
@@ -480,10 +537,19 @@ pub(crate) fn study_drive_summary(
     dir: &Path,
     planned: &steerlab_study::PlannedRun,
 ) -> Result<DriveSummary> {
+    drive_summary(cfg, |route| study_drive_dir(dir, planned, route))
+}
+
+/// The pooled driving figures of the drives of the study's routes in the folders
+/// `dir_of(route)`.
+pub(crate) fn drive_summary(
+    cfg: &steerlab_study::ExperimentConfig,
+    dir_of: impl Fn(u64) -> std::path::PathBuf,
+) -> Result<DriveSummary> {
     let (mut n, mut secs, mut km) = (0u64, 0.0, 0.0);
     let mut routes = Vec::with_capacity(cfg.drive.routes.len());
     for &route in &cfg.drive.routes {
-        let r = read_drive(&study_drive_dir(dir, planned, route).join(files::DRIVE_JSON))?;
+        let r = read_drive(&dir_of(route).join(files::DRIVE_JSON))?;
         n += r.metrics.interventions;
         secs += r.metrics.elapsed_s;
         km += r.metrics.km;

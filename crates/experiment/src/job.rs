@@ -121,6 +121,9 @@ fn execute(
         JobKind::Data(DataJob::Test) => {
             runner::test_routes(dir, &cfg.target, on_event)?;
         }
+        JobKind::Data(DataJob::Shift(world)) => {
+            runner::shift_routes(dir, cfg, *world, on_event)?;
+        }
         JobKind::Data(DataJob::Budget) => {
             let target = open(dir, &paths.target)?;
             runner::budget_subsets(cfg, dir, &target, on_event)?;
@@ -190,6 +193,9 @@ fn execute(
         JobKind::Drive(planned) => {
             crate::drive::study_drive_job(cfg, dir, planned, device, stop)?;
         }
+        JobKind::Shift(planned) => {
+            crate::shift::shift_job(cfg, dir, planned, device, stop)?;
+        }
         JobKind::Report => {
             report(cfg, graph, dir, &paths)?;
         }
@@ -252,6 +258,7 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
         .map(|&i| blocks[i])
         .collect::<std::collections::BTreeSet<_>>()
         .len();
+    let (shift, shift_data) = crate::shift::rows(cfg, dir)?;
     let results = Results {
         schema_version: SCHEMA_VERSION,
         steerlab_version: env!("CARGO_PKG_VERSION").into(),
@@ -263,6 +270,8 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
         constant_baseline_mse_deg2: runner::constant_baseline(&target, &test),
         rows,
         budget,
+        shift,
+        shift_data,
     };
     write_atomic(&dir.join(files::RESULTS_JSON), results.to_json().as_bytes())?;
     write_atomic(

@@ -6,6 +6,8 @@
 //! evaluated on the same test set; (4) saliency of every model on a seeded sample of test
 //! images, Left / Center / Right shares with and without the ROI; (5) the report job:
 //! `results.json`, `table.md`, `table.csv`, `timings.json`, Figs. 3, 4, 7, 8 and the report.
+//! With `[ablation]` ([`steerlab_study::shift`]), (6) the chosen models are evaluated and
+//! driven in the four worlds of (driving side, look): Table A ([`shift`]).
 //!
 //! [`run_local`] runs the graph on this machine ([`scheduler`]), [`slurm`] submits it to a
 //! cluster, [`run_job`] runs one job (`steerlab experiment run-job`). Finished jobs are kept
@@ -20,6 +22,7 @@ pub mod job;
 pub mod movie;
 mod runner;
 pub mod scheduler;
+pub mod shift;
 pub mod slurm;
 mod stage;
 

@@ -13,7 +13,7 @@ use steerlab_nn::train::{
 use steerlab_sim::Domain;
 use steerlab_study::layout::files;
 use steerlab_study::{
-    DataConfig, DataInfo, ExperimentConfig, Method, PlannedRun, SeedRow, Side, Stage,
+    DataConfig, DataInfo, ExperimentConfig, Method, PlannedRun, SeedRow, Side, Stage, World,
 };
 
 use crate::Event;
@@ -320,9 +320,67 @@ pub(crate) fn test_routes(
         .as_ref()
         .context("the target side has no test_routes")?;
     let data_dir = dir.join(files::DATA_DIR);
-    let parts = data_dir.join("routes");
-    std::fs::create_dir_all(&parts)?;
-    let out = data_dir.join("target-test.steer");
+    let source = format!(
+        "{} held-out left-hand routes of {} s (road seeds {:?}), selected by steering variation",
+        routes.road_seeds.len(),
+        routes.seconds,
+        routes.road_seeds
+    );
+    held_out_routes(
+        c,
+        routes,
+        None,
+        &data_dir.join("routes"),
+        &data_dir.join("target-test.steer"),
+        source,
+        on_event,
+    )
+}
+
+/// `data/shift/<world>.steer`: the held-out routes of the side × look ablation in `world`,
+/// as [`test_routes`] makes them, from the road seeds of `[ablation]` in the shared world of
+/// both sides (the same roads in all four worlds, mirrored on the left-hand side).
+pub(crate) fn shift_routes(
+    dir: &Path,
+    cfg: &ExperimentConfig,
+    world: World,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<PathBuf> {
+    let routes = &cfg.ablation.routes;
+    let out = dir.join(world.data_path());
+    let parts = out.with_extension("routes");
+    let source = format!(
+        "{} held-out routes of {} s in the {} world (road seeds {:?}, shared by the four worlds of the side × look ablation), selected by steering variation",
+        routes.road_seeds.len(),
+        routes.seconds,
+        world.label(),
+        routes.road_seeds
+    );
+    held_out_routes(
+        &cfg.target,
+        routes,
+        Some(world),
+        &parts,
+        &out,
+        source,
+        on_event,
+    )
+}
+
+/// One drive per road seed of `routes` with `c`'s settings (in `world`, if given), each
+/// selected by steering variation at the density of `c`'s own drive, simulated into `parts`
+/// and joined into `out` with the route index as sequence id; every frame is in the Test
+/// split and every route is one time block. `source` describes the file.
+fn held_out_routes(
+    c: &DataConfig,
+    routes: &steerlab_study::TestRoutes,
+    world: Option<World>,
+    parts: &Path,
+    out: &Path,
+    source: String,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<PathBuf> {
+    std::fs::create_dir_all(parts)?;
     let frames = (routes.seconds * c.fps).round().max(2.0) as usize;
     let density = c.select.map(|n| n as f64 / c.frames as f64);
     // One block per route: the block is as long as the route.
@@ -343,9 +401,13 @@ pub(crate) fn test_routes(
         let sim = route
             .sim_config(Domain::LeftHand)
             .context("no simulator settings for a simulated side")?;
+        let sim = match world {
+            Some(w) => w.sim_config(sim),
+            None => sim,
+        };
         let path = parts.join(format!("route-{k:03}-seed-{seed}.steer"));
         simulate(
-            &parts,
+            parts,
             &format!("route-{k:03}"),
             Side::Target,
             &sim,
@@ -359,14 +421,9 @@ pub(crate) fn test_routes(
     let first = SteerDataset::open(&kept[0])?;
     let mut meta = first.meta().clone();
     meta.split = split.clone();
-    meta.source = format!(
-        "{} held-out left-hand routes of {} s (road seeds {:?}), selected by steering variation",
-        routes.road_seeds.len(),
-        routes.seconds,
-        routes.road_seeds
-    );
+    meta.source = source;
     drop(first);
-    let mut w = steerlab_data::steer::SteerWriter::create(&out, meta)?;
+    let mut w = steerlab_data::steer::SteerWriter::create(out, meta)?;
     for (k, p) in kept.iter().enumerate() {
         let ds = SteerDataset::open(p)?;
         for i in 0..ds.len() {
@@ -384,12 +441,12 @@ pub(crate) fn test_routes(
         }
     }
     w.finish()?;
-    std::fs::remove_dir_all(&parts).ok();
+    std::fs::remove_dir_all(parts).ok();
     on_event(Event::Data {
         side: Side::Target,
-        path: &out,
+        path: out,
     });
-    Ok(out)
+    Ok(out.to_path_buf())
 }
 
 /// Simulates `sim` into `out` (through `DIR/<name>-all.steer` and a selection when

@@ -612,6 +612,9 @@ pub fn answer(
             answers.push((question, text));
         }
     }
+    let (shift, n) = crate::shift::findings(dir, results)?;
+    intervals += n;
+    answers.extend(shift);
     let seeds = seeds_used
         .iter()
         .next_back()

@@ -53,6 +53,7 @@ mod preview;
 mod saliency;
 mod scatter;
 mod series;
+pub mod shift;
 pub mod study;
 pub mod table;
 mod validate;

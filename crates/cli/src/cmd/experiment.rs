@@ -49,9 +49,12 @@ pub struct ExperimentArgs {
     #[arg(long, value_parser = parse_budget)]
     budget: Option<Budget>,
     /// The strategies beyond the paper's four: `full` runs every domain-adaptation baseline
-    /// for both architectures and the budget curve of all four label-using strategies at
-    /// 50,150,500,all; `paper` runs none (the paper's four strategies only). Default: the
-    /// config's `[adapt]` and `[budget]`.
+    /// for both architectures, the budget curve of all four label-using strategies at
+    /// 50,150,500,all and the side × look ablation; `shift` adds the side × look ablation
+    /// (the plain, mirrored and mirrored fine-tuned models evaluated and driven in all four
+    /// worlds of driving side × look; on a finished folder it reuses the trained models);
+    /// `paper` runs none (the paper's four strategies only). Default: the config's
+    /// `[adapt]`, `[budget]` and `[ablation]`.
     #[arg(long, value_enum)]
     suite: Option<Suite>,
     /// Jobs run at once on this machine (default: cores ÷ threads_per_job); 1 runs them in
@@ -105,8 +108,10 @@ enum JobCommand {
 enum Suite {
     /// The paper's four strategies only.
     Paper,
-    /// Every baseline for both architectures, and the whole budget curve.
+    /// Every baseline for both architectures, the whole budget curve and the ablation.
     Full,
+    /// The study as configured, plus the side × look ablation.
+    Shift,
 }
 
 impl Suite {
@@ -114,6 +119,7 @@ impl Suite {
         match self {
             Suite::Paper => cfg.without_extras(),
             Suite::Full => cfg.with_every_extra(),
+            Suite::Shift => cfg.with_shift(),
         }
     }
 }

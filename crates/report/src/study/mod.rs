@@ -42,7 +42,8 @@ impl Collect {
     }
 }
 
-/// Writes `DIR/report/` (figures and `index.html`) and `DIR/findings.md`, and returns the path
+/// Writes `DIR/report/` (figures and `index.html`), `DIR/findings.md` and, with the side ×
+/// look ablation, `DIR/table_shift.md` (Table A), and returns the path
 /// of `index.html`. What cannot be drawn (a run folder, a file or `results.json` that is
 /// missing or damaged) is listed under "Missing" in the page and returned on stderr. It is an
 /// error when nothing at all can be reported, or when `results.json` exists but does not parse
@@ -94,6 +95,7 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
         histogram_figure(dir, results, &out, &mut c);
         driving_figures(dir, results, &out, &mut c);
         budget_figures(results, &out, &mut c);
+        shift_figures(results, &out, &mut c);
         findings = match crate::findings::answer(dir, results, &preds.found) {
             Ok(f) => Some(f),
             Err(e) => {
@@ -111,6 +113,12 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
             |f| f.markdown(),
         );
         write_atomic(&dir.join(files::FINDINGS_MD), md.as_bytes())?;
+        if !results.shift.is_empty() {
+            write_atomic(
+                &dir.join(files::TABLE_SHIFT_MD),
+                crate::shift::markdown(results).as_bytes(),
+            )?;
+        }
     }
     let provenance = inputs::provenance(dir, &mut c.missing);
     paper_order(&mut c.figures);
@@ -449,6 +457,27 @@ fn budget_figures(results: &Results, out: &Path, c: &mut Collect) {
             }
         }
         Err(e) => c.missing.push(format!("label-budget figures: {e:#}")),
+    }
+}
+
+/// The side × look ablation's 2 × 2 figure per architecture.
+fn shift_figures(results: &Results, out: &Path, c: &mut Collect) {
+    if results.shift.is_empty() {
+        return;
+    }
+    match crate::shift::shift_figures(results, out) {
+        Ok(paths) => {
+            for p in paths {
+                let file = p
+                    .file_name()
+                    .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+                c.figures.push(Figure {
+                    caption: "Side × look ablation (beyond the paper): test MSE of the plain, mirrored and mirrored fine-tuned models in the four simulator worlds, on the same held-out routes in every world (left-hand routes are the right-hand ones mirrored); rows: driving side, columns: look; mean and 95 % t interval over seeds. Top left is the source's world, bottom right the target's. Table A (table_shift.md) has the numbers, the findings the seed-paired contrasts.".into(),
+                    file,
+                });
+            }
+        }
+        Err(e) => c.missing.push(format!("side × look figures: {e:#}")),
     }
 }
 

@@ -46,6 +46,7 @@ pub fn html(
     if let Some(results) = results {
         summary(&mut h, results);
         table_i(&mut h, results);
+        table_a(&mut h, results);
         research_questions(&mut h, findings);
         strategies(&mut h, results);
     }
@@ -150,6 +151,36 @@ fn table_i(h: &mut String, results: &Results) {
         *h += "</tr>\n";
     }
     *h += "</table>\n<p>Every number is the mean ± sample sd over the cell's training seeds (the value alone for one seed); \"Seeds (n)\" is their count per row, and a cell computed for fewer seeds says its own n. Slope: least-squares slope of prediction on truth (the paper's \"Correlation\"); lowest mean MSE per architecture in bold; shares in % of each image's saliency, averaged over the model's images. Also in <code>table.md</code> and <code>table.csv</code> (with every seed's value) beside <code>results.json</code>.</p>\n";
+}
+
+/// Table A of the side × look ablation, when the study ran it.
+fn table_a(h: &mut String, results: &Results) {
+    let tables = crate::shift::tables(results);
+    if tables.is_empty() {
+        return;
+    }
+    *h += "<h2>Table A: driving side × look (beyond the paper)</h2>\n";
+    for t in tables {
+        let _ = writeln!(h, "<h3>{}</h3>\n<table>", esc(t.title));
+        *h += "<tr>";
+        for c in &t.header {
+            let _ = write!(h, "<th>{}</th>", esc(c));
+        }
+        *h += "</tr>\n";
+        for r in &t.rows {
+            *h += "<tr>";
+            for c in r {
+                let _ = write!(h, "<td>{}</td>", esc(c));
+            }
+            *h += "</tr>\n";
+        }
+        *h += "</table>\n";
+    }
+    let _ = writeln!(
+        h,
+        "<p>{} Also in <code>table_shift.md</code>.</p>",
+        esc(crate::shift::WORLDS_NOTE)
+    );
 }
 
 fn research_questions(h: &mut String, findings: Option<&Findings>) {

@@ -1,0 +1,116 @@
+//! The side × look ablation's jobs ([`steerlab_study::shift`]): a model evaluated, and
+//! driven, in every world; and the report's Table A rows read back from its files.
+
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use anyhow::{Context, Result};
+use steerlab_data::{Split, SteerDataset};
+use steerlab_spec::run::files as run_files;
+use steerlab_study::{ExperimentConfig, PlannedRun, ShiftData, ShiftRow, World};
+
+use crate::drive::{ablation_spec, drive_routes, drive_summary};
+use crate::runner;
+
+/// `RUN/shift/<world>/`: a model's evaluation (and drives) in `world`.
+pub fn world_dir(dir: &Path, planned: &PlannedRun, world: World) -> PathBuf {
+    dir.join(planned.dir()).join(world.run_subdir())
+}
+
+/// The shift job of `planned`: its best model evaluated on every world's held-out routes
+/// (`RUN/shift/<world>/eval.json`, `predictions.csv`) and, with `[ablation] drive`, driving
+/// the drive stage's routes in every world (`RUN/shift/<world>/drive/route-<seed>/`).
+pub(crate) fn shift_job(
+    cfg: &ExperimentConfig,
+    dir: &Path,
+    planned: &PlannedRun,
+    device: tch::Device,
+    stop: &AtomicBool,
+) -> Result<()> {
+    let best = dir.join(planned.dir()).join(run_files::BEST);
+    let (model, _) = steerlab_nn::load_model(&best, device)
+        .with_context(|| format!("loading {}", best.display()))?;
+    let target = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
+    let pre = SteerDataset::open_unverified(&target)
+        .with_context(|| format!("reading {}", target.display()))?
+        .meta()
+        .preprocessing
+        .clone();
+    let name = planned.dir();
+    for world in World::ALL {
+        let path = dir.join(world.data_path());
+        let data =
+            SteerDataset::open(&path).with_context(|| format!("reading {}", path.display()))?;
+        let rep = steerlab_nn::eval::evaluate(&model, &data, Split::Test, cfg.eval_batch)
+            .with_context(|| format!("evaluating {} in {}", planned.seeded_name(), world))?;
+        let out = world_dir(dir, planned, world);
+        std::fs::create_dir_all(&out)
+            .with_context(|| format!("creating {}", out.display()))?;
+        rep.write_json(out.join(run_files::EVAL))?;
+        rep.write_predictions_csv(out.join(run_files::PREDICTIONS))?;
+        if cfg.ablation.drive {
+            drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
+                (
+                    ablation_spec(cfg, route, world),
+                    out.join(crate::drive::files::DRIVE_DIR)
+                        .join(format!("route-{route}")),
+                )
+            })?;
+        }
+    }
+    Ok(())
+}
+
+/// Table A's rows (every strategy of `[ablation]` the plan runs, per architecture, per world,
+/// every seed) and the worlds' data, read from the shift jobs' files; empty without
+/// `[ablation]`.
+pub(crate) fn rows(cfg: &ExperimentConfig, dir: &Path) -> Result<(Vec<ShiftRow>, Vec<ShiftData>)> {
+    if cfg.ablation.is_off() {
+        return Ok((Vec::new(), Vec::new()));
+    }
+    let mut rows: Vec<ShiftRow> = Vec::new();
+    for planned in steerlab_study::plan(cfg)
+        .into_iter()
+        .filter(|r| cfg.ablation.strategies.contains(&r.strategy))
+    {
+        for world in World::ALL {
+            let wdir = world_dir(dir, &planned, world);
+            let eval = wdir.join(run_files::EVAL);
+            let text = std::fs::read_to_string(&eval)
+                .with_context(|| format!("reading {}", eval.display()))?;
+            let rep: steerlab_nn::eval::EvalReport = serde_json::from_str(&text)
+                .with_context(|| format!("parsing {}", eval.display()))?;
+            let mut seed = runner::seed_row(&planned, &rep);
+            if cfg.ablation.drive && !cfg.drive.routes.is_empty() {
+                let d = drive_summary(cfg, |route| {
+                    wdir.join(crate::drive::files::DRIVE_DIR)
+                        .join(format!("route-{route}"))
+                })?;
+                seed.autonomy_pct = Some(d.autonomy_pct);
+                seed.interventions_per_km = Some(d.interventions_per_km);
+                seed.drive_routes = d.routes;
+            }
+            match rows.iter_mut().find(|r| {
+                r.arch == planned.arch && r.strategy == planned.strategy && r.world == world
+            }) {
+                Some(r) => r.seeds.push(seed),
+                None => rows.push(ShiftRow {
+                    arch: planned.arch,
+                    strategy: planned.strategy,
+                    world,
+                    seeds: vec![seed],
+                }),
+            }
+        }
+    }
+    let mut data = Vec::new();
+    for world in World::ALL {
+        let path = dir.join(world.data_path());
+        let ds = SteerDataset::open(&path).with_context(|| format!("reading {}", path.display()))?;
+        data.push(ShiftData {
+            world,
+            data: runner::info(dir, &ds),
+        });
+    }
+    Ok((rows, data))
+}

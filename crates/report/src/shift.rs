@@ -1,0 +1,559 @@
+//! The side × look ablation ([`steerlab_study::shift`]): Table A (every model's test MSE and
+//! autonomy in the four worlds of driving side × look), its findings (how much of the
+//! right-hand → left-hand gap is geometry and how much appearance, how much of each mirroring
+//! closes, whether fine-tuning is still needed once the geometry matches), each a contrast of
+//! per-world MSEs with a seed-paired interval over seeds and routes, and the 2 × 2 figure per
+//! architecture.
+//!
+//! Every contrast is `Σ_k c_k · MSE(strategy_k, world_k)` with coefficients ±1, computed per
+//! seed and per route (the worlds share their road seeds, so route *k* is the same road,
+//! mirrored, in every world) and given to [`BlockSums`]: a route is the block, a seed the
+//! unit of training randomness, exactly like the Table I comparisons.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, bail};
+use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, VPos};
+use steerlab_data::Split;
+use steerlab_spec::Arch;
+use steerlab_spec::run::files as run_files;
+use steerlab_study::{Results, ShiftRow, Strategy, Summary, World};
+
+use crate::budget::mean_interval;
+use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::error::Result;
+use crate::findings::verdict;
+use crate::interval::{BlockSums, PairedInterval};
+use crate::palette;
+use crate::study::{open_data, read_predictions};
+use crate::table::mean_sd;
+use crate::validate::{finite, non_empty};
+
+/// The rows of `arch` and `strategy` in Table A, by world.
+fn cell<'r>(results: &'r Results, arch: Arch, strategy: Strategy, world: World) -> Option<&'r ShiftRow> {
+    results
+        .shift
+        .iter()
+        .find(|r| r.arch == arch && r.strategy == strategy && r.world == world)
+}
+
+/// The (architecture, strategy) pairs of Table A, in the results' order.
+fn models(results: &Results) -> Vec<(Arch, Strategy)> {
+    let mut out: Vec<(Arch, Strategy)> = Vec::new();
+    for r in &results.shift {
+        if !out.contains(&(r.arch, r.strategy)) {
+            out.push((r.arch, r.strategy));
+        }
+    }
+    out
+}
+
+/// `right-hand · us`: a world as a column header.
+fn world_header(w: World) -> String {
+    format!("{} · {}", w.side, w.look)
+}
+
+/// One table of Table A: a metric's mean ± sd over seeds per model (rows) and world
+/// (columns).
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShiftTable {
+    /// `Test MSE (deg²)`, `Autonomy (%)`.
+    pub title: &'static str,
+    /// Column headers: Model, Strategy, then the worlds in [`World::ALL`]'s order.
+    pub header: Vec<String>,
+    /// One row per (architecture, strategy) of the ablation.
+    pub rows: Vec<Vec<String>>,
+}
+
+/// What the worlds of Table A's columns are, in one sentence.
+pub const WORLDS_NOTE: &str = "Worlds: right-hand · us is the source's world; left-hand · us changes the geometry only; left-hand · au is the target's world; right-hand · au changes the appearance only. Every model is evaluated on the same held-out routes in all four (the left-hand routes are the right-hand ones mirrored); mean ± sd over seeds.";
+
+/// Table A: the test MSE (deg²) of every model of the ablation in every world and, where the
+/// models drove, the autonomy (%); each cell the mean ± sd over seeds.
+pub fn tables(results: &Results) -> Vec<ShiftTable> {
+    let ms = models(results);
+    let mut header = vec!["Model".to_string(), "Strategy".to_string()];
+    header.extend(World::ALL.iter().map(|&w| world_header(w)));
+    let metrics: [(&'static str, fn(&steerlab_study::SeedRow) -> Option<f64>, usize); 2] = [
+        ("Test MSE (deg²)", |s| Some(s.mse_deg2), 3),
+        ("Autonomy (%)", |s| s.autonomy_pct, 1),
+    ];
+    let mut out = Vec::new();
+    for (title, f, digits) in metrics {
+        let mut any = false;
+        let rows: Vec<Vec<String>> = ms
+            .iter()
+            .map(|&(arch, strategy)| {
+                let mut row = vec![arch.display_name().to_string(), strategy.to_string()];
+                row.extend(World::ALL.iter().map(|&w| {
+                    let text = cell(results, arch, strategy, w).and_then(|r| {
+                        r.as_row()
+                            .summary(f)
+                            .map(|x: Summary| mean_sd(x, digits, r.seeds.len()))
+                    });
+                    any |= text.is_some();
+                    text.unwrap_or_else(|| "–".into())
+                }));
+                row
+            })
+            .collect();
+        if any {
+            out.push(ShiftTable {
+                title,
+                header: header.clone(),
+                rows,
+            });
+        }
+    }
+    out
+}
+
+/// `table_shift.md`: [`tables`] as Markdown.
+pub fn markdown(results: &Results) -> String {
+    let mut md = String::from("# Table A: the side × look ablation\n\n");
+    for t in tables(results) {
+        md += &format!(
+            "## {}\n\n| {} |\n|{}\n",
+            t.title,
+            t.header.join(" | "),
+            "---|".repeat(t.header.len())
+        );
+        for r in &t.rows {
+            md += &format!("| {} |\n", r.join(" | "));
+        }
+        md += "\n";
+    }
+    md += WORLDS_NOTE;
+    md += "\n";
+    md
+}
+
+/// One term of a contrast: `coefficient × MSE(strategy, world)`.
+type Term = (f64, Strategy, World);
+
+/// Per world: test frame → route (the block).
+type Routes = std::collections::HashMap<World, Vec<(usize, u32)>>;
+
+/// Every world's routes, from its `.steer` file.
+fn routes_of(dir: &Path, results: &Results) -> anyhow::Result<Routes> {
+    let mut out = Routes::new();
+    for d in &results.shift_data {
+        let ds = open_data(dir, &d.data.path)?;
+        let seq = ds.sequence_ids();
+        out.insert(
+            d.world,
+            ds.indices(Split::Test).into_iter().map(|i| (i, seq[i])).collect(),
+        );
+    }
+    Ok(out)
+}
+
+/// Per route: (sum of squared errors, frames) of one model in one world.
+fn per_route(
+    dir: &Path,
+    run: &str,
+    world: World,
+    routes: &Routes,
+) -> anyhow::Result<BTreeMap<u32, (f64, f64)>> {
+    let path = dir
+        .join(run)
+        .join(world.run_subdir())
+        .join(run_files::PREDICTIONS);
+    let p = read_predictions(&path)?;
+    let map: BTreeMap<usize, u32> = routes
+        .get(&world)
+        .with_context(|| format!("results.json lists no data of world {world}"))?
+        .iter()
+        .copied()
+        .collect();
+    let mut out: BTreeMap<u32, (f64, f64)> = BTreeMap::new();
+    for (k, &i) in p.index.iter().enumerate() {
+        let Some(&route) = map.get(&i) else {
+            bail!(
+                "{}: frame {i} is not a test frame of {world}'s routes",
+                path.display()
+            );
+        };
+        let e = out.entry(route).or_default();
+        e.0 += (p.pred[k] - p.truth[k]).powi(2);
+        e.1 += 1.0;
+    }
+    Ok(out)
+}
+
+/// The seed-paired interval of the contrast `terms` of `arch`'s models, deg², over the seeds
+/// every term's row has; `None` when a row is missing or no interval can be formed.
+fn contrast(
+    dir: &Path,
+    results: &Results,
+    arch: Arch,
+    terms: &[Term],
+    routes: &Routes,
+) -> anyhow::Result<Option<PairedInterval>> {
+    let mut rows = Vec::new();
+    for &(_, s, w) in terms {
+        let Some(r) = cell(results, arch, s, w) else {
+            return Ok(None);
+        };
+        rows.push(r);
+    }
+    let seeds: Vec<u64> = rows[0]
+        .seeds
+        .iter()
+        .map(|s| s.seed)
+        .filter(|seed| rows.iter().all(|r| r.seeds.iter().any(|x| x.seed == *seed)))
+        .collect();
+    let keys: Vec<u32> = {
+        let mut k: Vec<u32> = routes.values().flatten().map(|x| x.1).collect();
+        k.sort_unstable();
+        k.dedup();
+        k
+    };
+    let mut sums = BlockSums::new(keys.len());
+    for seed in seeds {
+        let mut delta = vec![0.0; keys.len()];
+        let mut weight = vec![0.0; keys.len()];
+        let mut per_term = Vec::new();
+        for (&(c, _, w), r) in terms.iter().zip(&rows) {
+            let run = &r.seeds.iter().find(|x| x.seed == seed).expect("paired").run;
+            per_term.push((c, per_route(dir, run, w, routes)?));
+        }
+        for (b, key) in keys.iter().enumerate() {
+            // A route's weight: its frames (the same in every world, up to selection ties).
+            let n: Vec<f64> = per_term
+                .iter()
+                .map(|(_, m)| m.get(key).map_or(0.0, |x| x.1))
+                .collect();
+            if n.iter().any(|&x| x == 0.0) {
+                continue;
+            }
+            let w = n.iter().sum::<f64>() / n.len() as f64;
+            weight[b] = w;
+            delta[b] = per_term
+                .iter()
+                .map(|(c, m)| {
+                    let (sq, frames) = m[key];
+                    c * w * sq / frames
+                })
+                .sum();
+        }
+        sums.push_seed(delta, weight);
+    }
+    Ok(sums.interval())
+}
+
+/// `+0.123 [+0.050, +0.196] deg², significant`.
+fn stated(i: &PairedInterval) -> String {
+    format!(
+        "{:+.3} [{:+.3}, {:+.3}] deg², {}",
+        i.diff,
+        i.ci95[0],
+        i.ci95[1],
+        verdict(i)
+    )
+}
+
+/// `over 3 seeds and 8 routes`.
+fn over(i: &PairedInterval) -> String {
+    if i.one_seed() {
+        format!(
+            "over {} routes (one seed: training randomness not counted)",
+            i.blocks
+        )
+    } else {
+        format!("over {} seeds and {} routes", i.seeds, i.blocks)
+    }
+}
+
+/// `a`'s share of the gap `b` as a percentage followed by `what` (`42 % of the gap`), only
+/// when `b`'s interval excludes 0: a share of a gap that may be nothing is not stated.
+fn share(a: f64, b: &PairedInterval, what: &str) -> String {
+    if b.contains_zero() || b.diff.abs() < 1e-12 {
+        "no share: the gap itself is not significant".into()
+    } else {
+        format!("{:.0} % {what}", 100.0 * a / b.diff)
+    }
+}
+
+const RU: World = World::ALL[0];
+const LU: World = World::ALL[1];
+const LA: World = World::ALL[2];
+
+/// The ablation's questions, named before any result.
+pub const QUESTIONS: [&str; 4] = [
+    "(Side × look ablation) How much of the right-hand → left-hand gap of the right-hand model is geometry (right-hand · us → left-hand · us) and how much appearance (left-hand · us → left-hand · au)?",
+    "(Side × look ablation) How much of the geometry gap does mirroring close?",
+    "(Side × look ablation) How much of the appearance gap does mirroring close?",
+    "(Side × look ablation) Is fine-tuning still needed once the geometry matches?",
+];
+
+/// The ablation's findings of every architecture: (question, sentence) pairs and the number of
+/// intervals drawn. Empty without Table A rows.
+pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, String)>, usize)> {
+    let mut out = Vec::new();
+    let mut n = 0;
+    if results.shift.is_empty() {
+        return Ok((out, n));
+    }
+    let routes = routes_of(dir, results)?;
+    let (src, flip, ftf) = (
+        Strategy::Source,
+        Strategy::SourceFlipped,
+        Strategy::FinetunedFlipped,
+    );
+    for &arch in &results.config.archs {
+        let model = arch.display_name();
+        let mut c = |terms: &[Term]| -> anyhow::Result<Option<PairedInterval>> {
+            let r = contrast(dir, results, arch, terms, &routes)?;
+            n += usize::from(r.is_some());
+            Ok(r)
+        };
+        let geometry = c(&[(1.0, src, LU), (-1.0, src, RU)])?;
+        let appearance = c(&[(1.0, src, LA), (-1.0, src, LU)])?;
+        let total = c(&[(1.0, src, LA), (-1.0, src, RU)])?;
+        if let (Some(g), Some(a), Some(t)) = (geometry, appearance, total) {
+            out.push((
+                QUESTIONS[0].to_string(),
+                format!(
+                    "{model}: from right-hand · us to left-hand · au the {src} model's test MSE changes by {}; the geometry (right-hand · us → left-hand · us) by {} ({}), the appearance (left-hand · us → au) by {} ({}); seed-paired contrasts {}.",
+                    stated(&t),
+                    stated(&g),
+                    share(g.diff, &t, "of the gap"),
+                    stated(&a),
+                    share(a.diff, &t, "of the gap"),
+                    over(&t)
+                ),
+            ));
+        }
+        let closed = c(&[(1.0, flip, LU), (-1.0, src, LU)])?;
+        let residual = c(&[(1.0, flip, LU), (-1.0, src, RU)])?;
+        if let (Some(g), Some(cl), Some(res)) = (geometry, closed, residual) {
+            out.push((
+                QUESTIONS[1].to_string(),
+                format!(
+                    "{model}: in the left-hand · us world, {flip} − {src} is {}; {}; the geometry gap left after mirroring ({flip} in left-hand · us − {src} in its own right-hand · us world) is {}; {}.",
+                    stated(&cl),
+                    if g.contains_zero() {
+                        format!("the geometry gap itself ({}) is not significant, so no share of it is stated", stated(&g))
+                    } else {
+                        format!("mirroring closes {:.0} % of the geometry gap of {}", -100.0 * cl.diff / g.diff, stated(&g))
+                    },
+                    stated(&res),
+                    over(&cl)
+                ),
+            ));
+        }
+        let app_flip = c(&[(1.0, flip, LA), (-1.0, flip, LU)])?;
+        let app_closed = c(&[(1.0, flip, LA), (-1.0, flip, LU), (-1.0, src, LA), (1.0, src, LU)])?;
+        if let (Some(a), Some(af), Some(d)) = (appearance, app_flip, app_closed) {
+            out.push((
+                QUESTIONS[2].to_string(),
+                format!(
+                    "{model}: the appearance gap (left-hand · us → au) is {} for {src} and {} for {flip}; {flip}'s minus {src}'s (negative: mirroring shrinks it) is {} ({}); {}.",
+                    stated(&a),
+                    stated(&af),
+                    stated(&d),
+                    share(-d.diff, &a, "closed"),
+                    over(&d)
+                ),
+            ));
+        }
+        let ft = c(&[(1.0, ftf, LA), (-1.0, flip, LA)])?;
+        let ft_us = c(&[(1.0, ftf, LU), (-1.0, flip, LU)])?;
+        if let Some(f) = ft {
+            let yes = !f.contains_zero() && f.diff < 0.0;
+            let us = ft_us.map_or(String::new(), |u| {
+                format!(" In the left-hand · us world (geometry alone) it is {}.", stated(&u))
+            });
+            out.push((
+                QUESTIONS[3].to_string(),
+                format!(
+                    "{model}: {} In the target's left-hand · au world, {ftf} − {flip} is {} {}.{us}",
+                    if yes {
+                        "yes: fine-tuning the mirrored model on left-hand data still lowers its test MSE significantly."
+                    } else {
+                        "not shown: fine-tuning the mirrored model does not lower its test MSE significantly."
+                    },
+                    stated(&f),
+                    over(&f)
+                ),
+            ));
+        }
+    }
+    Ok((out, n))
+}
+
+/// The file name of `arch`'s 2 × 2 figure in `figures/`.
+pub fn figure_name(arch: Arch) -> String {
+    format!("shift_{arch}.png")
+}
+
+/// One panel of the 2 × 2 figure: a world and each strategy's (mean, lo, hi) test MSE.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShiftPanel {
+    /// The world.
+    pub world: World,
+    /// (strategy, mean, 95 % t interval low, high) per strategy.
+    pub bars: Vec<(String, f64, f64, f64)>,
+}
+
+/// Draws the 2 × 2 figure (rows: driving side; columns: look), one bar per strategy with its
+/// 95 % t interval over seeds, on one shared MSE axis. Writes a [`crate::FIGURE_SIZE`] PNG.
+///
+/// # Errors
+///
+/// [`ReportError`](crate::ReportError) naming `out` when there is no panel or bar or a value
+/// is not finite; or when drawing or writing fails.
+pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<PathBuf> {
+    non_empty(out, "panels", panels.len())?;
+    let bars = || panels.iter().flat_map(|p| p.bars.iter());
+    non_empty(out, "bars", bars().count())?;
+    finite(out, "bars", bars().flat_map(|b| [b.1, b.2, b.3]))?;
+    let hi = bars().map(|b| b.3.max(b.1)).fold(0.0_f64, f64::max);
+    let hi = if hi > 0.0 { hi * 1.1 } else { 1.0 };
+    let labels: Vec<String> = {
+        let mut l: Vec<String> = Vec::new();
+        for b in bars() {
+            if !l.contains(&b.0) {
+                l.push(b.0.clone());
+            }
+        }
+        l
+    };
+    let mut canvas = Canvas::new(out, crate::FIGURE_SIZE)?;
+    let path = canvas.path.clone();
+    {
+        let root = canvas.area();
+        let items: Vec<(String, Swatch)> = labels
+            .iter()
+            .enumerate()
+            .map(|(k, l)| (l.clone(), Swatch::Box(palette::series(k))))
+            .collect();
+        let body = canvas::header(&root, Some(title), &items, &path)?;
+        let cells = body.split_evenly((2, 2));
+        for (area, world) in cells.iter().zip([
+            World::ALL[0],
+            World::ALL[3],
+            World::ALL[1],
+            World::ALL[2],
+        ]) {
+            let Some(p) = panels.iter().find(|p| p.world == world) else {
+                continue;
+            };
+            let n = labels.len() as f64;
+            let mut chart = ChartBuilder::on(area)
+                .caption(world_header(world), canvas::bold(22.0))
+                .margin(10)
+                .x_label_area_size(10)
+                .y_label_area_size(70)
+                .build_cartesian_2d(-0.6..n - 0.4, 0.0..hi)
+                .ctx(&path)?;
+            chart
+                .configure_mesh()
+                .disable_x_mesh()
+                .disable_x_axis()
+                .y_desc("test MSE (deg²)")
+                .y_label_formatter(&|v| canvas::fmt_tick(*v))
+                .label_style(canvas::text(16.0))
+                .axis_desc_style(canvas::text(18.0))
+                .bold_line_style(RGBColor(225, 225, 225))
+                .light_line_style(TRANSPARENT)
+                .draw()
+                .ctx(&path)?;
+            for (name, mean, lo, h) in &p.bars {
+                let k = labels.iter().position(|l| l == name).unwrap_or(0);
+                let x = k as f64;
+                let c = palette::series(k);
+                chart
+                    .draw_series([Rectangle::new([(x - 0.35, 0.0), (x + 0.35, *mean)], c.filled())])
+                    .ctx(&path)?;
+                chart
+                    .draw_series([PathElement::new(vec![(x, *lo), (x, *h)], BLACK.stroke_width(2))])
+                    .ctx(&path)?;
+                // The mean, written beside the bar's top.
+                chart
+                    .draw_series([Text::new(
+                        canvas::fmt_value(*mean, 3),
+                        (x + 0.12, *mean),
+                        canvas::anchored(canvas::text(16.0), HPos::Left, VPos::Bottom),
+                    )])
+                    .ctx(&path)?;
+                for y in [*lo, *h] {
+                    chart
+                        .draw_series([PathElement::new(
+                            vec![(x - 0.1, y), (x + 0.1, y)],
+                            BLACK.stroke_width(2),
+                        )])
+                        .ctx(&path)?;
+                }
+            }
+        }
+        root.present().ctx(&path)?;
+    }
+    canvas.save()
+}
+
+/// Draws every architecture's 2 × 2 figure into `figures`; returns the paths written.
+pub fn shift_figures(results: &Results, figures: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for &arch in &results.config.archs {
+        let panels: Vec<ShiftPanel> = World::ALL
+            .iter()
+            .map(|&world| ShiftPanel {
+                world,
+                bars: results
+                    .shift
+                    .iter()
+                    .filter(|r| r.arch == arch && r.world == world)
+                    .filter_map(|r| {
+                        let v = r.as_row().values(|s| Some(s.mse_deg2));
+                        let (m, lo, hi) = mean_interval(&v)?;
+                        Some((r.strategy.to_string(), m, lo, hi))
+                    })
+                    .collect(),
+            })
+            .filter(|p| !p.bars.is_empty())
+            .collect();
+        if panels.is_empty() {
+            continue;
+        }
+        let title = format!(
+            "{} · test MSE by side (rows) × look (columns), 95 % t intervals",
+            arch.display_name()
+        );
+        out.push(shift_figure(&panels, &title, &figures.join(figure_name(arch)))?);
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_figure_draws_four_worlds_and_refuses_bad_values() {
+        let dir = tempfile::tempdir().unwrap();
+        let panels: Vec<ShiftPanel> = World::ALL
+            .iter()
+            .enumerate()
+            .map(|(k, &world)| ShiftPanel {
+                world,
+                bars: vec![
+                    ("source".into(), 1.0 + k as f64, 0.8 + k as f64, 1.2 + k as f64),
+                    ("source-flipped".into(), 1.5, 1.2, 1.8),
+                ],
+            })
+            .collect();
+        let p = shift_figure(&panels, "shift", &dir.path().join("s.png")).unwrap();
+        let img = image::open(&p).unwrap();
+        assert_eq!((img.width(), img.height()), crate::FIGURE_SIZE);
+        let mut bad = panels.clone();
+        bad[0].bars[0].1 = f64::NAN;
+        let e = shift_figure(&bad, "t", &dir.path().join("b.png"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("bars"), "{e}");
+    }
+}
