@@ -1508,3 +1508,86 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
     // The paper's four and the small study's two baselines.
     assert_eq!(r["rows"].as_array().unwrap().len(), 6);
 }
+
+/// `--suite shift` on a finished study reuses its trained models (no training job reruns)
+/// and adds the side × look ablation: the four worlds' routes, every chosen model evaluated
+/// and driven in each, Table A, its findings and the 2 × 2 figure.
+#[test]
+fn the_shift_suite_reuses_the_models_and_adds_table_a() {
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("exp");
+    copy_tree(small(), &dir);
+    let toml = std::fs::read_to_string(small().with_extension("toml")).unwrap()
+        + "\n[ablation.routes]\nroad_seeds = [2001, 2002]\nseconds = 3.0\n";
+    let cfg = tmp.path().join("shift.toml");
+    std::fs::write(&cfg, toml).unwrap();
+    let best = dir.join("runs/pilotnet-source/seed-1/best.safetensors");
+    let trained = std::fs::metadata(&best).unwrap().modified().unwrap();
+    steerlab()
+        .args(["-q", "experiment", "--jobs", "1", "--device", "cpu"])
+        .args(["--suite", "shift", "--out"])
+        .arg(&dir)
+        .arg(&cfg)
+        .assert()
+        .success();
+    assert_eq!(
+        std::fs::metadata(&best).unwrap().modified().unwrap(),
+        trained,
+        "the trained models are reused"
+    );
+    let table = std::fs::read_to_string(dir.join("table_shift.md")).unwrap();
+    for w in [
+        "right-hand · us",
+        "left-hand · us",
+        "left-hand · au",
+        "right-hand · au",
+    ] {
+        assert!(table.contains(w), "{table}");
+    }
+    for s in ["source", "source-flipped", "finetuned-flipped"] {
+        assert!(table.contains(&format!("| PilotNet | {s} |")), "{table}");
+    }
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("results.json")).unwrap()).unwrap();
+    let shift = results["shift"].as_array().unwrap();
+    assert_eq!(shift.len(), 3 * 4, "3 strategies × 4 worlds");
+    let counts: Vec<u64> = shift
+        .iter()
+        .map(|r| r["seeds"][0]["count"].as_u64().unwrap())
+        .collect();
+    assert!(
+        counts[0] > 0 && counts.iter().all(|&c| c == counts[0]),
+        "{counts:?}"
+    );
+    assert!(
+        shift
+            .iter()
+            .all(|r| r["seeds"][0]["autonomy_pct"].is_number())
+    );
+    let data = results["shift_data"].as_array().unwrap();
+    assert_eq!(data[1]["data"]["path"], "data/shift/left-us.steer");
+    let drive: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(
+            dir.join("runs/pilotnet-source/seed-1/shift/left-us/drive/route-1001/drive.json"),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(drive["domain"], "left-hand");
+    assert_eq!(drive["look"], "us");
+    assert_eq!(drive["shared_world"], true);
+    let findings = std::fs::read_to_string(dir.join("findings.md")).unwrap();
+    assert_eq!(
+        findings.matches("(Side × look ablation)").count(),
+        4,
+        "{findings}"
+    );
+    assert!(
+        findings.contains("one seed: training randomness not counted"),
+        "{findings}"
+    );
+    let fig = image::open(dir.join("report/shift_pilotnet.png")).unwrap();
+    assert_eq!((fig.width(), fig.height()), (1200, 800));
+    let page = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    assert!(page.contains("Table A"), "the report shows Table A");
+}

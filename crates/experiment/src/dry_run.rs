@@ -63,6 +63,27 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
             d.fps
         ));
     }
+    let ab = &cfg.ablation;
+    if !ab.is_off() {
+        let shifted = steerlab_study::plan(cfg)
+            .iter()
+            .filter(|r| ab.strategies.contains(&r.strategy))
+            .count();
+        let drives = if ab.drive && !d.routes.is_empty() {
+            format!(
+                ", each driving the {} drive routes in every world ({:.1} km)",
+                d.routes.len(),
+                4.0 * shifted as f64 * d.routes.len() as f64 * d.km_per_route
+            )
+        } else {
+            String::new()
+        };
+        println(format!(
+            "side × look ablation: {shifted} models evaluated in 4 worlds on {} routes of {} s{drives}",
+            ab.routes.road_seeds.len(),
+            ab.routes.seconds
+        ));
+    }
     let mut total = 0.0;
     let precision = cfg.precision.resolve();
     for &arch in &cfg.archs {

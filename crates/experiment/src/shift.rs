@@ -44,8 +44,7 @@ pub(crate) fn shift_job(
         let rep = steerlab_nn::eval::evaluate(&model, &data, Split::Test, cfg.eval_batch)
             .with_context(|| format!("evaluating {} in {}", planned.seeded_name(), world))?;
         let out = world_dir(dir, planned, world);
-        std::fs::create_dir_all(&out)
-            .with_context(|| format!("creating {}", out.display()))?;
+        std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
         rep.write_json(out.join(run_files::EVAL))?;
         rep.write_predictions_csv(out.join(run_files::PREDICTIONS))?;
         if cfg.ablation.drive {
@@ -103,13 +102,18 @@ pub(crate) fn rows(cfg: &ExperimentConfig, dir: &Path) -> Result<(Vec<ShiftRow>,
             }
         }
     }
+    let target_path = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
+    let target = SteerDataset::open(&target_path)
+        .with_context(|| format!("reading {}", target_path.display()))?;
     let mut data = Vec::new();
     for world in World::ALL {
         let path = dir.join(world.data_path());
-        let ds = SteerDataset::open(&path).with_context(|| format!("reading {}", path.display()))?;
+        let ds =
+            SteerDataset::open(&path).with_context(|| format!("reading {}", path.display()))?;
         data.push(ShiftData {
             world,
             data: runner::info(dir, &ds),
+            constant_baseline_mse_deg2: runner::constant_baseline(&target, &ds),
         });
     }
     Ok((rows, data))

@@ -32,7 +32,12 @@ use crate::table::mean_sd;
 use crate::validate::{finite, non_empty};
 
 /// The rows of `arch` and `strategy` in Table A, by world.
-fn cell<'r>(results: &'r Results, arch: Arch, strategy: Strategy, world: World) -> Option<&'r ShiftRow> {
+fn cell<'r>(
+    results: &'r Results,
+    arch: Arch,
+    strategy: Strategy,
+    world: World,
+) -> Option<&'r ShiftRow> {
     results
         .shift
         .iter()
@@ -68,7 +73,7 @@ pub struct ShiftTable {
 }
 
 /// What the worlds of Table A's columns are, in one sentence.
-pub const WORLDS_NOTE: &str = "Worlds: right-hand · us is the source's world; left-hand · us changes the geometry only; left-hand · au is the target's world; right-hand · au changes the appearance only. Every model is evaluated on the same held-out routes in all four (the left-hand routes are the right-hand ones mirrored); mean ± sd over seeds.";
+pub const WORLDS_NOTE: &str = "Worlds: right-hand · us is the source's world; left-hand · us changes the geometry only; left-hand · au is the target's world; right-hand · au changes the appearance only. Every model is evaluated on the same held-out routes in all four (the left-hand routes are the right-hand ones mirrored); mean ± sd over seeds. Constant predictor: always the target train split's mean angle, the MSE any model must beat.";
 
 /// Table A: the test MSE (deg²) of every model of the ablation in every world and, where the
 /// models drove, the autonomy (%); each cell the mean ± sd over seeds.
@@ -76,14 +81,18 @@ pub fn tables(results: &Results) -> Vec<ShiftTable> {
     let ms = models(results);
     let mut header = vec!["Model".to_string(), "Strategy".to_string()];
     header.extend(World::ALL.iter().map(|&w| world_header(w)));
-    let metrics: [(&'static str, fn(&steerlab_study::SeedRow) -> Option<f64>, usize); 2] = [
+    let metrics: [(
+        &'static str,
+        fn(&steerlab_study::SeedRow) -> Option<f64>,
+        usize,
+    ); 2] = [
         ("Test MSE (deg²)", |s| Some(s.mse_deg2), 3),
         ("Autonomy (%)", |s| s.autonomy_pct, 1),
     ];
     let mut out = Vec::new();
     for (title, f, digits) in metrics {
         let mut any = false;
-        let rows: Vec<Vec<String>> = ms
+        let mut rows: Vec<Vec<String>> = ms
             .iter()
             .map(|&(arch, strategy)| {
                 let mut row = vec![arch.display_name().to_string(), strategy.to_string()];
@@ -99,6 +108,19 @@ pub fn tables(results: &Results) -> Vec<ShiftTable> {
                 row
             })
             .collect();
+        if title.starts_with("Test MSE") && !results.shift_data.is_empty() {
+            let mut row = vec!["–".to_string(), "constant predictor".to_string()];
+            row.extend(World::ALL.iter().map(|&w| {
+                results
+                    .shift_data
+                    .iter()
+                    .find(|d| d.world == w)
+                    .map_or("–".into(), |d| {
+                        format!("{:.3}", d.constant_baseline_mse_deg2)
+                    })
+            }));
+            rows.push(row);
+        }
         if any {
             out.push(ShiftTable {
                 title,
@@ -144,19 +166,17 @@ fn routes_of(dir: &Path, results: &Results) -> anyhow::Result<Routes> {
         let seq = ds.sequence_ids();
         out.insert(
             d.world,
-            ds.indices(Split::Test).into_iter().map(|i| (i, seq[i])).collect(),
+            ds.indices(Split::Test)
+                .into_iter()
+                .map(|i| (i, seq[i]))
+                .collect(),
         );
     }
     Ok(out)
 }
 
 /// Per route: (sum of squared errors, frames) of one model in one world.
-fn per_route(
-    dir: &Path,
-    run: &str,
-    world: World,
-    routes: &Routes,
-) -> anyhow::Result<BTreeMap<u32, (f64, f64)>> {
+fn per_route(dir: &Path, run: &str, world: World, routes: &Routes) -> anyhow::Result<RouteErrors> {
     let path = dir
         .join(run)
         .join(world.run_subdir())
@@ -168,7 +188,7 @@ fn per_route(
         .iter()
         .copied()
         .collect();
-    let mut out: BTreeMap<u32, (f64, f64)> = BTreeMap::new();
+    let mut out = RouteErrors::new();
     for (k, &i) in p.index.iter().enumerate() {
         let Some(&route) = map.get(&i) else {
             bail!(
@@ -211,15 +231,29 @@ fn contrast(
         k.dedup();
         k
     };
-    let mut sums = BlockSums::new(keys.len());
+    let mut per_seed = Vec::new();
     for seed in seeds {
-        let mut delta = vec![0.0; keys.len()];
-        let mut weight = vec![0.0; keys.len()];
         let mut per_term = Vec::new();
         for (&(c, _, w), r) in terms.iter().zip(&rows) {
             let run = &r.seeds.iter().find(|x| x.seed == seed).expect("paired").run;
             per_term.push((c, per_route(dir, run, w, routes)?));
         }
+        per_seed.push(per_term);
+    }
+    Ok(contrast_sums(&keys, &per_seed).interval())
+}
+
+/// Per route: (sum of squared errors, frames).
+type RouteErrors = BTreeMap<u32, (f64, f64)>;
+
+/// The block sums of a contrast: for every seed, its terms as (coefficient, per-route
+/// errors). Route `key`'s difference is `w · Σ_k c_k · MSE_k(route)` with `w` the route's
+/// mean frame count over the terms; a route missing from a term is left out of that seed.
+fn contrast_sums(keys: &[u32], per_seed: &[Vec<(f64, RouteErrors)>]) -> BlockSums {
+    let mut sums = BlockSums::new(keys.len());
+    for per_term in per_seed {
+        let mut delta = vec![0.0; keys.len()];
+        let mut weight = vec![0.0; keys.len()];
         for (b, key) in keys.iter().enumerate() {
             // A route's weight: its frames (the same in every world, up to selection ties).
             let n: Vec<f64> = per_term
@@ -241,7 +275,7 @@ fn contrast(
         }
         sums.push_seed(delta, weight);
     }
-    Ok(sums.interval())
+    sums
 }
 
 /// `+0.123 [+0.050, +0.196] deg², significant`.
@@ -346,7 +380,12 @@ pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, S
             ));
         }
         let app_flip = c(&[(1.0, flip, LA), (-1.0, flip, LU)])?;
-        let app_closed = c(&[(1.0, flip, LA), (-1.0, flip, LU), (-1.0, src, LA), (1.0, src, LU)])?;
+        let app_closed = c(&[
+            (1.0, flip, LA),
+            (-1.0, flip, LU),
+            (-1.0, src, LA),
+            (1.0, src, LU),
+        ])?;
         if let (Some(a), Some(af), Some(d)) = (appearance, app_flip, app_closed) {
             out.push((
                 QUESTIONS[2].to_string(),
@@ -365,7 +404,10 @@ pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, S
         if let Some(f) = ft {
             let yes = !f.contains_zero() && f.diff < 0.0;
             let us = ft_us.map_or(String::new(), |u| {
-                format!(" In the left-hand · us world (geometry alone) it is {}.", stated(&u))
+                format!(
+                    " In the left-hand · us world (geometry alone) it is {}.",
+                    stated(&u)
+                )
             });
             out.push((
                 QUESTIONS[3].to_string(),
@@ -433,12 +475,11 @@ pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<Pa
             .collect();
         let body = canvas::header(&root, Some(title), &items, &path)?;
         let cells = body.split_evenly((2, 2));
-        for (area, world) in cells.iter().zip([
-            World::ALL[0],
-            World::ALL[3],
-            World::ALL[1],
-            World::ALL[2],
-        ]) {
+        for (area, world) in
+            cells
+                .iter()
+                .zip([World::ALL[0], World::ALL[3], World::ALL[1], World::ALL[2]])
+        {
             let Some(p) = panels.iter().find(|p| p.world == world) else {
                 continue;
             };
@@ -467,10 +508,16 @@ pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<Pa
                 let x = k as f64;
                 let c = palette::series(k);
                 chart
-                    .draw_series([Rectangle::new([(x - 0.35, 0.0), (x + 0.35, *mean)], c.filled())])
+                    .draw_series([Rectangle::new(
+                        [(x - 0.35, 0.0), (x + 0.35, *mean)],
+                        c.filled(),
+                    )])
                     .ctx(&path)?;
                 chart
-                    .draw_series([PathElement::new(vec![(x, *lo), (x, *h)], BLACK.stroke_width(2))])
+                    .draw_series([PathElement::new(
+                        vec![(x, *lo), (x, *h)],
+                        BLACK.stroke_width(2),
+                    )])
                     .ctx(&path)?;
                 // The mean, written beside the bar's top.
                 chart
@@ -523,7 +570,11 @@ pub fn shift_figures(results: &Results, figures: &Path) -> Result<Vec<PathBuf>> 
             "{} · test MSE by side (rows) × look (columns), 95 % t intervals",
             arch.display_name()
         );
-        out.push(shift_figure(&panels, &title, &figures.join(figure_name(arch)))?);
+        out.push(shift_figure(
+            &panels,
+            &title,
+            &figures.join(figure_name(arch)),
+        )?);
     }
     Ok(out)
 }
@@ -531,6 +582,83 @@ pub fn shift_figures(results: &Results, figures: &Path) -> Result<Vec<PathBuf>> 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Per-route errors with `frames` frames of squared error `mse` each.
+    fn routes(mse: &[f64], frames: f64) -> RouteErrors {
+        mse.iter()
+            .enumerate()
+            .map(|(k, &m)| (k as u32, (m * frames, frames)))
+            .collect()
+    }
+
+    #[test]
+    fn a_contrast_is_the_signed_sum_of_the_terms_mses() {
+        let keys = [0, 1, 2];
+        // Two seeds; world B is world A + 0.5 on every route, world C is B + 0.25.
+        let a = [[1.0, 2.0, 3.0], [1.5, 2.5, 2.0]];
+        let seeds: Vec<Vec<(f64, RouteErrors)>> = a
+            .iter()
+            .map(|m| {
+                let b: Vec<f64> = m.iter().map(|x| x + 0.5).collect();
+                vec![(1.0, routes(&b, 10.0)), (-1.0, routes(m, 10.0))]
+            })
+            .collect();
+        let i = contrast_sums(&keys, &seeds).interval().unwrap();
+        assert!((i.diff - 0.5).abs() < 1e-12, "{i:?}");
+        // The same shift on every route and seed: no spread, a zero-width interval.
+        assert!((i.ci95[1] - i.ci95[0]).abs() < 1e-9, "{i:?}");
+        assert_eq!((i.seeds, i.blocks), (2, 3));
+        // A difference of differences: (C − B) − (B − A) = 0.25 − 0.5.
+        let dd: Vec<Vec<(f64, RouteErrors)>> = a
+            .iter()
+            .map(|m| {
+                let b: Vec<f64> = m.iter().map(|x| x + 0.5).collect();
+                let c: Vec<f64> = b.iter().map(|x| x + 0.25).collect();
+                vec![
+                    (1.0, routes(&c, 8.0)),
+                    (-1.0, routes(&b, 8.0)),
+                    (-1.0, routes(&b, 8.0)),
+                    (1.0, routes(m, 8.0)),
+                ]
+            })
+            .collect();
+        let i = contrast_sums(&keys, &dd).interval().unwrap();
+        assert!((i.diff + 0.25).abs() < 1e-12, "{i:?}");
+        // Seeds that disagree widen the interval around their mean.
+        let mixed = vec![
+            vec![
+                (1.0, routes(&[2.0, 2.0, 2.0], 5.0)),
+                (-1.0, routes(&[1.0, 1.0, 1.0], 5.0)),
+            ],
+            vec![
+                (1.0, routes(&[1.0, 1.2, 0.8], 5.0)),
+                (-1.0, routes(&[1.0, 1.0, 1.0], 5.0)),
+            ],
+        ];
+        let i = contrast_sums(&keys, &mixed).interval().unwrap();
+        assert!((i.diff - 0.5).abs() < 1e-12, "{i:?}");
+        assert!(i.contains_zero(), "two seeds of +1 and 0: {i:?}");
+    }
+
+    #[test]
+    fn a_share_is_stated_only_of_a_significant_gap() {
+        let gap = |diff: f64, lo: f64, hi: f64| PairedInterval {
+            diff,
+            seeds: 3,
+            blocks: 8,
+            seed_var: Some(0.01),
+            test_var: 0.01,
+            se: 0.14,
+            df: 5.0,
+            ci95: [lo, hi],
+            mdd80: 0.5,
+        };
+        assert_eq!(
+            share(0.25, &gap(1.0, 0.5, 1.5), "of the gap"),
+            "25 % of the gap"
+        );
+        assert!(share(0.25, &gap(1.0, -0.5, 2.5), "closed").starts_with("no share"));
+    }
 
     #[test]
     fn the_figure_draws_four_worlds_and_refuses_bad_values() {
@@ -541,7 +669,12 @@ mod tests {
             .map(|(k, &world)| ShiftPanel {
                 world,
                 bars: vec![
-                    ("source".into(), 1.0 + k as f64, 0.8 + k as f64, 1.2 + k as f64),
+                    (
+                        "source".into(),
+                        1.0 + k as f64,
+                        0.8 + k as f64,
+                        1.2 + k as f64,
+                    ),
                     ("source-flipped".into(), 1.5, 1.2, 1.8),
                 ],
             })

@@ -886,7 +886,11 @@ impl ExperimentConfig {
         let ab = &self.ablation;
         for (i, s) in ab.strategies.iter().enumerate() {
             if ab.strategies[..i].contains(s) {
-                return bad("ablation.strategies".into(), s.to_string(), "is listed twice");
+                return bad(
+                    "ablation.strategies".into(),
+                    s.to_string(),
+                    "is listed twice",
+                );
             }
             if !self
                 .archs
@@ -1185,6 +1189,80 @@ mod tests {
         paper.validate().unwrap();
         assert_eq!(crate::plan(&paper).len(), paper_runs);
         assert!(crate::budget_plan(&paper).is_empty());
+        assert!(!full.ablation.is_off() && paper.ablation.is_off());
+    }
+
+    #[test]
+    fn the_ablation_round_trips_and_bad_settings_name_the_key() {
+        let mut c = ExperimentConfig::default();
+        c.with_shift();
+        let toml = c.to_toml();
+        assert!(toml.contains("[ablation]"), "{toml}");
+        assert_eq!(
+            ExperimentConfig::parse(&toml, Path::new("a.toml")).unwrap(),
+            c
+        );
+        // Off, it is not printed (and the default study's configuration reads as before).
+        assert!(!ExperimentConfig::default().to_toml().contains("ablation"));
+        let err = |extra: &str| {
+            ExperimentConfig::parse(extra, Path::new("a.toml"))
+                .unwrap_err()
+                .to_string()
+        };
+        let e = err("archs = [\"pilotnet\"]\n[ablation]\nstrategies = [\"adabn\"]\n");
+        assert!(
+            e.contains("ablation.strategies") && e.contains("adabn"),
+            "{e}"
+        );
+        let e = err("[ablation]\nstrategies = [\"source\", \"source\"]\n");
+        assert!(e.contains("listed twice"), "{e}");
+        let e = err(
+            "[ablation]\nstrategies = [\"source\"]\n[ablation.routes]\nroad_seeds = []\nseconds = 20.0\n",
+        );
+        assert!(e.contains("ablation.routes.road_seeds"), "{e}");
+        let e = err(
+            "[ablation]\nstrategies = [\"source\"]\n[ablation.routes]\nroad_seeds = [1]\nseconds = 0.01\n",
+        );
+        assert!(
+            e.contains("ablation.routes.seconds") && e.contains("0.01"),
+            "{e}"
+        );
+        let e = err("[ablation]\nstrategies = [\"source\"]\n[source]\nsteer = \"us.steer\"\n");
+        assert!(e.contains("source.steer") && e.contains("ablation"), "{e}");
+        let e = err("[target]\nlook = \"uk\"\n");
+        assert!(e.contains("uk"), "{e}");
+    }
+
+    #[test]
+    fn a_sides_world_is_its_own_unless_side_or_look_is_set() {
+        use steerlab_sim::{Domain, Look};
+        let d = ExperimentConfig::default();
+        let sim = d.target.sim_config(Domain::LeftHand).unwrap();
+        assert_eq!((sim.domain, sim.look), (Domain::LeftHand, None));
+        assert_eq!(d.target.world_label(Domain::LeftHand), "left-hand");
+        let c = ExperimentConfig::parse("[target]\nlook = \"us\"\n", Path::new("t.toml")).unwrap();
+        let sim = c.target.sim_config(Domain::LeftHand).unwrap();
+        assert_eq!((sim.domain, sim.look()), (Domain::LeftHand, Look::Us));
+        assert_eq!(c.target.world_label(Domain::LeftHand), "left-hand, us look");
+        // The look of a side's own is kept implicit: the same simulator settings as none.
+        let c = ExperimentConfig::parse(
+            "[target]\nside = \"left-hand\"\nlook = \"au\"\n",
+            Path::new("t.toml"),
+        )
+        .unwrap();
+        let plain = DataConfig {
+            side: None,
+            look: None,
+            ..c.target.clone()
+        };
+        assert_eq!(
+            c.target.sim_config(Domain::LeftHand),
+            plain.sim_config(Domain::LeftHand)
+        );
+        let c = ExperimentConfig::parse("[source]\nside = \"left-hand\"\n", Path::new("t.toml"))
+            .unwrap();
+        let sim = c.source.sim_config(Domain::RightHand).unwrap();
+        assert_eq!((sim.domain, sim.look()), (Domain::LeftHand, Look::Au));
     }
 
     #[test]

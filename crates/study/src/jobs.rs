@@ -676,7 +676,10 @@ mod tests {
         // 3 strategies × 2 architectures × 3 seeds.
         assert_eq!(shift.len(), 18);
         let j = b.get("shift-resnet18-finetuned-flipped-s2").unwrap();
-        assert!(j.deps.contains(&"train-resnet18-finetuned-flipped-s2".to_string()));
+        assert!(
+            j.deps
+                .contains(&"train-resnet18-finetuned-flipped-s2".to_string())
+        );
         assert!(j.deps.contains(&"data-shift-left-au".to_string()));
         assert!(b.get("report").unwrap().deps.contains(&j.id));
         assert!(b.get("shift-resnet18-adabn-s1").is_none());

@@ -184,6 +184,8 @@ pub struct ShiftData {
     pub world: World,
     /// Its `.steer` file.
     pub data: DataInfo,
+    /// MSE on its routes of always predicting the target train split's mean angle, deg².
+    pub constant_baseline_mse_deg2: f64,
 }
 
 /// One point of the label-budget curve: a strategy of an architecture trained on `frames`

@@ -87,13 +87,10 @@ impl fmt::Display for World {
 impl FromStr for World {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        World::ALL
-            .into_iter()
-            .find(|w| w.id() == s)
-            .ok_or_else(|| {
-                let ids: Vec<String> = World::ALL.iter().map(|w| w.id()).collect();
-                format!("unknown world `{s}`: expected one of {}", ids.join(", "))
-            })
+        World::ALL.into_iter().find(|w| w.id() == s).ok_or_else(|| {
+            let ids: Vec<String> = World::ALL.iter().map(|w| w.id()).collect();
+            format!("unknown world `{s}`: expected one of {}", ids.join(", "))
+        })
     }
 }
 
