@@ -7,6 +7,16 @@ use anyhow::Result;
 use steerlab_nn::Arch;
 use steerlab_study::{DataConfig, ExperimentConfig, Method, Stage};
 
+/// A side's world for a line of text: `right-hand`, or `left-hand (us look)` when its look is
+/// not its side's own.
+fn world(c: &DataConfig, own: steerlab_sim::Domain) -> String {
+    match c.sim_config(own) {
+        Some(s) if s.look.is_some() => format!("{} ({} look)", s.domain, s.look()),
+        Some(s) => s.domain.to_string(),
+        None => own.to_string(),
+    }
+}
+
 /// Sizes, image passes and an ETA from a measured warm-up (`--dry-run`), as lines of text.
 pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
     let mut text = String::new();
@@ -19,8 +29,9 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
     let val_frames =
         |c: &DataConfig| (c.select.unwrap_or(c.frames) as f64 * c.split[1]).round() as u64;
     println(format!(
-        "source: {} right-hand frames at {} FPS ({:.1} min){}",
+        "source: {} {} frames at {} FPS ({:.1} min){}",
         cfg.source.frames,
+        world(&cfg.source, steerlab_sim::Domain::RightHand),
         cfg.source.fps,
         cfg.source.frames as f64 / cfg.source.fps / 60.0,
         cfg.source
@@ -29,8 +40,9 @@ pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
             .map_or(String::new(), |p| format!(" from {}", p.display()))
     ));
     println(format!(
-        "target: {} left-hand frames at {} FPS ({:.1} min), {} selected",
+        "target: {} {} frames at {} FPS ({:.1} min), {} selected",
         cfg.target.frames,
+        world(&cfg.target, steerlab_sim::Domain::LeftHand),
         cfg.target.fps,
         cfg.target.frames as f64 / cfg.target.fps / 60.0,
         cfg.target

@@ -32,12 +32,12 @@ use crate::table::mean_sd;
 use crate::validate::{finite, non_empty};
 
 /// The rows of `arch` and `strategy` in Table A, by world.
-fn cell<'r>(
-    results: &'r Results,
+fn cell(
+    results: &Results,
     arch: Arch,
     strategy: Strategy,
     world: World,
-) -> Option<&'r ShiftRow> {
+) -> Option<&ShiftRow> {
     results
         .shift
         .iter()
@@ -75,17 +75,20 @@ pub struct ShiftTable {
 /// What the worlds of Table A's columns are, in one sentence.
 pub const WORLDS_NOTE: &str = "Worlds: right-hand · us is the source's world; left-hand · us changes the geometry only; left-hand · au is the target's world; right-hand · au changes the appearance only. Every model is evaluated on the same held-out routes in all four (the left-hand routes are the right-hand ones mirrored); mean ± sd over seeds. Constant predictor: always the target train split's mean angle, the MSE any model must beat.";
 
+/// A metric of Table A: its title, its value of a seed's model, and the digits shown.
+type Metric = (
+    &'static str,
+    fn(&steerlab_study::SeedRow) -> Option<f64>,
+    usize,
+);
+
 /// Table A: the test MSE (deg²) of every model of the ablation in every world and, where the
 /// models drove, the autonomy (%); each cell the mean ± sd over seeds.
 pub fn tables(results: &Results) -> Vec<ShiftTable> {
     let ms = models(results);
     let mut header = vec!["Model".to_string(), "Strategy".to_string()];
     header.extend(World::ALL.iter().map(|&w| world_header(w)));
-    let metrics: [(
-        &'static str,
-        fn(&steerlab_study::SeedRow) -> Option<f64>,
-        usize,
-    ); 2] = [
+    let metrics: [Metric; 2] = [
         ("Test MSE (deg²)", |s| Some(s.mse_deg2), 3),
         ("Autonomy (%)", |s| s.autonomy_pct, 1),
     ];
@@ -260,7 +263,7 @@ fn contrast_sums(keys: &[u32], per_seed: &[Vec<(f64, RouteErrors)>]) -> BlockSum
                 .iter()
                 .map(|(_, m)| m.get(key).map_or(0.0, |x| x.1))
                 .collect();
-            if n.iter().any(|&x| x == 0.0) {
+            if n.contains(&0.0) {
                 continue;
             }
             let w = n.iter().sum::<f64>() / n.len() as f64;

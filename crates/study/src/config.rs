@@ -517,13 +517,6 @@ impl DataConfig {
             .with_look(self.look.unwrap_or(side.default_look()))
         })
     }
-
-    /// The world of this side's simulated data in words (`left-hand`, `left-hand, us look`),
-    /// `domain` being the side's own.
-    pub fn world_label(&self, domain: steerlab_sim::Domain) -> String {
-        self.sim_config(domain)
-            .map_or_else(|| domain.to_string(), |c| c.world_label())
-    }
 }
 
 impl Default for DataConfig {
@@ -1239,11 +1232,10 @@ mod tests {
         let d = ExperimentConfig::default();
         let sim = d.target.sim_config(Domain::LeftHand).unwrap();
         assert_eq!((sim.domain, sim.look), (Domain::LeftHand, None));
-        assert_eq!(d.target.world_label(Domain::LeftHand), "left-hand");
         let c = ExperimentConfig::parse("[target]\nlook = \"us\"\n", Path::new("t.toml")).unwrap();
         let sim = c.target.sim_config(Domain::LeftHand).unwrap();
         assert_eq!((sim.domain, sim.look()), (Domain::LeftHand, Look::Us));
-        assert_eq!(c.target.world_label(Domain::LeftHand), "left-hand, us look");
+        assert_eq!(sim.world_label(), "left-hand, us look");
         // The look of a side's own is kept implicit: the same simulator settings as none.
         let c = ExperimentConfig::parse(
             "[target]\nside = \"left-hand\"\nlook = \"au\"\n",
