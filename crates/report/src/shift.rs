@@ -32,12 +32,7 @@ use crate::table::mean_sd;
 use crate::validate::{finite, non_empty};
 
 /// The rows of `arch` and `strategy` in Table A, by world.
-fn cell(
-    results: &Results,
-    arch: Arch,
-    strategy: Strategy,
-    world: World,
-) -> Option<&ShiftRow> {
+fn cell(results: &Results, arch: Arch, strategy: Strategy, world: World) -> Option<&ShiftRow> {
     results
         .shift
         .iter()
