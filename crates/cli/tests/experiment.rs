@@ -1590,4 +1590,23 @@ fn the_shift_suite_reuses_the_models_and_adds_table_a() {
     assert_eq!((fig.width(), fig.height()), (1200, 800));
     let page = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
     assert!(page.contains("Table A"), "the report shows Table A");
+    // Without the ablation again, its table and figure do not outlive it.
+    steerlab()
+        .args([
+            "-q",
+            "experiment",
+            "--jobs",
+            "1",
+            "--device",
+            "cpu",
+            "--out",
+        ])
+        .arg(&dir)
+        .arg(small().with_extension("toml"))
+        .assert()
+        .success();
+    assert!(!dir.join("table_shift.md").exists());
+    assert!(!dir.join("report/shift_pilotnet.png").exists());
+    let results = std::fs::read_to_string(dir.join("results.json")).unwrap();
+    assert!(!results.contains("\"shift\""), "{results}");
 }

@@ -113,11 +113,21 @@ pub fn write_report(dir: &Path) -> Result<PathBuf> {
             |f| f.markdown(),
         );
         write_atomic(&dir.join(files::FINDINGS_MD), md.as_bytes())?;
+        let table_a = dir.join(files::TABLE_SHIFT_MD);
         if !results.shift.is_empty() {
-            write_atomic(
-                &dir.join(files::TABLE_SHIFT_MD),
-                crate::shift::markdown(results).as_bytes(),
-            )?;
+            write_atomic(&table_a, crate::shift::markdown(results).as_bytes())?;
+        } else if table_a.exists() {
+            // The ablation was dropped from the study: its table and figures are not kept
+            // beside results that no longer hold them.
+            std::fs::remove_file(&table_a)
+                .with_context(|| format!("removing the stale {}", table_a.display()))?;
+            for &arch in &results.config.archs {
+                let fig = out.join(crate::shift::figure_name(arch));
+                if fig.exists() {
+                    std::fs::remove_file(&fig)
+                        .with_context(|| format!("removing the stale {}", fig.display()))?;
+                }
+            }
         }
     }
     let provenance = inputs::provenance(dir, &mut c.missing);
