@@ -21,22 +21,21 @@ fn small() -> &'static Path {
         let dir =
             steerlab_data::test_util::fixture_dir(Path::new(env!("CARGO_TARGET_TMPDIR")), "small");
         quick_config(&dir.with_extension("toml"), small_toml);
-        steerlab()
-            .args([
-                "-q",
-                "experiment",
-                "--jobs",
-                "1",
-                "--device",
-                "cpu",
-                "--out",
-            ])
-            .arg(&dir)
-            .arg(dir.with_extension("toml"))
-            .assert()
-            .success();
+        in_process_study(&dir, &dir.with_extension("toml"), &[]);
         dir
     })
+}
+
+/// `steerlab -q experiment --jobs 1 --device cpu [extra…] --out DIR CONFIG`, which must succeed.
+fn in_process_study(dir: &Path, config: &Path, extra: &[&str]) {
+    steerlab()
+        .args(["-q", "experiment", "--jobs", "1", "--device", "cpu"])
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .arg(config)
+        .assert()
+        .success();
 }
 
 /// The quick experiment folder, made once for all tests of this file.
@@ -1523,13 +1522,7 @@ fn the_shift_suite_reuses_the_models_and_adds_table_a() {
     std::fs::write(&cfg, toml).unwrap();
     let best = dir.join("runs/pilotnet-source/seed-1/best.safetensors");
     let trained = std::fs::metadata(&best).unwrap().modified().unwrap();
-    steerlab()
-        .args(["-q", "experiment", "--jobs", "1", "--device", "cpu"])
-        .args(["--suite", "shift", "--out"])
-        .arg(&dir)
-        .arg(&cfg)
-        .assert()
-        .success();
+    in_process_study(&dir, &cfg, &["--suite", "shift"]);
     assert_eq!(
         std::fs::metadata(&best).unwrap().modified().unwrap(),
         trained,
@@ -1591,20 +1584,7 @@ fn the_shift_suite_reuses_the_models_and_adds_table_a() {
     let page = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
     assert!(page.contains("Table A"), "the report shows Table A");
     // Without the ablation again, its table and figure do not outlive it.
-    steerlab()
-        .args([
-            "-q",
-            "experiment",
-            "--jobs",
-            "1",
-            "--device",
-            "cpu",
-            "--out",
-        ])
-        .arg(&dir)
-        .arg(small().with_extension("toml"))
-        .assert()
-        .success();
+    in_process_study(&dir, &small().with_extension("toml"), &[]);
     assert!(!dir.join("table_shift.md").exists());
     assert!(!dir.join("report/shift_pilotnet.png").exists());
     let results = std::fs::read_to_string(dir.join("results.json")).unwrap();

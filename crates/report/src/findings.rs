@@ -183,7 +183,7 @@ pub fn verdict(i: &PairedInterval) -> &'static str {
 
 /// How the interval's seeds are described: `over 3 seeds and 20 test blocks`, or for one seed
 /// `over 20 test blocks (one seed: training randomness not counted)`.
-fn over(i: &PairedInterval, unit: &str) -> String {
+pub(crate) fn over(i: &PairedInterval, unit: &str) -> String {
     if i.one_seed() {
         format!(
             "over {} {unit} (one seed: training randomness not counted)",

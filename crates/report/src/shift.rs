@@ -289,14 +289,7 @@ fn stated(i: &PairedInterval) -> String {
 
 /// `over 3 seeds and 8 routes`.
 fn over(i: &PairedInterval) -> String {
-    if i.one_seed() {
-        format!(
-            "over {} routes (one seed: training randomness not counted)",
-            i.blocks
-        )
-    } else {
-        format!("over {} seeds and {} routes", i.seeds, i.blocks)
-    }
+    crate::findings::over(i, "routes")
 }
 
 /// `a`'s share of the gap `b` as a percentage followed by `what` (`42 % of the gap`), only

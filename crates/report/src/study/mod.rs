@@ -40,6 +40,30 @@ impl Collect {
             Err(e) => self.missing.push(format!("{what}: {e:#}")),
         }
     }
+
+    /// Adds every figure of `r`, each with the caption `caption(file name)`; an error is
+    /// listed as missing `what`.
+    fn add_all(
+        &mut self,
+        r: crate::Result<Vec<PathBuf>>,
+        what: &str,
+        caption: impl Fn(&str) -> String,
+    ) {
+        match r {
+            Ok(paths) => {
+                for p in paths {
+                    let file = p
+                        .file_name()
+                        .map_or(String::new(), |n| n.to_string_lossy().into_owned());
+                    self.figures.push(Figure {
+                        caption: caption(&file),
+                        file,
+                    });
+                }
+            }
+            Err(e) => self.missing.push(format!("{what}: {e:#}")),
+        }
+    }
 }
 
 /// Writes `DIR/report/` (figures and `index.html`), `DIR/findings.md` and, with the side ×
@@ -446,28 +470,21 @@ fn budget_figures(results: &Results, out: &Path, c: &mut Collect) {
     if results.budget.is_empty() {
         return;
     }
-    match crate::budget::budget_figures(results, out) {
-        Ok(paths) => {
-            for p in paths {
-                let file = p
-                    .file_name()
-                    .map_or(String::new(), |n| n.to_string_lossy().into_owned());
-                let what = if file.starts_with("budget_mse") {
-                    "test MSE"
-                } else {
-                    "closed-loop autonomy"
-                };
-                let [a, b] = results.config.budget.compare;
-                c.figures.push(Figure {
-                    caption: format!(
-                        "Label budget (beyond the paper): {what} against the number N of labelled left-hand frames each label-using strategy was trained on (every label it read; the same number of optimiser steps at every N), mean and 95 % t interval over seeds; N = 0 is the model it starts from. Dashed: the study's models trained without target labels. The budget finding compares {a} with {b}, as named in [budget] before any result."
-                    ),
-                    file,
-                });
-            }
-        }
-        Err(e) => c.missing.push(format!("label-budget figures: {e:#}")),
-    }
+    let [a, b] = results.config.budget.compare;
+    c.add_all(
+        crate::budget::budget_figures(results, out),
+        "label-budget figures",
+        |file| {
+            let what = if file.starts_with("budget_mse") {
+                "test MSE"
+            } else {
+                "closed-loop autonomy"
+            };
+            format!(
+                "Label budget (beyond the paper): {what} against the number N of labelled left-hand frames each label-using strategy was trained on (every label it read; the same number of optimiser steps at every N), mean and 95 % t interval over seeds; N = 0 is the model it starts from. Dashed: the study's models trained without target labels. The budget finding compares {a} with {b}, as named in [budget] before any result."
+            )
+        },
+    );
 }
 
 /// The side × look ablation's 2 × 2 figure per architecture.
@@ -475,20 +492,11 @@ fn shift_figures(results: &Results, out: &Path, c: &mut Collect) {
     if results.shift.is_empty() {
         return;
     }
-    match crate::shift::shift_figures(results, out) {
-        Ok(paths) => {
-            for p in paths {
-                let file = p
-                    .file_name()
-                    .map_or(String::new(), |n| n.to_string_lossy().into_owned());
-                c.figures.push(Figure {
-                    caption: "Side × look ablation (beyond the paper): test MSE of the plain, mirrored and mirrored fine-tuned models in the four simulator worlds, on the same held-out routes in every world (left-hand routes are the right-hand ones mirrored); rows: driving side, columns: look; mean and 95 % t interval over seeds. Top left is the source's world, bottom right the target's. Table A (table_shift.md) has the numbers, the findings the seed-paired contrasts.".into(),
-                    file,
-                });
-            }
-        }
-        Err(e) => c.missing.push(format!("side × look figures: {e:#}")),
-    }
+    c.add_all(
+        crate::shift::shift_figures(results, out),
+        "side × look figures",
+        |_| "Side × look ablation (beyond the paper): test MSE of the plain, mirrored and mirrored fine-tuned models in the four simulator worlds, on the same held-out routes in every world (left-hand routes are the right-hand ones mirrored); rows: driving side, columns: look; mean and 95 % t interval over seeds. Top left is the source's world, bottom right the target's. Table A (table_shift.md) has the numbers, the findings the seed-paired contrasts.".into(),
+    );
 }
 
 fn driving_figures(dir: &Path, results: &Results, out: &Path, c: &mut Collect) {
