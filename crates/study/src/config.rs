@@ -12,6 +12,46 @@ use crate::error::StudyError;
 use crate::shift::AblationConfig;
 use crate::strategy::{Stage, Strategy};
 
+/// Which strategies beyond the paper's four a study runs (`--suite`), applied over a
+/// configuration by [`ExperimentConfig::with_overrides`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Suite {
+    /// The paper's four strategies only ([`ExperimentConfig::without_extras`]).
+    Paper,
+    /// Every baseline, the whole budget curve and the ablation
+    /// ([`ExperimentConfig::with_every_extra`]).
+    Full,
+    /// The study as configured, plus the side × look ablation
+    /// ([`ExperimentConfig::with_shift`]).
+    Shift,
+}
+
+impl Suite {
+    /// Applies the suite to `cfg`.
+    pub fn apply(self, cfg: &mut ExperimentConfig) {
+        match self {
+            Suite::Paper => cfg.without_extras(),
+            Suite::Full => cfg.with_every_extra(),
+            Suite::Shift => cfg.with_shift(),
+        }
+    }
+}
+
+/// What the command line overrides in an experiment's configuration (each `None`: the
+/// configuration's own).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Overrides {
+    /// `--precision`: the training arithmetic.
+    pub precision: Option<PrecisionChoice>,
+    /// `--seeds`: the training seeds.
+    pub seeds: Option<Vec<u64>>,
+    /// `--suite`: the strategies beyond the paper's.
+    pub suite: Option<Suite>,
+    /// `--budget`: the budget curve's sizes (applied after the suite, so it wins over a
+    /// suite's sizes).
+    pub budget: Option<Vec<BudgetSize>>,
+}
+
 /// The whole experiment.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -731,6 +771,26 @@ impl ExperimentConfig {
         self.budget.compare = [Strategy::FinetunedFlipped, Strategy::Coral];
     }
 
+    /// This configuration with the command line's overrides applied (precision, seeds, then
+    /// the suite, then the budget sizes), validated: a bad combination (a suite's ablation on a
+    /// user's `.steer`, a budget of the wrong size) names the key.
+    pub fn with_overrides(mut self, o: &Overrides) -> std::result::Result<Self, ConfigError> {
+        if let Some(p) = o.precision {
+            self.precision = p;
+        }
+        if let Some(s) = &o.seeds {
+            self.seeds = s.clone();
+        }
+        if let Some(suite) = o.suite {
+            suite.apply(&mut self);
+        }
+        if let Some(b) = &o.budget {
+            self.budget.sizes = b.clone();
+        }
+        self.validate()?;
+        Ok(self)
+    }
+
     /// Reads a TOML file over the defaults and validates it ([`ExperimentConfig::parse`]).
     pub fn read(path: &Path) -> Result<Self, StudyError> {
         let text = std::fs::read_to_string(path).map_err(|source| StudyError::Io {
@@ -1183,6 +1243,33 @@ mod tests {
         assert_eq!(crate::plan(&paper).len(), paper_runs);
         assert!(crate::budget_plan(&paper).is_empty());
         assert!(!full.ablation.is_off() && paper.ablation.is_off());
+    }
+
+    #[test]
+    fn overrides_apply_in_order_and_are_validated() {
+        let o = Overrides {
+            precision: Some(PrecisionChoice::Fp32),
+            seeds: Some(vec![4, 5]),
+            suite: Some(Suite::Full),
+            budget: Some(vec![BudgetSize::Frames(40)]),
+        };
+        let c = ExperimentConfig::default().with_overrides(&o).unwrap();
+        assert_eq!(c.precision, PrecisionChoice::Fp32);
+        assert_eq!(c.seeds, [4, 5]);
+        // The suite's baselines and ablation, the explicit budget over the suite's sizes.
+        assert!(!c.adapt.pilotnet.is_empty() && !c.ablation.is_off());
+        assert_eq!(c.budget.sizes, [BudgetSize::Frames(40)]);
+        let none = ExperimentConfig::default()
+            .with_overrides(&Overrides::default())
+            .unwrap();
+        assert_eq!(none, ExperimentConfig::default());
+        let e = ExperimentConfig::default()
+            .with_overrides(&Overrides {
+                seeds: Some(vec![]),
+                ..Overrides::default()
+            })
+            .unwrap_err();
+        assert_eq!(e.key, "seeds");
     }
 
     #[test]

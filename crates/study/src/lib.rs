@@ -30,7 +30,7 @@ pub mod strategy;
 
 pub use config::{
     AdaptConfig, AttentionConfig, BudgetConfig, BudgetSize, DataConfig, DriveConfig,
-    ExperimentConfig, Hyper, PerArch, TestRoutes, parse_budget, parse_seeds,
+    ExperimentConfig, Hyper, Overrides, PerArch, Suite, TestRoutes, parse_budget, parse_seeds,
 };
 pub use error::StudyError;
 pub use layout::{

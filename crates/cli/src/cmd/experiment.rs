@@ -103,7 +103,7 @@ enum JobCommand {
     },
 }
 
-/// `--suite`: which strategies beyond the paper's four a study runs.
+/// `--suite` ([`steerlab_study::Suite`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Suite {
     /// The paper's four strategies only.
@@ -114,12 +114,12 @@ enum Suite {
     Shift,
 }
 
-impl Suite {
-    fn apply(self, cfg: &mut ExperimentConfig) {
-        match self {
-            Suite::Paper => cfg.without_extras(),
-            Suite::Full => cfg.with_every_extra(),
-            Suite::Shift => cfg.with_shift(),
+impl From<Suite> for steerlab_study::Suite {
+    fn from(s: Suite) -> Self {
+        match s {
+            Suite::Paper => Self::Paper,
+            Suite::Full => Self::Full,
+            Suite::Shift => Self::Shift,
         }
     }
 }
@@ -160,26 +160,20 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         }
         None => {}
     }
-    let mut cfg = match (&a.config, a.quick, a.paper) {
+    let base = match (&a.config, a.quick, a.paper) {
         (Some(p), false, false) => ExperimentConfig::read(p)?,
         (Some(_), _, _) => bail!("give either a CONFIG.toml or --quick/--paper, not both"),
         (None, true, _) => ExperimentConfig::quick(),
         (None, _, true) => ExperimentConfig::paper(),
         (None, false, false) => ExperimentConfig::default(),
     };
-    if let Some(p) = a.precision {
-        cfg.precision = p.into();
-    }
-    if let Some(s) = a.seeds {
-        cfg.seeds = s.0;
-    }
-    if let Some(suite) = a.suite {
-        suite.apply(&mut cfg);
-    }
-    if let Some(b) = a.budget {
-        cfg.budget.sizes = b.0;
-    }
-    cfg.validate()
+    let cfg = base
+        .with_overrides(&steerlab_study::Overrides {
+            precision: a.precision.map(Into::into),
+            seeds: a.seeds.map(|s| s.0),
+            suite: a.suite.map(Into::into),
+            budget: a.budget.map(|b| b.0),
+        })
         .map_err(|e| anyhow::anyhow!("invalid option: {e}"))?;
     if a.print_config {
         print!("{}", cfg.to_toml());
