@@ -473,8 +473,24 @@ pub(crate) fn study_drive_job(
     device: tch::Device,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let run_dir = dir.join(planned.dir());
-    let best = run_dir.join(steerlab_spec::run::files::BEST);
+    let (model, pre) = study_model(cfg, dir, planned, device)?;
+    let name = planned.dir();
+    drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
+        (study_spec(cfg, route), study_drive_dir(dir, planned, route))
+    })
+}
+
+/// `planned`'s best model and the preprocessing of the study's target data, which its drives
+/// render camera frames with.
+pub(crate) fn study_model(
+    cfg: &steerlab_study::ExperimentConfig,
+    dir: &Path,
+    planned: &steerlab_study::PlannedRun,
+    device: tch::Device,
+) -> Result<(SteeringModel, PreprocessConfig)> {
+    let best = dir
+        .join(planned.dir())
+        .join(steerlab_spec::run::files::BEST);
     let (model, _) = steerlab_nn::load_model(&best, device)
         .with_context(|| format!("loading {}", best.display()))?;
     let data = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
@@ -483,10 +499,7 @@ pub(crate) fn study_drive_job(
         .meta()
         .preprocessing
         .clone();
-    let name = planned.dir();
-    drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
-        (study_spec(cfg, route), study_drive_dir(dir, planned, route))
-    })
+    Ok((model, pre))
 }
 
 /// Drives every route of the drive stage with `model`: `spec_and_dir(route)` gives the

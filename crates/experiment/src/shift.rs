@@ -17,6 +17,13 @@ pub fn world_dir(dir: &Path, planned: &PlannedRun, world: World) -> PathBuf {
     dir.join(planned.dir()).join(world.run_subdir())
 }
 
+/// `WORLD_DIR/drive/route-<seed>/`: a model's drive of `route` in one world.
+fn route_dir(world_dir: &Path, route: u64) -> PathBuf {
+    world_dir
+        .join(crate::drive::files::DRIVE_DIR)
+        .join(format!("route-{route}"))
+}
+
 /// The shift job of `planned`: its best model evaluated on every world's held-out routes
 /// (`RUN/shift/<world>/eval.json`, `predictions.csv`) and, with `[ablation] drive`, driving
 /// the drive stage's routes in every world (`RUN/shift/<world>/drive/route-<seed>/`).
@@ -27,15 +34,7 @@ pub(crate) fn shift_job(
     device: tch::Device,
     stop: &AtomicBool,
 ) -> Result<()> {
-    let best = dir.join(planned.dir()).join(run_files::BEST);
-    let (model, _) = steerlab_nn::load_model(&best, device)
-        .with_context(|| format!("loading {}", best.display()))?;
-    let target = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
-    let pre = SteerDataset::open_unverified(&target)
-        .with_context(|| format!("reading {}", target.display()))?
-        .meta()
-        .preprocessing
-        .clone();
+    let (model, pre) = crate::drive::study_model(cfg, dir, planned, device)?;
     let name = planned.dir();
     for world in World::ALL {
         let path = dir.join(world.data_path());
@@ -49,11 +48,7 @@ pub(crate) fn shift_job(
         rep.write_predictions_csv(out.join(run_files::PREDICTIONS))?;
         if cfg.ablation.drive {
             drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
-                (
-                    ablation_spec(cfg, route, world),
-                    out.join(crate::drive::files::DRIVE_DIR)
-                        .join(format!("route-{route}")),
-                )
+                (ablation_spec(cfg, route, world), route_dir(&out, route))
             })?;
         }
     }
@@ -81,10 +76,7 @@ pub(crate) fn rows(cfg: &ExperimentConfig, dir: &Path) -> Result<(Vec<ShiftRow>,
                 .with_context(|| format!("parsing {}", eval.display()))?;
             let mut seed = runner::seed_row(&planned, &rep);
             if cfg.ablation.drive && !cfg.drive.routes.is_empty() {
-                let d = drive_summary(cfg, |route| {
-                    wdir.join(crate::drive::files::DRIVE_DIR)
-                        .join(format!("route-{route}"))
-                })?;
+                let d = drive_summary(cfg, |route| route_dir(&wdir, route))?;
                 seed.autonomy_pct = Some(d.autonomy_pct);
                 seed.interventions_per_km = Some(d.interventions_per_km);
                 seed.drive_routes = d.routes;

@@ -10,7 +10,7 @@
 //! mirrored, in every world) and given to [`BlockSums`]: a route is the block, a seed the
 //! unit of training randomness, exactly like the Table I comparisons.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, bail};
@@ -153,62 +153,82 @@ pub fn markdown(results: &Results) -> String {
 /// One term of a contrast: `coefficient × MSE(strategy, world)`.
 type Term = (f64, Strategy, World);
 
-/// Per world: test frame → route (the block).
-type Routes = std::collections::HashMap<World, Vec<(usize, u32)>>;
-
-/// Every world's routes, from its `.steer` file.
-fn routes_of(dir: &Path, results: &Results) -> anyhow::Result<Routes> {
-    let mut out = Routes::new();
-    for d in &results.shift_data {
-        let ds = open_data(dir, &d.data.path)?;
-        let seq = ds.sequence_ids();
-        out.insert(
-            d.world,
-            ds.indices(Split::Test)
-                .into_iter()
-                .map(|i| (i, seq[i]))
-                .collect(),
-        );
-    }
-    Ok(out)
+/// Every model's per-route errors in every world, each `predictions.csv` read once.
+struct Errors<'a> {
+    dir: &'a Path,
+    /// Per world: test frame → route (the block).
+    routes: HashMap<World, BTreeMap<usize, u32>>,
+    /// The routes of all worlds, ascending.
+    keys: Vec<u32>,
+    /// What was read, by (run, world).
+    read: HashMap<(String, World), RouteErrors>,
 }
 
-/// Per route: (sum of squared errors, frames) of one model in one world.
-fn per_route(dir: &Path, run: &str, world: World, routes: &Routes) -> anyhow::Result<RouteErrors> {
-    let path = dir
-        .join(run)
-        .join(world.run_subdir())
-        .join(run_files::PREDICTIONS);
-    let p = read_predictions(&path)?;
-    let map: BTreeMap<usize, u32> = routes
-        .get(&world)
-        .with_context(|| format!("results.json lists no data of world {world}"))?
-        .iter()
-        .copied()
-        .collect();
-    let mut out = RouteErrors::new();
-    for (k, &i) in p.index.iter().enumerate() {
-        let Some(&route) = map.get(&i) else {
-            bail!(
-                "{}: frame {i} is not a test frame of {world}'s routes",
-                path.display()
-            );
-        };
-        let e = out.entry(route).or_default();
-        e.0 += (p.pred[k] - p.truth[k]).powi(2);
-        e.1 += 1.0;
+impl<'a> Errors<'a> {
+    /// Every world's routes, from its `.steer` file.
+    fn new(dir: &'a Path, results: &Results) -> anyhow::Result<Self> {
+        let mut routes = HashMap::new();
+        for d in &results.shift_data {
+            let ds = open_data(dir, &d.data.path)?;
+            let seq = ds.sequence_ids();
+            let frames: BTreeMap<usize, u32> = ds
+                .indices(Split::Test)
+                .into_iter()
+                .map(|i| (i, seq[i]))
+                .collect();
+            routes.insert(d.world, frames);
+        }
+        let mut keys: Vec<u32> = routes.values().flat_map(|m| m.values().copied()).collect();
+        keys.sort_unstable();
+        keys.dedup();
+        Ok(Self {
+            dir,
+            routes,
+            keys,
+            read: HashMap::new(),
+        })
     }
-    Ok(out)
+
+    /// Per route: (sum of squared errors, frames) of the model `run` in `world`.
+    fn of(&mut self, run: &str, world: World) -> anyhow::Result<RouteErrors> {
+        let key = (run.to_string(), world);
+        if let Some(e) = self.read.get(&key) {
+            return Ok(e.clone());
+        }
+        let path = self
+            .dir
+            .join(run)
+            .join(world.run_subdir())
+            .join(run_files::PREDICTIONS);
+        let p = read_predictions(&path)?;
+        let map = self
+            .routes
+            .get(&world)
+            .with_context(|| format!("results.json lists no data of world {world}"))?;
+        let mut out = RouteErrors::new();
+        for (k, &i) in p.index.iter().enumerate() {
+            let Some(&route) = map.get(&i) else {
+                bail!(
+                    "{}: frame {i} is not a test frame of {world}'s routes",
+                    path.display()
+                );
+            };
+            let e = out.entry(route).or_default();
+            e.0 += (p.pred[k] - p.truth[k]).powi(2);
+            e.1 += 1.0;
+        }
+        self.read.insert(key, out.clone());
+        Ok(out)
+    }
 }
 
 /// The seed-paired interval of the contrast `terms` of `arch`'s models, deg², over the seeds
 /// every term's row has; `None` when a row is missing or no interval can be formed.
 fn contrast(
-    dir: &Path,
     results: &Results,
     arch: Arch,
     terms: &[Term],
-    routes: &Routes,
+    errors: &mut Errors<'_>,
 ) -> anyhow::Result<Option<PairedInterval>> {
     let mut rows = Vec::new();
     for &(_, s, w) in terms {
@@ -223,22 +243,16 @@ fn contrast(
         .map(|s| s.seed)
         .filter(|seed| rows.iter().all(|r| r.seeds.iter().any(|x| x.seed == *seed)))
         .collect();
-    let keys: Vec<u32> = {
-        let mut k: Vec<u32> = routes.values().flatten().map(|x| x.1).collect();
-        k.sort_unstable();
-        k.dedup();
-        k
-    };
     let mut per_seed = Vec::new();
     for seed in seeds {
         let mut per_term = Vec::new();
         for (&(c, _, w), r) in terms.iter().zip(&rows) {
             let run = &r.seeds.iter().find(|x| x.seed == seed).expect("paired").run;
-            per_term.push((c, per_route(dir, run, w, routes)?));
+            per_term.push((c, errors.of(run, w)?));
         }
         per_seed.push(per_term);
     }
-    Ok(contrast_sums(&keys, &per_seed).interval())
+    Ok(contrast_sums(&errors.keys, &per_seed).interval())
 }
 
 /// Per route: (sum of squared errors, frames).
@@ -322,7 +336,7 @@ pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, S
     if results.shift.is_empty() {
         return Ok((out, n));
     }
-    let routes = routes_of(dir, results)?;
+    let mut errors = Errors::new(dir, results)?;
     let (src, flip, ftf) = (
         Strategy::Source,
         Strategy::SourceFlipped,
@@ -331,7 +345,7 @@ pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, S
     for &arch in &results.config.archs {
         let model = arch.display_name();
         let mut c = |terms: &[Term]| -> anyhow::Result<Option<PairedInterval>> {
-            let r = contrast(dir, results, arch, terms, &routes)?;
+            let r = contrast(results, arch, terms, &mut errors)?;
             n += usize::from(r.is_some());
             Ok(r)
         };
