@@ -72,6 +72,9 @@ WORKLOADS = {
     "lanes": ("lane regions + shares, 200×66 (no peer)", "frame", {"frames": 4000}, None, None, "—"),
 }
 LANES_TARGET_FPS = 2000.0
+# The workloads `--device cuda` runs on the GPU (both sides).
+GPU_WORKLOADS = {"pilotnet_train", "resnet18_train", "pilotnet_train_bf16", "resnet18_train_bf16",
+                 "pilotnet_infer", "resnet18_infer", "pilotnet_ig", "resnet18_ig"}
 
 
 def has_peer(name):
@@ -369,7 +372,7 @@ def measure(server, work, name, threads, pairs, warmup, params):
 
 def peak_pct(res, mach):
     fl = res.get("flops_per_run")
-    if not fl or not mach["peak_flops_per_core"]:
+    if not fl or not mach["peak_flops_per_core"] or mach.get("gpu"):  # a CPU peak only
         return None, None
     peak = mach["peak_flops_per_core"] * res["threads"]
     s = 100 * fl / statistics.median(res["steerlab_s"]) / peak
@@ -440,6 +443,9 @@ def markdown(results, mach, check_rows, scale_rows, e2e, args, wall):
              f"peak fp32 per core = {mach['peak_rule']} = {mach['peak_flops_per_core'] / 1e9:.1f} GFLOP/s. "
              f"torch {mach['torch']}, torchvision {mach['torchvision']}, captum {mach['captum']}, "
              f"OpenCV {mach['opencv']}. Load average at start {', '.join(f'{x:.2f}' for x in mach['loadavg_start'])}.\n")
+    if mach.get("gpu"):
+        L.append(f"Device: {mach['device']} ({mach['gpu']}) for the model workloads on both sides "
+                 "(each run ends with a device synchronisation); no % of peak (the peak is the CPU's).\n")
     L.append(f"Method: per thread count, one warm-up pair then {args.pairs} pairs alternating steerlab (A) "
              "and peer (B) in one invocation; each measurement is a fixed amount of work (column 'work'); "
              "ratio = steerlab throughput / peer throughput, pair by pair. % of peak counts conv/matmul "
@@ -525,8 +531,24 @@ def main():
     ap.add_argument("--scaling", default="5000,15000,30000", help="epoch sizes for the scaling figures ('' = none)")
     ap.add_argument("--experiment", help="a steerlab experiment folder: its timings.json gives the end-to-end row")
     ap.add_argument("--work", help="work folder (default: a temporary one, removed at the end)")
-    ap.add_argument("--out", default=os.path.join(ROOT, "bench", "results"), help="writes OUT.json and OUT.md")
+    ap.add_argument("--out", help="writes OUT.json and OUT.md (default bench/results, or bench/results-cuda)")
+    ap.add_argument("--device", default="cpu",
+                    help="where the model workloads run, both sides: cpu, cuda or cuda:N (on a GPU: the "
+                         "training, inference and IG rows only, no scaling; the checks stay on the CPU)")
     a = ap.parse_args()
+    if a.device != "cpu":
+        if not torch.cuda.is_available():
+            sys.exit(f"bench/compare: --device {a.device}: PyTorch sees no CUDA device")
+        names = [n for n in (a.workloads or "").split(",") if n]
+        if a.workloads == ",".join(WORKLOADS):
+            names = [n for n in WORKLOADS if n in GPU_WORKLOADS]
+        bad = [n for n in names if n not in GPU_WORKLOADS]
+        if bad:
+            sys.exit(f"bench/compare: --device {a.device}: {', '.join(bad)} run on the CPU only")
+        a.workloads = ",".join(names)
+        a.scaling = ""
+    if a.out is None:
+        a.out = os.path.join(ROOT, "bench", "results" if a.device == "cpu" else "results-cuda")
     t_start = time.monotonic()
     work = a.work or tempfile.mkdtemp(prefix="steerlab-bench-")
     os.makedirs(work, exist_ok=True)
@@ -539,6 +561,10 @@ def main():
 
 def run(a, work, t_start):
     mach = machine()
+    mach["device"] = a.device
+    if a.device != "cpu":
+        mach["gpu"] = torch.cuda.get_device_name(torch.device(a.device))
+        print(f"device: {a.device} ({mach['gpu']})", flush=True)
     print(f"machine: {mach['model']}, {mach['cores']} cores, {fmt(mach['mhz'], 0)} MHz, "
           f"load {mach['loadavg_start'][0]:.2f}; torch {mach['torch']}, captum {mach['captum']}, "
           f"OpenCV {mach['opencv']}", flush=True)
@@ -575,7 +601,10 @@ def run(a, work, t_start):
         for th in threads:
             for n in names:
                 t = time.monotonic()
-                r = measure(server, full, n, th, a.pairs, a.warmup, WORKLOADS[n][2])
+                params = dict(WORKLOADS[n][2])
+                if a.device != "cpu":
+                    params["device"] = a.device
+                r = measure(server, full, n, th, a.pairs, a.warmup, params)
                 results.append(r)
                 ratio = f", ratio {r['ratio_median']:.2f}× ({r['ratio_min']:.2f}–{r['ratio_max']:.2f})" \
                     if "ratio_median" in r else ""

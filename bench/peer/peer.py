@@ -105,7 +105,8 @@ def normalize(u8):
 
 def black_baseline(xs):
     c = 128 / 127.5 - 1
-    return torch.tensor([-1.0, c, c], dtype=xs.dtype).view(1, 3, 1, 1).expand_as(xs).contiguous()
+    return torch.tensor([-1.0, c, c], dtype=xs.dtype, device=xs.device).view(1, 3, 1, 1) \
+        .expand_as(xs).contiguous()
 
 
 class Fixtures:
@@ -121,18 +122,19 @@ class Fixtures:
         self.steering = torch.from_numpy(
             np.fromfile(os.path.join(work, "steering.f32"), "<f4").reshape(n, 1).copy())
 
-    def model(self, arch, nchw=False):
-        return load_model(arch, os.path.join(self.work, f"{arch}.init.safetensors"), nchw)
+    def model(self, arch, nchw=False, device="cpu"):
+        return load_model(arch, os.path.join(self.work, f"{arch}.init.safetensors"), nchw).to(device)
 
-    def batches(self, count, batch, nchw=False):
+    def batches(self, count, batch, nchw=False, device="cpu"):
         """As steerlab's fixed_batches: step k holds frames k*batch .. (k+1)*batch-1, wrapping;
-        channels-last unless `nchw`."""
+        channels-last unless `nchw`; on `device`."""
         n = self.frames.shape[0]
         out = []
         fmt = (lambda x: x) if nchw else channels_last
         for k in range(count):
             idx = torch.tensor([(k * batch + j) % n for j in range(batch)])
-            out.append((normalize(fmt(self.frames[idx])), self.steering[idx] / TARGET_SCALE))
+            out.append((normalize(fmt(self.frames[idx].to(device))),
+                        (self.steering[idx] / TARGET_SCALE).to(device)))
         return out
 
     def jpegs(self):
@@ -149,10 +151,11 @@ class Fixtures:
 
 
 def train_step(model, opt, xs, target, bf16=False):
-    """One Adam step; `bf16`: the forward under CPU autocast (bfloat16), loss in fp32."""
+    """One Adam step; `bf16`: the forward under autocast (bfloat16, on the batch's device type),
+    loss in fp32."""
     opt.zero_grad(set_to_none=True)
     if bf16:
-        with torch.autocast("cpu", dtype=torch.bfloat16):
+        with torch.autocast(xs.device.type, dtype=torch.bfloat16):
             out = model(xs)
         loss = F.mse_loss(out.float(), target)
     else:
@@ -197,10 +200,17 @@ def parallel_map(fn, items, threads):
         return list(ex.map(fn, items))
 
 
+def synchronize(device):
+    """Waits for a GPU's queued work (the clock stops after it); nothing on the CPU."""
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize(device)
+
+
 class Workload:
     """One fixed amount of work per run(); items() is what one run processes."""
 
     flops = None  # FLOPs of one run where known (conv/matmul, torch.utils.flop_counter)
+    device = "cpu"
 
     def run(self):
         raise NotImplementedError
@@ -218,13 +228,14 @@ def count_flops(fn):
 
 
 class Train(Workload):
-    def __init__(self, fx, arch, steps, batch, nchw=False, bf16=False):
-        self.model = fx.model(arch, nchw)
+    def __init__(self, fx, arch, steps, batch, nchw=False, bf16=False, device="cpu"):
+        self.device = device
+        self.model = fx.model(arch, nchw, device)
         self.model.train()
         self.opt = adam(self.model)
-        self.batches = fx.batches(steps, batch, nchw)
+        self.batches = fx.batches(steps, batch, nchw, device)
         # Counted on a throw-away copy so the timed model's state is untouched.
-        m2 = fx.model(arch, nchw)
+        m2 = fx.model(arch, nchw, device)
         m2.train()
         o2 = adam(m2)
         xs, t = self.batches[0]
@@ -234,15 +245,17 @@ class Train(Workload):
     def run(self):
         for xs, t in self.batches:
             train_step(self.model, self.opt, xs, t, self.bf16)
+        synchronize(self.device)
 
     def items(self):
         return sum(b[0].shape[0] for b in self.batches)
 
 
 class Infer(Workload):
-    def __init__(self, fx, arch, batches, batch):
-        self.model = fx.model(arch).eval()
-        self.batches = [b[0] for b in fx.batches(batches, batch)]
+    def __init__(self, fx, arch, batches, batch, device="cpu"):
+        self.device = device
+        self.model = fx.model(arch, device=device).eval()
+        self.batches = [b[0] for b in fx.batches(batches, batch, device=device)]
         with torch.inference_mode():
             self.flops = count_flops(lambda: self.model(self.batches[0])) * len(self.batches)
 
@@ -256,9 +269,10 @@ class Infer(Workload):
 
 
 class Ig(Workload):
-    def __init__(self, fx, arch, images, internal_batch_size):
-        self.model = fx.model(arch).eval()
-        self.images = fx.frames[:images].clone()
+    def __init__(self, fx, arch, images, internal_batch_size, device="cpu"):
+        self.device = device
+        self.model = fx.model(arch, device=device).eval()
+        self.images = fx.frames[:images].clone().to(device)
         self.ibs = internal_batch_size
         # FLOPs: one point's forward + input gradient, times the 50 points of every image, plus
         # the forwards at the inputs and baselines (FlopCounterMode cannot wrap Captum itself).
@@ -350,24 +364,28 @@ def setup(work, name, threads, params):
     cv2.setNumThreads(1)  # parallelism is over frames (parallel_map), as on the steerlab side
     fx = Fixtures(work)
     p = lambda k, d: int(params.get(k, d))  # noqa: E731
+    device = params.get("device", "cpu")
+    if device != "cpu" and not name.endswith(("_train", "_train_nchw", "_train_bf16", "_infer", "_ig")):
+        raise ValueError(f"workload {name!r} runs on the CPU only")  # as steerlab-bench serve
+    d = {"device": device}
     if name == "pilotnet_train":
-        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128))
+        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), **d)
     if name == "pilotnet_train_nchw":
-        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), nchw=True)
+        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), nchw=True, **d)
     if name == "resnet18_train":
-        return Train(fx, "resnet18", p("steps", 5), p("batch", 32))
+        return Train(fx, "resnet18", p("steps", 5), p("batch", 32), **d)
     if name == "pilotnet_train_bf16":
-        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), bf16=True)
+        return Train(fx, "pilotnet", p("steps", 5), p("batch", 128), bf16=True, **d)
     if name == "resnet18_train_bf16":
-        return Train(fx, "resnet18", p("steps", 5), p("batch", 32), bf16=True)
+        return Train(fx, "resnet18", p("steps", 5), p("batch", 32), bf16=True, **d)
     if name == "pilotnet_infer":
-        return Infer(fx, "pilotnet", p("batches", 4), p("batch", 128))
+        return Infer(fx, "pilotnet", p("batches", 4), p("batch", 128), **d)
     if name == "resnet18_infer":
-        return Infer(fx, "resnet18", p("batches", 4), p("batch", 128))
+        return Infer(fx, "resnet18", p("batches", 4), p("batch", 128), **d)
     if name == "pilotnet_ig":
-        return Ig(fx, "pilotnet", p("images", 20), p("batch", 200))
+        return Ig(fx, "pilotnet", p("images", 20), p("batch", 200), **d)
     if name == "resnet18_ig":
-        return Ig(fx, "resnet18", p("images", 5), p("batch", 50))
+        return Ig(fx, "resnet18", p("images", 5), p("batch", 50), **d)
     if name == "pilotnet_epoch":
         return Epoch(fx, p("steps", 10), p("batch", 128))
     if name == "pilotnet_epoch_nchw":

@@ -130,9 +130,18 @@ pub fn read_meta(work: &Path) -> Result<serde_json::Value> {
 }
 
 /// The model of `arch` with the fixtures' initial weights (imported from the exported file, the
-/// same file the peer loads).
+/// same file the peer loads), on the CPU.
 pub fn initial_model(work: &Path, arch: Arch) -> Result<steerlab_nn::SteeringModel> {
-    let mut model = ModelConfig::new(arch).init(tch::Device::Cpu)?;
+    initial_model_on(work, arch, tch::Device::Cpu)
+}
+
+/// [`initial_model`] on `device`.
+pub fn initial_model_on(
+    work: &Path,
+    arch: Arch,
+    device: tch::Device,
+) -> Result<steerlab_nn::SteeringModel> {
+    let mut model = ModelConfig::new(arch).init(device)?;
     let path = work.join(format!("{arch}.init.safetensors"));
     steerlab_nn::import_safetensors(&mut model, &path)
         .with_context(|| format!("importing {}", path.display()))?;

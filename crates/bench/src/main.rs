@@ -11,7 +11,8 @@
 //!   to compare with its own;
 //! - `serve` answers JSON lines on stdin: `{"cmd": "setup", "workload": …, "threads": N,
 //!   "params": {…}}` prepares a workload, `{"cmd": "run"}` runs one fixed amount of its work and
-//!   answers the seconds it took, so the driver can alternate steerlab and peer measurements;
+//!   answers the seconds it took, so the driver can alternate steerlab and peer measurements
+//!   (`"params": {"device": "cuda"}` runs the model workloads on a GPU);
 //! - `train-epoch` runs one epoch of [`steerlab_nn::train::train`] (what `steerlab train`
 //!   runs), for the scaling figures (the driver samples its memory);
 //! - `synth` writes a simulated `.steer` dataset of N frames.
@@ -190,6 +191,9 @@ fn handle(
             let w = current.as_mut().context("run before setup")?;
             let t = std::time::Instant::now();
             w.run()?;
+            if let tch::Device::Cuda(n) = w.device() {
+                tch::Cuda::synchronize(n as i64);
+            }
             Ok(Some(
                 json!({"ok": true, "seconds": t.elapsed().as_secs_f64()}),
             ))

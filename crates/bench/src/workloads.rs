@@ -12,6 +12,9 @@
 //! | `prepare` | decode + crop + resize + YUV of the fixture JPEGs, repeated to `frames`, over `threads` rayon workers |
 //! | `canny_small`, `canny_full` | Canny of `frames` luma planes (200×66 / 1920×1200), over `threads` workers |
 //! | `lanes` | lane detection, regions and shares (with and without ROI) of `frames` prepared frames |
+//!
+//! The model workloads (train, infer, IG) run on the device of the `"device"` parameter
+//! (`cpu`, the default, `cuda` or `cuda:N`); the others run on the CPU only.
 
 use std::path::Path;
 
@@ -32,6 +35,28 @@ pub trait Workload {
     fn run(&mut self) -> Result<()>;
     /// Items (images, maps, frames) one run processes.
     fn items(&self) -> usize;
+    /// Where it runs (the server waits for a GPU's queued work before it stops the clock).
+    fn device(&self) -> Device {
+        Device::Cpu
+    }
+}
+
+/// The `"device"` parameter: `cpu` (default), `cuda` or `cuda:N`.
+fn device_param(params: &Value) -> Result<Device> {
+    let d = match params["device"].as_str().unwrap_or("cpu") {
+        "cpu" => Device::Cpu,
+        "cuda" => Device::Cuda(0),
+        other => match other.strip_prefix("cuda:").map(str::parse::<usize>) {
+            Some(Ok(n)) => Device::Cuda(n),
+            _ => bail!("device {other:?}: expected cpu, cuda or cuda:N"),
+        },
+    };
+    if let Device::Cuda(n) = d
+        && n >= tch::Cuda::device_count().max(0) as usize
+    {
+        bail!("device cuda:{n}: {}", steerlab_nn::backend::cuda_status());
+    }
+    Ok(d)
 }
 
 fn param(params: &Value, key: &str, default: usize) -> usize {
@@ -45,6 +70,15 @@ pub fn setup(work: &Path, name: &str, threads: usize, params: &Value) -> Result<
         .build()
         .context("building the rayon pool")?;
     use Precision::{Bf16Mixed as Bf16, Fp32};
+    let device = device_param(params)?;
+    let model_workload = name.ends_with("_train")
+        || name.ends_with("_train_nchw")
+        || name.ends_with("_train_bf16")
+        || name.ends_with("_infer")
+        || name.ends_with("_ig");
+    if device != Device::Cpu && !model_workload {
+        bail!("workload {name} runs on the CPU only");
+    }
     Ok(match name {
         // The same steerlab step, timed against the peer's channels-last and NCHW versions.
         "pilotnet_train" | "pilotnet_train_nchw" => {
@@ -105,7 +139,7 @@ pub fn fixed_batches(
     count: usize,
     batch: usize,
 ) -> Result<Vec<(Tensor, Tensor)>> {
-    let batcher = SteeringBatcher::new(Device::Cpu);
+    let batcher = SteeringBatcher::new(model.device());
     (0..count)
         .map(|k| {
             let idx: Vec<usize> = (0..batch).map(|j| (k * batch + j) % ds.len()).collect();
@@ -149,7 +183,7 @@ impl Train {
         precision: Precision,
     ) -> Result<Self> {
         let ds = fixtures::open_frames(work)?;
-        let model = fixtures::initial_model(work, arch)?;
+        let model = fixtures::initial_model_on(work, arch, device_param(params)?)?;
         let adam = Adam::new(model.var_store(), AdamConfig::default())?;
         let steps = param(params, "steps", 5);
         let batch = param(params, "batch", batch);
@@ -176,6 +210,9 @@ impl Workload for Train {
     fn items(&self) -> usize {
         self.batches.iter().map(|b| b.0.size()[0] as usize).sum()
     }
+    fn device(&self) -> Device {
+        self.model.device()
+    }
 }
 
 struct Infer {
@@ -186,7 +223,7 @@ struct Infer {
 impl Infer {
     fn new(work: &Path, arch: Arch, params: &Value) -> Result<Self> {
         let ds = fixtures::open_frames(work)?;
-        let model = fixtures::initial_model(work, arch)?;
+        let model = fixtures::initial_model_on(work, arch, device_param(params)?)?;
         let count = param(params, "batches", 4);
         let batches = fixed_batches(&ds, &model, count, param(params, "batch", 128))?
             .into_iter()
@@ -207,6 +244,9 @@ impl Workload for Infer {
     fn items(&self) -> usize {
         self.batches.iter().map(|b| b.size()[0] as usize).sum()
     }
+    fn device(&self) -> Device {
+        self.model.device()
+    }
 }
 
 struct Ig {
@@ -218,14 +258,16 @@ struct Ig {
 impl Ig {
     fn new(work: &Path, arch: Arch, params: &Value, images: usize, batch: usize) -> Result<Self> {
         let ds = fixtures::open_frames(work)?;
-        let model = fixtures::initial_model(work, arch)?;
+        let model = fixtures::initial_model_on(work, arch, device_param(params)?)?;
         let n = param(params, "images", images).min(ds.len());
         let fb = ds.meta().frame_bytes();
         let mut raw = Vec::with_capacity(n * fb);
         for i in 0..n {
             raw.extend_from_slice(ds.image(i));
         }
-        let images = Tensor::from_slice(&raw).view([n as i64, 3, 66, 200]);
+        let images = Tensor::from_slice(&raw)
+            .view([n as i64, 3, 66, 200])
+            .to_device(model.device());
         let cfg = SaliencyConfig {
             batch: param(params, "batch", batch),
             ..SaliencyConfig::new(Method::IntegratedGradients)
@@ -242,6 +284,9 @@ impl Workload for Ig {
     }
     fn items(&self) -> usize {
         self.images.size()[0] as usize
+    }
+    fn device(&self) -> Device {
+        self.model.device()
     }
 }
 

@@ -25,6 +25,13 @@ struct Cli {
     /// thread count; it is recorded in each run's provenance.json.
     #[arg(long, global = true, env = "STEERLAB_THREADS", value_parser = clap::value_parser!(i32).range(1..=4096))]
     threads: Option<i32>,
+    /// libtorch's deterministic mode: deterministic algorithms only (an operation without one
+    /// is an error), cuDNN deterministic, no cuDNN benchmarking, and cuBLAS's fixed workspace
+    /// (CUBLAS_WORKSPACE_CONFIG, unless set). For bit-identical GPU runs and resumptions, at a
+    /// speed cost; CPU training is reproducible without it. Recorded in provenance.json, and
+    /// passed on to an experiment's jobs.
+    #[arg(long, global = true, env = "STEERLAB_DETERMINISTIC")]
+    deterministic: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -68,6 +75,21 @@ fn main() -> ExitCode {
     let ui = progress::Ui::new(cli.quiet);
     if let Some(n) = cli.threads {
         tch::set_num_threads(n);
+    }
+    if cli.deterministic {
+        let (var, value) = steerlab_nn::backend::CUBLAS_WORKSPACE_CONFIG;
+        if std::env::var_os(var).is_none() {
+            // SAFETY: still single-threaded here (no job, no progress bar, no libtorch pool
+            // has started), and cuBLAS reads the variable when CUDA first creates a handle.
+            #[allow(unsafe_code)]
+            unsafe {
+                std::env::set_var(var, value)
+            };
+        }
+        if let Err(e) = steerlab_nn::backend::set_deterministic(true) {
+            eprintln!("error: --deterministic: {e}");
+            return ExitCode::FAILURE;
+        }
     }
     let result = match cli.command {
         Command::Synth(a) => cmd::synth::run(a, &ui),

@@ -918,6 +918,39 @@ fn cases(root: &Path) -> Vec<Case> {
     );
     full.shell_prefix = Some("trap '' XFSZ; ulimit -f 128;");
     v.push(full);
+    // A batch that does not fit: ResNet-18 at batch 1024 needs over 10 GB, the process may
+    // map 6 GB (libtorch and its CUDA libraries take about 4 of them; batch 8 fits). The CPU
+    // allocator's real failure, as CUDA's would be on a GPU.
+    let big = root.join("big.steer");
+    steer_file(&big, 1800);
+    let mut oom = case(
+        "train: out of memory at a batch size (6 GB address-space limit)",
+        &[
+            &"--threads",
+            &"1",
+            &"train",
+            &"--arch",
+            &"resnet18",
+            &"--batch",
+            &"1024",
+            &"--epochs",
+            &"1",
+            &"--device",
+            &"cpu",
+            &"--data",
+            &big,
+            &"--out",
+            &root.join("oom_run"),
+        ],
+        &[
+            "oom_run",
+            "out of memory on cpu in a training step at batch size 1024",
+            "GiB free",
+            "try a smaller batch size",
+        ],
+    );
+    oom.shell_prefix = Some("ulimit -v 6000000;");
+    v.push(oom);
     let _ = p;
     v
 }

@@ -1195,9 +1195,12 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
     for (i, phase) in phases.iter().chain([&""]).enumerate() {
         let done = done_jobs();
         let log = dir.with_extension(format!("{i}.log"));
+        // In libtorch's deterministic mode, passed on to the job processes: on the CPU it
+        // changes no byte of the results (checked below against the fixture's plain run).
         let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
             .args([
                 "-v",
+                "--deterministic",
                 "experiment",
                 "--jobs",
                 "2",
@@ -1242,6 +1245,15 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
         }
     }
     assert!(kills >= 3, "only {kills} kills landed before the run ended");
+    for run in ["pilotnet-source", "pilotnet-finetuned-flipped"] {
+        let p = dir.join(format!("runs/{run}/seed-1/provenance.json"));
+        let text = std::fs::read_to_string(&p).unwrap();
+        assert!(
+            text.contains("\"deterministic\": true"),
+            "{}: {text}",
+            p.display()
+        );
+    }
     let got = std::fs::read_to_string(dir.join("results.json")).unwrap();
     assert!(
         got == expected,

@@ -390,6 +390,12 @@ fn last_error(dir: &Path, job: &Job) -> String {
         .unwrap_or_else(|| "it exited without finishing".into())
 }
 
+/// `--deterministic` when this process runs in libtorch's deterministic mode: its jobs run
+/// in it too (local processes and Slurm tasks alike).
+pub(crate) fn deterministic_flag() -> Option<&'static str> {
+    steerlab_nn::backend::deterministic().then_some("--deterministic")
+}
+
 fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Result<Child> {
     let log = markers::log_path(dir, &job.id);
     if let Some(p) = log.parent() {
@@ -404,6 +410,7 @@ fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Res
         .arg(&job.id)
         .arg("--device")
         .arg(device)
+        .args(deterministic_flag())
         .env("OMP_NUM_THREADS", threads.to_string())
         .env("MKL_NUM_THREADS", threads.to_string())
         .env_remove("STEERLAB_THREADS")

@@ -326,7 +326,13 @@ pub fn submit(dir: &Path, graph: &Graph, opts: &SlurmOptions) -> Result<Submissi
                 }
             }
             let script = script_path(&dir, &job.id);
-            let text = batch_script(&exe_s, &dir_s, &job.id, &opts.device);
+            let text = batch_script(
+                &exe_s,
+                &dir_s,
+                &job.id,
+                &opts.device,
+                crate::scheduler::deterministic_flag().is_some(),
+            );
             write_atomic(&script, text.as_bytes())
                 .with_context(|| format!("writing {}", script.display()))?;
             let log = markers::log_path(&dir, &job.id);
@@ -750,14 +756,20 @@ fn cancel(scancel: &str, ids: &[String]) -> Result<()> {
     Ok(())
 }
 
-/// The batch script of job `id`: execs `exe experiment run-job dir id --device device`, every
-/// word single-quoted for `sh`.
-fn batch_script(exe: &str, dir: &str, id: &str, device: &str) -> String {
+/// The batch script of job `id`: execs `exe experiment run-job dir id --device device`
+/// (with `--deterministic` when `deterministic`: libtorch's deterministic mode, as this
+/// process runs), every word single-quoted for `sh`.
+fn batch_script(exe: &str, dir: &str, id: &str, device: &str, deterministic: bool) -> String {
+    let extra = if deterministic {
+        " --deterministic"
+    } else {
+        ""
+    };
     format!(
         "#!/bin/sh\n\
          # steerlab job {id} of the experiment in {dir}, submitted to Slurm by\n\
          # `steerlab experiment --launcher slurm` (which rewrites this file on every submission).\n\
-         exec {} experiment run-job {} {} --device {}\n",
+         exec {} experiment run-job {} {} --device {}{extra}\n",
         shell_quote(exe),
         shell_quote(dir),
         shell_quote(id),
@@ -883,12 +895,19 @@ mod tests {
             "/shared/it's here",
             "report",
             "cuda",
+            false,
         );
         assert!(s.starts_with("#!/bin/sh\n"));
         let last = s.lines().last().unwrap();
         assert_eq!(
             last,
             r"exec '/opt/steer lab/steerlab' experiment run-job '/shared/it'\''s here' 'report' --device 'cuda'"
+        );
+        // A deterministic experiment's tasks run deterministic too.
+        let s = batch_script("steerlab", "/d", "report", "cuda", true);
+        assert!(
+            s.trim_end().ends_with("--device 'cuda' --deterministic"),
+            "{s}"
         );
     }
 

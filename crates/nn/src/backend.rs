@@ -65,6 +65,67 @@ pub fn gpu_description(device: tch::Device) -> Option<String> {
     Some(format!("{}, driver {}", name.trim(), driver.trim()))
 }
 
+// The C++ shim `cpp/determinism.cpp`, compiled by build.rs against libtorch's headers.
+#[cfg(steerlab_determinism)]
+#[allow(unsafe_code)]
+unsafe extern "C" {
+    fn steerlab_set_deterministic(on: i32, err: *mut std::ffi::c_char, len: usize) -> i32;
+    fn steerlab_deterministic() -> i32;
+}
+
+/// The cuBLAS workspace setting libtorch's deterministic mode needs on CUDA ≥ 10.2 (else
+/// cuBLAS calls raise an error): the environment variable and the value PyTorch's
+/// reproducibility notes give.
+pub const CUBLAS_WORKSPACE_CONFIG: (&str, &str) = ("CUBLAS_WORKSPACE_CONFIG", ":4096:8");
+
+/// Turns libtorch's deterministic mode on or off for this process: deterministic algorithms
+/// (an operation without one is an error, not a silent non-reproducible result), cuDNN's
+/// deterministic mode, and cuDNN's benchmark mode off (`--deterministic`; PyTorch's
+/// `torch.use_deterministic_algorithms(True)` with `torch.backends.cudnn.deterministic = True`
+/// and `benchmark = False`). On the CPU steerlab's training is reproducible without it (for a
+/// given thread count); on a GPU it is what makes two runs, or a run and its resumption, give
+/// the same bits, at a speed cost. On CUDA, cuBLAS also needs [`CUBLAS_WORKSPACE_CONFIG`] in
+/// the environment before the first CUDA call (the CLI sets it when the flag is given).
+///
+/// Errors: libtorch's message, or a build without the shim (no libtorch headers were found).
+pub fn set_deterministic(on: bool) -> Result<(), String> {
+    #[cfg(steerlab_determinism)]
+    {
+        let mut err = vec![0 as std::ffi::c_char; 512];
+        // SAFETY: the shim writes at most `err.len()` bytes (NUL-terminated) into `err`, and
+        // catches every C++ exception.
+        #[allow(unsafe_code)]
+        let rc = unsafe { steerlab_set_deterministic(i32::from(on), err.as_mut_ptr(), err.len()) };
+        if rc == 0 {
+            Ok(())
+        } else {
+            // SAFETY: NUL-terminated by the shim.
+            #[allow(unsafe_code)]
+            let msg = unsafe { std::ffi::CStr::from_ptr(err.as_ptr()) };
+            Err(msg.to_string_lossy().into_owned())
+        }
+    }
+    #[cfg(not(steerlab_determinism))]
+    {
+        let _ = on;
+        Err("this build has no determinism switch (libtorch's headers were not found)".into())
+    }
+}
+
+/// Whether libtorch's deterministic mode ([`set_deterministic`]) is on in this process (read
+/// back from libtorch: deterministic algorithms and cuDNN's deterministic mode).
+pub fn deterministic() -> bool {
+    #[cfg(steerlab_determinism)]
+    {
+        // SAFETY: reads two flags of libtorch's global context.
+        #[allow(unsafe_code)]
+        let on = unsafe { steerlab_deterministic() };
+        on != 0
+    }
+    #[cfg(not(steerlab_determinism))]
+    false
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -354,6 +354,24 @@ pub enum NnError {
         /// The libtorch error.
         source: tch::TchError,
     },
+
+    /// libtorch could not allocate the memory a step needs ([`crate::memory::guard`]).
+    #[error(
+        "out of memory on {device} in a {what} at batch size {batch_size} ({free}): try a \
+         smaller batch size (--batch) or another device; libtorch: {message}"
+    )]
+    OutOfMemory {
+        /// The device (`cpu`, `cuda:N`).
+        device: String,
+        /// The step (e.g. "training step", "validation pass").
+        what: String,
+        /// Frames in the batch.
+        batch_size: usize,
+        /// The memory free on the device then, in words.
+        free: String,
+        /// libtorch's message, first line.
+        message: String,
+    },
 }
 
 impl From<steerlab_spec::SpecError> for NnError {

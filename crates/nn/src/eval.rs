@@ -254,10 +254,12 @@ pub fn evaluate(
     for chunk in indices.chunks(batch) {
         let b = batcher.batch_indices(data, chunk, false)?;
         // [n, 1] degrees → n values
-        let pred = model
-            .predict_deg(&b.images)?
-            .flatten(0, -1)
-            .to_device(tch::Device::Cpu);
+        let pred = crate::memory::guard(model.device(), "evaluation pass", batch, || {
+            Ok(model
+                .predict_deg(&b.images)?
+                .flatten(0, -1)
+                .to_device(tch::Device::Cpu))
+        })?;
         let pred =
             Vec::<f32>::try_from(&pred).map_err(|e| NnError::torch("reading predictions", e))?;
         predictions.extend(chunk.iter().zip(pred).map(|(&i, p)| FramePrediction {

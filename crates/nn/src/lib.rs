@@ -6,6 +6,7 @@
 //! - [`model`]: [`model::SteeringModel`] of either [`model::Arch`], and the one input
 //!   normalisation [`model::normalize_batch`].
 //! - [`data`]: [`data::SteeringBatcher`] → [`data::SteeringBatch`].
+//! - [`memory`]: libtorch's out-of-memory failures as an error naming the batch size.
 //! - [`optim`]: [`optim::Adam`], whose state can be saved.
 //! - [`checkpoint`]: atomic training checkpoints, and export / import of PyTorch `state_dict`
 //!   weights.
@@ -34,6 +35,7 @@ pub mod checkpoint;
 pub mod data;
 pub mod error;
 pub mod eval;
+pub mod memory;
 pub mod model;
 pub mod optim;
 pub mod safetensors;

@@ -116,6 +116,7 @@ use crate::checkpoint::{
 };
 use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
+use crate::memory::guard;
 use crate::model::{
     Arch, DEFAULT_TARGET_SCALE_DEG, ModelConfig, PilotNetConfig, Precision, SteeringModel,
 };
@@ -1247,7 +1248,8 @@ impl Run<'_> {
             .cfg
             .batches_per_epoch
             .unwrap_or(n_train.div_ceil(src_bs) as u64);
-        let batcher = SteeringBatcher::new(self.model.device());
+        let device = self.model.device();
+        let batcher = SteeringBatcher::new(device);
         let scale2 = self.model.target_scale_deg().powi(2);
         let seed = self.cfg.seed;
         let mut done = Vec::new();
@@ -1310,8 +1312,9 @@ impl Run<'_> {
                 };
                 let items = batch_items(chunk, &self.cfg, epoch, b);
                 self.adam.zero_grad();
-                let (loss, value, batch_frames) =
-                    self.batch_loss(&batcher, &items, epoch, b, batches)?;
+                let (loss, value, batch_frames) = guard(device, "training step", bs, || {
+                    self.batch_loss(&batcher, &items, epoch, b, batches)
+                })?;
                 let value = poison(self.state.step + 1, value);
                 let total = if self.target.is_some() {
                     loss.double_value(&[])
@@ -1328,8 +1331,11 @@ impl Run<'_> {
                         batch: b + 1,
                     });
                 }
-                loss.backward();
-                self.adam.step();
+                guard(device, "training step", bs, || {
+                    loss.backward();
+                    self.adam.step();
+                    Ok(())
+                })?;
                 self.state.step += 1;
                 self.state.position = b + 1;
                 loss_sum += value * batch_frames as f64;
@@ -1455,11 +1461,13 @@ fn validation_mse(
     for (data, indices) in sets {
         for chunk in indices.chunks(batch) {
             let b = batcher.batch_indices(data, chunk, false)?;
-            let pred = model.predict_deg(&b.images)?; // [n, 1] degrees
-            sum += (pred - &b.steering_deg)
-                .square()
-                .sum(Kind::Double)
-                .double_value(&[]);
+            sum += guard(model.device(), "validation pass", batch, || {
+                let pred = model.predict_deg(&b.images)?; // [n, 1] degrees
+                Ok((pred - &b.steering_deg)
+                    .square()
+                    .sum(Kind::Double)
+                    .double_value(&[]))
+            })?;
         }
         count += indices.len();
     }
@@ -1663,6 +1671,7 @@ fn write_provenance(run_dir: &Path, kind: &str, device: Device) -> Result<()> {
         torch_threads: Some(i64::from(tch::get_num_threads())),
         device: Some(device_name(device)),
         gpu: crate::backend::gpu_description(device),
+        deterministic: crate::backend::deterministic().then_some(true),
         steerlab_version: Some(env!("CARGO_PKG_VERSION").to_string()),
     });
     let text = provenance.to_json();

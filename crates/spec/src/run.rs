@@ -111,6 +111,10 @@ pub struct Session {
     /// The GPU's model and driver (`nvidia-smi`), for a CUDA device; absent on the CPU.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub gpu: Option<String>,
+    /// `true` when the session ran under libtorch's deterministic mode (`--deterministic`);
+    /// absent otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub deterministic: Option<bool>,
     /// steerlab's version.
     #[serde(default)]
     pub steerlab_version: Option<String>,

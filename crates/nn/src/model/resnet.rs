@@ -296,7 +296,15 @@ impl ResNet18 {
         for b in &n.blocks {
             x = b.forward(&x, bn, kind);
         }
-        let features = x.adaptive_avg_pool2d([1, 1]).flatten(1, -1);
+        // The global average pool. Its CUDA backward (`adaptive_avg_pool2d`) has no
+        // deterministic kernel, so under libtorch's deterministic mode on a GPU it is the same
+        // mean computed as a reduction (whose backward is a broadcast); elsewhere the layer
+        // torchvision uses, for bit-identical CPU results.
+        let features = if xs.device().is_cuda() && crate::backend::deterministic() {
+            x.mean_dim([2i64, 3].as_slice(), false, None)
+        } else {
+            x.adaptive_avg_pool2d([1, 1]).flatten(1, -1)
+        };
         let out = linear_in(&n.fc, &features, kind);
         (features, out)
     }

@@ -71,6 +71,7 @@ use tch::{Device, Kind, Tensor};
 
 use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
+use crate::memory::guard;
 use crate::model::{INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH, SteeringModel, normalize_batch};
 
 pub use baseline::BaselineOf;
@@ -237,7 +238,10 @@ pub fn explain(
     }
     let xs = normalize_batch(&images_u8.to_device(model.device()));
     let frames: Vec<usize> = (0..size[0] as usize).collect();
-    explain_normalized(model, &xs, &frames, cfg).map_err(|e| relabel(e, cfg.method, None))
+    guard(model.device(), "saliency pass", cfg.batch, || {
+        explain_normalized(model, &xs, &frames, cfg)
+    })
+    .map_err(|e| relabel(e, cfg.method, None))
 }
 
 /// The saliency of dataset frames `frames` (in that order) with `cfg`, read
@@ -269,8 +273,10 @@ pub fn explain_frames(
     for chunk in frames.chunks(FRAMES_PER_CHUNK) {
         let items: Vec<BatchItem> = chunk.iter().map(|&i| BatchItem::plain(i)).collect();
         let batch = batcher.batch(dataset, &items)?;
-        let part = explain_normalized(model, &batch.images, chunk, cfg)
-            .map_err(|e| relabel(e, cfg.method, Some(chunk)))?;
+        let part = guard(model.device(), "saliency pass", cfg.batch, || {
+            explain_normalized(model, &batch.images, chunk, cfg)
+        })
+        .map_err(|e| relabel(e, cfg.method, Some(chunk)))?;
         parts.push(part);
     }
     Explanation::concat(parts)

@@ -308,6 +308,10 @@ fn provenance_section(
                     (Some(d), Some(g)) => Some(format!("{d} ({g})")),
                     (d, _) => d.clone(),
                 };
+                let device = match (device, s.deterministic) {
+                    (Some(d), Some(true)) => Some(format!("{d}, deterministic")),
+                    (d, _) => d,
+                };
                 let _ = writeln!(
                     h,
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
