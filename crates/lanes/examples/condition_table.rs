@@ -3,7 +3,8 @@
 //! lines detected and compared with the truth.
 //!
 //! `cargo run --release -p steerlab-lanes --example condition_table -- [FRAMES] [OUT_DIR] [MODE]`
-//! (defaults 300, `/tmp/lanes-conditions`, `fixed`; MODE `fixed` or `adaptive`).
+//! (defaults 300, `/tmp/lanes-conditions`, `fixed`; MODE `fixed` or `adaptive`);
+//! `CONDITIONS=clean,wet` limits the table to those presets.
 
 use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
 use steerlab_lanes::{
@@ -25,7 +26,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         ..LaneDetectorConfig::default()
     })?;
     let mut rows: Vec<ConditionAccuracy> = Vec::new();
-    for name in PRESETS {
+    // `CONDITIONS=clean,wet`: only those presets.
+    let only: Option<Vec<String>> = std::env::var("CONDITIONS")
+        .ok()
+        .map(|s| s.split(',').map(str::to_string).collect());
+    for name in PRESETS
+        .iter()
+        .filter(|n| only.as_ref().is_none_or(|o| o.iter().any(|x| x == *n)))
+    {
         let mut lanes = Vec::new();
         let mut truth = Vec::new();
         let mut groups = Vec::new();

@@ -6,23 +6,36 @@
 //! 1. **smooths more where the image is noisy**: the noise σ is estimated from the median
 //!    absolute horizontal difference of the ROI's luma (Immerkær-style MAD estimate); above
 //!    [`NOISY_SIGMA`] the luma is blurred with a 3×3 binomial kernel first;
-//! 2. **derives the thresholds from the frame**: the median `m` of the ROI's gradient
-//!    magnitude (σ = 1.4 blur, Sobel, L2, as Canny computes it) sets
+//! 2. **removes, row by row, what is wider than a painted line**: a white top-hat along each
+//!    row (the luma minus its grey-scale opening with a flat horizontal window of half-width
+//!    1.5 × the line's width + 3 px at that row, the pairing reach of item 5; J. Serra, *Image
+//!    Analysis and Mathematical Morphology*, 1982; the top-hat is one of the road-marking
+//!    extractors Veit et al. 2008 compare). Painted lines, narrower than the window, keep
+//!    their contrast; the boundaries of shadow bands across the road, patch borders and wide
+//!    bright blobs become flat. The reason is the shadows of sign gantries and poles: a far
+//!    dash lying on a band's boundary had its Canny edges turned horizontal by the luma step
+//!    (then dropped by item 6) or merged into the band's edge, and the side fell back to the
+//!    previous frame. Within 4 px (300 frames each, `examples/condition_table.rs`): shadows
+//!    88.3 → 96.7 %, patches 93.3 → 98.7 %, wet 72.3 → 78.0 %, clean 99.3 → 99.7 %, cracks
+//!    99.0 → 98.7 %, dusk 53.7 → 51.7 %; half-widths of 1 × the line's half-width + 1.5 px,
+//!    2 × and 4 × (+ 2 / 4 px) gave wet 70.7 / 65.7 / 69.3 % (shadows 98.0 / 96.7 / 96.3 %);
+//! 3. **derives the thresholds from the frame**: the median `m` of the ROI's gradient
+//!    magnitude of the top-hat image, on which Canny runs (σ = 1.4 blur, Sobel, L2, as Canny computes it) sets
 //!    `low = clamp(2.5 m, 6, 15)`, `high = 2.5 low` (the median-based rule of thumb of
 //!    automatic Canny, e.g. Fang et al. 2009; on the clean simulator `m` is ≈ 3–6, so the
 //!    thresholds stay near the paper's). The cap at the paper's 15 / 37.5 matters: on coarse
 //!    asphalt `m` is ≈ 12, and thresholds that rise with the texture lose the faint far dashes
 //!    of a dashed line (within 4 px on `grain`: 75 % uncapped, 97 % capped, 300 frames); the
 //!    texture's own edges are removed by the marking filters below instead;
-//! 3. **keeps only edges of painted-line-like structures**: a pixel is on a marking when it is
-//!    brighter than both its neighbours at ± `d` columns by a margin (the "dark–light–dark"
+//! 4. **keeps only edges of painted-line-like structures**: a pixel is on a marking when it is
+//!    (in the luma itself, not the top-hat) brighter than both its neighbours at ± `d` columns by a margin (the "dark–light–dark"
 //!    filter of road-marking extraction, Veit et al., ITSC 2008, with `d` the painted line's
 //!    width at that row plus 2 px), in luma or in "yellowness" (`V − U` of the YUV input, so
 //!    a yellow line stays a bar when glare washes out its luma); the margin is [`BAR_MARGIN_SIGMAS`] × the
 //!    frame's robust σ of the filter response (at least [`MIN_BAR_MARGIN`]). An edge pixel is
 //!    kept when a marking pixel lies within the line's half-width + 2 px on its row: dark
 //!    cracks, shadow and patch borders (steps, not bright bars) drop out;
-//! 4. **pairs the edges of a bar**: a painted line has a rising edge (dark → bright, going
+//! 5. **pairs the edges of a bar**: a painted line has a rising edge (dark → bright, going
 //!    right) and a falling edge at most its width apart; an edge pixel is kept only when an
 //!    edge pixel of the opposite polarity lies on its side of the bar within
 //!    1.5 × the line's width + 3 px on the same row (the paired-edge test of lane-marking
@@ -30,10 +43,10 @@
 //!    sky, pale patches, a glare sheen — have no partner edge close enough and drop out
 //!    (within 4 px on `wet`: 52 % → 67 %, clean 98.7 % → 99.3 %; it costs some shadowed
 //!    dashes, `shadows` 91 % → 88 %);
-//! 5. **keeps edges oriented towards the vanishing region**: the edge's direction (normal to
+//! 6. **keeps edges oriented towards the vanishing region**: the edge's direction (normal to
 //!    its gradient) extended to the horizon row must meet it within −20 … 120 % of the width
 //!    (transverse cracks, shadow bands and patch ends point elsewhere);
-//! 6. **drops short fragments**: 8-connected edge components with fewer than
+//! 7. **drops short fragments**: 8-connected edge components with fewer than
 //!    [`MIN_COMPONENT_PX`] pixels.
 //!
 //! The line fit, tracking and fallbacks that follow are those of the fixed mode.
@@ -43,7 +56,8 @@
 //! 64(2), 1996; T. Veit, J.-P. Tarel, P. Nicolle, P. Charbonnier, "Evaluation of road marking
 //! feature extraction", IEEE ITSC 2008; M. Fang, G. X. Yue, Q. C. Yu, "The study on an
 //! application of Otsu method in Canny operator", ISCSCT 2009; M. Aly, "Real time detection
-//! of lane markers in urban streets", IEEE IV 2008 (orientation and length filtering).
+//! of lane markers in urban streets", IEEE IV 2008 (orientation and length filtering);
+//! J. Serra, *Image Analysis and Mathematical Morphology*, Academic Press, 1982 (top-hat).
 
 use image::GrayImage;
 use serde::{Deserialize, Serialize};
@@ -154,7 +168,9 @@ pub(crate) fn adaptive_edges(
     } else {
         luma.to_vec()
     };
-    // 2. Thresholds from the median gradient magnitude inside the ROI.
+    // 2. Along each row, what is wider than a painted line goes: the white top-hat.
+    let src = row_tophat(&src, wu, hu, horizon_y);
+    // 3. Thresholds from the median gradient magnitude inside the ROI.
     let pb = blur_padded(&src, wu, hu);
     let pw = wu + 2;
     let at = |x: usize, y: usize| pb[(y + 1) * pw + x + 1] as i32;
@@ -179,7 +195,7 @@ pub(crate) fn adaptive_edges(
     let low = (2.5 * m).clamp(6.0, 15.0);
     let canny = CannyOptions::new(low, 2.5 * low);
     let edges = canny_luma(&src, w, h, &canny)?;
-    // 3. Marking pixels: dark–light–dark in luma or yellowness.
+    // 4. Marking pixels: dark–light–dark in luma or yellowness.
     let bar_d = |y: usize| -> usize {
         let v = (y as f32 + 0.5 - horizon_y).max(0.0);
         (2.0 * LINE_WIDTH_PER_V * v + 2.0).round() as usize
@@ -238,7 +254,7 @@ pub(crate) fn adaptive_edges(
             }
         })
         .collect();
-    // 3–5. Filter the edge pixels.
+    // 4–6. Filter the edge pixels.
     let mut keep = vec![0u8; wu * hu];
     let mut before = 0;
     for y in 0..hu {
@@ -277,7 +293,7 @@ pub(crate) fn adaptive_edges(
             keep[y * wu + x] = 255;
         }
     }
-    // 6. Short fragments.
+    // 7. Short fragments.
     drop_small_components(&mut keep, wu, hu, MIN_COMPONENT_PX);
     let after = keep.iter().filter(|&&p| p != 0).count();
     let stats = AdaptiveStats {
@@ -298,6 +314,27 @@ pub(crate) fn adaptive_edges(
 /// the horizon: 1.5 × its width ([`LINE_WIDTH_PER_V`] is the half-width) plus 3 px.
 fn pair_reach(v: f32) -> usize {
     (3.0 * LINE_WIDTH_PER_V * v.max(0.0) + 3.0).round() as usize
+}
+
+/// Row-wise white top-hat (Serra 1982): each pixel minus the grey-scale opening (erosion,
+/// then dilation) of its row with a flat window of half-width [`pair_reach`] at that row,
+/// wider than a painted line there (module docs, item 2).
+fn row_tophat(src: &[u8], w: usize, h: usize, horizon_y: f32) -> Vec<u8> {
+    let mut out = vec![0u8; w * h];
+    let mut ero = vec![0u8; w];
+    for y in 0..h {
+        let v = (y as f32 + 0.5 - horizon_y).max(0.0);
+        let r = pair_reach(v);
+        let row = &src[y * w..(y + 1) * w];
+        let window = |x: usize| x.saturating_sub(r)..=(x + r).min(w - 1);
+        for (x, e) in ero.iter_mut().enumerate() {
+            *e = *row[window(x)].iter().min().expect("non-empty");
+        }
+        for (x, (o, &p)) in out[y * w..(y + 1) * w].iter_mut().zip(row).enumerate() {
+            *o = p - *ero[window(x)].iter().max().expect("non-empty");
+        }
+    }
+    out
 }
 
 /// 3×3 binomial blur (1 2 1)² / 16, borders replicated.

@@ -25,6 +25,17 @@
 //!    the weighted robust cost by more than 40 (a wrong track, a lane change), at the first
 //!    frame of a sequence and after a gap in the frame indices
 //!    ([`LaneDetector::detect_dataset`]).
+//! 3. **Persistence of a restart** (adaptive mode only; the fixed mode, the paper's setting,
+//!    restarts as above). A restart must also explain the next 3 frames (`RESTART_LOOKAHEAD`)
+//!    better than the track it replaces: both are carried forward over those frames with the
+//!    prior alone (no restart) and the restart wins only when its summed robust cost there is
+//!    lower. Painted lines stay put in the image from frame to frame, while road-fixed clutter
+//!    streams towards the camera, so a fit to clutter (on the wet road, puddles reflecting the
+//!    sky) is not repeated in the following frames — the deferred-decision idea of
+//!    multiple-hypothesis tracking (D. B. Reid, "An algorithm for tracking multiple targets",
+//!    IEEE TAC 24(6), 1979) reduced to two hypotheses and a short window. Within 4 px on the
+//!    simulator's wet road 67.3 % → 72.3 %, other conditions unchanged (300 frames each,
+//!    `examples/condition_table.rs`).
 //!
 //! Rows where the line's outer edge has left the image through a side border are not fitted
 //! by the tracker (nor by the width estimate's refits): the inner edge alone would pull the
@@ -38,6 +49,7 @@
 //! fallbacks of [`crate::sequence`] (counted there), so tracking never turns a frame without
 //! edge support into a detection.
 
+use crate::adaptive::DetectionMode;
 use crate::detect::{LINE_WIDTH_PER_V, LaneDetector, MIN_FIT_V, assign, band_at, inliers};
 use crate::line::{LaneLine, MIN_V};
 
@@ -229,6 +241,12 @@ fn prior_chi2(mu: &[f64; 4], p: &State) -> f64 {
         .sum()
 }
 
+/// Frames after a restart over which it must explain the edges better than the track it
+/// replaces (adaptive mode; module docs, item 3). 1 to 12 gave the same accuracy on the
+/// condition table's runs.
+pub(crate) const RESTART_LOOKAHEAD: usize = 3;
+
+#[derive(Clone, Copy)]
 struct Fit {
     state: State,
     left_inliers: usize,
@@ -279,51 +297,79 @@ impl LaneDetector {
         let width = width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2)));
         let mut state: Option<State> = None;
         let mut out = Vec::with_capacity(frames.len());
-        for f in frames {
-            // Predict: the covariance grows by the process noise.
-            let prior = state.and_then(|s| {
-                let mut cov = invert(&s.info)?;
-                for (i, q) in Q_SIGMA.iter().enumerate() {
-                    cov[i][i] += q * q;
-                }
-                Some(State {
-                    mu: s.mu,
-                    info: invert(&cov)?,
-                })
-            });
-            // Candidates: the prior's lines and the frame's own first-pass lines, each refitted
-            // with the prior; and the first-pass lines refitted without it (a restart).
+        // Predict: the covariance grows by the process noise.
+        let predict = |s: Option<State>| -> Option<State> {
+            let s = s?;
+            let mut cov = invert(&s.info)?;
+            for (i, q) in Q_SIGMA.iter().enumerate() {
+                cov[i][i] += q * q;
+            }
+            Some(State {
+                mu: s.mu,
+                info: invert(&cov)?,
+            })
+        };
+        // With a prior: the prior's lines and the frame's own first-pass lines, each refitted
+        // with the prior; the one of lower robust cost plus prior χ².
+        let with_prior = |f: &FrameInput, p: State| -> Option<Fit> {
             let fresh_init = mu_of(f.left, f.right, width_k);
             let mut pick: Option<Fit> = None;
             let mut best_j = f64::INFINITY;
-            if let Some(p) = prior {
-                for init in [Some(p.mu), fresh_init].into_iter().flatten() {
-                    if let Some(fit) =
-                        self.fit_tracked(&f.pts, init, Some(p), width, hy, image_width)
-                    {
-                        let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, hy)
-                            + prior_chi2(&fit.state.mu, &p);
-                        if j < best_j {
-                            best_j = j;
-                            pick = Some(fit);
-                        }
+            for init in [Some(p.mu), fresh_init].into_iter().flatten() {
+                if let Some(fit) = self.fit_tracked(&f.pts, init, Some(p), width, hy, image_width) {
+                    let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, hy)
+                        + prior_chi2(&fit.state.mu, &p);
+                    if j < best_j {
+                        best_j = j;
+                        pick = Some(fit);
                     }
                 }
             }
-            if let Some(mu) = fresh_init {
-                if let Some(fit) = self.fit_tracked(&f.pts, mu, None, width, hy, image_width) {
-                    let restart = match (&pick, prior) {
-                        (Some(t), Some(_)) => {
-                            POINT_W
-                                * (fit_cost(&f.pts, &t.state.mu, hy)
-                                    - fit_cost(&f.pts, &fit.state.mu, hy))
-                                > RESTART_CHI2
-                        }
-                        _ => true,
-                    };
-                    if restart {
-                        pick = Some(fit);
+            pick
+        };
+        let lookahead = match self.config().mode {
+            DetectionMode::Fixed => 0,
+            DetectionMode::Adaptive => RESTART_LOOKAHEAD,
+        };
+        for (t, f) in frames.iter().enumerate() {
+            let prior = predict(state);
+            let mut pick: Option<Fit> = prior.and_then(|p| with_prior(f, p));
+            // A restart: the first-pass lines refitted without the prior.
+            let fresh = mu_of(f.left, f.right, width_k)
+                .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, hy, image_width));
+            if let Some(fit) = fresh {
+                let restart = match (&pick, prior) {
+                    (Some(t), Some(_)) => {
+                        POINT_W
+                            * (fit_cost(&f.pts, &t.state.mu, hy)
+                                - fit_cost(&f.pts, &fit.state.mu, hy))
+                            > RESTART_CHI2
                     }
+                    _ => true,
+                };
+                // The restart must also explain the next frames better than the track it
+                // replaces (adaptive mode).
+                let persists = match &pick {
+                    Some(old) if restart && lookahead > 0 => {
+                        let later = &frames[t + 1..(t + 1 + lookahead).min(frames.len())];
+                        let cost = |start: State| -> f64 {
+                            let mut s = Some(start);
+                            let mut sum = 0.0;
+                            for g in later {
+                                let p = predict(s);
+                                let next = p.and_then(|p| with_prior(g, p));
+                                let mu = next.map(|n| n.state.mu).or(p.map(|p| p.mu));
+                                sum += mu.map_or(0.0, |mu| fit_cost(&g.pts, &mu, hy));
+                                s = next.map(|n| n.state).or(p);
+                            }
+                            POINT_W * sum
+                        };
+                        later.is_empty() || cost(fit.state) < cost(old.state)
+                    }
+                    _ => true,
+                };
+                if restart && persists {
+                    pick = Some(fit);
                 }
             }
             let mut o = FrameOutput::default();

@@ -62,11 +62,14 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
 /// The per-condition targets as floors on 200 seeded frames per condition (within
 /// 4 px at the bottom row, both lines detected): the clean simulator ≥ 99 % in the paper's
 /// fixed mode (the study's) and in the adaptive mode; ≥ 95 % on grain and cracks in the
-/// adaptive mode. Patches, shadows and wet road do not reach 95 % (measured on these sets:
-/// patches 90.5 %, shadows 76.5 %, wet 19 %; docs/conventions.md has the larger table), so
-/// their floors are what the detector does now, to catch regressions. The lines the policy
-/// trusts are right (≥ 85 % within 4 px) everywhere but on the wet road, where puddles
-/// reflecting the sky make confident wrong lines (36 % on these sets: an open gap). Faded
+/// adaptive mode, and on patches since the row-wise top-hat of the adaptive mode (98.5 % on
+/// these sets, 90.5 % before). Shadows and the wet road do not reach 95 % on these sets
+/// (shadows 89.5 %, 80 % before the top-hat; wet 64.0 %, 25.5 % before it, 19 % before a
+/// tracker restart had to persist; docs/conventions.md has the larger table, where shadows
+/// reach 96.7 %), so their floors are what the detector does now, to catch regressions. The
+/// lines the policy trusts are right (≥ 85 % within 4 px) everywhere but on the wet road,
+/// where puddles reflecting the sky make confident wrong lines (82.0 % on these sets, 50.6 %
+/// before the top-hat: an open gap). Faded
 /// markings and glare lose lines, but the trusted ones are right. The table is printed (`cargo test -p steerlab-lanes --test conditions --
 /// --nocapture`).
 #[test]
@@ -76,9 +79,9 @@ fn per_condition_accuracy_floors() {
         ("clean", DetectionMode::Adaptive, 0.99),
         ("grain", DetectionMode::Adaptive, 0.95),
         ("cracks", DetectionMode::Adaptive, 0.95),
-        ("patches", DetectionMode::Adaptive, 0.88),
-        ("shadows", DetectionMode::Adaptive, 0.75),
-        ("wet", DetectionMode::Adaptive, 0.15),
+        ("patches", DetectionMode::Adaptive, 0.95),
+        ("shadows", DetectionMode::Adaptive, 0.85),
+        ("wet", DetectionMode::Adaptive, 0.58),
     ];
     let mut rows = Vec::new();
     for (preset, mode, floor) in cases {
@@ -101,7 +104,7 @@ fn per_condition_accuracy_floors() {
         assert!(w >= *floor, "{}: within 4 px {w} < {floor}", r.condition);
         // Trusted lines are right, but for the wet road's (see above).
         let trusted_floor = if r.condition.starts_with("wet") {
-            0.3
+            0.45
         } else {
             0.85
         };
