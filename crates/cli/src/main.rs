@@ -30,7 +30,8 @@ struct Cli {
     /// (CUBLAS_WORKSPACE_CONFIG, unless set). For bit-identical GPU runs and resumptions, at a
     /// speed cost; CPU training is reproducible without it. Recorded in provenance.json, and
     /// passed on to an experiment's jobs.
-    #[arg(long, global = true, env = "STEERLAB_DETERMINISTIC")]
+    #[arg(long, global = true, env = "STEERLAB_DETERMINISTIC",
+          value_parser = clap::builder::BoolishValueParser::new())]
     deterministic: bool,
     #[command(subcommand)]
     command: Command,

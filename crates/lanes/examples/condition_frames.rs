@@ -7,12 +7,12 @@
 //! `/tmp/lanes-frames`, 8; DOMAIN `right-hand` or `left-hand`). The run is the one
 //! `condition_table` caches in DATA_DIR (simulated there when missing).
 
-use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_data::SteerDataset;
 use steerlab_lanes::overlay::{render_overlay, save_png, tile};
 use steerlab_lanes::{
     CannyOptions, DetectionMode, LaneDetector, LaneDetectorConfig, SideLine, canny_luma,
 };
-use steerlab_sim::{Conditions, Domain, SimConfig, synth_to_steer};
+use steerlab_sim::{Conditions, Domain, SimConfig, synth_config_steer};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -34,13 +34,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             conditions: Conditions::preset(&name).ok_or("unknown preset")?,
             ..SimConfig::default()
         };
-        synth_to_steer(
-            &cfg,
-            &path,
-            &PreprocessConfig::default(),
-            &SplitOptions::default(),
-            &|_| {},
-        )?;
+        synth_config_steer(&cfg, &path)?;
     }
     let ds = SteerDataset::open(&path)?;
     let det = LaneDetector::new(LaneDetectorConfig {

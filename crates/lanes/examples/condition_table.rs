@@ -6,12 +6,12 @@
 //! (defaults 300, `/tmp/lanes-conditions`, `fixed`; MODE `fixed` or `adaptive`);
 //! `CONDITIONS=clean,wet` limits the table to those presets.
 
-use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_data::SteerDataset;
 use steerlab_lanes::{
     ConditionAccuracy, DetectionMode, LaneDetector, LaneDetectorConfig, TrustPolicy,
     condition_table, lane_accuracy_by_group,
 };
-use steerlab_sim::{Conditions, Domain, PRESETS, SimConfig, synth_to_steer};
+use steerlab_sim::{Conditions, Domain, PRESETS, SimConfig, synth_config_steer};
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().collect();
@@ -48,13 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                     conditions: Conditions::preset(name).expect("a preset"),
                     ..SimConfig::default()
                 };
-                synth_to_steer(
-                    &cfg,
-                    &path,
-                    &PreprocessConfig::default(),
-                    &SplitOptions::default(),
-                    &|_| {},
-                )?;
+                synth_config_steer(&cfg, &path)?;
             }
             let ds = SteerDataset::open(&path)?;
             let idx: Vec<usize> = (0..ds.len()).collect();

@@ -16,15 +16,30 @@
 //!    enters each fit as a soft constraint with σ = 0.5 px at the bottom row.
 //! 2. **Temporal prior.** A linear Kalman filter on the fit's parameters `(c, a, k_L, k_R)`:
 //!    the previous frame's estimate with its covariance (the inverse of its normal matrix, an
-//!    edge pixel weighing 1 / 1.5²), widened by a random-walk process noise per frame
-//!    (σ = 0.3 px, 1.5 px², 0.02, 0.02), is a Gaussian prior of the current fit. Two fits with
-//!    that prior are tried, one started from the predicted lines and one from the frame's own
+//!    edge pixel weighing 1 / 1.5²), widened by a random-walk process noise per frame (σ = 0.3
+//!    px, 1.5 px², 0.02, 0.02), is a Gaussian prior of the current fit. Two fits with that
+//!    prior are tried, one started from the predicted lines and one from the frame's own
 //!    first-pass lines; the one with the lower robust cost (squared distance of each edge pixel
-//!    beyond the painted line's half-width to the nearer line, truncated at 2 px) plus prior
-//!    χ² wins. The filter restarts from the frame's own fit without the prior when that lowers
-//!    the weighted robust cost by more than 40 (a wrong track, a lane change), at the first
-//!    frame of a sequence and after a gap in the frame indices
-//!    ([`LaneDetector::detect_dataset`]).
+//!    beyond the painted line's half-width to the nearer line, truncated at 2 px) plus prior χ²
+//!    wins. In the adaptive mode the process noise is half that (σ = 0.15 px, 0.75 px², 0.01,
+//!    0.01; `Q_SIGMA_ADAPTIVE`): on the simulator's roads the truth's own change per frame is ≈
+//!    0.1 px in `c`, ≤ 0.3 px² in `a` and ≈ 0.005 in `k` (a model fit of the truth lines of the
+//!    condition runs), so the paper-mode values let a frame whose only edges near the lines are
+//!    puddle outlines shift the whole pair by 10–20 px at the bottom row for a frame or two
+//!    (seed 32 frames 11–13, 35–36, 52–57 of the wet road, the width right but both slopes off
+//!    by ≈ 0.2). The process noise of a random-walk model is the filter's statement of how fast
+//!    the state moves (Y. Bar-Shalom, X. R. Li, T. Kirubarajan, *Estimation with Applications
+//!    to Tracking and Navigation*, Wiley 2001, ch. 6). Within 4 px (300 frames each,
+//!    `examples/condition_table.rs`): wet 78.0 → 81.7 %, shadows 96.7 → 97.3 %, patches 98.7 →
+//!    99.0 %, faded 48.0 → 49.0 %, dusk 51.7 → 52.0 %, all 59.3 → 62.7 %, clean, grain, cracks,
+//!    glare unchanged. Tried: the paper's values with a quarter in `k` (0.005) gave wet 81.0 %
+//!    but clean 97.7 %, with half in `k` only 79.7 %; twice the paper's values wet 66.3 %; a
+//!    third in `c` and `a`, half in `k` (0.1, 0.5, 0.01, 0.01) 83.0 % (not taken: a close call,
+//!    within the run's variation). On the test's seeds (`tests/conditions.rs`) wet 64.0 → 69.0
+//!    %, but the frames still wrong are wrong by more (bottom-row p95 39 → 48 px). The filter
+//!    restarts from the frame's own fit without the prior when that lowers the weighted robust
+//!    cost by more than 40 (a wrong track, a lane change), at the first frame of a sequence and
+//!    after a gap in the frame indices ([`LaneDetector::detect_dataset`]).
 //! 3. **Persistence of a restart** (adaptive mode only; the fixed mode, the paper's setting,
 //!    restarts as above). A restart must also explain the next 3 frames (`RESTART_LOOKAHEAD`)
 //!    better than the track it replaces: both are carried forward over those frames with the
@@ -59,6 +74,8 @@ pub(crate) const STRONG_INLIERS: usize = 40;
 pub(crate) const WIDTH_SIGMA_PX: f64 = 0.5;
 /// Random-walk process noise per frame of `(c, a, k_L, k_R)`: px, px², px/row, px/row.
 pub(crate) const Q_SIGMA: [f64; 4] = [0.3, 1.5, 0.02, 0.02];
+/// The adaptive mode's process noise: half of [`Q_SIGMA`] (module docs, item 2).
+pub(crate) const Q_SIGMA_ADAPTIVE: [f64; 4] = [0.15, 0.75, 0.01, 0.01];
 /// Standard deviation of one edge pixel around the line, px (neighbouring edge pixels are
 /// correlated, so this is larger than the pixel noise).
 const POINT_SIGMA: f64 = 1.5;
@@ -297,11 +314,15 @@ impl LaneDetector {
         let width = width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2)));
         let mut state: Option<State> = None;
         let mut out = Vec::with_capacity(frames.len());
+        let q_sigma = match self.config().mode {
+            DetectionMode::Fixed => Q_SIGMA,
+            DetectionMode::Adaptive => Q_SIGMA_ADAPTIVE,
+        };
         // Predict: the covariance grows by the process noise.
         let predict = |s: Option<State>| -> Option<State> {
             let s = s?;
             let mut cov = invert(&s.info)?;
-            for (i, q) in Q_SIGMA.iter().enumerate() {
+            for (i, q) in q_sigma.iter().enumerate() {
                 cov[i][i] += q * q;
             }
             Some(State {

@@ -2,12 +2,12 @@
 //! sets (the full table is `examples/condition_table.rs` and the `lanes_conditions` bench),
 //! frames with no markings, uniform and saturated frames, frames smaller than the ROI assumes.
 
-use steerlab_data::{PreprocessConfig, SplitOptions, SteerDataset};
+use steerlab_data::SteerDataset;
 use steerlab_lanes::{
     ConditionAccuracy, DetectionMode, LaneDetector, LaneDetectorConfig, LineSource, TrustPolicy,
     condition_table, lane_accuracy_by_group,
 };
-use steerlab_sim::{Conditions, Domain, SimConfig, synth_to_steer};
+use steerlab_sim::{Conditions, Domain, SimConfig, synth_config_steer};
 
 fn detector(mode: DetectionMode) -> LaneDetector {
     LaneDetector::new(LaneDetectorConfig {
@@ -31,14 +31,7 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
             conditions: Conditions::preset(preset).unwrap(),
             ..SimConfig::default()
         };
-        synth_to_steer(
-            &cfg,
-            &path,
-            &PreprocessConfig::default(),
-            &SplitOptions::default(),
-            &|_| {},
-        )
-        .unwrap();
+        synth_config_steer(&cfg, &path).unwrap();
         let ds = SteerDataset::open(&path).unwrap();
         let idx: Vec<usize> = (0..ds.len()).collect();
         let s = det.detect_dataset(&ds, &idx).unwrap();
@@ -64,12 +57,13 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
 /// fixed mode (the study's) and in the adaptive mode; ≥ 95 % on grain and cracks in the
 /// adaptive mode, and on patches since the row-wise top-hat of the adaptive mode (98.5 % on
 /// these sets, 90.5 % before). Shadows and the wet road do not reach 95 % on these sets
-/// (shadows 89.5 %, 80 % before the top-hat; wet 64.0 %, 25.5 % before it, 19 % before a
-/// tracker restart had to persist; docs/conventions.md has the larger table, where shadows
+/// (shadows 92.0 %, 89.5 % before the adaptive mode's halved process noise, 80 % before the
+/// top-hat; wet 69.0 %, 64.0 % before the halved noise, 25.5 % before the top-hat, 19 % before
+/// a tracker restart had to persist; docs/conventions.md has the larger table, where shadows
 /// reach 96.7 %), so their floors are what the detector does now, to catch regressions. The
 /// lines the policy trusts are right (≥ 85 % within 4 px) everywhere but on the wet road,
-/// where puddles reflecting the sky make confident wrong lines (82.0 % on these sets, 50.6 %
-/// before the top-hat: an open gap). Faded
+/// where puddles reflecting the sky make confident wrong lines (80.7 % on these sets, 82.0 %
+/// before the halved process noise, 50.6 % before the top-hat: an open gap). Faded
 /// markings and glare lose lines, but the trusted ones are right. The table is printed (`cargo test -p steerlab-lanes --test conditions --
 /// --nocapture`).
 #[test]
@@ -80,8 +74,8 @@ fn per_condition_accuracy_floors() {
         ("grain", DetectionMode::Adaptive, 0.95),
         ("cracks", DetectionMode::Adaptive, 0.95),
         ("patches", DetectionMode::Adaptive, 0.95),
-        ("shadows", DetectionMode::Adaptive, 0.85),
-        ("wet", DetectionMode::Adaptive, 0.58),
+        ("shadows", DetectionMode::Adaptive, 0.89),
+        ("wet", DetectionMode::Adaptive, 0.65),
     ];
     let mut rows = Vec::new();
     for (preset, mode, floor) in cases {

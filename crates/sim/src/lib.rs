@@ -778,14 +778,22 @@ pub fn synth_steer(
     frames: usize,
     out: &Path,
 ) -> Result<SynthSummary, SimError> {
-    let cfg = SimConfig {
-        domain,
-        seed,
-        frames,
-        ..SimConfig::default()
-    };
+    synth_config_steer(
+        &SimConfig {
+            domain,
+            seed,
+            frames,
+            ..SimConfig::default()
+        },
+        out,
+    )
+}
+
+/// [`synth_to_steer`] of `cfg` (e.g. with road conditions) with the default preprocessing and
+/// time-block splits, no progress callback: [`synth_steer`] for any configuration.
+pub fn synth_config_steer(cfg: &SimConfig, out: &Path) -> Result<SynthSummary, SimError> {
     synth_to_steer(
-        &cfg,
+        cfg,
         out,
         &PreprocessConfig::default(),
         &SplitOptions::default(),
