@@ -9,7 +9,8 @@
 # bench's peer environment, which it creates from PyPI on first use).
 #
 #   scripts/gpu-check.sh [OUT_DIR]      # default: $OUT, else /tmp/steerlab-gpu-check
-#   GPU_CHECK_DEVICE=cpu scripts/gpu-check.sh   # the same steps on the CPU (tests the script)
+#   GPU_CHECK_DEVICE=cpu GPU_CHECK_FRAMES=400 scripts/gpu-check.sh   # the same steps on the
+#                                       # CPU, on less data (how the script itself is tested)
 #
 # Everything it measured is in OUT_DIR/summary.txt (and printed); the runs stay in OUT_DIR.
 # Exit status 1 when a check fails (CUDA unavailable, predictions differ by more than
@@ -52,7 +53,8 @@ bin=${CARGO_TARGET_DIR:-$root/target}/release/steerlab
 say "NEEDED: $(readelf -d "$bin" | grep -o 'libtorch[_a-z]*\.so' | sort -u | tr '\n' ' ')"
 
 say "== data"
-timed synth-us "$bin" -q synth --domain right-hand --frames 1200 --seed 7 --out "$out/us.steer"
+timed synth-us "$bin" -q synth --domain right-hand --frames "${GPU_CHECK_FRAMES:-1200}" --seed 7 \
+    --out "$out/us.steer"
 
 say "== training on the GPU (one epoch)"
 for arch in pilotnet resnet18; do
@@ -65,7 +67,7 @@ done
 
 say "== CPU vs GPU predictions of the same weights"
 for arch in pilotnet resnet18; do
-    for d in "$dev" cpu; do
+    for d in $(printf '%s\n' "$dev" cpu | sort -u); do
         timed "eval-$arch-$d" "$bin" -q eval --model "$out/$arch" --data "$out/us.steer" \
             --split val --device "$d" --out "$out/eval-$arch-$d/eval.json"
     done
