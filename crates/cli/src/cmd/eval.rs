@@ -49,7 +49,13 @@ pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
         .with_context(|| format!("evaluating {} on {}", a.model.display(), a.data.display()))?;
     let out = a.out.unwrap_or_else(|| a.model.join("eval.json"));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::create_dir_all(dir).with_context(|| {
+            format!(
+                "creating {}, the folder of {}",
+                dir.display(),
+                out.display()
+            )
+        })?;
     }
     report
         .write_json(&out)
