@@ -77,20 +77,11 @@ fn main() -> ExitCode {
     if let Some(n) = cli.threads {
         tch::set_num_threads(n);
     }
-    if cli.deterministic {
-        let (var, value) = steerlab_nn::backend::CUBLAS_WORKSPACE_CONFIG;
-        if std::env::var_os(var).is_none() {
-            // SAFETY: still single-threaded here (no job, no progress bar, no libtorch pool
-            // has started), and cuBLAS reads the variable when CUDA first creates a handle.
-            #[allow(unsafe_code)]
-            unsafe {
-                std::env::set_var(var, value)
-            };
-        }
-        if let Err(e) = steerlab_nn::backend::set_deterministic(true) {
-            eprintln!("error: --deterministic: {e}");
-            return ExitCode::FAILURE;
-        }
+    if cli.deterministic
+        && let Err(e) = steerlab_nn::backend::enable_deterministic()
+    {
+        eprintln!("error: --deterministic: {e}");
+        return ExitCode::FAILURE;
     }
     let result = match cli.command {
         Command::Synth(a) => cmd::synth::run(a, &ui),
@@ -116,57 +107,8 @@ fn main() -> ExitCode {
             }) {
                 return ExitCode::SUCCESS;
             }
-            eprintln!("error: {}", error_text(&e));
+            eprintln!("error: {}", steerlab_spec::error::chain_text(e.as_ref()));
             ExitCode::FAILURE
         }
-    }
-}
-
-/// The error and its causes joined by ": " (as `{:#}` does), leaving out a cause whose text
-/// the message already ends with: an error that prints its source in its own message (an I/O
-/// error's, e.g.) would otherwise repeat it.
-fn error_text(e: &anyhow::Error) -> String {
-    let mut text = String::new();
-    for cause in e.chain() {
-        let c = cause.to_string();
-        if text.ends_with(&c) {
-            continue;
-        }
-        if !text.is_empty() {
-            text.push_str(": ");
-        }
-        text.push_str(&c);
-    }
-    text
-}
-
-#[cfg(test)]
-mod tests {
-    use super::error_text;
-
-    #[test]
-    fn a_cause_the_message_already_ends_with_is_not_repeated() {
-        let io = std::io::Error::new(std::io::ErrorKind::NotFound, "creating the temporary file");
-        /// An error that prints its source in its own message, as the libraries' I/O
-        /// errors do.
-        #[derive(Debug)]
-        struct Io(std::io::Error);
-        impl std::fmt::Display for Io {
-            fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-                write!(f, "out.json: {}", self.0)
-            }
-        }
-        impl std::error::Error for Io {
-            fn source(&self) -> Option<&(dyn std::error::Error + 'static)> {
-                Some(&self.0)
-            }
-        }
-        let e = anyhow::Error::new(Io(io)).context("writing out.json");
-        assert_eq!(
-            error_text(&e),
-            "writing out.json: out.json: creating the temporary file"
-        );
-        let plain = anyhow::anyhow!("bad value 3").context("reading cfg.toml, line 2");
-        assert_eq!(error_text(&plain), "reading cfg.toml, line 2: bad value 3");
     }
 }

@@ -50,19 +50,30 @@ pub fn gpu_description(device: tch::Device) -> Option<String> {
     let tch::Device::Cuda(n) = device else {
         return None;
     };
+    let line = nvidia_smi_query(n, "name,driver_version", false)?;
+    let (name, driver) = line.rsplit_once(',')?;
+    Some(format!("{}, driver {}", name.trim(), driver.trim()))
+}
+
+/// The first line of `nvidia-smi --query-gpu=FIELDS --format=csv,noheader[,nounits] --id=N`,
+/// trimmed; `None` where `nvidia-smi` is missing or fails.
+pub(crate) fn nvidia_smi_query(n: usize, fields: &str, no_units: bool) -> Option<String> {
+    let format = if no_units {
+        "--format=csv,noheader,nounits"
+    } else {
+        "--format=csv,noheader"
+    };
     let out = std::process::Command::new("nvidia-smi")
         .args([
-            "--query-gpu=name,driver_version",
-            "--format=csv,noheader",
+            &format!("--query-gpu={fields}"),
+            format,
             &format!("--id={n}"),
         ])
         .output()
         .ok()
         .filter(|o| o.status.success())?;
     let text = String::from_utf8_lossy(&out.stdout);
-    let line = text.lines().next()?.trim();
-    let (name, driver) = line.rsplit_once(',')?;
-    Some(format!("{}, driver {}", name.trim(), driver.trim()))
+    Some(text.lines().next()?.trim().to_string())
 }
 
 // The C++ shim `cpp/determinism.cpp`, compiled by build.rs against libtorch's headers.
@@ -110,6 +121,23 @@ pub fn set_deterministic(on: bool) -> Result<(), String> {
         let _ = on;
         Err("this build has no determinism switch (libtorch's headers were not found)".into())
     }
+}
+
+/// `--deterministic` for this process: [`CUBLAS_WORKSPACE_CONFIG`] in the environment (unless
+/// the user set it), then [`set_deterministic`]. Call it at the start of `main`, before any
+/// thread is started and before the first CUDA call (cuBLAS reads the variable when CUDA
+/// first creates a handle).
+pub fn enable_deterministic() -> Result<(), String> {
+    let (var, value) = CUBLAS_WORKSPACE_CONFIG;
+    if std::env::var_os(var).is_none() {
+        // SAFETY: documented precondition: no other thread exists yet to read the
+        // environment concurrently.
+        #[allow(unsafe_code)]
+        unsafe {
+            std::env::set_var(var, value)
+        };
+    }
+    set_deterministic(true)
 }
 
 /// Whether libtorch's deterministic mode ([`set_deterministic`]) is on in this process (read

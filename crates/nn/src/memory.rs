@@ -107,17 +107,8 @@ fn meminfo_free_bytes(meminfo: &str) -> Option<(u64, u64)> {
 
 /// Free and total MiB of GPU `n` from `nvidia-smi`.
 fn cuda_free_mib(n: usize) -> Option<(u64, u64)> {
-    let out = std::process::Command::new("nvidia-smi")
-        .args([
-            "--query-gpu=memory.free,memory.total",
-            "--format=csv,noheader,nounits",
-            &format!("--id={n}"),
-        ])
-        .output()
-        .ok()
-        .filter(|o| o.status.success())?;
-    let text = String::from_utf8_lossy(&out.stdout);
-    let (free, total) = text.lines().next()?.split_once(',')?;
+    let line = crate::backend::nvidia_smi_query(n, "memory.free,memory.total", true)?;
+    let (free, total) = line.split_once(',')?;
     Some((free.trim().parse().ok()?, total.trim().parse().ok()?))
 }
 
