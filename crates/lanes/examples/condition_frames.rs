@@ -23,6 +23,10 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let data = std::path::PathBuf::from(args.get(5).map_or("/tmp/lanes-cond", |s| s.as_str()));
     let out = std::path::PathBuf::from(args.get(6).map_or("/tmp/lanes-frames", |s| s.as_str()));
     let n_over: usize = args.get(7).map_or(Ok(8), |s| s.parse())?;
+    // `SHOW=12,13`: overlays of those frames instead of the first failing ones.
+    let show: Option<Vec<usize>> = std::env::var("SHOW")
+        .ok()
+        .map(|s| s.split(',').filter_map(|x| x.parse().ok()).collect());
     std::fs::create_dir_all(&data)?;
     std::fs::create_dir_all(&out)?;
     let path = data.join(format!("{name}-{domain}-{seed}-{frames}.steer"));
@@ -59,8 +63,19 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let lanes = &s.lanes[k];
         let (el, er) = (err(&lanes.left, &t.left), err(&lanes.right, &t.right));
         let ok = el.is_some_and(|e| e <= 4.0) && er.is_some_and(|e| e <= 4.0);
+        if std::env::var("SIGNED").is_ok() {
+            let tx = |p: &[[f32; 2]]| steerlab_lanes::line::polyline_x_at(p, bottom);
+            let lx = |s: &SideLine| s.line.map(|l| l.x_at(bottom));
+            println!(
+                "frame {i:4}: truth L {:?} R {:?} tracked L {:?} R {:?}",
+                tx(&t.left),
+                tx(&t.right),
+                lx(&lanes.left),
+                lx(&lanes.right)
+            );
+        }
         good += usize::from(ok);
-        if ok {
+        if ok && !show.as_ref().is_some_and(|v| v.contains(&i)) {
             continue;
         }
         let (d, single) = det.detect_image_yuv(ds.image(i), w, h)?;
@@ -78,7 +93,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             fmt(sl),
             fmt(sr)
         );
-        if shown < n_over {
+        let picked = show.as_ref().map_or(shown < n_over, |v| v.contains(&i));
+        if picked {
             shown += 1;
             let rgb = steerlab_data::preprocess::yuv_planar_to_image(ds.image(i), w, h);
             let roi = &det.config().roi;

@@ -4,7 +4,8 @@
 //!
 //! `cargo run --release -p steerlab-lanes --example condition_table -- [FRAMES] [OUT_DIR] [MODE]`
 //! (defaults 300, `/tmp/lanes-conditions`, `fixed`; MODE `fixed` or `adaptive`);
-//! `CONDITIONS=clean,wet` limits the table to those presets.
+//! `CONDITIONS=clean,wet` limits the table to those presets, `SEEDS=41,42` sets the two runs'
+//! seeds (right-hand, left-hand; default 31, 32).
 
 use steerlab_data::SteerDataset;
 use steerlab_lanes::{
@@ -25,6 +26,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         mode,
         ..LaneDetectorConfig::default()
     })?;
+    // `SEEDS=41,42`: the right-hand and left-hand runs' seeds (default 31, 32; the floors of
+    // `tests/conditions.rs` use 41, 42 at 100 frames).
+    let seeds: (u64, u64) = match std::env::var("SEEDS") {
+        Ok(v) => {
+            let (a, b) = v.split_once(',').ok_or("SEEDS=RIGHT,LEFT")?;
+            (a.trim().parse()?, b.trim().parse()?)
+        }
+        Err(_) => (31, 32),
+    };
     let mut rows: Vec<ConditionAccuracy> = Vec::new();
     // `CONDITIONS=clean,wet`: only those presets.
     let only: Option<Vec<String>> = std::env::var("CONDITIONS")
@@ -38,7 +48,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         let mut truth = Vec::new();
         let mut groups = Vec::new();
         let mut conf = Vec::new();
-        for (domain, seed) in [(Domain::RightHand, 31u64), (Domain::LeftHand, 32)] {
+        for (domain, seed) in [(Domain::RightHand, seeds.0), (Domain::LeftHand, seeds.1)] {
             let path = out.join(format!("{name}-{domain}-{seed}-{frames}.steer"));
             if !path.exists() {
                 let cfg = SimConfig {

@@ -21,10 +21,14 @@
 //!    prior are tried, one started from the predicted lines and one from the frame's own
 //!    first-pass lines; the one with the lower robust cost (squared distance of each edge pixel
 //!    beyond the painted line's half-width to the nearer line, truncated at 2 px) plus prior χ²
-//!    wins. In the adaptive mode the process noise is half that (σ = 0.15 px, 0.75 px², 0.01,
-//!    0.01; `Q_SIGMA_ADAPTIVE`): on the simulator's roads the truth's own change per frame is ≈
-//!    0.1 px in `c`, ≤ 0.3 px² in `a` and ≈ 0.005 in `k` (a model fit of the truth lines of the
-//!    condition runs), so the paper-mode values let a frame whose only edges near the lines are
+//!    wins. In the adaptive mode the process noise is about a quarter of that (σ = 0.07 px,
+//!    0.4 px², 0.005, 0.005; `Q_SIGMA_ADAPTIVE`), the truth's own change per frame on the
+//!    simulator's roads: ≈ 0.1 px in `c`, ≤ 0.3 px² in `a` and ≈ 0.005 in `k` (a model fit of
+//!    the truth lines of the condition runs). It was half the paper mode's (0.15, 0.75, 0.01,
+//!    0.01) before the smoother of item 4; with it, within 4 px on the wet road went 85.7 →
+//!    93.7 % (0.1, 0.5, 0.0075: 88.0 %; 0.05, 0.3, 0.0035: 93.0 %; 0.035, 0.2, 0.0025: 94.3 %,
+//!    the trusted share falling as the noise shrinks; 300 frames each). Halving the paper
+//!    mode's values, before the smoother: the paper-mode values let a frame whose only edges near the lines are
 //!    puddle outlines shift the whole pair by 10–20 px at the bottom row for a frame or two
 //!    (seed 32 frames 11–13, 35–36, 52–57 of the wet road, the width right but both slopes off
 //!    by ≈ 0.2). The process noise of a random-walk model is the filter's statement of how fast
@@ -51,6 +55,25 @@
 //!    IEEE TAC 24(6), 1979) reduced to two hypotheses and a short window. Within 4 px on the
 //!    simulator's wet road 67.3 % → 72.3 %, other conditions unchanged (300 frames each,
 //!    `examples/condition_table.rs`).
+//! 4. **Smoothing** (adaptive mode only). A split is processed as a whole, so each frame's
+//!    estimate can use the frames after it too: a Rauch–Tung–Striebel smoother runs backwards
+//!    over the filtered states (H. E. Rauch, F. Tung, C. T. Striebel, "Maximum likelihood
+//!    estimates of linear dynamic systems", AIAA J. 3(8), 1965; Bar-Shalom et al. 2001, ch.
+//!    8): `x_s(t) = x_f(t) + C (x_s(t+1) − x_p(t+1))` with gain `C = P_f(t) P_p(t+1)⁻¹`. A
+//!    restart ends a segment (no smoothing across it). The detection test (edge pixels of the
+//!    frame within the band) and the crossing test are applied to the smoothed lines. On the
+//!    wet road a frame whose edges are a dash or none and puddle outlines no longer drags the
+//!    lines for the frames after it: within 4 px 81.7 → 85.7 % at the process noise of that
+//!    time, bottom-row error mean 1.99 → 1.61 px; shadows 97.3 → 98.0 %; the clean road's mean
+//!    error 0.49 → 0.29 px (300 frames each).
+//! 5. **Both directions** (adaptive mode only). A track that starts on clutter is wrong until
+//!    a restart, and the smoother cannot reach across the restart, so the split is also
+//!    tracked in reverse time order (filter, persistence test and smoother alike). Per frame
+//!    the direction whose smoothed states have the lower robust cost over the frames within
+//!    `MERGE_WINDOW` (4) of it, where both have a state, is taken, with its own prior. In the
+//!    forward pass the first 9 frames of the test's right-hand wet run (seed 41) were 45–99
+//!    px off; tracked backwards all 9 are within 4 px. Within 4 px on the wet road, on the
+//!    test's seeds (200 frames): 77.5 → 92.5 %; on the table's (300 frames) 93.7 → 93.3 %.
 //!
 //! Rows where the line's outer edge has left the image through a side border are not fitted
 //! by the tracker (nor by the width estimate's refits): the inner edge alone would pull the
@@ -75,7 +98,7 @@ pub(crate) const WIDTH_SIGMA_PX: f64 = 0.5;
 /// Random-walk process noise per frame of `(c, a, k_L, k_R)`: px, px², px/row, px/row.
 pub(crate) const Q_SIGMA: [f64; 4] = [0.3, 1.5, 0.02, 0.02];
 /// The adaptive mode's process noise: half of [`Q_SIGMA`] (module docs, item 2).
-pub(crate) const Q_SIGMA_ADAPTIVE: [f64; 4] = [0.15, 0.75, 0.01, 0.01];
+pub(crate) const Q_SIGMA_ADAPTIVE: [f64; 4] = [0.07, 0.4, 0.005, 0.005];
 /// Standard deviation of one edge pixel around the line, px (neighbouring edge pixels are
 /// correlated, so this is larger than the pixel noise).
 const POINT_SIGMA: f64 = 1.5;
@@ -250,6 +273,65 @@ pub(crate) fn inside_rows(pts: Vec<[f32; 2]>, line: &LaneLine, width: f32) -> Ve
         .collect()
 }
 
+fn mat_mul(a: &Mat4, b: &Mat4) -> Mat4 {
+    let mut out = [[0.0; 4]; 4];
+    for (i, row) in out.iter_mut().enumerate() {
+        for (j, v) in row.iter_mut().enumerate() {
+            *v = (0..4).map(|k| a[i][k] * b[k][j]).sum();
+        }
+    }
+    out
+}
+
+/// Rauch–Tung–Striebel smoothing of a random-walk track (module docs, item 4): `filtered[t]`
+/// is frame `t`'s filtered state, `predicted[t]` its prediction from frame `t − 1` (the
+/// filtered state with the process noise added) and `linked[t]` whether frame `t`'s state
+/// was derived from that prediction (no restart). A restart or a frame without state ends a
+/// segment: the smoothed state of the frame before it is its filtered one.
+fn rts_smooth(
+    filtered: &[Option<State>],
+    predicted: &[Option<State>],
+    linked: &[bool],
+) -> Vec<Option<State>> {
+    let mut smoothed = filtered.to_vec();
+    for t in (0..filtered.len().saturating_sub(1)).rev() {
+        if !linked[t + 1] {
+            continue;
+        }
+        let (Some(f), Some(p), Some(s)) = (filtered[t], predicted[t + 1], smoothed[t + 1]) else {
+            continue;
+        };
+        let Some(pf) = invert(&f.info) else { continue };
+        let Some(pp) = invert(&p.info) else { continue };
+        let Some(ps) = invert(&s.info) else { continue };
+        // Gain C = P_f P_p⁻¹ (P_p⁻¹ is the prediction's information matrix).
+        let gain = mat_mul(&pf, &p.info);
+        let mut mu = f.mu;
+        for (i, m) in mu.iter_mut().enumerate() {
+            *m += (0..4)
+                .map(|j| gain[i][j] * (s.mu[j] - p.mu[j]))
+                .sum::<f64>();
+        }
+        let mut d = [[0.0; 4]; 4];
+        for i in 0..4 {
+            for j in 0..4 {
+                d[i][j] = ps[i][j] - pp[i][j];
+            }
+        }
+        let gd = mat_mul(&gain, &d);
+        let mut cov = pf;
+        for i in 0..4 {
+            for j in 0..4 {
+                cov[i][j] += (0..4).map(|k| gd[i][k] * gain[j][k]).sum::<f64>();
+            }
+        }
+        if let Some(info) = invert(&cov) {
+            smoothed[t] = Some(State { mu, info });
+        }
+    }
+    smoothed
+}
+
 /// `(μ − μ_p)ᵀ Λ_p (μ − μ_p)`.
 fn prior_chi2(mu: &[f64; 4], p: &State) -> f64 {
     let d: Vec<f64> = (0..4).map(|i| mu[i] - p.mu[i]).collect();
@@ -262,6 +344,10 @@ fn prior_chi2(mu: &[f64; 4], p: &State) -> f64 {
 /// replaces (adaptive mode; module docs, item 3). 1 to 12 gave the same accuracy on the
 /// condition table's runs.
 pub(crate) const RESTART_LOOKAHEAD: usize = 3;
+
+/// Frames on each side over which the two directions' states are compared (adaptive mode;
+/// module docs, item 5).
+const MERGE_WINDOW: usize = 4;
 
 #[derive(Clone, Copy)]
 struct Fit {
@@ -308,6 +394,48 @@ impl LaneDetector {
         width_px: Option<f32>,
         image_width: f32,
     ) -> Vec<FrameOutput> {
+        let (fwd, fwd_states) = self.track_pass(frames, hy, bottom_y, width_px, image_width);
+        if self.config().mode == DetectionMode::Fixed {
+            return fwd;
+        }
+        // The same in reverse time order; per frame the direction whose states explain the
+        // frames around it better (module docs, item 5).
+        let rev: Vec<&FrameInput> = frames.iter().rev().copied().collect();
+        let (mut bwd, mut bwd_states) = self.track_pass(&rev, hy, bottom_y, width_px, image_width);
+        bwd.reverse();
+        bwd_states.reverse();
+        let cost = |states: &[Option<State>], t: usize, other: &[Option<State>]| -> f64 {
+            let lo = t.saturating_sub(MERGE_WINDOW);
+            let hi = (t + MERGE_WINDOW + 1).min(frames.len());
+            (lo..hi)
+                .filter(|&j| states[j].is_some() && other[j].is_some())
+                .map(|j| fit_cost(&frames[j].pts, &states[j].expect("checked").mu, hy))
+                .sum()
+        };
+        let mut out = Vec::with_capacity(frames.len());
+        for t in 0..frames.len() {
+            let take_bwd = match (&fwd_states[t], &bwd_states[t]) {
+                (None, Some(_)) => true,
+                (Some(_), Some(_)) => {
+                    cost(&bwd_states, t, &fwd_states) < cost(&fwd_states, t, &bwd_states)
+                }
+                _ => false,
+            };
+            out.push(if take_bwd { bwd[t] } else { fwd[t] });
+        }
+        out
+    }
+
+    /// One tracking pass over `frames` in the order given: the outputs and, in the adaptive
+    /// mode, each frame's smoothed state.
+    fn track_pass(
+        &self,
+        frames: &[&FrameInput],
+        hy: f32,
+        bottom_y: f32,
+        width_px: Option<f32>,
+        image_width: f32,
+    ) -> (Vec<FrameOutput>, Vec<Option<State>>) {
         let v_bottom = (bottom_y - hy).max(MIN_V) as f64;
         let width_k = width_px.map(|w| w as f64 / v_bottom);
         // The constraint `k_R − k_L = width_k` with σ = WIDTH_SIGMA_PX at the bottom row.
@@ -352,9 +480,15 @@ impl LaneDetector {
             DetectionMode::Fixed => 0,
             DetectionMode::Adaptive => RESTART_LOOKAHEAD,
         };
+        // For the smoother (adaptive mode): each frame's filtered state, its prediction of the
+        // next frame, and whether the frame's state came from the previous one's (no restart).
+        let mut filtered: Vec<Option<State>> = Vec::with_capacity(frames.len());
+        let mut predicted_states: Vec<Option<State>> = Vec::with_capacity(frames.len());
+        let mut linked: Vec<bool> = Vec::with_capacity(frames.len());
         for (t, f) in frames.iter().enumerate() {
             let prior = predict(state);
             let mut pick: Option<Fit> = prior.and_then(|p| with_prior(f, p));
+            let mut from_prior = pick.is_some();
             // A restart: the first-pass lines refitted without the prior.
             let fresh = mu_of(f.left, f.right, width_k)
                 .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, hy, image_width));
@@ -391,6 +525,7 @@ impl LaneDetector {
                 };
                 if restart && persists {
                     pick = Some(fit);
+                    from_prior = false;
                 }
             }
             let mut o = FrameOutput::default();
@@ -408,16 +543,43 @@ impl LaneDetector {
                     if r.x_at(bottom_y) - l.x_at(bottom_y) < 0.1 * image_width {
                         o = FrameOutput::default();
                         state = prior;
+                        from_prior = prior.is_some();
                     } else {
                         state = Some(p.state);
                     }
                 }
-                None => state = prior,
+                None => {
+                    state = prior;
+                    from_prior = prior.is_some();
+                }
             }
             o.prior = predicted.unwrap_or_default();
             out.push(o);
+            filtered.push(state);
+            predicted_states.push(prior);
+            linked.push(from_prior);
         }
-        out
+        if self.config().mode == DetectionMode::Fixed {
+            return (out, filtered);
+        }
+        let smoothed = rts_smooth(&filtered, &predicted_states, &linked);
+        {
+            let min = self.config().min_points;
+            for ((o, f), s) in out.iter_mut().zip(frames).zip(&smoothed) {
+                let prior = o.prior;
+                *o = FrameOutput::default();
+                o.prior = prior;
+                let Some(s) = s else { continue };
+                let (l, r) = lines_of(&s.mu, hy);
+                if r.x_at(bottom_y) - l.x_at(bottom_y) < 0.1 * image_width {
+                    continue;
+                }
+                let (li, ri, _) = inliers(&f.pts, Some(l), Some(r), hy);
+                o.left = (li >= min).then_some(l);
+                o.right = (ri >= min).then_some(r);
+            }
+        }
+        (out, smoothed)
     }
 
     /// Joint fit of both lines from `init`, with the Gaussian `prior` (or the weak static
@@ -498,5 +660,61 @@ impl LaneDetector {
             left_inliers: li,
             right_inliers: ri,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn diag(v: f64) -> Mat4 {
+        let mut m = [[0.0; 4]; 4];
+        for (i, row) in m.iter_mut().enumerate() {
+            row[i] = v;
+        }
+        m
+    }
+
+    /// Two frames, unit covariance at frame 0, process noise q: the RTS gain is 1 / (1 + q),
+    /// so frame 0's smoothed mean moves that share of the way to frame 1's, and its variance
+    /// is 1 + (s1 − (1 + q)) / (1 + q)² for frame 1's smoothed variance s1.
+    #[test]
+    fn rts_smoothing_moves_a_frame_towards_the_later_one() {
+        let q = 0.25;
+        let f0 = State {
+            mu: [100.0, 0.0, -1.0, 1.0],
+            info: diag(1.0),
+        };
+        let p1 = State {
+            mu: f0.mu,
+            info: diag(1.0 / (1.0 + q)),
+        };
+        // Frame 1: a measurement of unit variance at mu1.
+        let mu1 = [102.0, 4.0, -1.5, 0.5];
+        let info1 = 1.0 / (1.0 + q) + 1.0;
+        let f1 = State {
+            mu: std::array::from_fn(|i| (f0.mu[i] / (1.0 + q) + mu1[i]) / info1),
+            info: diag(info1),
+        };
+        let s = rts_smooth(&[Some(f0), Some(f1)], &[None, Some(p1)], &[false, true]);
+        let s0 = s[0].unwrap();
+        for i in 0..4 {
+            let want = f0.mu[i] + (f1.mu[i] - f0.mu[i]) / (1.0 + q);
+            assert!(
+                (s0.mu[i] - want).abs() < 1e-9,
+                "{i}: {} vs {want}",
+                s0.mu[i]
+            );
+            let var = 1.0 + (1.0 / info1 - (1.0 + q)) / (1.0 + q).powi(2);
+            assert!((1.0 / s0.info[i][i] - var).abs() < 1e-9);
+        }
+        // The last frame keeps its filtered state.
+        assert_eq!(s[1].unwrap().mu, f1.mu);
+        // A restart at frame 1 ends the segment: frame 0 stays as filtered.
+        let s = rts_smooth(&[Some(f0), Some(f1)], &[None, Some(p1)], &[false, false]);
+        assert_eq!(s[0].unwrap().mu, f0.mu);
+        // A frame without state passes nothing on.
+        let s = rts_smooth(&[Some(f0), None], &[None, Some(p1)], &[false, true]);
+        assert_eq!(s[0].unwrap().mu, f0.mu);
     }
 }

@@ -54,18 +54,15 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
 
 /// The per-condition targets as floors on 200 seeded frames per condition (within
 /// 4 px at the bottom row, both lines detected): the clean simulator ≥ 99 % in the paper's
-/// fixed mode (the study's) and in the adaptive mode; ≥ 95 % on grain and cracks in the
-/// adaptive mode, and on patches since the row-wise top-hat of the adaptive mode (98.5 % on
-/// these sets, 90.5 % before). Shadows and the wet road do not reach 95 % on these sets
-/// (shadows 92.0 %, 89.5 % before the adaptive mode's halved process noise, 80 % before the
-/// top-hat; wet 69.0 %, 64.0 % before the halved noise, 25.5 % before the top-hat, 19 % before
-/// a tracker restart had to persist; docs/conventions.md has the larger table, where shadows
-/// reach 96.7 %), so their floors are what the detector does now, to catch regressions. The
-/// lines the policy trusts are right (≥ 85 % within 4 px) everywhere but on the wet road,
-/// where puddles reflecting the sky make confident wrong lines (80.7 % on these sets, 82.0 %
-/// before the halved process noise, 50.6 % before the top-hat: an open gap). Faded
-/// markings and glare lose lines, but the trusted ones are right. The table is printed (`cargo test -p steerlab-lanes --test conditions --
-/// --nocapture`).
+/// fixed mode (the study's) and in the adaptive mode; ≥ 95 % on grain, cracks and patches in
+/// the adaptive mode. Shadows and the wet road do not reach 95 % on these sets (shadows 93.0 %,
+/// 92.0 % before the adaptive tracker's smoother and reverse pass, 80 % before the row-wise
+/// top-hat; wet 92.5 %, 69.0 % before the smoother and reverse pass, 25.5 % before the
+/// top-hat; docs/conventions.md has the larger table, where shadows reach 98.3 % and the wet
+/// road 93.3 %), so their floors are a little under what the detector does now, to catch
+/// regressions. The lines the policy trusts are right (≥ 95 % within 4 px) in every
+/// condition. Faded markings and glare lose lines, but the trusted ones are right. The table
+/// is printed (`cargo test -p steerlab-lanes --test conditions -- --nocapture`).
 #[test]
 fn per_condition_accuracy_floors() {
     let cases: [(&str, DetectionMode, f64); 7] = [
@@ -74,8 +71,8 @@ fn per_condition_accuracy_floors() {
         ("grain", DetectionMode::Adaptive, 0.95),
         ("cracks", DetectionMode::Adaptive, 0.95),
         ("patches", DetectionMode::Adaptive, 0.95),
-        ("shadows", DetectionMode::Adaptive, 0.89),
-        ("wet", DetectionMode::Adaptive, 0.65),
+        ("shadows", DetectionMode::Adaptive, 0.91),
+        ("wet", DetectionMode::Adaptive, 0.90),
     ];
     let mut rows = Vec::new();
     for (preset, mode, floor) in cases {
@@ -96,17 +93,8 @@ fn per_condition_accuracy_floors() {
         let w = r.accuracy.within_tolerance_rate;
         assert_eq!(r.accuracy.frames, 200, "{}", r.condition);
         assert!(w >= *floor, "{}: within 4 px {w} < {floor}", r.condition);
-        // Trusted lines are right, but for the wet road's (see above).
-        let trusted_floor = if r.condition.starts_with("wet") {
-            0.45
-        } else {
-            0.85
-        };
-        assert!(
-            r.trusted_within_rate >= trusted_floor,
-            "{}: {r:?}",
-            r.condition
-        );
+        // Trusted lines are right.
+        assert!(r.trusted_within_rate >= 0.95, "{}: {r:?}", r.condition);
     }
     // Faded markings and glare: fewer lines found, but the trusted ones are right.
     for r in &honest {
