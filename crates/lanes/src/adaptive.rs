@@ -49,7 +49,10 @@
 //! 7. **drops short fragments**: 8-connected edge components with fewer than
 //!    [`MIN_COMPONENT_PX`] pixels.
 //!
-//! The line fit, tracking and fallbacks that follow are those of the fixed mode.
+//! The line fit and the fallbacks that follow are those of the fixed mode. Tracking differs:
+//! in the adaptive mode a tracker restart must persist, the process noise is smaller, each
+//! segment is smoothed and the split is tracked in both time directions
+//! ([`crate::track`], items 2–5).
 //!
 //! ## References
 //! J. Canny, IEEE TPAMI 8(6), 1986; J. Immerkær, "Fast noise variance estimation", CVIU
