@@ -149,7 +149,7 @@ pub(crate) fn adaptive_edges(
     h: u32,
     roi: &Mask,
     horizon_y: f32,
-) -> Result<(GrayImage, AdaptiveStats)> {
+) -> Result<(GrayImage, AdaptiveStats, Vec<[f32; 4]>)> {
     if w < 3 || h < 3 {
         return Err(LanesError::ImageTooSmall {
             width: w,
@@ -257,8 +257,11 @@ pub(crate) fn adaptive_edges(
             }
         })
         .collect();
-    // 4–6. Filter the edge pixels.
+    // 4–6. Filter the edge pixels (marking, orientation, pairing); those that pass the first
+    // two, with their direction, are kept aside for verifying a tracked line (`crate::track`,
+    // item 6).
     let mut keep = vec![0u8; wu * hu];
+    let mut oriented: Vec<[f32; 4]> = Vec::new();
     let mut before = 0;
     for y in 0..hu {
         let reach = bar_d(y) / 2 + 2;
@@ -272,6 +275,18 @@ pub(crate) fn adaptive_edges(
             if !(a..=b).any(|k| marking[y * wu + k]) {
                 continue;
             }
+            let (gx, gy) = grad(x, y);
+            // The edge runs along (−gy, gx); where does it meet the horizon row?
+            let (dx, dy) = (-gy, gx);
+            if dy.abs() < 1e-3 * (dx.abs() + 1e-3) {
+                continue; // horizontal edge
+            }
+            let xh = x as f32 + 0.5 + (horizon_y - (y as f32 + 0.5)) * dx / dy;
+            if !(-0.2 * w as f32..=1.2 * w as f32).contains(&xh) {
+                continue;
+            }
+            let n = (dx * dx + dy * dy).sqrt();
+            oriented.push([x as f32 + 0.5, y as f32 + 0.5, dx / n, dy / n]);
             // The bar's other edge, of the opposite polarity, within a line's width.
             let pol = polarity[y * wu + x];
             let partner = |k: usize| polarity[y * wu + k] == -pol;
@@ -281,16 +296,6 @@ pub(crate) fn adaptive_edges(
                 _ => false,
             };
             if !paired {
-                continue;
-            }
-            let (gx, gy) = grad(x, y);
-            // The edge runs along (−gy, gx); where does it meet the horizon row?
-            let (dx, dy) = (-gy, gx);
-            if dy.abs() < 1e-3 * (dx.abs() + 1e-3) {
-                continue; // horizontal edge
-            }
-            let xh = x as f32 + 0.5 + (horizon_y - (y as f32 + 0.5)) * dx / dy;
-            if !(-0.2 * w as f32..=1.2 * w as f32).contains(&xh) {
                 continue;
             }
             keep[y * wu + x] = 255;
@@ -310,6 +315,7 @@ pub(crate) fn adaptive_edges(
     Ok((
         GrayImage::from_raw(w, h, keep).expect("one byte per pixel"),
         stats,
+        oriented,
     ))
 }
 
@@ -425,7 +431,7 @@ mod tests {
         for v in [0u8, 128, 255] {
             let luma = vec![v; 200 * 66];
             let roi = Mask::filled(200, 66, true);
-            let (e, s) = adaptive_edges(&luma, None, 200, 66, &roi, -1.65).unwrap();
+            let (e, s, _) = adaptive_edges(&luma, None, 200, 66, &roi, -1.65).unwrap();
             assert_eq!(e.as_raw().iter().filter(|&&p| p != 0).count(), 0);
             assert_eq!(s.edges_after, 0);
         }

@@ -264,6 +264,9 @@ pub struct FrameDetection {
     pub confidence: FrameConfidence,
     /// What the adaptive mode measured (`None` in the fixed mode).
     pub adaptive: Option<AdaptiveStats>,
+    /// The adaptive mode's Canny edge pixels inside the ROI that pass its orientation test,
+    /// `[x, y, dx, dy]` with the edge's unit direction (empty in the fixed mode).
+    pub(crate) oriented: Vec<[f32; 4]>,
 }
 
 impl FrameDetection {
@@ -355,9 +358,11 @@ impl LaneDetector {
                 let roi = self.cfg.roi.mask(width, height);
                 let (top, _) = self.cfg.roi.y_range_px(height);
                 let hy = self.cfg.horizon_y.unwrap_or(top);
-                let (edges, stats) = adaptive_edges(luma, chroma, width, height, &roi, hy)?;
+                let (edges, stats, oriented) =
+                    adaptive_edges(luma, chroma, width, height, &roi, hy)?;
                 let mut d = self.detect_edges(edges);
                 d.adaptive = Some(stats);
+                d.oriented = oriented;
                 Ok(d)
             }
         }
@@ -470,6 +475,7 @@ impl LaneDetector {
             candidates: 0,
             confidence: FrameConfidence::default(),
             adaptive: None,
+            oriented: Vec::new(),
         };
         if pts.len() < self.cfg.min_points {
             return out;

@@ -286,6 +286,7 @@ impl LaneDetector {
                 let d = self.detect_plane(luma, width, height)?;
                 Ok(FrameInput {
                     pts: crate::detect::roi_points(&d.roi_edges),
+                    oriented: d.oriented,
                     left: d.left,
                     right: d.right,
                     left_inliers: d.left_inliers,

@@ -74,6 +74,23 @@
 //!    forward pass the first 9 frames of the test's right-hand wet run (seed 41) were 45–99
 //!    px off; tracked backwards all 9 are within 4 px. Within 4 px on the wet road, on the
 //!    test's seeds (200 frames): 77.5 → 92.5 %; on the table's (300 frames) 93.7 → 93.3 %.
+//! 6. **Verification by oriented marking edges** (adaptive mode only). The pairing test of
+//!    the adaptive edges ([`crate::adaptive`], item 5) drops a dash whose other edge is missing:
+//!    a dash cut by the image border, or lying on a shadow band's boundary, which is where a
+//!    side is lost on the shadowed and wet roads although the smoothed line runs through the
+//!    dash. So a smoothed line is also detected when at least `min_points` Canny edge pixels of
+//!    the frame that pass the marking and orientation tests (items 4 and 6 there, not the
+//!    pairing) lie within 1.5 px (plus the half-width) of it *and* run within `ALIGN_DEG`
+//!    (15°) of its direction there. How specific that is: the same test on a line 25 px beside
+//!    the tracked one (where no line is) passes in 0.0 % of the probes on the clean road, 0.4 %
+//!    on grain, 1.8 % in shadows and 15.2 % on the wet road, against 0.3 / 0.9 / 2.2 / 27.3 %
+//!    for the filtered-edge test above; either test: 0.3 / 1.0 / 2.7 / 28.4 % (2,400 probes
+//!    per condition). Within 4 px (table's sets; test's sets): wet 93.3 → 94.3 %; 92.5 → 93.0
+//!    %, shadows 98.3 → 98.3 %; 93.0 → 94.0 %, cracks 98.7 → 99.3 %; 98.0 → 99.5 %, dusk 52.0
+//!    → 53.3 %; 33.0 → 39.0 %; the trusted lines unchanged (the confidence uses the filtered
+//!    edges only). Without the marking test (orientation alone) the probes pass in 8.9 % in
+//!    shadows, and at 25° the shadows set reached 100 % — frames with no paint in the ROI
+//!    counted as detected — so neither was taken.
 //!
 //! Rows where the line's outer edge has left the image through a side border are not fitted
 //! by the tracker (nor by the width estimate's refits): the inner edge alone would pull the
@@ -83,7 +100,8 @@
 //!
 //! A side counts as **detected** only with at least `min_points` edge pixels of the *current*
 //! frame within 1.5 px (plus the painted line's half-width) of its final line, the same test
-//! as a single frame's; a side kept alive by the prior alone is not detected and goes to the
+//! as a single frame's (in the adaptive mode, or as many oriented marking edges along it, item
+//! 6); a side kept alive by the prior alone is not detected and goes to the
 //! fallbacks of [`crate::sequence`] (counted there), so tracking never turns a frame without
 //! edge support into a detection.
 
@@ -119,6 +137,9 @@ const PRIOR_K_NONE: f64 = 1e-6;
 pub(crate) struct FrameInput {
     /// Edge pixels inside the ROI (pixel centres).
     pub pts: Vec<[f32; 2]>,
+    /// The adaptive mode's oriented Canny edge pixels `[x, y, dx, dy]` (empty in the fixed
+    /// mode): the evidence that verifies a tracked line (module docs, item 6).
+    pub oriented: Vec<[f32; 4]>,
     /// First-pass left line.
     pub left: Option<LaneLine>,
     /// First-pass right line.
@@ -271,6 +292,26 @@ pub(crate) fn inside_rows(pts: Vec<[f32; 2]>, line: &LaneLine, width: f32) -> Ve
             x - m >= 1.0 && x + m <= width - 1.0
         })
         .collect()
+}
+
+/// Largest angle between an oriented edge pixel and a tracked line for the pixel to verify
+/// it, degrees (module docs, item 6).
+const ALIGN_DEG: f32 = 15.0;
+
+/// The oriented edge pixels within [`crate::detect::INLIER_PX`] (beyond the painted line's
+/// half-width) of `line` whose direction is within [`ALIGN_DEG`] of the line's there.
+fn aligned(oriented: &[[f32; 4]], line: &LaneLine, hy: f32) -> usize {
+    let cos_min = ALIGN_DEG.to_radians().cos();
+    oriented
+        .iter()
+        .filter(|p| p[1] - hy >= MIN_FIT_V)
+        .filter(|p| (p[0] - line.x_at(p[1])).abs() <= band_at(line, p[1], crate::detect::INLIER_PX))
+        .filter(|p| {
+            let s = line.slope_at(p[1]);
+            let n = (1.0 + s * s).sqrt();
+            ((p[2] * s + p[3]) / n).abs() >= cos_min
+        })
+        .count()
 }
 
 fn mat_mul(a: &Mat4, b: &Mat4) -> Mat4 {
@@ -575,8 +616,10 @@ impl LaneDetector {
                     continue;
                 }
                 let (li, ri, _) = inliers(&f.pts, Some(l), Some(r), hy);
-                o.left = (li >= min).then_some(l);
-                o.right = (ri >= min).then_some(r);
+                // Detected: the frame's filtered edges, or its oriented marking edges, support
+                // the smoothed line (module docs, item 6).
+                o.left = (li >= min || aligned(&f.oriented, &l, hy) >= min).then_some(l);
+                o.right = (ri >= min || aligned(&f.oriented, &r, hy) >= min).then_some(r);
             }
         }
         (out, smoothed)
@@ -673,6 +716,50 @@ mod tests {
             row[i] = v;
         }
         m
+    }
+
+    /// Oriented marking edges verify a line only where they lie on it and run along it.
+    #[test]
+    fn oriented_edges_verify_only_a_line_they_run_along() {
+        let hy = -1.65;
+        let line = LaneLine {
+            horizon_y: hy,
+            c: 100.0,
+            k: -1.5,
+            a: 0.0,
+        };
+        let dir = |s: f32| {
+            let n = (1.0 + s * s).sqrt();
+            [s / n, 1.0 / n]
+        };
+        let along: Vec<[f32; 4]> = (20..30)
+            .map(|y| {
+                let y = y as f32 + 0.5;
+                let d = dir(line.slope_at(y));
+                [line.x_at(y), y, d[0], d[1]]
+            })
+            .collect();
+        assert_eq!(aligned(&along, &line, hy), 10);
+        // The same pixels 12 px to the side: none.
+        let beside: Vec<[f32; 4]> = along
+            .iter()
+            .map(|p| [p[0] + 12.0, p[1], p[2], p[3]])
+            .collect();
+        assert_eq!(aligned(&beside, &line, hy), 0);
+        // On the line but running across it (a shadow band's edge), or 20° off: none.
+        let across: Vec<[f32; 4]> = along.iter().map(|p| [p[0], p[1], 1.0, 0.0]).collect();
+        assert_eq!(aligned(&across, &line, hy), 0);
+        let rot = |p: &[f32; 4], deg: f32| {
+            let (s, c) = deg.to_radians().sin_cos();
+            [p[0], p[1], c * p[2] - s * p[3], s * p[2] + c * p[3]]
+        };
+        let off: Vec<[f32; 4]> = along.iter().map(|p| rot(p, 20.0)).collect();
+        assert_eq!(aligned(&off, &line, hy), 0);
+        // 10° off, and the opposite direction: still along the line.
+        let near: Vec<[f32; 4]> = along.iter().map(|p| rot(p, 10.0)).collect();
+        assert_eq!(aligned(&near, &line, hy), 10);
+        let flipped: Vec<[f32; 4]> = along.iter().map(|p| [p[0], p[1], -p[2], -p[3]]).collect();
+        assert_eq!(aligned(&flipped, &line, hy), 10);
     }
 
     /// Two frames, unit covariance at frame 0, process noise q: the RTS gain is 1 / (1 + q),

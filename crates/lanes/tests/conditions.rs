@@ -55,11 +55,11 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
 /// The per-condition targets as floors on 200 seeded frames per condition (within
 /// 4 px at the bottom row, both lines detected): the clean simulator ≥ 99 % in the paper's
 /// fixed mode (the study's) and in the adaptive mode; ≥ 95 % on grain, cracks and patches in
-/// the adaptive mode. Shadows and the wet road do not reach 95 % on these sets (shadows 93.0 %,
-/// 92.0 % before the adaptive tracker's smoother and reverse pass, 80 % before the row-wise
-/// top-hat; wet 92.5 %, 69.0 % before the smoother and reverse pass, 25.5 % before the
-/// top-hat; docs/conventions.md has the larger table, where shadows reach 98.3 % and the wet
-/// road 93.3 %), so their floors are a little under what the detector does now, to catch
+/// the adaptive mode. Shadows and the wet road do not reach 95 % on these sets (shadows 94.0 %,
+/// 92.0 % before the adaptive tracker's smoother, reverse pass and oriented-edge verification,
+/// 80 % before the row-wise top-hat; wet 93.0 %, 69.0 % before the smoother, reverse pass and
+/// verification, 25.5 % before the top-hat; docs/conventions.md has the larger table, where
+/// shadows reach 98.3 % and the wet road 94.3 %), so their floors are a little under what the detector does now, to catch
 /// regressions. The lines the policy trusts are right (≥ 95 % within 4 px) in every
 /// condition. Faded markings and glare lose lines, but the trusted ones are right. The table
 /// is printed (`cargo test -p steerlab-lanes --test conditions -- --nocapture`).
@@ -71,8 +71,8 @@ fn per_condition_accuracy_floors() {
         ("grain", DetectionMode::Adaptive, 0.95),
         ("cracks", DetectionMode::Adaptive, 0.95),
         ("patches", DetectionMode::Adaptive, 0.95),
-        ("shadows", DetectionMode::Adaptive, 0.91),
-        ("wet", DetectionMode::Adaptive, 0.90),
+        ("shadows", DetectionMode::Adaptive, 0.92),
+        ("wet", DetectionMode::Adaptive, 0.91),
     ];
     let mut rows = Vec::new();
     for (preset, mode, floor) in cases {
