@@ -20,6 +20,7 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use steerlab_data::SteerDataset;
 
+use crate::adaptive::DetectionMode;
 use crate::confidence::{FrameConfidence, TrustCounts, TrustPolicy, frame_confidence};
 use crate::detect::{EgoLanes, LaneDetector, LineSource, SideLine};
 use crate::error::{LanesError, Result};
@@ -151,6 +152,28 @@ pub struct RawLines {
     pub left: Option<LaneLine>,
     /// Detected right line.
     pub right: Option<LaneLine>,
+}
+
+/// The median of `v` after dropping the values more than 3 robust standard deviations
+/// (1.4826 × the median absolute deviation, that at least 0.5 px) from the median: the Hampel
+/// identifier (F. R. Hampel, "The influence curve and its role in robust estimation", JASA
+/// 69, 1974). The adaptive mode's lane width (`crate::track`, item 1): on the wet road some
+/// of the per-frame widths are fits to puddles inside the lane, all of them narrower, and they
+/// pull a plain median low (seed 31: 24 widths, 7 of them 22–187 px against 252.5 px).
+pub(crate) fn hampel_median(v: Vec<f32>) -> Option<f32> {
+    let m = upper_median(v.clone())?;
+    let mad = upper_median(v.iter().map(|x| (x - m).abs()).collect())?;
+    let reach = 3.0 * 1.4826 * mad.max(0.5);
+    upper_median(v.into_iter().filter(|x| (x - m).abs() <= reach).collect())
+}
+
+/// The upper median of `v` (the element at `len / 2` once sorted); `None` when `v` is empty.
+fn upper_median(mut v: Vec<f32>) -> Option<f32> {
+    if v.is_empty() {
+        return None;
+    }
+    v.sort_by(f32::total_cmp);
+    Some(v[v.len() / 2])
 }
 
 /// The median line of `lines` on a `height`-row image with ROI `roi`: the line through the
@@ -338,13 +361,7 @@ impl LaneDetector {
         height: u32,
     ) {
         let bottom = height as f32 - 0.5;
-        let med = |mut v: Vec<f32>| -> Option<f32> {
-            if v.is_empty() {
-                return None;
-            }
-            v.sort_by(f32::total_cmp);
-            Some(v[v.len() / 2])
-        };
+        let med = upper_median;
         // Runs of consecutive frames: (sequence id, frame positions).
         let mut runs: Vec<(u32, Vec<usize>)> = Vec::new();
         let mut open: std::collections::HashMap<u32, usize> = Default::default();
@@ -389,7 +406,13 @@ impl LaneDetector {
             if w.len() < 3 {
                 w = widths(self.config().min_points);
             }
-            let w = if w.len() >= 3 { med(w) } else { None };
+            let w = if w.len() < 3 {
+                None
+            } else if self.config().mode == DetectionMode::Adaptive {
+                hampel_median(w)
+            } else {
+                med(w)
+            };
             tracing::debug!(sequence = seq, width_px = ?w, horizon_y = hy, "lane tracking");
             seq_info.insert(seq, (w, hy));
         }
@@ -459,6 +482,25 @@ mod tests {
 
     fn line(x_bottom: f32) -> LaneLine {
         LaneLine::straight([x_bottom, 65.5], [100.0, 0.0])
+    }
+
+    #[test]
+    fn hampel_median_drops_gross_outliers() {
+        // The wet road's widths of seed 31 (rounded): seven fits to puddles, all narrower.
+        let w = vec![
+            22.1, 23.0, 124.3, 150.5, 153.0, 184.3, 186.0, 230.6, 236.8, 239.8, 242.4, 250.0,
+            250.6, 251.5, 251.6, 252.0, 252.0, 252.1, 252.1, 252.4, 252.5, 252.7, 252.8, 253.4,
+        ];
+        let plain = {
+            let mut v = w.clone();
+            v.sort_by(f32::total_cmp);
+            v[v.len() / 2]
+        };
+        assert_eq!(plain, 250.6);
+        assert_eq!(hampel_median(w), Some(252.0));
+        // Tight samples are kept whole (the MAD's floor), empty ones have no median.
+        assert_eq!(hampel_median(vec![100.0, 100.0, 100.0, 101.0]), Some(100.0));
+        assert_eq!(hampel_median(Vec::new()), None);
     }
 
     #[test]

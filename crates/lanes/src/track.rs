@@ -13,7 +13,12 @@
 //!    width of the frames whose first-pass fit found both lines with at least 40 inliers each
 //!    (at least 3 such frames, else any frame with both lines; none: no constraint), each
 //!    refitted without the rows cut by the image border (below), and
-//!    enters each fit as a soft constraint with σ = 0.5 px at the bottom row.
+//!    enters each fit as a soft constraint with σ = 0.5 px at the bottom row. In the adaptive
+//!    mode the median is taken after the Hampel identifier has dropped the widths more than 3
+//!    robust standard deviations from it (`crate::sequence::hampel_median`): on the wet road
+//!    fits to puddles inside the lane give widths of 22–187 px against 252 px and pulled the
+//!    plain median 1–2 px narrow (wet 94.3 → 95.0 %, test's seeds unchanged at 93.0 %; the
+//!    other conditions unchanged).
 //! 2. **Temporal prior.** A linear Kalman filter on the fit's parameters `(c, a, k_L, k_R)`:
 //!    the previous frame's estimate with its covariance (the inverse of its normal matrix, an
 //!    edge pixel weighing 1 / 1.5²), widened by a random-walk process noise per frame (σ = 0.3

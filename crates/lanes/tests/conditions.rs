@@ -59,8 +59,8 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
 /// 92.0 % before the adaptive tracker's smoother, reverse pass and oriented-edge verification,
 /// 80 % before the row-wise top-hat; wet 93.0 %, 69.0 % before the smoother, reverse pass and
 /// verification, 25.5 % before the top-hat; docs/conventions.md has the larger table, where
-/// shadows reach 98.3 % and the wet road 94.3 %), so their floors are a little under what the detector does now, to catch
-/// regressions. The lines the policy trusts are right (≥ 95 % within 4 px) in every
+/// shadows reach 98.3 % and the wet road 95.0 %), so their floors are a little under what the
+/// detector does now, to catch regressions. The lines the policy trusts are right (≥ 95 % within 4 px) in every
 /// condition. Faded markings and glare lose lines, but the trusted ones are right. The table
 /// is printed (`cargo test -p steerlab-lanes --test conditions -- --nocapture`).
 #[test]
