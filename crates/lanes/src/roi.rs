@@ -275,17 +275,7 @@ impl Roi {
 
     /// Whether the continuous pixel point `(x, y)` of a `width`×`height` image is inside.
     pub fn contains_px(&self, width: u32, height: u32, x: f32, y: f32) -> bool {
-        let poly = self.pixels(width, height);
-        let n = poly.len();
-        let mut inside = false;
-        for i in 0..n {
-            let [x0, y0] = poly[i];
-            let [x1, y1] = poly[(i + 1) % n];
-            if (y0 <= y) != (y1 <= y) && x < x0 + (y - y0) / (y1 - y0) * (x1 - x0) {
-                inside = !inside;
-            }
-        }
-        inside
+        polygon_contains(&self.pixels(width, height), x, y)
     }
 
     /// The topmost and bottommost y of the polygon, in pixels of an image `height` rows high.
@@ -334,6 +324,20 @@ impl fmt::Display for Roi {
 }
 
 /// Whether closed segments `p1p2` and `q1q2` share any point.
+/// Whether the point `(x, y)` is inside the polygon `poly` (pixel vertices; even-odd rule).
+pub(crate) fn polygon_contains(poly: &[[f32; 2]], x: f32, y: f32) -> bool {
+    let n = poly.len();
+    let mut inside = false;
+    for i in 0..n {
+        let [x0, y0] = poly[i];
+        let [x1, y1] = poly[(i + 1) % n];
+        if (y0 <= y) != (y1 <= y) && x < x0 + (y - y0) / (y1 - y0) * (x1 - x0) {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
 fn segments_touch(p1: [f32; 2], p2: [f32; 2], q1: [f32; 2], q2: [f32; 2]) -> bool {
     let orient = |a: [f32; 2], b: [f32; 2], c: [f32; 2]| -> f64 {
         let v = (b[0] as f64 - a[0] as f64) * (c[1] as f64 - a[1] as f64)

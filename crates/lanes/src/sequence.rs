@@ -167,6 +167,36 @@ pub(crate) fn hampel_median(v: Vec<f32>) -> Option<f32> {
     upper_median(v.into_iter().filter(|x| (x - m).abs() <= reach).collect())
 }
 
+/// Largest gap between consecutive sorted per-frame lane widths of one cluster, px.
+const WIDTH_CLUSTER_GAP_PX: f32 = 6.0;
+/// Most candidate lane widths tracked per sequence (the largest clusters).
+const WIDTH_CANDIDATES: usize = 6;
+
+/// The candidate lane widths of a sequence (adaptive mode; `crate::track`, item 1): the
+/// sorted per-frame widths split where consecutive ones are more than
+/// [`WIDTH_CLUSTER_GAP_PX`] apart, and the Hampel median of each cluster of at least two (of
+/// every cluster when none has two), the [`WIDTH_CANDIDATES`] largest clusters.
+fn width_candidates(mut w: Vec<f32>) -> Vec<f32> {
+    w.sort_by(f32::total_cmp);
+    let mut clusters: Vec<Vec<f32>> = Vec::new();
+    for x in w {
+        match clusters.last_mut() {
+            Some(c) if x - c[c.len() - 1] <= WIDTH_CLUSTER_GAP_PX => c.push(x),
+            _ => clusters.push(vec![x]),
+        }
+    }
+    if clusters.iter().any(|c| c.len() >= 2) {
+        clusters.retain(|c| c.len() >= 2);
+    }
+    // Largest first; a stable sort keeps equal sizes in width order.
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
+    clusters
+        .into_iter()
+        .take(WIDTH_CANDIDATES)
+        .filter_map(hampel_median)
+        .collect()
+}
+
 /// The upper median of `v` (the element at `len / 2` once sorted); `None` when `v` is empty.
 fn upper_median(mut v: Vec<f32>) -> Option<f32> {
     if v.is_empty() {
@@ -376,7 +406,8 @@ impl LaneDetector {
             }
         }
         // Per sequence: horizon and lane width at the bottom row, from the first pass.
-        let mut seq_info: std::collections::HashMap<u32, (Option<f32>, f32)> = Default::default();
+        let mut seq_info: std::collections::HashMap<u32, (Vec<Option<f32>>, f32)> =
+            Default::default();
         let (roi_top, _) = self.config().roi.y_range_px(height);
         for &(seq, _) in frames {
             if seq_info.contains_key(&seq) {
@@ -406,24 +437,50 @@ impl LaneDetector {
             if w.len() < 3 {
                 w = widths(self.config().min_points);
             }
-            let w = if w.len() < 3 {
-                None
+            // The candidate widths (one but in the adaptive mode), tracked in turn below.
+            let w: Vec<Option<f32>> = if w.len() < 3 {
+                vec![None]
             } else if self.config().mode == DetectionMode::Adaptive {
-                hampel_median(w)
+                width_candidates(w).into_iter().map(Some).collect()
             } else {
-                med(w)
+                vec![med(w)]
             };
             tracing::debug!(sequence = seq, width_px = ?w, horizon_y = hy, "lane tracking");
             seq_info.insert(seq, (w, hy));
         }
-        let tracked: Vec<(Vec<usize>, Vec<FrameOutput>)> = runs
+        // Per run and candidate width: the tracked outputs and their cost; per sequence the
+        // candidate of the lowest summed cost is taken.
+        let tracked: Vec<(u32, Vec<usize>, Vec<(Vec<FrameOutput>, f64)>)> = runs
             .into_par_iter()
             .map(|(seq, idx)| {
-                let (w, hy) = seq_info[&seq];
+                let (ws, hy) = &seq_info[&seq];
                 let inputs: Vec<&FrameInput> = idx.iter().map(|&i| &first[i]).collect();
-                let out = self.track(&inputs, hy, bottom, w, width as f32);
-                (idx, out)
+                let outs = ws
+                    .par_iter()
+                    .map(|&w| self.track(&inputs, *hy, bottom, w, width as f32))
+                    .collect();
+                (seq, idx, outs)
             })
+            .collect();
+        let mut totals: std::collections::HashMap<u32, Vec<f64>> = Default::default();
+        for (seq, _, outs) in &tracked {
+            let t = totals.entry(*seq).or_insert_with(|| vec![0.0; outs.len()]);
+            for (ti, (_, c)) in t.iter_mut().zip(outs) {
+                *ti += c;
+            }
+        }
+        let best: std::collections::HashMap<u32, usize> = totals
+            .into_iter()
+            .map(|(seq, t)| {
+                let i = (0..t.len())
+                    .min_by(|&a, &b| t[a].total_cmp(&t[b]))
+                    .unwrap_or(0);
+                (seq, i)
+            })
+            .collect();
+        let tracked: Vec<(Vec<usize>, Vec<FrameOutput>)> = tracked
+            .into_iter()
+            .map(|(seq, idx, mut outs)| (idx, outs.swap_remove(best[&seq]).0))
             .collect();
         for (idx, out) in tracked {
             for (i, o) in idx.into_iter().zip(out) {
@@ -482,6 +539,22 @@ mod tests {
 
     fn line(x_bottom: f32) -> LaneLine {
         LaneLine::straight([x_bottom, 65.5], [100.0, 0.0])
+    }
+
+    #[test]
+    fn width_candidates_are_the_clusters_of_per_frame_widths() {
+        // The wet left-hand run of seed 72 (rounded): the right width, ≈ 256 px, is one of
+        // the clusters (largest first, then by width) but not the median (222 px).
+        let w = vec![
+            145.0, 184.0, 193.0, 195.0, 204.0, 217.0, 222.0, 224.0, 247.0, 255.0, 256.0, 257.0,
+        ];
+        assert_eq!(width_candidates(w), vec![222.0, 256.0, 195.0]);
+        // Without any cluster of two, every width is a candidate; one cluster gives one.
+        assert_eq!(width_candidates(vec![100.0, 200.0]), vec![100.0, 200.0]);
+        assert_eq!(
+            width_candidates(vec![250.0, 251.0, 252.0, 254.0]),
+            vec![252.0]
+        );
     }
 
     #[test]

@@ -14,11 +14,20 @@
 //!    (at least 3 such frames, else any frame with both lines; none: no constraint), each
 //!    refitted without the rows cut by the image border (below), and
 //!    enters each fit as a soft constraint with σ = 0.5 px at the bottom row. In the adaptive
-//!    mode the median is taken after the Hampel identifier has dropped the widths more than 3
-//!    robust standard deviations from it (`crate::sequence::hampel_median`): on the wet road
-//!    fits to puddles inside the lane give widths of 22–187 px against 252 px and pulled the
-//!    plain median 1–2 px narrow (wet 94.3 → 95.0 %, test's seeds unchanged at 93.0 %; the
-//!    other conditions unchanged).
+//!    mode the per-frame widths are split into clusters (sorted, a gap of more than 6 px ends
+//!    one), each cluster of at least two gives a candidate — its median after the Hampel
+//!    identifier has dropped the widths more than 3 robust standard deviations from it
+//!    (`crate::sequence::hampel_median`) — and the split is tracked (items 2–6) with each of
+//!    the 6 largest clusters' candidates in turn; the candidate whose tracks cost least over
+//!    the sequence (each frame's weighted robust cost under the state taken, plus
+//!    `RESTART_CHI2` per restart) is kept. On the wet road some of the frames' widths are fits
+//!    to puddles inside the lane: on seed 31, 7 of 24 at 22–187 px against 252 px (a plain
+//!    median 1–2 px narrow; wet 94.3 → 95.0 % with the Hampel median), and on the left-hand
+//!    run of seed 72, 8 of 12 at 145–224 px against 256 px, where any median of them tracked
+//!    the right line ≈ 34 px inside the lane in every frame (0 of 150 within 4 px; 94.0 %
+//!    with the clusters). Puddles stream towards the camera while the painted lines stay, so
+//!    a lane of the wrong width is tracked with restarts and clutter and costs more (on seed
+//!    72: 24,485 for 256 px against 35,551 and 35,692 for 224 and 195 px).
 //! 2. **Temporal prior.** A linear Kalman filter on the fit's parameters `(c, a, k_L, k_R)`:
 //!    the previous frame's estimate with its covariance (the inverse of its normal matrix, an
 //!    edge pixel weighing 1 / 1.5²), widened by a random-walk process noise per frame (σ = 0.3
@@ -79,6 +88,12 @@
 //!    forward pass the first 9 frames of the test's right-hand wet run (seed 41) were 45–99
 //!    px off; tracked backwards all 9 are within 4 px. Within 4 px on the wet road, on the
 //!    test's seeds (200 frames): 77.5 → 92.5 %; on the table's (300 frames) 93.7 → 93.3 %.
+//!    The comparison charges each direction `RESTART_CHI2` (the filter's own price of a
+//!    restart, in the same weighted units) per restart inside the window: on the test's
+//!    left-hand wet run the forward pass restarted on puddles at frames 35–37 and back at 38,
+//!    and explained the window's edges by 5 units better than the backward pass that ran
+//!    through (wet, test's seeds, 93.0 → 94.0 %; other conditions and sets unchanged but
+//!    grain on seeds 61 / 62, 97.0 → 97.7 %).
 //! 6. **Verification by oriented marking edges** (adaptive mode only). The pairing test of
 //!    the adaptive edges ([`crate::adaptive`], item 5) drops a dash whose other edge is missing:
 //!    a dash cut by the image border, or lying on a shadow band's boundary, which is where a
@@ -103,6 +118,18 @@
 //! the bottom row magnifies. (The single-frame fit keeps those rows: without the other
 //! frames' information it needs their leverage more than it suffers from the bias.)
 //!
+//! 7. **Rows cut by the ROI** (adaptive mode only). The ROI cuts the edge pixels too: where a
+//!    line runs along the ROI's border, only its inner edge is left, and the fit was pulled
+//!    towards the lane centre the same way (the left-hand grain run of seed 72, frames
+//!    136–146: the left line 4–5 px off at the bottom row, trusted). In the rows where the
+//!    line's outer edge lies outside the ROI and its inner edge inside, the pixels on the
+//!    inner side are moved out by the painted line's half-width (`LINE_WIDTH_PER_V`·v) to
+//!    where its centre is, and those on the outer side are dropped; rows with both edges
+//!    outside are dropped. Dropping all such rows instead lost wet frames (fewer paint pixels
+//!    against the puddles: 95.0 → 93.0 %). Within 4 px on seeds 71 / 72: grain 92.3 → 95.7
+//!    %, cracks 95.3 → 98.7 %, shadows 92.7 → 95.7 %; on the four other seed sets unchanged
+//!    within a frame.
+//!
 //! A side counts as **detected** only with at least `min_points` edge pixels of the *current*
 //! frame within 1.5 px (plus the painted line's half-width) of its final line, the same test
 //! as a single frame's (in the adaptive mode, or as many oriented marking edges along it, item
@@ -113,6 +140,7 @@
 use crate::adaptive::DetectionMode;
 use crate::detect::{LINE_WIDTH_PER_V, LaneDetector, MIN_FIT_V, assign, band_at, inliers};
 use crate::line::{LaneLine, MIN_V};
+use crate::roi::polygon_contains;
 
 /// First-pass inliers per side for a frame to take part in the width estimate.
 pub(crate) const STRONG_INLIERS: usize = 40;
@@ -299,6 +327,34 @@ pub(crate) fn inside_rows(pts: Vec<[f32; 2]>, line: &LaneLine, width: f32) -> Ve
         .collect()
 }
 
+/// The points of `line` (`outer`: −1 for a left line, whose outer edge is to its left, +1
+/// for a right one) with the rows where the ROI polygon `roi` (pixels) cuts the painted
+/// line's outer edge off treated as measurements of the inner edge: there the pixels on the
+/// inner side are moved out by the painted line's half-width (to where its centre is), those
+/// on the outer side and the rows where both edges are outside the ROI are dropped (adaptive
+/// mode; module docs, item 7).
+pub(crate) fn roi_cut_rows(
+    pts: Vec<[f32; 2]>,
+    line: &LaneLine,
+    outer: f32,
+    roi: &[[f32; 2]],
+) -> Vec<[f32; 2]> {
+    pts.into_iter()
+        .filter_map(|p| {
+            let x = line.x_at(p[1]);
+            let m = band_at(line, p[1], EDGE_REACH_PX);
+            if polygon_contains(roi, x + outer * m, p[1]) {
+                return Some(p);
+            }
+            let inner_side = (p[0] - x) * outer < 0.0;
+            (inner_side && polygon_contains(roi, x - outer * m, p[1])).then(|| {
+                let half = LINE_WIDTH_PER_V * (p[1] - line.horizon_y).max(0.0);
+                [p[0] + outer * half, p[1]]
+            })
+        })
+        .collect()
+}
+
 /// Largest angle between an oriented edge pixel and a tracked line for the pixel to verify
 /// it, degrees (module docs, item 6).
 const ALIGN_DEG: f32 = 15.0;
@@ -403,6 +459,16 @@ struct Fit {
 }
 
 impl LaneDetector {
+    /// The ROI polygon in pixels of the `image_width` × (`bottom_y` + 0.5) frame when the
+    /// tracker leaves out rows where a line's edge is outside it (adaptive mode, item 7).
+    fn tracker_roi(&self, image_width: f32, bottom_y: f32) -> Option<Vec<[f32; 2]>> {
+        (self.config().mode == DetectionMode::Adaptive).then(|| {
+            self.config()
+                .roi
+                .pixels(image_width as u32, (bottom_y + 0.5) as u32)
+        })
+    }
+
     /// The bottom-row width of a frame's first-pass pair refitted on its own (no prior, no
     /// width constraint, border-cut rows left out), if it has both lines.
     pub(crate) fn refit_width(
@@ -414,6 +480,7 @@ impl LaneDetector {
     ) -> Option<f32> {
         f.left?;
         f.right?;
+        let roi = self.tracker_roi(image_width, bottom_y);
         let fit = self.fit_tracked(
             &f.pts,
             mu_of(f.left, f.right, None)?,
@@ -421,6 +488,7 @@ impl LaneDetector {
             None,
             hy,
             image_width,
+            roi.as_deref(),
         )?;
         let min = self.config().min_points;
         if fit.left_inliers < min || fit.right_inliers < min {
@@ -439,41 +507,77 @@ impl LaneDetector {
         bottom_y: f32,
         width_px: Option<f32>,
         image_width: f32,
-    ) -> Vec<FrameOutput> {
-        let (fwd, fwd_states) = self.track_pass(frames, hy, bottom_y, width_px, image_width);
+    ) -> (Vec<FrameOutput>, f64) {
+        let (fwd, fwd_states, fwd_linked) =
+            self.track_pass(frames, hy, bottom_y, width_px, image_width);
         if self.config().mode == DetectionMode::Fixed {
-            return fwd;
+            return (fwd, 0.0);
         }
         // The same in reverse time order; per frame the direction whose states explain the
         // frames around it better (module docs, item 5).
         let rev: Vec<&FrameInput> = frames.iter().rev().copied().collect();
-        let (mut bwd, mut bwd_states) = self.track_pass(&rev, hy, bottom_y, width_px, image_width);
+        let (mut bwd, mut bwd_states, bwd_linked) =
+            self.track_pass(&rev, hy, bottom_y, width_px, image_width);
         bwd.reverse();
         bwd_states.reverse();
-        let cost = |states: &[Option<State>], t: usize, other: &[Option<State>]| -> f64 {
-            let lo = t.saturating_sub(MERGE_WINDOW);
-            let hi = (t + MERGE_WINDOW + 1).min(frames.len());
-            (lo..hi)
-                .filter(|&j| states[j].is_some() && other[j].is_some())
-                .map(|j| fit_cost(&frames[j].pts, &states[j].expect("checked").mu, hy))
-                .sum()
-        };
+        // `breaks[j]`: the direction's state at frame `j + 1` does not follow from frame `j`'s
+        // (a restart between them, in that direction's time order).
+        let n = frames.len();
+        let fwd_breaks: Vec<bool> = (0..n.saturating_sub(1))
+            .map(|j| !fwd_linked[j + 1])
+            .collect();
+        let bwd_breaks: Vec<bool> = (0..n.saturating_sub(1))
+            .map(|j| !bwd_linked[n - 1 - j])
+            .collect();
+        // Weighted robust cost over the window plus `RESTART_CHI2` per restart inside it: the
+        // price the filter itself puts on a restart.
+        let cost =
+            |states: &[Option<State>], breaks: &[bool], t: usize, other: &[Option<State>]| -> f64 {
+                let lo = t.saturating_sub(MERGE_WINDOW);
+                let hi = (t + MERGE_WINDOW + 1).min(n);
+                let fit: f64 = (lo..hi)
+                    .filter(|&j| states[j].is_some() && other[j].is_some())
+                    .map(|j| fit_cost(&frames[j].pts, &states[j].expect("checked").mu, hy))
+                    .sum();
+                let restarts = (lo..hi.saturating_sub(1)).filter(|&j| breaks[j]).count();
+                POINT_W * fit + RESTART_CHI2 * restarts as f64
+            };
         let mut out = Vec::with_capacity(frames.len());
+        let mut total = 0.0;
         for t in 0..frames.len() {
             let take_bwd = match (&fwd_states[t], &bwd_states[t]) {
                 (None, Some(_)) => true,
                 (Some(_), Some(_)) => {
-                    cost(&bwd_states, t, &fwd_states) < cost(&fwd_states, t, &bwd_states)
+                    cost(&bwd_states, &bwd_breaks, t, &fwd_states)
+                        < cost(&fwd_states, &fwd_breaks, t, &bwd_states)
                 }
                 _ => false,
             };
             out.push(if take_bwd { bwd[t] } else { fwd[t] });
+            // The trajectory's cost: each frame's weighted robust cost under the state taken
+            // (every pixel at the truncation without one), `RESTART_CHI2` per restart.
+            let (states, breaks) = if take_bwd {
+                (&bwd_states, &bwd_breaks)
+            } else {
+                (&fwd_states, &fwd_breaks)
+            };
+            total += match states[t] {
+                Some(st) => POINT_W * fit_cost(&frames[t].pts, &st.mu, hy),
+                None => {
+                    let t2 = (COST_TRUNC_PX * COST_TRUNC_PX) as f64;
+                    POINT_W * t2 * frames[t].pts.len() as f64
+                }
+            };
+            if t + 1 < n && breaks[t] {
+                total += RESTART_CHI2;
+            }
         }
-        out
+        (out, total)
     }
 
-    /// One tracking pass over `frames` in the order given: the outputs and, in the adaptive
-    /// mode, each frame's smoothed state.
+    /// One tracking pass over `frames` in the order given: the outputs, each frame's state
+    /// (smoothed in the adaptive mode) and whether it follows from the previous frame's (no
+    /// restart).
     fn track_pass(
         &self,
         frames: &[&FrameInput],
@@ -481,9 +585,11 @@ impl LaneDetector {
         bottom_y: f32,
         width_px: Option<f32>,
         image_width: f32,
-    ) -> (Vec<FrameOutput>, Vec<Option<State>>) {
+    ) -> (Vec<FrameOutput>, Vec<Option<State>>, Vec<bool>) {
         let v_bottom = (bottom_y - hy).max(MIN_V) as f64;
         let width_k = width_px.map(|w| w as f64 / v_bottom);
+        let roi_px = self.tracker_roi(image_width, bottom_y);
+        let roi = roi_px.as_deref();
         // The constraint `k_R − k_L = width_k` with σ = WIDTH_SIGMA_PX at the bottom row.
         let width = width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2)));
         let mut state: Option<State> = None;
@@ -511,7 +617,9 @@ impl LaneDetector {
             let mut pick: Option<Fit> = None;
             let mut best_j = f64::INFINITY;
             for init in [Some(p.mu), fresh_init].into_iter().flatten() {
-                if let Some(fit) = self.fit_tracked(&f.pts, init, Some(p), width, hy, image_width) {
+                if let Some(fit) =
+                    self.fit_tracked(&f.pts, init, Some(p), width, hy, image_width, roi)
+                {
                     let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, hy)
                         + prior_chi2(&fit.state.mu, &p);
                     if j < best_j {
@@ -537,7 +645,7 @@ impl LaneDetector {
             let mut from_prior = pick.is_some();
             // A restart: the first-pass lines refitted without the prior.
             let fresh = mu_of(f.left, f.right, width_k)
-                .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, hy, image_width));
+                .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, hy, image_width, roi));
             if let Some(fit) = fresh {
                 let restart = match (&pick, prior) {
                     (Some(t), Some(_)) => {
@@ -606,7 +714,7 @@ impl LaneDetector {
             linked.push(from_prior);
         }
         if self.config().mode == DetectionMode::Fixed {
-            return (out, filtered);
+            return (out, filtered, linked);
         }
         let smoothed = rts_smooth(&filtered, &predicted_states, &linked);
         {
@@ -627,7 +735,7 @@ impl LaneDetector {
                 o.right = (ri >= min || aligned(&f.oriented, &r, hy) >= min).then_some(r);
             }
         }
-        (out, smoothed)
+        (out, smoothed, linked)
     }
 
     /// Joint fit of both lines from `init`, with the Gaussian `prior` (or the weak static
@@ -641,6 +749,7 @@ impl LaneDetector {
         width: Option<(f64, f64)>,
         hy: f32,
         image_width: f32,
+        roi: Option<&[[f32; 2]]>,
     ) -> Option<Fit> {
         let band_px = self.config().band_px;
         let bands = [band_px, band_px, 2.0f32.min(band_px), 2.0f32.min(band_px)];
@@ -650,10 +759,14 @@ impl LaneDetector {
         for band in bands {
             let (l, r) = lines_of(&mu, hy);
             let (lp, rp) = assign(pts, Some(l), Some(r), band, hy);
-            let (lp, rp) = (
+            let (mut lp, mut rp) = (
                 inside_rows(lp, &l, image_width),
                 inside_rows(rp, &r, image_width),
             );
+            if let Some(poly) = roi {
+                lp = roi_cut_rows(lp, &l, -1.0, poly);
+                rp = roi_cut_rows(rp, &r, 1.0, poly);
+            }
             let mut m = [[0.0f64; 4]; 4];
             let mut b = [0.0f64; 4];
             for (side, pts) in [(2usize, &lp), (3, &rp)] {
@@ -770,6 +883,42 @@ mod tests {
     /// Two frames, unit covariance at frame 0, process noise q: the RTS gain is 1 / (1 + q),
     /// so frame 0's smoothed mean moves that share of the way to frame 1's, and its variance
     /// is 1 + (s1 − (1 + q)) / (1 + q)² for frame 1's smoothed variance s1.
+    #[test]
+    fn rows_where_the_roi_cuts_a_lines_outer_edge_measure_its_inner_edge() {
+        // A left line through (30, 10) and (20, 30), leaning left (x = 15 at row 40, 5 at row
+        // 60), and an ROI whose left border is x = 15 on the rows below y = 30 and x = 0 above.
+        let line = LaneLine::straight([30.0, 10.0], [20.0, 30.0]);
+        let roi = [
+            [15.0, 66.0],
+            [15.0, 30.0],
+            [0.0, 30.0],
+            [0.0, 0.0],
+            [200.0, 0.0],
+            [200.0, 66.0],
+        ];
+        let half = |y: f32| LINE_WIDTH_PER_V * (y - line.horizon_y).max(0.0);
+        let x = |y: f32| line.x_at(y);
+        let pts = vec![
+            // Row 20: both edges inside, kept as is.
+            [x(20.0) - half(20.0), 20.0],
+            [x(20.0) + half(20.0), 20.0],
+            // Row 40 (x ≈ 15): the outer edge outside, the inner one moved out by the
+            // half-width, the outer-side pixel dropped.
+            [x(40.0) + half(40.0), 40.0],
+            [x(40.0) - 0.5, 40.0],
+            // Row 60 (x ≈ 10): both edges outside, dropped.
+            [x(60.0) + half(60.0), 60.0],
+        ];
+        let kept = roi_cut_rows(pts, &line, -1.0, &roi);
+        assert_eq!(kept.len(), 3, "{kept:?}");
+        assert_eq!(kept[0], [x(20.0) - half(20.0), 20.0]);
+        assert_eq!(kept[1], [x(20.0) + half(20.0), 20.0]);
+        assert!(
+            (kept[2][0] - x(40.0)).abs() < 1e-4 && kept[2][1] == 40.0,
+            "{kept:?}"
+        );
+    }
+
     #[test]
     fn rts_smoothing_moves_a_frame_towards_the_later_one() {
         let q = 0.25;

@@ -19,15 +19,30 @@ fn detector(mode: DetectionMode) -> LaneDetector {
 
 /// The per-condition row of `preset` over two small seeded runs (100 frames of each domain).
 fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
+    measure_runs(
+        preset,
+        mode,
+        &[(Domain::RightHand, 41), (Domain::LeftHand, 42)],
+        100,
+    )
+}
+
+/// The row of `preset` over the seeded `runs`, `frames` frames each.
+fn measure_runs(
+    preset: &str,
+    mode: DetectionMode,
+    runs: &[(Domain, u64)],
+    frames: usize,
+) -> ConditionAccuracy {
     let det = detector(mode);
     let (mut lanes, mut conf, mut truth) = (Vec::new(), Vec::new(), Vec::new());
-    for (domain, seed) in [(Domain::RightHand, 41u64), (Domain::LeftHand, 42)] {
+    for &(domain, seed) in runs {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("c.steer");
         let cfg = SimConfig {
             domain,
             seed,
-            frames: 100,
+            frames,
             conditions: Conditions::preset(preset).unwrap(),
             ..SimConfig::default()
         };
@@ -63,6 +78,24 @@ fn measure(preset: &str, mode: DetectionMode) -> ConditionAccuracy {
 /// detector does now, to catch regressions. The lines the policy trusts are right (≥ 95 % within 4 px) in every
 /// condition. Faded markings and glare lose lines, but the trusted ones are right. The table
 /// is printed (`cargo test -p steerlab-lanes --test conditions -- --nocapture`).
+/// On this wet run most frames whose first pass found both lines found a line on a puddle
+/// inside the lane: their widths (145–224 px) outnumber the right ones (≈ 256 px), and with
+/// their median (222 px) the right line was tracked ≈ 34 px inside the lane in every frame (0
+/// of 150 within 4 px).
+/// The adaptive tracker tracks each cluster of widths and keeps the one whose tracks explain
+/// the frames best.
+#[test]
+fn lane_width_is_chosen_by_how_well_its_tracks_explain_the_frames() {
+    let r = measure_runs(
+        "wet",
+        DetectionMode::Adaptive,
+        &[(Domain::LeftHand, 72)],
+        150,
+    );
+    let w = r.accuracy.within_tolerance_rate;
+    assert!(w >= 0.9, "wet, left-hand seed 72: within 4 px {w}");
+}
+
 #[test]
 fn per_condition_accuracy_floors() {
     let cases: [(&str, DetectionMode, f64); 7] = [
@@ -72,7 +105,7 @@ fn per_condition_accuracy_floors() {
         ("cracks", DetectionMode::Adaptive, 0.95),
         ("patches", DetectionMode::Adaptive, 0.95),
         ("shadows", DetectionMode::Adaptive, 0.92),
-        ("wet", DetectionMode::Adaptive, 0.91),
+        ("wet", DetectionMode::Adaptive, 0.92),
     ];
     let mut rows = Vec::new();
     for (preset, mode, floor) in cases {
