@@ -445,7 +445,7 @@ impl LaneDetector {
             } else {
                 vec![med(w)]
             };
-            tracing::debug!(sequence = seq, width_px = ?w, horizon_y = hy, "lane tracking");
+            tracing::debug!(sequence = seq, width_candidates_px = ?w, horizon_y = hy, "lane tracking");
             seq_info.insert(seq, (w, hy));
         }
         // Per run and candidate width: the tracked outputs and their cost; per sequence the
@@ -475,6 +475,8 @@ impl LaneDetector {
                 let i = (0..t.len())
                     .min_by(|&a, &b| t[a].total_cmp(&t[b]))
                     .unwrap_or(0);
+                let (ws, _) = &seq_info[&seq];
+                tracing::debug!(sequence = seq, candidates_px = ?ws, costs = ?t, width_px = ?ws[i], "lane width chosen");
                 (seq, i)
             })
             .collect();
