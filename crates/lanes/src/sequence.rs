@@ -167,6 +167,9 @@ pub(crate) fn hampel_median(v: Vec<f32>) -> Option<f32> {
     upper_median(v.into_iter().filter(|x| (x - m).abs() <= reach).collect())
 }
 
+/// One run tracked with one candidate lane width: the outputs and their cost.
+type TrackedCandidate = (Vec<FrameOutput>, f64);
+
 /// Largest gap between consecutive sorted per-frame lane widths of one cluster, px.
 const WIDTH_CLUSTER_GAP_PX: f32 = 6.0;
 /// Most candidate lane widths tracked per sequence (the largest clusters).
@@ -450,7 +453,7 @@ impl LaneDetector {
         }
         // Per run and candidate width: the tracked outputs and their cost; per sequence the
         // candidate of the lowest summed cost is taken.
-        let tracked: Vec<(u32, Vec<usize>, Vec<(Vec<FrameOutput>, f64)>)> = runs
+        let tracked: Vec<(u32, Vec<usize>, Vec<TrackedCandidate>)> = runs
             .into_par_iter()
             .map(|(seq, idx)| {
                 let (ws, hy) = &seq_info[&seq];

@@ -451,6 +451,14 @@ pub(crate) const RESTART_LOOKAHEAD: usize = 3;
 /// module docs, item 5).
 const MERGE_WINDOW: usize = 4;
 
+/// Where a frame's fit lives: the horizon row, the image width and the ROI polygon whose cut
+/// rows the fit treats as inner-edge measurements (item 7; `None` in the fixed mode).
+struct FitGeometry<'a> {
+    hy: f32,
+    image_width: f32,
+    roi: Option<&'a [[f32; 2]]>,
+}
+
 #[derive(Clone, Copy)]
 struct Fit {
     state: State,
@@ -481,15 +489,12 @@ impl LaneDetector {
         f.left?;
         f.right?;
         let roi = self.tracker_roi(image_width, bottom_y);
-        let fit = self.fit_tracked(
-            &f.pts,
-            mu_of(f.left, f.right, None)?,
-            None,
-            None,
+        let geo = FitGeometry {
             hy,
             image_width,
-            roi.as_deref(),
-        )?;
+            roi: roi.as_deref(),
+        };
+        let fit = self.fit_tracked(&f.pts, mu_of(f.left, f.right, None)?, None, None, &geo)?;
         let min = self.config().min_points;
         if fit.left_inliers < min || fit.right_inliers < min {
             return None;
@@ -589,7 +594,11 @@ impl LaneDetector {
         let v_bottom = (bottom_y - hy).max(MIN_V) as f64;
         let width_k = width_px.map(|w| w as f64 / v_bottom);
         let roi_px = self.tracker_roi(image_width, bottom_y);
-        let roi = roi_px.as_deref();
+        let geo = FitGeometry {
+            hy,
+            image_width,
+            roi: roi_px.as_deref(),
+        };
         // The constraint `k_R − k_L = width_k` with σ = WIDTH_SIGMA_PX at the bottom row.
         let width = width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2)));
         let mut state: Option<State> = None;
@@ -617,9 +626,7 @@ impl LaneDetector {
             let mut pick: Option<Fit> = None;
             let mut best_j = f64::INFINITY;
             for init in [Some(p.mu), fresh_init].into_iter().flatten() {
-                if let Some(fit) =
-                    self.fit_tracked(&f.pts, init, Some(p), width, hy, image_width, roi)
-                {
+                if let Some(fit) = self.fit_tracked(&f.pts, init, Some(p), width, &geo) {
                     let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, hy)
                         + prior_chi2(&fit.state.mu, &p);
                     if j < best_j {
@@ -645,7 +652,7 @@ impl LaneDetector {
             let mut from_prior = pick.is_some();
             // A restart: the first-pass lines refitted without the prior.
             let fresh = mu_of(f.left, f.right, width_k)
-                .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, hy, image_width, roi));
+                .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, &geo));
             if let Some(fit) = fresh {
                 let restart = match (&pick, prior) {
                     (Some(t), Some(_)) => {
@@ -747,10 +754,9 @@ impl LaneDetector {
         init: [f64; 4],
         prior: Option<State>,
         width: Option<(f64, f64)>,
-        hy: f32,
-        image_width: f32,
-        roi: Option<&[[f32; 2]]>,
+        geo: &FitGeometry<'_>,
     ) -> Option<Fit> {
+        let (hy, image_width, roi) = (geo.hy, geo.image_width, geo.roi);
         let band_px = self.config().band_px;
         let bands = [band_px, band_px, 2.0f32.min(band_px), 2.0f32.min(band_px)];
         let mut mu = init;
