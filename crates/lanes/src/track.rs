@@ -313,41 +313,37 @@ fn fit_cost(pts: &[[f32; 2]], mu: &[f64; 4], hy: f32) -> f64 {
 /// Reach of a painted line's edge beyond its half-width after the blur, px perpendicular.
 const EDGE_REACH_PX: f32 = 2.0;
 
-/// The points of rows where both edges of the painted `line` lie inside the image columns
-/// `[1, width − 1]` (Canny never marks the border): where the line leaves the image through a
-/// side border, its outer edge is cut off first, and the inner edge alone would pull the fit
-/// off the line's centre.
-pub(crate) fn inside_rows(pts: Vec<[f32; 2]>, line: &LaneLine, width: f32) -> Vec<[f32; 2]> {
-    pts.into_iter()
-        .filter(|p| {
-            let x = line.x_at(p[1]);
-            let m = band_at(line, p[1], EDGE_REACH_PX);
-            x - m >= 1.0 && x + m <= width - 1.0
-        })
-        .collect()
-}
-
 /// The points of `line` (`outer`: −1 for a left line, whose outer edge is to its left, +1
-/// for a right one) with the rows where the ROI polygon `roi` (pixels) cuts the painted
-/// line's outer edge off treated as measurements of the inner edge: there the pixels on the
-/// inner side are moved out by the painted line's half-width (to where its centre is), those
-/// on the outer side and the rows where both edges are outside the ROI are dropped (adaptive
-/// mode; module docs, item 7).
-pub(crate) fn roi_cut_rows(
+/// for a right one) the tracker fits, in the rows where both edges of the painted line lie
+/// inside the image columns `[1, width − 1]` (Canny never marks the border): where the line
+/// leaves the image through a side border, its outer edge is cut off first, and the inner
+/// edge alone would pull the fit off the line's centre.
+///
+/// With `roi` (the ROI polygon in pixels; adaptive mode, module docs item 7) the rows where
+/// the ROI cuts the painted line's outer edge off are treated as measurements of the inner
+/// edge: there the pixels on the inner side are moved out by the painted line's half-width
+/// (to where its centre is), those on the outer side and the rows where both edges are
+/// outside the ROI are dropped.
+pub(crate) fn fit_rows(
     pts: Vec<[f32; 2]>,
     line: &LaneLine,
     outer: f32,
-    roi: &[[f32; 2]],
+    width: f32,
+    roi: Option<&[[f32; 2]]>,
 ) -> Vec<[f32; 2]> {
     pts.into_iter()
         .filter_map(|p| {
             let x = line.x_at(p[1]);
             let m = band_at(line, p[1], EDGE_REACH_PX);
-            if polygon_contains(roi, x + outer * m, p[1]) {
+            if x - m < 1.0 || x + m > width - 1.0 {
+                return None;
+            }
+            let Some(poly) = roi else { return Some(p) };
+            if polygon_contains(poly, x + outer * m, p[1]) {
                 return Some(p);
             }
             let inner_side = (p[0] - x) * outer < 0.0;
-            (inner_side && polygon_contains(roi, x - outer * m, p[1])).then(|| {
+            (inner_side && polygon_contains(poly, x - outer * m, p[1])).then(|| {
                 let half = LINE_WIDTH_PER_V * (p[1] - line.horizon_y).max(0.0);
                 [p[0] + outer * half, p[1]]
             })
@@ -765,14 +761,10 @@ impl LaneDetector {
         for band in bands {
             let (l, r) = lines_of(&mu, hy);
             let (lp, rp) = assign(pts, Some(l), Some(r), band, hy);
-            let (mut lp, mut rp) = (
-                inside_rows(lp, &l, image_width),
-                inside_rows(rp, &r, image_width),
+            let (lp, rp) = (
+                fit_rows(lp, &l, -1.0, image_width, roi),
+                fit_rows(rp, &r, 1.0, image_width, roi),
             );
-            if let Some(poly) = roi {
-                lp = roi_cut_rows(lp, &l, -1.0, poly);
-                rp = roi_cut_rows(rp, &r, 1.0, poly);
-            }
             let mut m = [[0.0f64; 4]; 4];
             let mut b = [0.0f64; 4];
             for (side, pts) in [(2usize, &lp), (3, &rp)] {
@@ -915,7 +907,7 @@ mod tests {
             // Row 60 (x ≈ 10): both edges outside, dropped.
             [x(60.0) + half(60.0), 60.0],
         ];
-        let kept = roi_cut_rows(pts, &line, -1.0, &roi);
+        let kept = fit_rows(pts, &line, -1.0, 200.0, Some(&roi));
         assert_eq!(kept.len(), 3, "{kept:?}");
         assert_eq!(kept[0], [x(20.0) - half(20.0), 20.0]);
         assert_eq!(kept[1], [x(20.0) + half(20.0), 20.0]);
