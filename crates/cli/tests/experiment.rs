@@ -202,20 +202,97 @@ fn quick_experiment_fills_every_row_with_every_seed() {
 /// elsewhere): a change of any number is deliberate, and the golden file is then rewritten
 /// (`STEERLAB_BLESS=1`; `STEERLAB_PRECISION=fp32` makes the fixture, and so the golden file
 /// compared or rewritten, fp32 on any machine).
-#[test]
-fn quick_results_match_the_golden_file() {
-    let got = std::fs::read_to_string(quick().join("results.json")).unwrap();
+/// The precision the fixture ran at (`auto` resolved on this machine, or
+/// `STEERLAB_PRECISION`) and the CPU vendor's golden-file suffix: libtorch's CPU kernels differ
+/// between CPU vendors: PilotNet's --quick numbers agree to 5e-8 (relative) between an AMD EPYC
+/// and the Intel Xeon the fp32 golden file was made on, ResNet-18's (batch-normed, on --quick's
+/// tiny data) differ by up to 41 % of MSE. AMD CPUs have their own golden files (blessed on an
+/// AMD EPYC); other CPUs use the Xeon's.
+fn golden_key() -> (steerlab_nn::Precision, &'static str) {
     let precision = std::env::var("STEERLAB_PRECISION")
         .ok()
         .and_then(|s| s.parse::<steerlab_nn::PrecisionChoice>().ok())
         .unwrap_or_default()
         .resolve();
-    // libtorch's CPU kernels differ between CPU vendors: PilotNet's --quick numbers agree to
-    // 5e-8 (relative) between an AMD EPYC and the Intel Xeon the fp32 golden file was made on,
-    // ResNet-18's (batch-normed, on --quick's tiny data) differ by up to 41 % of MSE. AMD
-    // CPUs have their own golden file (blessed on an AMD EPYC); other CPUs use the Xeon's.
     let amd = std::fs::read_to_string("/proc/cpuinfo").is_ok_and(|c| c.contains("AuthenticAMD"));
-    let vendor = if amd { ".amd" } else { "" };
+    (precision, if amd { ".amd" } else { "" })
+}
+
+/// The text files a user reads of `--quick` (`findings.md`, `table.md`, `table.csv`) and every
+/// model's `drive.json` are byte-identical to the manifest of SHA-256 sums blessed on this kind
+/// of machine (`tests/golden/quick_outputs.{precision}{vendor}.sha256`, rewritten with
+/// `STEERLAB_BLESS=1`): a refactor that changes one byte of them fails here. Where no manifest
+/// exists for this machine's precision and CPU vendor the comparison is skipped, except in CI
+/// (whose machine kind has one).
+#[test]
+fn quick_outputs_match_their_blessed_sums() {
+    use sha2::Digest;
+    let dir = quick();
+    let mut files = vec![
+        "findings.md".to_string(),
+        "table.md".into(),
+        "table.csv".into(),
+    ];
+    let runs = dir.join("runs");
+    for run in std::fs::read_dir(&runs).unwrap().flatten() {
+        for seed in std::fs::read_dir(run.path()).unwrap().flatten() {
+            let Ok(routes) = std::fs::read_dir(seed.path().join("drive")) else {
+                continue;
+            };
+            for route in routes.flatten() {
+                let json = route.path().join("drive.json");
+                if json.exists() {
+                    files.push(json.strip_prefix(dir).unwrap().display().to_string());
+                }
+            }
+        }
+    }
+    files.sort();
+    assert!(files.len() > 3, "--quick drove no model");
+    let got: String = files
+        .iter()
+        .map(|f| {
+            let bytes = std::fs::read(dir.join(f)).unwrap();
+            let sum: String = sha2::Sha256::digest(&bytes)
+                .iter()
+                .map(|b| format!("{b:02x}"))
+                .collect();
+            format!("{sum}  {f}\n")
+        })
+        .collect();
+    let (precision, vendor) = golden_key();
+    let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
+        "tests/golden/quick_outputs.{precision}{vendor}.sha256"
+    ));
+    if std::env::var_os("STEERLAB_BLESS").is_some() {
+        std::fs::write(&golden, &got).unwrap();
+    }
+    let Ok(want) = std::fs::read_to_string(&golden) else {
+        assert!(
+            std::env::var_os("CI").is_none(),
+            "no {} for this machine",
+            golden.display()
+        );
+        eprintln!("skipped: no {}", golden.display());
+        return;
+    };
+    let differ: Vec<&str> = got
+        .lines()
+        .zip(want.lines())
+        .filter(|(a, b)| a != b)
+        .map(|(a, _)| a)
+        .collect();
+    assert!(
+        got == want,
+        "--quick's outputs differ from {}: {differ:?}",
+        golden.display()
+    );
+}
+
+#[test]
+fn quick_results_match_the_golden_file() {
+    let got = std::fs::read_to_string(quick().join("results.json")).unwrap();
+    let (precision, vendor) = golden_key();
     let golden = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!(
         "tests/golden/quick_results.{precision}{vendor}.json"
     ));
