@@ -1205,6 +1205,9 @@ fn line_of_key(text: &str, key: &str) -> Option<usize> {
 }
 
 #[cfg(test)]
+mod golden;
+
+#[cfg(test)]
 mod tests {
     use super::*;
 

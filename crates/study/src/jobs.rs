@@ -531,6 +531,9 @@ pub fn saliency_sample_seed(cfg: &ExperimentConfig, seed: u64) -> u64 {
 }
 
 #[cfg(test)]
+mod golden;
+
+#[cfg(test)]
 mod tests {
     use super::*;
 
