@@ -1,9 +1,153 @@
-//! The label budget's subsets of the target train split ([`crate::BudgetConfig`]): contiguous
-//! time blocks, drawn in an order seeded per training seed, nested, the last block truncated.
+//! The label budget: its sizes (`--budget`, [`BudgetSize`]), the `[budget]` table
+//! ([`BudgetConfig`]) and its subsets of the target train split: contiguous time blocks, drawn
+//! in an order seeded per training seed, nested, the last block truncated.
 
+use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 use steerlab_data::split::time_blocks;
 use steerlab_data::{Split, SteerDataset};
+use steerlab_spec::Arch;
+
+use crate::config::ConfigError;
+use crate::config::check::ensure;
+use crate::strategy::Strategy;
+
+/// One label budget: a number of labelled target train frames, or all of them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(untagged)]
+pub enum BudgetSize {
+    /// N frames.
+    Frames(usize),
+    /// The whole target train split (`"all"`).
+    All(AllFrames),
+}
+
+/// The keyword `"all"` of [`BudgetSize::All`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum AllFrames {
+    /// `"all"`.
+    #[serde(rename = "all")]
+    All,
+}
+
+impl BudgetSize {
+    /// The whole target train split.
+    pub const ALL: BudgetSize = BudgetSize::All(AllFrames::All);
+
+    /// `50` or `all`: the suffix of its run folders (`-b50`, `-ball`) and its label.
+    pub fn label(self) -> String {
+        match self {
+            BudgetSize::Frames(n) => n.to_string(),
+            BudgetSize::All(_) => "all".into(),
+        }
+    }
+
+    /// Its frames of a target train split of `train_frames`, or an error naming both
+    /// numbers when it asks for more.
+    pub fn frames(self, train_frames: usize) -> Result<usize, String> {
+        match self {
+            BudgetSize::All(_) => Ok(train_frames),
+            BudgetSize::Frames(n) if n <= train_frames => Ok(n),
+            BudgetSize::Frames(n) => Err(format!(
+                "a label budget of {n} frames is more than the {train_frames} frames of the target train split"
+            )),
+        }
+    }
+}
+
+/// Parses `--budget`: comma-separated frame counts and `all`, e.g. `50,150,500,all`.
+pub fn parse_budget(s: &str) -> Result<Vec<BudgetSize>, ConfigError> {
+    let bad = |reason: String| ConfigError::new("budget.sizes", format!("{s:?}"), reason);
+    let mut out = Vec::new();
+    for t in s.split(',').map(str::trim) {
+        let size = if t == "all" {
+            BudgetSize::ALL
+        } else {
+            BudgetSize::Frames(
+                t.parse::<usize>()
+                    .map_err(|_| bad(format!("{t:?} is neither a number of frames nor `all`")))?,
+            )
+        };
+        out.push(size);
+    }
+    check_budget(&out).map_err(bad)?;
+    Ok(out)
+}
+
+/// Budgets must be at least 2 frames, distinct.
+fn check_budget(sizes: &[BudgetSize]) -> Result<(), String> {
+    for (i, s) in sizes.iter().enumerate() {
+        if let BudgetSize::Frames(n) = s
+            && *n < 2
+        {
+            return Err(format!("a budget of {n} frames is too small (at least 2)"));
+        }
+        if sizes[..i].contains(s) {
+            return Err(format!("the budget {} is repeated", s.label()));
+        }
+    }
+    Ok(())
+}
+
+/// The label-budget curve (`[budget]`): every label-using strategy of `strategies` is trained,
+/// for every seed and architecture of `archs`, on N labelled frames of the target train
+/// split for each N of `sizes`. N counts every target label the run reads: the subsets have no
+/// validation frames, so the runs keep their last epoch (`best` = `last`). Every budget trains
+/// for the same number of optimiser steps: those of the fine-tuning stage on the whole target
+/// train split (⌈train frames / batch⌉ × epochs; joint training: its own, which do not depend
+/// on N). The subsets are contiguous time blocks of the target train split (the split's
+/// blocks), drawn in an order seeded per training seed, nested (N = 50 ⊂ 150 ⊂ …), the last
+/// block truncated to reach N. N = 0 is the source model: plotted from Table I, not trained.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct BudgetConfig {
+    /// The budgets (frames, or `"all"`); empty: no budget curve.
+    pub sizes: Vec<BudgetSize>,
+    /// The label-using strategies trained at every budget (finetuned, finetuned-flipped,
+    /// l2-sp, joint).
+    pub strategies: Vec<Strategy>,
+    /// Architectures of the curve (those also in the study's `archs`).
+    pub archs: Vec<Arch>,
+    /// The budget finding's comparison, named before any result: the smallest N at which
+    /// `compare[0]` (a budget strategy) has a significantly lower test MSE than `compare[1]`
+    /// (a Table I strategy of the study, typically a label-free one), seed-paired.
+    pub compare: [Strategy; 2],
+}
+
+impl Default for BudgetConfig {
+    /// No budget curve.
+    fn default() -> Self {
+        Self {
+            sizes: Vec::new(),
+            strategies: vec![Strategy::Finetuned, Strategy::FinetunedFlipped],
+            archs: vec![Arch::PilotNet],
+            compare: [Strategy::FinetunedFlipped, Strategy::SourceFlipped],
+        }
+    }
+}
+
+impl BudgetConfig {
+    /// Checks the sizes, that every strategy uses target labels, and that the comparison's
+    /// first strategy is one of them; the first bad one is returned.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        check_budget(&self.sizes)
+            .map_err(|r| ConfigError::new("budget.sizes", format!("{:?}", self.sizes), r))?;
+        for s in &self.strategies {
+            ensure(
+                s.uses_target_labels() && (s.finetunes() || *s == Strategy::Joint),
+                "budget.strategies",
+                s,
+                "is not a label-using strategy: list finetuned, finetuned-flipped, l2-sp or joint",
+            )?;
+        }
+        ensure(
+            self.sizes.is_empty() || self.strategies.contains(&self.compare[0]),
+            "budget.compare",
+            self.compare[0],
+            "the first strategy of the comparison must be one of budget.strategies",
+        )
+    }
+}
 
 /// The target train split's frames grouped by time block (the split's own blocks of
 /// `block_s` seconds per sequence), blocks and frames in time order.

@@ -3,6 +3,8 @@
 //! - [`config`]: the experiment definition (TOML): data of both sides, architectures,
 //!   hyper-parameters of pretraining and fine-tuning, the attention stage; defaults
 //!   (`default`, `--quick`, `--paper`) and validation that names the file, line, key and value.
+//! - [`budget`]: the label budget's sizes, its `[budget]` table and its subsets of the
+//!   target train split.
 //! - [`strategy`]: the training strategies as one type, each with its recipe.
 //! - [`plan`](mod@plan): the runs an experiment trains, in order.
 //! - [`layout`]: the experiment folder's schema (`results.json`, Table I rows, file names).
@@ -28,9 +30,10 @@ pub mod plan;
 pub mod shift;
 pub mod strategy;
 
+pub use budget::{BudgetConfig, BudgetSize, parse_budget};
 pub use config::{
-    AdaptConfig, AttentionConfig, BudgetConfig, BudgetSize, DataConfig, DriveConfig,
-    ExperimentConfig, Hyper, Overrides, PerArch, Suite, TestRoutes, parse_budget, parse_seeds,
+    AdaptConfig, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, Hyper, Overrides,
+    PerArch, Suite, TestRoutes, parse_seeds,
 };
 pub use error::StudyError;
 pub use layout::{

@@ -140,7 +140,9 @@ fn listing() -> String {
     ] {
         writeln!(out, "# table: {t:?}\n{}", outcome(t)).unwrap();
     }
-    for s in ["", "1,x", "0", "5,5", "1..=0", "1..4", "3-5", "1-", "-1", "1,2,3"] {
+    for s in [
+        "", "1,x", "0", "5,5", "1..=0", "1..4", "3-5", "1-", "-1", "1,2,3",
+    ] {
         let r = parse_seeds(s).map_or_else(|e| e.to_string(), |v| format!("{v:?}"));
         writeln!(out, "# --seeds {s:?}\n{r}").unwrap();
     }
