@@ -64,7 +64,11 @@ fn listing() -> String {
             .unwrap();
             kinds.update(format!("{:?}\n", j.kind).as_bytes());
         }
-        let hex: String = kinds.finalize().iter().map(|b| format!("{b:02x}")).collect();
+        let hex: String = kinds
+            .finalize()
+            .iter()
+            .map(|b| format!("{b:02x}"))
+            .collect();
         writeln!(out, "kinds sha256 {hex}").unwrap();
     }
     out
