@@ -11,95 +11,101 @@ use std::path::Path;
 use crate::config::{ExperimentConfig, parse_budget, parse_seeds};
 use crate::error::StudyError;
 
-/// Every rule of validation broken once (and a few accepted values), as TOML with dotted keys.
+/// The study's own keys and its sections broken once each (and a few accepted values), as TOML
+/// with dotted keys.
+const STUDY: &[&str] = &[
+    "seeds = []",
+    "seeds = [1, 1]",
+    "seed = 3",
+    "bogus = 1",
+    "threads_per_job = 0",
+    "threads_per_job = 1025",
+    "drive.km_per_route = 0.0",
+    "drive.km_per_route = nan",
+    "drive.km_per_route = 100.5",
+    "drive.fps = 0.0",
+    "drive.fps = inf",
+    "drive.routes = [1, 1]",
+    "drive.routes = []",
+    "budget.sizes = [1]",
+    "budget.sizes = [5, 5]",
+    "budget.sizes = [\"all\", \"all\"]",
+    "budget.strategies = [\"source\"]",
+    "budget.strategies = [\"coral\"]",
+    "budget.sizes = [5]\nbudget.compare = [\"joint\", \"source\"]",
+    "adapt.pilotnet = [\"source\"]",
+    "adapt.pilotnet = [\"joint\", \"joint\"]",
+    "adapt.pilotnet = [\"adabn\"]",
+    "adapt.resnet18 = [\"finetuned\"]",
+    "adapt.coral_lambda = -1.0",
+    "adapt.dann_lambda = inf",
+    "adapt.l2_sp_alpha = nan",
+    "adapt.dann_hidden = 0",
+    "adapt.dann_hidden = 65537",
+    "adapt.joint_target_share = 1.0",
+    "adapt.joint_target_share = 0.0",
+    "ablation.strategies = [\"source\", \"source\"]",
+    "ablation.strategies = [\"coral\"]",
+    "ablation.strategies = [\"source\"]\nsource.steer = \"us.steer\"",
+    "ablation.strategies = [\"source\"]\ntarget.steer = \"au.steer\"",
+    "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [], seconds = 20.0 }",
+    "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [4, 4], seconds = 20.0 }",
+    "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [4], seconds = 0.01 }",
+    "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [4], seconds = 40000.0 }",
+    "archs = []",
+    "archs = [\"pilotnet\"]",
+    "eval_batch = 0",
+    "attention.saliency.steps = 100000",
+    "attention.saliency.blur_sigma_px = 0.0",
+    "attention.lanes.hough_votes = 0",
+    "attention.trust.min_confidence = 1.5",
+    "attention.trust.min_frames = 0",
+];
+
+/// A side's keys broken once each (`{s}`: `source` or `target`).
+const SIDE: &[&str] = &[
+    "{s}.frames = 1",
+    "{s}.steer = \"x.steer\"\n{s}.frames = 1",
+    "{s}.fps = 0.0",
+    "{s}.fps = 1000.5",
+    "{s}.fps = nan",
+    "{s}.select = 0",
+    "{s}.select = 100000",
+    "{s}.conditions.wet = 1.5",
+    "{s}.recovery.share = 0.3",
+    "{s}.recovery.share = 0.3\n{s}.steer = \"x.steer\"",
+    "{s}.recovery.share = 0.3\n{s}.recovery.max_yaw_deg = 20.0",
+    "{s}.test_routes = { road_seeds = [1], seconds = 20.0 }",
+    "{s}.test_routes = { road_seeds = [], seconds = 20.0 }\n{s}.split = [0.85, 0.15, 0.0]",
+    "{s}.test_routes = { road_seeds = [2, 2], seconds = 20.0 }\n{s}.split = [0.85, 0.15, 0.0]",
+    "{s}.test_routes = { road_seeds = [2], seconds = 0.01 }\n{s}.split = [0.85, 0.15, 0.0]",
+    "{s}.test_routes = { road_seeds = [2], seconds = 20.0 }\n{s}.split = [0.85, 0.15, nan]",
+    "{s}.min_gap_s = -1.0",
+    "{s}.min_gap_s = inf",
+    "{s}.split = [0.5, 0.5, 0.5]",
+    "{s}.block_s = 0.0",
+    "{s}.block_s = nan\n{s}.split = [0.5, 0.5, 0.5]",
+];
+
+/// A training stage's table for one architecture, each with one bad value.
+const HYPER: &[&str] = &[
+    "{ lr = 0.0, l2 = 0.0, batch = 4, epochs = 1 }",
+    "{ lr = nan, l2 = 0.0, batch = 4, epochs = 1 }",
+    "{ lr = 1.0, l2 = -1.0, batch = 4, epochs = 1 }",
+    "{ lr = 1.0, l2 = 0.0, batch = 0, epochs = 1 }",
+    "{ lr = 1.0, l2 = 0.0, batch = 4, epochs = 0 }",
+];
+
+/// Every rule of validation broken once (and a few accepted values).
 fn problems() -> Vec<String> {
-    let mut p: Vec<String> = [
-        "seeds = []",
-        "seeds = [1, 1]",
-        "seed = 3",
-        "bogus = 1",
-        "threads_per_job = 0",
-        "threads_per_job = 1025",
-        "drive.km_per_route = 0.0",
-        "drive.km_per_route = nan",
-        "drive.km_per_route = 100.5",
-        "drive.fps = 0.0",
-        "drive.fps = inf",
-        "drive.routes = [1, 1]",
-        "drive.routes = []",
-        "budget.sizes = [1]",
-        "budget.sizes = [5, 5]",
-        "budget.sizes = [\"all\", \"all\"]",
-        "budget.strategies = [\"source\"]",
-        "budget.strategies = [\"coral\"]",
-        "budget.sizes = [5]\nbudget.compare = [\"joint\", \"source\"]",
-        "adapt.pilotnet = [\"source\"]",
-        "adapt.pilotnet = [\"joint\", \"joint\"]",
-        "adapt.pilotnet = [\"adabn\"]",
-        "adapt.resnet18 = [\"finetuned\"]",
-        "adapt.coral_lambda = -1.0",
-        "adapt.dann_lambda = inf",
-        "adapt.l2_sp_alpha = nan",
-        "adapt.dann_hidden = 0",
-        "adapt.dann_hidden = 65537",
-        "adapt.joint_target_share = 1.0",
-        "adapt.joint_target_share = 0.0",
-        "ablation.strategies = [\"source\", \"source\"]",
-        "ablation.strategies = [\"coral\"]",
-        "ablation.strategies = [\"source\"]\nsource.steer = \"us.steer\"",
-        "ablation.strategies = [\"source\"]\ntarget.steer = \"au.steer\"",
-        "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [], seconds = 20.0 }",
-        "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [4, 4], seconds = 20.0 }",
-        "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [4], seconds = 0.01 }",
-        "ablation.strategies = [\"source\"]\nablation.routes = { road_seeds = [4], seconds = 40000.0 }",
-        "archs = []",
-        "archs = [\"pilotnet\"]",
-        "eval_batch = 0",
-        "attention.saliency.steps = 100000",
-        "attention.saliency.blur_sigma_px = 0.0",
-        "attention.lanes.hough_votes = 0",
-        "attention.trust.min_confidence = 1.5",
-        "attention.trust.min_frames = 0",
-    ]
-    .map(String::from)
-    .to_vec();
+    let mut p: Vec<String> = STUDY.iter().map(|t| t.to_string()).collect();
     for s in ["source", "target"] {
-        for body in [
-            "{s}.frames = 1",
-            "{s}.steer = \"x.steer\"\n{s}.frames = 1",
-            "{s}.fps = 0.0",
-            "{s}.fps = 1000.5",
-            "{s}.fps = nan",
-            "{s}.select = 0",
-            "{s}.select = 100000",
-            "{s}.conditions.wet = 1.5",
-            "{s}.recovery.share = 0.3",
-            "{s}.recovery.share = 0.3\n{s}.steer = \"x.steer\"",
-            "{s}.recovery.share = 0.3\n{s}.recovery.max_yaw_deg = 20.0",
-            "{s}.test_routes = { road_seeds = [1], seconds = 20.0 }",
-            "{s}.test_routes = { road_seeds = [], seconds = 20.0 }\n{s}.split = [0.85, 0.15, 0.0]",
-            "{s}.test_routes = { road_seeds = [2, 2], seconds = 20.0 }\n{s}.split = [0.85, 0.15, 0.0]",
-            "{s}.test_routes = { road_seeds = [2], seconds = 0.01 }\n{s}.split = [0.85, 0.15, 0.0]",
-            "{s}.test_routes = { road_seeds = [2], seconds = 20.0 }\n{s}.split = [0.85, 0.15, nan]",
-            "{s}.min_gap_s = -1.0",
-            "{s}.min_gap_s = inf",
-            "{s}.split = [0.5, 0.5, 0.5]",
-            "{s}.block_s = 0.0",
-            "{s}.block_s = nan\n{s}.split = [0.5, 0.5, 0.5]",
-        ] {
-            p.push(body.replace("{s}", s));
-        }
+        p.extend(SIDE.iter().map(|t| t.replace("{s}", s)));
     }
     let good = "{ lr = 1.0, l2 = 0.0, batch = 4, epochs = 1 }";
     for stage in ["pretrain", "finetune"] {
         for (arch, other) in [("pilotnet", "resnet18"), ("resnet18", "pilotnet")] {
-            for bad in [
-                "{ lr = 0.0, l2 = 0.0, batch = 4, epochs = 1 }",
-                "{ lr = nan, l2 = 0.0, batch = 4, epochs = 1 }",
-                "{ lr = 1.0, l2 = -1.0, batch = 4, epochs = 1 }",
-                "{ lr = 1.0, l2 = 0.0, batch = 0, epochs = 1 }",
-                "{ lr = 1.0, l2 = 0.0, batch = 4, epochs = 0 }",
-            ] {
+            for bad in HYPER {
                 p.push(format!("{stage}.{arch} = {bad}\n{stage}.{other} = {good}"));
             }
         }
