@@ -29,6 +29,8 @@ pub mod markers;
 pub mod plan;
 pub mod shift;
 pub mod strategy;
+#[cfg(test)]
+mod testdata;
 
 pub use budget::{BudgetConfig, BudgetSize, parse_budget};
 pub use config::{

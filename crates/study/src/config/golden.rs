@@ -176,14 +176,5 @@ fn listing() -> String {
 
 #[test]
 fn golden_validation_messages_and_their_order() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/validation.txt");
-    let got = listing();
-    if std::env::var_os("STEERLAB_BLESS").is_some() {
-        std::fs::write(&path, &got).unwrap();
-    }
-    let want = std::fs::read_to_string(&path).expect("testdata/validation.txt");
-    for (n, (g, w)) in got.lines().zip(want.lines()).enumerate() {
-        assert_eq!(g, w, "line {} of {}", n + 1, path.display());
-    }
-    assert_eq!(got.lines().count(), want.lines().count());
+    crate::testdata::assert_listing("validation.txt", &listing());
 }

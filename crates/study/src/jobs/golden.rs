@@ -5,7 +5,6 @@
 //! `STEERLAB_BLESS=1 cargo test -p steerlab-study golden`.
 
 use std::fmt::Write as _;
-use std::path::Path;
 
 use sha2::{Digest, Sha256};
 use steerlab_spec::PrecisionChoice;
@@ -76,14 +75,5 @@ fn listing() -> String {
 
 #[test]
 fn golden_graphs_of_the_presets_and_suites() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("testdata/graphs.txt");
-    let got = listing();
-    if std::env::var_os("STEERLAB_BLESS").is_some() {
-        std::fs::write(&path, &got).unwrap();
-    }
-    let want = std::fs::read_to_string(&path).expect("testdata/graphs.txt");
-    for (n, (g, w)) in got.lines().zip(want.lines()).enumerate() {
-        assert_eq!(g, w, "line {} of {}", n + 1, path.display());
-    }
-    assert_eq!(got.lines().count(), want.lines().count());
+    crate::testdata::assert_listing("graphs.txt", &listing());
 }
