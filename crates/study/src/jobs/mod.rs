@@ -9,14 +9,14 @@
 //! running on several machines of a cluster never share a lock.
 
 use serde::{Deserialize, Serialize};
-use sha2::{Digest, Sha256};
 use steerlab_spec::Arch;
 
 use crate::config::ExperimentConfig;
 use crate::layout::files;
-use crate::plan::{PlannedRun, budget_plan, plan};
+use crate::plan::PlannedRun;
 use crate::shift::World;
-use crate::strategy::{Method, Side};
+
+mod build;
 
 /// What a job does.
 #[derive(Debug, Clone, PartialEq)]
@@ -165,303 +165,7 @@ pub struct Graph {
     pub jobs: Vec<Job>,
 }
 
-/// `train-<arch>-<strategy>-s<seed>` and the like.
-fn run_job_id(stage: &str, r: &PlannedRun) -> String {
-    format!("{stage}-{}-s{}", r.name(), r.seed)
-}
-
-/// The `[adapt]` settings a baseline's run depends on.
-fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
-    let a = &cfg.adapt;
-    match r.strategy.recipe().method {
-        Method::Coral => serde_json::json!({"coral_lambda": a.coral_lambda}),
-        Method::Dann => {
-            serde_json::json!({"dann_lambda": a.dann_lambda, "dann_hidden": a.dann_hidden})
-        }
-        Method::Joint => serde_json::json!({"joint_target_share": a.joint_target_share}),
-        Method::L2Sp => serde_json::json!({"l2_sp_alpha": a.l2_sp_alpha}),
-        Method::AdaBn | Method::Supervised => serde_json::json!({}),
-    }
-}
-
-/// What a drive job reads of `cfg`: the left-hand routes (of the target's side and look when
-/// it sets them), the drive stage and the target's conditions.
-fn drive_inputs(cfg: &ExperimentConfig) -> serde_json::Value {
-    let mut v = serde_json::json!({
-        "domain": "left-hand",
-        "drive": to_value(&cfg.drive),
-        "conditions": to_value(&cfg.target.conditions),
-    });
-    // Only a world set apart changes the hash (the default study's drives keep theirs).
-    if cfg.target.side.is_some() || cfg.target.look.is_some() {
-        v["world"] = serde_json::json!({"side": cfg.target.side, "look": cfg.target.look});
-    }
-    v
-}
-
-/// SHA-256 of `value`'s JSON, hex.
-fn hash_of(value: &serde_json::Value) -> String {
-    let digest = Sha256::digest(value.to_string().as_bytes());
-    digest.iter().map(|b| format!("{b:02x}")).collect()
-}
-
-fn to_value<T: Serialize>(t: &T) -> serde_json::Value {
-    serde_json::to_value(t).expect("config types serialise")
-}
-
 impl Graph {
-    /// The graph of `cfg`, with its machine-dependent choices resolved
-    /// ([`ExperimentConfig::resolved`]): the scheduler builds it from the config as given, the
-    /// jobs from the resolved copy in `jobs/config.toml`, and both must hash alike.
-    pub fn of(cfg: &ExperimentConfig) -> Self {
-        let resolved = cfg.resolved();
-        let cfg = &resolved;
-        let mut jobs: Vec<Job> = Vec::new();
-        let threads = cfg.threads_per_job;
-        let hash_of_id = |jobs: &[Job], id: &str| -> String {
-            jobs.iter()
-                .find(|j| j.id == id)
-                .map(|j| j.hash.clone())
-                .expect("dependencies come first")
-        };
-        let push = |jobs: &mut Vec<Job>,
-                    id: String,
-                    kind: JobKind,
-                    deps: Vec<String>,
-                    inputs: serde_json::Value| {
-            let dep_hashes: Vec<String> = deps.iter().map(|d| hash_of_id(jobs, d)).collect();
-            let hash = hash_of(&serde_json::json!({
-                "id": id,
-                "inputs": inputs,
-                "threads_per_job": threads,
-                "deps": dep_hashes,
-            }));
-            jobs.push(Job {
-                id,
-                kind,
-                deps,
-                hash,
-            });
-        };
-        let mut drive = cfg.target.clone();
-        drive.test_routes = None;
-        push(
-            &mut jobs,
-            "data-source".into(),
-            JobKind::Data(DataJob::Source),
-            vec![],
-            serde_json::json!({"domain": "right-hand", "data": to_value(&cfg.source)}),
-        );
-        push(
-            &mut jobs,
-            "data-target".into(),
-            JobKind::Data(DataJob::Target),
-            vec![],
-            serde_json::json!({"domain": "left-hand", "data": to_value(&drive)}),
-        );
-        let routes = cfg.target.test_routes.is_some() && cfg.target.steer.is_none();
-        let test_job = if routes {
-            push(
-                &mut jobs,
-                "data-test".into(),
-                JobKind::Data(DataJob::Test),
-                vec![],
-                serde_json::json!({"domain": "left-hand", "data": to_value(&cfg.target)}),
-            );
-            "data-test"
-        } else {
-            "data-target"
-        };
-        // The budget subsets come with the data, so a budget larger than the target train
-        // split fails before any training.
-        let budget = budget_plan(cfg);
-        if !budget.is_empty() {
-            push(
-                &mut jobs,
-                "data-budget".into(),
-                JobKind::Data(DataJob::Budget),
-                vec!["data-target".into()],
-                serde_json::json!({"sizes": to_value(&cfg.budget.sizes), "seeds": cfg.seeds}),
-            );
-        }
-        let runs = plan(cfg);
-        let mut finals = Vec::new();
-        for r in &runs {
-            let data = match r.data {
-                Side::Source => "data-source",
-                Side::Target => "data-target",
-            };
-            let mut deps = vec![data.to_string()];
-            let method = r.strategy.recipe().method;
-            // Joint, CORAL and DANN train on the source side with the target frames too.
-            if r.data == Side::Source && method != Method::Supervised {
-                deps.push("data-target".into());
-            }
-            if let Some(init) = &r.init {
-                let from = runs
-                    .iter()
-                    .find(|p| &p.dir() == init)
-                    .expect("a fine-tuned run starts from a planned run");
-                deps.push(run_job_id("train", from));
-            }
-            let train = run_job_id("train", r);
-            let mut inputs = serde_json::json!({
-                "arch": r.arch.to_string(),
-                "strategy": r.strategy.to_string(),
-                "flip": r.flip,
-                "hyper": to_value(&r.hyper),
-                "seed": r.seed,
-                "precision": to_value(&cfg.precision),
-            });
-            // The baselines' settings are inputs of their runs only (the paper's keep their
-            // hashes).
-            if method != Method::Supervised {
-                inputs["adapt"] = adapt_inputs(cfg, r);
-            }
-            push(
-                &mut jobs,
-                train.clone(),
-                JobKind::Train(r.clone()),
-                deps,
-                inputs,
-            );
-            let eval = run_job_id("eval", r);
-            push(
-                &mut jobs,
-                eval.clone(),
-                JobKind::Eval(r.clone()),
-                vec![train.clone(), test_job.into(), "data-target".into()],
-                serde_json::json!({"eval_batch": cfg.eval_batch}),
-            );
-            finals.push(eval);
-            if cfg.attention.samples > 0 {
-                let sal = run_job_id("saliency", r);
-                push(
-                    &mut jobs,
-                    sal.clone(),
-                    JobKind::Saliency(r.clone()),
-                    vec![train.clone(), test_job.into()],
-                    serde_json::json!({
-                        "attention": to_value(&cfg.attention),
-                        "images": saliency_images(cfg, r.arch),
-                    }),
-                );
-                finals.push(sal);
-            }
-            if !cfg.drive.routes.is_empty() {
-                let drive = run_job_id("drive", r);
-                push(
-                    &mut jobs,
-                    drive.clone(),
-                    JobKind::Drive(r.clone()),
-                    vec![train],
-                    drive_inputs(cfg),
-                );
-                finals.push(drive);
-            }
-        }
-        for r in &budget {
-            let method = r.strategy.recipe().method;
-            let mut deps = vec!["data-budget".to_string()];
-            if r.data == Side::Source {
-                deps.push("data-source".into());
-            }
-            if let Some(init) = &r.init {
-                let from = runs
-                    .iter()
-                    .find(|p| &p.dir() == init)
-                    .expect("a budget run starts from a Table I run");
-                deps.push(run_job_id("train", from));
-            }
-            let train = run_job_id("train", r);
-            let mut inputs = serde_json::json!({
-                "arch": r.arch.to_string(),
-                "strategy": r.strategy.to_string(),
-                "budget": r.budget.map(|b| b.label()),
-                "hyper": to_value(&r.hyper),
-                "seed": r.seed,
-                "precision": to_value(&cfg.precision),
-            });
-            if method != Method::Supervised {
-                inputs["adapt"] = adapt_inputs(cfg, r);
-            }
-            push(
-                &mut jobs,
-                train.clone(),
-                JobKind::Train(r.clone()),
-                deps,
-                inputs,
-            );
-            let eval = run_job_id("eval", r);
-            push(
-                &mut jobs,
-                eval.clone(),
-                JobKind::Eval(r.clone()),
-                vec![train.clone(), test_job.into(), "data-target".into()],
-                serde_json::json!({"eval_batch": cfg.eval_batch}),
-            );
-            finals.push(eval);
-            if !cfg.drive.routes.is_empty() {
-                let drive = run_job_id("drive", r);
-                push(
-                    &mut jobs,
-                    drive.clone(),
-                    JobKind::Drive(r.clone()),
-                    vec![train],
-                    drive_inputs(cfg),
-                );
-                finals.push(drive);
-            }
-        }
-        if !cfg.ablation.is_off() {
-            let mut data_ids = Vec::new();
-            for w in World::ALL {
-                let id = format!("data-shift-{}", w.id());
-                push(
-                    &mut jobs,
-                    id.clone(),
-                    JobKind::Data(DataJob::Shift(w)),
-                    vec![],
-                    serde_json::json!({
-                        "world": w.id(),
-                        "routes": to_value(&cfg.ablation.routes),
-                        "data": to_value(&cfg.target),
-                    }),
-                );
-                data_ids.push(id);
-            }
-            for r in runs
-                .iter()
-                .filter(|r| cfg.ablation.strategies.contains(&r.strategy))
-            {
-                let mut deps = vec![run_job_id("train", r)];
-                deps.extend(data_ids.iter().cloned());
-                // The drives render frames as the target data were prepared.
-                deps.push("data-target".into());
-                let id = run_job_id("shift", r);
-                push(
-                    &mut jobs,
-                    id.clone(),
-                    JobKind::Shift(r.clone()),
-                    deps,
-                    serde_json::json!({
-                        "eval_batch": cfg.eval_batch,
-                        "drive": cfg.ablation.drive.then(|| drive_inputs(cfg)),
-                    }),
-                );
-                finals.push(id);
-            }
-        }
-        push(
-            &mut jobs,
-            "report".into(),
-            JobKind::Report,
-            finals,
-            serde_json::json!({"config": to_value(cfg)}),
-        );
-        Graph { jobs }
-    }
-
     /// The job `id`.
     pub fn get(&self, id: &str) -> Option<&Job> {
         self.jobs.iter().find(|j| j.id == id)
@@ -531,8 +235,12 @@ pub fn saliency_sample_seed(cfg: &ExperimentConfig, seed: u64) -> u64 {
 }
 
 #[cfg(test)]
+mod golden;
+
+#[cfg(test)]
 mod tests {
     use super::*;
+    use crate::plan::budget_plan;
 
     #[test]
     fn the_graph_orders_dependencies_first_and_names_every_job_once() {
