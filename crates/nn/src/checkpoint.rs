@@ -227,15 +227,50 @@ pub fn load_checkpoint_with(
     let path = path.as_ref();
     let file = SafeTensorsFile::read(path)?;
     let meta = parse_meta(&file)?;
-    if meta.model.arch != model.arch() {
+    check_model_config(path, &meta.model, model)?;
+    let vars = model.named_variables();
+    let adam_spec = adam.as_ref().map(|a| a.state_spec()).unwrap_or_default();
+    let wanted = Wanted {
+        vars: &vars,
+        extra,
+        adam: adam.is_some().then_some(adam_spec.as_slice()),
+    };
+    wanted.check(&file, model.arch())?;
+    // Everything fits: read the tensors, then change the model and the optimiser.
+    let values = read_tensors(&file, &vars)?;
+    let extra_values = read_tensors(&file, extra.unwrap_or_default())?;
+    if let Some(adam) = adam {
+        let mut state = BTreeMap::new();
+        for (name, _, _) in &adam_spec {
+            state.insert(name.clone(), file.tensor(name)?);
+        }
+        adam.import_state(&state)?;
+        if let Some(cfg) = meta.adam {
+            adam.set_lr(cfg.lr);
+        }
+    }
+    for ((_, var), value) in vars.iter().zip(&values) {
+        copy_into(var, value);
+    }
+    for ((_, var), value) in extra.unwrap_or_default().iter().zip(&extra_values) {
+        copy_into(var, value);
+    }
+    model.set_target_scale_deg(meta.model.target_scale_deg);
+    Ok(meta)
+}
+
+/// Checks that the checkpoint `path`'s model configuration `found` is `model`'s: the same
+/// architecture and, for PilotNet, the same options.
+fn check_model_config(path: &Path, found: &ModelConfig, model: &SteeringModel) -> Result<()> {
+    if found.arch != model.arch() {
         return Err(NnError::ArchMismatch {
             path: path.into(),
             expected: model.arch(),
-            found: meta.model.arch,
+            found: found.arch,
         });
     }
-    if model.arch() == Arch::PilotNet && meta.model.pilotnet != model.config().pilotnet {
-        let (a, b) = (meta.model.pilotnet, model.config().pilotnet);
+    if model.arch() == Arch::PilotNet && found.pilotnet != model.config().pilotnet {
+        let (a, b) = (found.pilotnet, model.config().pilotnet);
         let (key, expected, found) = if a.activation != b.activation {
             (
                 "pilotnet.activation",
@@ -256,61 +291,50 @@ pub fn load_checkpoint_with(
             found,
         });
     }
-    let vars = model.named_variables();
-    let mut known: HashSet<String> = HashSet::new();
-    for (name, var) in &vars {
-        check_tensor(&file, name, &var.size(), var.kind())?;
-        known.insert(name.clone());
-    }
-    for (name, var) in extra.unwrap_or_default() {
-        check_tensor(&file, name, &var.size(), var.kind())?;
-        known.insert(name.clone());
-    }
-    let adam_spec = adam.as_ref().map(|a| a.state_spec()).unwrap_or_default();
-    for (name, shape, kind) in &adam_spec {
-        check_tensor(&file, name, shape, *kind)?;
-        known.insert(name.clone());
-    }
-    for (name, info) in file.tensors() {
-        // Adam tensors are skipped (not rejected) when no optimiser is restored (evaluation).
-        let skipped = (adam.is_none() && name.starts_with("adam."))
-            || (extra.is_none() && name.starts_with(TRAINING_ONLY_PREFIX));
-        if !known.contains(name) && !skipped {
-            return Err(NnError::UnexpectedTensor {
-                path: path.into(),
-                name: name.clone(),
-                found: info.shape.clone(),
-                arch: model.arch(),
-            });
+    Ok(())
+}
+
+/// The tensors a checkpoint load restores: the model's variables, the training-only `extra`
+/// ones (when restored) and Adam's state (`name`, shape, kind; when restored).
+struct Wanted<'a> {
+    vars: &'a [(String, Tensor)],
+    extra: Option<&'a [(String, Tensor)]>,
+    adam: Option<&'a [(String, Vec<i64>, Kind)]>,
+}
+
+impl Wanted<'_> {
+    /// Checks that `file` has every wanted tensor, of its shape and kind, and nothing else but
+    /// the Adam and training-only tensors that are not restored (a model of `arch`).
+    fn check(&self, file: &SafeTensorsFile, arch: Arch) -> Result<()> {
+        let mut known: HashSet<String> = HashSet::new();
+        for (name, var) in self.vars.iter().chain(self.extra.unwrap_or_default()) {
+            check_tensor(file, name, &var.size(), var.kind())?;
+            known.insert(name.clone());
         }
-    }
-    // Everything fits: read the tensors, then change the model and the optimiser.
-    let mut values = Vec::with_capacity(vars.len());
-    for (name, _) in &vars {
-        values.push(file.tensor(name)?);
-    }
-    let mut extra_values = Vec::new();
-    for (name, _) in extra.unwrap_or_default() {
-        extra_values.push(file.tensor(name)?);
-    }
-    if let Some(adam) = adam {
-        let mut state = BTreeMap::new();
-        for (name, _, _) in &adam_spec {
-            state.insert(name.clone(), file.tensor(name)?);
+        for (name, shape, kind) in self.adam.unwrap_or_default() {
+            check_tensor(file, name, shape, *kind)?;
+            known.insert(name.clone());
         }
-        adam.import_state(&state)?;
-        if let Some(cfg) = meta.adam {
-            adam.set_lr(cfg.lr);
+        for (name, info) in file.tensors() {
+            // Adam tensors are skipped (not rejected) when no optimiser is restored (evaluation).
+            let skipped = (self.adam.is_none() && name.starts_with("adam."))
+                || (self.extra.is_none() && name.starts_with(TRAINING_ONLY_PREFIX));
+            if !known.contains(name) && !skipped {
+                return Err(NnError::UnexpectedTensor {
+                    path: file.path().into(),
+                    name: name.clone(),
+                    found: info.shape.clone(),
+                    arch,
+                });
+            }
         }
+        Ok(())
     }
-    for ((_, var), value) in vars.iter().zip(&values) {
-        copy_into(var, value);
-    }
-    for ((_, var), value) in extra.unwrap_or_default().iter().zip(&extra_values) {
-        copy_into(var, value);
-    }
-    model.set_target_scale_deg(meta.model.target_scale_deg);
-    Ok(meta)
+}
+
+/// The tensors of `file` named as `vars`, in their order.
+fn read_tensors(file: &SafeTensorsFile, vars: &[(String, Tensor)]) -> Result<Vec<Tensor>> {
+    vars.iter().map(|(name, _)| file.tensor(name)).collect()
 }
 
 /// Builds the model a checkpoint describes on `device` and loads its weights (no optimiser):
@@ -390,78 +414,12 @@ pub fn import_safetensors(
     }
     let head = model.arch().head_names();
     let vars = model.named_variables();
-    // A recorded target scale is adopted by `train --init-weights`: it must be a usable one.
-    let target_scale_deg = match file.metadata().get(META_TARGET_SCALE) {
-        None => None,
-        Some(s) => match s.trim().parse::<f64>() {
-            Ok(v) if v.is_finite() && v > 0.0 => Some(v),
-            _ => {
-                return Err(NnError::BadMetadata {
-                    path: path.into(),
-                    key: META_TARGET_SCALE.into(),
-                    reason: format!("{s:?} is not a positive number of degrees"),
-                });
-            }
-        },
-    };
     let mut report = ImportReport {
-        target_scale_deg,
+        target_scale_deg: recorded_target_scale(&file)?,
         ..Default::default()
     };
-    let mut reinit_head = false;
-    for (name, var) in &vars {
-        let expected = var.size();
-        // Mis-shaped tensors are reported before missing ones: they say more about the file.
-        let Some(info) = file.info(name) else {
-            continue;
-        };
-        if !matches!(
-            info.kind,
-            Kind::Float | Kind::Double | Kind::Half | Kind::BFloat16
-        ) {
-            return Err(NnError::DtypeMismatch {
-                path: path.into(),
-                name: name.clone(),
-                expected: "F32 (or another float type)".into(),
-                found: dtype_name(info.kind).unwrap_or("?").into(),
-            });
-        }
-        if info.shape != expected {
-            if head.contains(&name.as_str()) {
-                reinit_head = true;
-            } else {
-                return Err(NnError::ShapeMismatch {
-                    path: path.into(),
-                    name: name.clone(),
-                    expected,
-                    found: info.shape.clone(),
-                });
-            }
-        }
-    }
-    if let Some((name, var)) = vars.iter().find(|(n, _)| file.info(n).is_none()) {
-        return Err(NnError::MissingTensor {
-            path: path.into(),
-            name: name.clone(),
-            expected: var.size(),
-        });
-    }
-    let names: HashSet<&str> = vars.iter().map(|(n, _)| n.as_str()).collect();
-    for (name, info) in file.tensors() {
-        if names.contains(name.as_str()) {
-            continue;
-        }
-        if name.ends_with(NUM_BATCHES_TRACKED) || name.starts_with("adam.") {
-            report.ignored.push(name.clone());
-        } else {
-            return Err(NnError::UnexpectedTensor {
-                path: path.into(),
-                name: name.clone(),
-                found: info.shape.clone(),
-                arch: model.arch(),
-            });
-        }
-    }
+    let reinit_head = check_weights(&file, &vars, head)?;
+    report.ignored = ignored_tensors(&file, &vars, model.arch())?;
     let mut values = Vec::new();
     for (name, var) in &vars {
         if reinit_head && head.contains(&name.as_str()) {
@@ -483,6 +441,99 @@ pub fn import_safetensors(
         );
     }
     Ok(report)
+}
+
+/// The target scale steerlab recorded in `file`, if any. It is adopted by
+/// `train --init-weights`: it must be a usable one.
+fn recorded_target_scale(file: &SafeTensorsFile) -> Result<Option<f64>> {
+    let Some(s) = file.metadata().get(META_TARGET_SCALE) else {
+        return Ok(None);
+    };
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(Some(v)),
+        _ => Err(NnError::BadMetadata {
+            path: file.path().into(),
+            key: META_TARGET_SCALE.into(),
+            reason: format!("{s:?} is not a positive number of degrees"),
+        }),
+    }
+}
+
+/// Checks the weights `file` holds for the variables `vars`: each present, of a float type,
+/// of its variable's shape, except the `head`'s; returns whether the head has another shape
+/// (and is to be re-initialised).
+fn check_weights(
+    file: &SafeTensorsFile,
+    vars: &[(String, Tensor)],
+    head: [&str; 2],
+) -> Result<bool> {
+    let path = || PathBuf::from(file.path());
+    let mut reinit_head = false;
+    for (name, var) in vars {
+        let expected = var.size();
+        // Mis-shaped tensors are reported before missing ones: they say more about the file.
+        let Some(info) = file.info(name) else {
+            continue;
+        };
+        if !matches!(
+            info.kind,
+            Kind::Float | Kind::Double | Kind::Half | Kind::BFloat16
+        ) {
+            return Err(NnError::DtypeMismatch {
+                path: path(),
+                name: name.clone(),
+                expected: "F32 (or another float type)".into(),
+                found: dtype_name(info.kind).unwrap_or("?").into(),
+            });
+        }
+        if info.shape != expected {
+            if head.contains(&name.as_str()) {
+                reinit_head = true;
+            } else {
+                return Err(NnError::ShapeMismatch {
+                    path: path(),
+                    name: name.clone(),
+                    expected,
+                    found: info.shape.clone(),
+                });
+            }
+        }
+    }
+    if let Some((name, var)) = vars.iter().find(|(n, _)| file.info(n).is_none()) {
+        return Err(NnError::MissingTensor {
+            path: path(),
+            name: name.clone(),
+            expected: var.size(),
+        });
+    }
+    Ok(reinit_head)
+}
+
+/// The tensors of `file` that are not variables of `vars` (a model of `arch`) and are ignored
+/// (`*.num_batches_tracked`, `adam.*`); any other is an error.
+fn ignored_tensors(
+    file: &SafeTensorsFile,
+    vars: &[(String, Tensor)],
+    arch: Arch,
+) -> Result<Vec<String>> {
+    let names: HashSet<&str> = vars.iter().map(|(n, _)| n.as_str()).collect();
+    let mut ignored = Vec::new();
+    for (name, info) in file.tensors() {
+        if names.contains(name.as_str()) {
+            continue;
+        }
+        if name.ends_with(NUM_BATCHES_TRACKED) || name.starts_with("adam.") {
+            ignored.push(name.clone());
+        } else {
+            return Err(NnError::UnexpectedTensor {
+                path: file.path().into(),
+                name: name.clone(),
+                found: info.shape.clone(),
+                arch,
+            });
+        }
+    }
+    Ok(ignored)
 }
 
 /// PyTorch's `nn.Linear.reset_parameters`: Kaiming-uniform weight (bound 1/√fan_in) and

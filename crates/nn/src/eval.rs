@@ -248,6 +248,27 @@ pub fn evaluate(
             frames: data.len(),
         });
     }
+    let predictions = predict_frames(model, data, &indices, batch)?;
+    let report = EvalReport::of(model, data, split, predictions);
+    if report.collapsed {
+        tracing::warn!(
+            data = %data.path().display(),
+            split = split.name(),
+            pred_std_deg = report.pred_std_deg,
+            truth_std_deg = report.truth_std_deg,
+            "the model's predictions barely vary (collapsed: std below 10 % of the truth's)"
+        );
+    }
+    Ok(report)
+}
+
+/// `model`'s predictions of the frames `indices` of `data`, in batches of `batch` frames.
+fn predict_frames(
+    model: &SteeringModel,
+    data: &SteerDataset,
+    indices: &[usize],
+    batch: usize,
+) -> Result<Vec<FramePrediction>> {
     let batcher = SteeringBatcher::new(model.device());
     let (steering, times) = (data.steering_deg(), data.timestamps_s());
     let mut predictions = Vec::with_capacity(indices.len());
@@ -269,44 +290,47 @@ pub fn evaluate(
             pred_deg: p,
         }));
     }
-    let mut report = EvalReport {
-        arch: model.arch(),
-        data: data.path().display().to_string(),
-        data_checksum: data.checksum(),
-        split,
-        count: 0,
-        mse_deg2: f64::NAN,
-        rmse_deg: f64::NAN,
-        mae_deg: f64::NAN,
-        pearson_r: None,
-        slope: None,
-        bias_deg: None,
-        pred_std_deg: f64::NAN,
-        truth_std_deg: f64::NAN,
-        collapsed: false,
-        predictions,
-    };
-    let m = report.metrics();
-    report.count = m.count;
-    report.mse_deg2 = m.mse_deg2;
-    report.rmse_deg = m.rmse_deg;
-    report.mae_deg = m.mae_deg;
-    report.pearson_r = m.pearson_r;
-    report.slope = m.slope;
-    report.bias_deg = m.bias_deg;
-    report.pred_std_deg = m.pred_std_deg;
-    report.truth_std_deg = m.truth_std_deg;
-    report.collapsed = m.collapsed;
-    if m.collapsed {
-        tracing::warn!(
-            data = %data.path().display(),
-            split = split.name(),
-            pred_std_deg = m.pred_std_deg,
-            truth_std_deg = m.truth_std_deg,
-            "the model's predictions barely vary (collapsed: std below 10 % of the truth's)"
-        );
+    Ok(predictions)
+}
+
+impl EvalReport {
+    /// The report of `model`'s `predictions` of `split` of `data`, with their [`Metrics`].
+    fn of(
+        model: &SteeringModel,
+        data: &SteerDataset,
+        split: Split,
+        predictions: Vec<FramePrediction>,
+    ) -> Self {
+        let mut report = EvalReport {
+            arch: model.arch(),
+            data: data.path().display().to_string(),
+            data_checksum: data.checksum(),
+            split,
+            count: 0,
+            mse_deg2: f64::NAN,
+            rmse_deg: f64::NAN,
+            mae_deg: f64::NAN,
+            pearson_r: None,
+            slope: None,
+            bias_deg: None,
+            pred_std_deg: f64::NAN,
+            truth_std_deg: f64::NAN,
+            collapsed: false,
+            predictions,
+        };
+        let m = report.metrics();
+        report.count = m.count;
+        report.mse_deg2 = m.mse_deg2;
+        report.rmse_deg = m.rmse_deg;
+        report.mae_deg = m.mae_deg;
+        report.pearson_r = m.pearson_r;
+        report.slope = m.slope;
+        report.bias_deg = m.bias_deg;
+        report.pred_std_deg = m.pred_std_deg;
+        report.truth_std_deg = m.truth_std_deg;
+        report.collapsed = m.collapsed;
+        report
     }
-    Ok(report)
 }
 
 #[cfg(test)]

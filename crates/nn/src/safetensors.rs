@@ -116,97 +116,12 @@ impl SafeTensorsFile {
 
     fn read_with(path: &Path, with_data: bool) -> Result<Self> {
         let io = |e| NnError::io(path, e);
-        let corrupt = |reason: String| NnError::Corrupt {
-            path: path.into(),
-            reason,
-        };
         let mut file = File::open(path).map_err(io)?;
         let file_len = file.metadata().map_err(io)?.len();
-        if file_len < 8 {
-            return Err(NnError::Truncated {
-                path: path.into(),
-                what: "the 8-byte header length".into(),
-                expected_bytes: 8,
-                found_bytes: file_len,
-            });
-        }
-        let mut len_bytes = [0u8; 8];
-        file.read_exact(&mut len_bytes).map_err(io)?;
-        let header_len = u64::from_le_bytes(len_bytes);
-        if header_len > MAX_HEADER_BYTES {
-            return Err(corrupt(format!(
-                "header length {header_len} exceeds {MAX_HEADER_BYTES} bytes (not a safetensors file?)"
-            )));
-        }
-        if 8 + header_len > file_len {
-            return Err(NnError::Truncated {
-                path: path.into(),
-                what: "the JSON header".into(),
-                expected_bytes: 8 + header_len,
-                found_bytes: file_len,
-            });
-        }
-        let mut header = vec![0u8; header_len as usize];
-        file.read_exact(&mut header).map_err(io)?;
-        let raw: BTreeMap<String, serde_json::Value> = serde_json::from_slice(&header)
-            .map_err(|e| corrupt(format!("header is not a JSON object: {e}")))?;
-        let mut metadata = BTreeMap::new();
-        let mut infos = Vec::new();
-        for (name, value) in raw {
-            if name == "__metadata__" {
-                metadata = serde_json::from_value(value)
-                    .map_err(|e| corrupt(format!("`__metadata__` is not a map of strings: {e}")))?;
-                continue;
-            }
-            let info: RawInfo = serde_json::from_value(value)
-                .map_err(|e| corrupt(format!("entry of tensor `{name}` is not valid: {e}")))?;
-            let kind = kind_of_dtype(&info.dtype).ok_or_else(|| {
-                corrupt(format!(
-                    "tensor `{name}` has unsupported dtype {:?}",
-                    info.dtype
-                ))
-            })?;
-            let [begin, end] = info.data_offsets;
-            let numel = info
-                .shape
-                .iter()
-                .try_fold(1u64, |acc, &d| acc.checked_mul(d))
-                .and_then(|n| n.checked_mul(kind.elt_size_in_bytes() as u64));
-            if end < begin || numel != Some(end - begin) {
-                return Err(corrupt(format!(
-                    "tensor `{name}`: shape {:?} of {} does not match its data offsets [{begin}, {end}]",
-                    info.shape, info.dtype
-                )));
-            }
-            let shape = info.shape.iter().map(|&d| d as i64).collect();
-            infos.push((name, kind, shape, begin, end));
-        }
-        infos.sort_by_key(|i| (i.3, i.4));
-        let mut expect = 0u64;
-        for (name, _, _, begin, end) in &infos {
-            if *begin != expect {
-                return Err(corrupt(format!(
-                    "tensor `{name}` starts at data byte {begin}, expected {expect} (overlapping or gapped offsets)"
-                )));
-            }
-            expect = *end;
-        }
-        let data_len = file_len - 8 - header_len;
-        if data_len < expect {
-            let last = infos.last().map(|i| i.0.as_str()).unwrap_or_default();
-            return Err(NnError::Truncated {
-                path: path.into(),
-                what: format!("the data of tensor `{last}`"),
-                expected_bytes: 8 + header_len + expect,
-                found_bytes: file_len,
-            });
-        }
-        if data_len > expect {
-            return Err(corrupt(format!(
-                "{} bytes after the last tensor's data",
-                data_len - expect
-            )));
-        }
+        let header = read_header_bytes(&mut file, path, file_len)?;
+        let header_len = header.len() as u64;
+        let (metadata, mut entries) = parse_header(path, &header)?;
+        let data_len = check_layout(path, &mut entries, file_len, header_len)?;
         let data = if with_data {
             let mut data = vec![0u8; data_len as usize];
             file.read_exact(&mut data).map_err(io)?;
@@ -214,15 +129,15 @@ impl SafeTensorsFile {
         } else {
             Vec::new()
         };
-        let tensors = infos
+        let tensors = entries
             .into_iter()
-            .map(|(name, kind, shape, b, e)| {
+            .map(|e| {
                 let info = TensorInfo {
-                    kind,
-                    shape,
-                    data: (b as usize, e as usize),
+                    kind: e.kind,
+                    shape: e.shape,
+                    data: (e.begin as usize, e.end as usize),
                 };
-                (name, info)
+                (e.name, info)
             })
             .collect();
         Ok(Self {
@@ -276,6 +191,150 @@ impl SafeTensorsFile {
         Tensor::f_from_data_size(bytes, &info.shape, info.kind)
             .map_err(|e| NnError::torch(format!("reading tensor `{name}`"), e))
     }
+}
+
+/// A tensor's header entry as read, before the layout is checked.
+struct Entry {
+    name: String,
+    kind: Kind,
+    shape: Vec<i64>,
+    begin: u64,
+    end: u64,
+}
+
+fn corrupt(path: &Path, reason: String) -> NnError {
+    NnError::Corrupt {
+        path: path.into(),
+        reason,
+    }
+}
+
+/// The JSON header of the file `path` of `file_len` bytes, read from its start: the 8-byte
+/// length, checked against [`MAX_HEADER_BYTES`] and the file length, then that many bytes.
+fn read_header_bytes(file: &mut File, path: &Path, file_len: u64) -> Result<Vec<u8>> {
+    let io = |e| NnError::io(path, e);
+    if file_len < 8 {
+        return Err(NnError::Truncated {
+            path: path.into(),
+            what: "the 8-byte header length".into(),
+            expected_bytes: 8,
+            found_bytes: file_len,
+        });
+    }
+    let mut len_bytes = [0u8; 8];
+    file.read_exact(&mut len_bytes).map_err(io)?;
+    let header_len = u64::from_le_bytes(len_bytes);
+    if header_len > MAX_HEADER_BYTES {
+        return Err(corrupt(
+            path,
+            format!(
+                "header length {header_len} exceeds {MAX_HEADER_BYTES} bytes (not a safetensors file?)"
+            ),
+        ));
+    }
+    if 8 + header_len > file_len {
+        return Err(NnError::Truncated {
+            path: path.into(),
+            what: "the JSON header".into(),
+            expected_bytes: 8 + header_len,
+            found_bytes: file_len,
+        });
+    }
+    let mut header = vec![0u8; header_len as usize];
+    file.read_exact(&mut header).map_err(io)?;
+    Ok(header)
+}
+
+/// The `__metadata__` map and the tensor entries of the JSON `header`, in name order, each
+/// with a known dtype and a shape that matches its offsets.
+fn parse_header(path: &Path, header: &[u8]) -> Result<(BTreeMap<String, String>, Vec<Entry>)> {
+    let raw: BTreeMap<String, serde_json::Value> = serde_json::from_slice(header)
+        .map_err(|e| corrupt(path, format!("header is not a JSON object: {e}")))?;
+    let mut metadata = BTreeMap::new();
+    let mut entries = Vec::new();
+    for (name, value) in raw {
+        if name == "__metadata__" {
+            metadata = serde_json::from_value(value).map_err(|e| {
+                corrupt(path, format!("`__metadata__` is not a map of strings: {e}"))
+            })?;
+            continue;
+        }
+        entries.push(parse_entry(path, name, value)?);
+    }
+    Ok((metadata, entries))
+}
+
+/// The header entry of tensor `name`, checked: a known dtype, a shape that matches its offsets.
+fn parse_entry(path: &Path, name: String, value: serde_json::Value) -> Result<Entry> {
+    let info: RawInfo = serde_json::from_value(value)
+        .map_err(|e| corrupt(path, format!("entry of tensor `{name}` is not valid: {e}")))?;
+    let kind = kind_of_dtype(&info.dtype).ok_or_else(|| {
+        corrupt(
+            path,
+            format!("tensor `{name}` has unsupported dtype {:?}", info.dtype),
+        )
+    })?;
+    let [begin, end] = info.data_offsets;
+    let numel = info
+        .shape
+        .iter()
+        .try_fold(1u64, |acc, &d| acc.checked_mul(d))
+        .and_then(|n| n.checked_mul(kind.elt_size_in_bytes() as u64));
+    if end < begin || numel != Some(end - begin) {
+        return Err(corrupt(
+            path,
+            format!(
+                "tensor `{name}`: shape {:?} of {} does not match its data offsets [{begin}, {end}]",
+                info.shape, info.dtype
+            ),
+        ));
+    }
+    let shape = info.shape.iter().map(|&d| d as i64).collect();
+    Ok(Entry {
+        name,
+        kind,
+        shape,
+        begin,
+        end,
+    })
+}
+
+/// Sorts `entries` by their offsets and checks that they tile the data section of a file of
+/// `file_len` bytes with a `header_len`-byte header exactly; returns the data length.
+fn check_layout(path: &Path, entries: &mut [Entry], file_len: u64, header_len: u64) -> Result<u64> {
+    entries.sort_by_key(|e| (e.begin, e.end));
+    let mut expect = 0u64;
+    for Entry {
+        name, begin, end, ..
+    } in entries.iter()
+    {
+        if *begin != expect {
+            return Err(corrupt(
+                path,
+                format!(
+                    "tensor `{name}` starts at data byte {begin}, expected {expect} (overlapping or gapped offsets)"
+                ),
+            ));
+        }
+        expect = *end;
+    }
+    let data_len = file_len - 8 - header_len;
+    if data_len < expect {
+        let last = entries.last().map(|e| e.name.as_str()).unwrap_or_default();
+        return Err(NnError::Truncated {
+            path: path.into(),
+            what: format!("the data of tensor `{last}`"),
+            expected_bytes: 8 + header_len + expect,
+            found_bytes: file_len,
+        });
+    }
+    if data_len > expect {
+        return Err(corrupt(
+            path,
+            format!("{} bytes after the last tensor's data", data_len - expect),
+        ));
+    }
+    Ok(data_len)
 }
 
 /// Serialises `tensors` (any device; written as contiguous little-endian data) and `metadata`
