@@ -93,103 +93,138 @@ pub fn prepare(
 ) -> Result<PrepareReport> {
     opts.preprocess.validate()?;
     opts.split.validate()?;
-    let rec = if opts.unlabelled {
-        if let Some(sel) = &opts.select {
-            return Err(DataError::option(
-                "select",
-                sel.count,
-                "selecting frames by steering variation needs steering labels, and an \
-                 unlabelled recording has none (its steering is stored as 0); subsample it \
-                 uniformly in time with --fps F instead",
-            ));
-        }
-        if let Some(fps) = opts.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
-            return Err(DataError::option(
-                "fps",
-                fps,
-                "must be a positive number of frames per second",
-            ));
-        }
-        let mut reader = opts.reader.clone();
-        reader.source_fps = reader.source_fps.or(opts.fps);
-        read_unlabelled(input, opts.format, &reader)?
-    } else {
-        read_recording(input, opts.format, &opts.reader)?
-    };
+    let rec = read_input(input, opts)?;
     let read = rec.samples.len();
-    let mut keep: Vec<usize> = (0..read).collect();
-    let ts = |idx: &[usize]| {
-        idx.iter()
-            .map(|&i| rec.samples[i].timestamp_s)
-            .collect::<Vec<_>>()
-    };
-    let seq = |idx: &[usize]| {
-        idx.iter()
-            .map(|&i| rec.samples[i].sequence_id)
-            .collect::<Vec<_>>()
-    };
-    if let Some(tr) = &opts.time_ranges {
-        let ranges = crate::resample::read_time_ranges(tr)?;
-        keep = crate::resample::filter_time_ranges(&ts(&keep), &ranges)
-            .into_iter()
-            .map(|k| keep[k])
-            .collect();
-    }
-    let after_time_ranges = keep.len();
-    if let Some(fps) = opts.fps {
-        keep = crate::resample::resample_fps(&ts(&keep), &seq(&keep), fps)?
-            .into_iter()
-            .map(|k| keep[k])
-            .collect();
-    }
-    let after_fps = keep.len();
-    let selection = match &opts.select {
-        Some(sel) => {
-            let steer: Vec<f32> = keep.iter().map(|&i| rec.samples[i].steering_deg).collect();
-            let s = select_by_steering_variation(&steer, &ts(&keep), &seq(&keep), sel)?;
-            keep = s.indices.iter().map(|&k| keep[k]).collect();
-            Some(s)
-        }
-        None => None,
-    };
+    let kept = Kept::of(&rec, opts)?;
+    let keep = &kept.keep;
     if keep.is_empty() {
         return Err(DataError::Invalid(format!(
-            "{}: no frames left to prepare ({read} read, {after_time_ranges} after the time \
-             ranges, {after_fps} after resampling to fps)",
-            input.display()
+            "{}: no frames left to prepare ({read} read, {} after the time \
+             ranges, {} after resampling to fps)",
+            input.display(),
+            kept.after_time_ranges,
+            kept.after_fps
         )));
     }
     let mut meta = DatasetMeta::yuv(opts.preprocess.clone(), rec.description.clone());
     meta.split = opts.split.clone();
     meta.has_lanes = keep.iter().any(|&i| rec.samples[i].lanes.is_some());
     meta.labelled = rec.labelled;
-    let (header, bad_images, frame_size) = write_frames(&rec, &keep, out, meta, opts, progress)?;
+    let (header, bad_images, frame_size) = write_frames(&rec, keep, out, meta, opts, progress)?;
+    let split_counts = split_counts(out, &opts.split)?;
+    Ok(PrepareReport {
+        source: rec.description.clone(),
+        read,
+        sequences: rec.sequences.clone(),
+        skipped: rec.skipped.clone(),
+        after_time_ranges: kept.after_time_ranges,
+        after_fps: kept.after_fps,
+        selection: kept.selection,
+        bad_images,
+        split_counts,
+        frame_size,
+        header,
+    })
+}
+
+/// Reads the recording, labelled or (with [`PrepareOptions::unlabelled`]) not.
+fn read_input(input: &Path, opts: &PrepareOptions) -> Result<Recording> {
+    if !opts.unlabelled {
+        return read_recording(input, opts.format, &opts.reader);
+    }
+    if let Some(sel) = &opts.select {
+        return Err(DataError::option(
+            "select",
+            sel.count,
+            "selecting frames by steering variation needs steering labels, and an \
+             unlabelled recording has none (its steering is stored as 0); subsample it \
+             uniformly in time with --fps F instead",
+        ));
+    }
+    if let Some(fps) = opts.fps.filter(|f| !(f.is_finite() && *f > 0.0)) {
+        return Err(DataError::option(
+            "fps",
+            fps,
+            "must be a positive number of frames per second",
+        ));
+    }
+    let mut reader = opts.reader.clone();
+    reader.source_fps = reader.source_fps.or(opts.fps);
+    read_unlabelled(input, opts.format, &reader)
+}
+
+/// The samples kept by `--time-ranges`, `--fps` and `--select`, in that order.
+struct Kept {
+    /// Indices into the recording's samples.
+    keep: Vec<usize>,
+    after_time_ranges: usize,
+    after_fps: usize,
+    selection: Option<Selection>,
+}
+
+impl Kept {
+    fn of(rec: &Recording, opts: &PrepareOptions) -> Result<Self> {
+        let mut keep: Vec<usize> = (0..rec.samples.len()).collect();
+        let ts = |idx: &[usize]| {
+            idx.iter()
+                .map(|&i| rec.samples[i].timestamp_s)
+                .collect::<Vec<_>>()
+        };
+        let seq = |idx: &[usize]| {
+            idx.iter()
+                .map(|&i| rec.samples[i].sequence_id)
+                .collect::<Vec<_>>()
+        };
+        if let Some(tr) = &opts.time_ranges {
+            let ranges = crate::resample::read_time_ranges(tr)?;
+            keep = crate::resample::filter_time_ranges(&ts(&keep), &ranges)
+                .into_iter()
+                .map(|k| keep[k])
+                .collect();
+        }
+        let after_time_ranges = keep.len();
+        if let Some(fps) = opts.fps {
+            keep = crate::resample::resample_fps(&ts(&keep), &seq(&keep), fps)?
+                .into_iter()
+                .map(|k| keep[k])
+                .collect();
+        }
+        let after_fps = keep.len();
+        let selection = match &opts.select {
+            Some(sel) => {
+                let steer: Vec<f32> = keep.iter().map(|&i| rec.samples[i].steering_deg).collect();
+                let s = select_by_steering_variation(&steer, &ts(&keep), &seq(&keep), sel)?;
+                keep = s.indices.iter().map(|&k| keep[k]).collect();
+                Some(s)
+            }
+            None => None,
+        };
+        Ok(Self {
+            keep,
+            after_time_ranges,
+            after_fps,
+            selection,
+        })
+    }
+}
+
+/// Frames per split of the written file `out`, warning of an empty split that should have
+/// frames.
+fn split_counts(out: &Path, split: &SplitOptions) -> Result<[usize; 3]> {
     let mut split_counts = [0usize; 3];
     let ds = crate::steer::SteerDataset::open_unverified(out)?;
     for s in ds.splits() {
         split_counts[*s as usize] += 1;
     }
     for (k, s) in Split::ALL.iter().enumerate() {
-        if split_counts[k] == 0 && opts.split.fractions[k] > 0.0 {
+        if split_counts[k] == 0 && split.fractions[k] > 0.0 {
             tracing::warn!(
                 split = s.name(),
                 "no frames in this split: the recording spans too few split blocks (split.block_s)"
             );
         }
     }
-    Ok(PrepareReport {
-        source: rec.description.clone(),
-        read,
-        sequences: rec.sequences.clone(),
-        skipped: rec.skipped.clone(),
-        after_time_ranges,
-        after_fps,
-        selection,
-        bad_images,
-        split_counts,
-        frame_size,
-        header,
-    })
+    Ok(split_counts)
 }
 
 type Decoded = std::result::Result<(Vec<u8>, (u32, u32)), DataError>;
@@ -224,9 +259,14 @@ fn write_frames(
     progress: &(dyn Fn(usize, usize) + Sync),
 ) -> Result<(SteerHeader, Vec<Skipped>, (u32, u32))> {
     let cfg = &opts.preprocess;
-    let mut writer = SteerWriter::create(out, meta)?;
-    let mut bad = Vec::new();
-    let mut size: Option<(u32, u32)> = rec.video.as_ref().map(|v| (v.width, v.height));
+    let mut sink = FrameSink {
+        writer: SteerWriter::create(out, meta)?,
+        bad: Vec::new(),
+        size: rec.video.as_ref().map(|v| (v.width, v.height)),
+        rec,
+        cfg,
+        skip_bad: opts.reader.skip_bad,
+    };
     let mut video = match &rec.video {
         Some(info) => Some(crate::readers::video::VideoFrames::open(info)?),
         None => None,
@@ -245,103 +285,129 @@ fn write_frames(
                     ImageRef::VideoFrame(_) => unreachable!("video frames without a video"),
                 })
                 .collect(),
-            Some(dec) => {
-                let mut imgs = Vec::with_capacity(samples.len());
-                for s in &samples {
-                    let ImageRef::VideoFrame(want) = s.image else {
-                        unreachable!("file image in a video recording")
-                    };
-                    loop {
-                        match dec.next_frame()? {
-                            Some((i, img)) if i == want => {
-                                imgs.push(img);
-                                break;
-                            }
-                            Some((i, _)) if i < want => continue,
-                            _ => {
-                                return Err(DataError::Image {
-                                    path: rec.video.as_ref().unwrap().path.clone(),
-                                    message: format!("video ended before frame {want}"),
-                                    referenced_by: None,
-                                });
-                            }
-                        }
-                    }
-                }
-                imgs.par_iter()
-                    .map_init(Preprocessor::new, |pre, img| process(pre, img, cfg))
-                    .collect()
-            }
+            Some(dec) => video_frames(dec, &samples, rec)?
+                .par_iter()
+                .map_init(Preprocessor::new, |pre, img| process(pre, img, cfg))
+                .collect(),
         };
         for (s, r) in samples.iter().zip(results) {
-            let (yuv, dims) = match r {
-                Ok(v) => v,
-                Err(e) if opts.reader.skip_bad => {
-                    bad.push(Skipped {
-                        path: rec.label_file.clone(),
-                        line: s.line,
-                        reason: e.to_string(),
-                    });
-                    continue;
-                }
-                Err(e) => return Err(e),
-            };
-            match size {
-                None => size = Some(dims),
-                Some(want) if want != dims => {
-                    let path = match &s.image {
-                        ImageRef::File(p) => p.clone(),
-                        ImageRef::VideoFrame(_) => PathBuf::new(),
-                    };
-                    let e = DataError::Image {
-                        path,
-                        message: format!(
-                            "image is {}×{} but the first frame is {}×{}: all frames of a recording must have one size",
-                            dims.0, dims.1, want.0, want.1
-                        ),
-                        referenced_by: (s.line > 0).then(|| (rec.label_file.clone(), s.line)),
-                    };
-                    if opts.reader.skip_bad {
-                        bad.push(Skipped {
-                            path: rec.label_file.clone(),
-                            line: s.line,
-                            reason: e.to_string(),
-                        });
-                        continue;
-                    }
-                    return Err(e);
-                }
-                _ => {}
-            }
-            let (w, h) = dims;
-            let lanes = s.lanes.as_ref().map(|l| {
-                l.map(|[x, y]| {
-                    let (px, py) = cfg.map_point(w, h, x, y);
-                    [px, py]
-                })
-            });
-            writer.push(
-                &yuv,
-                &FrameRecord {
-                    steering_deg: s.steering_deg,
-                    timestamp_s: s.timestamp_s,
-                    sequence_id: s.sequence_id,
-                    speed_mps: s.speed_mps,
-                    lanes,
-                },
-            )?;
+            sink.push(s, r)?;
         }
         done += chunk.len();
         progress(done, keep.len());
     }
-    if writer.is_empty() {
+    if sink.writer.is_empty() {
         return Err(DataError::Invalid(format!(
             "{}: every selected image was bad; nothing written",
             rec.label_file.display()
         )));
     }
-    let size = size.unwrap_or((0, 0));
+    let size = sink.size.unwrap_or((0, 0));
     // Record the native size in the header before finishing.
-    let header = writer.finish_with_source_size(size)?;
-    Ok((header, bad, size))
+    let header = sink.writer.finish_with_source_size(size)?;
+    Ok((header, sink.bad, size))
+}
+
+/// The video frames of `samples` (in decode order), read on from where `dec` is.
+fn video_frames(
+    dec: &mut crate::readers::video::VideoFrames,
+    samples: &[&Sample],
+    rec: &Recording,
+) -> Result<Vec<RgbImage>> {
+    let mut imgs = Vec::with_capacity(samples.len());
+    for s in samples {
+        let ImageRef::VideoFrame(want) = s.image else {
+            unreachable!("file image in a video recording")
+        };
+        loop {
+            match dec.next_frame()? {
+                Some((i, img)) if i == want => {
+                    imgs.push(img);
+                    break;
+                }
+                Some((i, _)) if i < want => continue,
+                _ => {
+                    return Err(DataError::Image {
+                        path: rec.video.as_ref().unwrap().path.clone(),
+                        message: format!("video ended before frame {want}"),
+                        referenced_by: None,
+                    });
+                }
+            }
+        }
+    }
+    Ok(imgs)
+}
+
+/// Where the decoded frames go: the `.steer` writer, with the bad images skipped
+/// (`--skip-bad`) and the native size all frames must share.
+struct FrameSink<'a> {
+    writer: SteerWriter,
+    bad: Vec<Skipped>,
+    /// The native frame size, once known.
+    size: Option<(u32, u32)>,
+    rec: &'a Recording,
+    cfg: &'a PreprocessConfig,
+    skip_bad: bool,
+}
+
+impl FrameSink<'_> {
+    /// Writes the frame of `s` decoded as `r`, or skips (or returns) its error.
+    fn push(&mut self, s: &Sample, r: Decoded) -> Result<()> {
+        let (yuv, dims) = match r.and_then(|v| self.check_size(s, v)) {
+            Ok(v) => v,
+            Err(e) if self.skip_bad => {
+                self.bad.push(Skipped {
+                    path: self.rec.label_file.clone(),
+                    line: s.line,
+                    reason: e.to_string(),
+                });
+                return Ok(());
+            }
+            Err(e) => return Err(e),
+        };
+        let (w, h) = dims;
+        let cfg = self.cfg;
+        let lanes = s.lanes.as_ref().map(|l| {
+            l.map(|[x, y]| {
+                let (px, py) = cfg.map_point(w, h, x, y);
+                [px, py]
+            })
+        });
+        self.writer.push(
+            &yuv,
+            &FrameRecord {
+                steering_deg: s.steering_deg,
+                timestamp_s: s.timestamp_s,
+                sequence_id: s.sequence_id,
+                speed_mps: s.speed_mps,
+                lanes,
+            },
+        )
+    }
+
+    /// The decoded frame, when its size is the recording's (the first frame's).
+    fn check_size(&mut self, s: &Sample, decoded: (Vec<u8>, (u32, u32))) -> Decoded {
+        let dims = decoded.1;
+        match self.size {
+            None => self.size = Some(dims),
+            Some(want) if want != dims => {
+                let path = match &s.image {
+                    ImageRef::File(p) => p.clone(),
+                    ImageRef::VideoFrame(_) => PathBuf::new(),
+                };
+                let label = &self.rec.label_file;
+                return Err(DataError::Image {
+                    path,
+                    message: format!(
+                        "image is {}×{} but the first frame is {}×{}: all frames of a recording must have one size",
+                        dims.0, dims.1, want.0, want.1
+                    ),
+                    referenced_by: (s.line > 0).then(|| (label.clone(), s.line)),
+                });
+            }
+            _ => {}
+        }
+        Ok(decoded)
+    }
 }

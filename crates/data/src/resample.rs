@@ -190,6 +190,21 @@ pub fn read_time_ranges(path: &Path) -> Result<Vec<TimeRange>> {
         Some(Err(e)) => return Err(DataError::parse(path, line_of(e.position()), e.to_string())),
         Some(Ok(h)) => h,
     };
+    let has_label = time_ranges_header(&header, path, line_of(header.position()))?;
+    let mut out = Vec::new();
+    for rec in records {
+        let rec = rec.map_err(|e| DataError::parse(path, line_of(e.position()), e.to_string()))?;
+        let line = line_of(rec.position());
+        if let Some(r) = time_range_row(&rec, has_label, path, line)? {
+            out.push(r);
+        }
+    }
+    tracing::debug!(path = %path.display(), ranges = out.len(), "read time ranges");
+    Ok(out)
+}
+
+/// Whether the time-ranges header `header` (on `line`) has the `label` column.
+fn time_ranges_header(header: &csv::StringRecord, path: &Path, line: u64) -> Result<bool> {
     let names: Vec<String> = header
         .iter()
         .enumerate()
@@ -202,67 +217,67 @@ pub fn read_time_ranges(path: &Path) -> Result<Vec<TimeRange>> {
             .to_string()
         })
         .collect();
-    let has_label = match names.iter().map(String::as_str).collect::<Vec<_>>()[..] {
-        ["start_s", "end_s"] => false,
-        ["start_s", "end_s", "label"] => true,
-        _ => {
-            return Err(DataError::parse(
-                path,
-                line_of(header.position()),
-                format!(
-                    "header is {:?}, expected `start_s,end_s` or `start_s,end_s,label`",
-                    header.iter().collect::<Vec<_>>().join(",")
-                ),
-            ));
+    match names.iter().map(String::as_str).collect::<Vec<_>>()[..] {
+        ["start_s", "end_s"] => Ok(false),
+        ["start_s", "end_s", "label"] => Ok(true),
+        _ => Err(DataError::parse(
+            path,
+            line,
+            format!(
+                "header is {:?}, expected `start_s,end_s` or `start_s,end_s,label`",
+                header.iter().collect::<Vec<_>>().join(",")
+            ),
+        )),
+    }
+}
+
+/// The time range of the row `rec` on `line`; `None` for a blank line.
+fn time_range_row(
+    rec: &csv::StringRecord,
+    has_label: bool,
+    path: &Path,
+    line: u64,
+) -> Result<Option<TimeRange>> {
+    let err = |m: String| DataError::parse(path, line, m);
+    if rec.len() == 1 && rec[0].is_empty() {
+        return Ok(None); // blank line
+    }
+    let ncols = if has_label { 3 } else { 2 };
+    if rec.len() > ncols {
+        return Err(err(format!(
+            "{} columns, expected {ncols} ({:?})",
+            rec.len(),
+            rec.iter().collect::<Vec<_>>().join(",")
+        )));
+    }
+    let num = |col: usize, name: &str| -> Result<f64> {
+        let cell = rec
+            .get(col)
+            .ok_or_else(|| err(format!("missing column `{name}`")))?;
+        match cell.parse::<f64>() {
+            Ok(v) if v.is_finite() => Ok(v),
+            Ok(_) => Err(err(format!("{name} {cell:?} is not a finite number"))),
+            Err(_) if cell.is_empty() => Err(err(format!("missing value in column `{name}`"))),
+            Err(_) => Err(err(format!("{name} {cell:?} is not a number"))),
         }
     };
-    let mut out = Vec::new();
-    for rec in records {
-        let rec = rec.map_err(|e| DataError::parse(path, line_of(e.position()), e.to_string()))?;
-        let line = line_of(rec.position());
-        let err = |m: String| DataError::parse(path, line, m);
-        if rec.len() == 1 && rec[0].is_empty() {
-            continue; // blank line
-        }
-        let ncols = if has_label { 3 } else { 2 };
-        if rec.len() > ncols {
-            return Err(err(format!(
-                "{} columns, expected {ncols} ({:?})",
-                rec.len(),
-                rec.iter().collect::<Vec<_>>().join(",")
-            )));
-        }
-        let num = |col: usize, name: &str| -> Result<f64> {
-            let cell = rec
-                .get(col)
-                .ok_or_else(|| err(format!("missing column `{name}`")))?;
-            match cell.parse::<f64>() {
-                Ok(v) if v.is_finite() => Ok(v),
-                Ok(_) => Err(err(format!("{name} {cell:?} is not a finite number"))),
-                Err(_) if cell.is_empty() => Err(err(format!("missing value in column `{name}`"))),
-                Err(_) => Err(err(format!("{name} {cell:?} is not a number"))),
-            }
-        };
-        let start_s = num(0, "start_s")?;
-        let end_s = num(1, "end_s")?;
-        if end_s <= start_s {
-            return Err(err(format!(
-                "end_s {:?} is not after start_s {:?}",
-                &rec[1], &rec[0]
-            )));
-        }
-        let label = rec
-            .get(2)
-            .filter(|l| has_label && !l.is_empty())
-            .map(str::to_string);
-        out.push(TimeRange {
-            start_s,
-            end_s,
-            label,
-        });
+    let start_s = num(0, "start_s")?;
+    let end_s = num(1, "end_s")?;
+    if end_s <= start_s {
+        return Err(err(format!(
+            "end_s {:?} is not after start_s {:?}",
+            &rec[1], &rec[0]
+        )));
     }
-    tracing::debug!(path = %path.display(), ranges = out.len(), "read time ranges");
-    Ok(out)
+    let label = rec
+        .get(2)
+        .filter(|l| has_label && !l.is_empty())
+        .map(str::to_string);
+    Ok(Some(TimeRange {
+        start_s,
+        end_s,
+        label,
+    }))
 }
 
 /// Indices (ascending) of the frames whose time lies in any of `ranges`

@@ -115,19 +115,7 @@ pub fn select_by_steering_variation(
     let n = steering_deg.len();
     let count = opts.count;
 
-    // Rank r is the r-th frame in (sequence, time, index) order.
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_unstable_by(|&a, &b| {
-        sequence_ids[a]
-            .cmp(&sequence_ids[b])
-            .then(timestamps_s[a].total_cmp(&timestamps_s[b]))
-            .then(a.cmp(&b))
-    });
-    let gap = Gap {
-        seq: order.iter().map(|&i| sequence_ids[i]).collect(),
-        t: order.iter().map(|&i| timestamps_s[i]).collect(),
-        min_s: opts.min_gap_s - GAP_TOLERANCE_S,
-    };
+    let (order, gap) = ranked(timestamps_s, sequence_ids, opts.min_gap_s);
     let all = gap.greedy(0..n);
     let max_possible = all.len();
     if count > max_possible {
@@ -142,22 +130,97 @@ pub fn select_by_steering_variation(
     }
 
     let before = Histogram::new(steering_deg, selection_edges(steering_deg, opts.bins))?;
-    let nbins = before.bins();
-    let bin_of = |r: usize| -> usize {
-        let v = steering_deg[order[r]];
-        before.bin_of(v).unwrap_or(if v < before.edges_deg[0] {
-            0
-        } else {
-            nbins - 1
-        })
+    let bins = RankBins {
+        steering_deg,
+        order: &order,
+        hist: &before,
     };
-    let mut by_bin: Vec<Vec<usize>> = vec![Vec::new(); nbins];
-    for r in 0..n {
-        by_bin[bin_of(r)].push(r);
+    let picked = fill_bins(&gap, &bins, n, count);
+    let ranks: Vec<usize> = if picked.len() == count {
+        picked.into_iter().collect()
+    } else {
+        tracing::info!(
+            picked = picked.len(),
+            count,
+            max_possible,
+            "steering bins could not be filled under the gap; selecting inside the greedy maximal set"
+        );
+        within_greedy(&all, &bins, count)
+    };
+    let mut indices: Vec<usize> = ranks.into_iter().map(|r| order[r]).collect();
+    indices.sort_unstable();
+    let picked: Vec<f32> = indices.iter().map(|&i| steering_deg[i]).collect();
+    let after = Histogram::new(&picked, before.edges_deg.clone())?;
+    tracing::info!(
+        picked = indices.len(),
+        from = n,
+        max_possible,
+        "selected frames by steering variation"
+    );
+    Ok(Selection {
+        indices,
+        before,
+        after,
+        max_possible,
+    })
+}
+
+/// The frame of each rank (rank r is the r-th frame in (sequence, time, index) order) and
+/// the gap between ranks.
+fn ranked(timestamps_s: &[f64], sequence_ids: &[u32], min_gap_s: f64) -> (Vec<usize>, Gap) {
+    let mut order: Vec<usize> = (0..timestamps_s.len()).collect();
+    order.sort_unstable_by(|&a, &b| {
+        sequence_ids[a]
+            .cmp(&sequence_ids[b])
+            .then(timestamps_s[a].total_cmp(&timestamps_s[b]))
+            .then(a.cmp(&b))
+    });
+    let gap = Gap {
+        seq: order.iter().map(|&i| sequence_ids[i]).collect(),
+        t: order.iter().map(|&i| timestamps_s[i]).collect(),
+        min_s: min_gap_s - GAP_TOLERANCE_S,
+    };
+    (order, gap)
+}
+
+/// The selection bin of each rank: its frame's steering bin, out-of-range angles in the
+/// outermost bins.
+struct RankBins<'a> {
+    steering_deg: &'a [f32],
+    /// Frame of each rank.
+    order: &'a [usize],
+    /// The histogram of all frames over the selection bins.
+    hist: &'a Histogram,
+}
+
+impl RankBins<'_> {
+    fn count(&self) -> usize {
+        self.hist.bins()
     }
 
+    fn of(&self, r: usize) -> usize {
+        let v = self.steering_deg[self.order[r]];
+        self.hist
+            .bin_of(v)
+            .unwrap_or(if v < self.hist.edges_deg[0] {
+                0
+            } else {
+                self.count() - 1
+            })
+    }
+}
+
+/// Steps 3 to 5 of the module docs over the `n` ranks: quotas water-filled, bins picked
+/// rarest first, again while rounds make progress; the ranks picked (maybe fewer than
+/// `count`).
+fn fill_bins(gap: &Gap, bins: &RankBins<'_>, n: usize, count: usize) -> BTreeSet<usize> {
+    let nbins = bins.count();
+    let mut by_bin: Vec<Vec<usize>> = vec![Vec::new(); nbins];
+    for r in 0..n {
+        by_bin[bins.of(r)].push(r);
+    }
     let mut picker = Picker {
-        gap: &gap,
+        gap,
         picked: BTreeSet::new(),
     };
     let mut picked_in = vec![0usize; nbins];
@@ -197,44 +260,23 @@ pub fn select_by_steering_variation(
             break;
         }
     }
+    picker.picked
+}
 
-    let ranks: Vec<usize> = if picker.picked.len() == count {
-        picker.picked.into_iter().collect()
-    } else {
-        tracing::info!(
-            picked = picker.picked.len(),
-            count,
-            max_possible,
-            "steering bins could not be filled under the gap; selecting inside the greedy maximal set"
-        );
-        let mut in_bin: Vec<Vec<usize>> = vec![Vec::new(); nbins];
-        for &r in &all {
-            in_bin[bin_of(r)].push(r);
-        }
-        let caps: Vec<usize> = in_bin.iter().map(Vec::len).collect();
-        let quotas = water_fill(&caps, count);
-        in_bin
-            .iter()
-            .zip(&quotas)
-            .flat_map(|(list, &q)| spread(list.len(), q).map(|j| list[j]))
-            .collect()
-    };
-    let mut indices: Vec<usize> = ranks.into_iter().map(|r| order[r]).collect();
-    indices.sort_unstable();
-    let picked: Vec<f32> = indices.iter().map(|&i| steering_deg[i]).collect();
-    let after = Histogram::new(&picked, before.edges_deg.clone())?;
-    tracing::info!(
-        picked = indices.len(),
-        from = n,
-        max_possible,
-        "selected frames by steering variation"
-    );
-    Ok(Selection {
-        indices,
-        before,
-        after,
-        max_possible,
-    })
+/// Step 6 of the module docs: `count` ranks spread by water-filled quotas inside the greedy
+/// maximal set `all`.
+fn within_greedy(all: &[usize], bins: &RankBins<'_>, count: usize) -> Vec<usize> {
+    let mut in_bin: Vec<Vec<usize>> = vec![Vec::new(); bins.count()];
+    for &r in all {
+        in_bin[bins.of(r)].push(r);
+    }
+    let caps: Vec<usize> = in_bin.iter().map(Vec::len).collect();
+    let quotas = water_fill(&caps, count);
+    in_bin
+        .iter()
+        .zip(&quotas)
+        .flat_map(|(list, &q)| spread(list.len(), q).map(|j| list[j]))
+        .collect()
 }
 
 fn validate(steering: &[f32], ts: &[f64], seq: &[u32], opts: &SelectOptions) -> Result<()> {

@@ -415,6 +415,131 @@ impl SteerWriter {
     }
 }
 
+/// Memory-maps the `.steer` file `path`; also returns its length, at least the prologue's.
+fn map_file(path: &Path) -> Result<(memmap2::Mmap, u64)> {
+    let file = File::open(path).map_err(|e| DataError::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| DataError::io(path, e))?.len();
+    if file_len < PROLOGUE as u64 {
+        return Err(DataError::steer(
+            path,
+            format!(
+                "not a .steer file: {file_len} bytes, shorter than the 64-byte prologue (truncated?)"
+            ),
+        ));
+    }
+    // SAFETY (the crate's only unsafe): memmap2::Mmap::map is unsafe because the mapped
+    // bytes would change (undefined behaviour for the `&[u8]` handed out) if the file were
+    // modified or truncated while mapped. steerlab never writes a file in place: every
+    // writer goes through `crate::atomic` (a temporary renamed over the destination), and
+    // a rename leaves this open file's inode, so the mapping keeps the old bytes. Another
+    // program editing the file in place is outside what a read-only input can guard
+    // against; every section is bounds-checked against the length mapped here.
+    #[allow(unsafe_code)]
+    let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| DataError::io(path, e))?;
+    Ok((map, file_len))
+}
+
+/// The checked prologue and header of a mapped `.steer` file `file_len` bytes long: the
+/// header, its offset and the data checksum the prologue records.
+fn read_header(path: &Path, map: &[u8], file_len: u64) -> Result<(SteerHeader, u64, u32)> {
+    let bad = |m: String| DataError::steer(path, m);
+    let pro = &map[..PROLOGUE];
+    if &pro[0..8] != MAGIC {
+        return Err(bad(format!(
+            "not a .steer file (magic is {:?}, expected \"STEERLAB\")",
+            String::from_utf8_lossy(&pro[0..8])
+        )));
+    }
+    let u32_at = |o: usize| u32::from_le_bytes(pro[o..o + 4].try_into().unwrap());
+    let u64_at = |o: usize| u64::from_le_bytes(pro[o..o + 8].try_into().unwrap());
+    if crc32fast::hash(&pro[0..40]) != u32_at(40) {
+        return Err(bad("prologue checksum mismatch (file corrupted)".into()));
+    }
+    let version = u32_at(8);
+    if version != VERSION {
+        return Err(bad(format!(
+            "format version {version} is not supported by this steerlab (reads version {VERSION}); \
+             re-run `steerlab prepare` or use a matching steerlab"
+        )));
+    }
+    let (hoff, hlen) = (u64_at(16), u64_at(24));
+    if hlen > MAX_HEADER
+        || hoff.checked_add(hlen).is_none_or(|end| end > file_len)
+        || hoff < PROLOGUE as u64
+    {
+        return Err(bad(format!(
+            "header at {hoff}+{hlen} lies outside the {file_len}-byte file (truncated?)"
+        )));
+    }
+    let json = &map[hoff as usize..(hoff + hlen) as usize];
+    if crc32fast::hash(json) != u32_at(32) {
+        return Err(bad("header checksum mismatch (file corrupted)".into()));
+    }
+    let header: SteerHeader =
+        serde_json::from_slice(json).map_err(|e| bad(format!("header is not valid: {e}")))?;
+    Ok((header, hoff, u32_at(36)))
+}
+
+/// Checks that every section of `header` holds its frames between the prologue and the
+/// header (at `hoff`).
+fn check_sections(path: &Path, header: &SteerHeader, hoff: u64) -> Result<()> {
+    let bad = |m: String| DataError::steer(path, m);
+    let m = &header.meta;
+    let Some(frame_bytes) = m.checked_frame_bytes() else {
+        return Err(bad(format!(
+            "frame size {}×{}×{} (channels × height × width) is empty or absurd",
+            m.channels, m.height, m.width
+        )));
+    };
+    let n = header.count;
+    let s = &header.sections;
+    let check = |name: &str, sec: &Section, elem: u64| -> Result<()> {
+        let want = n.checked_mul(elem);
+        let end = sec.offset.checked_add(sec.len);
+        match (want, end) {
+            (Some(w), Some(e)) if w == sec.len && e <= hoff && sec.offset >= PROLOGUE as u64 => {
+                Ok(())
+            }
+            _ => Err(bad(format!(
+                "section `{name}` ({}+{} bytes) does not fit {n} frames of {elem} bytes inside the file",
+                sec.offset, sec.len
+            ))),
+        }
+    };
+    check("images", &s.images, frame_bytes)?;
+    check("steering_deg", &s.steering_deg, 4)?;
+    check("timestamp_s", &s.timestamp_s, 8)?;
+    check("sequence_id", &s.sequence_id, 4)?;
+    check("split", &s.split, 1)?;
+    check("speed_mps", &s.speed_mps, 4)?;
+    match (&s.lanes, m.has_lanes) {
+        (Some(l), true) => check("lanes", l, 4 * LANES_RECORD_F32 as u64),
+        (None, false) => Ok(()),
+        _ => Err(bad("`has_lanes` disagrees with the lanes section".into())),
+    }
+}
+
+/// Checks the steering angles read: finite, and 0.0 throughout an unlabelled dataset.
+fn check_steering(path: &Path, steering: &[f32], labelled: bool) -> Result<()> {
+    let bad = |m: String| DataError::steer(path, m);
+    if let Some(i) = steering.iter().position(|v| !v.is_finite()) {
+        return Err(bad(format!(
+            "frame {i}: steering_deg {} is not finite",
+            steering[i]
+        )));
+    }
+    if !labelled {
+        if let Some(i) = steering.iter().position(|&v| v != 0.0) {
+            return Err(bad(format!(
+                "frame {i}: steering_deg {} in an unlabelled dataset (`labelled` false), \
+                 which stores 0.0 for every frame",
+                steering[i]
+            )));
+        }
+    }
+    Ok(())
+}
+
 fn bytes_of<T: Copy, const N: usize>(v: &[T], f: fn(T) -> [u8; N]) -> Vec<u8> {
     let mut out = Vec::with_capacity(v.len() * N);
     for &x in v {
@@ -468,94 +593,13 @@ impl SteerDataset {
 
     fn open_with(path: &Path, verify_data: bool) -> Result<Self> {
         let bad = |m: String| DataError::steer(path, m);
-        let file = File::open(path).map_err(|e| DataError::io(path, e))?;
-        let file_len = file.metadata().map_err(|e| DataError::io(path, e))?.len();
-        if file_len < PROLOGUE as u64 {
-            return Err(bad(format!(
-                "not a .steer file: {file_len} bytes, shorter than the 64-byte prologue (truncated?)"
-            )));
-        }
-        // SAFETY (the crate's only unsafe): memmap2::Mmap::map is unsafe because the mapped
-        // bytes would change (undefined behaviour for the `&[u8]` handed out) if the file were
-        // modified or truncated while mapped. steerlab never writes a file in place: every
-        // writer goes through `crate::atomic` (a temporary renamed over the destination), and
-        // a rename leaves this open file's inode, so the mapping keeps the old bytes. Another
-        // program editing the file in place is outside what a read-only input can guard
-        // against; every section is bounds-checked against the length mapped here.
-        #[allow(unsafe_code)]
-        let map = unsafe { memmap2::Mmap::map(&file) }.map_err(|e| DataError::io(path, e))?;
-        let pro = &map[..PROLOGUE];
-        if &pro[0..8] != MAGIC {
-            return Err(bad(format!(
-                "not a .steer file (magic is {:?}, expected \"STEERLAB\")",
-                String::from_utf8_lossy(&pro[0..8])
-            )));
-        }
-        let u32_at = |o: usize| u32::from_le_bytes(pro[o..o + 4].try_into().unwrap());
-        let u64_at = |o: usize| u64::from_le_bytes(pro[o..o + 8].try_into().unwrap());
-        if crc32fast::hash(&pro[0..40]) != u32_at(40) {
-            return Err(bad("prologue checksum mismatch (file corrupted)".into()));
-        }
-        let version = u32_at(8);
-        if version != VERSION {
-            return Err(bad(format!(
-                "format version {version} is not supported by this steerlab (reads version {VERSION}); \
-                 re-run `steerlab prepare` or use a matching steerlab"
-            )));
-        }
-        let (hoff, hlen) = (u64_at(16), u64_at(24));
-        if hlen > MAX_HEADER
-            || hoff.checked_add(hlen).is_none_or(|end| end > file_len)
-            || hoff < PROLOGUE as u64
-        {
-            return Err(bad(format!(
-                "header at {hoff}+{hlen} lies outside the {file_len}-byte file (truncated?)"
-            )));
-        }
-        let json = &map[hoff as usize..(hoff + hlen) as usize];
-        if crc32fast::hash(json) != u32_at(32) {
-            return Err(bad("header checksum mismatch (file corrupted)".into()));
-        }
-        let header: SteerHeader =
-            serde_json::from_slice(json).map_err(|e| bad(format!("header is not valid: {e}")))?;
-        let m = &header.meta;
-        let Some(frame_bytes) = m.checked_frame_bytes() else {
-            return Err(bad(format!(
-                "frame size {}×{}×{} (channels × height × width) is empty or absurd",
-                m.channels, m.height, m.width
-            )));
-        };
-        let n = header.count;
-        let s = &header.sections;
-        let check = |name: &str, sec: &Section, elem: u64| -> Result<()> {
-            let want = n.checked_mul(elem);
-            let end = sec.offset.checked_add(sec.len);
-            match (want, end) {
-                (Some(w), Some(e))
-                    if w == sec.len && e <= hoff && sec.offset >= PROLOGUE as u64 =>
-                {
-                    Ok(())
-                }
-                _ => Err(bad(format!(
-                    "section `{name}` ({}+{} bytes) does not fit {n} frames of {elem} bytes inside the file",
-                    sec.offset, sec.len
-                ))),
-            }
-        };
-        check("images", &s.images, frame_bytes)?;
-        check("steering_deg", &s.steering_deg, 4)?;
-        check("timestamp_s", &s.timestamp_s, 8)?;
-        check("sequence_id", &s.sequence_id, 4)?;
-        check("split", &s.split, 1)?;
-        check("speed_mps", &s.speed_mps, 4)?;
-        match (&s.lanes, m.has_lanes) {
-            (Some(l), true) => check("lanes", l, 4 * LANES_RECORD_F32 as u64)?,
-            (None, false) => {}
-            _ => return Err(bad("`has_lanes` disagrees with the lanes section".into())),
-        }
-        if verify_data && crc32fast::hash(&map[PROLOGUE..hoff as usize]) != u32_at(36) {
+        let (map, file_len) = map_file(path)?;
+        let (header, hoff, data_crc) = read_header(path, &map, file_len)?;
+        check_sections(path, &header, hoff)?;
+        if verify_data && crc32fast::hash(&map[PROLOGUE..hoff as usize]) != data_crc {
             return Err(bad("data checksum mismatch (file corrupted)".into()));
         }
+        let s = &header.sections;
         let sec = |s: &Section| &map[s.offset as usize..(s.offset + s.len) as usize];
         let steering: Vec<f32> = read_vec(sec(&s.steering_deg), f32::from_le_bytes);
         let timestamps: Vec<f64> = read_vec(sec(&s.timestamp_s), f64::from_le_bytes);
@@ -569,21 +613,7 @@ impl SteerDataset {
                     .ok_or_else(|| bad(format!("frame {i}: split byte {b} is not 0, 1 or 2")))
             })
             .collect::<Result<Vec<_>>>()?;
-        if let Some(i) = steering.iter().position(|v| !v.is_finite()) {
-            return Err(bad(format!(
-                "frame {i}: steering_deg {} is not finite",
-                steering[i]
-            )));
-        }
-        if !m.labelled {
-            if let Some(i) = steering.iter().position(|&v| v != 0.0) {
-                return Err(bad(format!(
-                    "frame {i}: steering_deg {} in an unlabelled dataset (`labelled` false), \
-                     which stores 0.0 for every frame",
-                    steering[i]
-                )));
-            }
-        }
+        check_steering(path, &steering, header.meta.labelled)?;
         Ok(Self {
             path: path.to_path_buf(),
             map,

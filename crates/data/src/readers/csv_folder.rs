@@ -14,24 +14,19 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use super::{
-    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, Sequences, check_deg,
-    check_monotonic, check_not_empty, parse_angle, resolve,
-};
+use super::rows::{Finish, LabelRows, check_deg, parse_angle, require_file, resolve};
+use super::sequences::Sequences;
+use super::{Format, ImageRef, ReaderOptions, Recording, Sample};
 use crate::csv_text::CsvText;
 use crate::error::{DataError, Result};
+use crate::lanes::FrameLanes;
 
 /// Accepted steering column names.
 pub const STEERING_COLUMNS: [&str; 3] = ["steering_deg", "steering_rad", "steering_norm"];
 
 /// Reads a generic `labels.csv`.
 pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
-    if !path.is_file() {
-        return Err(DataError::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "labels.csv not found"),
-        ));
-    }
+    require_file(path, "labels.csv not found")?;
     let base = path.parent().unwrap_or(Path::new("."));
     let text = CsvText::read(path)?;
     let mut rdr = text.reader(
@@ -44,131 +39,24 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         .headers()
         .map_err(|e| DataError::parse(path, 1, e.to_string()))?
         .clone();
-    let col = |name: &str| headers.iter().position(|h| h == name);
-    let frame_col = col("frame").ok_or_else(|| {
-        DataError::parse(
-            path,
-            1,
-            format!(
-                "no `frame` column (header: {})",
-                headers.iter().collect::<Vec<_>>().join(",")
-            ),
-        )
-    })?;
-    let steer: Vec<(usize, &str)> = STEERING_COLUMNS
-        .iter()
-        .filter_map(|&n| col(n).map(|i| (i, n)))
-        .collect();
-    let (steer_col, steer_name) = match steer.as_slice() {
-        [one] => *one,
-        [] => {
-            return Err(DataError::parse(
-                path,
-                1,
-                format!(
-                    "no steering column: header has {}; accepted names are {} (the name carries the unit)",
-                    headers.iter().collect::<Vec<_>>().join(","),
-                    STEERING_COLUMNS.join(", ")
-                ),
-            ));
-        }
-        many => {
-            return Err(DataError::parse(
-                path,
-                1,
-                format!(
-                    "more than one steering column ({}); keep exactly one",
-                    many.iter().map(|(_, n)| *n).collect::<Vec<_>>().join(", ")
-                ),
-            ));
-        }
-    };
-    let scale = match steer_name {
-        "steering_deg" => 1.0,
-        "steering_rad" => 180.0 / std::f64::consts::PI,
-        _ => opts.norm_range_deg.ok_or_else(|| {
-            DataError::Invalid(format!(
-                "{}: column `steering_norm` holds normalised angles; pass --norm-range-deg DEG \
-                 (the angle that 1.0 stands for)",
-                path.display()
-            ))
-        })?,
-    };
-    let ts_col = col("timestamp_s");
-    let speed_col = col("speed_mps");
-    let seq_col = col("sequence_id");
-    if ts_col.is_none() && opts.source_fps.is_none() {
-        return Err(DataError::Invalid(format!(
-            "{}: no `timestamp_s` column; pass --source-fps F to time frames at i / F",
-            path.display()
-        )));
-    }
+    let cols = Columns::of(&headers, path, opts)?;
     let lanes = read_lanes_beside(path)?;
-    let mut errors = RowErrors::new(opts.skip_bad);
-    let mut samples = Vec::new();
+    let mut rows = LabelRows::new(path, opts.skip_bad);
     for (row, rec) in rdr.records().enumerate() {
-        let Some((rec, line)) = errors.record(path, &text, rec)? else {
+        let Some((rec, line)) = rows.record(&text, rec)? else {
             continue;
         };
-        let parsed = (|| -> std::result::Result<Sample, String> {
-            let frame = &rec[frame_col];
-            if frame.is_empty() {
-                return Err("column `frame` is empty".into());
-            }
-            let raw = &rec[steer_col];
-            let deg = check_deg(parse_angle(raw, steer_name)? * scale, steer_name, raw)?;
-            let timestamp_s = match ts_col {
-                Some(c) => {
-                    let t = parse_angle(&rec[c], "timestamp_s")?;
-                    if t < 0.0 {
-                        return Err(format!("column `timestamp_s`: {:?} is negative", &rec[c]));
-                    }
-                    t
-                }
-                None => row as f64 / opts.source_fps.unwrap_or(1.0),
-            };
-            let speed_mps = match speed_col {
-                Some(c) if !rec[c].is_empty() => Some(parse_angle(&rec[c], "speed_mps")? as f32),
-                _ => None,
-            };
-            let sequence_id = match seq_col {
-                Some(c) => rec[c].parse::<u32>().map_err(|_| {
-                    format!(
-                        "column `sequence_id`: {:?} is not a non-negative integer",
-                        &rec[c]
-                    )
-                })?,
-                None => 0,
-            };
-            let img = resolve(base, frame);
-            if !img.is_file() {
-                return Err(format!("image {} is listed but not found", img.display()));
-            }
-            Ok(Sample {
-                image: ImageRef::File(img),
-                steering_deg: deg,
-                timestamp_s,
-                sequence_id,
-                speed_mps,
-                lanes: lanes.as_ref().and_then(|l| l.get(frame).cloned()),
-                line,
-            })
-        })();
-        match parsed {
-            Ok(s) => samples.push(s),
-            Err(m) => errors.handle(path, line, m)?,
-        }
+        let parsed = cols.sample(&rec, row, line, base, lanes.as_ref(), opts);
+        rows.push(line, parsed.map(Some))?;
     }
     // Without a `sequence_id` column, logged times tell where appended sessions start.
-    let sequences = match (seq_col, ts_col) {
+    let sequences = match (cols.seq, cols.ts) {
         (None, Some(_)) => Sequences::Sessions(opts.session_gap_s),
         _ => Sequences::AsRead,
     };
-    let sequences = check_monotonic(&mut samples, path, &mut errors, false, sequences)?;
-    check_not_empty(&samples, path, &errors, true)?;
-    Ok(Recording {
+    let (steer_name, scale) = (cols.steer_name, cols.scale);
+    rows.finish(Finish {
         format: Format::Csv,
-        label_file: path.into(),
         description: format!(
             "generic CSV {} (column {steer_name}{})",
             path.display(),
@@ -178,15 +66,152 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
                 String::new()
             }
         ),
-        samples,
+        allow_equal: false,
         sequences,
-        skipped: errors.skipped,
-        video: None,
-        labelled: true,
+        header: true,
     })
 }
 
-fn read_lanes_beside(labels: &Path) -> Result<Option<HashMap<String, crate::lanes::FrameLanes>>> {
+/// Where `labels.csv` keeps each field, found from its header, and the steering unit.
+struct Columns {
+    frame: usize,
+    steer: usize,
+    steer_name: &'static str,
+    /// Degrees per unit of the steering column.
+    scale: f64,
+    ts: Option<usize>,
+    speed: Option<usize>,
+    seq: Option<usize>,
+}
+
+impl Columns {
+    /// The columns of `headers` (line 1 of `path`); errors name the header.
+    fn of(headers: &csv::StringRecord, path: &Path, opts: &ReaderOptions) -> Result<Self> {
+        let col = |name: &str| headers.iter().position(|h| h == name);
+        let frame = col("frame").ok_or_else(|| {
+            DataError::parse(
+                path,
+                1,
+                format!(
+                    "no `frame` column (header: {})",
+                    headers.iter().collect::<Vec<_>>().join(",")
+                ),
+            )
+        })?;
+        let (steer, steer_name) = steering_column(headers, path)?;
+        let scale = match steer_name {
+            "steering_deg" => 1.0,
+            "steering_rad" => 180.0 / std::f64::consts::PI,
+            _ => opts.norm_range_deg.ok_or_else(|| {
+                DataError::Invalid(format!(
+                    "{}: column `steering_norm` holds normalised angles; pass --norm-range-deg DEG \
+                     (the angle that 1.0 stands for)",
+                    path.display()
+                ))
+            })?,
+        };
+        let ts = col("timestamp_s");
+        if ts.is_none() && opts.source_fps.is_none() {
+            return Err(DataError::Invalid(format!(
+                "{}: no `timestamp_s` column; pass --source-fps F to time frames at i / F",
+                path.display()
+            )));
+        }
+        Ok(Self {
+            frame,
+            steer,
+            steer_name,
+            scale,
+            ts,
+            speed: col("speed_mps"),
+            seq: col("sequence_id"),
+        })
+    }
+
+    /// The sample of data row `row` (0-based), on `line`; the error says which field is bad.
+    fn sample(
+        &self,
+        rec: &csv::StringRecord,
+        row: usize,
+        line: u64,
+        base: &Path,
+        lanes: Option<&HashMap<String, FrameLanes>>,
+        opts: &ReaderOptions,
+    ) -> std::result::Result<Sample, String> {
+        let frame = &rec[self.frame];
+        if frame.is_empty() {
+            return Err("column `frame` is empty".into());
+        }
+        let (raw, name) = (&rec[self.steer], self.steer_name);
+        let deg = check_deg(parse_angle(raw, name)? * self.scale, name, raw)?;
+        let timestamp_s = match self.ts {
+            Some(c) => {
+                let t = parse_angle(&rec[c], "timestamp_s")?;
+                if t < 0.0 {
+                    return Err(format!("column `timestamp_s`: {:?} is negative", &rec[c]));
+                }
+                t
+            }
+            None => row as f64 / opts.source_fps.unwrap_or(1.0),
+        };
+        let speed_mps = match self.speed {
+            Some(c) if !rec[c].is_empty() => Some(parse_angle(&rec[c], "speed_mps")? as f32),
+            _ => None,
+        };
+        let sequence_id = match self.seq {
+            Some(c) => rec[c].parse::<u32>().map_err(|_| {
+                format!(
+                    "column `sequence_id`: {:?} is not a non-negative integer",
+                    &rec[c]
+                )
+            })?,
+            None => 0,
+        };
+        let img = resolve(base, frame);
+        if !img.is_file() {
+            return Err(format!("image {} is listed but not found", img.display()));
+        }
+        Ok(Sample {
+            image: ImageRef::File(img),
+            steering_deg: deg,
+            timestamp_s,
+            sequence_id,
+            speed_mps,
+            lanes: lanes.and_then(|l| l.get(frame).cloned()),
+            line,
+        })
+    }
+}
+
+/// The one steering column of `headers` and its name (which carries the unit).
+fn steering_column(headers: &csv::StringRecord, path: &Path) -> Result<(usize, &'static str)> {
+    let steer: Vec<(usize, &'static str)> = STEERING_COLUMNS
+        .iter()
+        .filter_map(|&n| headers.iter().position(|h| h == n).map(|i| (i, n)))
+        .collect();
+    match steer.as_slice() {
+        [one] => Ok(*one),
+        [] => Err(DataError::parse(
+            path,
+            1,
+            format!(
+                "no steering column: header has {}; accepted names are {} (the name carries the unit)",
+                headers.iter().collect::<Vec<_>>().join(","),
+                STEERING_COLUMNS.join(", ")
+            ),
+        )),
+        many => Err(DataError::parse(
+            path,
+            1,
+            format!(
+                "more than one steering column ({}); keep exactly one",
+                many.iter().map(|(_, n)| *n).collect::<Vec<_>>().join(", ")
+            ),
+        )),
+    }
+}
+
+fn read_lanes_beside(labels: &Path) -> Result<Option<HashMap<String, FrameLanes>>> {
     let p = labels.with_file_name("lanes.csv");
     if !p.is_file() {
         return Ok(None);

@@ -28,15 +28,19 @@ use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 
-use crate::csv_text::CsvText;
 use crate::error::{DataError, Result};
 use crate::lanes::FrameLanes;
 
 pub mod csv_folder;
 pub mod frames;
+mod rows;
+mod sequences;
 pub mod sullychen;
 pub mod udacity;
 pub mod video;
+
+pub(crate) use rows::{check_deg, parse_angle};
+pub(crate) use sequences::sequence_infos;
 
 /// Largest plausible steering-wheel angle magnitude (3 turns); larger values almost always mean
 /// a wrong unit (e.g. radians labelled as degrees the other way round, or raw CAN counts).
@@ -453,48 +457,7 @@ pub fn read_unlabelled(
             }
             video::read_unlabelled(input)?
         }
-        None => {
-            if !input.is_dir() {
-                return Err(DataError::io(
-                    input,
-                    std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
-                ));
-            }
-            for name in ["labels.csv", "data.txt", "driving_log.csv"] {
-                if input.join(name).is_file() {
-                    tracing::warn!(
-                        "{}: ignoring the label file {name}: the recording is read as unlabelled \
-                         (--unlabelled)",
-                        input.display()
-                    );
-                }
-            }
-            let videos = video::videos_in(input)?;
-            let images = frames::images_in(input)?;
-            match (videos.len(), images.len()) {
-                (0, 0) => {
-                    return Err(DataError::Format {
-                        path: input.into(),
-                        message: format!(
-                            "no unlabelled recording found: expected a video file or image \
-                             frames (.{}) in this folder",
-                            frames::IMAGE_EXTENSIONS.join(", .")
-                        ),
-                    });
-                }
-                (0, _) => frames::read(input, opts)?,
-                (_, 0) => video::read_unlabelled(input)?,
-                (v, i) => {
-                    return Err(DataError::Format {
-                        path: input.into(),
-                        message: format!(
-                            "ambiguous input: {v} video file(s) and {i} image frames; pass the \
-                             video file as --input, or --format video|frames"
-                        ),
-                    });
-                }
-            }
-        }
+        None => unlabelled_in_folder(input, opts)?,
     };
     tracing::info!(
         format = %rec.format,
@@ -504,220 +467,42 @@ pub fn read_unlabelled(
     Ok(rec)
 }
 
-/// Row-level error handling shared by the readers: with `skip_bad` the error is recorded and
-/// the row skipped, otherwise it is returned.
-pub(crate) struct RowErrors {
-    pub skip_bad: bool,
-    pub skipped: Vec<Skipped>,
-}
-
-impl RowErrors {
-    pub fn new(skip_bad: bool) -> Self {
-        Self {
-            skip_bad,
-            skipped: Vec::new(),
-        }
-    }
-
-    /// Unwraps a CSV record of `text` with its line: a malformed row is recorded (and `None`
-    /// returned) or returned as an error, like any bad row.
-    pub fn record(
-        &mut self,
-        path: &Path,
-        text: &CsvText,
-        rec: csv::Result<csv::StringRecord>,
-    ) -> Result<Option<(csv::StringRecord, u64)>> {
-        match rec {
-            Ok(r) => {
-                let line = text.line(r.position());
-                Ok(Some((r, line)))
-            }
-            Err(e) => {
-                let line = text.line(e.position());
-                self.handle(path, line, format!("malformed row: {e}"))?;
-                Ok(None)
-            }
-        }
-    }
-
-    /// Records or returns `err` for `path:line`.
-    pub fn handle(&mut self, path: &Path, line: u64, message: String) -> Result<()> {
-        if self.skip_bad {
-            self.skipped.push(Skipped {
-                path: path.into(),
-                line,
-                reason: message,
-            });
-            Ok(())
-        } else {
-            Err(DataError::parse(path, line, message))
-        }
-    }
-}
-
-/// Parses a finite steering value of column `col`, quoting the value in errors.
-pub(crate) fn parse_angle(raw: &str, col: &str) -> std::result::Result<f64, String> {
-    let v: f64 = raw
-        .trim()
-        .parse()
-        .map_err(|_| format!("column `{col}`: {raw:?} is not a number"))?;
-    if !v.is_finite() {
-        return Err(format!("column `{col}`: {raw:?} is not a finite number"));
-    }
-    Ok(v)
-}
-
-/// Checks a converted angle for plausibility.
-pub(crate) fn check_deg(deg: f64, col: &str, raw: &str) -> std::result::Result<f32, String> {
-    if deg.abs() > MAX_ABS_STEERING_DEG {
-        return Err(format!(
-            "column `{col}`: {raw:?} gives {deg:.1} steering-wheel degrees, beyond ±{MAX_ABS_STEERING_DEG} \
-             (wrong unit?)"
+/// [`read_unlabelled`] of a folder: its one video, or its image frames.
+fn unlabelled_in_folder(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
+    if !input.is_dir() {
+        return Err(DataError::io(
+            input,
+            std::io::Error::new(std::io::ErrorKind::NotFound, "no such file or folder"),
         ));
     }
-    Ok(deg as f32)
-}
-
-/// How a reader's samples get their sequence ids.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) enum Sequences {
-    /// As read (a `sequence_id` column, or one sequence for a video).
-    AsRead,
-    /// Cut into recording sessions where the logged time goes back or jumps forward by more
-    /// than the gap (seconds); the samples all come in with sequence 0.
-    Sessions(f64),
-}
-
-/// Checks that timestamps increase within each sequence (equal ones too with `allow_equal`),
-/// cutting sessions first as `sequences` says (see [`ReaderOptions::session_gap_s`]); returns
-/// the sequences. A sample whose time does not increase is an error (or skipped).
-pub(crate) fn check_monotonic(
-    samples: &mut Vec<Sample>,
-    path: &Path,
-    errors: &mut RowErrors,
-    allow_equal: bool,
-    sequences: Sequences,
-) -> Result<Vec<SequenceInfo>> {
-    let mut last: std::collections::HashMap<u32, (f64, u64)> = Default::default();
-    let mut keep = Vec::with_capacity(samples.len());
-    let mut starts: Vec<(u32, SequenceStart)> = Vec::new();
-    let mut prev: Option<(f64, u64)> = None;
-    for mut s in samples.drain(..) {
-        if let Sequences::Sessions(gap_s) = sequences {
-            let seq = starts.last().map_or(0, |&(id, _)| id);
-            let start = match prev {
-                None => Some(SequenceStart::First),
-                Some((t, line)) if s.timestamp_s < t => Some(SequenceStart::TimeWentBack {
-                    previous_s: t,
-                    previous_line: line,
-                }),
-                Some((t, line)) if s.timestamp_s - t > gap_s => Some(SequenceStart::Gap {
-                    previous_s: t,
-                    previous_line: line,
-                }),
-                Some(_) => None,
-            };
-            s.sequence_id = match start {
-                Some(start) => {
-                    let id = if starts.is_empty() { 0 } else { seq + 1 };
-                    starts.push((id, start));
-                    id
-                }
-                None => seq,
-            };
-        }
-        if let Some(&(t, line)) = last.get(&s.sequence_id) {
-            if s.timestamp_s < t || (s.timestamp_s == t && !allow_equal) {
-                errors.handle(
-                    path,
-                    s.line,
-                    format!(
-                        "timestamp_s {} is not after {} (line {line}): timestamps must increase",
-                        s.timestamp_s, t
-                    ),
-                )?;
-                continue;
-            }
-        }
-        last.insert(s.sequence_id, (s.timestamp_s, s.line));
-        prev = Some((s.timestamp_s, s.line));
-        keep.push(s);
-    }
-    *samples = keep;
-    Ok(sequence_infos(samples, &starts))
-}
-
-/// The sequences of `samples` in order of their first frame; `starts` says why each starts
-/// (a sequence missing from it starts with the recording or by its `sequence_id`).
-pub(crate) fn sequence_infos(
-    samples: &[Sample],
-    starts: &[(u32, SequenceStart)],
-) -> Vec<SequenceInfo> {
-    let mut out: Vec<SequenceInfo> = Vec::new();
-    let mut at: std::collections::HashMap<u32, usize> = Default::default();
-    for (i, s) in samples.iter().enumerate() {
-        match at.get(&s.sequence_id) {
-            Some(&k) => {
-                let q = &mut out[k];
-                q.samples += 1;
-                q.span_s.0 = q.span_s.0.min(s.timestamp_s);
-                q.span_s.1 = q.span_s.1.max(s.timestamp_s);
-            }
-            None => {
-                let start = starts
-                    .iter()
-                    .find(|(id, _)| *id == s.sequence_id)
-                    .map(|&(_, st)| st)
-                    .unwrap_or(if out.is_empty() {
-                        SequenceStart::First
-                    } else {
-                        SequenceStart::Column
-                    });
-                at.insert(s.sequence_id, out.len());
-                out.push(SequenceInfo {
-                    sequence_id: s.sequence_id,
-                    first_sample: i,
-                    line: s.line,
-                    samples: 1,
-                    span_s: (s.timestamp_s, s.timestamp_s),
-                    start,
-                });
-            }
+    for name in ["labels.csv", "data.txt", "driving_log.csv"] {
+        if input.join(name).is_file() {
+            tracing::warn!(
+                "{}: ignoring the label file {name}: the recording is read as unlabelled \
+                 (--unlabelled)",
+                input.display()
+            );
         }
     }
-    out
-}
-
-/// Fails when a label file gave no samples: `header` says whether it had a header line;
-/// with `--skip-bad`, how many rows were skipped and the first reason.
-pub(crate) fn check_not_empty(
-    samples: &[Sample],
-    path: &Path,
-    errors: &RowErrors,
-    header: bool,
-) -> Result<()> {
-    if !samples.is_empty() {
-        return Ok(());
-    }
-    let message = match errors.skipped.first() {
-        Some(first) => format!(
-            "no frames: all {} rows were skipped as bad (first, line {}: {})",
-            errors.skipped.len(),
-            first.line,
-            first.reason
-        ),
-        None if header => "no frames: only a header".to_string(),
-        None => "no frames: the file has no lines".to_string(),
-    };
-    Err(DataError::parse(path, 1, message))
-}
-
-/// Resolves an image path listed in a label file: relative to the label file's folder.
-pub(crate) fn resolve(base: &Path, listed: &str) -> PathBuf {
-    let p = Path::new(listed.trim());
-    if p.is_absolute() {
-        p.to_path_buf()
-    } else {
-        base.join(p)
+    let videos = video::videos_in(input)?;
+    let images = frames::images_in(input)?;
+    match (videos.len(), images.len()) {
+        (0, 0) => Err(DataError::Format {
+            path: input.into(),
+            message: format!(
+                "no unlabelled recording found: expected a video file or image \
+                     frames (.{}) in this folder",
+                frames::IMAGE_EXTENSIONS.join(", .")
+            ),
+        }),
+        (0, _) => frames::read(input, opts),
+        (_, 0) => video::read_unlabelled(input),
+        (v, i) => Err(DataError::Format {
+            path: input.into(),
+            message: format!(
+                "ambiguous input: {v} video file(s) and {i} image frames; pass the \
+                     video file as --input, or --format video|frames"
+            ),
+        }),
     }
 }

@@ -13,20 +13,20 @@
 use std::io::BufRead;
 use std::path::Path;
 
-use super::{
-    Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, Sequences, check_deg,
-    check_monotonic, check_not_empty, parse_angle,
-};
+use super::rows::{Finish, LabelRows, check_deg, parse_angle, timed_sequences};
+use super::{Format, ImageRef, ReaderOptions, Recording, Sample};
 use crate::error::{DataError, Result};
 
 /// Reads a SullyChen `data.txt`.
 pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let file = std::fs::File::open(path).map_err(|e| DataError::io(path, e))?;
-    let base = path.parent().unwrap_or(Path::new("."));
-    let mut errors = RowErrors::new(opts.skip_bad);
-    let mut samples = Vec::new();
-    let mut day0: Option<i64> = None;
-    let mut needs_fps = false;
+    let mut parser = LineParser {
+        base: path.parent().unwrap_or(Path::new(".")),
+        source_fps: opts.source_fps,
+        day0: None,
+        needs_fps: false,
+    };
+    let mut rows = LabelRows::new(path, opts.skip_bad);
     for (i, line) in std::io::BufReader::new(file).lines().enumerate() {
         let lineno = i as u64 + 1;
         let line = line.map_err(|e| DataError::io(path, e))?;
@@ -34,80 +34,88 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
         if text.is_empty() {
             continue;
         }
-        let parsed = (|| -> std::result::Result<Sample, String> {
-            let (name, rest) = text
-                .split_once(char::is_whitespace)
-                .ok_or_else(|| format!("expected `IMAGE ANGLE[,DATE TIME]`, got {text:?}"))?;
-            let rest = rest.trim();
-            let (angle_raw, date) = match rest.split_once(',') {
-                Some((a, d)) => (a.trim(), Some(d.trim())),
-                None => (rest, None),
-            };
-            let deg = check_deg(-parse_angle(angle_raw, "angle")?, "angle", angle_raw)?;
-            let timestamp_s = match date {
-                Some(d) => {
-                    let (day, secs) = parse_datetime(d).ok_or_else(|| {
-                        format!("bad date {d:?} (expected YYYY-MM-DD HH:MM:SS:mmm)")
-                    })?;
-                    let d0 = *day0.get_or_insert(day);
-                    (day - d0) as f64 * 86_400.0 + secs
-                }
-                None => {
-                    needs_fps = true;
-                    samples.len() as f64 / opts.source_fps.unwrap_or(1.0)
-                }
-            };
-            let mut img = base.join(name);
-            if !img.is_file() {
-                let alt = base.join("data").join(name);
-                if alt.is_file() {
-                    img = alt;
-                } else {
-                    return Err(format!("image {} is listed but not found", img.display()));
-                }
-            }
-            Ok(Sample {
-                image: ImageRef::File(img),
-                steering_deg: deg,
-                timestamp_s,
-                sequence_id: 0,
-                speed_mps: None,
-                lanes: None,
-                line: lineno,
-            })
-        })();
-        match parsed {
-            Ok(s) => samples.push(s),
-            Err(m) => errors.handle(path, lineno, m)?,
-        }
-    }
-    if needs_fps && opts.source_fps.is_none() {
-        return Err(DataError::Invalid(format!(
-            "{}: lines have no timestamps; pass --source-fps F to time frames at i / F",
-            path.display()
-        )));
+        let parsed = parser.sample(text, lineno, rows.samples.len());
+        rows.push(lineno, parsed.map(Some))?;
     }
     // Dated lines: appended sessions start where the time goes back or jumps forward.
-    let sequences = if needs_fps {
-        Sequences::AsRead
-    } else {
-        Sequences::Sessions(opts.session_gap_s)
-    };
-    let sequences = check_monotonic(&mut samples, path, &mut errors, false, sequences)?;
-    check_not_empty(&samples, path, &errors, false)?;
-    Ok(Recording {
+    let sequences = timed_sequences(
+        path,
+        parser.needs_fps,
+        opts,
+        "lines have no timestamps; pass --source-fps F to time frames at i / F",
+    )?;
+    rows.finish(Finish {
         format: Format::SullyChen,
-        label_file: path.into(),
         description: format!(
             "SullyChen {} (steering-wheel degrees, positive right → negated)",
             path.display()
         ),
-        samples,
+        allow_equal: false,
         sequences,
-        skipped: errors.skipped,
-        video: None,
-        labelled: true,
+        header: false,
     })
+}
+
+/// Turns the lines of `data.txt` into samples, keeping what carries from line to line.
+struct LineParser<'a> {
+    /// The folder of `data.txt`.
+    base: &'a Path,
+    source_fps: Option<f64>,
+    /// The first dated line's day (days since 1970-01-01).
+    day0: Option<i64>,
+    /// Whether a line had no date.
+    needs_fps: bool,
+}
+
+impl LineParser<'_> {
+    /// The sample of the (trimmed, non-empty) line `text`, numbered `lineno`; `kept` samples
+    /// came before it.
+    fn sample(
+        &mut self,
+        text: &str,
+        lineno: u64,
+        kept: usize,
+    ) -> std::result::Result<Sample, String> {
+        let (name, rest) = text
+            .split_once(char::is_whitespace)
+            .ok_or_else(|| format!("expected `IMAGE ANGLE[,DATE TIME]`, got {text:?}"))?;
+        let rest = rest.trim();
+        let (angle_raw, date) = match rest.split_once(',') {
+            Some((a, d)) => (a.trim(), Some(d.trim())),
+            None => (rest, None),
+        };
+        let deg = check_deg(-parse_angle(angle_raw, "angle")?, "angle", angle_raw)?;
+        let timestamp_s = match date {
+            Some(d) => {
+                let (day, secs) = parse_datetime(d)
+                    .ok_or_else(|| format!("bad date {d:?} (expected YYYY-MM-DD HH:MM:SS:mmm)"))?;
+                let d0 = *self.day0.get_or_insert(day);
+                (day - d0) as f64 * 86_400.0 + secs
+            }
+            None => {
+                self.needs_fps = true;
+                kept as f64 / self.source_fps.unwrap_or(1.0)
+            }
+        };
+        let mut img = self.base.join(name);
+        if !img.is_file() {
+            let alt = self.base.join("data").join(name);
+            if alt.is_file() {
+                img = alt;
+            } else {
+                return Err(format!("image {} is listed but not found", img.display()));
+            }
+        }
+        Ok(Sample {
+            image: ImageRef::File(img),
+            steering_deg: deg,
+            timestamp_s,
+            sequence_id: 0,
+            speed_mps: None,
+            lanes: None,
+            line: lineno,
+        })
+    }
 }
 
 /// Parses `2018-07-01 17:09:44:912` into (days since 1970-01-01, seconds of the day).

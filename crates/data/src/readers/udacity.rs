@@ -19,25 +19,16 @@
 
 use std::path::Path;
 
-use super::{
-    Camera, Format, ImageRef, ReaderOptions, Recording, RowErrors, Sample, Sequences, check_deg,
-    check_monotonic, check_not_empty, parse_angle,
-};
+use super::rows::{Finish, LabelRows, check_deg, parse_angle, require_file, timed_sequences};
+use super::{Camera, Format, ImageRef, ReaderOptions, Recording, Sample};
 use crate::csv_text::CsvText;
-use crate::error::{DataError, Result};
+use crate::error::Result;
 
 const MPH_TO_MPS: f64 = 0.447_04;
 
 /// Reads a Udacity `driving_log.csv`.
 pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
-    if !path.is_file() {
-        return Err(DataError::io(
-            path,
-            std::io::Error::new(std::io::ErrorKind::NotFound, "driving_log.csv not found"),
-        ));
-    }
-    let base = path.parent().unwrap_or(Path::new("."));
-    let range = opts.norm_range_deg.unwrap_or(25.0);
+    require_file(path, "driving_log.csv not found")?;
     let text = CsvText::read(path)?;
     let mut rdr = text.reader(
         csv::ReaderBuilder::new()
@@ -45,20 +36,19 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             .trim(csv::Trim::All)
             .flexible(true),
     );
-    let cams: &[(usize, f64)] = match opts.camera {
-        Camera::Center => &[(0, 0.0)],
-        Camera::Left => &[(1, 1.0)],
-        Camera::Right => &[(2, -1.0)],
-        Camera::All => &[(0, 0.0), (1, 1.0), (2, -1.0)],
+    let mut parser = RowParser {
+        base: path.parent().unwrap_or(Path::new(".")),
+        range: opts.norm_range_deg.unwrap_or(25.0),
+        cams: cameras(opts.camera),
+        opts,
+        t0: None,
+        row_index: 0,
+        needs_fps: false,
     };
-    let mut errors = RowErrors::new(opts.skip_bad);
-    let mut samples = Vec::new();
-    let mut t0: Option<f64> = None;
-    let mut row_index = 0usize;
-    let mut needs_fps = false;
+    let mut rows = LabelRows::new(path, opts.skip_bad);
     let mut saw_header = false;
     for rec in rdr.records() {
-        let Some((rec, line)) = errors.record(path, &text, rec)? else {
+        let Some((rec, line)) = rows.record(&text, rec)? else {
             continue;
         };
         if line == 1
@@ -69,95 +59,121 @@ pub fn read(path: &Path, opts: &ReaderOptions) -> Result<Recording> {
             saw_header = true;
             continue; // header row
         }
-        let parsed = (|| -> std::result::Result<Vec<Sample>, String> {
-            if rec.len() < 7 {
-                return Err(format!(
-                    "expected 7 columns (center,left,right,steering,throttle,brake,speed), found {}",
-                    rec.len()
-                ));
-            }
-            let raw = &rec[3];
-            let v = parse_angle(raw, "steering")?;
-            if v.abs() > 1.0 + 1e-6 {
-                return Err(format!(
-                    "column `steering`: {raw:?} is outside the normalised range [-1, 1]"
-                ));
-            }
-            let speed = parse_angle(&rec[6], "speed")?;
-            let mut out = Vec::new();
-            for &(col, side) in cams {
-                let listed = &rec[col];
-                let name = basename(listed);
-                if name.is_empty() {
-                    return Err(format!("column {} (image) is empty", col + 1));
-                }
-                let img = base.join("IMG").join(name);
-                if !img.is_file() {
-                    return Err(format!(
-                        "image {} (listed as {listed:?}) is not found",
-                        img.display()
-                    ));
-                }
-                let corrected = v + side * opts.side_correction;
-                let deg = check_deg(-corrected * range * opts.steering_ratio, "steering", raw)?;
-                let ts = match timestamp_from_name(name) {
-                    Some(t) => t - *t0.get_or_insert(t),
-                    None => {
-                        needs_fps = true;
-                        row_index as f64 / opts.source_fps.unwrap_or(1.0)
-                    }
-                };
-                out.push(Sample {
-                    image: ImageRef::File(img),
-                    steering_deg: deg,
-                    timestamp_s: ts,
-                    sequence_id: 0,
-                    speed_mps: Some((speed * MPH_TO_MPS) as f32),
-                    lanes: None,
-                    line,
-                });
-            }
-            Ok(out)
-        })();
-        match parsed {
-            Ok(s) => {
-                samples.extend(s);
-                row_index += 1;
-            }
-            Err(m) => errors.handle(path, line, m)?,
+        let parsed = parser.samples(&rec, line);
+        if rows.push(line, parsed)? {
+            parser.row_index += 1;
         }
-    }
-    if needs_fps && opts.source_fps.is_none() {
-        return Err(DataError::Invalid(format!(
-            "{}: image names carry no timestamps; pass --source-fps F",
-            path.display()
-        )));
     }
     // Timestamps from the image names: the simulator appends a session each time the user
     // records, so the time goes back or jumps forward where one starts.
-    let sequences = if needs_fps {
-        Sequences::AsRead
-    } else {
-        Sequences::Sessions(opts.session_gap_s)
-    };
-    let all = opts.camera == Camera::All;
-    let sequences = check_monotonic(&mut samples, path, &mut errors, all, sequences)?;
-    check_not_empty(&samples, path, &errors, saw_header)?;
-    Ok(Recording {
+    let sequences = timed_sequences(
+        path,
+        parser.needs_fps,
+        opts,
+        "image names carry no timestamps; pass --source-fps F",
+    )?;
+    rows.finish(Finish {
         format: Format::Udacity,
-        label_file: path.into(),
         description: format!(
-            "Udacity {} (camera {:?}, steering_deg = -v × {range} × {})",
+            "Udacity {} (camera {:?}, steering_deg = -v × {} × {})",
             path.display(),
             opts.camera,
+            parser.range,
             opts.steering_ratio
         ),
-        samples,
+        allow_equal: opts.camera == Camera::All,
         sequences,
-        skipped: errors.skipped,
-        video: None,
-        labelled: true,
+        header: saw_header,
     })
+}
+
+/// The image column (0-based) and side-correction sign of each camera read.
+fn cameras(camera: Camera) -> &'static [(usize, f64)] {
+    match camera {
+        Camera::Center => &[(0, 0.0)],
+        Camera::Left => &[(1, 1.0)],
+        Camera::Right => &[(2, -1.0)],
+        Camera::All => &[(0, 0.0), (1, 1.0), (2, -1.0)],
+    }
+}
+
+/// Turns the rows of `driving_log.csv` into samples, keeping what carries from row to row.
+struct RowParser<'a> {
+    /// The folder of the log (images are under its `IMG/`).
+    base: &'a Path,
+    /// Full scale of the normalised angle, road-wheel degrees.
+    range: f64,
+    cams: &'static [(usize, f64)],
+    opts: &'a ReaderOptions,
+    /// The first timestamp from an image name.
+    t0: Option<f64>,
+    /// Rows kept so far (frame `i` at `i / fps` without name timestamps).
+    row_index: usize,
+    /// Whether an image name carried no timestamp.
+    needs_fps: bool,
+}
+
+impl RowParser<'_> {
+    /// The samples (one per camera) of the row `rec` on `line`.
+    fn samples(
+        &mut self,
+        rec: &csv::StringRecord,
+        line: u64,
+    ) -> std::result::Result<Vec<Sample>, String> {
+        if rec.len() < 7 {
+            return Err(format!(
+                "expected 7 columns (center,left,right,steering,throttle,brake,speed), found {}",
+                rec.len()
+            ));
+        }
+        let raw = &rec[3];
+        let v = parse_angle(raw, "steering")?;
+        if v.abs() > 1.0 + 1e-6 {
+            return Err(format!(
+                "column `steering`: {raw:?} is outside the normalised range [-1, 1]"
+            ));
+        }
+        let speed = parse_angle(&rec[6], "speed")?;
+        let opts = self.opts;
+        let mut out = Vec::new();
+        for &(col, side) in self.cams {
+            let listed = &rec[col];
+            let name = basename(listed);
+            if name.is_empty() {
+                return Err(format!("column {} (image) is empty", col + 1));
+            }
+            let img = self.base.join("IMG").join(name);
+            if !img.is_file() {
+                return Err(format!(
+                    "image {} (listed as {listed:?}) is not found",
+                    img.display()
+                ));
+            }
+            let corrected = v + side * opts.side_correction;
+            let deg = check_deg(
+                -corrected * self.range * opts.steering_ratio,
+                "steering",
+                raw,
+            )?;
+            let ts = match timestamp_from_name(name) {
+                Some(t) => t - *self.t0.get_or_insert(t),
+                None => {
+                    self.needs_fps = true;
+                    self.row_index as f64 / opts.source_fps.unwrap_or(1.0)
+                }
+            };
+            out.push(Sample {
+                image: ImageRef::File(img),
+                steering_deg: deg,
+                timestamp_s: ts,
+                sequence_id: 0,
+                speed_mps: Some((speed * MPH_TO_MPS) as f32),
+                lanes: None,
+                line,
+            });
+        }
+        Ok(out)
+    }
 }
 
 /// The last component of a path written on any OS.
