@@ -264,52 +264,68 @@ fn canny_raw(src: &[u8], w: usize, h: usize, opts: &CannyOptions) -> Vec<u8> {
     for y in 1..=h {
         fill(y + 1, &mut mag, &mut gx, &mut gy);
         let row = |r: usize| &mag[(r % 3) * pw..][..pw];
-        let (up, mid, dn) = (row(y - 1), row(y), row(y + 1));
         let s = (y % 3) * pw;
-        let (rx, ry) = (&gx[s..s + pw], &gy[s..s + pw]);
-        let base = y * pw;
-        let mut x = 1;
-        while x <= w {
-            // Runs of weak pixels are skipped 16 at a time (a vectorised test).
-            if x + 16 <= w + 1 && mid[x..x + 16].iter().all(|&m| m <= low) {
-                x += 16;
-                continue;
-            }
-            let j = x;
-            x += 1;
-            let m = mid[j];
-            if m <= low {
-                continue;
-            }
-            let x = j;
-            let (dx, dy) = (rx[x] as i64, ry[x] as i64);
-            let xs = dx.abs();
-            let ys = dy.abs() << CANNY_SHIFT;
-            let tg22x = xs * TG22;
-            let keep = if ys < tg22x {
-                m > mid[x - 1] && m >= mid[x + 1]
-            } else {
-                let tg67x = tg22x + (xs << (CANNY_SHIFT + 1));
-                if ys > tg67x {
-                    m > up[x] && m >= dn[x]
-                } else if (dx ^ dy) < 0 {
-                    m > up[x + 1] && m > dn[x - 1]
-                } else {
-                    m > up[x - 1] && m > dn[x + 1]
-                }
-            };
-            if keep {
-                if m > high {
-                    map[base + x] = 2;
-                    stack.push(base + x);
-                } else {
-                    map[base + x] = 0;
-                }
-            }
-        }
+        let grad = (&gx[s..s + pw], &gy[s..s + pw]);
+        let rows = [row(y - 1), row(y), row(y + 1)];
+        suppress_row(rows, grad, (low, high), y * pw, &mut map, &mut stack);
     }
     hysteresis(&mut map, pw, &mut stack);
     edges_from_map(&map, w, h)
+}
+
+/// Non-maximum suppression of one padded row of magnitudes `[up, mid, dn]` (each `w + 2`
+/// wide) with its gradients `(gx, gy)` and squared thresholds `(low, high)`: its maxima above
+/// `low` become candidates (0) in `map` from `base` on, those above `high` edges (2, pushed
+/// on `stack`). Inlined into [`canny_raw`], so the loop compiles as it did there.
+#[inline(always)]
+fn suppress_row(
+    [up, mid, dn]: [&[i32]; 3],
+    (rx, ry): (&[i16], &[i16]),
+    (low, high): (i32, i32),
+    base: usize,
+    map: &mut [u8],
+    stack: &mut Vec<usize>,
+) {
+    let w = mid.len() - 2;
+    let mut x = 1;
+    while x <= w {
+        // Runs of weak pixels are skipped 16 at a time (a vectorised test).
+        if x + 16 <= w + 1 && mid[x..x + 16].iter().all(|&m| m <= low) {
+            x += 16;
+            continue;
+        }
+        let j = x;
+        x += 1;
+        let m = mid[j];
+        if m <= low {
+            continue;
+        }
+        let x = j;
+        let (dx, dy) = (rx[x] as i64, ry[x] as i64);
+        let xs = dx.abs();
+        let ys = dy.abs() << CANNY_SHIFT;
+        let tg22x = xs * TG22;
+        let keep = if ys < tg22x {
+            m > mid[x - 1] && m >= mid[x + 1]
+        } else {
+            let tg67x = tg22x + (xs << (CANNY_SHIFT + 1));
+            if ys > tg67x {
+                m > up[x] && m >= dn[x]
+            } else if (dx ^ dy) < 0 {
+                m > up[x + 1] && m > dn[x - 1]
+            } else {
+                m > up[x - 1] && m > dn[x + 1]
+            }
+        };
+        if keep {
+            if m > high {
+                map[base + x] = 2;
+                stack.push(base + x);
+            } else {
+                map[base + x] = 0;
+            }
+        }
+    }
 }
 
 /// The edges (255) of a padded hysteresis `map` (value 2) as a `w`×`h` image.

@@ -454,16 +454,7 @@ impl LaneDetector {
     fn detect_edges_raw(&self, edges: GrayImage) -> FrameDetection {
         let (w, h) = edges.dimensions();
         let roi_mask = self.cfg.roi.mask(w, h);
-        let mut roi_edges = GrayImage::new(w, h);
-        let mut pts: Vec<[f32; 2]> = Vec::new();
-        for y in 0..h {
-            for x in 0..w {
-                if edges.get_pixel(x, y)[0] != 0 && roi_mask.get(x, y) {
-                    roi_edges.put_pixel(x, y, image::Luma([255]));
-                    pts.push([x as f32 + 0.5, y as f32 + 0.5]);
-                }
-            }
-        }
+        let (roi_edges, pts) = roi_edges_and_points(&edges, &roi_mask);
         let mut out = FrameDetection {
             edges,
             roi_edges,
@@ -481,73 +472,14 @@ impl LaneDetector {
             return out;
         }
         let (roi_top, _) = self.cfg.roi.y_range_px(h);
-        let vp_row = self.cfg.horizon_y.unwrap_or(roi_top);
-        let [v0, v1] = self.cfg.vanishing_x_range;
-        let mut cands: Vec<Candidate> = self
-            .candidates(&out.roi_edges, &pts)
-            .into_iter()
-            .filter(|c| (v0 * w as f32..=v1 * w as f32).contains(&c.x_at(vp_row)))
-            .collect();
-        // One candidate per line: the best supported of those within 4 px of each other at
-        // two rows of the ROI (Hough maxima cluster around each line at neighbouring angles).
-        cands.sort_by_key(|c| std::cmp::Reverse(c.support));
-        let (ya, yb) = (
-            roi_top + 0.25 * (h as f32 - roi_top),
-            roi_top + 0.75 * (h as f32 - roi_top),
-        );
-        let mut kept: Vec<Candidate> = Vec::new();
-        for c in cands {
-            let dup = kept.iter().any(|k| {
-                (k.x_at(ya) - c.x_at(ya)).abs() <= 4.0 && (k.x_at(yb) - c.x_at(yb)).abs() <= 4.0
-            });
-            if !dup {
-                kept.push(c);
-            }
-        }
-        let cands = kept;
+        let cands = self.distinct_candidates(&out.roi_edges, &pts, roi_top);
         out.candidates = cands.len();
         let bottom = h as f32 - 0.5;
-        // Innermost candidate per side: largest x at the bottom row on the left (negative
-        // slope), smallest on the right.
-        let left = cands
-            .iter()
-            .filter(|c| c.s < 0.0)
-            .max_by(|a, b| a.x_at(bottom).total_cmp(&b.x_at(bottom)))
-            .copied();
-        let right = cands
-            .iter()
-            .filter(|c| c.s > 0.0)
-            .min_by(|a, b| a.x_at(bottom).total_cmp(&b.x_at(bottom)))
-            .copied();
-        let init = |c: Option<Candidate>| {
-            c.map(|c| LaneLine {
-                horizon_y: 0.0,
-                c: c.x0,
-                k: c.s,
-                a: 0.0,
-            })
-        };
-        let (l0, r0) = (init(left), init(right));
+        let (l0, r0) = innermost(&cands, bottom);
         if l0.is_none() && r0.is_none() {
             return out;
         }
-        let fit = match self.cfg.horizon_y {
-            Some(hy) => self.fit_pair(&pts, l0, r0, hy, w as f32),
-            None => {
-                let mut best: Option<PairFit> = None;
-                let mut hy = -20.0f32;
-                while hy <= 10.0f32.min(roi_top - MIN_FIT_V - 1.0) {
-                    if let Some(f) = self.fit_pair(&pts, l0, r0, hy, w as f32) {
-                        if best.as_ref().is_none_or(|b| f.score() > b.score()) {
-                            best = Some(f);
-                        }
-                    }
-                    hy += 1.0;
-                }
-                best
-            }
-        };
-        if let Some(f) = fit {
+        if let Some(f) = self.fit_at_horizon(&pts, l0, r0, w as f32, roi_top) {
             out.left_inliers = f.left_inliers;
             out.right_inliers = f.right_inliers;
             out.left = f.left.filter(|_| f.left_inliers >= self.cfg.min_points);
@@ -564,6 +496,66 @@ impl LaneDetector {
             }
         }
         out
+    }
+
+    /// The candidates whose vanishing point lies in the configured range, one per line: the
+    /// best supported of those within 4 px of each other at two rows of the ROI (Hough maxima
+    /// cluster around each line at neighbouring angles).
+    fn distinct_candidates(
+        &self,
+        roi_edges: &GrayImage,
+        pts: &[[f32; 2]],
+        roi_top: f32,
+    ) -> Vec<Candidate> {
+        let (w, h) = roi_edges.dimensions();
+        let vp_row = self.cfg.horizon_y.unwrap_or(roi_top);
+        let [v0, v1] = self.cfg.vanishing_x_range;
+        let mut cands: Vec<Candidate> = self
+            .candidates(roi_edges, pts)
+            .into_iter()
+            .filter(|c| (v0 * w as f32..=v1 * w as f32).contains(&c.x_at(vp_row)))
+            .collect();
+        cands.sort_by_key(|c| std::cmp::Reverse(c.support));
+        let (ya, yb) = (
+            roi_top + 0.25 * (h as f32 - roi_top),
+            roi_top + 0.75 * (h as f32 - roi_top),
+        );
+        let mut kept: Vec<Candidate> = Vec::new();
+        for c in cands {
+            let dup = kept.iter().any(|k| {
+                (k.x_at(ya) - c.x_at(ya)).abs() <= 4.0 && (k.x_at(yb) - c.x_at(yb)).abs() <= 4.0
+            });
+            if !dup {
+                kept.push(c);
+            }
+        }
+        kept
+    }
+
+    /// The pair fitted from `l0`, `r0` at the configured horizon, or else the best scored
+    /// over horizons from −20 px to just above the ROI.
+    fn fit_at_horizon(
+        &self,
+        pts: &[[f32; 2]],
+        l0: Option<LaneLine>,
+        r0: Option<LaneLine>,
+        width: f32,
+        roi_top: f32,
+    ) -> Option<PairFit> {
+        if let Some(hy) = self.cfg.horizon_y {
+            return self.fit_pair(pts, l0, r0, hy, width);
+        }
+        let mut best: Option<PairFit> = None;
+        let mut hy = -20.0f32;
+        while hy <= 10.0f32.min(roi_top - MIN_FIT_V - 1.0) {
+            if let Some(f) = self.fit_pair(pts, l0, r0, hy, width) {
+                if best.as_ref().is_none_or(|b| f.score() > b.score()) {
+                    best = Some(f);
+                }
+            }
+            hy += 1.0;
+        }
+        best
     }
 
     /// Hough lines of the ROI edges whose slope passes the filter, each with at least
@@ -779,4 +771,44 @@ fn fit_joint(
     let l = take(has_l);
     let r = take(has_r);
     Some((l, r))
+}
+/// The innermost candidate per side as a starting line: largest x at the bottom row on the
+/// left (negative slope), smallest on the right.
+fn innermost(cands: &[Candidate], bottom: f32) -> (Option<LaneLine>, Option<LaneLine>) {
+    let left = cands
+        .iter()
+        .filter(|c| c.s < 0.0)
+        .max_by(|a, b| a.x_at(bottom).total_cmp(&b.x_at(bottom)))
+        .copied();
+    let right = cands
+        .iter()
+        .filter(|c| c.s > 0.0)
+        .min_by(|a, b| a.x_at(bottom).total_cmp(&b.x_at(bottom)))
+        .copied();
+    let init = |c: Option<Candidate>| {
+        c.map(|c| LaneLine {
+            horizon_y: 0.0,
+            c: c.x0,
+            k: c.s,
+            a: 0.0,
+        })
+    };
+    (init(left), init(right))
+}
+
+/// The edge pixels of `edges` inside the ROI `roi_mask`: as an image (255) and as pixel
+/// centres, in row order.
+fn roi_edges_and_points(edges: &GrayImage, roi_mask: &Mask) -> (GrayImage, Vec<[f32; 2]>) {
+    let (w, h) = edges.dimensions();
+    let mut roi_edges = GrayImage::new(w, h);
+    let mut pts: Vec<[f32; 2]> = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            if edges.get_pixel(x, y)[0] != 0 && roi_mask.get(x, y) {
+                roi_edges.put_pixel(x, y, image::Luma([255]));
+                pts.push([x as f32 + 0.5, y as f32 + 0.5]);
+            }
+        }
+    }
+    (roi_edges, pts)
 }

@@ -32,7 +32,7 @@ use image::{GrayImage, RgbImage};
 use serde::Serialize;
 use steerlab_data::atomic::{AtomicWriteError, write_atomic};
 use steerlab_data::preprocess::yuv_planar_to_image;
-use steerlab_data::{DataError, PreprocessConfig, Split, SteerDataset};
+use steerlab_data::{DataError, FrameLanes, PreprocessConfig, Split, SteerDataset};
 
 use crate::accuracy::{
     ConditionAccuracy, DEFAULT_TOLERANCE_PX, LaneAccuracy, condition_table, lane_accuracy,
@@ -44,7 +44,7 @@ use crate::error::LanesError;
 use crate::overlay::{
     render_fig3, render_fig4, render_overlay_confidence, save_edges_png, save_png,
 };
-use crate::sequence::FallbackCounts;
+use crate::sequence::{FallbackCounts, SequenceLanes};
 
 /// Scale of the overlays and figures relative to the frame.
 const OVERLAY_SCALE: u32 = 4;
@@ -557,8 +557,6 @@ fn dataset(
     } else {
         String::new()
     };
-    let policy = &opts.policy;
-    let roi = &det.config().roi;
     let ds = SteerDataset::open(data).map_err(|source| RunError::OpenDataset {
         path: data.to_path_buf(),
         source,
@@ -571,107 +569,180 @@ fn dataset(
             split,
         });
     }
-    let (w, h) = (ds.meta().width, ds.meta().height);
+    let run = DatasetRun {
+        data,
+        ds,
+        idx,
+        det,
+        opts,
+        prefix,
+    };
     let seq = det
-        .detect_dataset(&ds, &idx)
+        .detect_dataset(&run.ds, &run.idx)
         .map_err(|source| RunError::Detect {
             path: data.to_path_buf(),
             source,
         })?;
-    let truth: Option<Vec<_>> = ds
-        .meta()
-        .has_lanes
-        .then(|| idx.iter().map(|&i| ds.lanes(i)).collect());
-    let detection = DatasetDetection {
-        data: data.to_path_buf(),
-        split,
-        counts: seq.counts,
-        trust: seq.trust_counts(policy),
-        policy: *policy,
-        accuracy: truth
-            .as_ref()
-            .map(|t| lane_accuracy(&seq.lanes, t, h, roi, DEFAULT_TOLERANCE_PX)),
-    };
+    let (detection, truth) = run.detection(&seq, split);
     on_event(LanesEvent::Detected(&detection));
     let conditions = match &truth {
-        Some(t) => lane_accuracy_by_group(
-            &seq.lanes,
-            &seq.confidence,
-            t,
-            &frame_groups(data, &idx)?,
-            h,
-            roi,
-            policy,
-        ),
+        Some(t) => run.conditions(&seq, t)?,
         None => Vec::new(),
     };
-    let positions: Vec<usize> = (0..idx.len()).collect();
+    let positions: Vec<usize> = (0..run.idx.len()).collect();
     let picks = sample_indices(&positions, sampling.samples, sampling.seed);
-    on_event(LanesEvent::Started {
-        stage: Stage::Overlays,
-        total: picks.len() as u64,
-    });
-    let mut figs_done = false;
-    for &k in &picks {
-        let i = idx[k];
-        let yuv = ds.image(i);
-        let d = det
-            .detect_yuv(yuv, w, h)
-            .map_err(|source| RunError::DetectFrame {
-                data: data.to_path_buf(),
-                frame: i,
-                source,
-            })?;
-        let rgb = yuv_planar_to_image(yuv, w, h);
-        let lanes = seq.lanes[k];
-        write_frame(
-            det,
-            policy,
-            &opts.out,
-            &format!("{prefix}frame{i:06}"),
-            &rgb,
-            &d.edges,
-            &lanes,
-            &seq.confidence_at(k),
-        )?;
-        if !figs_done && lanes.lines().is_some() {
-            let f3 = opts.out.join(format!("{prefix}fig3_regions.png"));
-            write_png(&f3, &render_fig3(&rgb, &lanes, OVERLAY_SCALE)?)?;
-            let f4 = opts.out.join(format!("{prefix}fig4_roi_regions.png"));
-            let fig4 = render_fig4(&rgb, &d.edges, &lanes, roi, OVERLAY_SCALE)?;
-            write_png(&f4, &fig4)?;
-            figs_done = true;
-        }
-        on_event(LanesEvent::Overlay { data, frame: i });
-    }
-    on_event(LanesEvent::Finished);
-    let samples: Vec<usize> = picks.iter().map(|&k| idx[k]).collect();
-    let json = opts.out.join(format!("{prefix}lanes.json"));
-    let c = detection.counts;
-    let value = serde_json::json!({
-        "data": data.display().to_string(),
-        "split": split.name(),
-        "frames": c.frames,
-        "counts": c,
-        "median_left": seq.median_left,
-        "median_right": seq.median_right,
-        "accuracy": detection.accuracy,
-        "trust": detection.trust,
-        "excluded": detection.trust.excluded(),
-        "enough_frames": detection.trust.is_enough(policy),
-        "policy": policy,
-        "conditions": conditions,
-        "samples": samples,
-        "seed": sampling.seed,
-        "config": det.config(),
-    });
-    write_json(&json, &value)?;
+    run.write_samples(&seq, &picks, on_event)?;
+    let samples: Vec<usize> = picks.iter().map(|&k| run.idx[k]).collect();
+    let json = run.write_json(&seq, &detection, &conditions, &samples, sampling)?;
     Ok(DatasetLanes {
         detection,
         conditions,
         samples,
         json,
     })
+}
+
+/// One dataset of [`lanes_of_datasets`] being worked on: the frames `idx` of its split.
+struct DatasetRun<'a> {
+    data: &'a Path,
+    ds: SteerDataset,
+    idx: Vec<usize>,
+    det: &'a LaneDetector,
+    opts: &'a LanesOptions,
+    /// What every file name starts with.
+    prefix: String,
+}
+
+impl DatasetRun<'_> {
+    /// Detection, trust and accuracy over the split, with the ground-truth lanes when the
+    /// file stores them.
+    fn detection(
+        &self,
+        seq: &SequenceLanes,
+        split: Split,
+    ) -> (DatasetDetection, Option<Vec<Option<FrameLanes>>>) {
+        let policy = &self.opts.policy;
+        let roi = &self.det.config().roi;
+        let h = self.ds.meta().height;
+        let truth: Option<Vec<_>> = self
+            .ds
+            .meta()
+            .has_lanes
+            .then(|| self.idx.iter().map(|&i| self.ds.lanes(i)).collect());
+        let detection = DatasetDetection {
+            data: self.data.to_path_buf(),
+            split,
+            counts: seq.counts,
+            trust: seq.trust_counts(policy),
+            policy: *policy,
+            accuracy: truth
+                .as_ref()
+                .map(|t| lane_accuracy(&seq.lanes, t, h, roi, DEFAULT_TOLERANCE_PX)),
+        };
+        (detection, truth)
+    }
+
+    /// The accuracy per condition label against the ground truth `truth`.
+    fn conditions(
+        &self,
+        seq: &SequenceLanes,
+        truth: &[Option<FrameLanes>],
+    ) -> RunResult<Vec<ConditionAccuracy>> {
+        Ok(lane_accuracy_by_group(
+            &seq.lanes,
+            &seq.confidence,
+            truth,
+            &frame_groups(self.data, &self.idx)?,
+            self.ds.meta().height,
+            &self.det.config().roi,
+            &self.opts.policy,
+        ))
+    }
+
+    /// Writes the overlays and edge maps of the sampled frames `idx[k]` for `k` in `picks`,
+    /// and Figs. 3 and 4 of the first with both lines.
+    fn write_samples(
+        &self,
+        seq: &SequenceLanes,
+        picks: &[usize],
+        on_event: &mut dyn FnMut(LanesEvent<'_>),
+    ) -> RunResult<()> {
+        let (data, det, opts, prefix) = (self.data, self.det, self.opts, &self.prefix);
+        let (w, h) = (self.ds.meta().width, self.ds.meta().height);
+        let roi = &det.config().roi;
+        on_event(LanesEvent::Started {
+            stage: Stage::Overlays,
+            total: picks.len() as u64,
+        });
+        let mut figs_done = false;
+        for &k in picks {
+            let i = self.idx[k];
+            let yuv = self.ds.image(i);
+            let d = det
+                .detect_yuv(yuv, w, h)
+                .map_err(|source| RunError::DetectFrame {
+                    data: data.to_path_buf(),
+                    frame: i,
+                    source,
+                })?;
+            let rgb = yuv_planar_to_image(yuv, w, h);
+            let lanes = seq.lanes[k];
+            write_frame(
+                det,
+                &opts.policy,
+                &opts.out,
+                &format!("{prefix}frame{i:06}"),
+                &rgb,
+                &d.edges,
+                &lanes,
+                &seq.confidence_at(k),
+            )?;
+            if !figs_done && lanes.lines().is_some() {
+                let f3 = opts.out.join(format!("{prefix}fig3_regions.png"));
+                write_png(&f3, &render_fig3(&rgb, &lanes, OVERLAY_SCALE)?)?;
+                let f4 = opts.out.join(format!("{prefix}fig4_roi_regions.png"));
+                let fig4 = render_fig4(&rgb, &d.edges, &lanes, roi, OVERLAY_SCALE)?;
+                write_png(&f4, &fig4)?;
+                figs_done = true;
+            }
+            on_event(LanesEvent::Overlay { data, frame: i });
+        }
+        on_event(LanesEvent::Finished);
+        Ok(())
+    }
+
+    /// Writes the dataset's `lanes.json`; returns its path.
+    fn write_json(
+        &self,
+        seq: &SequenceLanes,
+        detection: &DatasetDetection,
+        conditions: &[ConditionAccuracy],
+        samples: &[usize],
+        sampling: &DatasetSampling,
+    ) -> RunResult<PathBuf> {
+        let policy = &self.opts.policy;
+        let json = self.opts.out.join(format!("{}lanes.json", self.prefix));
+        let c = detection.counts;
+        let value = serde_json::json!({
+            "data": self.data.display().to_string(),
+            "split": sampling.split.name(),
+            "frames": c.frames,
+            "counts": c,
+            "median_left": seq.median_left,
+            "median_right": seq.median_right,
+            "accuracy": detection.accuracy,
+            "trust": detection.trust,
+            "excluded": detection.trust.excluded(),
+            "enough_frames": detection.trust.is_enough(policy),
+            "policy": policy,
+            "conditions": conditions,
+            "samples": samples,
+            "seed": sampling.seed,
+            "config": self.det.config(),
+        });
+        write_json(&json, &value)?;
+        Ok(json)
+    }
 }
 
 /// The condition label of each dataset frame `idx[k]`: from the simulator's sidecar

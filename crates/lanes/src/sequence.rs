@@ -16,6 +16,8 @@
 //!
 //! Every fallback is counted in [`FallbackCounts`].
 
+use std::collections::HashMap;
+
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use steerlab_data::SteerDataset;
@@ -313,6 +315,51 @@ pub fn resolve_fallbacks(
     }
 }
 
+/// A sequence's candidate lane widths at the bottom row and its horizon row.
+type SequenceWidths = (Vec<Option<f32>>, f32);
+
+/// Runs of consecutive frames: (sequence id, frame positions); `starts[i]` starts a new run.
+fn runs_of(frames: &[(u32, &[u8])], starts: Option<&[bool]>) -> Vec<(u32, Vec<usize>)> {
+    let mut runs: Vec<(u32, Vec<usize>)> = Vec::new();
+    let mut open: HashMap<u32, usize> = Default::default();
+    for (i, &(seq, _)) in frames.iter().enumerate() {
+        let restart = starts.is_some_and(|s| s[i]);
+        match open.get(&seq) {
+            Some(&r) if !restart => runs[r].1.push(i),
+            _ => {
+                open.insert(seq, runs.len());
+                runs.push((seq, vec![i]));
+            }
+        }
+    }
+    runs
+}
+
+/// Per sequence, the candidate width whose runs' summed tracking cost is lowest.
+fn best_candidates(
+    tracked: &[(u32, Vec<usize>, Vec<TrackedCandidate>)],
+    seq_info: &HashMap<u32, SequenceWidths>,
+) -> HashMap<u32, usize> {
+    let mut totals: HashMap<u32, Vec<f64>> = Default::default();
+    for (seq, _, outs) in tracked {
+        let t = totals.entry(*seq).or_insert_with(|| vec![0.0; outs.len()]);
+        for (ti, (_, c)) in t.iter_mut().zip(outs) {
+            *ti += c;
+        }
+    }
+    totals
+        .into_iter()
+        .map(|(seq, t)| {
+            let i = (0..t.len())
+                .min_by(|&a, &b| t[a].total_cmp(&t[b]))
+                .unwrap_or(0);
+            let (ws, _) = &seq_info[&seq];
+            tracing::debug!(sequence = seq, candidates_px = ?ws, costs = ?t, width_px = ?ws[i], "lane width chosen");
+            (seq, i)
+        })
+        .collect()
+}
+
 impl LaneDetector {
     /// Detects the lines of `frames` (each `(sequence_id, plane)`: a luma plane, `width`×`height`
     /// bytes, in time order, consecutive frames of a sequence one frame apart) in parallel,
@@ -394,23 +441,49 @@ impl LaneDetector {
         height: u32,
     ) {
         let bottom = height as f32 - 0.5;
-        let med = upper_median;
-        // Runs of consecutive frames: (sequence id, frame positions).
-        let mut runs: Vec<(u32, Vec<usize>)> = Vec::new();
-        let mut open: std::collections::HashMap<u32, usize> = Default::default();
-        for (i, &(seq, _)) in frames.iter().enumerate() {
-            let restart = starts.is_some_and(|s| s[i]);
-            match open.get(&seq) {
-                Some(&r) if !restart => runs[r].1.push(i),
-                _ => {
-                    open.insert(seq, runs.len());
-                    runs.push((seq, vec![i]));
-                }
+        let runs = runs_of(frames, starts);
+        let seq_info = self.sequence_widths(frames, first, width, height);
+        // Per run and candidate width: the tracked outputs and their cost; per sequence the
+        // candidate of the lowest summed cost is taken.
+        let tracked: Vec<(u32, Vec<usize>, Vec<TrackedCandidate>)> = runs
+            .into_par_iter()
+            .map(|(seq, idx)| {
+                let (ws, hy) = &seq_info[&seq];
+                let inputs: Vec<&FrameInput> = idx.iter().map(|&i| &first[i]).collect();
+                let outs = ws
+                    .par_iter()
+                    .map(|&w| self.track(&inputs, *hy, bottom, w, width as f32))
+                    .collect();
+                (seq, idx, outs)
+            })
+            .collect();
+        let best = best_candidates(&tracked, &seq_info);
+        let tracked: Vec<(Vec<usize>, Vec<FrameOutput>)> = tracked
+            .into_iter()
+            .map(|(seq, idx, mut outs)| (idx, outs.swap_remove(best[&seq]).0))
+            .collect();
+        for (idx, out) in tracked {
+            for (i, o) in idx.into_iter().zip(out) {
+                raw[i].left = o.left;
+                raw[i].right = o.right;
+                priors[i] = o.prior;
             }
         }
-        // Per sequence: horizon and lane width at the bottom row, from the first pass.
-        let mut seq_info: std::collections::HashMap<u32, (Vec<Option<f32>>, f32)> =
-            Default::default();
+    }
+
+    /// Per sequence of `frames`: the candidate lane widths at the bottom row (one but in the
+    /// adaptive mode; `None` when too few frames measure it) and the horizon, from the first
+    /// pass `first`.
+    fn sequence_widths(
+        &self,
+        frames: &[(u32, &[u8])],
+        first: &[FrameInput],
+        width: u32,
+        height: u32,
+    ) -> HashMap<u32, SequenceWidths> {
+        let bottom = height as f32 - 0.5;
+        let med = upper_median;
+        let mut seq_info: HashMap<u32, SequenceWidths> = Default::default();
         let (roi_top, _) = self.config().roi.y_range_px(height);
         for &(seq, _) in frames {
             if seq_info.contains_key(&seq) {
@@ -440,7 +513,7 @@ impl LaneDetector {
             if w.len() < 3 {
                 w = widths(self.config().min_points);
             }
-            // The candidate widths (one but in the adaptive mode), tracked in turn below.
+            // The candidate widths (one but in the adaptive mode), tracked in turn.
             let w: Vec<Option<f32>> = if w.len() < 3 {
                 vec![None]
             } else if self.config().mode == DetectionMode::Adaptive {
@@ -451,49 +524,7 @@ impl LaneDetector {
             tracing::debug!(sequence = seq, width_candidates_px = ?w, horizon_y = hy, "lane tracking");
             seq_info.insert(seq, (w, hy));
         }
-        // Per run and candidate width: the tracked outputs and their cost; per sequence the
-        // candidate of the lowest summed cost is taken.
-        let tracked: Vec<(u32, Vec<usize>, Vec<TrackedCandidate>)> = runs
-            .into_par_iter()
-            .map(|(seq, idx)| {
-                let (ws, hy) = &seq_info[&seq];
-                let inputs: Vec<&FrameInput> = idx.iter().map(|&i| &first[i]).collect();
-                let outs = ws
-                    .par_iter()
-                    .map(|&w| self.track(&inputs, *hy, bottom, w, width as f32))
-                    .collect();
-                (seq, idx, outs)
-            })
-            .collect();
-        let mut totals: std::collections::HashMap<u32, Vec<f64>> = Default::default();
-        for (seq, _, outs) in &tracked {
-            let t = totals.entry(*seq).or_insert_with(|| vec![0.0; outs.len()]);
-            for (ti, (_, c)) in t.iter_mut().zip(outs) {
-                *ti += c;
-            }
-        }
-        let best: std::collections::HashMap<u32, usize> = totals
-            .into_iter()
-            .map(|(seq, t)| {
-                let i = (0..t.len())
-                    .min_by(|&a, &b| t[a].total_cmp(&t[b]))
-                    .unwrap_or(0);
-                let (ws, _) = &seq_info[&seq];
-                tracing::debug!(sequence = seq, candidates_px = ?ws, costs = ?t, width_px = ?ws[i], "lane width chosen");
-                (seq, i)
-            })
-            .collect();
-        let tracked: Vec<(Vec<usize>, Vec<FrameOutput>)> = tracked
-            .into_iter()
-            .map(|(seq, idx, mut outs)| (idx, outs.swap_remove(best[&seq]).0))
-            .collect();
-        for (idx, out) in tracked {
-            for (i, o) in idx.into_iter().zip(out) {
-                raw[i].left = o.left;
-                raw[i].right = o.right;
-                priors[i] = o.prior;
-            }
-        }
+        seq_info
     }
 
     /// Detects the lines of the frames `indices` of a prepared `.steer` dataset (its Y planes;

@@ -462,6 +462,177 @@ struct Fit {
     right_inliers: usize,
 }
 
+/// The fixed inputs of one tracking pass ([`LaneDetector::track_pass`]) over `frames`.
+struct Pass<'a> {
+    det: &'a LaneDetector,
+    frames: &'a [&'a FrameInput],
+    hy: f32,
+    bottom_y: f32,
+    image_width: f32,
+    /// The ego-lane width as `k_R − k_L`, if known.
+    width_k: Option<f64>,
+    /// The width constraint: `width_k` and its weight.
+    width: Option<(f64, f64)>,
+    geo: FitGeometry<'a>,
+    /// Process noise per state component.
+    q_sigma: [f64; 4],
+    /// Frames a restart must explain better (0: no look-ahead).
+    lookahead: usize,
+}
+
+impl Pass<'_> {
+    /// Predict: the covariance grows by the process noise.
+    fn predict(&self, s: Option<State>) -> Option<State> {
+        let s = s?;
+        let mut cov = invert(&s.info)?;
+        for (i, q) in self.q_sigma.iter().enumerate() {
+            cov[i][i] += q * q;
+        }
+        Some(State {
+            mu: s.mu,
+            info: invert(&cov)?,
+        })
+    }
+
+    /// With a prior: the prior's lines and the frame's own first-pass lines, each refitted
+    /// with the prior; the one of lower robust cost plus prior χ².
+    fn with_prior(&self, f: &FrameInput, p: State) -> Option<Fit> {
+        let fresh_init = mu_of(f.left, f.right, self.width_k);
+        let mut pick: Option<Fit> = None;
+        let mut best_j = f64::INFINITY;
+        for init in [Some(p.mu), fresh_init].into_iter().flatten() {
+            if let Some(fit) = self
+                .det
+                .fit_tracked(&f.pts, init, Some(p), self.width, &self.geo)
+            {
+                let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, self.hy)
+                    + prior_chi2(&fit.state.mu, &p);
+                if j < best_j {
+                    best_j = j;
+                    pick = Some(fit);
+                }
+            }
+        }
+        pick
+    }
+
+    /// Frame `t` (`f`) given the prediction `prior`: its output, its state and whether that
+    /// follows from the previous frame's.
+    fn step(
+        &self,
+        t: usize,
+        f: &FrameInput,
+        prior: Option<State>,
+    ) -> (FrameOutput, Option<State>, bool) {
+        let mut pick: Option<Fit> = prior.and_then(|p| self.with_prior(f, p));
+        let mut from_prior = pick.is_some();
+        // A restart: the first-pass lines refitted without the prior.
+        let fresh = mu_of(f.left, f.right, self.width_k).and_then(|mu| {
+            self.det
+                .fit_tracked(&f.pts, mu, None, self.width, &self.geo)
+        });
+        if let Some(fit) = fresh {
+            if self.restarts(t, f, pick.as_ref(), prior, &fit) {
+                pick = Some(fit);
+                from_prior = false;
+            }
+        }
+        let mut o = FrameOutput::default();
+        let predicted = prior.map(|p| {
+            let (l, r) = lines_of(&p.mu, self.hy);
+            (Some(l), Some(r))
+        });
+        let state = match pick {
+            Some(p) => {
+                let (l, r) = lines_of(&p.state.mu, self.hy);
+                let min = self.det.config().min_points;
+                o.left = (p.left_inliers >= min).then_some(l);
+                o.right = (p.right_inliers >= min).then_some(r);
+                // The lines must not cross at the bottom row.
+                if r.x_at(self.bottom_y) - l.x_at(self.bottom_y) < 0.1 * self.image_width {
+                    o = FrameOutput::default();
+                    from_prior = prior.is_some();
+                    prior
+                } else {
+                    Some(p.state)
+                }
+            }
+            None => {
+                from_prior = prior.is_some();
+                prior
+            }
+        };
+        o.prior = predicted.unwrap_or_default();
+        (o, state, from_prior)
+    }
+
+    /// Whether the fresh fit `fit` of frame `t` (`f`) replaces the track's `pick`: it
+    /// explains the frame better by more than a restart costs, and (adaptive mode) the next
+    /// frames too.
+    fn restarts(
+        &self,
+        t: usize,
+        f: &FrameInput,
+        pick: Option<&Fit>,
+        prior: Option<State>,
+        fit: &Fit,
+    ) -> bool {
+        let hy = self.hy;
+        let restart = match (pick, prior) {
+            (Some(t), Some(_)) => {
+                POINT_W * (fit_cost(&f.pts, &t.state.mu, hy) - fit_cost(&f.pts, &fit.state.mu, hy))
+                    > RESTART_CHI2
+            }
+            _ => true,
+        };
+        // The restart must also explain the next frames better than the track it replaces
+        // (adaptive mode).
+        let persists = match pick {
+            Some(old) if restart && self.lookahead > 0 => {
+                let later = &self.frames[t + 1..(t + 1 + self.lookahead).min(self.frames.len())];
+                later.is_empty() || self.cost_of(later, fit.state) < self.cost_of(later, old.state)
+            }
+            _ => true,
+        };
+        restart && persists
+    }
+
+    /// The weighted cost of the frames `later` tracked on from `start`.
+    fn cost_of(&self, later: &[&FrameInput], start: State) -> f64 {
+        let mut s = Some(start);
+        let mut sum = 0.0;
+        for g in later {
+            let p = self.predict(s);
+            let next = p.and_then(|p| self.with_prior(g, p));
+            let mu = next.map(|n| n.state.mu).or(p.map(|p| p.mu));
+            sum += mu.map_or(0.0, |mu| fit_cost(&g.pts, &mu, self.hy));
+            s = next.map(|n| n.state).or(p);
+        }
+        POINT_W * sum
+    }
+
+    /// The outputs from the smoothed states (adaptive mode), keeping each frame's prior.
+    fn smoothed_outputs(&self, out: &mut [FrameOutput], smoothed: &[Option<State>]) {
+        let (hy, bottom_y) = (self.hy, self.bottom_y);
+        let min = self.det.config().min_points;
+        for ((o, f), s) in out.iter_mut().zip(self.frames).zip(smoothed) {
+            let prior = o.prior;
+            *o = FrameOutput::default();
+            o.prior = prior;
+            let Some(s) = s else { continue };
+            let (l, r) = lines_of(&s.mu, hy);
+            if r.x_at(bottom_y) - l.x_at(bottom_y) < 0.1 * self.image_width {
+                continue;
+            }
+            let (li, ri, _) = inliers(&f.pts, Some(l), Some(r), hy);
+            // Detected: the frame's filtered edges, or its oriented marking edges, support
+            // the smoothed line (module docs, item 6).
+            o.left = (li >= min || aligned(&f.oriented, &l, hy) >= min).then_some(l);
+            o.right = (ri >= min || aligned(&f.oriented, &r, hy) >= min).then_some(r);
+        }
+    }
+}
+
 impl LaneDetector {
     /// The ROI polygon in pixels of the `image_width` × (`bottom_y` + 0.5) frame when the
     /// tracker leaves out rows where a line's edge is outside it (adaptive mode, item 7).
@@ -590,154 +761,45 @@ impl LaneDetector {
         let v_bottom = (bottom_y - hy).max(MIN_V) as f64;
         let width_k = width_px.map(|w| w as f64 / v_bottom);
         let roi_px = self.tracker_roi(image_width, bottom_y);
-        let geo = FitGeometry {
+        let fixed = self.config().mode == DetectionMode::Fixed;
+        let pass = Pass {
+            det: self,
+            frames,
             hy,
+            bottom_y,
             image_width,
-            roi: roi_px.as_deref(),
+            width_k,
+            // The constraint `k_R − k_L = width_k` with σ = WIDTH_SIGMA_PX at the bottom row.
+            width: width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2))),
+            geo: FitGeometry {
+                hy,
+                image_width,
+                roi: roi_px.as_deref(),
+            },
+            q_sigma: if fixed { Q_SIGMA } else { Q_SIGMA_ADAPTIVE },
+            lookahead: if fixed { 0 } else { RESTART_LOOKAHEAD },
         };
-        // The constraint `k_R − k_L = width_k` with σ = WIDTH_SIGMA_PX at the bottom row.
-        let width = width_k.map(|wk| (wk, (v_bottom / WIDTH_SIGMA_PX).powi(2)));
         let mut state: Option<State> = None;
         let mut out = Vec::with_capacity(frames.len());
-        let q_sigma = match self.config().mode {
-            DetectionMode::Fixed => Q_SIGMA,
-            DetectionMode::Adaptive => Q_SIGMA_ADAPTIVE,
-        };
-        // Predict: the covariance grows by the process noise.
-        let predict = |s: Option<State>| -> Option<State> {
-            let s = s?;
-            let mut cov = invert(&s.info)?;
-            for (i, q) in q_sigma.iter().enumerate() {
-                cov[i][i] += q * q;
-            }
-            Some(State {
-                mu: s.mu,
-                info: invert(&cov)?,
-            })
-        };
-        // With a prior: the prior's lines and the frame's own first-pass lines, each refitted
-        // with the prior; the one of lower robust cost plus prior χ².
-        let with_prior = |f: &FrameInput, p: State| -> Option<Fit> {
-            let fresh_init = mu_of(f.left, f.right, width_k);
-            let mut pick: Option<Fit> = None;
-            let mut best_j = f64::INFINITY;
-            for init in [Some(p.mu), fresh_init].into_iter().flatten() {
-                if let Some(fit) = self.fit_tracked(&f.pts, init, Some(p), width, &geo) {
-                    let j = POINT_W * fit_cost(&f.pts, &fit.state.mu, hy)
-                        + prior_chi2(&fit.state.mu, &p);
-                    if j < best_j {
-                        best_j = j;
-                        pick = Some(fit);
-                    }
-                }
-            }
-            pick
-        };
-        let lookahead = match self.config().mode {
-            DetectionMode::Fixed => 0,
-            DetectionMode::Adaptive => RESTART_LOOKAHEAD,
-        };
         // For the smoother (adaptive mode): each frame's filtered state, its prediction of the
         // next frame, and whether the frame's state came from the previous one's (no restart).
         let mut filtered: Vec<Option<State>> = Vec::with_capacity(frames.len());
         let mut predicted_states: Vec<Option<State>> = Vec::with_capacity(frames.len());
         let mut linked: Vec<bool> = Vec::with_capacity(frames.len());
         for (t, f) in frames.iter().enumerate() {
-            let prior = predict(state);
-            let mut pick: Option<Fit> = prior.and_then(|p| with_prior(f, p));
-            let mut from_prior = pick.is_some();
-            // A restart: the first-pass lines refitted without the prior.
-            let fresh = mu_of(f.left, f.right, width_k)
-                .and_then(|mu| self.fit_tracked(&f.pts, mu, None, width, &geo));
-            if let Some(fit) = fresh {
-                let restart = match (&pick, prior) {
-                    (Some(t), Some(_)) => {
-                        POINT_W
-                            * (fit_cost(&f.pts, &t.state.mu, hy)
-                                - fit_cost(&f.pts, &fit.state.mu, hy))
-                            > RESTART_CHI2
-                    }
-                    _ => true,
-                };
-                // The restart must also explain the next frames better than the track it
-                // replaces (adaptive mode).
-                let persists = match &pick {
-                    Some(old) if restart && lookahead > 0 => {
-                        let later = &frames[t + 1..(t + 1 + lookahead).min(frames.len())];
-                        let cost = |start: State| -> f64 {
-                            let mut s = Some(start);
-                            let mut sum = 0.0;
-                            for g in later {
-                                let p = predict(s);
-                                let next = p.and_then(|p| with_prior(g, p));
-                                let mu = next.map(|n| n.state.mu).or(p.map(|p| p.mu));
-                                sum += mu.map_or(0.0, |mu| fit_cost(&g.pts, &mu, hy));
-                                s = next.map(|n| n.state).or(p);
-                            }
-                            POINT_W * sum
-                        };
-                        later.is_empty() || cost(fit.state) < cost(old.state)
-                    }
-                    _ => true,
-                };
-                if restart && persists {
-                    pick = Some(fit);
-                    from_prior = false;
-                }
-            }
-            let mut o = FrameOutput::default();
-            let predicted = prior.map(|p| {
-                let (l, r) = lines_of(&p.mu, hy);
-                (Some(l), Some(r))
-            });
-            match pick {
-                Some(p) => {
-                    let (l, r) = lines_of(&p.state.mu, hy);
-                    let min = self.config().min_points;
-                    o.left = (p.left_inliers >= min).then_some(l);
-                    o.right = (p.right_inliers >= min).then_some(r);
-                    // The lines must not cross at the bottom row.
-                    if r.x_at(bottom_y) - l.x_at(bottom_y) < 0.1 * image_width {
-                        o = FrameOutput::default();
-                        state = prior;
-                        from_prior = prior.is_some();
-                    } else {
-                        state = Some(p.state);
-                    }
-                }
-                None => {
-                    state = prior;
-                    from_prior = prior.is_some();
-                }
-            }
-            o.prior = predicted.unwrap_or_default();
+            let prior = pass.predict(state);
+            let (o, next, from_prior) = pass.step(t, f, prior);
+            state = next;
             out.push(o);
             filtered.push(state);
             predicted_states.push(prior);
             linked.push(from_prior);
         }
-        if self.config().mode == DetectionMode::Fixed {
+        if fixed {
             return (out, filtered, linked);
         }
         let smoothed = rts_smooth(&filtered, &predicted_states, &linked);
-        {
-            let min = self.config().min_points;
-            for ((o, f), s) in out.iter_mut().zip(frames).zip(&smoothed) {
-                let prior = o.prior;
-                *o = FrameOutput::default();
-                o.prior = prior;
-                let Some(s) = s else { continue };
-                let (l, r) = lines_of(&s.mu, hy);
-                if r.x_at(bottom_y) - l.x_at(bottom_y) < 0.1 * image_width {
-                    continue;
-                }
-                let (li, ri, _) = inliers(&f.pts, Some(l), Some(r), hy);
-                // Detected: the frame's filtered edges, or its oriented marking edges, support
-                // the smoothed line (module docs, item 6).
-                o.left = (li >= min || aligned(&f.oriented, &l, hy) >= min).then_some(l);
-                o.right = (ri >= min || aligned(&f.oriented, &r, hy) >= min).then_some(r);
-            }
-        }
+        pass.smoothed_outputs(&mut out, &smoothed);
         (out, smoothed, linked)
     }
 
