@@ -27,6 +27,19 @@ use crate::error::{DataError, Result};
 /// Relative slack when comparing frame rates and half periods (rounding of timestamps).
 const RATE_SLACK: f64 = 1e-3;
 
+/// The frame indices in (sequence, time, index) order: the order in which resampling and
+/// frame selection go through a recording.
+pub(crate) fn sequence_time_order(timestamps_s: &[f64], sequence_ids: &[u32]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..timestamps_s.len()).collect();
+    order.sort_unstable_by(|&a, &b| {
+        sequence_ids[a]
+            .cmp(&sequence_ids[b])
+            .then(timestamps_s[a].total_cmp(&timestamps_s[b]))
+            .then(a.cmp(&b))
+    });
+    order
+}
+
 /// Indices (ascending) of the frames kept when each sequence is resampled to `fps` frames per
 /// second; see the module docs.
 ///
@@ -58,13 +71,7 @@ pub fn resample_fps(timestamps_s: &[f64], sequence_ids: &[u32], fps: f64) -> Res
             timestamps_s[i]
         )));
     }
-    let mut order: Vec<usize> = (0..timestamps_s.len()).collect();
-    order.sort_unstable_by(|&a, &b| {
-        sequence_ids[a]
-            .cmp(&sequence_ids[b])
-            .then(timestamps_s[a].total_cmp(&timestamps_s[b]))
-            .then(a.cmp(&b))
-    });
+    let order = sequence_time_order(timestamps_s, sequence_ids);
     let mut kept = Vec::new();
     for seq in order.chunk_by(|&a, &b| sequence_ids[a] == sequence_ids[b]) {
         let t: Vec<f64> = seq.iter().map(|&i| timestamps_s[i]).collect();

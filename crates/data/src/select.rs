@@ -168,13 +168,7 @@ pub fn select_by_steering_variation(
 /// The frame of each rank (rank r is the r-th frame in (sequence, time, index) order) and
 /// the gap between ranks.
 fn ranked(timestamps_s: &[f64], sequence_ids: &[u32], min_gap_s: f64) -> (Vec<usize>, Gap) {
-    let mut order: Vec<usize> = (0..timestamps_s.len()).collect();
-    order.sort_unstable_by(|&a, &b| {
-        sequence_ids[a]
-            .cmp(&sequence_ids[b])
-            .then(timestamps_s[a].total_cmp(&timestamps_s[b]))
-            .then(a.cmp(&b))
-    });
+    let order = crate::resample::sequence_time_order(timestamps_s, sequence_ids);
     let gap = Gap {
         seq: order.iter().map(|&i| sequence_ids[i]).collect(),
         t: order.iter().map(|&i| timestamps_s[i]).collect(),
