@@ -283,7 +283,7 @@ fn report(cfg: &ExperimentConfig, graph: &Graph, dir: &Path, paths: &DataPaths) 
         steerlab_report::table::csv(&results.rows).as_bytes(),
     )?;
     write_timings(graph, dir)?;
-    steerlab_report::write_report(dir)?;
+    steerlab_report::write_report_with(dir, &crate::report_inputs::ReportSimulator)?;
     Ok(())
 }
 

@@ -20,6 +20,7 @@ pub mod drive;
 mod dry_run;
 pub mod job;
 pub mod movie;
+pub mod report_inputs;
 mod runner;
 pub mod scheduler;
 pub mod shift;

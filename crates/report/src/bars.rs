@@ -12,7 +12,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use crate::FIGURE_SIZE;
-use crate::canvas::{self, Area, Canvas, DrawContext, Scale, Swatch};
+use crate::canvas::{self, Area, DrawContext, Scale, Swatch, TickedChart};
 use crate::error::Result;
 use crate::palette;
 use crate::validate::{finite, invalid, min_max, non_empty};
@@ -70,7 +70,7 @@ fn draw_bars(root: &Area<'_>, area: &Area<'_>, bars: &Bars<'_>, path: &Path) -> 
 
     let (lo, hi) = bars.y_range;
     let axis = canvas::TickedAxis::new(bars.scale, lo, hi);
-    let (a0, a1) = (axis.lo, axis.hi);
+    let a0 = axis.lo;
     let mut builder = ChartBuilder::on(area);
     builder
         .margin(12)
@@ -97,84 +97,11 @@ fn draw_bars(root: &Area<'_>, area: &Area<'_>, bars: &Bars<'_>, path: &Path) -> 
         .draw()
         .ctx(path)?;
 
-    let k = bars.series.len();
-    let slot = 0.84 / k as f64;
-    let pad = slot * 0.08;
     // Bars, then error bars, then values (so text is never covered).
-    for (gi, row) in bars.values.iter().enumerate() {
-        for (si, v) in row.iter().enumerate() {
-            let Some((v, _)) = *v else { continue };
-            let x0 = gi as f64 - 0.42 + si as f64 * slot + pad;
-            let x1 = x0 + slot - 2.0 * pad;
-            let color = bars.series[si];
-            chart
-                .draw_series([
-                    Rectangle::new([(x0, a0), (x1, scale.fwd(v).max(a0))], color.filled()),
-                    Rectangle::new(
-                        [(x0, a0), (x1, scale.fwd(v).max(a0))],
-                        BLACK.stroke_width(1),
-                    ),
-                ])
-                .ctx(path)?;
-        }
-    }
-    for (gi, row) in bars.values.iter().enumerate() {
-        for (si, v) in row.iter().enumerate() {
-            let Some((v, e)) = *v else { continue };
-            if e <= 0.0 {
-                continue;
-            }
-            let xc = gi as f64 - 0.42 + (si as f64 + 0.5) * slot;
-            let cap = slot * 0.18;
-            let (ylo, yhi) = (scale.fwd((v - e).max(lo)).max(a0), scale.fwd(v + e).min(a1));
-            let style = BLACK.stroke_width(2);
-            chart
-                .draw_series([
-                    PathElement::new(vec![(xc, ylo), (xc, yhi)], style),
-                    PathElement::new(vec![(xc - cap, yhi), (xc + cap, yhi)], style),
-                    PathElement::new(vec![(xc - cap, ylo), (xc + cap, ylo)], style),
-                ])
-                .ctx(path)?;
-        }
-    }
-    for (gi, row) in bars.values.iter().enumerate() {
-        for (si, v) in row.iter().enumerate() {
-            let Some((v, e)) = *v else { continue };
-            let x0 = gi as f64 - 0.42 + si as f64 * slot + pad;
-            let x1 = x0 + slot - 2.0 * pad;
-            let xc = (x0 + x1) / 2.0;
-            let top = scale.fwd(v + e.max(0.0)).min(a1);
-            let (px, py) = chart.backend_coord(&(xc, top));
-            let bar_px = chart.backend_coord(&(x1, top)).0 - chart.backend_coord(&(x0, top)).0;
-            let label = canvas::fmt_value(v, bars.decimals);
-            // Horizontal if it fits over the bar (shrinking the font down to 11 px), else
-            // vertical, reading upwards.
-            let mut drawn = false;
-            for px_size in [canvas::VALUE_PX, 13.0, 11.0] {
-                let style = canvas::text(px_size);
-                let tw = root.estimate_text_size(&label, &style).ctx(path)?.0 as i32;
-                if tw <= bar_px + 6 {
-                    root.draw(&Text::new(
-                        label.clone(),
-                        (px, py - 4),
-                        canvas::anchored(style, HPos::Center, VPos::Bottom),
-                    ))
-                    .ctx(path)?;
-                    drawn = true;
-                    break;
-                }
-            }
-            if !drawn {
-                let style = canvas::text(13.0).transform(FontTransform::Rotate270);
-                root.draw(&Text::new(
-                    label,
-                    (px, py - 5),
-                    canvas::anchored(style, HPos::Left, VPos::Center),
-                ))
-                .ctx(path)?;
-            }
-        }
-    }
+    let slots = Slots::new(bars.series.len());
+    draw_rects(&mut chart, bars, &slots, path)?;
+    draw_error_bars(&mut chart, bars, &slots, path)?;
+    draw_values(root, &chart, bars, &slots, path)?;
 
     // Group labels under the axis, centred on their group, wrapped.
     let label_style = canvas::anchored(tick, HPos::Center, VPos::Top);
@@ -190,6 +117,142 @@ fn draw_bars(root: &Area<'_>, area: &Area<'_>, bars: &Bars<'_>, path: &Path) -> 
         }
     }
     Ok(())
+}
+
+/// Where the bars of a group stand on the x axis: group `gi` spans `gi ± 0.42`, one slot per
+/// series, each bar padded inside its slot.
+struct Slots {
+    slot: f64,
+    pad: f64,
+}
+
+impl Slots {
+    fn new(series: usize) -> Self {
+        let slot = 0.84 / series as f64;
+        Self {
+            slot,
+            pad: slot * 0.08,
+        }
+    }
+
+    /// Left and right edge of series `si`'s bar in group `gi`.
+    fn edges(&self, gi: usize, si: usize) -> (f64, f64) {
+        let x0 = gi as f64 - 0.42 + si as f64 * self.slot + self.pad;
+        (x0, x0 + self.slot - 2.0 * self.pad)
+    }
+}
+
+/// The filled, outlined bars.
+fn draw_rects(
+    chart: &mut TickedChart<'_, '_>,
+    bars: &Bars<'_>,
+    slots: &Slots,
+    path: &Path,
+) -> Result<()> {
+    let (scale, a0) = (bars.scale, chart.y_range().start);
+    for (gi, row) in bars.values.iter().enumerate() {
+        for (si, v) in row.iter().enumerate() {
+            let Some((v, _)) = *v else { continue };
+            let (x0, x1) = slots.edges(gi, si);
+            let color = bars.series[si];
+            chart
+                .draw_series([
+                    Rectangle::new([(x0, a0), (x1, scale.fwd(v).max(a0))], color.filled()),
+                    Rectangle::new(
+                        [(x0, a0), (x1, scale.fwd(v).max(a0))],
+                        BLACK.stroke_width(1),
+                    ),
+                ])
+                .ctx(path)?;
+        }
+    }
+    Ok(())
+}
+
+/// The ± error bars with caps, clipped to the axis (none where the error is 0).
+fn draw_error_bars(
+    chart: &mut TickedChart<'_, '_>,
+    bars: &Bars<'_>,
+    slots: &Slots,
+    path: &Path,
+) -> Result<()> {
+    let (scale, lo) = (bars.scale, bars.y_range.0);
+    let (a0, a1) = (chart.y_range().start, chart.y_range().end);
+    for (gi, row) in bars.values.iter().enumerate() {
+        for (si, v) in row.iter().enumerate() {
+            let Some((v, e)) = *v else { continue };
+            if e <= 0.0 {
+                continue;
+            }
+            let xc = gi as f64 - 0.42 + (si as f64 + 0.5) * slots.slot;
+            let cap = slots.slot * 0.18;
+            let (ylo, yhi) = (scale.fwd((v - e).max(lo)).max(a0), scale.fwd(v + e).min(a1));
+            let style = BLACK.stroke_width(2);
+            chart
+                .draw_series([
+                    PathElement::new(vec![(xc, ylo), (xc, yhi)], style),
+                    PathElement::new(vec![(xc - cap, yhi), (xc + cap, yhi)], style),
+                    PathElement::new(vec![(xc - cap, ylo), (xc + cap, ylo)], style),
+                ])
+                .ctx(path)?;
+        }
+    }
+    Ok(())
+}
+
+/// Each bar's value above it (above its error bar).
+fn draw_values(
+    root: &Area<'_>,
+    chart: &TickedChart<'_, '_>,
+    bars: &Bars<'_>,
+    slots: &Slots,
+    path: &Path,
+) -> Result<()> {
+    let a1 = chart.y_range().end;
+    for (gi, row) in bars.values.iter().enumerate() {
+        for (si, v) in row.iter().enumerate() {
+            let Some((v, e)) = *v else { continue };
+            let (x0, x1) = slots.edges(gi, si);
+            let xc = (x0 + x1) / 2.0;
+            let top = bars.scale.fwd(v + e.max(0.0)).min(a1);
+            let (px, py) = chart.backend_coord(&(xc, top));
+            let bar_px = chart.backend_coord(&(x1, top)).0 - chart.backend_coord(&(x0, top)).0;
+            let label = canvas::fmt_value(v, bars.decimals);
+            draw_value(root, label, (px, py), bar_px, path)?;
+        }
+    }
+    Ok(())
+}
+
+/// A bar's value at `(px, py)`: horizontal if it fits over the bar (shrinking the font down to
+/// 11 px), else vertical, reading upwards.
+fn draw_value(
+    root: &Area<'_>,
+    label: String,
+    (px, py): (i32, i32),
+    bar_px: i32,
+    path: &Path,
+) -> Result<()> {
+    for px_size in [canvas::VALUE_PX, 13.0, 11.0] {
+        let style = canvas::text(px_size);
+        let tw = root.estimate_text_size(&label, &style).ctx(path)?.0 as i32;
+        if tw <= bar_px + 6 {
+            return root
+                .draw(&Text::new(
+                    label.clone(),
+                    (px, py - 4),
+                    canvas::anchored(style, HPos::Center, VPos::Bottom),
+                ))
+                .ctx(path);
+        }
+    }
+    let style = canvas::text(13.0).transform(FontTransform::Rotate270);
+    root.draw(&Text::new(
+        label,
+        (px, py - 5),
+        canvas::anchored(style, HPos::Left, VPos::Center),
+    ))
+    .ctx(path)
 }
 
 fn check_shares(out: &Path, arg: &str, s: &RegionShares) -> Result<()> {
@@ -253,49 +316,112 @@ pub fn region_share_bars(groups: &[ShareGroup], out: &Path) -> Result<PathBuf> {
     let hi = (top * 1.15).clamp(10.0, 115.0);
 
     let size = region_share_bars_size(groups.len());
-    let mut canvas = Canvas::new(out, size)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let items: Vec<(String, Swatch)> = ["Left", "Center", "Right"]
-            .iter()
-            .zip(palette::REGIONS)
-            .map(|(l, c)| (l.to_string(), Swatch::Box(c)))
-            .collect();
-        let body = canvas::header(&root, Some("Saliency share by region"), &items, &path)?;
-        let (left, right) = if groups.len() <= 4 {
-            body.split_horizontally(size.0 / 2)
-        } else {
-            let h = body.dim_in_pixel().1;
-            body.split_vertically(h / 2)
-        };
-        for (area, caption, pick) in [
-            (&left, "(a) without ROI", 0usize),
-            (&right, "(b) with ROI", 1usize),
-        ] {
-            let bars = Bars {
-                groups: groups.iter().map(|g| g.label.clone()).collect(),
-                series: palette::REGIONS.to_vec(),
-                values: groups
-                    .iter()
-                    .map(|g| {
-                        let s = if pick == 0 { g.without_roi } else { g.with_roi };
-                        (0..3)
-                            .map(|i| Some((s.mean_pct[i], s.std_pct[i])))
-                            .collect()
-                    })
-                    .collect(),
-                scale: Scale::Linear,
-                y_range: (0.0, hi),
-                y_label: "saliency share (%)",
-                caption: Some(caption),
-                decimals: 1,
+    let items: Vec<(String, Swatch)> = ["Left", "Center", "Right"]
+        .iter()
+        .zip(palette::REGIONS)
+        .map(|(l, c)| (l.to_string(), Swatch::Box(c)))
+        .collect();
+    canvas::figure(
+        out,
+        size,
+        Some("Saliency share by region"),
+        &items,
+        |root, body, path| {
+            let (left, right) = if groups.len() <= 4 {
+                body.split_horizontally(size.0 / 2)
+            } else {
+                let h = body.dim_in_pixel().1;
+                body.split_vertically(h / 2)
             };
-            draw_bars(&root, area, &bars, &path)?;
+            for (area, caption, pick) in [
+                (&left, "(a) without ROI", 0usize),
+                (&right, "(b) with ROI", 1usize),
+            ] {
+                let bars = Bars {
+                    groups: groups.iter().map(|g| g.label.clone()).collect(),
+                    series: palette::REGIONS.to_vec(),
+                    values: groups
+                        .iter()
+                        .map(|g| {
+                            let s = if pick == 0 { g.without_roi } else { g.with_roi };
+                            (0..3)
+                                .map(|i| Some((s.mean_pct[i], s.std_pct[i])))
+                                .collect()
+                        })
+                        .collect(),
+                    scale: Scale::Linear,
+                    y_range: (0.0, hi),
+                    y_label: "saliency share (%)",
+                    caption: Some(caption),
+                    decimals: 1,
+                };
+                draw_bars(root, area, &bars, path)?;
+            }
+            Ok(())
+        },
+    )
+}
+
+/// The rows of Fig. 5 as a table: strategies (groups) and architectures (series) in
+/// first-appearance order, `values[strategy][arch]` = (mean, sd).
+struct MseTable<'a> {
+    strategies: Vec<&'a str>,
+    archs: Vec<&'a str>,
+    values: Vec<Vec<Option<(f64, f64)>>>,
+}
+
+impl<'a> MseTable<'a> {
+    /// Checks the rows (finite, not negative, each pair once) and tabulates them.
+    fn of(rows: &[(&'a str, &'a str, f64, f64)], out: &Path) -> Result<Self> {
+        non_empty(out, "rows", rows.len())?;
+        finite(out, "rows[..].mse", rows.iter().map(|r| r.2))?;
+        finite(out, "rows[..].sd", rows.iter().map(|r| r.3))?;
+        if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.3 < 0.0) {
+            return Err(invalid(
+                out,
+                &format!("rows[{i}].sd"),
+                format!("standard deviation {} is negative", r.3),
+            ));
         }
-        root.present().ctx(&path)?;
+        if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.2 < 0.0) {
+            return Err(invalid(
+                out,
+                &format!("rows[{i}].mse"),
+                format!("MSE {} is negative", r.2),
+            ));
+        }
+        let mut strategies: Vec<&str> = Vec::new();
+        let mut archs: Vec<&str> = Vec::new();
+        for r in rows {
+            if !strategies.contains(&r.0) {
+                strategies.push(r.0);
+            }
+            if !archs.contains(&r.1) {
+                archs.push(r.1);
+            }
+        }
+        let mut values = vec![vec![None; archs.len()]; strategies.len()];
+        for (i, r) in rows.iter().enumerate() {
+            let g = strategies.iter().position(|s| *s == r.0).unwrap_or(0);
+            let a = archs.iter().position(|s| *s == r.1).unwrap_or(0);
+            if values[g][a].is_some() {
+                return Err(invalid(
+                    out,
+                    &format!("rows[{i}]"),
+                    format!(
+                        "strategy {:?} with architecture {:?} appears twice",
+                        r.0, r.1
+                    ),
+                ));
+            }
+            values[g][a] = Some((r.2, r.3));
+        }
+        Ok(Self {
+            strategies,
+            archs,
+            values,
+        })
     }
-    canvas.save()
 }
 
 /// Draws Fig. 5: the test MSE (deg²) of each training strategy (groups on the x axis, in
@@ -325,49 +451,11 @@ pub fn mse_bars(rows: &[(&str, &str, f64)], out: &Path) -> Result<PathBuf> {
 ///
 /// As [`mse_bars`], and when an sd is NaN, infinite or negative.
 pub fn mse_bars_with_sd(rows: &[(&str, &str, f64, f64)], out: &Path) -> Result<PathBuf> {
-    non_empty(out, "rows", rows.len())?;
-    finite(out, "rows[..].mse", rows.iter().map(|r| r.2))?;
-    finite(out, "rows[..].sd", rows.iter().map(|r| r.3))?;
-    if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.3 < 0.0) {
-        return Err(invalid(
-            out,
-            &format!("rows[{i}].sd"),
-            format!("standard deviation {} is negative", r.3),
-        ));
-    }
-    if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.2 < 0.0) {
-        return Err(invalid(
-            out,
-            &format!("rows[{i}].mse"),
-            format!("MSE {} is negative", r.2),
-        ));
-    }
-    let mut strategies: Vec<&str> = Vec::new();
-    let mut archs: Vec<&str> = Vec::new();
-    for r in rows {
-        if !strategies.contains(&r.0) {
-            strategies.push(r.0);
-        }
-        if !archs.contains(&r.1) {
-            archs.push(r.1);
-        }
-    }
-    let mut values = vec![vec![None; archs.len()]; strategies.len()];
-    for (i, r) in rows.iter().enumerate() {
-        let g = strategies.iter().position(|s| *s == r.0).unwrap_or(0);
-        let a = archs.iter().position(|s| *s == r.1).unwrap_or(0);
-        if values[g][a].is_some() {
-            return Err(invalid(
-                out,
-                &format!("rows[{i}]"),
-                format!(
-                    "strategy {:?} with architecture {:?} appears twice",
-                    r.0, r.1
-                ),
-            ));
-        }
-        values[g][a] = Some((r.2, r.3));
-    }
+    let MseTable {
+        strategies,
+        archs,
+        values,
+    } = MseTable::of(rows, out)?;
     let (lo, _) = min_max(rows.iter().map(|r| r.2));
     let (_, hi) = min_max(rows.iter().map(|r| r.2 + r.3));
     let (scale, y_range) = if lo > 0.0 && hi / lo > 10.0 {
@@ -382,32 +470,33 @@ pub fn mse_bars_with_sd(rows: &[(&str, &str, f64, f64)], out: &Path) -> Result<P
         )
     };
 
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let items: Vec<(String, Swatch)> = archs
-            .iter()
-            .enumerate()
-            .map(|(i, a)| (a.to_string(), Swatch::Box(palette::series(i))))
-            .collect();
-        let body = canvas::header(&root, Some("Test MSE per training strategy"), &items, &path)?;
-        let bars = Bars {
-            groups: strategies.iter().map(|s| s.to_string()).collect(),
-            series: (0..archs.len()).map(palette::series).collect(),
-            values,
-            scale,
-            y_range,
-            y_label: if scale == Scale::Log10 {
-                "MSE (deg², log scale)"
-            } else {
-                "MSE (deg²)"
-            },
-            caption: None,
-            decimals: 2,
-        };
-        draw_bars(&root, &body, &bars, &path)?;
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+    let items: Vec<(String, Swatch)> = archs
+        .iter()
+        .enumerate()
+        .map(|(i, a)| (a.to_string(), Swatch::Box(palette::series(i))))
+        .collect();
+    canvas::figure(
+        out,
+        FIGURE_SIZE,
+        Some("Test MSE per training strategy"),
+        &items,
+        |root, body, path| {
+            let bars = Bars {
+                groups: strategies.iter().map(|s| s.to_string()).collect(),
+                series: (0..archs.len()).map(palette::series).collect(),
+                values,
+                scale,
+                y_range,
+                y_label: if scale == Scale::Log10 {
+                    "MSE (deg², log scale)"
+                } else {
+                    "MSE (deg²)"
+                },
+                caption: None,
+                decimals: 2,
+            };
+            draw_bars(root, body, &bars, path)?;
+            Ok(())
+        },
+    )
 }

@@ -11,7 +11,7 @@ use steerlab_spec::Arch;
 use steerlab_study::{BudgetRow, Results, Row, SeedRow, Strategy};
 
 use crate::FIGURE_SIZE;
-use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::canvas::{self, DrawContext, Swatch};
 use crate::error::Result;
 use crate::interval::t_quantile;
 use crate::palette;
@@ -168,69 +168,68 @@ pub fn budget_figure(
         Metric::Mse => ((lo - pad).max(0.0), hi + pad),
     };
     let x1 = x1.max(1.0) * 1.05;
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let mut items: Vec<(String, Swatch)> = lines
-            .iter()
+    let mut items: Vec<(String, Swatch)> = lines
+        .iter()
+        .enumerate()
+        .map(|(k, l)| (l.label.clone(), Swatch::Line(palette::series(k), 3, false)))
+        .collect();
+    let ref_colour = |k: usize| palette::series(lines.len() + k);
+    items.extend(
+        refs.iter()
             .enumerate()
-            .map(|(k, l)| (l.label.clone(), Swatch::Line(palette::series(k), 3, false)))
-            .collect();
-        let ref_colour = |k: usize| palette::series(lines.len() + k);
-        items.extend(
-            refs.iter()
-                .enumerate()
-                .map(|(k, r)| (r.label.clone(), Swatch::Line(ref_colour(k), 2, true))),
-        );
-        let body = canvas::header(&root, Some(title), &items, &path)?;
+            .map(|(k, r)| (r.label.clone(), Swatch::Line(ref_colour(k), 2, true))),
+    );
+    canvas::figure(out, FIGURE_SIZE, Some(title), &items, |_, body, path| {
         let mut chart = canvas::chart(
-            &body,
+            body,
             -0.02 * x1..x1,
             lo..hi,
             (
                 "labelled target frames N (0: the model it starts from)",
                 metric.axis(),
             ),
-            &path,
+            path,
         )?;
         for (k, r) in refs.iter().enumerate() {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(0.0, r.value), (x1, r.value)],
-                    10,
-                    6,
-                    ref_colour(k).stroke_width(2),
-                ))
-                .ctx(&path)?;
+            canvas::dashed_hline(&mut chart, r.value, (0.0, x1), ref_colour(k), path)?;
         }
         for (k, l) in lines.iter().enumerate() {
-            let c = palette::series(k);
-            chart
-                .draw_series(LineSeries::new(
-                    l.points.iter().map(|p| (p.0, p.1)),
-                    c.stroke_width(3),
-                ))
-                .ctx(&path)?;
-            // The interval of each point as a vertical bar.
-            chart
-                .draw_series(
-                    l.points
-                        .iter()
-                        .map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(2))),
-                )
-                .ctx(&path)?;
-            chart
-                .draw_series(
-                    l.points
-                        .iter()
-                        .map(|p| Circle::new((p.0, p.1), 6, c.filled())),
-                )
-                .ctx(&path)?;
+            draw_line(&mut chart, l, palette::series(k), path)?;
         }
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+        Ok(())
+    })
+}
+
+/// One budget line in colour `c`: the means joined, each interval a vertical bar, a dot at
+/// each mean.
+fn draw_line(
+    chart: &mut canvas::Chart<'_, '_>,
+    l: &BudgetLine,
+    c: RGBColor,
+    path: &Path,
+) -> Result<()> {
+    chart
+        .draw_series(LineSeries::new(
+            l.points.iter().map(|p| (p.0, p.1)),
+            c.stroke_width(3),
+        ))
+        .ctx(path)?;
+    // The interval of each point as a vertical bar.
+    chart
+        .draw_series(
+            l.points
+                .iter()
+                .map(|p| PathElement::new(vec![(p.0, p.2), (p.0, p.3)], c.stroke_width(2))),
+        )
+        .ctx(path)?;
+    chart
+        .draw_series(
+            l.points
+                .iter()
+                .map(|p| Circle::new((p.0, p.1), 6, c.filled())),
+        )
+        .ctx(path)?;
+    Ok(())
 }
 
 /// The file names of `arch`'s two budget figures in `figures/`.

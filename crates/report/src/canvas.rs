@@ -108,7 +108,7 @@ impl<T, E: std::error::Error + Send + Sync + 'static> DrawContext<T> for std::re
 /// light-grey major grid lines, no minor ones, ticks through [`fmt_tick`]. The training
 /// curves' log axis has its own coordinate type and styles its mesh the same way by hand.
 pub(crate) fn draw_mesh(
-    chart: &mut ChartContext<'_, BitMapBackend<'_>, Cartesian2d<RangedCoordf64, RangedCoordf64>>,
+    chart: &mut Chart<'_, '_>,
     x_desc: &str,
     y_desc: &str,
     path: &Path,
@@ -127,6 +127,10 @@ pub(crate) fn draw_mesh(
         .ctx(path)
 }
 
+/// The report's standard `f64` × `f64` chart (see [`chart`]).
+pub(crate) type Chart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
 /// The report's standard `f64` × `f64` chart on `body`: its margins and label areas, and the
 /// mesh of [`draw_mesh`] with the axis descriptions `x_desc` and `y_desc`.
 pub(crate) fn chart<'a, 'b>(
@@ -135,7 +139,7 @@ pub(crate) fn chart<'a, 'b>(
     y: std::ops::Range<f64>,
     (x_desc, y_desc): (&str, &str),
     path: &Path,
-) -> Result<ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, RangedCoordf64>>> {
+) -> Result<Chart<'a, 'b>> {
     let mut chart = ChartBuilder::on(body)
         .margin(20)
         .margin_right(40)
@@ -145,6 +149,26 @@ pub(crate) fn chart<'a, 'b>(
         .ctx(path)?;
     draw_mesh(&mut chart, x_desc, y_desc, path)?;
     Ok(chart)
+}
+
+/// A dashed horizontal line at `y` from `x0` to `x1`, two pixels wide (a threshold or a
+/// reference value).
+pub(crate) fn dashed_hline(
+    chart: &mut Chart<'_, '_>,
+    y: f64,
+    (x0, x1): (f64, f64),
+    colour: RGBColor,
+    path: &Path,
+) -> Result<()> {
+    chart
+        .draw_series(DashedLineSeries::new(
+            [(x0, y), (x1, y)],
+            10,
+            6,
+            colour.stroke_width(2),
+        ))
+        .ctx(path)?;
+    Ok(())
 }
 
 /// A linear axis's tick with rounding noise removed: plotters computes the tick at 0 as a sum
@@ -432,8 +456,59 @@ fn legend_layout(
     rows
 }
 
+/// A chart with a [`TickedAxis`] for y (the bar charts and the training curves).
+pub(crate) type TickedChart<'a, 'b> =
+    ChartContext<'a, BitMapBackend<'b>, Cartesian2d<RangedCoordf64, TickedAxis>>;
+
 /// The drawing area type of every figure.
 pub(crate) type Area<'b> = DrawingArea<BitMapBackend<'b>, Shift>;
+
+/// Draws a panel's bold title centred `title_h / 2` above it and a one-pixel black frame around
+/// its `w × h` pixels at `(x, y)` (the image panels of Figs. 2 and 7).
+pub(crate) fn panel_frame(
+    area: &Area<'_>,
+    title: &str,
+    (x, y): (u32, u32),
+    (w, h): (u32, u32),
+    title_h: u32,
+    path: &Path,
+) -> Result<()> {
+    area.draw(&Text::new(
+        title.to_string(),
+        ((x + w / 2) as i32, (y - title_h / 2) as i32),
+        anchored(bold(SUBTITLE_PX), HPos::Center, VPos::Center),
+    ))
+    .ctx(path)?;
+    area.draw(&Rectangle::new(
+        [
+            (x as i32 - 1, y as i32 - 1),
+            ((x + w) as i32, (y + h) as i32),
+        ],
+        BLACK.stroke_width(1),
+    ))
+    .ctx(path)
+}
+
+/// Draws a figure of `size` pixels with the title and legend of [`header`] at the top: `draw`
+/// gets the whole canvas (for text outside the plot), the area below the header and the
+/// output path; then the figure is written to `out` and its path returned.
+pub(crate) fn figure(
+    out: &Path,
+    size: (u32, u32),
+    title: Option<&str>,
+    items: &[(String, Swatch)],
+    draw: impl FnOnce(&Area<'_>, &Area<'_>, &Path) -> Result<()>,
+) -> Result<PathBuf> {
+    let mut canvas = Canvas::new(out, size)?;
+    let path = canvas.path.clone();
+    {
+        let root = canvas.area();
+        let body = header(&root, title, items, &path)?;
+        draw(&root, &body, &path)?;
+        root.present().ctx(&path)?;
+    }
+    canvas.save()
+}
 
 /// Draws an optional bold title and a centred legend (wrapped into rows) at the top of `area`
 /// and returns the area below them.

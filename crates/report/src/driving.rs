@@ -37,7 +37,7 @@ use steerlab_spec::run::files as run_files;
 use steerlab_study::{Results, Row, Strategy};
 
 use crate::FIGURE_SIZE;
-use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::canvas::{self, DrawContext, Swatch};
 use crate::error::Result;
 use crate::interval::{BlockSums, PairedInterval};
 use crate::palette;
@@ -456,6 +456,56 @@ pub fn lateral_offset_figure(
     title: &str,
     out: &Path,
 ) -> Result<PathBuf> {
+    check_traces(traces, threshold_m, out)?;
+    let (x0, x1) = min_max(traces.iter().flat_map(|t| t.distance_m.iter().copied()));
+    let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
+    let (lo, hi) = min_max(
+        traces
+            .iter()
+            .flat_map(|t| t.offset_m.iter().copied())
+            .chain([-threshold_m, threshold_m]),
+    );
+    let pad = (hi - lo) * 0.08;
+    let mut items: Vec<(String, Swatch)> = traces
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let n = t.interventions_m.len();
+            let label = format!(
+                "{} ({n} intervention{})",
+                t.label,
+                if n == 1 { "" } else { "s" }
+            );
+            (label, Swatch::Line(palette::series(k), 3, false))
+        })
+        .collect();
+    items.push((
+        format!("intervention threshold ±{threshold_m} m"),
+        Swatch::Line(palette::GREY, 2, true),
+    ));
+    canvas::figure(out, FIGURE_SIZE, Some(title), &items, |_, body, path| {
+        let mut chart = canvas::chart(
+            body,
+            x0..x1,
+            (lo - pad)..(hi + pad),
+            (
+                "distance along the route (m)",
+                "lateral offset from the lane centre (m, + = left)",
+            ),
+            path,
+        )?;
+        for y in [-threshold_m, threshold_m] {
+            canvas::dashed_hline(&mut chart, y, (x0, x1), palette::GREY, path)?;
+        }
+        for (k, t) in traces.iter().enumerate() {
+            draw_trace(&mut chart, t, threshold_m, palette::series(k), path)?;
+        }
+        Ok(())
+    })
+}
+
+/// Checks [`lateral_offset_figure`]'s traces and threshold.
+fn check_traces(traces: &[OffsetTrace<'_>], threshold_m: f64, out: &Path) -> Result<()> {
     non_empty(out, "traces", traces.len())?;
     if !(threshold_m > 0.0 && threshold_m.is_finite()) {
         return Err(invalid(
@@ -477,89 +527,39 @@ pub fn lateral_offset_figure(
         finite(out, "offset_m", t.offset_m.iter().copied())?;
         finite(out, "interventions_m", t.interventions_m.iter().copied())?;
     }
-    let (x0, x1) = min_max(traces.iter().flat_map(|t| t.distance_m.iter().copied()));
-    let x1 = if x1 > x0 { x1 } else { x0 + 1.0 };
-    let (lo, hi) = min_max(
-        traces
-            .iter()
-            .flat_map(|t| t.offset_m.iter().copied())
-            .chain([-threshold_m, threshold_m]),
-    );
-    let pad = (hi - lo) * 0.08;
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let mut items: Vec<(String, Swatch)> = traces
-            .iter()
-            .enumerate()
-            .map(|(k, t)| {
-                (
-                    format!(
-                        "{} ({} intervention{})",
-                        t.label,
-                        t.interventions_m.len(),
-                        if t.interventions_m.len() == 1 {
-                            ""
-                        } else {
-                            "s"
-                        }
-                    ),
-                    Swatch::Line(palette::series(k), 3, false),
-                )
-            })
-            .collect();
-        items.push((
-            format!("intervention threshold ±{threshold_m} m"),
-            Swatch::Line(palette::GREY, 2, true),
-        ));
-        let body = canvas::header(&root, Some(title), &items, &path)?;
-        let mut chart = canvas::chart(
-            &body,
-            x0..x1,
-            (lo - pad)..(hi + pad),
-            (
-                "distance along the route (m)",
-                "lateral offset from the lane centre (m, + = left)",
-            ),
-            &path,
-        )?;
-        for y in [-threshold_m, threshold_m] {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(x0, y), (x1, y)],
-                    10,
-                    6,
-                    palette::GREY.stroke_width(2),
-                ))
-                .ctx(&path)?;
-        }
-        for (k, t) in traces.iter().enumerate() {
-            let colour = palette::series(k);
-            chart
-                .draw_series(LineSeries::new(
-                    t.distance_m.iter().copied().zip(t.offset_m.iter().copied()),
-                    colour.stroke_width(2),
-                ))
-                .ctx(&path)?;
-            let at = |d: f64| {
-                let i = t.distance_m.partition_point(|&x| x < d);
-                t.offset_m[i.min(t.offset_m.len() - 1)]
+    Ok(())
+}
+
+/// One trace in `colour`, a cross at `± threshold_m` for each intervention, on the side the
+/// car left the lane.
+fn draw_trace(
+    chart: &mut canvas::Chart<'_, '_>,
+    t: &OffsetTrace<'_>,
+    threshold_m: f64,
+    colour: RGBColor,
+    path: &Path,
+) -> Result<()> {
+    chart
+        .draw_series(LineSeries::new(
+            t.distance_m.iter().copied().zip(t.offset_m.iter().copied()),
+            colour.stroke_width(2),
+        ))
+        .ctx(path)?;
+    let at = |d: f64| {
+        let i = t.distance_m.partition_point(|&x| x < d);
+        t.offset_m[i.min(t.offset_m.len() - 1)]
+    };
+    chart
+        .draw_series(t.interventions_m.iter().map(|&d| {
+            let y = if at(d) >= 0.0 {
+                threshold_m
+            } else {
+                -threshold_m
             };
-            chart
-                .draw_series(t.interventions_m.iter().map(|&d| {
-                    let y = if at(d) >= 0.0 {
-                        threshold_m
-                    } else {
-                        -threshold_m
-                    };
-                    Cross::new((d, y), 7, colour.stroke_width(3))
-                }))
-                .ctx(&path)?;
-        }
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+            Cross::new((d, y), 7, colour.stroke_width(3))
+        }))
+        .ctx(path)?;
+    Ok(())
 }
 
 /// One strategy's models in the MSE–autonomy figure.
@@ -586,46 +586,46 @@ pub fn mse_autonomy_figure(groups: &[ModelPoints<'_>], title: &str, out: &Path) 
     finite(out, "points", all.iter().flat_map(|p| [p.0, p.1]))?;
     let (x0, x1) = min_max(all.iter().map(|p| p.0));
     let xpad = ((x1 - x0) * 0.08).max(0.05 * x1.abs().max(1e-3));
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let items: Vec<(String, Swatch)> = groups
-            .iter()
-            .enumerate()
-            .map(|(k, g)| {
-                (
-                    format!("{} (n = {})", g.label, g.points.len()),
-                    Swatch::Dot(palette::series(k)),
-                )
-            })
-            .collect();
-        let body = canvas::header(&root, Some(title), &items, &path)?;
+    let items: Vec<(String, Swatch)> = groups
+        .iter()
+        .enumerate()
+        .map(|(k, g)| {
+            (
+                format!("{} (n = {})", g.label, g.points.len()),
+                Swatch::Dot(palette::series(k)),
+            )
+        })
+        .collect();
+    canvas::figure(out, FIGURE_SIZE, Some(title), &items, |_, body, path| {
         let mut chart = canvas::chart(
-            &body,
+            body,
             (x0 - xpad)..(x1 + xpad),
             -4.0..104.0,
             ("offline test MSE (deg²)", "closed-loop autonomy (%)"),
-            &path,
+            path,
         )?;
         for (k, g) in groups.iter().enumerate() {
             let dot = palette::series(k).mix(0.8).filled();
             chart
                 .draw_series(g.points.iter().map(|&p| Circle::new(p, 7, dot)))
-                .ctx(&path)?;
+                .ctx(path)?;
         }
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+        Ok(())
+    })
 }
 
 /// A drive's `drive.csv` of a study run: distances, lateral offsets and the distances at
 /// which the intervention count went up.
-pub fn read_offsets(path: &Path) -> anyhow::Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
+pub fn read_offsets(path: &Path) -> Result<(Vec<f64>, Vec<f64>, Vec<f64>)> {
     let cols =
         crate::study::read_columns(path, &["distance_m", "lateral_offset_m", "interventions"])?;
     let [d, off, n]: [Vec<f64>; 3] = cols.try_into().expect("three columns");
-    anyhow::ensure!(!d.is_empty(), "{}: no frames", path.display());
+    if d.is_empty() {
+        return Err(crate::ReportError::NoRows {
+            path: path.to_path_buf(),
+            what: "frames",
+        });
+    }
     let mut at = Vec::new();
     let mut last = 0.0;
     for (k, &c) in n.iter().enumerate() {

@@ -28,12 +28,12 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
 
-use anyhow::{Context as _, bail};
 use steerlab_data::Split;
 use steerlab_spec::run::files as run_files;
 use steerlab_study::attention::AttentionReport;
 use steerlab_study::{Results, Row, Strategy};
 
+use crate::error::{ReportError, Result};
 use crate::interval::{BlockSums, PairedInterval, TestVariance, seed_paired_interval};
 use crate::study::{Predictions, open_data};
 
@@ -307,7 +307,7 @@ pub struct TestBlocks {
 impl TestBlocks {
     /// The blocks of `results.test`: `steerlab_data::split::time_blocks` with the file's own
     /// `split.block_s`, restricted to its test-split frames.
-    pub fn read(dir: &Path, results: &Results) -> anyhow::Result<Self> {
+    pub fn read(dir: &Path, results: &Results) -> Result<Self> {
         let ds = open_data(dir, &results.test.path)?;
         let blocks = steerlab_data::split::time_blocks(
             ds.timestamps_s(),
@@ -351,7 +351,7 @@ fn compare_mse(
     b: &Row,
     preds: &BTreeMap<String, Predictions>,
     blocks: &TestBlocks,
-) -> anyhow::Result<Option<MseComparison>> {
+) -> Result<Option<MseComparison>> {
     let mut items = Vec::new();
     let (mut ma, mut mb) = (Vec::new(), Vec::new());
     for (_, ra, rb) in paired_seeds(a, b) {
@@ -359,12 +359,16 @@ fn compare_mse(
             continue;
         };
         if pa.index != pb.index {
-            bail!("{ra} and {rb} were evaluated on different frames");
+            return Err(ReportError::DifferentFrames {
+                a: ra.to_string(),
+                b: rb.to_string(),
+            });
         }
         let mut seed_items = Vec::with_capacity(pa.index.len());
         for (k, &i) in pa.index.iter().enumerate() {
-            let block = blocks.of(i).with_context(|| {
-                format!("{ra}: predictions.csv frame {i} is not a test frame of the test set")
+            let block = blocks.of(i).ok_or_else(|| ReportError::NotATestFrame {
+                run: ra.to_string(),
+                frame: i,
             })?;
             let sq = |p: &Predictions| (p.pred[k] - p.truth[k]).powi(2);
             seed_items.push((block, sq(pa), sq(pb)));
@@ -564,7 +568,7 @@ pub fn answer(
     dir: &Path,
     results: &Results,
     preds: &BTreeMap<String, Predictions>,
-) -> anyhow::Result<Findings> {
+) -> Result<Findings> {
     let blocks = TestBlocks::read(dir, results)?;
     let mut answers = Vec::new();
     let mut intervals = 0usize;
@@ -637,7 +641,7 @@ fn budget_finding(
     arch: steerlab_spec::Arch,
     preds: &BTreeMap<String, Predictions>,
     blocks: &TestBlocks,
-) -> anyhow::Result<Option<(String, String, usize)>> {
+) -> Result<Option<(String, String, usize)>> {
     let [a, b] = results.config.budget.compare;
     let mut points: Vec<&steerlab_study::BudgetRow> = results
         .budget
@@ -734,23 +738,23 @@ pub struct CellComparison {
 /// at bf16-mixed, or before and after any change): for every (architecture, strategy) both
 /// have, B's model of seed *s* against A's model of seed *s*, with the seed-paired intervals
 /// of the findings. Errors when the two studies were tested on different data.
-pub fn compare_studies(a_dir: &Path, b_dir: &Path) -> anyhow::Result<Vec<CellComparison>> {
+pub fn compare_studies(a_dir: &Path, b_dir: &Path) -> Result<Vec<CellComparison>> {
     let (a, b) = (Results::read(a_dir)?, Results::read(b_dir)?);
     if a.test.checksum != b.test.checksum {
-        bail!(
-            "{} and {} were tested on different data ({} vs {})",
-            a_dir.display(),
-            b_dir.display(),
-            a.test.checksum,
-            b.test.checksum
-        );
+        return Err(ReportError::DifferentData {
+            a: a_dir.to_path_buf(),
+            b: b_dir.to_path_buf(),
+            a_checksum: a.test.checksum,
+            b_checksum: b.test.checksum,
+        });
     }
     let blocks = TestBlocks::read(a_dir, &a)?;
     // Runs by absolute folder, so that one map and one `dir` serve both studies.
-    let absolute = |dir: &Path, r: &Row| -> anyhow::Result<Row> {
+    let absolute = |dir: &Path, r: &Row| -> Result<Row> {
         let mut r = r.clone();
         for s in &mut r.seeds {
-            s.run = std::path::absolute(dir.join(&s.run))?
+            s.run = std::path::absolute(dir.join(&s.run))
+                .map_err(ReportError::Absolute)?
                 .to_string_lossy()
                 .into_owned();
         }
@@ -760,10 +764,13 @@ pub fn compare_studies(a_dir: &Path, b_dir: &Path) -> anyhow::Result<Vec<CellCom
     for (dir, res) in [(a_dir, &a), (b_dir, &b)] {
         let p = crate::study::read_all_predictions(dir, res);
         if let Some(e) = p.unread.first() {
-            bail!("{}: {e}", dir.display());
+            return Err(ReportError::Unread {
+                dir: dir.to_path_buf(),
+                unread: e.clone(),
+            });
         }
         for (run, x) in p.found {
-            let abs = std::path::absolute(dir.join(&run))?;
+            let abs = std::path::absolute(dir.join(&run)).map_err(ReportError::Absolute)?;
             preds.insert(abs.to_string_lossy().into_owned(), x);
         }
     }

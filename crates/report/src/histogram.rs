@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 
 use crate::FIGURE_SIZE;
-use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::canvas::{self, DrawContext, Swatch};
 use crate::error::Result;
 use crate::palette;
 use crate::validate::{finite, invalid, non_empty};
@@ -74,50 +74,51 @@ pub fn histograms(datasets: &[Dataset<'_>], bins: usize, out: &Path) -> Result<P
     let top = shares.iter().flatten().copied().fold(0.0f64, f64::max);
     let width = (hi - lo) / bins as f64;
 
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let items: Vec<(String, Swatch)> = datasets
-            .iter()
-            .enumerate()
-            .map(|(k, d)| {
-                let label = format!("{} (n = {})", d.label, d.steering_deg.len());
-                (label, Swatch::Line(palette::series(k), 4, false))
-            })
-            .collect();
-        let body = canvas::header(&root, Some("Steering-angle distribution"), &items, &path)?;
-        let mut chart = ChartBuilder::on(&body)
-            .margin(20)
-            .margin_right(40)
-            .x_label_area_size(70)
-            .y_label_area_size(90)
-            .build_cartesian_2d(lo..hi, 0.0..top * 1.12)
-            .ctx(&path)?;
-        canvas::draw_mesh(
-            &mut chart,
-            "steering_deg (°, positive = left)",
-            "frames per bin (%)",
-            &path,
-        )?;
-        for (k, s) in shares.iter().enumerate() {
-            let c = palette::series(k);
-            let mut steps = vec![(lo, 0.0)];
-            for (b, &v) in s.iter().enumerate() {
-                let x0 = lo + b as f64 * width;
-                steps.push((x0, v));
-                steps.push((x0 + width, v));
+    let items: Vec<(String, Swatch)> = datasets
+        .iter()
+        .enumerate()
+        .map(|(k, d)| {
+            let label = format!("{} (n = {})", d.label, d.steering_deg.len());
+            (label, Swatch::Line(palette::series(k), 4, false))
+        })
+        .collect();
+    canvas::figure(
+        out,
+        FIGURE_SIZE,
+        Some("Steering-angle distribution"),
+        &items,
+        |_, body, path| {
+            let mut chart = ChartBuilder::on(body)
+                .margin(20)
+                .margin_right(40)
+                .x_label_area_size(70)
+                .y_label_area_size(90)
+                .build_cartesian_2d(lo..hi, 0.0..top * 1.12)
+                .ctx(path)?;
+            canvas::draw_mesh(
+                &mut chart,
+                "steering_deg (°, positive = left)",
+                "frames per bin (%)",
+                path,
+            )?;
+            for (k, s) in shares.iter().enumerate() {
+                let c = palette::series(k);
+                let mut steps = vec![(lo, 0.0)];
+                for (b, &v) in s.iter().enumerate() {
+                    let x0 = lo + b as f64 * width;
+                    steps.push((x0, v));
+                    steps.push((x0 + width, v));
+                }
+                steps.push((hi, 0.0));
+                chart
+                    .draw_series(AreaSeries::new(steps.iter().copied(), 0.0, c.mix(0.12)))
+                    .ctx(path)?;
+                let line = c.stroke_width(3);
+                chart.draw_series(LineSeries::new(steps, line)).ctx(path)?;
             }
-            steps.push((hi, 0.0));
-            chart
-                .draw_series(AreaSeries::new(steps.iter().copied(), 0.0, c.mix(0.12)))
-                .ctx(&path)?;
-            let line = c.stroke_width(3);
-            chart.draw_series(LineSeries::new(steps, line)).ctx(&path)?;
-        }
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+            Ok(())
+        },
+    )
 }
 
 #[cfg(test)]

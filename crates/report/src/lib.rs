@@ -71,7 +71,7 @@ pub use saliency::{
 };
 pub use scatter::scatter_fit;
 pub use series::{TrainingSeries, time_series, training_curves};
-pub use study::write_report;
+pub use study::{NoSimulator, SimError, Simulator, write_report, write_report_with};
 
 /// Width and height in pixels of every figure except [`saliency_grid`] (see
 /// [`saliency_grid_size`]) and [`region_share_bars`] with more than 4 models (see

@@ -12,8 +12,6 @@ use std::path::{Path, PathBuf};
 
 use image::RgbImage;
 use image::imageops::{self, FilterType};
-use plotters::prelude::*;
-use plotters::style::text_anchor::{HPos, VPos};
 
 use crate::canvas::{self, Canvas, DrawContext};
 use crate::error::Result;
@@ -74,6 +72,42 @@ struct Panel {
 /// not match its stated size, a size is zero, or the crop leaves no rows; or when drawing or
 /// writing fails.
 pub fn preprocessing_steps(steps: &PreprocessSteps<'_>, out: &Path) -> Result<PathBuf> {
+    check(steps, out)?;
+    let mut imgs: Vec<(String, RgbImage)> = Vec::new();
+    if let Some(raw) = &steps.raw {
+        imgs.extend(raw_panels(raw));
+    }
+    imgs.extend(prepared_panels(steps));
+    if steps.raw.is_none() {
+        // Relabel (c)–(f) as (a)–(d).
+        for (k, (t, _)) in imgs.iter_mut().enumerate() {
+            let letter = (b'a' + k as u8) as char;
+            *t = format!("({letter}){}", &t[3..]);
+        }
+    }
+    let (panels, size) = layout(&imgs);
+    let mut canvas = Canvas::new(out, size)?;
+    let stride = size.0 as usize * 3;
+    for p in &panels {
+        for (px, py, v) in p.img.enumerate_pixels() {
+            let o = (p.y + py) as usize * stride + (p.x + px) as usize * 3;
+            canvas.buf[o..o + 3].copy_from_slice(&v.0);
+        }
+    }
+    let path = canvas.path.clone();
+    {
+        let area = canvas.area();
+        for p in &panels {
+            let size = (p.img.width(), p.img.height());
+            canvas::panel_frame(&area, &p.title, (p.x, p.y), size, TITLE_H, &path)?;
+        }
+        area.present().ctx(&path)?;
+    }
+    canvas.save()
+}
+
+/// Checks the buffer lengths against the sizes, and that the crop leaves rows.
+fn check(steps: &PreprocessSteps<'_>, out: &Path) -> Result<()> {
     let (w, h) = (steps.width, steps.height);
     if w == 0 || h == 0 {
         return Err(invalid(
@@ -90,6 +124,84 @@ pub fn preprocessing_steps(steps: &PreprocessSteps<'_>, out: &Path) -> Result<Pa
         steps.prepared_rgb.len(),
     )?;
     same_len(out, "yuv", "3 × width × height", 3 * w * h, steps.yuv.len())?;
+    let Some(raw) = &steps.raw else {
+        return Ok(());
+    };
+    same_len(
+        out,
+        "raw.rgb",
+        "raw.width × raw.height × 3",
+        raw.width * raw.height * 3,
+        raw.rgb.len(),
+    )?;
+    if raw.width == 0 || raw.crop_top_px >= raw.height {
+        return Err(invalid(
+            out,
+            "raw.crop_top_px",
+            format!(
+                "cropping {} rows of a {} × {} frame leaves nothing",
+                raw.crop_top_px, raw.width, raw.height
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Panels (a) and (b): the raw frame with the cut sky dimmed and the crop line in red, and the
+/// cropped frame, both [`PANEL_W`] wide.
+fn raw_panels(raw: &RawFrame<'_>) -> [(String, RgbImage); 2] {
+    let full = RgbImage::from_raw(raw.width as u32, raw.height as u32, raw.rgb.to_vec())
+        .expect("length checked");
+    let scale = PANEL_W as f64 / raw.width as f64;
+    let sh = ((raw.height as f64 * scale).round() as u32).max(1);
+    let mut shown = imageops::resize(&full, PANEL_W, sh, FilterType::Triangle);
+    let crop_y = ((raw.crop_top_px as f64 * scale).round() as u32).min(sh - 1);
+    // The sky that is cut off, dimmed, and the crop line in red.
+    for y in 0..crop_y {
+        for x in 0..PANEL_W {
+            let p = shown.get_pixel_mut(x, y);
+            for c in p.0.iter_mut() {
+                *c = (f32::from(*c) * 0.45 + 255.0 * 0.15) as u8;
+            }
+        }
+    }
+    for y in crop_y.saturating_sub(1)..(crop_y + 2).min(sh) {
+        for x in 0..PANEL_W {
+            shown.put_pixel(x, y, image::Rgb([220, 30, 30]));
+        }
+    }
+    let cropped = imageops::crop_imm(
+        &full,
+        0,
+        raw.crop_top_px as u32,
+        raw.width as u32,
+        (raw.height - raw.crop_top_px) as u32,
+    )
+    .to_image();
+    let ch = ((cropped.height() as f64 * scale).round() as u32).max(1);
+    let cropped = imageops::resize(&cropped, PANEL_W, ch, FilterType::Triangle);
+    [
+        (
+            format!(
+                "(a) raw {} × {}, top {} px cut",
+                raw.width, raw.height, raw.crop_top_px
+            ),
+            shown,
+        ),
+        (
+            format!(
+                "(b) cropped {} × {}",
+                raw.width,
+                raw.height - raw.crop_top_px
+            ),
+            cropped,
+        ),
+    ]
+}
+
+/// Panels (c)–(f): the prepared frame and its Y, U, V planes, enlarged (nearest neighbour).
+fn prepared_panels(steps: &PreprocessSteps<'_>) -> Vec<(String, RgbImage)> {
+    let (w, h) = (steps.width, steps.height);
     let up = |img: RgbImage| {
         let s = (PANEL_W / img.width()).max(1);
         imageops::resize(&img, img.width() * s, img.height() * s, FilterType::Nearest)
@@ -103,86 +215,17 @@ pub fn preprocessing_steps(steps: &PreprocessSteps<'_>, out: &Path) -> Result<Pa
             image::Rgb([v, v, v])
         })
     };
-
-    let mut imgs: Vec<(String, RgbImage)> = Vec::new();
-    if let Some(raw) = &steps.raw {
-        same_len(
-            out,
-            "raw.rgb",
-            "raw.width × raw.height × 3",
-            raw.width * raw.height * 3,
-            raw.rgb.len(),
-        )?;
-        if raw.width == 0 || raw.crop_top_px >= raw.height {
-            return Err(invalid(
-                out,
-                "raw.crop_top_px",
-                format!(
-                    "cropping {} rows of a {} × {} frame leaves nothing",
-                    raw.crop_top_px, raw.width, raw.height
-                ),
-            ));
-        }
-        let full = RgbImage::from_raw(raw.width as u32, raw.height as u32, raw.rgb.to_vec())
-            .expect("length checked");
-        let scale = PANEL_W as f64 / raw.width as f64;
-        let sh = ((raw.height as f64 * scale).round() as u32).max(1);
-        let mut shown = imageops::resize(&full, PANEL_W, sh, FilterType::Triangle);
-        let crop_y = ((raw.crop_top_px as f64 * scale).round() as u32).min(sh - 1);
-        // The sky that is cut off, dimmed, and the crop line in red.
-        for y in 0..crop_y {
-            for x in 0..PANEL_W {
-                let p = shown.get_pixel_mut(x, y);
-                for c in p.0.iter_mut() {
-                    *c = (f32::from(*c) * 0.45 + 255.0 * 0.15) as u8;
-                }
-            }
-        }
-        for y in crop_y.saturating_sub(1)..(crop_y + 2).min(sh) {
-            for x in 0..PANEL_W {
-                shown.put_pixel(x, y, image::Rgb([220, 30, 30]));
-            }
-        }
-        let cropped = imageops::crop_imm(
-            &full,
-            0,
-            raw.crop_top_px as u32,
-            raw.width as u32,
-            (raw.height - raw.crop_top_px) as u32,
-        )
-        .to_image();
-        let ch = ((cropped.height() as f64 * scale).round() as u32).max(1);
-        let cropped = imageops::resize(&cropped, PANEL_W, ch, FilterType::Triangle);
-        imgs.push((
-            format!(
-                "(a) raw {} × {}, top {} px cut",
-                raw.width, raw.height, raw.crop_top_px
-            ),
-            shown,
-        ));
-        imgs.push((
-            format!(
-                "(b) cropped {} × {}",
-                raw.width,
-                raw.height - raw.crop_top_px
-            ),
-            cropped,
-        ));
-    }
-    imgs.push((format!("(c) resized {w} × {h} (RGB view)"), up(prepared)));
+    let mut imgs = vec![(format!("(c) resized {w} × {h} (RGB view)"), up(prepared))];
     for (k, name) in ["Y (luma)", "U (B − Y)", "V (R − Y)"].iter().enumerate() {
         let letter = (b'd' + k as u8) as char;
         imgs.push((format!("({letter}) {name} plane"), up(plane(k))));
     }
-    if steps.raw.is_none() {
-        // Relabel (c)–(f) as (a)–(d).
-        for (k, (t, _)) in imgs.iter_mut().enumerate() {
-            let letter = (b'a' + k as u8) as char;
-            *t = format!("({letter}){}", &t[3..]);
-        }
-    }
+    imgs
+}
 
-    // Two columns; each row as tall as its tallest panel.
+/// Places the panels in two columns, each row as tall as its tallest panel; returns them and
+/// the figure size.
+fn layout(imgs: &[(String, RgbImage)]) -> (Vec<Panel>, (u32, u32)) {
     let mut panels = Vec::new();
     let mut y = MARGIN;
     for row in imgs.chunks(2) {
@@ -197,42 +240,7 @@ pub fn preprocessing_steps(steps: &PreprocessSteps<'_>, out: &Path) -> Result<Pa
         }
         y += TITLE_H + row_h + GAP;
     }
-    let size = (2 * MARGIN + 2 * PANEL_W + GAP, y - GAP + MARGIN);
-    let mut canvas = Canvas::new(out, size)?;
-    let stride = size.0 as usize * 3;
-    for p in &panels {
-        for (px, py, v) in p.img.enumerate_pixels() {
-            let o = (p.y + py) as usize * stride + (p.x + px) as usize * 3;
-            canvas.buf[o..o + 3].copy_from_slice(&v.0);
-        }
-    }
-    let path = canvas.path.clone();
-    {
-        let area = canvas.area();
-        let style = canvas::anchored(
-            canvas::bold(canvas::SUBTITLE_PX),
-            HPos::Center,
-            VPos::Center,
-        );
-        for p in &panels {
-            area.draw(&Text::new(
-                p.title.clone(),
-                ((p.x + p.img.width() / 2) as i32, (p.y - TITLE_H / 2) as i32),
-                style.clone(),
-            ))
-            .ctx(&path)?;
-            area.draw(&Rectangle::new(
-                [
-                    (p.x as i32 - 1, p.y as i32 - 1),
-                    ((p.x + p.img.width()) as i32, (p.y + p.img.height()) as i32),
-                ],
-                BLACK.stroke_width(1),
-            ))
-            .ctx(&path)?;
-        }
-        area.present().ctx(&path)?;
-    }
-    canvas.save()
+    (panels, (2 * MARGIN + 2 * PANEL_W + GAP, y - GAP + MARGIN))
 }
 
 #[cfg(test)]

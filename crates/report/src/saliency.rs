@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
-use crate::canvas::{self, Canvas, DrawContext};
+use crate::canvas::{self, Area, Canvas, DrawContext};
 use crate::colormap::inferno;
 use crate::error::Result;
 use crate::validate::{finite, invalid, non_empty, same_len};
@@ -101,6 +101,51 @@ pub fn saliency_grid_scaled(
     scale: ColourScale,
     out: &Path,
 ) -> Result<PathBuf> {
+    let vmax = check_panels(panels, cols, out)?;
+    let grid = Grid::new(panels, cols);
+    // The value drawn at full colour in each panel.
+    let panel_max: Vec<f32> = match scale {
+        ColourScale::Shared => vec![vmax; panels.len()],
+        ColourScale::PerRow => panels
+            .chunks(grid.cols)
+            .flat_map(|row| {
+                let m = row
+                    .iter()
+                    .flat_map(|p| p.saliency.iter())
+                    .fold(0.0f32, |m, &v| m.max(v));
+                vec![if m > 0.0 { m } else { 1.0 }; row.len()]
+            })
+            .collect(),
+    };
+    let mut canvas = Canvas::new(out, grid.size)?;
+    // Heat maps and the colour bar are written straight into the pixel buffer.
+    grid.paint_heat(&mut canvas.buf, panels, &panel_max);
+    grid.paint_bar(&mut canvas.buf);
+    let path = canvas.path.clone();
+    {
+        let area = canvas.area();
+        for (k, p) in panels.iter().enumerate() {
+            canvas::panel_frame(
+                &area,
+                p.title,
+                grid.origin(k),
+                (grid.pw, grid.ph),
+                TITLE_H,
+                &path,
+            )?;
+        }
+        let vmax = match scale {
+            ColourScale::Shared => f64::from(vmax),
+            ColourScale::PerRow => 1.0,
+        };
+        grid.draw_bar_axis(&area, vmax, scale, &path)?;
+        area.present().ctx(&path)?;
+    }
+    canvas.save()
+}
+
+/// Checks the panels and `cols`; returns the largest saliency value over all panels.
+fn check_panels(panels: &[SaliencyPanel<'_>], cols: usize, out: &Path) -> Result<f32> {
     non_empty(out, "panels", panels.len())?;
     if cols == 0 {
         return Err(invalid(out, "cols", "must be at least 1"));
@@ -115,42 +160,7 @@ pub fn saliency_grid_scaled(
     }
     let mut vmax = 0.0f32;
     for (i, p) in panels.iter().enumerate() {
-        if (p.width, p.height) != (w, h) {
-            return Err(invalid(
-                out,
-                &format!("panels[{i}].width/height"),
-                format!(
-                    "{} × {} differs from panels[0] ({w} × {h})",
-                    p.width, p.height
-                ),
-            ));
-        }
-        same_len(
-            out,
-            &format!("panels[{i}].saliency"),
-            "width × height",
-            w * h,
-            p.saliency.len(),
-        )?;
-        same_len(
-            out,
-            &format!("panels[{i}].frame"),
-            "width × height × 3",
-            w * h * 3,
-            p.frame.len(),
-        )?;
-        finite(
-            out,
-            &format!("panels[{i}].saliency"),
-            p.saliency.iter().map(|&v| f64::from(v)),
-        )?;
-        if let Some((j, v)) = p.saliency.iter().enumerate().find(|(_, v)| **v < 0.0) {
-            return Err(invalid(
-                out,
-                &format!("panels[{i}].saliency"),
-                format!("value {v} at index {j} is negative (take |attribution| first)"),
-            ));
-        }
+        check_panel(i, p, (w, h), out)?;
         vmax = p.saliency.iter().fold(vmax, |m, &v| m.max(v));
     }
     if vmax <= 0.0 {
@@ -160,101 +170,149 @@ pub fn saliency_grid_scaled(
             "every saliency map is all zero: no colour scale",
         ));
     }
+    Ok(vmax)
+}
 
-    let cols = cols.min(panels.len());
-    // The value drawn at full colour in each panel.
-    let panel_max: Vec<f32> = match scale {
-        ColourScale::Shared => vec![vmax; panels.len()],
-        ColourScale::PerRow => panels
-            .chunks(cols)
-            .flat_map(|row| {
-                let m = row
-                    .iter()
-                    .flat_map(|p| p.saliency.iter())
-                    .fold(0.0f32, |m, &v| m.max(v));
-                vec![if m > 0.0 { m } else { 1.0 }; row.len()]
-            })
-            .collect(),
-    };
-    let size = saliency_grid_size(w, h, panels.len(), cols);
-    let mut canvas = Canvas::new(out, size)?;
-    let (pw, ph) = (w as u32 * SALIENCY_UPSCALE, h as u32 * SALIENCY_UPSCALE);
-    let origin = |k: usize| {
-        let (c, r) = ((k % cols) as u32, (k / cols) as u32);
+/// Checks panel `i` against the size `(w, h)` of the first.
+fn check_panel(i: usize, p: &SaliencyPanel<'_>, (w, h): (usize, usize), out: &Path) -> Result<()> {
+    if (p.width, p.height) != (w, h) {
+        return Err(invalid(
+            out,
+            &format!("panels[{i}].width/height"),
+            format!(
+                "{} × {} differs from panels[0] ({w} × {h})",
+                p.width, p.height
+            ),
+        ));
+    }
+    same_len(
+        out,
+        &format!("panels[{i}].saliency"),
+        "width × height",
+        w * h,
+        p.saliency.len(),
+    )?;
+    same_len(
+        out,
+        &format!("panels[{i}].frame"),
+        "width × height × 3",
+        w * h * 3,
+        p.frame.len(),
+    )?;
+    finite(
+        out,
+        &format!("panels[{i}].saliency"),
+        p.saliency.iter().map(|&v| f64::from(v)),
+    )?;
+    if let Some((j, v)) = p.saliency.iter().enumerate().find(|(_, v)| **v < 0.0) {
+        return Err(invalid(
+            out,
+            &format!("panels[{i}].saliency"),
+            format!("value {v} at index {j} is negative (take |attribution| first)"),
+        ));
+    }
+    Ok(())
+}
+
+/// The layout of a [`saliency_grid_scaled`] figure, computed once.
+struct Grid {
+    /// Map width in pixels (before upscaling).
+    w: usize,
+    /// Columns (at most the number of panels).
+    cols: usize,
+    /// Panel width and height on the figure.
+    pw: u32,
+    ph: u32,
+    /// Figure size.
+    size: (u32, u32),
+    /// Left edge of the colour bar.
+    bar_x: u32,
+    /// Top and bottom (exclusive) rows of the colour bar.
+    bar_top: u32,
+    bar_bottom: u32,
+}
+
+impl Grid {
+    fn new(panels: &[SaliencyPanel<'_>], cols: usize) -> Self {
+        let (w, h) = (panels[0].width, panels[0].height);
+        let cols = cols.min(panels.len());
+        let size = saliency_grid_size(w, h, panels.len(), cols);
+        let (pw, ph) = (w as u32 * SALIENCY_UPSCALE, h as u32 * SALIENCY_UPSCALE);
+        let grid_right = MARGIN + cols as u32 * pw + (cols as u32 - 1) * GAP;
+        Self {
+            w,
+            cols,
+            pw,
+            ph,
+            size,
+            bar_x: grid_right + BAR_GAP,
+            bar_top: MARGIN + TITLE_H,
+            bar_bottom: size.1 - MARGIN,
+        }
+    }
+
+    /// Top-left pixel of panel `k`'s map.
+    fn origin(&self, k: usize) -> (u32, u32) {
+        let (c, r) = ((k % self.cols) as u32, (k / self.cols) as u32);
         (
-            MARGIN + c * (pw + GAP),
-            MARGIN + r * (TITLE_H + ph + GAP) + TITLE_H,
+            MARGIN + c * (self.pw + GAP),
+            MARGIN + r * (TITLE_H + self.ph + GAP) + TITLE_H,
         )
-    };
+    }
 
-    // Heat maps and the colour bar are written straight into the pixel buffer.
-    let stride = size.0 as usize * 3;
-    for (k, p) in panels.iter().enumerate() {
-        let (x0, y0) = origin(k);
-        for py in 0..ph as usize {
-            let sy = py / SALIENCY_UPSCALE as usize;
-            for px in 0..pw as usize {
-                let sx = px / SALIENCY_UPSCALE as usize;
-                let heat = inferno(p.saliency[sy * w + sx] / panel_max[k]);
-                let f = &p.frame[(sy * w + sx) * 3..(sy * w + sx) * 3 + 3];
-                let o = (y0 as usize + py) * stride + (x0 as usize + px) * 3;
-                for c in 0..3 {
-                    let v = (1.0 - HEAT_ALPHA) * f32::from(f[c]) + HEAT_ALPHA * f32::from(heat[c]);
-                    canvas.buf[o + c] = v.round().clamp(0.0, 255.0) as u8;
+    /// Blends each panel's heat map (scaled to `panel_max`) over its frame, into `buf`.
+    fn paint_heat(&self, buf: &mut [u8], panels: &[SaliencyPanel<'_>], panel_max: &[f32]) {
+        let (w, stride) = (self.w, self.size.0 as usize * 3);
+        for (k, p) in panels.iter().enumerate() {
+            let (x0, y0) = self.origin(k);
+            for py in 0..self.ph as usize {
+                let sy = py / SALIENCY_UPSCALE as usize;
+                for px in 0..self.pw as usize {
+                    let sx = px / SALIENCY_UPSCALE as usize;
+                    let heat = inferno(p.saliency[sy * w + sx] / panel_max[k]);
+                    let f = &p.frame[(sy * w + sx) * 3..(sy * w + sx) * 3 + 3];
+                    let o = (y0 as usize + py) * stride + (x0 as usize + px) * 3;
+                    for c in 0..3 {
+                        let v =
+                            (1.0 - HEAT_ALPHA) * f32::from(f[c]) + HEAT_ALPHA * f32::from(heat[c]);
+                        buf[o + c] = v.round().clamp(0.0, 255.0) as u8;
+                    }
                 }
             }
         }
     }
-    let grid_right = MARGIN + cols as u32 * pw + (cols as u32 - 1) * GAP;
-    let bar_x = grid_right + BAR_GAP;
-    let (bar_top, bar_bottom) = (MARGIN + TITLE_H, size.1 - MARGIN);
-    let bar_h = bar_bottom - bar_top;
-    for y in bar_top..bar_bottom {
-        let t = (bar_bottom - 1 - y) as f32 / (bar_h - 1).max(1) as f32;
-        let c = inferno(t);
-        for x in bar_x..bar_x + BAR_W {
-            let o = y as usize * stride + x as usize * 3;
-            canvas.buf[o..o + 3].copy_from_slice(&c);
+
+    /// The colour bar's colours, 0 at the bottom, into `buf`.
+    fn paint_bar(&self, buf: &mut [u8]) {
+        let stride = self.size.0 as usize * 3;
+        let bar_h = self.bar_bottom - self.bar_top;
+        for y in self.bar_top..self.bar_bottom {
+            let t = (self.bar_bottom - 1 - y) as f32 / (bar_h - 1).max(1) as f32;
+            let c = inferno(t);
+            for x in self.bar_x..self.bar_x + BAR_W {
+                let o = y as usize * stride + x as usize * 3;
+                buf[o..o + 3].copy_from_slice(&c);
+            }
         }
     }
 
-    let path = canvas.path.clone();
-    {
-        let area = canvas.area();
-        let title_style = canvas::anchored(
-            canvas::bold(canvas::SUBTITLE_PX),
-            HPos::Center,
-            VPos::Center,
-        );
-        for (k, p) in panels.iter().enumerate() {
-            let (x0, y0) = origin(k);
-            area.draw(&Text::new(
-                p.title.to_string(),
-                ((x0 + pw / 2) as i32, (y0 - TITLE_H / 2) as i32),
-                title_style.clone(),
-            ))
-            .ctx(&path)?;
-            area.draw(&Rectangle::new(
-                [
-                    (x0 as i32 - 1, y0 as i32 - 1),
-                    ((x0 + pw) as i32, (y0 + ph) as i32),
-                ],
-                BLACK.stroke_width(1),
-            ))
-            .ctx(&path)?;
-        }
-        // Colour bar frame, ticks and labels. Values are shown as multiples of 10^e when the
-        // maximum is outside 0.01–1000, and the factor goes into the label.
-        let (bx0, bx1) = (bar_x as i32, (bar_x + BAR_W) as i32);
+    /// The colour bar's frame, ticks (0 to `vmax`) and label. Values are shown as multiples of
+    /// 10^e when the maximum is outside 0.01–1000, and the factor goes into the label.
+    fn draw_bar_axis(
+        &self,
+        area: &Area<'_>,
+        vmax: f64,
+        scale: ColourScale,
+        path: &Path,
+    ) -> Result<()> {
+        let (bar_top, bar_bottom) = (self.bar_top, self.bar_bottom);
+        let bar_h = bar_bottom - bar_top;
+        let (bx0, bx1) = (self.bar_x as i32, (self.bar_x + BAR_W) as i32);
         area.draw(&Rectangle::new(
             [(bx0 - 1, bar_top as i32 - 1), (bx1, bar_bottom as i32)],
             BLACK.stroke_width(1),
         ))
-        .ctx(&path)?;
-        let vmax = match scale {
-            ColourScale::Shared => f64::from(vmax),
-            ColourScale::PerRow => 1.0,
-        };
+        .ctx(path)?;
         let e = vmax.log10().floor() as i32;
         let (factor, suffix) = if !(-2..=3).contains(&e) {
             (10f64.powi(e), format!(" (×10{})", canvas::superscript(e)))
@@ -269,13 +327,13 @@ pub fn saliency_grid_scaled(
                 vec![(bx1, y), (bx1 + 8, y)],
                 BLACK.stroke_width(1),
             ))
-            .ctx(&path)?;
+            .ctx(path)?;
             area.draw(&Text::new(
                 canvas::fmt_tick(t),
                 (bx1 + 12, y),
                 tick_style.clone(),
             ))
-            .ctx(&path)?;
+            .ctx(path)?;
         }
         let label = match scale {
             ColourScale::Shared => format!("mean saliency per pixel{suffix}"),
@@ -291,8 +349,6 @@ pub fn saliency_grid_scaled(
             (bx1 + 110, ((bar_top + bar_bottom) / 2) as i32),
             label_style,
         ))
-        .ctx(&path)?;
-        area.present().ctx(&path)?;
+        .ctx(path)
     }
-    canvas.save()
 }

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 
 use crate::FIGURE_SIZE;
-use crate::canvas::{self, Canvas, DrawContext, Swatch};
+use crate::canvas::{self, DrawContext, Swatch};
 use crate::error::Result;
 use crate::palette;
 use crate::validate::{finite, min_max, non_empty, same_len};
@@ -57,32 +57,28 @@ pub fn scatter_fit(
     let (lo, hi) = (lo - pad, hi + pad);
     let (tlo, thi) = min_max(truth.iter().copied());
 
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let fit_label = format!("least squares: {}", fit_equation(slope, bias));
-        let items = [
-            (
-                format!("frames (n = {})", truth.len()),
-                Swatch::Dot(palette::BLUE),
-            ),
-            (
-                "ideal: y = x".to_string(),
-                Swatch::Line(palette::GREY, 2, true),
-            ),
-            (fit_label, Swatch::Line(palette::VERMILLION, 3, false)),
-        ];
-        let body = canvas::header(&root, Some(title), &items, &path)?;
+    let fit_label = format!("least squares: {}", fit_equation(slope, bias));
+    let items = [
+        (
+            format!("frames (n = {})", truth.len()),
+            Swatch::Dot(palette::BLUE),
+        ),
+        (
+            "ideal: y = x".to_string(),
+            Swatch::Line(palette::GREY, 2, true),
+        ),
+        (fit_label, Swatch::Line(palette::VERMILLION, 3, false)),
+    ];
+    canvas::figure(out, FIGURE_SIZE, Some(title), &items, |_, body, path| {
         let mut chart = canvas::chart(
-            &body,
+            body,
             lo..hi,
             lo..hi,
             (
                 "true steering_deg (°, positive = left)",
                 "predicted steering_deg (°)",
             ),
-            &path,
+            path,
         )?;
         let dot = palette::BLUE.mix(0.35).filled();
         chart
@@ -92,21 +88,20 @@ pub fn scatter_fit(
                     .zip(pred)
                     .map(|(&t, &p)| Circle::new((t, p), 3, dot)),
             )
-            .ctx(&path)?;
+            .ctx(path)?;
         let grey = palette::GREY.stroke_width(2);
         chart
             .draw_series(DashedLineSeries::new([(lo, lo), (hi, hi)], 10, 6, grey))
-            .ctx(&path)?;
+            .ctx(path)?;
         let fit = palette::VERMILLION.stroke_width(3);
         chart
             .draw_series(LineSeries::new(
                 [(tlo, slope * tlo + bias), (thi, slope * thi + bias)],
                 fit,
             ))
-            .ctx(&path)?;
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+            .ctx(path)?;
+        Ok(())
+    })
 }
 
 #[cfg(test)]

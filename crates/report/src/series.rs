@@ -11,7 +11,7 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use crate::FIGURE_SIZE;
-use crate::canvas::{self, Area, Canvas, DrawContext, Scale, Swatch};
+use crate::canvas::{self, Area, DrawContext, Scale, Swatch, TickedChart};
 use crate::error::Result;
 use crate::palette;
 use crate::validate::{finite, invalid, min_max, non_empty, same_len};
@@ -95,6 +95,48 @@ pub fn time_series(
     zoom: Option<(f64, f64)>,
     out: &Path,
 ) -> Result<PathBuf> {
+    let full = check_time_series(t_s, truth, preds, zoom, out)?;
+    let mut items = vec![(
+        "ground truth".to_string(),
+        Swatch::Line(palette::BLACK, 3, false),
+    )];
+    for (k, (label, _)) in preds.iter().enumerate() {
+        items.push((
+            label.to_string(),
+            Swatch::Line(palette::series(k), 3, false),
+        ));
+    }
+    canvas::figure(
+        out,
+        FIGURE_SIZE,
+        Some("Steering over time"),
+        &items,
+        |_, body, path| {
+            match zoom {
+                None => draw_time_panel(body, "", t_s, truth, preds, full, None, path)?,
+                Some((a, b)) => {
+                    let h = body.dim_in_pixel().1;
+                    let (top, bottom) = body.split_vertically(h * 52 / 100);
+                    draw_time_panel(&top, "", t_s, truth, preds, full, Some((a, b)), path)?;
+                    let caption =
+                        format!("Zoom: {}–{} s", canvas::fmt_tick(a), canvas::fmt_tick(b));
+                    draw_time_panel(&bottom, &caption, t_s, truth, preds, (a, b), None, path)?;
+                }
+            }
+            Ok(())
+        },
+    )
+}
+
+/// Checks [`time_series`]' inputs; returns the full time range drawn (half a second either
+/// side of a single instant).
+fn check_time_series(
+    t_s: &[f64],
+    truth: &[f64],
+    preds: &[(&str, &[f64])],
+    zoom: Option<(f64, f64)>,
+    out: &Path,
+) -> Result<(f64, f64)> {
     non_empty(out, "t_s", t_s.len())?;
     non_empty(out, "preds", preds.len())?;
     same_len(out, "truth", "t_s", t_s.len(), truth.len())?;
@@ -140,35 +182,7 @@ pub fn time_series(
             ));
         }
     }
-
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let mut items = vec![(
-            "ground truth".to_string(),
-            Swatch::Line(palette::BLACK, 3, false),
-        )];
-        for (k, (label, _)) in preds.iter().enumerate() {
-            items.push((
-                label.to_string(),
-                Swatch::Line(palette::series(k), 3, false),
-            ));
-        }
-        let body = canvas::header(&root, Some("Steering over time"), &items, &path)?;
-        match zoom {
-            None => draw_time_panel(&body, "", t_s, truth, preds, full, None, &path)?,
-            Some((a, b)) => {
-                let h = body.dim_in_pixel().1;
-                let (top, bottom) = body.split_vertically(h * 52 / 100);
-                draw_time_panel(&top, "", t_s, truth, preds, full, Some((a, b)), &path)?;
-                let caption = format!("Zoom: {}–{} s", canvas::fmt_tick(a), canvas::fmt_tick(b));
-                draw_time_panel(&bottom, &caption, t_s, truth, preds, (a, b), None, &path)?;
-            }
-        }
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+    Ok(full)
 }
 
 /// One model's training history for [`training_curves`].
@@ -198,6 +212,63 @@ pub struct TrainingSeries<'a> {
 /// or infinite, a loss is ≤ 0 (no logarithm), or epochs decrease; or when drawing or writing
 /// fails.
 pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<PathBuf> {
+    check_training(series, out)?;
+    let (e0, e1) = min_max(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
+    // Half an epoch of room on both sides keeps the first and last markers inside the plot.
+    let (e0, e1) = (e0 - 0.5, e1 + 0.5);
+    let (lo, hi) = min_max(
+        series
+            .iter()
+            .flat_map(|s| s.points.iter().flat_map(|p| [p.1, p.2]))
+            .filter(|v| !v.is_nan()),
+    );
+    let axis = canvas::TickedAxis::new(Scale::Log10, lo / 1.5, hi * 1.5);
+    let (a0, a1) = (axis.lo, axis.hi);
+
+    let mut items = Vec::new();
+    for (k, s) in series.iter().enumerate() {
+        let c = palette::series(k);
+        items.push((
+            format!("{} — train loss", s.label),
+            Swatch::Line(c, 3, false),
+        ));
+        items.push((
+            format!("{} — validation MSE", s.label),
+            Swatch::Line(c, 2, true),
+        ));
+    }
+    let title = "Training: pretraining, then fine-tuning";
+    canvas::figure(out, FIGURE_SIZE, Some(title), &items, |root, body, path| {
+        let mut chart = log_chart(body, e0..e1, axis, path)?;
+        let mut starts: Vec<f64> = series.iter().filter_map(|s| s.finetune_start).collect();
+        starts.sort_by(f64::total_cmp);
+        starts.dedup();
+        for &f in &starts {
+            chart
+                .draw_series(DashedLineSeries::new(
+                    [(f, a0), (f, a1)],
+                    8,
+                    6,
+                    palette::GREY.stroke_width(2),
+                ))
+                .ctx(path)?;
+            let (px, py) = chart.backend_coord(&(f, a1));
+            root.draw(&Text::new(
+                "fine-tuning →",
+                (px + 8, py + 10),
+                canvas::anchored(canvas::text(canvas::LEGEND_PX), HPos::Left, VPos::Top),
+            ))
+            .ctx(path)?;
+        }
+        for (k, s) in series.iter().enumerate() {
+            draw_training_series(&mut chart, s, palette::series(k), path)?;
+        }
+        Ok(())
+    })
+}
+
+/// Checks [`training_curves`]' series.
+fn check_training(series: &[TrainingSeries<'_>], out: &Path) -> Result<()> {
     non_empty(out, "series", series.len())?;
     for (k, s) in series.iter().enumerate() {
         let arg = |f: &str| format!("series[{k}].{f}");
@@ -237,115 +308,81 @@ pub fn training_curves(series: &[TrainingSeries<'_>], out: &Path) -> Result<Path
             ));
         }
     }
-    let (e0, e1) = min_max(series.iter().flat_map(|s| s.points.iter().map(|p| p.0)));
-    // Half an epoch of room on both sides keeps the first and last markers inside the plot.
-    let (e0, e1) = (e0 - 0.5, e1 + 0.5);
-    let (lo, hi) = min_max(
-        series
-            .iter()
-            .flat_map(|s| s.points.iter().flat_map(|p| [p.1, p.2]))
-            .filter(|v| !v.is_nan()),
-    );
-    let axis = canvas::TickedAxis::new(Scale::Log10, lo / 1.5, hi * 1.5);
-    let (a0, a1) = (axis.lo, axis.hi);
+    Ok(())
+}
 
-    let mut canvas = Canvas::new(out, FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let mut items = Vec::new();
-        for (k, s) in series.iter().enumerate() {
-            let c = palette::series(k);
-            items.push((
-                format!("{} — train loss", s.label),
-                Swatch::Line(c, 3, false),
-            ));
-            items.push((
-                format!("{} — validation MSE", s.label),
-                Swatch::Line(c, 2, true),
-            ));
-        }
-        let title = "Training: pretraining, then fine-tuning";
-        let body = canvas::header(&root, Some(title), &items, &path)?;
-        let mut chart = ChartBuilder::on(&body)
-            .margin(20)
-            .margin_right(40)
-            .x_label_area_size(70)
-            .y_label_area_size(100)
-            .build_cartesian_2d(e0..e1, axis)
-            .ctx(&path)?;
-        chart
-            .configure_mesh()
-            .x_desc("epoch (pretraining then fine-tuning)")
-            .y_desc("MSE (deg², log scale)")
-            .x_label_formatter(&|v| canvas::fmt_tick(*v))
-            .y_label_formatter(&|v| canvas::fmt_tick(10f64.powf(*v)))
-            .label_style(canvas::text(canvas::TICK_PX))
-            .axis_desc_style(canvas::text(canvas::AXIS_PX))
-            .bold_line_style(RGBColor(225, 225, 225))
-            .light_line_style(TRANSPARENT)
-            .draw()
-            .ctx(&path)?;
-        let mut starts: Vec<f64> = series.iter().filter_map(|s| s.finetune_start).collect();
-        starts.sort_by(f64::total_cmp);
-        starts.dedup();
-        for &f in &starts {
-            chart
-                .draw_series(DashedLineSeries::new(
-                    [(f, a0), (f, a1)],
-                    8,
-                    6,
-                    palette::GREY.stroke_width(2),
-                ))
-                .ctx(&path)?;
-            let (px, py) = chart.backend_coord(&(f, a1));
-            root.draw(&Text::new(
-                "fine-tuning →",
-                (px + 8, py + 10),
-                canvas::anchored(canvas::text(canvas::LEGEND_PX), HPos::Left, VPos::Top),
-            ))
-            .ctx(&path)?;
-        }
-        for (k, s) in series.iter().enumerate() {
-            let c = palette::series(k);
-            let solid = c.stroke_width(3);
-            chart
-                .draw_series(LineSeries::new(
-                    s.points.iter().map(|p| (p.0, p.1.log10())),
-                    solid,
-                ))
-                .ctx(&path)?;
-            let dashed = c.stroke_width(2);
-            chart
-                .draw_series(DashedLineSeries::new(
-                    s.points
-                        .iter()
-                        .filter(|p| !p.2.is_nan())
-                        .map(|p| (p.0, p.2.log10())),
-                    9,
-                    6,
-                    dashed,
-                ))
-                .ctx(&path)?;
-            // Markers at every epoch, so a curve of one epoch is still visible: filled for the
-            // train loss, hollow for the validation MSE.
-            chart
-                .draw_series(
-                    s.points
-                        .iter()
-                        .map(|p| Circle::new((p.0, p.1.log10()), 4, c.filled())),
-                )
-                .ctx(&path)?;
-            chart
-                .draw_series(
-                    s.points
-                        .iter()
-                        .filter(|p| !p.2.is_nan())
-                        .map(|p| Circle::new((p.0, p.2.log10()), 5, c.stroke_width(2))),
-                )
-                .ctx(&path)?;
-        }
-        root.present().ctx(&path)?;
-    }
-    canvas.save()
+/// The training curves' chart on `body`: epochs against MSE on a log axis, meshed like
+/// [`canvas::draw_mesh`] (which takes linear axes only).
+fn log_chart<'a, 'b>(
+    body: &'a Area<'b>,
+    epochs: std::ops::Range<f64>,
+    axis: canvas::TickedAxis,
+    path: &Path,
+) -> Result<TickedChart<'a, 'b>> {
+    let mut chart = ChartBuilder::on(body)
+        .margin(20)
+        .margin_right(40)
+        .x_label_area_size(70)
+        .y_label_area_size(100)
+        .build_cartesian_2d(epochs, axis)
+        .ctx(path)?;
+    chart
+        .configure_mesh()
+        .x_desc("epoch (pretraining then fine-tuning)")
+        .y_desc("MSE (deg², log scale)")
+        .x_label_formatter(&|v| canvas::fmt_tick(*v))
+        .y_label_formatter(&|v| canvas::fmt_tick(10f64.powf(*v)))
+        .label_style(canvas::text(canvas::TICK_PX))
+        .axis_desc_style(canvas::text(canvas::AXIS_PX))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(TRANSPARENT)
+        .draw()
+        .ctx(path)?;
+    Ok(chart)
+}
+
+/// One series in colour `c`: the train loss solid, the validation MSE dashed, with markers.
+fn draw_training_series(
+    chart: &mut TickedChart<'_, '_>,
+    s: &TrainingSeries<'_>,
+    c: RGBColor,
+    path: &Path,
+) -> Result<()> {
+    let solid = c.stroke_width(3);
+    chart
+        .draw_series(LineSeries::new(
+            s.points.iter().map(|p| (p.0, p.1.log10())),
+            solid,
+        ))
+        .ctx(path)?;
+    let dashed = c.stroke_width(2);
+    chart
+        .draw_series(DashedLineSeries::new(
+            s.points
+                .iter()
+                .filter(|p| !p.2.is_nan())
+                .map(|p| (p.0, p.2.log10())),
+            9,
+            6,
+            dashed,
+        ))
+        .ctx(path)?;
+    // Markers at every epoch, so a curve of one epoch is still visible: filled for the
+    // train loss, hollow for the validation MSE.
+    chart
+        .draw_series(
+            s.points
+                .iter()
+                .map(|p| Circle::new((p.0, p.1.log10()), 4, c.filled())),
+        )
+        .ctx(path)?;
+    chart
+        .draw_series(
+            s.points
+                .iter()
+                .filter(|p| !p.2.is_nan())
+                .map(|p| Circle::new((p.0, p.2.log10()), 5, c.stroke_width(2))),
+        )
+        .ctx(path)?;
+    Ok(())
 }

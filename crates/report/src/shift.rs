@@ -13,7 +13,6 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 use steerlab_data::Split;
@@ -22,8 +21,8 @@ use steerlab_spec::run::files as run_files;
 use steerlab_study::{Results, ShiftRow, Strategy, Summary, World};
 
 use crate::budget::mean_interval;
-use crate::canvas::{self, Canvas, DrawContext, Swatch};
-use crate::error::Result;
+use crate::canvas::{self, DrawContext, Swatch};
+use crate::error::{ReportError, Result};
 use crate::findings::verdict;
 use crate::interval::{BlockSums, PairedInterval};
 use crate::palette;
@@ -166,7 +165,7 @@ struct Errors<'a> {
 
 impl<'a> Errors<'a> {
     /// Every world's routes, from its `.steer` file.
-    fn new(dir: &'a Path, results: &Results) -> anyhow::Result<Self> {
+    fn new(dir: &'a Path, results: &Results) -> Result<Self> {
         let mut routes = HashMap::new();
         for d in &results.shift_data {
             let ds = open_data(dir, &d.data.path)?;
@@ -190,7 +189,7 @@ impl<'a> Errors<'a> {
     }
 
     /// Per route: (sum of squared errors, frames) of the model `run` in `world`.
-    fn of(&mut self, run: &str, world: World) -> anyhow::Result<RouteErrors> {
+    fn of(&mut self, run: &str, world: World) -> Result<RouteErrors> {
         let key = (run.to_string(), world);
         if let Some(e) = self.read.get(&key) {
             return Ok(e.clone());
@@ -204,14 +203,15 @@ impl<'a> Errors<'a> {
         let map = self
             .routes
             .get(&world)
-            .with_context(|| format!("results.json lists no data of world {world}"))?;
+            .ok_or(ReportError::NoWorldData { world })?;
         let mut out = RouteErrors::new();
         for (k, &i) in p.index.iter().enumerate() {
             let Some(&route) = map.get(&i) else {
-                bail!(
-                    "{}: frame {i} is not a test frame of {world}'s routes",
-                    path.display()
-                );
+                return Err(ReportError::NotAWorldFrame {
+                    path,
+                    frame: i,
+                    world,
+                });
             };
             let e = out.entry(route).or_default();
             e.0 += (p.pred[k] - p.truth[k]).powi(2);
@@ -229,7 +229,7 @@ fn contrast(
     arch: Arch,
     terms: &[Term],
     errors: &mut Errors<'_>,
-) -> anyhow::Result<Option<PairedInterval>> {
+) -> Result<Option<PairedInterval>> {
     let mut rows = Vec::new();
     for &(_, s, w) in terms {
         let Some(r) = cell(results, arch, s, w) else {
@@ -330,7 +330,7 @@ pub const QUESTIONS: [&str; 4] = [
 
 /// The ablation's findings of every architecture: (question, sentence) pairs and the number of
 /// intervals drawn. Empty without Table A rows.
-pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, String)>, usize)> {
+pub fn findings(dir: &Path, results: &Results) -> Result<(Vec<(String, String)>, usize)> {
     let mut out = Vec::new();
     let mut n = 0;
     if results.shift.is_empty() {
@@ -344,7 +344,7 @@ pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, S
     );
     for &arch in &results.config.archs {
         let model = arch.display_name();
-        let mut c = |terms: &[Term]| -> anyhow::Result<Option<PairedInterval>> {
+        let mut c = |terms: &[Term]| -> Result<Option<PairedInterval>> {
             let r = contrast(results, arch, terms, &mut errors)?;
             n += usize::from(r.is_some());
             Ok(r)
@@ -469,82 +469,93 @@ pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<Pa
         }
         l
     };
-    let mut canvas = Canvas::new(out, crate::FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let items: Vec<(String, Swatch)> = labels
-            .iter()
-            .enumerate()
-            .map(|(k, l)| (l.clone(), Swatch::Box(palette::series(k))))
-            .collect();
-        let body = canvas::header(&root, Some(title), &items, &path)?;
-        let cells = body.split_evenly((2, 2));
-        for (area, world) in
-            cells
-                .iter()
-                .zip([World::ALL[0], World::ALL[3], World::ALL[1], World::ALL[2]])
-        {
-            let Some(p) = panels.iter().find(|p| p.world == world) else {
-                continue;
-            };
-            let n = labels.len() as f64;
-            let mut chart = ChartBuilder::on(area)
-                .caption(world_header(world), canvas::bold(22.0))
-                .margin(10)
-                .x_label_area_size(10)
-                .y_label_area_size(70)
-                .build_cartesian_2d(-0.6..n - 0.4, 0.0..hi)
-                .ctx(&path)?;
-            chart
-                .configure_mesh()
-                .disable_x_mesh()
-                .disable_x_axis()
-                .y_desc("test MSE (deg²)")
-                .y_label_formatter(&|v| canvas::fmt_tick(*v))
-                .label_style(canvas::text(16.0))
-                .axis_desc_style(canvas::text(18.0))
-                .bold_line_style(RGBColor(225, 225, 225))
-                .light_line_style(TRANSPARENT)
-                .draw()
-                .ctx(&path)?;
-            for (name, mean, lo, h) in &p.bars {
-                let k = labels.iter().position(|l| l == name).unwrap_or(0);
-                let x = k as f64;
-                let c = palette::series(k);
-                chart
-                    .draw_series([Rectangle::new(
-                        [(x - 0.35, 0.0), (x + 0.35, *mean)],
-                        c.filled(),
-                    )])
-                    .ctx(&path)?;
-                chart
-                    .draw_series([PathElement::new(
-                        vec![(x, *lo), (x, *h)],
-                        BLACK.stroke_width(2),
-                    )])
-                    .ctx(&path)?;
-                // The mean, written beside the bar's top.
-                chart
-                    .draw_series([Text::new(
-                        canvas::fmt_value(*mean, 3),
-                        (x + 0.12, *mean),
-                        canvas::anchored(canvas::text(16.0), HPos::Left, VPos::Bottom),
-                    )])
-                    .ctx(&path)?;
-                for y in [*lo, *h] {
-                    chart
-                        .draw_series([PathElement::new(
-                            vec![(x - 0.1, y), (x + 0.1, y)],
-                            BLACK.stroke_width(2),
-                        )])
-                        .ctx(&path)?;
+    let items: Vec<(String, Swatch)> = labels
+        .iter()
+        .enumerate()
+        .map(|(k, l)| (l.clone(), Swatch::Box(palette::series(k))))
+        .collect();
+    canvas::figure(
+        out,
+        crate::FIGURE_SIZE,
+        Some(title),
+        &items,
+        |_, body, path| {
+            let cells = body.split_evenly((2, 2));
+            let order = [World::ALL[0], World::ALL[3], World::ALL[1], World::ALL[2]];
+            for (area, world) in cells.iter().zip(order) {
+                if let Some(p) = panels.iter().find(|p| p.world == world) {
+                    draw_shift_panel(area, p, &labels, hi, path)?;
                 }
             }
+            Ok(())
+        },
+    )
+}
+
+/// One world's panel of [`shift_figure`] on `area`: a bar per strategy (coloured by its place
+/// in `labels`) with its interval and mean, on the shared axis 0..`hi`.
+fn draw_shift_panel(
+    area: &canvas::Area<'_>,
+    p: &ShiftPanel,
+    labels: &[String],
+    hi: f64,
+    path: &Path,
+) -> Result<()> {
+    let world = p.world;
+    let n = labels.len() as f64;
+    let mut chart = ChartBuilder::on(area)
+        .caption(world_header(world), canvas::bold(22.0))
+        .margin(10)
+        .x_label_area_size(10)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.6..n - 0.4, 0.0..hi)
+        .ctx(path)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .y_desc("test MSE (deg²)")
+        .y_label_formatter(&|v| canvas::fmt_tick(*v))
+        .label_style(canvas::text(16.0))
+        .axis_desc_style(canvas::text(18.0))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(TRANSPARENT)
+        .draw()
+        .ctx(path)?;
+    for (name, mean, lo, h) in &p.bars {
+        let k = labels.iter().position(|l| l == name).unwrap_or(0);
+        let x = k as f64;
+        let c = palette::series(k);
+        chart
+            .draw_series([Rectangle::new(
+                [(x - 0.35, 0.0), (x + 0.35, *mean)],
+                c.filled(),
+            )])
+            .ctx(path)?;
+        chart
+            .draw_series([PathElement::new(
+                vec![(x, *lo), (x, *h)],
+                BLACK.stroke_width(2),
+            )])
+            .ctx(path)?;
+        // The mean, written beside the bar's top.
+        chart
+            .draw_series([Text::new(
+                canvas::fmt_value(*mean, 3),
+                (x + 0.12, *mean),
+                canvas::anchored(canvas::text(16.0), HPos::Left, VPos::Bottom),
+            )])
+            .ctx(path)?;
+        for y in [*lo, *h] {
+            chart
+                .draw_series([PathElement::new(
+                    vec![(x - 0.1, y), (x + 0.1, y)],
+                    BLACK.stroke_width(2),
+                )])
+                .ctx(path)?;
         }
-        root.present().ctx(&path)?;
     }
-    canvas.save()
+    Ok(())
 }
 
 /// Draws every architecture's 2 × 2 figure into `figures`; returns the paths written.

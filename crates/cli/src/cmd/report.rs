@@ -1,5 +1,5 @@
 //! `steerlab report DIR`: regenerate an experiment's HTML report and figures
-//! ([`steerlab_report::write_report`]).
+//! ([`steerlab_report::write_report_with`], with the simulator).
 
 use std::path::PathBuf;
 
@@ -18,7 +18,10 @@ pub struct ReportArgs {
 
 /// Runs `steerlab report`.
 pub fn run(a: ReportArgs, _ui: &Ui) -> Result<()> {
-    let index = steerlab_report::write_report(&a.dir)?;
+    let index = steerlab_report::write_report_with(
+        &a.dir,
+        &steerlab_experiment::report_inputs::ReportSimulator,
+    )?;
     println!("wrote {}", index.display());
     Ok(())
 }

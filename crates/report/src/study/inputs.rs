@@ -3,7 +3,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, bail};
+use crate::error::{ReportError, Result};
 use steerlab_data::SteerDataset;
 use steerlab_spec::run::{METRICS_COLUMNS, PREDICTIONS_COLUMNS, Provenance, Session, files};
 use steerlab_study::layout::files::RUNS_DIR;
@@ -29,24 +29,31 @@ pub fn read_columns(path: &Path, names: &[&str]) -> Result<Vec<Vec<f64>>> {
 
 /// [`read_columns`], where an empty cell of a column in `gaps` reads as NaN ("not computed").
 fn read_columns_with_gaps(path: &Path, names: &[&str], gaps: &[&str]) -> Result<Vec<Vec<f64>>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    let header = r
-        .headers()
-        .with_context(|| format!("reading {}", path.display()))?
-        .clone();
+    let read = |source| ReportError::ReadCsv {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut r = csv::Reader::from_path(path).map_err(read)?;
+    let header = r.headers().map_err(read)?.clone();
     let at: Vec<usize> = names
         .iter()
         .map(|n| {
             header
                 .iter()
                 .position(|h| h == *n)
-                .with_context(|| format!("{}: no column `{n}`", path.display()))
+                .ok_or_else(|| ReportError::NoColumn {
+                    path: path.to_path_buf(),
+                    column: n.to_string(),
+                })
         })
         .collect::<Result<_>>()?;
     let mut cols = vec![Vec::new(); names.len()];
     for (k, rec) in r.records().enumerate() {
-        let rec = rec.with_context(|| format!("{}: line {}", path.display(), k + 2))?;
+        let rec = rec.map_err(|source| ReportError::CsvLine {
+            path: path.to_path_buf(),
+            line: k + 2,
+            source,
+        })?;
         for ((col, &i), name) in cols.iter_mut().zip(&at).zip(names) {
             let cell = rec.get(i);
             if cell == Some("") && gaps.contains(name) {
@@ -55,7 +62,11 @@ fn read_columns_with_gaps(path: &Path, names: &[&str], gaps: &[&str]) -> Result<
             }
             let v = cell
                 .and_then(|v| v.parse().ok())
-                .with_context(|| format!("{}: line {}: bad {name}", path.display(), k + 2))?;
+                .ok_or_else(|| ReportError::BadCell {
+                    path: path.to_path_buf(),
+                    line: k + 2,
+                    column: name.to_string(),
+                })?;
             col.push(v);
         }
     }
@@ -67,7 +78,10 @@ pub fn read_predictions(path: &Path) -> Result<Predictions> {
     let cols = read_columns(path, &PREDICTIONS_COLUMNS)?;
     let [index, t, truth, pred]: [Vec<f64>; 4] = cols.try_into().expect("four columns");
     if t.is_empty() {
-        bail!("{}: no predictions", path.display());
+        return Err(ReportError::NoRows {
+            path: path.to_path_buf(),
+            what: "predictions",
+        });
     }
     // Test blocks are separated by train/val blocks: plot them back to back.
     let mut joined = Vec::with_capacity(t.len());
@@ -104,7 +118,7 @@ pub fn open_data(dir: &Path, path: &str) -> Result<SteerDataset> {
     } else {
         dir.join(path)
     };
-    SteerDataset::open_unverified(&path).with_context(|| format!("reading {}", path.display()))
+    SteerDataset::open_unverified(&path).map_err(|source| ReportError::Data { path, source })
 }
 
 /// Each run's sessions (run name, sessions), from `runs/<cell>/seed-<s>/provenance.json`
