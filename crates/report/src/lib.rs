@@ -1,7 +1,9 @@
 //! The report of the steerlab study: Table I ([`table`]), the research questions answered with
 //! their seed-paired intervals ([`findings`], [`interval`]), the browsable HTML report of an experiment folder
 //! ([`write_report`], [`study`]), and the figures, rendered as PNG with [plotters] and an
-//! embedded font. Everything here reads result files; nothing links libtorch.
+//! embedded font. Everything here reads result files; nothing links libtorch or the simulator
+//! (what the report needs of the simulator, its caller hands [`write_report_with`] as a
+//! [`Simulator`]).
 //!
 //! Each figure function takes plain data (no steerlab types), writes one PNG and returns its
 //! path:

@@ -332,104 +332,168 @@ pub const QUESTIONS: [&str; 4] = [
 /// intervals drawn. Empty without Table A rows.
 pub fn findings(dir: &Path, results: &Results) -> Result<(Vec<(String, String)>, usize)> {
     let mut out = Vec::new();
-    let mut n = 0;
     if results.shift.is_empty() {
-        return Ok((out, n));
+        return Ok((out, 0));
     }
     let mut errors = Errors::new(dir, results)?;
-    let (src, flip, ftf) = (
-        Strategy::Source,
-        Strategy::SourceFlipped,
-        Strategy::FinetunedFlipped,
-    );
+    let mut c = Contrasts {
+        results,
+        errors: &mut errors,
+        drawn: 0,
+    };
+    let (src, flip, ftf) = (SRC, FLIP, FTF);
     for &arch in &results.config.archs {
         let model = arch.display_name();
-        let mut c = |terms: &[Term]| -> Result<Option<PairedInterval>> {
-            let r = contrast(results, arch, terms, &mut errors)?;
-            n += usize::from(r.is_some());
-            Ok(r)
-        };
-        let geometry = c(&[(1.0, src, LU), (-1.0, src, RU)])?;
-        let appearance = c(&[(1.0, src, LA), (-1.0, src, LU)])?;
-        let total = c(&[(1.0, src, LA), (-1.0, src, RU)])?;
-        if let (Some(g), Some(a), Some(t)) = (geometry, appearance, total) {
-            out.push((
-                QUESTIONS[0].to_string(),
-                format!(
-                    "{model}: from right-hand · us to left-hand · au the {src} model's test MSE changes by {}; the geometry (right-hand · us → left-hand · us) by {} ({}), the appearance (left-hand · us → au) by {} ({}); seed-paired contrasts {}.",
-                    stated(&t),
-                    stated(&g),
-                    share(g.diff, &t, "of the gap"),
-                    stated(&a),
-                    share(a.diff, &t, "of the gap"),
-                    over(&t)
-                ),
-            ));
-        }
-        let closed = c(&[(1.0, flip, LU), (-1.0, src, LU)])?;
-        let residual = c(&[(1.0, flip, LU), (-1.0, src, RU)])?;
-        if let (Some(g), Some(cl), Some(res)) = (geometry, closed, residual) {
-            out.push((
-                QUESTIONS[1].to_string(),
-                format!(
-                    "{model}: in the left-hand · us world, {flip} − {src} is {}; {}; the geometry gap left after mirroring ({flip} in left-hand · us − {src} in its own right-hand · us world) is {}; {}.",
-                    stated(&cl),
-                    if g.contains_zero() {
-                        format!("the geometry gap itself ({}) is not significant, so no share of it is stated", stated(&g))
-                    } else {
-                        format!("mirroring closes {:.0} % of the geometry gap of {}", -100.0 * cl.diff / g.diff, stated(&g))
-                    },
-                    stated(&res),
-                    over(&cl)
-                ),
-            ));
-        }
-        let app_flip = c(&[(1.0, flip, LA), (-1.0, flip, LU)])?;
-        let app_closed = c(&[
-            (1.0, flip, LA),
-            (-1.0, flip, LU),
-            (-1.0, src, LA),
-            (1.0, src, LU),
-        ])?;
-        if let (Some(a), Some(af), Some(d)) = (appearance, app_flip, app_closed) {
-            out.push((
-                QUESTIONS[2].to_string(),
-                format!(
-                    "{model}: the appearance gap (left-hand · us → au) is {} for {src} and {} for {flip}; {flip}'s minus {src}'s (negative: mirroring shrinks it) is {} ({}); {}.",
-                    stated(&a),
-                    stated(&af),
-                    stated(&d),
-                    share(-d.diff, &a, "closed"),
-                    over(&d)
-                ),
-            ));
-        }
-        let ft = c(&[(1.0, ftf, LA), (-1.0, flip, LA)])?;
-        let ft_us = c(&[(1.0, ftf, LU), (-1.0, flip, LU)])?;
-        if let Some(f) = ft {
-            let yes = !f.contains_zero() && f.diff < 0.0;
-            let us = ft_us.map_or(String::new(), |u| {
-                format!(
-                    " In the left-hand · us world (geometry alone) it is {}.",
-                    stated(&u)
-                )
-            });
-            out.push((
-                QUESTIONS[3].to_string(),
-                format!(
-                    "{model}: {} In the target's left-hand · au world, {ftf} − {flip} is {} {}.{us}",
-                    if yes {
-                        "yes: fine-tuning the mirrored model on left-hand data still lowers its test MSE significantly."
-                    } else {
-                        "not shown: fine-tuning the mirrored model does not lower its test MSE significantly."
-                    },
-                    stated(&f),
-                    over(&f)
-                ),
-            ));
-        }
+        let geometry = c.of(arch, &[(1.0, src, LU), (-1.0, src, RU)])?;
+        let appearance = c.of(arch, &[(1.0, src, LA), (-1.0, src, LU)])?;
+        let total = c.of(arch, &[(1.0, src, LA), (-1.0, src, RU)])?;
+        out.extend(gap_finding(model, geometry, appearance, total));
+        let closed = c.of(arch, &[(1.0, flip, LU), (-1.0, src, LU)])?;
+        let residual = c.of(arch, &[(1.0, flip, LU), (-1.0, src, RU)])?;
+        out.extend(geometry_finding(model, geometry, closed, residual));
+        let app_flip = c.of(arch, &[(1.0, flip, LA), (-1.0, flip, LU)])?;
+        let app_closed = c.of(
+            arch,
+            &[
+                (1.0, flip, LA),
+                (-1.0, flip, LU),
+                (-1.0, src, LA),
+                (1.0, src, LU),
+            ],
+        )?;
+        out.extend(appearance_finding(model, appearance, app_flip, app_closed));
+        let ft = c.of(arch, &[(1.0, ftf, LA), (-1.0, flip, LA)])?;
+        let ft_us = c.of(arch, &[(1.0, ftf, LU), (-1.0, flip, LU)])?;
+        out.extend(ft.map(|f| fine_tuning_finding(model, f, ft_us)));
     }
-    Ok((out, n))
+    Ok((out, c.drawn))
+}
+
+/// The contrasts of [`findings`], counting the intervals drawn.
+struct Contrasts<'r, 'e, 'a> {
+    results: &'r Results,
+    errors: &'e mut Errors<'a>,
+    drawn: usize,
+}
+
+impl Contrasts<'_, '_, '_> {
+    /// [`contrast`] of `arch`'s models.
+    fn of(&mut self, arch: Arch, terms: &[Term]) -> Result<Option<PairedInterval>> {
+        let r = contrast(self.results, arch, terms, self.errors)?;
+        self.drawn += usize::from(r.is_some());
+        Ok(r)
+    }
+}
+
+const SRC: Strategy = Strategy::Source;
+const FLIP: Strategy = Strategy::SourceFlipped;
+const FTF: Strategy = Strategy::FinetunedFlipped;
+
+/// Question 1: the right-hand → left-hand gap split into geometry and appearance.
+fn gap_finding(
+    model: &str,
+    geometry: Option<PairedInterval>,
+    appearance: Option<PairedInterval>,
+    total: Option<PairedInterval>,
+) -> Option<(String, String)> {
+    let (g, a, t) = (geometry?, appearance?, total?);
+    let src = SRC;
+    Some((
+        QUESTIONS[0].to_string(),
+        format!(
+            "{model}: from right-hand · us to left-hand · au the {src} model's test MSE changes by {}; the geometry (right-hand · us → left-hand · us) by {} ({}), the appearance (left-hand · us → au) by {} ({}); seed-paired contrasts {}.",
+            stated(&t),
+            stated(&g),
+            share(g.diff, &t, "of the gap"),
+            stated(&a),
+            share(a.diff, &t, "of the gap"),
+            over(&t)
+        ),
+    ))
+}
+
+/// Question 2: how much of the geometry gap mirroring closes.
+fn geometry_finding(
+    model: &str,
+    geometry: Option<PairedInterval>,
+    closed: Option<PairedInterval>,
+    residual: Option<PairedInterval>,
+) -> Option<(String, String)> {
+    let (g, cl, res) = (geometry?, closed?, residual?);
+    let (src, flip) = (SRC, FLIP);
+    Some((
+        QUESTIONS[1].to_string(),
+        format!(
+            "{model}: in the left-hand · us world, {flip} − {src} is {}; {}; the geometry gap left after mirroring ({flip} in left-hand · us − {src} in its own right-hand · us world) is {}; {}.",
+            stated(&cl),
+            if g.contains_zero() {
+                format!(
+                    "the geometry gap itself ({}) is not significant, so no share of it is stated",
+                    stated(&g)
+                )
+            } else {
+                format!(
+                    "mirroring closes {:.0} % of the geometry gap of {}",
+                    -100.0 * cl.diff / g.diff,
+                    stated(&g)
+                )
+            },
+            stated(&res),
+            over(&cl)
+        ),
+    ))
+}
+
+/// Question 3: how much of the appearance gap mirroring closes.
+fn appearance_finding(
+    model: &str,
+    appearance: Option<PairedInterval>,
+    app_flip: Option<PairedInterval>,
+    app_closed: Option<PairedInterval>,
+) -> Option<(String, String)> {
+    let (a, af, d) = (appearance?, app_flip?, app_closed?);
+    let (src, flip) = (SRC, FLIP);
+    Some((
+        QUESTIONS[2].to_string(),
+        format!(
+            "{model}: the appearance gap (left-hand · us → au) is {} for {src} and {} for {flip}; {flip}'s minus {src}'s (negative: mirroring shrinks it) is {} ({}); {}.",
+            stated(&a),
+            stated(&af),
+            stated(&d),
+            share(-d.diff, &a, "closed"),
+            over(&d)
+        ),
+    ))
+}
+
+/// Question 4: whether fine-tuning the mirrored model still helps (`f` in the target's world,
+/// `ft_us` in the left-hand · us world).
+fn fine_tuning_finding(
+    model: &str,
+    f: PairedInterval,
+    ft_us: Option<PairedInterval>,
+) -> (String, String) {
+    let (flip, ftf) = (FLIP, FTF);
+    let yes = !f.contains_zero() && f.diff < 0.0;
+    let us = ft_us.map_or(String::new(), |u| {
+        format!(
+            " In the left-hand · us world (geometry alone) it is {}.",
+            stated(&u)
+        )
+    });
+    (
+        QUESTIONS[3].to_string(),
+        format!(
+            "{model}: {} In the target's left-hand · au world, {ftf} − {flip} is {} {}.{us}",
+            if yes {
+                "yes: fine-tuning the mirrored model on left-hand data still lowers its test MSE significantly."
+            } else {
+                "not shown: fine-tuning the mirrored model does not lower its test MSE significantly."
+            },
+            stated(&f),
+            over(&f)
+        ),
+    )
 }
 
 /// The file name of `arch`'s 2 × 2 figure in `figures/`.

@@ -220,10 +220,10 @@ pub(super) fn shift_figures(results: &Results, out: &Path, c: &mut Collect) {
         |_| "Side × look ablation (beyond the paper): test MSE of the plain, mirrored and mirrored fine-tuned models in the four simulator worlds, on the same held-out routes in every world (left-hand routes are the right-hand ones mirrored); rows: driving side, columns: look; mean and 95 % t interval over seeds. Top left is the source's world, bottom right the target's. Table A (table_shift.md) has the numbers, the findings the seed-paired contrasts.".into(),
     );
 }
+
 /// The closed-loop figures per architecture, where the models drove: the lateral offset over
 /// distance of each strategy's first seed on the first route, and autonomy against test MSE of
 /// every model, with the rank association in the caption.
-
 pub(super) fn driving_figures(
     dir: &Path,
     results: &Results,
