@@ -1,7 +1,9 @@
 //! The report of the steerlab study: Table I ([`table`]), the research questions answered with
 //! their seed-paired intervals ([`findings`], [`interval`]), the browsable HTML report of an experiment folder
 //! ([`write_report`], [`study`]), and the figures, rendered as PNG with [plotters] and an
-//! embedded font. Everything here reads result files; nothing links libtorch.
+//! embedded font. Everything here reads result files; nothing links libtorch or the simulator
+//! (what the report needs of the simulator, its caller hands [`write_report_with`] as a
+//! [`Simulator`]).
 //!
 //! Each figure function takes plain data (no steerlab types), writes one PNG and returns its
 //! path:
@@ -71,7 +73,7 @@ pub use saliency::{
 };
 pub use scatter::scatter_fit;
 pub use series::{TrainingSeries, time_series, training_curves};
-pub use study::write_report;
+pub use study::{NoSimulator, SimError, Simulator, write_report, write_report_with};
 
 /// Width and height in pixels of every figure except [`saliency_grid`] (see
 /// [`saliency_grid_size`]) and [`region_share_bars`] with more than 4 models (see

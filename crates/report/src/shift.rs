@@ -13,7 +13,6 @@
 use std::collections::{BTreeMap, HashMap};
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, bail};
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 use steerlab_data::Split;
@@ -22,8 +21,8 @@ use steerlab_spec::run::files as run_files;
 use steerlab_study::{Results, ShiftRow, Strategy, Summary, World};
 
 use crate::budget::mean_interval;
-use crate::canvas::{self, Canvas, DrawContext, Swatch};
-use crate::error::Result;
+use crate::canvas::{self, DrawContext, Swatch};
+use crate::error::{ReportError, Result};
 use crate::findings::verdict;
 use crate::interval::{BlockSums, PairedInterval};
 use crate::palette;
@@ -166,7 +165,7 @@ struct Errors<'a> {
 
 impl<'a> Errors<'a> {
     /// Every world's routes, from its `.steer` file.
-    fn new(dir: &'a Path, results: &Results) -> anyhow::Result<Self> {
+    fn new(dir: &'a Path, results: &Results) -> Result<Self> {
         let mut routes = HashMap::new();
         for d in &results.shift_data {
             let ds = open_data(dir, &d.data.path)?;
@@ -190,7 +189,7 @@ impl<'a> Errors<'a> {
     }
 
     /// Per route: (sum of squared errors, frames) of the model `run` in `world`.
-    fn of(&mut self, run: &str, world: World) -> anyhow::Result<RouteErrors> {
+    fn of(&mut self, run: &str, world: World) -> Result<RouteErrors> {
         let key = (run.to_string(), world);
         if let Some(e) = self.read.get(&key) {
             return Ok(e.clone());
@@ -204,14 +203,15 @@ impl<'a> Errors<'a> {
         let map = self
             .routes
             .get(&world)
-            .with_context(|| format!("results.json lists no data of world {world}"))?;
+            .ok_or(ReportError::NoWorldData { world })?;
         let mut out = RouteErrors::new();
         for (k, &i) in p.index.iter().enumerate() {
             let Some(&route) = map.get(&i) else {
-                bail!(
-                    "{}: frame {i} is not a test frame of {world}'s routes",
-                    path.display()
-                );
+                return Err(ReportError::NotAWorldFrame {
+                    path,
+                    frame: i,
+                    world,
+                });
             };
             let e = out.entry(route).or_default();
             e.0 += (p.pred[k] - p.truth[k]).powi(2);
@@ -229,7 +229,7 @@ fn contrast(
     arch: Arch,
     terms: &[Term],
     errors: &mut Errors<'_>,
-) -> anyhow::Result<Option<PairedInterval>> {
+) -> Result<Option<PairedInterval>> {
     let mut rows = Vec::new();
     for &(_, s, w) in terms {
         let Some(r) = cell(results, arch, s, w) else {
@@ -330,106 +330,170 @@ pub const QUESTIONS: [&str; 4] = [
 
 /// The ablation's findings of every architecture: (question, sentence) pairs and the number of
 /// intervals drawn. Empty without Table A rows.
-pub fn findings(dir: &Path, results: &Results) -> anyhow::Result<(Vec<(String, String)>, usize)> {
+pub fn findings(dir: &Path, results: &Results) -> Result<(Vec<(String, String)>, usize)> {
     let mut out = Vec::new();
-    let mut n = 0;
     if results.shift.is_empty() {
-        return Ok((out, n));
+        return Ok((out, 0));
     }
     let mut errors = Errors::new(dir, results)?;
-    let (src, flip, ftf) = (
-        Strategy::Source,
-        Strategy::SourceFlipped,
-        Strategy::FinetunedFlipped,
-    );
+    let mut c = Contrasts {
+        results,
+        errors: &mut errors,
+        drawn: 0,
+    };
+    let (src, flip, ftf) = (SRC, FLIP, FTF);
     for &arch in &results.config.archs {
         let model = arch.display_name();
-        let mut c = |terms: &[Term]| -> anyhow::Result<Option<PairedInterval>> {
-            let r = contrast(results, arch, terms, &mut errors)?;
-            n += usize::from(r.is_some());
-            Ok(r)
-        };
-        let geometry = c(&[(1.0, src, LU), (-1.0, src, RU)])?;
-        let appearance = c(&[(1.0, src, LA), (-1.0, src, LU)])?;
-        let total = c(&[(1.0, src, LA), (-1.0, src, RU)])?;
-        if let (Some(g), Some(a), Some(t)) = (geometry, appearance, total) {
-            out.push((
-                QUESTIONS[0].to_string(),
-                format!(
-                    "{model}: from right-hand · us to left-hand · au the {src} model's test MSE changes by {}; the geometry (right-hand · us → left-hand · us) by {} ({}), the appearance (left-hand · us → au) by {} ({}); seed-paired contrasts {}.",
-                    stated(&t),
-                    stated(&g),
-                    share(g.diff, &t, "of the gap"),
-                    stated(&a),
-                    share(a.diff, &t, "of the gap"),
-                    over(&t)
-                ),
-            ));
-        }
-        let closed = c(&[(1.0, flip, LU), (-1.0, src, LU)])?;
-        let residual = c(&[(1.0, flip, LU), (-1.0, src, RU)])?;
-        if let (Some(g), Some(cl), Some(res)) = (geometry, closed, residual) {
-            out.push((
-                QUESTIONS[1].to_string(),
-                format!(
-                    "{model}: in the left-hand · us world, {flip} − {src} is {}; {}; the geometry gap left after mirroring ({flip} in left-hand · us − {src} in its own right-hand · us world) is {}; {}.",
-                    stated(&cl),
-                    if g.contains_zero() {
-                        format!("the geometry gap itself ({}) is not significant, so no share of it is stated", stated(&g))
-                    } else {
-                        format!("mirroring closes {:.0} % of the geometry gap of {}", -100.0 * cl.diff / g.diff, stated(&g))
-                    },
-                    stated(&res),
-                    over(&cl)
-                ),
-            ));
-        }
-        let app_flip = c(&[(1.0, flip, LA), (-1.0, flip, LU)])?;
-        let app_closed = c(&[
-            (1.0, flip, LA),
-            (-1.0, flip, LU),
-            (-1.0, src, LA),
-            (1.0, src, LU),
-        ])?;
-        if let (Some(a), Some(af), Some(d)) = (appearance, app_flip, app_closed) {
-            out.push((
-                QUESTIONS[2].to_string(),
-                format!(
-                    "{model}: the appearance gap (left-hand · us → au) is {} for {src} and {} for {flip}; {flip}'s minus {src}'s (negative: mirroring shrinks it) is {} ({}); {}.",
-                    stated(&a),
-                    stated(&af),
-                    stated(&d),
-                    share(-d.diff, &a, "closed"),
-                    over(&d)
-                ),
-            ));
-        }
-        let ft = c(&[(1.0, ftf, LA), (-1.0, flip, LA)])?;
-        let ft_us = c(&[(1.0, ftf, LU), (-1.0, flip, LU)])?;
-        if let Some(f) = ft {
-            let yes = !f.contains_zero() && f.diff < 0.0;
-            let us = ft_us.map_or(String::new(), |u| {
-                format!(
-                    " In the left-hand · us world (geometry alone) it is {}.",
-                    stated(&u)
-                )
-            });
-            out.push((
-                QUESTIONS[3].to_string(),
-                format!(
-                    "{model}: {} In the target's left-hand · au world, {ftf} − {flip} is {} {}.{us}",
-                    if yes {
-                        "yes: fine-tuning the mirrored model on left-hand data still lowers its test MSE significantly."
-                    } else {
-                        "not shown: fine-tuning the mirrored model does not lower its test MSE significantly."
-                    },
-                    stated(&f),
-                    over(&f)
-                ),
-            ));
-        }
+        let geometry = c.of(arch, &[(1.0, src, LU), (-1.0, src, RU)])?;
+        let appearance = c.of(arch, &[(1.0, src, LA), (-1.0, src, LU)])?;
+        let total = c.of(arch, &[(1.0, src, LA), (-1.0, src, RU)])?;
+        out.extend(gap_finding(model, geometry, appearance, total));
+        let closed = c.of(arch, &[(1.0, flip, LU), (-1.0, src, LU)])?;
+        let residual = c.of(arch, &[(1.0, flip, LU), (-1.0, src, RU)])?;
+        out.extend(geometry_finding(model, geometry, closed, residual));
+        let app_flip = c.of(arch, &[(1.0, flip, LA), (-1.0, flip, LU)])?;
+        let app_closed = c.of(
+            arch,
+            &[
+                (1.0, flip, LA),
+                (-1.0, flip, LU),
+                (-1.0, src, LA),
+                (1.0, src, LU),
+            ],
+        )?;
+        out.extend(appearance_finding(model, appearance, app_flip, app_closed));
+        let ft = c.of(arch, &[(1.0, ftf, LA), (-1.0, flip, LA)])?;
+        let ft_us = c.of(arch, &[(1.0, ftf, LU), (-1.0, flip, LU)])?;
+        out.extend(ft.map(|f| fine_tuning_finding(model, f, ft_us)));
     }
-    Ok((out, n))
+    Ok((out, c.drawn))
+}
+
+/// The contrasts of [`findings`], counting the intervals drawn.
+struct Contrasts<'r, 'e, 'a> {
+    results: &'r Results,
+    errors: &'e mut Errors<'a>,
+    drawn: usize,
+}
+
+impl Contrasts<'_, '_, '_> {
+    /// [`contrast`] of `arch`'s models.
+    fn of(&mut self, arch: Arch, terms: &[Term]) -> Result<Option<PairedInterval>> {
+        let r = contrast(self.results, arch, terms, self.errors)?;
+        self.drawn += usize::from(r.is_some());
+        Ok(r)
+    }
+}
+
+const SRC: Strategy = Strategy::Source;
+const FLIP: Strategy = Strategy::SourceFlipped;
+const FTF: Strategy = Strategy::FinetunedFlipped;
+
+/// Question 1: the right-hand → left-hand gap split into geometry and appearance.
+fn gap_finding(
+    model: &str,
+    geometry: Option<PairedInterval>,
+    appearance: Option<PairedInterval>,
+    total: Option<PairedInterval>,
+) -> Option<(String, String)> {
+    let (g, a, t) = (geometry?, appearance?, total?);
+    let src = SRC;
+    Some((
+        QUESTIONS[0].to_string(),
+        format!(
+            "{model}: from right-hand · us to left-hand · au the {src} model's test MSE changes by {}; the geometry (right-hand · us → left-hand · us) by {} ({}), the appearance (left-hand · us → au) by {} ({}); seed-paired contrasts {}.",
+            stated(&t),
+            stated(&g),
+            share(g.diff, &t, "of the gap"),
+            stated(&a),
+            share(a.diff, &t, "of the gap"),
+            over(&t)
+        ),
+    ))
+}
+
+/// Question 2: how much of the geometry gap mirroring closes.
+fn geometry_finding(
+    model: &str,
+    geometry: Option<PairedInterval>,
+    closed: Option<PairedInterval>,
+    residual: Option<PairedInterval>,
+) -> Option<(String, String)> {
+    let (g, cl, res) = (geometry?, closed?, residual?);
+    let (src, flip) = (SRC, FLIP);
+    Some((
+        QUESTIONS[1].to_string(),
+        format!(
+            "{model}: in the left-hand · us world, {flip} − {src} is {}; {}; the geometry gap left after mirroring ({flip} in left-hand · us − {src} in its own right-hand · us world) is {}; {}.",
+            stated(&cl),
+            if g.contains_zero() {
+                format!(
+                    "the geometry gap itself ({}) is not significant, so no share of it is stated",
+                    stated(&g)
+                )
+            } else {
+                format!(
+                    "mirroring closes {:.0} % of the geometry gap of {}",
+                    -100.0 * cl.diff / g.diff,
+                    stated(&g)
+                )
+            },
+            stated(&res),
+            over(&cl)
+        ),
+    ))
+}
+
+/// Question 3: how much of the appearance gap mirroring closes.
+fn appearance_finding(
+    model: &str,
+    appearance: Option<PairedInterval>,
+    app_flip: Option<PairedInterval>,
+    app_closed: Option<PairedInterval>,
+) -> Option<(String, String)> {
+    let (a, af, d) = (appearance?, app_flip?, app_closed?);
+    let (src, flip) = (SRC, FLIP);
+    Some((
+        QUESTIONS[2].to_string(),
+        format!(
+            "{model}: the appearance gap (left-hand · us → au) is {} for {src} and {} for {flip}; {flip}'s minus {src}'s (negative: mirroring shrinks it) is {} ({}); {}.",
+            stated(&a),
+            stated(&af),
+            stated(&d),
+            share(-d.diff, &a, "closed"),
+            over(&d)
+        ),
+    ))
+}
+
+/// Question 4: whether fine-tuning the mirrored model still helps (`f` in the target's world,
+/// `ft_us` in the left-hand · us world).
+fn fine_tuning_finding(
+    model: &str,
+    f: PairedInterval,
+    ft_us: Option<PairedInterval>,
+) -> (String, String) {
+    let (flip, ftf) = (FLIP, FTF);
+    let yes = !f.contains_zero() && f.diff < 0.0;
+    let us = ft_us.map_or(String::new(), |u| {
+        format!(
+            " In the left-hand · us world (geometry alone) it is {}.",
+            stated(&u)
+        )
+    });
+    (
+        QUESTIONS[3].to_string(),
+        format!(
+            "{model}: {} In the target's left-hand · au world, {ftf} − {flip} is {} {}.{us}",
+            if yes {
+                "yes: fine-tuning the mirrored model on left-hand data still lowers its test MSE significantly."
+            } else {
+                "not shown: fine-tuning the mirrored model does not lower its test MSE significantly."
+            },
+            stated(&f),
+            over(&f)
+        ),
+    )
 }
 
 /// The file name of `arch`'s 2 × 2 figure in `figures/`.
@@ -469,82 +533,93 @@ pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<Pa
         }
         l
     };
-    let mut canvas = Canvas::new(out, crate::FIGURE_SIZE)?;
-    let path = canvas.path.clone();
-    {
-        let root = canvas.area();
-        let items: Vec<(String, Swatch)> = labels
-            .iter()
-            .enumerate()
-            .map(|(k, l)| (l.clone(), Swatch::Box(palette::series(k))))
-            .collect();
-        let body = canvas::header(&root, Some(title), &items, &path)?;
-        let cells = body.split_evenly((2, 2));
-        for (area, world) in
-            cells
-                .iter()
-                .zip([World::ALL[0], World::ALL[3], World::ALL[1], World::ALL[2]])
-        {
-            let Some(p) = panels.iter().find(|p| p.world == world) else {
-                continue;
-            };
-            let n = labels.len() as f64;
-            let mut chart = ChartBuilder::on(area)
-                .caption(world_header(world), canvas::bold(22.0))
-                .margin(10)
-                .x_label_area_size(10)
-                .y_label_area_size(70)
-                .build_cartesian_2d(-0.6..n - 0.4, 0.0..hi)
-                .ctx(&path)?;
-            chart
-                .configure_mesh()
-                .disable_x_mesh()
-                .disable_x_axis()
-                .y_desc("test MSE (deg²)")
-                .y_label_formatter(&|v| canvas::fmt_tick(*v))
-                .label_style(canvas::text(16.0))
-                .axis_desc_style(canvas::text(18.0))
-                .bold_line_style(RGBColor(225, 225, 225))
-                .light_line_style(TRANSPARENT)
-                .draw()
-                .ctx(&path)?;
-            for (name, mean, lo, h) in &p.bars {
-                let k = labels.iter().position(|l| l == name).unwrap_or(0);
-                let x = k as f64;
-                let c = palette::series(k);
-                chart
-                    .draw_series([Rectangle::new(
-                        [(x - 0.35, 0.0), (x + 0.35, *mean)],
-                        c.filled(),
-                    )])
-                    .ctx(&path)?;
-                chart
-                    .draw_series([PathElement::new(
-                        vec![(x, *lo), (x, *h)],
-                        BLACK.stroke_width(2),
-                    )])
-                    .ctx(&path)?;
-                // The mean, written beside the bar's top.
-                chart
-                    .draw_series([Text::new(
-                        canvas::fmt_value(*mean, 3),
-                        (x + 0.12, *mean),
-                        canvas::anchored(canvas::text(16.0), HPos::Left, VPos::Bottom),
-                    )])
-                    .ctx(&path)?;
-                for y in [*lo, *h] {
-                    chart
-                        .draw_series([PathElement::new(
-                            vec![(x - 0.1, y), (x + 0.1, y)],
-                            BLACK.stroke_width(2),
-                        )])
-                        .ctx(&path)?;
+    let items: Vec<(String, Swatch)> = labels
+        .iter()
+        .enumerate()
+        .map(|(k, l)| (l.clone(), Swatch::Box(palette::series(k))))
+        .collect();
+    canvas::figure(
+        out,
+        crate::FIGURE_SIZE,
+        Some(title),
+        &items,
+        |_, body, path| {
+            let cells = body.split_evenly((2, 2));
+            let order = [World::ALL[0], World::ALL[3], World::ALL[1], World::ALL[2]];
+            for (area, world) in cells.iter().zip(order) {
+                if let Some(p) = panels.iter().find(|p| p.world == world) {
+                    draw_shift_panel(area, p, &labels, hi, path)?;
                 }
             }
+            Ok(())
+        },
+    )
+}
+
+/// One world's panel of [`shift_figure`] on `area`: a bar per strategy (coloured by its place
+/// in `labels`) with its interval and mean, on the shared axis 0..`hi`.
+fn draw_shift_panel(
+    area: &canvas::Area<'_>,
+    p: &ShiftPanel,
+    labels: &[String],
+    hi: f64,
+    path: &Path,
+) -> Result<()> {
+    let world = p.world;
+    let n = labels.len() as f64;
+    let mut chart = ChartBuilder::on(area)
+        .caption(world_header(world), canvas::bold(22.0))
+        .margin(10)
+        .x_label_area_size(10)
+        .y_label_area_size(70)
+        .build_cartesian_2d(-0.6..n - 0.4, 0.0..hi)
+        .ctx(path)?;
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .disable_x_axis()
+        .y_desc("test MSE (deg²)")
+        .y_label_formatter(&|v| canvas::fmt_tick(*v))
+        .label_style(canvas::text(16.0))
+        .axis_desc_style(canvas::text(18.0))
+        .bold_line_style(RGBColor(225, 225, 225))
+        .light_line_style(TRANSPARENT)
+        .draw()
+        .ctx(path)?;
+    for (name, mean, lo, h) in &p.bars {
+        let k = labels.iter().position(|l| l == name).unwrap_or(0);
+        let x = k as f64;
+        let c = palette::series(k);
+        chart
+            .draw_series([Rectangle::new(
+                [(x - 0.35, 0.0), (x + 0.35, *mean)],
+                c.filled(),
+            )])
+            .ctx(path)?;
+        chart
+            .draw_series([PathElement::new(
+                vec![(x, *lo), (x, *h)],
+                BLACK.stroke_width(2),
+            )])
+            .ctx(path)?;
+        // The mean, written beside the bar's top.
+        chart
+            .draw_series([Text::new(
+                canvas::fmt_value(*mean, 3),
+                (x + 0.12, *mean),
+                canvas::anchored(canvas::text(16.0), HPos::Left, VPos::Bottom),
+            )])
+            .ctx(path)?;
+        for y in [*lo, *h] {
+            chart
+                .draw_series([PathElement::new(
+                    vec![(x - 0.1, y), (x + 0.1, y)],
+                    BLACK.stroke_width(2),
+                )])
+                .ctx(path)?;
         }
-        root.present().ctx(&path)?;
     }
-    canvas.save()
+    Ok(())
 }
 
 /// Draws every architecture's 2 × 2 figure into `figures`; returns the paths written.
