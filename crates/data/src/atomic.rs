@@ -92,6 +92,15 @@ pub fn remove_stale_temps(dir: &Path) -> io::Result<Vec<PathBuf>> {
     Ok(removed)
 }
 
+/// Removes the file `path` if it exists: a missing file is not an error (the remove of a stale
+/// output before a new run writes it).
+pub fn remove_if_exists(path: &Path) -> io::Result<()> {
+    match std::fs::remove_file(path) {
+        Err(e) if e.kind() == io::ErrorKind::NotFound => Ok(()),
+        r => r,
+    }
+}
+
 /// Writes `bytes` to `path` atomically (see the module docs). The folder must exist.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), AtomicWriteError> {
     let mut f = AtomicFile::create(path)?;

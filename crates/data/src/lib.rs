@@ -1,5 +1,6 @@
 //! Driving data for steerlab: readers for recordings, the paper's preprocessing, frame
-//! selection by steering variation, mirroring, time-block splits and the packed `.steer` format.
+//! selection by steering variation, mirroring, time-block splits and the packed `.steer` format,
+//! and the per-frame sidecar files beside a dataset (road conditions, recovery views).
 //!
 //! Steering is always `steering_deg`: the steering-wheel angle in degrees, positive = turning
 //! left (ISO 8855). Readers convert on read and say how.
@@ -7,6 +8,7 @@
 
 pub mod atomic;
 pub mod color;
+pub mod conditions;
 mod csv_text;
 pub mod error;
 pub mod histogram;
@@ -17,11 +19,13 @@ pub mod preprocess;
 pub mod readers;
 pub mod resample;
 pub mod select;
+pub mod sidecars;
 pub mod split;
 pub mod steer;
 #[cfg(any(test, feature = "test-util"))]
 pub mod test_util;
 
+pub use conditions::Conditions;
 pub use error::{DataError, Result};
 pub use lanes::FrameLanes;
 pub use preprocess::{PreprocessConfig, Preprocessor};

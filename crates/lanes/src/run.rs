@@ -373,7 +373,7 @@ pub enum RunError {
     },
     /// The simulator's conditions sidecar could not be read.
     #[error(transparent)]
-    Conditions(#[from] steerlab_sim::SimError),
+    Conditions(#[from] steerlab_data::sidecars::SidecarError),
     /// The conditions sidecar has no row for a frame of the split.
     #[error("{}: no row for frame {frame}", sidecar.display())]
     NoConditionsRow {
@@ -677,9 +677,9 @@ fn dataset(
 /// The condition label of each dataset frame `idx[k]`: from the simulator's sidecar
 /// (`NAME.conditions.csv`) when it exists, else the file's stem.
 fn frame_groups(data: &Path, idx: &[usize]) -> RunResult<Vec<String>> {
-    let side = steerlab_sim::conditions_sidecar(data);
+    let side = steerlab_data::sidecars::conditions_sidecar(data);
     if side.exists() {
-        let rows = steerlab_sim::read_conditions_csv(&side)?;
+        let rows = steerlab_data::sidecars::read_conditions_csv(&side)?;
         return idx
             .iter()
             .map(|&i| {

@@ -38,9 +38,11 @@ use crate::driver::{
 };
 use crate::render::Camera;
 use crate::rng::Stream;
-use crate::road::Road;
+use crate::road::{Layout, Road};
 use crate::scenery::Scenery;
-use crate::{PreparedView, SimConfig, SimError, road_and_scenery, scene_of};
+use crate::sim::{road_and_scenery, scene_of};
+use crate::synth::PreparedView;
+use crate::{SimConfig, SimError};
 
 /// Width of the ego car, m: it is over a lane line when its centre is more than
 /// `lane width / 2 − CAR_WIDTH_M / 2` from the lane centre.
@@ -260,6 +262,65 @@ impl DriveOptions {
     }
 }
 
+/// A closed-loop drive renders at most one camera frame per physics step.
+fn check_frame_rate(cfg: &SimConfig) -> Result<(), SimError> {
+    if cfg.fps > cfg.physics_hz {
+        return Err(SimError::InvalidConfig {
+            field: "fps",
+            value: cfg.fps.to_string(),
+            reason: format!(
+                "a closed-loop drive needs at most one camera frame per physics step ({} Hz)",
+                cfg.physics_hz
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The car's centre must start on the paved carriageway (lanes and shoulders) of `lay`.
+fn check_start(lay: &Layout, opts: &DriveOptions) -> Result<(), SimError> {
+    let q_centre = lay.lane_centre_q(lay.ego_lane);
+    let q_start = q_centre + lay.side * opts.start_offset_m;
+    let (q_lo, q_hi) = (-lay.inner_sh, lay.carriageway_w() + lay.outer_sh);
+    if !(q_lo..=q_hi).contains(&q_start) {
+        return Err(SimError::InvalidConfig {
+            field: "start_offset_m",
+            value: opts.start_offset_m.to_string(),
+            reason: format!(
+                "starts off the road: this route's lane centre is {:.2} m from the median-side \
+                 paved edge and {:.2} m from the outer one",
+                q_centre - q_lo,
+                q_hi - q_centre
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// The reference drive: the driver's own drive from the synth start at speed `v0` (bias as
+/// `opts` asks), on the driver stream `rng`, at every physics step (`dt` s) up to 50 m past
+/// `end_s`.
+fn reference_drive(
+    road: &Road,
+    lane_d: f64,
+    v0: f64,
+    mut rng: rand_chacha::ChaCha8Rng,
+    opts: &DriveOptions,
+    end_s: f64,
+    dt: f64,
+) -> Vec<Car> {
+    let mut d = Driver::new(v0);
+    d.with_bias = opts.driver_bias;
+    let mut car = Car::on_road(road, START_S, lane_d, v0);
+    let mut cars = vec![car];
+    while car.s < end_s + 50.0 {
+        let (delta, v) = d.step(road, &car, lane_d, &mut rng, dt);
+        car = car.advance(road, delta, v, dt);
+        cars.push(car);
+    }
+    cars
+}
+
 impl ClosedLoop {
     /// A drive of `opts.km` on the route of `cfg` (its domain, seed, frame rate, physics rate,
     /// camera and conditions; `frames` is ignored), its frames prepared as `preprocess`.
@@ -273,16 +334,7 @@ impl ClosedLoop {
         cfg.validate()?;
         preprocess.validate()?;
         opts.validate()?;
-        if cfg.fps > cfg.physics_hz {
-            return Err(SimError::InvalidConfig {
-                field: "fps",
-                value: cfg.fps.to_string(),
-                reason: format!(
-                    "a closed-loop drive needs at most one camera frame per physics step ({} Hz)",
-                    cfg.physics_hz
-                ),
-            });
-        }
+        check_frame_rate(cfg)?;
         let end_s = opts.start_s_m + opts.km * 1000.0;
         // The road and scenery of a `synth` run reaching `end_s` (its length rule: 200 m +
         // 35 m per second of driving + 1,200 m), so the route is the synth drive's road.
@@ -291,39 +343,12 @@ impl ClosedLoop {
         let (road, scenery) = road_and_scenery(cfg, length);
         let lay = &road.layout;
         let lane_d = lay.d_of_q(lay.lane_centre_q(lay.ego_lane));
-        // The car's centre must start on the paved carriageway (lanes and shoulders).
-        let q_centre = lay.lane_centre_q(lay.ego_lane);
-        let q_start = q_centre + lay.side * opts.start_offset_m;
-        let (q_lo, q_hi) = (-lay.inner_sh, lay.carriageway_w() + lay.outer_sh);
-        if !(q_lo..=q_hi).contains(&q_start) {
-            return Err(SimError::InvalidConfig {
-                field: "start_offset_m",
-                value: opts.start_offset_m.to_string(),
-                reason: format!(
-                    "starts off the road: this route's lane centre is {:.2} m from the median-side \
-                     paved edge and {:.2} m from the outer one",
-                    q_centre - q_lo,
-                    q_hi - q_centre
-                ),
-            });
-        }
+        check_start(lay, opts)?;
         let mut driver_rng = cfg.rng(Stream::Driver);
         let dt = 1.0 / cfg.physics_hz;
         // The reference drive: the driver's own drive from the synth start (bias as asked).
         let v0 = Driver::initial_speed(&mut driver_rng);
-        let reference = {
-            let mut rng = driver_rng.clone();
-            let mut d = Driver::new(v0);
-            d.with_bias = opts.driver_bias;
-            let mut car = Car::on_road(&road, START_S, lane_d, v0);
-            let mut cars = vec![car];
-            while car.s < end_s + 50.0 {
-                let (delta, v) = d.step(&road, &car, lane_d, &mut rng, dt);
-                car = car.advance(&road, delta, v, dt);
-                cars.push(car);
-            }
-            cars
-        };
+        let reference = reference_drive(&road, lane_d, v0, driver_rng.clone(), opts, end_s, dt);
         let start_v = if opts.start_s_m == START_S {
             v0
         } else {

@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::Look;
 use crate::font;
-use crate::road::Road;
+use crate::road::{Layout, Road};
 
 /// RGB colour, 0–255 floats.
 pub(crate) type Rgb = [f32; 3];
@@ -240,46 +240,44 @@ pub(crate) struct Scenery {
     pub treeline_m: f32,
 }
 
-const KEY_SPACING_M: f64 = 1200.0;
+/// The exits and the overpasses (none within 500 m of an exit) of a road `len` m long.
+fn exits_and_overpasses(rng: &mut ChaCha8Rng, len: f64) -> (Vec<Exit>, Vec<f64>) {
+    let mut exits = Vec::new();
+    let mut s = rng.random_range(300.0..2500.0);
+    while s < len {
+        exits.push(Exit { s0: s, len: 400.0 });
+        s += rng.random_range(2500.0..6000.0);
+    }
+    let mut overpasses = Vec::new();
+    let mut s = rng.random_range(500.0..3000.0);
+    while s < len {
+        if !exits.iter().any(|e| (s - e.s0).abs() < 500.0) {
+            overpasses.push(s);
+        }
+        s += rng.random_range(1500.0..5000.0);
+    }
+    (exits, overpasses)
+}
 
-impl Scenery {
-    /// Generates the scenery of `road`.
-    pub fn generate(rng: &mut ChaCha8Rng, look: Look, road: &Road) -> Scenery {
-        let palette = Palette::new(look, rng);
-        let len = road.length();
-        let lay = &road.layout;
-        let nkeys = (len / KEY_SPACING_M).ceil() as usize + 2;
-        let keys = (0..nkeys)
-            .map(|i| (i as f64 * KEY_SPACING_M, Weather::random(rng)))
-            .collect();
-        let mut tones = Vec::new();
-        let mut s = 0.0;
-        while s < len {
-            tones.push((s, rng.random_range(0.86..1.14)));
-            s += rng.random_range(300.0..1500.0);
-        }
-        // Exits and overpasses.
-        let mut exits = Vec::new();
-        let mut s = rng.random_range(300.0..2500.0);
-        while s < len {
-            exits.push(Exit { s0: s, len: 400.0 });
-            s += rng.random_range(2500.0..6000.0);
-        }
-        let mut overpasses = Vec::new();
-        let mut s = rng.random_range(500.0..3000.0);
-        while s < len {
-            if !exits.iter().any(|e| (s - e.s0).abs() < 500.0) {
-                overpasses.push(s);
-            }
-            s += rng.random_range(1500.0..5000.0);
-        }
-        // Trees in clusters along both outer verges (and in a wide median).
-        let w = lay.carriageway_w();
-        let outer_q = w + lay.outer_sh + 3.0;
+/// What the trees and signs are placed by: the look, the road's layout and length, its exits
+/// and the palette.
+struct Site<'a> {
+    look: Look,
+    lay: &'a Layout,
+    len: f64,
+    exits: &'a [Exit],
+    palette: &'a Palette,
+}
+
+impl Site<'_> {
+    /// Trees in clusters along both outer verges (and in a wide median), sorted by `s`.
+    fn trees(&self, rng: &mut ChaCha8Rng) -> Vec<Tree> {
+        let lay = self.lay;
+        let outer_q = lay.carriageway_w() + lay.outer_sh + 3.0;
         let mut trees = Vec::new();
         let mut s = 0.0;
         let dens_salt: u32 = rng.random();
-        while s < len {
+        while s < self.len {
             s += rng.random_range(6.0..30.0);
             let density = crate::rng::value_noise(s / 300.0, 0.5, dens_salt);
             for side in 0..3 {
@@ -302,82 +300,134 @@ impl Scenery {
                     _ => lay.d_of_q(-lay.inner_sh - lay.median_w * 0.5),
                 };
                 if side == 0
-                    && exits
+                    && self
+                        .exits
                         .iter()
                         .any(|e| s > e.s0 - 20.0 && s < e.s0 + e.len + 60.0)
                 {
                     continue;
                 }
-                let kind = match look {
-                    Look::Us if rng.random_bool(0.35) => TreeKind::Conifer,
-                    Look::Us => TreeKind::Round,
-                    Look::Au if rng.random_bool(0.75) => TreeKind::Eucalypt,
-                    Look::Au => TreeKind::Round,
-                };
-                let height = match kind {
-                    TreeKind::Eucalypt => rng.random_range(9.0..20.0),
-                    TreeKind::Conifer => rng.random_range(7.0..16.0),
-                    TreeKind::Round => rng.random_range(5.0..13.0),
-                };
-                let crown_r = height * rng.random_range(0.2..0.35);
-                let colour = palette.crown[rng.random_range(0..3)];
-                trees.push(Tree {
-                    s: s + rng.random_range(-3.0..3.0),
-                    d,
-                    height,
-                    crown_r,
-                    kind,
-                    colour: jitter(rng, colour, 0.1),
-                    salt: rng.random(),
-                });
+                trees.push(self.tree(rng, s, d));
             }
         }
         trees.sort_by(|a, b| a.s.total_cmp(&b.s));
-        // Signs.
+        trees
+    }
+
+    /// A tree of the look near `(s, d)`: its kind, size, colour and outline drawn.
+    fn tree(&self, rng: &mut ChaCha8Rng, s: f64, d: f64) -> Tree {
+        let kind = match self.look {
+            Look::Us if rng.random_bool(0.35) => TreeKind::Conifer,
+            Look::Us => TreeKind::Round,
+            Look::Au if rng.random_bool(0.75) => TreeKind::Eucalypt,
+            Look::Au => TreeKind::Round,
+        };
+        let height = match kind {
+            TreeKind::Eucalypt => rng.random_range(9.0..20.0),
+            TreeKind::Conifer => rng.random_range(7.0..16.0),
+            TreeKind::Round => rng.random_range(5.0..13.0),
+        };
+        let crown_r = height * rng.random_range(0.2..0.35);
+        let colour = self.palette.crown[rng.random_range(0..3)];
+        Tree {
+            s: s + rng.random_range(-3.0..3.0),
+            d,
+            height,
+            crown_r,
+            kind,
+            colour: jitter(rng, colour, 0.1),
+            salt: rng.random(),
+        }
+    }
+
+    /// The exits' guide signs, then speed-limit and distance signs along the verge (with
+    /// backs of signs on the oncoming side), sorted by `s`.
+    fn signs(&self, rng: &mut ChaCha8Rng) -> Vec<Sign> {
+        let (lay, look, palette) = (self.lay, self.look, self.palette);
+        let w = lay.carriageway_w();
         let mut signs = Vec::new();
         let sign_q = w + lay.outer_sh + 1.8;
-        for e in &exits {
+        for e in self.exits {
             let num = rng.random_range(2..199);
             signs.push(guide_sign(
                 e.s0 - 400.0,
                 lay.d_of_q(sign_q),
                 &[&format!("EXIT {num}"), exit_name(look, rng)],
-                &palette,
+                palette,
             ));
             signs.push(guide_sign(
                 e.s0 + 200.0,
                 lay.d_of_q(w + lay.outer_sh + 8.0),
                 &["EXIT"],
-                &palette,
+                palette,
             ));
         }
         let mut s = rng.random_range(200.0..900.0);
-        while s < len {
-            if !exits.iter().any(|e| (s - e.s0).abs() < 600.0) {
-                let d = lay.d_of_q(sign_q);
-                match (look, rng.random_range(0..3)) {
-                    (Look::Us, 0 | 1) => {
-                        let lim = ["55", "65", "70"][rng.random_range(0..3)];
-                        signs.push(speed_sign_us(s, d, lim));
-                    }
-                    (Look::Au, 0 | 1) => {
-                        let lim = ["100", "110"][rng.random_range(0..2)];
-                        signs.push(speed_sign_au(s, d, lim));
-                    }
-                    _ => {
-                        let t = distance_text(look, rng);
-                        signs.push(guide_sign(s, d, &[&t.0, &t.1], &palette));
-                    }
-                }
-                // The back of a sign on the oncoming side.
-                if rng.random_bool(0.5) {
-                    let d = lay.d_of_oncoming_q(sign_q);
-                    signs.push(back_sign(s + rng.random_range(-80.0..80.0), d));
-                }
+        while s < self.len {
+            if !self.exits.iter().any(|e| (s - e.s0).abs() < 600.0) {
+                self.roadside_sign(rng, s, sign_q, &mut signs);
             }
             s += rng.random_range(400.0..1200.0);
         }
         signs.sort_by(|a, b| a.s.total_cmp(&b.s));
+        signs
+    }
+
+    /// The sign at `s` on the verge (`sign_q`): a speed limit or a distance sign, and half
+    /// the time the back of one on the oncoming side.
+    fn roadside_sign(&self, rng: &mut ChaCha8Rng, s: f64, sign_q: f64, signs: &mut Vec<Sign>) {
+        let (lay, look) = (self.lay, self.look);
+        let d = lay.d_of_q(sign_q);
+        match (look, rng.random_range(0..3)) {
+            (Look::Us, 0 | 1) => {
+                let lim = ["55", "65", "70"][rng.random_range(0..3)];
+                signs.push(speed_sign_us(s, d, lim));
+            }
+            (Look::Au, 0 | 1) => {
+                let lim = ["100", "110"][rng.random_range(0..2)];
+                signs.push(speed_sign_au(s, d, lim));
+            }
+            _ => {
+                let t = distance_text(look, rng);
+                signs.push(guide_sign(s, d, &[&t.0, &t.1], self.palette));
+            }
+        }
+        // The back of a sign on the oncoming side.
+        if rng.random_bool(0.5) {
+            let d = lay.d_of_oncoming_q(sign_q);
+            signs.push(back_sign(s + rng.random_range(-80.0..80.0), d));
+        }
+    }
+}
+
+const KEY_SPACING_M: f64 = 1200.0;
+
+impl Scenery {
+    /// Generates the scenery of `road`.
+    pub fn generate(rng: &mut ChaCha8Rng, look: Look, road: &Road) -> Scenery {
+        let palette = Palette::new(look, rng);
+        let len = road.length();
+        let lay = &road.layout;
+        let nkeys = (len / KEY_SPACING_M).ceil() as usize + 2;
+        let keys = (0..nkeys)
+            .map(|i| (i as f64 * KEY_SPACING_M, Weather::random(rng)))
+            .collect();
+        let mut tones = Vec::new();
+        let mut s = 0.0;
+        while s < len {
+            tones.push((s, rng.random_range(0.86..1.14)));
+            s += rng.random_range(300.0..1500.0);
+        }
+        let (exits, overpasses) = exits_and_overpasses(rng, len);
+        let site = Site {
+            look,
+            lay,
+            len,
+            exits: &exits,
+            palette: &palette,
+        };
+        let trees = site.trees(rng);
+        let signs = site.signs(rng);
         Scenery {
             palette,
             keys,

@@ -1,0 +1,295 @@
+//! Output to a packed `.steer` file ([`synth_to_steer`]): only what the model sees is rendered.
+
+use std::path::Path;
+
+use rayon::prelude::*;
+use steerlab_data::sidecars::{
+    ConditionsCsv, RecoveryRow, conditions_sidecar, recovery_sidecar, remove_recovery_csv,
+    write_recovery_csv,
+};
+use steerlab_data::{DatasetMeta, FrameRecord, PreprocessConfig, SplitOptions, SteerWriter};
+
+use super::CHUNK;
+use crate::driver::{FrameState, VehicleSnap};
+use crate::recovery;
+use crate::render::{self, Camera, Scene, View};
+use crate::rng::Stream;
+use crate::sim::{Sim, SynthSummary};
+use crate::{Domain, SimConfig, SimError};
+
+/// How the `.steer` path renders a frame: the native rows below the crop at
+/// `steer_supersample` × the prepared size, box-averaged to the prepared size.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PreparedView {
+    view: View,
+    ss: usize,
+    w: usize,
+    h: usize,
+}
+
+impl PreparedView {
+    pub fn new(cfg: &SimConfig, cam: &Camera, preprocess: &PreprocessConfig) -> Self {
+        let ss = cfg.steer_supersample as usize;
+        let (w, h) = (preprocess.width as usize, preprocess.height as usize);
+        let crop = preprocess.crop_for_height(cfg.height) as f64;
+        Self {
+            view: View::below(cam, crop, w * ss, h * ss),
+            ss,
+            w,
+            h,
+        }
+    }
+
+    /// The prepared frame as interleaved RGB and as planar YUV.
+    pub fn render(
+        &self,
+        scene: &Scene,
+        st: &FrameState,
+        vehicles: &[VehicleSnap],
+    ) -> (Vec<u8>, Vec<u8>) {
+        let rgb = render::render(scene, st, vehicles, &self.view);
+        let small = box_downsample(&rgb, self.w * self.ss, self.h * self.ss, self.ss);
+        let mut yuv = vec![0u8; small.len()];
+        steerlab_data::color::rgb_interleaved_to_yuv_planar(&small, &mut yuv);
+        (small, yuv)
+    }
+}
+
+/// [`synth_to_steer`] with the defaults: `frames` frames of `domain` from `seed` (every other
+/// [`SimConfig`] field at its default), the default preprocessing (crop 400 of 1200 rows,
+/// 200×66, YUV) and time-block splits, no progress callback. The quickest way to a simulated
+/// dataset in a test, a benchmark or an example.
+pub fn synth_steer(
+    domain: Domain,
+    seed: u64,
+    frames: usize,
+    out: &Path,
+) -> Result<SynthSummary, SimError> {
+    synth_config_steer(
+        &SimConfig {
+            domain,
+            seed,
+            frames,
+            ..SimConfig::default()
+        },
+        out,
+    )
+}
+
+/// [`synth_to_steer`] of `cfg` (e.g. with road conditions) with the default preprocessing and
+/// time-block splits, no progress callback: [`synth_steer`] for any configuration.
+pub fn synth_config_steer(cfg: &SimConfig, out: &Path) -> Result<SynthSummary, SimError> {
+    synth_to_steer(
+        cfg,
+        out,
+        &PreprocessConfig::default(),
+        &SplitOptions::default(),
+        &|_| {},
+    )
+}
+
+/// Writes a packed `.steer` file directly (no JPEGs): each frame is rendered only below the
+/// crop at `steer_supersample` × the prepared size, box-averaged, converted to YUV and stored
+/// with its labels and lanes mapped to the prepared grid ([`PreprocessConfig::map_point`]).
+/// `split` assigns train / val / test by time blocks. `progress(frames_done)` is called after
+/// each chunk. Each frame's conditions go to the sidecar [`conditions_sidecar`] (and, when any
+/// is on, the run's label to the header's `source`).
+pub fn synth_to_steer(
+    cfg: &SimConfig,
+    out: &Path,
+    preprocess: &PreprocessConfig,
+    split: &SplitOptions,
+    progress: &(dyn Fn(usize) + Sync),
+) -> Result<SynthSummary, SimError> {
+    preprocess.validate()?;
+    split.validate()?;
+    let sim = Sim::new(cfg)?;
+    let mut writer = SteerWriter::create(out, steer_meta(cfg, preprocess, split))?;
+    let frames = SteerFrames {
+        cfg,
+        sim: &sim,
+        preprocess,
+        view: PreparedView::new(cfg, &sim.cam, preprocess),
+        views: recovery_draws(cfg),
+    };
+    let mut recovery_rows = Vec::new();
+    let mut written = 0usize;
+    let mut done = 0;
+    while done < cfg.frames {
+        let end = (done + CHUNK * 2).min(cfg.frames);
+        let items: Vec<Vec<(Vec<u8>, FrameRecord)>> = (done..end)
+            .into_par_iter()
+            .map(|i| frames.render(i))
+            .collect();
+        for (k, frame) in items.iter().enumerate() {
+            for (j, (img, rec)) in frame.iter().enumerate() {
+                writer.push(img, rec)?;
+                if j > 0 {
+                    let (dd, dpsi) = frames.views[done + k].expect("a drawn view");
+                    recovery_rows.push(RecoveryRow {
+                        frame: written,
+                        origin: written - 1,
+                        offset_m: dd,
+                        yaw_rad: dpsi,
+                        steering_deg: rec.steering_deg,
+                    });
+                }
+                written += 1;
+            }
+        }
+        done = end;
+        progress(done);
+    }
+    writer.finish()?;
+    write_sidecars(cfg, out, written, &recovery_rows)?;
+    let mut summary = sim.summary();
+    summary.recovery_views = recovery_rows.len();
+    tracing::info!(frames = summary.frames, recovery_views = summary.recovery_views, out = %out.display(), "wrote simulator .steer");
+    Ok(summary)
+}
+
+/// The header of the `.steer` file of the run `cfg`: the preprocessing, the splits and a
+/// description naming the run (its look, shared world and conditions only when asked for).
+fn steer_meta(cfg: &SimConfig, preprocess: &PreprocessConfig, split: &SplitOptions) -> DatasetMeta {
+    let mut desc = format!(
+        "steerlab-sim {} seed {} frames {} fps {} {}x{}",
+        cfg.domain, cfg.seed, cfg.frames, cfg.fps, cfg.width, cfg.height
+    );
+    // The look and a shared world only when asked for (a domain's description is as it was).
+    if let Some(look) = cfg.look {
+        desc.push_str(&format!(" look {look}"));
+    }
+    if cfg.shared_world {
+        desc.push_str(" shared-world");
+    }
+    if !cfg.conditions.is_clean() {
+        desc.push_str(&format!(" conditions {}", cfg.conditions.label()));
+    }
+    let mut meta = DatasetMeta::yuv(preprocess.clone(), desc);
+    meta.source_frame_size = Some([cfg.width, cfg.height]);
+    meta.has_lanes = true;
+    meta.split = split.clone();
+    meta
+}
+
+/// What renders the `.steer` frames of a run: the simulated run, the prepared view and each
+/// recorded frame's recovery view (if drawn).
+struct SteerFrames<'a> {
+    cfg: &'a SimConfig,
+    sim: &'a Sim,
+    preprocess: &'a PreprocessConfig,
+    view: PreparedView,
+    views: Vec<Option<(f64, f64)>>,
+}
+
+impl SteerFrames<'_> {
+    /// Recorded frame `i` and, when one is drawn for it, its recovery view: each as the
+    /// prepared YUV image and its record (lanes mapped to the prepared grid).
+    fn render(&self, i: usize) -> Vec<(Vec<u8>, FrameRecord)> {
+        let (cfg, sim, preprocess) = (self.cfg, self.sim, self.preprocess);
+        let st = &sim.traj.frames[i];
+        let shifted =
+            self.views[i].map(|(dd, dpsi)| recovery::view(&sim.road, st, dd, dpsi, &cfg.recovery));
+        std::iter::once(st)
+            .chain(shifted.as_ref())
+            .map(|st| {
+                let vehicles = &sim.traj.vehicles[st.vehicles.clone()];
+                let (_, yuv) = self.view.render(&sim.scene(), st, vehicles);
+                let lanes =
+                    render::frame_lanes(&sim.scene(), st, cfg.lanes_max_dist_m).map(|[x, y]| {
+                        let (px, py) = preprocess.map_point(cfg.width, cfg.height, x, y);
+                        [px, py]
+                    });
+                let rec = FrameRecord {
+                    steering_deg: st.steering_deg as f32,
+                    timestamp_s: st.t,
+                    sequence_id: 0,
+                    speed_mps: Some(st.speed_mps as f32),
+                    lanes: Some(lanes),
+                };
+                (yuv, rec)
+            })
+            .collect()
+    }
+}
+
+/// Writes the sidecars of `out`: the conditions of each of its `written` frames and, when the
+/// run has recovery views, their list (else a stale list is removed).
+fn write_sidecars(
+    cfg: &SimConfig,
+    out: &Path,
+    written: usize,
+    recovery_rows: &[RecoveryRow],
+) -> Result<(), SimError> {
+    let mut conds = ConditionsCsv::create(&conditions_sidecar(out))?;
+    for i in 0..written {
+        conds.row(&i.to_string(), &cfg.conditions)?;
+    }
+    conds.commit()?;
+    let side = recovery_sidecar(out);
+    if cfg.recovery.is_off() {
+        remove_recovery_csv(&side)?;
+    } else {
+        write_recovery_csv(&side, recovery_rows)?;
+    }
+    Ok(())
+}
+
+/// Per recorded frame of `cfg`, its recovery view's (shift m, rotation rad), or `None`: drawn
+/// in frame order from the run's recovery stream (no other stream is touched).
+fn recovery_draws(cfg: &SimConfig) -> Vec<Option<(f64, f64)>> {
+    use rand::RngExt;
+    let r = &cfg.recovery;
+    if r.is_off() {
+        return vec![None; cfg.frames];
+    }
+    let mut rng = cfg.rng(Stream::Recovery);
+    (0..cfg.frames)
+        .map(|_| {
+            let take = rng.random::<f64>() < r.share;
+            let dd = (2.0 * rng.random::<f64>() - 1.0) * r.max_offset_m;
+            let dpsi = ((2.0 * rng.random::<f64>() - 1.0) * r.max_yaw_deg).to_radians();
+            take.then_some((dd, dpsi))
+        })
+        .collect()
+}
+
+/// Averages each `k × k` block of an interleaved RGB image `w × h` (multiples of `k`).
+fn box_downsample(rgb: &[u8], w: usize, h: usize, k: usize) -> Vec<u8> {
+    if k == 1 {
+        return rgb.to_vec();
+    }
+    let (ow, oh) = (w / k, h / k);
+    let mut out = vec![0u8; ow * oh * 3];
+    let n = (k * k) as u32;
+    for oy in 0..oh {
+        for ox in 0..ow {
+            let mut acc = [0u32; 3];
+            for dy in 0..k {
+                let row = (oy * k + dy) * w * 3;
+                for dx in 0..k {
+                    let p = row + (ox * k + dx) * 3;
+                    acc[0] += rgb[p] as u32;
+                    acc[1] += rgb[p + 1] as u32;
+                    acc[2] += rgb[p + 2] as u32;
+                }
+            }
+            let o = (oy * ow + ox) * 3;
+            for c in 0..3 {
+                out[o + c] = ((acc[c] + n / 2) / n) as u8;
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn box_downsample_averages() {
+        let rgb = [0u8, 0, 0, 10, 10, 10, 20, 20, 20, 30, 30, 30];
+        assert_eq!(box_downsample(&rgb, 2, 2, 2), vec![15, 15, 15]);
+    }
+}
