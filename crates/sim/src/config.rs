@@ -59,9 +59,9 @@ pub struct SimConfig {
     /// `sim_config.json` when all off.
     #[serde(skip_serializing_if = "Conditions::is_clean")]
     pub conditions: Conditions,
-    /// Recovery views ([`recovery`]): extra frames seen from shifted and rotated poses,
-    /// labelled with the steering back to the lane centre; off by default (and then omitted
-    /// from `sim_config.json`). Written to `.steer` output only.
+    /// Recovery views ([`recovery`](crate::recovery)): extra frames seen from shifted and
+    /// rotated poses, labelled with the steering back to the lane centre; off by default (and
+    /// then omitted from `sim_config.json`). Written to `.steer` output only.
     #[serde(skip_serializing_if = "RecoveryViews::is_off")]
     pub recovery: RecoveryViews,
 }

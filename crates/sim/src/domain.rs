@@ -53,8 +53,9 @@ impl fmt::Display for Domain {
 }
 
 impl Domain {
-    /// The look a domain has unless [`SimConfig::look`] says otherwise: right-hand traffic
-    /// looks U.S., left-hand traffic Australian (what `--domain` has always meant).
+    /// The look a domain has unless [`SimConfig::look`](crate::SimConfig::look) says
+    /// otherwise: right-hand traffic looks U.S., left-hand traffic Australian (what `--domain`
+    /// has always meant).
     pub fn default_look(self) -> Look {
         match self {
             Domain::RightHand => Look::Us,

@@ -184,7 +184,8 @@ pub fn render_frame_rgb(
 
 /// The steering angle of every frame of the run `cfg`, degrees, positive = turning left:
 /// the driver is simulated, nothing is rendered (a 7,800-frame run takes milliseconds).
-/// The same values [`synth_to_folder`] and [`synth_to_steer`] label their frames with.
+/// The same values [`synth_to_folder`](crate::synth_to_folder) and
+/// [`synth_to_steer`](crate::synth_to_steer) label their frames with.
 pub fn steering_deg(cfg: &SimConfig) -> Result<Vec<f32>, SimError> {
     let sim = Sim::new(cfg)?;
     Ok(sim

@@ -328,7 +328,7 @@ impl<'f, 'a> GroundRow<'f, 'a> {
     }
 
     /// The light factor at ground point `(d, s)`: through the tree shadows and the
-    /// `shadows` condition's, where any touches it, else [`GroundRow::unshadowed`].
+    /// `shadows` condition's, where any touches it, else the unshadowed factor.
     #[inline(always)]
     fn light_at(&self, d: f64, s: f64) -> Rgb {
         let (ctx, gp, weather) = (&self.ctx, &self.gp, &self.frame.weather);
