@@ -13,17 +13,21 @@ pub mod histogram;
 pub mod lanes;
 pub mod mirror;
 pub mod prepare;
+mod prepare_summary;
 pub mod preprocess;
 pub mod readers;
 pub mod resample;
 pub mod select;
 pub mod split;
 pub mod steer;
+mod summary;
 #[cfg(any(test, feature = "test-util"))]
 pub mod test_util;
 
 pub use error::{DataError, Result};
 pub use lanes::FrameLanes;
+pub use prepare_summary::PrepareSummary;
 pub use preprocess::{PreprocessConfig, Preprocessor};
 pub use split::{Split, SplitOptions};
 pub use steer::{DatasetMeta, Frame, FrameRecord, SteerDataset, SteerWriter};
+pub use summary::DatasetSummary;

@@ -309,6 +309,10 @@ pub fn evaluate(
     Ok(report)
 }
 
+pub use crate::eval_preprocessing::{
+    PreprocessingError, check_frame_size, check_preprocessing, run_preprocessing,
+};
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -35,6 +35,7 @@ pub mod checkpoint;
 pub mod data;
 pub mod error;
 pub mod eval;
+mod eval_preprocessing;
 pub mod memory;
 pub mod model;
 pub mod optim;

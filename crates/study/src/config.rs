@@ -37,6 +37,24 @@ impl Suite {
     }
 }
 
+impl std::str::FromStr for Suite {
+    type Err = ConfigError;
+
+    /// `paper`, `full` or `shift`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(Suite::Paper),
+            "full" => Ok(Suite::Full),
+            "shift" => Ok(Suite::Shift),
+            _ => Err(ConfigError {
+                key: "suite".into(),
+                value: format!("{s:?}"),
+                reason: "expected paper, full or shift".into(),
+            }),
+        }
+    }
+}
+
 /// What the command line overrides in an experiment's configuration (each `None`: the
 /// configuration's own).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -1219,6 +1237,18 @@ mod tests {
             let back = ExperimentConfig::parse(&c.to_toml(), Path::new("x.toml")).unwrap();
             assert_eq!(back, c);
         }
+    }
+
+    #[test]
+    fn suite_names_parse() {
+        assert_eq!("paper".parse::<Suite>().unwrap(), Suite::Paper);
+        assert_eq!("full".parse::<Suite>().unwrap(), Suite::Full);
+        assert_eq!("shift".parse::<Suite>().unwrap(), Suite::Shift);
+        let e = "all".parse::<Suite>().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "`suite` = \"all\": expected paper, full or shift"
+        );
     }
 
     #[test]

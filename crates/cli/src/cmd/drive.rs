@@ -90,7 +90,7 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     let ckpt = a.checkpoint.path(&a.model);
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
         .with_context(|| format!("loading {}", ckpt.display()))?;
-    let pre = super::predict::run_preprocessing(&a.model)?;
+    let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
     let spec = DriveSpec {
         sim: a.world.apply(SimConfig {
             seed: a.route_seed,

@@ -44,7 +44,7 @@ pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
         .with_context(|| format!("loading {}", ckpt.display()))?;
     let data =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
-    check_preprocessing(&a.model, &data)?;
+    steerlab_nn::eval::check_preprocessing(&a.model, &data)?;
     let report = steerlab_nn::eval::evaluate(&model, &data, a.split, a.batch)
         .with_context(|| format!("evaluating {} on {}", a.model.display(), a.data.display()))?;
     let out = a.out.unwrap_or_else(|| a.model.join("eval.json"));
@@ -84,35 +84,6 @@ pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
             f(report.bias_deg)
         );
         println!("wrote {} and {}", out.display(), preds.display());
-    }
-    Ok(())
-}
-
-/// Refuses data prepared differently from the run's training data (crop, size, filter, colour
-/// space): the model would see other pixels than it learned from.
-pub fn check_preprocessing(run: &std::path::Path, data: &SteerDataset) -> Result<()> {
-    let cfg = steerlab_nn::train::RunConfig::read(run)
-        .with_context(|| format!("reading {}", run.display()))?;
-    let Ok(train) = SteerDataset::open_unverified(&cfg.data.path) else {
-        tracing::warn!(
-            path = %cfg.data.path.display(),
-            "the run's training data is not readable; preprocessing not compared"
-        );
-        return Ok(());
-    };
-    let (a, b) = (train.meta(), data.meta());
-    if a.preprocessing != b.preprocessing || a.color_space != b.color_space {
-        anyhow::bail!(
-            "{} was prepared with {:?} ({}), but the model {} was trained on {} prepared with {:?} ({}); \
-             prepare the data with the same --crop-top and size",
-            data.path().display(),
-            b.preprocessing,
-            b.color_space,
-            run.display(),
-            cfg.data.path.display(),
-            a.preprocessing,
-            a.color_space
-        );
     }
     Ok(())
 }

@@ -7,10 +7,12 @@ use std::path::PathBuf;
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum, ValueHint};
 use steerlab_experiment::Event;
-use steerlab_study::ExperimentConfig;
+use steerlab_nn::PrecisionChoice;
+use steerlab_study::{ExperimentConfig, Suite};
 
+use super::choice::{Names, one_of};
 use super::device::{device_line, device_name, parse_device};
-use super::train::{Progress, STOP, install_ctrl_c};
+use super::train::{PRECISIONS, Progress, STOP, install_ctrl_c};
 use crate::progress::Ui;
 
 /// Arguments of `steerlab experiment`.
@@ -39,8 +41,8 @@ pub struct ExperimentArgs {
     device: Option<String>,
     /// Arithmetic of the training steps (overrides the config's `precision`); evaluation is
     /// always fp32.
-    #[arg(long, value_enum, env = "STEERLAB_PRECISION")]
-    precision: Option<crate::cmd::train::PrecisionArg>,
+    #[arg(long, value_parser = one_of::<PrecisionChoice>(PRECISIONS), env = "STEERLAB_PRECISION")]
+    precision: Option<PrecisionChoice>,
     /// Training seeds (overrides the config's `seeds`): a comma list `1,2,3` or a range `1..=5`.
     #[arg(long, value_parser = parse_seeds)]
     seeds: Option<Seeds>,
@@ -55,7 +57,7 @@ pub struct ExperimentArgs {
     /// worlds of driving side × look; on a finished folder it reuses the trained models);
     /// `paper` runs none (the paper's four strategies only). Default: the config's
     /// `[adapt]`, `[budget]` and `[ablation]`.
-    #[arg(long, value_enum)]
+    #[arg(long, value_parser = one_of::<Suite>(SUITES))]
     suite: Option<Suite>,
     /// Jobs run at once on this machine (default: cores ÷ threads_per_job); 1 runs them in
     /// this process, one after another.
@@ -103,26 +105,18 @@ enum JobCommand {
     },
 }
 
-/// `--suite` ([`steerlab_study::Suite`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
-enum Suite {
-    /// The paper's four strategies only.
-    Paper,
-    /// Every baseline for both architectures, the whole budget curve and the ablation.
-    Full,
-    /// The study as configured, plus the side × look ablation.
-    Shift,
-}
-
-impl From<Suite> for steerlab_study::Suite {
-    fn from(s: Suite) -> Self {
-        match s {
-            Suite::Paper => Self::Paper,
-            Suite::Full => Self::Full,
-            Suite::Shift => Self::Shift,
-        }
-    }
-}
+/// `--suite` ([`Suite`]).
+const SUITES: &Names = &[
+    ("paper", "The paper's four strategies only"),
+    (
+        "full",
+        "Every baseline for both architectures, the whole budget curve and the ablation",
+    ),
+    (
+        "shift",
+        "The study as configured, plus the side × look ablation",
+    ),
+];
 
 /// A `--budget` list.
 #[derive(Debug, Clone)]
@@ -146,35 +140,10 @@ fn parse_seeds(s: &str) -> Result<Seeds, String> {
 
 /// Runs `steerlab experiment`.
 pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
-    match a.job {
-        Some(JobCommand::Status { dir }) => {
-            print!("{}", steerlab_experiment::status(&dir)?);
-            return Ok(());
-        }
-        Some(JobCommand::RunJob { dir, id, device }) => {
-            install_ctrl_c();
-            let device = parse_device(device.as_deref())?;
-            let mut display = Display::new(ui);
-            steerlab_experiment::run_job(&dir, &id, device, &STOP, &mut |e| display.event(e))?;
-            return Ok(());
-        }
-        None => {}
+    if let Some(job) = a.job {
+        return job_command(job, ui);
     }
-    let base = match (&a.config, a.quick, a.paper) {
-        (Some(p), false, false) => ExperimentConfig::read(p)?,
-        (Some(_), _, _) => bail!("give either a CONFIG.toml or --quick/--paper, not both"),
-        (None, true, _) => ExperimentConfig::quick(),
-        (None, _, true) => ExperimentConfig::paper(),
-        (None, false, false) => ExperimentConfig::default(),
-    };
-    let cfg = base
-        .with_overrides(&steerlab_study::Overrides {
-            precision: a.precision.map(Into::into),
-            seeds: a.seeds.map(|s| s.0),
-            suite: a.suite.map(Into::into),
-            budget: a.budget.map(|b| b.0),
-        })
-        .map_err(|e| anyhow::anyhow!("invalid option: {e}"))?;
+    let cfg = config(&a)?;
     if a.print_config {
         print!("{}", cfg.to_toml());
         return Ok(());
@@ -184,7 +153,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         print!("{}", steerlab_experiment::dry_run(&cfg, device)?);
         return Ok(());
     }
-    let Some(out) = a.out else {
+    let Some(out) = a.out.clone() else {
         bail!("--out DIR is required");
     };
     if ui.verbose() {
@@ -196,27 +165,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     }
     install_ctrl_c();
     let t = std::time::Instant::now();
-    let mut display = Display::new(ui);
-    let launch = match a.launcher {
-        Launcher::Slurm => steerlab_experiment::Launch::Slurm {
-            extra: a.sbatch_arg,
-        },
-        Launcher::Local => steerlab_experiment::Launch::Local {
-            jobs: a.jobs.map(usize::from),
-        },
-    };
-    let device_arg = a.device.clone().unwrap_or_else(|| device_name(device));
-    let exe = std::env::current_exe()?;
-    let results = steerlab_experiment::launch(
-        &cfg,
-        &out,
-        device,
-        &device_arg,
-        &exe,
-        &STOP,
-        launch,
-        &mut |e| display.event(e),
-    )?;
+    let results = launch(a, &cfg, &out, device, ui)?;
     if ui.verbose() {
         println!("{}", steerlab_report::table::markdown(&results.rows));
         println!(
@@ -231,6 +180,70 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         println!("report: {}", out.join("report/index.html").display());
     }
     Ok(())
+}
+
+/// `experiment status` and `experiment run-job`.
+fn job_command(job: JobCommand, ui: &Ui) -> Result<()> {
+    match job {
+        JobCommand::Status { dir } => print!("{}", steerlab_experiment::status(&dir)?),
+        JobCommand::RunJob { dir, id, device } => {
+            install_ctrl_c();
+            let device = parse_device(device.as_deref())?;
+            let mut display = Display::new(ui);
+            steerlab_experiment::run_job(&dir, &id, device, &STOP, &mut |e| display.event(e))?;
+        }
+    }
+    Ok(())
+}
+
+/// The configuration: CONFIG.toml, `--quick`, `--paper` or the default, with the flags that
+/// override it.
+fn config(a: &ExperimentArgs) -> Result<ExperimentConfig> {
+    let base = match (&a.config, a.quick, a.paper) {
+        (Some(p), false, false) => ExperimentConfig::read(p)?,
+        (Some(_), _, _) => bail!("give either a CONFIG.toml or --quick/--paper, not both"),
+        (None, true, _) => ExperimentConfig::quick(),
+        (None, _, true) => ExperimentConfig::paper(),
+        (None, false, false) => ExperimentConfig::default(),
+    };
+    base.with_overrides(&steerlab_study::Overrides {
+        precision: a.precision,
+        seeds: a.seeds.as_ref().map(|s| s.0.clone()),
+        suite: a.suite,
+        budget: a.budget.as_ref().map(|b| b.0.clone()),
+    })
+    .map_err(|e| anyhow::anyhow!("invalid option: {e}"))
+}
+
+/// Runs the study's jobs where `--launcher` says, showing their progress.
+fn launch(
+    a: ExperimentArgs,
+    cfg: &ExperimentConfig,
+    out: &std::path::Path,
+    device: tch::Device,
+    ui: &Ui,
+) -> Result<steerlab_study::Results> {
+    let mut display = Display::new(ui);
+    let launch = match a.launcher {
+        Launcher::Slurm => steerlab_experiment::Launch::Slurm {
+            extra: a.sbatch_arg,
+        },
+        Launcher::Local => steerlab_experiment::Launch::Local {
+            jobs: a.jobs.map(usize::from),
+        },
+    };
+    let device_arg = a.device.unwrap_or_else(|| device_name(device));
+    let exe = std::env::current_exe()?;
+    Ok(steerlab_experiment::launch(
+        cfg,
+        out,
+        device,
+        &device_arg,
+        &exe,
+        &STOP,
+        launch,
+        &mut |e| display.event(e),
+    )?)
 }
 
 /// Experiment events as progress bars and lines on stderr.

@@ -3,13 +3,12 @@
 //! heat map, the predicted and the recorded steering wheel, a caption and the time, encoded
 //! as H.264 by ffmpeg ([`steerlab_experiment::movie::dataset_movie`]).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 use steerlab_experiment::movie;
-use steerlab_nn::model::{INPUT_HEIGHT, INPUT_WIDTH};
 use steerlab_nn::saliency::{Method, SaliencyConfig};
 use steerlab_report::movie::{self as report_movie, VideoWriter};
 
@@ -96,8 +95,8 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
     }
     let ds =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
-    check_size(&a.model, &ds)?;
-    super::eval::check_preprocessing(&a.model, &ds)?;
+    steerlab_nn::eval::check_frame_size(&a.model, &ds)?;
+    steerlab_nn::eval::check_preprocessing(&a.model, &ds)?;
     let device = parse_device(a.device.as_deref())?;
     let ckpt = a.checkpoint.path(&a.model);
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
@@ -151,28 +150,6 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
         a.split.name(),
         fmt_fps(fps)
     );
-    Ok(())
-}
-
-/// The dataset's frames must be the size the model takes and the run was trained on.
-fn check_size(run: &Path, ds: &SteerDataset) -> Result<()> {
-    let pre = super::predict::run_preprocessing(run)?;
-    let m = ds.meta();
-    let (w, h) = (m.width, m.height);
-    let model = (INPUT_WIDTH as u32, INPUT_HEIGHT as u32);
-    if (w, h) != (pre.width, pre.height) || (w, h) != model {
-        let trained_on = steerlab_nn::train::RunConfig::read(run)
-            .map(|c| format!(" (its training data {})", c.data.path.display()))
-            .unwrap_or_default();
-        bail!(
-            "{} has {w}×{h} frames, but the model {} takes {}×{} frames{trained_on}; \
-             prepare the data with the run's preprocessing (steerlab prepare)",
-            ds.path().display(),
-            run.display(),
-            pre.width,
-            pre.height,
-        );
-    }
     Ok(())
 }
 

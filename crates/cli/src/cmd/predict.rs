@@ -4,9 +4,6 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
-use std::path::Path;
-
-use steerlab_data::{PreprocessConfig, SteerDataset};
 
 use super::device::parse_device;
 use super::export::CheckpointArg;
@@ -42,7 +39,7 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
     let ckpt = a.checkpoint.path(&a.model);
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
         .with_context(|| format!("loading {}", ckpt.display()))?;
-    let pre = run_preprocessing(&a.model)?;
+    let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
     let mut out = String::new();
     for (path, yuv) in a.images.iter().zip(steerlab_data::preprocess::load_frames(
         &a.images, a.prepared, &pre,
@@ -65,14 +62,4 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
     use std::io::Write;
     std::io::stdout().write_all(out.as_bytes())?;
     Ok(())
-}
-
-/// The preprocessing of a run's training data (crop, size, filter), or the default when that
-/// file is gone.
-pub fn run_preprocessing(run_dir: &Path) -> Result<PreprocessConfig> {
-    let run = steerlab_nn::train::RunConfig::read(run_dir)
-        .with_context(|| format!("reading {}", run_dir.display()))?;
-    Ok(SteerDataset::open_unverified(&run.data.path)
-        .map(|d| d.meta().preprocessing.clone())
-        .unwrap_or_default())
 }

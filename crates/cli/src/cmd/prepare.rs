@@ -4,38 +4,30 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use clap::{Args, ValueEnum, ValueHint};
+use clap::{Args, ValueHint};
 
 use steerlab_data::prepare::{PrepareOptions, prepare};
 use steerlab_data::readers::{Camera, Format, ReaderOptions};
 use steerlab_data::select::SelectOptions;
 use steerlab_data::{DataError, PreprocessConfig, SplitOptions};
 
+use super::choice::{Names, one_of};
 use crate::progress::Ui;
 
-/// Input formats.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum FormatArg {
-    /// Generic CSV folder (labels.csv).
-    Csv,
-    /// SullyChen data.txt.
-    Sullychen,
-    /// Udacity driving_log.csv.
-    Udacity,
-    /// Video file plus steering log.
-    Video,
-    /// Folder of image frames without labels (with --unlabelled).
-    Frames,
-}
+/// `--format`.
+const FORMATS: &Names = &[
+    ("csv", "Generic CSV folder (labels.csv)"),
+    ("sullychen", "SullyChen data.txt"),
+    ("udacity", "Udacity driving_log.csv"),
+    ("video", "Video file plus steering log"),
+    (
+        "frames",
+        "Folder of image frames without labels (with --unlabelled)",
+    ),
+];
 
-/// Udacity cameras.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum CameraArg {
-    Center,
-    Left,
-    Right,
-    All,
-}
+/// `--camera`: the Udacity cameras.
+const CAMERAS: &Names = &[("center", ""), ("left", ""), ("right", ""), ("all", "")];
 
 /// Arguments of `steerlab prepare`.
 #[derive(Args, Debug)]
@@ -44,8 +36,8 @@ pub struct PrepareArgs {
     #[arg(long, value_hint = ValueHint::AnyPath)]
     input: PathBuf,
     /// Input format (default: detected from what the input holds).
-    #[arg(long, value_enum)]
-    format: Option<FormatArg>,
+    #[arg(long, value_parser = one_of::<Format>(FORMATS))]
+    format: Option<Format>,
     /// Rows cropped from the top of a 1200-row frame (scaled for other heights).
     #[arg(long, default_value_t = 400)]
     crop_top: u32,
@@ -80,8 +72,8 @@ pub struct PrepareArgs {
     #[arg(long, default_value_t = 15.0)]
     steering_ratio: f64,
     /// Udacity camera(s).
-    #[arg(long, value_enum, default_value = "center")]
-    camera: CameraArg,
+    #[arg(long, value_parser = one_of::<Camera>(CAMERAS), default_value = "center")]
+    camera: Camera,
     /// Udacity side-camera steering correction, normalised units.
     #[arg(long, default_value_t = 0.2)]
     side_correction: f64,
@@ -132,25 +124,14 @@ fn with_flag(e: DataError, a: &PrepareArgs) -> anyhow::Error {
     }
 }
 
-/// Runs `steerlab prepare`.
-pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
-    let opts = PrepareOptions {
-        format: a.format.map(|f| match f {
-            FormatArg::Csv => Format::Csv,
-            FormatArg::Sullychen => Format::SullyChen,
-            FormatArg::Udacity => Format::Udacity,
-            FormatArg::Video => Format::Video,
-            FormatArg::Frames => Format::Frames,
-        }),
+/// The library's options of these flags.
+fn options(a: &PrepareArgs) -> Result<PrepareOptions> {
+    Ok(PrepareOptions {
+        format: a.format,
         reader: ReaderOptions {
             norm_range_deg: a.norm_range_deg,
             steering_ratio: a.steering_ratio,
-            camera: match a.camera {
-                CameraArg::Center => Camera::Center,
-                CameraArg::Left => Camera::Left,
-                CameraArg::Right => Camera::Right,
-                CameraArg::All => Camera::All,
-            },
+            camera: a.camera,
             side_correction: a.side_correction,
             source_fps: a.source_fps,
             steering_log: a.steering_log.clone(),
@@ -170,11 +151,16 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
             ..SelectOptions::default()
         }),
         split: SplitOptions {
-            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| with_flag(e, &a))?,
+            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| with_flag(e, a))?,
             block_s: a.block_s,
         },
         unlabelled: a.unlabelled,
-    };
+    })
+}
+
+/// Runs `steerlab prepare`.
+pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
+    let opts = options(&a)?;
     let bar = ui.bar(0, "prepare");
     let t0 = Instant::now();
     let report = prepare(&a.input, &a.out, &opts, &|done, total| {
@@ -188,80 +174,12 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
     if !ui.verbose() {
         return Ok(());
     }
-    let n = report.header.count;
-    println!("source: {}", report.source);
-    println!(
-        "frames: {} read, {} after --time-ranges, {} after --fps, {} written ({}×{} → {}×{} YUV)",
-        report.read,
-        report.after_time_ranges,
-        report.after_fps,
-        n,
-        report.frame_size.0,
-        report.frame_size.1,
-        report.header.meta.width,
-        report.header.meta.height
-    );
-    if !report.header.meta.labelled {
-        println!("labels: none (unlabelled recording: steering is not recorded, stored as 0)");
-    }
-    if report.sequences.len() > 1 {
-        println!(
-            "sequences: {} (by sequence_id, or where the time goes back or jumps more than --session-gap-s {} s):",
-            report.sequences.len(),
-            a.session_gap_s
-        );
-        for s in report.sequences.iter().take(20) {
-            println!("  {s}");
-        }
-        if report.sequences.len() > 20 {
-            println!("  … and {} more", report.sequences.len() - 20);
-        }
-    }
-    let skipped: Vec<_> = report.skipped.iter().chain(&report.bad_images).collect();
-    if !skipped.is_empty() {
-        println!("skipped {} bad rows/frames:", skipped.len());
-        for s in skipped.iter().take(20) {
-            println!("  {}:{}: {}", s.path.display(), s.line, s.reason);
-        }
-        if skipped.len() > 20 {
-            println!("  … and {} more", skipped.len() - 20);
-        }
-    }
-    if let Some(sel) = &report.selection {
-        println!(
-            "selected {} of {} frames by steering variation (at most {} possible with --min-gap-s {}):",
-            sel.indices.len(),
-            sel.before.total(),
-            sel.max_possible,
-            a.min_gap_s
-        );
-        print!(
-            "{}",
-            steerlab_data::histogram::render_side_by_side(&sel.before, &sel.after, 24)?
-        );
-    }
-    let [tr, va, te] = report.split_counts;
-    println!(
-        "splits ({} s blocks): train {tr}, val {va}, test {te}",
-        a.block_s
-    );
-    for (name, c, f) in [
-        ("train", tr, opts.split.fractions[0]),
-        ("val", va, opts.split.fractions[1]),
-        ("test", te, opts.split.fractions[2]),
-    ] {
-        if c == 0 && f > 0.0 {
-            println!(
-                "warning: the {name} split is empty: the recording spans too few {} s blocks; use a smaller --block-s",
-                a.block_s
-            );
-        }
-    }
+    print!("{}", report.summary(&opts));
     println!(
         "wrote {} in {:.1} s ({:.0} frames/s)",
         a.out.display(),
         secs,
-        n as f64 / secs.max(1e-9)
+        report.header.count as f64 / secs.max(1e-9)
     );
     Ok(())
 }

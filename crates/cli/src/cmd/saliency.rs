@@ -7,7 +7,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_data::{Split, SteerDataset};
-use steerlab_lanes::LaneDetector;
+use steerlab_lanes::{LaneDetector, TrustPolicy};
+use steerlab_nn::SteeringModel;
 use steerlab_nn::saliency::{Baseline, Integration, Method, SaliencyConfig, sample_indices};
 
 use super::device::parse_device;
@@ -104,10 +105,32 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
         .with_context(|| format!("loading {}", ckpt.display()))?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let t = Instant::now();
-    if let Some(data) = &a.data {
+    let explain = Explain {
+        model: &model,
+        cfg: &cfg,
+        detector: &detector,
+    };
+    match &a.data {
+        Some(data) => explain.dataset(&a, data, &policy)?,
+        None => explain.images(&a)?,
+    }
+    println!("wrote {}", a.out.display());
+    Ok(())
+}
+
+/// What explains: the model, the saliency method and the lane detector.
+struct Explain<'a> {
+    model: &'a SteeringModel,
+    cfg: &'a SaliencyConfig,
+    detector: &'a LaneDetector,
+}
+
+impl Explain<'_> {
+    /// A seeded sample of a dataset's split: the analysis files, the mean map and a summary.
+    fn dataset(&self, a: &SaliencyArgs, data: &Path, policy: &TrustPolicy) -> Result<()> {
+        let t = Instant::now();
         let ds = SteerDataset::open(data).with_context(|| format!("reading {}", data.display()))?;
-        super::eval::check_preprocessing(&a.model, &ds)?;
+        steerlab_nn::eval::check_preprocessing(&a.model, &ds)?;
         let split = ds.indices(a.split);
         if split.is_empty() {
             bail!(
@@ -125,60 +148,66 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
                 a.samples
             );
         }
-        let lanes = SplitLanes::detect(&detector, &ds, a.split)?;
+        let lanes = SplitLanes::detect(self.detector, &ds, a.split)?;
         let att = attention::analyse(
-            &model, &a.model, &ds, a.split, &frames, a.samples, &cfg, &detector, &lanes, &policy,
+            self.model,
+            &a.model,
+            &ds,
+            a.split,
+            &frames,
+            a.samples,
+            self.cfg,
+            self.detector,
+            &lanes,
+            policy,
         )?;
         attention::write_files(&att, &a.out)?;
-        let png = a.out.join("mean_map.png");
-        heatmap_png(
-            &format!(
-                "{} · {} · mean of {} images",
-                run_name(&a.model),
-                cfg.method,
-                frames.len()
-            ),
-            &att.mean_map,
-            &att.mean_frame,
-            &png,
-        )?;
-        print_summary(&att.report, t.elapsed().as_secs_f64());
-        println!("wrote {}", a.out.display());
-        return Ok(());
-    }
-    // Given images.
-    let pre = super::predict::run_preprocessing(&a.model)?;
-    let frames = steerlab_data::preprocess::load_frames(&a.image, a.prepared, &pre)?;
-    let explained = attention::explain_images(
-        &model,
-        &a.model,
-        &a.image,
-        &frames,
-        (pre.width, pre.height),
-        &cfg,
-        &detector,
-        &a.out,
-    )?;
-    let fmt = |s: Option<steerlab_lanes::RegionShares>| {
-        s.map_or("—".into(), |s| {
-            format!("L {:.1} / C {:.1} / R {:.1} %", s.left, s.center, s.right)
-        })
-    };
-    for e in &explained {
-        println!(
-            "{}\tf(x) {:.3} deg{}\tshares {}\tROI {}",
-            e.image.display(),
-            e.f_x_deg,
-            match (e.f_baseline_deg, e.delta_deg) {
-                (Some(b), Some(d)) => format!("\tf(x') {b:.3}\tδ {d:.2e}"),
-                _ => String::new(),
-            },
-            fmt(e.shares),
-            fmt(e.shares_roi)
+        let title = format!(
+            "{} · {} · mean of {} images",
+            run_name(&a.model),
+            self.cfg.method,
+            frames.len()
         );
+        let png = a.out.join("mean_map.png");
+        heatmap_png(&title, &att.mean_map, &att.mean_frame, &png)?;
+        print_summary(&att.report, t.elapsed().as_secs_f64());
+        Ok(())
     }
-    println!("wrote {}", a.out.display());
-    Ok(())
+
+    /// The `--image` files: a map each, and a line each with the prediction and shares.
+    fn images(&self, a: &SaliencyArgs) -> Result<()> {
+        let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
+        let frames = steerlab_data::preprocess::load_frames(&a.image, a.prepared, &pre)?;
+        let explained = attention::explain_images(
+            self.model,
+            &a.model,
+            &a.image,
+            &frames,
+            (pre.width, pre.height),
+            self.cfg,
+            self.detector,
+            &a.out,
+        )?;
+        let fmt = |s: Option<steerlab_lanes::RegionShares>| {
+            s.map_or("—".into(), |s| {
+                format!("L {:.1} / C {:.1} / R {:.1} %", s.left, s.center, s.right)
+            })
+        };
+        for e in &explained {
+            println!(
+                "{}\tf(x) {:.3} deg{}\tshares {}\tROI {}",
+                e.image.display(),
+                e.f_x_deg,
+                match (e.f_baseline_deg, e.delta_deg) {
+                    (Some(b), Some(d)) => format!("\tf(x') {b:.3}\tδ {d:.2e}"),
+                    _ => String::new(),
+                },
+                fmt(e.shares),
+                fmt(e.shares_roi)
+            );
+        }
+        Ok(())
+    }
 }
 
 /// The last component of a run folder, for titles.

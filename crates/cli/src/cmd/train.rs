@@ -9,64 +9,37 @@ use steerlab_data::SteerDataset;
 use steerlab_nn::train::{
     AdaptConfig, AdaptMethod, Init, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
 };
-use steerlab_nn::{Activation, Arch};
+use steerlab_nn::{Activation, Arch, PrecisionChoice};
 
+use super::choice::{Names, one_of};
 use super::device::{device_line, parse_device};
 use crate::progress::Ui;
 
-/// Architectures.
-#[derive(Clone, Copy, Debug, ValueEnum, PartialEq, Eq)]
-pub enum ArchArg {
-    /// NVIDIA's PilotNet (252,219 parameters).
-    Pilotnet,
-    /// ResNet-18 with a 1-output head (11,177,025 parameters).
-    Resnet18,
-}
+/// `--arch`.
+const ARCHS: &Names = &[
+    ("pilotnet", "NVIDIA's PilotNet (252,219 parameters)"),
+    (
+        "resnet18",
+        "ResNet-18 with a 1-output head (11,177,025 parameters)",
+    ),
+];
 
-impl From<ArchArg> for Arch {
-    fn from(a: ArchArg) -> Arch {
-        match a {
-            ArchArg::Pilotnet => Arch::PilotNet,
-            ArchArg::Resnet18 => Arch::ResNet18,
-        }
-    }
-}
+/// `--activation`: PilotNet's.
+const ACTIVATIONS: &Names = &[("elu", ""), ("relu", "")];
 
-/// PilotNet activations.
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum ActivationArg {
-    Elu,
-    Relu,
-}
-
-/// Training arithmetic (see `steerlab_nn::Precision`).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-pub(crate) enum PrecisionArg {
-    /// bf16-mixed on CPUs with native bfloat16 (AMX-BF16, AVX-512 BF16), else fp32.
-    Auto,
-    /// fp32 throughout.
-    Fp32,
-    /// bfloat16 convolutions and linear layers (AMX / AVX-512 BF16 CPUs, recent GPUs), fp32
-    /// master weights, loss and optimiser.
-    #[value(name = "bf16-mixed")]
-    Bf16Mixed,
-}
-
-impl From<PrecisionArg> for steerlab_nn::PrecisionChoice {
-    fn from(p: PrecisionArg) -> Self {
-        match p {
-            PrecisionArg::Auto => Self::Auto,
-            PrecisionArg::Fp32 => Self::Fp32,
-            PrecisionArg::Bf16Mixed => Self::Bf16Mixed,
-        }
-    }
-}
-
-impl From<PrecisionArg> for steerlab_nn::Precision {
-    fn from(p: PrecisionArg) -> Self {
-        steerlab_nn::PrecisionChoice::from(p).resolve()
-    }
-}
+/// `--precision`: the training arithmetic ([`PrecisionChoice`]).
+pub(crate) const PRECISIONS: &Names = &[
+    (
+        "auto",
+        "bf16-mixed on CPUs with native bfloat16 (AMX-BF16, AVX-512 BF16), else fp32",
+    ),
+    ("fp32", "fp32 throughout"),
+    (
+        "bf16-mixed",
+        "bfloat16 convolutions and linear layers (AMX / AVX-512 BF16 CPUs, recent GPUs), fp32 \
+         master weights, loss and optimiser",
+    ),
+];
 
 /// Domain-adaptation methods of `steerlab train --adapt` (AdaBN needs no training: it is the
 /// study's `adabn` strategy).
@@ -94,8 +67,8 @@ impl From<AdaptArg> for AdaptMethod {
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Architecture.
-    #[arg(long, value_enum, required_unless_present = "resume")]
-    arch: Option<ArchArg>,
+    #[arg(long, value_parser = one_of::<Arch>(ARCHS), required_unless_present = "resume")]
+    arch: Option<Arch>,
     /// Training data (.steer); its train and val splits are used.
     #[arg(long, value_hint = ValueHint::FilePath, required_unless_present = "resume")]
     data: Option<PathBuf>,
@@ -128,14 +101,14 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// PilotNet activation.
-    #[arg(long, value_enum, default_value = "elu")]
-    activation: ActivationArg,
+    #[arg(long, value_parser = one_of::<Activation>(ACTIVATIONS), default_value = "elu")]
+    activation: Activation,
     /// PilotNet dropout before the fully connected layers.
     #[arg(long, default_value_t = 0.0)]
     dropout: f64,
     /// Arithmetic of the training steps; evaluation is always fp32.
-    #[arg(long, value_enum, default_value = "fp32")]
-    precision: PrecisionArg,
+    #[arg(long, value_parser = one_of::<PrecisionChoice>(PRECISIONS), default_value = "fp32")]
+    precision: PrecisionChoice,
     /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
     #[arg(long, env = "STEERLAB_DEVICE")]
     device: Option<String>,
@@ -205,7 +178,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         };
         let base = TrainConfig::defaults_for(a.init.is_some());
         let cfg = TrainConfig {
-            arch: arch.into(),
+            arch,
             lr: a.lr.unwrap_or(base.lr),
             l2: a.l2.unwrap_or(base.l2),
             batch_size: a.batch.unwrap_or(base.batch_size),
@@ -213,12 +186,9 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             seed: a.seed,
             flip: a.flip,
             augment_flip: a.augment_flip,
-            precision: a.precision.into(),
+            precision: a.precision.resolve(),
             pilotnet: steerlab_nn::PilotNetConfig {
-                activation: match a.activation {
-                    ActivationArg::Elu => Activation::Elu,
-                    ActivationArg::Relu => Activation::Relu,
-                },
+                activation: a.activation,
                 dropout: a.dropout,
             },
             adapt: a.adapt.map(|m| {

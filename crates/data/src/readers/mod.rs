@@ -85,6 +85,29 @@ impl std::fmt::Display for Format {
     }
 }
 
+impl std::str::FromStr for Format {
+    type Err = DataError;
+
+    /// The name [`Format`]'s `Display` prints: `csv`, `sullychen`, `udacity`, `video` or
+    /// `frames`.
+    fn from_str(s: &str) -> Result<Self> {
+        [
+            Format::Csv,
+            Format::SullyChen,
+            Format::Udacity,
+            Format::Video,
+            Format::Frames,
+        ]
+        .into_iter()
+        .find(|f| f.to_string() == s)
+        .ok_or_else(|| {
+            DataError::Invalid(format!(
+                "unknown format {s:?} (expected csv, sullychen, udacity, video or frames)"
+            ))
+        })
+    }
+}
+
 /// Where a sample's image comes from.
 #[derive(Debug, Clone, PartialEq)]
 pub enum ImageRef {
@@ -137,6 +160,23 @@ pub enum Camera {
     Right,
     /// All three cameras (three samples per row).
     All,
+}
+
+impl std::str::FromStr for Camera {
+    type Err = DataError;
+
+    /// `center`, `left`, `right` or `all`.
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "center" => Ok(Camera::Center),
+            "left" => Ok(Camera::Left),
+            "right" => Ok(Camera::Right),
+            "all" => Ok(Camera::All),
+            _ => Err(DataError::Invalid(format!(
+                "unknown camera {s:?} (expected center, left, right or all)"
+            ))),
+        }
+    }
 }
 
 /// Options of the readers; defaults as documented per field.
@@ -719,5 +759,22 @@ pub(crate) fn resolve(base: &Path, listed: &str) -> PathBuf {
         p.to_path_buf()
     } else {
         base.join(p)
+    }
+}
+
+#[cfg(test)]
+mod from_str_tests {
+    use super::{Camera, Format};
+
+    #[test]
+    fn format_and_camera_names_parse() {
+        for f in ["csv", "sullychen", "udacity", "video", "frames"] {
+            assert_eq!(f.parse::<Format>().unwrap().to_string(), f);
+        }
+        assert_eq!("all".parse::<Camera>().unwrap(), Camera::All);
+        assert_eq!("center".parse::<Camera>().unwrap(), Camera::default());
+        let e = "Csv".parse::<Format>().unwrap_err().to_string();
+        assert!(e.contains("unknown format \"Csv\""), "{e}");
+        assert!("middle".parse::<Camera>().is_err());
     }
 }

@@ -1,0 +1,50 @@
+//! Flags whose value names a variant of a library type (`--format csv`, `--arch resnet18`):
+//! clap checks the name against a fixed list, shown in `--help` as the possible values with
+//! their help, and the type's own `FromStr` makes the value, so the libraries never see clap.
+
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+
+/// A flag's names: `(name, help)`, an empty help for none.
+pub type Names = [(&'static str, &'static str)];
+
+/// A value parser that accepts exactly the names of `names` and parses them into `T`.
+pub fn one_of<T>(names: &'static Names) -> impl TypedValueParser<Value = T>
+where
+    T: std::str::FromStr + Clone + Send + Sync + 'static,
+    T::Err: std::error::Error + Send + Sync + 'static,
+{
+    let values = names.iter().map(|&(name, help)| match help {
+        "" => PossibleValue::new(name),
+        help => PossibleValue::new(name).help(help),
+    });
+    PossibleValuesParser::new(values).try_map(|s| s.parse::<T>())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::{Arg, Command};
+
+    #[test]
+    fn a_listed_name_parses_into_the_library_type() {
+        const ARCHS: &Names = &[("pilotnet", ""), ("resnet18", "")];
+        let cmd = Command::new("t").arg(Arg::new("arch").long("arch").value_parser(one_of::<
+            steerlab_nn::Arch,
+        >(
+            ARCHS
+        )));
+        let m = cmd
+            .clone()
+            .try_get_matches_from(["t", "--arch", "resnet18"])
+            .unwrap();
+        assert_eq!(
+            m.get_one::<steerlab_nn::Arch>("arch"),
+            Some(&steerlab_nn::Arch::ResNet18)
+        );
+        // Not listed (the library would take it, case-insensitively): refused by clap.
+        assert!(
+            cmd.try_get_matches_from(["t", "--arch", "PilotNet"])
+                .is_err()
+        );
+    }
+}

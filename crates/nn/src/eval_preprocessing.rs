@@ -1,0 +1,160 @@
+//! Whether a dataset suits a run: frames prepared like the run's training data (crop, size,
+//! filter, colour space) and of the size the model takes. A model shown other pixels than it
+//! learned from predicts nonsense without failing, so evaluation, saliency and movies check
+//! first ([`check_preprocessing`], [`check_frame_size`]).
+
+use std::path::{Path, PathBuf};
+
+use steerlab_data::{PreprocessConfig, SteerDataset};
+
+use crate::error::NnError;
+use crate::model::{INPUT_HEIGHT, INPUT_WIDTH};
+use crate::train::RunConfig;
+
+/// A dataset that does not suit a run, or a run whose configuration cannot be read.
+#[derive(Debug, thiserror::Error)]
+pub enum PreprocessingError {
+    /// The run's `config.toml` cannot be read.
+    #[error("reading {}", run.display())]
+    RunConfig {
+        /// The run folder.
+        run: PathBuf,
+        /// Why.
+        #[source]
+        source: NnError,
+    },
+    /// Data prepared otherwise than the run's training data.
+    #[error(
+        "{} was prepared with {found:?} ({found_color}), but the model {} was trained on {} \
+         prepared with {expected:?} ({expected_color}); prepare the data with the same \
+         --crop-top and size",
+        data.display(),
+        run.display(),
+        train_data.display()
+    )]
+    Mismatch {
+        /// The dataset given.
+        data: PathBuf,
+        /// Its preprocessing.
+        found: PreprocessConfig,
+        /// Its colour space.
+        found_color: String,
+        /// The run folder.
+        run: PathBuf,
+        /// The run's training data.
+        train_data: PathBuf,
+        /// The training data's preprocessing.
+        expected: PreprocessConfig,
+        /// The training data's colour space.
+        expected_color: String,
+    },
+    /// Frames of another size than the model takes, or than the run was trained on.
+    #[error(
+        "{} has {}×{} frames, but the model {} takes {}×{} frames (its training data {}); \
+         prepare the data with the run's preprocessing (steerlab prepare)",
+        data.display(),
+        found.0,
+        found.1,
+        run.display(),
+        expected.0,
+        expected.1,
+        train_data.display()
+    )]
+    FrameSize {
+        /// The dataset given.
+        data: PathBuf,
+        /// Its frames' width and height.
+        found: (u32, u32),
+        /// The run folder.
+        run: PathBuf,
+        /// The width and height of the run's training frames.
+        expected: (u32, u32),
+        /// The run's training data.
+        train_data: PathBuf,
+    },
+}
+
+fn read_run(run: &Path) -> Result<RunConfig, PreprocessingError> {
+    RunConfig::read(run).map_err(|source| PreprocessingError::RunConfig {
+        run: run.to_path_buf(),
+        source,
+    })
+}
+
+/// The preprocessing of a run's training data (crop, size, filter), or the default when that
+/// file is gone.
+pub fn run_preprocessing(run: &Path) -> Result<PreprocessConfig, PreprocessingError> {
+    Ok(preprocessing_of(&read_run(run)?))
+}
+
+fn preprocessing_of(cfg: &RunConfig) -> PreprocessConfig {
+    SteerDataset::open_unverified(&cfg.data.path)
+        .map(|d| d.meta().preprocessing.clone())
+        .unwrap_or_default()
+}
+
+/// Refuses data prepared differently from the run's training data (crop, size, filter, colour
+/// space): the model would see other pixels than it learned from. When the training data is
+/// no longer readable nothing is compared (a warning is logged).
+pub fn check_preprocessing(run: &Path, data: &SteerDataset) -> Result<(), PreprocessingError> {
+    let cfg = read_run(run)?;
+    let Ok(train) = SteerDataset::open_unverified(&cfg.data.path) else {
+        tracing::warn!(
+            path = %cfg.data.path.display(),
+            "the run's training data is not readable; preprocessing not compared"
+        );
+        return Ok(());
+    };
+    let (a, b) = (train.meta(), data.meta());
+    if a.preprocessing != b.preprocessing || a.color_space != b.color_space {
+        return Err(PreprocessingError::Mismatch {
+            data: data.path().to_path_buf(),
+            found: b.preprocessing.clone(),
+            found_color: b.color_space.clone(),
+            run: run.to_path_buf(),
+            train_data: cfg.data.path.clone(),
+            expected: a.preprocessing.clone(),
+            expected_color: a.color_space.clone(),
+        });
+    }
+    Ok(())
+}
+
+/// Refuses data whose frames are not the size the model takes and the run was trained on
+/// ([`run_preprocessing`]).
+pub fn check_frame_size(run: &Path, data: &SteerDataset) -> Result<(), PreprocessingError> {
+    let cfg = read_run(run)?;
+    let pre = preprocessing_of(&cfg);
+    let m = data.meta();
+    let found = (m.width, m.height);
+    let model = (INPUT_WIDTH as u32, INPUT_HEIGHT as u32);
+    if found != (pre.width, pre.height) || found != model {
+        return Err(PreprocessingError::FrameSize {
+            data: data.path().to_path_buf(),
+            found,
+            run: run.to_path_buf(),
+            expected: (pre.width, pre.height),
+            train_data: cfg.data.path,
+        });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_util::tiny_dataset;
+
+    #[test]
+    fn a_run_without_config_is_named() {
+        let (dir, ds) = tiny_dataset(2);
+        let run = dir.path().join("no-run");
+        let e = check_preprocessing(&run, &ds).unwrap_err();
+        assert_eq!(e.to_string(), format!("reading {}", run.display()));
+        assert!(matches!(
+            check_frame_size(&run, &ds),
+            Err(PreprocessingError::RunConfig { .. })
+        ));
+        assert!(run_preprocessing(&run).is_err());
+    }
+}
