@@ -140,3 +140,44 @@ impl fmt::Display for PrepareSummary<'_> {
         self.splits(f)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::*;
+    use crate::test_util::TinySteer;
+
+    #[test]
+    fn summary_names_each_step_and_warns_of_empty_splits() {
+        let dir = tempfile::tempdir().unwrap();
+        let header = TinySteer::new(4).write(&dir.path().join("t.steer"));
+        let report = PrepareReport {
+            source: "test".into(),
+            read: 10,
+            sequences: vec![],
+            skipped: vec![Skipped {
+                path: PathBuf::from("x.csv"),
+                line: 3,
+                reason: "bad".into(),
+            }],
+            after_time_ranges: 9,
+            after_fps: 8,
+            selection: None,
+            bad_images: vec![],
+            split_counts: [4, 0, 0],
+            frame_size: (320, 200),
+            header,
+        };
+        let opts = PrepareOptions::default();
+        assert_eq!(
+            report.summary(&opts).to_string(),
+            "source: test\n\
+             frames: 10 read, 9 after --time-ranges, 8 after --fps, 4 written (320×200 → 200×66 YUV)\n\
+             skipped 1 bad rows/frames:\n  x.csv:3: bad\n\
+             splits (30 s blocks): train 4, val 0, test 0\n\
+             warning: the val split is empty: the recording spans too few 30 s blocks; use a smaller --block-s\n\
+             warning: the test split is empty: the recording spans too few 30 s blocks; use a smaller --block-s\n"
+        );
+    }
+}

@@ -310,7 +310,7 @@ pub fn evaluate(
 }
 
 pub use crate::eval_preprocessing::{
-    PreprocessingError, check_frame_size, check_preprocessing, run_preprocessing,
+    Prepared, PreprocessingError, check_frame_size, check_preprocessing, run_preprocessing,
 };
 
 #[cfg(test)]

@@ -19,15 +19,14 @@ pub enum PreprocessingError {
     RunConfig {
         /// The run folder.
         run: PathBuf,
-        /// Why.
+        /// Why (boxed: the error is large).
         #[source]
-        source: NnError,
+        source: Box<NnError>,
     },
     /// Data prepared otherwise than the run's training data.
     #[error(
-        "{} was prepared with {found:?} ({found_color}), but the model {} was trained on {} \
-         prepared with {expected:?} ({expected_color}); prepare the data with the same \
-         --crop-top and size",
+        "{} was prepared with {found}, but the model {} was trained on {} prepared with \
+         {expected}; prepare the data with the same --crop-top and size",
         data.display(),
         run.display(),
         train_data.display()
@@ -35,18 +34,14 @@ pub enum PreprocessingError {
     Mismatch {
         /// The dataset given.
         data: PathBuf,
-        /// Its preprocessing.
-        found: PreprocessConfig,
-        /// Its colour space.
-        found_color: String,
+        /// How it was prepared.
+        found: Box<Prepared>,
         /// The run folder.
         run: PathBuf,
         /// The run's training data.
         train_data: PathBuf,
-        /// The training data's preprocessing.
-        expected: PreprocessConfig,
-        /// The training data's colour space.
-        expected_color: String,
+        /// How the training data was prepared.
+        expected: Box<Prepared>,
     },
     /// Frames of another size than the model takes, or than the run was trained on.
     #[error(
@@ -74,10 +69,36 @@ pub enum PreprocessingError {
     },
 }
 
+/// How a dataset was prepared: its preprocessing and colour space, printed as
+/// `PreprocessConfig { … } (colour space)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Prepared {
+    /// Crop, size and filter.
+    pub preprocessing: PreprocessConfig,
+    /// The colour space of the stored frames.
+    pub color_space: String,
+}
+
+impl Prepared {
+    fn of(ds: &SteerDataset) -> Box<Self> {
+        let m = ds.meta();
+        Box::new(Self {
+            preprocessing: m.preprocessing.clone(),
+            color_space: m.color_space.clone(),
+        })
+    }
+}
+
+impl std::fmt::Display for Prepared {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?} ({})", self.preprocessing, self.color_space)
+    }
+}
+
 fn read_run(run: &Path) -> Result<RunConfig, PreprocessingError> {
-    RunConfig::read(run).map_err(|source| PreprocessingError::RunConfig {
+    RunConfig::read(run).map_err(|e| PreprocessingError::RunConfig {
         run: run.to_path_buf(),
-        source,
+        source: Box::new(e),
     })
 }
 
@@ -109,12 +130,10 @@ pub fn check_preprocessing(run: &Path, data: &SteerDataset) -> Result<(), Prepro
     if a.preprocessing != b.preprocessing || a.color_space != b.color_space {
         return Err(PreprocessingError::Mismatch {
             data: data.path().to_path_buf(),
-            found: b.preprocessing.clone(),
-            found_color: b.color_space.clone(),
+            found: Prepared::of(data),
             run: run.to_path_buf(),
-            train_data: cfg.data.path.clone(),
-            expected: a.preprocessing.clone(),
-            expected_color: a.color_space.clone(),
+            train_data: cfg.data.path,
+            expected: Prepared::of(&train),
         });
     }
     Ok(())

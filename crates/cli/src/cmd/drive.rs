@@ -68,6 +68,30 @@ pub struct DriveArgs {
     out: PathBuf,
 }
 
+/// The drive these flags ask for.
+fn spec(a: &DriveArgs) -> DriveSpec {
+    DriveSpec {
+        sim: a.world.apply(SimConfig {
+            seed: a.route_seed,
+            fps: a.fps,
+            ..SimConfig::default()
+        }),
+        options: DriveOptions {
+            km: a.km,
+            start_offset_m: a.start_offset_m,
+            start_yaw_deg: a.start_yaw_deg,
+            actuator_lag_s: a.actuator_lag_s,
+            intervention_threshold_m: a.intervention_threshold_m,
+            ..DriveOptions::default()
+        },
+        penalty_s: a.penalty_s,
+        recovery: RecoverySpec {
+            trials: a.recovery_trials,
+            ..RecoverySpec::default()
+        },
+    }
+}
+
 /// Runs `steerlab drive`.
 pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     // Ctrl-C from here on ends the drive and writes what was driven (marked partial).
@@ -91,26 +115,7 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
         .with_context(|| format!("loading {}", ckpt.display()))?;
     let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
-    let spec = DriveSpec {
-        sim: a.world.apply(SimConfig {
-            seed: a.route_seed,
-            fps: a.fps,
-            ..SimConfig::default()
-        }),
-        options: DriveOptions {
-            km: a.km,
-            start_offset_m: a.start_offset_m,
-            start_yaw_deg: a.start_yaw_deg,
-            actuator_lag_s: a.actuator_lag_s,
-            intervention_threshold_m: a.intervention_threshold_m,
-            ..DriveOptions::default()
-        },
-        penalty_s: a.penalty_s,
-        recovery: RecoverySpec {
-            trials: a.recovery_trials,
-            ..RecoverySpec::default()
-        },
-    };
+    let spec = spec(&a);
     spec.sim.validate()?;
     spec.options.validate()?;
     let name = a.model.display().to_string();

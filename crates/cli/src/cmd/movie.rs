@@ -109,21 +109,7 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
         ..SaliencyConfig::default()
     };
     cfg.validate()?;
-
-    let mut frames: Vec<usize> = match a.split.split() {
-        Some(s) => ds.indices(s),
-        None => (0..ds.len()).collect(),
-    };
-    if frames.is_empty() {
-        bail!(
-            "{}: the {} split has no frames",
-            a.data.display(),
-            a.split.name()
-        );
-    }
-    if let Some(n) = a.max_frames {
-        frames.truncate(usize::try_from(n).unwrap_or(usize::MAX));
-    }
+    let frames = frames(&a, &ds)?;
     let fps = a.fps.unwrap_or_else(|| {
         movie::frame_rate(&ds, &frames)
             .or_else(|| movie::frame_rate(&ds, &(0..ds.len()).collect::<Vec<_>>()))
@@ -151,6 +137,25 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
         fmt_fps(fps)
     );
     Ok(())
+}
+
+/// The frames of `--split`, at most `--max-frames` of them.
+fn frames(a: &MovieArgs, ds: &SteerDataset) -> Result<Vec<usize>> {
+    let mut frames: Vec<usize> = match a.split.split() {
+        Some(s) => ds.indices(s),
+        None => (0..ds.len()).collect(),
+    };
+    if frames.is_empty() {
+        bail!(
+            "{}: the {} split has no frames",
+            a.data.display(),
+            a.split.name()
+        );
+    }
+    if let Some(n) = a.max_frames {
+        frames.truncate(usize::try_from(n).unwrap_or(usize::MAX));
+    }
+    Ok(frames)
 }
 
 fn fmt_fps(fps: f64) -> String {

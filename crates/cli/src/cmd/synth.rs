@@ -115,33 +115,40 @@ impl SynthArgs {
         }
         Ok(c)
     }
+
+    /// The simulator's configuration of these flags, the recovery views checked (the error
+    /// names the option).
+    fn sim_config(&self) -> Result<SimConfig> {
+        let cfg = self.world.apply(SimConfig {
+            frames: self.frames,
+            fps: self.fps,
+            seed: self.seed,
+            width: self.width,
+            height: self.height,
+            conditions: self.conditions()?,
+            recovery: steerlab_sim::RecoveryViews {
+                share: self.recovery_share,
+                max_offset_m: self.recovery_offset_m,
+                max_yaw_deg: self.recovery_yaw_deg,
+                ..steerlab_sim::RecoveryViews::default()
+            },
+            ..SimConfig::default()
+        });
+        if let Err((field, value, reason)) = cfg.recovery.check() {
+            let option = match field {
+                "recovery.share" => "--recovery-share",
+                "recovery.max_offset_m" => "--recovery-offset-m",
+                _ => "--recovery-yaw-deg",
+            };
+            anyhow::bail!("{option} {value}: {reason}");
+        }
+        Ok(cfg)
+    }
 }
 
 /// Runs `steerlab synth`.
 pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
-    let cfg = a.world.apply(SimConfig {
-        frames: a.frames,
-        fps: a.fps,
-        seed: a.seed,
-        width: a.width,
-        height: a.height,
-        conditions: a.conditions()?,
-        recovery: steerlab_sim::RecoveryViews {
-            share: a.recovery_share,
-            max_offset_m: a.recovery_offset_m,
-            max_yaw_deg: a.recovery_yaw_deg,
-            ..steerlab_sim::RecoveryViews::default()
-        },
-        ..SimConfig::default()
-    });
-    if let Err((field, value, reason)) = cfg.recovery.check() {
-        let option = match field {
-            "recovery.share" => "--recovery-share",
-            "recovery.max_offset_m" => "--recovery-offset-m",
-            _ => "--recovery-yaw-deg",
-        };
-        anyhow::bail!("{option} {value}: {reason}");
-    }
+    let cfg = a.sim_config()?;
     cfg.validate()?;
     let bar = ui.bar(a.frames as u64, "synth");
     let t0 = Instant::now();

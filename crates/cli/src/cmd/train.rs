@@ -176,33 +176,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             (_, Some(w)) => Some(Init::Weights(w.clone())),
             _ => None,
         };
-        let base = TrainConfig::defaults_for(a.init.is_some());
-        let cfg = TrainConfig {
-            arch,
-            lr: a.lr.unwrap_or(base.lr),
-            l2: a.l2.unwrap_or(base.l2),
-            batch_size: a.batch.unwrap_or(base.batch_size),
-            epochs: a.epochs.unwrap_or(base.epochs),
-            seed: a.seed,
-            flip: a.flip,
-            augment_flip: a.augment_flip,
-            precision: a.precision.resolve(),
-            pilotnet: steerlab_nn::PilotNetConfig {
-                activation: a.activation,
-                dropout: a.dropout,
-            },
-            adapt: a.adapt.map(|m| {
-                let d = AdaptConfig::new(m.into());
-                AdaptConfig {
-                    lambda: a.adapt_lambda.unwrap_or(d.lambda),
-                    hidden: a.dann_hidden.unwrap_or(d.hidden),
-                    target_share: a.target_share.unwrap_or(d.target_share),
-                    ..d
-                }
-            }),
-            l2_sp: a.l2_sp,
-            ..base
-        };
+        let cfg = config(&a, arch);
         let data = open(&data_path)?;
         let target = a.target.as_deref().map(open).transpose()?;
         let mut bar = Progress::new(ui);
@@ -220,6 +194,38 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
     };
     report(&summary, ui);
     Ok(())
+}
+
+/// The configuration of a new run: the defaults (of fine-tuning with `--init`) with the
+/// flags given.
+fn config(a: &TrainArgs, arch: Arch) -> TrainConfig {
+    let base = TrainConfig::defaults_for(a.init.is_some());
+    TrainConfig {
+        arch,
+        lr: a.lr.unwrap_or(base.lr),
+        l2: a.l2.unwrap_or(base.l2),
+        batch_size: a.batch.unwrap_or(base.batch_size),
+        epochs: a.epochs.unwrap_or(base.epochs),
+        seed: a.seed,
+        flip: a.flip,
+        augment_flip: a.augment_flip,
+        precision: a.precision.resolve(),
+        pilotnet: steerlab_nn::PilotNetConfig {
+            activation: a.activation,
+            dropout: a.dropout,
+        },
+        adapt: a.adapt.map(|m| {
+            let d = AdaptConfig::new(m.into());
+            AdaptConfig {
+                lambda: a.adapt_lambda.unwrap_or(d.lambda),
+                hidden: a.dann_hidden.unwrap_or(d.hidden),
+                target_share: a.target_share.unwrap_or(d.target_share),
+                ..d
+            }
+        }),
+        l2_sp: a.l2_sp,
+        ..base
+    }
 }
 
 /// `e` with the flag its value came from, when there is one: the library names options and
