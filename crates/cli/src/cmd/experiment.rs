@@ -234,7 +234,7 @@ fn launch(
     };
     let device_arg = a.device.unwrap_or_else(|| device_name(device));
     let exe = std::env::current_exe()?;
-    Ok(steerlab_experiment::launch(
+    let results = steerlab_experiment::launch(
         cfg,
         out,
         device,
@@ -243,7 +243,8 @@ fn launch(
         &STOP,
         launch,
         &mut |e| display.event(e),
-    )?)
+    )?;
+    Ok(results)
 }
 
 /// Experiment events as progress bars and lines on stderr.
