@@ -333,6 +333,10 @@ impl EvalReport {
     }
 }
 
+pub use crate::eval_preprocessing::{
+    Prepared, PreprocessingError, check_frame_size, check_preprocessing, run_preprocessing,
+};
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,13 +3,12 @@
 //! heat map, the predicted and the recorded steering wheel, a caption and the time, encoded
 //! as H.264 by ffmpeg ([`steerlab_experiment::movie::dataset_movie`]).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 use steerlab_experiment::movie;
-use steerlab_nn::model::{INPUT_HEIGHT, INPUT_WIDTH};
 use steerlab_nn::saliency::{Method, SaliencyConfig};
 use steerlab_report::movie::{self as report_movie, VideoWriter};
 
@@ -96,8 +95,8 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
     }
     let ds =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
-    check_size(&a.model, &ds)?;
-    super::eval::check_preprocessing(&a.model, &ds)?;
+    steerlab_nn::eval::check_frame_size(&a.model, &ds)?;
+    steerlab_nn::eval::check_preprocessing(&a.model, &ds)?;
     let device = parse_device(a.device.as_deref())?;
     let ckpt = a.checkpoint.path(&a.model);
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
@@ -110,21 +109,7 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
         ..SaliencyConfig::default()
     };
     cfg.validate()?;
-
-    let mut frames: Vec<usize> = match a.split.split() {
-        Some(s) => ds.indices(s),
-        None => (0..ds.len()).collect(),
-    };
-    if frames.is_empty() {
-        bail!(
-            "{}: the {} split has no frames",
-            a.data.display(),
-            a.split.name()
-        );
-    }
-    if let Some(n) = a.max_frames {
-        frames.truncate(usize::try_from(n).unwrap_or(usize::MAX));
-    }
+    let frames = frames(&a, &ds)?;
     let fps = a.fps.unwrap_or_else(|| {
         movie::frame_rate(&ds, &frames)
             .or_else(|| movie::frame_rate(&ds, &(0..ds.len()).collect::<Vec<_>>()))
@@ -154,26 +139,23 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
     Ok(())
 }
 
-/// The dataset's frames must be the size the model takes and the run was trained on.
-fn check_size(run: &Path, ds: &SteerDataset) -> Result<()> {
-    let pre = super::predict::run_preprocessing(run)?;
-    let m = ds.meta();
-    let (w, h) = (m.width, m.height);
-    let model = (INPUT_WIDTH as u32, INPUT_HEIGHT as u32);
-    if (w, h) != (pre.width, pre.height) || (w, h) != model {
-        let trained_on = steerlab_nn::train::RunConfig::read(run)
-            .map(|c| format!(" (its training data {})", c.data.path.display()))
-            .unwrap_or_default();
+/// The frames of `--split`, at most `--max-frames` of them.
+fn frames(a: &MovieArgs, ds: &SteerDataset) -> Result<Vec<usize>> {
+    let mut frames: Vec<usize> = match a.split.split() {
+        Some(s) => ds.indices(s),
+        None => (0..ds.len()).collect(),
+    };
+    if frames.is_empty() {
         bail!(
-            "{} has {w}×{h} frames, but the model {} takes {}×{} frames{trained_on}; \
-             prepare the data with the run's preprocessing (steerlab prepare)",
-            ds.path().display(),
-            run.display(),
-            pre.width,
-            pre.height,
+            "{}: the {} split has no frames",
+            a.data.display(),
+            a.split.name()
         );
     }
-    Ok(())
+    if let Some(n) = a.max_frames {
+        frames.truncate(usize::try_from(n).unwrap_or(usize::MAX));
+    }
+    Ok(frames)
 }
 
 fn fmt_fps(fps: f64) -> String {

@@ -63,6 +63,24 @@ impl Suite {
     }
 }
 
+impl std::str::FromStr for Suite {
+    type Err = ConfigError;
+
+    /// `paper`, `full` or `shift`.
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "paper" => Ok(Suite::Paper),
+            "full" => Ok(Suite::Full),
+            "shift" => Ok(Suite::Shift),
+            _ => Err(ConfigError::new(
+                "suite",
+                format!("{s:?}"),
+                "expected paper, full or shift",
+            )),
+        }
+    }
+}
+
 /// What the command line overrides in an experiment's configuration (each `None`: the
 /// configuration's own).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -264,6 +282,18 @@ mod golden;
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn suite_names_parse() {
+        assert_eq!("paper".parse::<Suite>().unwrap(), Suite::Paper);
+        assert_eq!("full".parse::<Suite>().unwrap(), Suite::Full);
+        assert_eq!("shift".parse::<Suite>().unwrap(), Suite::Shift);
+        let e = "all".parse::<Suite>().unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "`suite` = \"all\": expected paper, full or shift"
+        );
+    }
+
     use super::*;
 
     #[test]
