@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result};
+use crate::error::{Result, ResultExt, bail};
 use image::RgbImage;
 use steerlab_data::atomic::write_atomic;
 use steerlab_data::preprocess::yuv_planar_to_image;
@@ -15,7 +15,7 @@ use steerlab_lanes::sequence::{FallbackCounts, SequenceLanes};
 use steerlab_lanes::{FrameRegions, LaneDetector, TrustCounts, TrustPolicy};
 use steerlab_nn::SteeringModel;
 use steerlab_nn::saliency::{
-    SaliencyConfig, explain, explain_frames, write_attributions_npy, write_map_npy,
+    Explanation, SaliencyConfig, explain, explain_frames, write_attributions_npy, write_map_npy,
 };
 use steerlab_spec::run::{SHARES_HEADER, files as run_files};
 pub use steerlab_study::attention::{AttentionReport, FrameAttention};
@@ -132,39 +132,9 @@ pub fn analyse(
     let (mut all, mut all_roi) = (Vec::new(), Vec::new());
     for (k, &frame) in frames.iter().enumerate() {
         let map = ex.map(k)?;
-        let c = ex.completeness.as_ref();
-        let mut fa = FrameAttention {
-            frame,
-            f_x_deg: ex.f_x[k],
-            f_baseline_deg: c.map(|c| c.f_baseline[k]),
-            delta_deg: c.map(|c| c.delta[k]),
-            delta_rel: c.and_then(|c| c.delta_rel[k]),
-            shares: None,
-            shares_roi: None,
-            no_shares: None,
-        };
+        let mut fa = frame_attention(&ex, k, frame);
         match lanes.regions(frame, detector, policy) {
-            Ok(regions) => {
-                let (s, s_roi) = regions.shares(&map);
-                let mut why = Vec::new();
-                match s {
-                    Ok(s) => {
-                        all.push(s);
-                        fa.shares = Some(s);
-                    }
-                    Err(e) => why.push(e.to_string()),
-                }
-                match s_roi {
-                    Ok(s) => {
-                        all_roi.push(s);
-                        fa.shares_roi = Some(s);
-                    }
-                    Err(e) => why.push(e.to_string()),
-                }
-                if !why.is_empty() {
-                    fa.no_shares = Some(why.join("; "));
-                }
-            }
+            Ok(regions) => add_shares(&mut fa, regions.shares(&map), &mut all, &mut all_roi),
             Err(why) => fa.no_shares = Some(why),
         }
         images.push(fa);
@@ -199,6 +169,49 @@ pub fn analyse(
         mean_map,
         mean_frame: mean_frame(ds, frames),
     })
+}
+
+/// The attention of the `k`-th explained image (dataset frame `frame`), without its shares.
+fn frame_attention(ex: &Explanation, k: usize, frame: usize) -> FrameAttention {
+    let c = ex.completeness.as_ref();
+    FrameAttention {
+        frame,
+        f_x_deg: ex.f_x[k],
+        f_baseline_deg: c.map(|c| c.f_baseline[k]),
+        delta_deg: c.map(|c| c.delta[k]),
+        delta_rel: c.and_then(|c| c.delta_rel[k]),
+        shares: None,
+        shares_roi: None,
+        no_shares: None,
+    }
+}
+
+/// Puts a frame's region shares (without and with the ROI) into `fa` and the pools `all` and
+/// `all_roi`, or why there are none into its `no_shares`.
+fn add_shares<E: std::fmt::Display>(
+    fa: &mut FrameAttention,
+    (s, s_roi): (Result<RegionShares, E>, Result<RegionShares, E>),
+    all: &mut Vec<RegionShares>,
+    all_roi: &mut Vec<RegionShares>,
+) {
+    let mut why = Vec::new();
+    match s {
+        Ok(s) => {
+            all.push(s);
+            fa.shares = Some(s);
+        }
+        Err(e) => why.push(e.to_string()),
+    }
+    match s_roi {
+        Ok(s) => {
+            all_roi.push(s);
+            fa.shares_roi = Some(s);
+        }
+        Err(e) => why.push(e.to_string()),
+    }
+    if !why.is_empty() {
+        fa.no_shares = Some(why.join("; "));
+    }
 }
 
 /// The mean RGB frame of dataset `frames`.
@@ -300,7 +313,7 @@ pub fn explain_images(
     out: &Path,
 ) -> Result<Vec<ExplainedImage>> {
     if frames.is_empty() || frames.len() != images.len() {
-        anyhow::bail!(
+        bail!(
             "{} images and {} frames: give one prepared frame per image",
             images.len(),
             frames.len()
@@ -319,6 +332,14 @@ pub fn explain_images(
     ]);
     let ex =
         explain(model, &x, cfg).with_context(|| format!("saliency of {}", model_dir.display()))?;
+    let files = ImageFiles {
+        ex: &ex,
+        model_dir,
+        size,
+        cfg,
+        detector,
+        out,
+    };
     let mut out_list = Vec::with_capacity(frames.len());
     let mut stems = std::collections::HashSet::new();
     for (k, (path, yuv)) in images.iter().zip(frames).enumerate() {
@@ -329,6 +350,27 @@ pub fn explain_images(
             stem = format!("{stem}-{k}");
             stems.insert(stem.clone());
         }
+        out_list.push(files.write(k, path, yuv, &stem)?);
+    }
+    Ok(out_list)
+}
+
+/// What [`explain_images`] writes each image's files with.
+struct ImageFiles<'a> {
+    ex: &'a Explanation,
+    model_dir: &'a Path,
+    size: (u32, u32),
+    cfg: &'a SaliencyConfig,
+    detector: &'a LaneDetector,
+    out: &'a Path,
+}
+
+impl ImageFiles<'_> {
+    /// Writes `STEM.npy`, `STEM.png` and `STEM.json` of the `k`-th image (`path`, its
+    /// prepared frame `yuv`).
+    fn write(&self, k: usize, path: &Path, yuv: &[u8], stem: &str) -> Result<ExplainedImage> {
+        let (ex, cfg, detector, out) = (self.ex, self.cfg, self.detector, self.out);
+        let (w, h) = self.size;
         let map = ex.map(k)?;
         let rgb = steerlab_data::preprocess::yuv_planar_to_image(yuv, w, h);
         let (_, lanes) = detector.detect_image(&yuv[..(w * h) as usize], w, h)?;
@@ -352,7 +394,7 @@ pub fn explain_images(
         let c = ex.completeness.as_ref();
         let json = serde_json::json!({
             "image": path.display().to_string(),
-            "model": model_dir.display().to_string(),
+            "model": self.model_dir.display().to_string(),
             "method": cfg.method,
             "saliency": cfg,
             "npy": format!("{stem}.npy"),
@@ -370,14 +412,13 @@ pub fn explain_images(
             &out.join(format!("{stem}.json")),
             (serde_json::to_string_pretty(&json)? + "\n").as_bytes(),
         )?;
-        out_list.push(ExplainedImage {
-            image: path.clone(),
+        Ok(ExplainedImage {
+            image: path.to_path_buf(),
             f_x_deg: ex.f_x[k],
             f_baseline_deg: c.map(|c| c.f_baseline[k]),
             delta_deg: c.map(|c| c.delta[k]),
             shares: s,
             shares_roi: s_roi,
-        });
+        })
     }
-    Ok(out_list)
 }

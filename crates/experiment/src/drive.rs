@@ -11,7 +11,8 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Result, ResultExt, bail};
+pub use crate::jobs::drive::{DriveSummary, ablation_spec, study_drive_dir, study_spec};
 use serde::{Deserialize, Serialize};
 use steerlab_data::PreprocessConfig;
 use steerlab_data::atomic::write_atomic;
@@ -407,179 +408,9 @@ pub fn write_drive(out: &Path, report: &DriveReport, steps: &[(DriveStep, f64)])
 /// Default seconds per intervention, re-exported for callers.
 pub const DEFAULT_PENALTY_S: f64 = PENALTY_S;
 
-/// The folder of a study run's drive of `route`: `RUN/drive/route-<seed>/`.
-pub fn study_drive_dir(
-    dir: &Path,
-    planned: &steerlab_study::PlannedRun,
-    route: u64,
-) -> std::path::PathBuf {
-    dir.join(planned.dir())
-        .join(files::DRIVE_DIR)
-        .join(format!("route-{route}"))
-}
-
-/// The drive of `route` in the study `cfg`: left-hand (the target's side and look when it
-/// sets them), the target side's conditions, the drive stage's length, frame rate and
-/// recovery trials, NVIDIA's 6 s penalty.
-pub fn study_spec(cfg: &steerlab_study::ExperimentConfig, route: u64) -> DriveSpec {
-    let side = cfg.target.side.unwrap_or(steerlab_sim::Domain::LeftHand);
-    let sim = SimConfig {
-        domain: side,
-        seed: route,
-        fps: cfg.drive.fps,
-        conditions: cfg.target.conditions.clone(),
-        ..SimConfig::default()
-    }
-    .with_look(cfg.target.look.unwrap_or(side.default_look()));
-    study_spec_of(cfg, sim)
-}
-
-/// The drive of `route` in `world` of the side × look ablation: [`study_spec`] in that world,
-/// drawn from the shared world of both sides.
-pub fn ablation_spec(
-    cfg: &steerlab_study::ExperimentConfig,
-    route: u64,
-    world: steerlab_study::World,
-) -> DriveSpec {
-    let spec = study_spec(cfg, route);
-    DriveSpec {
-        sim: world.sim_config(spec.sim.clone()),
-        ..spec
-    }
-}
-
-fn study_spec_of(cfg: &steerlab_study::ExperimentConfig, sim: SimConfig) -> DriveSpec {
-    DriveSpec {
-        sim,
-        options: DriveOptions {
-            km: cfg.drive.km_per_route,
-            ..DriveOptions::default()
-        },
-        penalty_s: PENALTY_S,
-        recovery: RecoverySpec {
-            trials: cfg.drive.recovery_trials,
-            ..RecoverySpec::default()
-        },
-    }
-}
-
-/// The drive job of `planned`: its best model drives every route of the drive stage;
-/// `RUN/drive/route-<seed>/drive.json` and `drive.csv` each. Stopped (Ctrl-C), it fails
-/// without writing the route in progress (a rerun drives it again).
-pub(crate) fn study_drive_job(
-    cfg: &steerlab_study::ExperimentConfig,
-    dir: &Path,
-    planned: &steerlab_study::PlannedRun,
-    device: tch::Device,
-    stop: &AtomicBool,
-) -> Result<()> {
-    let (model, pre) = study_model(cfg, dir, planned, device)?;
-    let name = planned.dir();
-    drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
-        (study_spec(cfg, route), study_drive_dir(dir, planned, route))
-    })
-}
-
-/// `planned`'s best model and the preprocessing of the study's target data, which its drives
-/// render camera frames with.
-pub(crate) fn study_model(
-    cfg: &steerlab_study::ExperimentConfig,
-    dir: &Path,
-    planned: &steerlab_study::PlannedRun,
-    device: tch::Device,
-) -> Result<(SteeringModel, PreprocessConfig)> {
-    let best = dir
-        .join(planned.dir())
-        .join(steerlab_spec::run::files::BEST);
-    let (model, _) = steerlab_nn::load_model(&best, device)
-        .with_context(|| format!("loading {}", best.display()))?;
-    let data = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
-    let pre = steerlab_data::SteerDataset::open_unverified(&data)
-        .with_context(|| format!("reading {}", data.display()))?
-        .meta()
-        .preprocessing
-        .clone();
-    Ok((model, pre))
-}
-
-/// Drives every route of the drive stage with `model`: `spec_and_dir(route)` gives the
-/// route's drive and the folder its `drive.json` and `drive.csv` go to.
-pub(crate) fn drive_routes(
-    cfg: &steerlab_study::ExperimentConfig,
-    model: &SteeringModel,
-    name: &str,
-    pre: &PreprocessConfig,
-    device: tch::Device,
-    stop: &AtomicBool,
-    spec_and_dir: impl Fn(u64) -> (DriveSpec, std::path::PathBuf),
-) -> Result<()> {
-    for &route in &cfg.drive.routes {
-        let (spec, out) = spec_and_dir(route);
-        let (report, steps) = drive(model, name, pre, &spec, device, Some(stop), &mut |_| Ok(()))?;
-        if report.partial {
-            bail!("stopped while driving route {route}");
-        }
-        write_drive(&out, &report, &steps)?;
-    }
-    Ok(())
-}
-
-/// A study run's driving figures over all its routes pooled, and per route.
-#[derive(Debug, Clone, PartialEq)]
-pub struct DriveSummary {
-    /// NVIDIA autonomy of the pooled drives, %.
-    pub autonomy_pct: f64,
-    /// Interventions per km of the pooled drives.
-    pub interventions_per_km: f64,
-    /// Km driven.
-    pub km: f64,
-    /// Each route's drive, in the study's route order.
-    pub routes: Vec<steerlab_study::RouteDrive>,
-}
-
 /// Reads a run's `drive.json` of `route`.
 pub fn read_drive(path: &Path) -> Result<DriveReport> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
-}
-
-/// The pooled driving figures of `planned`'s drives of the study's routes.
-pub(crate) fn study_drive_summary(
-    cfg: &steerlab_study::ExperimentConfig,
-    dir: &Path,
-    planned: &steerlab_study::PlannedRun,
-) -> Result<DriveSummary> {
-    drive_summary(cfg, |route| study_drive_dir(dir, planned, route))
-}
-
-/// The pooled driving figures of the drives of the study's routes in the folders
-/// `dir_of(route)`.
-pub(crate) fn drive_summary(
-    cfg: &steerlab_study::ExperimentConfig,
-    dir_of: impl Fn(u64) -> std::path::PathBuf,
-) -> Result<DriveSummary> {
-    let (mut n, mut secs, mut km) = (0u64, 0.0, 0.0);
-    let mut routes = Vec::with_capacity(cfg.drive.routes.len());
-    for &route in &cfg.drive.routes {
-        let r = read_drive(&dir_of(route).join(files::DRIVE_JSON))?;
-        n += r.metrics.interventions;
-        secs += r.metrics.elapsed_s;
-        km += r.metrics.km;
-        routes.push(steerlab_study::RouteDrive {
-            route,
-            km: r.metrics.km,
-            elapsed_s: r.metrics.elapsed_s,
-            interventions: r.metrics.interventions,
-            autonomy_pct: r.metrics.autonomy_pct,
-        });
-    }
-    Ok(DriveSummary {
-        autonomy_pct: steerlab_sim::drive_metrics::autonomy_pct(n, secs, PENALTY_S),
-        interventions_per_km: if km > 0.0 { n as f64 / km } else { 0.0 },
-        km,
-        routes,
-    })
+    crate::jobs::read_json(path)
 }
 
 #[cfg(test)]
@@ -601,16 +432,5 @@ mod tests {
             "{e}"
         );
         assert!(check_preprocessing(&PreprocessConfig::default(), "runs/x").is_ok());
-    }
-
-    #[test]
-    fn the_study_drives_left_hand_routes_at_its_settings() {
-        let cfg = steerlab_study::ExperimentConfig::default();
-        let s = study_spec(&cfg, 1003);
-        assert_eq!(s.sim.domain, steerlab_sim::Domain::LeftHand);
-        assert_eq!(s.sim.seed, 1003);
-        assert_eq!(s.options.km, cfg.drive.km_per_route);
-        assert_eq!(s.penalty_s, 6.0);
-        assert_eq!(s.options.intervention_threshold_m, 1.0);
     }
 }

@@ -3,9 +3,9 @@
 
 use std::time::Instant;
 
-use anyhow::Result;
+use crate::error::Result;
 use steerlab_nn::Arch;
-use steerlab_study::{DataConfig, ExperimentConfig, Method, Stage};
+use steerlab_study::{DataConfig, ExperimentConfig, Method, PlannedRun, Stage};
 
 /// A side's world for a line of text: `right-hand`, or `left-hand (us look)` when its look is
 /// not its side's own.
@@ -19,151 +19,193 @@ fn world(c: &DataConfig, own: steerlab_sim::Domain) -> String {
 
 /// Sizes, image passes and an ETA from a measured warm-up (`--dry-run`), as lines of text.
 pub fn dry_run(cfg: &ExperimentConfig, device: tch::Device) -> Result<String> {
-    let mut text = String::new();
-    let mut println = |s: String| {
-        text += &s;
-        text.push('\n');
-    };
-    let train_frames =
-        |c: &DataConfig| (c.select.unwrap_or(c.frames) as f64 * c.split[0]).round() as u64;
-    let val_frames =
-        |c: &DataConfig| (c.select.unwrap_or(c.frames) as f64 * c.split[1]).round() as u64;
-    println(format!(
-        "source: {} {} frames at {} FPS ({:.1} min){}",
-        cfg.source.frames,
-        world(&cfg.source, steerlab_sim::Domain::RightHand),
-        cfg.source.fps,
-        cfg.source.frames as f64 / cfg.source.fps / 60.0,
-        cfg.source
-            .steer
-            .as_ref()
-            .map_or(String::new(), |p| format!(" from {}", p.display()))
-    ));
-    println(format!(
-        "target: {} {} frames at {} FPS ({:.1} min), {} selected",
-        cfg.target.frames,
-        world(&cfg.target, steerlab_sim::Domain::LeftHand),
-        cfg.target.fps,
-        cfg.target.frames as f64 / cfg.target.fps / 60.0,
-        cfg.target
-            .select
-            .map_or("all".to_string(), |n| n.to_string())
-    ));
-    println(format!(
-        "seeds: {:?} (every cell trained once per seed); test set: {}",
-        cfg.seeds,
-        cfg.target
-            .test_routes
-            .as_ref()
-            .map_or("the target's test split".to_string(), |r| format!(
-                "{} held-out routes of {} s",
-                r.road_seeds.len(),
-                r.seconds
-            ))
-    ));
+    let mut lines = data_lines(cfg);
     let budget = steerlab_study::plan::budget_plan(cfg);
     let models = steerlab_study::plan(cfg).len() + budget.len();
-    let d = &cfg.drive;
-    if d.routes.is_empty() {
-        println("drive: none (no [drive] routes)".into());
-    } else {
-        println(format!(
-            "drive: {models} models × {} left-hand routes × {} km = {:.1} km of closed-loop driving at {} FPS",
-            d.routes.len(),
-            d.km_per_route,
-            models as f64 * d.routes.len() as f64 * d.km_per_route,
-            d.fps
-        ));
-    }
-    let ab = &cfg.ablation;
-    if !ab.is_off() {
-        let shifted = steerlab_study::plan(cfg)
-            .iter()
-            .filter(|r| ab.strategies.contains(&r.strategy))
-            .count();
-        let drives = if ab.drive && !d.routes.is_empty() {
-            format!(
-                ", each driving the {} drive routes in every world ({:.1} km)",
-                d.routes.len(),
-                4.0 * shifted as f64 * d.routes.len() as f64 * d.km_per_route
-            )
-        } else {
-            String::new()
-        };
-        println(format!(
-            "side × look ablation: {shifted} models evaluated in 4 worlds on {} routes of {} s{drives}",
-            ab.routes.road_seeds.len(),
-            ab.routes.seconds
-        ));
+    lines.push(drive_line(cfg, models));
+    if !cfg.ablation.is_off() {
+        lines.push(ablation_line(cfg));
     }
     let mut total = 0.0;
     let precision = cfg.precision.resolve();
     for &arch in &cfg.archs {
-        let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
-        let s_per_img = measure(arch, pre.batch, precision, device)?;
-        for (stage, h, c, runs) in [
-            (
-                "pretrain",
-                pre,
-                &cfg.source,
-                runs_of(cfg, arch, Stage::Pretrain) * cfg.seeds.len() as f64,
-            ),
-            (
-                "finetune",
-                fine,
-                &cfg.target,
-                runs_of(cfg, arch, Stage::Finetune) * cfg.seeds.len() as f64,
-            ),
-        ] {
-            let passes = (runs * (h.epochs * train_frames(c)) as f64).round() as u64;
-            let val = (runs * (h.epochs * val_frames(c)) as f64).round() as u64;
-            // Validation is forward only: about a third of a training pass.
-            let secs = s_per_img * (passes as f64 + val as f64 / 3.0);
-            total += secs;
-            println(format!(
-                "{arch} {stage}: {runs} run-equivalents × {} epochs × {} frames = {passes} training image passes (+{val} validation); ETA {:.1} h",
-                h.epochs,
-                train_frames(c),
-                secs / 3600.0
-            ));
-        }
-        // Every budget run trains the steps of its strategy's run on the whole split (a
-        // fine-tuning: those of the target train split), without validation.
-        let runs: Vec<_> = budget.iter().filter(|r| r.arch == arch).collect();
+        let s_per_img = measure(arch, cfg.pretrain.get(arch).batch, precision, device)?;
+        stage_lines(cfg, arch, s_per_img, &mut total, &mut lines);
+        let runs: Vec<&PlannedRun> = budget.iter().filter(|r| r.arch == arch).collect();
         if !runs.is_empty() {
-            let passes: f64 = runs
-                .iter()
-                .map(|r| {
-                    let weight = weight_of(cfg, r.strategy.recipe().method);
-                    match r.strategy.recipe().stage {
-                        Stage::Pretrain => weight * (pre.epochs * train_frames(&cfg.source)) as f64,
-                        Stage::Finetune => {
-                            weight * (fine.epochs * train_frames(&cfg.target)) as f64
-                        }
-                    }
-                })
-                .sum();
-            let secs = s_per_img * passes;
+            let (line, secs) = budget_line(cfg, arch, &runs, s_per_img);
             total += secs;
-            println(format!(
-                "{arch} budget: {} runs (strategies × budgets × seeds = {} × {} × {}) = {} training image passes (no validation); ETA {:.1} h",
-                runs.len(),
-                cfg.budget.strategies.len(),
-                cfg.budget.sizes.len(),
-                cfg.seeds.len(),
-                passes.round() as u64,
-                secs / 3600.0
-            ));
+            lines.push(line);
         }
     }
-    println(format!(
+    lines.push(format!(
         "total training ETA on {}: {:.1} h (from a {}-step {} warm-up per architecture)",
         steerlab_nn::train::device_name(device),
         total / 3600.0,
         WARMUP_STEPS,
         precision
     ));
+    let mut text = String::new();
+    for line in lines {
+        text += &line;
+        text.push('\n');
+    }
     Ok(text)
+}
+
+/// Frames of `c` in its train split.
+fn train_frames(c: &DataConfig) -> u64 {
+    (c.select.unwrap_or(c.frames) as f64 * c.split[0]).round() as u64
+}
+
+/// Frames of `c` in its validation split.
+fn val_frames(c: &DataConfig) -> u64 {
+    (c.select.unwrap_or(c.frames) as f64 * c.split[1]).round() as u64
+}
+
+/// The source, the target, and the seeds with the test set.
+fn data_lines(cfg: &ExperimentConfig) -> Vec<String> {
+    vec![
+        format!(
+            "source: {} {} frames at {} FPS ({:.1} min){}",
+            cfg.source.frames,
+            world(&cfg.source, steerlab_sim::Domain::RightHand),
+            cfg.source.fps,
+            cfg.source.frames as f64 / cfg.source.fps / 60.0,
+            cfg.source
+                .steer
+                .as_ref()
+                .map_or(String::new(), |p| format!(" from {}", p.display()))
+        ),
+        format!(
+            "target: {} {} frames at {} FPS ({:.1} min), {} selected",
+            cfg.target.frames,
+            world(&cfg.target, steerlab_sim::Domain::LeftHand),
+            cfg.target.fps,
+            cfg.target.frames as f64 / cfg.target.fps / 60.0,
+            cfg.target
+                .select
+                .map_or("all".to_string(), |n| n.to_string())
+        ),
+        format!(
+            "seeds: {:?} (every cell trained once per seed); test set: {}",
+            cfg.seeds,
+            cfg.target.test_routes.as_ref().map_or(
+                "the target's test split".to_string(),
+                |r| format!("{} held-out routes of {} s", r.road_seeds.len(), r.seconds)
+            )
+        ),
+    ]
+}
+
+/// The drive stage: `models` drive every route.
+fn drive_line(cfg: &ExperimentConfig, models: usize) -> String {
+    let d = &cfg.drive;
+    if d.routes.is_empty() {
+        "drive: none (no [drive] routes)".into()
+    } else {
+        format!(
+            "drive: {models} models × {} left-hand routes × {} km = {:.1} km of closed-loop driving at {} FPS",
+            d.routes.len(),
+            d.km_per_route,
+            models as f64 * d.routes.len() as f64 * d.km_per_route,
+            d.fps
+        )
+    }
+}
+
+/// The side × look ablation (when it is on).
+fn ablation_line(cfg: &ExperimentConfig) -> String {
+    let (ab, d) = (&cfg.ablation, &cfg.drive);
+    let shifted = steerlab_study::plan(cfg)
+        .iter()
+        .filter(|r| ab.strategies.contains(&r.strategy))
+        .count();
+    let drives = if ab.drive && !d.routes.is_empty() {
+        format!(
+            ", each driving the {} drive routes in every world ({:.1} km)",
+            d.routes.len(),
+            4.0 * shifted as f64 * d.routes.len() as f64 * d.km_per_route
+        )
+    } else {
+        String::new()
+    };
+    format!(
+        "side × look ablation: {shifted} models evaluated in 4 worlds on {} routes of {} s{drives}",
+        ab.routes.road_seeds.len(),
+        ab.routes.seconds
+    )
+}
+
+/// The pretraining and fine-tuning lines of `arch` at `s_per_img` seconds per training
+/// image, added to `lines`, their seconds to `total` (in that order).
+fn stage_lines(
+    cfg: &ExperimentConfig,
+    arch: Arch,
+    s_per_img: f64,
+    total: &mut f64,
+    lines: &mut Vec<String>,
+) {
+    let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
+    for (stage, h, c, runs) in [
+        (
+            "pretrain",
+            pre,
+            &cfg.source,
+            runs_of(cfg, arch, Stage::Pretrain) * cfg.seeds.len() as f64,
+        ),
+        (
+            "finetune",
+            fine,
+            &cfg.target,
+            runs_of(cfg, arch, Stage::Finetune) * cfg.seeds.len() as f64,
+        ),
+    ] {
+        let passes = (runs * (h.epochs * train_frames(c)) as f64).round() as u64;
+        let val = (runs * (h.epochs * val_frames(c)) as f64).round() as u64;
+        // Validation is forward only: about a third of a training pass.
+        let secs = s_per_img * (passes as f64 + val as f64 / 3.0);
+        *total += secs;
+        lines.push(format!(
+            "{arch} {stage}: {runs} run-equivalents × {} epochs × {} frames = {passes} training image passes (+{val} validation); ETA {:.1} h",
+            h.epochs,
+            train_frames(c),
+            secs / 3600.0
+        ));
+    }
+}
+
+/// The budget runs of `arch` (`runs`, not empty): their line and seconds. Every budget run
+/// trains the steps of its strategy's run on the whole split (a fine-tuning: those of the
+/// target train split), without validation.
+fn budget_line(
+    cfg: &ExperimentConfig,
+    arch: Arch,
+    runs: &[&PlannedRun],
+    s_per_img: f64,
+) -> (String, f64) {
+    let (pre, fine) = (cfg.pretrain.get(arch), cfg.finetune.get(arch));
+    let passes: f64 = runs
+        .iter()
+        .map(|r| {
+            let weight = weight_of(cfg, r.strategy.recipe().method);
+            match r.strategy.recipe().stage {
+                Stage::Pretrain => weight * (pre.epochs * train_frames(&cfg.source)) as f64,
+                Stage::Finetune => weight * (fine.epochs * train_frames(&cfg.target)) as f64,
+            }
+        })
+        .sum();
+    let secs = s_per_img * passes;
+    let line = format!(
+        "{arch} budget: {} runs (strategies × budgets × seeds = {} × {} × {}) = {} training image passes (no validation); ETA {:.1} h",
+        runs.len(),
+        cfg.budget.strategies.len(),
+        cfg.budget.sizes.len(),
+        cfg.seeds.len(),
+        passes.round() as u64,
+        secs / 3600.0
+    );
+    (line, secs)
 }
 
 const WARMUP_STEPS: usize = 3;

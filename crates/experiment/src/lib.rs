@@ -15,21 +15,26 @@
 //! where it stopped. Progress is reported through [`Event`]s to a callback; nothing is printed.
 //! Timings go to `timings.json`, never into `results.json`.
 
+//!
+//! Errors are [`Error`]s: the lower crates' errors, and context saying what was being done
+//! ([`error`]).
+
 pub mod attention;
 pub mod drive;
 mod dry_run;
+pub mod error;
 pub mod job;
+mod jobs;
 pub mod movie;
-mod runner;
 pub mod scheduler;
-pub mod shift;
 pub mod slurm;
-mod stage;
 
 use std::path::Path;
 
 pub use dry_run::dry_run;
+pub use error::{Error, Result};
 pub use job::run_job;
+pub use jobs::shift;
 pub use scheduler::{Executor, Launch, launch, run_local, status};
 use steerlab_nn::train::TrainEvent;
 use steerlab_study::Side;

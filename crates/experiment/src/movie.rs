@@ -11,7 +11,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Result, ResultExt, bail};
 use steerlab_data::SteerDataset;
 use steerlab_nn::saliency::{FRAMES_PER_CHUNK, Method, SaliencyConfig};
 use steerlab_nn::{Arch, SteeringModel};

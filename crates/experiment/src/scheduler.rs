@@ -14,7 +14,7 @@ use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, Result, bail};
+use crate::error::{Result, ResultExt, bail};
 use serde::{Deserialize, Serialize};
 use steerlab_data::atomic::write_atomic;
 use steerlab_study::jobs::{Graph, Job};
@@ -231,7 +231,7 @@ pub fn run_local(
             )?;
         }
     }
-    crate::job::write_timings(&graph, dir)?;
+    crate::jobs::report::write_timings(&graph, dir)?;
     Ok(Results::read(dir)?)
 }
 
@@ -558,7 +558,7 @@ pub fn run_slurm(
             })
         },
     )?;
-    crate::job::write_timings(&graph, dir)?;
+    crate::jobs::report::write_timings(&graph, dir)?;
     Ok(Results::read(dir)?)
 }
 

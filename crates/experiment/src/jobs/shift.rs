@@ -2,15 +2,16 @@
 //! driven, in every world; and the report's Table A rows read back from its files.
 
 use std::path::{Path, PathBuf};
-use std::sync::atomic::AtomicBool;
 
-use anyhow::{Context, Result};
-use steerlab_data::{Split, SteerDataset};
+use steerlab_data::Split;
 use steerlab_spec::run::files as run_files;
 use steerlab_study::{ExperimentConfig, PlannedRun, ShiftData, ShiftRow, World};
 
-use crate::drive::{ablation_spec, drive_routes, drive_summary};
-use crate::runner;
+use super::drive::{ablation_spec, drive_routes, drive_summary};
+use super::eval::{read_eval, seed_row};
+use super::report::{constant_baseline, info};
+use super::{Ctx, open};
+use crate::error::{Result, ResultExt};
 
 /// `RUN/shift/<world>/`: a model's evaluation (and drives) in `world`.
 pub fn world_dir(dir: &Path, planned: &PlannedRun, world: World) -> PathBuf {
@@ -27,19 +28,12 @@ fn route_dir(world_dir: &Path, route: u64) -> PathBuf {
 /// The shift job of `planned`: its best model evaluated on every world's held-out routes
 /// (`RUN/shift/<world>/eval.json`, `predictions.csv`) and, with `[ablation] drive`, driving
 /// the drive stage's routes in every world (`RUN/shift/<world>/drive/route-<seed>/`).
-pub(crate) fn shift_job(
-    cfg: &ExperimentConfig,
-    dir: &Path,
-    planned: &PlannedRun,
-    device: tch::Device,
-    stop: &AtomicBool,
-) -> Result<()> {
-    let (model, pre) = crate::drive::study_model(cfg, dir, planned, device)?;
+pub(crate) fn run(ctx: &Ctx<'_>, planned: &PlannedRun) -> Result<()> {
+    let (cfg, dir, device, stop) = (ctx.cfg, ctx.dir, ctx.device, ctx.stop);
+    let (model, pre) = super::drive::study_model(cfg, dir, planned, device)?;
     let name = planned.dir();
     for world in World::ALL {
-        let path = dir.join(world.data_path());
-        let data =
-            SteerDataset::open(&path).with_context(|| format!("reading {}", path.display()))?;
+        let data = open(dir, world.data_path())?;
         let rep = steerlab_nn::eval::evaluate(&model, &data, Split::Test, cfg.eval_batch)
             .with_context(|| format!("evaluating {} in {}", planned.seeded_name(), world))?;
         let out = world_dir(dir, planned, world);
@@ -69,12 +63,8 @@ pub(crate) fn rows(cfg: &ExperimentConfig, dir: &Path) -> Result<(Vec<ShiftRow>,
     {
         for world in World::ALL {
             let wdir = world_dir(dir, &planned, world);
-            let eval = wdir.join(run_files::EVAL);
-            let text = std::fs::read_to_string(&eval)
-                .with_context(|| format!("reading {}", eval.display()))?;
-            let rep: steerlab_nn::eval::EvalReport = serde_json::from_str(&text)
-                .with_context(|| format!("parsing {}", eval.display()))?;
-            let mut seed = runner::seed_row(&planned, &rep);
+            let rep = read_eval(&wdir)?;
+            let mut seed = seed_row(&planned, &rep);
             if cfg.ablation.drive && !cfg.drive.routes.is_empty() {
                 let d = drive_summary(cfg, |route| route_dir(&wdir, route))?;
                 seed.autonomy_pct = Some(d.autonomy_pct);
@@ -94,18 +84,14 @@ pub(crate) fn rows(cfg: &ExperimentConfig, dir: &Path) -> Result<(Vec<ShiftRow>,
             }
         }
     }
-    let target_path = dir.join(steerlab_study::jobs::DataPaths::of(cfg).target);
-    let target = SteerDataset::open(&target_path)
-        .with_context(|| format!("reading {}", target_path.display()))?;
+    let target = open(dir, steerlab_study::jobs::DataPaths::of(cfg).target)?;
     let mut data = Vec::new();
     for world in World::ALL {
-        let path = dir.join(world.data_path());
-        let ds =
-            SteerDataset::open(&path).with_context(|| format!("reading {}", path.display()))?;
+        let ds = open(dir, world.data_path())?;
         data.push(ShiftData {
             world,
-            data: runner::info(dir, &ds),
-            constant_baseline_mse_deg2: runner::constant_baseline(&target, &ds),
+            data: info(dir, &ds),
+            constant_baseline_mse_deg2: constant_baseline(&target, &ds),
         });
     }
     Ok((rows, data))

@@ -1,102 +1,27 @@
-//! The attention part of the study: the saliency job of each model (saliency and lane regions
-//! on a seeded sample of test images, kept in `RUN/saliency/`: `saliency.json`, `shares.csv`,
-//! `mean_map.npy`, `mean_map.png`), and, in the report job, Table I's Left / Center / Right
-//! columns (with and without the ROI) and Figs. 3, 4, 7 and 8 in `DIR/figures/`.
+//! The report job's attention figures: Table I's Left / Center / Right columns (with and
+//! without the ROI) filled from each model's saliency job, and Figs. 3, 4, 7, 8 and the lane
+//! strip in `DIR/figures/`.
 
 use std::path::Path;
 
-use anyhow::{Context, Result};
 use image::RgbImage;
 use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::{LaneDetector, TrustPolicy};
 use steerlab_nn::Arch;
-use steerlab_nn::saliency::{read_npy, sample_indices};
+use steerlab_nn::saliency::read_npy;
 use steerlab_spec::run::files as run_files;
 use steerlab_study::attention::AttentionReport;
-use steerlab_study::jobs::{saliency_images, saliency_sample_seed};
 use steerlab_study::layout::files;
-use steerlab_study::{ExperimentConfig, PlannedRun, Row, SeedRow};
+use steerlab_study::{ExperimentConfig, Row, SeedRow};
 
-use crate::Event;
 use crate::attention::{self, SplitLanes};
-
-/// The saliency job of `planned`: its model's saliency and lane regions on its seeded sample
-/// of test images ([`steerlab_study::jobs::saliency_images`] of them, drawn with
-/// [`steerlab_study::jobs::saliency_sample_seed`]: every seed its own images, every strategy of
-/// a seed the same ones), written to `RUN/saliency/`.
-pub(crate) fn saliency_job(
-    cfg: &ExperimentConfig,
-    dir: &Path,
-    test: &SteerDataset,
-    planned: &PlannedRun,
-    device: tch::Device,
-    on_event: &mut dyn FnMut(Event<'_>),
-) -> Result<()> {
-    let a = &cfg.attention;
-    a.saliency.validate()?;
-    let detector = LaneDetector::new(a.lanes.clone())?;
-    let lanes = SplitLanes::detect(&detector, test, Split::Test)?;
-    let frames = sample(cfg, test, planned.arch, planned.seed, on_event);
-    let run_dir = dir.join(planned.dir());
-    let out = run_dir.join(run_files::SALIENCY_DIR);
-    let name = planned.seeded_name();
-    on_event(Event::Attention {
-        name: &name,
-        method: a.saliency.method.as_str(),
-        images: frames.len(),
-    });
-    let (model, _) = steerlab_nn::load_model(run_dir.join(run_files::BEST), device)
-        .with_context(|| format!("loading {}", run_dir.display()))?;
-    let att = attention::analyse(
-        &model,
-        &run_dir,
-        test,
-        Split::Test,
-        &frames,
-        frames.len(),
-        &a.saliency,
-        &detector,
-        &lanes,
-        &a.trust,
-    )?;
-    attention::write_files(&att, &out)?;
-    attention::heatmap_png(
-        &format!(
-            "{} · {} · mean of {} images",
-            name,
-            a.saliency.method,
-            frames.len()
-        ),
-        &att.mean_map,
-        &att.mean_frame,
-        &out.join(run_files::MEAN_MAP_PNG),
-    )
-}
-
-/// The test images of the saliency job of (`arch`, `seed`).
-fn sample(
-    cfg: &ExperimentConfig,
-    test: &SteerDataset,
-    arch: Arch,
-    seed: u64,
-    on_event: &mut dyn FnMut(Event<'_>),
-) -> Vec<usize> {
-    let idx = test.indices(Split::Test);
-    let want = saliency_images(cfg, arch);
-    let (frames, clamped) = sample_indices(&idx, want, saliency_sample_seed(cfg, seed));
-    if clamped {
-        on_event(Event::Note(&format!(
-            "attention: the test set has {} frames, fewer than the {want} images asked for; using all",
-            idx.len(),
-        )));
-    }
-    frames
-}
+use crate::error::{Result, ResultExt};
+use crate::jobs::saliency::sample;
 
 /// Fills every seed's saliency columns of `rows` from its `saliency.json` and draws Figs. 3,
 /// 4 (lane regions of a sampled test frame), 7 (the first seed's mean maps) and 8 (shares,
 /// mean ± sd over seeds) in `DIR/figures/`.
-pub(crate) fn attention_figures(
+pub(super) fn attention_figures(
     cfg: &ExperimentConfig,
     dir: &Path,
     test: &SteerDataset,
@@ -117,8 +42,19 @@ pub(crate) fn attention_figures(
         policy: &a.trust,
         figures: &figures,
     })?;
+    let panels = saliency_columns(dir, test, rows)?;
+    fig7(&panels, rows, &figures)?;
+    fig8(rows, &figures)
+}
+
+/// A panel of Fig. 7: its title, the mean saliency map and the mean frame under it.
+type MapPanel = (String, Vec<f32>, RgbImage);
+
+/// Fills every seed's saliency columns of `rows` from its `saliency.json`; returns the first
+/// seed's mean map of every cell.
+fn saliency_columns(dir: &Path, test: &SteerDataset, rows: &mut [Row]) -> Result<Vec<MapPanel>> {
     let three = |s: steerlab_lanes::RegionShares| [s.left, s.center, s.right];
-    let mut panels: Vec<(String, Vec<f32>, RgbImage)> = Vec::new();
+    let mut panels: Vec<MapPanel> = Vec::new();
     for row in rows.iter_mut() {
         for (k, seed_row) in row.seeds.iter_mut().enumerate() {
             let out = dir.join(&seed_row.run).join(run_files::SALIENCY_DIR);
@@ -148,10 +84,13 @@ pub(crate) fn attention_figures(
             }
         }
     }
+    Ok(panels)
+}
 
-    // Fig. 7: one grid, a row per architecture, a column per strategy, a colour scale per
-    // row (ResNet-18's maps are far more diffuse than PilotNet's: on one scale its row would
-    // be nearly black).
+/// Fig. 7: one grid, a row per architecture, a column per strategy, a colour scale per row
+/// (ResNet-18's maps are far more diffuse than PilotNet's: on one scale its row would be
+/// nearly black).
+fn fig7(panels: &[MapPanel], rows: &[Row], figures: &Path) -> Result<()> {
     let grid: Vec<steerlab_report::SaliencyPanel<'_>> = panels
         .iter()
         .map(|(title, map, frame)| steerlab_report::SaliencyPanel {
@@ -171,8 +110,11 @@ pub(crate) fn attention_figures(
         steerlab_report::ColourScale::PerRow,
         &figures.join(files::FIG7),
     )?;
+    Ok(())
+}
 
-    // Fig. 8: the shares per cell, mean ± sd over seeds, without and with the ROI.
+/// Fig. 8: the shares per cell, mean ± sd over seeds, without and with the ROI.
+fn fig8(rows: &[Row], figures: &Path) -> Result<()> {
     let groups: Vec<steerlab_report::ShareGroup> = rows
         .iter()
         .filter_map(|r| {

@@ -1,0 +1,142 @@
+//! The study's job graph on a Slurm cluster (`steerlab experiment --launcher slurm`).
+//!
+//! [`submit`] hands every job of a [`Graph`] that is not finished to `sbatch`, in graph order,
+//! each depending (`--dependency=afterok:…`) on the Slurm jobs of its unfinished
+//! dependencies; [`wait`] then follows them with `squeue` and the jobs' own marker files
+//! ([`markers`]) until all are done or one fails. Each Slurm job runs one generated batch
+//! script, `DIR/jobs/slurm/<id>.sh`, which execs
+//!
+//! ```text
+//! EXE experiment run-job DIR JOB_ID --device DEVICE
+//! ```
+//!
+//! on the experiment folder `DIR`, which every node must see at the same (absolute) path: a
+//! shared folder. `run-job` writes the job's started / done / failed markers itself, so no
+//! lock is ever shared between nodes. The job's output (stdout and stderr) goes to its log,
+//! `DIR/jobs/logs/<id>.log` (appended: a rerun's output follows the earlier attempt's).
+//! `sbatch` passes the submitting environment on (its default `--export=ALL`), so the
+//! libtorch environment of the submitting shell reaches the jobs.
+//!
+//! ```text
+//! DIR/jobs/slurm/
+//!   <id>.sh           the batch script of job <id>
+//!   submitted.json    the last submission: each job's id, Slurm job id and hash
+//! ```
+//!
+//! Submitting again resumes: finished jobs are skipped, and jobs of the previous submission
+//! that are still queued or running in Slurm with the same hash are kept (adopted, not
+//! submitted twice). A job still queued or running from a submission with other inputs, or
+//! running in a local run, is a collision: [`submit`] refuses and names it.
+//!
+//! Every Slurm job is submitted with `--kill-on-invalid-dep=yes`: when a dependency fails,
+//! Slurm cancels its dependants (state `CANCELLED`, reason `DependencyNeverSatisfied`) instead
+//! of leaving them pending forever (without the flag they stay `PENDING` with that reason on a
+//! cluster whose `DependencyParameters` lacks `kill_invalid_depend`); [`wait`] cancels them
+//! itself too, so nothing is left pending either way.
+//!
+//! The parts: [`submit`] (its phases in `submit.rs`) and [`wait`] (`wait.rs`); the
+//! `sbatch` / `squeue` / `scancel` calls and the parsing of what they print (`commands.rs`);
+//! the batch script (`script.rs`); `submitted.json` (`record.rs`); where the programs are
+//! found (`programs.rs`).
+
+mod commands;
+mod programs;
+mod record;
+mod script;
+mod submit;
+mod wait;
+
+#[cfg(test)]
+mod tests;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use steerlab_study::markers;
+
+use crate::error::Result;
+
+pub use submit::submit;
+pub use wait::wait;
+
+/// How [`submit`] hands jobs to Slurm.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlurmOptions {
+    /// The steerlab executable the jobs run (`EXE experiment run-job …`); made absolute.
+    pub exe: PathBuf,
+    /// `--device` of every job (`cpu`, `cuda`, …).
+    pub device: String,
+    /// `--cpus-per-task` of every job (the study's `threads_per_job`); at least 1.
+    pub cpus_per_task: usize,
+    /// Whether every job that runs a model (train, eval, saliency) asks for one GPU
+    /// (`--gres=gpu:1`, for `--device cuda`); data and report jobs never do.
+    pub gpu: bool,
+    /// Flags passed to every `sbatch` after steerlab's own (so they can override them):
+    /// `--partition=…`, `--account=…`, `--time=…`.
+    pub extra: Vec<String>,
+    /// The `sbatch` program: a name looked up on `PATH` (default `sbatch`) or a path.
+    /// `squeue` and `scancel` are taken from the same folder when it is a path.
+    pub sbatch: String,
+}
+
+impl SlurmOptions {
+    /// Options for `exe` on `device`: one CPU per task, no GPU, no extra flags, `sbatch` from
+    /// `PATH`.
+    pub fn new(exe: impl Into<PathBuf>, device: impl Into<String>) -> Self {
+        Self {
+            exe: exe.into(),
+            device: device.into(),
+            cpus_per_task: 1,
+            gpu: false,
+            extra: Vec::new(),
+            sbatch: "sbatch".into(),
+        }
+    }
+}
+
+/// What [`submit`] handed to Slurm.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Submission {
+    /// `(job id, Slurm job id)` of every unfinished job, in graph order (submitted now, or
+    /// adopted from the previous submission).
+    pub jobs: Vec<(String, String)>,
+    /// The ids (of `jobs`) that were adopted: still queued or running from the previous
+    /// submission, with the same hash.
+    #[serde(default)]
+    pub adopted: Vec<String>,
+    /// The `squeue` program [`wait`] polls.
+    pub squeue: String,
+    /// The `scancel` program [`wait`] cancels with.
+    pub scancel: String,
+}
+
+impl Submission {
+    /// The Slurm job id of job `id`.
+    pub fn slurm_id(&self, id: &str) -> Option<&str> {
+        self.jobs
+            .iter()
+            .find(|(j, _)| j == id)
+            .map(|(_, s)| s.as_str())
+    }
+}
+
+/// `DIR/jobs/slurm/`: the batch scripts and `submitted.json`.
+pub fn slurm_dir(dir: &Path) -> PathBuf {
+    markers::jobs_dir(dir).join("slurm")
+}
+
+/// `DIR/jobs/slurm/submitted.json`.
+pub fn submitted_path(dir: &Path) -> PathBuf {
+    slurm_dir(dir).join("submitted.json")
+}
+
+/// `DIR/jobs/slurm/<id>.sh`.
+pub fn script_path(dir: &Path, id: &str) -> PathBuf {
+    slurm_dir(dir).join(format!("{id}.sh"))
+}
+
+/// The last submission recorded in `DIR/jobs/slurm/submitted.json` (for `status`), or `None`
+/// when there is none.
+pub fn read_submission(dir: &Path) -> Result<Option<Submission>> {
+    Ok(record::read_submitted(dir)?.map(|f| f.submission()))
+}
