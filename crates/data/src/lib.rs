@@ -14,6 +14,7 @@ pub mod lanes;
 pub mod mirror;
 pub mod prepare;
 pub mod preprocess;
+pub mod process;
 pub mod readers;
 pub mod resample;
 pub mod select;

@@ -17,27 +17,16 @@
 
 use std::io::Read;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Stdio};
 
 use image::RgbImage;
 
 use super::{Format, ImageRef, ReaderOptions, Recording, Sample, Skipped, parse_angle};
 use crate::error::{DataError, Result};
+use crate::process::{CommandError, FrameCount, ProbeError, Program, StreamProblem, probe_video};
 
-/// What ffprobe says of a video.
-#[derive(Debug, Clone, PartialEq)]
-pub struct VideoInfo {
-    /// The video file.
-    pub path: PathBuf,
-    /// Frame width in pixels.
-    pub width: u32,
-    /// Frame height in pixels.
-    pub height: u32,
-    /// Frames per second.
-    pub fps: f64,
-    /// Number of frames (decoded count when the container does not say).
-    pub frames: u64,
-}
+/// What ffprobe says of a video ([`probe`]): the one [`crate::process::VideoInfo`].
+pub use crate::process::VideoInfo;
 
 /// Video files in a folder, sorted.
 pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
@@ -50,81 +39,61 @@ pub fn videos_in(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(v)
 }
 
-fn ffmpeg_missing(program: &str, e: std::io::Error) -> DataError {
-    DataError::External {
-        program: program.into(),
-        message: if e.kind() == std::io::ErrorKind::NotFound {
-            format!(
-                "`{program}` is not installed or not on PATH; video input needs it (e.g. `apt-get install ffmpeg`)"
-            )
-        } else {
-            e.to_string()
-        },
+/// The error of an external program (`ffmpeg`, `ffprobe`) that is missing or cannot be
+/// started: the install hint when it is not there, else the operating system's error.
+fn external(e: CommandError) -> DataError {
+    let program = e.program().to_string();
+    let message = match e {
+        CommandError::Start { source, .. } if source.kind() != std::io::ErrorKind::NotFound => {
+            source.to_string()
+        }
+        CommandError::NotFound { .. } | CommandError::Start { .. } => format!(
+            "`{program}` is not installed or not on PATH; video input needs it (e.g. `apt-get install ffmpeg`)"
+        ),
+        e @ CommandError::Exited { .. } => e.to_string(),
+    };
+    DataError::External { program, message }
+}
+
+/// A video that cannot be read.
+fn bad_video(path: &Path, message: &str) -> DataError {
+    DataError::Image {
+        path: path.into(),
+        message: message.into(),
+        referenced_by: None,
     }
 }
 
-/// Runs ffprobe on `path`.
-pub fn probe(path: &Path) -> Result<VideoInfo> {
-    let out = Command::new("ffprobe")
-        .args([
-            "-v",
-            "error",
-            "-select_streams",
-            "v:0",
-            "-count_packets",
-            "-show_entries",
-        ])
-        .arg("stream=width,height,avg_frame_rate,r_frame_rate,nb_read_packets")
-        .args(["-of", "default=noprint_wrappers=1"])
-        .arg(path)
-        .output()
-        .map_err(|e| ffmpeg_missing("ffprobe", e))?;
-    if !out.status.success() {
-        return Err(DataError::Image {
-            path: path.into(),
-            message: format!(
-                "ffprobe cannot read this video: {}",
-                String::from_utf8_lossy(&out.stderr).trim()
-            ),
-            referenced_by: None,
-        });
+/// The reader's text of a failed [`probe_video`].
+fn probe_error(path: &Path, e: ProbeError) -> DataError {
+    match e {
+        ProbeError::Command(CommandError::Exited { stderr, .. }) => bad_video(
+            path,
+            &format!("ffprobe cannot read this video: {}", stderr.trim()),
+        ),
+        ProbeError::Command(e) => external(e),
+        ProbeError::Output {
+            problem: StreamProblem::NoField("height"),
+            ..
+        } => bad_video(path, "no video stream (height unknown)"),
+        ProbeError::Output { .. } => bad_video(path, "no video stream (width unknown)"),
     }
-    let text = String::from_utf8_lossy(&out.stdout);
-    let get = |k: &str| {
-        text.lines()
-            .find_map(|l| l.strip_prefix(&format!("{k}=")))
-            .map(str::trim)
-    };
-    let rate = |s: Option<&str>| -> Option<f64> {
-        let s = s?;
-        let (a, b) = s.split_once('/').unwrap_or((s, "1"));
-        let (a, b) = (a.parse::<f64>().ok()?, b.parse::<f64>().ok()?);
-        (b > 0.0 && a > 0.0).then_some(a / b)
-    };
-    let bad = |m: &str| DataError::Image {
-        path: path.into(),
-        message: m.into(),
-        referenced_by: None,
-    };
-    let width = get("width")
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| bad("no video stream (width unknown)"))?;
-    let height = get("height")
-        .and_then(|s| s.parse().ok())
-        .ok_or_else(|| bad("no video stream (height unknown)"))?;
-    let fps = rate(get("avg_frame_rate"))
-        .or_else(|| rate(get("r_frame_rate")))
-        .ok_or_else(|| bad("frame rate unknown"))?;
-    let frames = get("nb_read_packets")
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(0);
-    Ok(VideoInfo {
-        path: path.into(),
-        width,
-        height,
-        fps,
-        frames,
-    })
+}
+
+/// Runs ffprobe on `path` (frames counted as packets: 0 when ffprobe gives no count); the
+/// video must state a frame rate ([`VideoInfo::frame_rate`]).
+pub fn probe(path: &Path) -> Result<VideoInfo> {
+    let ffprobe = Program::find("ffprobe", None).map_err(external)?;
+    let info =
+        probe_video(&ffprobe, path, FrameCount::Packets).map_err(|e| probe_error(path, e))?;
+    frame_rate(&info)?;
+    Ok(info)
+}
+
+/// The frame rate frame `i` is timed by (`i / fps` seconds).
+fn frame_rate(info: &VideoInfo) -> Result<f64> {
+    info.frame_rate()
+        .ok_or_else(|| bad_video(&info.path, "frame rate unknown"))
 }
 
 /// Sequential decoder of a video's frames as RGB images.
@@ -139,8 +108,9 @@ pub struct VideoFrames {
 impl VideoFrames {
     /// Starts `ffmpeg` decoding `info.path`.
     pub fn open(info: &VideoInfo) -> Result<Self> {
-        let child = Command::new("ffmpeg")
-            .args(["-v", "error", "-nostdin", "-i"])
+        let ffmpeg = Program::find("ffmpeg", None).map_err(external)?;
+        let mut cmd = ffmpeg.command();
+        cmd.args(["-v", "error", "-nostdin", "-i"])
             .arg(&info.path)
             .args([
                 "-map",
@@ -154,9 +124,8 @@ impl VideoFrames {
                 "-",
             ])
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| ffmpeg_missing("ffmpeg", e))?;
+            .stderr(Stdio::piped());
+        let child = ffmpeg.spawn(&mut cmd).map_err(external)?;
         Ok(Self {
             child,
             width: info.width,
@@ -362,16 +331,18 @@ fn video_of(input: &Path) -> Result<PathBuf> {
     Ok(video)
 }
 
-/// [`probe`], counting the frames by decoding when the container does not say.
-fn probe_counted(video: &Path) -> Result<VideoInfo> {
+/// [`probe`], counting the frames by decoding when the container does not say; with the
+/// frame rate ([`frame_rate`]).
+fn probe_counted(video: &Path) -> Result<(VideoInfo, f64)> {
     let mut info = probe(video)?;
+    let fps = frame_rate(&info)?;
     if info.frames == 0 {
         let mut dec = VideoFrames::open(&info)?;
         while dec.next_frame()?.is_some() {
             info.frames += 1;
         }
     }
-    Ok(info)
+    Ok((info, fps))
 }
 
 /// Reads a video without a steering log as an unlabelled recording: every frame, frame `i`
@@ -379,7 +350,7 @@ fn probe_counted(video: &Path) -> Result<VideoInfo> {
 /// file or a folder holding one video.
 pub fn read_unlabelled(input: &Path) -> Result<Recording> {
     let video = video_of(input)?;
-    let info = probe_counted(&video)?;
+    let (info, fps) = probe_counted(&video)?;
     if info.frames == 0 {
         return Err(DataError::Image {
             path: video,
@@ -387,11 +358,11 @@ pub fn read_unlabelled(input: &Path) -> Result<Recording> {
             referenced_by: None,
         });
     }
-    let samples: Vec<Sample> = (0..info.frames)
+    let samples: Vec<Sample> = (0..info.frames as u64)
         .map(|i| Sample {
             image: ImageRef::VideoFrame(i),
             steering_deg: 0.0,
-            timestamp_s: i as f64 / info.fps,
+            timestamp_s: i as f64 / fps,
             sequence_id: 0,
             speed_mps: None,
             lanes: None,
@@ -406,7 +377,7 @@ pub fn read_unlabelled(input: &Path) -> Result<Recording> {
             video.display(),
             info.width,
             info.height,
-            info.fps
+            fps
         ),
         sequences: super::sequence_infos(&samples, &[]),
         samples,
@@ -421,11 +392,11 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
     let video = video_of(input)?;
     let log_path = find_log(input, &video, opts)?;
     let log = read_log(&log_path)?;
-    let info = probe_counted(&video)?;
+    let (info, fps) = probe_counted(&video)?;
     let mut skipped: Vec<Skipped> = Vec::new();
     let mut samples = Vec::new();
-    for i in 0..info.frames {
-        let t = i as f64 / info.fps;
+    for i in 0..info.frames as u64 {
+        let t = i as f64 / fps;
         match interpolate(&log, t, opts.max_gap_s) {
             Some(s) => samples.push(Sample {
                 image: ImageRef::VideoFrame(i),
@@ -454,7 +425,7 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
             video.display(),
             info.width,
             info.height,
-            info.fps,
+            fps,
             log_path.display()
         ),
         sequences: super::sequence_infos(&samples, &[]),
