@@ -252,8 +252,8 @@ fn draw_interventions(area: &Area<'_>, l: &Layout, n: u32, now: bool) -> Result<
 /// The "INTERVENTION" banner over the camera frame.
 fn draw_banner(area: &Area<'_>, l: &Layout) -> Result<()> {
     let banner = "INTERVENTION";
-    let style = canvas::anchored(canvas::bold(l.font_px(30.0)), HPos::Center, VPos::Center)
-        .color(&WHITE);
+    let style =
+        canvas::anchored(canvas::bold(l.font_px(30.0)), HPos::Center, VPos::Center).color(&WHITE);
     let (tw, th) = area.estimate_text_size(banner, &style).unwrap_or((200, 30));
     let (cx, by) = l.banner;
     let (hw, hh) = (
@@ -295,7 +295,8 @@ mod tests {
         let map = blob(100.0, 40.0);
         let small: Vec<u8> = (0..33 * 21 * 3).map(|i| (i * 7 % 251) as u8).collect();
         let small_map: Vec<f32> = (0..33 * 21).map(|i| (i % 17) as f32).collect();
-        let long = "pilotnet · finetuned-flipped · seed 1 · a caption far too long to fit beside the time";
+        let long =
+            "pilotnet · finetuned-flipped · seed 1 · a caption far too long to fit beside the time";
         let base = MovieFrame::new(&rgb, 200, 66);
         let frames = [
             (base, 4),
@@ -508,7 +509,6 @@ mod tests {
         assert!(differing(&calm, &moved, 264..calm.height()) > 50);
     }
 
-
     #[test]
     fn test_compose_rejects_bad_frames_and_tolerates_nan_angles() {
         let rgb = road();
@@ -566,5 +566,4 @@ mod tests {
         assert_eq!(fmt_deg(12.0), "+12.0°");
         assert_eq!(fmt_seconds(75.25), "1:15.2");
     }
-
 }

@@ -109,7 +109,10 @@ mod tests {
         assert_eq!((l.panel_top, l.header_y, l.cy), (264.0, 282.0, 365.0));
         assert_eq!((l.r, l.margin, l.wheel_x), (50.0, 14.0, [70.0, 330.0]));
         assert_eq!(l.label_x, [136.0, 396.0]);
-        assert_eq!((l.bar, l.border, l.banner), ((575.0, 780.0), 6, (400.0, 34.0)));
+        assert_eq!(
+            (l.bar, l.border, l.banner),
+            ((575.0, 780.0), 6, (400.0, 34.0))
+        );
         assert_eq!(l.offset_x(0.0), 677.5);
         assert_eq!(l.offset_x(9.0), 575.0);
         assert_eq!(l.font_px(1.0), 9.0);

@@ -25,8 +25,8 @@ pub fn probe(path: &Path) -> Result<VideoInfo> {
 
 /// [`probe`], looking for `ffprobe` in `search_path` (`PATH` syntax; `None`: `PATH`).
 pub fn probe_with(path: &Path, search_path: Option<&OsStr>) -> Result<VideoInfo> {
-    let ffprobe =
-        Program::find("ffprobe", search_path).map_err(|e| tool_error(path, "ffprobe", "read", e))?;
+    let ffprobe = Program::find("ffprobe", search_path)
+        .map_err(|e| tool_error(path, "ffprobe", "read", e))?;
     File::open(path).map_err(|source| ReportError::Io {
         path: path.to_path_buf(),
         action: "opening the movie",

@@ -123,5 +123,4 @@ mod tests {
         draw_wheel(&mut img, c, c, r, Some(-90.0), PREDICTED);
         assert!(white(&img, c + mark_r, c), "mark not on the right");
     }
-
 }

@@ -102,7 +102,6 @@ impl std::fmt::Debug for VideoWriter {
     }
 }
 
-
 impl VideoWriter {
     /// Starts writing the movie `path` (`.mp4`, `.m4v`, `.mov` or `.mkv`) of `width × height`
     /// frames at `fps` frames per second, with [`VideoOptions::default`]. Missing parent
@@ -112,14 +111,12 @@ impl VideoWriter {
     ///
     /// [`ReportError`] naming `path`: [`ReportError::ToolMissing`] when `ffmpeg` is not on
     /// `PATH`; [`ReportError::Invalid`] for an odd or zero size (H.264 yuv420p needs even
-    /// sides), a side over [`MAX_SIDE`](super::MAX_SIDE), an `fps` that is not a positive finite number up to
+    /// sides), a side over [`MAX_SIDE`], an `fps` that is not a positive finite number up to
     /// 1000, an unsupported extension; [`ReportError::Io`] when the folder cannot be created
     /// or written; [`ReportError::Tool`] when ffmpeg cannot be started.
     pub fn create(path: &Path, width: u32, height: u32, fps: f64) -> Result<Self> {
         Self::create_with(path, width, height, fps, &VideoOptions::default())
     }
-
-    /// [`VideoWriter::create`] with `opts` (also invalid when `crf` is over 51 or `preset` is
 
     /// [`VideoWriter::create`] with `opts` (also invalid when `crf` is over 51 or `preset` is
     /// not one of x264's).
@@ -159,7 +156,6 @@ impl VideoWriter {
             done: false,
         })
     }
-
 
     /// The movie being written.
     pub fn path(&self) -> &Path {
@@ -287,7 +283,6 @@ impl Drop for VideoWriter {
         }
     }
 }
-
 
 /// A [`ReportError::Invalid`] of the movie `path`.
 fn invalid(path: &Path, arg: &str, reason: String) -> ReportError {
