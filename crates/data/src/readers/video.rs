@@ -440,6 +440,51 @@ pub fn read(input: &Path, opts: &ReaderOptions) -> Result<Recording> {
 mod tests {
     use super::*;
 
+    /// The reader's texts of missing programs and failed probes (what users see).
+    #[test]
+    fn program_errors_keep_their_texts() {
+        let e = external(CommandError::NotFound {
+            program: "ffprobe".into(),
+        });
+        assert_eq!(
+            e.to_string(),
+            "ffprobe: `ffprobe` is not installed or not on PATH; video input needs it (e.g. `apt-get install ffmpeg`)"
+        );
+        let denied = || std::io::Error::from(std::io::ErrorKind::PermissionDenied);
+        let e = external(CommandError::Start {
+            program: "ffmpeg".into(),
+            path: "/x/ffmpeg".into(),
+            source: denied(),
+        });
+        assert_eq!(e.to_string(), format!("ffmpeg: {}", denied()));
+        let p = Path::new("v.mp4");
+        let output = |problem| ProbeError::Output {
+            problem,
+            stderr: String::new(),
+        };
+        assert_eq!(
+            probe_error(p, output(StreamProblem::NoField("height"))).to_string(),
+            "v.mp4: no video stream (height unknown)"
+        );
+        assert_eq!(
+            probe_error(p, output(StreamProblem::NoStream)).to_string(),
+            "v.mp4: no video stream (width unknown)"
+        );
+        #[cfg(unix)]
+        {
+            use std::os::unix::process::ExitStatusExt;
+            let failed = ProbeError::Command(CommandError::Exited {
+                program: "ffprobe".into(),
+                status: std::process::ExitStatus::from_raw(256),
+                stderr: "v.mp4: Invalid data found\n".into(),
+            });
+            assert_eq!(
+                probe_error(p, failed).to_string(),
+                "v.mp4: ffprobe cannot read this video: v.mp4: Invalid data found"
+            );
+        }
+    }
+
     #[test]
     fn interpolation_and_gaps() {
         let log = [(0.0, 0.0), (0.1, 10.0), (0.2, 20.0), (1.0, 0.0)];

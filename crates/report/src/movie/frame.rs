@@ -5,7 +5,7 @@ use crate::error::{ReportError, Result};
 
 use super::{MAX_SCALE, MAX_SIDE, PANEL_H};
 
-/// One frame of a movie: what [`compose`](super::compose) draws.
+/// One frame of a movie: what [`compose`](super::compose()) draws.
 #[derive(Clone, Copy, Debug)]
 pub struct MovieFrame<'a> {
     /// The camera frame the model saw (e.g. the 200 × 66 prepared frame), `width × height × 3`
@@ -62,9 +62,9 @@ impl<'a> MovieFrame<'a> {
     }
 }
 
-/// Size in pixels of the image [`compose`](super::compose) returns for `width × height` frames at `scale`:
-/// the upscaled frame (one column wider when its width is odd) above the panel, both sides
-/// even (H.264 in yuv420p needs even sizes).
+/// Size in pixels of the image [`compose`](super::compose()) returns for `width × height`
+/// frames at `scale`: the upscaled frame (one column wider when its width is odd) above the
+/// panel, both sides even (H.264 in yuv420p needs even sizes).
 pub fn movie_size(width: u32, height: u32, scale: u32) -> (u32, u32) {
     let (cam_w, cam_h) = (width.saturating_mul(scale), height.saturating_mul(scale));
     let out_w = cam_w.saturating_add(cam_w % 2);
@@ -83,7 +83,7 @@ pub(super) fn frame_err(arg: &str, reason: impl Into<String>) -> ReportError {
     }
 }
 
-/// Checks `frame` and `scale` for [`compose`](super::compose): the scale and the sizes
+/// Checks `frame` and `scale` for [`compose`](super::compose()): the scale and the sizes
 /// first, then the pixel and saliency buffers.
 pub(super) fn check(frame: &MovieFrame<'_>, scale: u32) -> Result<()> {
     if !(1..=MAX_SCALE).contains(&scale) {

@@ -1,5 +1,6 @@
-//! Where everything of a movie frame goes: the positions and sizes [`compose`](super::compose)
-//! draws at, computed once from the frame size and the scale ([`Layout::new`]).
+//! Where everything of a movie frame goes: the positions and sizes
+//! [`compose`](super::compose()) draws at, computed once from the frame size and the scale
+//! ([`Layout::new`]).
 //!
 //! Lengths are given for an 800-pixel-wide movie and scaled with its width
 //! ([`Layout::px`]); the panel below the camera frame has a header line (caption, time) and

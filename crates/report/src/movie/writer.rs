@@ -15,7 +15,8 @@ use super::MAX_SIDE;
 use super::tool::tool_error;
 use crate::error::{ReportError, Result};
 
-/// How [`VideoWriter`] encodes, and where it and [`probe_with`](super::probe_with) look for ffmpeg and ffprobe.
+/// How [`VideoWriter`] encodes, and where it and [`probe_with`](super::probe_with) look for
+/// ffmpeg and ffprobe.
 #[derive(Clone, Debug)]
 pub struct VideoOptions {
     /// x264 constant rate factor, 0–51 (lower: better and larger). Default 23.
