@@ -17,6 +17,7 @@ pub mod mirror;
 pub mod prepare;
 mod prepare_summary;
 pub mod preprocess;
+pub mod process;
 pub mod readers;
 pub mod resample;
 pub mod select;
