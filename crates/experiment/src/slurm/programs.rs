@@ -3,32 +3,10 @@
 
 use std::path::{Path, PathBuf};
 
-/// `name` (the program `sbatch` names) found: as a path if it has a `/`, else on `PATH`.
+/// `name` (the program `sbatch` names) found: as a path if it has a `/`, else on `PATH`
+/// ([`steerlab_data::process::find_program`], the one lookup of every external program).
 pub(super) fn find_program(name: &str) -> Option<PathBuf> {
-    if name.is_empty() {
-        return None;
-    }
-    if name.contains('/') {
-        let p = PathBuf::from(name);
-        return is_executable(&p).then_some(p);
-    }
-    let paths = std::env::var_os("PATH")?;
-    std::env::split_paths(&paths)
-        .map(|d| d.join(name))
-        .find(|p| is_executable(p))
-}
-
-fn is_executable(p: &Path) -> bool {
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        p.metadata()
-            .is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
-    }
-    #[cfg(not(unix))]
-    {
-        p.is_file()
-    }
+    steerlab_data::process::find_program(name, None)
 }
 
 /// `squeue` / `scancel` beside `sbatch` when that is a path, else the bare name.
