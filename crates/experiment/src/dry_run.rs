@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use crate::error::Result;
 use steerlab_nn::Arch;
+use steerlab_nn::train::AdaptMethod;
 use steerlab_study::{DataConfig, ExperimentConfig, Method, PlannedRun, Stage};
 
 /// A side's world for a line of text: `right-hand`, or `left-hand (us look)` when its look is
@@ -225,8 +226,8 @@ fn runs_of(cfg: &ExperimentConfig, arch: Arch, stage: Stage) -> f64 {
 fn weight_of(cfg: &ExperimentConfig, method: Method) -> f64 {
     match method {
         Method::Supervised | Method::L2Sp => 1.0,
-        Method::Coral | Method::Dann => 2.0,
-        Method::Joint => 1.0 / (1.0 - cfg.adapt.joint_target_share),
+        Method::Adapt(AdaptMethod::Coral | AdaptMethod::Dann) => 2.0,
+        Method::Adapt(AdaptMethod::Joint) => 1.0 / (1.0 - cfg.adapt.joint_target_share),
         Method::AdaBn => 0.0,
     }
 }

@@ -142,8 +142,9 @@ pub struct DomainClassifier {
 }
 
 impl DomainClassifier {
-    /// The hidden width this crate uses unless told otherwise.
-    pub const DEFAULT_HIDDEN: i64 = 256;
+    /// The hidden width this crate uses unless told otherwise (the study's and the command
+    /// line's too: [`steerlab_spec::adapt::DEFAULT_DANN_HIDDEN`]).
+    pub const DEFAULT_HIDDEN: i64 = steerlab_spec::adapt::DEFAULT_DANN_HIDDEN;
 
     /// A classifier of `features`-wide inputs with `hidden`-wide hidden layers, its variables
     /// under `path`. Errors ([`NnError::InvalidConfig`]) when either width is not positive.

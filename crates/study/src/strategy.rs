@@ -11,6 +11,7 @@ use std::fmt;
 use std::str::FromStr;
 
 use serde::{Deserialize, Serialize};
+use steerlab_spec::AdaptMethod;
 
 /// A training strategy. The names (`source`, `source-flipped`, `finetuned`,
 /// `finetuned-flipped`) are those of `results.json`, `table.csv` and the run folders.
@@ -54,12 +55,9 @@ pub enum Strategy {
 pub enum Method {
     /// Supervised steering MSE on one dataset (the paper's strategies).
     Supervised,
-    /// Joint training on source and target labels.
-    Joint,
-    /// Deep CORAL, target unlabelled.
-    Coral,
-    /// DANN, target unlabelled.
-    Dann,
+    /// From scratch on the source with the target frames by a domain-adaptation method:
+    /// joint training on source and target labels, Deep CORAL or DANN (target unlabelled).
+    Adapt(AdaptMethod),
     /// AdaBN: no training, batch-norm statistics from unlabelled target frames.
     AdaBn,
     /// Supervised fine-tuning with the L2-SP penalty.
@@ -69,7 +67,11 @@ pub enum Method {
 impl Method {
     /// Whether the run reads target steering labels.
     pub fn uses_target_labels(self) -> bool {
-        !matches!(self, Method::Coral | Method::Dann | Method::AdaBn)
+        match self {
+            Method::Adapt(m) => m.uses_target_labels(),
+            Method::AdaBn => false,
+            Method::Supervised | Method::L2Sp => true,
+        }
     }
 }
 
@@ -202,9 +204,9 @@ impl Strategy {
             Strategy::SourceFlipped => pretrain(true, Method::Supervised),
             Strategy::Finetuned => finetune(Strategy::Source, Method::Supervised),
             Strategy::FinetunedFlipped => finetune(Strategy::SourceFlipped, Method::Supervised),
-            Strategy::Joint => pretrain(false, Method::Joint),
-            Strategy::Coral => pretrain(false, Method::Coral),
-            Strategy::Dann => pretrain(false, Method::Dann),
+            Strategy::Joint => pretrain(false, Method::Adapt(AdaptMethod::Joint)),
+            Strategy::Coral => pretrain(false, Method::Adapt(AdaptMethod::Coral)),
+            Strategy::Dann => pretrain(false, Method::Adapt(AdaptMethod::Dann)),
             Strategy::AdaBn => finetune(Strategy::Source, Method::AdaBn),
             Strategy::L2Sp => finetune(Strategy::Source, Method::L2Sp),
         }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use anyhow::{Context, Result, bail};
-use clap::{Args, ValueEnum, ValueHint};
+use clap::{Args, ValueHint};
 use steerlab_data::SteerDataset;
 use steerlab_nn::train::{
     AdaptConfig, AdaptMethod, Init, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
@@ -41,27 +41,22 @@ pub(crate) const PRECISIONS: &Names = &[
     ),
 ];
 
-/// Domain-adaptation methods of `steerlab train --adapt` (AdaBN needs no training: it is the
-/// study's `adabn` strategy).
-#[derive(Clone, Copy, Debug, ValueEnum)]
-enum AdaptArg {
-    /// Joint training on the labelled source and target train splits (mixed batches).
-    Joint,
-    /// Deep CORAL: source MSE + λ·CORAL of the conv features; target labels never read.
-    Coral,
-    /// DANN: a domain classifier behind gradient reversal; target labels never read.
-    Dann,
-}
-
-impl From<AdaptArg> for AdaptMethod {
-    fn from(a: AdaptArg) -> Self {
-        match a {
-            AdaptArg::Joint => AdaptMethod::Joint,
-            AdaptArg::Coral => AdaptMethod::Coral,
-            AdaptArg::Dann => AdaptMethod::Dann,
-        }
-    }
-}
+/// `--adapt`: the domain-adaptation methods ([`AdaptMethod`]; AdaBN needs no training: it is
+/// the study's `adabn` strategy).
+const ADAPT_METHODS: &Names = &[
+    (
+        "joint",
+        "Joint training on the labelled source and target train splits (mixed batches)",
+    ),
+    (
+        "coral",
+        "Deep CORAL: source MSE + λ·CORAL of the conv features; target labels never read",
+    ),
+    (
+        "dann",
+        "DANN: a domain classifier behind gradient reversal; target labels never read",
+    ),
+];
 
 /// Arguments of `steerlab train`.
 #[derive(Args, Debug)]
@@ -114,8 +109,13 @@ pub struct TrainArgs {
     device: Option<String>,
     /// Adapt to a second domain while training on --data (the source): joint training, Deep
     /// CORAL or DANN; needs --target.
-    #[arg(long, value_enum, requires = "target", conflicts_with = "resume")]
-    adapt: Option<AdaptArg>,
+    #[arg(
+        long,
+        value_parser = one_of::<AdaptMethod>(ADAPT_METHODS),
+        requires = "target",
+        conflicts_with = "resume"
+    )]
+    adapt: Option<AdaptMethod>,
     /// The target-domain data (.steer) of --adapt; an unlabelled recording
     /// (`prepare --unlabelled`) serves coral and dann.
     #[arg(long, value_hint = ValueHint::FilePath)]
@@ -215,7 +215,7 @@ fn config(a: &TrainArgs, arch: Arch) -> TrainConfig {
             dropout: a.dropout,
         },
         adapt: a.adapt.map(|m| {
-            let d = AdaptConfig::new(m.into());
+            let d = AdaptConfig::new(m);
             AdaptConfig {
                 lambda: a.adapt_lambda.unwrap_or(d.lambda),
                 hidden: a.dann_hidden.unwrap_or(d.hidden),

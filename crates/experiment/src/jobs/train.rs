@@ -79,17 +79,15 @@ fn train_config(
         Stage::Pretrain => TrainConfig::default(),
     };
     let a = &cfg.adapt;
-    let adapt = |method| {
-        Some(AdaptConfig {
-            lambda: match method {
-                AdaptMethod::Coral => a.coral_lambda,
-                AdaptMethod::Dann => a.dann_lambda,
-                AdaptMethod::Joint => 0.0,
-            },
-            hidden: a.dann_hidden,
-            target_share: a.joint_target_share,
-            ..AdaptConfig::new(method)
-        })
+    let adapt = |method| AdaptConfig {
+        lambda: match method {
+            AdaptMethod::Coral => a.coral_lambda,
+            AdaptMethod::Dann => a.dann_lambda,
+            AdaptMethod::Joint => 0.0,
+        },
+        hidden: a.dann_hidden,
+        target_share: a.joint_target_share,
+        ..AdaptConfig::new(method)
     };
     let method = planned.strategy.recipe().method;
     let l2_sp = method == Method::L2Sp;
@@ -106,9 +104,7 @@ fn train_config(
         flip: planned.flip,
         precision: cfg.precision.resolve(),
         adapt: match method {
-            Method::Joint => adapt(AdaptMethod::Joint),
-            Method::Coral => adapt(AdaptMethod::Coral),
-            Method::Dann => adapt(AdaptMethod::Dann),
+            Method::Adapt(m) => Some(adapt(m)),
             Method::Supervised | Method::AdaBn | Method::L2Sp => None,
         },
         l2_sp,

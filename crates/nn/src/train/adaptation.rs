@@ -4,6 +4,8 @@
 
 use serde::{Deserialize, Serialize};
 use steerlab_data::{Split, SteerDataset};
+pub use steerlab_spec::adapt::AdaptMethod;
+use steerlab_spec::adapt::{DEFAULT_LAMBDA, DEFAULT_TARGET_SHARE};
 use tch::{Device, Tensor};
 
 use super::TrainConfig;
@@ -14,35 +16,6 @@ use crate::checkpoint::TRAINING_ONLY_PREFIX;
 use crate::data::{SteeringBatch, SteeringBatcher};
 use crate::error::{NnError, Result};
 use crate::model::SteeringModel;
-
-/// Which domain-adaptation method a run with a target dataset trains with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum AdaptMethod {
-    /// Joint training: every batch mixes labelled source and target frames.
-    Joint,
-    /// Deep CORAL (Sun & Saenko 2016): source MSE + λ·CORAL(source, target features).
-    Coral,
-    /// DANN (Ganin et al. 2016): source MSE + a domain classifier's loss behind a gradient
-    /// reversal layer of coefficient λ·(2 / (1 + e^(−10p)) − 1) at training progress p.
-    Dann,
-}
-
-impl AdaptMethod {
-    /// The name in configuration files.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            AdaptMethod::Joint => "joint",
-            AdaptMethod::Coral => "coral",
-            AdaptMethod::Dann => "dann",
-        }
-    }
-
-    /// Whether the method reads the target frames' steering labels (only `joint`).
-    pub fn uses_target_labels(self) -> bool {
-        self == AdaptMethod::Joint
-    }
-}
 
 /// Settings of [`TrainConfig::adapt`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -60,15 +33,16 @@ pub struct AdaptConfig {
 }
 
 impl AdaptConfig {
-    /// `method` with the references' defaults: λ = 1 (Deep CORAL's and TLlib's trade-off),
-    /// a 256-wide classifier ([`crate::adapt::DomainClassifier::DEFAULT_HIDDEN`]), half of
-    /// each joint batch from the target side.
+    /// `method` with the references' defaults of [`steerlab_spec::adapt`]: λ = 1 (Deep
+    /// CORAL's and TLlib's trade-off), a 256-wide classifier
+    /// ([`crate::adapt::DomainClassifier::DEFAULT_HIDDEN`]), half of each joint batch from
+    /// the target side.
     pub fn new(method: AdaptMethod) -> Self {
         Self {
             method,
-            lambda: 1.0,
-            hidden: crate::adapt::DomainClassifier::DEFAULT_HIDDEN,
-            target_share: 0.5,
+            lambda: DEFAULT_LAMBDA,
+            hidden: DomainClassifier::DEFAULT_HIDDEN,
+            target_share: DEFAULT_TARGET_SHARE,
         }
     }
 

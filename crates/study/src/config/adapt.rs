@@ -4,6 +4,7 @@ use std::ops::Bound::Excluded;
 
 use serde::{Deserialize, Serialize};
 use steerlab_spec::Arch;
+use steerlab_spec::adapt::{DEFAULT_DANN_HIDDEN, DEFAULT_LAMBDA, DEFAULT_TARGET_SHARE};
 
 use super::check::{ConfigError, ensure, in_range};
 use crate::strategy::Strategy;
@@ -38,15 +39,16 @@ pub struct AdaptConfig {
 }
 
 impl Default for AdaptConfig {
-    /// No baselines (the paper's study); the references' hyper-parameters.
+    /// No baselines (the paper's study); the references' hyper-parameters
+    /// ([`steerlab_spec::adapt`]'s defaults).
     fn default() -> Self {
         Self {
             pilotnet: Vec::new(),
             resnet18: Vec::new(),
-            coral_lambda: 1.0,
-            dann_lambda: 1.0,
-            dann_hidden: 256,
-            joint_target_share: 0.5,
+            coral_lambda: DEFAULT_LAMBDA,
+            dann_lambda: DEFAULT_LAMBDA,
+            dann_hidden: DEFAULT_DANN_HIDDEN,
+            joint_target_share: DEFAULT_TARGET_SHARE,
             l2_sp_alpha: None,
         }
     }

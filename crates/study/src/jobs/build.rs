@@ -5,6 +5,7 @@
 
 use serde::Serialize;
 use sha2::{Digest, Sha256};
+use steerlab_spec::AdaptMethod;
 
 use super::{DataJob, Graph, Job, JobKind, saliency_images};
 use crate::config::ExperimentConfig;
@@ -21,11 +22,13 @@ fn run_job_id(stage: &str, r: &PlannedRun) -> String {
 fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
     let a = &cfg.adapt;
     match r.strategy.recipe().method {
-        Method::Coral => serde_json::json!({"coral_lambda": a.coral_lambda}),
-        Method::Dann => {
+        Method::Adapt(AdaptMethod::Coral) => serde_json::json!({"coral_lambda": a.coral_lambda}),
+        Method::Adapt(AdaptMethod::Dann) => {
             serde_json::json!({"dann_lambda": a.dann_lambda, "dann_hidden": a.dann_hidden})
         }
-        Method::Joint => serde_json::json!({"joint_target_share": a.joint_target_share}),
+        Method::Adapt(AdaptMethod::Joint) => {
+            serde_json::json!({"joint_target_share": a.joint_target_share})
+        }
         Method::L2Sp => serde_json::json!({"l2_sp_alpha": a.l2_sp_alpha}),
         Method::AdaBn | Method::Supervised => serde_json::json!({}),
     }
