@@ -21,7 +21,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use steerlab_data::{PreprocessConfig, Preprocessor};
+use steerlab_data::{PreprocessConfig, Preprocessor, SteerDataset};
 use steerlab_lanes::CannyOptions;
 use steerlab_nn::saliency::npy::write_npy;
 use steerlab_nn::saliency::{self, Method, SaliencyConfig};
@@ -37,57 +37,83 @@ pub fn run(work: &Path, steps: usize, batch: usize, ig_images: usize) -> Result<
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let ds = fixtures::open_frames(work)?;
     for arch in Arch::ALL {
-        let model = fixtures::initial_model(work, arch)?;
-        // Outputs of the initial weights, evaluation mode.
-        let (xs, _) = fixed_batches(&ds, &model, 1, batch)?.remove(0);
-        let y = tch::no_grad(|| model.forward_t(&xs, false));
-        write_tensor_npy(&out.join(format!("{arch}.outputs.npy")), &y)?;
-
-        // IG of the first images with the initial weights.
-        let k = ig_images.min(ds.len());
-        let mut raw = Vec::new();
-        for i in 0..k {
-            raw.extend_from_slice(ds.image(i));
-        }
-        let images = Tensor::from_slice(&raw).view([k as i64, 3, 66, 200]);
-        let e = saliency::explain(
-            &model,
-            &images,
-            &SaliencyConfig::new(Method::IntegratedGradients),
-        )?;
-        let attributions = e.attributions.as_ref().context("IG gave no attributions")?;
-        write_tensor_npy(&out.join(format!("{arch}.ig.npy")), attributions)?;
-        let c = e.completeness.as_ref().context("IG gave no completeness")?;
-        let ig = serde_json::json!({"f_x": e.f_x, "f_baseline": c.f_baseline, "delta": c.delta});
-        write_file(
-            &out.join(format!("{arch}.ig.json")),
-            serde_json::to_string_pretty(&ig)?.as_bytes(),
-        )?;
-
-        // `steps` Adam steps at bf16-mixed on a fresh copy, then at fp32.
-        let steps_at = |model: &steerlab_nn::SteeringModel, precision, file: String| {
-            let mut adam = Adam::new(model.var_store(), AdamConfig::default())?;
-            let losses: Vec<f64> = fixed_batches(&ds, model, steps, batch)?
-                .iter()
-                .map(|(xs, t)| train_step(model, &mut adam, xs, t, precision))
-                .collect();
-            let json = serde_json::json!({ "losses": losses });
-            write_file(
-                &out.join(file),
-                serde_json::to_string_pretty(&json)?.as_bytes(),
-            )
-        };
-        let bf16 = fixtures::initial_model(work, arch)?;
-        steps_at(
-            &bf16,
-            Precision::Bf16Mixed,
-            format!("{arch}.train_bf16.json"),
-        )?;
-        steps_at(&model, Precision::Fp32, format!("{arch}.train.json"))?;
-        export_safetensors(&model, out.join(format!("{arch}.trained.safetensors")))?;
+        model_outputs(work, &out, &ds, arch, steps, batch, ig_images)?;
     }
+    canny_outputs(work, &out, &ds)?;
+    prepare_outputs(work, &out)
+}
 
-    // Canny on the prepared grid and on full frames.
+/// One architecture's outputs: the initial weights' outputs (evaluation mode), IG of the first
+/// images, `steps` Adam steps at bf16-mixed on a fresh copy, then at fp32, and the trained
+/// weights.
+fn model_outputs(
+    work: &Path,
+    out: &Path,
+    ds: &SteerDataset,
+    arch: Arch,
+    steps: usize,
+    batch: usize,
+    ig_images: usize,
+) -> Result<()> {
+    let model = fixtures::initial_model(work, arch)?;
+    let (xs, _) = fixed_batches(ds, &model, 1, batch)?.remove(0);
+    let y = tch::no_grad(|| model.forward_t(&xs, false));
+    write_tensor_npy(&out.join(format!("{arch}.outputs.npy")), &y)?;
+    ig_outputs(out, ds, &model, arch, ig_images)?;
+    let steps_at = |model: &steerlab_nn::SteeringModel, precision, file: String| {
+        let mut adam = Adam::new(model.var_store(), AdamConfig::default())?;
+        let losses: Vec<f64> = fixed_batches(ds, model, steps, batch)?
+            .iter()
+            .map(|(xs, t)| train_step(model, &mut adam, xs, t, precision))
+            .collect();
+        let json = serde_json::json!({ "losses": losses });
+        write_file(
+            &out.join(file),
+            serde_json::to_string_pretty(&json)?.as_bytes(),
+        )
+    };
+    let bf16 = fixtures::initial_model(work, arch)?;
+    steps_at(
+        &bf16,
+        Precision::Bf16Mixed,
+        format!("{arch}.train_bf16.json"),
+    )?;
+    steps_at(&model, Precision::Fp32, format!("{arch}.train.json"))?;
+    export_safetensors(&model, out.join(format!("{arch}.trained.safetensors")))?;
+    Ok(())
+}
+
+/// IG of the first `ig_images` images with `model`'s weights: attributions and completeness.
+fn ig_outputs(
+    out: &Path,
+    ds: &SteerDataset,
+    model: &steerlab_nn::SteeringModel,
+    arch: Arch,
+    ig_images: usize,
+) -> Result<()> {
+    let k = ig_images.min(ds.len());
+    let mut raw = Vec::new();
+    for i in 0..k {
+        raw.extend_from_slice(ds.image(i));
+    }
+    let images = Tensor::from_slice(&raw).view([k as i64, 3, 66, 200]);
+    let e = saliency::explain(
+        model,
+        &images,
+        &SaliencyConfig::new(Method::IntegratedGradients),
+    )?;
+    let attributions = e.attributions.as_ref().context("IG gave no attributions")?;
+    write_tensor_npy(&out.join(format!("{arch}.ig.npy")), attributions)?;
+    let c = e.completeness.as_ref().context("IG gave no completeness")?;
+    let ig = serde_json::json!({"f_x": e.f_x, "f_baseline": c.f_baseline, "delta": c.delta});
+    write_file(
+        &out.join(format!("{arch}.ig.json")),
+        serde_json::to_string_pretty(&ig)?.as_bytes(),
+    )
+}
+
+/// Canny on the prepared grid and on full frames.
+fn canny_outputs(work: &Path, out: &Path, ds: &SteerDataset) -> Result<()> {
     let opts = CannyOptions::default();
     let plane = 200 * 66;
     let mut edges = Vec::new();
@@ -102,9 +128,11 @@ pub fn run(work: &Path, steps: usize, batch: usize, ig_images: usize) -> Result<
     for luma in full.chunks_exact(1920 * 1200) {
         edges.extend_from_slice(steerlab_lanes::canny_luma(luma, 1920, 1200, &opts)?.as_raw());
     }
-    write_file(&out.join("canny_full.u8"), &edges)?;
+    write_file(&out.join("canny_full.u8"), &edges)
+}
 
-    // prepare: JPEG → crop → resize → YUV.
+/// prepare: JPEG → crop → resize → YUV.
+fn prepare_outputs(work: &Path, out: &Path) -> Result<()> {
     let cfg = PreprocessConfig::default();
     let mut pre = Preprocessor::new();
     let mut prepared = Vec::new();
