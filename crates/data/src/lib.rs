@@ -15,6 +15,7 @@ pub mod histogram;
 pub mod lanes;
 pub mod mirror;
 pub mod prepare;
+mod prepare_flags;
 mod prepare_summary;
 pub mod preprocess;
 pub mod readers;

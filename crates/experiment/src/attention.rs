@@ -18,6 +18,7 @@ use steerlab_nn::saliency::{
     Explanation, SaliencyConfig, explain, explain_frames, write_attributions_npy, write_map_npy,
 };
 use steerlab_spec::run::{SHARES_HEADER, files as run_files};
+pub use crate::attention_text::{Explainer, run_name, sample_split, summary};
 pub use steerlab_study::attention::{AttentionReport, FrameAttention};
 
 /// The lanes of a split, detected once (in time order, so a missing line can fall back to the

@@ -20,13 +20,18 @@
 //! ([`error`]).
 
 pub mod attention;
+mod attention_text;
 pub mod drive;
+mod drive_outputs;
 mod dry_run;
 pub mod error;
+mod event_text;
 pub mod job;
 mod jobs;
 pub mod movie;
+mod movie_frames;
 pub mod report_inputs;
+mod results_text;
 pub mod scheduler;
 pub mod slurm;
 
@@ -34,6 +39,8 @@ use std::path::Path;
 
 pub use dry_run::dry_run;
 pub use error::{Error, Result};
+pub use event_text::jobs_message;
+pub use results_text::results_summary;
 pub use job::run_job;
 pub use jobs::shift;
 pub use scheduler::{Executor, Launch, launch, run_local, status};

@@ -18,6 +18,7 @@ use steerlab_nn::{Arch, SteeringModel};
 use steerlab_report::movie::{self, MovieFrame, VideoWriter};
 
 use crate::drive::{DriveFrame, DriveReport};
+pub use crate::movie_frames::{FALLBACK_FPS, check_fps, fps_text, movie_fps, split_frames};
 
 /// Frames explained before a dataset movie starts, to fix its colour scale.
 const SCALE_SAMPLE: usize = FRAMES_PER_CHUNK;
@@ -178,10 +179,7 @@ pub fn frame_rate(ds: &SteerDataset, frames: &[usize]) -> Option<f64> {
 /// (`runs/<arch>-<strategy>/seed-<s>`), else the run folder's name; the seed from the run's
 /// config when it has one.
 pub fn run_caption(run: &Path, arch: Arch, method: Method) -> String {
-    let name = run.file_name().map_or_else(
-        || run.display().to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
+    let name = crate::attention::run_name(run);
     let parent = run
         .parent()
         .and_then(Path::file_name)

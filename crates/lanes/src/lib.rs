@@ -34,6 +34,7 @@ pub mod detect;
 pub mod error;
 mod hough;
 pub mod line;
+mod options;
 pub mod overlay;
 pub mod regions;
 pub mod roi;
@@ -54,6 +55,7 @@ pub use detect::{
 };
 pub use error::{LanesError, Result};
 pub use line::LaneLine;
+pub use options::TrustOptionError;
 pub use regions::{
     FrameRegions, Region, RegionMasks, RegionShares, ShareStats, region_shares, share_stats,
 };

@@ -58,6 +58,7 @@ mod road;
 mod scenery;
 mod sim;
 mod synth;
+mod synth_options;
 
 pub use crate::closed_loop::{
     ClosedLoop, DriveOptions, DriveStep, Intervention, LineSide, Pilot, PreparedFrame,
@@ -68,6 +69,7 @@ pub use crate::domain::{Domain, Look};
 pub use crate::error::SimError;
 pub use crate::recovery::RecoveryViews;
 pub use crate::sim::{SimFrameInfo, SynthSummary, render_frame_rgb, steering_deg};
+pub use crate::synth_options::{SynthOptionError, SynthOptions};
 pub use crate::synth::{synth_config_steer, synth_steer, synth_to_folder, synth_to_steer};
 // The sidecar files of the simulator's output live in the data crate with the other sidecars
 // (`steerlab_data::sidecars`); re-exported where they were first.

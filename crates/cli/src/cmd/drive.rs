@@ -7,7 +7,6 @@ use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
 use steerlab_experiment::movie::DriveMovie;
-use steerlab_report::movie;
 use steerlab_sim::{DriveOptions, SimConfig};
 
 use super::device::parse_device;
@@ -97,20 +96,7 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     // Ctrl-C from here on ends the drive and writes what was driven (marked partial).
     install_ctrl_c();
     let device = parse_device(a.device.as_deref())?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
-    let probe = a.out.join(".steerlab-write-test");
-    std::fs::write(&probe, b"")
-        .with_context(|| format!("the output folder {} is not writable", a.out.display()))?;
-    let _ = std::fs::remove_file(&probe);
-    if let Some(v) = &a.video
-        && movie::find_program("ffmpeg", None).is_none()
-    {
-        bail!(
-            "ffmpeg not found on PATH: install ffmpeg (apt install ffmpeg) to write {}",
-            v.display()
-        );
-    }
+    drive::check_outputs(&a.out, a.video.as_deref())?;
     let ckpt = a.checkpoint.path(&a.model);
     let (model, _) = steerlab_nn::load_model(&ckpt, device)
         .with_context(|| format!("loading {}", ckpt.display()))?;

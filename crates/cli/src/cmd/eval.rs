@@ -64,25 +64,11 @@ pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
     report
         .write_predictions_csv(&preds)
         .with_context(|| format!("writing {}", preds.display()))?;
-    if report.collapsed {
-        eprintln!(
-            "warning: predictions barely vary (sd {:.3} deg vs truth {:.3} deg): the model has collapsed to a near-constant angle",
-            report.pred_std_deg, report.truth_std_deg
-        );
+    if let Some(w) = report.collapse_warning() {
+        eprintln!("{w}");
     }
     if ui.verbose() {
-        let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
-        println!(
-            "{} frames of {}: MSE {:.4} deg², RMSE {:.4} deg, MAE {:.4} deg, Pearson r {}, slope {}, bias {} deg",
-            report.count,
-            a.split.name(),
-            report.mse_deg2,
-            report.rmse_deg,
-            report.mae_deg,
-            f(report.pearson_r),
-            f(report.slope),
-            f(report.bias_deg)
-        );
+        println!("{}", report.metrics_line());
         println!("wrote {} and {}", out.display(), preds.display());
     }
     Ok(())

@@ -167,17 +167,8 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     let t = std::time::Instant::now();
     let results = launch(a, &cfg, &out, device, ui)?;
     if ui.verbose() {
-        println!("{}", steerlab_report::table::markdown(&results.rows));
-        println!(
-            "constant predictor (target train mean) on the test set: MSE {:.3} deg²",
-            results.constant_baseline_mse_deg2
-        );
-        println!(
-            "wrote {}/results.json, table.md, table.csv in {:.1} min",
-            out.display(),
-            t.elapsed().as_secs_f64() / 60.0
-        );
-        println!("report: {}", out.join("report/index.html").display());
+        let minutes = t.elapsed().as_secs_f64() / 60.0;
+        print!("{}", steerlab_experiment::results_summary(&results, &out, minutes));
     }
     Ok(())
 }
@@ -266,7 +257,6 @@ impl<'a> Display<'a> {
     }
 
     fn event(&mut self, e: Event<'_>) {
-        let say = self.ui.verbose();
         match e {
             Event::Simulating {
                 side,
@@ -278,26 +268,7 @@ impl<'a> Display<'a> {
                 });
                 bar.set_position(frames as u64);
             }
-            Event::Data { side, path } => {
-                if let Some(b) = self.sim.take() {
-                    b.finish_and_clear();
-                }
-                if say {
-                    eprintln!("{} data: {}", side.as_str(), path.display());
-                }
-            }
-            Event::RunSkipped { name } if say => eprintln!("{name}: complete, skipped"),
-            Event::RunStarted { name, epochs, data } if say => {
-                eprintln!("{name}: training {epochs} epochs on {}", data.as_str());
-            }
             Event::Train(t) => self.train.event(t),
-            Event::Attention {
-                name,
-                method,
-                images,
-            } if say => eprintln!("{name}: {method} of {images} test images"),
-            Event::Note(n) if say => eprintln!("{n}"),
-            Event::JobFinished { id, seconds } if say => eprintln!("done {id} ({seconds:.1} s)"),
             Event::Jobs {
                 done,
                 running,
@@ -307,12 +278,18 @@ impl<'a> Display<'a> {
                 let total = (done + running + waiting) as u64;
                 let bar = self.jobs.get_or_insert_with(|| self.ui.bar(total, "jobs"));
                 bar.set_position(done as u64);
-                let eta = eta_s.map_or("ETA after the first job of each kind".into(), |s| {
-                    format!("ETA {:.1} min", s / 60.0)
-                });
-                bar.set_message(format!("{running} running, {waiting} waiting, {eta}"));
+                bar.set_message(steerlab_experiment::jobs_message(running, waiting, eta_s));
             }
-            _ => {}
+            e => {
+                if matches!(e, Event::Data { .. })
+                    && let Some(b) = self.sim.take()
+                {
+                    b.finish_and_clear();
+                }
+                if let Some(line) = e.line().filter(|_| self.ui.verbose()) {
+                    eprintln!("{line}");
+                }
+            }
         }
     }
 }

@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use clap::Args;
-use steerlab_lanes::{CannyOptions, DetectionMode, LaneDetectorConfig, Roi, TrustPolicy};
+use steerlab_lanes::{DetectionMode, LaneDetectorConfig, Roi, TrustPolicy};
 
 /// Canny thresholds and the road ROI.
 #[derive(Args, Debug, Clone)]
@@ -27,20 +27,9 @@ pub struct LaneArgs {
 impl LaneArgs {
     /// The detector configuration: the defaults with these options applied, validated.
     pub fn config(&self) -> Result<LaneDetectorConfig> {
-        let mut cfg = LaneDetectorConfig {
-            mode: self.mode,
-            ..LaneDetectorConfig::default()
-        };
-        let d = cfg.canny;
-        cfg.canny = CannyOptions::new(
-            self.canny_low.unwrap_or(d.low),
-            self.canny_high.unwrap_or(d.high),
-        );
-        if let Some(roi) = &self.roi {
-            cfg.roi = roi.clone();
-        }
-        cfg.validate()?;
-        Ok(cfg)
+        let roi = self.roi.as_ref();
+        let (low, high) = (self.canny_low, self.canny_high);
+        Ok(LaneDetectorConfig::with_options(self.mode, low, high, roi)?)
     }
 }
 
@@ -62,19 +51,7 @@ pub struct TrustArgs {
 impl TrustArgs {
     /// The policy of these flags, or an error naming the flag out of range.
     pub fn policy(&self) -> Result<TrustPolicy> {
-        if !(0.0..=1.0).contains(&self.min_confidence) {
-            anyhow::bail!(
-                "--min-confidence {}: must be a score from 0 to 1",
-                self.min_confidence
-            );
-        }
-        if self.min_frames == 0 {
-            anyhow::bail!("--min-frames 0: must be at least 1 frame");
-        }
-        Ok(TrustPolicy {
-            min_confidence: self.min_confidence,
-            use_fallbacks: self.use_fallbacks,
-            min_frames: self.min_frames,
-        })
+        let (confidence, frames) = (self.min_confidence, self.min_frames);
+        Ok(TrustPolicy::checked(confidence, self.use_fallbacks, frames)?)
     }
 }

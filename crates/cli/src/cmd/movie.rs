@@ -5,7 +5,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 use steerlab_experiment::movie;
@@ -15,9 +15,6 @@ use steerlab_report::movie::{self as report_movie, VideoWriter};
 use super::device::parse_device;
 use super::export::CheckpointArg;
 use crate::progress::Ui;
-
-/// Frame rate of the movie when the dataset's timestamps do not give one.
-const FALLBACK_FPS: f64 = 10.0;
 
 /// Which frames of the dataset go into the movie.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -88,11 +85,7 @@ pub struct MovieArgs {
 
 /// Runs `steerlab movie`.
 pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
-    if let Some(f) = a.fps {
-        if !f.is_finite() || f <= 0.0 || f > 1000.0 {
-            bail!("--fps {f}: the frame rate must be a number in (0, 1000]");
-        }
-    }
+    movie::check_fps(a.fps)?;
     let ds =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     steerlab_nn::eval::check_frame_size(&a.model, &ds)?;
@@ -109,12 +102,8 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
         ..SaliencyConfig::default()
     };
     cfg.validate()?;
-    let frames = frames(&a, &ds)?;
-    let fps = a.fps.unwrap_or_else(|| {
-        movie::frame_rate(&ds, &frames)
-            .or_else(|| movie::frame_rate(&ds, &(0..ds.len()).collect::<Vec<_>>()))
-            .unwrap_or(FALLBACK_FPS)
-    });
+    let frames = movie::split_frames(&ds, &a.data, a.split.split(), a.max_frames)?;
+    let fps = movie::movie_fps(&ds, &frames, a.fps);
     let caption = movie::run_caption(&a.model, arch, method);
     let (w, h) = (ds.meta().width, ds.meta().height);
     let (mw, mh) = report_movie::movie_size(w, h, a.scale);
@@ -134,42 +123,7 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
         "wrote {} ({n} frames of the {} split, {mw}×{mh}, {} fps, {method} saliency)",
         a.out.display(),
         a.split.name(),
-        fmt_fps(fps)
+        movie::fps_text(fps)
     );
     Ok(())
-}
-
-/// The frames of `--split`, at most `--max-frames` of them.
-fn frames(a: &MovieArgs, ds: &SteerDataset) -> Result<Vec<usize>> {
-    let mut frames: Vec<usize> = match a.split.split() {
-        Some(s) => ds.indices(s),
-        None => (0..ds.len()).collect(),
-    };
-    if frames.is_empty() {
-        bail!(
-            "{}: the {} split has no frames",
-            a.data.display(),
-            a.split.name()
-        );
-    }
-    if let Some(n) = a.max_frames {
-        frames.truncate(usize::try_from(n).unwrap_or(usize::MAX));
-    }
-    Ok(frames)
-}
-
-fn fmt_fps(fps: f64) -> String {
-    let s = format!("{fps:.3}");
-    s.trim_end_matches('0').trim_end_matches('.').to_string()
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn frame_rates_print_without_trailing_zeros() {
-        assert_eq!(fmt_fps(10.0), "10");
-        assert_eq!(fmt_fps(29.97), "29.97");
-    }
 }

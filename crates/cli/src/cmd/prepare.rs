@@ -100,25 +100,9 @@ pub struct PrepareArgs {
     out: PathBuf,
 }
 
-/// `e` with the flag its value came from: the library names options (`select.count`,
-/// `split.block_s`), the user typed flags.
+/// `e` with the flag its value came from ([`DataError::prepare_flag`]).
 fn with_flag(e: DataError, a: &PrepareArgs) -> anyhow::Error {
-    let flag = match &e {
-        DataError::InvalidOption { key, value, .. } => match key.as_str() {
-            "select.count" => Some(format!("--select {value} with --min-gap-s {}", a.min_gap_s)),
-            "select" => Some(format!("--select {value} with --unlabelled")),
-            "reader.source_fps" => Some(format!("--source-fps {value}")),
-            "select.min_gap_s" => Some(format!("--min-gap-s {value}")),
-            "split.fractions" => Some(format!("--split {:?}", a.split)),
-            "split.block_s" => Some(format!("--block-s {value}")),
-            "fps" => Some(format!("--fps {value}")),
-            "preprocess.crop_top_px" => Some(format!("--crop-top {value}")),
-            "reader.session_gap_s" => Some(format!("--session-gap-s {value}")),
-            _ => None,
-        },
-        _ => None,
-    };
-    match flag {
+    match e.prepare_flag(a.min_gap_s, &a.split) {
         Some(f) => anyhow::Error::new(e).context(f),
         None => e.into(),
     }

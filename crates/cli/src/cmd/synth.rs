@@ -6,7 +6,7 @@ use std::time::Instant;
 use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use steerlab_data::{PreprocessConfig, SplitOptions};
-use steerlab_sim::{Conditions, SimConfig};
+use steerlab_sim::SynthOptions;
 
 use super::world_opts::WorldArgs;
 
@@ -86,69 +86,37 @@ pub struct SynthArgs {
 }
 
 impl SynthArgs {
-    /// The conditions: the preset with the single options applied, validated (the error
-    /// names the option and its range).
-    fn conditions(&self) -> Result<Conditions> {
-        let mut c = Conditions::preset(&self.conditions).with_context(|| {
-            format!(
-                "--conditions {}: expected one of {}",
-                self.conditions,
-                steerlab_sim::PRESETS.join(", ")
-            )
-        })?;
-        for (key, v) in [
-            ("grain", self.grain),
-            ("cracks", self.cracks),
-            ("patches", self.patches),
-            ("faded", self.faded),
-            ("shadows", self.shadows),
-            ("glare", self.glare),
-            ("wet", self.wet),
-            ("dusk", self.dusk),
-        ] {
-            if let Some(v) = v {
-                *c.get_mut(key).expect("a condition key") = v;
-            }
-        }
-        if let Err(e) = c.validate() {
-            anyhow::bail!("--{} {}: {}", e.key, e.value, e.reason);
-        }
-        Ok(c)
-    }
-
-    /// The simulator's configuration of these flags, the recovery views checked (the error
-    /// names the option).
-    fn sim_config(&self) -> Result<SimConfig> {
-        let cfg = self.world.apply(SimConfig {
+    /// The library's options of these flags.
+    fn options(&self) -> SynthOptions {
+        SynthOptions {
             frames: self.frames,
             fps: self.fps,
             seed: self.seed,
             width: self.width,
             height: self.height,
-            conditions: self.conditions()?,
-            recovery: steerlab_sim::RecoveryViews {
-                share: self.recovery_share,
-                max_offset_m: self.recovery_offset_m,
-                max_yaw_deg: self.recovery_yaw_deg,
-                ..steerlab_sim::RecoveryViews::default()
-            },
-            ..SimConfig::default()
-        });
-        if let Err((field, value, reason)) = cfg.recovery.check() {
-            let option = match field {
-                "recovery.share" => "--recovery-share",
-                "recovery.max_offset_m" => "--recovery-offset-m",
-                _ => "--recovery-yaw-deg",
-            };
-            anyhow::bail!("{option} {value}: {reason}");
+            conditions: self.conditions.clone(),
+            intensities: vec![
+                ("grain", self.grain),
+                ("cracks", self.cracks),
+                ("patches", self.patches),
+                ("faded", self.faded),
+                ("shadows", self.shadows),
+                ("glare", self.glare),
+                ("wet", self.wet),
+                ("dusk", self.dusk),
+            ],
+            recovery: (
+                self.recovery_share,
+                self.recovery_offset_m,
+                self.recovery_yaw_deg,
+            ),
         }
-        Ok(cfg)
     }
 }
 
 /// Runs `steerlab synth`.
 pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
-    let cfg = a.sim_config()?;
+    let cfg = a.options().sim_config(|c| a.world.apply(c))?;
     cfg.validate()?;
     let bar = ui.bar(a.frames as u64, "synth");
     let t0 = Instant::now();
@@ -171,27 +139,7 @@ pub fn run(a: SynthArgs, ui: &Ui) -> Result<()> {
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();
     if ui.verbose() {
-        println!(
-            "wrote {} {} frames ({:.1} s of driving, {} lanes per direction) to {} in {:.1} s ({:.0} frames/s)",
-            summary.frames,
-            cfg.world_label(),
-            summary.duration_s,
-            summary.lanes_per_direction,
-            a.out.display(),
-            secs,
-            summary.frames as f64 / secs.max(1e-9)
-        );
-        println!(
-            "steering_deg: min {:.2}, mean {:.2}, max {:.2}",
-            summary.steering_min_deg, summary.steering_mean_deg, summary.steering_max_deg
-        );
-        if summary.recovery_views > 0 {
-            println!(
-                "{} recovery views besides the recorded frames (listed in {})",
-                summary.recovery_views,
-                steerlab_sim::recovery_sidecar(&a.out).display()
-            );
-        }
+        print!("{}", summary.report(&cfg, &a.out, secs));
     }
     Ok(())
 }

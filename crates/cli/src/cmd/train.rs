@@ -8,6 +8,7 @@ use clap::{Args, ValueEnum, ValueHint};
 use steerlab_data::SteerDataset;
 use steerlab_nn::train::{
     AdaptConfig, AdaptMethod, Init, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
+    started_line,
 };
 use steerlab_nn::{Activation, Arch, PrecisionChoice};
 
@@ -228,33 +229,9 @@ fn config(a: &TrainArgs, arch: Arch) -> TrainConfig {
     }
 }
 
-/// `e` with the flag its value came from, when there is one: the library names options and
-/// fields (`batch_size`, the model's architecture), the user typed flags.
+/// `e` with the flag its value came from, when there is one ([`NnError::train_flag`]).
 fn with_flag(e: steerlab_nn::NnError, cfg: &TrainConfig) -> anyhow::Error {
-    use steerlab_nn::NnError;
-    let flag = match &e {
-        NnError::ArchMismatch { found, .. } => Some(format!(
-            "--arch {} (the weights are {found}: pass --arch {found})",
-            cfg.arch
-        )),
-        NnError::InvalidConfig { key, value, .. } => match key.as_str() {
-            "batch_size" => Some("--batch"),
-            "epochs" => Some("--epochs"),
-            "seed" => Some("--seed"),
-            "lr" => Some("--lr"),
-            "l2" => Some("--l2"),
-            "pilotnet.dropout" => Some("--dropout"),
-            // A target without a method: the library refuses it under `adapt`.
-            "adapt" => Some("--adapt"),
-            "adapt.lambda" => Some("--adapt-lambda"),
-            "adapt.hidden" => Some("--dann-hidden"),
-            "adapt.target_share" => Some("--target-share"),
-            _ => None,
-        }
-        .map(|flag| format!("{flag} {value}")),
-        _ => None,
-    };
-    match flag {
+    match e.train_flag(cfg.arch) {
         Some(f) => anyhow::Error::new(e).context(f),
         None => e.into(),
     }
@@ -266,28 +243,9 @@ fn open(p: &std::path::Path) -> Result<SteerDataset> {
 
 fn report(s: &TrainSummary, ui: &Ui) {
     if s.stopped {
-        eprintln!(
-            "interrupted: checkpoint saved; continue with `steerlab train --resume {}`",
-            s.run_dir.display()
-        );
-        return;
-    }
-    if ui.verbose() {
-        match (s.best_epoch, s.best_val_mse_deg2) {
-            (Some(e), Some(m)) => println!(
-                "trained {} epochs ({} steps); best val MSE {m:.3} deg² at epoch {e}; run: {}",
-                s.epochs_completed,
-                s.steps,
-                s.run_dir.display()
-            ),
-            (Some(_), None) => println!(
-                "trained {} epochs ({} steps) without validation (best = last); run: {}",
-                s.epochs_completed,
-                s.steps,
-                s.run_dir.display()
-            ),
-            _ => println!("run: {}", s.run_dir.display()),
-        }
+        eprintln!("{}", s.interrupted_note());
+    } else if ui.verbose() {
+        println!("{s}");
     }
 }
 
@@ -330,9 +288,7 @@ impl<'a> Progress<'a> {
                 ..
             } => {
                 if self.ui.verbose() {
-                    eprintln!(
-                        "training epochs {epoch}..={epochs} on {train_frames} frames (val {val_frames})"
-                    );
+                    eprintln!("{}", started_line(epoch, epochs, train_frames, val_frames));
                 }
             }
             TrainEvent::Batch {
@@ -357,17 +313,7 @@ impl<'a> Progress<'a> {
                     b.finish_and_clear();
                 }
                 if self.ui.verbose() {
-                    let val = m
-                        .val_mse_deg2
-                        .map_or_else(|| "none".to_string(), |v| format!("{v:.4} deg²"));
-                    eprintln!(
-                        "epoch {:>3}: train loss {:.4} deg², val MSE {val}{}  ({:.1} s, {:.0} img/s)",
-                        m.epoch,
-                        m.train_loss_deg2,
-                        if m.best { " (best)" } else { "" },
-                        m.seconds,
-                        m.images_per_s
-                    );
+                    eprintln!("{m}");
                 }
             }
             TrainEvent::Stopped { .. } => {

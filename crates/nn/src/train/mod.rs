@@ -117,11 +117,13 @@ mod adaptation;
 mod config;
 mod epoch;
 mod events;
+mod flags;
 mod resuming;
 mod rng;
 mod run_config;
 mod run_files;
 mod start;
+mod text;
 
 pub use adaptation::{AdaptConfig, AdaptMethod};
 pub use config::{TrainConfig, TrainOptions};
@@ -130,6 +132,7 @@ pub use resuming::{resume, resume_adapted, resume_folder};
 pub use run_config::{BestCheckpoint, DataRecord, Init, RunConfig};
 pub use run_files::device_name;
 pub use start::{train, train_adapted};
+pub use text::started_line;
 
 /// File names inside a run folder, and the headers of its CSV files (one schema for the
 /// writers here and the report that reads them).

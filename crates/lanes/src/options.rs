@@ -1,0 +1,58 @@
+//! The detector and the trust policy from single options (`steerlab lanes` and
+//! `steerlab saliency`): the defaults with what was given, checked.
+
+use crate::{CannyOptions, DetectionMode, LaneDetectorConfig, Result, Roi, TrustPolicy};
+
+/// A trust-policy setting out of its range, named as the option it was given as
+/// (`--min-frames 0: must be at least 1 frame`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{0}")]
+pub struct TrustOptionError(String);
+
+impl LaneDetectorConfig {
+    /// The defaults with edge-detection `mode`, the Canny thresholds given (the defaults'
+    /// for `None`) and `roi`, validated.
+    pub fn with_options(
+        mode: DetectionMode,
+        canny_low: Option<f32>,
+        canny_high: Option<f32>,
+        roi: Option<&Roi>,
+    ) -> Result<Self> {
+        let mut cfg = LaneDetectorConfig {
+            mode,
+            ..LaneDetectorConfig::default()
+        };
+        let d = cfg.canny;
+        cfg.canny = CannyOptions::new(canny_low.unwrap_or(d.low), canny_high.unwrap_or(d.high));
+        if let Some(roi) = roi {
+            cfg.roi = roi.clone();
+        }
+        cfg.validate()?;
+        Ok(cfg)
+    }
+}
+
+impl TrustPolicy {
+    /// The policy of these settings, or an error naming the one out of range.
+    pub fn checked(
+        min_confidence: f32,
+        use_fallbacks: bool,
+        min_frames: usize,
+    ) -> std::result::Result<Self, TrustOptionError> {
+        if !(0.0..=1.0).contains(&min_confidence) {
+            return Err(TrustOptionError(format!(
+                "--min-confidence {min_confidence}: must be a score from 0 to 1"
+            )));
+        }
+        if min_frames == 0 {
+            return Err(TrustOptionError(
+                "--min-frames 0: must be at least 1 frame".into(),
+            ));
+        }
+        Ok(TrustPolicy {
+            min_confidence,
+            use_fallbacks,
+            min_frames,
+        })
+    }
+}
