@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub use crate::attention_text::{Explainer, run_name, sample_split, summary};
 use crate::error::{Result, ResultExt, bail};
 use image::RgbImage;
 use steerlab_data::atomic::write_atomic;
@@ -18,7 +19,6 @@ use steerlab_nn::saliency::{
     Explanation, SaliencyConfig, explain, explain_frames, write_attributions_npy, write_map_npy,
 };
 use steerlab_spec::run::{SHARES_HEADER, files as run_files};
-pub use crate::attention_text::{Explainer, run_name, sample_split, summary};
 pub use steerlab_study::attention::{AttentionReport, FrameAttention};
 
 /// The lanes of a split, detected once (in time order, so a missing line can fall back to the

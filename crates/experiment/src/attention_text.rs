@@ -35,7 +35,11 @@ pub fn sample_split(
 ) -> Result<(Vec<usize>, Option<String>)> {
     let indices = ds.indices(split);
     if indices.is_empty() {
-        bail!("{}: the {} split has no frames", data.display(), split.name());
+        bail!(
+            "{}: the {} split has no frames",
+            data.display(),
+            split.name()
+        );
     }
     let (frames, clamped) = sample_indices(&indices, samples, seed);
     let note = clamped.then(|| {
@@ -94,7 +98,12 @@ impl Explainer<'_> {
             self.cfg.method,
             frames.len()
         );
-        heatmap_png(&title, &att.mean_map, &att.mean_frame, &out.join("mean_map.png"))?;
+        heatmap_png(
+            &title,
+            &att.mean_map,
+            &att.mean_frame,
+            &out.join("mean_map.png"),
+        )?;
         Ok(att.report)
     }
 }

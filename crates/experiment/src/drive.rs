@@ -11,8 +11,8 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
-use crate::error::{Result, ResultExt, bail};
 pub use crate::drive_outputs::check_outputs;
+use crate::error::{Result, ResultExt, bail};
 pub use crate::jobs::drive::{DriveSummary, ablation_spec, study_drive_dir, study_spec};
 use serde::{Deserialize, Serialize};
 use steerlab_data::PreprocessConfig;

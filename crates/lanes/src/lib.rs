@@ -55,7 +55,7 @@ pub use detect::{
 };
 pub use error::{LanesError, Result};
 pub use line::LaneLine;
-pub use options::TrustOptionError;
+pub use options::{LanesOptionError, check_crop_top};
 pub use regions::{
     FrameRegions, Region, RegionMasks, RegionShares, ShareStats, region_shares, share_stats,
 };

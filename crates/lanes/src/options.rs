@@ -1,13 +1,15 @@
 //! The detector and the trust policy from single options (`steerlab lanes` and
 //! `steerlab saliency`): the defaults with what was given, checked.
 
+use steerlab_data::PreprocessConfig;
+
 use crate::{CannyOptions, DetectionMode, LaneDetectorConfig, Result, Roi, TrustPolicy};
 
-/// A trust-policy setting out of its range, named as the option it was given as
+/// A setting out of its range, named as the option it was given as
 /// (`--min-frames 0: must be at least 1 frame`).
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
-pub struct TrustOptionError(String);
+pub struct LanesOptionError(String);
 
 impl LaneDetectorConfig {
     /// The defaults with edge-detection `mode`, the Canny thresholds given (the defaults'
@@ -38,14 +40,14 @@ impl TrustPolicy {
         min_confidence: f32,
         use_fallbacks: bool,
         min_frames: usize,
-    ) -> std::result::Result<Self, TrustOptionError> {
+    ) -> std::result::Result<Self, LanesOptionError> {
         if !(0.0..=1.0).contains(&min_confidence) {
-            return Err(TrustOptionError(format!(
+            return Err(LanesOptionError(format!(
                 "--min-confidence {min_confidence}: must be a score from 0 to 1"
             )));
         }
         if min_frames == 0 {
-            return Err(TrustOptionError(
+            return Err(LanesOptionError(
                 "--min-frames 0: must be at least 1 frame".into(),
             ));
         }
@@ -55,4 +57,16 @@ impl TrustPolicy {
             min_frames,
         })
     }
+}
+
+/// Refuses a crop of `crop_top` rows (of a 1200-row frame, as `prepare` crops) that leaves
+/// nothing of the frame.
+pub fn check_crop_top(crop_top: u32) -> std::result::Result<(), LanesOptionError> {
+    let reference = PreprocessConfig::default().reference_height_px;
+    if crop_top >= reference {
+        return Err(LanesOptionError(format!(
+            "--crop-top {crop_top}: must be below {reference}, the rows of the frame the crop is measured on"
+        )));
+    }
+    Ok(())
 }

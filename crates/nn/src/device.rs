@@ -52,10 +52,6 @@ pub fn parse_device(s: Option<&str>) -> Result<tch::Device, DeviceError> {
 pub fn device_line(asked: Option<&str>, d: tch::Device) -> String {
     match asked {
         Some(_) => device_name(d),
-        None => format!(
-            "{} (no --device given; {})",
-            device_name(d),
-            cuda_status()
-        ),
+        None => format!("{} (no --device given; {})", device_name(d), cuda_status()),
     }
 }

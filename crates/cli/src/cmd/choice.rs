@@ -20,6 +20,18 @@ where
     PossibleValuesParser::new(values).try_map(|s| s.parse::<T>())
 }
 
+/// `e` with the flag its value came from as context, when there is one (the libraries name
+/// options and fields, the user typed flags).
+pub fn with_flag<E>(e: E, flag: Option<String>) -> anyhow::Error
+where
+    E: std::error::Error + Send + Sync + 'static,
+{
+    match flag {
+        Some(f) => anyhow::Error::new(e).context(f),
+        None => e.into(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -3,17 +3,17 @@
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
 use steerlab_experiment::movie::DriveMovie;
 use steerlab_sim::{DriveOptions, SimConfig};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use super::train::{STOP, install_ctrl_c};
 use super::world_opts::WorldArgs;
 use crate::progress::Ui;
+use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab drive`.
 #[derive(Args, Debug)]
@@ -97,9 +97,7 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     install_ctrl_c();
     let device = parse_device(a.device.as_deref())?;
     drive::check_outputs(&a.out, a.video.as_deref())?;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
     let spec = spec(&a);
     spec.sim.validate()?;

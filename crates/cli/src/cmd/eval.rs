@@ -6,9 +6,9 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use crate::progress::Ui;
+use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab eval`.
 #[derive(Args, Debug)]
@@ -39,9 +39,7 @@ pub struct EvalArgs {
 /// Runs `steerlab eval`.
 pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
     let device = parse_device(a.device.as_deref())?;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     let data =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     steerlab_nn::eval::check_preprocessing(&a.model, &data)?;

@@ -11,9 +11,9 @@ use steerlab_nn::PrecisionChoice;
 use steerlab_study::{ExperimentConfig, Suite};
 
 use super::choice::{Names, one_of};
-use super::device::{device_line, device_name, parse_device};
 use super::train::{PRECISIONS, Progress, STOP, install_ctrl_c};
 use crate::progress::Ui;
+use steerlab_nn::device::{device_line, device_name, parse_device};
 
 /// Arguments of `steerlab experiment`.
 #[derive(Args, Debug)]
@@ -168,7 +168,10 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     let results = launch(a, &cfg, &out, device, ui)?;
     if ui.verbose() {
         let minutes = t.elapsed().as_secs_f64() / 60.0;
-        print!("{}", steerlab_experiment::results_summary(&results, &out, minutes));
+        print!(
+            "{}",
+            steerlab_experiment::results_summary(&results, &out, minutes)
+        );
     }
     Ok(())
 }

@@ -25,6 +25,17 @@ impl CheckpointArg {
             CheckpointArg::Last => "last.safetensors",
         })
     }
+
+    /// Loads this checkpoint of `run` onto `device` (the error names the file).
+    pub fn load(
+        self,
+        run: &std::path::Path,
+        device: tch::Device,
+    ) -> Result<(steerlab_nn::SteeringModel, steerlab_nn::CheckpointMeta)> {
+        let ckpt = self.path(run);
+        steerlab_nn::load_model(&ckpt, device)
+            .with_context(|| format!("loading {}", ckpt.display()))
+    }
 }
 
 /// Export formats.
@@ -54,9 +65,7 @@ pub struct ExportArgs {
 /// Runs `steerlab export`.
 pub fn run(a: ExportArgs, ui: &Ui) -> Result<()> {
     let ExportFormat::Safetensors = a.format;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, meta) = steerlab_nn::load_model(&ckpt, tch::Device::Cpu)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, meta) = a.checkpoint.load(&a.model, tch::Device::Cpu)?;
     let names = steerlab_nn::export_safetensors(&model, &a.out)
         .with_context(|| format!("writing {}", a.out.display()))?;
     if ui.verbose() {

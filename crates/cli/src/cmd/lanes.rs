@@ -57,13 +57,7 @@ pub struct LanesArgs {
 
 /// Runs `steerlab lanes`.
 pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
-    let reference = PreprocessConfig::default().reference_height_px;
-    if a.crop_top >= reference {
-        anyhow::bail!(
-            "--crop-top {}: must be below {reference}, the rows of the frame the crop is measured on",
-            a.crop_top
-        );
-    }
+    steerlab_lanes::check_crop_top(a.crop_top)?;
     let opts = LanesOptions {
         detector: a.lanes.config()?,
         policy: a.trust.policy()?,

@@ -52,6 +52,10 @@ impl TrustArgs {
     /// The policy of these flags, or an error naming the flag out of range.
     pub fn policy(&self) -> Result<TrustPolicy> {
         let (confidence, frames) = (self.min_confidence, self.min_frames);
-        Ok(TrustPolicy::checked(confidence, self.use_fallbacks, frames)?)
+        Ok(TrustPolicy::checked(
+            confidence,
+            self.use_fallbacks,
+            frames,
+        )?)
     }
 }

@@ -1,7 +1,6 @@
 //! One module per subcommand.
 
 pub mod choice;
-pub mod device;
 pub mod drive;
 pub mod eval;
 pub mod experiment;

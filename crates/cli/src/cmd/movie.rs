@@ -12,9 +12,9 @@ use steerlab_experiment::movie;
 use steerlab_nn::saliency::{Method, SaliencyConfig};
 use steerlab_report::movie::{self as report_movie, VideoWriter};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use crate::progress::Ui;
+use steerlab_nn::device::parse_device;
 
 /// Which frames of the dataset go into the movie.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -91,9 +91,7 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
     steerlab_nn::eval::check_frame_size(&a.model, &ds)?;
     steerlab_nn::eval::check_preprocessing(&a.model, &ds)?;
     let device = parse_device(a.device.as_deref())?;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     let arch = model.arch();
     let method = a.method.unwrap_or(movie::default_method(arch));
     movie::check_method(method, arch, &a.model)?;

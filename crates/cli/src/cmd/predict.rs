@@ -2,12 +2,12 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, ValueHint};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use crate::progress::Ui;
+use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab predict`.
 #[derive(Args, Debug)]
@@ -36,9 +36,7 @@ pub struct PredictArgs {
 /// Runs `steerlab predict`.
 pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
     let device = parse_device(a.device.as_deref())?;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
     let mut out = String::new();
     for (path, yuv) in a.images.iter().zip(steerlab_data::preprocess::load_frames(

@@ -11,7 +11,7 @@ use steerlab_data::readers::{Camera, Format, ReaderOptions};
 use steerlab_data::select::SelectOptions;
 use steerlab_data::{DataError, PreprocessConfig, SplitOptions};
 
-use super::choice::{Names, one_of};
+use super::choice::{Names, one_of, with_flag};
 use crate::progress::Ui;
 
 /// `--format`.
@@ -101,11 +101,9 @@ pub struct PrepareArgs {
 }
 
 /// `e` with the flag its value came from ([`DataError::prepare_flag`]).
-fn with_flag(e: DataError, a: &PrepareArgs) -> anyhow::Error {
-    match e.prepare_flag(a.min_gap_s, &a.split) {
-        Some(f) => anyhow::Error::new(e).context(f),
-        None => e.into(),
-    }
+fn flagged(e: DataError, a: &PrepareArgs) -> anyhow::Error {
+    let flag = e.prepare_flag(a.min_gap_s, &a.split);
+    with_flag(e, flag)
 }
 
 /// The library's options of these flags.
@@ -135,7 +133,7 @@ fn options(a: &PrepareArgs) -> Result<PrepareOptions> {
             ..SelectOptions::default()
         }),
         split: SplitOptions {
-            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| with_flag(e, a))?,
+            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| flagged(e, a))?,
             block_s: a.block_s,
         },
         unlabelled: a.unlabelled,
@@ -151,7 +149,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })
-    .map_err(|e| with_flag(e, &a))
+    .map_err(|e| flagged(e, &a))
     .with_context(|| format!("preparing {}", a.input.display()))?;
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();

@@ -10,11 +10,11 @@ use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::LaneDetector;
 use steerlab_nn::saliency::{Baseline, Integration, Method, SaliencyConfig};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use super::lanes_opts::{LaneArgs, TrustArgs};
 use crate::progress::Ui;
 use steerlab_experiment::attention::{self, Explainer};
+use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab saliency`.
 #[derive(Args, Debug)]
@@ -100,9 +100,7 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
     cfg.validate()?;
     let detector = LaneDetector::new(a.lanes.config()?)?;
     let device = parse_device(a.device.as_deref())?;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let explain = Explainer {
         model: &model,
@@ -139,8 +137,9 @@ fn images(explain: &Explainer, a: &SaliencyArgs) -> Result<()> {
     let frames = steerlab_data::preprocess::load_frames(&a.image, a.prepared, &pre)?;
     let size = (pre.width, pre.height);
     let (model, cfg, detector) = (explain.model, explain.cfg, explain.detector);
-    let explained =
-        attention::explain_images(model, &a.model, &a.image, &frames, size, cfg, detector, &a.out)?;
+    let explained = attention::explain_images(
+        model, &a.model, &a.image, &frames, size, cfg, detector, &a.out,
+    )?;
     for e in &explained {
         println!("{e}");
     }

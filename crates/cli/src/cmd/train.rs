@@ -12,9 +12,9 @@ use steerlab_nn::train::{
 };
 use steerlab_nn::{Activation, Arch, PrecisionChoice};
 
-use super::choice::{Names, one_of};
-use super::device::{device_line, parse_device};
+use super::choice::{Names, one_of, with_flag};
 use crate::progress::Ui;
+use steerlab_nn::device::{device_line, parse_device};
 
 /// `--arch`.
 const ARCHS: &Names = &[
@@ -172,11 +172,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         else {
             bail!("--arch, --data and --out are required (or --resume RUN)");
         };
-        let init = match (&a.init, &a.init_weights) {
-            (Some(r), _) => Some(Init::Run(r.clone())),
-            (_, Some(w)) => Some(Init::Weights(w.clone())),
-            _ => None,
-        };
+        let init = Init::from_flags(a.init.as_ref(), a.init_weights.as_ref());
         let cfg = config(&a, arch);
         let data = open(&data_path)?;
         let target = a.target.as_deref().map(open).transpose()?;
@@ -190,7 +186,10 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             &opts,
             &mut |e| bar.event(e),
         )
-        .map_err(|e| with_flag(e, &cfg))
+        .map_err(|e| {
+            let flag = e.train_flag(cfg.arch);
+            with_flag(e, flag)
+        })
         .with_context(|| format!("training {}", out.display()))?
     };
     report(&summary, ui);
@@ -226,14 +225,6 @@ fn config(a: &TrainArgs, arch: Arch) -> TrainConfig {
         }),
         l2_sp: a.l2_sp,
         ..base
-    }
-}
-
-/// `e` with the flag its value came from, when there is one ([`NnError::train_flag`]).
-fn with_flag(e: steerlab_nn::NnError, cfg: &TrainConfig) -> anyhow::Error {
-    match e.train_flag(cfg.arch) {
-        Some(f) => anyhow::Error::new(e).context(f),
-        None => e.into(),
     }
 }
 

@@ -1,6 +1,9 @@
 //! Training errors in the words of `steerlab train`'s flags: the library names options and
 //! fields (`batch_size`, the model's architecture), the user typed flags (`--batch 0`).
 
+use std::path::PathBuf;
+
+use super::Init;
 use crate::{Arch, NnError};
 
 impl NnError {
@@ -26,6 +29,18 @@ impl NnError {
                 _ => None,
             }
             .map(|flag| format!("{flag} {value}")),
+            _ => None,
+        }
+    }
+}
+
+impl Init {
+    /// The start of `--init RUN` (another run's best weights) or else `--init-weights FILE`
+    /// (PyTorch-named safetensors); `None` for neither.
+    pub fn from_flags(run: Option<&PathBuf>, weights: Option<&PathBuf>) -> Option<Init> {
+        match (run, weights) {
+            (Some(r), _) => Some(Init::Run(r.clone())),
+            (_, Some(w)) => Some(Init::Weights(w.clone())),
             _ => None,
         }
     }
