@@ -41,6 +41,7 @@ mod eval_text;
 pub mod memory;
 pub mod model;
 pub mod optim;
+mod predict;
 pub mod safetensors;
 pub mod saliency;
 pub mod train;

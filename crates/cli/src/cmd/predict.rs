@@ -42,12 +42,7 @@ pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
     for (path, yuv) in a.images.iter().zip(steerlab_data::preprocess::load_frames(
         &a.images, a.prepared, &pre,
     )?) {
-        let x = tch::Tensor::from_slice(&yuv)
-            .view([1, 3, pre.height as i64, pre.width as i64])
-            .to_device(device);
-        let deg = model
-            .predict_deg(&steerlab_nn::normalize_batch(&x))?
-            .double_value(&[0, 0]);
+        let deg = model.predict_frame_deg(&yuv, pre.width, pre.height, device)?;
         if a.json {
             out += &format!(
                 "{}\n",
