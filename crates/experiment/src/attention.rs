@@ -5,6 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub use crate::attention_text::{Explainer, run_name, sample_split, summary};
 use crate::error::{Result, ResultExt, bail};
 use image::RgbImage;
 use steerlab_data::atomic::write_atomic;

@@ -11,6 +11,7 @@ use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
 
+pub use crate::drive_outputs::check_outputs;
 use crate::error::{Result, ResultExt, bail};
 pub use crate::jobs::drive::{DriveSummary, ablation_spec, study_drive_dir, study_spec};
 use serde::{Deserialize, Serialize};

@@ -3,18 +3,17 @@
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
 use steerlab_experiment::movie::DriveMovie;
-use steerlab_report::movie;
 use steerlab_sim::{DriveOptions, SimConfig};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use super::train::{STOP, install_ctrl_c};
 use super::world_opts::WorldArgs;
 use crate::progress::Ui;
+use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab drive`.
 #[derive(Args, Debug)]
@@ -97,23 +96,8 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     // Ctrl-C from here on ends the drive and writes what was driven (marked partial).
     install_ctrl_c();
     let device = parse_device(a.device.as_deref())?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("creating the output folder {}", a.out.display()))?;
-    let probe = a.out.join(".steerlab-write-test");
-    std::fs::write(&probe, b"")
-        .with_context(|| format!("the output folder {} is not writable", a.out.display()))?;
-    let _ = std::fs::remove_file(&probe);
-    if let Some(v) = &a.video
-        && movie::find_program("ffmpeg", None).is_none()
-    {
-        bail!(
-            "ffmpeg not found on PATH: install ffmpeg (apt install ffmpeg) to write {}",
-            v.display()
-        );
-    }
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    drive::check_outputs(&a.out, a.video.as_deref())?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
     let spec = spec(&a);
     spec.sim.validate()?;

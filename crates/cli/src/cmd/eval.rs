@@ -6,9 +6,9 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 
-use super::device::parse_device;
 use super::export::CheckpointArg;
 use crate::progress::Ui;
+use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab eval`.
 #[derive(Args, Debug)]
@@ -39,9 +39,7 @@ pub struct EvalArgs {
 /// Runs `steerlab eval`.
 pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
     let device = parse_device(a.device.as_deref())?;
-    let ckpt = a.checkpoint.path(&a.model);
-    let (model, _) = steerlab_nn::load_model(&ckpt, device)
-        .with_context(|| format!("loading {}", ckpt.display()))?;
+    let (model, _) = a.checkpoint.load(&a.model, device)?;
     let data =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
     steerlab_nn::eval::check_preprocessing(&a.model, &data)?;
@@ -64,25 +62,11 @@ pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
     report
         .write_predictions_csv(&preds)
         .with_context(|| format!("writing {}", preds.display()))?;
-    if report.collapsed {
-        eprintln!(
-            "warning: predictions barely vary (sd {:.3} deg vs truth {:.3} deg): the model has collapsed to a near-constant angle",
-            report.pred_std_deg, report.truth_std_deg
-        );
+    if let Some(w) = report.collapse_warning() {
+        eprintln!("{w}");
     }
     if ui.verbose() {
-        let f = |v: Option<f64>| v.map_or("—".to_string(), |v| format!("{v:.4}"));
-        println!(
-            "{} frames of {}: MSE {:.4} deg², RMSE {:.4} deg, MAE {:.4} deg, Pearson r {}, slope {}, bias {} deg",
-            report.count,
-            a.split.name(),
-            report.mse_deg2,
-            report.rmse_deg,
-            report.mae_deg,
-            f(report.pearson_r),
-            f(report.slope),
-            f(report.bias_deg)
-        );
+        println!("{}", report.metrics_line());
         println!("wrote {} and {}", out.display(), preds.display());
     }
     Ok(())

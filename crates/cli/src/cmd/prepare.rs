@@ -11,7 +11,7 @@ use steerlab_data::readers::{Camera, Format, ReaderOptions};
 use steerlab_data::select::SelectOptions;
 use steerlab_data::{DataError, PreprocessConfig, SplitOptions};
 
-use super::choice::{Names, one_of};
+use super::choice::{Names, one_of, with_flag};
 use crate::progress::Ui;
 
 /// `--format`.
@@ -100,28 +100,10 @@ pub struct PrepareArgs {
     out: PathBuf,
 }
 
-/// `e` with the flag its value came from: the library names options (`select.count`,
-/// `split.block_s`), the user typed flags.
-fn with_flag(e: DataError, a: &PrepareArgs) -> anyhow::Error {
-    let flag = match &e {
-        DataError::InvalidOption { key, value, .. } => match key.as_str() {
-            "select.count" => Some(format!("--select {value} with --min-gap-s {}", a.min_gap_s)),
-            "select" => Some(format!("--select {value} with --unlabelled")),
-            "reader.source_fps" => Some(format!("--source-fps {value}")),
-            "select.min_gap_s" => Some(format!("--min-gap-s {value}")),
-            "split.fractions" => Some(format!("--split {:?}", a.split)),
-            "split.block_s" => Some(format!("--block-s {value}")),
-            "fps" => Some(format!("--fps {value}")),
-            "preprocess.crop_top_px" => Some(format!("--crop-top {value}")),
-            "reader.session_gap_s" => Some(format!("--session-gap-s {value}")),
-            _ => None,
-        },
-        _ => None,
-    };
-    match flag {
-        Some(f) => anyhow::Error::new(e).context(f),
-        None => e.into(),
-    }
+/// `e` with the flag its value came from ([`DataError::prepare_flag`]).
+fn flagged(e: DataError, a: &PrepareArgs) -> anyhow::Error {
+    let flag = e.prepare_flag(a.min_gap_s, &a.split);
+    with_flag(e, flag)
 }
 
 /// The library's options of these flags.
@@ -151,7 +133,7 @@ fn options(a: &PrepareArgs) -> Result<PrepareOptions> {
             ..SelectOptions::default()
         }),
         split: SplitOptions {
-            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| with_flag(e, a))?,
+            fractions: SplitOptions::parse_fractions(&a.split).map_err(|e| flagged(e, a))?,
             block_s: a.block_s,
         },
         unlabelled: a.unlabelled,
@@ -167,7 +149,7 @@ pub fn run(a: PrepareArgs, ui: &Ui) -> Result<()> {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })
-    .map_err(|e| with_flag(e, &a))
+    .map_err(|e| flagged(e, &a))
     .with_context(|| format!("preparing {}", a.input.display()))?;
     bar.finish_and_clear();
     let secs = t0.elapsed().as_secs_f64();

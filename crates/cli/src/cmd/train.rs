@@ -8,12 +8,13 @@ use clap::{Args, ValueHint};
 use steerlab_data::SteerDataset;
 use steerlab_nn::train::{
     AdaptConfig, AdaptMethod, Init, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
+    started_line,
 };
 use steerlab_nn::{Activation, Arch, PrecisionChoice};
 
-use super::choice::{Names, one_of};
-use super::device::{device_line, parse_device};
+use super::choice::{Names, one_of, with_flag};
 use crate::progress::Ui;
+use steerlab_nn::device::{device_line, parse_device};
 
 /// `--arch`.
 const ARCHS: &Names = &[
@@ -171,11 +172,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         else {
             bail!("--arch, --data and --out are required (or --resume RUN)");
         };
-        let init = match (&a.init, &a.init_weights) {
-            (Some(r), _) => Some(Init::Run(r.clone())),
-            (_, Some(w)) => Some(Init::Weights(w.clone())),
-            _ => None,
-        };
+        let init = Init::from_flags(a.init.as_ref(), a.init_weights.as_ref());
         let cfg = config(&a, arch);
         let data = open(&data_path)?;
         let target = a.target.as_deref().map(open).transpose()?;
@@ -189,7 +186,10 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             &opts,
             &mut |e| bar.event(e),
         )
-        .map_err(|e| with_flag(e, &cfg))
+        .map_err(|e| {
+            let flag = e.train_flag(cfg.arch);
+            with_flag(e, flag)
+        })
         .with_context(|| format!("training {}", out.display()))?
     };
     report(&summary, ui);
@@ -228,66 +228,15 @@ fn config(a: &TrainArgs, arch: Arch) -> TrainConfig {
     }
 }
 
-/// `e` with the flag its value came from, when there is one: the library names options and
-/// fields (`batch_size`, the model's architecture), the user typed flags.
-fn with_flag(e: steerlab_nn::NnError, cfg: &TrainConfig) -> anyhow::Error {
-    use steerlab_nn::NnError;
-    let flag = match &e {
-        NnError::ArchMismatch { found, .. } => Some(format!(
-            "--arch {} (the weights are {found}: pass --arch {found})",
-            cfg.arch
-        )),
-        NnError::InvalidConfig { key, value, .. } => match key.as_str() {
-            "batch_size" => Some("--batch"),
-            "epochs" => Some("--epochs"),
-            "seed" => Some("--seed"),
-            "lr" => Some("--lr"),
-            "l2" => Some("--l2"),
-            "pilotnet.dropout" => Some("--dropout"),
-            // A target without a method: the library refuses it under `adapt`.
-            "adapt" => Some("--adapt"),
-            "adapt.lambda" => Some("--adapt-lambda"),
-            "adapt.hidden" => Some("--dann-hidden"),
-            "adapt.target_share" => Some("--target-share"),
-            _ => None,
-        }
-        .map(|flag| format!("{flag} {value}")),
-        _ => None,
-    };
-    match flag {
-        Some(f) => anyhow::Error::new(e).context(f),
-        None => e.into(),
-    }
-}
-
 fn open(p: &std::path::Path) -> Result<SteerDataset> {
     SteerDataset::open(p).with_context(|| format!("reading {}", p.display()))
 }
 
 fn report(s: &TrainSummary, ui: &Ui) {
     if s.stopped {
-        eprintln!(
-            "interrupted: checkpoint saved; continue with `steerlab train --resume {}`",
-            s.run_dir.display()
-        );
-        return;
-    }
-    if ui.verbose() {
-        match (s.best_epoch, s.best_val_mse_deg2) {
-            (Some(e), Some(m)) => println!(
-                "trained {} epochs ({} steps); best val MSE {m:.3} deg² at epoch {e}; run: {}",
-                s.epochs_completed,
-                s.steps,
-                s.run_dir.display()
-            ),
-            (Some(_), None) => println!(
-                "trained {} epochs ({} steps) without validation (best = last); run: {}",
-                s.epochs_completed,
-                s.steps,
-                s.run_dir.display()
-            ),
-            _ => println!("run: {}", s.run_dir.display()),
-        }
+        eprintln!("{}", s.interrupted_note());
+    } else if ui.verbose() {
+        println!("{s}");
     }
 }
 
@@ -330,9 +279,7 @@ impl<'a> Progress<'a> {
                 ..
             } => {
                 if self.ui.verbose() {
-                    eprintln!(
-                        "training epochs {epoch}..={epochs} on {train_frames} frames (val {val_frames})"
-                    );
+                    eprintln!("{}", started_line(epoch, epochs, train_frames, val_frames));
                 }
             }
             TrainEvent::Batch {
@@ -357,17 +304,7 @@ impl<'a> Progress<'a> {
                     b.finish_and_clear();
                 }
                 if self.ui.verbose() {
-                    let val = m
-                        .val_mse_deg2
-                        .map_or_else(|| "none".to_string(), |v| format!("{v:.4} deg²"));
-                    eprintln!(
-                        "epoch {:>3}: train loss {:.4} deg², val MSE {val}{}  ({:.1} s, {:.0} img/s)",
-                        m.epoch,
-                        m.train_loss_deg2,
-                        if m.best { " (best)" } else { "" },
-                        m.seconds,
-                        m.images_per_s
-                    );
+                    eprintln!("{m}");
                 }
             }
             TrainEvent::Stopped { .. } => {

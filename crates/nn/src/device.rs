@@ -1,18 +1,27 @@
-//! `--device cpu|cuda|cuda:N` parsing shared by the neural subcommands.
+//! Devices by name, as the `--device cpu|cuda|cuda:N` option of every neural subcommand
+//! spells them: parsing (with the reason when a CUDA device is missing) and the line that
+//! says which device was picked and why.
 
-use anyhow::{Result, bail};
+use crate::backend::cuda_status;
+pub use crate::train::device_name;
+
+/// A device name that cannot be used; the message names the `--device` option and says why
+/// (`--device cuda: no CUDA device is available: …`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct DeviceError(String);
 
 /// Parses a device name; `None` picks CUDA when available, else the CPU.
-pub fn parse_device(s: Option<&str>) -> Result<tch::Device> {
+pub fn parse_device(s: Option<&str>) -> Result<tch::Device, DeviceError> {
     let d = match s {
         None => tch::Device::cuda_if_available(),
         Some("cpu") => tch::Device::Cpu,
         Some("cuda") => {
             if !tch::Cuda::is_available() {
-                bail!(
+                return Err(DeviceError(format!(
                     "--device cuda: no CUDA device is available: {}",
-                    steerlab_nn::backend::cuda_status()
-                );
+                    cuda_status()
+                )));
             }
             tch::Device::Cuda(0)
         }
@@ -20,14 +29,18 @@ pub fn parse_device(s: Option<&str>) -> Result<tch::Device> {
             Some(Ok(n)) => {
                 let count = tch::Cuda::device_count() as usize;
                 if n >= count {
-                    bail!(
+                    return Err(DeviceError(format!(
                         "--device {other}: only {count} CUDA device(s) available ({})",
-                        steerlab_nn::backend::cuda_status()
-                    );
+                        cuda_status()
+                    )));
                 }
                 tch::Device::Cuda(n)
             }
-            _ => bail!("--device {other:?}: expected cpu, cuda or cuda:N"),
+            _ => {
+                return Err(DeviceError(format!(
+                    "--device {other:?}: expected cpu, cuda or cuda:N"
+                )));
+            }
         },
     };
     Ok(d)
@@ -39,19 +52,6 @@ pub fn parse_device(s: Option<&str>) -> Result<tch::Device> {
 pub fn device_line(asked: Option<&str>, d: tch::Device) -> String {
     match asked {
         Some(_) => device_name(d),
-        None => format!(
-            "{} (no --device given; {})",
-            device_name(d),
-            steerlab_nn::backend::cuda_status()
-        ),
-    }
-}
-
-/// A device's name as the user writes it.
-pub fn device_name(d: tch::Device) -> String {
-    match d {
-        tch::Device::Cpu => "cpu".into(),
-        tch::Device::Cuda(n) => format!("cuda:{n}"),
-        other => format!("{other:?}"),
+        None => format!("{} (no --device given; {})", device_name(d), cuda_status()),
     }
 }
