@@ -252,6 +252,10 @@ TCPTimeout=2
 InactiveLimit=0
 KillWait=2
 Waittime=0
+# A job whose dependencies are done is started within the controller's one-second background
+# pass (the default batch_sched_delay of 3 s left the one-node graph of a test study idle
+# between every pair of dependent jobs).
+SchedulerParameters=batch_sched_delay=0
 # Finished jobs stay visible to squeue for 5 min.
 MinJobAge=300
 NodeName=$host CPUs=$cpus RealMemory=$mem State=UNKNOWN
