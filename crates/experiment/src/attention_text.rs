@@ -52,7 +52,7 @@ pub fn sample_split(
     Ok((frames, note))
 }
 
-/// What [`explain_sample`] explains: the model of run folder `run`, the saliency method and
+/// What [`Explainer::explain_sample`] explains: the model of run folder `run`, the saliency method and
 /// the lane detector with its trust policy.
 pub struct Explainer<'a> {
     /// The model.

@@ -515,7 +515,7 @@ pub struct ShiftPanel {
 ///
 /// # Errors
 ///
-/// [`ReportError`](crate::ReportError) naming `out` when there is no panel or bar or a value
+/// [`ReportError`] naming `out` when there is no panel or bar or a value
 /// is not finite; or when drawing or writing fails.
 pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<PathBuf> {
     non_empty(out, "panels", panels.len())?;

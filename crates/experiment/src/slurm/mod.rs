@@ -1,8 +1,8 @@
 //! The study's job graph on a Slurm cluster (`steerlab experiment --launcher slurm`).
 //!
-//! [`submit`] hands every job of a [`Graph`] that is not finished to `sbatch`, in graph order,
-//! each depending (`--dependency=afterok:…`) on the Slurm jobs of its unfinished
-//! dependencies; [`wait`] then follows them with `squeue` and the jobs' own marker files
+//! [`submit`] hands every job of a [`Graph`](steerlab_study::jobs::Graph) that is not finished
+//! to `sbatch`, in graph order, each depending (`--dependency=afterok:…`) on the Slurm jobs of
+//! its unfinished dependencies; [`wait`] then follows them with `squeue` and the jobs' own marker files
 //! ([`markers`]) until all are done or one fails. Each Slurm job runs one generated batch
 //! script, `DIR/jobs/slurm/<id>.sh`, which execs
 //!
