@@ -78,19 +78,12 @@ impl Drop for Cluster {
     }
 }
 
-/// Against a real one-node Slurm (scripts/slurm-cluster.sh): runs only when `sbatch` is on
-/// PATH and `STEERLAB_SLURM_TEST=1` (it needs root to start the daemons).
-#[test]
-fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
-    if std::env::var("STEERLAB_SLURM_TEST").as_deref() != Ok("1")
-        || find_program("sbatch").is_none()
-    {
-        eprintln!("skipped: needs sbatch on PATH and STEERLAB_SLURM_TEST=1");
-        return;
-    }
-    let tmp = tempfile::tempdir().unwrap();
+/// Starts the one-node test cluster in `tmp` (stopped when the returned guard drops) and
+/// returns it with options whose `sbatch`, `squeue` and `scancel` are wrappers pointing at it
+/// and whose steerlab is [`FAKE_EXE`].
+fn start_cluster(tmp: &Path) -> (Cluster, SlurmOptions) {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scripts/slurm-cluster.sh");
-    let state = tmp.path().join("slurm");
+    let state = tmp.join("slurm");
     let out = Command::new("bash")
         .arg(&script)
         .arg("start")
@@ -109,7 +102,7 @@ fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
     let conf = state.join("slurm.conf");
     let with_conf = |name: &str| -> String {
         // A wrapper that points the Slurm program at the test cluster.
-        let w = tmp.path().join(format!("bin/{name}"));
+        let w = tmp.join(format!("bin/{name}"));
         std::fs::create_dir_all(w.parent().unwrap()).unwrap();
         std::fs::write(
             &w,
@@ -126,33 +119,30 @@ fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
     with_conf("squeue");
     with_conf("scancel");
 
-    let exe = tmp.path().join("fake-steerlab");
+    let exe = tmp.join("fake-steerlab");
     std::fs::write(&exe, FAKE_EXE).unwrap();
     make_executable(&exe);
     let mut o = SlurmOptions::new(&exe, "cpu");
     o.sbatch = sbatch;
     o.extra = vec!["--time=10".into()];
+    (cluster, o)
+}
 
-    // a → (b, c) → d; b fails the first time.
-    let graph = Graph {
-        jobs: vec![
-            job("a", &[]),
-            job("b", &["a"]),
-            job("c", &["a"]),
-            job("d", &["b", "c"]),
-        ],
-    };
-    let dir = tmp.path().join("exp");
-    std::fs::create_dir_all(&dir).unwrap();
-    std::fs::write(dir.join("fail-b"), "").unwrap();
-    let t0 = Instant::now();
-    let sub = submit(&dir, &graph, &o).unwrap();
+/// The first submission of `graph`, whose job `b` is told to fail: [`wait`] reports b's
+/// failure with its Slurm id, reason and log, and job a ran in its Slurm allocation.
+fn first_submission_fails_at_b(
+    dir: &Path,
+    graph: &Graph,
+    o: &SlurmOptions,
+    t0: Instant,
+) -> Submission {
+    let sub = submit(dir, graph, o).unwrap();
     assert_eq!(sub.jobs.len(), 4);
-    assert!(script_path(&dir, "d").exists() && submitted_path(&dir).exists());
+    assert!(script_path(dir, "d").exists() && submitted_path(dir).exists());
     let mut polls = 0;
     let err = wait(
-        &dir,
-        &graph,
+        dir,
+        graph,
         &sub,
         Duration::from_millis(300),
         &mut |_, _, _| polls += 1,
@@ -166,7 +156,7 @@ fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
     );
     assert!(e.contains("told to fail"), "{e}");
     assert!(
-        e.contains(&markers::log_path(&dir, "b").display().to_string()),
+        e.contains(&markers::log_path(dir, "b").display().to_string()),
         "{e}"
     );
     assert!(e.contains("again resumes"), "{e}");
@@ -174,13 +164,17 @@ fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
         "failure after {:.1} s, {polls} polls:\n{e}",
         t0.elapsed().as_secs_f64()
     );
-    let log = std::fs::read_to_string(markers::log_path(&dir, "b")).unwrap();
+    let log = std::fs::read_to_string(markers::log_path(dir, "b")).unwrap();
     assert!(log.contains("running b"), "{log}");
     let env_a = std::fs::read_to_string(dir.join("env-a")).unwrap();
     assert!(env_a.contains("job=steerlab-a cpus=1"), "{env_a}");
     assert!(env_a.contains(&format!("pwd={}", dir.display())), "{env_a}");
+    sub
+}
 
-    // d can never run: it was cancelled, nothing is left pending.
+/// After b's failure: d, which can never run, was cancelled and nothing is left pending; c
+/// (which does not depend on b) ran or still runs, and is waited for.
+fn d_is_cancelled_and_c_finishes(dir: &Path, graph: &Graph, sub: &Submission) {
     let d_sid = sub.slurm_id("d").unwrap();
     let squeue = &sub.squeue;
     let deadline = Instant::now() + Duration::from_secs(30);
@@ -193,31 +187,32 @@ fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
         std::thread::sleep(Duration::from_millis(300));
     }
     assert!(!dir.join("env-d").exists(), "d ran");
-    // c ran (it does not depend on b) or still runs; let it finish before resuming.
     let c = graph.get("c").unwrap();
     let deadline = Instant::now() + Duration::from_secs(60);
-    while !markers::is_done(&dir, c) {
+    while !markers::is_done(dir, c) {
         assert!(Instant::now() < deadline, "c never finished");
         std::thread::sleep(Duration::from_millis(300));
     }
+}
 
-    // Resubmitting after the fix runs b and d only.
+/// Resubmitting after the fix runs b and d only; a second submission while they are queued or
+/// running adopts them (no double run), one with other inputs for a queued job is refused
+/// naming it; the resubmission then finishes every job.
+fn resubmission_runs_b_and_d(dir: &Path, graph: &Graph, o: &SlurmOptions) {
     std::fs::remove_file(dir.join("fail-b")).unwrap();
-    let sub2 = submit(&dir, &graph, &o).unwrap();
+    let sub2 = submit(dir, graph, o).unwrap();
     let ids: Vec<&str> = sub2.jobs.iter().map(|(j, _)| j.as_str()).collect();
     assert_eq!(ids, ["b", "d"]);
     assert!(
         sub2.adopted.is_empty(),
         "b and d of the first submission ended"
     );
-    // A second submission while they are queued or running keeps them (no double run)…
-    let sub3 = submit(&dir, &graph, &o).unwrap();
+    let sub3 = submit(dir, graph, o).unwrap();
     assert_eq!(sub3.jobs, sub2.jobs);
     assert_eq!(sub3.adopted, ["b", "d"]);
-    // …but one with other inputs for a queued job refuses, naming it.
     let mut changed = graph.clone();
     changed.jobs[3].hash = "hash-d-changed".into();
-    let e = format!("{:#}", submit(&dir, &changed, &o).unwrap_err());
+    let e = format!("{:#}", submit(dir, &changed, o).unwrap_err());
     let d2 = sub2.slurm_id("d").unwrap();
     assert!(
         e.contains(&format!(
@@ -227,15 +222,45 @@ fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
     );
     let mut last = (0, 0, 0);
     wait(
-        &dir,
-        &graph,
+        dir,
+        graph,
         &sub2,
         Duration::from_millis(300),
         &mut |d, r, w| last = (d, r, w),
     )
     .unwrap();
     assert_eq!(last, (4, 0, 0));
-    assert!(graph.jobs.iter().all(|j| markers::is_done(&dir, j)));
+    assert!(graph.jobs.iter().all(|j| markers::is_done(dir, j)));
+}
+
+/// Against a real one-node Slurm (scripts/slurm-cluster.sh): runs only when `sbatch` is on
+/// PATH and `STEERLAB_SLURM_TEST=1` (it needs root to start the daemons).
+#[test]
+fn a_real_slurm_runs_the_graph_reports_a_failure_and_resumes() {
+    if std::env::var("STEERLAB_SLURM_TEST").as_deref() != Ok("1")
+        || find_program("sbatch").is_none()
+    {
+        eprintln!("skipped: needs sbatch on PATH and STEERLAB_SLURM_TEST=1");
+        return;
+    }
+    let tmp = tempfile::tempdir().unwrap();
+    let (cluster, o) = start_cluster(tmp.path());
+    // a → (b, c) → d; b fails the first time.
+    let graph = Graph {
+        jobs: vec![
+            job("a", &[]),
+            job("b", &["a"]),
+            job("c", &["a"]),
+            job("d", &["b", "c"]),
+        ],
+    };
+    let dir = tmp.path().join("exp");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("fail-b"), "").unwrap();
+    let t0 = Instant::now();
+    let sub = first_submission_fails_at_b(&dir, &graph, &o, t0);
+    d_is_cancelled_and_c_finishes(&dir, &graph, &sub);
+    resubmission_runs_b_and_d(&dir, &graph, &o);
     eprintln!("whole test {:.1} s", t0.elapsed().as_secs_f64());
     drop(cluster);
 }
