@@ -64,26 +64,31 @@ fn val_frames(c: &DataConfig) -> u64 {
     (c.select.unwrap_or(c.frames) as f64 * c.split[1]).round() as u64
 }
 
+/// `N WORLD frames at F FPS (M min)` of a side.
+fn side_frames(c: &DataConfig, own: steerlab_sim::Domain) -> String {
+    format!(
+        "{} {} frames at {} FPS ({:.1} min)",
+        c.frames,
+        world(c, own),
+        c.fps,
+        c.frames as f64 / c.fps / 60.0
+    )
+}
+
 /// The source, the target, and the seeds with the test set.
 fn data_lines(cfg: &ExperimentConfig) -> Vec<String> {
     vec![
         format!(
-            "source: {} {} frames at {} FPS ({:.1} min){}",
-            cfg.source.frames,
-            world(&cfg.source, steerlab_sim::Domain::RightHand),
-            cfg.source.fps,
-            cfg.source.frames as f64 / cfg.source.fps / 60.0,
+            "source: {}{}",
+            side_frames(&cfg.source, steerlab_sim::Domain::RightHand),
             cfg.source
                 .steer
                 .as_ref()
                 .map_or(String::new(), |p| format!(" from {}", p.display()))
         ),
         format!(
-            "target: {} {} frames at {} FPS ({:.1} min), {} selected",
-            cfg.target.frames,
-            world(&cfg.target, steerlab_sim::Domain::LeftHand),
-            cfg.target.fps,
-            cfg.target.frames as f64 / cfg.target.fps / 60.0,
+            "target: {}, {} selected",
+            side_frames(&cfg.target, steerlab_sim::Domain::LeftHand),
             cfg.target
                 .select
                 .map_or("all".to_string(), |n| n.to_string())
