@@ -43,14 +43,35 @@ pub(crate) fn run(
         None
     };
     let budget_batches = budget_batches(ctx, planned)?;
-    train_run(
-        ctx,
-        planned,
-        &data,
-        target.as_ref(),
-        budget_batches,
-        on_event,
-    )
+    let tc = train_config(ctx.cfg, planned, budget_batches);
+    if method == Method::L2Sp && ctx.cfg.adapt.l2_sp_alpha.is_none() {
+        return super::l2_sp::select(ctx, planned, &data, tc, on_event);
+    }
+    let run = TrainJob {
+        name: planned.seeded_name(),
+        run_dir: ctx.dir.join(planned.dir()),
+        tc,
+        init: planned
+            .init
+            .as_ref()
+            .map(|from| Init::Run(ctx.dir.join(from))),
+        data: planned.data,
+    };
+    train_run(ctx, &run, &data, target.as_ref(), on_event)
+}
+
+/// One training of a train job: its name in events, its folder, configuration and start.
+pub(super) struct TrainJob {
+    /// `pilotnet-finetuned s1`, as events name it.
+    pub name: String,
+    /// The run folder.
+    pub run_dir: std::path::PathBuf,
+    /// Its training configuration.
+    pub tc: TrainConfig,
+    /// Where it starts from.
+    pub init: Option<Init>,
+    /// The side of the data it trains on.
+    pub data: Side,
 }
 
 /// Every budget trains the steps of the whole target train split: the batches per epoch of a
@@ -69,7 +90,7 @@ fn budget_batches(ctx: &Ctx<'_>, planned: &PlannedRun) -> Result<Option<u64>> {
 /// The training configuration of a planned run. A budget run on target frames draws
 /// `budget_batches` batches per epoch (those of the whole target train split), so every
 /// budget trains for the same number of steps.
-fn train_config(
+pub(super) fn train_config(
     cfg: &ExperimentConfig,
     planned: &PlannedRun,
     budget_batches: Option<u64>,
@@ -168,50 +189,46 @@ fn adabn_run(
 /// The record of an AdaBN run (`RUN/adabn.json`).
 const ADABN_JSON: &str = "adabn.json";
 
-/// Trains `planned`; `resume` (the job was started before with the same inputs and killed):
+/// Trains `run`; `resume` (the job was started before with the same inputs and killed):
 /// continues from its last checkpoint, else trains afresh (clearing what an older
 /// configuration left in the run folder).
-fn train_run(
+pub(super) fn train_run(
     ctx: &Ctx<'_>,
-    planned: &PlannedRun,
+    run: &TrainJob,
     data: &SteerDataset,
     target: Option<&SteerDataset>,
-    budget_batches: Option<u64>,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<()> {
-    let (dir, resume) = (ctx.dir, ctx.resume);
     let opts = &TrainOptions {
         device: ctx.device,
         stop: Some(ctx.stop),
     };
-    let name = planned.seeded_name();
-    let run_dir = dir.join(planned.dir());
-    let tc = train_config(ctx.cfg, planned, budget_batches);
+    let (name, run_dir, tc, resume) = (&run.name, &run.run_dir, &run.tc, ctx.resume);
     let same = run_dir.join(run_files::CONFIG).exists()
-        && RunConfig::read(&run_dir).is_ok_and(|have| have.train == tc);
+        && RunConfig::read(run_dir).is_ok_and(|have| have.train == *tc);
     if !(resume && same) && run_dir.exists() {
-        std::fs::remove_dir_all(&run_dir)
+        std::fs::remove_dir_all(run_dir)
             .with_context(|| format!("clearing {} for a new run", run_dir.display()))?;
     }
-    if complete(&run_dir, tc.epochs) {
-        on_event(Event::RunSkipped { name: &name });
+    if complete(run_dir, tc.epochs) {
+        on_event(Event::RunSkipped { name });
         return Ok(());
     }
     on_event(Event::RunStarted {
-        name: &name,
+        name,
         epochs: tc.epochs,
-        data: planned.data,
+        data: run.data,
     });
     let mut forward = |e| on_event(Event::Train(e));
     let summary = if run_dir.join(run_files::LAST).exists() {
-        steerlab_nn::train::resume_adapted(&run_dir, data, target, opts, &mut forward)
+        steerlab_nn::train::resume_adapted(run_dir, data, target, opts, &mut forward)
     } else {
         if run_dir.exists() {
-            std::fs::remove_dir_all(&run_dir)
+            std::fs::remove_dir_all(run_dir)
                 .with_context(|| format!("clearing the unfinished {}", run_dir.display()))?;
         }
-        let init = planned.init.as_ref().map(|from| Init::Run(dir.join(from)));
-        steerlab_nn::train::train_adapted(&tc, data, target, &run_dir, init, opts, &mut forward)
+        let init = run.init.clone();
+        steerlab_nn::train::train_adapted(tc, data, target, run_dir, init, opts, &mut forward)
     }
     .with_context(|| format!("training {}", run_dir.display()))?;
     if summary.stopped {
@@ -221,7 +238,7 @@ fn train_run(
 }
 
 /// Whether a run finished all `epochs` (metrics.csv has them and `best` exists).
-fn complete(run_dir: &Path, epochs: u64) -> bool {
+pub(super) fn complete(run_dir: &Path, epochs: u64) -> bool {
     let m = run_dir.join(run_files::METRICS);
     let rows = std::fs::read_to_string(m).map_or(0, |s| s.lines().count().saturating_sub(1));
     rows as u64 >= epochs && run_dir.join(run_files::BEST).exists()

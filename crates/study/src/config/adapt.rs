@@ -31,11 +31,24 @@ pub struct AdaptConfig {
     /// Share of every `joint` batch drawn from the labelled target train split (TLlib's equal
     /// batches per domain: 0.5).
     pub joint_target_share: f64,
-    /// L2-SP's coefficient α in the Keras form α·Σ(w − w₀)²; absent: the architecture's
-    /// fine-tuning `l2` (the paper's 1e-4), so `l2-sp` differs from `finetuned` only in
-    /// where the penalty pulls.
+    /// L2-SP's coefficient α in the Keras form α·Σ(w − w₀)², fixed; absent: chosen per run
+    /// from `l2_sp_alphas` on the target's validation split.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub l2_sp_alpha: Option<f64>,
+    /// The α an `l2-sp` run chooses from when `l2_sp_alpha` is absent: one fine-tuning per α,
+    /// the lowest best validation MSE on the target kept (L2-SP is supervised, so its
+    /// labelled validation split may choose). Li et al. chose α by cross-validation too; no
+    /// published value carries over to a normalised MSE with Adam. The default spans plain
+    /// fine-tuning's L2 (1e-4) to a pull that keeps the source weights.
+    #[serde(skip_serializing_if = "is_default_alphas")]
+    pub l2_sp_alphas: Vec<f64>,
+}
+
+/// The default `l2_sp_alphas`.
+pub const DEFAULT_L2_SP_ALPHAS: [f64; 4] = [1e-4, 1e-3, 1e-2, 1e-1];
+
+fn is_default_alphas(v: &[f64]) -> bool {
+    v == DEFAULT_L2_SP_ALPHAS
 }
 
 impl Default for AdaptConfig {
@@ -50,11 +63,47 @@ impl Default for AdaptConfig {
             dann_hidden: DEFAULT_DANN_HIDDEN,
             joint_target_share: DEFAULT_TARGET_SHARE,
             l2_sp_alpha: None,
+            l2_sp_alphas: DEFAULT_L2_SP_ALPHAS.to_vec(),
         }
     }
 }
 
 impl AdaptConfig {
+    /// The α an `l2-sp` run trains with: the fixed `l2_sp_alpha`, or every candidate of
+    /// `l2_sp_alphas` (then the validation split chooses).
+    pub fn l2_sp_candidates(&self) -> Vec<f64> {
+        match self.l2_sp_alpha {
+            Some(a) => vec![a],
+            None => self.l2_sp_alphas.clone(),
+        }
+    }
+
+    fn validate_alphas(&self) -> Result<(), ConfigError> {
+        let key = "adapt.l2_sp_alphas";
+        let list = format!("{:?}", self.l2_sp_alphas);
+        ensure(
+            !self.l2_sp_alphas.is_empty(),
+            key,
+            &list,
+            "give at least one α (or a fixed l2_sp_alpha)",
+        )?;
+        for (i, &a) in self.l2_sp_alphas.iter().enumerate() {
+            in_range(
+                key,
+                a,
+                (Excluded(0.0), Excluded(f64::INFINITY)),
+                "every α must be a finite number > 0",
+            )?;
+            ensure(
+                !self.l2_sp_alphas[..i].contains(&a),
+                key,
+                &list,
+                "lists an α twice",
+            )?;
+        }
+        Ok(())
+    }
+
     /// The baselines of `arch`.
     pub fn strategies(&self, arch: Arch) -> &[Strategy] {
         match arch {
@@ -104,6 +153,7 @@ impl AdaptConfig {
         ] {
             in_range(key, v, 0.0.., "must be a finite number ≥ 0")?;
         }
+        self.validate_alphas()?;
         let hidden = "must be between 1 and 65536";
         in_range("adapt.dann_hidden", self.dann_hidden, 1..=65_536, hidden)?;
         in_range(

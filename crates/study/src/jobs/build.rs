@@ -37,7 +37,10 @@ fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
         Method::Adapt(AdaptMethod::Joint) => {
             serde_json::json!({"joint_target_share": a.joint_target_share})
         }
-        Method::L2Sp => serde_json::json!({"l2_sp_alpha": a.l2_sp_alpha}),
+        Method::L2Sp => match a.l2_sp_alpha {
+            Some(alpha) => serde_json::json!({"l2_sp_alpha": alpha}),
+            None => serde_json::json!({"l2_sp_alphas": a.l2_sp_alphas}),
+        },
         Method::AdaBn | Method::Supervised => serde_json::json!({}),
     }
 }
