@@ -3,7 +3,10 @@
 use std::io::IsTerminal;
 use std::time::Duration;
 
+use std::collections::HashMap;
+
 use indicatif::{ProgressBar, ProgressStyle};
+use steerlab_data::progress::{Progress, Show};
 use tracing_subscriber::EnvFilter;
 
 /// Installs the tracing subscriber (stderr; `RUST_LOG` overrides `-v`/`-q`).
@@ -57,5 +60,52 @@ impl Ui {
     /// Whether normal output is wanted.
     pub fn verbose(&self) -> bool {
         !self.quiet
+    }
+}
+
+/// Draws the libraries' events ([`Show`]): bars by id, lines where they go.
+pub struct Display<'a> {
+    ui: &'a Ui,
+    bars: HashMap<&'static str, ProgressBar>,
+}
+
+impl<'a> Display<'a> {
+    /// A display for `ui`.
+    pub fn new(ui: &'a Ui) -> Self {
+        Self {
+            ui,
+            bars: HashMap::new(),
+        }
+    }
+
+    /// Shows one event.
+    pub fn event(&mut self, e: &impl Progress) {
+        for s in e.show() {
+            match s {
+                Show::Bar {
+                    id,
+                    label,
+                    total,
+                    position,
+                    message,
+                } => {
+                    let ui = self.ui;
+                    let bar = self.bars.entry(id).or_insert_with(|| ui.bar(total, &label));
+                    bar.set_length(total);
+                    bar.set_position(position);
+                    message.into_iter().for_each(|m| bar.set_message(m));
+                }
+                Show::Step(id) => self.bars.get(id).iter().for_each(|b| b.inc(1)),
+                Show::Clear(id) => self
+                    .bars
+                    .remove(id)
+                    .iter()
+                    .for_each(ProgressBar::finish_and_clear),
+                Show::Log(line) if self.ui.verbose() => eprintln!("{line}"),
+                Show::Info(line) if self.ui.verbose() => println!("{line}"),
+                Show::Out(line) => println!("{line}"),
+                Show::Log(_) | Show::Info(_) => {}
+            }
+        }
     }
 }

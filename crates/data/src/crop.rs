@@ -79,3 +79,37 @@ pub trait CropChooser: Sync {
     /// why none can be chosen (no road visible, the frames disagree).
     fn choose(&self, frames: &[RgbImage], preprocess: &PreprocessConfig) -> Result<AutoCrop>;
 }
+
+/// `--crop-top`: rows cropped from the top of a 1200-row frame, or `auto` (the crop chosen
+/// from the frames' horizon by a [`CropChooser`], `steerlab_lanes::horizon`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CropTop {
+    /// Rows of a 1200-row frame (scaled for other heights).
+    Rows(u32),
+    /// Chosen from the frames.
+    Auto,
+}
+
+impl std::str::FromStr for CropTop {
+    type Err = String;
+
+    /// `auto` or a whole number of rows.
+    fn from_str(s: &str) -> std::result::Result<Self, Self::Err> {
+        if s == "auto" {
+            return Ok(CropTop::Auto);
+        }
+        s.parse().map(CropTop::Rows).map_err(|_| {
+            format!("{s:?}: expected a number of rows (of a 1200-row frame) or `auto`")
+        })
+    }
+}
+
+impl CropTop {
+    /// The rows given, or the paper's 400 for `auto` (replaced by the chosen crop).
+    pub fn rows_or_default(self) -> u32 {
+        match self {
+            CropTop::Rows(r) => r,
+            CropTop::Auto => 400,
+        }
+    }
+}

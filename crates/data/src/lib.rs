@@ -20,6 +20,7 @@ mod prepare_flags;
 mod prepare_summary;
 pub mod preprocess;
 pub mod process;
+pub mod progress;
 pub mod readers;
 pub mod resample;
 pub mod select;

@@ -2,6 +2,7 @@
 //! ([`Event::line`]), and the message of the job-progress bar ([`jobs_message`]).
 
 use crate::Event;
+use crate::replicate_progress::ReplicateProgress;
 
 impl Event<'_> {
     /// The line this event shows in a log, if it has one (progress events — simulation,
@@ -25,10 +26,60 @@ impl Event<'_> {
     }
 }
 
-/// `2 running, 5 waiting, ETA 3.5 min`: the job counts beside the progress bar of a graph.
-pub fn jobs_message(running: usize, waiting: usize, eta_s: Option<f64>) -> String {
+/// A simulation bar per side, training's bar, the job-progress bar with [`jobs_message`], and
+/// each event's [`Event::line`] on stderr.
+impl steerlab_data::progress::Progress for Event<'_> {
+    fn show(&self) -> Vec<steerlab_data::progress::Show> {
+        use steerlab_data::progress::Show;
+        match self {
+            Event::Simulating {
+                side,
+                frames,
+                total,
+            } => vec![Show::Bar {
+                id: "sim",
+                label: format!("{} sim", side.as_str()),
+                total: *total as u64,
+                position: *frames as u64,
+                message: None,
+            }],
+            Event::Train(t) => steerlab_data::progress::Progress::show(t),
+            Event::Jobs {
+                done,
+                running,
+                waiting,
+                eta_s,
+                replicates,
+            } => vec![Show::Bar {
+                id: "jobs",
+                label: "jobs".into(),
+                total: (done + running + waiting) as u64,
+                position: *done as u64,
+                message: Some(jobs_message(*running, *waiting, *eta_s, replicates)),
+            }],
+            e => {
+                let clear = matches!(e, Event::Data { .. }).then_some(Show::Clear("sim"));
+                clear.into_iter().chain(e.line().map(Show::Log)).collect()
+            }
+        }
+    }
+}
+
+/// `2 running, 5 waiting, ETA 3.5 min; pilotnet 1/3 replicates, …`: the job counts beside the
+/// progress bar of a graph, then the replicates ([`ReplicateProgress::message`]).
+pub fn jobs_message(
+    running: usize,
+    waiting: usize,
+    eta_s: Option<f64>,
+    replicates: &[ReplicateProgress],
+) -> String {
     let eta = eta_s.map_or("ETA after the first job of each kind".into(), |s| {
         format!("ETA {:.1} min", s / 60.0)
     });
-    format!("{running} running, {waiting} waiting, {eta}")
+    let mut s = format!("{running} running, {waiting} waiting, {eta}");
+    for r in replicates {
+        s += "; ";
+        s += &r.message();
+    }
+    s
 }

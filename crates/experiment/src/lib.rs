@@ -31,6 +31,7 @@ mod jobs;
 pub mod movie;
 mod movie_frames;
 pub mod replicate_budget;
+pub mod replicate_progress;
 pub mod report_inputs;
 mod results_text;
 pub mod scheduler;
@@ -117,5 +118,8 @@ pub enum Event<'a> {
         /// Seconds left, from the measured times of finished jobs of the same kind (`None`
         /// until every kind left has one).
         eta_s: Option<f64>,
+        /// Per architecture: replicates done and what the primary questions could detect with
+        /// them (empty on Slurm).
+        replicates: &'a [replicate_progress::ReplicateProgress],
     },
 }

@@ -276,16 +276,22 @@ pub fn replicates_for_budget(
 }
 
 /// `cfg` with the replicates a budget of `budget_s` wall seconds buys in `dir` (or bought,
-/// when the folder is continued: [`replicates_for_budget`]) at `jobs` jobs at once (default:
-/// [`crate::default_jobs`] for `device_arg`), validated; and the choice.
+/// when the folder is continued: [`replicates_for_budget`]) at the launch's jobs at once
+/// (default: [`crate::default_jobs`] for `device_arg`), validated; and the choice. Refused on
+/// Slurm, where a wall-time budget of this machine means nothing.
 pub fn budgeted_config(
     cfg: &ExperimentConfig,
     dir: &Path,
     budget_s: f64,
-    jobs: Option<usize>,
+    launch: &crate::Launch,
     device_arg: &str,
     device: tch::Device,
 ) -> Result<(ExperimentConfig, BudgetChoice)> {
+    let crate::Launch::Local { jobs } = launch else {
+        return Err(Error::msg(
+            "--time-budget is the wall time of a run on this machine; on Slurm give --replicates",
+        ));
+    };
     let jobs = jobs.unwrap_or_else(|| crate::default_jobs(cfg, device_arg));
     let choice = replicates_for_budget(cfg, dir, budget_s, jobs, device)?;
     let cfg = ExperimentConfig {

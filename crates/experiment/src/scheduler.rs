@@ -22,6 +22,7 @@ use steerlab_study::markers::{self, JobState};
 use steerlab_study::{ExperimentConfig, Results};
 
 use crate::Event;
+use crate::replicate_progress::{ReplicateProgress, replicate_progress};
 
 /// How the local scheduler runs a job.
 #[derive(Debug, Clone)]
@@ -228,7 +229,7 @@ pub fn run_local(
     let graph = prepare(cfg, dir, "local")?;
     match executor {
         Executor::InProcess => {
-            let mut tracker = Tracker::new(&graph, dir, 1);
+            let mut tracker = Tracker::new(&graph, cfg, dir, 1);
             for job in &graph.jobs {
                 if tracker.is_done(&job.id) {
                     continue;
@@ -279,7 +280,7 @@ fn run_subprocesses(
     let mut running: Vec<(String, Child, Instant)> = Vec::new();
     let mut failed: Option<(String, String)> = None;
     let mut gpus = GpuPool::of_machine(device);
-    let mut tracker = Tracker::new(graph, dir, n);
+    let mut tracker = Tracker::new(graph, cfg, dir, n);
     let order = graph.by_priority(|j| static_cost(cfg, j));
     // Job processes the stop was forwarded to.
     let mut signalled: HashSet<u32> = HashSet::new();
@@ -506,6 +507,8 @@ fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Res
 /// Done / running / waiting counts and an ETA from measured job times.
 struct Tracker<'g> {
     graph: &'g Graph,
+    cfg: &'g ExperimentConfig,
+    dir: PathBuf,
     workers: usize,
     /// Seconds of finished jobs per cost class.
     measured: HashMap<String, Vec<f64>>,
@@ -513,10 +516,12 @@ struct Tracker<'g> {
     done: HashSet<String>,
     running: BTreeMap<String, Instant>,
     last: Option<Instant>,
+    /// Replicates done and what they can detect (recomputed when a job finishes).
+    replicates: Vec<ReplicateProgress>,
 }
 
 impl<'g> Tracker<'g> {
-    fn new(graph: &'g Graph, dir: &Path, workers: usize) -> Self {
+    fn new(graph: &'g Graph, cfg: &'g ExperimentConfig, dir: &Path, workers: usize) -> Self {
         let mut measured: HashMap<String, Vec<f64>> = HashMap::new();
         let mut done = HashSet::new();
         for j in &graph.jobs {
@@ -525,14 +530,26 @@ impl<'g> Tracker<'g> {
                 done.insert(j.id.clone());
             }
         }
-        Self {
+        let mut t = Self {
             graph,
+            cfg,
+            dir: dir.to_path_buf(),
             workers,
             measured,
             done,
             running: BTreeMap::new(),
             last: None,
-        }
+            replicates: Vec::new(),
+        };
+        t.update_replicates();
+        t
+    }
+
+    fn update_replicates(&mut self) {
+        let done = &self.done;
+        self.replicates = replicate_progress(self.cfg, &self.dir, self.graph, &|j: &Job| {
+            done.contains(&j.id)
+        });
     }
 
     fn finished(&mut self, job: &Job, seconds: f64) {
@@ -542,6 +559,12 @@ impl<'g> Tracker<'g> {
             .entry(job.cost_class())
             .or_default()
             .push(seconds);
+        if matches!(
+            job.stage(),
+            "eval" | "train" | "saliency" | "drive" | "shift"
+        ) {
+            self.update_replicates();
+        }
     }
 
     fn is_done(&self, id: &str) -> bool {
@@ -592,6 +615,7 @@ impl<'g> Tracker<'g> {
             running: self.running.len(),
             waiting,
             eta_s: known.then_some(left / self.workers as f64),
+            replicates: &self.replicates,
         });
     }
 }
@@ -626,6 +650,7 @@ pub fn run_slurm(
                 running,
                 waiting,
                 eta_s: None,
+                replicates: &[],
             })
         },
     )?;

@@ -141,6 +141,33 @@ pub enum LanesEvent<'a> {
     ConditionTable(&'a str),
 }
 
+/// A bar per stage (`lanes`, `overlays`); each image's line (unless quiet), each dataset's
+/// detection, files and the condition table on stdout.
+impl steerlab_data::progress::Progress for LanesEvent<'_> {
+    fn show(&self) -> Vec<steerlab_data::progress::Show> {
+        use steerlab_data::progress::Show;
+        let bar = |stage: &Stage| match stage {
+            Stage::Images => "lanes",
+            Stage::Overlays => "overlays",
+        };
+        match self {
+            LanesEvent::Started { stage, total } => vec![Show::Bar {
+                id: bar(stage),
+                label: bar(stage).into(),
+                total: *total,
+                position: 0,
+                message: None,
+            }],
+            LanesEvent::Image(i) => vec![Show::Info(i.to_string()), Show::Step("lanes")],
+            LanesEvent::Overlay { .. } => vec![Show::Step("overlays")],
+            LanesEvent::Finished => vec![Show::Clear("lanes"), Show::Clear("overlays")],
+            LanesEvent::Detected(d) => vec![Show::Out(d.to_string())],
+            LanesEvent::Dataset(d) => vec![Show::Out(format!("wrote {}", d.json.display()))],
+            LanesEvent::ConditionTable(table) => vec![Show::Out(table.to_string())],
+        }
+    }
+}
+
 /// One image's result from [`lanes_of_images`]; its `Display` is a one-line summary.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ImageLanes {

@@ -6,6 +6,55 @@ use std::path::{Path, PathBuf};
 
 use crate::error::{NnError, Result};
 
+/// Which checkpoint of a run (`--checkpoint`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Checkpoint {
+    /// Lowest validation MSE (`best.safetensors`).
+    #[default]
+    Best,
+    /// The latest epoch (`last.safetensors`).
+    Last,
+}
+
+impl Checkpoint {
+    /// The names of `--checkpoint`, each with its help.
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        ("best", "Lowest validation MSE"),
+        ("last", "The latest epoch"),
+    ];
+
+    /// `best` or `last`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Checkpoint::Best => "best",
+            Checkpoint::Last => "last",
+        }
+    }
+
+    /// File of this checkpoint in the run folder `run` ([`run_checkpoint`]: a folder of runs
+    /// is an error listing them).
+    pub fn path(self, run: &Path) -> Result<PathBuf> {
+        run_checkpoint(run, &format!("{}.safetensors", self.name()))
+    }
+}
+
+impl std::str::FromStr for Checkpoint {
+    type Err = NnError;
+
+    /// `best` or `last`.
+    fn from_str(s: &str) -> Result<Self> {
+        match s {
+            "best" => Ok(Checkpoint::Best),
+            "last" => Ok(Checkpoint::Last),
+            _ => Err(NnError::UnknownOption {
+                what: "checkpoint".into(),
+                name: s.into(),
+                expected: "best or last".into(),
+            }),
+        }
+    }
+}
+
 /// The checkpoint `file_name` (`best.safetensors`, `last.safetensors`) of the run folder
 /// `run`. A folder without it whose sub-folders hold it is refused as a study cell, naming
 /// the runs inside; otherwise the path is returned as it is (a missing file is then the

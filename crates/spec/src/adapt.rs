@@ -41,6 +41,23 @@ impl AdaptMethod {
     /// Every method, in the order of `--adapt`'s help.
     pub const ALL: [AdaptMethod; 3] = [AdaptMethod::Joint, AdaptMethod::Coral, AdaptMethod::Dann];
 
+    /// The names of `--adapt`, each with its help (AdaBN needs no training: it is the study's
+    /// `adabn` strategy).
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        (
+            "joint",
+            "Joint training on the labelled source and target train splits (mixed batches)",
+        ),
+        (
+            "coral",
+            "Deep CORAL: source MSE + λ·CORAL of the conv features; target labels never read",
+        ),
+        (
+            "dann",
+            "DANN: a domain classifier behind gradient reversal; target labels never read",
+        ),
+    ];
+
     /// The name in configuration files.
     pub fn as_str(self) -> &'static str {
         match self {

@@ -23,6 +23,15 @@ impl Arch {
     /// Every architecture, in table order.
     pub const ALL: [Arch; 2] = [Arch::PilotNet, Arch::ResNet18];
 
+    /// The names of `--arch`, each with its help.
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        ("pilotnet", "NVIDIA's PilotNet (252,219 parameters)"),
+        (
+            "resnet18",
+            "ResNet-18 with a 1-output head (11,177,025 parameters)",
+        ),
+    ];
+
     /// The name used on the command line, in configs and in files (`pilotnet`, `resnet18`).
     pub fn as_str(self) -> &'static str {
         match self {
@@ -136,6 +145,20 @@ pub enum PrecisionChoice {
 }
 
 impl PrecisionChoice {
+    /// The names of `--precision`, each with its help.
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        (
+            "auto",
+            "bf16-mixed on CPUs with native bfloat16 (AMX-BF16, AVX-512 BF16), else fp32",
+        ),
+        ("fp32", "fp32 throughout"),
+        (
+            "bf16-mixed",
+            "bfloat16 convolutions and linear layers (AMX / AVX-512 BF16 CPUs, recent GPUs), fp32 \
+             master weights, loss and optimiser",
+        ),
+    ];
+
     /// The arithmetic this choice means on this machine.
     pub fn resolve(self) -> Precision {
         match self {

@@ -197,6 +197,18 @@ pub fn nested_subset(blocks: &[Vec<usize>], order: &[usize], n: usize) -> Vec<us
     out
 }
 
+/// A `--budget` list ([`parse_budget`]); the error is the reason alone (the flag names itself).
+#[derive(Debug, Clone, PartialEq)]
+pub struct BudgetList(pub Vec<BudgetSize>);
+
+impl std::str::FromStr for BudgetList {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        parse_budget(s).map(BudgetList).map_err(|e| e.reason)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -32,11 +32,11 @@ pub mod strategy;
 #[cfg(test)]
 mod testdata;
 
-pub use budget::{BudgetConfig, BudgetSize, parse_budget};
+pub use budget::{BudgetConfig, BudgetList, BudgetSize, parse_budget};
 pub use config::{
     AdaptConfig, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, FindingMetric,
     FindingsConfig, Hyper, Overrides, PerArch, PrimaryQuestion, ReplicateCounts, ReplicateWorld,
-    Replicates, Suite, TestRoutes, Vary, parse_replicates, parse_seeds,
+    Replicates, SeedList, Suite, TestRoutes, Vary, parse_replicates, parse_seeds,
 };
 pub use error::StudyError;
 pub use layout::{

@@ -59,38 +59,32 @@ mod tests {
                 .is_err()
         );
     }
-}
 
-/// `--crop-top`: rows cropped from the top of a 1200-row frame, or `auto` (the crop chosen
-/// from the frames' horizon, `steerlab_lanes::horizon`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum CropTop {
-    /// Rows of a 1200-row frame (scaled for other heights).
-    Rows(u32),
-    /// Chosen from the frames.
-    Auto,
-}
-
-impl std::str::FromStr for CropTop {
-    type Err = String;
-
-    /// `auto` or a whole number of rows.
-    fn from_str(s: &str) -> Result<Self, Self::Err> {
-        if s == "auto" {
-            return Ok(CropTop::Auto);
+    /// Every name a flag lists parses into its library type, to a different value each, and
+    /// no table is empty: the help and the parser cannot drift apart.
+    #[test]
+    fn every_listed_name_parses_into_its_own_value() {
+        fn check<T>(names: &'static Names)
+        where
+            T: std::str::FromStr + std::fmt::Debug + PartialEq,
+            T::Err: std::fmt::Debug,
+        {
+            assert!(!names.is_empty());
+            let values: Vec<T> = names.iter().map(|(n, _)| n.parse::<T>().unwrap()).collect();
+            for (i, v) in values.iter().enumerate() {
+                assert!(!values[..i].contains(v), "{:?} listed twice", names[i].0);
+            }
         }
-        s.parse().map(CropTop::Rows).map_err(|_| {
-            format!("{s:?}: expected a number of rows (of a 1200-row frame) or `auto`")
-        })
-    }
-}
-
-impl CropTop {
-    /// The rows given, or the paper's 400 for `auto` (replaced by the chosen crop).
-    pub fn rows_or_default(self) -> u32 {
-        match self {
-            CropTop::Rows(r) => r,
-            CropTop::Auto => 400,
-        }
+        check::<steerlab_nn::Arch>(steerlab_nn::Arch::CHOICES);
+        check::<steerlab_nn::Activation>(steerlab_nn::Activation::CHOICES);
+        check::<steerlab_nn::PrecisionChoice>(steerlab_nn::PrecisionChoice::CHOICES);
+        check::<steerlab_nn::train::AdaptMethod>(steerlab_nn::train::AdaptMethod::CHOICES);
+        check::<steerlab_study::Suite>(steerlab_study::Suite::CHOICES);
+        check::<steerlab_data::readers::Format>(steerlab_data::readers::Format::CHOICES);
+        check::<steerlab_data::readers::Camera>(steerlab_data::readers::Camera::CHOICES);
+        use steerlab_data::readers::donkeycar::DonkeyAngle;
+        check::<DonkeyAngle>(DonkeyAngle::CHOICES);
+        use steerlab_nn::run_folder::Checkpoint;
+        check::<Checkpoint>(Checkpoint::CHOICES);
     }
 }

@@ -8,21 +8,16 @@ use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
 use steerlab_experiment::movie::DriveMovie;
 use steerlab_sim::{DriveOptions, SimConfig};
 
-use super::export::CheckpointArg;
+use super::model_args::{DeviceArg, RunArgs};
 use super::train::install_stop;
 use super::world_opts::WorldArgs;
 use crate::progress::Ui;
-use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab drive`.
 #[derive(Args, Debug)]
 pub struct DriveArgs {
-    /// The run folder of the model.
-    #[arg(long, value_hint = ValueHint::DirPath)]
-    model: PathBuf,
-    /// Checkpoint to drive with.
-    #[arg(long, value_enum, default_value = "best")]
-    checkpoint: CheckpointArg,
+    #[command(flatten)]
+    run: RunArgs,
     #[command(flatten)]
     world: WorldArgs,
     /// Road seed of the route (its road, scenery, traffic and speed profile). The study's
@@ -58,9 +53,8 @@ pub struct DriveArgs {
     /// lateral offset, interventions.
     #[arg(long, value_hint = ValueHint::FilePath)]
     video: Option<PathBuf>,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// Output folder: drive.json and drive.csv.
     #[arg(long, value_hint = ValueHint::DirPath)]
     out: PathBuf,
@@ -94,14 +88,14 @@ fn spec(a: &DriveArgs) -> DriveSpec {
 pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     // Ctrl-C from here on ends the drive and writes what was driven (marked partial).
     install_stop();
-    let device = parse_device(a.device.as_deref())?;
+    let device = a.device.get()?;
     drive::check_outputs(&a.out, a.video.as_deref())?;
-    let (model, _) = a.checkpoint.load(&a.model, device)?;
-    let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
+    let (model, _) = a.run.load(device)?;
+    let pre = steerlab_nn::eval::run_preprocessing(&a.run.model)?;
     let spec = spec(&a);
     spec.sim.validate()?;
     spec.options.validate()?;
-    let name = a.model.display().to_string();
+    let name = a.run.model.display().to_string();
     let bar = ui.bar((a.km * 1000.0).round() as u64, "driving (m)");
     let mut video = a.video.as_ref().map(|_| DriveMovie::new(model.arch()));
     let t0 = std::time::Instant::now();

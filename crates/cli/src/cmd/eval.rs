@@ -6,19 +6,14 @@ use anyhow::{Context, Result};
 use clap::{Args, ValueHint};
 use steerlab_data::{Split, SteerDataset};
 
-use super::export::CheckpointArg;
+use super::model_args::{DeviceArg, RunArgs};
 use crate::progress::Ui;
-use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab eval`.
 #[derive(Args, Debug)]
 pub struct EvalArgs {
-    /// The run folder.
-    #[arg(long, value_hint = ValueHint::DirPath)]
-    model: PathBuf,
-    /// Checkpoint to evaluate.
-    #[arg(long, value_enum, default_value = "best")]
-    checkpoint: CheckpointArg,
+    #[command(flatten)]
+    run: RunArgs,
     /// The dataset (.steer).
     #[arg(long, value_hint = ValueHint::FilePath)]
     data: PathBuf,
@@ -28,9 +23,8 @@ pub struct EvalArgs {
     /// Frames per inference batch.
     #[arg(long, default_value_t = 256)]
     batch: usize,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// eval.json path (default RUN/eval.json; predictions.csv goes beside it).
     #[arg(long, value_hint = ValueHint::FilePath)]
     out: Option<PathBuf>,
@@ -38,14 +32,20 @@ pub struct EvalArgs {
 
 /// Runs `steerlab eval`.
 pub fn run(a: EvalArgs, ui: &Ui) -> Result<()> {
-    let device = parse_device(a.device.as_deref())?;
-    let (model, _) = a.checkpoint.load(&a.model, device)?;
+    let device = a.device.get()?;
+    let (model, _) = a.run.load(device)?;
     let data =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
-    steerlab_nn::eval::check_preprocessing(&a.model, &data)?;
-    let report = steerlab_nn::eval::evaluate(&model, &data, a.split, a.batch)
-        .with_context(|| format!("evaluating {} on {}", a.model.display(), a.data.display()))?;
-    let out = a.out.unwrap_or_else(|| a.model.join("eval.json"));
+    steerlab_nn::eval::check_preprocessing(&a.run.model, &data)?;
+    let report =
+        steerlab_nn::eval::evaluate(&model, &data, a.split, a.batch).with_context(|| {
+            format!(
+                "evaluating {} on {}",
+                a.run.model.display(),
+                a.data.display()
+            )
+        })?;
+    let out = a.out.unwrap_or_else(|| a.run.model.join("eval.json"));
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| {
             format!(

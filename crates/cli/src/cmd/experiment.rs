@@ -6,14 +6,14 @@ use std::path::PathBuf;
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand, ValueEnum, ValueHint};
-use steerlab_experiment::Event;
 use steerlab_nn::PrecisionChoice;
 use steerlab_study::{ExperimentConfig, Suite};
 
-use super::choice::{Names, one_of};
-use super::train::{PRECISIONS, Progress, install_stop};
-use crate::progress::Ui;
-use steerlab_nn::device::{device_line, device_name, parse_device};
+use super::choice::one_of;
+use super::model_args::DeviceArg;
+use super::train::install_stop;
+use crate::progress::{Display, Ui};
+use steerlab_nn::device::{device_line, device_name};
 
 /// Arguments of `steerlab experiment`.
 #[derive(Args, Debug)]
@@ -36,20 +36,19 @@ pub struct ExperimentArgs {
     /// Print the full configuration as TOML and exit.
     #[arg(long)]
     print_config: bool,
-    /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// Arithmetic of the training steps (overrides the config's `precision`); evaluation is
     /// always fp32.
-    #[arg(long, value_parser = one_of::<PrecisionChoice>(PRECISIONS), env = "STEERLAB_PRECISION")]
+    #[arg(long, value_parser = one_of::<PrecisionChoice>(PrecisionChoice::CHOICES), env = "STEERLAB_PRECISION")]
     precision: Option<PrecisionChoice>,
     /// Training seeds, every one on the same data (overrides the config's `seeds` and
     /// `replicates`): a comma list `1,2,3` or a range `1..=5`.
-    #[arg(long, value_parser = parse_seeds, conflicts_with = "replicates")]
-    seeds: Option<Seeds>,
+    #[arg(long, conflicts_with = "replicates")]
+    seeds: Option<steerlab_study::SeedList>,
     /// Replicates per architecture (overrides `replicates`): `N`, or `pilotnet=N,resnet18=M`;
     /// on the simulator each replicate has its own world (`vary`).
-    #[arg(long, value_parser = parse_replicates)]
+    #[arg(long)]
     replicates: Option<steerlab_study::Replicates>,
     /// As many replicates as fit in this wall time on this machine, e.g. 2h or 90m (at least
     /// 3 per architecture), chosen from a measured warm-up before training and kept when the
@@ -59,8 +58,8 @@ pub struct ExperimentArgs {
     time_budget: Option<f64>,
     /// Label budgets of the budget curve (overrides `[budget] sizes`): frame counts and `all`,
     /// e.g. `50,150,500,all`.
-    #[arg(long, value_parser = parse_budget)]
-    budget: Option<Budget>,
+    #[arg(long)]
+    budget: Option<steerlab_study::BudgetList>,
     /// The strategies beyond the paper's four: `full` runs every domain-adaptation baseline
     /// for both architectures, the budget curve of all four label-using strategies at
     /// 50,150,500,all and the side × look ablation; `shift` adds the side × look ablation
@@ -68,7 +67,7 @@ pub struct ExperimentArgs {
     /// worlds of driving side × look; on a finished folder it reuses the trained models);
     /// `paper` runs none (the paper's four strategies only). Default: the config's
     /// `[adapt]`, `[budget]` and `[ablation]`.
-    #[arg(long, value_parser = one_of::<Suite>(SUITES))]
+    #[arg(long, value_parser = one_of::<Suite>(Suite::CHOICES))]
     suite: Option<Suite>,
     /// Jobs run at once on this machine (default: cores ÷ threads_per_job); 1 runs them in
     /// this process, one after another.
@@ -105,52 +104,14 @@ enum JobCommand {
         dir: PathBuf,
         /// The job id (see `steerlab experiment status DIR` or DIR/jobs/graph.json).
         id: String,
-        /// cpu, cuda or cuda:N.
-        #[arg(long, env = "STEERLAB_DEVICE")]
-        device: Option<String>,
+        #[command(flatten)]
+        device: DeviceArg,
     },
     /// What is done, running, failed and waiting in an experiment folder.
     Status {
         /// The experiment folder.
         dir: PathBuf,
     },
-}
-
-/// `--suite` ([`Suite`]).
-const SUITES: &Names = &[
-    ("paper", "The paper's four strategies only"),
-    (
-        "full",
-        "Every baseline for both architectures, the whole budget curve and the ablation",
-    ),
-    (
-        "shift",
-        "The study as configured, plus the side × look ablation",
-    ),
-];
-
-/// A `--budget` list.
-#[derive(Debug, Clone)]
-struct Budget(Vec<steerlab_study::BudgetSize>);
-
-fn parse_budget(s: &str) -> Result<Budget, String> {
-    steerlab_study::parse_budget(s)
-        .map(Budget)
-        .map_err(|e| e.reason)
-}
-
-/// A `--seeds` list.
-#[derive(Debug, Clone)]
-struct Seeds(Vec<u64>);
-
-fn parse_replicates(s: &str) -> Result<steerlab_study::Replicates, String> {
-    steerlab_study::parse_replicates(s).map_err(|e| e.reason)
-}
-
-fn parse_seeds(s: &str) -> Result<Seeds, String> {
-    steerlab_study::parse_seeds(s)
-        .map(Seeds)
-        .map_err(|e| e.reason)
 }
 
 /// Runs `steerlab experiment`.
@@ -163,7 +124,7 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         print!("{}", cfg.to_toml());
         return Ok(());
     }
-    let device = parse_device(a.device.as_deref())?;
+    let device = a.device.get()?;
     if a.dry_run {
         print!("{}", steerlab_experiment::dry_run(&cfg, device)?);
         return Ok(());
@@ -174,17 +135,50 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     if ui.verbose() {
         eprintln!(
             "device: {}; experiment folder: {}",
-            device_line(a.device.as_deref(), device),
+            device_line(a.device.device.as_deref(), device),
             out.display()
         );
     }
+    let launch = match a.launcher {
+        Launcher::Slurm => steerlab_experiment::Launch::Slurm {
+            extra: a.sbatch_arg.clone(),
+        },
+        Launcher::Local => steerlab_experiment::Launch::Local {
+            jobs: a.jobs.map(usize::from),
+        },
+    };
+    let device_arg = a
+        .device
+        .device
+        .clone()
+        .unwrap_or_else(|| device_name(device));
+    let budgeted = steerlab_experiment::replicate_budget::budgeted_config;
     let cfg = match a.time_budget {
-        Some(budget_s) => budgeted(&a, cfg, &out, budget_s, device, ui)?,
+        Some(budget_s) => {
+            let (cfg, choice) = budgeted(&cfg, &out, budget_s, &launch, &device_arg, device)?;
+            if ui.verbose() {
+                eprint!("{}", choice.summary());
+            }
+            cfg
+        }
         None => cfg,
     };
     install_stop();
     let t = std::time::Instant::now();
-    let results = launch(a, &cfg, &out, device, ui)?;
+    let mut display = Display::new(ui);
+    let exe = std::env::current_exe()?;
+    let stop = steerlab_data::stop::flag();
+    let on_event = &mut |e: steerlab_experiment::Event<'_>| display.event(&e);
+    let results = steerlab_experiment::launch(
+        &cfg,
+        &out,
+        device,
+        &device_arg,
+        &exe,
+        stop,
+        launch,
+        on_event,
+    )?;
     if ui.verbose() {
         let minutes = t.elapsed().as_secs_f64() / 60.0;
         print!(
@@ -201,14 +195,14 @@ fn job_command(job: JobCommand, ui: &Ui) -> Result<()> {
         JobCommand::Status { dir } => print!("{}", steerlab_experiment::status(&dir)?),
         JobCommand::RunJob { dir, id, device } => {
             install_stop();
-            let device = parse_device(device.as_deref())?;
+            let device = device.get()?;
             let mut display = Display::new(ui);
             let r = steerlab_experiment::run_job(
                 &dir,
                 &id,
                 device,
                 steerlab_data::stop::flag(),
-                &mut |e| display.event(e),
+                &mut |e| display.event(&e),
             );
             if let Err(e) = &r
                 && steerlab_data::stop::requested()
@@ -246,122 +240,4 @@ fn config(a: &ExperimentArgs) -> Result<ExperimentConfig> {
         budget: a.budget.as_ref().map(|b| b.0.clone()),
     })
     .map_err(|e| anyhow::anyhow!("invalid option: {e}"))
-}
-
-/// `cfg` with the replicates `--time-budget` buys (or bought, when the folder is continued).
-fn budgeted(
-    a: &ExperimentArgs,
-    cfg: ExperimentConfig,
-    out: &std::path::Path,
-    budget_s: f64,
-    device: tch::Device,
-    ui: &Ui,
-) -> Result<ExperimentConfig> {
-    if a.launcher == Launcher::Slurm {
-        bail!(
-            "--time-budget is the wall time of a run on this machine; on Slurm give --replicates"
-        );
-    }
-    let device_arg = a.device.clone().unwrap_or_else(|| device_name(device));
-    let jobs = a.jobs.map(usize::from);
-    let (cfg, choice) = steerlab_experiment::replicate_budget::budgeted_config(
-        &cfg,
-        out,
-        budget_s,
-        jobs,
-        &device_arg,
-        device,
-    )?;
-    if ui.verbose() {
-        eprint!("{}", choice.summary());
-    }
-    Ok(cfg)
-}
-
-/// Runs the study's jobs where `--launcher` says, showing their progress.
-fn launch(
-    a: ExperimentArgs,
-    cfg: &ExperimentConfig,
-    out: &std::path::Path,
-    device: tch::Device,
-    ui: &Ui,
-) -> Result<steerlab_study::Results> {
-    let mut display = Display::new(ui);
-    let launch = match a.launcher {
-        Launcher::Slurm => steerlab_experiment::Launch::Slurm {
-            extra: a.sbatch_arg,
-        },
-        Launcher::Local => steerlab_experiment::Launch::Local {
-            jobs: a.jobs.map(usize::from),
-        },
-    };
-    let device_arg = a.device.unwrap_or_else(|| device_name(device));
-    let exe = std::env::current_exe()?;
-    let results = steerlab_experiment::launch(
-        cfg,
-        out,
-        device,
-        &device_arg,
-        &exe,
-        steerlab_data::stop::flag(),
-        launch,
-        &mut |e| display.event(e),
-    )?;
-    Ok(results)
-}
-
-/// Experiment events as progress bars and lines on stderr.
-struct Display<'a> {
-    ui: &'a Ui,
-    train: Progress<'a>,
-    sim: Option<indicatif::ProgressBar>,
-    jobs: Option<indicatif::ProgressBar>,
-}
-
-impl<'a> Display<'a> {
-    fn new(ui: &'a Ui) -> Self {
-        Self {
-            ui,
-            train: Progress::new(ui),
-            sim: None,
-            jobs: None,
-        }
-    }
-
-    fn event(&mut self, e: Event<'_>) {
-        match e {
-            Event::Simulating {
-                side,
-                frames,
-                total,
-            } => {
-                let bar = self.sim.get_or_insert_with(|| {
-                    self.ui.bar(total as u64, &format!("{} sim", side.as_str()))
-                });
-                bar.set_position(frames as u64);
-            }
-            Event::Train(t) => self.train.event(t),
-            Event::Jobs {
-                done,
-                running,
-                waiting,
-                eta_s,
-            } => {
-                let total = (done + running + waiting) as u64;
-                let bar = self.jobs.get_or_insert_with(|| self.ui.bar(total, "jobs"));
-                bar.set_position(done as u64);
-                bar.set_message(steerlab_experiment::jobs_message(running, waiting, eta_s));
-            }
-            e => {
-                if matches!(e, Event::Data { .. })
-                    && let Some(b) = self.sim.take()
-                {
-                    b.finish_and_clear();
-                }
-                if let Some(line) = e.line().filter(|_| self.ui.verbose()) {
-                    eprintln!("{line}");
-                }
-            }
-        }
-    }
 }

@@ -6,44 +6,8 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use clap::{Args, ValueEnum, ValueHint};
 
+use super::model_args::RunArgs;
 use crate::progress::Ui;
-
-/// Which checkpoint of a run.
-#[derive(Clone, Copy, Debug, ValueEnum, Default)]
-pub enum CheckpointArg {
-    /// Lowest validation MSE.
-    #[default]
-    Best,
-    /// The latest epoch.
-    Last,
-}
-
-impl CheckpointArg {
-    /// `best` or `last`.
-    pub fn name(self) -> &'static str {
-        match self {
-            CheckpointArg::Best => "best",
-            CheckpointArg::Last => "last",
-        }
-    }
-
-    /// File of this checkpoint in a run folder (a folder of runs is an error listing them).
-    pub fn path(self, run: &std::path::Path) -> Result<PathBuf> {
-        let file = format!("{}.safetensors", self.name());
-        Ok(steerlab_nn::run_folder::run_checkpoint(run, &file)?)
-    }
-
-    /// Loads this checkpoint of `run` onto `device` (the error names the file).
-    pub fn load(
-        self,
-        run: &std::path::Path,
-        device: tch::Device,
-    ) -> Result<(steerlab_nn::SteeringModel, steerlab_nn::CheckpointMeta)> {
-        let ckpt = self.path(run)?;
-        steerlab_nn::load_model(&ckpt, device)
-            .with_context(|| format!("loading {}", ckpt.display()))
-    }
-}
 
 /// Export formats.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -59,12 +23,8 @@ enum ExportFormat {
 /// Arguments of `steerlab export`.
 #[derive(Args, Debug)]
 pub struct ExportArgs {
-    /// The run folder.
-    #[arg(long, value_hint = ValueHint::DirPath)]
-    model: PathBuf,
-    /// Checkpoint to export.
-    #[arg(long, value_enum, default_value = "best")]
-    checkpoint: CheckpointArg,
+    #[command(flatten)]
+    run: RunArgs,
     /// Output format.
     #[arg(long, value_enum, default_value = "safetensors")]
     format: ExportFormat,
@@ -77,13 +37,14 @@ pub struct ExportArgs {
 pub fn run(a: ExportArgs, ui: &Ui) -> Result<()> {
     if let ExportFormat::Onnx = a.format {
         let python = steerlab_nn::onnx::companion_python();
-        let said = steerlab_nn::onnx::export_onnx(&python, &a.model, a.checkpoint.name(), &a.out)?;
+        let said =
+            steerlab_nn::onnx::export_onnx(&python, &a.run.model, a.run.checkpoint.name(), &a.out)?;
         if ui.verbose() {
             print!("{said}");
         }
         return Ok(());
     }
-    let (model, meta) = a.checkpoint.load(&a.model, tch::Device::Cpu)?;
+    let (model, meta) = a.run.load(tch::Device::Cpu)?;
     let names = steerlab_nn::export_safetensors(&model, &a.out)
         .with_context(|| format!("writing {}", a.out.display()))?;
     if ui.verbose() {

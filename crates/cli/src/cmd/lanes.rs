@@ -5,14 +5,13 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 use clap::{Args, ValueHint};
-use indicatif::ProgressBar;
 use steerlab_data::{PreprocessConfig, Split};
-use steerlab_lanes::run::{LanesEvent, Stage};
+use steerlab_lanes::run::LanesEvent;
 use steerlab_lanes::{DatasetSampling, LanesOptions};
 
-use super::choice::CropTop;
 use super::lanes_opts::{LaneArgs, TrustArgs};
-use crate::progress::Ui;
+use crate::progress::{Display, Ui};
+use steerlab_data::crop::CropTop;
 
 /// Arguments of `steerlab lanes`.
 #[derive(Args, Debug)]
@@ -84,8 +83,8 @@ pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
         out: a.out,
         preprocess,
     };
-    let mut bar: Option<ProgressBar> = None;
-    let mut on_event = |e: LanesEvent<'_>| show(e, ui, &mut bar);
+    let mut display = Display::new(ui);
+    let mut on_event = |e: LanesEvent<'_>| display.event(&e);
     if a.data.is_empty() {
         steerlab_lanes::lanes_of_images(&a.image, a.prepared, &opts, &mut on_event)?;
         return Ok(());
@@ -101,28 +100,4 @@ pub fn run(a: LanesArgs, ui: &Ui) -> Result<()> {
         println!("wrote {md} and {json}");
     }
     Ok(())
-}
-
-/// Shows one event: a progress bar per stage, the numbers of each dataset and image.
-fn show(e: LanesEvent<'_>, ui: &Ui, bar: &mut Option<ProgressBar>) {
-    match e {
-        LanesEvent::Started { stage, total } => {
-            let what = match stage {
-                Stage::Images => "lanes",
-                Stage::Overlays => "overlays",
-            };
-            *bar = Some(ui.bar(total, what));
-        }
-        LanesEvent::Image(i) => {
-            if ui.verbose() {
-                println!("{i}");
-            }
-            bar.iter().for_each(|b| b.inc(1));
-        }
-        LanesEvent::Overlay { .. } => bar.iter().for_each(|b| b.inc(1)),
-        LanesEvent::Finished => bar.take().iter().for_each(ProgressBar::finish_and_clear),
-        LanesEvent::Detected(d) => println!("{d}"),
-        LanesEvent::Dataset(d) => println!("wrote {}", d.json.display()),
-        LanesEvent::ConditionTable(table) => println!("{table}"),
-    }
 }

@@ -8,6 +8,7 @@ pub mod export;
 pub mod inspect;
 pub mod lanes;
 pub mod lanes_opts;
+pub mod model_args;
 pub mod movie;
 pub mod predict;
 pub mod prepare;

@@ -12,9 +12,8 @@ use steerlab_experiment::movie;
 use steerlab_nn::saliency::{Method, SaliencyConfig};
 use steerlab_report::movie::{self as report_movie, VideoWriter};
 
-use super::export::CheckpointArg;
+use super::model_args::{DeviceArg, RunArgs};
 use crate::progress::Ui;
-use steerlab_nn::device::parse_device;
 
 /// Which frames of the dataset go into the movie.
 #[derive(Clone, Copy, Debug, ValueEnum)]
@@ -47,12 +46,8 @@ impl SplitArg {
 /// Arguments of `steerlab movie`.
 #[derive(Args, Debug)]
 pub struct MovieArgs {
-    /// The run folder.
-    #[arg(long, value_hint = ValueHint::DirPath)]
-    model: PathBuf,
-    /// Checkpoint to show.
-    #[arg(long, value_enum, default_value = "best")]
-    checkpoint: CheckpointArg,
+    #[command(flatten)]
+    run: RunArgs,
     /// The dataset (.steer), prepared like the run's training data.
     #[arg(long, value_hint = ValueHint::FilePath)]
     data: PathBuf,
@@ -75,9 +70,8 @@ pub struct MovieArgs {
     #[arg(long, default_value_t = report_movie::DEFAULT_SCALE,
           value_parser = clap::value_parser!(u32).range(1..=i64::from(report_movie::MAX_SCALE)))]
     scale: u32,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// The movie (.mp4, .m4v, .mov or .mkv); needs ffmpeg on PATH.
     #[arg(long, value_hint = ValueHint::FilePath)]
     out: PathBuf,
@@ -88,13 +82,13 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
     movie::check_fps(a.fps)?;
     let ds =
         SteerDataset::open(&a.data).with_context(|| format!("reading {}", a.data.display()))?;
-    steerlab_nn::eval::check_frame_size(&a.model, &ds)?;
-    steerlab_nn::eval::check_preprocessing(&a.model, &ds)?;
-    let device = parse_device(a.device.as_deref())?;
-    let (model, _) = a.checkpoint.load(&a.model, device)?;
+    steerlab_nn::eval::check_frame_size(&a.run.model, &ds)?;
+    steerlab_nn::eval::check_preprocessing(&a.run.model, &ds)?;
+    let device = a.device.get()?;
+    let (model, _) = a.run.load(device)?;
     let arch = model.arch();
     let method = a.method.unwrap_or(movie::default_method(arch));
-    movie::check_method(method, arch, &a.model)?;
+    movie::check_method(method, arch, &a.run.model)?;
     let cfg = SaliencyConfig {
         method,
         ..SaliencyConfig::default()
@@ -102,7 +96,7 @@ pub fn run(a: MovieArgs, ui: &Ui) -> Result<()> {
     cfg.validate()?;
     let frames = movie::split_frames(&ds, &a.data, a.split.split(), a.max_frames)?;
     let fps = movie::movie_fps(&ds, &frames, a.fps);
-    let caption = movie::run_caption(&a.model, arch, method);
+    let caption = movie::run_caption(&a.run.model, arch, method);
     let (w, h) = (ds.meta().width, ds.meta().height);
     let (mw, mh) = report_movie::movie_size(w, h, a.scale);
     // Opened before the saliency work, so a missing ffmpeg or an unwritable folder fails

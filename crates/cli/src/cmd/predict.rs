@@ -5,19 +5,14 @@ use std::path::PathBuf;
 use anyhow::Result;
 use clap::{Args, ValueHint};
 
-use super::export::CheckpointArg;
+use super::model_args::{DeviceArg, RunArgs};
 use crate::progress::Ui;
-use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab predict`.
 #[derive(Args, Debug)]
 pub struct PredictArgs {
-    /// The run folder.
-    #[arg(long, value_hint = ValueHint::DirPath)]
-    model: PathBuf,
-    /// Checkpoint to use.
-    #[arg(long, value_enum, default_value = "best")]
-    checkpoint: CheckpointArg,
+    #[command(flatten)]
+    run: RunArgs,
     /// Images are already prepared 200×66 RGB frames (no crop or resize; YUV and scaling
     /// still apply).
     #[arg(long)]
@@ -25,9 +20,8 @@ pub struct PredictArgs {
     /// Print JSON lines instead of `path<TAB>steering_deg`.
     #[arg(long)]
     json: bool,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// Camera images (raw frames, prepared like the run's training data).
     #[arg(required = true, value_hint = ValueHint::FilePath)]
     images: Vec<PathBuf>,
@@ -35,9 +29,9 @@ pub struct PredictArgs {
 
 /// Runs `steerlab predict`.
 pub fn run(a: PredictArgs, _ui: &Ui) -> Result<()> {
-    let device = parse_device(a.device.as_deref())?;
-    let (model, _) = a.checkpoint.load(&a.model, device)?;
-    let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
+    let device = a.device.get()?;
+    let (model, _) = a.run.load(device)?;
+    let pre = steerlab_nn::eval::run_preprocessing(&a.run.model)?;
     let mut out = String::new();
     for (path, yuv) in a.images.iter().zip(steerlab_data::preprocess::load_frames(
         &a.images, a.prepared, &pre,

@@ -12,33 +12,9 @@ use steerlab_data::readers::{Camera, Format, ReaderOptions};
 use steerlab_data::select::SelectOptions;
 use steerlab_data::{DataError, PreprocessConfig, SplitOptions};
 
-use super::choice::{CropTop, Names, one_of, with_flag};
+use super::choice::{one_of, with_flag};
 use crate::progress::Ui;
-
-/// `--format`.
-const FORMATS: &Names = &[
-    ("csv", "Generic CSV folder (labels.csv)"),
-    ("sullychen", "SullyChen data.txt"),
-    ("udacity", "Udacity driving_log.csv"),
-    (
-        "donkeycar",
-        "DonkeyCar Tub v2 folder (manifest.json), or a folder of tubs",
-    ),
-    ("video", "Video file plus steering log"),
-    (
-        "frames",
-        "Folder of image frames without labels (with --unlabelled)",
-    ),
-];
-
-/// `--donkeycar-angle`: whose steering a DonkeyCar tub is read with.
-const DONKEY_ANGLES: &Names = &[
-    ("user", "user/angle of the records a human drove"),
-    ("pilot", "pilot/angle of the records the autopilot steered"),
-];
-
-/// `--camera`: the Udacity cameras.
-const CAMERAS: &Names = &[("center", ""), ("left", ""), ("right", ""), ("all", "")];
+use steerlab_data::crop::CropTop;
 
 /// Arguments of `steerlab prepare`.
 #[derive(Args, Debug)]
@@ -47,7 +23,7 @@ pub struct PrepareArgs {
     #[arg(long, value_hint = ValueHint::AnyPath)]
     input: PathBuf,
     /// Input format (default: detected from what the input holds).
-    #[arg(long, value_parser = one_of::<Format>(FORMATS))]
+    #[arg(long, value_parser = one_of::<Format>(Format::CHOICES))]
     format: Option<Format>,
     /// Rows cropped from the top of a 1200-row frame (scaled for other heights), or `auto`:
     /// the crop that puts the camera's horizon, found from the vanishing point of the road's
@@ -88,10 +64,10 @@ pub struct PrepareArgs {
     steering_ratio: Option<f64>,
     /// DonkeyCar: read the human's steering (user/angle of the records driven in user mode)
     /// or the autopilot's (pilot/angle of the records it steered).
-    #[arg(long, value_parser = one_of::<DonkeyAngle>(DONKEY_ANGLES), default_value = "user")]
+    #[arg(long, value_parser = one_of::<DonkeyAngle>(DonkeyAngle::CHOICES), default_value = "user")]
     donkeycar_angle: DonkeyAngle,
     /// Udacity camera(s).
-    #[arg(long, value_parser = one_of::<Camera>(CAMERAS), default_value = "center")]
+    #[arg(long, value_parser = one_of::<Camera>(Camera::CHOICES), default_value = "center")]
     camera: Camera,
     /// Udacity side-camera steering correction, normalised units.
     #[arg(long, default_value_t = 0.2)]

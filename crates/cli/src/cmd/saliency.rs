@@ -10,21 +10,16 @@ use steerlab_data::{Split, SteerDataset};
 use steerlab_lanes::LaneDetector;
 use steerlab_nn::saliency::{Baseline, Integration, Method, SaliencyConfig};
 
-use super::export::CheckpointArg;
 use super::lanes_opts::{LaneArgs, TrustArgs};
+use super::model_args::{DeviceArg, RunArgs};
 use crate::progress::Ui;
 use steerlab_experiment::attention::{self, Explainer};
-use steerlab_nn::device::parse_device;
 
 /// Arguments of `steerlab saliency`.
 #[derive(Args, Debug)]
 pub struct SaliencyArgs {
-    /// The run folder.
-    #[arg(long, value_hint = ValueHint::DirPath)]
-    model: PathBuf,
-    /// Checkpoint to explain.
-    #[arg(long, value_enum, default_value = "best")]
-    checkpoint: CheckpointArg,
+    #[command(flatten)]
+    run: RunArgs,
     /// Explain a seeded random sample of this dataset's split (.steer).
     #[arg(long, value_hint = ValueHint::FilePath, required_unless_present = "image", conflicts_with = "image")]
     data: Option<PathBuf>,
@@ -69,9 +64,8 @@ pub struct SaliencyArgs {
     lanes: LaneArgs,
     #[command(flatten)]
     trust: TrustArgs,
-    /// cpu, cuda or cuda:N.
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// Output folder.
     #[arg(long, value_hint = ValueHint::DirPath)]
     out: PathBuf,
@@ -99,12 +93,12 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
     let policy = a.trust.policy()?;
     cfg.validate()?;
     let detector = LaneDetector::new(a.lanes.config(steerlab_lanes::DetectionMode::Fixed)?)?;
-    let device = parse_device(a.device.as_deref())?;
-    let (model, _) = a.checkpoint.load(&a.model, device)?;
+    let device = a.device.get()?;
+    let (model, _) = a.run.load(device)?;
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
     let explain = Explainer {
         model: &model,
-        run: &a.model,
+        run: &a.run.model,
         cfg: &cfg,
         detector: &detector,
         policy: &policy,
@@ -121,7 +115,7 @@ pub fn run(a: SaliencyArgs, _ui: &Ui) -> Result<()> {
 fn dataset(explain: &Explainer, a: &SaliencyArgs, data: &Path) -> Result<()> {
     let t = Instant::now();
     let ds = SteerDataset::open(data).with_context(|| format!("reading {}", data.display()))?;
-    steerlab_nn::eval::check_preprocessing(&a.model, &ds)?;
+    steerlab_nn::eval::check_preprocessing(&a.run.model, &ds)?;
     let (frames, note) = attention::sample_split(&ds, data, a.split, a.samples, a.seed)?;
     if let Some(note) = note {
         eprintln!("{note}");
@@ -133,12 +127,19 @@ fn dataset(explain: &Explainer, a: &SaliencyArgs, data: &Path) -> Result<()> {
 
 /// The `--image` files: a map each, and a line each with the prediction and shares.
 fn images(explain: &Explainer, a: &SaliencyArgs) -> Result<()> {
-    let pre = steerlab_nn::eval::run_preprocessing(&a.model)?;
+    let pre = steerlab_nn::eval::run_preprocessing(&a.run.model)?;
     let frames = steerlab_data::preprocess::load_frames(&a.image, a.prepared, &pre)?;
     let size = (pre.width, pre.height);
     let (model, cfg, detector) = (explain.model, explain.cfg, explain.detector);
     let explained = attention::explain_images(
-        model, &a.model, &a.image, &frames, size, cfg, detector, &a.out,
+        model,
+        &a.run.model,
+        &a.image,
+        &frames,
+        size,
+        cfg,
+        detector,
+        &a.out,
     )?;
     for e in &explained {
         println!("{e}");

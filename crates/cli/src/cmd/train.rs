@@ -5,64 +5,19 @@ use std::path::PathBuf;
 use anyhow::{Context, Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_data::SteerDataset;
-use steerlab_nn::train::{
-    AdaptConfig, AdaptMethod, Init, TrainConfig, TrainEvent, TrainOptions, TrainSummary,
-    started_line,
-};
+use steerlab_nn::train::{AdaptConfig, AdaptMethod, Init, TrainConfig, TrainOptions, TrainSummary};
 use steerlab_nn::{Activation, Arch, PrecisionChoice};
 
-use super::choice::{Names, one_of, with_flag};
-use crate::progress::Ui;
-use steerlab_nn::device::{device_line, parse_device};
-
-/// `--arch`.
-const ARCHS: &Names = &[
-    ("pilotnet", "NVIDIA's PilotNet (252,219 parameters)"),
-    (
-        "resnet18",
-        "ResNet-18 with a 1-output head (11,177,025 parameters)",
-    ),
-];
-
-/// `--activation`: PilotNet's.
-const ACTIVATIONS: &Names = &[("elu", ""), ("relu", "")];
-
-/// `--precision`: the training arithmetic ([`PrecisionChoice`]).
-pub(crate) const PRECISIONS: &Names = &[
-    (
-        "auto",
-        "bf16-mixed on CPUs with native bfloat16 (AMX-BF16, AVX-512 BF16), else fp32",
-    ),
-    ("fp32", "fp32 throughout"),
-    (
-        "bf16-mixed",
-        "bfloat16 convolutions and linear layers (AMX / AVX-512 BF16 CPUs, recent GPUs), fp32 \
-         master weights, loss and optimiser",
-    ),
-];
-
-/// `--adapt`: the domain-adaptation methods ([`AdaptMethod`]; AdaBN needs no training: it is
-/// the study's `adabn` strategy).
-const ADAPT_METHODS: &Names = &[
-    (
-        "joint",
-        "Joint training on the labelled source and target train splits (mixed batches)",
-    ),
-    (
-        "coral",
-        "Deep CORAL: source MSE + λ·CORAL of the conv features; target labels never read",
-    ),
-    (
-        "dann",
-        "DANN: a domain classifier behind gradient reversal; target labels never read",
-    ),
-];
+use super::choice::{one_of, with_flag};
+use super::model_args::DeviceArg;
+use crate::progress::{Display, Ui};
+use steerlab_nn::device::device_line;
 
 /// Arguments of `steerlab train`.
 #[derive(Args, Debug)]
 pub struct TrainArgs {
     /// Architecture.
-    #[arg(long, value_parser = one_of::<Arch>(ARCHS), required_unless_present = "resume")]
+    #[arg(long, value_parser = one_of::<Arch>(Arch::CHOICES), required_unless_present = "resume")]
     arch: Option<Arch>,
     /// Training data (.steer); its train and val splits are used.
     #[arg(long, value_hint = ValueHint::FilePath, required_unless_present = "resume")]
@@ -96,22 +51,21 @@ pub struct TrainArgs {
     #[arg(long, default_value_t = 1)]
     seed: u64,
     /// PilotNet activation.
-    #[arg(long, value_parser = one_of::<Activation>(ACTIVATIONS), default_value = "elu")]
+    #[arg(long, value_parser = one_of::<Activation>(Activation::CHOICES), default_value = "elu")]
     activation: Activation,
     /// PilotNet dropout before the fully connected layers.
     #[arg(long, default_value_t = 0.0)]
     dropout: f64,
     /// Arithmetic of the training steps; evaluation is always fp32.
-    #[arg(long, value_parser = one_of::<PrecisionChoice>(PRECISIONS), default_value = "fp32")]
+    #[arg(long, value_parser = one_of::<PrecisionChoice>(PrecisionChoice::CHOICES), default_value = "fp32")]
     precision: PrecisionChoice,
-    /// cpu, cuda or cuda:N (default: cuda if available, else cpu).
-    #[arg(long, env = "STEERLAB_DEVICE")]
-    device: Option<String>,
+    #[command(flatten)]
+    device: DeviceArg,
     /// Adapt to a second domain while training on --data (the source): joint training, Deep
     /// CORAL or DANN; needs --target.
     #[arg(
         long,
-        value_parser = one_of::<AdaptMethod>(ADAPT_METHODS),
+        value_parser = one_of::<AdaptMethod>(AdaptMethod::CHOICES),
         requires = "target",
         conflicts_with = "resume"
     )]
@@ -144,9 +98,12 @@ pub struct TrainArgs {
 
 /// Runs `steerlab train`.
 pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
-    let device = parse_device(a.device.as_deref())?;
+    let device = a.device.get()?;
     if ui.verbose() {
-        eprintln!("device: {}", device_line(a.device.as_deref(), device));
+        eprintln!(
+            "device: {}",
+            device_line(a.device.device.as_deref(), device)
+        );
     }
     install_stop();
     let opts = TrainOptions {
@@ -154,13 +111,13 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         stop: Some(steerlab_data::stop::flag()),
     };
     let summary = if let Some(run) = &a.resume {
-        let mut bar = Progress::new(ui);
+        let mut bar = Display::new(ui);
         steerlab_nn::train::resume_folder(
             run,
             a.data.as_deref(),
             a.target.as_deref(),
             &opts,
-            &mut |e| bar.event(e),
+            &mut |e| bar.event(&e),
         )
         .with_context(|| format!("resuming {}", run.display()))?
     } else {
@@ -172,7 +129,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
         let cfg = config(&a, arch);
         let data = open(&data_path)?;
         let target = a.target.as_deref().map(open).transpose()?;
-        let mut bar = Progress::new(ui);
+        let mut bar = Display::new(ui);
         steerlab_nn::train::train_adapted(
             &cfg,
             &data,
@@ -180,7 +137,7 @@ pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
             &out,
             init,
             &opts,
-            &mut |e| bar.event(e),
+            &mut |e| bar.event(&e),
         )
         .map_err(|e| {
             let flag = e.train_flag(cfg.arch);
@@ -246,65 +203,5 @@ fn report(s: &TrainSummary, ui: &Ui) {
 pub fn install_stop() {
     if let Err(e) = steerlab_data::stop::install() {
         tracing::warn!("SIGINT / SIGTERM will not checkpoint: {e}");
-    }
-}
-
-/// Per-epoch progress bar fed by training events.
-pub struct Progress<'a> {
-    ui: &'a Ui,
-    bar: Option<indicatif::ProgressBar>,
-}
-
-impl<'a> Progress<'a> {
-    /// A progress display for `ui`.
-    pub fn new(ui: &'a Ui) -> Self {
-        Self { ui, bar: None }
-    }
-
-    /// Shows one training event.
-    pub fn event(&mut self, e: TrainEvent) {
-        match e {
-            TrainEvent::Started {
-                epoch,
-                epochs,
-                train_frames,
-                val_frames,
-                ..
-            } => {
-                if self.ui.verbose() {
-                    eprintln!("{}", started_line(epoch, epochs, train_frames, val_frames));
-                }
-            }
-            TrainEvent::Batch {
-                epoch,
-                batch,
-                batches,
-                epoch_loss_deg2,
-                images_per_s,
-                ..
-            } => {
-                let bar = self
-                    .bar
-                    .get_or_insert_with(|| self.ui.bar(batches, &format!("epoch {epoch}")));
-                bar.set_position(batch);
-                bar.set_message(format!(
-                    "ep {epoch} loss {epoch_loss_deg2:.3} {images_per_s:.0} img/s"
-                ));
-            }
-            TrainEvent::Validating { .. } => {}
-            TrainEvent::EpochEnd(m) => {
-                if let Some(b) = self.bar.take() {
-                    b.finish_and_clear();
-                }
-                if self.ui.verbose() {
-                    eprintln!("{m}");
-                }
-            }
-            TrainEvent::Stopped { .. } => {
-                if let Some(b) = self.bar.take() {
-                    b.finish_and_clear();
-                }
-            }
-        }
     }
 }

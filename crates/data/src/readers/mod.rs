@@ -82,6 +82,24 @@ pub enum Format {
     Frames,
 }
 
+impl Format {
+    /// The names of `--format`, each with its help.
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        ("csv", "Generic CSV folder (labels.csv)"),
+        ("sullychen", "SullyChen data.txt"),
+        ("udacity", "Udacity driving_log.csv"),
+        (
+            "donkeycar",
+            "DonkeyCar Tub v2 folder (manifest.json), or a folder of tubs",
+        ),
+        ("video", "Video file plus steering log"),
+        (
+            "frames",
+            "Folder of image frames without labels (with --unlabelled)",
+        ),
+    ];
+}
+
 impl std::fmt::Display for Format {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(match self {
@@ -172,6 +190,12 @@ pub enum Camera {
     Right,
     /// All three cameras (three samples per row).
     All,
+}
+
+impl Camera {
+    /// The names of `--camera`, each with its help (none).
+    pub const CHOICES: &'static [(&'static str, &'static str)] =
+        &[("center", ""), ("left", ""), ("right", ""), ("all", "")];
 }
 
 impl std::str::FromStr for Camera {

@@ -29,6 +29,12 @@ pub(crate) fn read_eval(dir: &Path) -> Result<EvalReport> {
     super::read_json(&dir.join(run_files::EVAL))
 }
 
+/// The test MSE of the run in `dir` from its `eval.json`, deg² (`None` when it cannot be
+/// read).
+pub(crate) fn eval_mse(dir: &Path) -> Option<f64> {
+    read_eval(dir).ok().map(|r| r.mse_deg2)
+}
+
 /// Evaluates the best checkpoint of `planned` on the test set (the Test split of `test`):
 /// `eval.json`, `predictions.csv` and its Table I row (without the attention columns).
 fn evaluate_run(

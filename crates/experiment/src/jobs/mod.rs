@@ -8,6 +8,7 @@ pub(crate) mod budget;
 pub(crate) mod data;
 pub(crate) mod drive;
 pub(crate) mod eval;
+pub(crate) mod l2_sp;
 pub(crate) mod report;
 pub(crate) mod saliency;
 pub mod shift;

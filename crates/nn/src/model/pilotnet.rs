@@ -55,6 +55,9 @@ pub enum Activation {
 }
 
 impl Activation {
+    /// The names of `--activation`, each with its help (none).
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[("elu", ""), ("relu", "")];
+
     /// The name used on the command line and in configs (`elu`, `relu`).
     pub fn as_str(self) -> &'static str {
         match self {

@@ -56,3 +56,44 @@ impl std::fmt::Display for TrainSummary {
         }
     }
 }
+
+impl steerlab_data::progress::Progress for super::TrainEvent {
+    /// A bar per epoch (`ep 3 loss 1.234 850 img/s`), the start and each epoch's line on
+    /// stderr.
+    fn show(&self) -> Vec<steerlab_data::progress::Show> {
+        use steerlab_data::progress::Show;
+        match self {
+            super::TrainEvent::Started {
+                epoch,
+                epochs,
+                train_frames,
+                val_frames,
+                ..
+            } => vec![Show::Log(started_line(
+                *epoch,
+                *epochs,
+                *train_frames,
+                *val_frames,
+            ))],
+            super::TrainEvent::Batch {
+                epoch,
+                batch,
+                batches,
+                epoch_loss_deg2,
+                images_per_s,
+                ..
+            } => vec![Show::Bar {
+                id: "train",
+                label: format!("epoch {epoch}"),
+                total: *batches,
+                position: *batch,
+                message: Some(format!(
+                    "ep {epoch} loss {epoch_loss_deg2:.3} {images_per_s:.0} img/s"
+                )),
+            }],
+            super::TrainEvent::Validating { .. } => Vec::new(),
+            super::TrainEvent::EpochEnd(m) => vec![Show::Clear("train"), Show::Log(m.to_string())],
+            super::TrainEvent::Stopped { .. } => vec![Show::Clear("train")],
+        }
+    }
+}

@@ -40,7 +40,7 @@ pub use replicates::{
     MAX_REPLICATES, ReplicateCounts, ReplicateWorld, Replicates, Vary, WORLD_STRIDE,
     parse_replicates,
 };
-pub use seeds::parse_seeds;
+pub use seeds::{SeedList, parse_seeds};
 
 use check::{ensure, in_range, line_of_key};
 use seeds::validate_seeds;
@@ -60,6 +60,19 @@ pub enum Suite {
 }
 
 impl Suite {
+    /// The names of `--suite`, each with its help.
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        ("paper", "The paper's four strategies only"),
+        (
+            "full",
+            "Every baseline for both architectures, the whole budget curve and the ablation",
+        ),
+        (
+            "shift",
+            "The study as configured, plus the side × look ablation",
+        ),
+    ];
+
     /// Applies the suite to `cfg`.
     pub fn apply(self, cfg: &mut ExperimentConfig) {
         match self {

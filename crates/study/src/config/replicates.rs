@@ -401,6 +401,15 @@ impl ExperimentConfig {
     }
 }
 
+impl std::str::FromStr for Replicates {
+    type Err = String;
+
+    /// [`parse_replicates`]; the error is the reason alone (the flag names itself).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        parse_replicates(s).map_err(|e| e.reason)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

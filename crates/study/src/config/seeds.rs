@@ -69,3 +69,15 @@ pub(crate) fn check_seeds(seeds: &[u64]) -> Result<(), String> {
 pub(crate) fn validate_seeds(key: &str, seeds: &[u64]) -> Result<(), ConfigError> {
     check_seeds(seeds).map_err(|reason| ConfigError::new(key, format!("{seeds:?}"), reason))
 }
+
+/// A `--seeds` list ([`parse_seeds`]); the error is the reason alone (the flag names itself).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SeedList(pub Vec<u64>);
+
+impl std::str::FromStr for SeedList {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        parse_seeds(s).map(SeedList).map_err(|e| e.reason)
+    }
+}

@@ -61,6 +61,12 @@ pub enum DonkeyAngle {
 }
 
 impl DonkeyAngle {
+    /// The names of `--donkeycar-angle`, each with its help.
+    pub const CHOICES: &'static [(&'static str, &'static str)] = &[
+        ("user", "user/angle of the records a human drove"),
+        ("pilot", "pilot/angle of the records the autopilot steered"),
+    ];
+
     /// The record key of the angle.
     pub fn key(self) -> &'static str {
         match self {
