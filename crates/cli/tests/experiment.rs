@@ -128,6 +128,27 @@ fn quick_experiment_fills_every_row_with_every_seed() {
             {
                 assert!(run.join(f).is_file(), "{} lacks {f}", run.display());
             }
+            // L2-SP chose its α on the validation split: the kept candidate's checkpoint.
+            if r["strategy"] == "l2-sp" {
+                let c: serde_json::Value = serde_json::from_str(
+                    &std::fs::read_to_string(run.join("l2_sp_alpha.json")).unwrap(),
+                )
+                .unwrap();
+                let cands = c["candidates"].as_array().unwrap();
+                assert_eq!(cands.len(), 4, "{c}");
+                let val = |k: &serde_json::Value| k[1].as_f64().unwrap();
+                let best = cands.iter().map(val).fold(f64::INFINITY, f64::min);
+                let chosen = c["chosen"].as_f64().unwrap();
+                let kept = cands
+                    .iter()
+                    .find(|k| k[0].as_f64() == Some(chosen))
+                    .unwrap();
+                assert_eq!(val(kept), best, "{c}");
+                assert_eq!(
+                    std::fs::read(run.join("best.safetensors")).unwrap(),
+                    std::fs::read(run.join(format!("alpha-{chosen:e}/best.safetensors"))).unwrap()
+                );
+            }
             // The attention columns are filled for every model, shares summing to 100 %.
             for key in ["saliency", "saliency_roi"] {
                 let v: Vec<f64> = s[key]

@@ -59,10 +59,7 @@ pub(super) fn select(
         let run = TrainJob {
             name: format!("{name} (α = {alpha:e})"),
             run_dir: run_dir.join(format!("alpha-{alpha:e}")),
-            tc: TrainConfig {
-                l2: alpha,
-                ..tc
-            },
+            tc: TrainConfig { l2: alpha, ..tc },
             init: planned
                 .init
                 .as_ref()
