@@ -129,12 +129,21 @@ fn drive_line(cfg: &ExperimentConfig, models: usize) -> String {
     if d.routes.is_empty() {
         "drive: none (no [drive] routes)".into()
     } else {
+        let km: f64 = steerlab_study::plan(cfg)
+            .iter()
+            .chain(&steerlab_study::budget_plan(cfg))
+            .map(|r| cfg.drive_of(r).0 * d.routes.len() as f64)
+            .sum();
+        let p = &d.primary;
         format!(
-            "drive: {models} models × {} left-hand routes × {} km = {:.1} km of closed-loop driving at {} FPS",
+            "drive: {models} models × {} left-hand routes at {} FPS: {km:.1} km of closed-loop driving ({} km a route; the primary questions' models PilotNet {} km and ResNet-18 {} km, with {} and {} recovery starts a route)",
             d.routes.len(),
+            d.fps,
             d.km_per_route,
-            models as f64 * d.routes.len() as f64 * d.km_per_route,
-            d.fps
+            p.pilotnet_km_per_route,
+            p.resnet18_km_per_route,
+            p.pilotnet_recovery_trials,
+            p.resnet18_recovery_trials,
         )
     }
 }

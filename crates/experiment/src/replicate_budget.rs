@@ -47,6 +47,27 @@ pub const JOB_OVERHEAD_S: f64 = 1.5;
 /// of a closed-loop route of a given length.
 const DRIVE_SPEED_MPS: f64 = 29.0;
 
+/// Seconds of driving one recovery trial takes at most (the 3 s to get back, the 2 s it must
+/// stay back, a second of margin).
+const RECOVERY_TRIAL_S: f64 = 6.0;
+
+/// Camera frames `arch`'s models of `cfg` render in their drives: every route at each model's
+/// length ([`ExperimentConfig::drive_of`]), and its recovery trials.
+pub(crate) fn drive_frames(cfg: &ExperimentConfig, arch: Arch) -> f64 {
+    let d = &cfg.drive;
+    let plan = steerlab_study::plan(cfg);
+    let budget = steerlab_study::budget_plan(cfg);
+    plan.iter()
+        .chain(&budget)
+        .filter(|r| r.arch == arch)
+        .map(|r| {
+            let (km, trials) = cfg.drive_of(r);
+            let seconds = km * 1000.0 / DRIVE_SPEED_MPS + trials as f64 * RECOVERY_TRIAL_S;
+            d.routes.len() as f64 * seconds * d.fps
+        })
+        .sum()
+}
+
 /// The file a budgeted run records its choice in, under the experiment folder.
 pub const CHOICE_FILE: &str = "jobs/replicates.json";
 
@@ -204,12 +225,7 @@ pub(crate) fn replicate_job_s(
     let eval = (runs + budget_runs) * test_frames * costs.train_s / 3.0;
     let images = steerlab_study::jobs::saliency_images(cfg, arch) as f64;
     let saliency = runs * images * cfg.attention.saliency.steps as f64 * costs.train_s;
-    let d = &cfg.drive;
-    let drive_frames =
-        d.routes.len() as f64 * (1 + d.recovery_trials) as f64 * d.km_per_route * 1000.0
-            / DRIVE_SPEED_MPS
-            * d.fps;
-    let drive = (runs + budget_runs) * drive_frames * (costs.forward1_s + RENDER_S);
+    let drive = drive_frames(&one, arch) * (costs.forward1_s + RENDER_S);
     let jobs = runs * if images > 0.0 { 4.0 } else { 3.0 } + budget_runs * 3.0;
     // The replicate's own drives, when replicates vary their world, are shared by both
     // architectures: each carries half.

@@ -35,8 +35,8 @@ mod testdata;
 pub use budget::{BudgetConfig, BudgetList, BudgetSize, parse_budget};
 pub use config::{
     AdaptConfig, AttentionConfig, DataConfig, DriveConfig, ExperimentConfig, FindingMetric,
-    FindingsConfig, Hyper, Overrides, PerArch, PrimaryQuestion, ReplicateCounts, ReplicateWorld,
-    Replicates, SeedList, Suite, TestRoutes, Vary, parse_replicates, parse_seeds,
+    FindingsConfig, Hyper, Overrides, PerArch, PrimaryDrive, PrimaryQuestion, ReplicateCounts,
+    ReplicateWorld, Replicates, SeedList, Suite, TestRoutes, Vary, parse_replicates, parse_seeds,
 };
 pub use error::StudyError;
 pub use layout::{

@@ -33,7 +33,7 @@ pub use adapt::AdaptConfig;
 pub use attention::AttentionConfig;
 pub use check::ConfigError;
 pub use data::{DataConfig, TestRoutes};
-pub use drive::DriveConfig;
+pub use drive::{DriveConfig, PrimaryDrive};
 pub use findings::{FindingsConfig, Metric as FindingMetric, PrimaryQuestion};
 pub use hyper::{Hyper, PerArch};
 pub use replicates::{

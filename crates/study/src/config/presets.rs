@@ -6,7 +6,7 @@ use steerlab_spec::{Arch, PrecisionChoice};
 
 use super::{
     AdaptConfig, AttentionConfig, BudgetConfig, BudgetSize, DataConfig, DriveConfig,
-    ExperimentConfig, FindingsConfig, Hyper, PerArch, Replicates, TestRoutes, Vary,
+    ExperimentConfig, FindingsConfig, Hyper, PerArch, PrimaryDrive, Replicates, TestRoutes, Vary,
 };
 use crate::shift::AblationConfig;
 use crate::strategy::Strategy;
@@ -115,6 +115,14 @@ impl ExperimentConfig {
             drive: DriveConfig {
                 routes: vec![1001, 1002],
                 km_per_route: 0.05,
+                // The primary pair a little farther, with one recovery start per route: the
+                // path of the default study at the smallest size.
+                primary: PrimaryDrive {
+                    pilotnet_km_per_route: 0.08,
+                    resnet18_km_per_route: 0.05,
+                    pilotnet_recovery_trials: 1,
+                    resnet18_recovery_trials: 1,
+                },
                 ..DriveConfig::default()
             },
             adapt: AdaptConfig {
