@@ -73,3 +73,79 @@ impl PerArch {
         self
     }
 }
+
+/// A `[pretrain]` or `[finetune]` table as written: any architecture or key may be left out.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialPerArch {
+    pilotnet: Option<PartialHyper>,
+    resnet18: Option<PartialHyper>,
+}
+
+/// A `[<stage>.<arch>]` table as written.
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PartialHyper {
+    lr: Option<f64>,
+    l2: Option<f64>,
+    batch: Option<usize>,
+    epochs: Option<u64>,
+}
+
+impl PartialHyper {
+    fn over(self, d: Hyper) -> Hyper {
+        Hyper {
+            lr: self.lr.unwrap_or(d.lr),
+            l2: self.l2.unwrap_or(d.l2),
+            batch: self.batch.unwrap_or(d.batch),
+            epochs: self.epochs.unwrap_or(d.epochs),
+        }
+    }
+}
+
+fn partial_over<'de, D: serde::Deserializer<'de>>(
+    d: D,
+    base: PerArch,
+) -> Result<PerArch, D::Error> {
+    let p = PartialPerArch::deserialize(d)?;
+    Ok(PerArch {
+        pilotnet: p.pilotnet.map_or(base.pilotnet, |h| h.over(base.pilotnet)),
+        resnet18: p.resnet18.map_or(base.resnet18, |h| h.over(base.resnet18)),
+    })
+}
+
+/// `[pretrain]` with every key left out taken from the default study's.
+pub(super) fn partial_pretrain<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<PerArch, D::Error> {
+    partial_over(d, super::ExperimentConfig::default().pretrain)
+}
+
+/// `[finetune]` with every key left out taken from the default study's.
+pub(super) fn partial_finetune<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> Result<PerArch, D::Error> {
+    partial_over(d, super::ExperimentConfig::default().finetune)
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use super::super::ExperimentConfig;
+
+    #[test]
+    fn a_stage_table_may_leave_keys_out_and_keeps_the_default_studys() {
+        let p = Path::new("exp.toml");
+        let cfg = ExperimentConfig::parse("[finetune.pilotnet]\nepochs = 5\n", p).unwrap();
+        let d = ExperimentConfig::default();
+        assert_eq!(cfg.finetune.pilotnet.epochs, 5);
+        assert_eq!(cfg.finetune.pilotnet.lr, d.finetune.pilotnet.lr);
+        assert_eq!(cfg.finetune.pilotnet.batch, d.finetune.pilotnet.batch);
+        assert_eq!(cfg.finetune.resnet18, d.finetune.resnet18);
+        assert_eq!(cfg.pretrain, d.pretrain);
+        // An unknown key is still refused, naming it.
+        let e = ExperimentConfig::parse("[pretrain.pilotnet]\nepoch = 5\n", p).unwrap_err();
+        assert!(e.to_string().contains("epoch"), "{e}");
+    }
+}

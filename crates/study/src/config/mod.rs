@@ -147,9 +147,13 @@ pub struct ExperimentConfig {
     pub source: DataConfig,
     /// Left-hand (target) data.
     pub target: DataConfig,
-    /// Pretraining hyper-parameters per architecture (strategies `source`, `source-flipped`).
+    /// Pretraining hyper-parameters per architecture (strategies `source`, `source-flipped`);
+    /// a key left out of `[pretrain.<arch>]` keeps the default study's value.
+    #[serde(deserialize_with = "hyper::partial_pretrain")]
     pub pretrain: PerArch,
-    /// Fine-tuning hyper-parameters per architecture (`finetuned`, `finetuned-flipped`).
+    /// Fine-tuning hyper-parameters per architecture (`finetuned`, `finetuned-flipped`); a key
+    /// left out of `[finetune.<arch>]` keeps the default study's value.
+    #[serde(deserialize_with = "hyper::partial_finetune")]
     pub finetune: PerArch,
     /// Frames per inference batch in evaluation.
     pub eval_batch: usize,
