@@ -13,7 +13,6 @@ use super::choice::one_of;
 use super::model_args::DeviceArg;
 use super::train::install_stop;
 use crate::progress::{Display, Ui};
-use steerlab_nn::device::{device_line, device_name};
 
 /// Arguments of `steerlab experiment`.
 #[derive(Args, Debug)]
@@ -133,11 +132,8 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
         bail!("--out DIR is required");
     };
     if ui.verbose() {
-        eprintln!(
-            "device: {}; experiment folder: {}",
-            device_line(a.device.device.as_deref(), device),
-            out.display()
-        );
+        let line = a.device.line(device);
+        eprintln!("device: {line}; experiment folder: {}", out.display());
     }
     let launch = match a.launcher {
         Launcher::Slurm => steerlab_experiment::Launch::Slurm {
@@ -147,15 +143,11 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
             jobs: a.jobs.map(usize::from),
         },
     };
-    let device_arg = a
-        .device
-        .device
-        .clone()
-        .unwrap_or_else(|| device_name(device));
+    let dev = a.device.name(device);
     let budgeted = steerlab_experiment::replicate_budget::budgeted_config;
     let cfg = match a.time_budget {
         Some(budget_s) => {
-            let (cfg, choice) = budgeted(&cfg, &out, budget_s, &launch, &device_arg, device)?;
+            let (cfg, choice) = budgeted(&cfg, &out, budget_s, &launch, &dev, device)?;
             if ui.verbose() {
                 eprint!("{}", choice.summary());
             }
@@ -166,26 +158,12 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
     install_stop();
     let t = std::time::Instant::now();
     let mut display = Display::new(ui);
-    let exe = std::env::current_exe()?;
-    let stop = steerlab_data::stop::flag();
-    let on_event = &mut |e: steerlab_experiment::Event<'_>| display.event(&e);
-    let results = steerlab_experiment::launch(
-        &cfg,
-        &out,
-        device,
-        &device_arg,
-        &exe,
-        stop,
-        launch,
-        on_event,
-    )?;
-    if ui.verbose() {
-        let minutes = t.elapsed().as_secs_f64() / 60.0;
-        print!(
-            "{}",
-            steerlab_experiment::results_summary(&results, &out, minutes)
-        );
-    }
+    let (exe, stop) = (std::env::current_exe()?, steerlab_data::stop::flag());
+    let ev = &mut |e: steerlab_experiment::Event<'_>| display.event(&e);
+    let results = steerlab_experiment::launch(&cfg, &out, device, &dev, &exe, stop, launch, ev)?;
+    let minutes = t.elapsed().as_secs_f64() / 60.0;
+    let summary = steerlab_experiment::results_summary(&results, &out, minutes);
+    ui.verbose().then(|| print!("{summary}"));
     Ok(())
 }
 

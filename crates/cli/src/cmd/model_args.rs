@@ -43,4 +43,14 @@ impl DeviceArg {
     pub fn get(&self) -> Result<tch::Device> {
         Ok(steerlab_nn::device::parse_device(self.device.as_deref())?)
     }
+
+    /// `d` as a job's `--device`: the name asked for, or `d`'s.
+    pub fn name(&self, d: tch::Device) -> String {
+        (self.device.clone()).unwrap_or_else(|| steerlab_nn::device::device_name(d))
+    }
+
+    /// The line `-v` prints of `d` (and why it was chosen when none was asked for).
+    pub fn line(&self, d: tch::Device) -> String {
+        steerlab_nn::device::device_line(self.device.as_deref(), d)
+    }
 }

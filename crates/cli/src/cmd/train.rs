@@ -11,7 +11,6 @@ use steerlab_nn::{Activation, Arch, PrecisionChoice};
 use super::choice::{one_of, with_flag};
 use super::model_args::DeviceArg;
 use crate::progress::{Display, Ui};
-use steerlab_nn::device::device_line;
 
 /// Arguments of `steerlab train`.
 #[derive(Args, Debug)]
@@ -100,10 +99,7 @@ pub struct TrainArgs {
 pub fn run(a: TrainArgs, ui: &Ui) -> Result<()> {
     let device = a.device.get()?;
     if ui.verbose() {
-        eprintln!(
-            "device: {}",
-            device_line(a.device.device.as_deref(), device)
-        );
+        eprintln!("device: {}", a.device.line(device));
     }
     install_stop();
     let opts = TrainOptions {
