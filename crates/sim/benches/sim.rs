@@ -1,9 +1,19 @@
 //! Throughput of the simulator: prepared samples per second to `.steer`, JPEG frames per
-//! second to a folder.
+//! second to a folder, and the time of one closed-loop frame render.
+//!
+//! Run: `cargo bench -p steerlab-sim --bench sim` (one group: `-- closed-loop`). The
+//! closed-loop figure is the study's frame ([`ClosedLoop::render_into`]: left-hand route 1001,
+//! 26 fps, the default camera, clean conditions, 200×66 prepared from 400×132), on the calling
+//! thread only: the physics between frames is not timed. Issue 32's target: ≤ 3 ms a frame.
+
+use std::time::{Duration, Instant};
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use steerlab_data::{PreprocessConfig, SplitOptions};
-use steerlab_sim::{SimConfig, synth_to_folder, synth_to_steer};
+use steerlab_sim::{
+    ClosedLoop, Domain, DriveOptions, Pilot, PreparedFrame, SimConfig, synth_to_folder,
+    synth_to_steer,
+};
 
 fn steer(c: &mut Criterion) {
     let dir = tempfile::tempdir().unwrap();
@@ -38,5 +48,54 @@ fn steer(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, steer);
+/// The study's drive: route 1001, left-hand, 26 fps, default camera and preprocessing, the
+/// simulator's own driver (so the car stays on the road and the frames are reproducible).
+fn study_drive() -> ClosedLoop {
+    let sim = SimConfig {
+        domain: Domain::LeftHand,
+        seed: 1001,
+        fps: 26.0,
+        ..SimConfig::default()
+    };
+    let opts = DriveOptions {
+        km: 5.0,
+        ..DriveOptions::default()
+    };
+    ClosedLoop::new(&sim, &PreprocessConfig::default(), &opts, Pilot::Driver).unwrap()
+}
+
+fn closed_loop(c: &mut Criterion) {
+    let mut g = c.benchmark_group("closed-loop");
+    g.sample_size(20);
+    g.measurement_time(Duration::from_secs(6));
+    g.throughput(Throughput::Elements(1));
+    let mut cl = study_drive();
+    let mut frame = PreparedFrame {
+        rgb: Vec::new(),
+        yuv: Vec::new(),
+        width: 0,
+        height: 0,
+    };
+    // One frame per iteration, each the drive's next (frames vary as the road does); only the
+    // render is timed.
+    g.bench_function("render one frame (1 thread)", |b| {
+        b.iter_custom(|iters| {
+            let mut spent = Duration::ZERO;
+            for _ in 0..iters {
+                if cl.next_frame().is_none() {
+                    cl = study_drive();
+                    cl.next_frame().unwrap();
+                }
+                let t = Instant::now();
+                assert!(cl.render_into(&mut frame));
+                spent += t.elapsed();
+                std::hint::black_box(&frame);
+            }
+            spent
+        })
+    });
+    g.finish();
+}
+
+criterion_group!(benches, steer, closed_loop);
 criterion_main!(benches);

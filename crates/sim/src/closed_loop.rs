@@ -523,15 +523,28 @@ impl ClosedLoop {
     /// Renders the current frame (the one [`next_frame`](Self::next_frame) last returned) as
     /// `synth_to_steer` would; `None` before the first frame or after the last.
     pub fn render(&self) -> Option<PreparedFrame> {
-        let (st, vehicles) = self.current.as_ref()?;
+        let mut frame = PreparedFrame {
+            rgb: Vec::new(),
+            yuv: Vec::new(),
+            width: 0,
+            height: 0,
+        };
+        self.render_into(&mut frame).then_some(frame)
+    }
+
+    /// [`render`](Self::render) into `out`, reusing its buffers: once they have the frame's
+    /// size, a frame allocates nothing. `false` (and `out` unchanged) before the first frame
+    /// or after the last.
+    pub fn render_into(&self, out: &mut PreparedFrame) -> bool {
+        let Some((st, vehicles)) = self.current.as_ref() else {
+            return false;
+        };
         let scene = scene_of(&self.cfg, self.cam, &self.road, &self.scenery);
-        let (rgb, yuv) = self.view.render(&scene, st, vehicles);
-        Some(PreparedFrame {
-            rgb,
-            yuv,
-            width: self.preprocess.width,
-            height: self.preprocess.height,
-        })
+        self.view
+            .render_into(&scene, st, vehicles, &mut out.rgb, &mut out.yuv);
+        out.width = self.preprocess.width;
+        out.height = self.preprocess.height;
+        true
     }
 
     /// The pilot's steering-wheel command after the current frame, degrees, positive = left;

@@ -40,18 +40,19 @@ impl PreparedView {
         }
     }
 
-    /// The prepared frame as interleaved RGB and as planar YUV.
-    pub fn render(
+    /// The prepared frame into `rgb` (interleaved) and `yuv` (planar), resized to it.
+    pub fn render_into(
         &self,
         scene: &Scene,
         st: &FrameState,
         vehicles: &[VehicleSnap],
-    ) -> (Vec<u8>, Vec<u8>) {
-        let rgb = render::render(scene, st, vehicles, &self.view);
-        let small = box_downsample(&rgb, self.w * self.ss, self.h * self.ss, self.ss);
-        let mut yuv = vec![0u8; small.len()];
-        steerlab_data::color::rgb_interleaved_to_yuv_planar(&small, &mut yuv);
-        (small, yuv)
+        rgb: &mut Vec<u8>,
+        yuv: &mut Vec<u8>,
+    ) {
+        let full = render::render(scene, st, vehicles, &self.view);
+        *rgb = box_downsample(&full, self.w * self.ss, self.h * self.ss, self.ss);
+        yuv.resize(rgb.len(), 0);
+        steerlab_data::color::rgb_interleaved_to_yuv_planar(rgb, yuv);
     }
 }
 
@@ -247,7 +248,9 @@ impl SteerFrames<'_> {
             .chain(shifted.as_ref())
             .map(|st| {
                 let vehicles = &sim.traj.vehicles[st.vehicles.clone()];
-                let (_, yuv) = self.view.render(&sim.scene(), st, vehicles);
+                let (mut rgb, mut yuv) = (Vec::new(), Vec::new());
+                self.view
+                    .render_into(&sim.scene(), st, vehicles, &mut rgb, &mut yuv);
                 let lanes =
                     render::frame_lanes(&sim.scene(), st, cfg.lanes_max_dist_m).map(|[x, y]| {
                         let (px, py) = preprocess.map_point(cfg.width, cfg.height, x, y);
