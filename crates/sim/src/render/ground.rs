@@ -41,12 +41,17 @@ fn cov_dash(s: f64, fs: f64) -> f32 {
     ((cum(s + h) - cum(s - h)) / (2.0 * h)) as f32
 }
 
-/// Scratch buffers of the ground rows, reused from row to row.
+/// Scratch buffers of the ground rows, reused from row to row (and frame to frame).
+#[derive(Default)]
 pub(super) struct GroundScratch {
     /// Patch noise of every column of the current row (exactly shaded rows only).
     pub patch_row: Vec<f32>,
     /// Column ranges of the current row to shade.
-    pub spans: Vec<(usize, usize)>,
+    spans: Vec<(usize, usize)>,
+    /// The current row's tree shadows (lent to its [`RowCtx`]).
+    tree_shadows: Vec<(f32, f32)>,
+    /// Marking lines of an interpolated row: (q, extra half-width).
+    lines: Vec<(f64, f64)>,
 }
 
 /// Where the pixels of one ground row land on the road: buffer column `i` sees the ground at
@@ -62,6 +67,12 @@ struct RowGeom {
 }
 
 impl RowGeom {
+    /// Ground value `q` on the ego side of column `i` as `qa + qb · i` (before rounding).
+    fn q_line(&self) -> (f64, f64) {
+        let k = self.side * self.cphi;
+        (k * self.rel0, k * self.drel)
+    }
+
     /// Ground coordinates of column `i`: (d, s, distance into the carriageway, oncoming).
     #[inline(always)]
     fn coords(&self, i: usize) -> (f64, f64, f32, bool) {
@@ -77,39 +88,47 @@ impl RowGeom {
     }
 }
 
-/// The row's shadow casters: the overpass band and the trees whose shadow crosses it.
-fn row_ctx(frame: &FrameCtx, s_row: f64) -> RowCtx {
+impl GroundScratch {
+    /// Room for `n` tree shadows on a row.
+    pub fn reserve_tree_shadows(&mut self, n: usize) {
+        self.tree_shadows.clear();
+        self.tree_shadows.reserve(n);
+    }
+}
+
+/// The row's shadow casters: the overpass band and the trees whose shadow crosses it (into
+/// `tree_shadows`' buffer).
+fn row_ctx(frame: &FrameCtx, s_row: f64, mut tree_shadows: Vec<(f32, f32)>) -> RowCtx {
     let sc = frame.scene.scenery;
     let weather = &frame.weather;
+    tree_shadows.clear();
+    tree_shadows.extend(frame.trees_near.iter().filter_map(|t| {
+        let h = t.height;
+        let cs = t.s + (weather.shadow_dir[1] * h * TREE_SHADOW_REACH) as f64;
+        let r = t.crown_r as f64 * TREE_SHADOW_SCALE;
+        let ds = (s_row - cs).abs();
+        if ds < r {
+            let hw = (r * r - ds * ds).sqrt() as f32;
+            Some((
+                t.d as f32 + weather.shadow_dir[0] * h * TREE_SHADOW_REACH,
+                hw,
+            ))
+        } else {
+            None
+        }
+    }));
     RowCtx {
         tone: sc.tone_at(s_row),
         exit: sc.exit_at(s_row).map(|(g, w)| (g as f32, w as f32)),
         band_shadow: overpass_shadow(sc, s_row, weather),
-        tree_shadows: frame
-            .trees_near
-            .iter()
-            .filter_map(|t| {
-                let h = t.height;
-                let cs = t.s + (weather.shadow_dir[1] * h * TREE_SHADOW_REACH) as f64;
-                let r = t.crown_r as f64 * TREE_SHADOW_SCALE;
-                let ds = (s_row - cs).abs();
-                if ds < r {
-                    let hw = (r * r - ds * ds).sqrt() as f32;
-                    Some((
-                        t.d as f32 + weather.shadow_dir[0] * h * TREE_SHADOW_REACH,
-                        hw,
-                    ))
-                } else {
-                    None
-                }
-            })
-            .collect(),
+        tree_shadows,
     }
 }
 
 /// The column ranges of an interpolated row that are shaded exactly: those whose ground point
 /// is within a marking line's half-width, plus the footprint times the line's shift per row
 /// (|X| / h_cam columns) and a margin, of every marking line, merged.
+#[allow(clippy::too_many_arguments)]
 fn marking_spans(
     frame: &FrameCtx,
     geom: &RowGeom,
@@ -118,31 +137,15 @@ fn marking_spans(
     fe: f32,
     view: &View,
     spans: &mut Vec<(usize, usize)>,
+    lines: &mut Vec<(f64, f64)>,
 ) {
-    let lay = &frame.scene.road.layout;
     let cam = &frame.scene.cam;
-    let (w_cw, lane_w, mid) = (frame.gp.w_cw, frame.gp.lane_w, frame.mid);
-    // Column of ground value q on the ego side: q = qa + qb · i.
-    let (qa, qb) = (
-        geom.side * geom.cphi * geom.rel0,
-        geom.side * geom.cphi * geom.drel,
-    );
-    let mut lines: Vec<(f64, f64)> = vec![(0.0, 0.0), (w_cw as f64, 0.0)];
-    for k in 1..lay.lanes {
-        lines.push((k as f64 * lane_w as f64, 0.0));
-    }
-    let n_both = lines.len();
-    if let Some((gap, w)) = exit {
-        let a = (w_cw + gap) as f64;
-        let w = w as f64;
-        lines.extend([(a, 0.2), (a + w, 0.0), (a + w + 0.6, 0.0)]);
-    }
+    let mid = frame.mid;
+    let (qa, qb) = geom.q_line();
+    let n_both = marking_lines(frame, exit, lines);
     for (n, &(c, extra)) in lines.iter().enumerate() {
-        let mut qs = vec![c];
-        if n < n_both {
-            qs.push(-(mid as f64) - c);
-        }
-        for q in qs {
+        let oncoming = (n < n_both).then_some(-(mid as f64) - c);
+        for q in std::iter::once(c).chain(oncoming) {
             let ic = (q - qa) / qb;
             let x_lat = geom.rel0 + geom.drel * ic + lat_c;
             let m = 0.1 + extra + fe as f64 * (3.0 + x_lat.abs() / cam.h);
@@ -154,16 +157,83 @@ fn marking_spans(
             }
         }
     }
-    spans.sort_unstable();
-    let mut merged: Vec<(usize, usize)> = Vec::with_capacity(spans.len());
-    for &(lo, hi) in spans.iter() {
-        match merged.last_mut() {
-            Some(last) if lo <= last.1 => last.1 = last.1.max(hi),
-            _ => merged.push((lo, hi)),
+    merge_spans(spans);
+}
+
+/// The marking lines of a row into `lines`, as (q on a carriageway, extra half-width): the
+/// median edge line, the outer edge line and the lane lines (the first `n`, returned: on
+/// both carriageways), then the exit ramp's lines (`exit`: its gap and width), ego side only.
+fn marking_lines(frame: &FrameCtx, exit: Option<(f32, f32)>, lines: &mut Vec<(f64, f64)>) -> usize {
+    let lay = &frame.scene.road.layout;
+    let (w_cw, lane_w) = (frame.gp.w_cw, frame.gp.lane_w);
+    lines.clear();
+    lines.extend([(0.0, 0.0), (w_cw as f64, 0.0)]);
+    for k in 1..lay.lanes {
+        lines.push((k as f64 * lane_w as f64, 0.0));
+    }
+    let n_both = lines.len();
+    if let Some((gap, w)) = exit {
+        let a = (w_cw + gap) as f64;
+        let w = w as f64;
+        lines.extend([(a, 0.2), (a + w, 0.0), (a + w + 0.6, 0.0)]);
+    }
+    n_both
+}
+
+/// The widest marking band's half-width (the exit ramp's lines), m.
+const MAX_MARKING_HALF_W_M: f64 = 0.1;
+
+/// The column ranges of an exactly shaded row whose pixels can be covered by a marking: a
+/// marking line's half-width (at most [`MAX_MARKING_HALF_W_M`]) plus half the footprint
+/// (`fp_half`) of every line, widened by 1 cm and 2 columns for rounding, merged. Outside
+/// them every marking's coverage is exactly 0, so [`markings`] leaves the colour as it is.
+fn exact_marking_spans(
+    frame: &FrameCtx,
+    geom: &RowGeom,
+    exit: Option<(f32, f32)>,
+    fp_half: f32,
+    w: usize,
+    spans: &mut Vec<(usize, usize)>,
+    lines: &mut Vec<(f64, f64)>,
+) {
+    spans.clear();
+    let (qa, qb) = geom.q_line();
+    if !(qb.abs() > 1e-12 && qa.is_finite() && qb.is_finite()) {
+        spans.push((0, w));
+        return;
+    }
+    let n_both = marking_lines(frame, exit, lines);
+    let reach = MAX_MARKING_HALF_W_M + fp_half as f64 + 0.01;
+    let half = reach / qb.abs() + 2.0;
+    for (n, &(c, _)) in lines.iter().enumerate() {
+        let oncoming = (n < n_both).then_some(-(frame.mid as f64) - c);
+        for q in std::iter::once(c).chain(oncoming) {
+            let ic = (q - qa) / qb;
+            let lo = (ic - half).floor().max(0.0);
+            let hi = (ic + half).ceil().min(w as f64);
+            if hi > lo {
+                spans.push((lo as usize, hi as usize));
+            }
         }
     }
-    spans.clear();
-    spans.extend(merged);
+    merge_spans(spans);
+}
+
+/// Sorts column ranges and merges the overlapping ones, in place.
+fn merge_spans(spans: &mut Vec<(usize, usize)>) {
+    spans.sort_unstable();
+    // `spans[..n]` are the merged ranges so far.
+    let mut n = 0;
+    for k in 0..spans.len() {
+        let (lo, hi) = spans[k];
+        if n > 0 && lo <= spans[n - 1].1 {
+            spans[n - 1].1 = spans[n - 1].1.max(hi);
+        } else {
+            spans[n] = (lo, hi);
+            n += 1;
+        }
+    }
+    spans.truncate(n);
 }
 
 /// Shadow (0–1) at a ground point from the row's overpass band and tree shadows, or `None`
@@ -194,7 +264,7 @@ pub(super) fn shade_ground_row(
     exact: bool,
     scratch: &mut GroundScratch,
 ) {
-    let g = GroundRow::new(frame, view, y);
+    let g = GroundRow::new(frame, view, y, std::mem::take(&mut scratch.tree_shadows));
     if exact {
         let geom = &g.geom;
         fill_patch_row(
@@ -205,17 +275,40 @@ pub(super) fn shade_ground_row(
             geom.sphi,
         );
     }
-    let spans = &mut scratch.spans;
-    spans.clear();
+    let (spans, lines) = (&mut scratch.spans, &mut scratch.lines);
+    let patch_row = &scratch.patch_row;
     if exact {
-        spans.push((0, view.w));
+        // Every column; those away from the markings without their (zero) coverage.
+        exact_marking_spans(frame, &g.geom, g.ctx.exit, g.fp.h, view.w, spans, lines);
+        let mut next = 0;
+        for &(lo, hi) in spans.iter().chain([&(view.w, view.w)]) {
+            for i in next..lo {
+                put_px(
+                    &mut row[3 * i..3 * i + 3],
+                    g.pixel::<false>(i, true, patch_row),
+                );
+            }
+            for i in lo..hi {
+                put_px(
+                    &mut row[3 * i..3 * i + 3],
+                    g.pixel::<true>(i, true, patch_row),
+                );
+            }
+            next = hi;
+        }
     } else {
-        marking_spans(frame, &g.geom, g.ctx.exit, g.lat_c, g.fe, view, spans);
+        spans.clear();
+        marking_spans(
+            frame, &g.geom, g.ctx.exit, g.lat_c, g.fe, view, spans, lines,
+        );
+        for i in spans.iter().flat_map(|&(lo, hi)| lo..hi) {
+            put_px(
+                &mut row[3 * i..3 * i + 3],
+                g.pixel::<true>(i, false, patch_row),
+            );
+        }
     }
-    for i in spans.iter().flat_map(|&(lo, hi)| lo..hi) {
-        let px = &mut row[3 * i..3 * i + 3];
-        put_px(px, g.pixel(i, exact, &scratch.patch_row));
-    }
+    scratch.tree_shadows = g.ctx.tree_shadows;
 }
 
 /// What is constant along one ground row: where its pixels land on the road, their
@@ -241,7 +334,13 @@ struct GroundRow<'f, 'a> {
 }
 
 impl<'f, 'a> GroundRow<'f, 'a> {
-    fn new(frame: &'f FrameCtx<'a>, view: &View, y: f64) -> GroundRow<'f, 'a> {
+    /// The row at native height `y`; `tree_shadows` lends its buffer to the row's casters.
+    fn new(
+        frame: &'f FrameCtx<'a>,
+        view: &View,
+        y: f64,
+        tree_shadows: Vec<(f32, f32)>,
+    ) -> GroundRow<'f, 'a> {
         let cam = &frame.scene.cam;
         let weather = &frame.weather;
         let z = (cam.h * cam.f / (y - cam.yh)).min(MAX_GROUND_DIST_M);
@@ -261,7 +360,7 @@ impl<'f, 'a> GroundRow<'f, 'a> {
             lat_c,
             fe,
             fs,
-            ctx: row_ctx(frame, s_row),
+            ctx: row_ctx(frame, s_row, tree_shadows),
             fp: Footprint::new(fe),
             gp: GroundParams {
                 tex_amp,
@@ -300,9 +399,10 @@ impl<'f, 'a> GroundRow<'f, 'a> {
     }
 
     /// The colour of column `i`: the ground shaded, lit through its shadows, hazed and (wet)
-    /// mirroring the sky. `patch_row` holds the patch noise of an exact row.
+    /// mirroring the sky. `patch_row` holds the patch noise of an exact row. `MARKS`: with
+    /// the markings (false only where their coverage is 0: [`exact_marking_spans`]).
     #[inline(always)]
-    fn pixel(&self, i: usize, exact: bool, patch_row: &[f32]) -> Rgb {
+    fn pixel<const MARKS: bool>(&self, i: usize, exact: bool, patch_row: &[f32]) -> Rgb {
         let frame = self.frame;
         let (d, s, c, oncoming_q) = self.geom.coords(i);
         let patch = if exact {
@@ -312,7 +412,7 @@ impl<'f, 'a> GroundRow<'f, 'a> {
         };
         let pal = &frame.scene.scenery.palette;
         let (ctx, gp) = (&self.ctx, &self.gp);
-        let col = shade_ground(c, oncoming_q, s, patch, self.fs, &self.fp, ctx, gp, pal);
+        let col = shade_ground::<MARKS>(c, oncoming_q, s, patch, self.fs, &self.fp, ctx, gp, pal);
         let lk = self.light_at(d, s);
         let haze_k = self.haze_k;
         let mut out = [
@@ -476,10 +576,10 @@ pub(super) struct GroundParams {
 }
 
 /// Shades the ground at distance `q` into a carriageway from its median edge line, with
-/// the row's patch noise `patch` at this pixel.
+/// the row's patch noise `patch` at this pixel; the markings over it when `MARKS`.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
-fn shade_ground(
+fn shade_ground<const MARKS: bool>(
     q: f32,
     oncoming: bool,
     s: f64,
@@ -507,7 +607,11 @@ fn shade_ground(
     if p.cond.surface() {
         c = p.cond.asphalt(c, s, q, 2.0 * fp.h, fs as f32, oncoming);
     }
-    markings(c, q, s, fs, ramp_line, oncoming, fp, p, pal)
+    if MARKS {
+        markings(c, q, s, fs, ramp_line, oncoming, fp, p, pal)
+    } else {
+        c
+    }
 }
 
 /// Fine grain (4 cm cells, faded out where a pixel covers several cells), centred on 0.
@@ -663,9 +767,11 @@ fn overpass_shadow(sc: &Scenery, s: f64, w: &Weather) -> f32 {
     out
 }
 
-pub(super) fn near_trees(sc: &Scenery, s0: f64, s1: f64) -> Vec<&Tree> {
+/// The trees with `s0 ≤ s < s1` (the scenery's trees are sorted by `s`).
+pub(super) fn near_trees(sc: &Scenery, s0: f64, s1: f64) -> &[Tree] {
     let i = sc.trees.partition_point(|t| t.s < s0);
-    sc.trees[i..].iter().take_while(|t| t.s < s1).collect()
+    let n = sc.trees[i..].iter().take_while(|t| t.s < s1).count();
+    &sc.trees[i..i + n]
 }
 
 #[cfg(test)]

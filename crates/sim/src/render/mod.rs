@@ -58,8 +58,8 @@ use crate::scenery::{Rgb, Scenery, Tree, Weather};
 
 use ground::{GroundParams, GroundScratch, near_trees, shade_ground_row};
 pub(crate) use lane_truth::frame_lanes;
-use sky::SkyRows;
-use sprites::draw_sprites;
+use sky::{SkyRows, SkyScratch};
+use sprites::{SpriteScratch, draw_sprites};
 
 /// The pinhole camera, in native-frame pixels.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -174,6 +174,7 @@ pub(crate) struct Scene<'a> {
 }
 
 /// The reference line in the camera frame, sampled every metre ahead.
+#[derive(Default)]
 struct Track {
     fwd: Vec<f64>,
     lat: Vec<f64>,
@@ -182,16 +183,15 @@ struct Track {
 }
 
 impl Track {
-    fn new(road: &Road, st: &FrameState) -> Track {
+    /// The reference line seen from `st`, into `t`'s buffers (cleared first).
+    fn fill(mut t: Track, road: &Road, st: &FrameState) -> Track {
         let [cx, cy, psi] = st.cam;
         let (c, sn) = (psi.cos(), psi.sin());
         let n = 900;
-        let mut t = Track {
-            fwd: Vec::with_capacity(n),
-            lat: Vec::with_capacity(n),
-            phi: Vec::with_capacity(n),
-            s: Vec::with_capacity(n),
-        };
+        for v in [&mut t.fwd, &mut t.lat, &mut t.phi, &mut t.s] {
+            v.clear();
+            v.reserve(n);
+        }
         for k in 0..n {
             let s = st.s_cam - 3.0 + k as f64;
             let [x, y, th] = road.pose(s);
@@ -268,7 +268,7 @@ struct FrameCtx<'a> {
     /// Share of the direct sun a full shadow removes.
     shadow_strength: f32,
     /// Trees that can cast a shadow on the visible road.
-    trees_near: Vec<&'a Tree>,
+    trees_near: &'a [Tree],
     /// Layout constants of the ground shader (`tex_amp` is set per row).
     gp: GroundParams,
     /// Width between the two carriageways' median edge lines, m.
@@ -280,7 +280,8 @@ struct FrameCtx<'a> {
 }
 
 impl<'a> FrameCtx<'a> {
-    fn new(scene: &'a Scene<'a>, st: &FrameState) -> FrameCtx<'a> {
+    /// The frame's context; `track` lends its buffers to the frame's [`Track`].
+    fn new(scene: &'a Scene<'a>, st: &FrameState, track: Track) -> FrameCtx<'a> {
         let weather = scene.scenery.weather_at(st.s_cam);
         let weather = if scene.cond == Cond::default() {
             weather
@@ -295,7 +296,7 @@ impl<'a> FrameCtx<'a> {
         let lane_w = lay.lane_w as f32;
         FrameCtx {
             scene,
-            track: Track::new(scene.road, st),
+            track: Track::fill(track, scene.road, st),
             weather,
             haze,
             shadow_strength: MAX_SHADOW_DEPTH * (1.0 - weather.overcast),
@@ -326,22 +327,55 @@ impl<'a> FrameCtx<'a> {
     }
 }
 
-/// Renders one frame into an RGB buffer of `view.w × view.h` pixels: sky and ground row by
-/// row (shaded rows first, then the interpolated ones), then the sprites far to near.
+/// The buffers of a render, kept from frame to frame so that a frame allocates nothing once
+/// they have grown to its size ([`render_into`]).
+#[derive(Default)]
+pub(crate) struct Scratch {
+    /// The rendered RGB frame, `view.w × view.h × 3`.
+    pub buf: Vec<u8>,
+    track: Track,
+    sky: SkyScratch,
+    ground: GroundScratch,
+    sprites: SpriteScratch,
+}
+
+/// Renders one frame into an RGB buffer of `view.w × view.h` pixels (see [`render_into`]).
 pub(crate) fn render(
     scene: &Scene,
     st: &FrameState,
     vehicles: &[VehicleSnap],
     view: &View,
 ) -> Vec<u8> {
-    let mut buf = vec![0u8; view.w * view.h * 3];
-    let frame = FrameCtx::new(scene, st);
+    let mut scratch = Scratch::default();
+    render_into(scene, st, vehicles, view, &mut scratch);
+    scratch.buf
+}
+
+/// Renders one frame into `scratch.buf` (`view.w × view.h` RGB pixels): sky and ground row by
+/// row (shaded rows first, then the interpolated ones), then the sprites far to near.
+pub(crate) fn render_into(
+    scene: &Scene,
+    st: &FrameState,
+    vehicles: &[VehicleSnap],
+    view: &View,
+    scratch: &mut Scratch,
+) {
+    let Scratch {
+        buf,
+        track,
+        sky,
+        ground,
+        sprites,
+    } = scratch;
+    buf.clear();
+    buf.resize(view.w * view.h * 3, 0);
+    let frame = FrameCtx::new(scene, st, std::mem::take(track));
+    // A row has at most one shadow per tree near the road.
+    ground.reserve_tree_shadows(frame.trees_near.len());
     let cam = &scene.cam;
-    let mut sky = SkyRows::new(&frame, st.cam[2]);
-    let mut ground = GroundScratch {
-        patch_row: vec![0.0; view.w],
-        spans: Vec::new(),
-    };
+    let mut sky = SkyRows::new(&frame, st.cam[2], sky);
+    ground.patch_row.clear();
+    ground.patch_row.resize(view.w, 0.0);
     let step = view.row_step.max(1);
     let shaded = |j: usize| {
         j % step == 0 || j + 1 == view.h || (view.y(j) - cam.yh).abs() < HORIZON_EXACT_PX
@@ -355,7 +389,7 @@ pub(crate) fn render(
     for j in order {
         let exact = shaded(j);
         if !exact {
-            interpolate_row(&mut buf, rb, j, &shaded);
+            interpolate_row(buf, rb, j, &shaded);
         }
         let y = view.y(j);
         let row = &mut buf[j * rb..(j + 1) * rb];
@@ -365,23 +399,23 @@ pub(crate) fn render(
             }
             continue;
         }
-        shade_ground_row(&frame, view, row, y, exact, &mut ground);
+        shade_ground_row(&frame, view, row, y, exact, ground);
     }
     draw_sprites(
         scene,
         st,
         vehicles,
         view,
-        &mut buf,
-        &frame.weather,
-        frame.haze,
+        buf,
+        (&frame.weather, frame.haze),
+        sprites,
     );
     let cond = &scene.cond;
     if cond.glare > 0.0 || cond.dusk > 0.0 {
         // One salt per frame for the sensor noise.
         let frame_salt = (st.t * 1000.0).round() as u32;
         cond.post(
-            &mut buf,
+            buf,
             view.w,
             view.h,
             &|i| view.x(i),
@@ -390,7 +424,7 @@ pub(crate) fn render(
             frame_salt,
         );
     }
-    buf
+    *track = frame.track;
 }
 
 /// Fills row `j` (of `rb` bytes) of `buf` by linear interpolation between the nearest rows

@@ -14,9 +14,18 @@ const SALT_CLOUDS: u32 = 5;
 const SALT_TREELINE_COARSE: u32 = 77;
 const SALT_TREELINE_FINE: u32 = 78;
 
+/// The sky rows' buffers, kept from frame to frame.
+#[derive(Default)]
+pub(super) struct SkyScratch {
+    /// Per-column azimuth-dependent values.
+    cols: Vec<SkyCol>,
+    cloud_top: Vec<f32>,
+    cloud_bot: Vec<f32>,
+}
+
 /// The sky rows' state: the per-column tables (built on the first sky row) and the cloud
 /// lattice hashes of the current row.
-pub(super) struct SkyRows<'f, 'a> {
+pub(super) struct SkyRows<'f, 'a, 's> {
     frame: &'f FrameCtx<'a>,
     /// Camera heading, rad.
     psi: f64,
@@ -24,14 +33,17 @@ pub(super) struct SkyRows<'f, 'a> {
     tl_px: f32,
     /// Colour of the distant tree line.
     tl_col: Rgb,
-    /// Per-column azimuth-dependent values; empty until the first sky row.
-    cols: Vec<SkyCol>,
-    cloud_top: Vec<f32>,
-    cloud_bot: Vec<f32>,
+    /// Whether `scratch.cols` holds this frame's columns (built on the first sky row).
+    cols_built: bool,
+    scratch: &'s mut SkyScratch,
 }
 
-impl<'f, 'a> SkyRows<'f, 'a> {
-    pub fn new(frame: &'f FrameCtx<'a>, psi: f64) -> SkyRows<'f, 'a> {
+impl<'f, 'a, 's> SkyRows<'f, 'a, 's> {
+    pub fn new(
+        frame: &'f FrameCtx<'a>,
+        psi: f64,
+        scratch: &'s mut SkyScratch,
+    ) -> SkyRows<'f, 'a, 's> {
         let scene = frame.scene;
         let pal = &scene.scenery.palette;
         let w = &frame.weather;
@@ -44,9 +56,8 @@ impl<'f, 'a> SkyRows<'f, 'a> {
                 frame.haze,
                 0.6,
             ),
-            cols: Vec::new(),
-            cloud_top: Vec::new(),
-            cloud_bot: Vec::new(),
+            cols_built: false,
+            scratch,
         }
     }
 
@@ -56,23 +67,23 @@ impl<'f, 'a> SkyRows<'f, 'a> {
     fn build_cols(&mut self, view: &View) {
         let cam = &self.frame.scene.cam;
         let (psi, tl_px) = (self.psi, self.tl_px);
-        self.cols = (0..view.w)
-            .map(|i| {
-                let az = ((view.x(i) - cam.cx) / cam.f).atan() + psi;
-                let tl = tl_px
-                    * (0.4
-                        + 0.8 * value_noise_1d(az * 40.0, SALT_TREELINE_COARSE)
-                        + 0.35 * value_noise_1d(az * 400.0, SALT_TREELINE_FINE));
-                let x = az * 6.0;
-                let cell = fast_floor(x);
-                let tx = (x - cell as f64) as f32;
-                SkyCol {
-                    tl,
-                    cell,
-                    tx: tx * tx * (3.0 - 2.0 * tx),
-                }
-            })
-            .collect();
+        self.scratch.cols.clear();
+        self.scratch.cols.extend((0..view.w).map(|i| {
+            let az = ((view.x(i) - cam.cx) / cam.f).atan() + psi;
+            let tl = tl_px
+                * (0.4
+                    + 0.8 * value_noise_1d(az * 40.0, SALT_TREELINE_COARSE)
+                    + 0.35 * value_noise_1d(az * 400.0, SALT_TREELINE_FINE));
+            let x = az * 6.0;
+            let cell = fast_floor(x);
+            let tx = (x - cell as f64) as f32;
+            SkyCol {
+                tl,
+                cell,
+                tx: tx * tx * (3.0 - 2.0 * tx),
+            }
+        }));
+        self.cols_built = true;
     }
 
     /// Shades a row at native height `y` (at or above the horizon): sky gradient, clouds and
@@ -84,7 +95,7 @@ impl<'f, 'a> SkyRows<'f, 'a> {
         let t = (((cam.yh - y) / cam.yh.max(1.0)) as f32).clamp(0.0, 1.0);
         let zen = lerp3(pal.sky_zenith, OVERCAST_ZENITH, weather.overcast);
         let sky = lerp3(self.frame.haze, zen, t.powf(0.55));
-        if self.cols.is_empty() {
+        if !self.cols_built {
             self.build_cols(view);
         }
         let above = (cam.yh - y) as f32;
@@ -92,17 +103,21 @@ impl<'f, 'a> SkyRows<'f, 'a> {
         let cj = fast_floor(cy);
         let ty = (cy - cj as f64) as f32;
         let ty = ty * ty * (3.0 - 2.0 * ty);
-        let c_lo = self.cols.iter().map(|c| c.cell).min().unwrap_or(0);
-        let c_hi = self.cols.iter().map(|c| c.cell).max().unwrap_or(0);
-        self.cloud_top.clear();
-        self.cloud_bot.clear();
+        let SkyScratch {
+            cols,
+            cloud_top,
+            cloud_bot,
+        } = &mut *self.scratch;
+        let c_lo = cols.iter().map(|c| c.cell).min().unwrap_or(0);
+        let c_hi = cols.iter().map(|c| c.cell).max().unwrap_or(0);
+        cloud_top.clear();
+        cloud_bot.clear();
         for ci in c_lo..=c_hi + 1 {
-            self.cloud_top.push(hash2(ci, cj, SALT_CLOUDS));
-            self.cloud_bot.push(hash2(ci, cj + 1, SALT_CLOUDS));
+            cloud_top.push(hash2(ci, cj, SALT_CLOUDS));
+            cloud_bot.push(hash2(ci, cj + 1, SALT_CLOUDS));
         }
         let cloud_k = 0.3 + 0.7 * (1.0 - weather.overcast);
-        let (cloud_top, cloud_bot) = (&self.cloud_top, &self.cloud_bot);
-        for (sc, px) in self.cols.iter().zip(row.chunks_exact_mut(3)) {
+        for (sc, px) in cols.iter().zip(row.chunks_exact_mut(3)) {
             let c = if above < sc.tl {
                 self.tl_col
             } else {

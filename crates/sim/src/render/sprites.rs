@@ -6,11 +6,20 @@ use crate::driver::{FrameState, VehicleSnap};
 use crate::rng::{value_noise, value_noise_1d};
 use crate::scenery::{Rgb, Sign, Tree, TreeKind, Weather};
 
-enum Sprite<'a> {
-    Tree(&'a Tree),
-    Sign(&'a Sign),
+/// A sprite, by its index in the scenery's trees or signs or in the frame's vehicles.
+#[derive(Clone, Copy)]
+enum Sprite {
+    Tree(usize),
+    Sign(usize),
     Overpass,
-    Vehicle(&'a VehicleSnap),
+    Vehicle(usize),
+}
+
+/// The sprites' buffer, kept from frame to frame: the frame's sprites as (forward, lateral,
+/// sprite).
+#[derive(Default)]
+pub(super) struct SpriteScratch {
+    items: Vec<(f64, f64, Sprite)>,
 }
 
 /// Sprites from this far behind the camera …
@@ -22,39 +31,43 @@ const SPRITE_MIN_FWD_M: f64 = 1.0;
 /// Vehicles less than this far ahead of the camera (along the road, m) are not drawn.
 const VEHICLE_MIN_AHEAD_M: f64 = 3.0;
 
-/// Every sprite in range as (forward, lateral, sprite), sorted far to near.
-fn collect_sprites<'a>(
-    scene: &'a Scene<'a>,
+/// Every sprite in range as (forward, lateral, sprite), sorted far to near, into `items`.
+fn collect_sprites(
+    scene: &Scene,
     st: &FrameState,
-    vehicles: &'a [VehicleSnap],
-) -> Vec<(f64, f64, Sprite<'a>)> {
+    vehicles: &[VehicleSnap],
+    items: &mut Vec<(f64, f64, Sprite)>,
+) {
     let sc = scene.scenery;
     let (s0, s1) = (st.s_cam - SPRITES_BEHIND_M, st.s_cam + SPRITES_AHEAD_M);
-    let mut items: Vec<(f64, f64, Sprite)> = Vec::new();
-    let mut add = |s: f64, d: f64, sp: Sprite<'a>| {
+    let trees = sc.trees.partition_point(|t| t.s < s0);
+    let signs = sc.signs.partition_point(|t| t.s < s0);
+    items.clear();
+    // Room for every candidate, so the buffer grows only when a frame has more of them.
+    let n_trees = sc.trees[trees..].iter().take_while(|t| t.s < s1).count();
+    let n_signs = sc.signs[signs..].iter().take_while(|t| t.s < s1).count();
+    items.reserve(n_trees + n_signs + sc.overpasses.len() + vehicles.len());
+    let mut add = |s: f64, d: f64, sp: Sprite| {
         let (fwd, lat) = to_cam(scene.road, st, s, d);
         if fwd > SPRITE_MIN_FWD_M {
             items.push((fwd, lat, sp));
         }
     };
-    let i = sc.trees.partition_point(|t| t.s < s0);
-    for t in sc.trees[i..].iter().take_while(|t| t.s < s1) {
-        add(t.s, t.d, Sprite::Tree(t));
+    for (k, t) in sc.trees.iter().enumerate().skip(trees).take(n_trees) {
+        add(t.s, t.d, Sprite::Tree(k));
     }
-    let i = sc.signs.partition_point(|t| t.s < s0);
-    for g in sc.signs[i..].iter().take_while(|t| t.s < s1) {
-        add(g.s, g.d, Sprite::Sign(g));
+    for (k, g) in sc.signs.iter().enumerate().skip(signs).take(n_signs) {
+        add(g.s, g.d, Sprite::Sign(k));
     }
     for &o in sc.overpasses.iter().filter(|&&o| o > s0 && o < s1) {
         add(o - OVERPASS_HALF_DEPTH_M, 0.0, Sprite::Overpass);
     }
-    for v in vehicles {
+    for (k, v) in vehicles.iter().enumerate() {
         if v.s > st.s_cam + VEHICLE_MIN_AHEAD_M && v.s < s1 {
-            add(v.s, v.d, Sprite::Vehicle(v));
+            add(v.s, v.d, Sprite::Vehicle(k));
         }
     }
     items.sort_by(|a, b| b.0.total_cmp(&a.0));
-    items
 }
 
 /// The buffer sprites are drawn into.
@@ -123,20 +136,25 @@ impl Placement {
     }
 }
 
-pub(super) fn draw_sprites<'a>(
-    scene: &'a Scene<'a>,
+/// Draws the frame's sprites far to near over `buf`, seen through `light` (the weather and
+/// the haze colour).
+pub(super) fn draw_sprites(
+    scene: &Scene,
     st: &FrameState,
-    vehicles: &'a [VehicleSnap],
+    vehicles: &[VehicleSnap],
     view: &View,
     buf: &mut [u8],
-    weather: &Weather,
-    haze: Rgb,
+    light: (&Weather, Rgb),
+    scratch: &mut SpriteScratch,
 ) {
-    let items = collect_sprites(scene, st, vehicles);
+    let (weather, haze) = light;
+    let items = &mut scratch.items;
+    collect_sprites(scene, st, vehicles, items);
     let light = weather.ambient + weather.sun;
     let cam = &scene.cam;
+    let sc = scene.scenery;
     let mut canvas = Canvas { view, buf };
-    for (fwd, lat, sp) in &items {
+    for (fwd, lat, sp) in items.iter() {
         let ppm = cam.f / fwd; // native px per metre
         let at = Placement {
             ppm,
@@ -147,11 +165,11 @@ pub(super) fn draw_sprites<'a>(
             tint: weather.tint,
             haze,
         };
-        match sp {
-            Sprite::Tree(t) => draw_tree(&mut canvas, &at, t, &scene.scenery.palette),
-            Sprite::Sign(g) => draw_sign(&mut canvas, &at, g),
+        match *sp {
+            Sprite::Tree(k) => draw_tree(&mut canvas, &at, &sc.trees[k], &sc.palette),
+            Sprite::Sign(k) => draw_sign(&mut canvas, &at, &sc.signs[k]),
             Sprite::Overpass => draw_overpass(&mut canvas, &at, scene),
-            Sprite::Vehicle(v) => draw_vehicle(&mut canvas, &at, v),
+            Sprite::Vehicle(k) => draw_vehicle(&mut canvas, &at, &vehicles[k]),
         }
     }
 }
@@ -257,6 +275,7 @@ const SIGN_POST_OFFSET: f64 = 0.3;
 /// Half-width of a sign post, m.
 const SIGN_POST_HALF_W_M: f64 = 0.05;
 
+/// Draws sign `g`: its posts, then its board (each texel lit as it is drawn).
 fn draw_sign(canvas: &mut Canvas, at: &Placement, g: &Sign) {
     let [bw, bh] = g.size.map(|v| v as f64);
     let post = at.shade(SIGN_POST);
@@ -271,7 +290,7 @@ fn draw_sign(canvas: &mut Canvas, at: &Placement, g: &Sign) {
             &|_, _| Some(post),
         );
     }
-    let cols: Vec<Rgb> = g.tex.iter().map(|&c| at.shade(c)).collect();
+
     canvas.rect(
         at.x(0.5 * bw),
         at.x(-0.5 * bw),
@@ -280,7 +299,7 @@ fn draw_sign(canvas: &mut Canvas, at: &Placement, g: &Sign) {
         &|u, v| {
             let tx = ((u * g.tex_w as f64) as usize).min(g.tex_w - 1);
             let ty = ((v * g.tex_h as f64) as usize).min(g.tex_h - 1);
-            Some(cols[ty * g.tex_w + tx])
+            Some(at.shade(g.tex[ty * g.tex_w + tx]))
         },
     );
 }

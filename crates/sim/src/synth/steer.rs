@@ -1,5 +1,6 @@
 //! Output to a packed `.steer` file ([`synth_to_steer`]): only what the model sees is rendered.
 
+use std::cell::RefCell;
 use std::path::Path;
 
 use rayon::prelude::*;
@@ -40,7 +41,9 @@ impl PreparedView {
         }
     }
 
-    /// The prepared frame into `rgb` (interleaved) and `yuv` (planar), resized to it.
+    /// The prepared frame into `rgb` (interleaved) and `yuv` (planar), resized to it. The
+    /// supersampled frame is rendered into this thread's [`render::Scratch`], so once the
+    /// buffers have grown to the frame's size nothing is allocated.
     pub fn render_into(
         &self,
         scene: &Scene,
@@ -49,8 +52,14 @@ impl PreparedView {
         rgb: &mut Vec<u8>,
         yuv: &mut Vec<u8>,
     ) {
-        let full = render::render(scene, st, vehicles, &self.view);
-        *rgb = box_downsample(&full, self.w * self.ss, self.h * self.ss, self.ss);
+        thread_local! {
+            static SCRATCH: RefCell<render::Scratch> = RefCell::default();
+        }
+        SCRATCH.with_borrow_mut(|scratch| {
+            render::render_into(scene, st, vehicles, &self.view, scratch);
+            let (w, h) = (self.w * self.ss, self.h * self.ss);
+            box_downsample(&scratch.buf, w, h, self.ss, rgb);
+        });
         yuv.resize(rgb.len(), 0);
         steerlab_data::color::rgb_interleaved_to_yuv_planar(rgb, yuv);
     }
@@ -310,13 +319,19 @@ fn recovery_draws(cfg: &SimConfig) -> Vec<Option<(f64, f64)>> {
         .collect()
 }
 
-/// Averages each `k × k` block of an interleaved RGB image `w × h` (multiples of `k`).
-fn box_downsample(rgb: &[u8], w: usize, h: usize, k: usize) -> Vec<u8> {
+/// Averages each `k × k` block of an interleaved RGB image `w × h` (multiples of `k`) into
+/// `out` (resized to `w / k × h / k × 3`), each mean rounded half up.
+fn box_downsample(rgb: &[u8], w: usize, h: usize, k: usize, out: &mut Vec<u8>) {
+    out.clear();
     if k == 1 {
-        return rgb.to_vec();
+        out.extend_from_slice(rgb);
+        return;
     }
     let (ow, oh) = (w / k, h / k);
-    let mut out = vec![0u8; ow * oh * 3];
+    out.resize(ow * oh * 3, 0);
+    if k == 2 {
+        return box_downsample_2(rgb, w, out);
+    }
     let n = (k * k) as u32;
     for oy in 0..oh {
         for ox in 0..ow {
@@ -336,7 +351,25 @@ fn box_downsample(rgb: &[u8], w: usize, h: usize, k: usize) -> Vec<u8> {
             }
         }
     }
-    out
+}
+
+/// [`box_downsample`] by 2 (the default `steer_supersample`): the same sums and rounding,
+/// `(a + b + c + d + 2) / 4`, over row pairs.
+fn box_downsample_2(rgb: &[u8], w: usize, out: &mut [u8]) {
+    let rb = w * 3;
+    for (o_row, pair) in out.chunks_exact_mut(rb / 2).zip(rgb.chunks_exact(2 * rb)) {
+        let (top, bot) = pair.split_at(rb);
+        for ((o, t), b) in o_row
+            .chunks_exact_mut(3)
+            .zip(top.chunks_exact(6))
+            .zip(bot.chunks_exact(6))
+        {
+            for c in 0..3 {
+                let sum = t[c] as u32 + t[c + 3] as u32 + b[c] as u32 + b[c + 3] as u32;
+                o[c] = ((sum + 2) / 4) as u8;
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -345,8 +378,34 @@ mod tests {
 
     #[test]
     fn box_downsample_averages() {
+        let mut out = Vec::new();
         let rgb = [0u8, 0, 0, 10, 10, 10, 20, 20, 20, 30, 30, 30];
-        assert_eq!(box_downsample(&rgb, 2, 2, 2), vec![15, 15, 15]);
+        box_downsample(&rgb, 2, 2, 2, &mut out);
+        assert_eq!(out, vec![15, 15, 15]);
+        box_downsample(&rgb, 2, 2, 1, &mut out);
+        assert_eq!(out, rgb);
+    }
+
+    /// The 2 × 2 path gives the general path's bytes (rounding half up included).
+    #[test]
+    fn box_downsample_by_2_is_the_general_average() {
+        let (w, h) = (10, 6);
+        let rgb: Vec<u8> = (0..w * h * 3).map(|i| (i * 97 % 251) as u8).collect();
+        let mut fast = Vec::new();
+        box_downsample(&rgb, w, h, 2, &mut fast);
+        let n = 4;
+        for oy in 0..h / 2 {
+            for ox in 0..w / 2 {
+                for c in 0..3 {
+                    let at = |x: usize, y: usize| rgb[(y * w + x) * 3 + c] as u32;
+                    let sum = at(2 * ox, 2 * oy)
+                        + at(2 * ox + 1, 2 * oy)
+                        + at(2 * ox, 2 * oy + 1)
+                        + at(2 * ox + 1, 2 * oy + 1);
+                    assert_eq!(fast[(oy * w / 2 + ox) * 3 + c], ((sum + n / 2) / n) as u8);
+                }
+            }
+        }
     }
 
     /// Rendering only the kept frames writes the bytes that rendering every frame and keeping
