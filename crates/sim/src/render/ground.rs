@@ -331,6 +331,35 @@ struct GroundRow<'f, 'a> {
     haze_k: Rgb,
     /// Light factor where only the overpass band shadows.
     unshadowed: Rgb,
+    /// The columns `[lo, hi)` a tree shadow of the row can touch.
+    shadow_cols: (usize, usize),
+}
+
+/// The columns `[lo, hi)` of a row (`w` wide) whose ground point can lie in one of its tree
+/// `shadows` (d centre, half-width): their hull, widened by 1 cm and 2 columns for rounding.
+/// Outside it [`tree_shadow`] finds none.
+fn tree_shadow_cols(shadows: &[(f32, f32)], geom: &RowGeom, w: usize) -> (usize, usize) {
+    if shadows.is_empty() {
+        return (0, 0);
+    }
+    let lo_d = shadows
+        .iter()
+        .map(|&(c, hw)| (c - hw) as f64)
+        .fold(f64::INFINITY, f64::min);
+    let hi_d = shadows
+        .iter()
+        .map(|&(c, hw)| (c + hw) as f64)
+        .fold(f64::NEG_INFINITY, f64::max);
+    // d at column i is (rel0 + drel · i) · cos φ = da + db · i (before rounding).
+    let (da, db) = (geom.rel0 * geom.cphi, geom.drel * geom.cphi);
+    let (a, b) = ((lo_d - 0.01 - da) / db, (hi_d + 0.01 - da) / db);
+    let (a, b) = (a.min(b) - 2.0, a.max(b) + 2.0);
+    if !(a.is_finite() && b.is_finite()) {
+        return (0, w);
+    }
+    let lo = a.floor().clamp(0.0, w as f64) as usize;
+    let hi = b.ceil().clamp(0.0, w as f64) as usize;
+    (lo, hi)
 }
 
 impl<'f, 'a> GroundRow<'f, 'a> {
@@ -378,9 +407,11 @@ impl<'f, 'a> GroundRow<'f, 'a> {
             fog_c: fog.clamp(0.0, 1.0),
             haze_k: [0.0; 3],
             unshadowed: [0.0; 3],
+            shadow_cols: (0, 0),
         };
         // Light and haze: out = col · light · tint · (1 − fog) + haze · fog.
         g.haze_k = scale3(frame.haze, g.fog_c);
+        g.shadow_cols = tree_shadow_cols(&g.ctx.tree_shadows, &g.geom, view.w);
         let band = g.ctx.band_shadow;
         g.unshadowed =
             g.light_k(weather.ambient + weather.sun * (1.0 - band * frame.shadow_strength));
@@ -413,7 +444,7 @@ impl<'f, 'a> GroundRow<'f, 'a> {
         let pal = &frame.scene.scenery.palette;
         let (ctx, gp) = (&self.ctx, &self.gp);
         let col = shade_ground::<MARKS>(c, oncoming_q, s, patch, self.fs, &self.fp, ctx, gp, pal);
-        let lk = self.light_at(d, s);
+        let lk = self.light_at(i, d, s);
         let haze_k = self.haze_k;
         let mut out = [
             col[0] * lk[0] + haze_k[0],
@@ -427,12 +458,13 @@ impl<'f, 'a> GroundRow<'f, 'a> {
         out
     }
 
-    /// The light factor at ground point `(d, s)`: through the tree shadows and the
-    /// `shadows` condition's, where any touches it, else the unshadowed factor.
+    /// The light factor at ground point `(d, s)` of column `i`: through the tree shadows and
+    /// the `shadows` condition's, where any touches it, else the unshadowed factor.
     #[inline(always)]
-    fn light_at(&self, d: f64, s: f64) -> Rgb {
+    fn light_at(&self, i: usize, d: f64, s: f64) -> Rgb {
         let (ctx, gp, weather) = (&self.ctx, &self.gp, &self.frame.weather);
-        let mut tree = if ctx.tree_shadows.is_empty() {
+        let (lo, hi) = self.shadow_cols;
+        let mut tree = if i < lo || i >= hi {
             None
         } else {
             tree_shadow(ctx, d, s, self.fe)
@@ -457,10 +489,19 @@ impl<'f, 'a> GroundRow<'f, 'a> {
 const GRAIN_N: usize = 256;
 
 /// The fine asphalt / grass grain: `hash2(i, j, salt)` on a tile of 256 × 256 cells (10.24 m
-/// at 4 cm cells) per carriageway, quantised to 1/256, looked up instead of hashed per pixel.
-fn grain(i: i64, j: i64, oncoming: bool) -> f32 {
+/// at 4 cm cells) per carriageway, quantised to 1/256, looked up (in [`grain_tile`]) instead
+/// of hashed per pixel.
+#[inline(always)]
+fn grain(tile: &[u8], i: i64, j: i64, oncoming: bool) -> f32 {
+    let m = GRAIN_N as i64 - 1;
+    let k = ((oncoming as usize) * GRAIN_N + (i & m) as usize) * GRAIN_N + (j & m) as usize;
+    tile[k] as f32 * (1.0 / 256.0) + (0.5 / 256.0)
+}
+
+/// The grain tile of both carriageways (built once).
+pub(super) fn grain_tile() -> &'static [u8] {
     static TILE: std::sync::OnceLock<Vec<u8>> = std::sync::OnceLock::new();
-    let tile = TILE.get_or_init(|| {
+    TILE.get_or_init(|| {
         let mut t = Vec::with_capacity(2 * GRAIN_N * GRAIN_N);
         for salt in 0..2u32 {
             for a in 0..GRAIN_N as i64 {
@@ -470,10 +511,7 @@ fn grain(i: i64, j: i64, oncoming: bool) -> f32 {
             }
         }
         t
-    });
-    let m = GRAIN_N as i64 - 1;
-    let k = ((oncoming as usize) * GRAIN_N + (i & m) as usize) * GRAIN_N + (j & m) as usize;
-    tile[k] as f32 * (1.0 / 256.0) + (0.5 / 256.0)
+    })
 }
 
 /// Patch noise (`value_noise(s / 10, q / 3.33)`, smooth on a 10 m × 3.3 m lattice) of every
@@ -573,6 +611,10 @@ pub(super) struct GroundParams {
     pub tex_amp: f32,
     pub median_line: Rgb,
     pub cond: Cond,
+    /// `cond.surface()`: whether a condition changes the paved surface.
+    pub surface: bool,
+    /// The fine-grain tile ([`grain_tile`]).
+    pub tile: &'static [u8],
 }
 
 /// Shades the ground at distance `q` into a carriageway from its median edge line, with
@@ -590,7 +632,7 @@ fn shade_ground<const MARKS: bool>(
     p: &GroundParams,
     pal: &Palette,
 ) -> Rgb {
-    let tex = fine_grain(s, q, oncoming, p.tex_amp);
+    let tex = fine_grain(p.tile, s, q, oncoming, p.tex_amp);
     if q < -p.inner {
         return median_side(q, patch, tex, fp, ctx, p, pal);
     }
@@ -604,7 +646,7 @@ fn shade_ground<const MARKS: bool>(
         let g = lerp3(pal.grass, pal.grass_alt, 0.5);
         c = lerp3(g, c, ramp);
     }
-    if p.cond.surface() {
+    if p.surface {
         c = p.cond.asphalt(c, s, q, 2.0 * fp.h, fs as f32, oncoming);
     }
     if MARKS {
@@ -616,9 +658,10 @@ fn shade_ground<const MARKS: bool>(
 
 /// Fine grain (4 cm cells, faded out where a pixel covers several cells), centred on 0.
 #[inline(always)]
-fn fine_grain(s: f64, q: f32, oncoming: bool, tex_amp: f32) -> f32 {
+fn fine_grain(tile: &[u8], s: f64, q: f32, oncoming: bool, tex_amp: f32) -> f32 {
     if tex_amp > 0.0 {
         (grain(
+            tile,
             fast_floor(s * 25.0),
             fast_floor((q * 25.0) as f64),
             oncoming,

@@ -315,6 +315,8 @@ impl<'a> FrameCtx<'a> {
                 tex_amp: 0.0,
                 median_line: scene.median_line,
                 cond: scene.cond,
+                surface: scene.cond.surface(),
+                tile: ground::grain_tile(),
             },
             // Edge line to edge line.
             mid: (lay.median_w + 2.0 * lay.inner_sh) as f32,
