@@ -5,6 +5,15 @@
 //! closed-loop figure is the study's frame ([`ClosedLoop::render_into`]: left-hand route 1001,
 //! 26 fps, the default camera, clean conditions, 200×66 prepared from 400×132), on the calling
 //! thread only: the physics between frames is not timed. Issue 32's target: ≤ 3 ms a frame.
+//!
+//! Where a frame's time goes (valgrind callgrind, instructions, 600 frames of that drive, one
+//! every 10th over 8 km; before the per-row spans and the scratch buffers, 24.4 M instructions
+//! a frame): the ground shader 92 % (the markings' coverage 19 %, the 4 cm grain 10 %, lanes
+//! and shoulders 8 %, light through tree shadows 8 %, the patch noise 6 %), the 2 × 2 box
+//! average 6 %, the reference line 1 %, allocation and zeroing 1 %, YUV 1 %, sprites 0.3 %, the
+//! sky 0 (the prepared view lies below the horizon); lane truth is not part of a frame. After:
+//! 14.5 M a frame. On a 2-core AMD EPYC shared with other jobs, this bench went from 2.10 to
+//! 1.30 ms a frame.
 
 use std::time::{Duration, Instant};
 

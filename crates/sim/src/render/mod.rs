@@ -35,7 +35,15 @@
 //! multiply-adds away. The low-frequency patch noise is evaluated exactly every few columns
 //! and interpolated in between (sample spacing ≤ 0.05 noise cell), the 4 cm grain is looked
 //! up in a 256 × 256-cell tile of the same hash, and the sky's cloud-noise lattice hashes are
-//! computed once per row.
+//! computed once per row. Per row, the columns a marking can cover (each line's half-width
+//! plus half a footprint, widened for rounding) and the hull of the columns its tree shadows
+//! can touch are found once; elsewhere the pixel skips those terms, which are exactly zero
+//! there, so the pixels are those of shading every term everywhere (golden-tested).
+//!
+//! # No allocation per frame
+//! [`render_into`] draws into a [`Scratch`] that keeps every buffer of a render (the frame,
+//! the reference line, the rows' patch noise, tree shadows and spans, the sprite list) from
+//! frame to frame; the `.steer` path and closed-loop frames use one per thread.
 //!
 //! A [`View`] maps the pixels of the buffer being rendered onto native-frame coordinates, so
 //! the same scene can be rendered at full size (1920×1200) or, for `.steer` output, only the
