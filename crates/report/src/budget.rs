@@ -171,9 +171,12 @@ pub fn budget_figure(
     let mut items: Vec<(String, Swatch)> = lines
         .iter()
         .enumerate()
-        .map(|(k, l)| (l.label.clone(), Swatch::Line(palette::series(k), 3, false)))
+        .map(|(k, l)| {
+            let c = palette::of_label(&l.label, k);
+            (l.label.clone(), Swatch::Line(c, 3, false))
+        })
         .collect();
-    let ref_colour = |k: usize| palette::series(lines.len() + k);
+    let ref_colour = |k: usize| palette::of_label(&refs[k].label, lines.len() + k);
     items.extend(
         refs.iter()
             .enumerate()
@@ -200,7 +203,7 @@ pub fn budget_figure(
                 canvas::dashed_hline(&mut chart, r.value, (0.0, x1), ref_colour(k), path)?;
             }
             for (k, l) in lines.iter().enumerate() {
-                draw_line(&mut chart, l, palette::series(k), path)?;
+                draw_line(&mut chart, l, palette::of_label(&l.label, k), path)?;
             }
             Ok(())
         },

@@ -1,31 +1,30 @@
 //! Closed-loop driving in the findings and the report: seed-paired intervals of the
-//! interventions per km with the **route** as the test unit, the rank association between
-//! offline MSE and autonomy (the question of Codevilla et al., "On Offline Evaluation of
-//! Vision-based Driving Models", ECCV 2018, asked of this study), and the two driving figures.
+//! interventions per km and of autonomy with the **route** as the test unit, offline MSE
+//! against closed loop (the question of Codevilla et al., "On Offline Evaluation of
+//! Vision-based Driving Models", ECCV 2018, asked of this study), and the driving figures.
 //!
-//! ## Interventions per km
+//! ## Interventions per km and autonomy
 //!
 //! Every model of a study drives the same held-out routes (`[drive] routes`, equal length).
 //! For two strategies of one architecture and each seed both drove, the per-route difference
 //! of interventions and the route's km are the block sums of [`crate::interval`], so `d_s` is
 //! the difference of the pooled interventions per km and the test-set variance comes from the
-//! routes: the interval counts training randomness (seeds) and route sampling.
+//! routes (route-cluster sums, which allow over-dispersed counts): the interval counts
+//! training randomness (seeds) and route sampling. Autonomy is paired the same way
+//! ([`crate::drivestats`]). Where neither strategy needed an intervention the sentence says
+//! "no interventions on either" and gives no verdict.
 //!
-//! ## MSE against autonomy
+//! ## MSE against closed loop
 //!
-//! Per architecture, each model (strategy × seed) is one point (test MSE, autonomy %).
-//! Spearman's ρ (Pearson's r of mid-ranks) and Kendall's τ_b (which corrects for ties, as
-//! when several models drive at 100 % autonomy) are given over all strategies and over the
-//! fine-tuned strategies only, those that fine-tune on target labels (the source models' much
-//! larger MSE would otherwise make ρ trivially large; AdaBN, a source model with re-estimated
-//! batch norm, is a source model here). Their 95 % intervals come from a cluster bootstrap
-//! over **strategies** (seeds of one strategy are not independent evidence about the
-//! association between strategies): [`BOOTSTRAP_RESAMPLES`] resamples of the strategies
-//! with replacement, each taking all of a drawn strategy's models, seeded, percentile
-//! interval; resamples on which a coefficient is undefined (all MSEs or all autonomies
-//! equal) are dropped and counted. With two strategies the bootstrap has three distinct
-//! resamples, so the interval is only a rough guide; the sentence says how many strategies it
-//! rests on.
+//! The findings compare orderings within replicates among the fine-tuned strategies with a
+//! stratified permutation test ([`crate::concordance`]). The figure of autonomy against test
+//! MSE describes every model; its caption gives Spearman's ρ (Pearson's r of mid-ranks) over
+//! all strategies and over the fine-tuned strategies only, as a description: its 95 %
+//! intervals come from a cluster bootstrap over **strategies** ([`BOOTSTRAP_RESAMPLES`]
+//! resamples of the strategies with replacement, each taking all of a drawn strategy's
+//! models, seeded, percentile interval; resamples on which a coefficient is undefined are
+//! dropped and counted), which with two to five strategies is only a rough guide, and the
+//! source models' much larger MSE makes the all-strategies ρ trivially large.
 
 use std::path::{Path, PathBuf};
 
@@ -66,35 +65,33 @@ pub struct DriveComparison {
     pub autonomy_pct: f64,
     /// Km each model drove (the routes together).
     pub km: f64,
+    /// Interventions of the baseline's and of the compared strategy's paired models, all
+    /// routes together.
+    pub interventions: (u64, u64),
     /// The seed-paired interval of `per_km − baseline_per_km` (negative = the compared
     /// strategy needs fewer interventions), routes as the test blocks.
     pub interval: PairedInterval,
+    /// The seed-paired interval of the autonomy difference (points, compared − baseline), the
+    /// routes' autonomies weighted by their driving time ([`crate::drivestats`]).
+    pub autonomy: Option<PairedInterval>,
+}
+
+impl DriveComparison {
+    /// Whether neither strategy's paired models needed a single intervention.
+    pub fn no_interventions(&self) -> bool {
+        self.interventions == (0, 0)
+    }
 }
 
 /// The driving comparison of rows `a` (baseline) and `b` over the seeds whose models both
-/// drove the same routes; `None` when no seed has both drives.
+/// drove the same routes; `None` when no seed has both drives or there are fewer than 2
+/// routes.
 pub fn compare_drives(a: &Row, b: &Row) -> Option<DriveComparison> {
-    let pairs: Vec<_> = a
-        .seeds
-        .iter()
-        .filter_map(|sa| {
-            let sb = b.seeds.iter().find(|sb| sb.seed == sa.seed)?;
-            let same = !sa.drive_routes.is_empty()
-                && sa.drive_routes.len() == sb.drive_routes.len()
-                && sa
-                    .drive_routes
-                    .iter()
-                    .zip(&sb.drive_routes)
-                    .all(|(x, y)| x.route == y.route);
-            same.then_some((sa, sb))
-        })
-        .collect();
+    let pairs = crate::drivestats::drive_pairs(a, b);
     let routes = pairs.first()?.0.drive_routes.len();
-    if pairs.iter().any(|(sa, _)| sa.drive_routes.len() != routes) {
-        return None;
-    }
     let mut sums = BlockSums::new(routes);
     let (mut ka, mut kb, mut aa, mut ab, mut km) = (0.0, 0.0, 0.0, 0.0, 0.0);
+    let mut counts = (0u64, 0u64);
     for (sa, sb) in &pairs {
         let delta = sa
             .drive_routes
@@ -104,15 +101,13 @@ pub fn compare_drives(a: &Row, b: &Row) -> Option<DriveComparison> {
             .collect();
         let weight: Vec<f64> = sa.drive_routes.iter().map(|x| x.km).collect();
         let total: f64 = weight.iter().sum();
-        let per_km = |s: &steerlab_study::SeedRow| {
-            s.drive_routes
-                .iter()
-                .map(|r| r.interventions as f64)
-                .sum::<f64>()
-                / total
+        let n = |s: &steerlab_study::SeedRow| -> u64 {
+            s.drive_routes.iter().map(|r| r.interventions).sum()
         };
-        ka += per_km(sa);
-        kb += per_km(sb);
+        let (na, nb): (u64, u64) = (n(sa), n(sb));
+        counts = (counts.0 + na, counts.1 + nb);
+        ka += na as f64 / total;
+        kb += nb as f64 / total;
         aa += sa.autonomy_pct.unwrap_or(f64::NAN);
         ab += sb.autonomy_pct.unwrap_or(f64::NAN);
         km += total;
@@ -127,31 +122,53 @@ pub fn compare_drives(a: &Row, b: &Row) -> Option<DriveComparison> {
         baseline_autonomy_pct: aa / n,
         autonomy_pct: ab / n,
         km: km / n,
+        interventions: counts,
         interval: sums.interval()?,
+        autonomy: crate::drivestats::autonomy_interval(&pairs),
     })
 }
 
-/// The driving sentence of a comparison.
+/// The driving sentence of a comparison: interventions per km and autonomy with their
+/// seed-paired intervals (routes as the test blocks), "no interventions on either" where
+/// neither needed one, and the warnings of few routes and of the count simulation.
 pub fn drive_sentence(c: &DriveComparison) -> String {
     let i = &c.interval;
-    let over = if i.one_seed() {
-        format!(
-            "over {} routes (one seed: training randomness not counted)",
-            i.blocks
-        )
-    } else {
-        format!("over {} seeds and {} routes", i.seeds, i.blocks)
-    };
+    let over = crate::findings::over(i, "routes");
     let means = if i.one_seed() { "" } else { "mean over seeds " };
-    let verdict = if i.diff == 0.0 && i.se == 0.0 {
-        "no difference at all (both drove exactly as often without intervention)".to_string()
-    } else {
-        crate::findings::verdict(i).to_string()
+    let mut warnings = Vec::new();
+    warnings.extend(crate::findings::few_blocks_note(
+        "drive stage's route set",
+        i.blocks,
+    ));
+    if c.no_interventions() {
+        let head = format!(
+            "Driving ({:.2} km per model, the route as the test unit): no interventions on either: neither {} nor {} needed one on any route ({over}; autonomy 100 % each), no verdict.",
+            c.km, c.strategy, c.baseline
+        );
+        return with_warnings(head, &warnings);
+    }
+    let mean_per_route = (c.interventions.0 + c.interventions.1) as f64
+        / (2.0 * i.seeds.max(1) as f64 * i.blocks.max(1) as f64);
+    warnings.extend(crate::drivestats::count_warning(
+        i.blocks,
+        i.seeds,
+        mean_per_route,
+    ));
+    let autonomy = match &c.autonomy {
+        Some(a) if a.diff == 0.0 && a.se == 0.0 => {
+            "; autonomy difference 0 on every route: no verdict".to_string()
+        }
+        Some(a) => format!(
+            "; autonomy difference {:+.1} points, 95 % interval [{:+.1}, {:+.1}], unadjusted: {}",
+            a.diff,
+            a.ci95[0],
+            a.ci95[1],
+            crate::findings::verdict(a)
+        ),
+        None => String::new(),
     };
-    let warning = crate::findings::few_blocks_note("drive stage's route set", i.blocks)
-        .map_or(String::new(), |n| format!(" Warning: {n}"));
-    format!(
-        "Driving ({:.2} km per model, the route as the test unit): {} needed {:.1} interventions/km against {}'s {:.1} ({means}autonomy {:.1} % vs {:.1} %; seed-paired difference {:+.1} /km, 95 % interval [{:+.1}, {:+.1}] {over}, unadjusted: {verdict}; smallest difference detectable with 80 % power: {:.1} /km).{warning}",
+    let head = format!(
+        "Driving ({:.2} km per model, the route as the test unit): {} needed {:.1} interventions/km against {}'s {:.1} ({means}autonomy {:.1} % vs {:.1} %; seed-paired difference {:+.1} /km, 95 % interval [{:+.1}, {:+.1}] {over}, route-cluster sums, unadjusted: {}; smallest difference detectable with 80 % power: {:.1} /km{autonomy}).",
         c.km,
         c.strategy,
         c.per_km,
@@ -162,8 +179,17 @@ pub fn drive_sentence(c: &DriveComparison) -> String {
         i.diff,
         i.ci95[0],
         i.ci95[1],
+        crate::findings::verdict(i),
         i.mdd80,
-    )
+    );
+    with_warnings(head, &warnings)
+}
+
+/// `head` followed by ` Warning: …` for each warning.
+fn with_warnings(head: String, warnings: &[String]) -> String {
+    warnings
+        .iter()
+        .fold(head, |s, w| format!("{s} Warning: {w}"))
 }
 
 /// Mid-ranks (1-based; tied values share the mean of their ranks).
@@ -391,8 +417,9 @@ pub fn association_sentence(a: &Association) -> String {
 
 /// "Does the better offline strategy also drive better?" for `arch`: of the paper's two
 /// fine-tuned strategies, the one of lower mean test MSE against the other in closed loop,
-/// with the associations (over every strategy the study ran). `None` when the architecture
-/// has not both fine-tuned rows, or they did not drive.
+/// with the within-replicate comparison of the fine-tuned strategies' orderings
+/// ([`crate::concordance`]). `None` when the architecture has not both fine-tuned rows, or
+/// they did not drive.
 pub fn offline_vs_driving(results: &Results, arch: Arch) -> Option<String> {
     let tuned: Vec<&Row> = results
         .rows
@@ -420,11 +447,9 @@ pub fn offline_vs_driving(results: &Results, arch: Arch) -> Option<String> {
         mse(other)?,
         drive_sentence(&c)
     );
-    for subset in [Subset::All, Subset::FineTuned] {
-        if let Some(a) = associate(results, arch, subset) {
-            s += " ";
-            s += &association_sentence(&a);
-        }
+    if let Some(c) = crate::concordance::concordance(results, arch) {
+        s += " ";
+        s += &crate::concordance::concordance_sentence(&c);
     }
     Some(s)
 }
@@ -478,7 +503,7 @@ pub fn lateral_offset_figure(
                 t.label,
                 if n == 1 { "" } else { "s" }
             );
-            (label, Swatch::Line(palette::series(k), 3, false))
+            (label, Swatch::Line(palette::of_label(t.label, k), 3, false))
         })
         .collect();
     items.push((
@@ -506,7 +531,13 @@ pub fn lateral_offset_figure(
                 canvas::dashed_hline(&mut chart, y, (x0, x1), palette::GREY, path)?;
             }
             for (k, t) in traces.iter().enumerate() {
-                draw_trace(&mut chart, t, threshold_m, palette::series(k), path)?;
+                draw_trace(
+                    &mut chart,
+                    t,
+                    threshold_m,
+                    palette::of_label(t.label, k),
+                    path,
+                )?;
             }
             Ok(())
         },
@@ -514,7 +545,7 @@ pub fn lateral_offset_figure(
 }
 
 /// Checks [`lateral_offset_figure`]'s traces and threshold.
-fn check_traces(traces: &[OffsetTrace<'_>], threshold_m: f64, out: &Path) -> Result<()> {
+pub(crate) fn check_traces(traces: &[OffsetTrace<'_>], threshold_m: f64, out: &Path) -> Result<()> {
     non_empty(out, "traces", traces.len())?;
     if !(threshold_m > 0.0 && threshold_m.is_finite()) {
         return Err(invalid(
@@ -541,7 +572,7 @@ fn check_traces(traces: &[OffsetTrace<'_>], threshold_m: f64, out: &Path) -> Res
 
 /// One trace in `colour`, a cross at `± threshold_m` for each intervention, on the side the
 /// car left the lane.
-fn draw_trace(
+pub(crate) fn draw_trace(
     chart: &mut canvas::Chart<'_, '_>,
     t: &OffsetTrace<'_>,
     threshold_m: f64,
@@ -607,7 +638,7 @@ pub fn mse_autonomy_figure(groups: &[ModelPoints<'_>], title: &str, out: &Path) 
         .map(|(k, g)| {
             (
                 format!("{} (n = {})", g.label, g.points.len()),
-                Swatch::Dot(palette::series(k)),
+                Swatch::Dot(palette::of_label(g.label, k)),
             )
         })
         .collect();
@@ -626,7 +657,7 @@ pub fn mse_autonomy_figure(groups: &[ModelPoints<'_>], title: &str, out: &Path) 
                 path,
             )?;
             for (k, g) in groups.iter().enumerate() {
-                let dot = palette::series(k).mix(0.8).filled();
+                let dot = palette::of_label(g.label, k).mix(0.8).filled();
                 chart
                     .draw_series(g.points.iter().map(|&p| Circle::new(p, 7, dot)))
                     .ctx(path)?;

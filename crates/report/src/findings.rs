@@ -129,6 +129,9 @@ pub const QUESTIONS: [Question; 11] = [
 /// The question asked of the closed-loop drives (Codevilla et al., ECCV 2018).
 pub const OFFLINE_VS_DRIVING: &str = "Does the better offline strategy also drive better?";
 
+/// The question of every strategy's own driving (beyond the paper).
+pub const CLOSED_LOOP: &str = "(Beyond the paper) How often does each strategy need an intervention, and does it recover from a start off the lane centre?";
+
 /// The test-MSE comparison of two strategies of one architecture.
 #[derive(Debug, Clone, PartialEq)]
 pub struct MseComparison {
@@ -657,9 +660,18 @@ fn question_text(
         text += &note;
     }
     if let Some(d) = crate::driving::compare_drives(a, b) {
-        intervals += 1;
+        intervals += 1 + usize::from(d.autonomy.is_some());
         text += " ";
         text += &crate::driving::drive_sentence(&d);
+    }
+    match crate::drivestats::compare_recovery(dir, a, b) {
+        Ok(Some(r)) => {
+            intervals += 1;
+            text += " ";
+            text += &crate::drivestats::recovery_comparison_clause(a.strategy, b.strategy, &r);
+        }
+        Ok(None) => {}
+        Err(e) => text += &format!(" Recovery not compared: {}.", crate::error::full_chain(&e)),
     }
     (text, intervals)
 }
@@ -710,6 +722,10 @@ pub fn answer(
         if let Some(text) = crate::driving::offline_vs_driving(results, arch) {
             intervals += 1;
             answers.push((OFFLINE_VS_DRIVING.to_string(), text));
+        }
+        if let Some((text, n)) = crate::drivestats::closed_loop_finding(dir, results, arch) {
+            intervals += n;
+            answers.push((CLOSED_LOOP.to_string(), text));
         }
         if let Some((question, text, n)) = budget_finding(results, arch, preds, &blocks)? {
             intervals += n;

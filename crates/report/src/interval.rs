@@ -719,6 +719,7 @@ pub fn coverage_caveat() -> String {
     )
 }
 
+pub mod counts;
 pub mod simulation;
 
 #[cfg(test)]

@@ -45,6 +45,9 @@ pub mod budget;
 mod canvas;
 pub mod colormap;
 mod compare;
+pub mod concordance;
+pub mod drivefigs;
+pub mod drivestats;
 pub mod driving;
 mod error;
 pub mod findings;
@@ -79,7 +82,7 @@ pub use saliency::{
 };
 pub use scatter::scatter_fit;
 pub use series::{TrainingSeries, time_series, training_curves};
-pub use study::{NoSimulator, SimError, Simulator, write_report, write_report_with};
+pub use study::{NoSimulator, RouteMap, SimError, Simulator, write_report, write_report_with};
 
 /// Width and height in pixels of every figure except [`saliency_grid`] (see
 /// [`saliency_grid_size`]) and [`region_share_bars`] with more than 4 models (see

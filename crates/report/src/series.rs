@@ -55,8 +55,8 @@ fn draw_time_panel(
             )])
             .ctx(path)?;
     }
-    for (k, (_, values)) in preds.iter().enumerate() {
-        let style = palette::series(k).stroke_width(2);
+    for (k, (label, values)) in preds.iter().enumerate() {
+        let style = palette::of_label(label, k).stroke_width(2);
         chart
             .draw_series(LineSeries::new(
                 idx.iter().map(|&i| (t_s[i], values[i])),
@@ -112,7 +112,7 @@ pub fn time_series(
     for (k, (label, _)) in preds.iter().enumerate() {
         items.push((
             label.to_string(),
-            Swatch::Line(palette::series(k), 3, false),
+            Swatch::Line(palette::of_label(label, k), 3, false),
         ));
     }
     canvas::figure_with_data(

@@ -560,7 +560,7 @@ pub fn shift_figure(panels: &[ShiftPanel], title: &str, out: &Path) -> Result<Pa
     let items: Vec<(String, Swatch)> = labels
         .iter()
         .enumerate()
-        .map(|(k, l)| (l.clone(), Swatch::Box(palette::series(k))))
+        .map(|(k, l)| (l.clone(), Swatch::Box(palette::of_label(l, k))))
         .collect();
     canvas::figure_with_data(
         &data,
@@ -614,7 +614,7 @@ fn draw_shift_panel(
     for (name, mean, lo, h) in &p.bars {
         let k = labels.iter().position(|l| l == name).unwrap_or(0);
         let x = k as f64;
-        let c = palette::series(k);
+        let c = palette::of_label(name, k);
         chart
             .draw_series([Rectangle::new(
                 [(x - 0.35, 0.0), (x + 0.35, *mean)],

@@ -453,8 +453,8 @@ fn a_run_without_validation_frames_keeps_its_training_curve() {
 
 /// Closed-loop drives added to a fixture: every model drives `routes` routes of 0.5 km; the
 /// source strategies need about 10 interventions per km, the fine-tuned ones about 1 (the two
-/// alike, varying by seed and route); the first seed of each strategy gets a `drive.csv` of the
-/// first route.
+/// alike, varying by seed and route); every drive gets a `drive.csv` (the source models
+/// intervening at frames 69 and 139).
 fn with_drives(dir: &Path, results: &mut Results, routes: &[u64]) {
     results.config.drive.routes = routes.to_vec();
     for row in &mut results.rows {
@@ -484,16 +484,17 @@ fn with_drives(dir: &Path, results: &mut Results, routes: &[u64]) {
             let secs = 20.0 * routes.len() as f64;
             seed.autonomy_pct = Some((100.0 * (1.0 - n as f64 * 6.0 / secs)).max(0.0));
             seed.interventions_per_km = Some(n as f64 / (0.5 * routes.len() as f64));
-            if pos == 0 {
+            for (r, &route) in routes.iter().enumerate() {
                 let out = dir
                     .join(&seed.run)
                     .join("drive")
-                    .join(format!("route-{}", routes[0]));
+                    .join(format!("route-{route}"));
                 std::fs::create_dir_all(&out).unwrap();
                 let mut csv = format!("{DRIVE_CSV_HEADER}\n");
                 for f in 0..200 {
                     let d = f as f64 * 2.5;
-                    let off = 0.8 * (d / 40.0 + k as f64).sin();
+                    let phase = k as f64 + 0.7 * (r + pos) as f64;
+                    let off = 0.8 * (d / 40.0 + phase).sin();
                     // Interventions since the previous frame.
                     let count = u32::from(f % 70 == 69 && !row.strategy.finetunes());
                     csv += &format!(
@@ -529,24 +530,45 @@ fn drives_give_route_level_findings_and_the_closed_loop_figures() {
         .expect(&findings);
     assert!(
         q1.contains("the route as the test unit): finetuned needed")
-            && q1.contains("over 3 seeds and 6 routes, unadjusted: significant"),
+            && q1
+                .contains("over 3 seeds and 6 routes, route-cluster sums, unadjusted: significant")
+            && q1.contains("; autonomy difference +"),
+        "{q1}"
+    );
+    // 6 routes: the few-blocks warning on the driving sentence.
+    assert!(
+        q1.contains("Warning: the drive stage's route set has only 6 blocks"),
         "{q1}"
     );
     // The better offline strategy of the two fine-tuned ones: not measurably better in
-    // closed loop (both about 1 /km), with ρ and τ_b and their bootstrap intervals.
+    // closed loop (both about 1 /km); the orderings compared within replicates among the
+    // fine-tuned strategies only, with the exact stratified permutation test and its unit.
     let q = findings
         .lines()
         .find(|l| l.starts_with("- Does the better offline strategy also drive better?"))
         .expect(&findings);
     assert!(q.contains("not measurably"), "{q}");
     assert!(
-        q.contains("over all strategies (12 models of 4 strategies): Spearman's ρ"),
+        q.contains("within replicates (the fine-tuned strategies only: finetuned, finetuned-flipped; the unit is the replicate")
+            && q.contains("strategy pairs in 3 replicates")
+            && q.contains("strata = replicates, exact over 8 permutations")
+            && q.contains("the smallest p this design can reach is 0.25, so it cannot be significant at 5 %"),
         "{q}"
     );
+    assert!(!q.contains("over all strategies"), "{q}");
+    // Every strategy's own driving with its interval over replicates and routes.
+    let own = findings
+        .lines()
+        .find(|l| {
+            l.starts_with("- (Beyond the paper) How often does each strategy need an intervention")
+        })
+        .expect(&findings);
     assert!(
-        q.contains("over the fine-tuned strategies only (6 models of 2 strategies)")
-            && q.contains("with 2 strategies as clusters the interval is a rough guide"),
-        "{q}"
+        own.contains("over 3 replicates and 6 routes (route-cluster sums; 3.00 km per model)")
+            && own.contains("): source ")
+            && own.contains("; finetuned-flipped ")
+            && own.contains("/km ["),
+        "{own}"
     );
     // Source models: high MSE and low autonomy, so over all strategies ρ is clearly negative.
     let all = steerlab_report::driving::associate(
@@ -564,6 +586,9 @@ fn drives_give_route_level_findings_and_the_closed_loop_figures() {
     for f in [
         "drive_offset_pilotnet.png",
         "drive_mse_autonomy_pilotnet.png",
+        "drive_routes_pilotnet-source.png",
+        "drive_routes_pilotnet-finetuned-flipped.png",
+        "drive_intervals_pilotnet.png",
     ] {
         assert!(html.contains(f), "{f} in the page");
         let img = image::open(d.path().join("report").join(f))
@@ -631,4 +656,109 @@ fn a_study_compared_with_its_copy_differs_by_nothing() {
         "{md}"
     );
     assert_eq!(md.lines().count(), 2 + 4, "{md}");
+}
+
+/// Where neither strategy needed an intervention the driving sentence says so and gives no
+/// verdict (never a zero-width "significant").
+#[test]
+fn no_interventions_on_either_side_give_no_verdict() {
+    let d = tempfile::tempdir().unwrap();
+    let mut r = fixture(d.path(), &[Arch::PilotNet]);
+    with_drives(d.path(), &mut r, &[1001, 1002, 1003, 1004]);
+    for row in r.rows.iter_mut().filter(|r| r.strategy.finetunes()) {
+        for s in &mut row.seeds {
+            for route in &mut s.drive_routes {
+                route.interventions = 0;
+                route.autonomy_pct = 100.0;
+            }
+            s.autonomy_pct = Some(100.0);
+            s.interventions_per_km = Some(0.0);
+        }
+    }
+    std::fs::write(d.path().join(files::RESULTS_JSON), r.to_json()).unwrap();
+    steerlab_report::write_report(d.path()).unwrap();
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    let q = findings
+        .lines()
+        .find(|l| l.contains("Does fine-tuning from the mirrored pretraining beat"))
+        .expect(&findings);
+    assert!(
+        q.contains("no interventions on either: neither finetuned-flipped nor finetuned needed one on any route"),
+        "{q}"
+    );
+    let drive = &q[q.find("Driving (").unwrap()..];
+    assert!(!drive.contains("significant"), "{drive}");
+}
+
+/// Recovery trials in every drive.json: each strategy's recovered share with its Wilson
+/// interval beside the reference driver's, and the seed-paired comparison of two strategies.
+#[test]
+fn recovery_trials_give_wilson_intervals_and_a_paired_comparison() {
+    let d = tempfile::tempdir().unwrap();
+    let mut r = fixture(d.path(), &[Arch::PilotNet]);
+    let routes = [1001, 1002, 1003, 1004];
+    with_drives(d.path(), &mut r, &routes);
+    for row in &r.rows {
+        for s in &row.seeds {
+            for &route in &routes {
+                // Fine-tuned models recover 3 or 4 of 5 starts, source models 0 or 1.
+                let base = if row.strategy.finetunes() { 3 } else { 0 };
+                let strategy = Strategy::PAPER
+                    .iter()
+                    .position(|&x| x == row.strategy)
+                    .unwrap();
+                let k = base + u64::from(noise(s.seed, route, 7 + strategy as u64) > 0.0);
+                let out = d
+                    .path()
+                    .join(&s.run)
+                    .join("drive")
+                    .join(format!("route-{route}"));
+                std::fs::create_dir_all(&out).unwrap();
+                std::fs::write(
+                    out.join(run_files::DRIVE_JSON),
+                    format!(r#"{{"recovery": {{"trials": 5, "recovered": {k}}}, "reference_recovery": {{"trials": 5, "recovered": 5}}}}"#),
+                )
+                .unwrap();
+            }
+        }
+    }
+    steerlab_report::write_report(d.path()).unwrap();
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    let own = findings
+        .lines()
+        .find(|l| {
+            l.starts_with("- (Beyond the paper) How often does each strategy need an intervention")
+        })
+        .expect(&findings);
+    assert!(
+        own.contains("Recovery from starts off the lane centre")
+            && own.contains("source recovered ")
+            && own.contains("of 60 starts (")
+            && own.contains("Wilson 95 % [")
+            && own
+                .contains("the reference driver recovered 20 of 20 (100 %, Wilson 95 % [84, 100])"),
+        "{own}"
+    );
+    let q1 = findings
+        .lines()
+        .find(|l| l.contains("PilotNet: finetuned lowered the test MSE"))
+        .expect(&findings);
+    assert!(
+        q1.contains("Recovery from starts off the lane centre: finetuned ")
+            && q1.contains("seed-paired difference +")
+            && q1.contains("over 3 seeds and 4 routes, unadjusted: significant"),
+        "{q1}"
+    );
+    // A damaged drive.json is named, not skipped.
+    let bad = d
+        .path()
+        .join(layout::run_dir(Arch::PilotNet, Strategy::Source, 1))
+        .join("drive/route-1002/drive.json");
+    std::fs::write(&bad, "{not json").unwrap();
+    steerlab_report::write_report(d.path()).unwrap();
+    let findings = std::fs::read_to_string(d.path().join(files::FINDINGS_MD)).unwrap();
+    assert!(
+        findings.contains("pilotnet-source/seed-1/drive/route-1002/drive.json"),
+        "{findings}"
+    );
 }

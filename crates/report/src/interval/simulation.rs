@@ -310,7 +310,7 @@ fn share_block(g: &mut Normal, c: &Cell) -> Vec<(f64, f64)> {
 
 /// A Poisson draw of mean `lambda` (Knuth's product of uniforms below 30, else the rounded
 /// normal approximation).
-fn poisson(g: &mut Normal, lambda: f64) -> f64 {
+pub(crate) fn poisson(g: &mut Normal, lambda: f64) -> f64 {
     if lambda > 30.0 {
         return (lambda + lambda.sqrt() * g.draw()).round().max(0.0);
     }

@@ -222,18 +222,21 @@ pub(super) fn shift_figures(results: &Results, out: &Path, c: &mut Collect) {
 }
 
 /// The closed-loop figures per architecture, where the models drove: the lateral offset over
-/// distance of each strategy's first seed on the first route, and autonomy against test MSE of
-/// every model, with the rank association in the caption.
+/// distance of each strategy's first seed on the first route, autonomy against test MSE of
+/// every model, per strategy every route's offsets (small multiples), a bird's-eye map of the
+/// first route (where the simulator gives its lane centre), and every strategy's test MSE
+/// beside its interventions per km with their intervals.
 pub(super) fn driving_figures(
     dir: &Path,
     results: &Results,
-    threshold_m: f64,
+    sim: &dyn Simulator,
     out: &Path,
     c: &mut Collect,
 ) {
     let Some(&route) = results.config.drive.routes.first() else {
         return;
     };
+    let threshold_m = sim.intervention_threshold_m();
     for &arch in &results.config.archs {
         let rows: Vec<&Row> = results.rows.iter().filter(|r| r.arch == arch).collect();
         if !rows
@@ -244,6 +247,9 @@ pub(super) fn driving_figures(
         }
         offset_figure(dir, arch, &rows, (route, threshold_m), out, c);
         mse_autonomy_figure(results, arch, &rows, out, c);
+        super::drive_figures::route_figures(dir, arch, &rows, threshold_m, out, c);
+        super::drive_figures::map_figure(dir, results, arch, &rows, (sim, route), out, c);
+        super::drive_figures::intervals_figure(arch, &rows, out, c);
     }
 }
 
@@ -330,7 +336,7 @@ fn mse_autonomy_figure(results: &Results, arch: Arch, rows: &[&Row], out: &Path,
     let r = driving::mse_autonomy_figure(&points, &title, &out.join(&file)).map(|_| Figure {
         file: file.clone(),
         caption: format!(
-            "Closed loop — {}: autonomy against test MSE, one dot per model (seed). Spearman's ρ {} over all strategies, {} over the fine-tuned ones (95 % cluster-bootstrap intervals over strategies; see the findings).",
+            "Closed loop — {}: autonomy against test MSE, one dot per model (seed), each strategy in its own colour. As a description, Spearman's ρ {} over all strategies (the source models' far larger MSE makes it large) and {} over the fine-tuned ones (95 % cluster-bootstrap intervals over strategies, a rough guide with few strategies); the findings compare the fine-tuned strategies within replicates with a stratified permutation test.",
             arch.display_name(),
             rho(Subset::All),
             rho(Subset::FineTuned)

@@ -4,6 +4,7 @@
 //! relatively, so the folder can be zipped and opened anywhere.
 
 mod curves;
+mod drive_figures;
 mod figures;
 mod inputs;
 mod page;
@@ -19,7 +20,7 @@ use steerlab_study::layout::{self, files};
 use steerlab_study::{Results, Strategy};
 
 pub use inputs::{Predictions, open_data, read_columns, read_metrics, read_predictions};
-pub use simulator::{NoSimulator, SimError, Simulator};
+pub use simulator::{NoSimulator, RouteMap, SimError, Simulator};
 
 use crate::error::{ReportError, Result, full_chain};
 use crate::findings::Findings;
@@ -187,7 +188,7 @@ fn study_outputs(
     figures::mse_figure(results, out, c);
     figures::fit_figures(results, &preds.found, out, c);
     figures::histogram_figure(dir, results, sim, out, c);
-    figures::driving_figures(dir, results, sim.intervention_threshold_m(), out, c);
+    figures::driving_figures(dir, results, sim, out, c);
     figures::budget_figures(results, out, c);
     figures::shift_figures(results, out, c);
     let findings = match crate::findings::answer(dir, results, &preds.found) {
