@@ -51,6 +51,7 @@ pub mod drive_metrics;
 mod driver;
 mod error;
 mod font;
+mod lane_map;
 pub mod recovery;
 mod render;
 mod rng;
@@ -67,6 +68,7 @@ pub use crate::conditions::{Conditions, InvalidCondition, PRESETS};
 pub use crate::config::SimConfig;
 pub use crate::domain::{Domain, Look};
 pub use crate::error::SimError;
+pub use crate::lane_map::{LaneCentre, lane_centre_line};
 pub use crate::recovery::RecoveryViews;
 pub use crate::sim::{SimFrameInfo, SynthSummary, drive_labels, render_frame_rgb, steering_deg};
 pub use crate::synth::{
