@@ -217,7 +217,7 @@ pub fn concordance_sentence(c: &Concordance) -> String {
     let warning = crate::findings::few_blocks_note("drive stage's route set", c.routes)
         .map_or(String::new(), |n| format!(" Warning: {n}"));
     format!(
-        "Offline MSE against closed loop within replicates (the fine-tuned strategies only: {}; the unit is the replicate, within which the strategies' models are compared): of {} strategy pairs in {} replicates, {} are ordered alike by test MSE and interventions per km and {} oppositely{ties} (stratified Kendall τ = {:+.2}, + = lower MSE goes with fewer interventions; stratified permutation test, strata = replicates, exact over {} permutations: p = {:.3}; {verdict}).{warning}",
+        "Offline MSE against closed loop within replicates (the fine-tuned strategies only: {}; the unit is the replicate, within which the strategies' models are compared): of {} strategy pairs in {} replicates, test MSE and interventions per km order {} alike and {} oppositely{ties} (stratified Kendall τ = {:+.2}, + = lower MSE goes with fewer interventions; stratified permutation test, strata = replicates, exact over {} permutations: p = {:.3}; {verdict}).{warning}",
         names.join(", "),
         c.pairs,
         c.replicates,

@@ -448,8 +448,14 @@ pub fn offline_vs_driving(results: &Results, arch: Arch) -> Option<String> {
         drive_sentence(&c)
     );
     if let Some(c) = crate::concordance::concordance(results, arch) {
+        let text = crate::concordance::concordance_sentence(&c);
+        // The few-blocks warning once, where the driving sentence already gave it.
+        let text = match text.split_once(" Warning: ") {
+            Some((head, w)) if s.contains(w) => head.to_string(),
+            _ => text,
+        };
         s += " ";
-        s += &crate::concordance::concordance_sentence(&c);
+        s += &text;
     }
     Some(s)
 }

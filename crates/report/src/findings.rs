@@ -15,9 +15,11 @@
 //!   understates it (images from one route look alike); the sentence says so.
 //!
 //! - **Driving** (where the models drove the drive stage's routes): per seed, the
-//!   interventions per route, the **route** as the test block ([`crate::driving`]); and per
-//!   architecture, whether the fine-tuned strategy of lower MSE also drives better, with the
-//!   rank association of MSE and autonomy.
+//!   interventions and the autonomy per route, the **route** as the test block
+//!   ([`crate::driving`], [`crate::drivestats`]), and, where the drives ran recovery trials,
+//!   the recovered shares; per architecture, whether the fine-tuned strategy of lower MSE also
+//!   drives better, with the within-replicate comparison of the fine-tuned strategies'
+//!   orderings ([`crate::concordance`]), and every strategy's own driving and recovery.
 //!
 //! The study's pre-registered primary questions (`[findings] primary`, default the paper's:
 //! finetuned-flipped vs finetuned in test MSE, per architecture) form the primary family: their

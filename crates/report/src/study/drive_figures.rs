@@ -77,7 +77,7 @@ pub(super) fn route_figures(
         let seeds = panels.iter().map(|p| p.traces.len()).max().unwrap_or(0);
         let file = format!("drive_routes_{}.png", layout::run_name(arch, r.strategy));
         let title = format!(
-            "{} · {} · lateral offset on each of {} routes",
+            "{} · {} · lateral offset (m, + = left) over distance (m), {} routes",
             arch.display_name(),
             r.strategy,
             panels.len()
