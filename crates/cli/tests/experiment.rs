@@ -1216,8 +1216,8 @@ fn report_links_resolve_to_non_blank_figures() {
     let lines: Vec<&str> = findings.lines().filter(|l| l.starts_with("- ")).collect();
     // PilotNet: the paper's 3 questions, 6 of its baselines (coral and dann against mirroring
     // and against source, l2-sp and joint against finetuned) and the budget question;
-    // ResNet-18: 3 and 2 of AdaBN; one offline-vs-driving finding each.
-    assert_eq!(lines.len(), 3 + 6 + 1 + 3 + 2 + 2, "{findings}");
+    // ResNet-18: 3 and 2 of AdaBN; one offline-vs-driving and one closed-loop finding each.
+    assert_eq!(lines.len(), 3 + 6 + 1 + 3 + 2 + 2 + 2, "{findings}");
     assert!(findings.contains("unadjusted, 95 % each") && findings.contains("fewer than 20"));
     let (budget, lines): (Vec<&str>, Vec<&str>) = lines
         .into_iter()
@@ -1231,6 +1231,16 @@ fn report_links_resolve_to_non_blank_figures() {
         .into_iter()
         .partition(|l| l.starts_with("- Does the better offline strategy also drive better?"));
     assert_eq!(offline_vs_driving.len(), 2, "{findings}");
+    let (closed_loop, questions): (Vec<&str>, Vec<&str>) = questions.into_iter().partition(|l| {
+        l.starts_with("- (Beyond the paper) How often does each strategy need an intervention")
+    });
+    assert_eq!(closed_loop.len(), 2, "{findings}");
+    assert!(
+        closed_loop
+            .iter()
+            .all(|l| l.contains("over 2 replicates and 2 routes (route-cluster sums")),
+        "{findings}"
+    );
     assert!(
         questions.iter().all(|l| l.contains("95 % interval [")
             && l.contains("over 2 seeds and 5 test blocks")
@@ -1239,14 +1249,17 @@ fn report_links_resolve_to_non_blank_figures() {
         "{findings}"
     );
     assert!(
-        offline_vs_driving
-            .iter()
-            .all(|l| l.contains("Spearman's ρ") && l.contains("Kendall's τ_b")),
+        offline_vs_driving.iter().all(|l| l
+            .contains("within replicates (the fine-tuned strategies only")
+            && l.contains("stratified permutation test, strata = replicates")),
         "{findings}"
     );
     for f in [
         "drive_offset_pilotnet.png",
         "drive_mse_autonomy_resnet18.png",
+        "drive_routes_pilotnet-finetuned-flipped.png",
+        "drive_map_pilotnet.png",
+        "drive_intervals_resnet18.png",
     ] {
         assert!(html.contains(f), "{f}");
     }

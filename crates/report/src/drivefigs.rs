@@ -261,7 +261,11 @@ pub fn route_map_figure(
     let half = 0.5 * map.lane_width_m;
     let (x0, x1) = min_max(band(half).into_iter().chain(band(-half)).map(|p| p.0));
     let (y0, y1) = min_max(band(half).into_iter().chain(band(-half)).map(|p| p.1));
-    let title = format!("{title} (lateral offsets and lane ×{ex})");
+    let title = if ex > 1.0 {
+        format!("{title} (lateral offsets and lane ×{ex})")
+    } else {
+        format!("{title} (true scale)")
+    };
     let mut items: Vec<(String, Swatch)> = traces
         .iter()
         .enumerate()

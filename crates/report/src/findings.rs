@@ -661,7 +661,11 @@ fn question_text(
         text += " ";
         text += &note;
     }
-    if let Some(d) = crate::driving::compare_drives(a, b) {
+    if let Some(mut d) = crate::driving::compare_drives(a, b) {
+        // The same model drives the same: no driving verdict either.
+        let same = mse.interval.same_model;
+        d.interval = d.interval.flag_same_model(same);
+        d.autonomy = d.autonomy.map(|i| i.flag_same_model(same));
         intervals += 1 + usize::from(d.autonomy.is_some());
         text += " ";
         text += &crate::driving::drive_sentence(&d);

@@ -147,13 +147,20 @@ pub(super) fn map_figure(
         })
         .collect();
     let ex = drivefigs::exaggeration(&map);
+    let scale = if ex > 1.0 {
+        format!(
+            "are drawn {ex}× wider than they are, so that they can be told apart on a route this long"
+        )
+    } else {
+        "are drawn at true scale".to_string()
+    };
     let threshold_m = sim.intervention_threshold_m();
     let title = format!("{} · route {route} from above", arch.display_name());
     let drawn = drivefigs::route_map_figure(&map, &traces, threshold_m, &title, &out.join(&file))
         .map(|_| Figure {
             file: file.clone(),
             caption: format!(
-                "Closed loop — {}: held-out route {route} from above (x, y in m), with each strategy's path (its first replicate); the car's lateral offsets, the lane (solid grey edges) and the ±{threshold_m} m intervention threshold (dashed) are drawn {ex}× wider than they are, so that they can be told apart on a route this long; crosses mark interventions, the dot the start.",
+                "Closed loop — {}: held-out route {route} from above (x, y in m), with each strategy's path (its first replicate); the car's lateral offsets, the lane (solid grey edges) and the ±{threshold_m} m intervention threshold (dashed) {scale}; crosses mark interventions, the dot the start.",
                 arch.display_name()
             ),
         });
