@@ -591,9 +591,11 @@ pub(crate) fn draw_trace(
             colour.stroke_width(2),
         ))
         .ctx(path)?;
+    // The side it left on: the offset of the last frame before the intervention (the frame at
+    // the intervention's distance is already reset to the lane centre).
     let at = |d: f64| {
         let i = t.distance_m.partition_point(|&x| x < d);
-        t.offset_m[i.min(t.offset_m.len() - 1)]
+        t.offset_m[i.saturating_sub(1).min(t.offset_m.len() - 1)]
     };
     chart
         .draw_series(t.interventions_m.iter().map(|&d| {
