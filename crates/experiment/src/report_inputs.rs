@@ -54,3 +54,28 @@ impl Simulator for ReportSimulator {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_route_map_is_the_drive_stages_lane_centre() {
+        let cfg = ExperimentConfig::default();
+        let route = cfg.drive.routes[0];
+        let map = ReportSimulator.route_map(&cfg, route).unwrap().unwrap();
+        // One point a metre over the drive's length, from its start.
+        let n = (cfg.drive.km_per_route * 1000.0).ceil() as usize + 1;
+        assert_eq!((map.step_m, map.centre.len(), map.left.len()), (1.0, n, n));
+        assert!(
+            (3.5..3.75).contains(&map.lane_width_m),
+            "{}",
+            map.lane_width_m
+        );
+        // The same route gives the same map; another route another one.
+        let again = ReportSimulator.route_map(&cfg, route).unwrap().unwrap();
+        assert_eq!(map, again);
+        let other = ReportSimulator.route_map(&cfg, route + 1).unwrap().unwrap();
+        assert_ne!(map.centre, other.centre);
+    }
+}
