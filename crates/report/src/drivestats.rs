@@ -273,13 +273,17 @@ pub fn strategy_recovery(dir: &Path, row: &Row) -> Result<Option<StrategyRecover
 }
 
 /// The clause of one strategy's recovery, e.g. `finetuned recovered 12 of 60 starts (20 %,
-/// Wilson 95 % [12, 32]; per seed 4/20, 5/20, 3/20)`.
+/// Wilson 95 % [12, 32]; per model (seed), Wilson 95 % in %: 4/20 [8, 42], 5/20 [11, 47],
+/// 3/20 [5, 36])`: the pooled share and every model's, each with its Wilson interval.
 pub fn recovery_clause(r: &StrategyRecovery) -> String {
     let (k, n) = r.pooled();
     let per: Vec<String> = r
         .per_seed
         .iter()
-        .map(|s| format!("{}/{}", s.1, s.2))
+        .map(|s| match wilson(s.1, s.2) {
+            Some([_, lo, hi]) => format!("{}/{} [{:.0}, {:.0}]", s.1, s.2, 100.0 * lo, 100.0 * hi),
+            None => format!("{}/{}", s.1, s.2),
+        })
         .collect();
     let share = wilson(k, n).map_or("no trials".to_string(), |[p, lo, hi]| {
         format!(
@@ -290,7 +294,7 @@ pub fn recovery_clause(r: &StrategyRecovery) -> String {
         )
     });
     format!(
-        "{} recovered {k} of {n} starts ({share}; per seed {})",
+        "{} recovered {k} of {n} starts ({share}; per model (seed), Wilson 95 % in %: {})",
         r.strategy,
         per.join(", ")
     )

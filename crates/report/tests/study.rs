@@ -735,6 +735,7 @@ fn recovery_trials_give_wilson_intervals_and_a_paired_comparison() {
             && own.contains("source recovered ")
             && own.contains("of 60 starts (")
             && own.contains("Wilson 95 % [")
+            && own.contains("per model (seed), Wilson 95 % in %: ")
             && own
                 .contains("the reference driver recovered 20 of 20 (100 %, Wilson 95 % [84, 100])"),
         "{own}"
