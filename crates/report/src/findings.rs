@@ -15,9 +15,11 @@
 //!   understates it (images from one route look alike); the sentence says so.
 //!
 //! - **Driving** (where the models drove the drive stage's routes): per seed, the
-//!   interventions per route, the **route** as the test block ([`crate::driving`]); and per
-//!   architecture, whether the fine-tuned strategy of lower MSE also drives better, with the
-//!   rank association of MSE and autonomy.
+//!   interventions and the autonomy per route, the **route** as the test block
+//!   ([`crate::driving`], [`crate::drivestats`]), and, where the drives ran recovery trials,
+//!   the recovered shares; per architecture, whether the fine-tuned strategy of lower MSE also
+//!   drives better, with the within-replicate comparison of the fine-tuned strategies'
+//!   orderings ([`crate::concordance`]), and every strategy's own driving and recovery.
 //!
 //! The study's pre-registered primary questions (`[findings] primary`, default the paper's:
 //! finetuned-flipped vs finetuned in test MSE, per architecture) form the primary family: their
@@ -128,6 +130,9 @@ pub const QUESTIONS: [Question; 11] = [
 
 /// The question asked of the closed-loop drives (Codevilla et al., ECCV 2018).
 pub const OFFLINE_VS_DRIVING: &str = "Does the better offline strategy also drive better?";
+
+/// The question of every strategy's own driving (beyond the paper).
+pub const CLOSED_LOOP: &str = "(Beyond the paper) How often does each strategy need an intervention, and does it recover from a start off the lane centre?";
 
 /// The test-MSE comparison of two strategies of one architecture.
 #[derive(Debug, Clone, PartialEq)]
@@ -656,10 +661,23 @@ fn question_text(
         text += " ";
         text += &note;
     }
-    if let Some(d) = crate::driving::compare_drives(a, b) {
-        intervals += 1;
+    if let Some(mut d) = crate::driving::compare_drives(a, b) {
+        // The same model drives the same: no driving verdict either.
+        let same = mse.interval.same_model;
+        d.interval = d.interval.flag_same_model(same);
+        d.autonomy = d.autonomy.map(|i| i.flag_same_model(same));
+        intervals += 1 + usize::from(d.autonomy.is_some());
         text += " ";
         text += &crate::driving::drive_sentence(&d);
+    }
+    match crate::drivestats::compare_recovery(dir, a, b) {
+        Ok(Some(r)) => {
+            intervals += 1;
+            text += " ";
+            text += &crate::drivestats::recovery_comparison_clause(a.strategy, b.strategy, &r);
+        }
+        Ok(None) => {}
+        Err(e) => text += &format!(" Recovery not compared: {}.", crate::error::full_chain(&e)),
     }
     (text, intervals)
 }
@@ -710,6 +728,10 @@ pub fn answer(
         if let Some(text) = crate::driving::offline_vs_driving(results, arch) {
             intervals += 1;
             answers.push((OFFLINE_VS_DRIVING.to_string(), text));
+        }
+        if let Some((text, n)) = crate::drivestats::closed_loop_finding(dir, results, arch) {
+            intervals += n;
+            answers.push((CLOSED_LOOP.to_string(), text));
         }
         if let Some((question, text, n)) = budget_finding(results, arch, preds, &blocks)? {
             intervals += n;
