@@ -59,6 +59,7 @@ pub use model::{
     normalize_batch,
 };
 pub use optim::{Adam, AdamConfig};
+pub use predict::{BatchPredictor, DRIVE_BATCH};
 
 /// Number of threads libtorch uses for intra-op parallelism.
 pub fn libtorch_threads() -> i32 {

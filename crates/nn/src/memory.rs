@@ -71,19 +71,24 @@ pub fn is_out_of_memory(message: &str) -> bool {
 /// The memory free on `device`, in words: `"1.2 GiB of 79.1 GiB free"` (CUDA: from
 /// `nvidia-smi`; CPU: `MemAvailable` of `/proc/meminfo`), or `"free memory unknown"`.
 pub fn free_memory(device: Device) -> String {
-    let free_total = match device {
-        Device::Cuda(n) => cuda_free_mib(n).map(|(f, t)| (f * 1024 * 1024, t * 1024 * 1024)),
-        _ => std::fs::read_to_string("/proc/meminfo")
-            .ok()
-            .and_then(|s| meminfo_free_bytes(&s)),
-    };
-    match free_total {
+    match free_bytes(device) {
         Some((free, total)) => format!("{} of {} free", gib(free), gib(total)),
         None => "free memory unknown".into(),
     }
 }
 
-fn gib(bytes: u64) -> String {
+/// `(free, total)` bytes of `device` (as [`free_memory`]), when known.
+pub fn free_bytes(device: Device) -> Option<(u64, u64)> {
+    match device {
+        Device::Cuda(n) => cuda_free_mib(n).map(|(f, t)| (f * 1024 * 1024, t * 1024 * 1024)),
+        _ => std::fs::read_to_string("/proc/meminfo")
+            .ok()
+            .and_then(|s| meminfo_free_bytes(&s)),
+    }
+}
+
+/// `bytes` in GiB with one decimal: `"1.2 GiB"`.
+pub fn gib(bytes: u64) -> String {
     format!("{:.1} GiB", bytes as f64 / (1u64 << 30) as f64)
 }
 

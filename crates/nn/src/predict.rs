@@ -1,6 +1,19 @@
-//! The steering angle of one prepared frame (`steerlab predict`).
+//! The steering angle of one prepared frame (`steerlab predict`), and of many at once in a
+//! fixed, padded batch (closed-loop driving: [`BatchPredictor`]).
 
-use crate::{Result, SteeringModel, normalize_batch};
+use tch::{Device, Kind, Tensor};
+
+use crate::model::{INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH, channels_last};
+use crate::{NnError, Result, SteeringModel, normalize_batch};
+
+/// Rows of every closed-loop forward pass ([`BatchPredictor`]): a car drives with the same
+/// batch shape whether it is alone or one of many, so its drive does not depend on how many
+/// others share its forward pass (a different batch size picks other kernels, whose last bits
+/// differ, and a closed loop amplifies them). Unused rows are zero frames.
+pub const DRIVE_BATCH: usize = 32;
+
+/// Bytes of one prepared planar-YUV frame, `3 × 66 × 200`.
+const FRAME_BYTES: usize = (INPUT_CHANNELS * INPUT_HEIGHT * INPUT_WIDTH) as usize;
 
 impl SteeringModel {
     /// The steering angle, degrees (positive = left), this model predicts for one prepared
@@ -18,5 +31,158 @@ impl SteeringModel {
         Ok(self
             .predict_deg(&normalize_batch(&x))?
             .double_value(&[0, 0]))
+    }
+}
+
+/// Steering predictions for up to [`DRIVE_BATCH`] prepared frames per call, always as one
+/// forward pass of exactly [`DRIVE_BATCH`] rows (the rows past the frames given are zero
+/// frames). The host buffer the frames are gathered in, the input batch (float,
+/// channels-last, on the model's device) and the output buffers are made once and reused: a
+/// call copies the frames into the host buffer, hands it to libtorch as one `u8` tensor (the
+/// one allocation a call makes: tch has no safe way to write into an existing tensor),
+/// converts it into the input batch and normalises it there (as [`normalize_batch`]:
+/// `x / 127.5 − 1`), three libtorch operations in all (each one parallel region), and runs
+/// the model; the same shape every call lets oneDNN reuse its primitives.
+pub struct BatchPredictor<'m> {
+    model: &'m SteeringModel,
+    device: Device,
+    /// The frames, `DRIVE_BATCH × 3 × 66 × 200` bytes.
+    host: Vec<u8>,
+    /// `[DRIVE_BATCH, 3, 66, 200]`, float, channels-last.
+    input: Tensor,
+    out: Vec<f32>,
+    degrees: Vec<f64>,
+}
+
+impl std::fmt::Debug for BatchPredictor<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("BatchPredictor")
+            .field("arch", &self.model.arch())
+            .field("device", &self.device)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<'m> BatchPredictor<'m> {
+    /// A predictor for `model`, its batch on `device` (the model's).
+    pub fn new(model: &'m SteeringModel, device: Device) -> Self {
+        let shape = [
+            DRIVE_BATCH as i64,
+            INPUT_CHANNELS,
+            INPUT_HEIGHT,
+            INPUT_WIDTH,
+        ];
+        let input = channels_last(&Tensor::zeros(shape, (Kind::Float, device)));
+        Self {
+            model,
+            device,
+            host: vec![0; DRIVE_BATCH * FRAME_BYTES],
+            input,
+            out: vec![0.0; DRIVE_BATCH],
+            degrees: Vec::with_capacity(DRIVE_BATCH),
+        }
+    }
+
+    /// The model's steering, degrees (positive = left), for each of `frames` (planar YUV u8,
+    /// `3 × 66 × 200`), in order. Errors: more than [`DRIVE_BATCH`] frames, a frame of
+    /// another size, or libtorch running out of memory (naming the batch and the free memory).
+    pub fn predict_deg(&mut self, frames: &[&[u8]]) -> Result<&[f64]> {
+        let n = frames.len();
+        if n > DRIVE_BATCH {
+            return Err(NnError::InvalidConfig {
+                key: "closed-loop batch".into(),
+                value: n.to_string(),
+                reason: format!("at most {DRIVE_BATCH} frames per forward pass"),
+            });
+        }
+        if let Some(bad) = frames.iter().find(|f| f.len() != FRAME_BYTES) {
+            return Err(NnError::InputShape {
+                name: format!("closed-loop frame ({} bytes)", bad.len()),
+                expected: vec![INPUT_CHANNELS, INPUT_HEIGHT, INPUT_WIDTH],
+                found: vec![bad.len() as i64],
+            });
+        }
+        for (row, f) in self.host.chunks_exact_mut(FRAME_BYTES).zip(frames) {
+            row.copy_from_slice(f);
+        }
+        self.host[n * FRAME_BYTES..].fill(0);
+        let (model, device) = (self.model, self.device);
+        let (host, input, out) = (&self.host, &mut self.input, &mut self.out);
+        crate::memory::guard(device, "closed-loop forward pass", DRIVE_BATCH, || {
+            tch::no_grad(|| {
+                let shape = [
+                    DRIVE_BATCH as i64,
+                    INPUT_CHANNELS,
+                    INPUT_HEIGHT,
+                    INPUT_WIDTH,
+                ];
+                input.copy_(&Tensor::from_slice(host).view(shape).to_device(device));
+                let _ = input.g_div_scalar_(127.5);
+                let _ = input.g_sub_scalar_(1.0);
+            });
+            let y = model.predict_deg(input)?.to_device(Device::Cpu);
+            y.f_copy_data(out, DRIVE_BATCH)
+                .map_err(|source| NnError::Torch {
+                    context: "reading the closed-loop predictions".into(),
+                    source,
+                })
+        })?;
+        self.degrees.clear();
+        self.degrees
+            .extend(self.out[..n].iter().map(|&d| f64::from(d)));
+        Ok(&self.degrees)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Arch, ModelConfig};
+
+    fn frame(seed: i64) -> Vec<u8> {
+        tch::manual_seed(seed);
+        let t = Tensor::randint(256, [FRAME_BYTES as i64], (Kind::Uint8, Device::Cpu));
+        Vec::<u8>::try_from(t).unwrap()
+    }
+
+    #[test]
+    fn a_frame_gets_the_same_bits_in_any_row_of_the_padded_batch() {
+        tch::manual_seed(3);
+        for arch in [Arch::PilotNet, Arch::ResNet18] {
+            let model = ModelConfig::new(arch).init(Device::Cpu).unwrap();
+            let mut p = BatchPredictor::new(&model, Device::Cpu);
+            let me = frame(1);
+            let alone = p.predict_deg(&[&me]).unwrap()[0];
+            // Row 17 of a full batch of other frames.
+            let others: Vec<Vec<u8>> = (0..DRIVE_BATCH as i64).map(|i| frame(100 + i)).collect();
+            let mut rows: Vec<&[u8]> = others.iter().map(|f| &f[..]).collect();
+            rows[17] = &me;
+            let full = p.predict_deg(&rows).unwrap().to_vec();
+            assert_eq!(
+                alone.to_bits(),
+                full[17].to_bits(),
+                "{arch}: {alone} vs {}",
+                full[17]
+            );
+            // The others do not move the frame either way, and the prediction is the model's
+            // (batch 1 differs in the last bits only).
+            assert_ne!(full[16], full[17], "{arch}: different frames, one output");
+            let single = model.predict_frame_deg(&me, 200, 66, Device::Cpu).unwrap();
+            assert!((single - alone).abs() < 1e-3, "{arch}: {single} vs {alone}");
+        }
+    }
+
+    #[test]
+    fn too_many_or_wrongly_sized_frames_are_refused() {
+        let model = ModelConfig::new(Arch::PilotNet).init(Device::Cpu).unwrap();
+        let mut p = BatchPredictor::new(&model, Device::Cpu);
+        let f = vec![0u8; FRAME_BYTES];
+        let many = vec![&f[..]; DRIVE_BATCH + 1];
+        let e = p.predict_deg(&many).unwrap_err().to_string();
+        assert!(e.contains("33") && e.contains("32"), "{e}");
+        let short = vec![0u8; 100];
+        let e = p.predict_deg(&[&short]).unwrap_err().to_string();
+        assert!(e.contains("100 bytes"), "{e}");
+        assert!(p.predict_deg(&[]).unwrap().is_empty());
     }
 }
