@@ -1,63 +1,73 @@
-//! Closed-loop driving speed: camera frames per second of a model driving the simulator,
-//! everything included (physics, traffic, rendering the prepared frame as `synth_to_steer`
-//! does, YUV, normalisation, the model's forward pass at batch 1), on one libtorch thread.
+//! Closed-loop driving speed: camera frames per second, summed over the cars, of a model
+//! driving the simulator in lockstep ([`steerlab_experiment::lockstep`]), everything included
+//! (physics, traffic, rendering the prepared frame as `synth_to_steer` does, YUV, copying
+//! into the padded batch, normalisation, the forward pass of 32 rows, the commands), one car
+//! alone and K = 32 cars, PilotNet and ResNet-18 side by side, at fp32 on 2 threads (libtorch
+//! and the rendering threads).
 //!
 //! Run: `cargo bench -p steerlab-experiment --bench drive` (inside `. scripts/env.sh`); the
-//! figure is frames per second (criterion's "elem/s"). Issue target on the 2-core CI machine:
-//! PilotNet ≥ 200 frames/s per thread. The weights are random (speed does not depend on them).
+//! figure is frames per second (criterion's "elem/s"). Issue 32's targets on the 2-core CI
+//! machine, K = 32: PilotNet ≥ 400 frames/s, ResNet-18 ≥ 60. The weights are random (speed
+//! does not depend on them); the interventions they cause cost a reset each.
 
 use std::time::Duration;
 
-use criterion::{Criterion, Throughput, criterion_group, criterion_main};
+use criterion::{Criterion, SamplingMode, Throughput, criterion_group, criterion_main};
 use steerlab_data::PreprocessConfig;
+use steerlab_experiment::lockstep::LockstepDrives;
 use steerlab_nn::{Arch, ModelConfig};
 use steerlab_sim::{ClosedLoop, Domain, DriveOptions, Pilot, SimConfig};
 
-/// Camera frames per measured iteration.
-const FRAMES: usize = 26;
+/// Threads of libtorch and of the rendering.
+const THREADS: usize = 2;
 
-fn bench(c: &mut Criterion) {
-    tch::set_num_threads(1);
-    tch::manual_seed(0);
-    let mut g = c.benchmark_group("closed-loop");
-    g.throughput(Throughput::Elements(FRAMES as u64));
-    g.measurement_time(Duration::from_secs(8));
-    g.sample_size(10);
+/// Camera frames (over all cars) per measured iteration.
+const FRAMES: usize = 32;
+
+fn route(seed: u64) -> (SimConfig, DriveOptions) {
     let sim = SimConfig {
         domain: Domain::LeftHand,
-        seed: 1001,
+        seed,
         fps: 26.0,
         ..SimConfig::default()
     };
-    let pre = PreprocessConfig::default();
+    // Long enough for every iteration of the benchmark.
     let opts = DriveOptions {
-        km: 50.0,
-        // No resets: the random model would be reset at every step.
-        intervention_threshold_m: f64::INFINITY,
+        km: 3.0,
         ..DriveOptions::default()
     };
+    (sim, opts)
+}
+
+fn bench(c: &mut Criterion) {
+    tch::set_num_threads(THREADS as i32);
+    tch::manual_seed(0);
+    let mut g = c.benchmark_group("closed-loop");
+    g.throughput(Throughput::Elements(FRAMES as u64));
+    g.sampling_mode(SamplingMode::Flat);
+    g.measurement_time(Duration::from_secs(8));
+    g.sample_size(10);
+    let pre = PreprocessConfig::default();
     for arch in [Arch::PilotNet, Arch::ResNet18] {
         let model = ModelConfig::new(arch).init(tch::Device::Cpu).unwrap();
-        let mut cl = ClosedLoop::new(&sim, &pre, &opts, Pilot::Model).unwrap();
-        g.bench_function(format!("{arch} frame (render + inference)"), |b| {
-            b.iter(|| {
-                for _ in 0..FRAMES {
-                    cl.next_frame()
-                        .expect("a 50 km route outlasts the benchmark");
-                    let f = cl.render().unwrap();
-                    let x = tch::Tensor::from_slice(&f.yuv).view([1, 3, 66, 200]);
-                    let deg = model
-                        .predict_deg(&steerlab_nn::normalize_batch(&x))
-                        .unwrap()
-                        .double_value(&[0, 0]);
-                    // Keep the car on the road whatever the random weights say.
-                    cl.command(deg.clamp(-1.0, 1.0));
-                }
-            })
-        });
+        for k in [1usize, 32] {
+            let routes: Vec<_> = (0..k as u64).map(|i| route(1001 + i)).collect();
+            let mut drives =
+                LockstepDrives::new(&model, &pre, &routes, tch::Device::Cpu, THREADS).unwrap();
+            g.bench_function(format!("{arch} K={k} (render + prepare + infer)"), |b| {
+                b.iter(|| {
+                    for _ in 0..FRAMES / k {
+                        let (live, _) = drives.step().unwrap();
+                        assert_eq!(live, k, "a 3 km route outlasts the benchmark");
+                    }
+                })
+            });
+        }
     }
+    // The rendering alone, one car on one thread (what crates/sim/src/render speeds up).
+    let (sim, opts) = route(1001);
     let mut cl = ClosedLoop::new(&sim, &pre, &opts, Pilot::Model).unwrap();
-    g.bench_function("render only", |b| {
+    g.bench_function("render only (1 thread)", |b| {
         b.iter(|| {
             for _ in 0..FRAMES {
                 cl.next_frame().unwrap();

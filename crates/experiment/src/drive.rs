@@ -17,11 +17,14 @@ pub use crate::jobs::drive::{DriveSummary, ablation_spec, study_drive_dir, study
 use serde::{Deserialize, Serialize};
 use steerlab_data::PreprocessConfig;
 use steerlab_data::atomic::write_atomic;
-use steerlab_nn::SteeringModel;
+use steerlab_nn::{BatchPredictor, SteeringModel};
 use steerlab_sim::drive_metrics::{DriveMetrics, PENALTY_S, RecoveryMetrics};
+use steerlab_sim::fleet::Fleet;
 use steerlab_sim::{
     ClosedLoop, DriveOptions, DriveStep, Intervention, Pilot, PreparedFrame, SimConfig,
 };
+
+use crate::lockstep::{self, FleetCar, ModelCar, RecoveryCar};
 
 /// Schema of `drive.json`.
 pub const DRIVE_SCHEMA_VERSION: u32 = 1;
@@ -78,6 +81,19 @@ pub struct DriveSpec {
     pub penalty_s: f64,
     /// Recovery trials.
     pub recovery: RecoverySpec,
+}
+
+impl DriveSpec {
+    /// The same drive on the route of road seed `seed`.
+    pub fn with_route(&self, seed: u64) -> Self {
+        Self {
+            sim: SimConfig {
+                seed,
+                ..self.sim.clone()
+            },
+            ..self.clone()
+        }
+    }
 }
 
 /// `drive.json`.
@@ -145,7 +161,7 @@ impl DriveReport {
         let (m, r) = (&self.metrics, &self.reference);
         let mut text = format!(
             "{}: {:.2} km of {} route {} in {:.0} s ({:.0} frames/s){}\n\
-             autonomy {:.1} % ({} interventions, {:.2} /km [{:.2}, {:.2}]); reference driver {:.1} %\n\
+             autonomy {:.1} % ({} interventions{}, {:.2} /km [{:.2}, {:.2}]); reference driver {:.1} %\n\
              |offset| mean {:.2} m, p95 {:.2} m; over a line {:.1} s median side, {:.1} s shoulder side\n",
             self.model,
             m.km,
@@ -160,6 +176,7 @@ impl DriveReport {
             },
             m.autonomy_pct,
             m.interventions,
+            unusual_interventions(m),
             m.interventions_per_km.rate,
             m.interventions_per_km.lo,
             m.interventions_per_km.hi,
@@ -197,16 +214,6 @@ pub struct DriveFrame<'a> {
     pub interventions: usize,
 }
 
-/// The model's prediction for one prepared YUV frame, degrees.
-fn predict(model: &SteeringModel, frame: &PreparedFrame, device: tch::Device) -> Result<f64> {
-    let x = tch::Tensor::from_slice(&frame.yuv)
-        .view([1, 3, frame.height as i64, frame.width as i64])
-        .to_device(device);
-    Ok(model
-        .predict_deg(&steerlab_nn::normalize_batch(&x))?
-        .double_value(&[0, 0]))
-}
-
 /// Checks that the simulator's frames, prepared as `pre`, are what `model` takes.
 pub fn check_preprocessing(pre: &PreprocessConfig, what: &str) -> Result<()> {
     let (w, h) = (
@@ -225,7 +232,8 @@ pub fn check_preprocessing(pre: &PreprocessConfig, what: &str) -> Result<()> {
 }
 
 /// Drives `model` (its frames prepared as `pre`) over `spec`'s route, then the reference
-/// driver and the recovery trials. `on_frame` sees every frame of the model's drive (for a
+/// driver and the recovery trials: [`drive_fleet`] with one car (the same bytes as that
+/// route driven with others). `on_frame` sees every frame of the model's drive (for a
 /// movie); `stop` ends the drive early (the report is then `partial`).
 pub fn drive(
     model: &SteeringModel,
@@ -236,61 +244,153 @@ pub fn drive(
     stop: Option<&AtomicBool>,
     on_frame: &mut dyn FnMut(DriveFrame<'_>) -> Result<()>,
 ) -> Result<(DriveReport, Vec<(DriveStep, f64)>)> {
+    let specs = std::slice::from_ref(spec);
+    let mut all = drive_fleet(model, model_name, pre, specs, device, stop, &mut |_, f| {
+        on_frame(f)
+    })?;
+    Ok(all.pop().expect("one drive per route"))
+}
+
+/// A route's drive: its report and its frames with the model's commands.
+pub type RouteDrive = (DriveReport, Vec<(DriveStep, f64)>);
+
+/// Drives `model` over every route of `specs` at once, in lockstep ([`crate::lockstep`]:
+/// one batched forward pass per step, rendering over libtorch's thread count), then the
+/// reference driver on each route, then every recovery trial of every route as one more
+/// lockstep fleet. `on_frame(i, frame)` sees every frame of route `i`'s drive; `stop` ends
+/// the drives early (every report is then `partial`, without recovery). Errors before
+/// driving: frames the model cannot read, a route's bad setting (naming the route), more
+/// cars than the memory free holds.
+pub fn drive_fleet(
+    model: &SteeringModel,
+    model_name: &str,
+    pre: &PreprocessConfig,
+    specs: &[DriveSpec],
+    device: tch::Device,
+    stop: Option<&AtomicBool>,
+    on_frame: &mut dyn FnMut(usize, DriveFrame<'_>) -> Result<()>,
+) -> Result<Vec<RouteDrive>> {
     check_preprocessing(pre, model_name)?;
-    let stopped = || stop.is_some_and(|s| s.load(Ordering::Relaxed));
-    let mut cl = ClosedLoop::new(&spec.sim, pre, &spec.options, Pilot::Model)?;
-    let mut steps: Vec<(DriveStep, f64)> = Vec::new();
-    let mut partial = false;
-    while let Some(step) = cl.next_frame() {
-        if stopped() {
-            partial = true;
-            break;
-        }
-        let frame = cl.render().expect("a frame after next_frame");
-        let deg = predict(model, &frame, device)?;
-        cl.command(deg);
-        on_frame(DriveFrame {
-            step: &step,
-            frame: &frame,
-            model_deg: deg,
-            interventions: cl.interventions().len(),
-        })?;
-        steps.push((step, deg));
-    }
-    let interventions = cl.interventions().to_vec();
-    let only: Vec<DriveStep> = steps.iter().map(|s| s.0).collect();
-    let metrics = DriveMetrics::of(&only, &interventions, spec.sim.fps, spec.penalty_s);
-    let reference = reference_drive(spec)?;
-    let (recovery, reference_recovery) = if partial || spec.recovery.trials == 0 {
-        (None, None)
+    let fleet = Fleet::new(usize::try_from(tch::get_num_threads()).unwrap_or(1))?;
+    let loops = new_loops(
+        &fleet,
+        specs,
+        |s| (s.sim.clone(), s.options.clone()),
+        pre,
+        Pilot::Model,
+    )?;
+    let mut cars: Vec<(usize, ModelCar)> =
+        loops.into_iter().map(ModelCar::new).enumerate().collect();
+    let mut predictor = BatchPredictor::new(model, device);
+    let done = lockstep::run(
+        &mut cars,
+        &mut predictor,
+        &fleet,
+        stop,
+        &mut |(i, car), deg| {
+            let (step, frame, interventions) = car.current().expect("a frame before a command");
+            on_frame(
+                *i,
+                DriveFrame {
+                    step,
+                    frame,
+                    model_deg: deg,
+                    interventions,
+                },
+            )
+        },
+    )?;
+    let stopped = || !done || stop.is_some_and(|s| s.load(Ordering::Relaxed));
+    let mut refs: Vec<&DriveSpec> = specs.iter().collect();
+    let references = fleet.map(&mut refs, |spec| reference_drive(spec));
+    let (recovery, reference_recovery) = if stopped() {
+        (vec![None; specs.len()], vec![None; specs.len()])
     } else {
-        let mut model_pilot = |frame: &PreparedFrame| predict(model, frame, device);
-        (
-            Some(recovery(spec, pre, Some(&mut model_pilot), stop)?),
-            Some(recovery(spec, pre, None, stop)?),
-        )
+        recovery_fleet(specs, pre, &mut predictor, &fleet, stop)?
     };
-    let report = DriveReport {
-        schema_version: DRIVE_SCHEMA_VERSION,
-        model: model_name.to_string(),
-        arch: model.arch().to_string(),
-        domain: spec.sim.domain,
-        look: spec.sim.look,
-        shared_world: spec.sim.shared_world,
-        route_seed: spec.sim.seed,
-        fps: spec.sim.fps,
-        physics_hz: spec.sim.physics_hz,
-        options: spec.options.clone(),
-        penalty_s: spec.penalty_s,
-        metrics,
-        reference,
-        interventions,
-        recovery_spec: spec.recovery.clone(),
-        recovery,
-        reference_recovery,
-        partial: partial || stopped(),
+    let partial = stopped();
+    let mut out = Vec::with_capacity(specs.len());
+    for ((((spec, (_, car)), reference), recovery), reference_recovery) in specs
+        .iter()
+        .zip(cars)
+        .zip(references)
+        .zip(recovery)
+        .zip(reference_recovery)
+    {
+        let (steps, interventions) = car.finish();
+        let only: Vec<DriveStep> = steps.iter().map(|s| s.0).collect();
+        let report = DriveReport {
+            schema_version: DRIVE_SCHEMA_VERSION,
+            model: model_name.to_string(),
+            arch: model.arch().to_string(),
+            domain: spec.sim.domain,
+            look: spec.sim.look,
+            shared_world: spec.sim.shared_world,
+            route_seed: spec.sim.seed,
+            fps: spec.sim.fps,
+            physics_hz: spec.sim.physics_hz,
+            options: spec.options.clone(),
+            penalty_s: spec.penalty_s,
+            metrics: DriveMetrics::of(&only, &interventions, spec.sim.fps, spec.penalty_s),
+            reference: reference?,
+            interventions,
+            recovery_spec: spec.recovery.clone(),
+            recovery,
+            reference_recovery,
+            partial,
+        };
+        out.push((report, steps));
+    }
+    Ok(out)
+}
+
+impl FleetCar for (usize, ModelCar) {
+    fn advance(&mut self) -> bool {
+        self.1.advance()
+    }
+    fn frame(&self) -> &PreparedFrame {
+        self.1.frame()
+    }
+    fn command(&mut self, steering_deg: f64) {
+        self.1.command(steering_deg);
+    }
+}
+
+/// The closed loops of `items` (`what(item)`: its route and options), built on the fleet's
+/// threads, after a check that they fit in memory (measured on the first). A bad setting's
+/// error names the route.
+fn new_loops<T: Sync>(
+    fleet: &Fleet,
+    items: &[T],
+    what: impl Fn(&T) -> (SimConfig, DriveOptions) + Sync,
+    pre: &PreprocessConfig,
+    pilot: Pilot,
+) -> Result<Vec<ClosedLoop>> {
+    let build = |item: &&T| {
+        let (sim, opts) = what(item);
+        ClosedLoop::new(&sim, pre, &opts, pilot)
+            .map_err(crate::error::Error::from)
+            .with_context(|| format!("route {}", sim.seed))
     };
-    Ok((report, steps))
+    let mut refs: Vec<&T> = items.iter().collect();
+    let Some(first) = refs.first() else {
+        return Ok(Vec::new());
+    };
+    let before = lockstep::resident_bytes();
+    let first = build(first)?;
+    if let (Some(a), Some(b)) = (before, lockstep::resident_bytes()) {
+        let per_car = b.saturating_sub(a).max(1);
+        lockstep::check_memory(
+            items.len(),
+            per_car,
+            steerlab_nn::memory::free_bytes(tch::Device::Cpu),
+        )?;
+    }
+    let mut loops = vec![first];
+    for l in fleet.map(&mut refs[1..], |item| build(item)) {
+        loops.push(l?);
+    }
+    Ok(loops)
 }
 
 /// The reference driver's own drive of the route.
@@ -313,26 +413,76 @@ fn reference_drive(spec: &DriveSpec) -> Result<DriveMetrics> {
     ))
 }
 
-/// The model as a pilot: its command for a camera frame, degrees.
-type FramePilot<'a> = &'a mut dyn FnMut(&PreparedFrame) -> Result<f64>;
+/// Recovery trials at once.
+const RECOVERY_WAVE: usize = 4 * steerlab_nn::DRIVE_BATCH;
 
-/// Recovery trials of `pilot` (the model), or of the reference driver when `None`.
-fn recovery(
-    spec: &DriveSpec,
+/// The recovery trials of every route: the model's as lockstep fleets of at most
+/// [`RECOVERY_WAVE`] trials, the reference driver's on the fleet's threads. Per route: the
+/// model's and the driver's (none when the route has no trials).
+fn recovery_fleet(
+    specs: &[DriveSpec],
     pre: &PreprocessConfig,
-    mut pilot: Option<FramePilot<'_>>,
+    predictor: &mut BatchPredictor<'_>,
+    fleet: &Fleet,
     stop: Option<&AtomicBool>,
-) -> Result<RecoveryMetrics> {
+) -> Result<(Vec<Option<RecoveryMetrics>>, Vec<Option<RecoveryMetrics>>)> {
+    let trials: Vec<(usize, DriveOptions)> = specs
+        .iter()
+        .enumerate()
+        .flat_map(|(i, s)| trial_options(s).into_iter().map(move |o| (i, o)))
+        .collect();
+    let mut model_times: Vec<Vec<Option<f64>>> = vec![Vec::new(); specs.len()];
+    for wave in trials.chunks(RECOVERY_WAVE) {
+        let what = |(i, o): &(usize, DriveOptions)| (specs[*i].sim.clone(), o.clone());
+        let mut cars: Vec<RecoveryCar> = new_loops(fleet, wave, what, pre, Pilot::Model)?
+            .into_iter()
+            .zip(wave)
+            .map(|(cl, (i, _))| {
+                let r = &specs[*i].recovery;
+                RecoveryCar::new(cl, r.within_m, r.within_s, true)
+            })
+            .collect();
+        if !lockstep::run(&mut cars, predictor, fleet, stop, &mut |_, _| Ok(()))? {
+            return Ok((vec![None; specs.len()], vec![None; specs.len()]));
+        }
+        for (car, (i, _)) in cars.iter().zip(wave) {
+            model_times[*i].push(car.time_back());
+        }
+    }
+    let mut driver: Vec<&(usize, DriveOptions)> = trials.iter().collect();
+    let driver_times = fleet.map(&mut driver, |(i, o)| -> Result<Option<f64>> {
+        let s = &specs[*i];
+        let cl = ClosedLoop::new(&s.sim, pre, o, Pilot::Driver)?;
+        Ok(RecoveryCar::new(cl, s.recovery.within_m, s.recovery.within_s, false).run_alone())
+    });
+    let mut ref_times: Vec<Vec<Option<f64>>> = vec![Vec::new(); specs.len()];
+    for (t, (i, _)) in driver_times.into_iter().zip(&trials) {
+        ref_times[*i].push(t?);
+    }
+    let metrics = |times: Vec<Vec<Option<f64>>>| -> Vec<Option<RecoveryMetrics>> {
+        specs
+            .iter()
+            .zip(times)
+            .map(|(s, t)| {
+                let r = &s.recovery;
+                (r.trials > 0)
+                    .then(|| RecoveryMetrics::of(&t, r.offset_m, r.yaw_deg, r.within_m, r.within_s))
+            })
+            .collect()
+    };
+    Ok((metrics(model_times), metrics(ref_times)))
+}
+
+/// The drive options of `spec`'s recovery trials: starts off the lane centre, evenly spaced
+/// along the route, cycling through the four sign combinations of offset and heading, the
+/// driver's bias off, a few seconds of road each.
+fn trial_options(spec: &DriveSpec) -> Vec<DriveOptions> {
     let r = &spec.recovery;
     let n = r.trials;
     let route_m = spec.options.km * 1000.0;
-    let mut times = Vec::with_capacity(n);
-    for i in 0..n {
-        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
-            break;
-        }
-        let sign = |b: bool| if b { 1.0 } else { -1.0 };
-        let opts = DriveOptions {
+    let sign = |b: bool| if b { 1.0 } else { -1.0 };
+    (0..n)
+        .map(|i| DriveOptions {
             // A few seconds of road at highway speed, then the trial ends.
             km: (r.within_s + RECOVERY_HOLD_S + 1.0) * 40.0 / 1000.0,
             start_s_m: spec.options.start_s_m + route_m * (i as f64 + 0.5) / n as f64,
@@ -340,43 +490,8 @@ fn recovery(
             start_yaw_deg: sign((i / 2) % 2 == 0) * r.yaw_deg,
             driver_bias: false,
             ..spec.options.clone()
-        };
-        let kind = if pilot.is_some() {
-            Pilot::Model
-        } else {
-            Pilot::Driver
-        };
-        let mut cl = ClosedLoop::new(&spec.sim, pre, &opts, kind)?;
-        // Back: inside the band by `within_s` and still inside `RECOVERY_HOLD_S` later (a car
-        // that only swings through the centre has not recovered).
-        let mut entered: Option<f64> = None;
-        let mut back = None;
-        while let Some(step) = cl.next_frame() {
-            if !cl.interventions().is_empty() {
-                break;
-            }
-            if step.lateral_offset_m.abs() <= r.within_m {
-                let t = *entered.get_or_insert(step.t_s);
-                if step.t_s - t >= RECOVERY_HOLD_S {
-                    back = Some(t);
-                    break;
-                }
-            } else {
-                entered = None;
-                if step.t_s > r.within_s {
-                    break;
-                }
-            }
-            if let Some(p) = pilot.as_mut() {
-                let frame = cl.render().expect("a frame after next_frame");
-                cl.command(p(&frame)?);
-            }
-        }
-        times.push(back);
-    }
-    Ok(RecoveryMetrics::of(
-        &times, r.offset_m, r.yaw_deg, r.within_m, r.within_s,
-    ))
+        })
+        .collect()
 }
 
 /// Writes `drive.json` and `drive.csv` into `out` (created), atomically.
@@ -406,6 +521,70 @@ pub fn write_drive(out: &Path, report: &DriveReport, steps: &[(DriveStep, f64)])
     Ok(())
 }
 
+/// The folder of route `seed` in the output folder of a drive of several routes:
+/// `OUT/route-<seed>/` (the study's layout).
+pub fn route_dir(out: &Path, seed: u64) -> std::path::PathBuf {
+    out.join(format!("route-{seed}"))
+}
+
+/// Writes every route's `drive.json` and `drive.csv` into [`route_dir`] of `out`.
+pub fn write_fleet(out: &Path, drives: &[RouteDrive]) -> Result<()> {
+    for (report, steps) in drives {
+        write_drive(&route_dir(out, report.route_seed), report, steps)?;
+    }
+    Ok(())
+}
+
+/// Several routes' drives in a few lines for a terminal: one line per route (km, autonomy,
+/// interventions, recovery), then the total with `frames_per_s` (the loop's measured speed,
+/// summed over the cars). Each line ends with a newline.
+pub fn fleet_summary(drives: &[RouteDrive], frames_per_s: f64) -> String {
+    let mut text = String::new();
+    let (mut km, mut n, mut secs) = (0.0, 0, 0.0);
+    for (r, _) in drives {
+        let m = &r.metrics;
+        text += &format!(
+            "route {}: {:.2} km, autonomy {:.1} % ({} interventions{}){}{}\n",
+            r.route_seed,
+            m.km,
+            m.autonomy_pct,
+            m.interventions,
+            unusual_interventions(m),
+            r.recovery.as_ref().map_or(String::new(), |rc| format!(
+                ", recovered {} of {}",
+                rc.recovered, rc.trials
+            )),
+            if r.partial {
+                " — PARTIAL (stopped)"
+            } else {
+                ""
+            },
+        );
+        (km, n, secs) = (km + m.km, n + m.interventions, secs + m.elapsed_s);
+    }
+    let model = drives.first().map_or("", |(r, _)| r.model.as_str());
+    text += &format!(
+        "{model}: {} routes, {km:.2} km in {secs:.0} s simulated ({frames_per_s:.0} frames/s): \
+         autonomy {:.1} %, {n} interventions\n",
+        drives.len(),
+        steerlab_sim::drive_metrics::autonomy_pct(n, secs, DEFAULT_PENALTY_S),
+    );
+    text
+}
+
+/// `", 2 off the road, 1 steering not a number"` when some interventions were not lane
+/// departures; empty otherwise.
+fn unusual_interventions(m: &DriveMetrics) -> String {
+    let mut t = String::new();
+    if m.interventions_off_road > 0 {
+        t += &format!(", {} off the road", m.interventions_off_road);
+    }
+    if m.interventions_nan_steering > 0 {
+        t += &format!(", {} steering not a number", m.interventions_nan_steering);
+    }
+    t
+}
+
 /// Default seconds per intervention, re-exported for callers.
 pub const DEFAULT_PENALTY_S: f64 = PENALTY_S;
 
@@ -417,6 +596,120 @@ pub fn read_drive(path: &Path) -> Result<DriveReport> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    use steerlab_nn::{Arch, ModelConfig};
+
+    fn spec(seed: u64, km: f64, trials: usize) -> DriveSpec {
+        DriveSpec {
+            sim: SimConfig {
+                domain: steerlab_sim::Domain::LeftHand,
+                seed,
+                fps: 26.0,
+                ..SimConfig::default()
+            },
+            options: DriveOptions {
+                km,
+                ..DriveOptions::default()
+            },
+            penalty_s: PENALTY_S,
+            recovery: RecoverySpec {
+                trials,
+                ..RecoverySpec::default()
+            },
+        }
+    }
+
+    /// The bytes of `drive.json` and `drive.csv` of each drive.
+    fn bytes(drives: &[RouteDrive]) -> Vec<(Vec<u8>, Vec<u8>)> {
+        let dir = tempfile::tempdir().unwrap();
+        drives
+            .iter()
+            .map(|(r, s)| {
+                write_drive(dir.path(), r, s).unwrap();
+                let read = |f| std::fs::read(dir.path().join(f)).unwrap();
+                (read(files::DRIVE_JSON), read(files::DRIVE_CSV))
+            })
+            .collect()
+    }
+
+    /// Route `seed` driven alone and as car `at` of `routes` (each `km`, `trials` recovery
+    /// trials): the same bytes.
+    fn alone_and_among_others(arch: Arch, routes: &[u64], at: usize, km: f64, trials: usize) {
+        tch::manual_seed(11);
+        let model = ModelConfig::new(arch).init(tch::Device::Cpu).unwrap();
+        let pre = PreprocessConfig::default();
+        let run = |specs: &[DriveSpec]| {
+            let d = drive_fleet(
+                &model,
+                "m",
+                &pre,
+                specs,
+                tch::Device::Cpu,
+                None,
+                &mut |_, _| Ok(()),
+            )
+            .unwrap();
+            bytes(&d)
+        };
+        let alone = run(&[spec(routes[at], km, trials)]);
+        let specs: Vec<DriveSpec> = routes.iter().map(|&r| spec(r, km, trials)).collect();
+        let all = run(&specs);
+        assert_eq!(all.len(), routes.len());
+        for (name, a, b) in [
+            ("drive.csv", &alone[0].1, &all[at].1),
+            ("drive.json", &alone[0].0, &all[at].0),
+        ] {
+            let (a, b) = (String::from_utf8_lossy(a), String::from_utf8_lossy(b));
+            let first = a.lines().zip(b.lines()).position(|(x, y)| x != y);
+            assert!(
+                a == b,
+                "{name} of route {} differs alone and among {}: first at line {first:?}: {:?}",
+                routes[at],
+                routes.len(),
+                first.map(|i| (a.lines().nth(i), b.lines().nth(i)))
+            );
+        }
+        assert!(all[0] != all[1], "two routes, one drive");
+    }
+
+    #[test]
+    fn a_route_drives_the_same_bytes_alone_and_with_31_others() {
+        let routes: Vec<u64> = (1001..1033).collect();
+        alone_and_among_others(Arch::PilotNet, &routes, 17, 0.02, 0);
+    }
+
+    #[test]
+    fn recovery_trials_give_the_same_bytes_alone_and_with_other_routes() {
+        alone_and_among_others(Arch::PilotNet, &[1005, 1002, 1009], 1, 0.03, 3);
+    }
+
+    #[test]
+    fn a_fleet_of_routes_of_different_lengths_drops_cars_as_they_finish() {
+        tch::manual_seed(2);
+        let model = ModelConfig::new(Arch::PilotNet)
+            .init(tch::Device::Cpu)
+            .unwrap();
+        let pre = PreprocessConfig::default();
+        let specs = [spec(1001, 0.01, 0), spec(1002, 0.04, 0)];
+        let mut seen = [0usize; 2];
+        let d = drive_fleet(
+            &model,
+            "m",
+            &pre,
+            &specs,
+            tch::Device::Cpu,
+            None,
+            &mut |i, _| {
+                seen[i] += 1;
+                Ok(())
+            },
+        )
+        .unwrap();
+        assert_eq!([d[0].1.len(), d[1].1.len()], seen);
+        assert!(seen[1] > 3 * seen[0], "{seen:?}");
+        assert!(d[0].0.metrics.km >= 0.0099 && d[1].0.metrics.km >= 0.0399);
+        assert!(d.iter().all(|(r, _)| !r.partial && r.recovery.is_none()));
+    }
 
     #[test]
     fn frames_the_model_cannot_read_are_refused_naming_both_sizes() {

@@ -28,11 +28,13 @@ pub mod error;
 mod event_text;
 pub mod job;
 mod jobs;
+pub mod lockstep;
 pub mod movie;
 mod movie_frames;
 pub mod replicate_budget;
 pub mod report_inputs;
 mod results_text;
+pub mod route_seeds;
 pub mod scheduler;
 pub mod slurm;
 

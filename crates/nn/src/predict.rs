@@ -102,6 +102,10 @@ impl<'m> BatchPredictor<'m> {
                 found: vec![bad.len() as i64],
             });
         }
+        self.degrees.clear();
+        if n == 0 {
+            return Ok(&self.degrees);
+        }
         for (row, f) in self.host.chunks_exact_mut(FRAME_BYTES).zip(frames) {
             row.copy_from_slice(f);
         }
@@ -120,18 +124,37 @@ impl<'m> BatchPredictor<'m> {
                 let _ = input.g_div_scalar_(127.5);
                 let _ = input.g_sub_scalar_(1.0);
             });
-            let y = model.predict_deg(input)?.to_device(Device::Cpu);
-            y.f_copy_data(out, DRIVE_BATCH)
-                .map_err(|source| NnError::Torch {
-                    context: "reading the closed-loop predictions".into(),
-                    source,
-                })
+            let y = forward_rows_deg(model, input, n)?.to_device(Device::Cpu);
+            y.f_copy_data(out, n).map_err(|source| NnError::Torch {
+                context: "reading the closed-loop predictions".into(),
+                source,
+            })
         })?;
-        self.degrees.clear();
         self.degrees
             .extend(self.out[..n].iter().map(|&d| f64::from(d)));
         Ok(&self.degrees)
     }
+}
+
+/// The steering, degrees, of the first `n` rows of the padded batch `input`, each row's bits
+/// independent of the others and of its position: the convolutions run on the whole batch
+/// (oneDNN's kernels give a row the same bits in any row: measured), PilotNet's fully
+/// connected head then runs row by row (the BLAS matrix product of the batch gives some rows
+/// other last bits than the same row alone: measured on rows 13, 15, 25, 27, 29 and 31 of 32
+/// at 2 threads); ResNet-18's head reads the pooled features whole.
+fn forward_rows_deg(model: &SteeringModel, input: &Tensor, n: usize) -> Result<Tensor> {
+    let Some(pilotnet) = model.pilotnet() else {
+        return Ok(model.predict_deg(input)?.narrow(0, 0, n as i64));
+    };
+    SteeringModel::check_input(input)?;
+    let rows = tch::no_grad(|| {
+        let (features, _) = pilotnet.forward_features_in(input, false, None);
+        let rows: Vec<Tensor> = (0..n as i64)
+            .map(|i| pilotnet.head_in(&features.narrow(0, i, 1), false, None))
+            .collect();
+        Tensor::cat(&rows, 0)
+    });
+    Ok(rows.to_kind(Kind::Float) * model.config().target_scale_deg)
 }
 
 #[cfg(test)]
@@ -164,6 +187,24 @@ mod tests {
                 "{arch}: {alone} vs {}",
                 full[17]
             );
+            // Every row of the full batch against the same frame alone in row 0, and in a
+            // batch of three.
+            // (ResNet-18's 32-row pass takes about a second on 2 cores: a few rows only.)
+            let check: Vec<usize> = match arch {
+                Arch::PilotNet => (0..DRIVE_BATCH).collect(),
+                Arch::ResNet18 => vec![1, 13, 15, 31],
+            };
+            for (i, f) in check.into_iter().map(|i| (i, rows[i])) {
+                let a = p.predict_deg(&[f]).unwrap()[0];
+                assert_eq!(
+                    a.to_bits(),
+                    full[i].to_bits(),
+                    "{arch}, row {i}: {a} vs {}",
+                    full[i]
+                );
+            }
+            let three = p.predict_deg(&rows[15..18]).unwrap().to_vec();
+            assert_eq!(three, full[15..18], "{arch}");
             // The others do not move the frame either way, and the prediction is the model's
             // (batch 1 differs in the last bits only).
             assert_ne!(full[16], full[17], "{arch}: different frames, one output");

@@ -116,15 +116,43 @@ impl fmt::Display for LineSide {
     }
 }
 
-/// One intervention: where the car left the lane and was reset.
+/// Why the car was reset.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum InterventionReason {
+    /// Its centre was farther than `intervention_threshold_m` from the lane centre.
+    #[default]
+    LeftLane,
+    /// Its centre left the paved carriageway (lanes and shoulders), or its pose stopped being
+    /// a number: only reachable with a threshold wider than the paved road.
+    OffRoad,
+    /// The pilot's command was not a number (NaN or infinite).
+    NanSteering,
+}
+
+impl fmt::Display for InterventionReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            InterventionReason::LeftLane => "left the lane",
+            InterventionReason::OffRoad => "off the road",
+            InterventionReason::NanSteering => "steering not a number",
+        })
+    }
+}
+
+/// One intervention: where the car left the lane (or the road, or got a command that is not
+/// a number) and was reset.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Intervention {
     /// Time, s from the start of the drive.
     pub t_s: f64,
     /// Distance driven, m.
     pub distance_m: f64,
-    /// The side it left the lane on.
+    /// The side of the lane centre the car was on.
     pub side: LineSide,
+    /// Why (absent in drive.json files written before reasons: a lane departure).
+    #[serde(default)]
+    pub reason: InterventionReason,
 }
 
 /// The car at one camera frame.
@@ -192,6 +220,9 @@ pub struct ClosedLoop {
     end_s: f64,
     interventions: Vec<Intervention>,
     pending_interventions: u32,
+    /// A reset the next physics step must make whatever the pose (a command that was not a
+    /// number).
+    forced_reset: Option<InterventionReason>,
     /// The current frame's state and its traffic.
     current: Option<(crate::driver::FrameState, Vec<VehicleSnap>)>,
     /// The car at the current frame, and the frame's time.
@@ -383,6 +414,7 @@ impl ClosedLoop {
             end_s,
             interventions: Vec::new(),
             pending_interventions: 0,
+            forced_reset: None,
             current: None,
             frame_car: None,
         };
@@ -449,17 +481,40 @@ impl ClosedLoop {
         }
     }
 
-    /// Moves to physics step `k + 1`, resetting the car when it has left the lane.
+    /// Whether a car `offset_m` from the lane centre has its centre off the paved carriageway
+    /// (or is nowhere: a non-finite offset).
+    fn off_road(&self, offset_m: f64) -> bool {
+        let lay = &self.road.layout;
+        let q = lay.lane_centre_q(lay.ego_lane) + lay.side * offset_m;
+        !(-lay.inner_sh..=lay.carriageway_w() + lay.outer_sh).contains(&q)
+    }
+
+    /// Why the car at `offset_m` from the lane centre must be reset now, if it must.
+    fn reset_reason(&mut self, offset_m: f64) -> Option<InterventionReason> {
+        if let Some(r) = self.forced_reset.take() {
+            Some(r)
+        } else if offset_m.abs() > self.opts.intervention_threshold_m {
+            Some(InterventionReason::LeftLane)
+        } else if self.off_road(offset_m) || !self.car.s.is_finite() {
+            Some(InterventionReason::OffRoad)
+        } else {
+            None
+        }
+    }
+
+    /// Moves to physics step `k + 1`, resetting the car when it has left the lane or the road
+    /// or its command was not a number.
     fn advance_physics(&mut self) {
         self.car = self.next;
         self.k += 1;
         let off = self.centre_offset(&self.car);
-        if off.abs() > self.opts.intervention_threshold_m {
+        if let Some(reason) = self.reset_reason(off) {
             let t = self.k as f64 * self.dt;
             self.interventions.push(Intervention {
                 t_s: t,
                 distance_m: self.car.s - self.opts.start_s_m,
                 side: self.side_of(off),
+                reason,
             });
             self.pending_interventions += 1;
             let at = reference_at(&self.reference, self.car.s);
@@ -535,16 +590,16 @@ impl ClosedLoop {
     }
 
     /// The pilot's steering-wheel command after the current frame, degrees, positive = left;
-    /// held until the next frame. Ignored when the driver steers. A non-finite command is
-    /// held as 0°.
+    /// held until the next frame. Ignored when the driver steers. A command that is not a
+    /// number is an intervention ([`InterventionReason::NanSteering`]): the car keeps its
+    /// wheel angle to the next physics step and is reset there.
     pub fn command(&mut self, steering_deg: f64) {
         if self.pilot == Pilot::Model {
-            let deg = if steering_deg.is_finite() {
-                steering_deg
-            } else {
-                0.0
-            };
-            self.cmd_delta = (deg / STEERING_RATIO).to_radians();
+            if !steering_deg.is_finite() {
+                self.forced_reset = Some(InterventionReason::NanSteering);
+                return;
+            }
+            self.cmd_delta = (steering_deg / STEERING_RATIO).to_radians();
             // The rest of the physics step in flight (from the frame's time to step k + 1)
             // runs again from the frame's state with the new command.
             if let Some(c) = self.frame_car {
@@ -721,6 +776,61 @@ mod tests {
                 assert!(w[1].lateral_offset_m.abs() < 1.0, "{:?}", w[1]);
             }
         }
+    }
+
+    #[test]
+    fn a_command_that_is_not_a_number_is_an_intervention_and_the_drive_goes_on() {
+        let c = cfg(Domain::LeftHand, 7, 26.0);
+        let opts = DriveOptions {
+            km: 0.2,
+            ..DriveOptions::default()
+        };
+        let (steps, iv) = drive(&c, &opts, Pilot::Model, |i, s| {
+            if i == 30 || i == 31 {
+                f64::NAN
+            } else {
+                -2.0 * s.lateral_offset_m
+            }
+        });
+        assert!(steps.last().unwrap().distance_m > 190.0);
+        let nan: Vec<_> = iv
+            .iter()
+            .filter(|i| i.reason == InterventionReason::NanSteering)
+            .collect();
+        assert_eq!(nan.len(), 2, "{iv:?}");
+        assert!((nan[0].t_s - 30.0 / 26.0).abs() < 0.011, "{:?}", nan[0]);
+        let m = crate::drive_metrics::DriveMetrics::of(&steps, &iv, 26.0, 6.0);
+        assert_eq!(m.interventions_nan_steering, 2);
+    }
+
+    #[test]
+    fn a_car_leaving_the_road_is_reset_even_without_a_lane_threshold() {
+        // Hard left with no lane threshold: the car crosses the paved edge, is reset there
+        // (off the road), and keeps driving.
+        let c = cfg(Domain::LeftHand, 4, 26.0);
+        let opts = DriveOptions {
+            km: 0.3,
+            intervention_threshold_m: f64::INFINITY,
+            ..DriveOptions::default()
+        };
+        let (steps, iv) = drive(&c, &opts, Pilot::Model, |_, _| 20.0);
+        assert!(steps.last().unwrap().distance_m > 290.0);
+        assert!(iv.len() >= 2, "{iv:?}");
+        assert!(iv.iter().all(|i| i.reason == InterventionReason::OffRoad));
+        assert!(steps.iter().all(|s| s.lateral_offset_m.abs() < 12.0));
+    }
+
+    #[test]
+    fn interventions_written_before_reasons_read_as_lane_departures() {
+        let old = r#"{"t_s": 1.5, "distance_m": 40.0, "side": "median"}"#;
+        let i: Intervention = serde_json::from_str(old).unwrap();
+        assert_eq!(i.reason, InterventionReason::LeftLane);
+        let text = serde_json::to_string(&Intervention {
+            reason: InterventionReason::NanSteering,
+            ..i
+        })
+        .unwrap();
+        assert!(text.contains(r#""reason":"nan-steering""#), "{text}");
     }
 
     #[test]

@@ -24,7 +24,7 @@
 use serde::{Deserialize, Serialize};
 use statrs::distribution::{ChiSquared, ContinuousCDF, Normal};
 
-use crate::closed_loop::{DriveStep, Intervention, LineSide};
+use crate::closed_loop::{DriveStep, Intervention, InterventionReason, LineSide};
 
 /// Seconds charged per intervention (NVIDIA: 6 s).
 pub const PENALTY_S: f64 = 6.0;
@@ -103,6 +103,13 @@ pub struct DriveMetrics {
     pub frames: usize,
     /// Interventions.
     pub interventions: u64,
+    /// Of them, resets because the car's centre left the paved road (or its pose stopped
+    /// being a number); 0 in drive.json files written before reasons.
+    #[serde(default)]
+    pub interventions_off_road: u64,
+    /// Of them, resets because the pilot's command was not a number.
+    #[serde(default)]
+    pub interventions_nan_steering: u64,
     /// NVIDIA autonomy, percent (clamped at 0).
     pub autonomy_pct: f64,
     /// Interventions per km with the Poisson 95 % interval.
@@ -166,6 +173,8 @@ impl DriveMetrics {
             .map_or(0.0, |s| (s.distance_m + s.speed_mps * dt).max(0.0))
             / 1000.0;
         let n = interventions.len() as u64;
+        let because =
+            |r: InterventionReason| interventions.iter().filter(|i| i.reason == r).count() as u64;
         let mut off: Vec<f64> = steps.iter().map(|s| s.lateral_offset_m.abs()).collect();
         let mut head: Vec<f64> = steps.iter().map(|s| s.heading_error_deg.abs()).collect();
         let over =
@@ -184,6 +193,8 @@ impl DriveMetrics {
             elapsed_s,
             frames: steps.len(),
             interventions: n,
+            interventions_off_road: because(InterventionReason::OffRoad),
+            interventions_nan_steering: because(InterventionReason::NanSteering),
             autonomy_pct: autonomy_pct(n, elapsed_s, penalty_s),
             interventions_per_km: poisson_rate_interval(n, km),
             first_intervention_m: interventions.first().map(|i| i.distance_m),
@@ -319,11 +330,16 @@ mod tests {
             t_s: 5.0,
             distance_m: 150.0,
             side: LineSide::Median,
+            reason: InterventionReason::LeftLane,
         }];
         let m = DriveMetrics::of(&steps, &iv, 10.0, PENALTY_S);
         assert_eq!(m.frames, 100);
         assert!((m.elapsed_s - 10.0).abs() < 1e-12);
         assert_eq!(m.interventions, 1);
+        assert_eq!(
+            (m.interventions_off_road, m.interventions_nan_steering),
+            (0, 0)
+        );
         assert!((m.autonomy_pct - 40.0).abs() < 1e-9, "{}", m.autonomy_pct);
         assert_eq!(m.first_intervention_m, Some(150.0));
         // Frames 38..50 have offset > 0.9 m (0.912 … 1.176): 12 frames = 1.2 s.

@@ -50,6 +50,7 @@ mod domain;
 pub mod drive_metrics;
 mod driver;
 mod error;
+pub mod fleet;
 mod font;
 pub mod recovery;
 mod render;
@@ -61,7 +62,8 @@ mod synth;
 mod synth_options;
 
 pub use crate::closed_loop::{
-    ClosedLoop, DriveOptions, DriveStep, Intervention, LineSide, Pilot, PreparedFrame,
+    ClosedLoop, DriveOptions, DriveStep, Intervention, InterventionReason, LineSide, Pilot,
+    PreparedFrame,
 };
 pub use crate::conditions::{Conditions, InvalidCondition, PRESETS};
 pub use crate::config::SimConfig;

@@ -12,7 +12,7 @@ use steerlab_sim::{DriveOptions, SimConfig};
 use steerlab_study::{ExperimentConfig, PlannedRun};
 
 use super::Ctx;
-use crate::drive::{DriveSpec, RecoverySpec, drive, files, read_drive, write_drive};
+use crate::drive::{DriveSpec, RecoverySpec, drive_fleet, files, read_drive, write_drive};
 use crate::error::{Result, ResultExt, bail};
 
 /// The folder of a study run's drive of `route`: `RUN/drive/route-<seed>/`.
@@ -67,9 +67,9 @@ fn study_spec_of(cfg: &ExperimentConfig, sim: SimConfig) -> DriveSpec {
     }
 }
 
-/// The drive job of `planned`: its best model drives every route of the drive stage;
-/// `RUN/drive/route-<seed>/drive.json` and `drive.csv` each. Stopped (Ctrl-C), it fails
-/// without writing the route in progress (a rerun drives it again).
+/// The drive job of `planned`: its best model drives every route of the drive stage, all at
+/// once in lockstep; `RUN/drive/route-<seed>/drive.json` and `drive.csv` each. Stopped
+/// (Ctrl-C), it fails without writing them (a rerun drives them again).
 pub(crate) fn run(ctx: &Ctx<'_>, planned: &PlannedRun) -> Result<()> {
     let (cfg, dir, device, stop) = (ctx.cfg, ctx.dir, ctx.device, ctx.stop);
     let (model, pre) = study_model(cfg, dir, planned, device)?;
@@ -101,8 +101,9 @@ pub(crate) fn study_model(
     Ok((model, pre))
 }
 
-/// Drives every route of the drive stage with `model`: `spec_and_dir(route)` gives the
-/// route's drive and the folder its `drive.json` and `drive.csv` go to.
+/// Drives every route of the drive stage with `model`, all at once in lockstep
+/// ([`drive_fleet`]): `spec_and_dir(route)` gives the route's drive and the folder its
+/// `drive.json` and `drive.csv` go to. Stopped, it writes none of them.
 pub(crate) fn drive_routes(
     cfg: &ExperimentConfig,
     model: &SteeringModel,
@@ -112,13 +113,16 @@ pub(crate) fn drive_routes(
     stop: &AtomicBool,
     spec_and_dir: impl Fn(u64) -> (DriveSpec, PathBuf),
 ) -> Result<()> {
-    for &route in &cfg.drive.routes {
-        let (spec, out) = spec_and_dir(route);
-        let (report, steps) = drive(model, name, pre, &spec, device, Some(stop), &mut |_| Ok(()))?;
-        if report.partial {
-            bail!("stopped while driving route {route}");
-        }
-        write_drive(&out, &report, &steps)?;
+    let (specs, dirs): (Vec<DriveSpec>, Vec<PathBuf>) =
+        cfg.drive.routes.iter().map(|&r| spec_and_dir(r)).unzip();
+    let drives = drive_fleet(model, name, pre, &specs, device, Some(stop), &mut |_, _| {
+        Ok(())
+    })?;
+    if drives.iter().any(|(r, _)| r.partial) {
+        bail!("stopped while driving routes {:?}", cfg.drive.routes);
+    }
+    for ((report, steps), out) in drives.iter().zip(&dirs) {
+        write_drive(out, report, steps)?;
     }
     Ok(())
 }

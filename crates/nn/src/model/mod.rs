@@ -385,6 +385,14 @@ impl SteeringModel {
         (cast(&features, Kind::Float), cast(&out, Kind::Float))
     }
 
+    /// The PilotNet, `None` for ResNet-18 (the closed-loop predictor runs its head per row).
+    pub(crate) fn pilotnet(&self) -> Option<&PilotNet> {
+        match &self.net {
+            Net::PilotNet(n) => Some(n),
+            Net::ResNet18(_) => None,
+        }
+    }
+
     /// ResNet-18's [`ResNet18::recalibrate_batch_norm`]; `None` for PilotNet (no batch norm).
     pub(crate) fn resnet(&self) -> Option<&ResNet18> {
         match &self.net {

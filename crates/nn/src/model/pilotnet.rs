@@ -238,6 +238,18 @@ impl PilotNet {
         train: bool,
         kind: Option<Kind>,
     ) -> (Tensor, Tensor) {
+        let [_, _, _, _, x] = self.feature_maps_in(xs, kind); // x: conv5, [N, 64, 1, 18]
+        let features = x.flatten(1, -1); // [N, 1152]
+        let out = self.head_in(&features, train, kind);
+        (features, out)
+    }
+
+    /// The fully connected head on the flattened convolutional features.
+    ///
+    /// # Shapes
+    /// - `features`: `[batch_size, 1152]`
+    /// - output: `[batch_size, 1]`, in `kind` (or fp32)
+    pub(crate) fn head_in(&self, features: &Tensor, train: bool, kind: Option<Kind>) -> Tensor {
         let act = |t: Tensor| self.config.activation.apply(&t);
         let drop = |t: &Tensor| {
             if self.config.dropout > 0.0 {
@@ -247,13 +259,10 @@ impl PilotNet {
             }
         };
         let fc = |t: &Tensor, l: &nn::Linear| linear_in(l, &drop(t), kind);
-        let [_, _, _, _, x] = self.feature_maps_in(xs, kind); // x: conv5, [N, 64, 1, 18]
-        let features = x.flatten(1, -1); // [N, 1152]
-        let x = act(fc(&features, &self.fc1)); // [N, 100]
+        let x = act(fc(features, &self.fc1)); // [N, 100]
         let x = act(fc(&x, &self.fc2)); // [N, 50]
         let x = act(fc(&x, &self.fc3)); // [N, 10]
-        let out = fc(&x, &self.fc4); // [N, 1]
-        (features, out)
+        fc(&x, &self.fc4) // [N, 1]
     }
 }
 
