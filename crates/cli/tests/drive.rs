@@ -122,6 +122,49 @@ fn a_drive_writes_consistent_figures_the_same_bytes_and_a_movie() {
 }
 
 #[test]
+fn several_routes_drive_at_once_into_route_folders_with_the_bytes_of_each_alone() {
+    let (dir, run) = trained();
+    let common = ["--km", "0.04", "--recovery-trials", "2"];
+    let alone = dir.join("alone-1004");
+    let o = drive(
+        run,
+        &alone,
+        &[&common[..], &["--route-seed", "1004"]].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let fleet = dir.join("fleet");
+    let o = drive(
+        run,
+        &fleet,
+        &[&common[..], &["--route-seeds", "1003..=1005"]].concat(),
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        stdout.contains("route 1005") && stdout.contains("3 routes"),
+        "{stdout}"
+    );
+    for f in ["drive.json", "drive.csv"] {
+        assert!(
+            std::fs::read(alone.join(f)).unwrap()
+                == std::fs::read(fleet.join("route-1004").join(f)).unwrap(),
+            "{f} of route 1004 differs alone and with two others"
+        );
+    }
+    assert!(fleet.join("route-1003/drive.json").exists());
+    assert!(!fleet.join("drive.json").exists());
+    for (seeds, want) in [
+        ("", "empty"),
+        ("1020..=1001", "reversed"),
+        ("1001,1002,1001", "twice"),
+    ] {
+        let o = drive(run, &dir.join("bad-seeds"), &["--route-seeds", seeds]);
+        assert!(!o.status.success(), "{seeds:?} succeeded");
+        assert!(stderr(&o).contains(want), "{seeds:?}: {}", stderr(&o));
+    }
+}
+
+#[test]
 fn bad_drive_inputs_name_the_option() {
     let (dir, run) = trained();
     let out = dir.join("bad");

@@ -272,34 +272,8 @@ pub fn drive_fleet(
 ) -> Result<Vec<RouteDrive>> {
     check_preprocessing(pre, model_name)?;
     let fleet = Fleet::new(usize::try_from(tch::get_num_threads()).unwrap_or(1))?;
-    let loops = new_loops(
-        &fleet,
-        specs,
-        |s| (s.sim.clone(), s.options.clone()),
-        pre,
-        Pilot::Model,
-    )?;
-    let mut cars: Vec<(usize, ModelCar)> =
-        loops.into_iter().map(ModelCar::new).enumerate().collect();
     let mut predictor = BatchPredictor::new(model, device);
-    let done = lockstep::run(
-        &mut cars,
-        &mut predictor,
-        &fleet,
-        stop,
-        &mut |(i, car), deg| {
-            let (step, frame, interventions) = car.current().expect("a frame before a command");
-            on_frame(
-                *i,
-                DriveFrame {
-                    step,
-                    frame,
-                    model_deg: deg,
-                    interventions,
-                },
-            )
-        },
-    )?;
+    let (cars, done) = model_drives(specs, pre, &mut predictor, &fleet, stop, on_frame)?;
     let stopped = || !done || stop.is_some_and(|s| s.load(Ordering::Relaxed));
     let mut refs: Vec<&DriveSpec> = specs.iter().collect();
     let references = fleet.map(&mut refs, |spec| reference_drive(spec));
@@ -344,6 +318,39 @@ pub fn drive_fleet(
     Ok(out)
 }
 
+/// The model's drives of `specs` in lockstep; `false`: stopped first.
+fn model_drives(
+    specs: &[DriveSpec],
+    pre: &PreprocessConfig,
+    predictor: &mut BatchPredictor<'_>,
+    fleet: &Fleet,
+    stop: Option<&AtomicBool>,
+    on_frame: &mut dyn FnMut(usize, DriveFrame<'_>) -> Result<()>,
+) -> Result<(Vec<(usize, ModelCar)>, bool)> {
+    let loops = new_loops(
+        fleet,
+        specs,
+        |s| (s.sim.clone(), s.options.clone()),
+        pre,
+        Pilot::Model,
+    )?;
+    let mut cars: Vec<(usize, ModelCar)> =
+        loops.into_iter().map(ModelCar::new).enumerate().collect();
+    let done = lockstep::run(&mut cars, predictor, fleet, stop, &mut |(i, car), deg| {
+        let (step, frame, interventions) = car.current().expect("a frame before a command");
+        on_frame(
+            *i,
+            DriveFrame {
+                step,
+                frame,
+                model_deg: deg,
+                interventions,
+            },
+        )
+    })?;
+    Ok((cars, done))
+}
+
 impl FleetCar for (usize, ModelCar) {
     fn advance(&mut self) -> bool {
         self.1.advance()
@@ -379,7 +386,12 @@ fn new_loops<T: Sync>(
     let before = lockstep::resident_bytes();
     let first = build(first)?;
     if let (Some(a), Some(b)) = (before, lockstep::resident_bytes()) {
-        let per_car = b.saturating_sub(a).max(1);
+        // The car as built, and the frames its drive will keep (at 20 m/s, slower than
+        // any route's speed profile).
+        let (sim, opts) = what(refs[0]);
+        let frames = opts.km * 1000.0 / 20.0 * sim.fps;
+        let steps = frames as u64 * std::mem::size_of::<(DriveStep, f64)>() as u64;
+        let per_car = b.saturating_sub(a).max(1) + steps;
         lockstep::check_memory(
             items.len(),
             per_car,
@@ -413,6 +425,9 @@ fn reference_drive(spec: &DriveSpec) -> Result<DriveMetrics> {
     ))
 }
 
+/// Per route, its recovery trials' figures (none without trials).
+type Recoveries = Vec<Option<RecoveryMetrics>>;
+
 /// Recovery trials at once.
 const RECOVERY_WAVE: usize = 4 * steerlab_nn::DRIVE_BATCH;
 
@@ -425,7 +440,7 @@ fn recovery_fleet(
     predictor: &mut BatchPredictor<'_>,
     fleet: &Fleet,
     stop: Option<&AtomicBool>,
-) -> Result<(Vec<Option<RecoveryMetrics>>, Vec<Option<RecoveryMetrics>>)> {
+) -> Result<(Recoveries, Recoveries)> {
     let trials: Vec<(usize, DriveOptions)> = specs
         .iter()
         .enumerate()
@@ -459,7 +474,7 @@ fn recovery_fleet(
     for (t, (i, _)) in driver_times.into_iter().zip(&trials) {
         ref_times[*i].push(t?);
     }
-    let metrics = |times: Vec<Vec<Option<f64>>>| -> Vec<Option<RecoveryMetrics>> {
+    let metrics = |times: Vec<Vec<Option<f64>>>| -> Recoveries {
         specs
             .iter()
             .zip(times)

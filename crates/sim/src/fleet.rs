@@ -53,8 +53,7 @@ impl Fleet {
         R: Send,
         F: Fn(&mut T) -> R + Sync + Send,
     {
-        self.pool
-            .install(|| items.par_iter_mut().map(|x| f(x)).collect())
+        self.pool.install(|| items.par_iter_mut().map(f).collect())
     }
 }
 

@@ -6,6 +6,7 @@ use anyhow::{Result, bail};
 use clap::{Args, ValueHint};
 use steerlab_experiment::drive::{self, DriveSpec, RecoverySpec};
 use steerlab_experiment::movie::DriveMovie;
+use steerlab_experiment::route_seeds::RouteSeeds;
 use steerlab_sim::{DriveOptions, SimConfig};
 
 use super::export::CheckpointArg;
@@ -29,6 +30,10 @@ pub struct DriveArgs {
     /// held-out left-hand routes are 1001, 1002, …
     #[arg(long, default_value_t = 1001)]
     route_seed: u64,
+    /// Several routes at once, in lockstep: `1001..=1020` or `1001,1005`; the output is
+    /// OUT/route-<seed>/drive.json and drive.csv each.
+    #[arg(long, conflicts_with_all = ["route_seed", "video"])]
+    route_seeds: Option<RouteSeeds>,
     /// Length of the drive, km.
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     km: f64,
@@ -104,31 +109,41 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     let name = a.model.display().to_string();
     let bar = ui.bar((a.km * 1000.0).round() as u64, "driving (m)");
     let mut video = a.video.as_ref().map(|_| DriveMovie::new(model.arch()));
+    let seeds = a
+        .route_seeds
+        .as_ref()
+        .map_or(vec![a.route_seed], |s| s.0.clone());
+    let specs: Vec<DriveSpec> = seeds.iter().map(|&s| spec.with_route(s)).collect();
     let t0 = std::time::Instant::now();
-    let (report, steps) = drive::drive(
-        &model,
-        &name,
-        &pre,
-        &spec,
-        device,
-        Some(steerlab_data::stop::flag()),
-        &mut |f| {
+    let stop = Some(steerlab_data::stop::flag());
+    let drives = drive::drive_fleet(&model, &name, &pre, &specs, device, stop, &mut |i, f| {
+        if i == 0 {
             bar.set_position(f.step.distance_m.max(0.0) as u64);
-            if let Some(v) = video.as_mut() {
-                v.record(&model, &f)?;
-            }
-            Ok(())
-        },
-    )?;
+        }
+        if let Some(v) = video.as_mut() {
+            v.record(&model, &f)?;
+        }
+        Ok(())
+    })?;
     bar.finish_and_clear();
-    let wall = t0.elapsed().as_secs_f64();
-    drive::write_drive(&a.out, &report, &steps)?;
-    if let (Some(path), Some(v)) = (&a.video, &video) {
-        let n = v.write(path, &report, a.fps)?;
-        eprintln!("wrote {} ({n} frames)", path.display());
-    }
-    let mut text = report.summary(steps.len() as f64 / wall.max(1e-9));
-    text += &format!("wrote {}", a.out.join(drive::files::DRIVE_JSON).display());
+    let fps = drives.iter().map(|d| d.1.len()).sum::<usize>() as f64 / t0.elapsed().as_secs_f64();
+    let mut text = if a.route_seeds.is_some() {
+        drive::write_fleet(&a.out, &drives)?;
+        drive::fleet_summary(&drives, fps)
+    } else {
+        let (report, steps) = &drives[0];
+        drive::write_drive(&a.out, report, steps)?;
+        if let (Some(path), Some(v)) = (&a.video, &video) {
+            let n = v.write(path, report, a.fps)?;
+            eprintln!("wrote {} ({n} frames)", path.display());
+        }
+        report.summary(fps)
+    };
+    let wrote = a
+        .route_seeds
+        .as_ref()
+        .map_or(a.out.join(drive::files::DRIVE_JSON), |_| a.out.clone());
+    text += &format!("wrote {}", wrote.display());
     println!("{text}");
     if steerlab_data::stop::requested() {
         bail!(
