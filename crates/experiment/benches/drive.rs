@@ -66,11 +66,13 @@ fn bench(c: &mut Criterion) {
     }
     // The rendering alone, one car on one thread (what crates/sim/src/render speeds up).
     let (sim, opts) = route(1001);
+    let opts = DriveOptions { km: 50.0, ..opts };
     let mut cl = ClosedLoop::new(&sim, &pre, &opts, Pilot::Model).unwrap();
     g.bench_function("render only (1 thread)", |b| {
         b.iter(|| {
             for _ in 0..FRAMES {
-                cl.next_frame().unwrap();
+                cl.next_frame()
+                    .expect("a 50 km route outlasts the benchmark");
                 std::hint::black_box(cl.render().unwrap());
             }
         })
