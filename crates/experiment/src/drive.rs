@@ -13,7 +13,9 @@ use std::sync::atomic::{AtomicBool, Ordering};
 
 pub use crate::drive_outputs::check_outputs;
 use crate::error::{Result, ResultExt, bail};
-pub use crate::jobs::drive::{DriveSummary, ablation_spec, study_drive_dir, study_spec};
+pub use crate::jobs::drive::{
+    DriveSummary, ablation_spec, study_drive_dir, study_spec, study_spec_for,
+};
 use serde::{Deserialize, Serialize};
 use steerlab_data::PreprocessConfig;
 use steerlab_data::atomic::write_atomic;

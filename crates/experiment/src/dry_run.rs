@@ -172,12 +172,13 @@ fn ablation_line(cfg: &ExperimentConfig) -> String {
 }
 
 /// Measured seconds per image of one architecture: a training step's (forward, backward and
-/// Adam, per image of a batch) and a closed-loop step's (one forward pass at batch 1).
+/// Adam, per image of a batch) and a closed-loop step's (one forward pass of the fixed driving
+/// batch, [`steerlab_nn::DRIVE_BATCH`] frames, shared by the cars driving in lockstep).
 pub(crate) struct StepCosts {
     /// Seconds per training image at the pretraining batch size.
     pub train_s: f64,
-    /// Seconds per forward pass at batch 1 (a driving step's inference).
-    pub forward1_s: f64,
+    /// Seconds per forward pass of a driving batch (one lockstep step's inference).
+    pub drive_pass_s: f64,
 }
 
 /// [`StepCosts`] of `arch` from a warm-up on `device`, with the `threads_per_job` libtorch
@@ -194,7 +195,7 @@ pub(crate) fn step_costs(
         measure(arch, cfg.pretrain.get(arch).batch, precision, device).and_then(|train_s| {
             Ok(StepCosts {
                 train_s,
-                forward1_s: measure_forward(arch, device)?,
+                drive_pass_s: measure_forward(arch, device)?,
             })
         });
     tch::set_num_threads(threads);
@@ -218,12 +219,12 @@ pub(crate) fn replicate_training_s(cfg: &ExperimentConfig, arch: Arch, train_s: 
     total
 }
 
-/// Seconds per forward pass of `arch` at batch 1, measured.
+/// Seconds per forward pass of `arch` at the driving batch, measured.
 fn measure_forward(arch: Arch, device: tch::Device) -> Result<f64> {
     tch::manual_seed(0);
     let model = steerlab_nn::ModelConfig::new(arch).init(device)?;
     let shape = [
-        1,
+        steerlab_nn::DRIVE_BATCH as i64,
         steerlab_nn::model::INPUT_CHANNELS,
         steerlab_nn::model::INPUT_HEIGHT,
         steerlab_nn::model::INPUT_WIDTH,

@@ -7,8 +7,8 @@
 //! 1. A replicate's cost per architecture is predicted from a measured
 //!    warm-up ([`crate::dry_run`]): seconds per training image × the image passes of one
 //!    replicate's runs; evaluation at a third of a training image per test frame; saliency at
-//!    a training image per integration step and image; every driving frame at a measured batch-1
-//!    forward pass plus [`RENDER_S`]; [`JOB_OVERHEAD_S`] per job (a process, its libraries and
+//!    a training image per integration step and image; every driving frame at a share of a measured
+//!    forward pass of the fixed driving batch plus [`RENDER_S`]; [`JOB_OVERHEAD_S`] per job (a process, its libraries and
 //!    its files); and the replicate's own drives at [`RENDER_S`] per rendered frame. The sum is
 //!    divided by the jobs that run at once.
 //! 2. Every architecture gets [`MIN_REPLICATES`]; when the budget is smaller the minimum wins,
@@ -34,9 +34,10 @@ use crate::error::{Error, Result, ResultExt};
 /// between trained models with any precision).
 pub const MIN_REPLICATES: u64 = 3;
 
-/// Seconds to render one prepared frame of the simulator on one thread (measured: 6.7 ms on a
-/// 2-core AMD EPYC).
-pub const RENDER_S: f64 = 0.0067;
+/// Seconds to render one prepared frame of the simulator on one thread (measured: 0.9–1.4 ms
+/// a closed-loop frame on a 2-core AMD EPYC, `cargo bench -p steerlab-sim --bench sim --
+/// closed-loop`).
+pub const RENDER_S: f64 = 0.0013;
 
 /// Seconds a job costs besides its work: starting its process, loading libtorch, opening and
 /// checking its files (measured: 0.4 s to start the binary, about 1 s more per job of the
@@ -225,7 +226,9 @@ pub(crate) fn replicate_job_s(
     let eval = (runs + budget_runs) * test_frames * costs.train_s / 3.0;
     let images = steerlab_study::jobs::saliency_images(cfg, arch) as f64;
     let saliency = runs * images * cfg.attention.saliency.steps as f64 * costs.train_s;
-    let drive = drive_frames(&one, arch) * (costs.forward1_s + RENDER_S);
+    // One forward pass of the fixed driving batch a lockstep step, shared by the routes.
+    let cars = cfg.drive.routes.len().clamp(1, steerlab_nn::DRIVE_BATCH) as f64;
+    let drive = drive_frames(&one, arch) * (costs.drive_pass_s / cars + RENDER_S);
     let jobs = runs * if images > 0.0 { 4.0 } else { 3.0 } + budget_runs * 3.0;
     // The replicate's own drives, when replicates vary their world, are shared by both
     // architectures: each carries half.

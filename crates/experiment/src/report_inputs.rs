@@ -41,7 +41,12 @@ impl Simulator for ReportSimulator {
         config: &ExperimentConfig,
         route: u64,
     ) -> Option<Result<RouteMap, SimError>> {
-        let spec = crate::drive::study_spec(config, route);
+        // As long as the longest drive of the route (the primary questions' models').
+        let mut spec = crate::drive::study_spec(config, route);
+        let p = &config.drive.primary;
+        spec.options.km = [p.pilotnet_km_per_route, p.resnet18_km_per_route]
+            .into_iter()
+            .fold(config.drive.km_per_route, f64::max);
         Some(
             steerlab_sim::lane_centre_line(&spec.sim, &spec.options, 1.0)
                 .map(|l| RouteMap {
@@ -65,7 +70,10 @@ mod tests {
         let route = cfg.drive.routes[0];
         let map = ReportSimulator.route_map(&cfg, route).unwrap().unwrap();
         // One point a metre over the drive's length, from its start.
-        let n = (cfg.drive.km_per_route * 1000.0).ceil() as usize + 1;
+        let longest = cfg.drive.primary.pilotnet_km_per_route;
+        assert!(longest >= cfg.drive.primary.resnet18_km_per_route);
+        assert!(longest >= cfg.drive.km_per_route);
+        let n = (longest * 1000.0).ceil() as usize + 1;
         assert_eq!((map.step_m, map.centre.len(), map.left.len()), (1.0, n, n));
         assert!(
             (3.5..3.75).contains(&map.lane_width_m),

@@ -38,6 +38,21 @@ pub fn study_spec(cfg: &ExperimentConfig, route: u64) -> DriveSpec {
     study_spec_of(cfg, sim)
 }
 
+/// The drive of `route` by `planned`'s model: [`study_spec`] at the model's own length and
+/// recovery trials ([`ExperimentConfig::drive_of`]: the primary questions' models farther).
+pub fn study_spec_for(cfg: &ExperimentConfig, planned: &PlannedRun, route: u64) -> DriveSpec {
+    let (km, trials) = cfg.drive_of(planned);
+    let spec = study_spec(cfg, route);
+    DriveSpec {
+        options: DriveOptions { km, ..spec.options },
+        recovery: RecoverySpec {
+            trials,
+            ..spec.recovery
+        },
+        ..spec
+    }
+}
+
 /// The drive of `route` in `world` of the side × look ablation: [`study_spec`] in that world,
 /// drawn from the shared world of both sides.
 pub fn ablation_spec(
@@ -75,7 +90,10 @@ pub(crate) fn run(ctx: &Ctx<'_>, planned: &PlannedRun) -> Result<()> {
     let (model, pre) = study_model(cfg, dir, planned, device)?;
     let name = planned.dir();
     drive_routes(cfg, &model, &name, &pre, device, stop, |route| {
-        (study_spec(cfg, route), study_drive_dir(dir, planned, route))
+        (
+            study_spec_for(cfg, planned, route),
+            study_drive_dir(dir, planned, route),
+        )
     })
 }
 
