@@ -552,6 +552,26 @@ pub fn write_fleet(out: &Path, drives: &[RouteDrive]) -> Result<()> {
     Ok(())
 }
 
+/// Writes the drives of `steerlab drive` into `out` and says what they did: several routes
+/// (`fleet`) as `out/route-<seed>/` with [`fleet_summary`], one route as `out/drive.json`
+/// and `drive.csv` with [`DriveReport::summary`]; then `wrote …`. `frames_per_s` is the loop's
+/// measured speed, summed over the cars.
+pub fn write_drives(
+    out: &Path,
+    drives: &[RouteDrive],
+    fleet: bool,
+    frames_per_s: f64,
+) -> Result<String> {
+    if fleet {
+        write_fleet(out, drives)?;
+        return Ok(fleet_summary(drives, frames_per_s) + &format!("wrote {}", out.display()));
+    }
+    let (report, steps) = &drives[0];
+    write_drive(out, report, steps)?;
+    let json = out.join(files::DRIVE_JSON);
+    Ok(report.summary(frames_per_s) + &format!("wrote {}", json.display()))
+}
+
 /// Several routes' drives in a few lines for a terminal: one line per route (km, autonomy,
 /// interventions, recovery), then the total with `frames_per_s` (the loop's measured speed,
 /// summed over the cars). Each line ends with a newline.

@@ -103,11 +103,10 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     let name = a.run.model.display().to_string();
     let bar = ui.bar((a.km * 1000.0).round() as u64, "driving (m)");
     let mut video = a.video.as_ref().map(|_| DriveMovie::new(model.arch()));
-    let seeds = a
-        .route_seeds
-        .as_ref()
-        .map_or(vec![a.route_seed], |s| s.0.clone());
-    let specs: Vec<DriveSpec> = seeds.iter().map(|&s| spec.with_route(s)).collect();
+    let seeds = a.route_seeds.as_ref().map(|s| s.0.clone());
+    let specs: Vec<DriveSpec> = (seeds.unwrap_or(vec![a.route_seed]).iter())
+        .map(|&s| spec.with_route(s))
+        .collect();
     let t0 = std::time::Instant::now();
     let stop = Some(steerlab_data::stop::flag());
     let drives = drive::drive_fleet(&model, &name, &pre, &specs, device, stop, &mut |i, f| {
@@ -121,23 +120,11 @@ pub fn run(a: DriveArgs, ui: &Ui) -> Result<()> {
     })?;
     bar.finish_and_clear();
     let fps = drives.iter().map(|d| d.1.len()).sum::<usize>() as f64 / t0.elapsed().as_secs_f64();
-    let mut text = if a.route_seeds.is_some() {
-        drive::write_fleet(&a.out, &drives)?;
-        drive::fleet_summary(&drives, fps)
-    } else {
-        let (report, steps) = &drives[0];
-        drive::write_drive(&a.out, report, steps)?;
-        if let (Some(path), Some(v)) = (&a.video, &video) {
-            let n = v.write(path, report, a.fps)?;
-            eprintln!("wrote {} ({n} frames)", path.display());
-        }
-        report.summary(fps)
-    };
-    let wrote = a
-        .route_seeds
-        .as_ref()
-        .map_or(a.out.join(drive::files::DRIVE_JSON), |_| a.out.clone());
-    text += &format!("wrote {}", wrote.display());
+    let text = drive::write_drives(&a.out, &drives, a.route_seeds.is_some(), fps)?;
+    if let (Some(path), Some(v)) = (&a.video, &video) {
+        let n = v.write(path, &drives[0].0, a.fps)?;
+        eprintln!("wrote {} ({n} frames)", path.display());
+    }
     println!("{text}");
     if steerlab_data::stop::requested() {
         bail!(
