@@ -56,6 +56,21 @@ pub(crate) fn drive_pairs<'r>(a: &'r Row, b: &'r Row) -> Vec<(&'r SeedRow, &'r S
     }
 }
 
+/// Seconds NVIDIA's autonomy charges an intervention (the study's drives: 6 s).
+const PENALTY_S: f64 = 6.0;
+
+/// NVIDIA's autonomy of one route's drive without the clamp at 0, %: `100·(1 − 6 s ·
+/// interventions / seconds driven)`. Its mean over routes weighted by the seconds driven is
+/// the pooled autonomy of all of them; a mean of the clamped per-route figures is not (a
+/// 17-second route with three interventions would count 0 % instead of −6 %, so the mean
+/// would rise with every route that clamps).
+pub(crate) fn route_autonomy(d: &steerlab_study::RouteDrive) -> f64 {
+    if d.elapsed_s <= 0.0 {
+        return d.autonomy_pct;
+    }
+    100.0 * (1.0 - PENALTY_S * d.interventions as f64 / d.elapsed_s)
+}
+
 /// The seed-paired autonomy interval (points, B − A) of `pairs`: per route the difference of
 /// the autonomies weighted by the mean of the two drives' seconds (module docs); `None` with
 /// fewer than 2 routes.
@@ -67,9 +82,10 @@ pub(crate) fn autonomy_interval(pairs: &[(&SeedRow, &SeedRow)]) -> Option<Paired
         let (mut delta, mut weight) = (Vec::with_capacity(routes), Vec::with_capacity(routes));
         for (x, y) in sa.drive_routes.iter().zip(&sb.drive_routes) {
             let w = 0.5 * (x.elapsed_s + y.elapsed_s);
-            delta.push((y.autonomy_pct - x.autonomy_pct) * w);
+            let (ax, ay) = (route_autonomy(x), route_autonomy(y));
+            delta.push((ay - ax) * w);
             weight.push(w);
-            mag += 0.5 * (x.autonomy_pct.abs() + y.autonomy_pct.abs());
+            mag += 0.5 * (ax.abs() + ay.abs());
             n += 1;
         }
         sums.push_seed(delta, weight);
@@ -117,12 +133,12 @@ pub fn strategy_driving(row: &Row) -> Option<StrategyDriving> {
             r.iter().map(|d| d.km).collect(),
         );
         aut.push_seed(
-            r.iter().map(|d| d.autonomy_pct * d.elapsed_s).collect(),
+            r.iter().map(|d| route_autonomy(d) * d.elapsed_s).collect(),
             r.iter().map(|d| d.elapsed_s).collect(),
         );
         total += r.iter().map(|d| d.interventions).sum::<u64>();
         km += r.iter().map(|d| d.km).sum::<f64>();
-        aut_mag += r.iter().map(|d| d.autonomy_pct).sum::<f64>() / r.len() as f64;
+        aut_mag += r.iter().map(|d| route_autonomy(d).abs()).sum::<f64>() / r.len() as f64;
     }
     let n = seeds.len() as f64;
     km /= n;
@@ -414,12 +430,23 @@ pub fn closed_loop_finding(
             first.routes
         )
     };
-    let clauses: Vec<String> = driving.iter().map(driving_clause).collect();
+    // Each strategy's distance when they differ (the primary questions' models drive farther).
+    let same_km = driving.iter().all(|d| (d.km - first.km).abs() < 1e-6);
+    let clauses: Vec<String> = driving
+        .iter()
+        .map(|d| match same_km {
+            true => driving_clause(d),
+            false => format!("{} ({:.2} km a model)", driving_clause(d), d.km),
+        })
+        .collect();
+    let km = match same_km {
+        true => format!("{:.2} km per model", first.km),
+        false => "the distance of each strategy's models in brackets".into(),
+    };
     let mut n = 2 * driving.len();
     let mut text = format!(
-        "{}: interventions per km and autonomy per strategy, mean over replicates with 95 % intervals {unit} (route-cluster sums; {:.2} km per model): {}.",
+        "{}: interventions per km and autonomy (per route without the clamp at 0, weighted by time) per strategy, mean over replicates with 95 % intervals {unit} (route-cluster sums; {km}): {}.",
         arch.display_name(),
-        first.km,
         clauses.join("; ")
     );
     let mut rec = Vec::new();
