@@ -63,8 +63,9 @@ pub struct DriveComparison {
     pub baseline_autonomy_pct: f64,
     /// Mean over the paired seeds of the compared strategy's autonomy, %.
     pub autonomy_pct: f64,
-    /// Km each model drove (the routes together).
-    pub km: f64,
+    /// Km each model drove (the routes together): the baseline's and the compared strategy's
+    /// (they differ where one of them is a primary question's model, which drives farther).
+    pub km: (f64, f64),
     /// Interventions of the baseline's and of the compared strategy's paired models, all
     /// routes together.
     pub interventions: (u64, u64),
@@ -92,25 +93,29 @@ pub fn compare_drives(a: &Row, b: &Row) -> Option<DriveComparison> {
     let mut sums = BlockSums::new(routes);
     let (mut ka, mut kb, mut aa, mut ab, mut km) = (0.0, 0.0, 0.0, 0.0, 0.0);
     let mut counts = (0u64, 0u64);
+    let mut km_b = 0.0;
     for (sa, sb) in &pairs {
-        let delta = sa
-            .drive_routes
-            .iter()
-            .zip(&sb.drive_routes)
-            .map(|(x, y)| y.interventions as f64 - x.interventions as f64)
-            .collect();
-        let weight: Vec<f64> = sa.drive_routes.iter().map(|x| x.km).collect();
-        let total: f64 = weight.iter().sum();
+        // Per route the difference of the two rates, weighted by the mean of the two
+        // distances: with equal distances, the difference of the counts over the km.
+        let (mut delta, mut weight) = (Vec::new(), Vec::new());
+        for (x, y) in sa.drive_routes.iter().zip(&sb.drive_routes) {
+            let w = 0.5 * (x.km + y.km);
+            let rate = |d: &steerlab_study::RouteDrive| d.interventions as f64 / d.km.max(1e-12);
+            delta.push((rate(y) - rate(x)) * w);
+            weight.push(w);
+        }
+        let total = |s: &steerlab_study::SeedRow| s.drive_routes.iter().map(|r| r.km).sum::<f64>();
         let n = |s: &steerlab_study::SeedRow| -> u64 {
             s.drive_routes.iter().map(|r| r.interventions).sum()
         };
         let (na, nb): (u64, u64) = (n(sa), n(sb));
         counts = (counts.0 + na, counts.1 + nb);
-        ka += na as f64 / total;
-        kb += nb as f64 / total;
+        ka += na as f64 / total(sa);
+        kb += nb as f64 / total(sb);
         aa += sa.autonomy_pct.unwrap_or(f64::NAN);
         ab += sb.autonomy_pct.unwrap_or(f64::NAN);
-        km += total;
+        km += total(sa);
+        km_b += total(sb);
         sums.push_seed(delta, weight);
     }
     let n = pairs.len() as f64;
@@ -121,7 +126,7 @@ pub fn compare_drives(a: &Row, b: &Row) -> Option<DriveComparison> {
         per_km: kb / n,
         baseline_autonomy_pct: aa / n,
         autonomy_pct: ab / n,
-        km: km / n,
+        km: (km / n, km_b / n),
         interventions: counts,
         interval: sums.interval()?,
         autonomy: crate::drivestats::autonomy_interval(&pairs),
@@ -135,6 +140,14 @@ pub fn drive_sentence(c: &DriveComparison) -> String {
     let i = &c.interval;
     let over = crate::findings::over(i, "routes");
     let means = if i.one_seed() { "" } else { "mean over seeds " };
+    let km = if (c.km.0 - c.km.1).abs() < 1e-6 {
+        format!("{:.2} km per model", c.km.0)
+    } else {
+        format!(
+            "{:.2} km per {} model, {:.2} per {} model",
+            c.km.1, c.strategy, c.km.0, c.baseline
+        )
+    };
     let mut warnings = Vec::new();
     warnings.extend(crate::findings::few_blocks_note(
         "drive stage's route set",
@@ -142,8 +155,8 @@ pub fn drive_sentence(c: &DriveComparison) -> String {
     ));
     if c.no_interventions() {
         let head = format!(
-            "Driving ({:.2} km per model, the route as the test unit): no interventions on either: neither {} nor {} needed one on any route ({over}; autonomy 100 % each), no verdict.",
-            c.km, c.strategy, c.baseline
+            "Driving ({km}, the route as the test unit): no interventions on either: neither {} nor {} needed one on any route ({over}; autonomy 100 % each), no verdict.",
+            c.strategy, c.baseline
         );
         return with_warnings(head, &warnings);
     }
@@ -168,8 +181,7 @@ pub fn drive_sentence(c: &DriveComparison) -> String {
         None => String::new(),
     };
     let head = format!(
-        "Driving ({:.2} km per model, the route as the test unit): {} needed {:.1} interventions/km against {}'s {:.1} ({means}autonomy {:.1} % vs {:.1} %; seed-paired difference {:+.1} /km, 95 % interval [{:+.1}, {:+.1}] {over}, route-cluster sums, unadjusted: {}; smallest difference detectable with 80 % power: {:.1} /km{autonomy}).",
-        c.km,
+        "Driving ({km}, the route as the test unit): {} needed {:.1} interventions/km against {}'s {:.1} ({means}autonomy {:.1} % vs {:.1} %; seed-paired difference {:+.1} /km, 95 % interval [{:+.1}, {:+.1}] {over}, route-cluster sums, unadjusted: {}; smallest difference detectable with 80 % power: {:.1} /km{autonomy}).",
         c.strategy,
         c.per_km,
         c.baseline,

@@ -763,3 +763,31 @@ fn recovery_trials_give_wilson_intervals_and_a_paired_comparison() {
         "{findings}"
     );
 }
+
+/// A strategy that drives farther (a primary question's model) is compared at its own rate:
+/// five times the distance with five times the interventions is the same interventions/km.
+#[test]
+fn a_strategy_that_drives_farther_is_compared_at_its_own_rate() {
+    let d = tempfile::tempdir().unwrap();
+    let mut r = fixture(d.path(), &[Arch::PilotNet]);
+    with_drives(d.path(), &mut r, &[1001, 1002, 1003, 1004]);
+    let row = |s: Strategy| r.rows.iter().find(|x| x.strategy == s).unwrap().clone();
+    let compare = steerlab_report::driving::compare_drives;
+    let base = compare(&row(Strategy::Source), &row(Strategy::Finetuned)).unwrap();
+    let mut far = row(Strategy::Finetuned);
+    for s in &mut far.seeds {
+        for d in &mut s.drive_routes {
+            (d.km, d.elapsed_s, d.interventions) =
+                (5.0 * d.km, 5.0 * d.elapsed_s, 5 * d.interventions);
+        }
+    }
+    let c = compare(&row(Strategy::Source), &far).unwrap();
+    assert!(
+        (c.per_km - base.per_km).abs() < 1e-9,
+        "{} vs {}",
+        c.per_km,
+        base.per_km
+    );
+    assert!((c.interval.diff - base.interval.diff).abs() < 1e-9);
+    assert!((c.km.1 - 5.0 * c.km.0).abs() < 1e-9, "{:?}", c.km);
+}
