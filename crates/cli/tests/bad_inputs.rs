@@ -828,14 +828,20 @@ fn cases(root: &Path) -> Vec<Case> {
         &[&"experiment", &c, &"--print-config"],
         &["bad_value.toml:8", "finetune.resnet18.l2", "-1"],
     ));
+    // A stage table may leave keys out (the default study's values), but not misname one.
     let c = cfg(
         "partial.toml",
-        "[finetune.resnet18]\nlr = 1e-4\nl2 = 0.0\nbatch = 8\nepochs = 1\n",
+        "[finetune.resnet18]\nlearning_rate = 1e-4\n",
     );
     v.push(case(
-        "experiment: one architecture's table only",
+        "experiment: a misnamed key in a stage table",
         &[&"experiment", &c, &"--print-config"],
-        &["partial.toml", "line 1", "missing field `pilotnet`"],
+        &[
+            "partial.toml",
+            "line 2",
+            "unknown field `learning_rate`",
+            "`lr`",
+        ],
     ));
     let c = cfg("bad_select.toml", "[target]\nframes = 100\nselect = 500\n");
     v.push(case(

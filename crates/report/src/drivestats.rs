@@ -431,7 +431,9 @@ pub fn closed_loop_finding(
         )
     };
     // Each strategy's distance when they differ (the primary questions' models drive farther).
-    let same_km = driving.iter().all(|d| (d.km - first.km).abs() < 1e-6);
+    let same_km = driving
+        .iter()
+        .all(|d| (d.km - first.km).abs() <= 0.01 * d.km.max(first.km));
     let clauses: Vec<String> = driving
         .iter()
         .map(|d| match same_km {

@@ -140,7 +140,8 @@ pub fn drive_sentence(c: &DriveComparison) -> String {
     let i = &c.interval;
     let over = crate::findings::over(i, "routes");
     let means = if i.one_seed() { "" } else { "mean over seeds " };
-    let km = if (c.km.0 - c.km.1).abs() < 1e-6 {
+    // Drives of one length end within a few frames of it: the same length within 1 %.
+    let km = if (c.km.0 - c.km.1).abs() <= 0.01 * c.km.0.max(c.km.1) {
         format!("{:.2} km per model", c.km.0)
     } else {
         format!(
