@@ -26,7 +26,7 @@ pub struct DriveArgs {
     #[arg(long, default_value_t = 1001)]
     route_seed: u64,
     /// Several routes at once, in lockstep: `1001..=1020` or `1001,1005`; the output is
-    /// OUT/route-<seed>/drive.json and drive.csv each.
+    /// `OUT/route-<seed>/drive.json` and `drive.csv` each.
     #[arg(long, conflicts_with_all = ["route_seed", "video"])]
     route_seeds: Option<RouteSeeds>,
     /// Length of the drive, km.
