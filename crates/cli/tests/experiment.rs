@@ -149,6 +149,10 @@ fn quick_experiment_fills_every_row_with_every_seed() {
                     std::fs::read(run.join(format!("alpha-{chosen:e}/best.safetensors"))).unwrap()
                 );
             }
+            // CORAL's λ balances the calibration run's last epoch (Sun & Saenko's rule).
+            if r["strategy"] == "coral" {
+                check_coral_lambda(&run);
+            }
             // The attention columns are filled for every model, shares summing to 100 %.
             for key in ["saliency", "saliency_roi"] {
                 let v: Vec<f64> = s[key]
@@ -1868,4 +1872,23 @@ fn the_shift_suite_reuses_the_models_and_adds_table_a() {
     assert!(!dir.join("report/shift_pilotnet.png").exists());
     let results = std::fs::read_to_string(dir.join("results.json")).unwrap();
     assert!(!results.contains("\"shift\""), "{results}");
+}
+
+/// A `coral` run of the quick study: λ = source MSE / CORAL term of the calibration run's last
+/// epoch, and the run's checkpoint is that of the run at that λ.
+fn check_coral_lambda(run: &Path) {
+    let c: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(run.join("coral_lambda.json")).unwrap())
+            .unwrap();
+    let cal = &c["calibration"];
+    assert_eq!(cal["lambda"].as_f64(), Some(1.0), "{c}");
+    let chosen = c["chosen"].as_f64().unwrap();
+    let ratio = cal["task_loss"].as_f64().unwrap() / cal["coral_loss"].as_f64().unwrap();
+    assert_eq!(chosen, ratio, "{c}");
+    assert_eq!(c["result"]["lambda"].as_f64(), Some(chosen), "{c}");
+    assert_eq!(
+        std::fs::read(run.join("best.safetensors")).unwrap(),
+        std::fs::read(run.join(format!("lambda-{chosen:e}/best.safetensors"))).unwrap()
+    );
+    assert!(run.join("lambda-calibration/align.csv").is_file());
 }

@@ -325,11 +325,12 @@ fn runs_of(cfg: &ExperimentConfig, arch: Arch, stage: Stage) -> f64 {
 }
 
 /// A run of `method` in units of a plain run's image passes (L2-SP: one fine-tuning per
-/// candidate α).
+/// candidate α; CORAL with its λ balanced: the calibration run too).
 fn weight_of(cfg: &ExperimentConfig, method: Method) -> f64 {
     match method {
         Method::Supervised => 1.0,
         Method::L2Sp => cfg.adapt.l2_sp_candidates().len() as f64,
+        Method::Adapt(AdaptMethod::Coral) if cfg.adapt.coral_lambda.is_none() => 4.0,
         Method::Adapt(AdaptMethod::Coral | AdaptMethod::Dann) => 2.0,
         Method::Adapt(AdaptMethod::Joint) => 1.0 / (1.0 - cfg.adapt.joint_target_share),
         Method::AdaBn => 0.0,

@@ -66,7 +66,7 @@ fn coral_and_dann_never_read_a_target_label_and_joint_does() {
                 "joint training must learn from the labels"
             );
         } else {
-            for f in [files::BEST, files::LAST, files::METRICS] {
+            for f in [files::BEST, files::LAST, files::METRICS, files::ALIGN] {
                 assert!(
                     same(f),
                     "{}: {f} depends on the target labels",
@@ -102,6 +102,7 @@ fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
         ..plain
     };
     let cases: Vec<(&str, TrainConfig, Option<&SteerDataset>, Option<Init>)> = vec![
+        ("coral", adapted(AdaptMethod::Coral), Some(&tgt), None),
         ("dann", adapted(AdaptMethod::Dann), Some(&tgt), None),
         ("joint", adapted(AdaptMethod::Joint), Some(&tgt), None),
         ("l2-sp", l2_sp, None, Some(Init::Run(pre.clone()))),
@@ -130,7 +131,33 @@ fn adapted_runs_stopped_and_resumed_match_uninterrupted_ones() {
                 "{name}: {f} differs after resuming"
             );
         }
+        // CORAL and DANN log their alignment term per epoch; the others have none.
+        let aligns = matches!(name, "coral" | "dann");
+        assert_eq!(a.join(files::ALIGN).exists(), aligns, "{name}");
+        if aligns {
+            assert!(
+                read(&a.join(files::ALIGN)) == read(&b.join(files::ALIGN)),
+                "{name}: align.csv differs after resuming"
+            );
+        }
     }
+    // align.csv: one row per epoch, the source MSE equal to metrics.csv's (in the loss's
+    // units), a positive CORAL term and its λ.
+    let align = std::fs::read_to_string(dir.path().join("coral-a").join(files::ALIGN)).unwrap();
+    let metrics = std::fs::read_to_string(dir.path().join("coral-a").join(files::METRICS)).unwrap();
+    let (align, metrics): (Vec<&str>, Vec<&str>) =
+        (align.lines().collect(), metrics.lines().collect());
+    assert_eq!(align[0], steerlab_nn::train::ALIGN_HEADER);
+    assert_eq!(align.len(), metrics.len(), "{align:?}");
+    let cells: Vec<f64> = align[1].split(',').map(|c| c.parse().unwrap()).collect();
+    let train_deg2: f64 = metrics[1].split(',').nth(1).unwrap().parse().unwrap();
+    let scale2 = steerlab_nn::model::DEFAULT_TARGET_SCALE_DEG.powi(2);
+    assert!(
+        (cells[1] * scale2 - train_deg2).abs() < 1e-9 * train_deg2,
+        "{cells:?} vs {train_deg2}"
+    );
+    assert!(cells[2] > 0.0 && cells[2].is_finite(), "{cells:?}");
+    assert_eq!(cells[3], adapted(AdaptMethod::Coral).adapt.unwrap().lambda);
     // DANN's classifier is in `last` (to resume) but not in `best`, which loads as a model.
     let last =
         steerlab_nn::safetensors::SafeTensorsFile::read(dir.path().join("dann-a/last.safetensors"))

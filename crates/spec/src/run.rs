@@ -29,6 +29,8 @@ pub mod files {
     pub const METRICS: &str = "metrics.csv";
     /// Per-epoch timings ([`super::TIMINGS_HEADER`]).
     pub const TIMINGS: &str = "timings.csv";
+    /// Per-epoch task and alignment losses of a CORAL or DANN run ([`super::ALIGN_HEADER`]).
+    pub const ALIGN: &str = "align.csv";
     /// Checkpoint of the epoch with the lowest validation MSE.
     pub const BEST: &str = "best.safetensors";
     /// Checkpoint of the latest state (end of an epoch, or where it was stopped).
@@ -73,6 +75,14 @@ pub const METRICS_COLUMNS: [&str; 4] = ["epoch", "train_loss_deg2", "val_mse_deg
 pub const METRICS_HEADER: &str = "epoch,train_loss_deg2,val_mse_deg2,lr";
 /// Header of `timings.csv`.
 pub const TIMINGS_HEADER: &str = "epoch,seconds,images_per_s";
+/// Columns of a CORAL or DANN run's `align.csv`, per epoch: the source MSE and the unweighted
+/// alignment term (CORAL's ‖C_s − C_t‖²_F / (4d²), DANN's domain cross-entropy), both
+/// averaged over the epoch's batches in the loss's own units (normalised steering², not
+/// degrees²), and the weight the alignment had at the epoch's end (CORAL's λ, DANN's reversal
+/// coefficient).
+pub const ALIGN_COLUMNS: [&str; 4] = ["epoch", "task_loss", "align_loss", "align_weight"];
+/// Header of `align.csv`.
+pub const ALIGN_HEADER: &str = "epoch,task_loss,align_loss,align_weight";
 /// Columns of `predictions.csv`: dataset frame index, its time, truth and prediction.
 pub const PREDICTIONS_COLUMNS: [&str; 4] = ["index", "timestamp_s", "truth_deg", "pred_deg"];
 /// Header of `predictions.csv`.
@@ -171,6 +181,7 @@ mod tests {
     #[test]
     fn headers_are_their_columns() {
         assert_eq!(METRICS_HEADER, METRICS_COLUMNS.join(","));
+        assert_eq!(ALIGN_HEADER, ALIGN_COLUMNS.join(","));
         assert_eq!(PREDICTIONS_HEADER, PREDICTIONS_COLUMNS.join(","));
     }
 }

@@ -133,7 +133,7 @@ fn best_val_mse(dir: &Path) -> Result<f64> {
 
 /// Copies the plain files of the run folder `from` (checkpoints, metrics, configuration,
 /// provenance, preprocessing) into `to`, each atomically.
-fn copy_run_files(from: &Path, to: &Path) -> Result<()> {
+pub(super) fn copy_run_files(from: &Path, to: &Path) -> Result<()> {
     let entries = std::fs::read_dir(from).with_context(|| format!("reading {}", from.display()))?;
     for e in entries {
         let e = e.with_context(|| format!("reading {}", from.display()))?;

@@ -5,6 +5,7 @@
 //! [`crate::job::run_job`] does what every job does around it (dependencies, markers).
 
 pub(crate) mod budget;
+pub(crate) mod coral;
 pub(crate) mod data;
 pub(crate) mod drive;
 pub(crate) mod eval;

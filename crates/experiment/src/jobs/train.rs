@@ -47,6 +47,11 @@ pub(crate) fn run(
     if method == Method::L2Sp && ctx.cfg.adapt.l2_sp_alpha.is_none() {
         return super::l2_sp::select(ctx, planned, &data, tc, on_event);
     }
+    if let (Method::Adapt(AdaptMethod::Coral), None, Some(t)) =
+        (method, ctx.cfg.adapt.coral_lambda, &target)
+    {
+        return super::coral::balance(ctx, planned, &data, t, tc, on_event);
+    }
     let run = TrainJob {
         name: planned.seeded_name(),
         run_dir: ctx.dir.join(planned.dir()),
@@ -102,7 +107,8 @@ pub(super) fn train_config(
     let a = &cfg.adapt;
     let adapt = |method| AdaptConfig {
         lambda: match method {
-            AdaptMethod::Coral => a.coral_lambda,
+            // Balanced: the calibration run's λ until `coral::balance` sets it.
+            AdaptMethod::Coral => a.coral_lambda.unwrap_or(super::coral::CALIBRATION_LAMBDA),
             AdaptMethod::Dann => a.dann_lambda,
             AdaptMethod::Joint => 0.0,
         },

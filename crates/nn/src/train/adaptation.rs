@@ -9,7 +9,7 @@ use steerlab_spec::adapt::{DEFAULT_LAMBDA, DEFAULT_TARGET_SHARE};
 use tch::{Device, Tensor};
 
 use super::TrainConfig;
-use super::epoch::{EpochPlan, Run};
+use super::epoch::{BatchLoss, EpochPlan, Run};
 use super::rng::{PURPOSE_CLASSIFIER, PURPOSE_TARGET_ORDER, derived_seed, stream_items};
 use crate::adapt::{DomainClassifier, coral_loss, dann_lambda, domain_loss, grad_reverse};
 use crate::checkpoint::TRAINING_ONLY_PREFIX;
@@ -171,7 +171,7 @@ impl Run<'_> {
         batch: &SteeringBatch,
         target: &Tensor,
         stream_batch: u64,
-    ) -> Result<(Tensor, f64, usize)> {
+    ) -> Result<BatchLoss> {
         let mean = tch::Reduction::Mean;
         let n_source = batch.len();
         let k = t.adapt.target_per_batch(self.cfg.batch_size);
@@ -187,14 +187,19 @@ impl Run<'_> {
             let t_target = self.model.target_from_deg(&t_batch.steering_deg);
             let loss = out.mse_loss(&Tensor::cat(&[target, &t_target], 0), mean);
             let value = loss.double_value(&[]);
-            return Ok((loss, value, n_source + k));
+            return Ok(BatchLoss {
+                loss,
+                value,
+                frames: n_source + k,
+                align: None,
+            });
         }
         // CORAL and DANN: the target batch's labels are never read.
         let task = out.narrow(0, 0, ns).mse_loss(target, mean);
         let value = task.double_value(&[]);
         let (f_s, f_t) = (features.narrow(0, 0, ns), features.narrow(0, ns, nt));
-        let align = match t.adapt.method {
-            AdaptMethod::Coral => coral_loss(&f_s, &f_t)? * t.adapt.lambda,
+        let (align, weight) = match t.adapt.method {
+            AdaptMethod::Coral => (coral_loss(&f_s, &f_t)?, t.adapt.lambda),
             AdaptMethod::Dann | AdaptMethod::Joint => {
                 let total_steps = (self.cfg.epochs * plan.batches) as f64;
                 let coeff = t.adapt.lambda * dann_lambda(self.state.step as f64 / total_steps);
@@ -203,9 +208,17 @@ impl Run<'_> {
                     .as_ref()
                     .expect("a DANN run builds its classifier");
                 let logits = c.net.logits(&grad_reverse(&features, coeff)?)?;
-                domain_loss(&logits.narrow(0, 0, ns), &logits.narrow(0, ns, nt))?
+                let domain = domain_loss(&logits.narrow(0, 0, ns), &logits.narrow(0, ns, nt))?;
+                // The reversal layer weights the gradient, not the loss.
+                (domain, 1.0)
             }
         };
-        Ok((task + align, value, n_source))
+        let align_value = align.double_value(&[]);
+        Ok(BatchLoss {
+            loss: task + align * weight,
+            value,
+            frames: n_source,
+            align: Some(align_value),
+        })
     }
 }

@@ -10,16 +10,17 @@ use serde::{Deserialize, Serialize};
 use steerlab_data::SteerDataset;
 use tch::Kind;
 
-use super::adaptation::{Classifier, TargetSide};
+use super::adaptation::{AdaptMethod, Classifier, TargetSide};
 use super::rng::{
     PURPOSE_ORDER, PURPOSE_TORCH, RNG_SCHEME, batch_items, derived_seed, epoch_order, stream_items,
 };
-use super::run_files::write_rows;
+use super::run_files::{EpochRows, write_rows};
 use super::start::{RunInputs, Splits};
 use super::{
-    EpochMetrics, METRICS_HEADER, TIMINGS_HEADER, TrainConfig, TrainEvent, TrainOptions,
-    TrainSummary, files,
+    ALIGN_HEADER, EpochMetrics, METRICS_HEADER, TIMINGS_HEADER, TrainConfig, TrainEvent,
+    TrainOptions, TrainSummary, files,
 };
+use crate::adapt::dann_lambda;
 use crate::checkpoint::{TrainState, save_checkpoint, save_checkpoint_with};
 use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
@@ -37,6 +38,11 @@ pub(super) struct Progress {
     epoch_frames: u64,
     best_val_mse_bits: Option<u64>,
     best_epoch: Option<u64>,
+    /// A CORAL or DANN run stopped inside an epoch: the running sum of the alignment term
+    /// (weighted by source frames, like the loss). Absent at an epoch's end, so the
+    /// checkpoints of every run keep their bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    epoch_align_sum_bits: Option<u64>,
 }
 
 impl Progress {
@@ -47,6 +53,7 @@ impl Progress {
             epoch_frames: 0,
             best_val_mse_bits: None,
             best_epoch: None,
+            epoch_align_sum_bits: None,
         }
     }
 
@@ -70,6 +77,8 @@ pub(super) struct Run<'a> {
     progress: Progress,
     metrics_rows: Vec<String>,
     timings_rows: Vec<String>,
+    /// `align.csv`'s rows (CORAL and DANN runs).
+    align_rows: Vec<String>,
 }
 
 /// The batch layout of a session, the same for every epoch.
@@ -90,10 +99,26 @@ pub(super) struct EpochPlan {
     scale2: f64,
 }
 
+/// One training batch's loss.
+pub(super) struct BatchLoss {
+    /// The tensor to differentiate.
+    pub(super) loss: tch::Tensor,
+    /// The value reported as the training loss: the steering MSE (of both domains for joint
+    /// training, of the source for CORAL and DANN), in the network's units.
+    pub(super) value: f64,
+    /// The frames `value` averages over.
+    pub(super) frames: usize,
+    /// CORAL's and DANN's alignment term, unweighted (`align.csv`'s `align_loss`).
+    pub(super) align: Option<f64>,
+}
+
 /// The running sums of the epoch in progress.
 struct EpochTotals {
     loss_sum: f64,
     frames: u64,
+    /// The alignment term's sum over the epoch's batches, each weighted by its source frames
+    /// (CORAL and DANN runs; 0 otherwise).
+    align_sum: f64,
     /// Frames trained in this session.
     images: usize,
 }
@@ -131,21 +156,18 @@ impl<'a> Run<'a> {
             progress: Progress::new(),
             metrics_rows: Vec::new(),
             timings_rows: Vec::new(),
+            align_rows: Vec::new(),
         }
     }
 
-    /// This run at `state` with the checkpoint's `progress`, and the rows of `metrics.csv`
-    /// and `timings.csv` of the epochs it completed.
-    pub(super) fn at(
-        mut self,
-        state: TrainState,
-        progress: Progress,
-        (metrics_rows, timings_rows): (Vec<String>, Vec<String>),
-    ) -> Self {
+    /// This run at `state` with the checkpoint's `progress`, and the rows of `metrics.csv`,
+    /// `timings.csv` and `align.csv` of the epochs it completed.
+    pub(super) fn at(mut self, state: TrainState, progress: Progress, rows: EpochRows) -> Self {
         self.state = state;
         self.progress = progress;
-        self.metrics_rows = metrics_rows;
-        self.timings_rows = timings_rows;
+        self.metrics_rows = rows.metrics;
+        self.timings_rows = rows.timings;
+        self.align_rows = rows.align;
         self
     }
 }
@@ -277,6 +299,10 @@ impl Run<'_> {
         let mut totals = EpochTotals {
             loss_sum: f64::from_bits(self.progress.epoch_loss_sum_bits),
             frames: self.progress.epoch_frames,
+            align_sum: self
+                .progress
+                .epoch_align_sum_bits
+                .map_or(0.0, f64::from_bits),
             images: 0,
         };
         for b in self.state.position..plan.batches {
@@ -285,8 +311,9 @@ impl Run<'_> {
                 return Ok(None);
             }
             let items = self.items_of(plan, order, b);
-            let (value, batch_frames) = self.train_batch(plan, &items, b)?;
+            let (value, batch_frames, align) = self.train_batch(plan, &items, b)?;
             totals.loss_sum += value * batch_frames as f64;
+            totals.align_sum += align.unwrap_or(0.0) * batch_frames as f64;
             totals.frames += batch_frames as u64;
             totals.images += batch_frames;
             tracing::debug!(
@@ -319,6 +346,7 @@ impl Run<'_> {
         let epoch = self.state.epoch;
         self.progress.epoch_loss_sum_bits = totals.loss_sum.to_bits();
         self.progress.epoch_frames = totals.frames;
+        self.progress.epoch_align_sum_bits = self.aligns().then_some(totals.align_sum.to_bits());
         self.save_last()?;
         tracing::info!(epoch = epoch + 1, batch = b, "stopped on request");
         progress(TrainEvent::Stopped {
@@ -357,10 +385,15 @@ impl Run<'_> {
         plan: &EpochPlan,
         items: &[BatchItem],
         b: u64,
-    ) -> Result<(f64, usize)> {
+    ) -> Result<(f64, usize, Option<f64>)> {
         let (device, bs) = (self.model.device(), plan.bs);
         self.adam.zero_grad();
-        let (loss, value, batch_frames) = guard(device, "training step", bs, || {
+        let BatchLoss {
+            loss,
+            value,
+            frames: batch_frames,
+            align,
+        } = guard(device, "training step", bs, || {
             self.batch_loss(plan, items, b)
         })?;
         let value = poison(self.state.step + 1, value);
@@ -386,19 +419,12 @@ impl Run<'_> {
         })?;
         self.state.step += 1;
         self.state.position = b + 1;
-        Ok((value, batch_frames))
+        Ok((value, batch_frames, align))
     }
 
     /// The loss of one training batch (source `items`, plus the target side's batch of an
-    /// adapted run): the tensor to differentiate, the value reported as the training loss (the
-    /// steering MSE: of both domains for joint training, of the source for CORAL and DANN) and
-    /// the frames it averages over.
-    fn batch_loss(
-        &self,
-        plan: &EpochPlan,
-        items: &[BatchItem],
-        b: u64,
-    ) -> Result<(tch::Tensor, f64, usize)> {
+    /// adapted run).
+    fn batch_loss(&self, plan: &EpochPlan, items: &[BatchItem], b: u64) -> Result<BatchLoss> {
         let epoch = self.state.epoch;
         let batch = plan.batcher.batch(self.data, items)?;
         tch::manual_seed(derived_seed(self.cfg.seed, epoch, PURPOSE_TORCH, b));
@@ -409,7 +435,12 @@ impl Run<'_> {
                 .forward_in(&batch.images, true, self.cfg.precision)
                 .mse_loss(&target, tch::Reduction::Mean);
             let value = loss.double_value(&[]);
-            return Ok((loss, value, items.len()));
+            return Ok(BatchLoss {
+                loss,
+                value,
+                frames: items.len(),
+                align: None,
+            });
         };
         self.adapted_loss(t, plan, &batch, &target, epoch * plan.batches + b)
     }
@@ -468,6 +499,7 @@ impl Run<'_> {
         self.state.position = 0;
         self.progress.epoch_loss_sum_bits = 0f64.to_bits();
         self.progress.epoch_frames = 0;
+        self.progress.epoch_align_sum_bits = None;
         if best {
             self.save_best(val)?;
         }
@@ -481,8 +513,40 @@ impl Run<'_> {
             images_per_s: totals.images as f64 / train_secs.max(1e-9),
         };
         self.write_epoch_rows(&m)?;
+        if self.aligns() {
+            self.write_align_row(plan, totals)?;
+        }
         self.save_last()?;
         Ok(m)
+    }
+
+    /// Whether the run has an alignment term (CORAL, DANN), logged in `align.csv`.
+    fn aligns(&self) -> bool {
+        self.target
+            .as_ref()
+            .is_some_and(|t| t.adapt.method != AdaptMethod::Joint)
+    }
+
+    /// Appends the epoch just completed (`state.epoch`) to `align.csv`: the source MSE and the
+    /// alignment term in the loss's units, and the alignment's weight at the epoch's end.
+    fn write_align_row(&mut self, plan: &EpochPlan, totals: &EpochTotals) -> Result<()> {
+        let t = self.target.as_ref().expect("aligns() checked");
+        let frames = totals.frames.max(1) as f64;
+        let (task, align) = (totals.loss_sum / frames, totals.align_sum / frames);
+        let weight = match t.adapt.method {
+            AdaptMethod::Coral => t.adapt.lambda,
+            AdaptMethod::Dann | AdaptMethod::Joint => {
+                let total_steps = (self.cfg.epochs * plan.batches) as f64;
+                t.adapt.lambda * dann_lambda(self.state.step as f64 / total_steps)
+            }
+        };
+        self.align_rows
+            .push(format!("{},{task},{align},{weight}", self.state.epoch));
+        write_rows(
+            &self.run_dir.join(files::ALIGN),
+            ALIGN_HEADER,
+            &self.align_rows,
+        )
     }
 
     /// Records the epoch just completed (`state.epoch`) as the best, and writes `best`.

@@ -136,7 +136,7 @@ pub use text::started_line;
 
 /// File names inside a run folder, and the headers of its CSV files (one schema for the
 /// writers here and the report that reads them).
-pub use steerlab_spec::run::{METRICS_HEADER, TIMINGS_HEADER, files};
+pub use steerlab_spec::run::{ALIGN_HEADER, METRICS_HEADER, TIMINGS_HEADER, files};
 
 // What the module docs link to.
 #[cfg(doc)]

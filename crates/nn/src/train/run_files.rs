@@ -6,7 +6,7 @@ use std::time::{SystemTime, UNIX_EPOCH};
 
 use tch::Device;
 
-use super::{METRICS_HEADER, TIMINGS_HEADER, files};
+use super::{ALIGN_HEADER, METRICS_HEADER, TIMINGS_HEADER, files};
 use crate::error::{NnError, Result};
 use crate::safetensors::write_bytes_atomic;
 
@@ -22,12 +22,20 @@ pub(super) fn write_rows(path: &Path, header: &str, rows: &[String]) -> Result<(
     write_bytes_atomic(path, text.as_bytes())
 }
 
-/// The rows of `metrics.csv` and `timings.csv` in `run_dir` of the first `completed` epochs
-/// (`metrics.csv` must have them; `timings.csv` may be short or missing).
-pub(super) fn read_epoch_rows(
-    run_dir: &Path,
-    completed: usize,
-) -> Result<(Vec<String>, Vec<String>)> {
+/// The per-epoch rows of a run folder's CSV files, one line each without the header.
+#[derive(Debug, Default)]
+pub(super) struct EpochRows {
+    /// `metrics.csv`.
+    pub(super) metrics: Vec<String>,
+    /// `timings.csv`.
+    pub(super) timings: Vec<String>,
+    /// `align.csv` (CORAL and DANN runs; empty for others).
+    pub(super) align: Vec<String>,
+}
+
+/// The rows of `metrics.csv`, `timings.csv` and `align.csv` in `run_dir` of the first
+/// `completed` epochs (`metrics.csv` must have them; the others may be short or missing).
+pub(super) fn read_epoch_rows(run_dir: &Path, completed: usize) -> Result<EpochRows> {
     let metrics_rows = read_rows(
         &run_dir.join(files::METRICS),
         METRICS_HEADER,
@@ -40,7 +48,12 @@ pub(super) fn read_epoch_rows(
         completed,
         false,
     )?;
-    Ok((metrics_rows, timings_rows))
+    let align = read_rows(&run_dir.join(files::ALIGN), ALIGN_HEADER, completed, false)?;
+    Ok(EpochRows {
+        metrics: metrics_rows,
+        timings: timings_rows,
+        align,
+    })
 }
 
 /// The first `keep` data rows of a CSV written by [`write_rows`] (rows past the checkpoint's

@@ -20,8 +20,13 @@ pub struct AdaptConfig {
     pub pilotnet: Vec<Strategy>,
     /// Strategies beyond the paper's for ResNet-18.
     pub resnet18: Vec<Strategy>,
-    /// Weight λ of the CORAL loss (Sun & Saenko: 1, CORAL and task losses of a similar size).
-    pub coral_lambda: f64,
+    /// Weight λ of the CORAL loss, fixed; absent: set per run by Sun & Saenko's rule, the
+    /// task and CORAL losses of about the same size at the end of training (a calibration
+    /// run at λ = 1 measures both; the run then trains at their ratio). Their λ = 1 is that
+    /// rule for AlexNet's class scores; on steerlab's features the term is orders of
+    /// magnitude smaller (docs/adaptation.md).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub coral_lambda: Option<f64>,
     /// Largest coefficient λ of DANN's gradient reversal, reached by the schedule
     /// 2/(1 + e^(−10p)) − 1 (Ganin et al.: 1).
     pub dann_lambda: f64,
@@ -58,7 +63,7 @@ impl Default for AdaptConfig {
         Self {
             pilotnet: Vec::new(),
             resnet18: Vec::new(),
-            coral_lambda: DEFAULT_LAMBDA,
+            coral_lambda: None,
             dann_lambda: DEFAULT_LAMBDA,
             dann_hidden: DEFAULT_DANN_HIDDEN,
             joint_target_share: DEFAULT_TARGET_SHARE,
@@ -147,7 +152,7 @@ impl AdaptConfig {
             }
         }
         for (key, v) in [
-            ("adapt.coral_lambda", self.coral_lambda),
+            ("adapt.coral_lambda", self.coral_lambda.unwrap_or(0.0)),
             ("adapt.dann_lambda", self.dann_lambda),
             ("adapt.l2_sp_alpha", self.l2_sp_alpha.unwrap_or(0.0)),
         ] {

@@ -30,7 +30,10 @@ fn data_id(side: &str, r: Option<u64>) -> String {
 fn adapt_inputs(cfg: &ExperimentConfig, r: &PlannedRun) -> serde_json::Value {
     let a = &cfg.adapt;
     match r.strategy.recipe().method {
-        Method::Adapt(AdaptMethod::Coral) => serde_json::json!({"coral_lambda": a.coral_lambda}),
+        Method::Adapt(AdaptMethod::Coral) => match a.coral_lambda {
+            Some(lambda) => serde_json::json!({"coral_lambda": lambda}),
+            None => serde_json::json!({"coral_lambda": "balanced"}),
+        },
         Method::Adapt(AdaptMethod::Dann) => {
             serde_json::json!({"dann_lambda": a.dann_lambda, "dann_hidden": a.dann_hidden})
         }

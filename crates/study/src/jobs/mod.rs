@@ -406,7 +406,7 @@ mod tests {
         assert_eq!(changed.len(), 3 * 2 * 4 + 2 * 2 * 3 + 1, "{changed:?}");
         // A baseline's own setting redoes its cell only.
         let mut d = a.clone();
-        d.adapt.coral_lambda = 0.5;
+        d.adapt.coral_lambda = Some(0.5);
         let gd = Graph::of(&d);
         let changed: Vec<&str> = ga
             .jobs
