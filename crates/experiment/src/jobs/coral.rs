@@ -124,7 +124,7 @@ pub(super) fn balance(
 
 /// `tc` with its adaptation's λ replaced.
 fn with_lambda(tc: &TrainConfig, lambda: f64) -> TrainConfig {
-    let mut tc = tc.clone();
+    let mut tc = *tc;
     if let Some(a) = tc.adapt.as_mut() {
         a.lambda = lambda;
     }
