@@ -575,8 +575,9 @@ fn bad_baseline_and_budget_settings_are_refused() {
             vec!["adapt.pilotnet", "PilotNet has no batch norm"],
         ),
         (
-            "coral_lambda = 1.0",
-            "coral_lambda = -0.5",
+            // The default balances λ, so the printed config has no coral_lambda: add one.
+            "dann_lambda = 1.0",
+            "coral_lambda = -0.5\ndann_lambda = 1.0",
             vec!["adapt.coral_lambda", "-0.5"],
         ),
         (
@@ -590,7 +591,7 @@ fn bad_baseline_and_budget_settings_are_refused() {
             t.replacen(from, to, 1)
         });
         let mut want = contains("exp.toml").and(contains("panicked").not()).boxed();
-        if from.contains("lambda") {
+        if to.contains("lambda") {
             // A bad value names the line of its key (`exp.toml:117: `).
             want = want
                 .and(predicates::str::is_match(r"exp\.toml:\d+: ").unwrap())
