@@ -18,7 +18,7 @@ use steerlab_study::PlannedRun;
 
 use super::Ctx;
 use super::l2_sp::copy_run_files;
-use super::train::{TrainJob, complete, train_run};
+use super::train::{TrainJob, open_chosen_run, train_run};
 use crate::Event;
 use crate::error::{Result, ResultExt, bail};
 
@@ -64,17 +64,11 @@ pub(super) fn balance(
     tc: TrainConfig,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<()> {
-    let name = planned.seeded_name();
-    let run_dir = ctx.dir.join(planned.dir());
-    let record = run_dir.join(CORAL_JSON);
-    if !ctx.resume && run_dir.exists() {
-        std::fs::remove_dir_all(&run_dir)
-            .with_context(|| format!("clearing {} for a new run", run_dir.display()))?;
-    }
-    if record.exists() && complete(&run_dir, tc.epochs) {
-        on_event(Event::RunSkipped { name: &name });
+    let Some((name, run_dir, record)) =
+        open_chosen_run(ctx, planned, CORAL_JSON, tc.epochs, on_event)?
+    else {
         return Ok(());
-    }
+    };
     let init = || {
         planned
             .init

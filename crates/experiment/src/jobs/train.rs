@@ -243,6 +243,30 @@ pub(super) fn train_run(
     Ok(())
 }
 
+/// The start of a train job that trains candidates and keeps one (L2-SP's α, CORAL's λ):
+/// the run's name, folder and `record` file, its folder cleared unless resuming; `None` (and
+/// a skipped-run event) when the record and a complete run are already there.
+pub(super) fn open_chosen_run(
+    ctx: &Ctx<'_>,
+    planned: &PlannedRun,
+    record: &str,
+    epochs: u64,
+    on_event: &mut dyn FnMut(Event<'_>),
+) -> Result<Option<(String, std::path::PathBuf, std::path::PathBuf)>> {
+    let name = planned.seeded_name();
+    let run_dir = ctx.dir.join(planned.dir());
+    let record = run_dir.join(record);
+    if !ctx.resume && run_dir.exists() {
+        std::fs::remove_dir_all(&run_dir)
+            .with_context(|| format!("clearing {} for a new run", run_dir.display()))?;
+    }
+    if record.exists() && complete(&run_dir, epochs) {
+        on_event(Event::RunSkipped { name: &name });
+        return Ok(None);
+    }
+    Ok(Some((name, run_dir, record)))
+}
+
 /// Whether a run finished all `epochs` (metrics.csv has them and `best` exists).
 pub(super) fn complete(run_dir: &Path, epochs: u64) -> bool {
     let m = run_dir.join(run_files::METRICS);
