@@ -1373,7 +1373,14 @@ fn a_killed_study_resumes_to_the_same_bytes_at_two_jobs() {
             .spawn()
             .unwrap();
         if !phase.is_empty() {
-            while !dir.join(phase).exists() && child.try_wait().unwrap().is_none() {
+            // This run's scheduler is up (its signal handlers too) and the phase is reached:
+            // an earlier run may have reached it already.
+            let pid = format!("\"pid\": {}", child.id());
+            let up = || {
+                std::fs::read_to_string(dir.join("jobs/scheduler.json"))
+                    .is_ok_and(|t| t.contains(&pid))
+            };
+            while !(up() && dir.join(phase).exists()) && child.try_wait().unwrap().is_none() {
                 assert!(
                     t0.elapsed() < Duration::from_secs(900),
                     "stuck before {phase}"
@@ -1892,4 +1899,54 @@ fn check_coral_lambda(run: &Path) {
         std::fs::read(run.join(format!("lambda-{chosen:e}/best.safetensors"))).unwrap()
     );
     assert!(run.join("lambda-calibration/align.csv").is_file());
+}
+
+/// `experiment worker` (what the local scheduler starts for `--jobs N > 1`): runs each job id
+/// read from stdin in turn, the job's output in its own log, answers `done ID ok|failed` on
+/// stdout, and exits 0 at the end of its input; a bad id fails that job, not the worker.
+#[test]
+fn a_worker_runs_the_jobs_it_is_sent_and_answers_each() {
+    use std::io::Write;
+    let d = tempfile::tempdir().unwrap();
+    let dir = d.path();
+    std::fs::create_dir_all(dir.join("jobs")).unwrap();
+    std::fs::copy(
+        small().join("jobs/config.toml"),
+        dir.join("jobs/config.toml"),
+    )
+    .unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
+        .args(["experiment", "worker"])
+        .arg(dir)
+        .args(["--device", "cpu"])
+        .stdin(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    writeln!(child.stdin.take().unwrap(), "data-source-s1\nno-such-job\n").unwrap();
+    let out = child.wait_with_output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        String::from_utf8_lossy(&out.stdout),
+        "done data-source-s1 ok\ndone no-such-job failed\n"
+    );
+    assert!(dir.join("jobs/done/data-source-s1.json").is_file());
+    assert_eq!(
+        std::fs::read(dir.join("data/seed-1/source.steer")).unwrap(),
+        std::fs::read(small().join("data/seed-1/source.steer")).unwrap(),
+        "the same data as the job run by itself"
+    );
+    let log = std::fs::read_to_string(dir.join("jobs/logs/no-such-job.log")).unwrap();
+    assert!(log.contains("no-such-job"), "{log}");
+    // Nothing of a job's output reaches the worker's own streams.
+    assert!(
+        out.stderr.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

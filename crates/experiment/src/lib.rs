@@ -38,6 +38,7 @@ mod results_text;
 pub mod route_seeds;
 pub mod scheduler;
 pub mod slurm;
+pub mod workers;
 
 use std::path::Path;
 

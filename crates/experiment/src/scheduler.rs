@@ -29,9 +29,11 @@ use crate::replicate_progress::{ReplicateProgress, replicate_progress};
 pub enum Executor {
     /// In this process, one job at a time (progress of each training run is reported).
     InProcess,
-    /// As `EXE experiment run-job DIR ID --device DEVICE`, up to `jobs` at once; a job's
-    /// output goes to `DIR/jobs/logs/ID.log`. With `device` `cuda` on a machine with several
-    /// GPUs, each job gets its own `cuda:N` (the least busy GPU; [`GpuPool`]).
+    /// In up to `jobs` other processes; a job's output goes to `DIR/jobs/logs/ID.log`. On one
+    /// device, `jobs` long-lived `EXE experiment worker DIR --device DEVICE` processes run the
+    /// jobs they are sent one after another ([`crate::workers`]). With `device` `cuda` on a
+    /// machine with several GPUs, each job is an `EXE experiment run-job DIR ID` process with
+    /// its own `cuda:N` (the least busy GPU; [`GpuPool`]).
     Subprocess {
         /// The steerlab binary.
         exe: PathBuf,
@@ -183,7 +185,7 @@ pub fn launch(
 /// A job's cost before any is measured, in rough seconds, for the order jobs start in
 /// ([`Graph::by_priority`]): training by its image passes (ResNet-18's about 4× PilotNet's),
 /// the other stages by their test images. Only the order depends on it, never a result.
-fn static_cost(cfg: &ExperimentConfig, job: &steerlab_study::jobs::Job) -> f64 {
+pub(crate) fn static_cost(cfg: &ExperimentConfig, job: &steerlab_study::jobs::Job) -> f64 {
     let Some(r) = job.run() else {
         return 1.0;
     };
@@ -249,6 +251,19 @@ pub fn run_local(
                 });
             }
         }
+        // One device: long-lived workers (`crate::workers`); GPUs shared out: a process a job.
+        Executor::Subprocess { exe, device, jobs } if GpuPool::of_machine(device).is_none() => {
+            crate::workers::run_workers(
+                &graph,
+                dir,
+                exe,
+                device,
+                (*jobs).max(1),
+                cfg,
+                stop,
+                on_event,
+            )?;
+        }
         Executor::Subprocess { exe, device, jobs } => {
             run_subprocesses(
                 &graph,
@@ -288,7 +303,7 @@ fn run_subprocesses(
     // the progress line).
     let (exited_tx, exited) = std::sync::mpsc::channel::<()>();
     loop {
-        forward_stop(stop, &running, &mut signalled);
+        forward_stop(stop, running.iter().map(|r| r.1.id()), &mut signalled);
         let mut k = 0;
         while k < running.len() {
             if let Some(status) = running[k].1.try_wait()? {
@@ -363,7 +378,7 @@ fn notify_on_exit(pid: u32, tx: std::sync::mpsc::Sender<()>) {
 
 /// How [`run_subprocesses`] ends once no job runs: the first failure, the stop, success when
 /// every job is done, else the dependency that blocks the rest.
-fn finished(
+pub(crate) fn finished(
     graph: &Graph,
     dir: &Path,
     tracker: &Tracker<'_>,
@@ -393,20 +408,20 @@ fn finished(
 /// every running job process not sent it yet: each checkpoints and stops. The jobs run in
 /// process groups of their own ([`spawn`]), so a terminal's Ctrl-C reaches them only through
 /// this copy and none of them counts a second signal (which would make it exit at once).
-fn forward_stop(
+pub(crate) fn forward_stop(
     stop: &AtomicBool,
-    running: &[(String, Child, Instant)],
+    pids: impl Iterator<Item = u32>,
     signalled: &mut HashSet<u32>,
 ) {
     if !stop.load(Ordering::Relaxed) {
         return;
     }
     let sig = steerlab_data::stop::received().unwrap_or(steerlab_data::stop::SIGTERM);
-    for (id, child, _) in running {
-        if signalled.insert(child.id())
-            && let Err(e) = steerlab_data::stop::send(child.id(), sig)
+    for pid in pids {
+        if signalled.insert(pid)
+            && let Err(e) = steerlab_data::stop::send(pid, sig)
         {
-            tracing::debug!("job {id}: forwarding signal {sig}: {e}");
+            tracing::debug!("job process {pid}: forwarding signal {sig}: {e}");
         }
     }
 }
@@ -470,7 +485,7 @@ impl GpuPool {
 
 /// Why a job's process ended without its done marker: its failure marker, else its log's
 /// last line.
-fn last_error(dir: &Path, job: &Job) -> String {
+pub(crate) fn last_error(dir: &Path, job: &Job) -> String {
     if let JobState::Failed(f) = markers::state(dir, job) {
         return f.error;
     }
@@ -498,7 +513,7 @@ fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Res
     }
     let out = std::fs::File::create(&log).with_context(|| format!("creating {}", log.display()))?;
     let err = out.try_clone()?;
-    let mut cmd = Command::new(exe);
+    let mut cmd = job_command(exe, threads);
     cmd.arg("experiment")
         .arg("run-job")
         .arg(dir)
@@ -506,12 +521,20 @@ fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Res
         .arg("--device")
         .arg(device)
         .args(deterministic_flag())
-        .env("OMP_NUM_THREADS", threads.to_string())
-        .env("MKL_NUM_THREADS", threads.to_string())
-        .env_remove("STEERLAB_THREADS")
         .stdin(Stdio::null())
         .stdout(out)
         .stderr(err);
+    cmd.spawn()
+        .with_context(|| format!("starting {} for job {}", exe.display(), job.id))
+}
+
+/// `exe` as a job process (or worker) is started: `threads` libtorch threads, its own process
+/// group, and killed with this process.
+pub(crate) fn job_command(exe: &Path, threads: usize) -> Command {
+    let mut cmd = Command::new(exe);
+    cmd.env("OMP_NUM_THREADS", threads.to_string())
+        .env("MKL_NUM_THREADS", threads.to_string())
+        .env_remove("STEERLAB_THREADS");
     // A process group of its own: a terminal's Ctrl-C reaches the job only as the copy
     // `forward_stop` sends (one signal, not two).
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
@@ -526,12 +549,11 @@ fn spawn(dir: &Path, exe: &Path, device: &str, job: &Job, threads: usize) -> Res
             Ok(())
         });
     }
-    cmd.spawn()
-        .with_context(|| format!("starting {} for job {}", exe.display(), job.id))
+    cmd
 }
 
 /// Done / running / waiting counts and an ETA from measured job times.
-struct Tracker<'g> {
+pub(crate) struct Tracker<'g> {
     graph: &'g Graph,
     cfg: &'g ExperimentConfig,
     dir: PathBuf,
@@ -540,14 +562,19 @@ struct Tracker<'g> {
     measured: HashMap<String, Vec<f64>>,
     /// Jobs done (read from the markers once, then kept up to date by [`Tracker::finished`]).
     done: HashSet<String>,
-    running: BTreeMap<String, Instant>,
+    pub(crate) running: BTreeMap<String, Instant>,
     last: Option<Instant>,
     /// Replicates done and what they can detect (recomputed when a job finishes).
     replicates: Vec<ReplicateProgress>,
 }
 
 impl<'g> Tracker<'g> {
-    fn new(graph: &'g Graph, cfg: &'g ExperimentConfig, dir: &Path, workers: usize) -> Self {
+    pub(crate) fn new(
+        graph: &'g Graph,
+        cfg: &'g ExperimentConfig,
+        dir: &Path,
+        workers: usize,
+    ) -> Self {
         let mut measured: HashMap<String, Vec<f64>> = HashMap::new();
         let mut done = HashSet::new();
         for j in &graph.jobs {
@@ -578,7 +605,7 @@ impl<'g> Tracker<'g> {
         });
     }
 
-    fn finished(&mut self, job: &Job, seconds: f64) {
+    pub(crate) fn finished(&mut self, job: &Job, seconds: f64) {
         self.running.remove(&job.id);
         self.done.insert(job.id.clone());
         self.measured
@@ -598,7 +625,7 @@ impl<'g> Tracker<'g> {
     }
 
     /// Whether `job` can start: not done, not running, its dependencies done.
-    fn ready(&self, job: &Job) -> bool {
+    pub(crate) fn ready(&self, job: &Job) -> bool {
         !self.is_done(&job.id)
             && !self.running.contains_key(&job.id)
             && job.deps.iter().all(|d| self.is_done(d))
@@ -609,7 +636,7 @@ impl<'g> Tracker<'g> {
         Some(v.iter().sum::<f64>() / v.len() as f64)
     }
 
-    fn report(&mut self, on_event: &mut dyn FnMut(Event<'_>)) {
+    pub(crate) fn report(&mut self, on_event: &mut dyn FnMut(Event<'_>)) {
         if self
             .last
             .is_some_and(|t| t.elapsed() < Duration::from_secs(2))

@@ -106,6 +106,15 @@ enum JobCommand {
         #[command(flatten)]
         device: DeviceArg,
     },
+    /// Runs the jobs whose ids arrive on stdin, one after another (what the local scheduler
+    /// starts for `--jobs N > 1`; each answers `done ID ok|failed` on stdout).
+    #[command(hide = true)]
+    Worker {
+        /// The experiment folder.
+        dir: PathBuf,
+        #[command(flatten)]
+        device: DeviceArg,
+    },
     /// What is done, running, failed and waiting in an experiment folder.
     Status {
         /// The experiment folder.
@@ -171,6 +180,17 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
 fn job_command(job: JobCommand, ui: &Ui) -> Result<()> {
     match job {
         JobCommand::Status { dir } => print!("{}", steerlab_experiment::status(&dir)?),
+        JobCommand::Worker { dir, device } => {
+            install_stop();
+            let device = device.get()?;
+            let stop = steerlab_data::stop::flag();
+            let stdin = std::io::stdin().lock();
+            steerlab_experiment::workers::serve(&dir, stdin, stop, &mut |id| {
+                let mut display = Display::new(ui);
+                let ev = &mut |e: steerlab_experiment::Event<'_>| display.event(&e);
+                steerlab_experiment::run_job(&dir, id, device, stop, ev).map(drop)
+            })?;
+        }
         JobCommand::RunJob { dir, id, device } => {
             install_stop();
             let device = device.get()?;
