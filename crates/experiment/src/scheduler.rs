@@ -251,21 +251,15 @@ pub fn run_local(
                 });
             }
         }
-        // One device: long-lived workers (`crate::workers`); GPUs shared out: a process a job.
-        Executor::Subprocess { exe, device, jobs } if GpuPool::of_machine(device).is_none() => {
-            crate::workers::run_workers(
-                &graph,
-                dir,
-                exe,
-                device,
-                (*jobs).max(1),
-                cfg,
-                stop,
-                on_event,
-            )?;
-        }
         Executor::Subprocess { exe, device, jobs } => {
-            run_subprocesses(
+            // One device: long-lived workers (`crate::workers`); GPUs shared out: a process
+            // a job.
+            let run = if GpuPool::of_machine(device).is_none() {
+                crate::workers::run_workers
+            } else {
+                run_subprocesses
+            };
+            run(
                 &graph,
                 dir,
                 exe,
@@ -311,18 +305,15 @@ fn run_subprocesses(
                 if let Some(pool) = &mut gpus {
                     pool.release(&id);
                 }
-                let job = graph.get(&id).expect("a job of the graph");
-                tracker.running.remove(&id);
-                if status.success() && markers::is_done(dir, job) {
-                    let secs = t.elapsed().as_secs_f64();
-                    tracker.finished(job, secs);
-                    on_event(Event::JobFinished {
-                        id: &id,
-                        seconds: secs,
-                    });
-                } else if !stop.load(Ordering::Relaxed) && failed.is_none() {
-                    failed = Some((id.clone(), last_error(dir, job)));
-                }
+                let ended = Ended { dir, stop };
+                ended.record(
+                    &mut tracker,
+                    &id,
+                    status.success(),
+                    t,
+                    &mut failed,
+                    on_event,
+                );
             } else {
                 k += 1;
             }
@@ -374,6 +365,39 @@ fn notify_on_exit(pid: u32, tx: std::sync::mpsc::Sender<()>) {
     }
     #[cfg(not(target_os = "linux"))]
     let _ = (pid, tx);
+}
+
+/// What the local executors need to record a job process's end.
+pub(crate) struct Ended<'a> {
+    /// The experiment folder.
+    pub(crate) dir: &'a Path,
+    /// The stop flag: a job that ended after a stop is not a failure.
+    pub(crate) stop: &'a AtomicBool,
+}
+
+impl Ended<'_> {
+    /// Job `id`, started at `t`, ended (`ok`: its process reported success): done when its
+    /// marker says so (an event and its time for the ETA), else the first failure, unless a
+    /// stop ended it.
+    pub(crate) fn record(
+        &self,
+        tracker: &mut Tracker<'_>,
+        id: &str,
+        ok: bool,
+        t: Instant,
+        failed: &mut Option<(String, String)>,
+        on_event: &mut dyn FnMut(Event<'_>),
+    ) {
+        let job = tracker.graph.get(id).expect("a job of the graph");
+        tracker.running.remove(id);
+        if ok && markers::is_done(self.dir, job) {
+            let secs = t.elapsed().as_secs_f64();
+            tracker.finished(job, secs);
+            on_event(Event::JobFinished { id, seconds: secs });
+        } else if !self.stop.load(Ordering::Relaxed) && failed.is_none() {
+            *failed = Some((id.to_string(), last_error(self.dir, job)));
+        }
+    }
 }
 
 /// How [`run_subprocesses`] ends once no job runs: the first failure, the stop, success when

@@ -24,7 +24,7 @@ use steerlab_study::markers;
 
 use crate::Event;
 use crate::error::{Result, ResultExt, bail};
-use crate::scheduler::{Tracker, finished, forward_stop, job_command, last_error, static_cost};
+use crate::scheduler::{Ended, Tracker, finished, forward_stop, job_command, static_cost};
 
 /// The worker side: runs each job id read from `input` with `run`, its output going to the
 /// job's log, and answers on the stdout it was started with (module docs). Returns at the end
@@ -169,18 +169,7 @@ pub(crate) fn run_workers(
                 }
             };
             let Some((id, ok, t)) = outcome else { continue };
-            let job = graph.get(&id).expect("a job of the graph");
-            tracker.running.remove(&id);
-            if ok && markers::is_done(dir, job) {
-                let secs = t.elapsed().as_secs_f64();
-                tracker.finished(job, secs);
-                on_event(Event::JobFinished {
-                    id: &id,
-                    seconds: secs,
-                });
-            } else if !stop.load(Ordering::Relaxed) && failed.is_none() {
-                failed = Some((id.clone(), last_error(dir, job)));
-            }
+            Ended { dir, stop }.record(&mut tracker, &id, ok, t, &mut failed, on_event);
         }
         if failed.is_none() && !stop.load(Ordering::Relaxed) {
             for job in order.iter().map(|&i| &graph.jobs[i]) {
