@@ -1901,7 +1901,7 @@ fn check_coral_lambda(run: &Path) {
     assert!(run.join("lambda-calibration/align.csv").is_file());
 }
 
-/// `experiment worker` (what the local scheduler starts for `--jobs N > 1`): runs each job id
+/// `experiment run-job DIR -` (what the local scheduler starts for `--jobs N > 1`): runs each job id
 /// read from stdin in turn, the job's output in its own log, answers `done ID ok|failed` on
 /// stdout, and exits 0 at the end of its input; a bad id fails that job, not the worker.
 #[test]
@@ -1916,8 +1916,9 @@ fn a_worker_runs_the_jobs_it_is_sent_and_answers_each() {
     )
     .unwrap();
     let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_steerlab"))
-        .args(["experiment", "worker"])
+        .args(["experiment", "run-job"])
         .arg(dir)
+        .arg("-")
         .args(["--device", "cpu"])
         .stdin(std::process::Stdio::piped())
         .stdout(std::process::Stdio::piped())

@@ -30,7 +30,7 @@ pub enum Executor {
     /// In this process, one job at a time (progress of each training run is reported).
     InProcess,
     /// In up to `jobs` other processes; a job's output goes to `DIR/jobs/logs/ID.log`. On one
-    /// device, `jobs` long-lived `EXE experiment worker DIR --device DEVICE` processes run the
+    /// device, `jobs` long-lived `EXE experiment run-job DIR - --device DEVICE` processes run the
     /// jobs they are sent one after another ([`crate::workers`]). With `device` `cuda` on a
     /// machine with several GPUs, each job is an `EXE experiment run-job DIR ID` process with
     /// its own `cuda:N` (the least busy GPU; [`GpuPool`]).

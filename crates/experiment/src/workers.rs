@@ -1,4 +1,4 @@
-//! Long-lived job processes for `--jobs N > 1` on one device: N `steerlab experiment worker`
+//! Long-lived job processes for `--jobs N > 1` on one device: N `steerlab experiment run-job DIR -`
 //! processes, each running the jobs the scheduler sends it one after another, in-process.
 //!
 //! A job process costs about 0.3 s to start and stop (libtorch's initialisation), which is a
@@ -228,8 +228,9 @@ fn idle_worker(
     let k = workers.len();
     let mut cmd = job_command(exe, cfg.threads_per_job);
     cmd.arg("experiment")
-        .arg("worker")
+        .arg("run-job")
         .arg(dir)
+        .arg("-")
         .arg("--device")
         .arg(device)
         .args(crate::scheduler::deterministic_flag())

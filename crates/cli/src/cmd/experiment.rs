@@ -101,17 +101,9 @@ enum JobCommand {
     RunJob {
         /// The experiment folder.
         dir: PathBuf,
-        /// The job id (see `steerlab experiment status DIR` or DIR/jobs/graph.json).
+        /// The job id (see `steerlab experiment status DIR` or DIR/jobs/graph.json); `-`: the
+        /// ids on stdin in turn, each answered `done ID ok|failed` (a worker of `--jobs N`).
         id: String,
-        #[command(flatten)]
-        device: DeviceArg,
-    },
-    /// Runs the jobs whose ids arrive on stdin, one after another (what the local scheduler
-    /// starts for `--jobs N > 1`; each answers `done ID ok|failed` on stdout).
-    #[command(hide = true)]
-    Worker {
-        /// The experiment folder.
-        dir: PathBuf,
         #[command(flatten)]
         device: DeviceArg,
     },
@@ -180,28 +172,19 @@ pub fn run(a: ExperimentArgs, ui: &Ui) -> Result<()> {
 fn job_command(job: JobCommand, ui: &Ui) -> Result<()> {
     match job {
         JobCommand::Status { dir } => print!("{}", steerlab_experiment::status(&dir)?),
-        JobCommand::Worker { dir, device } => {
+        JobCommand::RunJob { dir, id, device } => {
             install_stop();
-            let device = device.get()?;
-            let stop = steerlab_data::stop::flag();
-            let stdin = std::io::stdin().lock();
-            steerlab_experiment::workers::serve(&dir, stdin, stop, &mut |id| {
+            let (device, stop) = (device.get()?, steerlab_data::stop::flag());
+            let run = &mut |id: &str| {
                 let mut display = Display::new(ui);
                 let ev = &mut |e: steerlab_experiment::Event<'_>| display.event(&e);
                 steerlab_experiment::run_job(&dir, id, device, stop, ev).map(drop)
-            })?;
-        }
-        JobCommand::RunJob { dir, id, device } => {
-            install_stop();
-            let device = device.get()?;
-            let mut display = Display::new(ui);
-            let r = steerlab_experiment::run_job(
-                &dir,
-                &id,
-                device,
-                steerlab_data::stop::flag(),
-                &mut |e| display.event(&e),
-            );
+            };
+            if id == "-" {
+                let stdin = std::io::stdin().lock();
+                return Ok(steerlab_experiment::workers::serve(&dir, stdin, stop, run)?);
+            }
+            let r = run(&id);
             if let Err(e) = &r
                 && steerlab_data::stop::requested()
             {
