@@ -293,9 +293,6 @@ fn run_subprocesses(
     let order = graph.by_priority(|j| static_cost(cfg, j));
     // Job processes the stop was forwarded to.
     let mut signalled: HashSet<u32> = HashSet::new();
-    // Wakes the loop as soon as a job process exits (the 100 ms tick is for the stop and
-    // the progress line).
-    let (exited_tx, exited) = std::sync::mpsc::channel::<()>();
     loop {
         forward_stop(stop, running.iter().map(|r| r.1.id()), &mut signalled);
         let mut k = 0;
@@ -330,7 +327,6 @@ fn run_subprocesses(
                         None => device.to_string(),
                     };
                     let child = spawn(dir, exe, &dev, job, cfg.threads_per_job)?;
-                    notify_on_exit(child.id(), exited_tx.clone());
                     on_event(Event::JobStarted { id: &job.id });
                     tracker.running.insert(job.id.clone(), Instant::now());
                     running.push((job.id.clone(), child, Instant::now()));
@@ -341,30 +337,8 @@ fn run_subprocesses(
         if running.is_empty() {
             return finished(graph, dir, &tracker, failed, stop);
         }
-        // A wake-up from a process reaped above may be pending; at worst one extra turn.
-        let _ = exited.recv_timeout(Duration::from_millis(100));
+        std::thread::sleep(Duration::from_millis(100));
     }
-}
-
-/// Sends on `tx` once the child process `pid` has exited, without reaping it (`try_wait`
-/// in the scheduler's loop does): per-job process start-up and exit already cost about 0.3 s
-/// (libtorch's initialisation), so the next job starts at once instead of at the next tick.
-fn notify_on_exit(pid: u32, tx: std::sync::mpsc::Sender<()>) {
-    #[cfg(target_os = "linux")]
-    {
-        let id: libc::id_t = pid;
-        std::thread::spawn(move || {
-            // SAFETY: waitid(2) writes only into `info`, a zeroed siginfo_t owned here.
-            #[allow(unsafe_code)]
-            unsafe {
-                let mut info: libc::siginfo_t = std::mem::zeroed();
-                libc::waitid(libc::P_PID, id, &mut info, libc::WEXITED | libc::WNOWAIT);
-            }
-            let _ = tx.send(());
-        });
-    }
-    #[cfg(not(target_os = "linux"))]
-    let _ = (pid, tx);
 }
 
 /// What the local executors need to record a job process's end.

@@ -161,6 +161,13 @@ impl Classifier {
 }
 
 impl Run<'_> {
+    /// DANN's gradient-reversal coefficient at the run's current step: λ times the schedule
+    /// 2/(1 + e^(−10p)) − 1 of the training progress p.
+    pub(super) fn reversal_coefficient(&self, t: &TargetSide<'_>, plan: &EpochPlan) -> f64 {
+        let total_steps = (self.cfg.epochs * plan.batches) as f64;
+        t.adapt.lambda * dann_lambda(self.state.step as f64 / total_steps)
+    }
+
     /// The loss of a training step of an adapted run on the source `batch` (steering targets
     /// `target`) and the target side's batch at position `stream_batch` of its stream (epoch ·
     /// batches + batch); returns what `Run::batch_loss` does.
@@ -201,8 +208,7 @@ impl Run<'_> {
         let (align, weight) = match t.adapt.method {
             AdaptMethod::Coral => (coral_loss(&f_s, &f_t)?, t.adapt.lambda),
             AdaptMethod::Dann | AdaptMethod::Joint => {
-                let total_steps = (self.cfg.epochs * plan.batches) as f64;
-                let coeff = t.adapt.lambda * dann_lambda(self.state.step as f64 / total_steps);
+                let coeff = self.reversal_coefficient(t, plan);
                 let c = self
                     .classifier
                     .as_ref()

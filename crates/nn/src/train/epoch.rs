@@ -20,7 +20,6 @@ use super::{
     ALIGN_HEADER, EpochMetrics, METRICS_HEADER, TIMINGS_HEADER, TrainConfig, TrainEvent,
     TrainOptions, TrainSummary, files,
 };
-use crate::adapt::dann_lambda;
 use crate::checkpoint::{TrainState, save_checkpoint, save_checkpoint_with};
 use crate::data::{BatchItem, SteeringBatcher};
 use crate::error::{NnError, Result};
@@ -535,10 +534,7 @@ impl Run<'_> {
         let (task, align) = (totals.loss_sum / frames, totals.align_sum / frames);
         let weight = match t.adapt.method {
             AdaptMethod::Coral => t.adapt.lambda,
-            AdaptMethod::Dann | AdaptMethod::Joint => {
-                let total_steps = (self.cfg.epochs * plan.batches) as f64;
-                t.adapt.lambda * dann_lambda(self.state.step as f64 / total_steps)
-            }
+            AdaptMethod::Dann | AdaptMethod::Joint => self.reversal_coefficient(t, plan),
         };
         self.align_rows
             .push(format!("{},{task},{align},{weight}", self.state.epoch));
