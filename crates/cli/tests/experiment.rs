@@ -122,6 +122,18 @@ fn quick_experiment_fills_every_row_with_every_seed() {
                     "last.safetensors",
                 ]
             };
+            // A finished run's `last` keeps its weights, not the Adam moments.
+            if r["strategy"] != "adabn" {
+                let last = run.join("last.safetensors");
+                let meta = steerlab_nn::read_checkpoint_meta(&last).unwrap();
+                assert!(meta.adam.is_none(), "{} kept its optimiser", last.display());
+                let f = steerlab_nn::safetensors::SafeTensorsFile::read_header(&last).unwrap();
+                assert!(
+                    f.tensors().keys().all(|k| !k.starts_with("adam.")),
+                    "{}",
+                    last.display()
+                );
+            }
             for f in trained
                 .iter()
                 .chain(&["best.safetensors", "eval.json", "predictions.csv"])

@@ -437,6 +437,83 @@ fn resume_removes_stale_temporaries_of_both_name_schemes() {
     assert!(keep.exists());
 }
 
+/// A study slims a finished run's `last` to its weights: `adam` is gone, the model loads as
+/// before, a resume reports the run finished with its best epoch; an unfinished run is
+/// refused, since its optimiser state is what resumes it.
+#[test]
+fn a_finished_runs_last_checkpoint_can_drop_its_optimiser_state() {
+    let _serial = common::serial();
+    let (dir, ds) = common::tiny(24, 2);
+    let run = dir.path().join("run");
+    let cfg = TrainConfig {
+        epochs: 2,
+        ..tiny_cfg()
+    };
+    let opts = TrainOptions::default();
+    let full = train(&cfg, &ds, &run, None, &opts, &mut |_| {}).unwrap();
+    let before = SafeTensorsFile::read_header(run.join(files::LAST)).unwrap();
+    let size = std::fs::metadata(run.join(files::LAST)).unwrap().len();
+    steerlab_nn::train::drop_optimiser_state(&run).unwrap();
+    let after = SafeTensorsFile::read_header(run.join(files::LAST)).unwrap();
+    assert!(before.tensors().keys().any(|k| k.starts_with("adam.")));
+    assert!(after.tensors().keys().all(|k| !k.starts_with("adam.")));
+    assert!(std::fs::metadata(run.join(files::LAST)).unwrap().len() * 2 < size);
+    let meta = steerlab_nn::read_checkpoint_meta(run.join(files::LAST)).unwrap();
+    assert!(meta.adam.is_none());
+    assert_eq!((meta.state.epoch, meta.state.step), (2, full.steps));
+    load_model(run.join(files::LAST), tch::Device::Cpu).unwrap();
+    let again = resume(&run, &ds, &opts, &mut |_| {}).unwrap();
+    assert!(!again.stopped && again.epochs.is_empty());
+    assert_eq!(
+        (
+            again.epochs_completed,
+            again.best_epoch,
+            again.best_val_mse_deg2
+        ),
+        (2, full.best_epoch, full.best_val_mse_deg2)
+    );
+    // Twice is a no-op.
+    steerlab_nn::train::drop_optimiser_state(&run).unwrap();
+
+    let unfinished = dir.path().join("unfinished");
+    let stop = AtomicBool::new(false);
+    let opts_stop = TrainOptions::default().with_stop(&stop);
+    let s = train(&cfg, &ds, &unfinished, None, &opts_stop, &mut |e| {
+        if let TrainEvent::Batch { .. } = e {
+            stop.store(true, Ordering::Relaxed);
+        }
+    })
+    .unwrap();
+    assert!(s.stopped);
+    let e = steerlab_nn::train::drop_optimiser_state(&unfinished).unwrap_err();
+    assert!(e.to_string().contains("0 of its 2 epochs"), "{e}");
+}
+
+/// A finished run without `last.safetensors` (a study drops it) is not started over by a
+/// resume, which would replace its `best`: the error names the file and `--init`.
+#[test]
+fn resuming_a_finished_run_without_its_last_checkpoint_is_refused() {
+    let _serial = common::serial();
+    let (dir, ds) = common::tiny(24, 2);
+    let run = dir.path().join("run");
+    let cfg = TrainConfig {
+        epochs: 1,
+        ..tiny_cfg()
+    };
+    let opts = TrainOptions::default();
+    train(&cfg, &ds, &run, None, &opts, &mut |_| {}).unwrap();
+    std::fs::remove_file(run.join(files::LAST)).unwrap();
+    let best = read(&run.join(files::BEST));
+    let e = resume(&run, &ds, &opts, &mut |_| {}).unwrap_err();
+    assert!(matches!(e, NnError::RunFolder { .. }), "{e}");
+    let e = e.to_string();
+    assert!(
+        e.contains("last.safetensors") && e.contains("--init") && e.contains("epochs (1)"),
+        "{e}"
+    );
+    assert_eq!(read(&run.join(files::BEST)), best, "best was kept");
+}
+
 #[test]
 fn flipped_and_augmented_training_runs_and_is_recorded() {
     let _serial = common::serial();

@@ -9,7 +9,8 @@
 //!   timings.csv            epoch,seconds,images_per_s
 //!   best.safetensors       the weights of the epoch with the lowest validation MSE
 //!   last.safetensors       weights + Adam state + data position at the latest epoch (or where
-//!                          it was stopped): what `train --resume` continues from
+//!                          it was stopped): what `train --resume` continues from; a
+//!                          study keeps only its weights once the run is finished
 //!   provenance.json        one record per training session (date, host, CPU, threads, device)
 //!   preprocessing.json     how the training frames were prepared (crop, size, filter, colour)
 //!   eval.json              metrics on the evaluated split

@@ -197,7 +197,11 @@ const ADABN_JSON: &str = "adabn.json";
 
 /// Trains `run`; `resume` (the job was started before with the same inputs and killed):
 /// continues from its last checkpoint, else trains afresh (clearing what an older
-/// configuration left in the run folder).
+/// configuration left in the run folder). A finished run's `last.safetensors` keeps only its
+/// weights ([`steerlab_nn::train::drop_optimiser_state`]): the Adam moments (twice the
+/// weights: 87 MB of a ResNet-18 run's 175 MB) serve only to resume an unfinished run, and a
+/// study never extends a finished one (other epochs are another configuration, trained
+/// afresh).
 pub(super) fn train_run(
     ctx: &Ctx<'_>,
     run: &TrainJob,
@@ -217,6 +221,8 @@ pub(super) fn train_run(
             .with_context(|| format!("clearing {} for a new run", run_dir.display()))?;
     }
     if complete(run_dir, tc.epochs) {
+        // (A job killed between its last epoch and the slimming slims it now.)
+        drop_optimiser_state(run_dir, tc.epochs)?;
         on_event(Event::RunSkipped { name });
         return Ok(());
     }
@@ -240,7 +246,19 @@ pub(super) fn train_run(
     if summary.stopped {
         bail!("interrupted during {name}; run the same command again to continue");
     }
-    Ok(())
+    drop_optimiser_state(run_dir, tc.epochs)
+}
+
+/// [`steerlab_nn::train::drop_optimiser_state`] of a complete run of `epochs` whose `last` has
+/// them all. (A job killed after the last epoch's `metrics.csv` row and before its `last`
+/// leaves the older `last` as it is.)
+fn drop_optimiser_state(run_dir: &Path, epochs: u64) -> Result<()> {
+    let last = run_dir.join(run_files::LAST);
+    if !last.exists() || steerlab_nn::read_checkpoint_meta(&last)?.state.epoch < epochs {
+        return Ok(());
+    }
+    steerlab_nn::train::drop_optimiser_state(run_dir)
+        .with_context(|| format!("slimming the finished {}", run_dir.display()))
 }
 
 /// The start of a train job that trains candidates and keeps one (L2-SP's α, CORAL's λ):

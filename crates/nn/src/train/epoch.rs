@@ -36,7 +36,8 @@ pub(super) struct Progress {
     epoch_loss_sum_bits: u64,
     epoch_frames: u64,
     best_val_mse_bits: Option<u64>,
-    best_epoch: Option<u64>,
+    /// The epoch with the lowest validation MSE so far, from 1.
+    pub(super) best_epoch: Option<u64>,
     /// A CORAL or DANN run stopped inside an epoch: the running sum of the alignment term
     /// (weighted by source frames, like the loss). Absent at an epoch's end, so the
     /// checkpoints of every run keep their bytes.
@@ -56,7 +57,8 @@ impl Progress {
         }
     }
 
-    fn best_val(&self) -> Option<f64> {
+    /// The lowest validation MSE so far, degrees².
+    pub(super) fn best_val(&self) -> Option<f64> {
         self.best_val_mse_bits.map(f64::from_bits)
     }
 }

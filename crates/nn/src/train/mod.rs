@@ -128,7 +128,7 @@ mod text;
 pub use adaptation::{AdaptConfig, AdaptMethod};
 pub use config::{TrainConfig, TrainOptions};
 pub use events::{EpochMetrics, TrainEvent, TrainSummary};
-pub use resuming::{resume, resume_adapted, resume_folder};
+pub use resuming::{drop_optimiser_state, resume, resume_adapted, resume_folder};
 pub use run_config::{BestCheckpoint, DataRecord, Init, RunConfig};
 pub use run_files::device_name;
 pub use start::{train, train_adapted};

@@ -11,7 +11,7 @@ use super::epoch::{Progress, Run};
 use super::run_files::{read_epoch_rows, remove_stale_temporaries, write_provenance};
 use super::start::{RunInputs, Splits, initial_model, optimiser, start};
 use super::{DataRecord, Init, RunConfig, TrainEvent, TrainOptions, TrainSummary, files};
-use crate::checkpoint::load_checkpoint_with;
+use crate::checkpoint::{CheckpointMeta, load_checkpoint_with, read_checkpoint_meta};
 use crate::error::{NnError, Result};
 
 // What the docs link to.
@@ -129,6 +129,7 @@ fn resume_read(
     };
     let init = run_cfg.init.as_ref();
     if !run_dir.join(files::LAST).exists() {
+        finished_without_checkpoint(run_dir, inputs.cfg.epochs)?;
         // Stopped before the first checkpoint (killed during epoch 1): nothing was saved
         // but the configuration, so the run starts over from it, to the same bits.
         tracing::info!(run = %run_dir.display(), "no checkpoint yet: starting the run over");
@@ -136,7 +137,61 @@ fn resume_read(
         let model = initial_model(&cfg, init, opts.device)?;
         return start(inputs, model, opts, progress);
     }
+    let meta = read_checkpoint_meta(run_dir.join(files::LAST))?;
+    if meta.state.epoch >= inputs.cfg.epochs {
+        // Finished: nothing to train (and a study's `last` holds no optimiser state to load).
+        return finished_summary(run_dir, &meta);
+    }
     restore(inputs, init, opts.device)?.train_epochs(opts, progress)
+}
+
+/// The summary of a run whose `last` checkpoint (`meta`) has every epoch.
+fn finished_summary(run_dir: &Path, meta: &CheckpointMeta) -> Result<TrainSummary> {
+    let progress = progress_of(run_dir, meta)?;
+    Ok(TrainSummary {
+        run_dir: run_dir.into(),
+        stopped: false,
+        epochs_completed: meta.state.epoch,
+        steps: meta.state.step,
+        best_epoch: progress.best_epoch,
+        best_val_mse_deg2: progress.best_val(),
+        epochs: Vec::new(),
+    })
+}
+
+/// The trainer's running state kept in a `last` checkpoint's metadata.
+fn progress_of(run_dir: &Path, meta: &CheckpointMeta) -> Result<Progress> {
+    serde_json::from_value(meta.state.rng_state.clone()).map_err(|e| NnError::BadMetadata {
+        path: run_dir.join(files::LAST),
+        key: "state.rng_state".into(),
+        reason: e.to_string(),
+    })
+}
+
+/// Rewrites a finished run's `last.safetensors` with its weights and training state only,
+/// dropping the Adam moments (twice the weights) and DANN's domain classifier, which serve
+/// only to continue an unfinished run: `eval`/`export`/`drive --checkpoint last` still read
+/// it, and a resume of the run still reports it finished. A study does this for every run
+/// it finishes. A run that is not finished is refused (its `last` is what resumes it).
+pub fn drop_optimiser_state(run_dir: impl AsRef<Path>) -> Result<()> {
+    let run_dir = run_dir.as_ref();
+    let cfg = read_run_folder(run_dir)?;
+    let last = run_dir.join(files::LAST);
+    let meta = read_checkpoint_meta(&last)?;
+    if meta.state.epoch < cfg.train.epochs {
+        return Err(NnError::RunFolder {
+            path: last,
+            reason: format!(
+                "the run has {} of its {} epochs: its optimiser state is what resumes it",
+                meta.state.epoch, cfg.train.epochs
+            ),
+        });
+    }
+    if meta.adam.is_none() {
+        return Ok(());
+    }
+    let (model, meta) = crate::checkpoint::load_model(&last, Device::Cpu)?;
+    crate::checkpoint::save_checkpoint(&last, &model, None, &meta.state)
 }
 
 /// The run of `inputs` (started from `init`) as its `last` checkpoint left it: the model, the
@@ -155,12 +210,7 @@ fn restore<'a>(inputs: RunInputs<'a>, init: Option<&Init>, device: Device) -> Re
     let (mut adam, classifier) = optimiser(&cfg, &model, device)?;
     let extra = classifier.as_ref().map(Classifier::variables);
     let meta = load_checkpoint_with(&last, &mut model, Some(&mut adam), extra.as_deref())?;
-    let progress: Progress =
-        serde_json::from_value(meta.state.rng_state.clone()).map_err(|e| NnError::BadMetadata {
-            path: last.clone(),
-            key: "state.rng_state".into(),
-            reason: e.to_string(),
-        })?;
+    let progress = progress_of(run_dir, &meta)?;
     let rows = read_epoch_rows(run_dir, meta.state.epoch as usize)?;
     write_provenance(run_dir, "resume", device)?;
     tracing::info!(
@@ -170,4 +220,26 @@ fn restore<'a>(inputs: RunInputs<'a>, init: Option<&Init>, device: Device) -> Re
         "resuming"
     );
     Ok(Run::new(inputs, model, adam, classifier).at(meta.state, progress, rows))
+}
+
+/// Refuses to start over a run whose `metrics.csv` already has all its `epochs` but which has
+/// no `last.safetensors` (a study drops it once a run is finished): starting over would
+/// replace the finished run's `best`.
+fn finished_without_checkpoint(run_dir: &Path, epochs: u64) -> Result<()> {
+    let metrics = run_dir.join(files::METRICS);
+    let done = std::fs::read_to_string(&metrics)
+        .map_or(0, |s| s.lines().skip(1).filter(|l| !l.is_empty()).count());
+    if (done as u64) < epochs || !run_dir.join(files::BEST).exists() {
+        return Ok(());
+    }
+    Err(NnError::RunFolder {
+        path: run_dir.join(files::LAST),
+        reason: format!(
+            "missing, but {} has all the run's epochs ({done}): this run is finished (a study drops \
+             `last.safetensors` then) and there is nothing to resume; to train it further, start \
+             a new run from it with `steerlab train --init {}`",
+            metrics.display(),
+            run_dir.display()
+        ),
+    })
 }
