@@ -9,9 +9,23 @@ fn pilotnet(seed: i64) -> SteeringModel {
     ModelConfig::default().init(Device::Cpu).unwrap()
 }
 
+/// `n` frames of uniform random bytes from `seed`, drawn without libtorch's global generator:
+/// the tests of this binary run in parallel threads and reseed that generator, so two calls
+/// of `images(n, seed)` in one test must not depend on it (they did, and came out different
+/// under load).
 fn images(n: i64, seed: i64) -> Tensor {
-    tch::manual_seed(seed);
-    Tensor::randint(256, [n, 3, 66, 200], (Kind::Uint8, Device::Cpu))
+    let mut state = seed as u64;
+    let bytes: Vec<u8> = (0..n * 3 * 66 * 200)
+        .map(|_| {
+            // splitmix64
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            (z ^ (z >> 31)) as u8
+        })
+        .collect();
+    Tensor::from_slice(&bytes).view([n, 3, 66, 200])
 }
 
 fn sums(maps: &Tensor) -> Vec<f64> {
