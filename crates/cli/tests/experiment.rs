@@ -1731,6 +1731,39 @@ fn slurm_runs_the_same_jobs_to_the_same_bytes() {
     assert_eq!(r["rows"].as_array().unwrap().len(), 6);
 }
 
+/// Releases the requeued Slurm job `sid` at once (`scontrol update StartTime=now`). The job's
+/// log says "requeueing" before Slurm has it pending again, and the update is refused ("Job is
+/// no longer pending execution") while the job is still completing: it is retried until Slurm
+/// takes it, or the job runs again of itself.
+fn release_requeued(sid: &str, conf: &Path) {
+    use std::time::{Duration, Instant};
+    let t = Instant::now();
+    loop {
+        let out = std::process::Command::new("scontrol")
+            .args(["update", &format!("JobId={sid}"), "StartTime=now"])
+            .env("SLURM_CONF", conf)
+            .output()
+            .unwrap();
+        if out.status.success() {
+            return;
+        }
+        let state = std::process::Command::new("squeue")
+            .args(["-h", "-j", sid, "-o", "%T"])
+            .env("SLURM_CONF", conf)
+            .output()
+            .unwrap();
+        let state = String::from_utf8_lossy(&state.stdout).trim().to_string();
+        if state == "RUNNING" {
+            return;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "scontrol update JobId={sid} StartTime=now: {out:?} (state {state:?})"
+        );
+        std::thread::sleep(Duration::from_millis(200));
+    }
+}
+
 /// Runs the study `cfg` in `dir` on the Slurm cluster of `conf` and, once its PilotNet
 /// pretraining has written two epochs, sends that running job SIGTERM as Slurm does before a
 /// time limit (`scancel --signal=TERM --batch`): the job checkpoints, stops and requeues
@@ -1799,10 +1832,7 @@ fn signalled_slurm_job_requeues(dir: &Path, cfg: &Path, conf: &Path) {
         "the job finished before the signal: {}",
         read(&log)
     );
-    slurm(
-        "scontrol",
-        &["update", &format!("JobId={sid}"), "StartTime=now"],
-    );
+    release_requeued(&sid, conf);
     let status = child.wait().unwrap();
     let text = read(&log);
     assert!(status.success(), "{status:?}: {text}");
