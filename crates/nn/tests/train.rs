@@ -408,19 +408,29 @@ fn no_validation_frames_trains_with_best_equal_to_last() {
     assert_same_tensors(&b.join(files::LAST), &run.join(files::LAST));
 }
 
-/// `train --resume` removes the temporaries a killed session left: the names of
-/// `steerlab_data::atomic` (`.NAME.tmp-PID-N`) and steerlab 0.1's (`.NAME.tmp-PID`).
-#[test]
-fn resume_removes_stale_temporaries_of_both_name_schemes() {
-    let _serial = common::serial();
+/// A finished one-epoch run of [`tiny_cfg`] on 24 frames, in `dir/run`.
+fn one_epoch_run() -> (
+    tempfile::TempDir,
+    steerlab_data::SteerDataset,
+    std::path::PathBuf,
+) {
     let (dir, ds) = common::tiny(24, 2);
     let run = dir.path().join("run");
     let cfg = TrainConfig {
         epochs: 1,
         ..tiny_cfg()
     };
+    train(&cfg, &ds, &run, None, &TrainOptions::default(), &mut |_| {}).unwrap();
+    (dir, ds, run)
+}
+
+/// `train --resume` removes the temporaries a killed session left: the names of
+/// `steerlab_data::atomic` (`.NAME.tmp-PID-N`) and steerlab 0.1's (`.NAME.tmp-PID`).
+#[test]
+fn resume_removes_stale_temporaries_of_both_name_schemes() {
+    let _serial = common::serial();
+    let (_dir, ds, run) = one_epoch_run();
     let opts = TrainOptions::default();
-    train(&cfg, &ds, &run, None, &opts, &mut |_| {}).unwrap();
     let stale = [
         run.join(".last.safetensors.tmp-999999999-7"),
         run.join(".metrics.csv.tmp-999999998"),
@@ -489,19 +499,13 @@ fn a_finished_runs_last_checkpoint_can_drop_its_optimiser_state() {
     assert!(e.to_string().contains("0 of its 2 epochs"), "{e}");
 }
 
-/// A finished run without `last.safetensors` (a study drops it) is not started over by a
-/// resume, which would replace its `best`: the error names the file and `--init`.
+/// A finished run that lost its `last.safetensors` is not started over by a resume, which
+/// would replace its `best`: the error names the file and `--init`.
 #[test]
 fn resuming_a_finished_run_without_its_last_checkpoint_is_refused() {
     let _serial = common::serial();
-    let (dir, ds) = common::tiny(24, 2);
-    let run = dir.path().join("run");
-    let cfg = TrainConfig {
-        epochs: 1,
-        ..tiny_cfg()
-    };
+    let (_dir, ds, run) = one_epoch_run();
     let opts = TrainOptions::default();
-    train(&cfg, &ds, &run, None, &opts, &mut |_| {}).unwrap();
     std::fs::remove_file(run.join(files::LAST)).unwrap();
     let best = read(&run.join(files::BEST));
     let e = resume(&run, &ds, &opts, &mut |_| {}).unwrap_err();

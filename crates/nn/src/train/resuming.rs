@@ -223,8 +223,8 @@ fn restore<'a>(inputs: RunInputs<'a>, init: Option<&Init>, device: Device) -> Re
 }
 
 /// Refuses to start over a run whose `metrics.csv` already has all its `epochs` but which has
-/// no `last.safetensors` (a study drops it once a run is finished): starting over would
-/// replace the finished run's `best`.
+/// no `last.safetensors` (deleted by hand, say): starting over would replace the finished
+/// run's `best`.
 fn finished_without_checkpoint(run_dir: &Path, epochs: u64) -> Result<()> {
     let metrics = run_dir.join(files::METRICS);
     let done = std::fs::read_to_string(&metrics)
@@ -235,9 +235,9 @@ fn finished_without_checkpoint(run_dir: &Path, epochs: u64) -> Result<()> {
     Err(NnError::RunFolder {
         path: run_dir.join(files::LAST),
         reason: format!(
-            "missing, but {} has all the run's epochs ({done}): this run is finished (a study drops \
-             `last.safetensors` then) and there is nothing to resume; to train it further, start \
-             a new run from it with `steerlab train --init {}`",
+            "missing, but {} has all the run's epochs ({done}): this run is finished and there is \
+             nothing to resume; to train it further, start a new run from it with `steerlab \
+             train --init {}`",
             metrics.display(),
             run_dir.display()
         ),
