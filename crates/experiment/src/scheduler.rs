@@ -259,33 +259,46 @@ pub fn run_local(
             } else {
                 run_subprocesses
             };
-            run(
-                &graph,
+            let launch = LocalRun {
+                graph: &graph,
                 dir,
                 exe,
                 device,
-                (*jobs).max(1),
+                n: (*jobs).max(1),
                 cfg,
                 stop,
-                on_event,
-            )?;
+            };
+            run(&launch, on_event)?;
         }
     }
     crate::jobs::report::write_timings(&graph, dir)?;
     Ok(Results::read(dir)?)
 }
 
-#[allow(clippy::too_many_arguments)]
-fn run_subprocesses(
-    graph: &Graph,
-    dir: &Path,
-    exe: &Path,
-    device: &str,
-    n: usize,
-    cfg: &ExperimentConfig,
-    stop: &'static AtomicBool,
-    on_event: &mut dyn FnMut(Event<'_>),
-) -> Result<()> {
+/// What the two executors of `--jobs N` processes run: `graph`'s jobs in `dir`, each by
+/// `exe` on `device`, at most `n` at a time, until `stop`.
+#[derive(Clone, Copy)]
+pub(crate) struct LocalRun<'a> {
+    pub(crate) graph: &'a Graph,
+    pub(crate) dir: &'a Path,
+    pub(crate) exe: &'a Path,
+    pub(crate) device: &'a str,
+    pub(crate) n: usize,
+    pub(crate) cfg: &'a ExperimentConfig,
+    pub(crate) stop: &'static AtomicBool,
+}
+
+/// Runs `launch` with a `run-job` process per job (GPUs shared out between them).
+fn run_subprocesses(launch: &LocalRun<'_>, on_event: &mut dyn FnMut(Event<'_>)) -> Result<()> {
+    let LocalRun {
+        graph,
+        dir,
+        exe,
+        device,
+        n,
+        cfg,
+        stop,
+    } = *launch;
     let mut running: Vec<(String, Child, Instant)> = Vec::new();
     let mut failed: Option<(String, String)> = None;
     let mut gpus = GpuPool::of_machine(device);

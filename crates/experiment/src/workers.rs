@@ -19,12 +19,13 @@ use std::sync::mpsc;
 use std::time::{Duration, Instant};
 
 use steerlab_study::ExperimentConfig;
-use steerlab_study::jobs::Graph;
 use steerlab_study::markers;
 
 use crate::Event;
 use crate::error::{Result, ResultExt, bail};
-use crate::scheduler::{Ended, Tracker, finished, forward_stop, job_command, static_cost};
+use crate::scheduler::{
+    Ended, LocalRun, Tracker, finished, forward_stop, job_command, static_cost,
+};
 
 /// The worker side: runs each job id read from `input` with `run`, its output going to the
 /// job's log, and answers on the stdout it was started with (module docs). Returns at the end
@@ -133,17 +134,19 @@ type Answer = (usize, Option<(String, bool)>);
 
 /// The scheduler side: runs `graph`'s jobs in up to `n` worker processes (module docs), with
 /// the same order, progress events, failure and stop handling as one process per job.
-#[allow(clippy::too_many_arguments)]
 pub(crate) fn run_workers(
-    graph: &Graph,
-    dir: &Path,
-    exe: &Path,
-    device: &str,
-    n: usize,
-    cfg: &ExperimentConfig,
-    stop: &'static AtomicBool,
+    launch: &LocalRun<'_>,
     on_event: &mut dyn FnMut(Event<'_>),
 ) -> Result<()> {
+    let LocalRun {
+        graph,
+        dir,
+        exe,
+        device,
+        n,
+        cfg,
+        stop,
+    } = *launch;
     let (tx, rx) = mpsc::channel::<Answer>();
     let mut workers: Vec<Option<Worker>> = Vec::new();
     let mut failed: Option<(String, String)> = None;
