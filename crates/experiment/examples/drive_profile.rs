@@ -1,6 +1,6 @@
 //! Where a closed-loop frame's time goes: physics and bookkeeping (`next_frame`), rendering,
 //! preparing the model's input, the forward pass, at batch 1 (one car: the loop before
-//! lockstep) and in lockstep (K cars, forward passes of 32 rows).
+//! lockstep) and in lockstep (K cars, forward passes of `DRIVE_BATCH` rows).
 //!
 //! Run: `cargo run --release -p steerlab-experiment --example drive_profile -- [THREADS]
 //! [FRAMES]` (inside `. scripts/env.sh`; default 2 threads, 200 frames). Milliseconds per

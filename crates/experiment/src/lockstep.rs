@@ -348,7 +348,7 @@ mod tests {
             .to_string();
         assert!(
             e.contains("400 cars")
-                && e.contains("forward passes of 32 frames")
+                && e.contains(&format!("forward passes of {DRIVE_BATCH} frames"))
                 && e.contains("100.0 GiB")
                 && e.contains("10.0 GiB of 16.0 GiB is free"),
             "{e}"

@@ -10,7 +10,16 @@ use crate::{NnError, Result, SteeringModel, normalize_batch};
 /// batch shape whether it is alone or one of many, so its drive does not depend on how many
 /// others share its forward pass (a different batch size picks other kernels, whose last bits
 /// differ, and a closed loop amplifies them). Unused rows are zero frames.
-pub const DRIVE_BATCH: usize = 32;
+///
+/// Ten rows, so that the study's 20 routes fill two passes with no padding: at 32 rows they
+/// filled one pass of which 12 rows were zero frames, and a drive paid for 32 rows a step
+/// until its last car finished. Measured side by side, twice (`STEERLAB_BENCH_THREADS=1 cargo
+/// bench -p steerlab-experiment --bench drive`, one thread as a study job has, fp32, random
+/// weights; frames per second over the cars, 32 rows → 10): K = 20 cars, ResNet-18 72 → 105
+/// and 78 → 98, PilotNet 313 → 425 and 372 → 501; one car alone 3.6–3.9× (ResNet-18) and
+/// 2.9–3.0× (PilotNet) faster; K = 32 cars (four passes of 10) ResNet-18 109 → 95 and 120 →
+/// 80, PilotNet 390 → 342 and 445 → 422. Twenty rows measured no faster than ten at K = 20.
+pub const DRIVE_BATCH: usize = 10;
 
 /// Bytes of one prepared planar-YUV frame, `3 × 66 × 200`.
 const FRAME_BYTES: usize = (INPUT_CHANNELS * INPUT_HEIGHT * INPUT_WIDTH) as usize;
@@ -138,23 +147,13 @@ impl<'m> BatchPredictor<'m> {
 
 /// The steering, degrees, of the first `n` rows of the padded batch `input`, each row's bits
 /// independent of the others and of its position: the convolutions run on the whole batch
-/// (oneDNN's kernels give a row the same bits in any row: measured), PilotNet's fully
-/// connected head then runs row by row (the BLAS matrix product of the batch gives some rows
-/// other last bits than the same row alone: measured on rows 13, 15, 25, 27, 29 and 31 of 32
-/// at 2 threads); ResNet-18's head reads the pooled features whole.
+/// (oneDNN's kernels give a row the same bits in any row: measured), the regression head then
+/// runs row by row (the BLAS matrix product of a batch gives some rows other last bits than
+/// the same row alone: measured for PilotNet's head on rows 13, 15, 25, 27, 29 and 31 of 32
+/// at 2 threads, and for ResNet-18's on row 9 of 10).
 fn forward_rows_deg(model: &SteeringModel, input: &Tensor, n: usize) -> Result<Tensor> {
-    let Some(pilotnet) = model.pilotnet() else {
-        return Ok(model.predict_deg(input)?.narrow(0, 0, n as i64));
-    };
     SteeringModel::check_input(input)?;
-    let rows = tch::no_grad(|| {
-        let (features, _) = pilotnet.forward_features_in(input, false, None);
-        let rows: Vec<Tensor> = (0..n as i64)
-            .map(|i| pilotnet.head_in(&features.narrow(0, i, 1), false, None))
-            .collect();
-        Tensor::cat(&rows, 0)
-    });
-    Ok(rows.to_kind(Kind::Float) * model.config().target_scale_deg)
+    Ok(model.forward_rows(input, n).to_kind(Kind::Float) * model.config().target_scale_deg)
 }
 
 #[cfg(test)]
@@ -176,23 +175,24 @@ mod tests {
             let mut p = BatchPredictor::new(&model, Device::Cpu);
             let me = frame(1);
             let alone = p.predict_deg(&[&me]).unwrap()[0];
-            // Row 17 of a full batch of other frames.
+            // The second-to-last row of a full batch of other frames.
+            let mine = DRIVE_BATCH - 2;
             let others: Vec<Vec<u8>> = (0..DRIVE_BATCH as i64).map(|i| frame(100 + i)).collect();
             let mut rows: Vec<&[u8]> = others.iter().map(|f| &f[..]).collect();
-            rows[17] = &me;
+            rows[mine] = &me;
             let full = p.predict_deg(&rows).unwrap().to_vec();
             assert_eq!(
                 alone.to_bits(),
-                full[17].to_bits(),
+                full[mine].to_bits(),
                 "{arch}: {alone} vs {}",
-                full[17]
+                full[mine]
             );
             // Every row of the full batch against the same frame alone in row 0, and in a
             // batch of three.
-            // (ResNet-18's 32-row pass takes about a second on 2 cores: a few rows only.)
+            // (A ResNet-18 pass takes a fraction of a second on 2 cores: a few rows only.)
             let check: Vec<usize> = match arch {
                 Arch::PilotNet => (0..DRIVE_BATCH).collect(),
-                Arch::ResNet18 => vec![1, 13, 15, 31],
+                Arch::ResNet18 => vec![1, DRIVE_BATCH / 2, DRIVE_BATCH - 1],
             };
             for (i, f) in check.into_iter().map(|i| (i, rows[i])) {
                 let a = p.predict_deg(&[f]).unwrap()[0];
@@ -203,11 +203,15 @@ mod tests {
                     full[i]
                 );
             }
-            let three = p.predict_deg(&rows[15..18]).unwrap().to_vec();
-            assert_eq!(three, full[15..18], "{arch}");
+            let three = p.predict_deg(&rows[mine - 2..mine + 1]).unwrap().to_vec();
+            assert_eq!(three, full[mine - 2..mine + 1], "{arch}");
             // The others do not move the frame either way, and the prediction is the model's
             // (batch 1 differs in the last bits only).
-            assert_ne!(full[16], full[17], "{arch}: different frames, one output");
+            assert_ne!(
+                full[mine - 1],
+                full[mine],
+                "{arch}: different frames, one output"
+            );
             let single = model.predict_frame_deg(&me, 200, 66, Device::Cpu).unwrap();
             assert!((single - alone).abs() < 1e-3, "{arch}: {single} vs {alone}");
         }
@@ -220,7 +224,11 @@ mod tests {
         let f = vec![0u8; FRAME_BYTES];
         let many = vec![&f[..]; DRIVE_BATCH + 1];
         let e = p.predict_deg(&many).unwrap_err().to_string();
-        assert!(e.contains("33") && e.contains("32"), "{e}");
+        let (given, most) = (DRIVE_BATCH + 1, DRIVE_BATCH);
+        assert!(
+            e.contains(&format!("{given}")) && e.contains(&format!("at most {most}")),
+            "{e}"
+        );
         let short = vec![0u8; 100];
         let e = p.predict_deg(&[&short]).unwrap_err().to_string();
         assert!(e.contains("100 bytes"), "{e}");

@@ -385,12 +385,27 @@ impl SteeringModel {
         (cast(&features, Kind::Float), cast(&out, Kind::Float))
     }
 
-    /// The PilotNet, `None` for ResNet-18 (the closed-loop predictor runs its head per row).
-    pub(crate) fn pilotnet(&self) -> Option<&PilotNet> {
-        match &self.net {
-            Net::PilotNet(n) => Some(n),
-            Net::ResNet18(_) => None,
-        }
+    /// The eval-mode fp32 output of the first `n` rows of `xs` (channels-last), each row's
+    /// bits independent of the other rows: the features of the whole batch, then the
+    /// regression head row by row (what [`crate::BatchPredictor`] runs).
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]; `n` ≤ batch_size
+    /// - output: `[n, 1]`
+    pub(crate) fn forward_rows(&self, xs: &Tensor, n: usize) -> Tensor {
+        let per_row = |features: &Tensor, head: &dyn Fn(&Tensor) -> Tensor| {
+            let rows: Vec<Tensor> = (0..n as i64)
+                .map(|i| head(&features.narrow(0, i, 1)))
+                .collect();
+            Tensor::cat(&rows, 0)
+        };
+        tch::no_grad(|| match &self.net {
+            Net::PilotNet(p) => {
+                let (features, _) = p.forward_features_in(xs, false, None);
+                per_row(&features, &|f| p.head_in(f, false, None))
+            }
+            Net::ResNet18(r) => per_row(&r.features_in(xs, None), &|f| r.head_in(f, None)),
+        })
     }
 
     /// ResNet-18's [`ResNet18::recalibrate_batch_norm`]; `None` for PilotNet (no batch norm).

@@ -287,7 +287,31 @@ impl ResNet18 {
         });
     }
 
+    /// The pooled features (eval mode: running statistics) with the convolutions in `kind`.
+    ///
+    /// # Shapes
+    /// - `xs`: `[batch_size, 3, 66, 200]`, float, scaled to [-1, 1]
+    /// - output: `[batch_size, 512]`
+    pub(crate) fn features_in(&self, xs: &Tensor, kind: Option<Kind>) -> Tensor {
+        self.features_bn(xs, BnMode::of(false), kind)
+    }
+
+    /// The regression head on pooled `features`, computed in `kind`.
+    ///
+    /// # Shapes
+    /// - `features`: `[batch_size, 512]`
+    /// - output: `[batch_size, outputs]`
+    pub(crate) fn head_in(&self, features: &Tensor, kind: Option<Kind>) -> Tensor {
+        linear_in(&self.net.fc, features, kind)
+    }
+
     fn forward_bn(&self, xs: &Tensor, bn: BnMode, kind: Option<Kind>) -> (Tensor, Tensor) {
+        let features = self.features_bn(xs, bn, kind);
+        let out = self.head_in(&features, kind);
+        (features, out)
+    }
+
+    fn features_bn(&self, xs: &Tensor, bn: BnMode, kind: Option<Kind>) -> Tensor {
         let n = &self.net;
         let mut x = bn
             .apply(&n.bn1, &conv_in(&n.conv1, xs, 2, 3, kind))
@@ -300,13 +324,11 @@ impl ResNet18 {
         // deterministic kernel, so under libtorch's deterministic mode on a GPU it is the same
         // mean computed as a reduction (whose backward is a broadcast); elsewhere the layer
         // torchvision uses, for bit-identical CPU results.
-        let features = if xs.device().is_cuda() && crate::backend::deterministic() {
+        if xs.device().is_cuda() && crate::backend::deterministic() {
             x.mean_dim([2i64, 3].as_slice(), false, None)
         } else {
             x.adaptive_avg_pool2d([1, 1]).flatten(1, -1)
-        };
-        let out = linear_in(&n.fc, &features, kind);
-        (features, out)
+        }
     }
 }
 
