@@ -226,9 +226,11 @@ pub(crate) fn replicate_job_s(
     let eval = (runs + budget_runs) * test_frames * costs.train_s / 3.0;
     let images = steerlab_study::jobs::saliency_images(cfg, arch) as f64;
     let saliency = runs * images * cfg.attention.saliency.steps as f64 * costs.train_s;
-    // One forward pass of the fixed driving batch a lockstep step, shared by the routes.
-    let cars = cfg.drive.routes.len().clamp(1, steerlab_nn::DRIVE_BATCH) as f64;
-    let drive = drive_frames(&one, arch) * (costs.drive_pass_s / cars + RENDER_S);
+    // A lockstep step runs ⌈cars / DRIVE_BATCH⌉ forward passes of the fixed driving batch,
+    // shared by the routes.
+    let cars = cfg.drive.routes.len().max(1);
+    let passes = cars.div_ceil(steerlab_nn::DRIVE_BATCH) as f64;
+    let drive = drive_frames(&one, arch) * (costs.drive_pass_s * passes / cars as f64 + RENDER_S);
     let jobs = runs * if images > 0.0 { 4.0 } else { 3.0 } + budget_runs * 3.0;
     // The replicate's own drives, when replicates vary their world, are shared by both
     // architectures: each carries half.
